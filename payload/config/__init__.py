@@ -1,0 +1,68 @@
+"""Configuration: the schema (``schema``) and strict TOML loading with overrides."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from pathlib import Path
+from typing import Any
+
+from payload.config._loader import apply_overrides, build, to_dict, to_toml
+from payload.config.schema import (
+    Compression,
+    Pacing,
+    PayloadConfig,
+    RecorderConfig,
+    RunConfig,
+    SimConfig,
+    SliceMode,
+    SourceConfig,
+    SourceKind,
+)
+from payload.errors import ConfigError
+
+__all__ = [
+    "Compression",
+    "Pacing",
+    "PayloadConfig",
+    "RecorderConfig",
+    "RunConfig",
+    "SimConfig",
+    "SliceMode",
+    "SourceConfig",
+    "SourceKind",
+    "config_to_dict",
+    "config_to_json",
+    "config_to_toml",
+    "load_config",
+]
+
+
+def load_config(
+    path: str | Path | None = None, overrides: list[str] | None = None
+) -> PayloadConfig:
+    """Load ``path`` (TOML; None = built-in defaults), apply ``section.key=value`` overrides."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError(str(p), "config file not found") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(str(p), f"invalid TOML: {exc}") from None
+    data = apply_overrides(data, overrides or [])
+    return build(PayloadConfig, data)
+
+
+def config_to_dict(cfg: PayloadConfig) -> dict[str, Any]:
+    out: dict[str, Any] = to_dict(cfg)
+    return out
+
+
+def config_to_json(cfg: PayloadConfig) -> str:
+    return json.dumps(config_to_dict(cfg), sort_keys=True)
+
+
+def config_to_toml(cfg: PayloadConfig) -> str:
+    return to_toml(config_to_dict(cfg))

@@ -1,0 +1,144 @@
+"""THE configuration schema: one frozen dataclass per section, validated on construction.
+
+Every threshold lives here with the reason for its default (``doc=``). ``configs/*.toml``
+files give only the values that differ from these defaults; the resolved tree is written into
+every MCAP log. Later stages add their section here and to :class:`PayloadConfig`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from payload.config._loader import check_range, param, section
+from payload.errors import ConfigError
+from payload.records import Lighting, MotionLevel
+
+
+class SourceKind(str, Enum):
+    SIM = "sim"
+    FILE = "file"
+    CAMERA = "camera"
+
+
+class Pacing(str, Enum):
+    """How fast a recorded or simulated stream is delivered."""
+
+    FAST = "fast"  # as fast as the consumer takes it
+    REALTIME = "realtime"  # stream time follows wall time
+    FACTOR = "factor"  # stream time = speed * wall time
+
+
+class SliceMode(str, Enum):
+    """OpenEB-style slicing of the stream into batches."""
+
+    TIME = "time"  # fixed stream-time span per batch
+    COUNT = "count"  # fixed event count per batch
+    MIXED = "mixed"  # whichever limit is reached first
+
+
+class Compression(str, Enum):
+    NONE = "none"
+    LZ4 = "lz4"
+    ZSTD = "zstd"
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    vehicle: str = param("uas1", doc="vehicle name used in zenoh keys and log names")
+    duration_s: float = param(0.0, lo=0.0, hi=86400.0,
+                              doc="stop after this much stream time; 0 = until the source ends")
+    out_dir: str = param("logs", doc="directory for MCAP logs (created if missing)")
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    kind: SourceKind = param(SourceKind.SIM, doc="sim | file | camera")
+    path: str = param("", doc="event file for kind=file")
+    pacing: Pacing = param(Pacing.FAST, doc="fast for offline runs, realtime to emulate flight")
+    speed: float = param(1.0, lo=0.01, hi=1000.0, doc="stream/wall time ratio for pacing=factor")
+    slice_mode: SliceMode = param(SliceMode.MIXED, doc="how batches are cut from the stream")
+    slice_span_us: int = param(10_000, lo=100, hi=10_000_000,
+                               doc="batch span; 10 ms keeps latency low at any rate")
+    slice_count: int = param(200_000, lo=1, hi=50_000_000,
+                             doc="batch event cap; bounds memory at the 12 Mev/s peak")
+    start_us: int = param(0, lo=0, doc="skip events before this stream time (relative to first)")
+    max_events: int = param(0, lo=0, doc="stop after this many events; 0 = no limit")
+
+    def __post_init__(self) -> None:
+        if self.kind is SourceKind.FILE and not self.path:
+            raise ConfigError("source.path", "required when source.kind = 'file'")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulated flight over a textured ground plane, with a DVS pixel model.
+
+    Defaults describe a DAVIS346 (18.5 µm pixels) behind a 6 mm lens (fx ≈ 324 px, 56° HFOV)
+    at 20 m: 6 cm per pixel, so a person is ~10 px and a car ~70 px across.
+    """
+
+    seed: int = param(1, lo=0, hi=2**31 - 1, doc="same seed, same stream")
+    duration_s: float = param(10.0, lo=0.01, hi=3600.0, doc="length of the simulated flight")
+    width_px: int = param(346, lo=32, hi=1280, doc="DAVIS346 width; up to 1280 (HD sensors)")
+    height_px: int = param(260, lo=32, hi=720, doc="DAVIS346 height; up to 720")
+    focal_px: float = param(324.0, lo=50.0, hi=5000.0, doc="6 mm lens / 18.5 µm pixel")
+    altitude_m: float = param(20.0, lo=2.0, hi=200.0, doc="height above the ground plane")
+    tilt_deg: float = param(0.0, lo=0.0, hi=60.0, doc="camera pitch from nadir, forward")
+    lighting: Lighting = param(Lighting.DAY, doc="day | night | dynamic")
+    motion: MotionLevel = param(MotionLevel.HOVER, doc="hover | patrol | aggressive")
+    hover_drift_m: float = param(0.3, lo=0.0, hi=10.0,
+                                 doc="GPS-hold wander amplitude of a hovering multirotor")
+    patrol_speed_mps: float = param(3.0, lo=0.0, hi=20.0, doc="ground speed in patrol motion")
+    vibration_hz: float = param(25.0, lo=0.0, hi=400.0,
+                                doc="airframe vibration frequency (props, flapping)")
+    vibration_amp_deg: float = param(0.05, lo=0.0, hi=5.0,
+                                     doc="angular vibration amplitude of the camera")
+    n_people: int = param(2, lo=0, hi=6, doc="walking/running intruders")
+    n_vehicles: int = param(1, lo=0, hi=6, doc="driving intruders")
+    n_distractors: int = param(3, lo=0, hi=20, doc="swaying vegetation patches (not intruders)")
+    contrast_on: float = param(0.25, lo=0.01, hi=2.0, doc="ON threshold in log units (DAVIS ~0.2-0.3)")
+    contrast_off: float = param(0.25, lo=0.01, hi=2.0, doc="OFF threshold in log units")
+    contrast_sigma: float = param(0.03, lo=0.0, hi=0.5,
+                                  doc="pixel-to-pixel threshold mismatch (std, log units)")
+    refractory_us: int = param(500, lo=0, hi=100_000, doc="per-pixel dead time after an event")
+    leak_rate_hz: float = param(0.1, lo=0.0, hi=100.0,
+                                doc="ON leak events per pixel (junction leakage)")
+    shot_noise_hz: float = param(0.2, lo=0.0, hi=100.0,
+                                 doc="day shot-noise events per pixel; night raises it")
+    night_shot_noise_hz: float = param(3.5, lo=0.0, hi=100.0,
+                                       doc="shot noise per pixel at night (>= 3 Hz measured)")
+    hot_pixel_fraction: float = param(1e-4, lo=0.0, hi=0.01, doc="pixels that fire constantly")
+    hot_pixel_rate_hz: float = param(200.0, lo=0.0, hi=10_000.0, doc="rate of a hot pixel")
+    truth_period_us: int = param(10_000, lo=1_000, hi=1_000_000, doc="ground-truth sample period")
+    telemetry_period_us: int = param(20_000, lo=1_000, hi=1_000_000,
+                                     doc="telemetry sample period (50 Hz autopilot stream)")
+    origin_lat_deg: float = param(37.4109, lo=-90.0, hi=90.0, doc="local ENU origin (Seville)")
+    origin_lon_deg: float = param(-6.0016, lo=-180.0, hi=180.0, doc="local ENU origin")
+    max_step_px: float = param(0.5, lo=0.05, hi=2.0,
+                               doc="adaptive render step: max image motion between renders")
+
+    def __post_init__(self) -> None:
+        check_range("sim.n_people + sim.n_vehicles", self.n_people + self.n_vehicles, 0, 6)
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    enabled: bool = param(True, doc="write an MCAP log")
+    record_events: bool = param(True, doc="log raw events (big: 8 B/event)")
+    compression: Compression = param(Compression.LZ4, doc="lz4 keeps up with 12 Mev/s; zstd is smaller")
+    chunk_size_bytes: int = param(4 * 1024 * 1024, lo=64 * 1024, hi=256 * 1024 * 1024,
+                                  doc="MCAP chunk size; a crash loses at most one chunk")
+    queue_max_items: int = param(256, lo=1, hi=100_000,
+                                 doc="bounded queue to the writer thread; full = counted drop")
+    stats_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="stage counters period")
+
+
+@dataclass(frozen=True)
+class PayloadConfig:
+    """Root of the configuration tree."""
+
+    run: RunConfig = section(RunConfig)
+    source: SourceConfig = section(SourceConfig)
+    sim: SimConfig = section(SimConfig)
+    recorder: RecorderConfig = section(RecorderConfig)

@@ -1,0 +1,1 @@
+"""Event sources: simulator, files, live camera (see ``base.Source``)."""

@@ -1,0 +1,34 @@
+"""The source protocol every input (simulator, file, camera) implements.
+
+A source yields :class:`~payload.events.EventBatch` objects in stream order, in whatever
+natural chunks suit it; :func:`payload.sources.slicing.slice_batches` re-cuts them by time,
+count or both, and :class:`payload.sources.pacing.Pacer` paces them against the wall clock.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Protocol, runtime_checkable
+
+from payload.events import EventBatch, Sensor
+from payload.records import RecordingInfo
+
+
+@runtime_checkable
+class Source(Protocol):
+    """An event stream with its sensor geometry and recording description.
+
+    ``sensor`` and ``info`` are known once the source is constructed (files read their
+    header, the camera is opened), so that stages can allocate before the first batch.
+    ``close`` releases files and devices; sources are also context managers.
+    """
+
+    @property
+    def sensor(self) -> Sensor: ...
+
+    @property
+    def info(self) -> RecordingInfo: ...
+
+    def __iter__(self) -> Iterator[EventBatch]: ...
+
+    def close(self) -> None: ...

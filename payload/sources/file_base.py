@@ -1,0 +1,111 @@
+"""Shared machinery for file sources: chunks of decoded events -> contiguous batches.
+
+A reader subclasses :class:`FileSource` and implements ``_chunks()``, a generator of
+``EVENT_DTYPE`` arrays in file order. This base turns them into batches that tile stream time
+without gaps, attaches a ground-truth sidecar when one exists, and guarantees that when the
+reader raises :class:`~payload.errors.CorruptFileError` every event decoded before the damage
+has already been yielded.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from payload.errors import CorruptFileError
+from payload.events import EventArray, EventBatch, Sensor
+from payload.records import RecordingInfo
+from payload.sources.sidecar import attach_side_records, read_sidecar, sidecar_path
+
+
+class FileSource:
+    """Base of every file reader. Subclasses set ``_sensor`` and ``_info`` in ``__init__``."""
+
+    format_name = "file"
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self._sensor: Sensor
+        self._info: RecordingInfo
+        self._truth: list = []
+        self._telemetry: list = []
+
+    def _load_sidecar(self) -> None:
+        """Call at the end of a subclass ``__init__``: merges truth and the recording info."""
+        sc = sidecar_path(self.path)
+        if sc.exists():
+            info, self._truth, self._telemetry = read_sidecar(sc)
+            self._info = RecordingInfo(
+                source_kind=self._info.source_kind,
+                sensor_name=self._info.sensor_name,
+                width_px=self._info.width_px,
+                height_px=self._info.height_px,
+                lighting=info.lighting,
+                motion=info.motion,
+                has_truth=bool(self._truth),
+                camera=info.camera,
+                origin_lat_deg=info.origin_lat_deg,
+                origin_lon_deg=info.origin_lon_deg,
+                extra={**info.extra, **self._info.extra},
+            )
+
+    @property
+    def sensor(self) -> Sensor:
+        return self._sensor
+
+    @property
+    def info(self) -> RecordingInfo:
+        return self._info
+
+    def _chunks(self) -> Iterator[EventArray]:
+        raise NotImplementedError
+
+    def _batches(self) -> Iterator[EventBatch]:
+        prev: EventArray | None = None
+        t_begin = 0
+        chunks = self._chunks()
+        while True:
+            try:
+                chunk = next(chunks)
+            except StopIteration:
+                break
+            except CorruptFileError:
+                # Deliver what was decoded before the damage, then report it.
+                if prev is not None:
+                    yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
+                raise
+            if len(chunk) == 0:
+                continue
+            if prev is not None:
+                t_end = max(int(chunk["t"][0]), int(prev["t"][-1]) + 1)
+                yield EventBatch(prev, self._sensor, t_begin, t_end)
+                t_begin = t_end
+            else:
+                t_begin = int(chunk["t"][0])
+            prev = chunk
+        if prev is not None:
+            yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
+
+    def __iter__(self) -> Iterator[EventBatch]:
+        if self._truth or self._telemetry:
+            return attach_side_records(self._batches(), self._truth, self._telemetry)
+        return self._batches()
+
+    def close(self) -> None:
+        """Release the file; subclasses holding handles override and call super()."""
+
+    def __enter__(self) -> FileSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def sort_if_needed(ev: EventArray) -> EventArray:
+    """Stable-sort by time when a decoder's output is not monotonic (some cameras jitter)."""
+    t = ev["t"]
+    if len(t) > 1 and np.any(t[1:] < t[:-1]):
+        return ev[np.argsort(t, kind="stable")]
+    return ev

@@ -1,0 +1,1 @@
+"""Event-file readers and writers, one module per format (see ``registry``)."""

@@ -1,0 +1,55 @@
+"""Real-time replay pacer: delivers batches no earlier than their stream time allows."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Iterator
+
+from payload.config.schema import Pacing
+from payload.events import EventBatch
+
+
+class Pacer:
+    """Wrap a batch iterator so that stream time advances at ``speed`` x wall time.
+
+    A batch is released when the wall clock reaches the time its *end* would have been
+    observed by a live sensor (a camera cannot deliver an interval before it is over).
+    ``Pacing.FAST`` passes batches through untouched. If the consumer falls behind, the pacer
+    does not try to catch up by skipping: lag is measured (``lag_s``) and reported.
+    """
+
+    def __init__(
+        self,
+        pacing: Pacing,
+        speed: float = 1.0,
+        clock: Callable[[], float] = time.monotonic,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        if pacing is Pacing.FACTOR and not speed > 0:
+            raise ValueError(f"speed must be > 0 for pacing=factor, got {speed}")
+        self.pacing = pacing
+        self.speed = 1.0 if pacing is Pacing.REALTIME else speed
+        self._clock = clock
+        self._sleep = sleep
+        self.lag_s = 0.0
+        self.max_lag_s = 0.0
+
+    def pace(self, batches: Iterable[EventBatch]) -> Iterator[EventBatch]:
+        if self.pacing is Pacing.FAST:
+            yield from batches
+            return
+        wall0: float | None = None
+        stream0 = 0
+        for batch in batches:
+            if wall0 is None:
+                wall0 = self._clock()
+                stream0 = batch.t_begin_us
+            due = wall0 + (batch.t_end_us - stream0) / 1e6 / self.speed
+            now = self._clock()
+            if due > now:
+                self._sleep(due - now)
+                self.lag_s = 0.0
+            else:
+                self.lag_s = now - due
+                self.max_lag_s = max(self.max_lag_s, self.lag_s)
+            yield batch

@@ -1,0 +1,94 @@
+"""Ground-truth sidecar files: ``<events file>.truth.json`` beside any event file.
+
+``payload convert`` writes one when the input has ground truth (the simulator), and every
+file source attaches it when present, so a simulated flight replays from AEDAT4 (or any
+format) with its truth. Layout (JSON, UTF-8)::
+
+    {"schema": "uas_payload.truth", "version": 1,
+     "info": RecordingInfo.to_json(),
+     "truth": [TruthSample.to_json(), ...],        # sorted by t_us
+     "telemetry": [TelemetrySample.to_json(), ...]}
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from payload.errors import SourceError
+from payload.events import EventBatch
+from payload.records import RecordingInfo, TelemetrySample, TruthSample
+
+SCHEMA = "uas_payload.truth"
+VERSION = 1
+
+
+def sidecar_path(events_path: str | Path) -> Path:
+    return Path(f"{events_path}.truth.json")
+
+
+def write_sidecar(
+    path: str | Path,
+    info: RecordingInfo,
+    truth: Sequence[TruthSample],
+    telemetry: Sequence[TelemetrySample],
+) -> None:
+    doc = {
+        "schema": SCHEMA,
+        "version": VERSION,
+        "info": info.to_json(),
+        "truth": [s.to_json() for s in truth],
+        "telemetry": [s.to_json() for s in telemetry],
+    }
+    Path(path).write_text(json.dumps(doc), encoding="utf-8")
+
+
+def read_sidecar(
+    path: str | Path,
+) -> tuple[RecordingInfo, list[TruthSample], list[TelemetrySample]]:
+    p = Path(path)
+    try:
+        doc: dict[str, Any] = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise SourceError(f"{p}: invalid ground-truth JSON at char {exc.pos}: {exc.msg}") from None
+    if doc.get("schema") != SCHEMA or doc.get("version") != VERSION:
+        raise SourceError(
+            f"{p}: not a {SCHEMA} v{VERSION} file "
+            f"(schema={doc.get('schema')!r}, version={doc.get('version')!r})"
+        )
+    info = RecordingInfo.from_json(doc["info"])
+    truth = sorted((TruthSample.from_json(d) for d in doc["truth"]), key=lambda s: s.t_us)
+    tel = sorted((TelemetrySample.from_json(d) for d in doc["telemetry"]), key=lambda s: s.t_us)
+    return info, truth, tel
+
+
+def attach_side_records(
+    batches: Iterable[EventBatch],
+    truth: Sequence[TruthSample],
+    telemetry: Sequence[TelemetrySample],
+) -> Iterator[EventBatch]:
+    """Give each batch the truth/telemetry samples whose time lies in its interval.
+
+    Samples before the first batch go to the first one; those after the last are dropped
+    (they describe time the stream never reached).
+    """
+    ti = 0
+    mi = 0
+    first = True
+    for b in batches:
+        lo = -(2**63) if first else b.t_begin_us
+        first = False
+        tj = ti
+        while tj < len(truth) and truth[tj].t_us < b.t_end_us:
+            tj += 1
+        mj = mi
+        while mj < len(telemetry) and telemetry[mj].t_us < b.t_end_us:
+            mj += 1
+        del lo
+        yield EventBatch(
+            b.events, b.sensor, b.t_begin_us, b.t_end_us,
+            (*b.truth, *truth[ti:tj]), (*b.telemetry, *telemetry[mi:mj]),
+        )
+        ti, mi = tj, mj
