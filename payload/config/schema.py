@@ -123,6 +123,14 @@ class SimConfig:
 
 
 @dataclass(frozen=True)
+class RateConfig:
+    """Event rate computation and control (paper IV-A)."""
+
+    window_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                           doc="sliding window of the rate meter; 100 ms follows bursts")
+
+
+@dataclass(frozen=True)
 class RecorderConfig:
     enabled: bool = param(True, doc="write an MCAP log")
     record_events: bool = param(True, doc="log raw events (big: 8 B/event)")
@@ -135,10 +143,65 @@ class RecorderConfig:
 
 
 @dataclass(frozen=True)
+class ClusterConfig:
+    """Event clustering (grvc_e_clustering, seed 002 IV-C) and the detections it publishes.
+
+    Pixel sizes are for the default DAVIS346 behind a 6 mm lens at 20-30 m (6-9 cm/px): a
+    person is ~10 px, a car ~70 px. Scale the ``*_px`` values with the focal length.
+    """
+
+    window_events: int = param(800, lo=16, hi=200_000,
+                               doc="count window of the reference code: the last N events are members")
+    window_span_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                doc="members also leave after this age: a walker (25 px/s) smears 2.5 px")
+    radius_px: float = param(20.0, lo=1.0, hi=500.0,
+                             doc="Manhattan join radius (reference 20 px: two person widths)")
+    kappa: int = param(1, lo=0, hi=64,
+                       doc="random member events tested when the centre is too far (reference 1)")
+    sample_size: int = param(16, lo=1, hi=1024,
+                             doc="recent members per cluster that kappa samples are drawn from")
+    centre_alpha: float = param(0.9, lo=0.0, hi=1.0,
+                                doc="weight the old centre keeps: mu <- a mu + (1-a) x, ~10-event mean")
+    cluster_timeout_us: int = param(50_000, lo=1_000, hi=10_000_000,
+                                    doc="a moving target fires every few ms even at night; 50 ms of "
+                                        "silence means it stopped or left, so the cluster expires")
+    max_clusters: int = param(256, lo=4, hi=65_536,
+                              doc="fixed capacity; events that would open one more are counted drops")
+    min_events: int = param(15, lo=1, hi=100_000,
+                            doc="members needed to publish (reference 15; a 10 px person gives more)")
+    min_corner_tracks: int = param(1, lo=0, hi=1_000,
+                                   doc="the paper drops clusters with too few corner tracks; 0 = off")
+    corner_margin_px: float = param(5.0, lo=0.0, hi=200.0,
+                                    doc="corner tracks count if inside the box dilated by this much")
+    corner_max_age_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                   doc="a corner track older than this no longer supports a cluster")
+
+
+@dataclass(frozen=True)
+class ScoringConfig:
+    """Offline detection scoring in fixed windows (docs/scoring.md states the rule)."""
+
+    window_us: int = param(33_000, lo=1_000, hi=10_000_000,
+                           doc="one window per 30 fps frame, as in seed 000's evaluation")
+    iou_min: float = param(0.3, lo=0.0, hi=1.0,
+                           doc="event boxes hug contours, so a loose IoU; centre rule covers the rest")
+    centre_margin_px: float = param(5.0, lo=0.0, hi=200.0,
+                                    doc="a detection centre inside the truth box dilated by this matches")
+    visible_fraction_min: float = param(0.5, lo=0.0, hi=1.0,
+                                        doc="a target must be visible in this fraction of a window's "
+                                            "truth samples to be scored; otherwise don't-care")
+    dedup_cluster_id: bool = param(True,
+                                   doc="keep only the latest detection per cluster id in a window")
+
+
+@dataclass(frozen=True)
 class PayloadConfig:
     """Root of the configuration tree."""
 
     run: RunConfig = section(RunConfig)
     source: SourceConfig = section(SourceConfig)
     sim: SimConfig = section(SimConfig)
+    rate: RateConfig = section(RateConfig)
     recorder: RecorderConfig = section(RecorderConfig)
+    clustering: ClusterConfig = section(ClusterConfig)
+    scoring: ScoringConfig = section(ScoringConfig)

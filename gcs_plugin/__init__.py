@@ -1,0 +1,1 @@
+"""Ground-station side: MAVProxy module and zenoh ground app (issue 8)."""

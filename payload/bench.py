@@ -1,0 +1,70 @@
+"""``payload bench``: throughput and latency figures of every part, printed (never asserted).
+
+Each section is a function returning rows (dicts); ``main`` prints them as tables or JSON.
+Figures are for one core: numba kernels are single-threaded, the recorder's writer thread
+mostly waits on compression, which releases the GIL.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+from collections.abc import Callable
+from typing import Any
+
+Rows = list[dict[str, Any]]
+
+
+def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
+    def sim() -> Rows:
+        from payload.sources.sim.bench import bench_simulator
+
+        return bench_simulator(1.0 if quick else 4.0)
+
+    def recorder() -> Rows:
+        from payload.recording.bench import bench_recorder
+
+        r = bench_recorder(n_events=500_000 if quick else 5_000_000)
+        return r if isinstance(r, list) else [r]
+
+    def readers() -> Rows:
+        from payload.sources.formats.bench import bench_readers
+
+        return bench_readers()
+
+    return [("simulator", sim), ("recorder", recorder), ("readers", readers)]
+
+
+def _table(rows: Rows) -> str:
+    if not rows:
+        return "  (no rows)"
+    keys: list[str] = []
+    for r in rows:
+        keys.extend(k for k in r if k not in keys)
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return f"{v:.3g}" if abs(v) < 1000 else f"{v:,.0f}"
+        return str(v)
+
+    cells = [[fmt(r.get(k, "")) for k in keys] for r in rows]
+    widths = [max(len(k), *(len(c[i]) for c in cells)) for i, k in enumerate(keys)]
+    out = ["  " + "  ".join(k.ljust(w) for k, w in zip(keys, widths, strict=True))]
+    out += ["  " + "  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)) for row in cells]
+    return "\n".join(out)
+
+
+def main(json_out: bool = False, quick: bool = False) -> int:
+    results: dict[str, Any] = {"machine": {"python": platform.python_version(),
+                                           "cpu": platform.processor() or platform.machine()}}
+    for name, fn in _sections(quick):
+        try:
+            results[name] = fn()
+        except ImportError as exc:  # a part not built yet is reported, not hidden
+            results[name] = [{"error": f"unavailable: {exc}"}]
+        if not json_out:
+            print(f"== {name}")
+            print(_table(results[name]), flush=True)
+    if json_out:
+        print(json.dumps(results, default=str))
+    return 0

@@ -1,0 +1,126 @@
+"""``payload`` command line: run | info | convert | bench | score (glue only).
+
+Every subcommand returns an exit code; a :class:`~payload.errors.PayloadError` is printed
+as one line on stderr (exit 2), never as a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from payload.errors import PayloadError
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        prog="payload", description="Event-camera surveillance payload for drones.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p_run = sub.add_parser("run", help="run the payload on the configured source, log to MCAP")
+    p_run.add_argument("--config", type=Path, default=None,
+                       help="TOML config (default: built-in defaults = simulated day flight)")
+    p_run.add_argument("--set", dest="overrides", action="append", default=[],
+                       metavar="KEY=VALUE", help="override a config value, e.g. sim.seed=3")
+    p_run.add_argument("--duration", type=float, default=None, metavar="SECONDS",
+                       help="stop after this much stream time (overrides run.duration_s)")
+    p_run.add_argument("--out", type=Path, default=None, help="MCAP log path")
+    p_run.add_argument("--json", action="store_true", help="print the run summary as JSON")
+
+    p_info = sub.add_parser("info", help="describe an event file or MCAP log")
+    p_info.add_argument("file", type=Path)
+    p_info.add_argument("--json", action="store_true")
+
+    p_conv = sub.add_parser("convert", help="convert between event formats (by extension)")
+    p_conv.add_argument("input", help="event file, or 'sim' for the simulator")
+    p_conv.add_argument("output", type=Path)
+    p_conv.add_argument("--config", type=Path, default=None, help="config for input 'sim'")
+    p_conv.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE")
+
+    p_bench = sub.add_parser("bench", help="print throughput and latency figures")
+    p_bench.add_argument("--json", action="store_true")
+    p_bench.add_argument("--quick", action="store_true", help="short streams (smoke test)")
+
+    p_score = sub.add_parser("score", help="score a log against its ground truth")
+    p_score.add_argument("logs", nargs="+", type=Path)
+    p_score.add_argument("--json", action="store_true")
+    return parser.parse_args(argv)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from payload.config import load_config
+    from payload.runner import run
+
+    overrides = list(args.overrides)
+    if args.duration is not None:
+        overrides.append(f"run.duration_s={float(args.duration)}")
+    cfg = load_config(args.config, overrides)
+    summary = run(cfg, args.out, echo=lambda s: print(s, file=sys.stderr))
+    if args.json:
+        print(json.dumps({"log": str(summary.log_path), "events": summary.events,
+                          "batches": summary.batches, "stream_s": summary.stream_s,
+                          "wall_s": summary.wall_s, "recorder": summary.recorder,
+                          "stages": summary.stages}, default=str))
+    else:
+        print(summary.to_text())
+    return 0
+
+
+def cmd_info(args: argparse.Namespace) -> int:
+    from payload.info import summarize
+    from payload.sources.registry import detect_format
+
+    fmt = detect_format(args.file)
+    src = fmt.open(args.file)
+    try:
+        s = summarize(src, str(args.file), fmt.name)
+    finally:
+        src.close()
+    print(json.dumps(s.to_json(), default=str) if args.json else s.to_text())
+    return 1 if s.damage else 0
+
+
+def cmd_convert(args: argparse.Namespace) -> int:
+    from payload.convert import convert
+
+    n = convert(args.input, args.output, args.config, args.overrides)
+    print(f"wrote {n:,} events to {args.output}")
+    return 0
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from payload.bench import main as bench_main
+
+    return bench_main(json_out=args.json, quick=args.quick)
+
+
+def cmd_score(args: argparse.Namespace) -> int:
+    from payload.scoring.cli import main as score_main
+
+    argv = [str(p) for p in args.logs] + (["--json"] if args.json else [])
+    return score_main(argv)
+
+
+COMMANDS = {"run": cmd_run, "info": cmd_info, "convert": cmd_convert, "bench": cmd_bench,
+            "score": cmd_score}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except PayloadError as exc:
+        print(f"payload {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # `payload info x | head`
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

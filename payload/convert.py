@@ -1,0 +1,49 @@
+"""``payload convert IN OUT``: any readable input (or the simulator) to any writable format.
+
+When the input has ground truth (the simulator, or a file with a sidecar), the output gets
+a ``<OUT>.truth.json`` sidecar so the converted flight replays with its truth.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+from payload.config import load_config
+from payload.events import EventBatch
+from payload.records import TelemetrySample, TruthSample
+from payload.sources.base import Source
+from payload.sources.registry import open_file, writer_for
+from payload.sources.sidecar import sidecar_path, write_sidecar
+
+
+def _open_input(spec: str, config: Path | None, overrides: list[str]) -> Source:
+    if spec == "sim":
+        from payload.sources.sim import SimSource
+
+        return SimSource(load_config(config, overrides).sim)
+    return open_file(spec)
+
+
+def convert(spec: str, out: Path, config: Path | None = None,
+            overrides: list[str] | None = None) -> int:
+    """Convert ``spec`` (a path, or ``sim``) to ``out``; returns the number of events."""
+    writer = writer_for(out)  # fail on an unknown output format before reading anything
+    src = _open_input(spec, config, overrides or [])
+    truth: list[TruthSample] = []
+    telemetry: list[TelemetrySample] = []
+
+    def collect(batches: Iterator[EventBatch]) -> Iterator[EventBatch]:
+        for b in batches:
+            truth.extend(b.truth)
+            telemetry.extend(b.telemetry)
+            yield b
+
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        n = writer.write(out, collect(iter(src)), src.sensor, src.info)
+        if truth or telemetry or src.info.camera is not None:
+            write_sidecar(sidecar_path(out), src.info, truth, telemetry)
+    finally:
+        src.close()
+    return n

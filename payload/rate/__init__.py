@@ -1,0 +1,5 @@
+"""Stage 1: event rate computation (meter) and event rate control (random discard)."""
+
+from payload.rate.meter import RateMeter
+
+__all__ = ["RateMeter"]

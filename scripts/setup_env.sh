@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Create .venv in the repo and install the payload with its dev tools (idempotent: reinstalls
+# only when pyproject.toml changed). Used by scripts/demo.sh, scripts/test.sh and .ci/run.
+set -euo pipefail
+ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$ROOT"
+PY="${PYTHON:-python3}"
+if ! "$PY" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else 1)'; then
+  echo "setup_env: Python >= 3.11 required (found $("$PY" --version 2>&1))" >&2
+  exit 1
+fi
+STAMP=".venv/.installed-$(sha256sum pyproject.toml | cut -c1-16)"
+if [ ! -x .venv/bin/python ]; then
+  "$PY" -m venv .venv
+fi
+if [ ! -f "$STAMP" ]; then
+  echo "setup_env: installing dependencies into .venv (first run takes ~2-3 minutes)" >&2
+  .venv/bin/python -m pip install --quiet --upgrade pip
+  .venv/bin/python -m pip install --quiet -e ".[dev]"
+  rm -f .venv/.installed-*
+  touch "$STAMP"
+fi

@@ -1,0 +1,51 @@
+"""Shared fixtures: random event streams, the real-data folder, temporary log paths."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from payload.events import EventArray, EventBatch, Sensor, make_events
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+def real_data_dir() -> Path:
+    """``../shared/data/real`` beside the repo, or ``$PAYLOAD_REAL_DATA``."""
+    env = os.environ.get("PAYLOAD_REAL_DATA")
+    return Path(env) if env else REPO_ROOT.parent / "shared" / "data" / "real"
+
+
+def random_events(
+    n: int, width: int = 346, height: int = 260, t0_us: int = 0, span_us: int = 1_000_000,
+    seed: int = 0,
+) -> EventArray:
+    """``n`` uniformly random events, sorted by time, in ``[t0_us, t0_us + span_us)``."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(t0_us, t0_us + span_us, n))
+    return make_events(t, rng.integers(0, width, n), rng.integers(0, height, n), rng.integers(0, 2, n))
+
+
+def batches_of(ev: EventArray, sensor: Sensor, span_us: int) -> list[EventBatch]:
+    """Cut ``ev`` into gap-free batches of ``span_us`` starting at its first timestamp."""
+    if len(ev) == 0:
+        return []
+    t0 = int(ev["t"][0])
+    t_last = int(ev["t"][-1])
+    out = []
+    for a in range(t0, t_last + 1, span_us):
+        b = min(a + span_us, t_last + 1)
+        sel = ev[(ev["t"] >= a) & (ev["t"] < b)]
+        out.append(EventBatch(sel, sensor, a, b))
+    return out
+
+
+@pytest.fixture
+def real_data() -> Path:
+    d = real_data_dir()
+    if not d.is_dir():
+        pytest.skip(f"real recordings not found at {d}")
+    return d

@@ -1,0 +1,88 @@
+"""The config schema: defaults load, files and overrides apply, bad values name their key."""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+
+import pytest
+
+from payload.config import config_to_toml, load_config
+from payload.config.schema import Pacing, SourceKind
+from payload.errors import ConfigError
+from payload.records import Lighting
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs"
+
+
+def test_defaults_load_and_use_the_simulator() -> None:
+    cfg = load_config()
+    assert cfg.source.kind is SourceKind.SIM
+    assert cfg.sim.width_px == 346 and cfg.sim.height_px == 260
+
+
+@pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
+def test_every_shipped_config_is_valid(path: Path) -> None:
+    overrides = ["source.path=x.aedat4"] if "replay" in path.name else []
+    load_config(path, overrides)
+
+
+def test_overrides_parse_toml_literals_and_bare_strings() -> None:
+    cfg = load_config(None, ["sim.lighting=night", "sim.seed=7", "source.speed=2.5",
+                             "source.pacing=\"factor\"", "recorder.enabled=false"])
+    assert cfg.sim.lighting is Lighting.NIGHT
+    assert cfg.sim.seed == 7
+    assert cfg.source.speed == 2.5
+    assert cfg.source.pacing is Pacing.FACTOR
+    assert cfg.recorder.enabled is False
+
+
+@pytest.mark.parametrize(
+    ("override", "key", "fragment"),
+    [
+        ("sim.colour=1", "sim.colour", "unknown key"),
+        ("simulator.seed=1", "simulator", "unknown key"),
+        ("sim.seed=-1", "sim.seed", "[0, 2147483647]"),
+        ("sim.width_px=2000", "sim.width_px", "[32, 1280]"),
+        ("sim.vibration_hz=1e9", "sim.vibration_hz", "[0.0, 400.0]"),
+        ("sim.lighting=noon", "sim.lighting", "one of"),
+        ("sim.seed=1.5", "sim.seed", "integer"),
+        ("recorder.enabled=1", "recorder.enabled", "true or false"),
+        ("sim.altitude_m=\"high\"", "sim.altitude_m", "number"),
+        ("source.kind=file", "source.path", "required"),
+        ("sim.n_people=6", "sim.n_people + sim.n_vehicles", "[0, 6]"),
+        ("sim.seed", "sim.seed", "section.key=value"),
+    ],
+)
+def test_bad_values_name_the_dotted_key_and_the_allowed_range(
+    override: str, key: str, fragment: str
+) -> None:
+    with pytest.raises(ConfigError) as exc:
+        load_config(None, [override])
+    assert exc.value.key == key
+    assert fragment in str(exc.value)
+
+
+def test_unknown_key_in_a_file_is_rejected(tmp_path: Path) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text("[sim]\nseed = 3\nvibraton_hz = 10\n")
+    with pytest.raises(ConfigError, match="sim.vibraton_hz"):
+        load_config(p)
+
+
+def test_invalid_toml_and_missing_file_are_clear_errors(tmp_path: Path) -> None:
+    p = tmp_path / "broken.toml"
+    p.write_text("[sim\nseed = 3\n")
+    with pytest.raises(ConfigError, match="invalid TOML"):
+        load_config(p)
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "nope.toml")
+
+
+def test_resolved_config_round_trips_through_toml(tmp_path: Path) -> None:
+    cfg = load_config(None, ["sim.lighting=dynamic", "sim.seed=11"])
+    text = config_to_toml(cfg)
+    tomllib.loads(text)
+    p = tmp_path / "resolved.toml"
+    p.write_text(text)
+    assert load_config(p) == cfg
