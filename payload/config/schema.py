@@ -128,6 +128,40 @@ class RateConfig:
 
     window_us: int = param(100_000, lo=1_000, hi=10_000_000,
                            doc="sliding window of the rate meter; 100 ms follows bursts")
+    control: bool = param(True, doc="random discard when a deadline exists (live/paced)")
+    target_load: float = param(0.8, lo=0.05, hi=1.0,
+                               doc="CPU share of real time the pipeline may use; 20 % headroom "
+                                   "absorbs bursts and the sinks")
+    max_discard: float = param(0.9, lo=0.0, hi=0.99,
+                               doc="never discard more; beyond 0.2 accuracy drops (paper), "
+                                   "so > 0.2 is flagged degraded in health")
+    smoothing: float = param(0.3, lo=0.01, hi=1.0, doc="EMA weight of the newest package")
+    discard_seed: int = param(12345, lo=0, doc="discard RNG seed: reproducible replays")
+
+
+class PackagingMode(str, Enum):
+    CLOSED_LOOP = "closed_loop"  # span follows the time spent on the last packages (paper)
+    FIXED = "fixed"  # constant span: deterministic offline runs and tests
+
+
+@dataclass(frozen=True)
+class PackagingConfig:
+    """Closed-loop event packaging (paper IV-A)."""
+
+    mode: PackagingMode = param(PackagingMode.CLOSED_LOOP, doc="closed_loop | fixed")
+    fixed_span_us: int = param(10_000, lo=100, hi=1_000_000, doc="span in fixed mode")
+    min_span_us: int = param(2_000, lo=100, hi=1_000_000,
+                             doc="floor: per-package overhead dominates below ~2 ms")
+    max_span_us: int = param(33_000, lo=1_000, hi=1_000_000,
+                             doc="ceiling: one 30 fps operator frame; bounds detection latency")
+    max_events: int = param(400_000, lo=1_000, hi=50_000_000,
+                            doc="count ceiling: 33 ms at the 12 Mev/s DAVIS346 peak")
+    history: int = param(4, lo=1, hi=100, doc="packages averaged for the span (the 'last packages')")
+
+    def __post_init__(self) -> None:
+        if self.min_span_us > self.max_span_us:
+            raise ConfigError("packaging.min_span_us",
+                              f"must be <= packaging.max_span_us ({self.max_span_us})")
 
 
 @dataclass(frozen=True)
@@ -195,6 +229,66 @@ class ScoringConfig:
 
 
 @dataclass(frozen=True)
+class ApmConfig:
+    """Attention priority map filter (seed 002 IV-B); docs/detection.md states the model.
+
+    Omega is a decayed event count over a (2r+1)^2-cell window, normalised against the scene-wide
+    mean and an absolute noise floor: ``W / (W + gain * mean(W) + floor)`` in [0, 1).
+    """
+
+    enabled: bool = param(True, doc="false passes every event (for ablation runs)")
+    cell_px: int = param(4, lo=1, hi=64,
+                         doc="coarse map cell; 4 px keeps a 10 px person in >= 2x2 cells")
+    window_cells: int = param(1, lo=0, hi=8,
+                              doc="window radius in cells: 3x3 cells = 12 px, a person's size")
+    decay_us: int = param(30_000, lo=1_000, hi=2_000_000,
+                          doc="exponential memory; 30 ms spans one 25-40 Hz vibration cycle")
+    omega: float = param(0.5, lo=0.0, hi=1.0,
+                         doc="keep when Omega > omega; 0.5 = window count above the expected count")
+    background_gain: float = param(3.0, lo=0.0, hi=1000.0,
+                                   doc="ego-motion background fires everywhere; a target must be "
+                                       "this many times denser than the scene mean")
+    floor_hz_per_px: float = param(2.0, lo=0.0, hi=10_000.0,
+                                   doc="absolute floor so a quiet scene's noise (0.3 Hz/px day, "
+                                       "3.5 night) never passes just because nothing else fires")
+
+
+class CornerMethod(str, Enum):
+    EFAST = "efast"  # Mueggler et al. 2017, the paper's choice
+    ARC_STAR = "arc_star"  # Alzugaray & Chli 2018, ~6x cheaper
+
+
+@dataclass(frozen=True)
+class CornerConfig:
+    """Event corner detection on the APM-kept events (seed 002 IV-C)."""
+
+    method: CornerMethod = param(CornerMethod.EFAST, doc="efast | arc_star")
+    refractory_us: int = param(50_000, lo=0, hi=1_000_000,
+                               doc="Arc* filter: repeated same-polarity spikes within 50 ms "
+                                   "(reference value) do not update the SAE; µs, not px")
+    accept_majority_arcs: bool = param(True,
+                                       doc="Arc* also accepts newest arcs of 10-13/12-16 elements "
+                                           "(reference default): better repeatability")
+
+
+@dataclass(frozen=True)
+class CornerTrackConfig:
+    """Corner tracks as in grvc_ef_tracker (seed 002 IV-C): noisy corners removed."""
+
+    buffer_size: int = param(200, lo=2, hi=100_000,
+                             doc="FIFO of the last N corners; its oldest time is the 'recent' limit")
+    min_neighbours: int = param(1, lo=0, hi=8,
+                                doc="a corner is kept when more than this many other pixels of its "
+                                    "3x3 patch had a corner since the oldest buffered one (ref 1)")
+    window_px: int = param(10, lo=1, hi=200,
+                           doc="search window: tracks within window_px/2 (Euclidean) match")
+    split_polarity: bool = param(True, doc="track ON and OFF corners separately, as the paper does")
+    max_age_us: int = param(200_000, lo=1_000, hi=100_000_000,
+                            doc="tracks not updated for this long are expired at batch end (the "
+                                "reference keeps them until the next accepted corner)")
+
+
+@dataclass(frozen=True)
 class PayloadConfig:
     """Root of the configuration tree."""
 
@@ -202,6 +296,10 @@ class PayloadConfig:
     source: SourceConfig = section(SourceConfig)
     sim: SimConfig = section(SimConfig)
     rate: RateConfig = section(RateConfig)
+    packaging: PackagingConfig = section(PackagingConfig)
     recorder: RecorderConfig = section(RecorderConfig)
+    apm: ApmConfig = section(ApmConfig)
+    corners: CornerConfig = section(CornerConfig)
+    corner_tracks: CornerTrackConfig = section(CornerTrackConfig)
     clustering: ClusterConfig = section(ClusterConfig)
     scoring: ScoringConfig = section(ScoringConfig)
