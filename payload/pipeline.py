@@ -1,18 +1,25 @@
-"""The data flow, top to bottom: one package in, its results out.
+"""The data flow, top to bottom: source slices in, package results out.
 
-``build_pipeline`` constructs every stage from its config section and the sensor size;
-``Pipeline.process`` runs them in flow order on one package. Sources, pacing and sinks
-(recorder, publishers) are wired around it by ``payload.runner``.
+``build_pipeline`` constructs every stage from its config section and the sensor size.
+``Pipeline.feed`` takes one slice from the source and runs, in flow order:
+
+    rate meter -> rate control (random discard) -> closed-loop packaging
+    -> per package: [detection stages, added by the detection issue]
+
+then feeds the time it spent back to the packager and the rate controller (the paper's two
+closed loops). Sources, pacing and sinks are wired around it by ``payload.runner``.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
-from payload.config.schema import PayloadConfig
+from payload.config.schema import Pacing, PayloadConfig, SourceKind
 from payload.events import EventBatch, Sensor
-from payload.rate import RateMeter
+from payload.packaging import Packager
+from payload.rate import RateController, RateMeter
 from payload.stage import StageStats
 
 
@@ -20,26 +27,51 @@ from payload.stage import StageStats
 class PackageResult:
     """What one package produced, for the sinks."""
 
-    batch: EventBatch
+    package: EventBatch
     rate_hz: float
+    busy_ns: int
     messages: list[tuple[str, str, int, Any]] = field(default_factory=list)
     """``(topic, schema_name, t_us, json_obj)`` records for the log and publishers."""
 
 
 @dataclass
 class Pipeline:
-    rate: RateMeter
+    meter: RateMeter
+    control: RateController
+    packager: Packager
 
     def stages(self) -> list[Any]:
-        return [self.rate]
-
-    def process(self, batch: EventBatch) -> PackageResult:
-        rate_hz = self.rate.process(batch)
-        return PackageResult(batch=batch, rate_hz=rate_hz)
+        return [self.meter, self.control, self.packager]
 
     def stats(self) -> list[StageStats]:
         return [s.stats for s in self.stages()]
 
+    def feed(self, batch: EventBatch) -> list[PackageResult]:
+        """One source slice in; zero or more finished packages out."""
+        self.meter.process(batch)
+        kept = self.control.process(batch)
+        return [self._process_package(pkg) for pkg in self.packager.process(kept)]
+
+    def flush(self) -> list[PackageResult]:
+        return [self._process_package(pkg) for pkg in self.packager.flush()]
+
+    def _process_package(self, pkg: EventBatch) -> PackageResult:
+        t0 = time.perf_counter_ns()
+        result = PackageResult(package=pkg, rate_hz=self.meter.rate_hz, busy_ns=0)
+        # Detection stages run here, once per package (issue 4).
+        result.busy_ns = time.perf_counter_ns() - t0
+        self.packager.feedback(result.busy_ns)
+        self.control.feedback(len(pkg), result.busy_ns, pkg.span_us,
+                              int(self.meter.rate_hz * pkg.span_us / 1e6))
+        return result
+
 
 def build_pipeline(cfg: PayloadConfig, sensor: Sensor) -> Pipeline:
-    return Pipeline(rate=RateMeter(cfg.rate, sensor))
+    realtime = cfg.rate.control and (
+        cfg.source.pacing is not Pacing.FAST or cfg.source.kind is SourceKind.CAMERA
+    )
+    return Pipeline(
+        meter=RateMeter(cfg.rate, sensor),
+        control=RateController(cfg.rate, sensor, realtime=realtime),
+        packager=Packager(cfg.packaging, sensor),
+    )

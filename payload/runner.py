@@ -13,9 +13,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from payload.config import PayloadConfig, config_to_json, config_to_toml
 from payload.errors import RecorderError
-from payload.pipeline import build_pipeline
+from payload.pipeline import PackageResult, Pipeline, build_pipeline
+from payload.recording.writer import McapRecorder
 from payload.records import RecordingInfo
 from payload.sources.factory import open_source, window
 from payload.sources.pacing import Pacer
@@ -28,6 +31,9 @@ class RunSummary:
     info: RecordingInfo
     batches: int = 0
     events: int = 0
+    packages: int = 0
+    events_processed: int = 0
+    latency_ms: dict[str, float] = field(default_factory=dict)
     truth_samples: int = 0
     telemetry_samples: int = 0
     stream_s: float = 0.0
@@ -47,6 +53,8 @@ class RunSummary:
             f"{self.stream_s:.2f} s of stream in {self.wall_s:.2f} s wall "
             f"({rate:.2f} Mev/s, {rt:.1f}x real time)",
             f"truth       {self.truth_samples} samples, telemetry {self.telemetry_samples} samples",
+            f"packages    {self.packages:,} (closed loop), {self.events_processed:,} events after "
+            f"rate control; latency ms {self.latency_ms}",
         ]
         if self.log_path is not None:
             rec = self.recorder
@@ -76,8 +84,6 @@ def run(
         sensor, info = source.sensor, source.info
         pipeline = build_pipeline(cfg, sensor)
         if cfg.recorder.enabled:
-            from payload.recording.writer import McapRecorder
-
             log_path = out if out is not None else default_log_path(cfg, info)
             log_path.parent.mkdir(parents=True, exist_ok=True)
             recorder = McapRecorder(log_path, cfg.recorder, sensor, info,
@@ -92,43 +98,80 @@ def run(
         period_us = int(cfg.recorder.stats_period_s * 1e6)
         next_stats_us: int | None = None
         t_first: int | None = None
+        latencies_ms: list[float] = []
+
+        def sink(results: list[PackageResult]) -> None:
+            nonlocal next_stats_us
+            for r in results:
+                pkg = r.package
+                due = pacer.due_wall(pkg.t_end_us)
+                latencies_ms.append(((time.monotonic() - due) if due is not None
+                                     else r.busy_ns / 1e9) * 1e3)
+                summary.packages += 1
+                summary.events_processed += len(pkg)
+                if recorder is None:
+                    continue
+                recorder.write_batch(pkg)
+                for topic, schema, t_us, obj in r.messages:
+                    recorder.write_json(topic, schema, t_us, obj)
+                assert next_stats_us is not None
+                if pkg.t_end_us >= next_stats_us:
+                    recorder.write_stats(_snapshots(pipeline, pacer, latencies_ms), time.time(),
+                                        t_us=pkg.t_end_us)
+                    next_stats_us += period_us
+
         wall0 = time.perf_counter()
         try:
             for batch in pacer.pace(stream):
                 if t_first is None:
                     t_first = batch.t_begin_us
                     next_stats_us = t_first + period_us
-                result = pipeline.process(batch)
                 summary.batches += 1
                 summary.events += len(batch)
                 summary.truth_samples += len(batch.truth)
                 summary.telemetry_samples += len(batch.telemetry)
                 summary.stream_s = (batch.t_end_us - t_first) / 1e6
-                if recorder is not None:
-                    recorder.write_batch(batch)
-                    for topic, schema, t_us, obj in result.messages:
-                        recorder.write_json(topic, schema, t_us, obj)
-                    assert next_stats_us is not None
-                    if batch.t_end_us >= next_stats_us:
-                        snaps = [s.snapshot() for s in pipeline.stats()]
-                        snaps.append({"stage": "pacer", "lag_s": round(pacer.lag_s, 4),
-                                      "max_lag_s": round(pacer.max_lag_s, 4)})
-                        recorder.write_stats(batch.t_end_us, snaps)
-                        next_stats_us += period_us
+                sink(pipeline.feed(batch))
+            sink(pipeline.flush())
         except KeyboardInterrupt:
             summary.interrupted = True
         summary.wall_s = time.perf_counter() - wall0
-        summary.stages = [s.snapshot() for s in pipeline.stats()]
+        summary.stages = _snapshots(pipeline, pacer, latencies_ms)
+        summary.latency_ms = _percentiles(latencies_ms)
         if recorder is not None and t_first is not None:
-            recorder.write_stats(int(t_first + summary.stream_s * 1e6), summary.stages)
+            recorder.write_stats(summary.stages, time.time(),
+                                 t_us=int(t_first + summary.stream_s * 1e6))
     finally:
         source.close()
         if recorder is not None:
             recorder.close()
-            summary.recorder = recorder.status()
-            if recorder.failed:
+            summary.recorder = _recorder_status(recorder)
+            if recorder.error:
                 echo(f"WARNING: logging stopped: {recorder.error}")
     return summary
+
+
+def _recorder_status(recorder: McapRecorder) -> dict[str, Any]:
+    snap = recorder.stats.snapshot()
+    size = recorder.path.stat().st_size if recorder.path.exists() else 0
+    return {"state": recorder.state.value, "error": recorder.error, "bytes": size,
+            "events_in": snap["events_in"], "dropped": snap["dropped"]}
+
+
+def _percentiles(values: list[float]) -> dict[str, float]:
+    if not values:
+        return {}
+    arr = np.asarray(values)
+    return {f"p{q}": round(float(np.percentile(arr, q)), 3) for q in (50, 90, 99)} | {
+        "max": round(float(arr.max()), 3)}
+
+
+def _snapshots(pipeline: Pipeline, pacer: Pacer, latencies_ms: list[float]) -> list[dict[str, Any]]:
+    snaps = [s.snapshot() for s in pipeline.stats()]
+    snaps.append({"stage": "loop", "lag_s": round(pacer.lag_s, 4),
+                  "max_lag_s": round(pacer.max_lag_s, 4),
+                  "package_latency_ms": _percentiles(latencies_ms[-1000:])})
+    return snaps
 
 
 def config_toml(cfg: PayloadConfig) -> str:

@@ -33,6 +33,14 @@ class Pacer:
         self._sleep = sleep
         self.lag_s = 0.0
         self.max_lag_s = 0.0
+        self._wall0: float | None = None
+        self._stream0 = 0
+
+    def due_wall(self, t_us: int) -> float | None:
+        """Wall time (``clock``) at which stream time ``t_us`` is observed; None if FAST."""
+        if self.pacing is Pacing.FAST or self._wall0 is None:
+            return None
+        return self._wall0 + (t_us - self._stream0) / 1e6 / self.speed
 
     def pace(self, batches: Iterable[EventBatch]) -> Iterator[EventBatch]:
         if self.pacing is Pacing.FAST:
@@ -44,6 +52,7 @@ class Pacer:
             if wall0 is None:
                 wall0 = self._clock()
                 stream0 = batch.t_begin_us
+                self._wall0, self._stream0 = wall0, stream0
             due = wall0 + (batch.t_end_us - stream0) / 1e6 / self.speed
             now = self._clock()
             if due > now:

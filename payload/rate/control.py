@@ -1,0 +1,76 @@
+"""Event rate control: random discard whose fraction adapts so processing keeps up.
+
+The paper (IV-A) discards events at random when the hardware cannot process them all, and
+its baseline work showed up to 20 % can go without hurting accuracy. Here the controller
+estimates, from the pipeline's measured cost per kept event and the incoming event rate,
+which fraction of events it can afford within ``target_load`` of real time:
+
+    load(keep) = cost_ns_per_event * rate_hz * keep * 1e-9      (CPU seconds per stream second)
+    keep       = min(1, target_load / load(1))
+
+smoothed over packages (``smoothing``) so one slow package does not make it flap. It acts
+only when the stream has a deadline (live camera or paced replay): an offline run as fast as
+possible has all the time it needs and discards nothing. Every discarded event is counted
+(``stats.dropped["rate_control"]``); a discard above ``max_discard`` is clamped there and
+reported as ``degraded``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from payload.config.schema import RateConfig
+from payload.events import EventBatch, Sensor
+from payload.stage import StageStats
+
+
+class RateController:
+    name = "rate_control"
+
+    def __init__(self, cfg: RateConfig, sensor: Sensor, realtime: bool) -> None:
+        self.cfg = cfg
+        self.sensor = sensor
+        self.realtime = realtime
+        self.stats = StageStats(self.name)
+        self._rng = np.random.default_rng(cfg.discard_seed)
+        self.discard = 0.0
+        self._cost_ns = 0.0  # EMA of pipeline ns per kept event
+        self.degraded = False
+
+    def feedback(self, n_kept: int, busy_ns: int, span_us: int, n_in: int) -> None:
+        """Report one processed package: events the pipeline got, CPU time it used, the
+        stream time the package covered and the events that arrived in that time."""
+        if not self.realtime or span_us <= 0:
+            return
+        if n_kept > 0:
+            cost = busy_ns / n_kept
+            a = self.cfg.smoothing
+            self._cost_ns = cost if self._cost_ns == 0.0 else (1 - a) * self._cost_ns + a * cost
+        rate_hz = n_in * 1e6 / span_us
+        # Fixed per-package costs do not shrink with discard; treat them as per-event cost:
+        # conservative, the controller then discards a little more than strictly needed.
+        load_full = self._cost_ns * rate_hz * 1e-9
+        keep = 1.0 if load_full <= self.cfg.target_load else self.cfg.target_load / load_full
+        wanted = 1.0 - keep
+        a = self.cfg.smoothing
+        # React fast to overload, relax slowly: a late package costs more than a lost event.
+        self.discard = wanted if wanted > self.discard else (1 - a) * self.discard + a * wanted
+        self.degraded = self.discard > self.cfg.max_discard
+        self.discard = min(self.discard, self.cfg.max_discard)
+        if self.discard < 1e-3:
+            self.discard = 0.0
+
+    def process(self, batch: EventBatch) -> EventBatch:
+        with self.stats.timed() as io:
+            n = len(batch)
+            if self.discard <= 0.0 or n == 0:
+                out = batch
+            else:
+                keep = self._rng.random(n) >= self.discard
+                out = batch.with_events(batch.events[keep])
+                self.stats.drop("rate_control", n - len(out))
+            io[:] = [n, len(out)]
+            self.stats.gauges["discard_fraction"] = round(self.discard, 4)
+            self.stats.gauges["cost_ns_per_event"] = round(self._cost_ns, 1)
+            self.stats.gauges["degraded"] = float(self.degraded)
+        return out

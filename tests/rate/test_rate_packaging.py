@@ -1,0 +1,124 @@
+"""Rate meter, rate control and closed-loop packaging on constructed streams."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from payload.config import load_config
+from payload.config.schema import PackagingConfig, PackagingMode, RateConfig
+from payload.errors import ConfigError
+from payload.events import EventBatch, Sensor, concat_events
+from payload.packaging import Packager
+from payload.rate import RateController, RateMeter
+from tests.conftest import batches_of, random_events
+
+SENSOR = Sensor(346, 260)
+
+
+def test_meter_reports_the_rate_of_a_uniform_stream() -> None:
+    ev = random_events(200_000, span_us=1_000_000)  # 200 k events/s
+    meter = RateMeter(RateConfig(window_us=100_000), SENSOR)
+    rates = [meter.process(b) for b in batches_of(ev, SENSOR, 2_000)]
+    assert np.median(rates[60:]) == pytest.approx(200_000, rel=0.1)
+
+
+def test_meter_follows_a_burst_and_decays_after_it() -> None:
+    quiet = random_events(10_000, span_us=500_000, seed=1)
+    burst = random_events(500_000, t0_us=500_000, span_us=100_000, seed=2)
+    after = random_events(10_000, t0_us=600_000, span_us=500_000, seed=3)
+    meter = RateMeter(RateConfig(window_us=50_000), SENSOR)
+    ev = concat_events([quiet, burst, after])
+    ev = ev[np.argsort(ev["t"], kind="stable")]
+    rates = {b.t_end_us: meter.process(b) for b in batches_of(ev, SENSOR, 10_000)}
+
+    def at(t_us: int) -> float:
+        return rates[min(rates, key=lambda k: abs(k - t_us))]
+
+    assert at(600_000) == pytest.approx(5e6, rel=0.15)
+    assert at(1_000_000) < 1e5
+
+
+def test_controller_discards_nothing_without_a_deadline() -> None:
+    ctl = RateController(RateConfig(), SENSOR, realtime=False)
+    for b in batches_of(random_events(50_000), SENSOR, 10_000):
+        ctl.feedback(len(b), busy_ns=10**9, span_us=b.span_us, n_in=len(b))  # 100x overload
+        assert len(ctl.process(b)) == len(b)
+    assert ctl.stats.dropped["rate_control"] == 0
+
+
+def test_controller_discards_nothing_when_the_cpu_keeps_up() -> None:
+    ctl = RateController(RateConfig(), SENSOR, realtime=True)
+    for b in batches_of(random_events(50_000), SENSOR, 10_000):
+        # 100 ns/event at 50 k ev/s = 0.5 % load
+        ctl.feedback(len(b), busy_ns=100 * len(b), span_us=b.span_us, n_in=len(b))
+        ctl.process(b)
+    assert ctl.discard == 0.0 and ctl.stats.dropped["rate_control"] == 0
+
+
+def test_controller_converges_to_the_affordable_fraction_under_overload() -> None:
+    cfg = RateConfig(target_load=0.8, max_discard=0.95)
+    ctl = RateController(cfg, SENSOR, realtime=True)
+    kept_total = in_total = 0
+    for b in batches_of(random_events(400_000, span_us=1_000_000), SENSOR, 10_000):
+        out = ctl.process(b)
+        # The pipeline costs 3x real time on the full stream: 7.5 µs/event at 400 k ev/s.
+        ctl.feedback(len(out), busy_ns=int(7_500 * len(out)), span_us=b.span_us, n_in=len(b))
+        kept_total += len(out)
+        in_total += len(b)
+    expected_discard = 1 - 0.8 / 3.0
+    assert ctl.discard == pytest.approx(expected_discard, abs=0.02)
+    assert ctl.stats.dropped["rate_control"] == in_total - kept_total
+    assert ctl.degraded is False
+
+
+def test_controller_clamps_and_flags_degraded() -> None:
+    ctl = RateController(RateConfig(max_discard=0.5), SENSOR, realtime=True)
+    b = batches_of(random_events(10_000), SENSOR, 1_000_000)[0]
+    ctl.feedback(len(b), busy_ns=10**10, span_us=b.span_us, n_in=len(b))
+    assert ctl.discard == 0.5 and ctl.degraded
+
+
+def _slices(n_slices: int, span: int = 1_000) -> list[EventBatch]:
+    ev = random_events(n_slices * 10, span_us=n_slices * span)
+    return batches_of(ev, SENSOR, span)
+
+
+def test_fixed_packages_have_the_fixed_span_and_keep_every_event() -> None:
+    pk = Packager(PackagingConfig(mode=PackagingMode.FIXED, fixed_span_us=5_000), SENSOR)
+    src = _slices(52)
+    out = [p for b in src for p in pk.process(b)] + pk.flush()
+    assert [p.span_us for p in out[:-1]] == [5_000] * 10
+    assert sum(len(p) for p in out) == sum(len(b) for b in src)
+    for a, b in zip(out, out[1:], strict=False):
+        assert a.t_end_us == b.t_begin_us
+
+
+def test_closed_loop_span_follows_processing_time_within_bounds() -> None:
+    cfg = PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2)
+    pk = Packager(cfg, SENSOR)
+    src = iter(_slices(400))
+    spans = []
+    for busy_us in [8_000] * 10 + [1_000] * 10 + [100_000] * 10:
+        while not (pkgs := pk.process(next(src))):
+            pass
+        spans.append(pkgs[0].span_us)
+        pk.feedback(busy_us * 1000)
+    assert spans[0] == 2_000  # no history yet: the floor
+    assert spans[9] == 8_000  # follows an 8 ms pipeline
+    assert spans[19] == 2_000  # a fast pipeline: back to the floor
+    assert spans[29] == 20_000  # a stalled pipeline: capped
+
+
+def test_package_count_cap() -> None:
+    pk = Packager(PackagingConfig(mode=PackagingMode.FIXED, fixed_span_us=1_000_000,
+                                  max_events=1_000), SENSOR)
+    out = [p for b in _slices(500) for p in pk.process(b)]
+    assert out and all(1_000 <= len(p) < 1_000 + 20 for p in out)
+
+
+def test_packaging_params_are_validated() -> None:
+    with pytest.raises(ConfigError, match="packaging.min_span_us"):
+        load_config(None, ["packaging.min_span_us=50000", "packaging.max_span_us=10000"])
+    with pytest.raises(ConfigError, match="rate.target_load"):
+        load_config(None, ["rate.target_load=1.5"])
