@@ -1,0 +1,93 @@
+"""The detection contract shared by clustering, tracking, publishers, the MCAP log and scoring.
+
+A :class:`Detection` is one cluster of events that passed the clustering stage's checks at one
+instant of stream time. Boxes follow ``payload.records``: ``(x0, y0, x1, y1)`` in pixels with
+``x1``/``y1`` exclusive, so a detection made of the single pixel (5, 7) has box (5, 7, 6, 8).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+DETECTION_SCHEMA = "uas_payload.Detection"
+DETECTION_SCHEMA_VERSION = 1
+
+
+@dataclass(frozen=True, slots=True)
+class Detection:
+    """One detected moving object.
+
+    :param t_us: stream time (µs) of the newest event of the cluster: the instant the box
+        describes.
+    :param box_px: ``(x0, y0, x1, y1)`` px, the bounding box of the member events still in
+        the clusterer's window (``x1``/``y1`` exclusive).
+    :param centroid_px: ``(x, y)`` px, mean position of those member events (pixel centres
+        are at integer + 0.5, so a one-pixel cluster at (5, 7) has centroid (5.5, 7.5)).
+    :param n_events: member events in the window when the detection was made.
+    :param n_corner_tracks: live corner tracks inside the (dilated) box.
+    :param score: confidence in [0, 1]. The clusterer sets it to
+        ``min(1, n_events / (4 * min_events)) * min(1, n_corner_tracks / (2 * min_corner_tracks))``
+        (the second factor is 1 when corner support is not required): a cluster just above
+        both thresholds scores 0.125, one with 4x the events and 2x the tracks scores 1.
+    :param cluster_id: the clusterer's id of the cluster (stable while the cluster lives,
+        never reused within a run); -1 when unknown. Scoring and tracking may use it to
+        recognise repeated detections of one cluster.
+    """
+
+    t_us: int
+    box_px: tuple[float, float, float, float]
+    centroid_px: tuple[float, float]
+    n_events: int
+    n_corner_tracks: int
+    score: float
+    cluster_id: int = -1
+
+    def __post_init__(self) -> None:
+        x0, y0, x1, y1 = self.box_px
+        if not all(math.isfinite(v) for v in (*self.box_px, *self.centroid_px)):
+            raise ValueError(f"detection box/centroid not finite: {self.box_px} {self.centroid_px}")
+        if x1 < x0 or y1 < y0:
+            raise ValueError(f"detection box_px {self.box_px} has x1 < x0 or y1 < y0")
+        if self.n_events < 0 or self.n_corner_tracks < 0:
+            raise ValueError("detection counts must be >= 0")
+        if not 0.0 <= self.score <= 1.0:
+            raise ValueError(f"detection score {self.score} outside [0, 1]")
+
+    @property
+    def width_px(self) -> float:
+        return self.box_px[2] - self.box_px[0]
+
+    @property
+    def height_px(self) -> float:
+        return self.box_px[3] - self.box_px[1]
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON-able dict (lists for tuples); inverse of :meth:`from_json`."""
+        return {
+            "t_us": self.t_us,
+            "box_px": list(self.box_px),
+            "centroid_px": list(self.centroid_px),
+            "n_events": self.n_events,
+            "n_corner_tracks": self.n_corner_tracks,
+            "score": self.score,
+            "cluster_id": self.cluster_id,
+        }
+
+    @staticmethod
+    def from_json(d: dict[str, Any]) -> Detection:
+        """Build from :meth:`to_json` output; ``KeyError`` names a missing field."""
+        box = tuple(float(v) for v in d["box_px"])
+        cen = tuple(float(v) for v in d["centroid_px"])
+        if len(box) != 4 or len(cen) != 2:
+            raise ValueError(f"detection box_px needs 4 values and centroid_px 2, got {d}")
+        return Detection(
+            t_us=int(d["t_us"]),
+            box_px=box,  # type: ignore[arg-type]
+            centroid_px=cen,  # type: ignore[arg-type]
+            n_events=int(d["n_events"]),
+            n_corner_tracks=int(d["n_corner_tracks"]),
+            score=float(d["score"]),
+            cluster_id=int(d.get("cluster_id", -1)),
+        )
