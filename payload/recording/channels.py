@@ -1,0 +1,101 @@
+"""Every topic, schema and metadata name of the MCAP log, in one place.
+
+``docs/mcap_log.md`` describes each channel. Times: an MCAP message's ``log_time`` is its
+stream time in ns (``t_us * 1000``) so that replays are deterministic; ``publish_time`` is the
+wall clock in ns when the recorder wrote it. Later stages add JSON channels through
+:meth:`payload.recording.writer.McapRecorder.write_json` with their own topic and schema name;
+register a JSON schema for them here in ``JSON_SCHEMAS`` (optional, empty schema otherwise).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+PROFILE = "uas_payload"
+LIBRARY = "uas-event-payload recorder"
+
+EVENTS_TOPIC = "/events"
+EVENTS_SCHEMA = "uas_payload.EventPacket"
+EVENTS_ENCODING = "uas_events_v1"
+EVENTS_SCHEMA_ENCODING = ""  # a custom binary layout: the schema record carries its text
+EVENTS_SCHEMA_TEXT = (
+    b"uas_events_v1: little-endian header <4sHHqqqIHH (magic 'UEVB', version, flags, "
+    b"t_base_us, t_begin_us, t_end_us, count, width_px, height_px) then dt_us u32[count], "
+    b"x u16[count], y u16[count], p bits packbits little[ceil(count/8)]; see docs/mcap_log.md"
+)
+
+TRUTH_TOPIC = "/truth"
+TRUTH_SCHEMA = "uas_payload.TruthSample"
+TELEMETRY_TOPIC = "/telemetry"
+TELEMETRY_SCHEMA = "uas_payload.TelemetrySample"
+STATS_TOPIC = "/stats"
+STATS_SCHEMA = "uas_payload.StageStats"
+
+JSON_ENCODING = "json"
+JSON_SCHEMA_ENCODING = "jsonschema"
+
+META_CONFIG = "uas_payload.config"  # {"toml": resolved TOML, "json": resolved JSON}
+META_RECORDING = "uas_payload.recording"  # {"info": RecordingInfo JSON, "width_px", "height_px"}
+
+_NUM = {"type": "number"}
+_INT = {"type": "integer"}
+_VEC3 = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
+
+JSON_SCHEMAS: dict[str, dict[str, Any]] = {
+    TRUTH_SCHEMA: {
+        "title": TRUTH_SCHEMA,
+        "type": "object",
+        "properties": {
+            "t_us": _INT,
+            "targets": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "target_id": _INT,
+                        "kind": {"enum": ["person", "vehicle", "distractor"]},
+                        "box_px": {"type": "array", "items": _NUM, "minItems": 4, "maxItems": 4},
+                        "world_m": _VEC3,
+                        "velocity_mps": {"type": "array", "items": _NUM, "minItems": 2,
+                                         "maxItems": 2},
+                        "visible": {"type": "boolean"},
+                    },
+                },
+            },
+        },
+    },
+    TELEMETRY_SCHEMA: {
+        "title": TELEMETRY_SCHEMA,
+        "type": "object",
+        "properties": {
+            "t_us": _INT, "lat_deg": _NUM, "lon_deg": _NUM, "alt_m": _NUM, "enu_m": _VEC3,
+            "velocity_enu_mps": _VEC3, "roll_rad": _NUM, "pitch_rad": _NUM, "yaw_rad": _NUM,
+        },
+    },
+    STATS_SCHEMA: {
+        "title": STATS_SCHEMA,
+        "type": "object",
+        "properties": {
+            "t_us": _INT,
+            "wall_time_s": _NUM,
+            "stages": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "stage": {"type": "string"}, "batches": _INT, "events_in": _INT,
+                        "events_out": _INT, "busy_ns": _INT, "ns_per_event": _NUM,
+                        "dropped": {"type": "object"}, "gauges": {"type": "object"},
+                    },
+                },
+            },
+        },
+    },
+}
+
+
+def json_schema_bytes(schema_name: str) -> bytes:
+    """The JSON schema text for ``schema_name`` (an open object schema when unknown)."""
+    schema = JSON_SCHEMAS.get(schema_name, {"title": schema_name, "type": "object"})
+    return json.dumps(schema, sort_keys=True).encode()

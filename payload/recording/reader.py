@@ -1,0 +1,288 @@
+"""Read a payload MCAP log back: config, recording info, batches with truth, JSON channels.
+
+The reader walks the file's top-level records itself (opcode u8 + length u64 + body) instead of
+trusting the footer, so a log cut by a crash (``kill -9``, power loss, full disk) still reads:
+every chunk that is complete and passes its CRC is yielded, in file order, and then the damage
+is reported as :class:`~payload.errors.CorruptFileError` naming the byte offset of the first
+bad or missing record (``strict=True``, the default), or stored in ``LogReader.damage``
+(``strict=False``). Chunks after the damage are never read: what is yielded is always a prefix
+of what was written. :func:`recover` turns a damaged log into a valid one.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from io import BytesIO
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from mcap.data_stream import ReadDataStream
+from mcap.opcode import Opcode
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
+
+from payload.errors import CorruptFileError
+from payload.events import EventBatch, Sensor, empty_events
+from payload.recording import channels as ch
+from payload.recording._event_codec import HEADER_SIZE, EventCodecError, decode_batch, decode_header
+from payload.records import RecordingInfo, TelemetrySample, TruthSample
+
+MAGIC = b"\x89MCAP0\r\n"
+_KNOWN_OPCODES = {int(o) for o in Opcode}
+_REC_HEAD = 9  # opcode u8 + length u64
+
+
+@dataclass
+class LogMessage:
+    topic: str
+    schema_name: str
+    encoding: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+    offset: int  # byte offset of the record (chunk) holding it
+
+
+@dataclass
+class LogSummary:
+    """Counts over the readable part of a log (``payload info``)."""
+
+    messages: dict[str, int] = field(default_factory=dict)
+    chunks: int = 0
+    events: int = 0
+    events_on: int = 0
+    t_first_us: int | None = None
+    t_last_us: int | None = None
+    complete: bool = True
+    damage: str | None = None
+
+    @property
+    def events_off(self) -> int:
+        return self.events - self.events_on
+
+
+class LogReader:
+    """A payload MCAP log. ``strict`` decides what damage does (see the module docstring).
+
+    :raises CorruptFileError: at construction when the file is not MCAP or lacks the payload's
+        recording metadata (nothing usable precedes it).
+    """
+
+    def __init__(self, path: str | Path, strict: bool = True) -> None:
+        self.path = Path(path)
+        self.strict = False  # damage after the metadata is reported by the iterators
+        self.damage: CorruptFileError | None = None
+        self.complete = False
+        self.metadata: dict[str, dict[str, str]] = {}
+        for rec in self._top_records(stop_at_chunk=True):
+            if isinstance(rec, Metadata):
+                self.metadata[rec.name] = dict(rec.metadata)
+        self.damage = None
+        self.strict = strict
+        rec_meta = self.metadata.get(ch.META_RECORDING)
+        if rec_meta is None:
+            raise CorruptFileError(str(self.path), 8, f"no '{ch.META_RECORDING}' metadata before "
+                                   "the first chunk: not a payload log, or cut before it")
+        self.info = RecordingInfo.from_json(json.loads(rec_meta["info"]))
+        self.sensor = Sensor(int(rec_meta["width_px"]), int(rec_meta["height_px"]),
+                             rec_meta.get("sensor_name", self.info.sensor_name))
+        cfg = self.metadata.get(ch.META_CONFIG, {})
+        self.config_toml: str = cfg.get("toml", "")
+        self.config_json: str = cfg.get("json", "{}")
+
+    # ---- raw record walk ------------------------------------------------------------------
+
+    def _corrupt(self, offset: int, reason: str) -> CorruptFileError:
+        return CorruptFileError(str(self.path), offset, reason)
+
+    def _top_records(self, stop_at_chunk: bool = False) -> Iterator[Any]:
+        """Top-level records in file order; damage ends the walk (see ``_damaged``)."""
+        try:
+            fh: IO[bytes] = open(self.path, "rb")  # noqa: SIM115
+        except OSError as exc:
+            raise CorruptFileError(str(self.path), 0, f"cannot open: {exc}") from None
+        with fh:
+            size = fh.seek(0, 2)
+            fh.seek(0)
+            if fh.read(8) != MAGIC:
+                raise self._corrupt(0, "not an MCAP file (bad magic)")
+            off = 8
+            while True:
+                head = fh.read(_REC_HEAD)
+                if len(head) == 0:
+                    self._damaged(self._corrupt(off, "file ends without DataEnd/Footer records: "
+                                                     "the writer did not finish (crash or kill)"))
+                    return
+                if len(head) < _REC_HEAD:
+                    self._damaged(self._corrupt(off, "truncated record header"))
+                    return
+                opcode = head[0]
+                length = int.from_bytes(head[1:], "little")
+                if opcode not in _KNOWN_OPCODES and opcode < 0x80:
+                    self._damaged(self._corrupt(off, f"invalid record opcode 0x{opcode:02x}"))
+                    return
+                if off + _REC_HEAD + length > size:
+                    self._damaged(self._corrupt(off, f"truncated record (opcode 0x{opcode:02x}): "
+                                  f"{length} bytes declared, {size - off - _REC_HEAD} left"))
+                    return
+                if stop_at_chunk and opcode in (Opcode.CHUNK, Opcode.DATA_END):
+                    return
+                if opcode in (Opcode.CHUNK, Opcode.METADATA, Opcode.FOOTER, Opcode.SCHEMA,
+                              Opcode.CHANNEL, Opcode.MESSAGE):
+                    body = fh.read(length)
+                    try:
+                        yield self._parse(opcode, body, off)
+                    except CorruptFileError as exc:
+                        self._damaged(exc)
+                        return
+                    if opcode == Opcode.FOOTER:
+                        self.complete = True
+                        return
+                else:  # indexes, statistics, summary: rebuilt by readers that need them
+                    fh.seek(length, 1)
+                off += _REC_HEAD + length
+
+    def _parse(self, opcode: int, body: bytes, off: int) -> Any:
+        stream = ReadDataStream(BytesIO(body))
+        try:
+            if opcode == Opcode.CHUNK:
+                chunk = Chunk.read(stream)
+                return _ChunkRecords(off, breakup_chunk(chunk, validate_crc=True))
+            if opcode == Opcode.METADATA:
+                return Metadata.read(stream)
+            if opcode == Opcode.SCHEMA:
+                return Schema.read(stream)
+            if opcode == Opcode.CHANNEL:
+                return Channel.read(stream)
+            if opcode == Opcode.MESSAGE:
+                return _ChunkRecords(off, [Message.read(stream, len(body))])
+            return None  # footer
+        except Exception as exc:  # decompression, CRC, short body: all mean "damaged here"
+            raise self._corrupt(off, f"unreadable record (opcode 0x{opcode:02x}): "
+                                f"{type(exc).__name__}: {exc}") from None
+
+    def _damaged(self, exc: CorruptFileError) -> None:
+        self.damage = exc
+        if self.strict:
+            raise exc
+
+    # ---- messages --------------------------------------------------------------------------
+
+    def iter_messages(self, topics: set[str] | None = None) -> Iterator[LogMessage]:
+        """Every message on ``topics`` (all when None) in file order."""
+        schemas: dict[int, Schema] = {}
+        chans: dict[int, Channel] = {}
+        for rec in self._top_records():
+            if isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                chans[rec.id] = rec
+            elif isinstance(rec, _ChunkRecords):
+                for r in rec.records:
+                    if isinstance(r, Schema):
+                        schemas[r.id] = r
+                    elif isinstance(r, Channel):
+                        chans[r.id] = r
+                    elif isinstance(r, Message):
+                        c = chans.get(r.channel_id)
+                        if c is None:
+                            self._damaged(self._corrupt(rec.offset, f"message on unknown channel "
+                                                        f"{r.channel_id}"))
+                            return
+                        if topics is None or c.topic in topics:
+                            s = schemas.get(c.schema_id)
+                            yield LogMessage(c.topic, s.name if s else "", c.message_encoding,
+                                             r.log_time, r.publish_time, r.data, rec.offset)
+
+    def iter_raw(self) -> Iterator[tuple[Any, ...]]:
+        """``(kind, record)`` in file order: ``("metadata", Metadata)``, ``("schema", Schema)``,
+        ``("channel", Channel)``, ``("message", Message)`` (for :func:`recover`)."""
+        for rec in self._top_records():
+            if isinstance(rec, _ChunkRecords):
+                for r in rec.records:
+                    yield (type(r).__name__.lower(), r)
+            elif rec is not None:
+                yield (type(rec).__name__.lower(), rec)
+
+    def _decode_events(self, m: LogMessage) -> EventBatch:
+        try:
+            return decode_batch(m.data, self.sensor)
+        except EventCodecError as exc:
+            raise self._corrupt(m.offset, f"bad {ch.EVENTS_TOPIC} message: {exc}") from None
+
+    def iter_batches(self) -> Iterator[EventBatch]:
+        """Event batches as recorded, each with the truth and telemetry written with it.
+
+        Side records left after the last events message (a log without events, or cut just
+        after them) come in one final batch without events.
+        """
+        truth: list[TruthSample] = []
+        tel: list[TelemetrySample] = []
+        t_end = None
+        for m in self.iter_messages({ch.EVENTS_TOPIC, ch.TRUTH_TOPIC, ch.TELEMETRY_TOPIC}):
+            if m.topic == ch.TRUTH_TOPIC:
+                truth.append(TruthSample.from_json(json.loads(m.data)))
+            elif m.topic == ch.TELEMETRY_TOPIC:
+                tel.append(TelemetrySample.from_json(json.loads(m.data)))
+            else:
+                b = self._decode_events(m)
+                t_end = b.t_end_us
+                yield EventBatch(b.events, b.sensor, b.t_begin_us, b.t_end_us,
+                                 tuple(truth), tuple(tel))
+                truth, tel = [], []
+        if truth or tel:
+            ts = [s.t_us for s in truth] + [s.t_us for s in tel]
+            lo = min(ts) if t_end is None else t_end
+            yield EventBatch(empty_events(), self.sensor, lo, max(lo, max(ts) + 1), tuple(truth), tuple(tel))
+
+    def iter_json(self, topic: str) -> Iterator[tuple[int, Any]]:
+        """``(t_us, object)`` of every record on a JSON ``topic``."""
+        for m in self.iter_messages({topic}):
+            yield m.log_time_ns // 1000, json.loads(m.data)
+
+    def iter_stats(self) -> Iterator[dict[str, Any]]:
+        """The ``/stats`` records: ``{"t_us", "wall_time_s", "stages": [snapshot, ...]}``."""
+        for _, obj in self.iter_json(ch.STATS_TOPIC):
+            yield obj
+
+    def summary(self) -> LogSummary:
+        """Message counts per topic, event and ON counts, time span; never raises on damage."""
+        strict, self.strict = self.strict, False
+        s = LogSummary()
+        offsets: set[int] = set()
+        try:
+            for m in self.iter_messages():
+                s.messages[m.topic] = s.messages.get(m.topic, 0) + 1
+                offsets.add(m.offset)
+                if m.topic != ch.EVENTS_TOPIC:
+                    continue
+                try:
+                    t_base, _, _, n, _, _ = decode_header(m.data)
+                except EventCodecError as exc:
+                    self.damage = self._corrupt(m.offset, str(exc))
+                    break
+                if n == 0:
+                    continue
+                s.events += n
+                pbits = np.frombuffer(m.data, np.uint8, offset=HEADER_SIZE + 8 * n)
+                s.events_on += int(np.bitwise_count(pbits).sum())
+                dt = np.frombuffer(m.data, "<u4", n, HEADER_SIZE)
+                t0, t1 = t_base, t_base + int(dt[-1])
+                s.t_first_us = t0 if s.t_first_us is None else min(s.t_first_us, t0)
+                s.t_last_us = t1 if s.t_last_us is None else max(s.t_last_us, t1)
+        finally:
+            self.strict = strict
+        s.chunks = len(offsets)
+        s.complete = self.complete and self.damage is None
+        s.damage = str(self.damage) if self.damage else None
+        return s
+
+
+@dataclass
+class _ChunkRecords:
+    offset: int
+    records: list[Any]
+

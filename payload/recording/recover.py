@@ -1,0 +1,70 @@
+"""Rewrite a damaged log (cut by a crash, or with a bad chunk) into a valid MCAP file.
+
+Everything before the first damage is copied (metadata, schemas, channels, messages, with
+their original times); nothing after it is, because a reader cannot tell where the next
+intact record starts without guessing. ``payload recover`` (issue 6) exposes this.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from mcap.records import Channel, Message, Metadata, Schema
+from mcap.writer import CompressionType, Writer
+
+from payload.recording import channels as ch
+from payload.recording._event_codec import EventCodecError, decode_header
+from payload.recording.reader import LogReader
+
+
+@dataclass(frozen=True)
+class RecoverReport:
+    messages: int
+    events: int
+    damage_offset: int | None  # byte offset in ``src`` where copying stopped; None = intact
+    damage: str | None
+
+    @property
+    def was_damaged(self) -> bool:
+        return self.damage_offset is not None
+
+
+def recover(src: str | Path, dst: str | Path,
+            compression: CompressionType = CompressionType.LZ4) -> RecoverReport:
+    """Copy every readable record of ``src`` into a new, finalised ``dst``.
+
+    :raises CorruptFileError: when ``src`` is not a payload log at all (bad magic, no metadata).
+    """
+    reader = LogReader(src, strict=False)
+    n_msg = 0
+    n_ev = 0
+    schema_ids: dict[int, int] = {}
+    chan_ids: dict[int, int] = {}
+    with open(dst, "wb") as fh:
+        w = Writer(fh, compression=compression)
+        w.start(profile=ch.PROFILE, library=ch.LIBRARY + " (recovered)")
+        ev_channels: set[int] = set()
+        for kind, rec in reader.iter_raw():
+            if kind == "metadata" and isinstance(rec, Metadata):
+                w.add_metadata(rec.name, dict(rec.metadata))
+            elif kind == "schema" and isinstance(rec, Schema):
+                schema_ids[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
+            elif kind == "channel" and isinstance(rec, Channel):
+                chan_ids[rec.id] = w.register_channel(
+                    rec.topic, rec.message_encoding, schema_ids.get(rec.schema_id, 0),
+                    dict(rec.metadata))
+                if rec.topic == ch.EVENTS_TOPIC:
+                    ev_channels.add(rec.id)
+            elif kind == "message" and isinstance(rec, Message):
+                w.add_message(chan_ids[rec.channel_id], rec.log_time, rec.data,
+                              rec.publish_time, rec.sequence)
+                n_msg += 1
+                if rec.channel_id in ev_channels:
+                    try:
+                        n_ev += decode_header(rec.data)[3]
+                    except EventCodecError:
+                        pass  # copied as is; LogReader reports it when read
+        w.finish()
+    dmg = reader.damage
+    return RecoverReport(n_msg, n_ev, dmg.offset if dmg else None, dmg.reason if dmg else None)

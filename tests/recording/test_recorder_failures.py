@@ -1,0 +1,111 @@
+"""The recorder never stalls or raises into the loop: a full queue and a full disk are counted."""
+
+from __future__ import annotations
+
+import errno
+import io
+import threading
+import time
+from pathlib import Path
+from typing import IO
+
+from payload.config.schema import RecorderConfig
+from payload.recording import LogReader, McapRecorder, RecorderState
+from tests.recording._helpers import INFO, SENSOR, make_batches, same_batch
+
+
+class GatedFile(io.FileIO):
+    """A real file whose writes block, once armed, until the test opens the gate."""
+
+    def __init__(self, path: Path) -> None:
+        super().__init__(path, "wb")
+        self.armed = False
+        self.blocked = threading.Event()
+        self.gate = threading.Event()
+
+    def write(self, b: bytes) -> int:  # type: ignore[override]
+        if self.armed:
+            self.blocked.set()
+            self.gate.wait(10)
+        return super().write(b)
+
+
+class FullDisk(io.FileIO):
+    """A real file that fails with ENOSPC once ``limit`` bytes have been written."""
+
+    def __init__(self, path: Path, limit: int) -> None:
+        super().__init__(path, "wb")
+        self.limit = limit
+
+    def write(self, b: bytes) -> int:  # type: ignore[override]
+        if self.tell() + len(b) > self.limit:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(b)
+
+
+def test_full_queue_drops_and_counts_by_kind(tmp_path: Path) -> None:
+    files: list[GatedFile] = []
+
+    def opener(p: Path) -> IO[bytes]:
+        files.append(GatedFile(p))
+        return files[-1]
+
+    cfg = RecorderConfig(queue_max_items=2, chunk_size_bytes=64 * 1024)
+    rec = McapRecorder(tmp_path / "q.mcap", cfg, SENSOR, INFO, _open=opener)
+    batches = make_batches(6, 20_000, seed=2)
+    big = [b for b in batches if len(b) > 10_000]  # each overflows a 64 KiB chunk
+    f = files[0]
+    f.armed = True
+    rec.write_batch(big[0])
+    assert f.blocked.wait(5)  # the thread is now stuck writing the first chunk
+    t0 = time.perf_counter()
+    rec.write_batch(big[1])
+    rec.write_batch(big[2])  # queue now full
+    rec.write_batch(big[3])
+    rec.write_stats([{"stage": "x"}], 0.0)
+    rec.write_json("/alerts", "uas_payload.Alert", 5, {"a": 1})
+    assert time.perf_counter() - t0 < 1.0  # the loop was never held by the stuck disk
+    f.armed = False
+    f.gate.set()
+    rec.close()
+    d = rec.stats.dropped
+    assert d["queue_full_events"] == len(big[3])
+    assert d["queue_full_truth"] == 1 and d["queue_full_telemetry"] == 1
+    assert d["queue_full_stats"] == 1 and d["queue_full_alerts"] == 1
+    out = list(LogReader(tmp_path / "q.mcap").iter_batches())
+    assert len(out) == 3 and all(same_batch(a, b) for a, b in zip(big[:3], out, strict=True))
+    assert rec.stats.events_in == sum(len(b) for b in big[:4])
+    assert rec.stats.events_out == sum(len(b) for b in big[:3])
+
+
+def test_disk_full_stops_logging_cleanly(tmp_path: Path) -> None:
+    path = tmp_path / "full.mcap"
+    cfg = RecorderConfig(chunk_size_bytes=64 * 1024)
+    rec = McapRecorder(path, cfg, SENSOR, INFO, _open=lambda p: FullDisk(p, 300_000))
+    batches = make_batches(60, 6000, seed=9)
+    for b in batches:
+        rec.write_batch(b)  # never raises, even after the disk is full
+        time.sleep(0.001)
+    rec.close()
+    rec.close()
+    assert rec.state is RecorderState.FAILED
+    assert rec.error is not None and "No space left" in rec.error
+    lost = rec.stats.dropped["recorder_failed_events"]
+    assert lost > 0 and rec.stats.events_out + lost == sum(len(b) for b in batches)
+    assert path.stat().st_size <= 300_000
+    r = LogReader(path, strict=False)  # what reached the disk is a readable prefix
+    out = list(r.iter_batches())
+    assert 0 < len(out) < len(batches)
+    # finalised when the small closing records still fitted, else reported as damaged
+    assert r.complete or r.damage is not None
+    assert all(same_batch(a, b) for a, b in zip(batches, out, strict=False))
+
+
+def test_unwritable_path_fails_at_construction(tmp_path: Path) -> None:
+    import pytest
+
+    from payload.errors import RecorderError
+
+    (tmp_path / "afile").write_text("x")
+    with pytest.raises(RecorderError, match="cannot start the MCAP log"):
+        McapRecorder(tmp_path / "afile" / "x.mcap", RecorderConfig(), SENSOR, INFO)
