@@ -1,0 +1,226 @@
+"""jAER / libcaer AEDAT 2.0 and 3.1 files (``.aedat``).
+
+AEDAT 2.0 (``#!AER-DAT2.0``): ``#`` header lines, then 8-byte big-endian records (int32
+address, int32 µs time stamp). The address layout depends on the chip, read from the header
+(``# AEChip: ...DAVIS240C`` / ``# HardwareInterface: eDVS128...``); pass ``chip=`` to
+override. AEDAT 3.1 (``#!AER-DAT3.1``): header up to ``#!END-HEADER``, then libcaer packets;
+only polarity packets become events. Bit layouts are in :mod:`._jaer_kernels`.
+
+APS, IMU, special and invalid events are skipped and counted in ``info.extra`` once the file
+has been read (``aps_words``, ``imu_words``, ``special_words``, ...).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from payload.errors import CorruptFileError, SourceError
+from payload.events import EVENT_DTYPE, EventArray, Sensor
+from payload.records import RecordingInfo
+from payload.sources.file_base import FileSource, sort_if_needed
+from payload.sources.formats import _jaer_kernels as _k
+from payload.sources.formats._geometry import infer_sensor
+from payload.sources.registry import FileFormat, register_reader
+
+CHUNK_RECORDS = 1 << 20          # AEDAT 2.0 records per chunk (8 MB)
+CHUNK_BYTES_31 = 8 << 20         # AEDAT 3.1 bytes per read
+_MAX_HEADER_BYTES = 16 << 20     # jAER preference dumps can be long
+
+# (name fragment, width, height, layout, sensor name); first match wins, DAVIS before DVS.
+_CHIPS: tuple[tuple[str, int, int, int, str], ...] = (
+    ("DAVIS346", 346, 260, _k.LAYOUT_DAVIS, "DAVIS346"),
+    ("DAVIS640", 640, 480, _k.LAYOUT_DAVIS, "DAVIS640"),
+    ("DAVIS240", 240, 180, _k.LAYOUT_DAVIS, "DAVIS240"),
+    ("SBRET10", 240, 180, _k.LAYOUT_DAVIS, "DAVIS240"),
+    ("DAVIS128", 128, 128, _k.LAYOUT_DAVIS, "DAVIS128"),
+    ("DVXPLORER", 640, 480, _k.LAYOUT_DAVIS, "DVXplorer"),
+    ("DVS128", 128, 128, _k.LAYOUT_DVS128, "DVS128"),
+    ("EDVS", 128, 128, _k.LAYOUT_DVS128, "eDVS128"),
+)
+
+
+def read_jaer_header(head: bytes) -> tuple[str, float, int]:
+    """(header text, AEDAT version, offset of the first data byte)."""
+    if head.startswith(b"#!AER-DAT3"):
+        end = head.find(b"#!END-HEADER")
+        if end < 0:
+            raise SourceError("AEDAT 3.x header has no '#!END-HEADER' line")
+        nl = head.find(b"\n", end)
+        pos = len(head) if nl < 0 else nl + 1
+        return head[:pos].decode("latin-1"), float(head[9:12].decode("latin-1")), pos
+    pos = 0
+    while pos < len(head) and head[pos : pos + 1] == b"#":
+        nl = head.find(b"\n", pos)
+        if nl < 0:
+            break
+        pos = nl + 1
+    m = re.match(rb"#!AER-DAT(\d+\.\d+)", head)
+    version = float(m[1]) if m else 1.0
+    return head[:pos].decode("latin-1"), version, pos
+
+
+def chip_geometry(header: str, chip: str | None = None) -> tuple[int, int, int, str] | None:
+    """(width, height, layout, name) of the chip named in the header (or ``chip``)."""
+    if chip is None:
+        keys = re.findall(r"#\s*(?:AEChip|HardwareInterface|Source \d+|-Source \d+)\s*:\s*([^\r\n]*)",
+                          header)
+        chip = " ".join(keys)
+    up = chip.upper()
+    for frag, w, h, layout, name in _CHIPS:
+        if frag in up:
+            return w, h, layout, name
+    return None
+
+
+def _sniff(head: bytes, path: Path) -> bool:
+    return head.startswith((b"#!AER-DAT2", b"#!AER-DAT3", b"#!AER-DAT1"))
+
+
+class JaerFileSource(FileSource):
+    """An AEDAT 2.0 / 3.1 file. ``chip`` overrides the header's chip (e.g. ``"DAVIS346"``)."""
+
+    format_name = "aedat2"
+
+    def __init__(self, path: str | Path, *, chip: str | None = None) -> None:
+        super().__init__(path)
+        with self.path.open("rb") as fh:
+            head = fh.read(_MAX_HEADER_BYTES)
+        try:
+            header, self.version, self._data_offset = read_jaer_header(head)
+        except SourceError as exc:
+            raise CorruptFileError(str(self.path), 0, str(exc)) from None
+        self.format_name = "aedat3" if self.version >= 3 else "aedat2"
+        self._file_size = self.path.stat().st_size
+        geom = chip_geometry(header, chip)
+        if self.version >= 3:
+            if geom is None:
+                s = self._scan_sensor()
+                geom = (s.width_px, s.height_px, _k.LAYOUT_DAVIS, s.name)
+        elif geom is None:
+            raise SourceError(
+                f"{self.path}: AEDAT {self.version} header names no known chip (AEChip / "
+                f"HardwareInterface); pass chip= one of {sorted({c[4] for c in _CHIPS})}")
+        w, h, self._layout, name = geom
+        self._sensor = Sensor(w, h, name)
+        self._info = RecordingInfo(
+            source_kind="file", sensor_name=name, width_px=w, height_px=h,
+            extra={"format": self.format_name, "aedat_version": self.version,
+                   "data_offset": self._data_offset},
+        )
+        self._load_sidecar()
+
+    def _scan_sensor(self) -> Sensor:
+        """AEDAT 3.1 without a known source name: the smallest sensor holding every event."""
+        mx = my = 0
+        big = Sensor(4096, 4096)
+        self._sensor = big
+        for ev in self._chunks31(check=False):
+            if len(ev):
+                mx, my = max(mx, int(ev["x"].max())), max(my, int(ev["y"].max()))
+        return infer_sensor(mx, my, "AEDAT3")
+
+    def _chunks(self) -> Iterator[EventArray]:
+        if self.version >= 3:
+            yield from self._chunks31()
+        else:
+            yield from self._chunks2()
+
+    def _chunks2(self) -> Iterator[EventArray]:
+        state = _k.new_aedat2_state()
+        w, h = self._sensor.width_px, self._sensor.height_px
+        offset = self._data_offset
+        with self.path.open("rb") as fh:
+            fh.seek(offset)
+            while raw := fh.read(CHUNK_RECORDS * 8):
+                buf = np.frombuffer(raw, dtype=np.uint8)
+                n_rec = len(buf) // 8
+                out = np.empty(n_rec, dtype=EVENT_DTYPE)
+                n = _k.decode_aedat2(buf, n_rec, self._layout, w, h, 1, state, out)
+                self._count2(state)
+                if n:
+                    yield sort_if_needed(out[:n])
+                if state[_k.J_BAD_AT] >= 0:
+                    bad = int(state[_k.J_BAD_AT])
+                    a = int.from_bytes(raw[8 * bad : 8 * bad + 4], "big")
+                    raise CorruptFileError(
+                        str(self.path), offset + 8 * bad,
+                        f"address 0x{a:08X} is outside the {w}x{h} {self._sensor.name} sensor")
+                if len(buf) % 8:
+                    raise CorruptFileError(
+                        str(self.path), offset + 8 * n_rec,
+                        f"truncated: file ends {len(buf) % 8} byte(s) into an 8-byte record")
+                offset += len(buf)
+
+    def _count2(self, state: np.ndarray) -> None:
+        self._info.extra.update({
+            "aps_words": int(state[_k.J_APS]), "imu_words": int(state[_k.J_IMU]),
+            "special_words": int(state[_k.J_SPECIAL]),
+            "backward_timestamps": int(state[_k.J_NONMONO]),
+        })
+
+    def _chunks31(self, check: bool = True) -> Iterator[EventArray]:
+        state = _k.new_aedat31_state()
+        w, h = self._sensor.width_px, self._sensor.height_px
+        base = self._data_offset  # file offset of buf[0]
+        pending = b""
+        with self.path.open("rb") as fh:
+            fh.seek(base)
+            while True:
+                raw = fh.read(CHUNK_BYTES_31)
+                buf = np.frombuffer(pending + raw, dtype=np.uint8)
+                pos = 0
+                parts = []
+                while True:
+                    out = np.empty(max(1 << 16, len(buf) // 8), dtype=EVENT_DTYPE)
+                    new_pos, n = _k.decode_aedat31(buf, pos, w, h, state, out, 0)
+                    if n:
+                        parts.append(out[:n])
+                    if (new_pos == pos and n == 0) or state[_k.P_BAD_AT] >= 0:
+                        break
+                    pos = new_pos
+                self._count31(state)
+                for p in parts:
+                    yield sort_if_needed(p)
+                if state[_k.P_BAD_AT] >= 0 and check:
+                    at = int(state[_k.P_BAD_AT])
+                    what = ("malformed packet header" if state[_k.P_BAD_KIND] == 1
+                            else f"polarity event outside the {w}x{h} sensor")
+                    raise CorruptFileError(str(self.path), base + at, what)
+                if state[_k.P_BAD_AT] >= 0:
+                    return
+                pending = buf[pos:].tobytes()
+                base += pos
+                if not raw:
+                    if pending:
+                        raise CorruptFileError(
+                            str(self.path), base,
+                            f"truncated: last packet incomplete ({len(pending)} bytes left)")
+                    return
+
+    def _count31(self, state: np.ndarray) -> None:
+        self._info.extra.update({
+            "polarity_packets": int(state[_k.P_POLARITY_PACKETS]),
+            "other_packets": int(state[_k.P_OTHER_PACKETS]),
+            "other_events": int(state[_k.P_OTHER_EVENTS]),
+            "invalid_events": int(state[_k.P_INVALID]),
+        })
+
+
+def open_aedat(path: Path, **options: Any) -> JaerFileSource:
+    return JaerFileSource(path, **options)
+
+
+register_reader(FileFormat(
+    name="aedat2",
+    extensions=(".aedat",),
+    description="jAER AEDAT 2.0 (DVS128 / DAVIS addresses) and libcaer AEDAT 3.1",
+    sniff=_sniff,
+    open=open_aedat,
+))
+
+__all__ = ["JaerFileSource", "chip_geometry", "read_jaer_header"]
