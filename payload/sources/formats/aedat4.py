@@ -1,0 +1,218 @@
+"""AEDAT 4.0 files (iniVation DV, ``.aedat4``): reader (``aedat``, Rust) and writer (``faery``).
+
+Reading uses the ``aedat`` package (LZ4/ZSTD flatbuffer packets, 50+ Mev/s here); the first
+event stream is taken unless ``stream_id`` is given, its resolution from the stream info.
+Frames, IMU and trigger packets are skipped and counted in ``info.extra``.
+
+Writing uses ``faery.aedat.Encoder``: about 20 Mev/s with LZ4 (36 Mev/s uncompressed), ten
+times dv-processing's numpy -> EventStore path, and the files read back in dv-processing
+and ``aedat``. The stream info carries ``sizeX``/``sizeY`` and the sensor name as ``source``.
+
+Damage: ``aedat`` reports neither the packet nor the offset, so this module walks the packet
+framing itself (``int32 stream id, uint32 size`` before every packet) and names the byte
+offset of the packet that failed to decode.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from payload.errors import CorruptFileError, SourceError
+from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
+from payload.records import RecordingInfo
+from payload.sources.file_base import FileSource, sort_if_needed
+from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
+
+MAGIC = b"#!AER-DAT4.0"
+_PREAMBLE = len(MAGIC) + 2  # magic + "\r\n"
+CHUNK_EVENTS = 1 << 18       # packets are merged into chunks of about this many events
+WRITE_BLOCK_EVENTS = 1 << 16
+
+
+def _sniff(head: bytes, path: Path) -> bool:
+    return head.startswith(MAGIC)
+
+
+def packet_offsets(path: Path) -> Iterator[tuple[int, int, int]]:
+    """``(offset, stream_id, size)`` of every packet; the last may extend past EOF."""
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        fh.seek(_PREAMBLE)
+        hdr = fh.read(4)
+        if len(hdr) < 4:
+            return
+        pos = _PREAMBLE + 4 + int.from_bytes(hdr, "little")
+        while pos + 8 <= size:
+            fh.seek(pos)
+            head = fh.read(8)
+            sid = int.from_bytes(head[:4], "little", signed=True)
+            n = int.from_bytes(head[4:], "little")
+            yield pos, sid, n
+            pos += 8 + n
+
+
+def _source_name(path: Path) -> str | None:
+    with path.open("rb") as fh:
+        head = fh.read(1 << 16).decode("latin-1")
+    m = re.search(r'<attr key="source" type="string">([^<]+)</attr>', head)
+    return m[1] if m else None
+
+
+class Aedat4FileSource(FileSource):
+    """An AEDAT 4.0 file. ``stream_id`` picks an event stream (default: the first)."""
+
+    format_name = "aedat4"
+
+    def __init__(self, path: str | Path, *, stream_id: int | None = None) -> None:
+        super().__init__(path)
+        import aedat
+
+        self._aedat = aedat
+        try:
+            streams = aedat.Decoder(str(self.path)).id_to_stream()
+        except RuntimeError as exc:
+            raise CorruptFileError(str(self.path), 0, f"unreadable AEDAT4 header: {exc}") from None
+        events = sorted(i for i, s in streams.items() if s.get("type") == "events")
+        if not events:
+            raise SourceError(f"{self.path}: AEDAT4 file has no event stream "
+                              f"(streams: {sorted(s['type'] for s in streams.values())})")
+        if stream_id is None:
+            stream_id = events[0]
+        elif stream_id not in events:
+            raise SourceError(f"{self.path}: no event stream {stream_id}; event streams: {events}")
+        self.stream_id = stream_id
+        st = streams[stream_id]
+        name = _source_name(self.path) or "AEDAT4"
+        self._sensor = Sensor(int(st["width"]), int(st["height"]), name)
+        self._info = RecordingInfo(
+            source_kind="file", sensor_name=name, width_px=self._sensor.width_px,
+            height_px=self._sensor.height_px,
+            extra={"format": "aedat4", "stream_id": stream_id,
+                   "streams": {int(k): v["type"] for k, v in streams.items()}},
+        )
+        self._load_sidecar()
+
+    def _chunks(self) -> Iterator[EventArray]:
+        counts: dict[str, int] = {}
+        parts: list[np.ndarray] = []
+        n_parts = 0
+        n_packets = 0
+        w, h = self._sensor.width_px, self._sensor.height_px
+        try:
+            for pk in self._aedat.Decoder(str(self.path)):
+                n_packets += 1
+                if "events" not in pk or pk["stream_id"] != self.stream_id:
+                    kind = next((k for k in pk if k != "stream_id"), "unknown")
+                    counts[f"{kind}_packets"] = counts.get(f"{kind}_packets", 0) + 1
+                    continue
+                parts.append(pk["events"])
+                n_parts += len(pk["events"])
+                if n_parts >= CHUNK_EVENTS:
+                    yield self._convert(parts, w, h, n_packets)
+                    parts, n_parts = [], 0
+        except RuntimeError as exc:
+            if parts:
+                yield self._convert(parts, w, h, n_packets)
+            self._info.extra.update(counts)
+            raise CorruptFileError(str(self.path), self._offset_of(n_packets),
+                                   f"AEDAT4 packet {n_packets} does not decode: {exc}") from None
+        if parts:
+            yield self._convert(parts, w, h, n_packets)
+        self._info.extra.update(counts)
+
+    def _offset_of(self, index: int) -> int:
+        """Byte offset of packet ``index`` (or of the first packet cut by EOF)."""
+        size = self.path.stat().st_size
+        last = _PREAMBLE
+        for i, (off, _sid, n) in enumerate(packet_offsets(self.path)):
+            last = off
+            if i == index or off + 8 + n > size:
+                return off
+        return last
+
+    def _convert(self, parts: list[np.ndarray], w: int, h: int, n_packets: int) -> EventArray:
+        src = parts[0] if len(parts) == 1 else np.concatenate(parts)
+        out = np.empty(len(src), dtype=EVENT_DTYPE)
+        out["t"] = src["t"]
+        out["x"] = src["x"]
+        out["y"] = src["y"]
+        out["p"] = src["on"]
+        if len(out) and (int(src["x"].max()) >= w or int(src["y"].max()) >= h):
+            raise CorruptFileError(str(self.path), self._offset_of(n_packets - 1),
+                                   f"event outside the {w}x{h} stream resolution")
+        return sort_if_needed(out)
+
+
+def open_aedat4(path: Path, **options: Any) -> Aedat4FileSource:
+    return Aedat4FileSource(path, **options)
+
+
+# ----------------------------------------------------------------------------- writer
+
+
+def _description(sensor: Sensor, compression: str) -> list[Any]:
+    from faery import aedat as fa
+
+    a, node = fa.DescriptionAttribute, fa.DescriptionNode
+    info = node(name="info", path="/mainloop/Recorder/outInfo/0/info/", nodes=[], attributes={
+        "sizeX": a(attribute_type="int", value=sensor.width_px),
+        "sizeY": a(attribute_type="int", value=sensor.height_px),
+        "source": a(attribute_type="string", value=sensor.name),
+    })
+    out0 = node(name="0", path="/mainloop/Recorder/outInfo/0/", nodes=[info], attributes={
+        "compression": a(attribute_type="string", value=compression),
+        "originalOutputName": a(attribute_type="string", value="events"),
+        "typeIdentifier": a(attribute_type="string", value="EVTS"),
+    })
+    return [node(name="outInfo", path="/mainloop/Recorder/outInfo/", attributes={}, nodes=[out0])]
+
+
+def write_aedat4(path: Path, batches: Iterable[EventBatch], sensor: Sensor,
+                 info: RecordingInfo | None = None, *, compression: str = "lz4") -> int:
+    """Write ``batches`` as one AEDAT4 event stream; returns the number of events written.
+
+    :param compression: ``"lz4"`` (default, fastest compressed), ``"zstd"`` (about 2/3 the
+        size, slower) or ``"none"``.
+    """
+    import faery
+    from faery import aedat as fa
+
+    comp = {"lz4": fa.LZ4_FASTEST, "zstd": fa.ZSTD_FASTEST, "none": None}.get(compression.lower())
+    if comp is None and compression.lower() != "none":
+        raise ValueError(f"compression must be lz4, zstd or none, got {compression!r}")
+    total = 0
+    buf = np.empty(WRITE_BLOCK_EVENTS, dtype=faery.EVENTS_DTYPE)
+    with fa.Encoder(path=str(path), description=_description(sensor, compression.upper()),
+                    compression=comp) as enc:
+        for batch in batches:
+            ev = batch.events
+            if len(ev) and int(ev["t"][0]) < 0:
+                raise ValueError(f"AEDAT4 needs t >= 0 µs, got {int(ev['t'][0])}")
+            for i in range(0, len(ev), WRITE_BLOCK_EVENTS):
+                part = ev[i : i + WRITE_BLOCK_EVENTS]
+                k = len(part)
+                blk = buf[:k]
+                blk["t"] = part["t"]
+                blk["x"] = part["x"]
+                blk["y"] = part["y"]
+                blk["on"] = part["p"]
+                enc.write(0, blk)
+                total += k
+    return total
+
+
+register_reader(FileFormat(
+    name="aedat4",
+    extensions=(".aedat4",),
+    description="iniVation AEDAT 4.0 (DV)",
+    sniff=_sniff,
+    open=open_aedat4,
+))
+register_writer(FileWriter(name="aedat4", extensions=(".aedat4",), write=write_aedat4))
+
+__all__ = ["Aedat4FileSource", "packet_offsets", "write_aedat4"]
