@@ -1,0 +1,82 @@
+"""Payload MCAP logs as event files: ``open_file("flight.mcap")`` replays a recorded flight.
+
+The reader yields the batches exactly as they were recorded (same intervals), with the truth
+and telemetry that were logged with them, and the recording info and sensor from the log's
+metadata. A log cut by a crash yields every complete chunk and then raises
+:class:`~payload.errors.CorruptFileError` with the byte offset of the damage. The writer
+(``payload convert IN out.mcap``) records without ever dropping (it waits for the disk).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import Any
+
+from payload.config.schema import RecorderConfig
+from payload.errors import RecorderError
+from payload.events import EventBatch, Sensor
+from payload.recording.reader import MAGIC, LogReader
+from payload.recording.writer import McapRecorder, RecorderState
+from payload.records import RecordingInfo
+from payload.sources.file_base import FileSource
+from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
+
+
+class McapSource(FileSource):
+    """Replay of a payload MCAP log (see the module docstring)."""
+
+    format_name = "mcap"
+
+    def __init__(self, path: str | Path) -> None:
+        super().__init__(path)
+        self._reader = LogReader(self.path, strict=True)
+        self._sensor = self._reader.sensor
+        info = self._reader.info
+        self._info = RecordingInfo(
+            source_kind="file", sensor_name=info.sensor_name, width_px=info.width_px,
+            height_px=info.height_px, lighting=info.lighting, motion=info.motion,
+            has_truth=info.has_truth, camera=info.camera, origin_lat_deg=info.origin_lat_deg,
+            origin_lon_deg=info.origin_lon_deg,
+            extra={**info.extra, "format": "mcap", "recorded_source_kind": info.source_kind},
+        )
+
+    @property
+    def reader(self) -> LogReader:
+        """The underlying log (config, JSON channels, stats)."""
+        return self._reader
+
+    def __iter__(self) -> Iterator[EventBatch]:
+        return self._reader.iter_batches()
+
+
+def _sniff(head: bytes, path: Path) -> bool:
+    return head.startswith(MAGIC)
+
+
+def _open(path: Path, **options: Any) -> McapSource:
+    return McapSource(path)
+
+
+def write_mcap(path: Path, batches: Iterable[EventBatch], sensor: Sensor,
+               info: RecordingInfo) -> int:
+    """Record ``batches`` (with their truth and telemetry) into a new log; returns events.
+
+    :raises RecorderError: when the disk refuses the file.
+    """
+    n = 0
+    with McapRecorder(path, RecorderConfig(), sensor, info, block_when_full=True) as rec:
+        for b in batches:
+            rec.write_batch(b)
+            n += len(b)
+    if rec.state is RecorderState.FAILED:
+        raise RecorderError(f"{path}: writing the MCAP log failed: {rec.error}")
+    return n
+
+
+register_reader(FileFormat(
+    name="mcap", extensions=(".mcap",),
+    description="payload MCAP flight log (events, truth, telemetry; crash-cut logs readable)",
+    sniff=_sniff, open=_open,
+))
+register_writer(FileWriter(name="mcap", extensions=(".mcap",), write=write_mcap))
