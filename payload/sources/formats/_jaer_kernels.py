@@ -80,7 +80,8 @@ def _le32(buf, i):  # pragma: no cover
 def decode_aedat2(buf, n_rec, layout, width, height, strict, state, out):  # pragma: no cover
     """Decode ``n_rec`` 8-byte records of ``buf`` (uint8) into ``out``; returns events
     written. ``out`` must hold ``n_rec`` records. Strict mode stops at the first DVS event
-    outside the sensor with ``state[J_BAD_AT]`` = its record index."""
+    outside the sensor (or a DVS128 address above 16 bits) with ``state[J_BAD_AT]`` = its
+    record index."""
     base = state[J_BASE]
     last = state[J_LAST]
     have = state[J_HAVE]
@@ -96,6 +97,10 @@ def decode_aedat2(buf, n_rec, layout, width, height, strict, state, out):  # pra
         last = ts
         have = 1
         if layout == LAYOUT_DVS128:
+            if a >> 16 and strict == 1:
+                # DVS128 addresses use 16 bits; anything above is damage, not an event.
+                state[J_BAD_AT] = i
+                break
             if (a >> 15) & 1:
                 state[J_SPECIAL] += 1
                 continue

@@ -30,6 +30,7 @@ from payload.sources.registry import FileFormat, FileWriter, register_reader, re
 
 MAGIC = b"#!AER-DAT4.0"
 _PREAMBLE = len(MAGIC) + 2  # magic + "\r\n"
+_PASS_THROUGH = (KeyboardInterrupt, SystemExit, GeneratorExit)
 CHUNK_EVENTS = 1 << 18       # packets are merged into chunks of about this many events
 WRITE_BLOCK_EVENTS = 1 << 16
 
@@ -75,7 +76,9 @@ class Aedat4FileSource(FileSource):
         self._aedat = aedat
         try:
             streams = aedat.Decoder(str(self.path)).id_to_stream()
-        except RuntimeError as exc:
+        except BaseException as exc:  # aedat panics (pyo3 PanicException) on some damage
+            if isinstance(exc, _PASS_THROUGH):
+                raise
             raise CorruptFileError(str(self.path), 0, f"unreadable AEDAT4 header: {exc}") from None
         events = sorted(i for i, s in streams.items() if s.get("type") == "events")
         if not events:
@@ -115,7 +118,9 @@ class Aedat4FileSource(FileSource):
                 if n_parts >= CHUNK_EVENTS:
                     yield self._convert(parts, w, h, n_packets)
                     parts, n_parts = [], 0
-        except RuntimeError as exc:
+        except BaseException as exc:  # RuntimeError, or a pyo3 PanicException
+            if isinstance(exc, _PASS_THROUGH):
+                raise
             if parts:
                 yield self._convert(parts, w, h, n_packets)
             self._info.extra.update(counts)

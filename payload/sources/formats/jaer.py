@@ -117,8 +117,9 @@ class JaerFileSource(FileSource):
     def _scan_sensor(self) -> Sensor:
         """AEDAT 3.1 without a known source name: the smallest sensor holding every event."""
         mx = my = 0
-        big = Sensor(4096, 4096)
-        self._sensor = big
+        self._sensor = Sensor(4096, 4096)
+        self._info = RecordingInfo(source_kind="file", sensor_name="", width_px=4096,
+                                   height_px=4096)
         for ev in self._chunks31(check=False):
             if len(ev):
                 mx, my = max(mx, int(ev["x"].max())), max(my, int(ev["y"].max()))
@@ -149,7 +150,7 @@ class JaerFileSource(FileSource):
                     a = int.from_bytes(raw[8 * bad : 8 * bad + 4], "big")
                     raise CorruptFileError(
                         str(self.path), offset + 8 * bad,
-                        f"address 0x{a:08X} is outside the {w}x{h} {self._sensor.name} sensor")
+                        f"address 0x{a:08X} is not a {self._sensor.name} ({w}x{h}) address")
                 if len(buf) % 8:
                     raise CorruptFileError(
                         str(self.path), offset + 8 * n_rec,
