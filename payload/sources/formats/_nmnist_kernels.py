@@ -39,7 +39,7 @@ def decode_nmnist(
         if y == OVERFLOW_Y:
             t_offset_us += OVERFLOW_STEP_US
             continue
-        t = ((int(raw[b + 2]) & 127) << 16) | (int(raw[b + 3]) << 8) | int(raw[b + 4])
+        t = ((np.int64(raw[b + 2]) & 127) << 16) | (np.int64(raw[b + 3]) << 8) | np.int64(raw[b + 4])
         t += t_offset_us
         if t < prev_t_us:
             return k, i, t_offset_us, prev_t_us
