@@ -254,6 +254,12 @@ class ApmConfig:
     floor_hz_per_px: float = param(2.0, lo=0.0, hi=10_000.0,
                                    doc="absolute floor so a quiet scene's noise (0.3 Hz/px day, "
                                        "3.5 night) never passes just because nothing else fires")
+    stationary_gain: float = param(1.5, lo=0.0, hi=1000.0,
+                                   doc="vibration/hover fire the same texture edges again and "
+                                       "again: a cell must beat this times its own slow average")
+    stationary_us: int = param(2_000_000, lo=10_000, hi=100_000_000,
+                               doc="slow average time constant; >> a walker's 0.5-1 s dwell "
+                                   "in one window, so intruders are not learnt as background")
 
 
 class CornerMethod(str, Enum):

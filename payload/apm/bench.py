@@ -1,0 +1,122 @@
+"""ns/event of the APM filter beside dv-processing's BackgroundActivityNoiseFilter, on the
+same stream, plus the corner and corner-track stages that run after it.
+
+``python -m payload.apm.bench`` prints a table for 346x260 and 1280x720. Figures are
+printed, never asserted (the machine is shared).
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import timedelta
+from typing import Any
+
+import numpy as np
+
+from payload.apm.filter import ApmFilter
+from payload.config.schema import ApmConfig, CornerConfig, CornerMethod, CornerTrackConfig
+from payload.corners import make_detector
+from payload.cornertracks import CornerTracker
+from payload.events import EventArray, EventBatch, Sensor, make_events
+
+
+def synthetic_stream(width: int, height: int, rate_mev_s: float = 12.0, duration_s: float = 0.5,
+                     seed: int = 0) -> EventArray:
+    """Night-like shot noise (20 %) plus moving 20 px patches (80 %) at ``rate_mev_s``."""
+    rng = np.random.default_rng(seed)
+    n = int(rate_mev_s * 1e6 * duration_s)
+    dur_us = int(duration_s * 1e6)
+    t = np.sort(rng.integers(0, dur_us, n))
+    is_noise = rng.random(n) < 0.2
+    k = rng.integers(0, 8, n)
+    x0 = rng.uniform(0, width - 40, 8)
+    y0 = rng.uniform(0, height - 40, 8)
+    v = rng.uniform(-100, 100, (8, 2)) * 1e-6
+    x = np.clip(x0[k] + v[k, 0] * t + rng.integers(0, 20, n), 0, width - 1)
+    y = np.clip(y0[k] + v[k, 1] * t + rng.integers(0, 20, n), 0, height - 1)
+    x = np.where(is_noise, rng.integers(0, width, n), x).astype(np.int16)
+    y = np.where(is_noise, rng.integers(0, height, n), y).astype(np.int16)
+    return make_events(t, x, y, rng.integers(0, 2, n))
+
+
+def _batches(ev: EventArray, sensor: Sensor, span_us: int) -> list[EventBatch]:
+    edges = np.arange(0, int(ev["t"][-1]) + span_us + 1, span_us)
+    idx = np.searchsorted(ev["t"], edges)
+    return [EventBatch(ev[idx[i]:idx[i + 1]], sensor, int(edges[i]), int(edges[i + 1]))
+            for i in range(len(edges) - 1)]
+
+
+def _dv_ns_per_event(ev: EventArray, sensor: Sensor, span_us: int) -> float | None:
+    try:
+        import dv_processing as dv
+    except ImportError:
+        return None
+    # numpy -> EventStore has no bulk path: build the stores first, time only the filter.
+    stores = []
+    for b in _batches(ev, sensor, span_us):
+        store = dv.EventStore()
+        for t, x, y, p in zip(b.events["t"].tolist(), b.events["x"].tolist(),
+                              b.events["y"].tolist(), b.events["p"].tolist(), strict=True):
+            store.push_back(t, x, y, bool(p))
+        stores.append(store)
+    filt = dv.noise.BackgroundActivityNoiseFilter(
+        (sensor.width_px, sensor.height_px), backgroundActivityDuration=timedelta(milliseconds=2))
+    t0 = time.perf_counter_ns()
+    for store in stores:
+        filt.accept(store)
+        filt.generateEvents()
+    return (time.perf_counter_ns() - t0) / len(ev)
+
+
+def bench_apm(width: int = 346, height: int = 260, rate_mev_s: float = 12.0,
+              duration_s: float = 0.5, span_us: int = 10_000, seed: int = 0,
+              with_dv: bool = True) -> dict[str, Any]:
+    """ns/event of APM (ours), dv-processing's BA filter, eFAST, Arc* and corner tracks.
+
+    The corner stages run on the APM output and the tracks on the eFAST output, as in the
+    pipeline; each figure is that stage's busy time over *its own* input events, and
+    ``*_per_input_event`` over the stream's events (what the 80 ns budget is about).
+    """
+    sensor = Sensor(width, height)
+    ev = synthetic_stream(width, height, rate_mev_s, duration_s, seed)
+    warm = _batches(ev[:20_000], sensor, span_us)
+    apm = ApmFilter(ApmConfig(), sensor)
+    for b in warm:  # compile / load the numba cache outside the timing
+        apm.process(b)
+    apm = ApmFilter(ApmConfig(), sensor)
+    dets = {m: make_detector(CornerConfig(method=m), sensor) for m in CornerMethod}
+    for d in dets.values():
+        d.process(warm[0])
+    dets = {m: make_detector(CornerConfig(method=m), sensor) for m in CornerMethod}
+    tracker = CornerTracker(CornerTrackConfig(), sensor)
+    for b in _batches(ev, sensor, span_us):
+        kept = apm.process(b)
+        corners = dets[CornerMethod.EFAST].process(kept)
+        dets[CornerMethod.ARC_STAR].process(kept)
+        tracker.process(corners)
+    n = len(ev)
+    out: dict[str, Any] = {
+        "sensor": f"{width}x{height}", "events": n, "rate_mev_s": rate_mev_s,
+        "apm_ns_per_event": round(apm.stats.ns_per_event, 2),
+        "apm_keep_fraction": round(apm.stats.events_out / n, 3),
+    }
+    for m, d in dets.items():
+        out[f"{m.value}_ns_per_event"] = round(d.stats.ns_per_event, 2)
+        out[f"{m.value}_ns_per_input_event"] = round(d.stats.busy_ns / n, 2)
+        out[f"{m.value}_corner_fraction"] = round(d.stats.events_out / max(d.stats.events_in, 1), 4)
+    out["corner_tracks_ns_per_event"] = round(tracker.stats.ns_per_event, 2)
+    out["corner_tracks_ns_per_input_event"] = round(tracker.stats.busy_ns / n, 2)
+    if with_dv:
+        dv_ns = _dv_ns_per_event(ev, sensor, span_us)
+        out["dv_ba_filter_ns_per_event"] = None if dv_ns is None else round(dv_ns, 2)
+    return out
+
+
+def main() -> int:
+    for w, h in ((346, 260), (1280, 720)):
+        print(bench_apm(w, h))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,125 @@
+"""The APM filter stage: keeps the events of regions that fire denser than the scene does."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from payload.apm import _kernels
+from payload.config.schema import ApmConfig
+from payload.errors import ConfigError
+from payload.events import EventBatch, Sensor
+from payload.stage import StageStats
+
+# Rescale the scaled map once its scale reaches exp(16) ~ 9e6: far from float64 overflow and
+# loss of precision (counts stay exact to ~1e-9), and rare (every 16 tau of stream time).
+_HORIZON_TAUS = 16
+
+
+class ApmFilter:
+    """Attention priority map filter (seed 002 IV-B); the model is in ``payload.apm``'s docstring.
+
+    :param cfg: the ``apm`` config section.
+    :param sensor: geometry; the map has ``ceil(w / cell_px) x ceil(h / cell_px)`` cells.
+
+    ``process(batch)`` returns the batch with only the kept events; the rest are counted as
+    ``stats.dropped["apm_low_priority"]``. ``priority_map()`` gives the normalised map (for
+    event-frame views and the log).
+    """
+
+    name = "apm"
+
+    def __init__(self, cfg: ApmConfig, sensor: Sensor) -> None:
+        if cfg.cell_px > max(sensor.width_px, sensor.height_px):
+            raise ConfigError("apm.cell_px", f"{cfg.cell_px} px is larger than the sensor "
+                                             f"{sensor.width_px}x{sensor.height_px}")
+        self.cfg = cfg
+        self.sensor = sensor
+        self.stats = StageStats(self.name)
+        rows = -(-sensor.height_px // cfg.cell_px)
+        cols = -(-sensor.width_px // cfg.cell_px)
+        self._map = np.zeros((rows, cols), dtype=np.float64)
+        self._origin_us = np.zeros(1, dtype=np.int64)
+        self._sum = np.zeros(1, dtype=np.float64)
+        self._stationary = np.zeros((rows, cols), dtype=np.float64)
+        self._keep = np.empty(0, dtype=np.bool_)
+        self._inv_tau = 1.0 / cfg.decay_us
+        self._horizon_us = _HORIZON_TAUS * cfg.decay_us
+        self._gain_per_cell = cfg.background_gain / (rows * cols)
+        side_px = (2 * cfg.window_cells + 1) * cfg.cell_px
+        # Expected decayed count of the floor rate in one window: rate * tau * area.
+        self._floor_count = cfg.floor_hz_per_px * cfg.decay_us * 1e-6 * side_px * side_px
+        self._last_t_us = 0
+        self._t_first_us: int | None = None
+        self._t_update_us = 0
+
+    @property
+    def floor_count(self) -> float:
+        """Window count (events) the absolute floor stands for."""
+        return self._floor_count
+
+    def mask(self, batch: EventBatch) -> np.ndarray:
+        """Update the map with ``batch`` and return the keep mask (bool per event)."""
+        ev = batch.events
+        n = len(ev)
+        if not self.cfg.enabled:
+            return np.ones(n, dtype=np.bool_)
+        if self._keep.shape[0] < n:
+            self._keep = np.empty(max(n, 2 * self._keep.shape[0]), dtype=np.bool_)
+        keep = self._keep[:n]
+        if n:
+            _kernels.apm_filter(
+                np.ascontiguousarray(ev["t"]), np.ascontiguousarray(ev["x"]),
+                np.ascontiguousarray(ev["y"]), self._map, self._origin_us, self._sum,
+                self._stationary, keep, self.cfg.cell_px, self.cfg.window_cells,
+                self._inv_tau, self._horizon_us, self.cfg.omega, self._gain_per_cell,
+                self._floor_count, self.cfg.stationary_gain)
+            self._last_t_us = int(ev["t"][-1])
+        self._update_stationary(batch.t_end_us)
+        return keep
+
+    def _update_stationary(self, now_us: int) -> None:
+        # Exponential average of W with time constant stationary_us, bias-corrected during
+        # the first stationary_us (a running mean) so that a scene is learnt from the start.
+        if self._t_first_us is None:
+            self._t_first_us = now_us
+            alpha = 1.0
+        else:
+            span_us = max(now_us - self._t_update_us, 0)
+            tau_us = min(self.cfg.stationary_us, max(now_us - self._t_first_us, span_us, 1))
+            alpha = float(-np.expm1(-span_us / tau_us))
+        self._t_update_us = now_us
+        if self.cfg.stationary_gain > 0.0:
+            _kernels.update_stationary(self._map, self._origin_us, self._stationary, now_us,
+                                       self._inv_tau, alpha)
+
+    def process(self, batch: EventBatch) -> EventBatch:
+        with self.stats.timed() as io:
+            keep = self.mask(batch)
+            out = batch.with_events(batch.events[keep])
+            n_in, n_out = len(batch), len(out)
+            io[:] = [n_in, n_out]
+        self.stats.drop("apm_low_priority", n_in - n_out)
+        if n_in:
+            self.stats.gauges["apm_keep_fraction"] = n_out / n_in
+        self.stats.gauges["apm_expected_count"] = self.expected_count()
+        return out
+
+    def _scale(self, now_us: int) -> float:
+        return float(np.exp(-(now_us - int(self._origin_us[0])) * self._inv_tau))
+
+    def expected_count(self, now_us: int | None = None) -> float:
+        """Scene + floor part of the count a cell must beat (``omega = 0.5``), without the
+        cell's own stationary term, at ``now_us`` (default: the last event)."""
+        now = self._last_t_us if now_us is None else now_us
+        return self._gain_per_cell * float(self._sum[0]) * self._scale(now) + self._floor_count
+
+    def stationary_map(self) -> np.ndarray:
+        """Slow average of each cell's window count (events; rows x cols, a copy)."""
+        return self._stationary.copy()
+
+    def priority_map(self, now_us: int | None = None) -> np.ndarray:
+        """Normalised Omega in [0, 1) per cell (float32, rows x cols) at ``now_us``."""
+        now = self._last_t_us if now_us is None else now_us
+        w = self._map * self._scale(now)
+        d = self.expected_count(now) + self.cfg.stationary_gain * self._stationary
+        return (w / (w + d)).astype(np.float32)

@@ -1,0 +1,92 @@
+"""Compiled corner tracker (grvc_ef_tracker ``tracker.cpp``), one state slot per polarity.
+
+State arrays, all indexed by slot ``s`` first (s = polarity, or 0 when polarities share):
+
+- ``csae`` int64 (S, H, W): time of the last corner at each pixel.
+- ``fifo`` int64 (S, N): ring of the last N corner times; ``fifo_pos`` int64 (S, 2) holds
+  (next write index, fill count). Its oldest time is the "recent" limit.
+- tracks, capacity M = N + 1 per slot (at most N tracks survive a cleanup, see below):
+  ``tid`` int64, ``tx``/``ty`` int32, ``tt`` int64 (time of last update), ``tn`` int32
+  (updates), ``alive`` bool, all (S, M); ``next_id`` int64[1] shared by the slots.
+
+Per corner: the SAE and the FIFO take it; it is kept only if more than ``min_neighbours``
+other pixels of its 3x3 patch had a corner newer than the oldest buffered one. A kept corner
+replaces the oldest (smallest id: the reference's list order is creation order) track within
+``radius_px`` (Euclidean; the reference switches to a box above 100 tracks, we do not) and
+deletes the other tracks there, else it starts a track. Then every track whose last update
+is not newer than the oldest buffered corner is deleted: a live track was updated by one of
+the N buffered corners, so at most N tracks are alive after the cleanup.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from payload._numba import njit
+
+
+@njit
+def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
+                  split_polarity: bool, csae: np.ndarray, fifo: np.ndarray,
+                  fifo_pos: np.ndarray, tid: np.ndarray, tx: np.ndarray, ty: np.ndarray,
+                  tt: np.ndarray, tn: np.ndarray, alive: np.ndarray, next_id: np.ndarray,
+                  min_neighbours: int, radius_px: int, kept: np.ndarray) -> int:
+    """Feed corner events in time order; writes ``kept`` per event, returns the number kept."""
+    _, height, width = csae.shape
+    n_buf = fifo.shape[1]
+    cap = tid.shape[1]
+    r2 = radius_px * radius_px
+    n_kept = 0
+    for i in range(t.shape[0]):
+        s = p[i] if split_polarity else 0
+        ti, xi, yi = t[i], x[i], y[i]
+        csae[s, yi, xi] = ti
+        w = fifo_pos[s, 0]
+        fifo[s, w] = ti
+        fifo_pos[s, 0] = (w + 1) % n_buf
+        if fifo_pos[s, 1] < n_buf:
+            fifo_pos[s, 1] += 1
+        oldest = fifo[s, fifo_pos[s, 0]] if fifo_pos[s, 1] == n_buf else fifo[s, 0]
+        kept[i] = False
+        if xi < 1 or xi > width - 2 or yi < 1 or yi > height - 2:
+            continue
+        newer = -1  # the corner itself is newer than the oldest (unless it is the oldest)
+        for yy in range(yi - 1, yi + 2):
+            for xx in range(xi - 1, xi + 2):
+                if csae[s, yy, xx] > oldest:
+                    newer += 1
+        if newer <= min_neighbours:
+            continue
+        kept[i] = True
+        n_kept += 1
+        best = -1
+        for k in range(cap):
+            if alive[s, k]:
+                dx = tx[s, k] - xi
+                dy = ty[s, k] - yi
+                if dx * dx + dy * dy <= r2 and (best < 0 or tid[s, k] < tid[s, best]):
+                    best = k
+        if best >= 0:
+            for k in range(cap):
+                if alive[s, k] and k != best:
+                    dx = tx[s, k] - xi
+                    dy = ty[s, k] - yi
+                    if dx * dx + dy * dy <= r2:
+                        alive[s, k] = False
+            tn[s, best] += 1
+        else:
+            for k in range(cap):
+                if not alive[s, k]:
+                    best = k
+                    break
+            tid[s, best] = next_id[0]
+            next_id[0] += 1
+            tn[s, best] = 1
+            alive[s, best] = True
+        tx[s, best] = xi
+        ty[s, best] = yi
+        tt[s, best] = ti
+        for k in range(cap):
+            if alive[s, k] and tt[s, k] <= oldest:
+                alive[s, k] = False
+    return n_kept

@@ -1,0 +1,118 @@
+"""APM filter on constructed scenes with known content."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from payload.apm import ApmFilter
+from payload.config.schema import ApmConfig
+from payload.events import EventBatch, Sensor, make_events
+from tests.scenes import as_batches, dvs_events, vibrating_scene
+
+W, H = 346, 260
+WARMUP_US = 100_000  # ~3 tau for the window counts to reach their level
+
+
+def _keep(cfg: ApmConfig, ev: np.ndarray, sensor: Sensor, span_us: int = 10_000) -> np.ndarray:
+    f = ApmFilter(cfg, sensor)
+    return np.concatenate([f.mask(b).copy() for b in as_batches(ev, sensor, span_us)])
+
+
+@pytest.fixture(scope="module")
+def static_scene():
+    return dvs_events(vibrating_scene(W, H, amp_px=1.0), W, H, 400_000, seed=1)
+
+
+@pytest.fixture(scope="module")
+def blob_scene():
+    return dvs_events(vibrating_scene(W, H, amp_px=1.0, blob=(60, 130, 120.0)), W, H, 400_000,
+                      seed=2)
+
+
+def test_vibrating_static_texture_keeps_almost_nothing(static_scene):
+    # GIVEN a textured ground vibrating by 1 px at 25 Hz, plus day noise
+    ev, labels = static_scene
+    assert (labels == 0).sum() > 20_000  # the background does fire
+    # WHEN it goes through the APM
+    keep = _keep(ApmConfig(), ev, Sensor(W, H))
+    # THEN (after warm-up) almost nothing survives
+    late = ev["t"] > WARMUP_US
+    assert keep[late].mean() < 0.01
+
+
+def test_moving_blob_survives_on_vibrating_texture(blob_scene):
+    ev, labels = blob_scene
+    keep = _keep(ApmConfig(), ev, Sensor(W, H))
+    late = ev["t"] > WARMUP_US
+    assert keep[late & (labels == 1)].mean() > 0.9
+    assert keep[late & (labels == -1)].mean() < 0.02
+    assert keep[late & (labels == 0)].mean() < 0.2  # mostly texture the blob uncovers
+
+
+def test_map_maximum_is_not_the_normaliser(static_scene):
+    # GIVEN no target at all, WHEN the priority map is read, THEN no cell is near 1 (a
+    # max-normalised map would put its busiest background cell at exactly 1)
+    ev, _ = static_scene
+    f = ApmFilter(ApmConfig(), Sensor(W, H))
+    for b in as_batches(ev, Sensor(W, H), 10_000):
+        f.process(b)
+    assert f.priority_map().max() < 0.5
+
+
+@pytest.mark.parametrize(("width", "height", "rate_hz"), [(346, 260, 3.5), (1280, 720, 3.5),
+                                                          (346, 260, 0.3)])
+def test_uniform_noise_is_rejected_at_any_size(width, height, rate_hz):
+    # GIVEN pure shot noise at night (3.5 Hz/px) or day rate, on a small or an HD sensor
+    rng = np.random.default_rng(4)
+    n = int(rate_hz * width * height * 0.3)
+    t = np.sort(rng.integers(0, 300_000, n))
+    ev = make_events(t, rng.integers(0, width, n), rng.integers(0, height, n), rng.integers(0, 2, n))
+    keep = _keep(ApmConfig(), ev, Sensor(width, height))
+    assert keep[t > WARMUP_US].mean() < 0.01
+
+
+def test_dense_target_in_noise_survives_at_hd():
+    # GIVEN an HD sensor with night noise (3.5 Hz/px) and, after 1 s (the slow stationary
+    # average has learnt the scene by then), a 30 px patch firing 40 Hz/px at 200 px/s
+    rng = np.random.default_rng(5)
+    width, height, dur, t_in = 1280, 720, 1_300_000, 1_000_000
+    n_noise = int(3.5 * width * height * dur * 1e-6)
+    n_tgt = int(40 * 30 * 30 * (dur - t_in) * 1e-6)
+    tt = rng.integers(t_in, dur, n_tgt)
+    tx = 200 + (tt - t_in) * 2e-4 + rng.integers(0, 30, n_tgt)
+    ty = 300 + rng.integers(0, 30, n_tgt)
+    tn = rng.integers(0, dur, n_noise)
+    t = np.r_[tt, tn]
+    lab = np.r_[np.ones(n_tgt), np.zeros(n_noise)]
+    o = np.argsort(t, kind="stable")
+    ev = make_events(t[o], np.r_[tx, rng.integers(0, width, n_noise)].astype(int)[o],
+                     np.r_[ty, rng.integers(0, height, n_noise)][o], np.zeros(t.size))
+    # WHEN filtered, THEN the patch (after its own 30 ms build-up) passes and noise does not
+    keep = _keep(ApmConfig(), ev, Sensor(width, height))
+    late = ev["t"] > t_in + 30_000
+    assert keep[late & (lab[o] == 1)].mean() > 0.8  # the patch rim has half a window
+    assert keep[ev["t"] > WARMUP_US][lab[o][ev["t"] > WARMUP_US] == 0].mean() < 0.01
+
+
+def test_packaging_does_not_change_the_answer_much(blob_scene):
+    # The map decays exactly per event; only the once-per-package stationary average
+    # depends on the package span.
+    ev, _ = blob_scene
+    a = _keep(ApmConfig(), ev, Sensor(W, H), 2_000)
+    b = _keep(ApmConfig(), ev, Sensor(W, H), 20_000)
+    assert (a != b).mean() < 0.05  # measured 2.7 % between 2 ms and 20 ms packages
+
+
+def test_disabled_passes_everything_and_stats_count_drops(blob_scene):
+    ev, _ = blob_scene
+    batch = EventBatch(ev[:5000], Sensor(W, H), 0, int(ev["t"][4999]) + 1)
+    off = ApmFilter(dataclasses.replace(ApmConfig(), enabled=False), Sensor(W, H))
+    assert len(off.process(batch)) == 5000
+    on = ApmFilter(ApmConfig(), Sensor(W, H))
+    out = on.process(batch)
+    assert on.stats.events_in == 5000
+    assert on.stats.events_out == len(out)
+    assert on.stats.dropped["apm_low_priority"] == 5000 - len(out)

@@ -1,0 +1,116 @@
+"""Compiled APM / corner / corner-track kernels agree with their plain-Python twins."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from payload.apm import _kernels as apm_k
+from payload.corners import _kernels as corner_k
+from payload.corners.base import CIRCLE3, CIRCLE4, SAE_EMPTY_US
+from payload.cornertracks import _kernels as track_k
+from tests.kernels import ref_detection as ref
+
+
+def _stream(seed: int, n: int, w: int, h: int, span_us: int, cluster: bool = False):
+    """Random events; with ``cluster`` most fall in a small moving patch (so corners and
+    tracks occur instead of pure noise)."""
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, span_us, n)).astype(np.int64)
+    x = rng.integers(0, w, n)
+    y = rng.integers(0, h, n)
+    if cluster:
+        m = rng.random(n) < 0.7
+        cx = (w // 4 + (t * (w // 2)) // span_us)
+        x = np.where(m, np.clip(cx + rng.integers(-6, 7, n), 0, w - 1), x)
+        y = np.where(m, np.clip(h // 2 + rng.integers(-6, 7, n), 0, h - 1), y)
+    p = rng.integers(0, 2, n)
+    return t, x.astype(np.int16), y.astype(np.int16), p.astype(np.uint8)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), cell_px=st.integers(1, 6), radius=st.integers(0, 2),
+       omega=st.floats(0.0, 1.0), gain=st.floats(0.0, 5.0), stat_gain=st.floats(0.0, 3.0),
+       tau_us=st.integers(500, 50_000))
+def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_gain, tau_us):
+    # GIVEN a random stream long enough to cross the rescale horizon several times
+    w, h = 40, 30
+    t, x, y, _ = _stream(seed, 600, w, h, 20 * tau_us, cluster=True)
+    rows, cols = -(-h // cell_px), -(-w // cell_px)
+    stationary = np.random.default_rng(seed).random((rows, cols)) * 3
+    args = (cell_px, radius, 1.0 / tau_us, 4 * tau_us, omega, gain / (rows * cols), 1.7, stat_gain)
+    m1, o1, s1 = np.zeros((rows, cols)), np.zeros(1, np.int64), np.zeros(1)
+    m2, o2, s2 = m1.copy(), o1.copy(), s1.copy()
+    keep = np.zeros(t.size, np.bool_)
+    # WHEN both run on it
+    n = apm_k.apm_filter(t, x, y, m1, o1, s1, stationary, keep, *args)
+    expected = ref.apm_filter(t, x, y, m2, o2, s2, stationary, *args)
+    # THEN they keep the same events and end in the same state
+    np.testing.assert_array_equal(keep, expected)
+    assert n == expected.sum()
+    np.testing.assert_allclose(m1, m2, rtol=1e-12)
+    assert o1[0] == o2[0]
+
+
+def test_apm_stationary_update_matches_formula():
+    rng = np.random.default_rng(3)
+    cell_map, stationary = rng.random((5, 7)) * 10, rng.random((5, 7))
+    origin = np.array([1000], np.int64)
+    expected = stationary + 0.25 * (cell_map * np.exp(-(5000 - 1000) / 2000.0) - stationary)
+    apm_k.update_stationary(cell_map, origin, stationary, 5000, 1 / 2000.0, 0.25)
+    np.testing.assert_allclose(stationary, expected, rtol=1e-12)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
+def test_efast_matches_definition(seed):
+    w, h = 24, 20
+    t, x, y, p = _stream(seed, 1500, w, h, 50_000, cluster=True)
+    sae1 = np.full((2, h, w), SAE_EMPTY_US, np.int64)
+    sae2 = sae1.copy()
+    out = np.zeros(t.size, np.bool_)
+    corner_k.efast(t, x, y, p, sae1, CIRCLE3, CIRCLE4, out)
+    np.testing.assert_array_equal(out, ref.efast(t, x, y, p, sae2, CIRCLE3, CIRCLE4))
+    np.testing.assert_array_equal(sae1, sae2)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), refractory_us=st.sampled_from([0, 1000, 50_000]),
+       majority=st.booleans())
+def test_arc_star_matches_reference(seed, refractory_us, majority):
+    w, h = 24, 20
+    t, x, y, p = _stream(seed, 1500, w, h, 100_000, cluster=True)
+    sae1 = np.full((2, h, w), SAE_EMPTY_US, np.int64)
+    lat1 = sae1.copy()
+    sae2, lat2 = sae1.copy(), sae1.copy()
+    out = np.zeros(t.size, np.bool_)
+    corner_k.arc_star(t, x, y, p, sae1, lat1, CIRCLE3, CIRCLE4, refractory_us, majority, out)
+    expected = ref.arc_star(t, x, y, p, sae2, lat2, CIRCLE3, CIRCLE4, refractory_us, majority)
+    np.testing.assert_array_equal(out, expected)
+    assert out.any() or not expected.any()
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n_buf=st.integers(2, 60), min_nb=st.integers(0, 3),
+       radius=st.integers(1, 6), split=st.booleans())
+def test_corner_tracks_match_reference(seed, n_buf, min_nb, radius, split):
+    w, h = 40, 30
+    t, x, y, p = _stream(seed, 800, w, h, 200_000, cluster=True)
+    slots, cap = (2 if split else 1), n_buf + 1
+    state = dict(
+        csae=np.full((slots, h, w), -(2**62), np.int64),
+        fifo=np.full((slots, n_buf), -(2**62), np.int64), fifo_pos=np.zeros((slots, 2), np.int64),
+        tid=np.zeros((slots, cap), np.int64), tx=np.zeros((slots, cap), np.int32),
+        ty=np.zeros((slots, cap), np.int32), tt=np.zeros((slots, cap), np.int64),
+        tn=np.zeros((slots, cap), np.int32), alive=np.zeros((slots, cap), np.bool_),
+        next_id=np.ones(1, np.int64))
+    kept = np.zeros(t.size, np.bool_)
+    track_k.track_corners(t, x, y, p, split, *state.values(), min_nb, radius, kept)
+    r = ref.RefCornerTracker(w, h, n_buf, min_nb, radius, split)
+    np.testing.assert_array_equal(kept, r.feed(t, x, y, p))
+    s, k = np.nonzero(state["alive"])
+    got = sorted(zip(state["tid"][s, k].tolist(), state["tx"][s, k].tolist(),
+                     state["ty"][s, k].tolist(), state["tt"][s, k].tolist(),
+                     state["tn"][s, k].tolist(), (s if split else 0 * s).tolist(), strict=True))
+    assert got == r.snapshot()
