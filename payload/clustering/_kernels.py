@@ -3,9 +3,14 @@
 State (allocated once by :class:`payload.clustering.EventClusterer`, mutated here):
 
 - window ring of the last ``W`` events: ``ring_t``, ``ring_x``, ``ring_y``, ``ring_lab``
-  (cluster slot or -1) and ``ring_meta = [oldest index, count]``;
+  (cluster slot or -1), ``ring_link[i] = (prev, next)`` chaining each cluster's entries in a
+  doubly linked list (merges and expiries touch only that cluster's entries, not the whole
+  window), and ``ring_meta = [oldest index, count, lower bound of min t_last over clusters]``;
 - clusters by slot (capacity ``C``): ``cl_f[c] = (cx, cy)`` centre (px, integer pixel
-  coordinates), ``cl_i[c] = (n_window, n_total, t_first_us, t_last_us, uid, act_pos)``;
+  coordinates), ``cl_i[c]`` = the ``I_*`` columns (counts, times, uid, list ends, and the
+  bounding box of every member it ever had: the centre and every sample lie inside it, so an
+  event farther than the radius from that box cannot join, which skips most clusters in 4
+  compares);
 - per cluster the last ``M`` member positions ``samp[c, :, (x, y)]`` with
   ``samp_meta[c] = (len, head)``, the pool the kappa random members are drawn from;
 - the active list ``act[:n_act]`` and free stack ``free[:n_free]`` (``pool_meta``);
@@ -29,7 +34,13 @@ I_T_FIRST = 2
 I_T_LAST = 3
 I_UID = 4
 I_ACT_POS = 5  # index in act[], -1 when the slot is free
-N_CL_I = 6
+I_HEAD = 6  # first ring entry of the cluster's member list (-1 = none)
+I_TAIL = 7
+I_BX0 = 8  # all-time member box, inclusive px
+I_BY0 = 9
+I_BX1 = 10
+I_BY1 = 11
+N_CL_I = 12
 
 # counters
 K_CREATED = 0
@@ -78,6 +89,7 @@ def init_state(cl_i, samp_meta, act, free, pool_meta, ring_meta, counters):
     pool_meta[1] = cap
     ring_meta[0] = 0
     ring_meta[1] = 0
+    ring_meta[2] = -(2**62)
     for k in range(counters.shape[0]):
         counters[k] = 0
 
@@ -98,25 +110,48 @@ def _release(c, cl_i, act, free, pool_meta):
 
 
 @njit
-def _relabel(ring_lab, ring_meta, old, new):
-    w = ring_lab.shape[0]
-    i = ring_meta[0]
-    for _ in range(ring_meta[1]):
-        if ring_lab[i] == old:
-            ring_lab[i] = new
-        i += 1
-        if i == w:
-            i = 0
+def _relabel(c, new, cl_i, ring_lab, ring_link):
+    i = cl_i[c, I_HEAD]
+    while i >= 0:
+        ring_lab[i] = new
+        i = ring_link[i, 1]
 
 
 @njit
-def _pop_oldest(ring_lab, ring_meta, cl_i, act, free, pool_meta, counters):
+def _append(c, e, cl_i, ring_link):
+    tail = cl_i[c, I_TAIL]
+    ring_link[e, 0] = tail
+    ring_link[e, 1] = -1
+    if tail >= 0:
+        ring_link[tail, 1] = e
+    else:
+        cl_i[c, I_HEAD] = e
+    cl_i[c, I_TAIL] = e
+
+
+@njit
+def _unlink(c, e, cl_i, ring_link):
+    prv = ring_link[e, 0]
+    nxt = ring_link[e, 1]
+    if prv >= 0:
+        ring_link[prv, 1] = nxt
+    else:
+        cl_i[c, I_HEAD] = nxt
+    if nxt >= 0:
+        ring_link[nxt, 0] = prv
+    else:
+        cl_i[c, I_TAIL] = prv
+
+
+@njit
+def _pop_oldest(ring_lab, ring_link, ring_meta, cl_i, act, free, pool_meta, counters):
     w = ring_lab.shape[0]
     i = ring_meta[0]
     lab = ring_lab[i]
     ring_meta[0] = i + 1 if i + 1 < w else 0
     ring_meta[1] -= 1
     if lab >= 0:
+        _unlink(lab, i, cl_i, ring_link)
         cl_i[lab, I_N] -= 1
         if cl_i[lab, I_N] == 0:
             _release(lab, cl_i, act, free, pool_meta)
@@ -124,24 +159,31 @@ def _pop_oldest(ring_lab, ring_meta, cl_i, act, free, pool_meta, counters):
 
 
 @njit
-def advance_time(t_now_us, span_us, timeout_us, ring_t, ring_lab, ring_meta, cl_i, act, free,
-                 pool_meta, counters):
+def advance_time(t_now_us, span_us, timeout_us, ring_t, ring_lab, ring_link, ring_meta, cl_i,
+                 act, free, pool_meta, counters):
     """Age events out of the window and expire silent clusters as of ``t_now_us``.
 
     An event stays a member while ``t_now_us - t <= span_us``; a cluster expires when
     ``t_now_us - t_last > timeout_us`` or when its last member leaves the window.
     """
     while ring_meta[1] > 0 and t_now_us - ring_t[ring_meta[0]] > span_us:
-        _pop_oldest(ring_lab, ring_meta, cl_i, act, free, pool_meta, counters)
+        _pop_oldest(ring_lab, ring_link, ring_meta, cl_i, act, free, pool_meta, counters)
+    # t_last only grows and new clusters start at "now", so the minimum seen at the last
+    # sweep bounds today's minimum from below: no sweep is needed until it times out
+    if t_now_us - ring_meta[2] <= timeout_us:
+        return
+    t_min = t_now_us
     j = 0
     while j < pool_meta[0]:
         c = act[j]
         if t_now_us - cl_i[c, I_T_LAST] > timeout_us:
-            _relabel(ring_lab, ring_meta, c, -1)
+            _relabel(c, -1, cl_i, ring_lab, ring_link)
             _release(c, cl_i, act, free, pool_meta)
             counters[K_EXPIRED_TIMEOUT] += 1
         else:
+            t_min = min(t_min, cl_i[c, I_T_LAST])
             j += 1
+    ring_meta[2] = t_min
 
 
 @njit
@@ -156,7 +198,7 @@ def _sample_push(c, x, y, samp, samp_meta):
 
 
 @njit
-def _merge(a, b, cl_f, cl_i, samp, samp_meta, ring_lab, ring_meta, act, free, pool_meta,
+def _merge(a, b, cl_f, cl_i, samp, samp_meta, ring_lab, ring_link, act, free, pool_meta,
            counters):
     """Absorb cluster ``b`` into ``a`` (count-weighted centre, b's samples appended)."""
     na = cl_i[a, I_N]
@@ -167,13 +209,27 @@ def _merge(a, b, cl_f, cl_i, samp, samp_meta, ring_lab, ring_meta, act, free, po
     cl_i[a, I_TOTAL] += cl_i[b, I_TOTAL]
     cl_i[a, I_T_FIRST] = min(cl_i[a, I_T_FIRST], cl_i[b, I_T_FIRST])
     cl_i[a, I_T_LAST] = max(cl_i[a, I_T_LAST], cl_i[b, I_T_LAST])
+    cl_i[a, I_BX0] = min(cl_i[a, I_BX0], cl_i[b, I_BX0])
+    cl_i[a, I_BY0] = min(cl_i[a, I_BY0], cl_i[b, I_BY0])
+    cl_i[a, I_BX1] = max(cl_i[a, I_BX1], cl_i[b, I_BX1])
+    cl_i[a, I_BY1] = max(cl_i[a, I_BY1], cl_i[b, I_BY1])
     m = samp.shape[1]
     lb = samp_meta[b, 0]
     start = samp_meta[b, 1] - lb
     for k in range(lb):
         s = (start + k) % m
         _sample_push(a, samp[b, s, 0], samp[b, s, 1], samp, samp_meta)
-    _relabel(ring_lab, ring_meta, b, a)
+    # splice b's member list after a's (a has the larger or equal count: union by size)
+    _relabel(b, a, cl_i, ring_lab, ring_link)
+    hb = cl_i[b, I_HEAD]
+    if hb >= 0:
+        ta = cl_i[a, I_TAIL]
+        if ta >= 0:
+            ring_link[ta, 1] = hb
+            ring_link[hb, 0] = ta
+        else:
+            cl_i[a, I_HEAD] = hb
+        cl_i[a, I_TAIL] = cl_i[b, I_TAIL]
     _release(b, cl_i, act, free, pool_meta)
     cl_i[a, I_N] = tot
     counters[K_MERGED] += 1
@@ -181,7 +237,7 @@ def _merge(a, b, cl_f, cl_i, samp, samp_meta, ring_lab, ring_meta, act, free, po
 
 @njit
 def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
-                   ring_t, ring_x, ring_y, ring_lab, ring_meta,
+                   ring_t, ring_x, ring_y, ring_lab, ring_link, ring_meta,
                    cl_f, cl_i, samp, samp_meta, act, free, pool_meta, counters,
                    scratch, out_uid):
     """Assign each event (time-sorted ``t`` µs, ``x``/``y`` px) to a cluster.
@@ -197,13 +253,17 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
         yi = y[i]
         seq = counters[K_SEQ]
         counters[K_SEQ] = seq + 1
-        advance_time(ti, span_us, timeout_us, ring_t, ring_lab, ring_meta, cl_i, act, free,
-                     pool_meta, counters)
+        advance_time(ti, span_us, timeout_us, ring_t, ring_lab, ring_link, ring_meta, cl_i, act,
+                     free, pool_meta, counters)
         if ring_meta[1] == w:
-            _pop_oldest(ring_lab, ring_meta, cl_i, act, free, pool_meta, counters)
+            _pop_oldest(ring_lab, ring_link, ring_meta, cl_i, act, free, pool_meta, counters)
         n_match = 0
         for j in range(pool_meta[0]):
             c = act[j]
+            bd = (max(cl_i[c, I_BX0] - xi, 0, xi - cl_i[c, I_BX1])
+                  + max(cl_i[c, I_BY0] - yi, 0, yi - cl_i[c, I_BY1]))
+            if bd > radius_px:
+                continue
             d = abs(xi - cl_f[c, 0]) + abs(yi - cl_f[c, 1])
             hit = d <= radius_px
             if not hit:
@@ -235,6 +295,12 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
                 counters[K_NEXT_UID] += 1
                 cl_f[target, 0] = xi
                 cl_f[target, 1] = yi
+                cl_i[target, I_HEAD] = -1
+                cl_i[target, I_TAIL] = -1
+                cl_i[target, I_BX0] = xi
+                cl_i[target, I_BY0] = yi
+                cl_i[target, I_BX1] = xi
+                cl_i[target, I_BY1] = yi
                 samp_meta[target, 0] = 0
                 samp_meta[target, 1] = 0
                 counters[K_CREATED] += 1
@@ -256,7 +322,7 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
             for a in range(n_match):
                 c = scratch[a]
                 if c != target:
-                    _merge(target, c, cl_f, cl_i, samp, samp_meta, ring_lab, ring_meta, act,
+                    _merge(target, c, cl_f, cl_i, samp, samp_meta, ring_lab, ring_link, act,
                            free, pool_meta, counters)
         if target >= 0:
             cl_i[target, I_N] += 1
@@ -265,6 +331,10 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
             cl_f[target, 0] = alpha * cl_f[target, 0] + (1.0 - alpha) * xi
             cl_f[target, 1] = alpha * cl_f[target, 1] + (1.0 - alpha) * yi
             _sample_push(target, xi, yi, samp, samp_meta)
+            cl_i[target, I_BX0] = min(cl_i[target, I_BX0], xi)
+            cl_i[target, I_BY0] = min(cl_i[target, I_BY0], yi)
+            cl_i[target, I_BX1] = max(cl_i[target, I_BX1], xi)
+            cl_i[target, I_BY1] = max(cl_i[target, I_BY1], yi)
             counters[K_ASSIGNED] += 1
             out_uid[i] = cl_i[target, I_UID]
         else:
@@ -276,6 +346,8 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
         ring_x[head] = xi
         ring_y[head] = yi
         ring_lab[head] = target
+        if target >= 0:
+            _append(target, head, cl_i, ring_link)
         ring_meta[1] += 1
 
 

@@ -71,11 +71,22 @@ class CornerTracks:
         return CornerTracks(x, y, t)
 
 
-def _as_tracks(tracks: CornerTrackSet | None) -> CornerTracks:
+CornerInput = CornerTrackSet | np.ndarray | None
+"""Corner tracks as :class:`CornerTracks` (or any ``CornerTrackSet``), as the structured
+array of ``payload.cornertracks.CornerTracker.process``/``tracks_snapshot`` (fields ``x``,
+``y``, ``t_last_us``), or None (no tracks)."""
+
+
+def _as_tracks(tracks: CornerInput) -> CornerTracks:
     if tracks is None:
         return CornerTracks.empty()
     if isinstance(tracks, CornerTracks):
         return tracks
+    if isinstance(tracks, np.ndarray):
+        names = tracks.dtype.names or ()
+        if not {"x", "y", "t_last_us"} <= set(names):
+            raise ValueError(f"corner track array needs fields x, y, t_last_us; has {names}")
+        return CornerTracks.of(tracks["x"], tracks["y"], tracks["t_last_us"])
     return CornerTracks.of(tracks.x_px, tracks.y_px, tracks.t_last_us)
 
 
@@ -97,7 +108,8 @@ class EventClusterer:
         self._ring_x = np.zeros(w, dtype=np.int32)
         self._ring_y = np.zeros(w, dtype=np.int32)
         self._ring_lab = np.full(w, -1, dtype=np.int32)
-        self._ring_meta = np.zeros(2, dtype=np.int64)
+        self._ring_link = np.full((w, 2), -1, dtype=np.int64)
+        self._ring_meta = np.zeros(3, dtype=np.int64)
         self._cl_f = np.zeros((cap, 2), dtype=np.float64)
         self._cl_i = np.zeros((cap, K.N_CL_I), dtype=np.int64)
         self._samp = np.zeros((cap, m, 2), dtype=np.int32)
@@ -144,7 +156,7 @@ class EventClusterer:
         return out
 
     # -- processing -------------------------------------------------------------------
-    def process(self, batch: EventBatch, corner_tracks: CornerTrackSet | None = None
+    def process(self, batch: EventBatch, corner_tracks: CornerInput = None
                 ) -> list[Detection]:
         """Cluster the batch's events; return the detections of clusters active in it.
 
@@ -159,7 +171,8 @@ class EventClusterer:
             y = np.ascontiguousarray(ev["y"], dtype=np.int32)
             labels = np.empty(n, dtype=np.int64)
             cfg = self.cfg
-            args = (self._ring_t, self._ring_x, self._ring_y, self._ring_lab, self._ring_meta,
+            args = (self._ring_t, self._ring_x, self._ring_y, self._ring_lab, self._ring_link,
+                    self._ring_meta,
                     self._cl_f, self._cl_i, self._samp, self._samp_meta, self._act, self._free,
                     self._pool_meta, self._counters)
             if n:
@@ -169,7 +182,7 @@ class EventClusterer:
             # silence is information: clusters expire at the batch end even with no events
             K.advance_time(int(batch.t_end_us), int(cfg.window_span_us),
                            int(cfg.cluster_timeout_us), self._ring_t, self._ring_lab,
-                           self._ring_meta, self._cl_i, self._act, self._free,
+                           self._ring_link, self._ring_meta, self._cl_i, self._act, self._free,
                            self._pool_meta, self._counters)
             self.last_labels = labels
             dets = self._detections(batch, _as_tracks(corner_tracks))

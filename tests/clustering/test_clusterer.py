@@ -179,3 +179,16 @@ def test_constructor_uses_config_capacities():
     cfg = ClusterConfig(window_events=64, max_clusters=8, sample_size=2)
     clu = EventClusterer(cfg, SENSOR)
     assert clu._ring_t.shape == (64,) and clu._samp.shape == (8, 2, 2)
+
+
+def test_accepts_corner_tracker_structured_array():
+    # the layout of payload.cornertracks.TRACK_DTYPE (id, x, y, t_last_us, n_updates, polarity)
+    dt = np.dtype([("id", "<i8"), ("x", "<i2"), ("y", "<i2"), ("t_last_us", "<i8"),
+                   ("n_updates", "<i4"), ("polarity", "u1")])
+    arr = np.zeros(2, dt)
+    arr["x"], arr["y"], arr["t_last_us"] = [60, 300], [60, 20], [9_000, 9_000]
+    ev = events_of(blob(60, 60, 300, 0, 10_000, 1), blob(250, 180, 300, 0, 10_000, 2))
+    dets = EventClusterer(CFG, SENSOR).process(batch(ev, 0, 10_000), arr)
+    assert len(dets) == 1 and contains(dets[0], 60, 60)
+    with pytest.raises(ValueError, match="t_last_us"):
+        EventClusterer(CFG, SENSOR).process(batch(ev, 0, 10_000), np.zeros(2, [("x", "i2")]))
