@@ -49,11 +49,23 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
     """
     rows, cols = cell_map.shape
     n_kept = 0
+    t_prev = np.int64(-(2**62))
+    w = 0.0
+    # Scalars live in locals: LLVM cannot prove the state arrays do not alias cell_map, so
+    # reading them through memory would reload them after every add.
+    origin = origin_us[0]
+    total = map_sum[0]
+    one_minus_omega = 1.0 - omega
     for i in range(t.shape[0]):
         ti = t[i]
-        if ti - origin_us[0] > horizon_us:
-            rescale_map(cell_map, origin_us, map_sum, ti, inv_tau_per_us)
-        w = math.exp((ti - origin_us[0]) * inv_tau_per_us)
+        if ti != t_prev:  # at 12 Mev/s a dozen events share each µs: one exp per µs
+            if ti - origin > horizon_us:
+                map_sum[0] = total
+                rescale_map(cell_map, origin_us, map_sum, ti, inv_tau_per_us)
+                origin = origin_us[0]
+                total = map_sum[0]
+            w = math.exp((ti - origin) * inv_tau_per_us)
+            t_prev = ti
         cx = x[i] // cell_px
         cy = y[i] // cell_px
         c0 = max(cx - radius_cells, 0)
@@ -63,13 +75,13 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
         for r in range(r0, r1 + 1):
             for c in range(c0, c1 + 1):
                 cell_map[r, c] += w
-        map_sum[0] += w * ((c1 - c0 + 1) * (r1 - r0 + 1))
+        total += w * ((c1 - c0 + 1) * (r1 - r0 + 1))
         # D in scaled units: the scene term is already scaled, the per-cell terms are not.
-        expected = gain_per_cell * map_sum[0] + (floor_count
-                                                 + stationary_gain * stationary[cy, cx]) * w
-        k = cell_map[cy, cx] * (1.0 - omega) > omega * expected
+        expected = gain_per_cell * total + (floor_count + stationary_gain * stationary[cy, cx]) * w
+        k = cell_map[cy, cx] * one_minus_omega > omega * expected
         keep[i] = k
         n_kept += k
+    map_sum[0] = total
     return n_kept
 
 

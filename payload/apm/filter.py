@@ -67,9 +67,9 @@ class ApmFilter:
             self._keep = np.empty(max(n, 2 * self._keep.shape[0]), dtype=np.bool_)
         keep = self._keep[:n]
         if n:
+            # Strided field views go straight in: copying them would cost more than the map.
             _kernels.apm_filter(
-                np.ascontiguousarray(ev["t"]), np.ascontiguousarray(ev["x"]),
-                np.ascontiguousarray(ev["y"]), self._map, self._origin_us, self._sum,
+                ev["t"], ev["x"], ev["y"], self._map, self._origin_us, self._sum,
                 self._stationary, keep, self.cfg.cell_px, self.cfg.window_cells,
                 self._inv_tau, self._horizon_us, self.cfg.omega, self._gain_per_cell,
                 self._floor_count, self.cfg.stationary_gain)
@@ -95,7 +95,7 @@ class ApmFilter:
     def process(self, batch: EventBatch) -> EventBatch:
         with self.stats.timed() as io:
             keep = self.mask(batch)
-            out = batch.with_events(batch.events[keep])
+            out = batch.with_events(np.compress(keep, batch.events))  # 2x faster than [keep]
             n_in, n_out = len(batch), len(out)
             io[:] = [n_in, n_out]
         self.stats.drop("apm_low_priority", n_in - n_out)
