@@ -127,10 +127,10 @@ def decode_evt3(words, start, state, out, n_out, width, height, strict):  # prag
             elif have_y == 0:
                 state[S_NO_TIME] += 1
             else:
-                out[n_out].t = t
-                out[n_out].x = x
-                out[n_out].y = y
-                out[n_out].p = (w >> 11) & 1
+                out[n_out]["t"] = t
+                out[n_out]["x"] = x
+                out[n_out]["y"] = y
+                out[n_out]["p"] = (w >> 11) & 1
                 n_out += 1
         elif typ == 0x3:  # VECT_BASE_X
             bx = w & 0x7FF
@@ -157,10 +157,10 @@ def decode_evt3(words, start, state, out, n_out, width, height, strict):  # prag
                         if xx >= width or y >= height:
                             state[S_OUT_OF_RANGE] += 1
                         else:
-                            out[n_out].t = t
-                            out[n_out].x = xx
-                            out[n_out].y = y
-                            out[n_out].p = pol
+                            out[n_out]["t"] = t
+                            out[n_out]["x"] = xx
+                            out[n_out]["y"] = y
+                            out[n_out]["p"] = pol
                             n_out += 1
             bx += nbits
         elif typ == 0xA:  # EXT_TRIGGER
@@ -221,10 +221,10 @@ def decode_evt2(words, start, state, out, n_out, width, height, strict):  # prag
                     state[S_OUT_OF_RANGE] += 1
                 else:
                     t = max(t, base + (th << 6) + ((w >> 22) & 0x3F))  # monotonic, as EVT3
-                    out[n_out].t = t
-                    out[n_out].x = x
-                    out[n_out].y = y
-                    out[n_out].p = typ
+                    out[n_out]["t"] = t
+                    out[n_out]["x"] = x
+                    out[n_out]["y"] = y
+                    out[n_out]["p"] = typ
                     n_out += 1
         elif typ == 0xA:  # EXT_TRIGGER
             state[S_TRIGGERS] += 1

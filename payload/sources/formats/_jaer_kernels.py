@@ -126,10 +126,10 @@ def decode_aedat2(buf, n_rec, layout, width, height, strict, state, out):  # pra
                 break
             state[J_OUT] += 1
             continue
-        out[n].t = base + ts
-        out[n].x = x
-        out[n].y = y
-        out[n].p = p
+        out[n]["t"] = base + ts
+        out[n]["x"] = x
+        out[n]["y"] = y
+        out[n]["p"] = p
         n += 1
     state[J_BASE] = base
     state[J_LAST] = last
@@ -186,10 +186,10 @@ def decode_aedat31(buf, start, width, height, state, out, n_out):  # pragma: no 
             if x >= width or y >= height:
                 bad_at = e
                 break
-            out[n].t = tbase + (_le32(buf, e + 4) & 0x7FFFFFFF)
-            out[n].x = x
-            out[n].y = y
-            out[n].p = (data >> 1) & 1
+            out[n]["t"] = tbase + (_le32(buf, e + 4) & 0x7FFFFFFF)
+            out[n]["x"] = x
+            out[n]["y"] = y
+            out[n]["p"] = (data >> 1) & 1
             n += 1
         n_out = n  # events before a bad one in the same packet are kept
         if bad_at >= 0:
