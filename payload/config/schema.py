@@ -297,6 +297,57 @@ class CornerTrackConfig:
                                 "reference keeps them until the next accepted corner)")
 
 
+class NoiseFilterKind(str, Enum):
+    """Software noise filter applied to live camera events (dv-processing)."""
+
+    NONE = "none"
+    BACKGROUND_ACTIVITY = "background_activity"  # drop events with no recent neighbour
+    FAST_DECAY = "fast_decay"  # neighbourhood activity with exponential decay
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Live DAVIS346 / DVXplorer through dv-processing. Bias values of -1 keep the device
+    default (libcaer's defaults suit indoor use; configs/davis346_drone.toml sets outdoor ones)."""
+
+    serial: str = param("", doc="open this serial number; empty = first camera discovered")
+    bias_diff_coarse: int = param(-1, lo=-1, hi=7, doc="DAVIS346 DiffBn coarse: contrast reference")
+    bias_diff_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 DiffBn fine")
+    bias_on_coarse: int = param(-1, lo=-1, hi=7,
+                                doc="DAVIS346 OnBn coarse: higher = fewer ON events (less noise)")
+    bias_on_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 OnBn fine")
+    bias_off_coarse: int = param(-1, lo=-1, hi=7,
+                                 doc="DAVIS346 OffBn coarse: lower = fewer OFF events")
+    bias_off_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 OffBn fine")
+    bias_refr_coarse: int = param(-1, lo=-1, hi=7, doc="DAVIS346 RefrBp coarse: pixel dead time")
+    bias_refr_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 RefrBp fine")
+    hw_background_activity_us: int = param(
+        0, lo=0, hi=1_000_000,
+        doc="DAVIS on-chip background-activity filter window (250 µs steps); 0 = off")
+    hw_refractory_us: int = param(
+        0, lo=0, hi=1_000_000, doc="DAVIS on-chip refractory filter (250 µs steps); 0 = off")
+    dvx_contrast_on: int = param(-1, lo=-1, hi=255,
+                                 doc="DVXplorer ON contrast threshold; -1 = device default")
+    dvx_contrast_off: int = param(-1, lo=-1, hi=255,
+                                  doc="DVXplorer OFF contrast threshold; -1 = device default")
+    noise_filter: NoiseFilterKind = param(
+        NoiseFilterKind.NONE, doc="software filter; the APM stage already rejects most noise")
+    noise_filter_window_us: int = param(
+        2_000, lo=100, hi=1_000_000,
+        doc="background-activity window / fast-decay half-life (dv default 2 ms)")
+    poll_sleep_s: float = param(0.0005, lo=0.0, hi=0.1,
+                                doc="sleep when no packet is ready (USB packets come every ~1 ms)")
+    stall_timeout_s: float = param(
+        0.0, lo=0.0, hi=60.0,
+        doc="no events for this long = disconnected; 0 = off (a dark, still scene is quiet)")
+    reconnect_initial_s: float = param(0.5, lo=0.01, hi=60.0,
+                                       doc="first re-open delay after a disconnect")
+    reconnect_max_s: float = param(8.0, lo=0.01, hi=600.0,
+                                   doc="back-off ceiling: doubling delays stop here")
+    reconnect_max_attempts: int = param(0, lo=0, hi=1_000_000,
+                                        doc="give up after this many failed re-opens; 0 = never")
+
+
 @dataclass(frozen=True)
 class PayloadConfig:
     """Root of the configuration tree."""
@@ -312,3 +363,4 @@ class PayloadConfig:
     corner_tracks: CornerTrackConfig = section(CornerTrackConfig)
     clustering: ClusterConfig = section(ClusterConfig)
     scoring: ScoringConfig = section(ScoringConfig)
+    camera: CameraConfig = section(CameraConfig)

@@ -1,0 +1,266 @@
+"""Live event camera (iniVation DAVIS346 / DVXplorer) through dv-processing.
+
+``CameraSource(cfg)`` discovers the cameras (``dv_processing.io.camera.discover()``; a bare
+``open()`` with none attached raises ``IndexError``), opens the one named by
+``camera.serial`` or the first, applies the biases / on-chip filters of
+:class:`~payload.config.schema.CameraConfig`, and yields :class:`EventBatch` es with the
+sensor's own resolution. Timestamps are the device's µs (dv-processing adds the Unix-epoch
+offset, so they are wall-clock aligned).
+
+Disconnects: a read that raises, a device that stops running, or (optional) no events for
+``stall_timeout_s`` count as a disconnect. It is logged, counted (``counters``), and the
+camera is re-opened with doubling back-off while the iteration goes on: during the outage
+empty batches covering the elapsed wall time are yielded so the pipeline keeps ticking
+(health, telemetry). Events older than the last delivered batch after a re-open are counted
+as ``stale_after_reopen`` and dropped. The disconnect path is tested with an injected fake
+device (``device_factory``), since no camera is attached to the test machines.
+"""
+
+from __future__ import annotations
+
+import datetime
+import logging
+import time
+from collections.abc import Callable, Iterator
+from typing import Any, Protocol
+
+import numpy as np
+
+from payload.config.schema import CameraConfig, NoiseFilterKind
+from payload.errors import CameraError
+from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
+from payload.records import RecordingInfo
+
+log = logging.getLogger(__name__)
+
+
+class CameraDevice(Protocol):
+    """What the source needs from a device (dv-processing camera or a test fake)."""
+
+    name: str
+    width_px: int
+    height_px: int
+
+    def read(self) -> EventArray | None:
+        """Next packet of events (EVENT_DTYPE, sorted), or None when none is ready."""
+
+    def is_running(self) -> bool: ...
+
+    def close(self) -> None: ...
+
+
+def _discover() -> list[Any]:
+    try:
+        import dv_processing as dv
+    except ImportError as exc:
+        raise CameraError(f"dv-processing is not installed ({exc}); pip install dv-processing") \
+            from None
+    return list(dv.io.camera.discover())
+
+
+class DvCamera:
+    """A dv-processing camera with the config's biases and filters applied."""
+
+    def __init__(self, cfg: CameraConfig) -> None:
+        import dv_processing as dv
+
+        found = _discover()
+        if not found:
+            raise CameraError(
+                "no event camera found: dv_processing.io.camera.discover() lists none "
+                "(check the USB cable, power, and the iniVation udev rules)")
+        if cfg.serial:
+            match = [d for d in found if getattr(d, "serialNumber", "") == cfg.serial]
+            if not match:
+                have = ", ".join(str(getattr(d, "serialNumber", d)) for d in found)
+                raise CameraError(f"camera serial {cfg.serial!r} not found; attached: {have}")
+            desc = match[0]
+        else:
+            desc = found[0]
+        try:
+            cam = dv.io.camera.open(desc)
+        except (IndexError, RuntimeError) as exc:
+            raise CameraError(f"camera {desc} found but cannot be opened: {exc}") from None
+        self._cam = cam
+        res = cam.getEventResolution()
+        if res is None:
+            raise CameraError(f"camera {cam.getCameraName()} has no event stream")
+        self.name = str(cam.getCameraName())
+        self.width_px, self.height_px = int(res[0]), int(res[1])
+        _apply_settings(cam, cfg)
+        self._filter: Any = None
+        window = datetime.timedelta(microseconds=cfg.noise_filter_window_us)
+        if cfg.noise_filter is NoiseFilterKind.BACKGROUND_ACTIVITY:
+            self._filter = dv.noise.BackgroundActivityNoiseFilter(res, window)
+        elif cfg.noise_filter is NoiseFilterKind.FAST_DECAY:
+            self._filter = dv.noise.FastDecayNoiseFilter(res, window)
+        self.filtered_events = 0
+
+    def read(self) -> EventArray | None:
+        store = self._cam.getNextEventBatch()
+        if store is None or store.isEmpty():
+            return None
+        if self._filter is not None:
+            n_in = store.size()
+            self._filter.accept(store)
+            store = self._filter.generateEvents()
+            self.filtered_events += n_in - store.size()
+        arr = store.numpy()
+        # dv's (timestamp, x, y, polarity) has EVENT_DTYPE's layout: reinterpret, no copy
+        return np.ascontiguousarray(arr).view(EVENT_DTYPE)
+
+    def is_running(self) -> bool:
+        return bool(self._cam.isRunning())
+
+    def close(self) -> None:
+        self._cam = None
+
+
+def _apply_settings(cam: Any, cfg: CameraConfig) -> None:
+    """Biases and on-chip filters for the model the camera turns out to be."""
+    import dv_processing as dv
+
+    if isinstance(cam, dv.io.camera.DAVIS):
+        cf = dv.io.camera.DAVIS.Davis346BiasCF
+        for bias, coarse, fine in (
+            (cf.Diff, cfg.bias_diff_coarse, cfg.bias_diff_fine),
+            (cf.On, cfg.bias_on_coarse, cfg.bias_on_fine),
+            (cf.Off, cfg.bias_off_coarse, cfg.bias_off_fine),
+            (cf.Refractory, cfg.bias_refr_coarse, cfg.bias_refr_fine),
+        ):
+            if coarse >= 0 and fine >= 0:
+                cam.setDavis346BiasCoarseFine(bias, coarse, fine)
+        if cfg.hw_background_activity_us:
+            cam.setBackgroundActivityFilter(max(1, cfg.hw_background_activity_us // 250))
+        if cfg.hw_refractory_us:
+            cam.setRefractoryPeriodFilter(max(1, cfg.hw_refractory_us // 250))
+    elif isinstance(cam, dv.io.camera.DVXplorer):
+        if cfg.dvx_contrast_on >= 0:
+            cam.setContrastThresholdOn(cfg.dvx_contrast_on)
+        if cfg.dvx_contrast_off >= 0:
+            cam.setContrastThresholdOff(cfg.dvx_contrast_off)
+
+
+class CameraSource:
+    """Live events as a :class:`~payload.sources.base.Source` (see the module docstring)."""
+
+    def __init__(
+        self,
+        cfg: CameraConfig | None = None,
+        device_factory: Callable[[CameraConfig], CameraDevice] | None = None,
+        clock_us: Callable[[], int] = lambda: time.time_ns() // 1000,
+        sleep: Callable[[float], None] = time.sleep,
+    ) -> None:
+        self.cfg = cfg or CameraConfig()
+        self._factory: Callable[[CameraConfig], CameraDevice] = device_factory or DvCamera
+        self._clock_us = clock_us
+        self._sleep = sleep
+        self._dev: CameraDevice | None = self._factory(self.cfg)
+        dev = self._dev
+        self._sensor = Sensor(dev.width_px, dev.height_px, dev.name)
+        self._info = RecordingInfo(source_kind="camera", sensor_name=dev.name,
+                                   width_px=dev.width_px, height_px=dev.height_px)
+        self.counters: dict[str, int] = {"disconnects": 0, "reopen_attempts": 0, "reopens": 0,
+                                         "stale_after_reopen": 0}
+        self._closed = False
+        self._t_end: int | None = None  # end of the last delivered batch
+
+    @property
+    def sensor(self) -> Sensor:
+        return self._sensor
+
+    @property
+    def info(self) -> RecordingInfo:
+        return self._info
+
+    def _disconnected(self, why: str) -> None:
+        self.counters["disconnects"] += 1
+        log.warning("camera %s disconnected (%s); re-opening with back-off", self._sensor.name,
+                    why)
+        if self._dev is not None:
+            try:
+                self._dev.close()
+            except Exception:  # a dead device may fail to close; it is being replaced
+                log.debug("closing the dead camera failed", exc_info=True)
+        self._dev = None
+
+    def _reopen(self, t_end: int) -> Iterator[EventBatch]:
+        """Re-open with doubling delays; yields empty batches for the outage."""
+        delay = self.cfg.reconnect_initial_s
+        failures = 0
+        while not self._closed:
+            self._sleep(delay)
+            now = self._clock_us()
+            if now > t_end:
+                yield EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_end, now)
+                t_end = now
+            self.counters["reopen_attempts"] += 1
+            try:
+                dev = self._factory(self.cfg)
+            except CameraError as exc:
+                failures += 1
+                limit = self.cfg.reconnect_max_attempts
+                if limit and failures >= limit:
+                    raise CameraError(f"camera lost and not re-opened after {failures} "
+                                      f"attempts: {exc}") from None
+                log.info("camera re-open failed (%s); next try in %.2f s", exc, delay)
+                delay = min(delay * 2, self.cfg.reconnect_max_s)
+                continue
+            if (dev.width_px, dev.height_px) != (self._sensor.width_px, self._sensor.height_px):
+                dev.close()
+                raise CameraError(f"re-opened camera is {dev.width_px}x{dev.height_px}, the "
+                                  f"run started with {self._sensor.width_px}x"
+                                  f"{self._sensor.height_px}")
+            self._dev = dev
+            self.counters["reopens"] += 1
+            log.warning("camera %s re-opened after %d attempt(s)", dev.name, failures + 1)
+            self._t_end = t_end
+            return
+
+    def __iter__(self) -> Iterator[EventBatch]:
+        self._t_end = None
+        last_event_wall = time.monotonic()
+        while not self._closed:
+            if self._dev is None:
+                yield from self._reopen(self._t_end if self._t_end is not None
+                                        else self._clock_us())
+                last_event_wall = time.monotonic()
+                continue
+            try:
+                ev = self._dev.read()
+                running = self._dev.is_running()
+            except Exception as exc:  # USB errors surface as RuntimeError or worse
+                self._disconnected(f"read failed: {exc}")
+                continue
+            if ev is None or len(ev) == 0:
+                if not running:
+                    self._disconnected("device stopped running")
+                elif (self.cfg.stall_timeout_s
+                      and time.monotonic() - last_event_wall > self.cfg.stall_timeout_s):
+                    self._disconnected(f"no events for {self.cfg.stall_timeout_s} s")
+                else:
+                    self._sleep(self.cfg.poll_sleep_s)
+                continue
+            last_event_wall = time.monotonic()
+            if self._t_end is not None and int(ev["t"][0]) < self._t_end:
+                keep = ev["t"] >= self._t_end
+                self.counters["stale_after_reopen"] += int(len(ev) - keep.sum())
+                ev = ev[keep]
+                if not len(ev):
+                    continue
+            t0 = int(ev["t"][0]) if self._t_end is None else self._t_end
+            t1 = int(ev["t"][-1]) + 1
+            self._t_end = t1
+            yield EventBatch(ev, self._sensor, t0, t1)
+
+    def close(self) -> None:
+        self._closed = True
+        if self._dev is not None:
+            self._dev.close()
+            self._dev = None
+
+    def __enter__(self) -> CameraSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
