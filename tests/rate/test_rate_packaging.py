@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -90,7 +92,7 @@ def test_fixed_packages_have_the_fixed_span_and_keep_every_event() -> None:
     out = [p for b in src for p in pk.process(b)] + pk.flush()
     assert [p.span_us for p in out[:-1]] == [5_000] * 10
     assert sum(len(p) for p in out) == sum(len(b) for b in src)
-    for a, b in zip(out, out[1:], strict=False):
+    for a, b in itertools.pairwise(out):
         assert a.t_end_us == b.t_begin_us
 
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -31,7 +33,7 @@ def test_slices_tile_time_and_keep_every_event(n, in_span, span, count, mode, se
     out = list(slice_batches(src, mode, span, count))
     for b in out:
         b.validate()
-    for a, b in zip(out, out[1:], strict=False):
+    for a, b in itertools.pairwise(out):
         assert a.t_end_us == b.t_begin_us
     got = concat_events([b.events for b in out]) if out else ev[:0]
     assert np.array_equal(got, ev)
