@@ -117,7 +117,7 @@ class RosbagSource(FileSource):
                     conns = [c for c in conns if c.topic == topic]
                 if not conns:
                     have = sorted({f"{c.topic} ({c.msgtype})" for c in reader.connections})
-                    want = f"topic {topic!r}" if topic else "an event topic"
+                    want = f"topic {topic!r}" if topic else "event topic"
                     raise SourceError(
                         f"{self.path}: no {want} of types {', '.join(SUPPORTED_TYPES)}; "
                         f"the bag has: {', '.join(have) or 'no topics'}")
