@@ -248,13 +248,13 @@ class ApmConfig:
                           doc="exponential memory; 30 ms spans one 25-40 Hz vibration cycle")
     omega: float = param(0.5, lo=0.0, hi=1.0,
                          doc="keep when Omega > omega; 0.5 = window count above the expected count")
-    background_gain: float = param(3.0, lo=0.0, hi=1000.0,
+    background_gain: float = param(1.5, lo=0.0, hi=1000.0,
                                    doc="ego-motion background fires everywhere; a target must be "
                                        "this many times denser than the scene mean")
-    floor_hz_per_px: float = param(2.0, lo=0.0, hi=10_000.0,
+    floor_hz_per_px: float = param(1.0, lo=0.0, hi=10_000.0,
                                    doc="absolute floor so a quiet scene's noise (0.3 Hz/px day, "
                                        "3.5 night) never passes just because nothing else fires")
-    stationary_gain: float = param(1.5, lo=0.0, hi=1000.0,
+    stationary_gain: float = param(1.0, lo=0.0, hi=1000.0,
                                    doc="vibration/hover fire the same texture edges again and "
                                        "again: a cell must beat this times its own slow average")
     stationary_us: int = param(2_000_000, lo=10_000, hi=100_000_000,

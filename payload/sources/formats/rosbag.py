@@ -24,6 +24,7 @@ after the events of every earlier message.
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Iterator
 from pathlib import Path
@@ -64,8 +65,10 @@ _ROS1_MAGIC = b"#ROSBAG V2.0"
 _MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
+@functools.cache
 def typestore() -> Any:
-    """A ROS 2 Humble typestore plus the event message types (ROS 2 bags often lack them)."""
+    """A ROS 2 Humble typestore plus the event message types (ROS 2 bags often lack them).
+    Built once per process: generating its ~300 message classes costs ~0.1 s."""
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
@@ -80,9 +83,50 @@ def _is_ros1(path: Path) -> bool:
     return path.is_file() and path.read_bytes()[:12] == _ROS1_MAGIC
 
 
-def _bag_path(path: Path) -> Path:
-    """rosbags opens a ROS 2 bag by directory; a lone .db3/.mcap is opened as given."""
-    return path
+class _Ros2Bag:
+    """rosbags' ROS 2 reader with the shared typestore (AnyReader would rebuild a typestore
+    on every open, ~0.1 s: most of the time for a small bag)."""
+
+    def __init__(self, path: Path, store: Any) -> None:
+        from rosbags.rosbag2 import Reader
+
+        self._reader = Reader(path)
+        self._store = store
+
+    def __enter__(self) -> _Ros2Bag:
+        self._reader.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._reader.close()
+
+    @property
+    def connections(self) -> list[Any]:
+        return list(self._reader.connections)
+
+    @property
+    def start_time(self) -> int:
+        return int(self._reader.start_time)
+
+    @property
+    def end_time(self) -> int:
+        return int(self._reader.end_time)
+
+    def messages(self, conns: list[Any]) -> Iterator[tuple[Any, int, bytes]]:
+        return self._reader.messages(connections=conns)  # type: ignore[no-any-return]
+
+    def deserialize(self, raw: bytes, msgtype: str) -> Any:
+        return self._store.deserialize_cdr(raw, msgtype)
+
+
+def _open_bag(path: Path, ros1: bool, store: Any) -> Any:
+    """A context-managed reader: ROS 1 through AnyReader (types from the bag's own message
+    definitions, whose std_msgs/Header has ROS 1's seq), ROS 2 through ``_Ros2Bag``."""
+    if ros1:
+        from rosbags.highlevel import AnyReader
+
+        return AnyReader([path], default_typestore=store)
+    return _Ros2Bag(path, store)
 
 
 def _header_end(buf: np.ndarray) -> int:
@@ -106,12 +150,10 @@ class RosbagSource(FileSource):
     def __init__(self, path: str | Path, topic: str | None = None, width: int | None = None,
                  height: int | None = None) -> None:
         super().__init__(path)
-        from rosbags.highlevel import AnyReader
-
         self._ros1 = _is_ros1(self.path)
         self._store = typestore()
         try:
-            with AnyReader([_bag_path(self.path)], default_typestore=self._store) as reader:
+            with _open_bag(self.path, self._ros1, self._store) as reader:
                 conns = [c for c in reader.connections if c.msgtype in SUPPORTED_TYPES]
                 if topic is not None:
                     conns = [c for c in conns if c.topic == topic]
@@ -206,15 +248,13 @@ class RosbagSource(FileSource):
         return cls(self._sensor.width_px, self._sensor.height_px, strict=False)
 
     def _chunks(self) -> Iterator[EventArray]:
-        from rosbags.highlevel import AnyReader
-
         self.counters.clear()
         evt = self._make_evt_decoder() if self.encoding in ("evt3", "evt2") else None
         parts: list[EventArray] = []
         n_pending = 0
         w, h = self._sensor.width_px, self._sensor.height_px
         index = -1
-        with AnyReader([_bag_path(self.path)], default_typestore=self._store) as reader:
+        with _open_bag(self.path, self._ros1, self._store) as reader:
             conns = [c for c in reader.connections if c.topic == self.topic]
             it = reader.messages(conns)
             while True:
