@@ -47,6 +47,6 @@ def decode_nmnist(
         out_x[k] = raw[b]
         out_y[k] = y
         out_p[k] = raw[b + 2] >> 7
-        prev_t_us = t
+        prev_t_us = int(t)
         k += 1
     return k, n_rec, t_offset_us, prev_t_us

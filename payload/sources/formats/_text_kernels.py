@@ -95,7 +95,7 @@ def parse_text_block(
             seen_dot = False
             any_digit = False
             while pos < n:
-                d = buf[pos]
+                d = np.int64(buf[pos])  # signed: uint8 arithmetic would wrap (no-JIT mode)
                 if d == 46:  # '.'
                     if seen_dot:
                         break
@@ -129,7 +129,7 @@ def parse_text_block(
                 edig = 0
                 while pos < n and 48 <= buf[pos] <= 57:
                     if e < 1000:
-                        e = e * 10 + (buf[pos] - 48)
+                        e = e * 10 + (np.int64(buf[pos]) - 48)
                     pos += 1
                     edig += 1
                 if edig == 0:
