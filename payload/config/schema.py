@@ -349,6 +349,263 @@ class CameraConfig:
 
 
 @dataclass(frozen=True)
+class TrackingConfig:
+    """Multi-target Kalman tracker (issue 5): noise model, gating, lifecycle.
+
+    Pixel values are for the default DAVIS346 + 6 mm lens at 20-30 m (6-9 cm/px): a walker
+    moves ~25 px/s, a car up to ~150 px/s. "Updates" are tracker calls (one per package).
+    """
+
+    q_accel_px_s2: float = param(100.0, lo=0.1, hi=100_000.0,
+                                 doc="white-acceleration std: a walker's 1-2 m/s^2 turns are "
+                                     "16-33 px/s^2, plus image acceleration from patrol turns "
+                                     "and vibration the CV model cannot separate")
+    r_floor_px: float = param(1.0, lo=0.01, hi=100.0,
+                              doc="centroid noise floor: pixel quantisation of a few-px cluster")
+    r_box_fraction: float = param(0.15, lo=0.0, hi=2.0,
+                                  doc="centroid wanders by ~1/6 of the box as parts of the "
+                                      "target fire (legs, shadow edge)")
+    init_speed_sigma_px_s: float = param(100.0, lo=0.1, hi=10_000.0,
+                                         doc="unknown initial speed: a car at 6 m/s is "
+                                             "~100 px/s at 6 cm/px")
+    gate_probability: float = param(0.999, lo=0.5, hi=0.999999,
+                                    doc="chi-square(2) gate keeps a true detection this often "
+                                        "(0.999 -> d2 <= 13.8)")
+    confirm_hits: int = param(5, lo=1, hi=100,
+                              doc="M of N: with 5 random detections per update over a DAVIS346 "
+                                  "image a clutter hit in one fresh gate has p ~ 2 %, so 5 of 8 "
+                                  "confirms clutter with p ~ 1e-5 per tentative track")
+    confirm_window: int = param(8, lo=1, hi=1000,
+                                doc="N updates a tentative track has to collect its M hits; "
+                                    "then it is deleted (tentative_expired)")
+    coast_after_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                doc="a confirmed track without a hit for this long coasts; "
+                                    "the clusterer republishes a live target every package")
+    coast_timeout_us: int = param(1_000_000, lo=10_000, hi=60_000_000,
+                                  doc="coasting tracks are deleted after this long unsupported: "
+                                      "a walker hidden 1 s moves ~1.5 m, the predicted gate "
+                                      "(q t^2/2 = 50 px) still separates most targets")
+    exit_margin_px: float = param(0.0, lo=-100.0, hi=1000.0,
+                                  doc="delete a track whose predicted centre is this far "
+                                      "outside the image (left_image)")
+    max_tracks: int = param(64, lo=1, hi=10_000,
+                            doc="capacity; births beyond it are counted drops (track_capacity)")
+    birth_min_score: float = param(0.0, lo=0.0, hi=1.0,
+                                   doc="detections below this score update tracks but never "
+                                       "start one")
+
+    def __post_init__(self) -> None:
+        if self.confirm_hits > self.confirm_window:
+            raise ConfigError("tracking.confirm_hits",
+                              f"must be <= tracking.confirm_window ({self.confirm_window})")
+        if self.coast_after_us > self.coast_timeout_us:
+            raise ConfigError("tracking.coast_after_us",
+                              f"must be <= tracking.coast_timeout_us ({self.coast_timeout_us})")
+
+
+@dataclass(frozen=True)
+class TrackCheckConfig:
+    """Tracking checker (seed 000): event support of each confirmed track, every package."""
+
+    enabled: bool = param(True, doc="false keeps every confirmed track healthy (ablation)")
+    margin_px: float = param(4.0, lo=0.0, hi=200.0,
+                             doc="count events in the predicted box dilated by this: the box "
+                                 "lags the target by up to one package of motion")
+    rate_alpha: float = param(0.1, lo=0.001, hi=1.0,
+                              doc="EMA weight of the newest judged window in the expected "
+                                  "event rate; ~10 windows of memory")
+    min_ratio: float = param(0.2, lo=0.0, hi=1.0,
+                             doc="fail when the window has fewer than this share of the "
+                                 "expected events: a target at 1/5 of its own usual rate has "
+                                 "stopped or was lost")
+    min_expected_events: float = param(20.0, lo=1.0, hi=1e6,
+                                       doc="accumulate packages until 20 events are expected: "
+                                           "a Poisson count of 20 falls below 4 with p < 1e-4")
+    warmup_us: int = param(50_000, lo=0, hi=10_000_000,
+                           doc="learn the expected rate this long after confirmation before "
+                               "judging")
+
+
+@dataclass(frozen=True)
+class GeolocationConfig:
+    """Ray to ground plane geolocation and its 95 % horizontal accuracy (issue 5 item 4).
+
+    Sigma defaults describe a small multirotor with GNSS (no RTK), EKF attitude and a
+    factory-calibrated camera mount; simulator runs with exact telemetry can set them lower.
+    """
+
+    target_height_m: float = param(0.8, lo=0.0, hi=10.0,
+                                   doc="height of the box centre above the ground: a 1.75 m "
+                                       "person's is 0.88 m, a 1.5 m car's 0.75 m")
+    target_height_sigma_m: float = param(0.4, lo=0.0, hi=10.0,
+                                         doc="crouching people to vans: 0.4-1.2 m centres")
+    pixel_sigma_floor_px: float = param(0.5, lo=0.0, hi=100.0,
+                                        doc="added to the track's position std: box centre vs "
+                                            "target centre offset of event boxes")
+    attitude_sigma_deg: float = param(0.5, lo=0.0, hi=20.0,
+                                      doc="roll/pitch: EKF attitude ~0.2 deg plus vibration the "
+                                          "50 Hz telemetry does not resolve plus mount error")
+    yaw_sigma_deg: float = param(2.0, lo=0.0, hi=45.0,
+                                 doc="compass heading near motors and power lines")
+    position_sigma_m: float = param(1.0, lo=0.0, hi=100.0,
+                                    doc="GNSS horizontal 1-sigma per axis without RTK")
+    altitude_sigma_m: float = param(0.5, lo=0.0, hi=100.0,
+                                    doc="height above ground: baro drift / rangefinder")
+    velocity_baseline_us: int = param(200_000, lo=1_000, hi=10_000_000,
+                                      doc="ground velocity from two fixes this far apart along "
+                                          "the track's image velocity: averages vibration")
+    max_off_nadir_deg: float = param(80.0, lo=1.0, hi=89.9,
+                                     doc="rays flatter than this hit the ground too far away "
+                                         "(error grows as 1/cos^2): no fix")
+    max_telemetry_gap_us: int = param(200_000, lo=1_000, hi=10_000_000,
+                                      doc="no fix when the pose must be extrapolated further "
+                                          "than this beyond the telemetry (stale autopilot link)")
+
+
+@dataclass(frozen=True)
+class MavlinkConfig:
+    """MAVLink camera component (payload.publish.mavlink); docs/mavlink.md states the messages."""
+
+    enabled: bool = param(False, doc="off unless a flight config says where the autopilot is")
+    connection: str = param("udpin:0.0.0.0:14550",
+                            doc="pymavlink string: udpin:/udpout:/tcp:/tcpin:host:port or "
+                                "serial '/dev/ttyACM0,57600'")
+    system_id: int = param(0, lo=0, hi=255,
+                           doc="0 = learn from the autopilot's heartbeat (silent until then)")
+    component_id: int = param(100, lo=1, hi=255, doc="MAV_COMP_ID_CAMERA (100); 101-105 for more")
+    heartbeat_hz: float = param(1.0, lo=0.1, hi=10.0,
+                                doc="1 Hz: GCS drop a component after ~3-5 s without one")
+    statustext_rate_hz: float = param(1.0, lo=0.01, hi=50.0,
+                                      doc="alerts per second sustained: a 57600-baud radio "
+                                          "carries ~100 STATUSTEXT/s shared with telemetry")
+    statustext_burst: int = param(5, lo=1, hi=100,
+                                  doc="token-bucket depth: several intruders may appear at once")
+    alert_queue_max: int = param(64, lo=1, hi=10_000,
+                                 doc="bounded alert queue to the MAVLink thread; full = drop")
+    onboard_status_period_s: float = param(5.0, lo=0.0, hi=600.0,
+                                           doc="ONBOARD_COMPUTER_STATUS period; 0 = off "
+                                               "(slow-changing, ~240 B each)")
+    image_status_interval_s: float = param(0.1, lo=0.01, hi=60.0,
+                                           doc="CAMERA_TRACKING_IMAGE_STATUS interval used for a "
+                                               "SET_MESSAGE_INTERVAL of 0 (default) and at start")
+    geo_status_interval_s: float = param(0.5, lo=0.01, hi=60.0,
+                                         doc="CAMERA_TRACKING_GEO_STATUS default interval: "
+                                             "geolocation changes slower than the image")
+    stream_at_start: bool = param(False,
+                                  doc="stream tracking status before a GCS asks: off to save "
+                                      "radio bandwidth; the demo config turns it on")
+    pick_radius: float = param(0.05, lo=0.0, hi=1.0,
+                               doc="TRACK_POINT: a track whose centre is within this normalised "
+                                   "distance (or the command's radius) of the point is eligible")
+    adsb_enabled: bool = param(False,
+                               doc="ADSB_VEHICLE per geolocated confirmed track; off because "
+                                   "autopilots with ADS-B avoidance may manoeuvre against them")
+    adsb_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="ADSB_VEHICLE period per track")
+    adsb_icao_base: int = param(0xFAB000, lo=0, hi=0xFFFF00,
+                                doc="synthetic ICAO address block: base + track_id % 256; agree "
+                                    "a block with the fleet so it collides with no real aircraft")
+    signing_key_path: str = param("", doc="file with the 32-byte MAVLink 2 signing key (raw or "
+                                          "64 hex chars); empty = unsigned; never in the repo")
+    telemetry_history: int = param(256, lo=1, hi=100_000,
+                                   doc="telemetry samples kept for geolocation lookups "
+                                       "(~10 s at 25 Hz)")
+
+
+class ZenohMode(str, Enum):
+    PEER = "peer"  # talks to peers directly (one payload + one ground app on a link)
+    CLIENT = "client"  # goes through a zenoh router (fleet setups)
+
+
+@dataclass(frozen=True)
+class ZenohConfig:
+    """zenoh publishing (issue 6): session, key prefix, sender queue and QoS.
+
+    Defaults are loopback-only (listen on 127.0.0.1, no multicast scouting), so a test or the
+    demo never talks to a network it did not ask for; a flight config lists the radio's
+    address in ``listen`` or the ground router in ``connect``.
+    """
+
+    enabled: bool = param(True, doc="publish on zenoh; the loopback default is safe anywhere")
+    mode: ZenohMode = param(ZenohMode.PEER, doc="peer (direct) | client (through a router)")
+    listen: tuple[str, ...] = param(("tcp/127.0.0.1:7447",),
+                                    doc="endpoints the session listens on; 7447 is zenoh's port")
+    connect: tuple[str, ...] = param((), doc="endpoints to connect to (a router or ground peer)")
+    multicast_scouting: bool = param(False,
+                                     doc="UDP multicast discovery: off, it floods shared links "
+                                         "and lets tests find each other")
+    key_prefix: str = param("uas", doc="keys are <key_prefix>/<vehicle>/payload/<kind>")
+    lease_ms: int = param(10_000, lo=500, hi=600_000,
+                          doc="link lease: a silent peer is dropped (and its liveliness token "
+                              "removed) after this; zenoh's default, shorter leases break "
+                              "lossy radio links")
+    queue_tracks: int = param(8, lo=1, hi=10_000,
+                              doc="queued track lists; oldest dropped first (newest supersedes)")
+    queue_detections: int = param(8, lo=1, hi=10_000, doc="queued detection lists")
+    queue_health: int = param(4, lo=1, hi=1_000, doc="queued health reports (1 Hz)")
+    queue_alerts: int = param(256, lo=1, hi=100_000,
+                              doc="queued alerts: rare and rate-limited, so a large bound "
+                                  "never fills unless the link is dead")
+    queue_frames: int = param(2, lo=1, hi=1_000,
+                              doc="queued frames: the biggest, least important messages; "
+                                  "served last and dropped first")
+    frame_max_hz: float = param(10.0, lo=0.1, hi=1000.0,
+                                doc="frames published at most this often (a 346x260 JPEG is "
+                                    "~10 kB: 100 kB/s fits a telemetry radio's video budget)")
+    close_timeout_s: float = param(2.0, lo=0.0, hi=60.0,
+                                   doc="close() waits this long for queued messages to go out")
+
+
+@dataclass(frozen=True)
+class FrameConfig:
+    """Event frames for the operator view and the log (seed 000: 33 ms, 30 fps)."""
+
+    enabled: bool = param(True, doc="render event frames")
+    period_us: int = param(33_333, lo=1_000, hi=10_000_000,
+                           doc="accumulation time per frame: 30 fps as in seed 000")
+    saturation_events: int = param(2, lo=1, hi=65_535,
+                                   doc="events per pixel and polarity for full colour; 2 shows "
+                                       "single noise events at half brightness")
+    max_empty_frames: int = param(30, lo=0, hi=100_000,
+                                  doc="empty frames emitted across a gap in the stream (1 s at "
+                                      "30 fps); longer gaps are skipped and counted")
+    jpeg_quality: int = param(80, lo=1, hi=100,
+                              doc="cv2 JPEG quality: ~10 kB at 346x260, sharp boxes and text")
+    jpeg_max_width_px: int = param(640, lo=16, hi=4096,
+                                   doc="operator JPEG downscaled to this width (DAVIS346 kept "
+                                       "native, 1280-wide Prophesee sensors halved)")
+    draw_tentative: bool = param(False, doc="draw unconfirmed tracks too (debugging)")
+
+
+@dataclass(frozen=True)
+class AlertConfig:
+    """Alert rules (issue 6): which track and health transitions reach the operator."""
+
+    discard_degraded: float = param(0.2, lo=0.0, hi=1.0,
+                                    doc="rate control discarding more than this is degraded: the "
+                                        "paper shows no accuracy loss up to 20 %")
+    discard_recovered: float = param(0.15, lo=0.0, hi=1.0,
+                                     doc="recovered below this (hysteresis against flapping)")
+    hold_us: int = param(1_000_000, lo=0, hi=600_000_000,
+                         doc="a health condition must persist this long before it is reported")
+    min_repeat_us: int = param(10_000_000, lo=0, hi=3_600_000_000,
+                               doc="one degraded/recovered alert per condition per 10 s; a "
+                                   "flapping state is reported once it settles")
+    absent_lost_us: int = param(3_000_000, lo=0, hi=600_000_000,
+                                doc="an announced track missing from the lists this long is "
+                                    "lost even without a DELETED report; 0 = only on DELETED")
+    intruder_burst: int = param(5, lo=1, hi=1000,
+                                doc="intruder alerts allowed at once (token bucket size)")
+    intruder_per_s: float = param(1.0, lo=0.01, hi=1000.0,
+                                  doc="intruder alert refill rate: a noise burst cannot flood "
+                                      "the operator or the STATUSTEXT link")
+
+    def __post_init__(self) -> None:
+        if self.discard_recovered > self.discard_degraded:
+            raise ConfigError("alerts.discard_recovered",
+                              f"must be <= alerts.discard_degraded ({self.discard_degraded})")
+
+
+@dataclass(frozen=True)
 class PayloadConfig:
     """Root of the configuration tree."""
 
@@ -364,3 +621,6 @@ class PayloadConfig:
     clustering: ClusterConfig = section(ClusterConfig)
     scoring: ScoringConfig = section(ScoringConfig)
     camera: CameraConfig = section(CameraConfig)
+    tracking: TrackingConfig = section(TrackingConfig)
+    track_check: TrackCheckConfig = section(TrackCheckConfig)
+    geolocation: GeolocationConfig = section(GeolocationConfig)

@@ -1,0 +1,249 @@
+"""``MultiTargetTracker``: detections of one package in, the current tracks out.
+
+Per call (one package): every live track's Kalman filter predicts to ``t_us``; detections are
+associated in two rounds (matching cascade): confirmed and coasting tracks first, then
+tentative tracks with the detections left, so a fresh tentative track never steals the
+detection of an established one. Then the lifecycle runs:
+
+- an unmatched detection outside every gate starts a tentative track; one inside some gate
+  is a second detection of a tracked object (a split cluster) and is counted as a drop
+  (``duplicate_detections``), never a new track;
+- tentative -> confirmed once it has ``confirm_hits`` hits within its first
+  ``confirm_window`` updates; otherwise deleted (``tentative_expired``);
+- confirmed -> coasting when unsupported for ``coast_after_us`` (or when the tracking checker
+  says so, :meth:`MultiTargetTracker.coast`); coasting -> confirmed on the next hit, same id;
+- deleted after ``coast_timeout_us`` without a hit (``coast_timeout``) or when the predicted
+  centre leaves the image (``left_image``).
+
+Ids come from a counter of this instance (starting at 1): two trackers never share state.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from filterpy.kalman import KalmanFilter
+
+from payload.config.schema import TrackingConfig
+from payload.detection import Detection
+from payload.events import Sensor
+from payload.stage import StageStats
+from payload.track import Track, TrackStatus
+from payload.tracking.association import assign, gate_threshold, mahalanobis_cost
+from payload.tracking.kalman import H, KalmanFilterFactory, NoiseModel
+
+
+@dataclass
+class _TrackState:
+    """Mutable per-track bookkeeping; frozen :class:`Track` snapshots are made from it."""
+
+    track_id: int
+    kf: KalmanFilter
+    born_us: int
+    t_us: int
+    last_hit_us: int
+    size_px: tuple[float, float]
+    score: float
+    status: TrackStatus = TrackStatus.TENTATIVE
+    hits: int = 1
+    updates: int = 1  # tracker calls since birth, the birth call included
+    misses: int = 0
+
+    def snapshot(self, status: TrackStatus | None = None) -> Track:
+        x = self.kf.x
+        w, h = self.size_px
+        cov = tuple(tuple(float(v) for v in row) for row in self.kf.P)
+        return Track(
+            track_id=self.track_id,
+            t_us=self.t_us,
+            state=(float(x[0]), float(x[1]), float(x[2]), float(x[3])),
+            covariance=cov,  # type: ignore[arg-type]
+            box_px=(float(x[0] - w / 2), float(x[1] - h / 2), float(x[0] + w / 2),
+                    float(x[1] + h / 2)),
+            status=self.status if status is None else status,
+            hits=self.hits,
+            age_us=self.t_us - self.born_us,
+            misses=self.misses,
+            score=self.score,
+        )
+
+
+class _IdAllocator:
+    """Per-tracker id source (no class-level counter, unlike SORT)."""
+
+    def __init__(self) -> None:
+        self._next = 1
+
+    def take(self) -> int:
+        i = self._next
+        self._next += 1
+        return i
+
+
+class MultiTargetTracker:
+    """Kalman multi-target tracker in image coordinates.
+
+    :param cfg: the ``tracking`` config section.
+    :param sensor: image size, for the ``left_image`` rule (``None``: never leaves).
+    """
+
+    name = "tracker"
+
+    def __init__(self, cfg: TrackingConfig, sensor: Sensor | None = None) -> None:
+        if not isinstance(cfg, TrackingConfig):
+            raise TypeError(f"cfg must be a TrackingConfig, got {type(cfg).__name__}")
+        self.cfg = cfg
+        self.sensor = sensor
+        self.stats = StageStats(self.name)
+        self._factory = KalmanFilterFactory(NoiseModel(
+            cfg.q_accel_px_s2, cfg.r_floor_px, cfg.r_box_fraction, cfg.init_speed_sigma_px_s))
+        self._gate = gate_threshold(cfg.gate_probability)
+        self._ids = _IdAllocator()
+        self._tracks: list[_TrackState] = []
+        self._last_t_us: int | None = None
+
+    # -- public API --------------------------------------------------------------------------
+    def process(self, detections: list[Detection], t_us: int) -> list[Track]:
+        """Advance to ``t_us`` (µs) with the detections of one package.
+
+        Returns every live track (tentative, confirmed, coasting) and, once, each track
+        deleted in this call with status ``DELETED``.
+        """
+        with self.stats.timed() as io:
+            if self._last_t_us is not None and t_us < self._last_t_us:
+                raise ValueError(f"tracker time went backwards: {t_us} < {self._last_t_us} µs")
+            self._last_t_us = t_us
+            out = self._step(detections, t_us)
+            io[:] = [len(detections), len(out)]
+        return out
+
+    def coast(self, track_id: int) -> bool:
+        """Send a confirmed track to coasting (the tracking checker's verdict)."""
+        for st in self._tracks:
+            if st.track_id == track_id and st.status is TrackStatus.CONFIRMED:
+                st.status = TrackStatus.COASTING
+                self.stats.drop("checker_coasted")
+                return True
+        return False
+
+    def tracks(self) -> list[Track]:
+        """Snapshots of the live tracks at their last time."""
+        return [st.snapshot() for st in self._tracks]
+
+    # -- one step ----------------------------------------------------------------------------
+    def _step(self, dets: list[Detection], t_us: int) -> list[Track]:
+        for st in self._tracks:
+            self._factory.predict(st.kf, (t_us - st.t_us) * 1e-6)
+            st.t_us = t_us
+            st.updates += 1
+        z = np.array([d.centroid_px for d in dets], dtype=np.float64).reshape(-1, 2)
+        R = np.array([self._factory.noise.measurement_noise(d) for d in dets]).reshape(-1, 2, 2)
+        matched: dict[int, int] = {}  # track index -> detection index
+        free = list(range(len(dets)))
+        in_gate = np.zeros(len(dets), dtype=bool)
+        established = [i for i, st in enumerate(self._tracks)
+                       if st.status is not TrackStatus.TENTATIVE]
+        tentative = [i for i, st in enumerate(self._tracks)
+                     if st.status is TrackStatus.TENTATIVE]
+        for group in (established, tentative):
+            if not group or not free:
+                continue
+            cost = self._cost(group, z[free], R[free])
+            a = assign(cost, self._gate)
+            for gi, dj in a.pairs:
+                matched[group[gi]] = free[dj]
+            in_gate[np.array(free)[a.in_some_gate]] = True
+            free = [free[j] for j in a.unmatched_detections]
+        self.stats.gauges["gated_out_detections"] = float(int((~in_gate).sum()))
+
+        for i, st in enumerate(self._tracks):
+            j = matched.get(i)
+            if j is not None:
+                self._hit(st, dets[j])
+            else:
+                st.misses += 1
+        out: list[Track] = []
+        keep: list[_TrackState] = []
+        for st in self._tracks:
+            reason = self._lifecycle(st, t_us)
+            if reason is None:
+                keep.append(st)
+            else:
+                self.stats.drop(reason)
+                out.append(st.snapshot(TrackStatus.DELETED))
+        self._tracks = keep
+        born: list[Detection] = []
+        for j in free:
+            d = dets[j]
+            # two detections of one new object in the same package: the second is a duplicate
+            dup = bool(in_gate[j]) or any(_inside(d.centroid_px, b.box_px) for b in born)
+            if self._birth(d, t_us, dup):
+                born.append(d)
+        out.extend(st.snapshot() for st in self._tracks)
+        self.stats.gauges["tracks"] = float(len(self._tracks))
+        self.stats.gauges["confirmed"] = float(sum(
+            st.status is TrackStatus.CONFIRMED for st in self._tracks))
+        self.stats.gauges["coasting"] = float(sum(
+            st.status is TrackStatus.COASTING for st in self._tracks))
+        return out
+
+    def _cost(self, idx: list[int], z: np.ndarray, R: np.ndarray) -> np.ndarray:
+        kfs = [self._tracks[i].kf for i in idx]
+        pred_z = np.array([H @ kf.x for kf in kfs])
+        pred_S = np.array([H @ kf.P @ H.T for kf in kfs])
+        return mahalanobis_cost(pred_z, pred_S, z, R)
+
+    def _hit(self, st: _TrackState, det: Detection) -> None:
+        self._factory.update(st.kf, det)
+        st.hits += 1
+        st.misses = 0
+        st.last_hit_us = st.t_us
+        st.size_px = (det.width_px, det.height_px)
+        st.score = det.score
+        confirms = (st.status is TrackStatus.TENTATIVE and st.hits >= self.cfg.confirm_hits
+                    and st.updates <= self.cfg.confirm_window)
+        if st.status is TrackStatus.COASTING or confirms:
+            st.status = TrackStatus.CONFIRMED
+
+    def _lifecycle(self, st: _TrackState, t_us: int) -> str | None:
+        """Status change after the association; a drop reason when the track ends."""
+        cfg = self.cfg
+        if self.sensor is not None:
+            x, y = float(st.kf.x[0]), float(st.kf.x[1])
+            m = cfg.exit_margin_px
+            if not (-m <= x <= self.sensor.width_px + m and -m <= y <= self.sensor.height_px + m):
+                return "left_image"
+        if not all(math.isfinite(float(v)) for v in st.kf.x):
+            return "diverged"
+        if st.status is TrackStatus.TENTATIVE:
+            return "tentative_expired" if st.updates >= cfg.confirm_window else None
+        unsupported_us = t_us - st.last_hit_us
+        if unsupported_us >= cfg.coast_timeout_us:
+            return "coast_timeout"
+        if st.status is TrackStatus.CONFIRMED and unsupported_us >= cfg.coast_after_us:
+            st.status = TrackStatus.COASTING
+        return None
+
+    def _birth(self, det: Detection, t_us: int, duplicate: bool) -> bool:
+        if duplicate:
+            self.stats.drop("duplicate_detections")
+            return False
+        if det.score < self.cfg.birth_min_score:
+            self.stats.drop("low_score_detections")
+            return False
+        if len(self._tracks) >= self.cfg.max_tracks:
+            self.stats.drop("track_capacity")
+            return False
+        kf = self._factory.create_filter(det)
+        self._tracks.append(_TrackState(
+            track_id=self._ids.take(), kf=kf, born_us=t_us, t_us=t_us, last_hit_us=t_us,
+            size_px=(det.width_px, det.height_px), score=det.score))
+        if self.cfg.confirm_hits <= 1:
+            self._tracks[-1].status = TrackStatus.CONFIRMED
+        return True
+
+
+def _inside(p: tuple[float, float], box: tuple[float, float, float, float]) -> bool:
+    return box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3]
