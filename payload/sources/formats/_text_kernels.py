@@ -87,7 +87,7 @@ def parse_text_block(
             if pos < n and (buf[pos] == 45 or buf[pos] == 43):  # '-', '+'
                 neg = buf[pos] == 45
                 pos += 1
-            mant = 0
+            mant = np.int64(0)
             ndig = 0
             frac = 0
             drop = 0  # integer digits dropped beyond _MAX_DIGITS (value x 10**drop)
@@ -119,7 +119,7 @@ def parse_text_block(
             if not any_digit:
                 err = ERR_SYNTAX
                 break
-            e = 0
+            e = np.int64(0)
             if pos < n and (buf[pos] == 101 or buf[pos] == 69):  # 'e', 'E'
                 pos += 1
                 eneg = False
@@ -144,7 +144,7 @@ def parse_text_block(
                 break
             k = col_dec[col] - frac + e + drop
             if mant == 0:
-                v = 0
+                v = np.int64(0)
             elif k >= 0:
                 if k > _MAX_DIGITS - ndig:
                     err = ERR_RANGE
@@ -161,7 +161,7 @@ def parse_text_block(
                         div *= 10
                 if div == 0:
                     rem_nonzero = True
-                    v = 0
+                    v = np.int64(0)
                 else:
                     rem_nonzero = mant % div != 0
                     v = (mant + div // 2) // div
