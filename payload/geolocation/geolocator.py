@@ -1,0 +1,203 @@
+"""``Geolocator``: track pixel -> undistorted ray -> ground plane -> ENU -> WGS84, with accuracy.
+
+Model (the exact inverse of the simulator's projection, ``payload/sources/sim/camera.py``):
+the pixel is undistorted with OpenCV (``cv2.undistortPoints`` with the camera's ``K`` and
+``dist_coeffs``), turned into a camera ray ``(xn, yn, 1)``, rotated into ENU with the mount and
+the vehicle attitude interpolated at the track's time (``frames`` states the conventions),
+and intersected with the horizontal plane ``z = target_height_m`` (the box centre of a
+standing target is above its ground point; the fix reports the ground point below it).
+Vehicle position: telemetry lat/lon relative to the origin, ``alt_m`` as height above the
+ground plane (MAVLink ``relative_alt`` over flat ground).
+
+Accuracy: a first-order propagation. The Jacobian of the ground point with respect to pixel
+``(u, v)``, roll, pitch, yaw, vehicle height and target height is taken by central
+differences; ``cov = J_px C_px J_px^T + J diag(sigma^2) J^T + sigma_pos^2 I`` (``C_px`` = the
+track's position covariance plus ``pixel_sigma_floor_px^2``). ``horizontal_accuracy_m`` is
+the radius of the circle holding 95 % of that 2D Gaussian.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from payload.config.schema import GeolocationConfig
+from payload.geolocation.frames import (
+    enu_to_latlon,
+    latlon_to_enu,
+    radius_for_probability,
+    rot_body_cam,
+    rot_world_cam,
+)
+from payload.geolocation.telemetry import TelemetryHistory, VehiclePose
+from payload.records import CameraModel, TelemetrySample
+from payload.track import GeoFix, Track
+
+F64 = npt.NDArray[np.float64]
+
+_D_PX = 0.5  # finite-difference steps: small against the error, large against round-off
+_D_RAD = 1e-4
+_D_M = 0.01
+
+
+class Geolocator:
+    """Locates tracks on the ground.
+
+    :param cfg: the ``geolocation`` config section.
+    :param camera: intrinsics, distortion and mount (``RecordingInfo.camera``).
+    :param origin: ``(lat_deg, lon_deg)`` of the local ENU origin on the ground plane.
+    """
+
+    def __init__(self, cfg: GeolocationConfig, camera: CameraModel,
+                 origin: tuple[float, float]) -> None:
+        if not isinstance(cfg, GeolocationConfig):
+            raise TypeError(f"cfg must be a GeolocationConfig, got {type(cfg).__name__}")
+        if camera.fx_px <= 0 or camera.fy_px <= 0:
+            raise ValueError(f"camera focal lengths must be > 0, got {camera.fx_px}, "
+                             f"{camera.fy_px}")
+        if not (-90.0 <= origin[0] <= 90.0 and -180.0 <= origin[1] <= 180.0):
+            raise ValueError(f"origin must be (lat, lon) in degrees, got {origin}")
+        self.cfg = cfg
+        self.camera = camera
+        self.origin = (float(origin[0]), float(origin[1]))
+        self._K = np.array([[camera.fx_px, 0.0, camera.cx_px], [0.0, camera.fy_px, camera.cy_px],
+                            [0.0, 0.0, 1.0]])
+        self._dist = np.asarray(camera.dist_coeffs, dtype=np.float64)
+        self._R_bc = rot_body_cam(camera.mount_rpy_rad)
+        self._cos_max = math.cos(math.radians(cfg.max_off_nadir_deg))
+        self.failures: dict[str, int] = {}  # fixes not made, by reason
+
+    # -- public API --------------------------------------------------------------------------
+    def locate(self, track: Track,
+               telemetry: TelemetryHistory | Iterable[TelemetrySample]) -> GeoFix | None:
+        """Ground fix of ``track`` at ``track.t_us``; ``None`` (counted in ``failures``) when
+        there is no usable pose or the ray misses the ground."""
+        hist = telemetry if isinstance(telemetry, TelemetryHistory) else TelemetryHistory(telemetry)
+        pose = hist.pose_at(track.t_us)
+        if pose is None:
+            return self._fail("no_telemetry")
+        if pose.gap_us > self.cfg.max_telemetry_gap_us:
+            return self._fail("stale_telemetry")
+        u, v = track.state[0], track.state[1]
+        g = self.ground_point(u, v, pose, self.cfg.target_height_m)
+        if g is None:
+            return self._fail("ray_misses_ground")
+        cov = self._covariance(track, pose)
+        ve, vn = self._ground_velocity(track, hist, g)
+        lat, lon = enu_to_latlon(g[0], g[1], *self.origin)
+        # telemetry alt_m is height above the ground plane, so the ground is at 0 in its datum
+        return GeoFix(lat_deg=lat, lon_deg=lon, alt_m=0.0,
+                      horizontal_accuracy_m=radius_for_probability(cov, 0.95),
+                      velocity_east_mps=ve, velocity_north_mps=vn, east_m=g[0], north_m=g[1])
+
+    def ground_point(self, u_px: float, v_px: float, pose: VehiclePose,
+                     target_height_m: float) -> tuple[float, float] | None:
+        """ENU (east, north) m where pixel ``(u, v)`` meets the plane ``z = target_height_m``."""
+        n = self._normalised(np.array([[u_px, v_px]]))[0]
+        out = self._intersect(n[None, :], np.array([[pose.roll_rad, pose.pitch_rad,
+                                                     pose.yaw_rad]]),
+                              self._vehicle_enu(pose), np.array([pose.alt_m]),
+                              np.array([target_height_m]))[0]
+        return None if not np.all(np.isfinite(out)) else (float(out[0]), float(out[1]))
+
+    # -- internals ---------------------------------------------------------------------------
+    def _fail(self, reason: str) -> GeoFix | None:
+        self.failures[reason] = self.failures.get(reason, 0) + 1
+        return None
+
+    def _vehicle_enu(self, pose: VehiclePose) -> tuple[float, float]:
+        return latlon_to_enu(pose.lat_deg, pose.lon_deg, *self.origin)
+
+    def _normalised(self, uv_px: F64) -> F64:
+        """Undistorted normalised image coordinates ``(xn, yn)`` of pixels ``(n, 2)``."""
+        pts = np.ascontiguousarray(uv_px, dtype=np.float64).reshape(-1, 1, 2)
+        und = cv2.undistortPoints(pts, self._K, self._dist).reshape(-1, 2)
+        return np.asarray(und, dtype=np.float64)
+
+    def _intersect(self, n: F64, rpy: F64, en_m: tuple[float, float], alt_m: F64,
+                   h_m: F64) -> F64:
+        """Rows of (normalised point, attitude, vehicle height, target height) -> (E, N) m;
+        nan where the ray does not reach the plane below the camera."""
+        out = np.full((n.shape[0], 2), np.nan)
+        for k in range(n.shape[0]):
+            R = rot_world_cam(rpy[k, 0], rpy[k, 1], rpy[k, 2], self._R_bc)
+            d = R @ np.array([n[k, 0], n[k, 1], 1.0])
+            dz = d[2]
+            if -dz < self._cos_max * float(np.linalg.norm(d)):  # too flat or upward
+                continue
+            s = (h_m[k] - alt_m[k]) / dz
+            if s <= 0.0:
+                continue
+            out[k, 0] = en_m[0] + s * d[0]
+            out[k, 1] = en_m[1] + s * d[1]
+        return out
+
+    def _covariance(self, track: Track, pose: VehiclePose) -> F64:
+        """2x2 ENU covariance (m^2) of the fix (module docstring)."""
+        cfg = self.cfg
+        u, v = track.state[0], track.state[1]
+        uv = np.array([[u + _D_PX, v], [u - _D_PX, v], [u, v + _D_PX], [u, v - _D_PX]])
+        n_px = self._normalised(uv)
+        n0 = self._normalised(np.array([[u, v]]))[0]
+        base = np.array([pose.roll_rad, pose.pitch_rad, pose.yaw_rad])
+        rows_n = [n_px[0], n_px[1], n_px[2], n_px[3]]
+        rows_rpy = [base] * 4
+        rows_alt = [pose.alt_m] * 4
+        rows_h = [cfg.target_height_m] * 4
+        for k in range(3):
+            for sgn in (1.0, -1.0):
+                r = base.copy()
+                r[k] += sgn * _D_RAD
+                rows_n.append(n0)
+                rows_rpy.append(r)
+                rows_alt.append(pose.alt_m)
+                rows_h.append(cfg.target_height_m)
+        for sgn in (1.0, -1.0):  # vehicle height, then target height
+            rows_n.append(n0)
+            rows_rpy.append(base)
+            rows_alt.append(pose.alt_m + sgn * _D_M)
+            rows_h.append(cfg.target_height_m)
+        for sgn in (1.0, -1.0):
+            rows_n.append(n0)
+            rows_rpy.append(base)
+            rows_alt.append(pose.alt_m)
+            rows_h.append(cfg.target_height_m + sgn * _D_M)
+        g = self._intersect(np.array(rows_n), np.array(rows_rpy), self._vehicle_enu(pose),
+                            np.array(rows_alt), np.array(rows_h))
+        g = np.where(np.isfinite(g), g, 0.0)
+        J_px = np.column_stack([(g[0] - g[1]) / (2 * _D_PX), (g[2] - g[3]) / (2 * _D_PX)])
+        J_att = np.column_stack([(g[4 + 2 * k] - g[5 + 2 * k]) / (2 * _D_RAD) for k in range(3)])
+        J_alt = ((g[10] - g[11]) / (2 * _D_M))[:, None]
+        J_h = ((g[12] - g[13]) / (2 * _D_M))[:, None]
+        P = np.asarray(track.covariance, dtype=np.float64)[:2, :2]
+        C_px = P + np.eye(2) * cfg.pixel_sigma_floor_px ** 2
+        att = math.radians(cfg.attitude_sigma_deg) ** 2
+        yaw = math.radians(cfg.yaw_sigma_deg) ** 2
+        cov = (J_px @ C_px @ J_px.T
+               + J_att @ np.diag([att, att, yaw]) @ J_att.T
+               + (J_alt @ J_alt.T) * cfg.altitude_sigma_m ** 2
+               + (J_h @ J_h.T) * cfg.target_height_sigma_m ** 2
+               + np.eye(2) * cfg.position_sigma_m ** 2)
+        out: F64 = 0.5 * (cov + cov.T)
+        return out
+
+    def _ground_velocity(self, track: Track, hist: TelemetryHistory,
+                         g: tuple[float, float]) -> tuple[float, float]:
+        """(east, north) m/s: the fix now vs the fix one baseline earlier along the track's
+        image velocity (ego-motion cancels because each end uses its own pose)."""
+        dt_us = self.cfg.velocity_baseline_us
+        t0 = track.t_us - dt_us
+        pose0 = hist.pose_at(t0)
+        if pose0 is None or pose0.gap_us > self.cfg.max_telemetry_gap_us:
+            return 0.0, 0.0
+        dt_s = dt_us * 1e-6
+        u0 = track.state[0] - track.state[2] * dt_s
+        v0 = track.state[1] - track.state[3] * dt_s
+        g0 = self.ground_point(u0, v0, pose0, self.cfg.target_height_m)
+        if g0 is None:
+            return 0.0, 0.0
+        return (g[0] - g0[0]) / dt_s, (g[1] - g0[1]) / dt_s
