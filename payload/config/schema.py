@@ -463,6 +463,55 @@ class GeolocationConfig:
 
 
 @dataclass(frozen=True)
+class MavlinkConfig:
+    """MAVLink camera component (payload.publish.mavlink); docs/mavlink.md states the messages."""
+
+    enabled: bool = param(False, doc="off unless a flight config says where the autopilot is")
+    connection: str = param("udpin:0.0.0.0:14550",
+                            doc="pymavlink string: udpin:/udpout:/tcp:/tcpin:host:port or "
+                                "serial '/dev/ttyACM0,57600'")
+    system_id: int = param(0, lo=0, hi=255,
+                           doc="0 = learn from the autopilot's heartbeat (silent until then)")
+    component_id: int = param(100, lo=1, hi=255, doc="MAV_COMP_ID_CAMERA (100); 101-105 for more")
+    heartbeat_hz: float = param(1.0, lo=0.1, hi=10.0,
+                                doc="1 Hz: GCS drop a component after ~3-5 s without one")
+    statustext_rate_hz: float = param(1.0, lo=0.01, hi=50.0,
+                                      doc="alerts per second sustained: a 57600-baud radio "
+                                          "carries ~100 STATUSTEXT/s shared with telemetry")
+    statustext_burst: int = param(5, lo=1, hi=100,
+                                  doc="token-bucket depth: several intruders may appear at once")
+    alert_queue_max: int = param(64, lo=1, hi=10_000,
+                                 doc="bounded alert queue to the MAVLink thread; full = drop")
+    onboard_status_period_s: float = param(5.0, lo=0.0, hi=600.0,
+                                           doc="ONBOARD_COMPUTER_STATUS period; 0 = off "
+                                               "(slow-changing, ~240 B each)")
+    image_status_interval_s: float = param(0.1, lo=0.01, hi=60.0,
+                                           doc="CAMERA_TRACKING_IMAGE_STATUS interval used for a "
+                                               "SET_MESSAGE_INTERVAL of 0 (default) and at start")
+    geo_status_interval_s: float = param(0.5, lo=0.01, hi=60.0,
+                                         doc="CAMERA_TRACKING_GEO_STATUS default interval: "
+                                             "geolocation changes slower than the image")
+    stream_at_start: bool = param(False,
+                                  doc="stream tracking status before a GCS asks: off to save "
+                                      "radio bandwidth; the demo config turns it on")
+    pick_radius: float = param(0.05, lo=0.0, hi=1.0,
+                               doc="TRACK_POINT: a track whose centre is within this normalised "
+                                   "distance (or the command's radius) of the point is eligible")
+    adsb_enabled: bool = param(False,
+                               doc="ADSB_VEHICLE per geolocated confirmed track; off because "
+                                   "autopilots with ADS-B avoidance may manoeuvre against them")
+    adsb_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="ADSB_VEHICLE period per track")
+    adsb_icao_base: int = param(0xFAB000, lo=0, hi=0xFFFF00,
+                                doc="synthetic ICAO address block: base + track_id % 256; agree "
+                                    "a block with the fleet so it collides with no real aircraft")
+    signing_key_path: str = param("", doc="file with the 32-byte MAVLink 2 signing key (raw or "
+                                          "64 hex chars); empty = unsigned; never in the repo")
+    telemetry_history: int = param(256, lo=1, hi=100_000,
+                                   doc="telemetry samples kept for geolocation lookups "
+                                       "(~10 s at 25 Hz)")
+
+
+@dataclass(frozen=True)
 class PayloadConfig:
     """Root of the configuration tree."""
 
@@ -481,3 +530,4 @@ class PayloadConfig:
     tracking: TrackingConfig = section(TrackingConfig)
     track_check: TrackCheckConfig = section(TrackCheckConfig)
     geolocation: GeolocationConfig = section(GeolocationConfig)
+    mavlink: MavlinkConfig = section(MavlinkConfig)

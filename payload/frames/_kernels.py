@@ -1,0 +1,43 @@
+"""Per-event accumulation and per-pixel colouring of event frames (numba).
+
+Reference twins: ``tests/kernels/ref_frames.py``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from payload._numba import njit
+
+COUNT_MAX = 65535  # uint16 counters saturate instead of wrapping
+
+
+@njit
+def accumulate(x: np.ndarray, y: np.ndarray, p: np.ndarray, on: np.ndarray,
+               off: np.ndarray) -> None:
+    """Add one count per event to ``on`` (p != 0) or ``off`` (p == 0), both uint16 (h, w),
+    saturating at 65535. Coordinates must be inside the arrays (the batch was validated)."""
+    for i in range(x.shape[0]):
+        yy = y[i]
+        xx = x[i]
+        if p[i] != 0:
+            if on[yy, xx] < COUNT_MAX:
+                on[yy, xx] += 1
+        elif off[yy, xx] < COUNT_MAX:
+            off[yy, xx] += 1
+
+
+@njit
+def colorize(on: np.ndarray, off: np.ndarray, saturation: int, rgb: np.ndarray) -> None:
+    """RGB (h, w, 3) uint8: red = ON level, blue = OFF level, green 0, black where silent.
+
+    level = min(255, count * 255 // saturation): ``saturation`` events give full colour.
+    """
+    h, w = on.shape
+    for r in range(h):
+        for c in range(w):
+            a = np.int64(on[r, c]) * 255 // saturation
+            b = np.int64(off[r, c]) * 255 // saturation
+            rgb[r, c, 0] = 255 if a > 255 else a
+            rgb[r, c, 1] = 0
+            rgb[r, c, 2] = 255 if b > 255 else b

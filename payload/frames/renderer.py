@@ -1,0 +1,183 @@
+"""Event frames: events of each ``period_us`` (33.3 ms, 30 fps as in seed 000) accumulated
+into an ON/OFF coloured image.
+
+Frames tile stream time from the first batch's ``t_begin_us``: frame k covers
+``[t0 + k P, t0 + (k + 1) P)`` and is emitted by the batch whose ``t_end_us`` reaches its end,
+so a frame never lacks events that are still to come. Silence is shown: a gap in the stream
+yields empty frames, up to ``max_empty_frames`` in a row; beyond that the renderer jumps to
+the frame of the next event and counts the skipped frames (``gap_frames_skipped``).
+
+Colours (RGB): black background; red = ON events, blue = OFF events, magenta where both;
+brightness = ``min(255, count * 255 // saturation_events)``. Each :class:`Frame` carries
+``rgb`` (sensor size, no overlays: for the log, where boxes are annotations) and ``view``
+(the operator picture: downscaled to ``jpeg_max_width_px``, track boxes and ids drawn) with
+its JPEG bytes (``jpeg``) for zenoh.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+
+from payload.config.schema import FrameConfig
+from payload.events import EventBatch, Sensor
+from payload.frames import _kernels
+from payload.stage import StageStats
+from payload.track import Track, TrackStatus
+
+U8Image = npt.NDArray[np.uint8]
+
+# RGB box colours of the operator view.
+BOX_RGB: dict[TrackStatus, tuple[int, int, int]] = {
+    TrackStatus.CONFIRMED: (0, 255, 0),
+    TrackStatus.COASTING: (255, 255, 0),
+    TrackStatus.TENTATIVE: (128, 128, 128),
+}
+
+
+@dataclass(frozen=True, slots=True)
+class Frame:
+    """One event frame.
+
+    :param t_begin_us: first stream time (µs) covered (inclusive).
+    :param t_end_us: end of the covered interval (µs, exclusive).
+    :param rgb: (height, width, 3) uint8 RGB at sensor size, events only.
+    :param view: operator picture (downscaled RGB, boxes and ids drawn).
+    :param jpeg: ``view`` as JPEG bytes.
+    :param n_on: ON events in the frame.
+    :param n_off: OFF events in the frame.
+    :param track_ids: ids of the tracks drawn on ``view``.
+    """
+
+    t_begin_us: int
+    t_end_us: int
+    rgb: U8Image
+    view: U8Image
+    jpeg: bytes
+    n_on: int
+    n_off: int
+    track_ids: tuple[int, ...]
+
+    @property
+    def t_us(self) -> int:
+        """The frame's time stamp: the end of its interval (µs)."""
+        return self.t_end_us
+
+    @property
+    def jpeg_shape(self) -> tuple[int, int]:
+        """(height, width) px of ``view`` / the JPEG."""
+        return int(self.view.shape[0]), int(self.view.shape[1])
+
+
+class EventFrameRenderer:
+    """``process(batch, tracks) -> list[Frame]``: the frames completed by ``batch``.
+
+    :param cfg: the ``frames`` config section.
+    :param sensor: sensor geometry (the accumulators are allocated at this size).
+    """
+
+    name = "frames"
+
+    def __init__(self, cfg: FrameConfig, sensor: Sensor) -> None:
+        self.cfg = cfg
+        self.sensor = sensor
+        h, w = sensor.height_px, sensor.width_px
+        self._on = np.zeros((h, w), np.uint16)
+        self._off = np.zeros((h, w), np.uint16)
+        self._n_on = 0
+        self._n_off = 0
+        self._start_us: int | None = None
+        self._empty_run = 0
+        scale = min(1.0, cfg.jpeg_max_width_px / w)
+        self._view_size = (max(1, round(w * scale)), max(1, round(h * scale)))  # cv2: (w, h)
+        self._scale = (self._view_size[0] / w, self._view_size[1] / h)
+        self.stats = StageStats(self.name)
+
+    def process(self, batch: EventBatch, tracks: Sequence[Track] = ()) -> list[Frame]:
+        with self.stats.timed() as io:
+            frames = self._process(batch, tracks)
+            io[:] = [len(batch), len(batch)]
+        self.stats.gauges["frames"] = self.stats.gauges.get("frames", 0.0) + len(frames)
+        return frames
+
+    def _process(self, batch: EventBatch, tracks: Sequence[Track]) -> list[Frame]:
+        period = self.cfg.period_us
+        if self._start_us is None:
+            self._start_us = batch.t_begin_us
+        ev = batch.events
+        t = ev["t"]
+        n = len(ev)
+        i = 0
+        out: list[Frame] = []
+        while self._start_us + period <= batch.t_end_us:
+            end = self._start_us + period
+            j = int(np.searchsorted(t, end, side="left"))
+            self._add(ev[i:j])
+            i = j
+            if self._n_on + self._n_off == 0:
+                self._empty_run += 1
+                if self._empty_run > self.cfg.max_empty_frames:
+                    # long silence: jump to the frame that holds the next event
+                    next_t = int(t[i]) if i < n else batch.t_end_us
+                    k = max(1, (next_t - self._start_us) // period)
+                    self._start_us += k * period
+                    self.stats.drop("gap_frames_skipped", k)
+                    continue
+            else:
+                self._empty_run = 0
+            out.append(self._emit(self._start_us, end, tracks))
+            self._start_us = end
+        self._add(ev[i:])
+        return out
+
+    def _add(self, ev: np.ndarray) -> None:
+        if len(ev) == 0:
+            return
+        p = ev["p"]
+        n_on = int(np.count_nonzero(p))
+        self._n_on += n_on
+        self._n_off += len(ev) - n_on
+        _kernels.accumulate(ev["x"], ev["y"], p, self._on, self._off)
+
+    def _emit(self, t0_us: int, t1_us: int, tracks: Sequence[Track]) -> Frame:
+        h, w = self._on.shape
+        rgb = np.empty((h, w, 3), np.uint8)
+        _kernels.colorize(self._on, self._off, self.cfg.saturation_events, rgb)
+        view, ids = self._operator_view(rgb, tracks)
+        ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(view[:, :, ::-1]),
+                               [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
+        if not ok:  # cv2 reports failure without an exception; never expected for uint8
+            raise RuntimeError(f"JPEG encoding of a {view.shape} frame failed")
+        frame = Frame(t0_us, t1_us, rgb, view, buf.tobytes(), self._n_on, self._n_off, ids)
+        self._on.fill(0)
+        self._off.fill(0)
+        self._n_on = self._n_off = 0
+        return frame
+
+    def _operator_view(self, rgb: U8Image, tracks: Sequence[Track]
+                       ) -> tuple[U8Image, tuple[int, ...]]:
+        if self._view_size != (rgb.shape[1], rgb.shape[0]):
+            view = np.asarray(cv2.resize(rgb, self._view_size, interpolation=cv2.INTER_AREA),
+                              dtype=np.uint8)
+        else:
+            view = rgb.copy()
+        sx, sy = self._scale
+        ids = []
+        for tr in tracks:
+            colour = BOX_RGB.get(tr.status)
+            if colour is None or (tr.status is TrackStatus.TENTATIVE
+                                  and not self.cfg.draw_tentative):
+                continue
+            x0, y0, x1, y1 = tr.box_px
+            # boxes are x1/y1-exclusive; cv2 draws inclusive corners
+            p0 = (int(np.floor(x0 * sx)), int(np.floor(y0 * sy)))
+            p1 = (max(p0[0], int(np.ceil(x1 * sx)) - 1), max(p0[1], int(np.ceil(y1 * sy)) - 1))
+            cv2.rectangle(view, p0, p1, colour, 1, cv2.LINE_8)
+            cv2.putText(view, str(tr.track_id), (p0[0], max(8, p0[1] - 2)),
+                        cv2.FONT_HERSHEY_SIMPLEX, 0.35, colour, 1, cv2.LINE_AA)
+            ids.append(tr.track_id)
+        return view, tuple(ids)

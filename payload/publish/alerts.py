@@ -1,0 +1,161 @@
+"""Alert rules: which track and health transitions the operator hears about.
+
+- ``INTRUDER_NEW`` once per track id, when it is first seen confirmed (or coasting, if the
+  confirmed report was missed). A token bucket (``intruder_burst``, ``intruder_per_s``, in
+  stream time) limits them; a track over the limit is announced later, when a token is
+  free, and is counted once as ``rate_limited_intruder_new``; if it dies before that, it is
+  never announced (``suppressed_short_lived``).
+- ``INTRUDER_LOST`` for an announced track reported ``DELETED``, or absent from the track
+  lists for ``absent_lost_us`` (a tracker that forgets silently still ends its alert).
+- ``PAYLOAD_DEGRADED`` / ``PAYLOAD_RECOVERED`` per condition (``discard``: rate control
+  above ``discard_degraded``, back below ``discard_recovered``; ``recorder``: recorder
+  failed; ``camera``: camera lost). A change must persist ``hold_us``; a condition is
+  re-announced at most every ``min_repeat_us`` and only if its state differs from the last
+  announcement, so a flapping state yields one alert once it settles.
+
+All times are stream time (µs) taken from the inputs: the rules replay identically on logs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+from payload.alerts import Alert, AlertKind, Severity
+from payload.config.schema import AlertConfig
+from payload.publish.messages import Health
+from payload.stage import StageStats
+from payload.track import Track, TrackStatus
+
+
+@dataclass
+class _Condition:
+    name: str
+    severity: Severity
+    describe: Callable[[Health], str]
+    raw: bool = False
+    raw_since_us: int = 0
+    announced: bool = False
+    last_announce_us: int | None = None
+
+
+class AlertRules:
+    """Turns track lists and health reports into de-duplicated, rate-limited alerts."""
+
+    name = "alerts"
+
+    def __init__(self, cfg: AlertConfig) -> None:
+        self.cfg = cfg
+        self.stats = StageStats(self.name)
+        self._next_id = 1
+        self._last_seen_us: dict[int, int] = {}  # announced, not yet lost
+        self._handled: set[int] = set()  # announced (or suppressed) once: never again
+        self._deferred: set[int] = set()
+        self._tokens = float(cfg.intruder_burst)
+        self._bucket_t_us: int | None = None
+        self._conditions = {
+            "discard": _Condition("discard", Severity.WARNING,
+                                  lambda h: f"rate control discards {h.discard_fraction:.0%}"),
+            "recorder": _Condition("recorder", Severity.ERROR,
+                                   lambda h: f"recorder {h.recorder_state}"),
+            "camera": _Condition("camera", Severity.CRITICAL, lambda h: "camera lost"),
+        }
+
+    def _alert(self, t_us: int, kind: AlertKind, severity: Severity, text: str,
+               track: Track | None = None, track_id: int = -1) -> Alert:
+        geo = track.geo if track is not None else None
+        a = Alert(self._next_id, int(t_us), kind, severity, text,
+                  track_id if track is None else track.track_id,
+                  None if geo is None else geo.lat_deg, None if geo is None else geo.lon_deg)
+        self._next_id += 1
+        self.stats.events_out += 1
+        return a
+
+    def _take_token(self, t_us: int) -> bool:
+        if self._bucket_t_us is not None and t_us > self._bucket_t_us:
+            refill = (t_us - self._bucket_t_us) * 1e-6 * self.cfg.intruder_per_s
+            self._tokens = min(float(self.cfg.intruder_burst), self._tokens + refill)
+        self._bucket_t_us = t_us if self._bucket_t_us is None else max(t_us, self._bucket_t_us)
+        if self._tokens >= 1.0:
+            self._tokens -= 1.0
+            return True
+        return False
+
+    def on_tracks(self, t_us: int, tracks: Sequence[Track]) -> list[Alert]:
+        """Alerts from one track list (all live tracks plus those deleted since the last)."""
+        out: list[Alert] = []
+        present: set[int] = set()
+        for tr in tracks:
+            tid = tr.track_id
+            present.add(tid)
+            if tr.status is TrackStatus.DELETED:
+                if self._last_seen_us.pop(tid, None) is not None:
+                    out.append(self._lost(t_us, tr, "track ended"))
+                elif tid in self._deferred:
+                    self._deferred.discard(tid)
+                    self._handled.add(tid)
+                    self.stats.drop("suppressed_short_lived")
+                continue
+            if tid in self._last_seen_us:
+                self._last_seen_us[tid] = t_us
+            elif tr.is_reported and tid not in self._handled:
+                if self._take_token(t_us):
+                    self._deferred.discard(tid)
+                    self._handled.add(tid)
+                    self._last_seen_us[tid] = t_us
+                    x, y = tr.position_px
+                    where = (f" at {tr.geo.lat_deg:.6f},{tr.geo.lon_deg:.6f}" if tr.geo
+                             else f" at ({x:.0f},{y:.0f}) px")
+                    out.append(self._alert(t_us, AlertKind.INTRUDER_NEW, Severity.ALERT,
+                                           f"Intruder #{tid} confirmed{where}", tr))
+                elif tid not in self._deferred:
+                    self._deferred.add(tid)
+                    self.stats.drop("rate_limited_intruder_new")
+        if self.cfg.absent_lost_us > 0:
+            for tid, seen_us in list(self._last_seen_us.items()):
+                if tid not in present and t_us - seen_us >= self.cfg.absent_lost_us:
+                    del self._last_seen_us[tid]
+                    out.append(self._alert(t_us, AlertKind.INTRUDER_LOST, Severity.WARNING,
+                                           f"Intruder #{tid} lost (no longer reported)",
+                                           track_id=tid))
+        self.stats.events_in += len(tracks)
+        return out
+
+    def _lost(self, t_us: int, tr: Track, why: str) -> Alert:
+        return self._alert(t_us, AlertKind.INTRUDER_LOST, Severity.WARNING,
+                           f"Intruder #{tr.track_id} lost ({why})", tr)
+
+    def on_health(self, health: Health) -> list[Alert]:
+        """Degraded / recovered transitions from one health report."""
+        t = int(health.t_us)
+        cfg = self.cfg
+        raw_now = {
+            "discard": (True if health.discard_fraction > cfg.discard_degraded
+                        else False if health.discard_fraction < cfg.discard_recovered
+                        else None),  # inside the hysteresis band: unchanged
+            "recorder": health.recorder_state == "failed",
+            "camera": health.camera_state == "lost",
+        }
+        out: list[Alert] = []
+        for name, bad in raw_now.items():
+            c = self._conditions[name]
+            if bad is not None and bad != c.raw:
+                c.raw, c.raw_since_us = bad, t
+            if c.raw == c.announced or t - c.raw_since_us < cfg.hold_us:
+                continue
+            if c.last_announce_us is not None and t - c.last_announce_us < cfg.min_repeat_us:
+                self.stats.drop(f"held_back_{name}")  # announced once it settles
+                continue
+            c.announced, c.last_announce_us = c.raw, t
+            if c.raw:
+                out.append(self._alert(t, AlertKind.PAYLOAD_DEGRADED, c.severity,
+                                       f"Payload degraded: {c.describe(health)}"))
+            else:
+                out.append(self._alert(t, AlertKind.PAYLOAD_RECOVERED, Severity.NOTICE,
+                                       f"Payload recovered: {name} ok"))
+        return out
+
+    @property
+    def degraded(self) -> list[str]:
+        """Names of the conditions currently announced as degraded."""
+        return [n for n, c in self._conditions.items() if c.announced]

@@ -1,0 +1,209 @@
+"""The zenoh wire schema: versioned JSON envelopes, one kind per key expression.
+
+Every message is one UTF-8 JSON object (zenoh encoding ``application/json``)::
+
+    {"schema": "uas_payload.<Kind>", "version": N, "vehicle": "uas1",
+     "t_us": <stream time µs>, "wall_time_ns": <Unix ns when the payload produced it>,
+     "seq": <per-kind counter from 0>, ...kind fields...}
+
+Event frames put the JPEG image in the zenoh *attachment* (raw bytes, no base64: +33 % size
+and a decode per frame saved) and describe it in the JSON; ``image.bytes`` lets a receiver
+check it got the whole picture. ``docs/zenoh_schema.md`` documents every kind.
+
+A reader accepts a message whose version is not newer than the one it knows, so an old
+ground station refuses (loudly) what it might misread. Pure stdlib.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any, Protocol
+
+from payload.errors import PublishError
+
+SCHEMA_PREFIX = "uas_payload."
+
+
+class Kind(str, Enum):
+    """Message kinds; the value is the schema name after ``uas_payload.``."""
+
+    TRACKS = "TrackList"
+    DETECTIONS = "DetectionList"
+    ALERT = "AlertMessage"
+    HEALTH = "Health"
+    FRAME = "EventFrame"
+    STATUS = "Status"
+    CONFIG = "ResolvedConfig"
+
+
+VERSIONS: dict[Kind, int] = {k: 1 for k in Kind}
+"""Newest envelope version of each kind this code writes and understands."""
+
+KEY_SUFFIX: dict[Kind, str] = {
+    Kind.TRACKS: "tracks", Kind.DETECTIONS: "detections", Kind.ALERT: "alerts",
+    Kind.HEALTH: "health", Kind.FRAME: "frames", Kind.STATUS: "status", Kind.CONFIG: "config",
+}
+ALIVE_SUFFIX = "alive"
+
+_ENVELOPE_FIELDS = ("schema", "version", "vehicle", "t_us", "wall_time_ns", "seq")
+
+
+class SchemaError(PublishError, ValueError):
+    """A received message is not a valid envelope of the expected kind and version."""
+
+
+class _Jsonable(Protocol):
+    def to_json(self) -> dict[str, Any]: ...
+
+
+def key_expr(prefix: str, vehicle: str, kind: Kind | str) -> str:
+    """``<prefix>/<vehicle>/payload/<suffix>``; ``kind`` a :class:`Kind` or a raw suffix."""
+    suffix = KEY_SUFFIX[kind] if isinstance(kind, Kind) else kind
+    for part, name in ((prefix, "key_prefix"), (vehicle, "vehicle")):
+        if not part or any(c in part for c in "/*$?#"):
+            raise PublishError(f"zenoh {name} {part!r} must be a non-empty name without / * $ ? #")
+    return f"{prefix}/{vehicle}/payload/{suffix}"
+
+
+@dataclass(frozen=True, slots=True)
+class Health:
+    """The payload's state as a whole, published at ~1 Hz and fed to the alert rules.
+
+    :param t_us: stream time (µs) of the report.
+    :param event_rate_hz: events per second reaching the pipeline (before rate control).
+    :param discard_fraction: share of events rate control discards now, in [0, 1].
+    :param recorder_state: ``open`` | ``failed`` | ``closed`` | ``off`` (MCAP recorder).
+    :param camera_state: ``ok`` | ``lost`` | ``none`` (no live camera: file or simulator).
+    :param stages: ``StageStats.snapshot()`` of every stage (and of the publisher).
+    :param uptime_s: wall time (s) since the payload started.
+    :param extra: anything else worth showing (free-form, JSON-able).
+    """
+
+    t_us: int
+    event_rate_hz: float = 0.0
+    discard_fraction: float = 0.0
+    recorder_state: str = "off"
+    camera_state: str = "none"
+    stages: tuple[Mapping[str, Any], ...] = ()
+    uptime_s: float = 0.0
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "event_rate_hz": self.event_rate_hz, "discard_fraction": self.discard_fraction,
+            "recorder_state": self.recorder_state, "camera_state": self.camera_state,
+            "stages": [dict(s) for s in self.stages], "uptime_s": self.uptime_s,
+            "extra": dict(self.extra),
+        }
+
+    @staticmethod
+    def from_json(t_us: int, d: Mapping[str, Any]) -> Health:
+        return Health(
+            t_us=int(t_us), event_rate_hz=float(d["event_rate_hz"]),
+            discard_fraction=float(d["discard_fraction"]),
+            recorder_state=str(d["recorder_state"]), camera_state=str(d["camera_state"]),
+            stages=tuple(d.get("stages", ())), uptime_s=float(d.get("uptime_s", 0.0)),
+            extra=dict(d.get("extra", {})),
+        )
+
+
+@dataclass(frozen=True, slots=True)
+class Message:
+    """A decoded envelope: header fields plus the kind's own fields in ``body``."""
+
+    kind: Kind
+    version: int
+    vehicle: str
+    t_us: int
+    wall_time_ns: int
+    seq: int
+    body: dict[str, Any]
+
+
+def envelope(kind: Kind, vehicle: str, t_us: int, body: Mapping[str, Any], *, seq: int = 0,
+             wall_time_ns: int | None = None) -> dict[str, Any]:
+    """The JSON object of one message (header first, then ``body``)."""
+    out: dict[str, Any] = {
+        "schema": SCHEMA_PREFIX + kind.value, "version": VERSIONS[kind], "vehicle": vehicle,
+        "t_us": int(t_us),
+        "wall_time_ns": time.time_ns() if wall_time_ns is None else int(wall_time_ns),
+        "seq": int(seq),
+    }
+    clash = [k for k in body if k in out]
+    if clash:
+        raise PublishError(f"{kind.value} body redefines envelope fields {clash}")
+    out.update(body)
+    return out
+
+
+def encode(obj: Mapping[str, Any]) -> bytes:
+    """Compact UTF-8 JSON; NaN/inf are refused (JSON has none; a ground parser would choke)."""
+    try:
+        return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
+    except ValueError as exc:
+        raise PublishError(f"{obj.get('schema')}: not valid JSON ({exc})") from None
+
+
+def tracks_body(tracks: Iterable[_Jsonable]) -> dict[str, Any]:
+    items = [t.to_json() for t in tracks]
+    return {"count": len(items), "tracks": items}
+
+
+def detections_body(detections: Iterable[_Jsonable]) -> dict[str, Any]:
+    items = [d.to_json() for d in detections]
+    return {"count": len(items), "detections": items}
+
+
+def alert_body(alert: _Jsonable) -> dict[str, Any]:
+    return {"alert": alert.to_json()}
+
+
+def frame_body(t_begin_us: int, t_end_us: int, width_px: int, height_px: int, n_on: int,
+               n_off: int, jpeg_bytes: int, track_ids: Iterable[int]) -> dict[str, Any]:
+    """Frame metadata; the JPEG itself travels as the zenoh attachment."""
+    return {
+        "t_begin_us": int(t_begin_us), "t_end_us": int(t_end_us),
+        "n_on": int(n_on), "n_off": int(n_off), "track_ids": [int(i) for i in track_ids],
+        "image": {"format": "jpeg", "in": "attachment", "width_px": int(width_px),
+                  "height_px": int(height_px), "bytes": int(jpeg_bytes)},
+    }
+
+
+def decode(data: bytes | bytearray | memoryview | str, expect: Kind | None = None) -> Message:
+    """Parse and check one message; :class:`SchemaError` says what is wrong."""
+    try:
+        obj = json.loads(bytes(data) if not isinstance(data, str) else data)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise SchemaError(f"message is not UTF-8 JSON: {exc}") from None
+    return decode_obj(obj, expect)
+
+
+def decode_obj(obj: Any, expect: Kind | None = None) -> Message:
+    """Check one already-parsed message (see :func:`decode`)."""
+    if not isinstance(obj, dict):
+        raise SchemaError(f"message is a JSON {type(obj).__name__}, expected an object")
+    missing = [f for f in _ENVELOPE_FIELDS if f not in obj]
+    if missing:
+        raise SchemaError(f"envelope lacks {missing}")
+    schema = obj["schema"]
+    if not isinstance(schema, str) or not schema.startswith(SCHEMA_PREFIX):
+        raise SchemaError(f"schema {schema!r} is not a {SCHEMA_PREFIX}* schema")
+    try:
+        kind = Kind(schema[len(SCHEMA_PREFIX):])
+    except ValueError:
+        raise SchemaError(f"unknown schema {schema!r}") from None
+    if expect is not None and kind is not expect:
+        raise SchemaError(f"got {schema!r}, expected {SCHEMA_PREFIX + expect.value!r}")
+    version = obj["version"]
+    if not isinstance(version, int) or version < 1:
+        raise SchemaError(f"{schema}: version {version!r} is not a positive integer")
+    if version > VERSIONS[kind]:
+        raise SchemaError(f"{schema}: version {version} is newer than {VERSIONS[kind]}, "
+                          "which this reader understands")
+    body = {k: v for k, v in obj.items() if k not in _ENVELOPE_FIELDS}
+    return Message(kind, version, str(obj["vehicle"]), int(obj["t_us"]),
+                   int(obj["wall_time_ns"]), int(obj["seq"]), body)

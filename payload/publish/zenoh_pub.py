@@ -1,0 +1,323 @@
+"""zenoh publisher: tracks, detections, alerts, health and event frames, a liveliness token
+and status/config queryables, without ever blocking the processing loop.
+
+The loop calls ``publish_*``; each call stamps the message (stream time, wall time, per-kind
+sequence number) and puts it in a bounded per-kind queue (:mod:`._queue`), which a sender
+thread drains in priority order: alerts, tracks, health, detections, frames. JSON encoding
+happens in the sender thread. Drops are counted in ``stats`` (a ``StageStats`` named
+``zenoh``; here "events" are messages): ``queue_full_<kind>`` (oldest of that kind dropped),
+``rate_limited_frames``, ``send_error_<kind>``, ``unsent_<kind>`` (still queued at close).
+Sequence numbers are given at enqueue time, so a receiver sees every drop as a gap.
+
+QoS: alerts are reliable, congestion control BLOCK (the sender thread waits, never the loop),
+priority INTERACTIVE_HIGH, express; tracks/detections/health BLOCK too, so congestion shows
+as counted queue drops instead of silent zenoh drops; frames DROP at priority DATA_LOW: under
+congestion zenoh itself may discard them (not countable here; their ``seq`` shows it).
+
+Close with :meth:`close` (or ``with``): it flushes the queue for up to
+``close_timeout_s``, undeclares the liveliness token, then closes the session (an unclosed
+session with callbacks hangs the interpreter at exit). SIGTERM and interpreter exit close it.
+"""
+
+from __future__ import annotations
+
+import atexit
+import itertools
+import json
+import logging
+import signal
+import threading
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+import zenoh
+
+from payload.config.schema import ZenohConfig, ZenohMode
+from payload.errors import PublishError
+from payload.publish import messages as m
+from payload.publish._queue import KindQueue
+from payload.stage import StageStats
+
+if TYPE_CHECKING:
+    from payload.alerts import Alert
+    from payload.detection import Detection
+    from payload.frames.renderer import Frame
+    from payload.track import Track
+
+log = logging.getLogger(__name__)
+
+# Serving order of the sender thread, most important first.
+_ORDER = (m.Kind.ALERT, m.Kind.TRACKS, m.Kind.HEALTH, m.Kind.DETECTIONS, m.Kind.FRAME)
+_NAME = {m.Kind.ALERT: "alerts", m.Kind.TRACKS: "tracks", m.Kind.HEALTH: "health",
+         m.Kind.DETECTIONS: "detections", m.Kind.FRAME: "frames"}
+
+
+@dataclass(frozen=True, slots=True)
+class _Item:
+    t_us: int
+    wall_time_ns: int
+    seq: int
+    body: Callable[[], dict[str, Any]]  # built in the sender thread (JSON work off the loop)
+    attachment: bytes | None = None
+
+
+def session_config(cfg: ZenohConfig) -> zenoh.Config:
+    """The zenoh session config of ``cfg`` (explicit endpoints only: nothing listens on a
+    wildcard address unless ``cfg.listen`` says so)."""
+    if cfg.mode is ZenohMode.CLIENT and not cfg.connect:
+        raise PublishError("zenoh.mode = 'client' needs zenoh.connect (a router endpoint)")
+    conf = zenoh.Config()
+    try:
+        conf.insert_json5("mode", json.dumps(cfg.mode.value))
+        conf.insert_json5("connect/endpoints", json.dumps(list(cfg.connect)))
+        if cfg.mode is ZenohMode.PEER:
+            conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
+        conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+        conf.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
+    except zenoh.ZError as exc:
+        raise PublishError(f"zenoh config rejected: {exc} (listen={list(cfg.listen)}, "
+                           f"connect={list(cfg.connect)})") from None
+    return conf
+
+
+class ZenohPublisher:
+    """Publishes the payload's outputs under ``<key_prefix>/<vehicle>/payload/...``.
+
+    :param cfg: the ``zenoh`` config section.
+    :param vehicle: vehicle name (``run.vehicle``), part of every key.
+    :param handle_sigterm: close on SIGTERM (then chain to the previous handler, or exit with
+        status 143); only possible when built in the main thread.
+    """
+
+    name = "zenoh"
+
+    def __init__(self, cfg: ZenohConfig, vehicle: str, *, handle_sigterm: bool = True) -> None:
+        self.cfg = cfg
+        self.vehicle = vehicle
+        self.keys = {k: m.key_expr(cfg.key_prefix, vehicle, k) for k in m.Kind}
+        self.key_alive = m.key_expr(cfg.key_prefix, vehicle, m.ALIVE_SUFFIX)
+        self._stats = StageStats(self.name)
+        bounds = {m.Kind.ALERT: cfg.queue_alerts, m.Kind.TRACKS: cfg.queue_tracks,
+                  m.Kind.HEALTH: cfg.queue_health, m.Kind.DETECTIONS: cfg.queue_detections,
+                  m.Kind.FRAME: cfg.queue_frames}
+        self._queue = KindQueue([(_NAME[k], bounds[k]) for k in _ORDER])
+        self._seq = {k: itertools.count() for k in m.Kind}
+        self._lock = threading.Lock()  # guards the counters shared with the sender thread
+        self._sent: dict[str, int] = dict.fromkeys(_NAME.values(), 0)
+        self._errors: dict[str, int] = {}
+        self._busy_ns = 0
+        self._last_t_us = 0
+        self._last_frame_s = -1e18
+        self._status: dict[str, Any] = {}
+        self._config_json: Any = None
+        self._closed = False
+        try:
+            self._session = zenoh.open(session_config(cfg))
+        except zenoh.ZError as exc:
+            raise PublishError(f"cannot open zenoh session (mode {cfg.mode.value}, listen "
+                               f"{list(cfg.listen)}, connect {list(cfg.connect)}): {exc}") from None
+        try:
+            self._declare()
+        except Exception:
+            self._session.close()
+            raise
+        self._thread = threading.Thread(target=self._run, name="zenoh-sender", daemon=True)
+        self._thread.start()
+        self._prev_sigterm: Any = None
+        if handle_sigterm and threading.current_thread() is threading.main_thread():
+            self._prev_sigterm = signal.signal(signal.SIGTERM, self._on_sigterm)
+        atexit.register(self.close)
+
+    def _declare(self) -> None:
+        s, cc, pr, k = self._session, zenoh.CongestionControl, zenoh.Priority, m.Kind
+        qos: dict[m.Kind, tuple[zenoh.CongestionControl, zenoh.Priority, bool]] = {
+            k.ALERT: (cc.BLOCK, pr.INTERACTIVE_HIGH, True),
+            k.TRACKS: (cc.BLOCK, pr.DATA_HIGH, True),
+            k.HEALTH: (cc.BLOCK, pr.DATA, False),
+            k.DETECTIONS: (cc.BLOCK, pr.DATA, False),
+            k.FRAME: (cc.DROP, pr.DATA_LOW, False),
+        }
+        self._pubs = {
+            kind: s.declare_publisher(self.keys[kind], encoding=zenoh.Encoding.APPLICATION_JSON,
+                                      congestion_control=c, priority=p, express=e,
+                                      reliability=zenoh.Reliability.RELIABLE)
+            for kind, (c, p, e) in qos.items()
+        }
+        self._token = s.liveliness().declare_token(self.key_alive)
+        self._queryables = [
+            s.declare_queryable(self.keys[k.STATUS], self._on_status_query),
+            s.declare_queryable(self.keys[k.CONFIG], self._on_config_query),
+        ]
+
+    # -- the processing loop's side: never blocks ------------------------------------------
+
+    def publish_tracks(self, t_us: int, tracks: Sequence[Track]) -> bool:
+        """Queue the current track list (all live tracks plus those deleted now)."""
+        snap = tuple(tracks)
+        return self._put(m.Kind.TRACKS, t_us, lambda: m.tracks_body(snap))
+
+    def publish_detections(self, t_us: int, detections: Sequence[Detection]) -> bool:
+        snap = tuple(detections)
+        return self._put(m.Kind.DETECTIONS, t_us, lambda: m.detections_body(snap))
+
+    def publish_alert(self, alert: Alert) -> bool:
+        return self._put(m.Kind.ALERT, alert.t_us, lambda: m.alert_body(alert))
+
+    def publish_health(self, health: m.Health) -> bool:
+        return self._put(m.Kind.HEALTH, health.t_us, health.to_json)
+
+    def publish_frame(self, frame: Frame) -> bool:
+        """Queue an event frame's JPEG; at most ``frame_max_hz`` per wall-clock second."""
+        now_s = time.monotonic()
+        if now_s - self._last_frame_s < 1.0 / self.cfg.frame_max_hz:
+            with self._lock:
+                self._stats.drop("rate_limited_frames")
+            return False
+        self._last_frame_s = now_s
+        h, w = frame.jpeg_shape
+        ids = tuple(frame.track_ids)
+        body = m.frame_body(frame.t_begin_us, frame.t_end_us, w, h, frame.n_on, frame.n_off,
+                            len(frame.jpeg), ids)
+        return self._put(m.Kind.FRAME, frame.t_end_us, lambda: body, bytes(frame.jpeg))
+
+    def _put(self, kind: m.Kind, t_us: int, body: Callable[[], dict[str, Any]],
+             attachment: bytes | None = None) -> bool:
+        self._last_t_us = int(t_us)
+        item = _Item(int(t_us), time.time_ns(), next(self._seq[kind]), body, attachment)
+        return self._queue.put(_NAME[kind], item)
+
+    # -- queryables -------------------------------------------------------------------------
+
+    def set_status(self, status: Mapping[str, Any]) -> None:
+        """What ``.../payload/status`` answers (plus the publisher's own counters)."""
+        json.dumps(status, allow_nan=False)  # refuse now, not inside a zenoh callback
+        with self._lock:
+            self._status = dict(status)
+
+    def set_config_json(self, config: str | Mapping[str, Any]) -> None:
+        """The resolved config ``.../payload/config`` answers (JSON text or a mapping)."""
+        obj = json.loads(config) if isinstance(config, str) else dict(config)
+        json.dumps(obj, allow_nan=False)
+        with self._lock:
+            self._config_json = obj
+
+    def _on_status_query(self, query: zenoh.Query) -> None:
+        # zenoh prints and swallows callback exceptions: catch, count, answer with an error.
+        try:
+            with self._lock:
+                body = {"status": dict(self._status), "publisher": self._counters()}
+            self._reply(query, m.Kind.STATUS, body)
+        except Exception as exc:
+            self._query_failed(query, "status", exc)
+
+    def _on_config_query(self, query: zenoh.Query) -> None:
+        try:
+            with self._lock:
+                cfg = self._config_json
+            self._reply(query, m.Kind.CONFIG, {"config": cfg})
+        except Exception as exc:
+            self._query_failed(query, "config", exc)
+
+    def _reply(self, query: zenoh.Query, kind: m.Kind, body: dict[str, Any]) -> None:
+        env = m.envelope(kind, self.vehicle, self._last_t_us, body, seq=next(self._seq[kind]))
+        query.reply(self.keys[kind], m.encode(env), encoding=zenoh.Encoding.APPLICATION_JSON)
+
+    def _query_failed(self, query: zenoh.Query, what: str, exc: Exception) -> None:
+        log.exception("zenoh %s query failed", what)
+        with self._lock:
+            self._stats.drop(f"query_error_{what}")
+        try:
+            query.reply_err(f"{type(exc).__name__}: {exc}".encode())
+        except Exception:
+            pass  # the querier is gone; already counted
+
+    # -- sender thread ----------------------------------------------------------------------
+
+    def _run(self) -> None:
+        kinds = {_NAME[k]: k for k in _ORDER}
+        while True:
+            got = self._queue.get(timeout_s=0.5)
+            if got is None:
+                if self._closed:
+                    return
+                continue
+            name, item = got
+            kind = kinds[name]
+            t0 = time.perf_counter_ns()
+            try:
+                env = m.envelope(kind, self.vehicle, item.t_us, item.body(), seq=item.seq,
+                                 wall_time_ns=item.wall_time_ns)
+                self._pubs[kind].put(m.encode(env), attachment=item.attachment)
+                ok = True
+            except Exception:
+                log.exception("zenoh: sending %s failed", name)
+                ok = False
+            dt = time.perf_counter_ns() - t0
+            with self._lock:
+                self._busy_ns += dt
+                if ok:
+                    self._sent[name] += 1
+                else:
+                    self._stats.drop(f"send_error_{name}")
+
+    def _counters(self) -> dict[str, Any]:
+        # caller holds self._lock
+        return {"sent": dict(self._sent), "dropped": {**self._queue.drops(),
+                                                      **dict(self._stats.dropped)}}
+
+    @property
+    def stats(self) -> StageStats:
+        """Messages offered (``events_in``), sent (``events_out``), sender busy time, drops
+        by reason and queue depths (gauges ``queued_<kind>``)."""
+        with self._lock:
+            st = self._stats
+            st.events_in = sum(self._queue.put_count.values())
+            st.events_out = sum(self._sent.values())
+            st.busy_ns = self._busy_ns
+            st.batches = st.events_out
+            for reason, n in self._queue.drops().items():
+                st.dropped[reason] = n
+            for name, depth in self._queue.depth().items():
+                st.gauges[f"queued_{name}"] = float(depth)
+            for name, n in self._sent.items():
+                st.gauges[f"sent_{name}"] = float(n)
+            return st
+
+    # -- shutdown ---------------------------------------------------------------------------
+
+    def _on_sigterm(self, signum: int, frame: Any) -> None:
+        prev = self._prev_sigterm
+        self.close()
+        if callable(prev):
+            prev(signum, frame)
+        elif prev != signal.SIG_IGN:
+            raise SystemExit(128 + signum)
+
+    def close(self) -> None:
+        """Flush (bounded by ``close_timeout_s``), undeclare the token, close the session."""
+        if self._closed:
+            return
+        self._closed = True
+        atexit.unregister(self.close)
+        if self._prev_sigterm is not None and threading.current_thread() is threading.main_thread():
+            if signal.getsignal(signal.SIGTERM) == self._on_sigterm:
+                signal.signal(signal.SIGTERM, self._prev_sigterm)
+        self._queue.close()
+        self._thread.join(self.cfg.close_timeout_s)
+        if self._thread.is_alive():
+            self._queue.discard_all()
+        try:
+            self._token.undeclare()
+            for q in self._queryables:
+                q.undeclare()
+        finally:
+            self._session.close()  # unblocks a sender stuck in a BLOCK put
+            self._thread.join(1.0)
+
+    def __enter__(self) -> ZenohPublisher:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,59 @@
+"""A payload stand-in for the cross-process zenoh tests: publishes every message kind in a
+loop until killed (or ``--max-s`` passes). Prints ``READY`` once the session is up."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from payload.alerts import Alert, AlertKind, Severity
+from payload.config.schema import FrameConfig, ZenohConfig
+from payload.detection import Detection
+from payload.events import EventBatch, Sensor, make_events
+from payload.frames import EventFrameRenderer
+from payload.publish.messages import Health
+from payload.publish.zenoh_pub import ZenohPublisher
+from payload.track import Track, TrackStatus
+
+_COV = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
+
+
+def main(port: int, vehicle: str, max_s: float) -> None:
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0)
+    sensor = Sensor(64, 48, "test")
+    renderer = EventFrameRenderer(FrameConfig(period_us=10_000), sensor)
+    pub = ZenohPublisher(cfg, vehicle)
+    pub.set_status({"state": "running", "source": "test"})
+    pub.set_config_json('{"run": {"vehicle": "%s"}, "zenoh": {"lease_ms": 10000}}' % vehicle)
+    print("READY", flush=True)
+    t_us, k = 0, 0
+    t_stop = time.monotonic() + max_s
+    try:
+        while time.monotonic() < t_stop:
+            tr = Track(7, t_us, (10.0, 10.0, 1.0, 0.0), _COV, (5.0, 5.0, 15.0, 15.0),
+                       TrackStatus.CONFIRMED, 5, 1000)
+            det = Detection(t_us, (5.0, 5.0, 15.0, 15.0), (10.0, 10.0), 40, 3, 0.5, 1)
+            pub.publish_tracks(t_us, [tr])
+            pub.publish_detections(t_us, [det])
+            pub.publish_alert(Alert(k + 1, t_us, AlertKind.INTRUDER_NEW, Severity.ALERT,
+                                    "Intruder #7 confirmed", 7))
+            pub.publish_health(Health(t_us, 1e6, 0.05, "open", "none"))
+            ev = make_events([t_us + 100], [10], [10], [1])
+            for f in renderer.process(EventBatch(ev, sensor, t_us, t_us + 20_000), [tr]):
+                pub.publish_frame(f)
+            t_us += 20_000
+            k += 1
+            time.sleep(0.05)
+    finally:
+        pub.close()
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--port", type=int, required=True)
+    ap.add_argument("--vehicle", default="tv")
+    ap.add_argument("--max-s", type=float, default=30.0)
+    a = ap.parse_args()
+    main(a.port, a.vehicle, a.max_s)
+    sys.exit(0)
