@@ -1,0 +1,82 @@
+"""pymavlink, always as MAVLink 2, plus connection and signing-key helpers.
+
+pymavlink picks its wire protocol when ``mavutil`` is first imported: without ``MAVLINK20=1``
+it speaks MAVLink 1, where messages above id 255 (CAMERA_TRACKING_*_STATUS, 275/276;
+ONBOARD_COMPUTER_STATUS, 390) do not exist and STATUSTEXT has no ``id``/``chunk_seq``. This
+module sets the variable before the import and re-selects the dialect if someone imported
+pymavlink earlier without it. Import ``mavutil``/``mavlink`` from here, never directly.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+os.environ["MAVLINK20"] = "1"
+
+from pymavlink import mavutil
+
+if getattr(mavutil.mavlink, "WIRE_PROTOCOL_VERSION", "1.0") != "2.0":
+    mavutil.set_dialect(mavutil.current_dialect)
+
+from payload.errors import ConfigError, PublishError
+
+mavlink: Any = mavutil.mavlink
+
+SIGNING_KEY_BYTES = 32
+_PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "udpbcast:")
+
+
+def open_connection(connection: str, source_system: int, source_component: int,
+                    key: str = "mavlink.connection") -> Any:
+    """Open a pymavlink connection from a user string.
+
+    Accepts ``udpin:0.0.0.0:14550``, ``udpout:127.0.0.1:14550``, ``tcp:127.0.0.1:5760``,
+    ``tcpin:0.0.0.0:5760`` and serial ``/dev/ttyACM0,57600`` (or ``/dev/ttyACM0`` at 57600).
+    Raises :class:`ConfigError` for a malformed string and :class:`PublishError` when the
+    port cannot be opened.
+    """
+    s = connection.strip()
+    baud = 57600
+    if s.startswith(_PREFIXES):
+        host_port = s.split(":", 1)[1]
+        host, _, port = host_port.rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ConfigError(key, f"expected <kind>:<host>:<port>, got {connection!r}")
+        device = s
+    elif s.startswith(("/dev/", "COM")) or os.path.exists(s.split(",")[0]):
+        device, _, b = s.partition(",")
+        if b:
+            if not b.isdigit():
+                raise ConfigError(key, f"serial baud rate must be an integer, got {b!r}")
+            baud = int(b)
+    else:
+        raise ConfigError(key, f"unknown connection {connection!r}; use udpin:/udpout:/tcp:/"
+                               "tcpin:<host>:<port> or a serial device '/dev/ttyX,baud'")
+    try:
+        conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
+                                          source_component=source_component,
+                                          autoreconnect=True, robust_parsing=True)
+    except OSError as exc:
+        raise PublishError(f"cannot open MAVLink connection {connection!r}: {exc}") from exc
+    return conn
+
+
+def load_signing_key(path: str, key: str = "mavlink.signing_key_path") -> bytes:
+    """Read a 32-byte MAVLink 2 signing key: the raw bytes or 64 hex characters."""
+    p = Path(path)
+    try:
+        data = p.read_bytes()
+    except OSError as exc:
+        raise ConfigError(key, f"cannot read signing key {path!r}: {exc}") from exc
+    if len(data) == SIGNING_KEY_BYTES:
+        return data
+    text = data.strip()
+    if len(text) == 2 * SIGNING_KEY_BYTES:
+        try:
+            return bytes.fromhex(text.decode("ascii"))
+        except (UnicodeDecodeError, ValueError):
+            pass
+    raise ConfigError(key, f"{path!r} holds {len(data)} bytes; expected 32 raw bytes or "
+                           "64 hex characters")

@@ -1,0 +1,461 @@
+"""The payload as a MAVLink 2 camera component, on its own thread.
+
+The processing loop only swaps shared state or enqueues (``update``, ``alert``,
+``set_health``); the thread owns the link: it receives (heartbeats, telemetry, commands),
+answers commands with COMMAND_ACK and sends the periodic messages. What cannot be sent is
+counted in ``stats`` (a :class:`StageStats` named ``"mavlink"``), by reason.
+
+Usage (the runner)::
+
+    cam = MavlinkCamera(cfg.mavlink, sensor)
+    cam.on_message = lambda direction, d: recorder.log_json(f"/mavlink/{direction}", d)
+    cam.start()
+    ...  # per package: cam.update(tracks, t_us); cam.alert(a) for each new alert
+    cam.close()
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import queue
+import select
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from payload.alerts import Alert
+from payload.config.schema import MavlinkConfig
+from payload.events import Sensor
+from payload.publish.mavlink import messages as enc
+from payload.publish.mavlink._mav import load_signing_key, mavlink, open_connection
+from payload.publish.mavlink.selection import PrimarySelector
+from payload.publish.mavlink.sysinfo import HostMonitor
+from payload.publish.mavlink.telemetry import TelemetryAssembler
+from payload.records import TelemetrySample
+from payload.stage import StageStats
+from payload.track import Track, TrackStatus
+
+MessageHook = Callable[[str, dict[str, Any]], None]
+IMAGE_STATUS_ID = 275
+GEO_STATUS_ID = 276
+ONBOARD_STATUS_ID = 390
+CAMERA_INFORMATION_ID = 259
+MIN_INTERVAL_S = 0.01  # faster requests are clamped: 100 Hz is beyond any GCS display
+MAX_WAIT_S = 0.05  # longest select() sleep: bounds stop latency
+_HEALTH_FLAGS = {
+    "disk_full": mavlink.COMPUTER_STATUS_FLAGS_DISK_FULL,
+    "cpu_throttle": mavlink.COMPUTER_STATUS_FLAGS_CPU_THROTTLE,
+    "thermal_throttle": mavlink.COMPUTER_STATUS_FLAGS_THERMAL_THROTTLE,
+    "under_voltage": mavlink.COMPUTER_STATUS_FLAGS_UNDER_VOLTAGE,
+}
+
+
+class MavlinkCamera:
+    """Camera component (MAV_COMP_ID_CAMERA by default) at the autopilot's system id.
+
+    :param cfg: the ``mavlink`` config section.
+    :param sensor: sensor geometry (normalises image coordinates; CAMERA_INFORMATION).
+    :param storage_path: directory whose disk usage ONBOARD_COMPUTER_STATUS reports.
+    """
+
+    def __init__(self, cfg: MavlinkConfig, sensor: Sensor, storage_path: str = ".") -> None:
+        self.cfg = cfg
+        self.sensor = sensor
+        self.stats = StageStats("mavlink")
+        self.on_message: MessageHook | None = None
+        self._key = load_signing_key(cfg.signing_key_path) if cfg.signing_key_path else None
+        self._sel = PrimarySelector(sensor.width_px, sensor.height_px, cfg.pick_radius)
+        self._telemetry = TelemetryAssembler(cfg.telemetry_history)
+        self._host = HostMonitor(storage_path)
+        self._lock = threading.Lock()
+        self._tracks: list[Track] = []
+        self._tracks_mono = 0.0
+        self._tracks_sent = True
+        self._clock_ref: tuple[int, float] | None = None  # (stream t_us, monotonic s)
+        self._health: dict[str, Any] = {}
+        self._alerts: queue.Queue[tuple[Alert, float]] = queue.Queue(cfg.alert_queue_max)
+        self._bucket = enc.TokenBucket(cfg.statustext_rate_hz, cfg.statustext_burst,
+                                       time.monotonic())
+        self._chunk_id = 0
+        self.system_id = cfg.system_id  # 0 until learned from the autopilot's heartbeat
+        self.intervals_s: dict[int, float] = {
+            IMAGE_STATUS_ID: cfg.image_status_interval_s if cfg.stream_at_start else 0.0,
+            GEO_STATUS_ID: cfg.geo_status_interval_s if cfg.stream_at_start else 0.0,
+            ONBOARD_STATUS_ID: cfg.onboard_status_period_s,
+        }
+        self._next_s: dict[str, float] = {}
+        self._latency_s: deque[float] = deque(maxlen=4096)
+        self._t0 = time.monotonic()
+        self._conn: Any = None
+        self._thread: threading.Thread | None = None
+        self._stop = threading.Event()
+        self._wake_r, self._wake_w = os.pipe()
+        os.set_blocking(self._wake_w, False)
+        self.msgs_in = 0
+        self.msgs_out = 0
+
+    # ---- processing-loop side: never blocks -------------------------------------------
+
+    def update(self, tracks: Sequence[Track], t_us: int) -> None:
+        """Hand over the current track list (stream time ``t_us``); latest wins."""
+        now = time.monotonic()
+        with self._lock:
+            self._tracks = list(tracks)
+            self._tracks_mono = now
+            self._tracks_sent = False
+            self._clock_ref = (t_us, now)
+            self.stats.batches += 1
+            self.stats.events_in += len(self._tracks)
+
+    def alert(self, alert: Alert) -> bool:
+        """Queue an alert for STATUSTEXT; False (and counted) when the queue is full."""
+        try:
+            self._alerts.put_nowait((alert, time.monotonic()))
+        except queue.Full:
+            self._drop("alert_queue_full")
+            return False
+        try:
+            os.write(self._wake_w, b"\0")
+        except (BlockingIOError, OSError):
+            pass  # the pipe is full: the thread is awake anyway
+        return True
+
+    def set_health(self, health: dict[str, Any]) -> None:
+        """Health flags: ``degraded`` (heartbeat CRITICAL), ``disk_full``, ``cpu_throttle``,
+        ``thermal_throttle``, ``under_voltage`` (ONBOARD_COMPUTER_STATUS flags)."""
+        with self._lock:
+            self._health = dict(health)
+
+    def set_origin(self, lat_deg: float, lon_deg: float) -> None:
+        """Local ENU origin of telemetry (the recording's origin); else the first fix."""
+        self._telemetry.set_origin(lat_deg, lon_deg)
+
+    # ---- readers ------------------------------------------------------------------------
+
+    def latest_telemetry(self) -> TelemetrySample | None:
+        return self._telemetry.latest()
+
+    def telemetry_history(self) -> list[TelemetrySample]:
+        return self._telemetry.history()
+
+    @property
+    def primary_track_id(self) -> int | None:
+        with self._lock:
+            p = self._sel.primary(self._tracks)
+        return None if p is None else p.track_id
+
+    def send_latencies_s(self) -> list[float]:
+        """Seconds from ``update``/``alert`` to the first message sent from it (recent 4096)."""
+        with self._lock:
+            return list(self._latency_s)
+
+    def snapshot(self) -> dict[str, Any]:
+        with self._lock:
+            self.stats.gauges.update(msgs_in=self.msgs_in, msgs_out=self.msgs_out,
+                                     system_id=self.system_id,
+                                     telemetry_samples=self._telemetry.samples)
+            return self.stats.snapshot()
+
+    # ---- lifecycle ----------------------------------------------------------------------
+
+    def start(self) -> None:
+        """Open the link (PublishError/ConfigError if it cannot) and start the thread."""
+        cfg = self.cfg
+        self._conn = open_connection(cfg.connection, cfg.system_id or 1, cfg.component_id)
+        if self._key is not None:
+            self._conn.setup_signing(self._key, sign_outgoing=True)
+        self._thread = threading.Thread(target=self._run, name="mavlink", daemon=True)
+        self._thread.start()
+
+    def close(self, timeout_s: float = 2.0) -> None:
+        self._stop.set()
+        try:
+            os.write(self._wake_w, b"\0")
+        except OSError:
+            pass
+        if self._thread is not None:
+            self._thread.join(timeout_s)
+            self._thread = None
+        if self._conn is not None:
+            self._conn.close()
+            self._conn = None
+        for fd in (self._wake_r, self._wake_w):
+            try:
+                os.close(fd)
+            except OSError:
+                pass
+        self._wake_r = self._wake_w = -1
+
+    def __enter__(self) -> MavlinkCamera:
+        self.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ---- the thread ---------------------------------------------------------------------
+
+    def _drop(self, reason: str, n: int = 1) -> None:
+        with self._lock:
+            self.stats.drop(reason, n)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            now = time.monotonic()
+            self._receive()
+            if self.system_id:
+                self._periodic(now)
+                self._send_alerts(now)
+            wait = min([MAX_WAIT_S, *(t - time.monotonic() for t in self._next_s.values())])
+            fds = [self._wake_r]
+            fd = getattr(self._conn, "fd", None)
+            if fd is not None:
+                fds.append(fd)
+            try:
+                ready, _, _ = select.select(fds, [], [], max(wait, 0.0))
+            except (OSError, ValueError):
+                time.sleep(max(wait, 0.001))  # fd closed under a tcp reconnect
+                continue
+            if self._wake_r in ready:
+                os.read(self._wake_r, 4096)
+
+    def _send(self, msg: Any) -> bool:
+        try:
+            self._conn.mav.send(msg)
+        except OSError:
+            self._drop("send_error")
+            return False
+        self.msgs_out += 1
+        self._hook("out", msg)
+        return True
+
+    def _hook(self, direction: str, msg: Any) -> None:
+        if self.on_message is None:
+            return
+        try:
+            d = msg.to_dict()
+            d["_src"] = [msg.get_srcSystem(), msg.get_srcComponent()]
+            self.on_message(direction, d)
+        except Exception:  # a logging hook must never take the link down
+            self._drop("on_message_error")
+
+    def _due(self, name: str, now: float, period_s: float) -> bool:
+        if period_s <= 0:
+            self._next_s.pop(name, None)
+            return False
+        nxt = self._next_s.get(name)
+        if nxt is None or now >= nxt:
+            # catch up without bursting after a stall
+            self._next_s[name] = now + period_s if nxt is None or now - nxt > period_s \
+                else nxt + period_s
+            return True
+        return False
+
+    def _periodic(self, now: float) -> None:
+        if self._due("heartbeat", now, 1.0 / self.cfg.heartbeat_hz):
+            with self._lock:
+                degraded = bool(self._health.get("degraded"))
+            state = mavlink.MAV_STATE_CRITICAL if degraded else mavlink.MAV_STATE_ACTIVE
+            self._send(mavlink.MAVLink_heartbeat_message(
+                mavlink.MAV_TYPE_CAMERA, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3))
+        if self._due("image", now, self.intervals_s[IMAGE_STATUS_ID]):
+            self._send_image_status()
+        if self._due("geo", now, self.intervals_s[GEO_STATUS_ID]):
+            self._send_geo_status()
+        if self._due("onboard", now, self.intervals_s[ONBOARD_STATUS_ID]):
+            self._send_onboard_status()
+        if self.cfg.adsb_enabled and self._due("adsb", now, self.cfg.adsb_period_s):
+            with self._lock:
+                tracks = self._tracks
+            for t in tracks:
+                if t.status is TrackStatus.CONFIRMED and t.geo is not None:
+                    msg = enc.adsb_vehicle(t, self.cfg.adsb_icao_base,
+                                           self._telemetry.amsl_offset_m)
+                    self._send(msg)
+
+    def _send_image_status(self) -> None:
+        with self._lock:
+            primary = self._sel.primary(self._tracks)
+            fresh = not self._tracks_sent
+            self._tracks_sent = True
+            t_update = self._tracks_mono
+        if self._send(enc.tracking_image_status(primary, self._sel)) and fresh:
+            with self._lock:
+                self._latency_s.append(time.monotonic() - t_update)
+
+    def _send_geo_status(self) -> None:
+        with self._lock:
+            primary = self._sel.primary(self._tracks)
+        tel = self._telemetry.latest()
+        self._send(enc.tracking_geo_status(primary, None if tel is None else tel.enu_m))
+
+    def _send_onboard_status(self) -> None:
+        with self._lock:
+            flags = sum(f for k, f in _HEALTH_FLAGS.items() if self._health.get(k))
+        self._send(enc.onboard_computer_status(self._host.read(), flags))
+
+    def _send_alerts(self, now: float) -> None:
+        while True:
+            try:
+                alert, t_enq = self._alerts.get_nowait()
+            except queue.Empty:
+                return
+            if not self._bucket.take(now):
+                self._drop("statustext_rate")
+                continue
+            self._chunk_id = self._chunk_id % 65535 + 1
+            msgs, truncated = enc.statustext_chunks(alert, self._chunk_id)
+            if truncated:
+                self._drop("statustext_truncated")
+            sent = [self._send(m) for m in msgs]
+            if sent[0]:
+                with self._lock:
+                    self._latency_s.append(time.monotonic() - t_enq)
+
+    # ---- receiving ----------------------------------------------------------------------
+
+    def _receive(self) -> None:
+        for _ in range(256):  # bounded: periodic sends must not starve under a flood
+            try:
+                msg = self._conn.recv_msg()
+            except (OSError, ValueError):
+                self._drop("recv_error")
+                return
+            if msg is None:
+                return
+            self._on_msg(msg)
+
+    def _stream_time_us(self, mono: float) -> int:
+        with self._lock:
+            ref = self._clock_ref
+        if ref is None:  # before the first update(): monotonic µs (no stream yet)
+            return int(mono * 1e6)
+        return ref[0] + int((mono - ref[1]) * 1e6)
+
+    def _on_msg(self, msg: Any) -> None:
+        mtype = msg.get_type()
+        if mtype == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self._drop("bad_signature" if "signature" in reason else "bad_data")
+            return
+        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
+        if src_sys == self.system_id and src_comp == self.cfg.component_id:
+            return  # our own echo (broadcast links)
+        self.msgs_in += 1
+        self._hook("in", msg)
+        if mtype == "HEARTBEAT":
+            if (not self.system_id and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+                    and msg.type != mavlink.MAV_TYPE_GCS):
+                self.system_id = src_sys
+                self._conn.mav.srcSystem = src_sys
+        elif mtype in ("GLOBAL_POSITION_INT", "ATTITUDE"):
+            if src_sys != self.system_id:
+                return
+            t_us = self._stream_time_us(time.monotonic())
+            if mtype == "ATTITUDE":
+                self._telemetry.on_attitude(msg, t_us)
+            else:
+                self._telemetry.on_global_position(msg, t_us)
+        elif mtype in ("COMMAND_LONG", "COMMAND_INT") and self.system_id:
+            self._on_command(msg)
+
+    def _on_command(self, msg: Any) -> None:
+        if msg.target_system not in (0, self.system_id):
+            return
+        if msg.target_component not in (0, self.cfg.component_id):
+            return
+        handler = _COMMANDS.get(msg.command)
+        if handler is None:
+            if msg.target_component != 0:  # broadcasts are for someone else to answer
+                self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
+            return
+        result, follow_up = handler(self, msg)
+        self._ack(msg, result)
+        for m in follow_up:
+            self._send(m)
+
+    def _ack(self, cmd: Any, result: int) -> None:
+        self._send(mavlink.MAVLink_command_ack_message(
+            cmd.command, result, 0, 0, cmd.get_srcSystem(), cmd.get_srcComponent()))
+
+    # ---- command handlers: (self, msg) -> (MAV_RESULT, messages to send after the ACK) ---
+
+    def _cmd_request_message(self, msg: Any) -> tuple[int, list[Any]]:
+        msg_id = int(msg.param1) if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE \
+            else CAMERA_INFORMATION_ID
+        if msg_id == CAMERA_INFORMATION_ID:
+            info = enc.camera_information(int((time.monotonic() - self._t0) * 1000),
+                                          self.sensor.width_px, self.sensor.height_px,
+                                          f"event camera {self.sensor.name}")
+            return mavlink.MAV_RESULT_ACCEPTED, [info]
+        with self._lock:
+            primary = self._sel.primary(self._tracks)
+        if msg_id == IMAGE_STATUS_ID:
+            return mavlink.MAV_RESULT_ACCEPTED, [enc.tracking_image_status(primary, self._sel)]
+        if msg_id == GEO_STATUS_ID:
+            tel = self._telemetry.latest()
+            return mavlink.MAV_RESULT_ACCEPTED, [
+                enc.tracking_geo_status(primary, None if tel is None else tel.enu_m)]
+        if msg_id == ONBOARD_STATUS_ID:
+            return mavlink.MAV_RESULT_ACCEPTED, [enc.onboard_computer_status(self._host.read())]
+        return mavlink.MAV_RESULT_DENIED, []
+
+    def _cmd_set_interval(self, msg: Any) -> tuple[int, list[Any]]:
+        msg_id, interval_us = int(msg.param1), float(msg.param2)
+        defaults = {IMAGE_STATUS_ID: self.cfg.image_status_interval_s,
+                    GEO_STATUS_ID: self.cfg.geo_status_interval_s,
+                    ONBOARD_STATUS_ID: self.cfg.onboard_status_period_s}
+        if msg_id not in defaults or not math.isfinite(interval_us):
+            return mavlink.MAV_RESULT_DENIED, []
+        if interval_us < 0:
+            period = 0.0
+        elif interval_us == 0:
+            period = defaults[msg_id]
+        else:
+            period = max(interval_us * 1e-6, MIN_INTERVAL_S)
+        self.intervals_s[msg_id] = period
+        self._next_s.pop({IMAGE_STATUS_ID: "image", GEO_STATUS_ID: "geo",
+                          ONBOARD_STATUS_ID: "onboard"}[msg_id], None)
+        return mavlink.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_get_interval(self, msg: Any) -> tuple[int, list[Any]]:
+        msg_id = int(msg.param1)
+        if msg_id not in self.intervals_s:
+            return mavlink.MAV_RESULT_DENIED, []
+        period = self.intervals_s[msg_id]
+        return mavlink.MAV_RESULT_ACCEPTED, [
+            mavlink.MAVLink_message_interval_message(msg_id, round(period * 1e6) if period else -1)]
+
+    def _cmd_track(self, msg: Any) -> tuple[int, list[Any]]:
+        p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
+        n = 2 if msg.command == mavlink.MAV_CMD_CAMERA_TRACK_POINT else 4
+        if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:n]):
+            return mavlink.MAV_RESULT_DENIED, []
+        with self._lock:
+            tracks = self._tracks
+            if n == 2:
+                picked = self._sel.pick_point(tracks, p[0], p[1], p[2])
+            else:
+                picked = self._sel.pick_rectangle(tracks, *p)
+        if picked is None:
+            return mavlink.MAV_RESULT_FAILED, []
+        return mavlink.MAV_RESULT_ACCEPTED, [enc.tracking_image_status(picked, self._sel)]
+
+    def _cmd_stop_tracking(self, msg: Any) -> tuple[int, list[Any]]:
+        with self._lock:
+            self._sel.release()
+        return mavlink.MAV_RESULT_ACCEPTED, []
+
+
+_COMMANDS: dict[int, Callable[[MavlinkCamera, Any], tuple[int, list[Any]]]] = {
+    mavlink.MAV_CMD_REQUEST_MESSAGE: MavlinkCamera._cmd_request_message,
+    mavlink.MAV_CMD_REQUEST_CAMERA_INFORMATION: MavlinkCamera._cmd_request_message,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: MavlinkCamera._cmd_set_interval,
+    mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: MavlinkCamera._cmd_get_interval,
+    mavlink.MAV_CMD_CAMERA_TRACK_POINT: MavlinkCamera._cmd_track,
+    mavlink.MAV_CMD_CAMERA_TRACK_RECTANGLE: MavlinkCamera._cmd_track,
+    mavlink.MAV_CMD_CAMERA_STOP_TRACKING: MavlinkCamera._cmd_stop_tracking,
+}

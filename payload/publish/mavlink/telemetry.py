@@ -1,0 +1,78 @@
+"""Vehicle telemetry from the autopilot: GLOBAL_POSITION_INT + ATTITUDE -> TelemetrySample.
+
+``alt_m`` and ENU up are the height above home (``relative_alt``), the datum geolocation and
+the simulator use; the AMSL offset (``alt - relative_alt``) is kept for ADS-B. ENU is a flat
+local frame around an origin: the one the runner sets (the recording's origin), else the
+first fix received.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections import deque
+from typing import Any
+
+from payload.records import TelemetrySample
+
+EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius: the same flat-earth frame as the sim
+
+
+def latlon_to_enu(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float
+                  ) -> tuple[float, float]:
+    """(east, north) metres of a point from an origin, flat earth (fine within a few km)."""
+    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
+    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
+    return east, north
+
+
+class TelemetryAssembler:
+    """Combines the latest position and attitude; thread-safe readers."""
+
+    def __init__(self, history: int) -> None:
+        self._lock = threading.Lock()
+        self._history: deque[TelemetrySample] = deque(maxlen=history)
+        self._att: tuple[float, float, float] | None = None
+        self._pos: dict[str, Any] | None = None
+        self._origin: tuple[float, float] | None = None
+        self.amsl_offset_m = 0.0
+        self.samples = 0
+
+    def set_origin(self, lat_deg: float, lon_deg: float) -> None:
+        with self._lock:
+            self._origin = (lat_deg, lon_deg)
+
+    def on_attitude(self, msg: Any, t_us: int) -> TelemetrySample | None:
+        self._att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
+        return self._emit(t_us)
+
+    def on_global_position(self, msg: Any, t_us: int) -> TelemetrySample | None:
+        self._pos = {"lat": msg.lat * 1e-7, "lon": msg.lon * 1e-7, "rel": msg.relative_alt * 1e-3,
+                     "amsl": msg.alt * 1e-3, "vn": msg.vx * 1e-2, "ve": msg.vy * 1e-2,
+                     "vd": msg.vz * 1e-2}
+        return self._emit(t_us)
+
+    def _emit(self, t_us: int) -> TelemetrySample | None:
+        if self._att is None or self._pos is None:
+            return None
+        p = self._pos
+        with self._lock:
+            if self._origin is None:
+                self._origin = (p["lat"], p["lon"])
+            east, north = latlon_to_enu(p["lat"], p["lon"], *self._origin)
+            self.amsl_offset_m = p["amsl"] - p["rel"]
+            s = TelemetrySample(
+                t_us=t_us, lat_deg=p["lat"], lon_deg=p["lon"], alt_m=p["rel"],
+                enu_m=(east, north, p["rel"]), velocity_enu_mps=(p["ve"], p["vn"], -p["vd"]),
+                roll_rad=self._att[0], pitch_rad=self._att[1], yaw_rad=self._att[2])
+            self._history.append(s)
+            self.samples += 1
+        return s
+
+    def latest(self) -> TelemetrySample | None:
+        with self._lock:
+            return self._history[-1] if self._history else None
+
+    def history(self) -> list[TelemetrySample]:
+        with self._lock:
+            return list(self._history)
