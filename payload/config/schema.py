@@ -511,6 +511,100 @@ class MavlinkConfig:
                                        "(~10 s at 25 Hz)")
 
 
+class ZenohMode(str, Enum):
+    PEER = "peer"  # talks to peers directly (one payload + one ground app on a link)
+    CLIENT = "client"  # goes through a zenoh router (fleet setups)
+
+
+@dataclass(frozen=True)
+class ZenohConfig:
+    """zenoh publishing (issue 6): session, key prefix, sender queue and QoS.
+
+    Defaults are loopback-only (listen on 127.0.0.1, no multicast scouting), so a test or the
+    demo never talks to a network it did not ask for; a flight config lists the radio's
+    address in ``listen`` or the ground router in ``connect``.
+    """
+
+    enabled: bool = param(True, doc="publish on zenoh; the loopback default is safe anywhere")
+    mode: ZenohMode = param(ZenohMode.PEER, doc="peer (direct) | client (through a router)")
+    listen: tuple[str, ...] = param(("tcp/127.0.0.1:7447",),
+                                    doc="endpoints the session listens on; 7447 is zenoh's port")
+    connect: tuple[str, ...] = param((), doc="endpoints to connect to (a router or ground peer)")
+    multicast_scouting: bool = param(False,
+                                     doc="UDP multicast discovery: off, it floods shared links "
+                                         "and lets tests find each other")
+    key_prefix: str = param("uas", doc="keys are <key_prefix>/<vehicle>/payload/<kind>")
+    lease_ms: int = param(10_000, lo=500, hi=600_000,
+                          doc="link lease: a silent peer is dropped (and its liveliness token "
+                              "removed) after this; zenoh's default, shorter leases break "
+                              "lossy radio links")
+    queue_tracks: int = param(8, lo=1, hi=10_000,
+                              doc="queued track lists; oldest dropped first (newest supersedes)")
+    queue_detections: int = param(8, lo=1, hi=10_000, doc="queued detection lists")
+    queue_health: int = param(4, lo=1, hi=1_000, doc="queued health reports (1 Hz)")
+    queue_alerts: int = param(256, lo=1, hi=100_000,
+                              doc="queued alerts: rare and rate-limited, so a large bound "
+                                  "never fills unless the link is dead")
+    queue_frames: int = param(2, lo=1, hi=1_000,
+                              doc="queued frames: the biggest, least important messages; "
+                                  "served last and dropped first")
+    frame_max_hz: float = param(10.0, lo=0.1, hi=1000.0,
+                                doc="frames published at most this often (a 346x260 JPEG is "
+                                    "~10 kB: 100 kB/s fits a telemetry radio's video budget)")
+    close_timeout_s: float = param(2.0, lo=0.0, hi=60.0,
+                                   doc="close() waits this long for queued messages to go out")
+
+
+@dataclass(frozen=True)
+class FrameConfig:
+    """Event frames for the operator view and the log (seed 000: 33 ms, 30 fps)."""
+
+    enabled: bool = param(True, doc="render event frames")
+    period_us: int = param(33_333, lo=1_000, hi=10_000_000,
+                           doc="accumulation time per frame: 30 fps as in seed 000")
+    saturation_events: int = param(2, lo=1, hi=65_535,
+                                   doc="events per pixel and polarity for full colour; 2 shows "
+                                       "single noise events at half brightness")
+    max_empty_frames: int = param(30, lo=0, hi=100_000,
+                                  doc="empty frames emitted across a gap in the stream (1 s at "
+                                      "30 fps); longer gaps are skipped and counted")
+    jpeg_quality: int = param(80, lo=1, hi=100,
+                              doc="cv2 JPEG quality: ~10 kB at 346x260, sharp boxes and text")
+    jpeg_max_width_px: int = param(640, lo=16, hi=4096,
+                                   doc="operator JPEG downscaled to this width (DAVIS346 kept "
+                                       "native, 1280-wide Prophesee sensors halved)")
+    draw_tentative: bool = param(False, doc="draw unconfirmed tracks too (debugging)")
+
+
+@dataclass(frozen=True)
+class AlertConfig:
+    """Alert rules (issue 6): which track and health transitions reach the operator."""
+
+    discard_degraded: float = param(0.2, lo=0.0, hi=1.0,
+                                    doc="rate control discarding more than this is degraded: the "
+                                        "paper shows no accuracy loss up to 20 %")
+    discard_recovered: float = param(0.15, lo=0.0, hi=1.0,
+                                     doc="recovered below this (hysteresis against flapping)")
+    hold_us: int = param(1_000_000, lo=0, hi=600_000_000,
+                         doc="a health condition must persist this long before it is reported")
+    min_repeat_us: int = param(10_000_000, lo=0, hi=3_600_000_000,
+                               doc="one degraded/recovered alert per condition per 10 s; a "
+                                   "flapping state is reported once it settles")
+    absent_lost_us: int = param(3_000_000, lo=0, hi=600_000_000,
+                                doc="an announced track missing from the lists this long is "
+                                    "lost even without a DELETED report; 0 = only on DELETED")
+    intruder_burst: int = param(5, lo=1, hi=1000,
+                                doc="intruder alerts allowed at once (token bucket size)")
+    intruder_per_s: float = param(1.0, lo=0.01, hi=1000.0,
+                                  doc="intruder alert refill rate: a noise burst cannot flood "
+                                      "the operator or the STATUSTEXT link")
+
+    def __post_init__(self) -> None:
+        if self.discard_recovered > self.discard_degraded:
+            raise ConfigError("alerts.discard_recovered",
+                              f"must be <= alerts.discard_degraded ({self.discard_degraded})")
+
+
 @dataclass(frozen=True)
 class PayloadConfig:
     """Root of the configuration tree."""
@@ -531,3 +625,6 @@ class PayloadConfig:
     track_check: TrackCheckConfig = section(TrackCheckConfig)
     geolocation: GeolocationConfig = section(GeolocationConfig)
     mavlink: MavlinkConfig = section(MavlinkConfig)
+    zenoh: ZenohConfig = section(ZenohConfig)
+    frames: FrameConfig = section(FrameConfig)
+    alerts: AlertConfig = section(AlertConfig)
