@@ -84,6 +84,7 @@ def link() -> Iterator[tuple[MavlinkCamera, Peer]]:
     finally:
         peer.sdk.destroy()
         cam.close()
+    assert "internal_error" not in cam.stats.dropped
 
 
 def test_seen_as_camera_component(link: tuple[MavlinkCamera, Peer]) -> None:

@@ -16,6 +16,7 @@ Usage (the runner)::
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import queue
@@ -38,6 +39,7 @@ from payload.records import TelemetrySample
 from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 
+_log = logging.getLogger(__name__)
 MessageHook = Callable[[str, dict[str, Any]], None]
 IMAGE_STATUS_ID = 275
 GEO_STATUS_ID = 276
@@ -205,10 +207,15 @@ class MavlinkCamera:
     def _run(self) -> None:
         while not self._stop.is_set():
             now = time.monotonic()
-            self._receive()
-            if self.system_id:
-                self._periodic(now)
-                self._send_alerts(now)
+            try:
+                self._receive()
+                if self.system_id:
+                    self._periodic(now)
+                    self._send_alerts(now)
+            except Exception:  # a bug must not silently end the link: count, keep serving
+                _log.exception("mavlink thread error")
+                self._drop("internal_error")
+                time.sleep(0.01)
             wait = min([MAX_WAIT_S, *(t - time.monotonic() for t in self._next_s.values())])
             fds = [self._wake_r]
             fd = getattr(self._conn, "fd", None)

@@ -52,7 +52,7 @@ def tracking_image_status(primary: Track | None, sel: PrimarySelector) -> Any:
     if primary is None:
         return mavlink.MAVLink_camera_tracking_image_status_message(
             mavlink.CAMERA_TRACKING_STATUS_FLAGS_IDLE, mavlink.CAMERA_TRACKING_MODE_NONE,
-            mavlink.CAMERA_TRACKING_TARGET_DATA_NONE, NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0)
+            0, NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0)
     cx, cy = sel.normalised_centre(primary)
     x0, y0, x1, y1 = sel.normalised_box(primary)
     status = mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE

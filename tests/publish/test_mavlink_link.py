@@ -1,0 +1,258 @@
+"""Camera component against the autopilot stand-in and raw pymavlink peers: telemetry,
+system-id learning, signing, rate limiting, logging hook."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+import time
+from typing import Any
+
+import pytest
+
+from payload.alerts import Alert, AlertKind, Severity
+from payload.config.schema import MavlinkConfig
+from payload.errors import ConfigError
+from payload.events import Sensor
+from payload.publish.mavlink import MavlinkCamera
+from payload.publish.mavlink._mav import load_signing_key, mavutil, open_connection
+from payload.publish.mavlink.autopilot import AutopilotStandIn, fixed_pose
+from payload.records import TelemetrySample
+from payload.track import TrackStatus
+from tests.publish.mavlink_helpers import free_udp_port, track, wait_for
+
+SENSOR = Sensor(346, 260, "DAVIS346")
+
+
+def _camera(**kw: Any) -> tuple[MavlinkCamera, int]:
+    port = free_udp_port()
+    cfg = MavlinkConfig(enabled=True, connection=f"udpin:127.0.0.1:{port}", **kw)
+    return MavlinkCamera(cfg, SENSOR), port
+
+
+def _peer(port: int, key: bytes | None = None) -> Any:
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                      source_component=190)
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=True)
+    return conn
+
+
+def _ack(peer: Any, command: int, timeout_s: float = 2.0) -> Any:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        m = peer.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.1)
+        if m is not None and m.command == command:
+            return m
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # keep the udpin side's reply address fresh
+    return None
+
+
+def test_autopilot_telemetry_reaches_latest_telemetry() -> None:
+    cam, port = _camera(system_id=0)  # learn the system id from the autopilot
+    replay = [
+        TelemetrySample(0, 37.4109, -6.0016, 20.0, (0, 0, 20), (1.5, -0.5, 0.2), 0.05, -0.1, 0.3),
+        TelemetrySample(10_000_000, 37.4110, -6.0015, 21.0, (0, 0, 21), (0, 0, 0), 0, 0, -2.0),
+    ]
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", replay, position_hz=20, attitude_hz=20,
+                          system_id=7, home_amsl_m=100.0)
+    cam.start()
+    ap.start()
+    try:
+        assert wait_for(lambda: cam.latest_telemetry() is not None, 5.0)
+        assert cam.system_id == 7
+        cam.update([], 5_000_000)
+        time.sleep(0.3)
+        s = cam.latest_telemetry()
+        assert s is not None
+        assert s.lat_deg == pytest.approx(37.4109, abs=1e-7)
+        assert s.lon_deg == pytest.approx(-6.0016, abs=1e-7)
+        assert s.alt_m == pytest.approx(20.0, abs=1e-3)
+        assert s.velocity_enu_mps == pytest.approx((1.5, -0.5, 0.2), abs=0.011)
+        assert (s.roll_rad, s.pitch_rad, s.yaw_rad) == pytest.approx((0.05, -0.1, 0.3), abs=1e-6)
+        assert s.enu_m == pytest.approx((0.0, 0.0, 20.0), abs=0.02)  # origin = first fix
+        # stream time follows the last update() (5 s) plus the wall time since
+        assert 5_000_000 <= s.t_us <= 5_000_000 + 1_000_000
+        assert len(cam.telemetry_history()) >= 5
+        assert cam.stats.dropped == {}
+    finally:
+        ap.close()
+        cam.close()
+    assert ap.sent["HEARTBEAT"] >= 1 and ap.sent["GLOBAL_POSITION_INT"] >= 5
+
+
+def test_autopilot_cli_runs_and_stops() -> None:
+    port = free_udp_port()
+    listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")
+    proc = subprocess.run(
+        [sys.executable, "-m", "payload.publish.mavlink.autopilot", "--connect",
+         f"udpout:127.0.0.1:{port}", "--duration", "1.0", "--lat", "10.5", "--alt", "30"],
+        capture_output=True, text=True, timeout=30)
+    assert proc.returncode == 0, proc.stderr
+    assert '"GLOBAL_POSITION_INT"' in proc.stdout
+    m = listener.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2)
+    listener.close()
+    assert m is not None and m.lat == 105_000_000 and m.relative_alt == 30_000
+
+
+def test_silent_until_system_id_known() -> None:
+    cam, port = _camera(system_id=0)
+    peer = _peer(port)
+    cam.start()
+    try:
+        for _ in range(20):
+            peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # a GCS: not an autopilot to learn from
+            time.sleep(0.02)
+        assert cam.system_id == 0 and cam.msgs_out == 0
+    finally:
+        cam.close()
+        peer.close()
+
+
+def test_signed_peer_accepted_unsigned_rejected(tmp_path: Any) -> None:
+    key = bytes(range(1, 33))
+    key_file = tmp_path / "mav.key"
+    key_file.write_text(key.hex())
+    cam, port = _camera(system_id=1, signing_key_path=str(key_file))
+    cam.start()
+    signed = _peer(port, key)
+    try:
+        signed.mav.command_long_send(1, 100, 512, 0, 259, 0, 0, 0, 0, 0, 0)
+        ack = _ack(signed, 512)
+        assert ack is not None and ack.result == 0
+        assert signed.mav.signing.goodsig_count > 0  # the payload signs what it sends
+        signed.close()
+        unsigned = _peer(port)
+        n_in = cam.msgs_in
+        for _ in range(5):
+            unsigned.mav.command_long_send(1, 100, 512, 0, 259, 0, 0, 0, 0, 0, 0)
+        assert _ack(unsigned, 512, timeout_s=1.0) is None
+        assert cam.stats.dropped["bad_signature"] >= 5
+        assert cam.msgs_in == n_in
+        unsigned.close()
+    finally:
+        cam.close()
+
+
+def test_signing_key_file_forms(tmp_path: Any) -> None:
+    raw = tmp_path / "raw.key"
+    raw.write_bytes(bytes(range(32)))
+    assert load_signing_key(str(raw)) == bytes(range(32))
+    hexf = tmp_path / "hex.key"
+    hexf.write_text(bytes(range(32)).hex() + "\n")
+    assert load_signing_key(str(hexf)) == bytes(range(32))
+    bad = tmp_path / "bad.key"
+    bad.write_text("too short")
+    with pytest.raises(ConfigError, match="mavlink.signing_key_path"):
+        load_signing_key(str(bad))
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_signing_key(str(tmp_path / "missing.key"))
+
+
+def test_connection_strings() -> None:
+    with pytest.raises(ConfigError, match="mavlink.connection"):
+        open_connection("bogus:1.2.3.4", 1, 100)
+    with pytest.raises(ConfigError, match="host"):
+        open_connection("udpin:0.0.0.0", 1, 100)
+    with pytest.raises(ConfigError, match="baud"):
+        open_connection("/dev/null,fast", 1, 100)
+
+
+def test_statustext_rate_limit_drops_are_counted() -> None:
+    cam, port = _camera(system_id=1, statustext_rate_hz=0.01, statustext_burst=2)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # so the udpin side knows where to send
+        assert wait_for(lambda: cam.msgs_in > 0)
+        for i in range(5):
+            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+        assert wait_for(lambda: cam.stats.dropped["statustext_rate"] == 3, 3.0)
+        texts = []
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            m = peer.recv_match(type="STATUSTEXT", blocking=True, timeout=0.1)
+            if m is not None:
+                texts.append(m.text)
+        assert texts == ["intruder 0", "intruder 1"]
+    finally:
+        cam.close()
+        peer.close()
+
+
+def test_alert_queue_full_is_counted() -> None:
+    cam, _port = _camera(system_id=1, alert_queue_max=2)  # not started: nothing drains
+    results = [cam.alert(Alert(i, 0, AlertKind.INTRUDER_LOST, Severity.WARNING, "x"))
+               for i in range(5)]
+    assert results == [True, True, False, False, False]
+    assert cam.stats.dropped["alert_queue_full"] == 3
+    cam.close()
+
+
+def test_on_message_hook_sees_both_directions_and_geo_status() -> None:
+    from payload.track import GeoFix
+
+    cam, port = _camera(system_id=1, stream_at_start=True, geo_status_interval_s=0.05)
+    seen: list[tuple[str, dict[str, Any]]] = []
+    cam.on_message = lambda d, m: seen.append((d, m))
+    geo = GeoFix(37.41095, -6.00155, 0.0, 2.5, 1.0, 0.0)
+    cam.update([track(1, 100.0, 100.0, geo=geo)], 0)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        m = peer.recv_match(type="CAMERA_TRACKING_GEO_STATUS", blocking=True, timeout=3)
+        assert m is not None
+        assert (m.lat, m.lon) == (374109500, -60015500)
+        assert m.h_acc == pytest.approx(2.5) and m.vel_e == pytest.approx(1.0)
+        assert m.hdg == pytest.approx(math.pi / 2)
+    finally:
+        cam.close()
+        peer.close()
+    kinds = {(d, m["mavpackettype"]) for d, m in seen}
+    assert ("in", "HEARTBEAT") in kinds and ("out", "CAMERA_TRACKING_GEO_STATUS") in kinds
+
+
+def test_adsb_off_by_default_and_on_when_enabled() -> None:
+    from payload.track import GeoFix
+
+    geo = GeoFix(37.41095, -6.00155, 0.0, 2.5, 0.0, 3.0)
+    for enabled in (False, True):
+        cam, port = _camera(system_id=1, adsb_enabled=enabled, adsb_period_s=0.1)
+        cam.update([track(5, 100.0, 100.0, geo=geo)], 0)
+        peer = _peer(port)
+        cam.start()
+        try:
+            peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+            m = peer.recv_match(type="ADSB_VEHICLE", blocking=True, timeout=1.0)
+        finally:
+            cam.close()
+            peer.close()
+        if not enabled:
+            assert m is None
+        else:
+            assert m is not None
+            assert m.ICAO_address == 0xFAB005 and m.emitter_type == 14  # UAV
+            assert m.flags & 64  # SIMULATED
+            assert m.callsign == "EVT00005" and m.hor_velocity == 300 and m.heading == 0
+
+
+def test_fixed_pose_helper() -> None:
+    s = fixed_pose(1.0, 2.0, 3.0, 0.5)
+    assert (s.lat_deg, s.lon_deg, s.alt_m, s.yaw_rad) == (1.0, 2.0, 3.0, 0.5)
+
+
+def test_idle_status_without_tracks() -> None:
+    cam, port = _camera(system_id=1, stream_at_start=True, image_status_interval_s=0.05)
+    cam.update([track(1, 50.0, 50.0, status=TrackStatus.TENTATIVE)], 0)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        m = peer.recv_match(type="CAMERA_TRACKING_IMAGE_STATUS", blocking=True, timeout=3)
+        assert m is not None and m.tracking_status == 0 and math.isnan(m.point_x)
+    finally:
+        cam.close()
+        peer.close()
+    assert cam.stats.dropped == {}
