@@ -4,6 +4,7 @@ loop until killed (or ``--max-s`` passes). Prints ``READY`` once the session is 
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 import time
 
@@ -25,7 +26,7 @@ def main(port: int, vehicle: str, max_s: float) -> None:
     renderer = EventFrameRenderer(FrameConfig(period_us=10_000), sensor)
     pub = ZenohPublisher(cfg, vehicle)
     pub.set_status({"state": "running", "source": "test"})
-    pub.set_config_json('{"run": {"vehicle": "%s"}, "zenoh": {"lease_ms": 10000}}' % vehicle)
+    pub.set_config_json(json.dumps({"run": {"vehicle": vehicle}, "zenoh": {"lease_ms": 10000}}))
     print("READY", flush=True)
     t_us, k = 0, 0
     t_stop = time.monotonic() + max_s

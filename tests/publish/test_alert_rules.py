@@ -1,0 +1,112 @@
+"""Alert rules: intruder new/lost once per track, degraded/recovered with hold, hysteresis
+and repeat limits, rate limiting."""
+
+from __future__ import annotations
+
+from payload.alerts import AlertKind, Severity
+from payload.config.schema import AlertConfig
+from payload.publish.alerts import AlertRules
+from payload.publish.messages import Health
+from payload.track import GeoFix, Track, TrackStatus
+
+_COV = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
+S = 1_000_000
+
+
+def _tr(tid: int, status: TrackStatus, t_us: int = 0, geo: GeoFix | None = None) -> Track:
+    return Track(tid, t_us, (50.0, 40.0, 0.0, 0.0), _COV, (45.0, 35.0, 55.0, 45.0),  # type: ignore[arg-type]
+                 status, 3, 0, geo=geo)
+
+
+def _kinds(alerts):
+    return [(a.kind, a.track_id) for a in alerts]
+
+
+def test_confirmed_track_gives_exactly_one_new_and_deletion_one_lost():
+    r = AlertRules(AlertConfig())
+    T, C, K, D = (TrackStatus.TENTATIVE, TrackStatus.CONFIRMED, TrackStatus.COASTING,
+                  TrackStatus.DELETED)
+    out = []
+    for t, st in enumerate([T, T, C, C, K, C, D]):
+        out += r.on_tracks(t * 33_000, [_tr(1, st)])
+    assert _kinds(out) == [(AlertKind.INTRUDER_NEW, 1), (AlertKind.INTRUDER_LOST, 1)]
+    new, lost = out
+    assert new.severity is Severity.ALERT and "#1" in new.text and "(50,40) px" in new.text
+    assert lost.severity is Severity.WARNING and new.alert_id != lost.alert_id
+    # a deleted id that shows up again (a replayed list) is never re-announced
+    assert r.on_tracks(300_000, [_tr(1, C)]) == [] and r.on_tracks(400_000, [_tr(1, D)]) == []
+
+
+def test_tentative_track_that_dies_is_silent():
+    r = AlertRules(AlertConfig())
+    assert r.on_tracks(0, [_tr(2, TrackStatus.TENTATIVE)]) == []
+    assert r.on_tracks(1, [_tr(2, TrackStatus.DELETED)]) == []
+
+
+def test_new_alert_carries_geo():
+    r = AlertRules(AlertConfig())
+    (a,) = r.on_tracks(0, [_tr(3, TrackStatus.CONFIRMED, geo=GeoFix(37.41, -6.0, 0.0, 2.0))])
+    assert (a.lat_deg, a.lon_deg) == (37.41, -6.0) and "37.410000,-6.000000" in a.text
+
+
+def test_announced_track_absent_from_lists_is_lost():
+    r = AlertRules(AlertConfig(absent_lost_us=3 * S))
+    r.on_tracks(0, [_tr(4, TrackStatus.CONFIRMED)])
+    assert r.on_tracks(2 * S, []) == []
+    (a,) = r.on_tracks(3 * S, [])
+    assert (a.kind, a.track_id) == (AlertKind.INTRUDER_LOST, 4)
+    assert r.on_tracks(4 * S, []) == []
+
+
+def test_intruder_alerts_are_rate_limited_then_delivered_late():
+    # GIVEN 7 tracks confirmed at once, a bucket of 5 refilling at 1 per s
+    r = AlertRules(AlertConfig(intruder_burst=5, intruder_per_s=1.0))
+    tracks = [_tr(i, TrackStatus.CONFIRMED) for i in range(1, 8)]
+    assert [a.track_id for a in r.on_tracks(0, tracks)] == [1, 2, 3, 4, 5]
+    assert r.stats.dropped["rate_limited_intruder_new"] == 2
+    assert r.on_tracks(S // 2, tracks) == []
+    assert [a.track_id for a in r.on_tracks(S, tracks)] == [6]
+    # track 7 dies before a token is free: never announced, counted
+    assert r.on_tracks(S + 1, [_tr(7, TrackStatus.DELETED)]) == []
+    assert r.stats.dropped["suppressed_short_lived"] == 1
+    assert r.stats.dropped["rate_limited_intruder_new"] == 2  # counted once per track
+
+
+def _h(t_us, discard=0.0, recorder="open", camera="ok"):
+    return Health(t_us, 1e6, discard, recorder, camera)
+
+
+def test_discard_degraded_needs_hold_and_recovers_with_hysteresis():
+    r = AlertRules(AlertConfig(hold_us=S, min_repeat_us=0))
+    assert r.on_health(_h(0, 0.3)) == []  # not yet held
+    (a,) = r.on_health(_h(S, 0.3))
+    assert a.kind is AlertKind.PAYLOAD_DEGRADED and "30%" in a.text
+    assert r.on_health(_h(2 * S, 0.5)) == []  # still degraded: no repeat
+    assert r.on_health(_h(3 * S, 0.17)) == []  # inside the 15-20 % band: unchanged
+    assert r.on_health(_h(5 * S, 0.17)) == []
+    assert r.on_health(_h(6 * S, 0.10)) == []
+    (b,) = r.on_health(_h(7 * S, 0.10))
+    assert b.kind is AlertKind.PAYLOAD_RECOVERED and b.severity is Severity.NOTICE
+    assert r.degraded == []
+
+
+def test_recorder_and_camera_conditions_are_separate():
+    r = AlertRules(AlertConfig(hold_us=0, min_repeat_us=0))
+    out = r.on_health(_h(0, recorder="failed", camera="lost"))
+    assert sorted((a.kind, a.severity) for a in out) == [
+        (AlertKind.PAYLOAD_DEGRADED, Severity.CRITICAL), (AlertKind.PAYLOAD_DEGRADED, Severity.ERROR)]
+    assert sorted(r.degraded) == ["camera", "recorder"]
+    (a,) = r.on_health(_h(1, recorder="failed", camera="ok"))
+    assert a.kind is AlertKind.PAYLOAD_RECOVERED and "camera" in a.text
+
+
+def test_flapping_condition_is_reported_once_it_settles():
+    # GIVEN a 10 s repeat limit and a discard flapping every second
+    r = AlertRules(AlertConfig(hold_us=0, min_repeat_us=10 * S))
+    out = []
+    for i in range(30):
+        out += r.on_health(_h(i * S, 0.3 if i % 2 == 0 and i < 20 else 0.0))
+    # THEN: degraded at 0, one state change per 10 s at most, and the final state (ok) wins
+    assert [(a.kind, a.t_us) for a in out] == [
+        (AlertKind.PAYLOAD_DEGRADED, 0), (AlertKind.PAYLOAD_RECOVERED, 11 * S)]
+    assert r.stats.dropped["held_back_discard"] > 0

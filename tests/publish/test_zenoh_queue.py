@@ -1,0 +1,124 @@
+"""The publisher never blocks: full queues drop (oldest first, counted), frames first."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+import zenoh
+
+from payload.alerts import Alert, AlertKind, Severity
+from payload.config.schema import ZenohConfig, ZenohMode
+from payload.errors import PublishError
+from payload.frames.renderer import Frame
+from payload.publish import messages as m
+from payload.publish._queue import KindQueue
+from payload.publish.zenoh_pub import ZenohPublisher, session_config
+from tests.publish._procs import free_port
+
+
+def test_kind_queue_serves_by_priority_and_drops_oldest_per_kind():
+    q = KindQueue([("alerts", 3), ("tracks", 2), ("frames", 1)])
+    for i in range(3):
+        q.put("frames", f"f{i}")
+        q.put("tracks", f"t{i}")
+    q.put("alerts", "a0")
+    assert q.drops() == {"queue_full_frames": 2, "queue_full_tracks": 1}
+    got = [q.get(0)[1] for _ in range(4)]  # type: ignore[index]
+    assert got == ["a0", "t1", "t2", "f2"]  # newest kept, served alerts > tracks > frames
+    assert q.get(0.01) is None
+    q.put("tracks", "t9")
+    q.close()
+    assert not q.put("tracks", "late") and q.drops()["closed_tracks"] == 1
+    assert q.get(0)[1] == "t9" and q.get(0) is None  # type: ignore[index]
+
+
+def _frame(i: int) -> Frame:
+    img = np.zeros((4, 4, 3), np.uint8)
+    return Frame(i * 10, i * 10 + 10, img, img, b"\xff\xd8 fake", 0, 0, ())
+
+
+@pytest.mark.timeout(30)
+def test_stalled_sender_drops_frames_first_and_counts_everything():
+    # GIVEN a publisher and an in-process subscriber session on a loopback port
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0, queue_frames=2,
+                      queue_tracks=8)
+    got: list[tuple[str, int]] = []
+    sub_cfg = session_config(ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+    with ZenohPublisher(cfg, "tq", handle_sigterm=False) as pub, zenoh.open(sub_cfg) as s:
+        s.declare_subscriber("uas/tq/payload/**", lambda smp: got.append(
+            (str(smp.key_expr).rsplit("/", 1)[1], m.decode(smp.payload.to_bytes()).seq)))
+        time.sleep(0.5)
+        # WHEN the sender thread is stalled (it takes the counters lock after each send,
+        # so holding it freezes the sender: the same as a link that does not drain) ...
+        with pub._lock:
+            t0 = time.perf_counter()
+            for i in range(10):
+                pub.publish_frame(_frame(i))
+                time.sleep(0.0015)  # under frame_max_hz
+            for i in range(8):
+                pub.publish_tracks(i, [])
+            for i in range(3):
+                pub.publish_alert(Alert(i + 1, i, AlertKind.INTRUDER_NEW, Severity.ALERT, "x"))
+            enqueue_s = time.perf_counter() - t0
+            drops = pub._queue.drops()
+        # THEN enqueueing never waited, frames were dropped while no track or alert was
+        assert enqueue_s < 1.0
+        assert drops.get("queue_full_frames", 0) >= 7
+        assert "queue_full_tracks" not in drops and "queue_full_alerts" not in drops
+        # WHEN the link drains
+        deadline = time.monotonic() + 5
+        while len([k for k, _ in got if k != "frames"]) < 11 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        # THEN alerts came before frames, every alert and track list arrived, the frame
+        # sequence numbers show the gap, and the stats count what was dropped
+        kinds = [k for k, _ in got]
+        assert kinds.count("alerts") == 3 and kinds.count("tracks") == 8
+        assert max(i for i, k in enumerate(kinds) if k == "alerts") < max(
+            i for i, k in enumerate(kinds) if k == "frames")
+        frame_seqs = [seq for k, seq in got if k == "frames"]
+        assert frame_seqs[-1] == 9 and len(frame_seqs) <= 3
+        st = pub.stats.snapshot()
+        assert st["dropped"]["queue_full_frames"] == 10 - len(frame_seqs)
+        assert st["events_in"] == 21 and st["events_out"] == 11 + len(frame_seqs)
+
+
+def test_frames_are_rate_limited_and_counted():
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{free_port()}",), frame_max_hz=1.0)
+    with ZenohPublisher(cfg, "tr", handle_sigterm=False) as pub:
+        assert pub.publish_frame(_frame(0))
+        assert not pub.publish_frame(_frame(1))
+        assert pub.stats.dropped["rate_limited_frames"] == 1
+
+
+def test_close_is_bounded_and_idempotent_and_queries_are_answered():
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",))
+    pub = ZenohPublisher(cfg, "tc", handle_sigterm=False)
+    pub.set_status({"state": "armed"})
+    pub.set_config_json({"zenoh": {"lease_ms": 10000}})
+    sub_cfg = session_config(ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+    with zenoh.open(sub_cfg) as s:
+        time.sleep(0.3)
+        (r,) = list(s.get("uas/tc/payload/status", timeout=3.0))
+        assert m.decode(r.ok.payload.to_bytes(), m.Kind.STATUS).body["status"] == {
+            "state": "armed"}
+        (r,) = list(s.get("uas/tc/payload/config", timeout=3.0))
+        assert m.decode(r.ok.payload.to_bytes()).body["config"]["zenoh"]["lease_ms"] == 10000
+    t0 = time.monotonic()
+    pub.close()
+    pub.close()
+    assert time.monotonic() - t0 < cfg.close_timeout_s + 2
+    assert not pub.publish_tracks(0, [])  # after close: refused and counted
+    assert pub.stats.dropped["closed_tracks"] == 1
+    assert not any(t.name == "zenoh-sender" and t.is_alive() for t in threading.enumerate())
+
+
+def test_session_errors_name_the_endpoint():
+    with pytest.raises(PublishError, match="connect"):
+        session_config(ZenohConfig(mode=ZenohMode.CLIENT))
+    with pytest.raises(PublishError, match="not-an-endpoint"):
+        ZenohPublisher(ZenohConfig(listen=("not-an-endpoint",)), "tx", handle_sigterm=False)
