@@ -1,0 +1,110 @@
+"""Multi-object tracking metrics (MOTA, IDF1, id switches) through py-motmetrics.
+
+One MOT frame per ground-truth sample: the truth's visible intruders (distractors and
+invisible targets are left out, neither misses nor false positives) against the reported
+tracks (confirmed and coasting) of the latest tracker output at or before the truth time and
+no older than ``max_lag_us``. Pairs match when their box IoU is at least ``min_iou`` (or, with
+``match="centre"``, when the centres are at most ``max_centre_px`` apart).
+
+``id_switches_per_target_minute`` divides the id switches by the time the truth targets were
+visible: visible target-samples times the median truth period.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
+
+import motmetrics as mm
+import numpy as np
+
+from payload.records import TargetKind, TruthSample
+from payload.track import Track
+
+_METRICS = ["num_frames", "num_objects", "num_predictions", "num_matches", "num_misses",
+            "num_false_positives", "num_switches", "mota", "motp", "idf1", "idp", "idr",
+            "mostly_tracked", "mostly_lost", "num_unique_objects"]
+
+
+Box = tuple[float, float, float, float]
+
+
+def iou_distance(gt: Sequence[Box], hyp: Sequence[Box], min_iou: float) -> np.ndarray:
+    """``1 - IoU`` per pair, nan (no match) below ``min_iou``. motmetrics 1.4's own
+    ``iou_matrix`` calls ``np.asfarray``, which numpy 2 removed."""
+    a = np.array(gt, dtype=np.float64).reshape(-1, 1, 4)
+    b = np.array(hyp, dtype=np.float64).reshape(1, -1, 4)
+    iw = np.clip(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0, None)
+    ih = np.clip(np.minimum(a[..., 3], b[..., 3]) - np.maximum(a[..., 1], b[..., 1]), 0, None)
+    inter = iw * ih
+    area_a = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
+    area_b = (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
+    union = area_a + area_b - inter
+    iou = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+    return np.where(iou >= min_iou, 1.0 - iou, np.nan)
+
+
+def centre_distance(gt: Sequence[Box], hyp: Sequence[Box], max_px: float) -> np.ndarray:
+    """Euclidean centre distance (px) per pair, nan beyond ``max_px``."""
+    a = np.array(gt, dtype=np.float64).reshape(-1, 1, 4)
+    b = np.array(hyp, dtype=np.float64).reshape(1, -1, 4)
+    d = np.hypot((a[..., 0] + a[..., 2] - b[..., 0] - b[..., 2]) / 2,
+                 (a[..., 1] + a[..., 3] - b[..., 1] - b[..., 3]) / 2)
+    return np.where(d <= max_px, d, np.nan)
+
+
+def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Sequence[TruthSample],
+                *, min_iou: float = 0.3, match: str = "iou", max_centre_px: float = 10.0,
+                max_lag_us: int = 50_000) -> dict[str, Any]:
+    """MOT metrics of a run.
+
+    :param tracks_by_time: tracker output by stream time (µs), e.g. ``{t_us: tracker.process(...)}``.
+    :param truth_samples: ground truth of the run, in time order.
+    :param min_iou: IoU needed for a match (``match="iou"``).
+    :param match: ``"iou"`` or ``"centre"`` (Euclidean centre distance in px).
+    :param max_centre_px: centre distance limit for ``match="centre"`` (px).
+    :param max_lag_us: a tracker output older than this at a truth time counts as no output.
+    :return: ``mota``, ``motp``, ``idf1``, ``idp``, ``idr``, ``num_switches``,
+        ``num_misses``, ``num_false_positives``, ``num_objects``, ... and
+        ``id_switches_per_target_minute``, ``target_minutes``.
+    """
+    if match not in ("iou", "centre"):
+        raise ValueError(f"match must be 'iou' or 'centre', got {match!r}")
+    if not 0.0 < min_iou <= 1.0:
+        raise ValueError(f"min_iou must be in (0, 1], got {min_iou}")
+    times = sorted(tracks_by_time)
+    acc = mm.MOTAccumulator(auto_id=True)
+    visible_samples = 0
+    for ts in truth_samples:
+        gt = [t for t in ts.targets if t.visible and t.kind is not TargetKind.DISTRACTOR]
+        visible_samples += len(gt)
+        i = bisect.bisect_right(times, ts.t_us) - 1
+        hyp: list[Track] = []
+        if i >= 0 and ts.t_us - times[i] <= max_lag_us:
+            hyp = [tr for tr in tracks_by_time[times[i]] if tr.is_reported]
+        gb = [t.box_px for t in gt]
+        hb = [h.box_px for h in hyp]
+        if match == "iou":
+            dist = iou_distance(gb, hb, min_iou)
+        else:
+            dist = centre_distance(gb, hb, max_centre_px)
+        acc.update([t.target_id for t in gt], [h.track_id for h in hyp], dist)
+    summary = mm.metrics.create().compute(acc, metrics=_METRICS, name="run")
+    out: dict[str, Any] = {k: _plain(summary[k].iloc[0]) for k in _METRICS}
+    periods = np.diff([ts.t_us for ts in truth_samples])
+    period_s = float(np.median(periods)) * 1e-6 if len(periods) else 0.0
+    target_min = visible_samples * period_s / 60.0
+    out["target_minutes"] = target_min
+    out["id_switches_per_target_minute"] = (out["num_switches"] / target_min
+                                            if target_min > 0 else 0.0)
+    return out
+
+
+def _plain(v: Any) -> Any:
+    """numpy scalars -> Python numbers (JSON-able reports)."""
+    if isinstance(v, np.integer):
+        return int(v)
+    if isinstance(v, np.floating):
+        return float(v)
+    return v
