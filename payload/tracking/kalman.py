@@ -102,6 +102,10 @@ class KalmanFilterFactory:
 
     def __init__(self, noise: NoiseModel) -> None:
         self.noise = noise
+        # every track of one tracker call predicts by the same dt: build F and Q once
+        self._dt_s = -1.0
+        self._F = np.eye(4)
+        self._Q = np.zeros((4, 4))
 
     def create_filter(self, det: Detection) -> KalmanFilter:
         kf = KalmanFilter(dim_x=4, dim_z=2)
@@ -117,9 +121,11 @@ class KalmanFilterFactory:
         """Advance ``kf`` by ``dt_s`` seconds (no-op for ``dt_s <= 0``)."""
         if dt_s <= 0.0:
             return
-        kf.F = transition(dt_s)
-        kf.Q = process_noise(dt_s, self.noise.q_px_s2)
-        kf.predict()
+        if dt_s != self._dt_s:
+            self._dt_s = dt_s
+            self._F = transition(dt_s)
+            self._Q = process_noise(dt_s, self.noise.q_px_s2)
+        kf.predict(F=self._F, Q=self._Q)
 
     def update(self, kf: KalmanFilter, det: Detection) -> None:
         kf.update(np.array(det.centroid_px, dtype=np.float64),

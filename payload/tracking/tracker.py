@@ -54,7 +54,7 @@ class _TrackState:
     def snapshot(self, status: TrackStatus | None = None) -> Track:
         x = self.kf.x
         w, h = self.size_px
-        cov = tuple(tuple(float(v) for v in row) for row in self.kf.P)
+        cov = tuple(map(tuple, self.kf.P.tolist()))
         return Track(
             track_id=self.track_id,
             t_us=self.t_us,
