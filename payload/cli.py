@@ -1,4 +1,4 @@
-"""``payload`` command line: run | info | convert | bench | score (glue only).
+"""``payload`` command line: run | info | convert | bench | score | recover (glue only).
 
 Every subcommand returns an exit code; a :class:`~payload.errors.PayloadError` is printed
 as one line on stderr (exit 2), never as a traceback.
@@ -50,6 +50,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p_score = sub.add_parser("score", help="score a log against its ground truth")
     p_score.add_argument("logs", nargs="+", type=Path)
     p_score.add_argument("--json", action="store_true")
+
+    p_rec = sub.add_parser("recover", help="rewrite a log cut by a crash into a valid MCAP "
+                           "file, reporting what was kept and where the damage was")
+    p_rec.add_argument("broken", type=Path, help="damaged .mcap log (e.g. cut by kill -9)")
+    p_rec.add_argument("out", type=Path, help="where to write the recovered, finalised log")
+    p_rec.add_argument("--json", action="store_true", help="print the report as JSON")
     return parser.parse_args(argv)
 
 
@@ -107,8 +113,14 @@ def cmd_score(args: argparse.Namespace) -> int:
     return score_main(argv)
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from payload.recording.cli import run_recover
+
+    return run_recover(args.broken, args.out, args.json)
+
+
 COMMANDS = {"run": cmd_run, "info": cmd_info, "convert": cmd_convert, "bench": cmd_bench,
-            "score": cmd_score}
+            "score": cmd_score, "recover": cmd_recover}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -43,6 +43,14 @@ class Compression(str, Enum):
     ZSTD = "zstd"
 
 
+class FrameFormat(str, Enum):
+    """How the recorder stores event frames handed over as arrays."""
+
+    JPEG = "jpeg"  # foxglove.CompressedImage
+    PNG = "png"  # foxglove.CompressedImage, lossless
+    RAW = "raw"  # foxglove.RawImage rgb8/mono8
+
+
 @dataclass(frozen=True)
 class RunConfig:
     vehicle: str = param("uas1", doc="vehicle name used in zenoh keys and log names")
@@ -177,6 +185,26 @@ class RecorderConfig:
     queue_max_items: int = param(256, lo=1, hi=100_000,
                                  doc="bounded queue to the writer thread; full = counted drop")
     stats_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="stage counters period")
+    flush_period_s: float = param(0.5, lo=0.05, hi=60.0,
+                                  doc="close the chunk being built at least this often (wall "
+                                      "s): a kill -9 then loses at most this much plus the "
+                                      "queue; 0.5 s keeps the promised 1 s with margin")
+    rotate_bytes: int = param(0, lo=0, hi=2**50,
+                              doc="start the next file <stem>_NNN.mcap once the current one "
+                                  "holds this many bytes (0 = off); FAT32 cards stop at 4 GiB")
+    rotate_s: float = param(0.0, lo=0.0, hi=86_400.0,
+                            doc="start the next file after this much stream time (0 = off), "
+                                "so a long flight gives files one can copy and open quickly")
+    frame_format: FrameFormat = param(FrameFormat.JPEG,
+                                      doc="event frames given as arrays: jpeg (~15 kB at 346x260),"
+                                          " png (lossless) or raw rgb8 (270 kB, ~8 MB/s at 30 fps)")
+    frame_jpeg_quality: int = param(80, lo=10, hi=100,
+                                    doc="JPEG quality of event frames; 80 keeps 1-px events visible")
+
+    def __post_init__(self) -> None:
+        if self.rotate_bytes and self.rotate_bytes < self.chunk_size_bytes:
+            raise ConfigError("recorder.rotate_bytes", f"must be 0 (off) or at least "
+                              f"recorder.chunk_size_bytes ({self.chunk_size_bytes})")
 
 
 @dataclass(frozen=True)

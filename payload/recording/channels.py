@@ -12,6 +12,14 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from payload.recording._foxglove_schemas import (
+    COMPRESSED_IMAGE,
+    FOXGLOVE_SCHEMAS,
+    IMAGE_ANNOTATIONS,
+    LOCATION_FIX,
+    RAW_IMAGE,
+)
+
 PROFILE = "uas_payload"
 LIBRARY = "uas-event-payload recorder"
 
@@ -32,11 +40,27 @@ TELEMETRY_SCHEMA = "uas_payload.TelemetrySample"
 STATS_TOPIC = "/stats"
 STATS_SCHEMA = "uas_payload.StageStats"
 
+# Foxglove views (``payload.recording.foxglove`` builds their messages)
+FRAME_TOPIC = "/camera/events_frame"  # foxglove.CompressedImage (or RawImage)
+ANNOTATIONS_TOPIC = "/camera/annotations"  # foxglove.ImageAnnotations, same timestamps
+VEHICLE_LOCATION_TOPIC = "/vehicle/location"  # foxglove.LocationFix from /telemetry
+TARGETS_LOCATION_TOPIC = "/targets/location"  # foxglove.LocationFix per geolocated track
+TRUTH_LOCATION_TOPIC = "/truth/location"  # foxglove.LocationFix per truth target
+MAVLINK_IN_TOPIC = "/mavlink/in"  # MAVLink traffic as JSON (McapRecorder.write_json)
+MAVLINK_OUT_TOPIC = "/mavlink/out"
+CAMERA_FRAME_ID = "event_camera"  # frame_id of images and annotations
+COMPRESSED_IMAGE_SCHEMA = COMPRESSED_IMAGE
+RAW_IMAGE_SCHEMA = RAW_IMAGE
+IMAGE_ANNOTATIONS_SCHEMA = IMAGE_ANNOTATIONS
+LOCATION_FIX_SCHEMA = LOCATION_FIX
+
 JSON_ENCODING = "json"
 JSON_SCHEMA_ENCODING = "jsonschema"
 
 META_CONFIG = "uas_payload.config"  # {"toml": resolved TOML, "json": resolved JSON}
 META_RECORDING = "uas_payload.recording"  # {"info": RecordingInfo JSON, "width_px", "height_px"}
+# {"index": "0", "stem": "<stem of the first file>"}: which file of a rotated log this is
+META_SEGMENT = "uas_payload.segment"
 
 _NUM = {"type": "number"}
 _INT = {"type": "integer"}
@@ -93,6 +117,9 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
         },
     },
 }
+
+
+JSON_SCHEMAS.update(FOXGLOVE_SCHEMAS)
 
 
 def json_schema_bytes(schema_name: str) -> bytes:

@@ -7,12 +7,16 @@ is reported as :class:`~payload.errors.CorruptFileError` naming the byte offset 
 bad or missing record (``strict=True``, the default), or stored in ``LogReader.damage``
 (``strict=False``). Chunks after the damage are never read: what is yielded is always a prefix
 of what was written. :func:`recover` turns a damaged log into a valid one.
+
+A rotated log (``run.mcap``, ``run_001.mcap`` ...) reads as one: give the first file (the
+following ones are found by name and checked by their ``uas_payload.segment`` metadata) or
+the list of files, in order.
 """
 
 from __future__ import annotations
 
 import json
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -44,6 +48,7 @@ class LogMessage:
     publish_time_ns: int
     data: bytes
     offset: int  # byte offset of the record (chunk) holding it
+    file_index: int = 0  # which file of a rotated log (``LogReader.paths``)
 
 
 @dataclass
@@ -64,23 +69,47 @@ class LogSummary:
         return self.events - self.events_on
 
 
+@dataclass(frozen=True)
+class _FileStart:
+    index: int
+    path: Path
+
+
+def _segment_meta(meta: dict[str, dict[str, str]]) -> tuple[int, str] | None:
+    seg = meta.get(ch.META_SEGMENT)
+    try:
+        return (int(seg["index"]), seg["stem"]) if seg else None
+    except (KeyError, ValueError):
+        return None
+
+
 class LogReader:
     """A payload MCAP log. ``strict`` decides what damage does (see the module docstring).
 
+    :param path: one file, or the files of a rotated log in order.
+    :param follow_segments: given one file, also read the files that continue it
+        (``<stem>_001.mcap`` ...); ``False`` reads exactly that file.
     :raises CorruptFileError: at construction when the file is not MCAP or lacks the payload's
         recording metadata (nothing usable precedes it).
     """
 
-    def __init__(self, path: str | Path, strict: bool = True) -> None:
-        self.path = Path(path)
+    def __init__(self, path: str | Path | Sequence[str | Path], strict: bool = True,
+                 follow_segments: bool = True) -> None:
+        given = [Path(path)] if isinstance(path, str | Path) else [Path(p) for p in path]
+        if not given:
+            raise ValueError("LogReader needs at least one file")
+        self.path = given[0]
+        self.paths = given
+        self._cur_path = self.path
+        self._footers = 0
+        self.chunks_read = 0  # complete chunks met by the last walk over the records
         self.strict = False  # damage after the metadata is reported by the iterators
         self.damage: CorruptFileError | None = None
         self.complete = False
-        self.metadata: dict[str, dict[str, str]] = {}
-        for rec in self._top_records(stop_at_chunk=True):
-            if isinstance(rec, Metadata):
-                self.metadata[rec.name] = dict(rec.metadata)
+        self.metadata = self._read_metadata(self.path)
         self.damage = None
+        if len(given) == 1 and follow_segments:
+            self.paths = self._find_segments(self.path)
         self.strict = strict
         rec_meta = self.metadata.get(ch.META_RECORDING)
         if rec_meta is None:
@@ -93,17 +122,64 @@ class LogReader:
         self.config_toml: str = cfg.get("toml", "")
         self.config_json: str = cfg.get("json", "{}")
 
+    def _read_metadata(self, path: Path) -> dict[str, dict[str, str]]:
+        """Metadata records before the first chunk of ``path`` (no damage reported)."""
+        meta: dict[str, dict[str, str]] = {}
+        for rec in self._file_records(path, stop_at_chunk=True):
+            if isinstance(rec, Metadata):
+                meta[rec.name] = dict(rec.metadata)
+        return meta
+
+    def _find_segments(self, first: Path) -> list[Path]:
+        seg = _segment_meta(self.metadata)
+        if seg is None:  # a log written before rotation existed
+            return [first]
+        index, stem = seg
+        paths = [first]
+        strict, self.strict = self.strict, False
+        try:
+            while True:
+                index += 1
+                nxt = first.with_name(f"{stem}_{index:03d}{first.suffix}")
+                if not nxt.is_file():
+                    break
+                try:
+                    if _segment_meta(self._read_metadata(nxt)) != (index, stem):
+                        break
+                except CorruptFileError:
+                    break
+                paths.append(nxt)
+        finally:
+            self.strict = strict
+            self.damage = None
+        return paths
+
     # ---- raw record walk ------------------------------------------------------------------
 
     def _corrupt(self, offset: int, reason: str) -> CorruptFileError:
-        return CorruptFileError(str(self.path), offset, reason)
+        return CorruptFileError(str(self._cur_path), offset, reason)
 
     def _top_records(self, stop_at_chunk: bool = False) -> Iterator[Any]:
-        """Top-level records in file order; damage ends the walk (see ``_damaged``)."""
+        """Top-level records of every file in order, each file announced by a ``_FileStart``;
+        damage ends the walk (see ``_damaged``), also for the files after it."""
+        self._footers = 0
+        self.chunks_read = 0
+        self.complete = False
+        for i, path in enumerate(self.paths):
+            yield _FileStart(i, path)
+            footers = self._footers
+            yield from self._file_records(path, stop_at_chunk)
+            if self._footers == footers:  # damaged (or stopped at the first chunk)
+                return
+        self.complete = self._footers == len(self.paths)
+
+    def _file_records(self, path: Path, stop_at_chunk: bool = False) -> Iterator[Any]:
+        """Top-level records of one file; damage ends the walk (see ``_damaged``)."""
+        self._cur_path = path
         try:
-            fh: IO[bytes] = open(self.path, "rb")  # noqa: SIM115
+            fh: IO[bytes] = open(path, "rb")  # noqa: SIM115
         except OSError as exc:
-            raise CorruptFileError(str(self.path), 0, f"cannot open: {exc}") from None
+            raise CorruptFileError(str(path), 0, f"cannot open: {exc}") from None
         with fh:
             size = fh.seek(0, 2)
             fh.seek(0)
@@ -139,7 +215,7 @@ class LogReader:
                         self._damaged(exc)
                         return
                     if opcode == Opcode.FOOTER:
-                        self.complete = True
+                        self._footers += 1
                         return
                 else:  # indexes, statistics, summary: rebuilt by readers that need them
                     fh.seek(length, 1)
@@ -150,7 +226,9 @@ class LogReader:
         try:
             if opcode == Opcode.CHUNK:
                 chunk = Chunk.read(stream)
-                return _ChunkRecords(off, breakup_chunk(chunk, validate_crc=True))
+                records = breakup_chunk(chunk, validate_crc=True)
+                self.chunks_read += 1
+                return _ChunkRecords(off, records)
             if opcode == Opcode.METADATA:
                 return Metadata.read(stream)
             if opcode == Opcode.SCHEMA:
@@ -175,8 +253,11 @@ class LogReader:
         """Every message on ``topics`` (all when None) in file order."""
         schemas: dict[int, Schema] = {}
         chans: dict[int, Channel] = {}
+        file_index = 0
         for rec in self._top_records():
-            if isinstance(rec, Schema):
+            if isinstance(rec, _FileStart):  # ids are per file
+                schemas, chans, file_index = {}, {}, rec.index
+            elif isinstance(rec, Schema):
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel):
                 chans[rec.id] = rec
@@ -195,13 +276,17 @@ class LogReader:
                         if topics is None or c.topic in topics:
                             s = schemas.get(c.schema_id)
                             yield LogMessage(c.topic, s.name if s else "", c.message_encoding,
-                                             r.log_time, r.publish_time, r.data, rec.offset)
+                                             r.log_time, r.publish_time, r.data, rec.offset,
+                                             file_index)
 
     def iter_raw(self) -> Iterator[tuple[Any, ...]]:
         """``(kind, record)`` in file order: ``("metadata", Metadata)``, ``("schema", Schema)``,
-        ``("channel", Channel)``, ``("message", Message)`` (for :func:`recover`)."""
+        ``("channel", Channel)``, ``("message", Message)`` (for :func:`recover`), and
+        ``("file", _FileStart)`` where each file of a rotated log begins (ids restart)."""
         for rec in self._top_records():
-            if isinstance(rec, _ChunkRecords):
+            if isinstance(rec, _FileStart):
+                yield ("file", rec)
+            elif isinstance(rec, _ChunkRecords):
                 for r in rec.records:
                     yield (type(r).__name__.lower(), r)
             elif rec is not None:
@@ -252,11 +337,11 @@ class LogReader:
         """Message counts per topic, event and ON counts, time span; never raises on damage."""
         strict, self.strict = self.strict, False
         s = LogSummary()
-        offsets: set[int] = set()
+        offsets: set[tuple[int, int]] = set()
         try:
             for m in self.iter_messages():
                 s.messages[m.topic] = s.messages.get(m.topic, 0) + 1
-                offsets.add(m.offset)
+                offsets.add((m.file_index, m.offset))
                 if m.topic != ch.EVENTS_TOPIC:
                     continue
                 try:

@@ -7,7 +7,7 @@ intact record starts without guessing. ``payload recover`` (issue 6) exposes thi
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from mcap.records import Channel, Message, Metadata, Schema
@@ -24,6 +24,11 @@ class RecoverReport:
     events: int
     damage_offset: int | None  # byte offset in ``src`` where copying stopped; None = intact
     damage: str | None
+    topics: dict[str, int] = field(default_factory=dict)  # messages kept per topic
+    chunks: int = 0  # complete chunks copied
+    t_first_us: int | None = None  # stream time span of the kept messages (log_time)
+    t_last_us: int | None = None
+    src_bytes: int = 0
 
     @property
     def was_damaged(self) -> bool:
@@ -36,7 +41,11 @@ def recover(src: str | Path, dst: str | Path,
 
     :raises CorruptFileError: when ``src`` is not a payload log at all (bad magic, no metadata).
     """
-    reader = LogReader(src, strict=False)
+    reader = LogReader(src, strict=False, follow_segments=False)
+    topics: dict[str, int] = {}
+    chan_topic: dict[int, str] = {}
+    t_lo: int | None = None
+    t_hi: int | None = None
     n_msg = 0
     n_ev = 0
     schema_ids: dict[int, int] = {}
@@ -54,12 +63,17 @@ def recover(src: str | Path, dst: str | Path,
                 chan_ids[rec.id] = w.register_channel(
                     rec.topic, rec.message_encoding, schema_ids.get(rec.schema_id, 0),
                     dict(rec.metadata))
+                chan_topic[rec.id] = rec.topic
                 if rec.topic == ch.EVENTS_TOPIC:
                     ev_channels.add(rec.id)
             elif kind == "message" and isinstance(rec, Message):
                 w.add_message(chan_ids[rec.channel_id], rec.log_time, rec.data,
                               rec.publish_time, rec.sequence)
                 n_msg += 1
+                topic = chan_topic[rec.channel_id]
+                topics[topic] = topics.get(topic, 0) + 1
+                t_lo = rec.log_time if t_lo is None else min(t_lo, rec.log_time)
+                t_hi = rec.log_time if t_hi is None else max(t_hi, rec.log_time)
                 if rec.channel_id in ev_channels:
                     try:
                         n_ev += decode_header(rec.data)[3]
@@ -67,4 +81,7 @@ def recover(src: str | Path, dst: str | Path,
                         pass  # copied as is; LogReader reports it when read
         w.finish()
     dmg = reader.damage
-    return RecoverReport(n_msg, n_ev, dmg.offset if dmg else None, dmg.reason if dmg else None)
+    n_chunks = reader.chunks_read
+    return RecoverReport(n_msg, n_ev, dmg.offset if dmg else None, dmg.reason if dmg else None,
+                         topics, n_chunks, None if t_lo is None else t_lo // 1000,
+                         None if t_hi is None else t_hi // 1000, Path(src).stat().st_size)

@@ -8,37 +8,42 @@ If the disk fails (``OSError``, e.g. ENOSPC) the recorder stops cleanly: ``state
 ``FAILED``, ``error`` holds the reason, the file is finalised if the OS still lets us, and
 later items are counted as ``recorder_failed_*`` drops. Nothing is ever raised into the loop
 after construction; construction itself raises :class:`~payload.errors.RecorderError`.
+
+The run loop learns of a failure by polling: ``recorder.failed`` (bool) and
+``recorder.error`` (text) at any time, or ``recorder.poll_failure()`` once per package, which
+returns the error text exactly once so the loop raises one PAYLOAD_DEGRADED alert.
+
+The writer thread closes the chunk being built at least every ``flush_period_s`` (wall time,
+also when no item arrives), so a ``kill -9`` loses at most that much plus the queue. With
+``rotate_bytes`` / ``rotate_s`` it finishes the current file and continues in
+``<stem>_001.mcap``, ``<stem>_002.mcap`` ... (``paths`` lists them), each a complete log.
 """
 
 from __future__ import annotations
 
-import io
 import json
 import queue
 import threading
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from enum import Enum
 from pathlib import Path
 from typing import IO, Any
 
 import mcap.writer as _mcap_writer
+import numpy as np
 import zstandard
-from mcap.writer import CompressionType, Writer
 
-from payload.config.schema import Compression, RecorderConfig
+from payload.config.schema import FrameFormat, RecorderConfig
 from payload.errors import RecorderError
 from payload.events import EventBatch, Sensor
 from payload.recording import channels as ch
+from payload.recording import foxglove as fx
 from payload.recording._event_codec import encode_batch, split_for_codec
+from payload.recording._segment import Segment
 from payload.records import RecordingInfo
 from payload.stage import StageStats
 
-_COMPRESSION = {
-    Compression.NONE: CompressionType.NONE,
-    Compression.LZ4: CompressionType.LZ4,
-    Compression.ZSTD: CompressionType.ZSTD,
-}
 _U64_MAX = 2**64 - 1
 
 
@@ -70,22 +75,28 @@ def log_time_ns(t_us: int) -> int:
     return min(max(int(t_us), 0) * 1000, _U64_MAX)
 
 
+def _drop_kind(topic: str) -> str:
+    return topic.strip("/").replace("/", "_")
+
+
 _STOP = object()
 
 
 class McapRecorder:
     """Write one flight's log. Use as a context manager or call :meth:`close`.
 
-    :param path: output ``.mcap`` file (parent directories are created).
+    :param path: output ``.mcap`` file (parent directories are created); rotated files go
+        beside it as ``<stem>_001.mcap`` ...
     :param cfg: the ``[recorder]`` config section.
     :param sensor: sensor geometry (also written as metadata).
-    :param info: recording description, written as metadata ``uas_payload.recording``.
+    :param info: recording description, written as metadata ``uas_payload.recording``; its
+        ``origin_lat_deg/lon_deg`` place ground truth on the map (``/truth/location``).
     :param config_toml: the resolved config as TOML, stored as metadata ``uas_payload.config``.
     :param config_json: the same as JSON.
     :param block_when_full: wait for room instead of dropping (for offline conversion only;
         never in flight).
     :param _open: test hook, ``path -> binary file object`` used instead of ``open(path, "wb")``
-        (the disk-full test injects a file whose ``write`` raises ``OSError(ENOSPC)``).
+        for every file of the log.
     """
 
     name = "recorder"
@@ -105,48 +116,63 @@ class McapRecorder:
         self.path = Path(path)
         self.cfg = cfg
         self.sensor = sensor
+        self.info = info
         self.stats = StageStats(self.name)
         self.state = RecorderState.OPEN
         self.error: str | None = None
+        self.paths: list[Path] = []
+        self._failure_reported = False
         self._block = block_when_full
         self._lock = threading.Lock()
         self._last_t_us = 0
         self._closing = False
-        try:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            fh: IO[bytes] = _open(self.path) if _open else open(self.path, "wb")  # noqa: SIM115
-            # mcap would wrap a raw file in its own buffer, which our flush/close never reach
-            self._fh = io.BufferedWriter(fh) if isinstance(fh, io.RawIOBase) else fh
-            self._writer = Writer(self._fh, chunk_size=cfg.chunk_size_bytes,
-                                  compression=_COMPRESSION[cfg.compression])
-            self._writer.start(profile=ch.PROFILE, library=ch.LIBRARY)
-            self._writer.add_metadata(ch.META_CONFIG, {"toml": config_toml, "json": config_json})
-            self._writer.add_metadata(ch.META_RECORDING, {
+        self._opener = _open
+        self._bytes_done = 0  # bytes of the files already finished
+        self._metadata = {
+            ch.META_CONFIG: {"toml": config_toml, "json": config_json},
+            ch.META_RECORDING: {
                 "info": json.dumps(info.to_json()),
                 "width_px": str(sensor.width_px),
                 "height_px": str(sensor.height_px),
                 "sensor_name": sensor.name,
-            })
-            self._channels: dict[str, int] = {}
-            ev_schema = self._writer.register_schema(
-                ch.EVENTS_SCHEMA, ch.EVENTS_SCHEMA_ENCODING, ch.EVENTS_SCHEMA_TEXT)
-            self._channels[ch.EVENTS_TOPIC] = self._writer.register_channel(
-                ch.EVENTS_TOPIC, ch.EVENTS_ENCODING, ev_schema)
-            for topic, schema in ((ch.TRUTH_TOPIC, ch.TRUTH_SCHEMA),
-                                  (ch.TELEMETRY_TOPIC, ch.TELEMETRY_SCHEMA),
-                                  (ch.STATS_TOPIC, ch.STATS_SCHEMA)):
-                self._json_channel(topic, schema)
-            self._fh.flush()
+            },
+        }
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._seg = self._open_segment(0)
         except OSError as exc:
             raise RecorderError(f"{self.path}: cannot start the MCAP log: {exc}") from exc
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=cfg.queue_max_items)
         self._thread = threading.Thread(target=self._run, name="mcap-recorder", daemon=True)
         self._thread.start()
 
+    # ---- state, for the run loop --------------------------------------------------------
+
+    @property
+    def failed(self) -> bool:
+        """True once the disk refused a write: logging has stopped for this run."""
+        return self.state is RecorderState.FAILED
+
+    def poll_failure(self) -> str | None:
+        """The error text the first time it is called after a failure, else None: poll it
+        once per package and raise one PAYLOAD_DEGRADED alert when it returns text."""
+        if self.state is not RecorderState.FAILED or self._failure_reported:
+            return None
+        self._failure_reported = True
+        return self.error
+
+    @property
+    def bytes_written(self) -> int:
+        """Bytes on disk over all files of the log (approximate while the thread runs)."""
+        with self._lock:
+            return int(self.stats.gauges.get("bytes_written", 0.0))
+
     # ---- called from the processing loop -------------------------------------------------
 
     def write_batch(self, batch: EventBatch) -> None:
-        """Queue the batch's events (if ``record_events``), truth and telemetry."""
+        """Queue the batch's events (if ``record_events``), truth and telemetry. Telemetry
+        also goes to ``/vehicle/location`` and truth, when the recording has an origin, to
+        ``/truth/location`` (foxglove LocationFix, for the map)."""
         n = len(batch)
         with self._lock:
             self.stats.events_in += n
@@ -155,10 +181,12 @@ class McapRecorder:
 
     def write_json(self, topic: str, schema_name: str, t_us: int, obj: Any) -> None:
         """Queue one JSON record on ``topic`` (channel created on first use) at stream time
-        ``t_us``. ``obj`` is serialised here, so the caller may reuse it afterwards."""
+        ``t_us``. ``obj`` is serialised here, so the caller may reuse it afterwards. A topic
+        keeps the schema of its first record; a record with another schema name is dropped
+        and counted as ``schema_conflict_<topic>``."""
         data = json.dumps(obj, separators=(",", ":")).encode()
         self._put(("json", topic, schema_name, int(t_us), data, time.time_ns()),
-                  {f"{topic.strip('/').replace('/', '_')}": 1})
+                  {_drop_kind(topic): 1})
 
     def write_stats(self, snapshots: Sequence[Mapping[str, Any]], wall_time_s: float,
                     t_us: int | None = None) -> None:
@@ -167,6 +195,57 @@ class McapRecorder:
         t = self._last_t_us if t_us is None else int(t_us)
         obj = {"t_us": t, "wall_time_s": float(wall_time_s), "stages": list(snapshots)}
         self.write_json(ch.STATS_TOPIC, ch.STATS_SCHEMA, t, obj)
+
+    def write_frame(self, t_us: int, image: bytes | np.ndarray) -> None:
+        """Queue one event frame on ``/camera/events_frame``: JPEG/PNG/WebP bytes are stored
+        as they are (``foxglove.CompressedImage``); a uint8 ``(H, W, 3)`` RGB or ``(H, W)``
+        array is copied here and encoded by the writer thread as ``recorder.frame_format``
+        says (jpeg/png: CompressedImage, raw: RawImage). Use one kind per run: the topic
+        keeps the schema of its first frame.
+
+        :raises ValueError: bytes of an unknown image format, or an array of the wrong
+            dtype/shape (a caller bug, caught at the call).
+        """
+        if isinstance(image, bytes | bytearray | memoryview):
+            data = bytes(image)
+            item: tuple[Any, ...] = ("frame", int(t_us), data, fx.image_format(data),
+                                     time.time_ns())
+        else:
+            arr = np.array(fx.check_image(image), copy=True)
+            item = ("frame", int(t_us), arr, self.cfg.frame_format.value, time.time_ns())
+        self._put(item, {_drop_kind(ch.FRAME_TOPIC): 1})
+
+    def write_annotations(self, t_us: int, detections: Iterable[Any] = (),
+                          tracks: Iterable[Any] = (), truth: Any = None) -> None:
+        """Queue one ``/camera/annotations`` (foxglove ImageAnnotations) at ``t_us``: boxes of
+        ``detections`` and ``tracks`` with track ids, and ``truth`` boxes in another colour
+        (see :func:`payload.recording.foxglove.image_annotations`). Give the frame they
+        belong to the same ``t_us``: Foxglove pairs them by timestamp."""
+        self.write_json(ch.ANNOTATIONS_TOPIC, ch.IMAGE_ANNOTATIONS_SCHEMA, t_us,
+                        fx.image_annotations(t_us, detections, tracks, truth))
+
+    def write_location(self, topic: str, t_us: int, lat_deg: float, lon_deg: float,
+                       alt_m: float, horizontal_accuracy_m: float | None = None,
+                       frame_id: str = "") -> None:
+        """Queue one foxglove LocationFix on ``topic`` (``/vehicle/location``,
+        ``/targets/location`` ...); ``horizontal_accuracy_m`` is a 95 % radius."""
+        self.write_json(topic, ch.LOCATION_FIX_SCHEMA, t_us, fx.location_fix(
+            t_us, lat_deg, lon_deg, alt_m, horizontal_accuracy_m, frame_id))
+
+    def write_track_locations(self, t_us: int, tracks: Iterable[Any]) -> int:
+        """One ``/targets/location`` fix per track with a ``geo`` fix (``frame_id`` = track
+        id); returns how many were queued."""
+        n = 0
+        for tr in tracks:
+            j = fx.as_json(tr)
+            geo = j.get("geo")
+            if geo is None or j.get("status") == "deleted":
+                continue
+            self.write_location(ch.TARGETS_LOCATION_TOPIC, t_us, geo["lat_deg"], geo["lon_deg"],
+                                geo["alt_m"], geo.get("horizontal_accuracy_m"),
+                                str(j["track_id"]))
+            n += 1
+        return n
 
     def close(self) -> None:
         """Flush everything queued and finalise the file (idempotent; never raises)."""
@@ -182,7 +261,7 @@ class McapRecorder:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    # ---- internals ---------------------------------------------------------------------
+    # ---- internals: loop side -----------------------------------------------------------
 
     def _batch_drops(self, batch: EventBatch) -> dict[str, int]:
         return {"events": len(batch), "truth": len(batch.truth),
@@ -208,83 +287,145 @@ class McapRecorder:
         with self._lock:
             self.stats.gauges["queue_depth"] = float(self._queue.qsize())
 
-    def _json_channel(self, topic: str, schema_name: str) -> int:
-        cid = self._channels.get(topic)
+    # ---- internals: writer thread -------------------------------------------------------
+
+    def _open_segment(self, index: int) -> Segment:
+        seg = Segment(self.path, index, self.cfg, self._metadata, self._opener)
+        self.paths.append(seg.path)
+        return seg
+
+    def _json(self, topic: str, schema_name: str, t_us: int, data: bytes, wall_ns: int) -> None:
+        cid = self._seg.json_channel(topic, schema_name)
         if cid is None:
-            sid = self._writer.register_schema(schema_name, ch.JSON_SCHEMA_ENCODING,
-                                               ch.json_schema_bytes(schema_name))
-            cid = self._writer.register_channel(topic, ch.JSON_ENCODING, sid)
-            self._channels[topic] = cid
-        return cid
+            self._count_drops("schema_conflict", {_drop_kind(topic): 1})
+            return
+        self._seg.writer.add_message(cid, log_time_ns(t_us), data, wall_ns)
+
+    def _write_side(self, batch: EventBatch, wall_ns: int) -> None:
+        w = self._seg.writer
+        truth_cid = self._seg.channel_id(ch.TRUTH_TOPIC)
+        origin = (self.info.origin_lat_deg, self.info.origin_lon_deg)
+        for s in batch.truth:
+            w.add_message(truth_cid, log_time_ns(s.t_us),
+                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+            if origin[0] is not None and origin[1] is not None:
+                for fix in fx.truth_fixes(s, origin[0], origin[1]):
+                    self._json(ch.TRUTH_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
+                               json.dumps(fix, separators=(",", ":")).encode(), wall_ns)
+        tel_cid = self._seg.channel_id(ch.TELEMETRY_TOPIC)
+        for s in batch.telemetry:
+            w.add_message(tel_cid, log_time_ns(s.t_us),
+                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+            fix = fx.location_fix(s.t_us, s.lat_deg, s.lon_deg, s.alt_m, None, "vehicle")
+            self._json(ch.VEHICLE_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
+                       json.dumps(fix, separators=(",", ":")).encode(), wall_ns)
 
     def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
-        w = self._writer
-        for s in batch.truth:
-            w.add_message(self._channels[ch.TRUTH_TOPIC], log_time_ns(s.t_us),
-                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
-        for s in batch.telemetry:
-            w.add_message(self._channels[ch.TELEMETRY_TOPIC], log_time_ns(s.t_us),
-                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+        self._write_side(batch, wall_ns)
         if not self.cfg.record_events:
             self._count_drops("not_recorded", {"events": len(batch)})
             return 0
-        cid = self._channels[ch.EVENTS_TOPIC]
+        cid = self._seg.channel_id(ch.EVENTS_TOPIC)
         for part in split_for_codec(batch):
-            w.add_message(cid, log_time_ns(part.t_begin_us), encode_batch(part), wall_ns)
+            self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us), encode_batch(part),
+                                         wall_ns)
         return len(batch)
+
+    def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,
+                     wall_ns: int) -> None:
+        if isinstance(image, np.ndarray) and fmt == FrameFormat.RAW.value:
+            schema, msg = ch.RAW_IMAGE_SCHEMA, fx.raw_image(t_us, image, ch.CAMERA_FRAME_ID)
+        else:
+            data = image if isinstance(image, bytes) else fx.encode_image(
+                image, fmt, self.cfg.frame_jpeg_quality)
+            schema = ch.COMPRESSED_IMAGE_SCHEMA
+            msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
+        self._json(ch.FRAME_TOPIC, schema, t_us, json.dumps(msg).encode(), wall_ns)
+
+    @staticmethod
+    def _item_time_us(item: tuple[Any, ...]) -> int:
+        if item[0] == "batch":
+            return int(item[1].t_begin_us)
+        return int(item[1] if item[0] == "frame" else item[3])
+
+    def _maybe_rotate(self, t_us: int) -> None:
+        seg, cfg = self._seg, self.cfg
+        if seg.t_first_us is None:
+            seg.t_first_us = t_us
+            return
+        by_size = cfg.rotate_bytes > 0 and seg.bytes_on_disk() >= cfg.rotate_bytes
+        by_time = cfg.rotate_s > 0 and t_us - seg.t_first_us >= cfg.rotate_s * 1e6
+        if by_size or by_time:
+            self._bytes_done += seg.bytes_on_disk()  # the summary adds a few kB more
+            seg.finish()
+            self._seg = self._open_segment(seg.index + 1)
+            self._seg.t_first_us = t_us
 
     def _handle(self, item: tuple[Any, ...]) -> None:
         t0 = time.perf_counter_ns()
         n_out = 0
+        self._maybe_rotate(self._item_time_us(item))
         if item[0] == "batch":
             n_out = self._write_batch(item[1], item[2])
+        elif item[0] == "frame":
+            self._write_frame(item[1], item[2], item[3], item[4])
         else:
-            _, topic, schema_name, t_us, data, wall_ns = item
-            self._writer.add_message(self._json_channel(topic, schema_name),
-                                     log_time_ns(t_us), data, wall_ns)
-        self._fh.flush()  # a kill -9 then loses at most the chunk being built in memory
+            self._json(*item[1:])
+        self._seg.fh.flush()  # a kill -9 then loses at most the chunk being built in memory
         with self._lock:
             self.stats.batches += item[0] == "batch"
             self.stats.events_out += n_out
             self.stats.busy_ns += time.perf_counter_ns() - t0
-            self.stats.gauges["bytes_written"] = float(self._fh.tell())
+            self.stats.gauges["bytes_written"] = float(self._bytes_done
+                                                       + self._seg.bytes_on_disk())
+            self.stats.gauges["files"] = float(len(self.paths))
 
     def _drain_as_failed(self, item: tuple[Any, ...]) -> None:
         if item[0] == "batch":
             self._count_drops("recorder_failed", self._batch_drops(item[1]))
+        elif item[0] == "frame":
+            self._count_drops("recorder_failed", {_drop_kind(ch.FRAME_TOPIC): 1})
         else:
-            self._count_drops("recorder_failed", {item[1].strip("/").replace("/", "_"): 1})
+            self._count_drops("recorder_failed", {_drop_kind(item[1]): 1})
 
     def _fail(self, exc: BaseException) -> None:
-        self.error = f"{type(exc).__name__}: {exc}"
-        self.state = RecorderState.FAILED
-        try:  # finalise if the OS still lets us (it may, once a failed write freed buffers)
-            self._writer.finish()
-        except Exception:
-            pass
-        try:
-            self._fh.close()
-        except Exception:
-            pass
+        where = self.paths[-1] if self.paths else self.path
+        self.error = f"{type(exc).__name__}: {exc} (writing {where})"
+        self._seg.close_quietly()  # finalise if the OS still lets us (a failed write may
+        self.state = RecorderState.FAILED  # have freed buffers); state last: see close()
 
     def _run(self) -> None:
         _ZSTD.level.value = self.cfg.zstd_level
+        period_s = self.cfg.flush_period_s
+        deadline: float | None = None  # when the chunk being built must be written out
         while True:
-            item = self._queue.get()
+            timeout = None if deadline is None else max(deadline - time.monotonic(), 0.0)
+            try:
+                item = self._queue.get(timeout=timeout)
+            except queue.Empty:
+                item = None
             if item is _STOP:
                 break
             if self.state is RecorderState.FAILED:
-                self._drain_as_failed(item)
+                if item is not None:
+                    self._drain_as_failed(item)
                 continue
             try:
-                self._handle(item)
+                if item is not None:
+                    pos = self._seg.bytes_on_disk()
+                    self._handle(item)
+                    if deadline is None or self._seg.bytes_on_disk() != pos:
+                        deadline = time.monotonic() + period_s  # a chunk (re)started here
+                if deadline is not None and time.monotonic() >= deadline:
+                    self._seg.close_chunk()
+                    deadline = None
             except Exception as exc:  # OSError from the disk, or a bug: never kill the loop
-                self._drain_as_failed(item)
+                if item is not None:
+                    self._drain_as_failed(item)
                 self._fail(exc)
         if self.state is RecorderState.OPEN:
             try:
-                self._writer.finish()
-                self._fh.close()
+                self._seg.finish()
                 self.state = RecorderState.CLOSED
             except Exception as exc:
                 self._fail(exc)
