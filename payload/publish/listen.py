@@ -69,7 +69,7 @@ def main(connect: list[str], prefix: str, vehicle: str, gets: list[str], duratio
                     if reply.ok is not None:
                         emit({"event": "reply", "key": str(reply.ok.key_expr),
                               "message": _parse(reply.ok.payload.to_bytes())})
-                    else:
+                    elif reply.err is not None:
                         emit({"event": "reply_error",
                               "error": reply.err.payload.to_bytes().decode(errors="replace")})
         while time.monotonic() < t_end:
