@@ -25,12 +25,21 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
         from payload.recording.bench import bench_recorder
 
         r = bench_recorder(n_events=500_000 if quick else 5_000_000)
-        return r if isinstance(r, list) else [r]
+        if isinstance(r, list):
+            return r
+        n = r.get("n_events")
+        return [{"compression": k, "n_events": n, **v} for k, v in r.items()
+                if isinstance(v, dict)]
 
     def readers() -> Rows:
         from payload.sources.formats.bench import bench_readers
 
-        return bench_readers()
+        rows = bench_readers()
+        if not quick:
+            from payload.sources.formats.bench_text import bench_readers as bench_other
+
+            rows += bench_other()
+        return rows
 
     return [("simulator", sim), ("recorder", recorder), ("readers", readers)]
 
