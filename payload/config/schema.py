@@ -125,9 +125,46 @@ class SimConfig:
     origin_lon_deg: float = param(-6.0016, lo=-180.0, hi=180.0, doc="local ENU origin")
     max_step_px: float = param(0.5, lo=0.05, hi=2.0,
                                doc="adaptive render step: max image motion between renders")
+    min_step_us: int = param(200, lo=20, hi=5_000,
+                             doc="shortest render step (bounds cost under violent motion)")
+    max_step_us: int = param(4_000, lo=500, hi=20_000,
+                             doc="longest render step = longest batch (1-5 ms natural span)")
+    aggressive_speed_mps: float = param(8.0, lo=0.0, hi=30.0,
+                                        doc="ground speed in aggressive motion (fast weave)")
+    sun_elevation_deg: float = param(55.0, lo=10.0, hi=90.0,
+                                     doc="sun height: a 1.7 m person casts a 1.2 m shadow")
+    sun_azimuth_deg: float = param(135.0, lo=0.0, hi=360.0, doc="direction to the sun from North")
+    sky_fraction: float = param(0.3, lo=0.05, hi=1.0,
+                                doc="share of daylight from the sky: what is left in shadow")
+    night_illum_ratio: float = param(1.0 / 300.0, lo=1e-4, hi=0.1,
+                                     doc="night light / day light (100-1000x darker)")
+    dark_level: float = param(5e-4, lo=0.0, hi=0.1,
+                              doc="photodiode dark current, in units of day light on white: "
+                                  "compresses log contrast at night (v2e)")
+    cutoff_day_hz: float = param(300.0, lo=1.0, hi=10_000.0,
+                                 doc="photoreceptor bandwidth at mid-grey (0.3) in daylight; "
+                                     "scales with photocurrent (v2e)")
+    cutoff_min_hz: float = param(3.0, lo=0.1, hi=1000.0,
+                                 doc="bandwidth floor in the dark (source-follower limited)")
+    flicker_hz: float = param(100.0, lo=1.0, hi=1000.0,
+                              doc="lamp flicker: 100 Hz on 50 Hz mains (120 on 60 Hz)")
+    flicker_depth: float = param(0.6, lo=0.0, hi=1.0,
+                                 doc="flicker modulation depth (cheap LED/sodium lamps: 0.3-1)")
+    n_searchlights: int = param(2, lo=0, hi=8, doc="sweeping light spots in dynamic lighting")
+    n_flicker_lamps: int = param(1, lo=0, hi=8, doc="flickering lamp pools in dynamic lighting")
+    visible_fraction: float = param(0.5, lo=0.01, hi=1.0,
+                                    doc="truth visible flag: share of the box inside the image")
+    ground_texel_m: float = param(0.04, lo=0.005, hi=0.5,
+                                  doc="ground texture resolution: finer than the 6 cm pixel")
+    ground_tile_px: int = param(2048, lo=256, hi=8192,
+                                doc="ground tile side in texels (power of 2; 82 m at 4 cm)")
 
     def __post_init__(self) -> None:
         check_range("sim.n_people + sim.n_vehicles", self.n_people + self.n_vehicles, 0, 6)
+        if self.ground_tile_px & (self.ground_tile_px - 1):
+            raise ConfigError("sim.ground_tile_px", f"must be a power of 2, got {self.ground_tile_px}")
+        if self.min_step_us > self.max_step_us:
+            raise ConfigError("sim.min_step_us", "must not exceed sim.max_step_us")
 
 
 @dataclass(frozen=True)

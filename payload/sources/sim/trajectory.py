@@ -1,0 +1,158 @@
+"""Vehicle pose over time: hover drift, patrol loop, aggressive weave, plus vibration.
+
+A multirotor tilts its thrust vector to accelerate and to hold speed against drag, so roll
+and pitch follow from the path's acceleration: the specific force ``a + c_d v + g`` must lie
+along the body's up axis. Airframe vibration (props, frame flapping) is added on attitude
+as a fundamental plus a weaker second harmonic, which is what makes the event count grow with
+vibration amplitude (seed paper, Table II).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from payload.records import MotionLevel
+
+G_MPS2 = 9.81
+DRAG_PER_S = 0.35  # linear drag of a small quadrotor: ~6 deg of pitch at 3 m/s
+_FD_STEP_S = 0.05  # finite-difference step: the path is smooth on this scale
+
+
+@dataclass(frozen=True, slots=True)
+class Pose:
+    """Vehicle state at one instant: ENU position/velocity (m, m/s), NED attitude (rad)."""
+
+    t_s: float
+    pos_m: tuple[float, float, float]
+    vel_mps: tuple[float, float, float]
+    roll_rad: float
+    pitch_rad: float
+    yaw_rad: float
+
+
+class Trajectory:
+    """Deterministic flight path for a motion level (all terms drawn from ``rng`` once)."""
+
+    def __init__(self, motion: MotionLevel, altitude_m: float, hover_drift_m: float,
+                 patrol_speed_mps: float, aggressive_speed_mps: float, vibration_hz: float,
+                 vibration_amp_deg: float, rng: np.random.Generator) -> None:
+        self.motion = motion
+        self.altitude_m = altitude_m
+        self.vib_hz = vibration_hz
+        self.vib_amp_rad = math.radians(vibration_amp_deg)
+        self.vib_phase = rng.uniform(0, 2 * math.pi, 5)
+        # Hover wander: 3 incommensurate low frequencies per axis, amplitudes summing to drift.
+        self.drift_f = rng.uniform(0.03, 0.25, (3, 3))
+        self.drift_ph = rng.uniform(0, 2 * math.pi, (3, 3))
+        w = rng.uniform(0.5, 1.0, (3, 3))
+        self.drift_a = hover_drift_m * w / w.sum(axis=1, keepdims=True)
+        self.drift_a[2] *= 0.3  # altitude hold is tighter than horizontal GPS hold
+        self.yaw0 = float(rng.uniform(-math.pi, math.pi))
+        if motion is MotionLevel.AGGRESSIVE:
+            self.speed = aggressive_speed_mps
+            self.leg_m, self.turn_r_m = 30.0, 9.0
+            self.weave_m, self.weave_hz = 3.0, 0.25
+            self.alt_swing_m = 1.5
+        else:
+            self.speed = patrol_speed_mps if motion is MotionLevel.PATROL else 0.0
+            self.leg_m, self.turn_r_m = 30.0, 12.0
+            self.weave_m, self.weave_hz = 0.0, 0.0
+            self.alt_swing_m = 0.0
+        self.loop_m = 2 * self.leg_m + 2 * math.pi * self.turn_r_m
+        self.s0 = float(rng.uniform(0, self.loop_m)) if self.speed > 0 else 0.0
+
+    def _loop_point(self, s: float) -> tuple[float, float]:
+        """Stadium loop of two straight legs and two half-turns, centred on the origin."""
+        L, R = self.leg_m, self.turn_r_m
+        s = s % self.loop_m
+        if s < L:
+            return -L / 2 + s, -R
+        s -= L
+        if s < math.pi * R:
+            a = -math.pi / 2 + s / R
+            return L / 2 + R * math.cos(a), R * math.sin(a)
+        s -= math.pi * R
+        if s < L:
+            return L / 2 - s, R
+        s -= L
+        a = math.pi / 2 + s / R
+        return -L / 2 + R * math.cos(a), R * math.sin(a)
+
+    def position(self, t_s: float) -> tuple[float, float, float]:
+        """ENU metres; altitude is above the ground plane."""
+        x = y = 0.0
+        z = self.altitude_m
+        for k in range(3):
+            x += self.drift_a[0, k] * math.sin(2 * math.pi * self.drift_f[0, k] * t_s
+                                               + self.drift_ph[0, k])
+            y += self.drift_a[1, k] * math.sin(2 * math.pi * self.drift_f[1, k] * t_s
+                                               + self.drift_ph[1, k])
+            z += self.drift_a[2, k] * math.sin(2 * math.pi * self.drift_f[2, k] * t_s
+                                               + self.drift_ph[2, k])
+        if self.speed > 0:
+            s = self.s0 + self.speed * t_s
+            px, py = self._loop_point(s)
+            if self.weave_m > 0:
+                qx, qy = self._loop_point(s + 0.5)
+                n = math.hypot(qx - px, qy - py) or 1.0
+                off = self.weave_m * math.sin(2 * math.pi * self.weave_hz * t_s)
+                nx, ny = -(qy - py) / n, (qx - px) / n
+                px += nx * off
+                py += ny * off
+            x += px
+            y += py
+            z += self.alt_swing_m * math.sin(2 * math.pi * 0.1 * t_s)
+        return x, y, z
+
+    def _yaw(self, t_s: float, vel: np.ndarray) -> float:
+        """NED yaw: along the ground track when moving, a slow wander in hover."""
+        if self.speed > 0:
+            return math.atan2(vel[0], vel[1])  # east, north -> heading from North
+        return self.yaw0 + 0.03 * math.sin(2 * math.pi * 0.02 * t_s + self.vib_phase[4])
+
+    def pose(self, t_s: float) -> Pose:
+        h = _FD_STEP_S
+        p0 = np.array(self.position(t_s - h))
+        p1 = np.array(self.position(t_s))
+        p2 = np.array(self.position(t_s + h))
+        vel = (p2 - p0) / (2 * h)
+        acc = (p2 - 2 * p1 + p0) / (h * h)
+        yaw = self._yaw(t_s, vel)
+        # Specific force in ENU; body up must point along it.
+        f = acc + DRAG_PER_S * vel + np.array([0.0, 0.0, G_MPS2])
+        fwd = np.array([math.sin(yaw), math.cos(yaw), 0.0])
+        right = np.array([math.cos(yaw), -math.sin(yaw), 0.0])
+        a_f = float(f @ fwd)
+        a_r = float(f @ right)
+        pitch = -math.atan2(a_f, f[2])
+        roll = math.atan2(a_r, math.hypot(a_f, f[2]))
+        roll_v, pitch_v, yaw_v = self.vibration(t_s)
+        return Pose(t_s, (float(p1[0]), float(p1[1]), float(p1[2])),
+                    (float(vel[0]), float(vel[1]), float(vel[2])),
+                    roll + roll_v, pitch + pitch_v, yaw + yaw_v)
+
+    def vibration(self, t_s: float) -> tuple[float, float, float]:
+        """Attitude vibration (rad): fundamental on roll/pitch, harmonic, weak on yaw."""
+        if self.vib_amp_rad == 0.0 or self.vib_hz == 0.0:
+            return 0.0, 0.0, 0.0
+        w = 2 * math.pi * self.vib_hz * t_s
+        a = self.vib_amp_rad
+        ph = self.vib_phase
+        roll = a * math.sin(w + ph[0]) + 0.3 * a * math.sin(2 * w + ph[2])
+        pitch = 0.8 * a * math.sin(w + ph[1]) + 0.3 * a * math.sin(2 * w + ph[3])
+        yaw = 0.2 * a * math.sin(w + ph[3])
+        return roll, pitch, yaw
+
+    def max_rate_rad_s(self) -> float:
+        """Upper bound of the attitude rate (vibration + turns), for the render step."""
+        vib = 2 * math.pi * self.vib_hz * self.vib_amp_rad * (1.0 + 0.6)
+        turn = self.speed / self.turn_r_m if self.speed > 0 else 0.0
+        weave = 0.5 if self.weave_m > 0 else 0.0  # roll changes while weaving
+        return vib + turn + weave
+
+    def max_ground_speed_mps(self) -> float:
+        extra = 2 * math.pi * self.weave_hz * self.weave_m
+        return self.speed + extra + 0.5
