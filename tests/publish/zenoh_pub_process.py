@@ -23,6 +23,10 @@ _COV = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 
 def main(port: int, vehicle: str, max_s: float) -> None:
     cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0)
     sensor = Sensor(64, 48, "test")
+    # warm the kernels up first (as the payload does before arming): a signal that lands
+    # inside numba's compile/cache-load callbacks is swallowed there
+    EventFrameRenderer(FrameConfig(period_us=10_000), sensor).process(
+        EventBatch(make_events([1], [1], [1], [1]), sensor, 0, 20_000))
     renderer = EventFrameRenderer(FrameConfig(period_us=10_000), sensor)
     pub = ZenohPublisher(cfg, vehicle)
     pub.set_status({"state": "running", "source": "test"})
