@@ -27,6 +27,16 @@ FIXED_JSON_CHANNELS = ((ch.TRUTH_TOPIC, ch.TRUTH_SCHEMA),
                        (ch.STATS_TOPIC, ch.STATS_SCHEMA))
 
 
+def _new_writer(fh: IO[bytes], cfg: RecorderConfig) -> Writer:
+    """An MCAP writer with chunk CRCs and, where mcap supports it, the data-section CRC
+    (whole-file integrity for readers that check it, e.g. the Rust crate; ~2 GB/s)."""
+    kwargs = {"chunk_size": cfg.chunk_size_bytes, "compression": _COMPRESSION[cfg.compression]}
+    try:
+        return Writer(fh, enable_data_crcs=True, **kwargs)  # type: ignore[arg-type]
+    except TypeError:  # mcap < 1.4 has no data-section CRC
+        return Writer(fh, **kwargs)  # type: ignore[arg-type]
+
+
 def segment_path(first: Path, index: int) -> Path:
     """``run.mcap`` for index 0, then ``run_001.mcap``, ``run_002.mcap`` ..."""
     return first if index == 0 else first.with_name(f"{first.stem}_{index:03d}{first.suffix}")
@@ -45,8 +55,7 @@ class Segment:
         # mcap would wrap a raw file in its own buffer, which our flush/close never reach
         self.fh = io.BufferedWriter(fh) if isinstance(fh, io.RawIOBase) else fh
         try:
-            self.writer = Writer(self.fh, chunk_size=cfg.chunk_size_bytes,
-                                 compression=_COMPRESSION[cfg.compression])
+            self.writer = _new_writer(self.fh, cfg)
             self.writer.start(profile=ch.PROFILE, library=ch.LIBRARY)
             for name, data in metadata.items():
                 self.writer.add_metadata(name, dict(data))

@@ -1,0 +1,63 @@
+"""``payload recover``: what it prints, what it writes, how it fails."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from payload.cli import main
+from payload.config.schema import RecorderConfig
+from payload.recording import LogReader, McapRecorder
+from payload.recording.cli import recover_main
+from tests.recording._helpers import INFO, SENSOR, make_batches
+
+
+def _cut_log(tmp_path: Path) -> tuple[Path, int]:
+    path = tmp_path / "run.mcap"
+    with McapRecorder(path, RecorderConfig(chunk_size_bytes=64 * 1024), SENSOR, INFO) as rec:
+        for b in make_batches(30, 6000, seed=3):
+            rec.write_batch(b)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: len(data) * 2 // 3])
+    return cut, len(data) * 2 // 3
+
+
+def test_recover_reports_kept_counts_and_the_damage(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    cut, size = _cut_log(tmp_path)
+    out = tmp_path / "fixed.mcap"
+    assert main(["recover", str(cut), str(out)]) == 0
+    text = capsys.readouterr().out
+    s = LogReader(out).summary()
+    assert s.complete
+    assert f"kept        {sum(s.messages.values()):,} messages ({s.events:,} events)" in text
+    assert f"of {size:,}" in text and "truncated record" in text
+
+    assert recover_main([str(cut), str(out), "--json"]) == 0
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["damaged"] and rep["events"] == s.events and rep["topics"] == s.messages
+    assert 0 < rep["damage_offset"] < size and rep["t_last_us"] <= s.t_last_us
+
+
+def test_recover_of_an_intact_log_says_so(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    path = tmp_path / "ok.mcap"
+    with McapRecorder(path, RecorderConfig(), SENSOR, INFO) as rec:
+        rec.write_batch(make_batches(1, 10)[0])
+    assert recover_main([str(path), str(tmp_path / "copy.mcap")]) == 0
+    assert "damage      none" in capsys.readouterr().out
+
+
+def test_recover_errors_are_one_line_with_exit_2(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file at all")
+    assert recover_main([str(junk), str(tmp_path / "o.mcap")]) == 2
+    assert "bad magic" in capsys.readouterr().err
+    cut, _ = _cut_log(tmp_path)
+    assert main(["recover", str(cut), str(cut)]) == 2
+    assert "must not overwrite" in capsys.readouterr().err
+    assert cut.stat().st_size > 0
