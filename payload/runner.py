@@ -20,6 +20,7 @@ from payload.errors import RecorderError
 from payload.pipeline import PackageResult, Pipeline, build_pipeline
 from payload.recording.writer import McapRecorder
 from payload.records import RecordingInfo
+from payload.sinks import Sinks
 from payload.sources.factory import open_source, window
 from payload.sources.pacing import Pacer
 from payload.sources.slicing import slice_batches
@@ -34,6 +35,8 @@ class RunSummary:
     packages: int = 0
     events_processed: int = 0
     latency_ms: dict[str, float] = field(default_factory=dict)
+    detections: int = 0
+    alerts: list[str] = field(default_factory=list)
     truth_samples: int = 0
     telemetry_samples: int = 0
     stream_s: float = 0.0
@@ -56,6 +59,8 @@ class RunSummary:
             f"packages    {self.packages:,} (closed loop), {self.events_processed:,} events after "
             f"rate control; latency ms {self.latency_ms}",
         ]
+        lines.append(f"detections  {self.detections:,}; alerts {len(self.alerts)}")
+        lines.extend(f"  alert     {a}" for a in self.alerts[:10])
         if self.log_path is not None:
             rec = self.recorder
             lines.append(f"log         {self.log_path} ({rec.get('bytes', 0) / 1e6:.1f} MB, "
@@ -79,6 +84,7 @@ def run(
     """Run the payload on ``cfg``'s source until it ends, ``run.duration_s`` or Ctrl-C."""
     source = open_source(cfg)
     recorder = None
+    sinks: Sinks | None = None
     summary = RunSummary(log_path=None, info=source.info)
     try:
         sensor, info = source.sensor, source.info
@@ -90,6 +96,8 @@ def run(
                                     config_toml(cfg), config_to_json(cfg))
             summary.log_path = log_path
             echo(f"logging to {log_path}")
+        sinks = Sinks(cfg, sensor, info, recorder, config_to_json(cfg), echo)
+        sinks.start()
         stream = window(iter(source), cfg.source.start_us, int(cfg.run.duration_s * 1e6),
                         cfg.source.max_events)
         stream = slice_batches(stream, cfg.source.slice_mode, cfg.source.slice_span_us,
@@ -109,15 +117,22 @@ def run(
                                      else r.busy_ns / 1e9) * 1e3)
                 summary.packages += 1
                 summary.events_processed += len(pkg)
-                if recorder is None:
-                    continue
-                recorder.write_batch(pkg)
-                for topic, schema, t_us, obj in r.messages:
-                    recorder.write_json(topic, schema, t_us, obj)
+                detections = getattr(r, "detections", ())
+                tracks = getattr(r, "tracks", ())
+                summary.detections += len(detections)
+                if recorder is not None:
+                    recorder.write_batch(pkg)
+                    for topic, schema, t_us, obj in r.messages:
+                        recorder.write_json(topic, schema, t_us, obj)
+                sinks.on_package(pkg, detections, tracks, pkg.telemetry)
                 assert next_stats_us is not None
                 if pkg.t_end_us >= next_stats_us:
-                    recorder.write_stats(_snapshots(pipeline, pacer, latencies_ms), time.time(),
-                                        t_us=pkg.t_end_us)
+                    snaps = _snapshots(pipeline, pacer, latencies_ms) + sinks.snapshots()
+                    if recorder is not None:
+                        snaps.append(recorder.stats.snapshot())
+                        recorder.write_stats(snaps, time.time(), t_us=pkg.t_end_us)
+                    sinks.on_health(pkg.t_end_us, pipeline.meter.rate_hz,
+                                    pipeline.control.discard, snaps)
                     next_stats_us += period_us
 
         wall0 = time.perf_counter()
@@ -136,13 +151,16 @@ def run(
         except KeyboardInterrupt:
             summary.interrupted = True
         summary.wall_s = time.perf_counter() - wall0
-        summary.stages = _snapshots(pipeline, pacer, latencies_ms)
+        summary.stages = _snapshots(pipeline, pacer, latencies_ms) + sinks.snapshots()
         summary.latency_ms = _percentiles(latencies_ms)
+        summary.alerts = [a.text for a in sinks.alerts_sent]
         if recorder is not None and t_first is not None:
             recorder.write_stats(summary.stages, time.time(),
                                  t_us=int(t_first + summary.stream_s * 1e6))
     finally:
         source.close()
+        if sinks is not None:
+            sinks.close()
         if recorder is not None:
             recorder.close()
             summary.recorder = _recorder_status(recorder)

@@ -1,0 +1,215 @@
+"""Where package results go: the MCAP log, zenoh, the MAVLink camera component, event
+frames and alert rules. Every sink is fed from the processing loop through calls that only
+enqueue (each sink has its own thread and bounded queue and counts what it drops), so a slow
+radio or disk never stalls detection. A sink that raises is counted, disabled and reported in
+health as degraded; detection and the other sinks go on.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from payload.alerts import Alert
+from payload.config import PayloadConfig
+from payload.detection import Detection
+from payload.events import EventBatch, Sensor
+from payload.frames import EventFrameRenderer
+from payload.publish.alerts import AlertRules
+from payload.publish.messages import Health
+from payload.recording.writer import McapRecorder
+from payload.records import RecordingInfo, TelemetrySample
+from payload.stage import StageStats
+from payload.track import Track, TrackStatus
+
+ALERTS_TOPIC = "/alerts"
+ALERT_SCHEMA = "uas_payload.Alert"
+TRACKS_TOPIC = "/tracks"
+TRACKS_SCHEMA = "uas_payload.TrackList"
+HEALTH_TOPIC = "/health"
+HEALTH_SCHEMA = "uas_payload.Health"
+
+
+class Sinks:
+    """All outputs of one run. Build, ``start()``, feed, ``close()``."""
+
+    def __init__(
+        self,
+        cfg: PayloadConfig,
+        sensor: Sensor,
+        info: RecordingInfo,
+        recorder: McapRecorder | None,
+        config_json: str,
+        echo: Callable[[str], None] = lambda s: None,
+    ) -> None:
+        self.cfg = cfg
+        self.sensor = sensor
+        self.info = info
+        self.recorder = recorder
+        self.echo = echo
+        self.stats = StageStats("sinks")
+        self.alerts_sent: list[Alert] = []
+        self._wall0 = time.monotonic()
+        self._config_json = config_json
+        self.frames = EventFrameRenderer(cfg.frames, sensor) if cfg.frames.enabled else None
+        self.rules = AlertRules(cfg.alerts)
+        self.zenoh: Any = None
+        self.mavlink: Any = None
+        self._failed: dict[str, str] = {}
+
+    def start(self) -> None:
+        """Open the links (errors here are configuration errors: raised, run not started)."""
+        if self.cfg.zenoh.enabled:
+            from payload.publish.zenoh_pub import ZenohPublisher
+
+            self.zenoh = ZenohPublisher(self.cfg.zenoh, self.cfg.run.vehicle)
+            self.zenoh.set_config_json(self._config_json)
+            self.echo(f"zenoh: publishing on {', '.join(self.cfg.zenoh.listen) or 'peers'} "
+                      f"under {self.cfg.zenoh.key_prefix}/{self.cfg.run.vehicle}/payload/*")
+        if self.cfg.mavlink.enabled:
+            from payload.publish.mavlink.component import MavlinkCamera
+
+            self.mavlink = MavlinkCamera(self.cfg.mavlink, self.sensor,
+                                         storage_path=self.cfg.run.out_dir)
+            if self.info.origin_lat_deg is not None and self.info.origin_lon_deg is not None:
+                self.mavlink.set_origin(self.info.origin_lat_deg, self.info.origin_lon_deg)
+            if self.recorder is not None:
+                rec = self.recorder
+
+                def log_mavlink(direction: str, msg: dict[str, Any]) -> None:
+                    rec.write_json(f"/mavlink/{direction}", "uas_payload.MavlinkMessage",
+                                   rec_t_us(), msg)
+
+                def rec_t_us() -> int:
+                    return self._last_t_us
+
+                self.mavlink.on_message = log_mavlink
+            self.mavlink.start()
+            self.echo(f"mavlink: camera component on {self.cfg.mavlink.connection}")
+
+    _last_t_us = 0
+
+    # -- per slice / package ----------------------------------------------------------------
+
+    def _guard(self, name: str, fn: Callable[[], None]) -> None:
+        if name in self._failed:
+            return
+        try:
+            fn()
+        except Exception as exc:  # a broken sink must not stop detection
+            self._failed[name] = f"{type(exc).__name__}: {exc}"
+            self.stats.drop(f"sink_failed_{name}")
+            self.echo(f"WARNING: sink {name} failed and is disabled: {self._failed[name]}")
+
+    def on_package(self, package: EventBatch, detections: Sequence[Detection],
+                   tracks: Sequence[Track], telemetry: Sequence[TelemetrySample]) -> None:
+        t_us = package.t_end_us
+        self._last_t_us = t_us
+        with self.stats.timed() as io:
+            io[:] = [len(package), len(package)]
+            rec = self.recorder
+            if rec is not None:
+                def log() -> None:
+                    if tracks:
+                        rec.write_json(TRACKS_TOPIC, TRACKS_SCHEMA, t_us,
+                                       {"t_us": t_us, "tracks": [tr.to_json() for tr in tracks]})
+                    if hasattr(rec, "write_location"):
+                        for s in telemetry:
+                            rec.write_location("/vehicle/location", s.t_us, s.lat_deg,
+                                               s.lon_deg, s.alt_m, None)
+                        for tr in tracks:
+                            if tr.geo is not None and tr.status is TrackStatus.CONFIRMED:
+                                rec.write_location("/targets/location", t_us, tr.geo.lat_deg,
+                                                   tr.geo.lon_deg, tr.geo.alt_m,
+                                                   tr.geo.horizontal_accuracy_m,
+                                                   frame_id=f"track_{tr.track_id}")
+                self._guard("recorder", log)
+            frames = []
+            if self.frames is not None:
+                frames = self.frames.process(package, tracks)
+            truth = tuple(package.truth[-1:])
+            for frame in frames:
+                self._frame_out(frame, detections, tracks, truth)
+            if self.zenoh is not None:
+                self._guard("zenoh", lambda: self.zenoh.publish_detections(t_us, detections))
+                if tracks:
+                    self._guard("zenoh", lambda: self.zenoh.publish_tracks(t_us, tracks))
+            if self.mavlink is not None:
+                self._guard("mavlink", lambda: self.mavlink.update(list(tracks), t_us))
+            self._emit(self.rules.on_tracks(t_us, tracks))
+
+    def _frame_out(self, frame: Any, detections: Sequence[Detection], tracks: Sequence[Track],
+                   truth: tuple[Any, ...]) -> None:
+        rec = self.recorder
+        if rec is not None and hasattr(rec, "write_frame"):
+            def log() -> None:
+                rec.write_frame(frame.t_us, frame.jpeg)
+                if hasattr(rec, "write_annotations"):
+                    rec.write_annotations(frame.t_us, detections, tracks, truth)
+            self._guard("recorder", log)
+        if self.zenoh is not None:
+            self._guard("zenoh", lambda: self.zenoh.publish_frame(frame))
+
+    def on_health(self, t_us: int, event_rate_hz: float, discard_fraction: float,
+                  stages: Sequence[dict[str, Any]], camera_state: str = "none") -> Health:
+        """Once per stats period: health to zenoh/MAVLink/log, degraded/recovered alerts."""
+        rec_state = "off"
+        if self.recorder is not None:
+            rec_state = self.recorder.state.value
+        health = Health(
+            t_us=t_us, event_rate_hz=event_rate_hz, discard_fraction=discard_fraction,
+            recorder_state=rec_state, camera_state=camera_state, stages=tuple(stages),
+            uptime_s=time.monotonic() - self._wall0,
+            extra={"failed_sinks": dict(self._failed)},
+        )
+        rec = self.recorder
+        if rec is not None:
+            self._guard("recorder", lambda: rec.write_json(
+                HEALTH_TOPIC, HEALTH_SCHEMA, t_us, {"t_us": t_us, **health.to_json()}))
+        if self.zenoh is not None:
+            self._guard("zenoh", lambda: self.zenoh.publish_health(health))
+            self._guard("zenoh", lambda: self.zenoh.set_status(
+                json.loads(json.dumps({"t_us": t_us, **health.to_json()}, default=str))))
+        if self.mavlink is not None:
+            degraded = discard_fraction > self.cfg.alerts.discard_degraded or rec_state == "failed"
+            self._guard("mavlink", lambda: self.mavlink.set_health(
+                {"degraded": degraded, "disk_full": rec_state == "failed"}))
+        self._emit(self.rules.on_health(health))
+        return health
+
+    def _emit(self, alerts: Sequence[Alert]) -> None:
+        for a in alerts:
+            self._emit_one(a)
+
+    def _emit_one(self, a: Alert) -> None:
+        self.alerts_sent.append(a)
+        self.echo(f"ALERT [{a.kind.value}] {a.text}")
+        rec = self.recorder
+        if rec is not None:
+            self._guard("recorder", lambda: rec.write_json(
+                ALERTS_TOPIC, ALERT_SCHEMA, a.t_us, a.to_json()))
+        if self.zenoh is not None:
+            self._guard("zenoh", lambda: self.zenoh.publish_alert(a))
+        if self.mavlink is not None:
+            self._guard("mavlink", lambda: self.mavlink.alert(a))
+
+    def snapshots(self) -> list[dict[str, Any]]:
+        out = [self.stats.snapshot(), self.rules.stats.snapshot()]
+        if self.frames is not None and hasattr(self.frames, "stats"):
+            out.append(self.frames.stats.snapshot())
+        if self.zenoh is not None:
+            out.append(self.zenoh.stats.snapshot())
+        if self.mavlink is not None:
+            out.append(self.mavlink.stats.snapshot())
+        return out
+
+    def close(self) -> None:
+        for name in ("mavlink", "zenoh"):
+            sink = getattr(self, name)
+            if sink is not None:
+                try:
+                    sink.close()
+                except Exception as exc:
+                    self.echo(f"WARNING: closing {name}: {exc}")
