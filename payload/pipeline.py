@@ -4,10 +4,14 @@
 ``Pipeline.feed`` takes one slice from the source and runs, in flow order:
 
     rate meter -> rate control (random discard) -> closed-loop packaging
-    -> per package: [detection stages, added by the detection issue]
+    -> per package: APM filter -> corners (eFAST | Arc*) -> corner tracks
+                    -> clustering (APM-kept events + corner tracks) -> detections
 
 then feeds the time it spent back to the packager and the rate controller (the paper's two
-closed loops). Sources, pacing and sinks are wired around it by ``payload.runner``.
+closed loops). Each package's detections go out as one ``/detections`` message (schema
+``uas_payload.Detection``: ``{"t_us", "detections": [Detection.to_json(), ...]}``), which
+``payload.scoring`` reads back. Sources, pacing and sinks are wired around it by
+``payload.runner``.
 """
 
 from __future__ import annotations
@@ -16,11 +20,18 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from payload.apm import ApmFilter
+from payload.clustering import EventClusterer
 from payload.config.schema import Pacing, PayloadConfig, SourceKind
+from payload.corners import CornerDetector, make_detector
+from payload.cornertracks import CornerTracker
+from payload.detection import DETECTION_SCHEMA, Detection
 from payload.events import EventBatch, Sensor
 from payload.packaging import Packager
 from payload.rate import RateController, RateMeter
 from payload.stage import StageStats
+
+DETECTIONS_TOPIC = "/detections"
 
 
 @dataclass
@@ -30,6 +41,7 @@ class PackageResult:
     package: EventBatch
     rate_hz: float
     busy_ns: int
+    detections: list[Detection] = field(default_factory=list)
     messages: list[tuple[str, str, int, Any]] = field(default_factory=list)
     """``(topic, schema_name, t_us, json_obj)`` records for the log and publishers."""
 
@@ -39,9 +51,14 @@ class Pipeline:
     meter: RateMeter
     control: RateController
     packager: Packager
+    apm: ApmFilter
+    corners: CornerDetector
+    corner_tracks: CornerTracker
+    clustering: EventClusterer
 
     def stages(self) -> list[Any]:
-        return [self.meter, self.control, self.packager]
+        return [self.meter, self.control, self.packager, self.apm, self.corners,
+                self.corner_tracks, self.clustering]
 
     def stats(self) -> list[StageStats]:
         return [s.stats for s in self.stages()]
@@ -55,10 +72,19 @@ class Pipeline:
     def flush(self) -> list[PackageResult]:
         return [self._process_package(pkg) for pkg in self.packager.flush()]
 
+    def detect(self, pkg: EventBatch) -> list[Detection]:
+        """The detection stages of seed 002 IV-B/C on one package."""
+        salient = self.apm.process(pkg)
+        corners = self.corners.process(salient)
+        tracks = self.corner_tracks.process(corners)
+        return self.clustering.process(salient, tracks)
+
     def _process_package(self, pkg: EventBatch) -> PackageResult:
         t0 = time.perf_counter_ns()
         result = PackageResult(package=pkg, rate_hz=self.meter.rate_hz, busy_ns=0)
-        # Detection stages run here, once per package (issue 4).
+        result.detections = self.detect(pkg)
+        result.messages.append((DETECTIONS_TOPIC, DETECTION_SCHEMA, pkg.t_end_us, {
+            "t_us": pkg.t_end_us, "detections": [d.to_json() for d in result.detections]}))
         result.busy_ns = time.perf_counter_ns() - t0
         self.packager.feedback(result.busy_ns)
         self.control.feedback(len(pkg), result.busy_ns, pkg.span_us,
@@ -74,4 +100,8 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor) -> Pipeline:
         meter=RateMeter(cfg.rate, sensor),
         control=RateController(cfg.rate, sensor, realtime=realtime),
         packager=Packager(cfg.packaging, sensor),
+        apm=ApmFilter(cfg.apm, sensor),
+        corners=make_detector(cfg.corners, sensor),
+        corner_tracks=CornerTracker(cfg.corner_tracks, sensor),
+        clustering=EventClusterer(cfg.clustering, sensor),
     )
