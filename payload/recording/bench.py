@@ -66,7 +66,60 @@ def bench_recorder(n_events: int = 5_000_000, out_dir: str | None = None) -> dic
                 "state": rec.state.value,
             }
             path.unlink()
+        results["lz4+views"] = _bench_views(batches, Path(tmp), info)
     return results
+
+
+def _frame_of(batch: EventBatch) -> np.ndarray:
+    """An ON/OFF event frame (the operator view): ON red, OFF blue, on black."""
+    img = np.zeros((batch.sensor.height_px, batch.sensor.width_px, 3), np.uint8)
+    ev = batch.events
+    img[ev["y"], ev["x"], np.where(ev["p"] > 0, 0, 2)] = 255
+    return img
+
+
+def _bench_views(batches: list[EventBatch], tmp: Path, info: RecordingInfo) -> dict[str, Any]:
+    """lz4 events plus the Foxglove views at flight rates: a JPEG event frame and image
+    annotations (5 tracks) every 33 ms of stream time, 5 target fixes and a MAVLink record
+    every 100 ms (frames are rendered before the clock starts: the renderer is not timed)."""
+    from payload.recording import channels as ch
+    from payload.recording.writer import McapRecorder
+
+    n_events = sum(len(b) for b in batches)
+    frame_us, slow_us = 33_333, 100_000
+    frames = {i: _frame_of(b) for i, b in enumerate(batches)}
+    tracks = [{"track_id": k, "status": "confirmed", "box_px": [10.0 * k, 20.0, 10.0 * k + 8,
+              40.0], "geo": {"lat_deg": 37.41, "lon_deg": -6.0, "alt_m": 0.0,
+                             "horizontal_accuracy_m": 3.0}} for k in range(1, 6)]
+    path = tmp / "bench_views.mcap"
+    cfg = RecorderConfig(queue_max_items=100_000)
+    n_frames = 0
+    next_frame = next_slow = batches[0].t_begin_us
+    t0 = time.perf_counter()
+    rec = McapRecorder(path, cfg, batches[0].sensor, info)
+    for i, b in enumerate(batches):
+        rec.write_batch(b)
+        while b.t_end_us >= next_frame:
+            rec.write_frame(next_frame, frames[i])
+            rec.write_annotations(next_frame, [], tracks)
+            next_frame += frame_us
+            n_frames += 1
+        while b.t_end_us >= next_slow:
+            rec.write_track_locations(next_slow, tracks)
+            rec.write_json(ch.MAVLINK_OUT_TOPIC, "uas_payload.MavlinkMessage", next_slow,
+                           {"name": "CAMERA_TRACKING_IMAGE_STATUS"})
+            next_slow += slow_us
+    t_submit = time.perf_counter() - t0
+    rec.close()
+    dt = time.perf_counter() - t0
+    size = path.stat().st_size
+    path.unlink()
+    stream_s = (batches[-1].t_end_us - batches[0].t_begin_us) / 1e6
+    return {"mev_per_s": round(n_events / dt / 1e6, 2),
+            "caller_mev_per_s": round(n_events / t_submit / 1e6, 2),
+            "bytes_per_event": round(size / n_events, 3), "frames": n_frames,
+            "realtime_x": round(stream_s / dt, 1),
+            "dropped": dict(rec.stats.dropped), "state": rec.state.value}
 
 
 def main() -> None:

@@ -130,7 +130,10 @@ def image_annotations(t_us: int, detections: Iterable[Any] = (), tracks: Iterabl
                       truth: Any = None) -> dict[str, Any]:
     """``foxglove.ImageAnnotations``: detection boxes (yellow), track boxes coloured by status
     with ``T<id>`` labels (deleted tracks left out), visible ground-truth boxes (magenta) with
-    ``GT<id>`` labels. Each item may be the contract object or its ``to_json()`` dict."""
+    ``GT<id>`` labels. Each item may be the contract object or its ``to_json()`` dict;
+    ``truth`` may also be a sequence of samples (the newest, last one is drawn)."""
+    if isinstance(truth, list | tuple):
+        truth = truth[-1] if truth else None
     points: list[dict[str, Any]] = []
     labels: list[dict[str, Any]] = []
     for d in detections:

@@ -121,6 +121,7 @@ class McapRecorder:
         self.state = RecorderState.OPEN
         self.error: str | None = None
         self.paths: list[Path] = []
+        self.last_invalid: str | None = None
         self._failure_reported = False
         self._block = block_when_full
         self._lock = threading.Lock()
@@ -170,9 +171,10 @@ class McapRecorder:
     # ---- called from the processing loop -------------------------------------------------
 
     def write_batch(self, batch: EventBatch) -> None:
-        """Queue the batch's events (if ``record_events``), truth and telemetry. Telemetry
-        also goes to ``/vehicle/location`` and truth, when the recording has an origin, to
-        ``/truth/location`` (foxglove LocationFix, for the map)."""
+        """Queue the batch's events (if ``record_events``), truth and telemetry. Truth also
+        goes to ``/truth/location`` (foxglove LocationFix, for the map) when the recording
+        has an origin; the vehicle's position is the caller's (``write_location`` on
+        ``/vehicle/location``, as ``payload.sinks`` does)."""
         n = len(batch)
         with self._lock:
             self.stats.events_in += n
@@ -220,9 +222,16 @@ class McapRecorder:
         """Queue one ``/camera/annotations`` (foxglove ImageAnnotations) at ``t_us``: boxes of
         ``detections`` and ``tracks`` with track ids, and ``truth`` boxes in another colour
         (see :func:`payload.recording.foxglove.image_annotations`). Give the frame they
-        belong to the same ``t_us``: Foxglove pairs them by timestamp."""
-        self.write_json(ch.ANNOTATIONS_TOPIC, ch.IMAGE_ANNOTATIONS_SCHEMA, t_us,
-                        fx.image_annotations(t_us, detections, tracks, truth))
+        belong to the same ``t_us``: Foxglove pairs them by timestamp. Input that does not
+        follow the contracts is counted as ``invalid_camera_annotations`` (text in
+        ``last_invalid``), never raised: a drawing bug must not stop the log."""
+        try:
+            msg = fx.image_annotations(t_us, detections, tracks, truth)
+        except (KeyError, TypeError, ValueError, IndexError) as exc:
+            self.last_invalid = f"{ch.ANNOTATIONS_TOPIC}: {type(exc).__name__}: {exc}"
+            self._count_drops("invalid", {_drop_kind(ch.ANNOTATIONS_TOPIC): 1})
+            return
+        self.write_json(ch.ANNOTATIONS_TOPIC, ch.IMAGE_ANNOTATIONS_SCHEMA, t_us, msg)
 
     def write_location(self, topic: str, t_us: int, lat_deg: float, lon_deg: float,
                        alt_m: float, horizontal_accuracy_m: float | None = None,
@@ -233,8 +242,8 @@ class McapRecorder:
             t_us, lat_deg, lon_deg, alt_m, horizontal_accuracy_m, frame_id))
 
     def write_track_locations(self, t_us: int, tracks: Iterable[Any]) -> int:
-        """One ``/targets/location`` fix per track with a ``geo`` fix (``frame_id`` = track
-        id); returns how many were queued."""
+        """One ``/targets/location`` fix per track with a ``geo`` fix (``frame_id`` =
+        ``track_<id>``), deleted tracks left out; returns how many were queued."""
         n = 0
         for tr in tracks:
             j = fx.as_json(tr)
@@ -243,7 +252,7 @@ class McapRecorder:
                 continue
             self.write_location(ch.TARGETS_LOCATION_TOPIC, t_us, geo["lat_deg"], geo["lon_deg"],
                                 geo["alt_m"], geo.get("horizontal_accuracy_m"),
-                                str(j["track_id"]))
+                                f"track_{j['track_id']}")
             n += 1
         return n
 
@@ -316,9 +325,6 @@ class McapRecorder:
         for s in batch.telemetry:
             w.add_message(tel_cid, log_time_ns(s.t_us),
                           json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
-            fix = fx.location_fix(s.t_us, s.lat_deg, s.lon_deg, s.alt_m, None, "vehicle")
-            self._json(ch.VEHICLE_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
-                       json.dumps(fix, separators=(",", ":")).encode(), wall_ns)
 
     def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
         self._write_side(batch, wall_ns)

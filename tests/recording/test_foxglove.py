@@ -68,6 +68,9 @@ def test_annotations_draw_detections_live_tracks_and_visible_truth() -> None:
     same = fx.image_annotations(1_500_000, [det.to_json()], [t.to_json() for t in tracks],
                                 truth.to_json())
     assert same == a
+    # a sequence of samples (what a package carries) draws the newest one
+    assert fx.image_annotations(1_500_000, [det], tracks, (truth,)) == a
+    assert fx.image_annotations(1_500_000, [det], tracks, ())["labels"] == a["labels"][:1]
 
 
 def test_truth_fix_of_a_target_100_m_north_east() -> None:
@@ -126,6 +129,10 @@ def test_recorder_writes_every_foxglove_channel(tmp_path: Path) -> None:
                                                      track(2, TrackStatus.CONFIRMED)]) == 1
         rec.write_json(ch.MAVLINK_OUT_TOPIC, "uas_payload.MavlinkMessage", 1_500_000,
                        {"msgid": 0, "name": "HEARTBEAT"})
+        rec.write_location(ch.VEHICLE_LOCATION_TOPIC, 7, 37.41, -6.0, 20.0, None, "vehicle")
+        rec.write_annotations(1_500_000, [{"no_box": 1}])  # a caller bug: counted, not raised
+    assert rec.stats.dropped == {"invalid_camera_annotations": 1}
+    assert rec.last_invalid is not None and "box_px" in rec.last_invalid
     msgs = _messages(path)
     frame = msgs[ch.FRAME_TOPIC]
     assert [f[0] for f in frame] == [ch.COMPRESSED_IMAGE_SCHEMA]
@@ -134,10 +141,11 @@ def test_recorder_writes_every_foxglove_channel(tmp_path: Path) -> None:
     ann = msgs[ch.ANNOTATIONS_TOPIC][0]
     assert ann[0] == ch.IMAGE_ANNOTATIONS_SCHEMA and ann[2]["labels"][0]["text"] == "T1"
     tgt = msgs[ch.TARGETS_LOCATION_TOPIC]
-    assert len(tgt) == 1 and tgt[0][2]["frame_id"] == "1" and tgt[0][2]["latitude"] == 37.41
-    veh = msgs[ch.VEHICLE_LOCATION_TOPIC]  # one per telemetry sample
-    assert len(veh) == 3 and veh[0][0] == ch.LOCATION_FIX_SCHEMA
-    assert veh[0][2]["latitude"] == 37.41 and veh[0][1] == 7_000  # telemetry_at(0 + 7 µs)
+    assert len(tgt) == 1 and tgt[0][2]["frame_id"] == "track_1"
+    assert tgt[0][2]["latitude"] == 37.41
+    veh = msgs[ch.VEHICLE_LOCATION_TOPIC]
+    assert len(veh) == 1 and veh[0][0] == ch.LOCATION_FIX_SCHEMA
+    assert veh[0][2]["latitude"] == 37.41 and veh[0][1] == 7_000 and veh[0][2]["altitude"] == 20
     assert len(msgs[ch.TRUTH_LOCATION_TOPIC]) == 3  # one target per truth sample
     assert msgs[ch.MAVLINK_OUT_TOPIC][0][2]["name"] == "HEARTBEAT"
     # the schema records carry the foxglove field names Foxglove looks for
