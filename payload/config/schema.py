@@ -141,9 +141,9 @@ class SimConfig:
     dark_level: float = param(5e-4, lo=0.0, hi=0.1,
                               doc="photodiode dark current, in units of day light on white: "
                                   "compresses log contrast at night (v2e)")
-    cutoff_day_hz: float = param(300.0, lo=1.0, hi=10_000.0,
-                                 doc="photoreceptor bandwidth at mid-grey (0.3) in daylight; "
-                                     "scales with photocurrent (v2e)")
+    cutoff_day_hz: float = param(1500.0, lo=1.0, hi=10_000.0,
+                                 doc="photoreceptor bandwidth at mid-grey (0.3) in daylight "
+                                     "(DVS: kHz at ~1 klux on chip); scales with photocurrent")
     cutoff_min_hz: float = param(3.0, lo=0.1, hi=1000.0,
                                  doc="bandwidth floor in the dark (source-follower limited)")
     flicker_hz: float = param(100.0, lo=1.0, hi=1000.0,

@@ -157,7 +157,7 @@ class Scene:
             for _ in range(cfg.n_flicker_lamps):
                 ax, ay = rng.uniform(-0.3, 0.3, 2) * np.array([fw, fh])
                 self.lamps.append((float(ax), float(ay), float(rng.uniform(5.0, 9.0)),
-                                   float(rng.uniform(0.02, 0.06)),
+                                   float(rng.uniform(0.04, 0.1)),
                                    float(rng.uniform(0, 2 * math.pi))))
         self.headlights = cfg.lighting is not Lighting.DAY
         self.max_sway_mps = max([2 * math.pi * (1.5 * d.sway_hz * d.sway_m * 1.5

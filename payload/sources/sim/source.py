@@ -29,7 +29,7 @@ LABEL_NOISE = -1
 LABEL_BACKGROUND = 0
 _ILLUM_REF = 0.3  # mid-grey ground in daylight: the reference of cutoff_day_hz
 _FLICKER_SAMPLES = 8  # render steps per flicker (and vibration) period
-_PREROLL_US = 60_000  # simulated before t = 0 and discarded
+_PREROLL_US = 40_000  # simulated before t = 0 and discarded
 
 
 class SimSource:
@@ -184,7 +184,8 @@ class SimSource:
         return pose, R_wc, C
 
     # -- side records ------------------------------------------------------------------------
-    def _truth(self, t_us: int) -> TruthSample:
+    def truth_at(self, t_us: int) -> TruthSample:
+        """Ground truth at any stream time (the stream carries it every truth period)."""
         t_s = t_us * 1e-6
         R_wc, C = self._camera_at(self.trajectory.pose(t_s))
         items = self.scene.boxes_3d(t_s)
@@ -192,7 +193,8 @@ class SimSource:
                               self.cfg.width_px, self.cfg.height_px, self.cfg.visible_fraction)
         return TruthSample(t_us, targets)
 
-    def _telemetry(self, t_us: int) -> TelemetrySample:
+    def telemetry_at(self, t_us: int) -> TelemetrySample:
+        """Vehicle telemetry at any stream time (lat/lon by flat earth from the origin)."""
         p = self.trajectory.pose(t_us * 1e-6)
         lat, lon = enu_to_latlon(p.pos_m[0], p.pos_m[1], self.cfg.origin_lat_deg,
                                  self.cfg.origin_lon_deg)
@@ -236,7 +238,7 @@ class SimSource:
         has_leak = leak > 0
         last_t[has_leak] = -(phase * th_on / np.where(has_leak, leak, 1.0) * 1e6)[has_leak]
 
-        cap = max(4 * n_pix, 1 << 16)
+        cap = max(n_pix // 2, 1 << 16)  # grown on demand
         bufs = _Buffers(cap)
         # float32 scalars keep the DVS pass in single precision (logf, not log).
         w_per_inten = cast(float, f32(2 * math.pi * cfg.cutoff_day_hz / _ILLUM_REF))
@@ -252,8 +254,7 @@ class SimSource:
         t_us = -_PREROLL_US
         dt_guess = cfg.max_step_us
         while t_us < 0:
-            dt = min(self._step_us(t_us, dt_guess), -t_us)
-            dt_guess = dt * 5 // 4
+            dt = min(cfg.max_step_us, -t_us)  # coarse: only the settled state is kept
             lab_a, lab_b = lab_b, lab_a
             self._render((t_us + dt) * 1e-6, levels, inten, illum, lab_a)
             start = 0
@@ -310,11 +311,11 @@ class SimSource:
                 labels[:] = bufs.slab[:n]
             truth = []
             while next_truth < t1:
-                truth.append(self._truth(next_truth))
+                truth.append(self.truth_at(next_truth))
                 next_truth += cfg.truth_period_us
             tel = []
             while next_tel < t1:
-                tel.append(self._telemetry(next_tel))
+                tel.append(self.telemetry_at(next_tel))
                 next_tel += cfg.telemetry_period_us
             self.steps += 1
             yield EventBatch(ev, self._sensor, t_us, t1, tuple(truth), tuple(tel)), labels
