@@ -127,7 +127,7 @@ class SimConfig:
                                doc="adaptive render step: max image motion between renders")
     min_step_us: int = param(200, lo=20, hi=5_000,
                              doc="shortest render step (bounds cost under violent motion)")
-    max_step_us: int = param(4_000, lo=500, hi=20_000,
+    max_step_us: int = param(5_000, lo=500, hi=20_000,
                              doc="longest render step = longest batch (1-5 ms natural span)")
     aggressive_speed_mps: float = param(8.0, lo=0.0, hi=30.0,
                                         doc="ground speed in aggressive motion (fast weave)")

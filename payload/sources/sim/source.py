@@ -61,6 +61,7 @@ class SimSource:
                    "n_distractors": cfg.n_distractors,
                    "labels": "-1 noise, 0 background, k>0 target id, -(1000+j) distractor j"})
         self.steps = 0
+        self._poses: dict[int, Pose] = {}
         w, h = cfg.width_px, cfg.height_px
         self._probe_px = np.array([[0.0, 0.0, 1.0], [w, 0.0, 1.0], [0.0, h, 1.0], [w, h, 1.0],
                                    [w / 2, h / 2, 1.0]])
@@ -91,6 +92,15 @@ class SimSource:
         self.close()
 
     # -- geometry ---------------------------------------------------------------------------
+    def _pose(self, t_us: int) -> Pose:
+        """Vehicle pose, memoised: the step planner, renderer and side records share it."""
+        pose = self._poses.get(t_us)
+        if pose is None:
+            if len(self._poses) > 8:
+                self._poses.clear()
+            pose = self._poses[t_us] = self.trajectory.pose(t_us * 1e-6)
+        return pose
+
     def _camera_at(self, pose: Pose) -> tuple[np.ndarray, np.ndarray]:
         R_wc = self.camera.rot_world_cam(pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
         return R_wc, np.array(pose.pos_m)
@@ -114,8 +124,8 @@ class SimSource:
         """Largest image displacement (px) of anything over ``[t, t + dt]``."""
         cfg = self.cfg
         t0, t1 = t_us * 1e-6, (t_us + dt_us) * 1e-6
-        R0, C0 = self._camera_at(self.trajectory.pose(t0))
-        R1, C1 = self._camera_at(self.trajectory.pose(t1))
+        R0, C0 = self._camera_at(self._pose(t_us))
+        R1, C1 = self._camera_at(self._pose(t_us + dt_us))
         M0 = self.camera.ray_map(R0)
         d = M0 @ self._probe_px.T  # (3, n) rays
         s = -C0[2] / np.minimum(d[2], -1e-9)
@@ -125,13 +135,17 @@ class SimSource:
         ppm = cfg.focal_px / max(float(C0[2]) - 1.8, 1.0)  # scale at head/roof height
         w, h = cfg.width_px, cfg.height_px
         obj = self.scene.max_light_speed_mps * ppm * (t1 - t0)
-        for tg in self.scene.targets:
-            x, y, _, _ = tg.state(t0)
-            (u, v), _ = self.camera.project(R0, C0, np.array([x, y, 0.0]))
-            if -150 < u < w + 150 and -150 < v < h + 150:
-                legs = 2.0 if tg.kind.value == "person" else 1.0  # a swinging leg: 2x body
-                obj = max(obj, (tg.speed + 2 * math.pi * tg.wobble_hz * tg.wobble_m)
-                          * legs * ppm * (t1 - t0))
+        tg_list = self.scene.targets
+        if tg_list:
+            pos = np.array([(*tg.state(t0)[:2], 0.0) for tg in tg_list])
+            uv, _ = self.camera.project(R0, C0, pos)
+            near = ((uv[:, 0] > -150) & (uv[:, 0] < w + 150)
+                    & (uv[:, 1] > -150) & (uv[:, 1] < h + 150))
+            for tg, in_view in zip(tg_list, near, strict=True):
+                if in_view:
+                    legs = 2.0 if tg.kind.value == "person" else 1.0  # a swinging leg: 2x body
+                    obj = max(obj, (tg.speed + 2 * math.pi * tg.wobble_hz * tg.wobble_m)
+                              * legs * ppm * (t1 - t0))
         obj = max(obj, self.scene.max_sway_mps * ppm * (t1 - t0))
         return max(ego, obj)
 
@@ -167,10 +181,11 @@ class SimSource:
         tab[~ok, K.P_X1] = tab[~ok, K.P_X0]  # behind the camera: nothing to scan
         return np.ascontiguousarray(tab)
 
-    def _render(self, t_s: float, levels: list, inten: np.ndarray, illum: np.ndarray,
+    def _render(self, t_us: int, levels: list, inten: np.ndarray, illum: np.ndarray,
                 label: np.ndarray) -> tuple[Pose, np.ndarray, np.ndarray]:
         cfg = self.cfg
-        pose = self.trajectory.pose(t_s)
+        t_s = t_us * 1e-6
+        pose = self._pose(t_us)
         R_wc, C = self._camera_at(pose)
         M = self.camera.ray_map(R_wc)
         tex, texel = mip_level(levels, cfg.ground_texel_m, C[2] / cfg.focal_px)
@@ -187,7 +202,7 @@ class SimSource:
     def truth_at(self, t_us: int) -> TruthSample:
         """Ground truth at any stream time (the stream carries it every truth period)."""
         t_s = t_us * 1e-6
-        R_wc, C = self._camera_at(self.trajectory.pose(t_s))
+        R_wc, C = self._camera_at(self._pose(t_us))
         items = self.scene.boxes_3d(t_s)
         targets = truth_boxes(items, lambda p: self.camera.project(R_wc, C, p),
                               self.cfg.width_px, self.cfg.height_px, self.cfg.visible_fraction)
@@ -195,7 +210,7 @@ class SimSource:
 
     def telemetry_at(self, t_us: int) -> TelemetrySample:
         """Vehicle telemetry at any stream time (lat/lon by flat earth from the origin)."""
-        p = self.trajectory.pose(t_us * 1e-6)
+        p = self._pose(t_us)
         lat, lon = enu_to_latlon(p.pos_m[0], p.pos_m[1], self.cfg.origin_lat_deg,
                                  self.cfg.origin_lon_deg)
         return TelemetrySample(t_us, lat, lon, p.pos_m[2], p.pos_m, p.vel_mps,
@@ -229,7 +244,7 @@ class SimSource:
         illum = np.empty(n_pix, f32)
         lab_a = np.empty(n_pix, np.int32)
         lab_b = np.empty(n_pix, np.int32)
-        self._render(-_PREROLL_US * 1e-6, levels, inten, illum, lab_a)
+        self._render(-_PREROLL_US, levels, inten, illum, lab_a)
         lp = np.log(inten + f32(cfg.dark_level))
         mem = (lp - phase * th_on).astype(f32)  # random reset phase: no synchronous burst
         ref = lp.copy()
@@ -256,7 +271,7 @@ class SimSource:
         while t_us < 0:
             dt = min(cfg.max_step_us, -t_us)  # coarse: only the settled state is kept
             lab_a, lab_b = lab_b, lab_a
-            self._render((t_us + dt) * 1e-6, levels, inten, illum, lab_a)
+            self._render(t_us + dt, levels, inten, illum, lab_a)
             start = 0
             while start < n_pix:
                 start, _ = K.dvs_step(inten, lab_a, lab_b, lp, mem, ref, last_t, th_on, th_off,
@@ -272,7 +287,7 @@ class SimSource:
             dt_guess = dt * 5 // 4
             t1 = t_us + dt
             lab_a, lab_b = lab_b, lab_a  # lab_b: previous render
-            self._render(t1 * 1e-6, levels, inten, illum, lab_a)
+            self._render(t1, levels, inten, illum, lab_a)
             start, n = 0, 0
             while True:
                 start, n = K.dvs_step(inten, lab_a, lab_b, lp, mem, ref, last_t, th_on, th_off,

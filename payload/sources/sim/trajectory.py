@@ -1,4 +1,4 @@
-"""Vehicle pose over time: hover drift, patrol loop, aggressive weave, plus vibration.
+"""Vehicle pose over time: hover drift, patrol loop, aggressive surging loop, vibration.
 
 A multirotor tilts its thrust vector to accelerate and to hold speed against drag, so roll
 and pitch follow from the path's acceleration: the specific force ``a + c_d v + g`` must lie
@@ -53,33 +53,37 @@ class Trajectory:
         self.yaw0 = float(rng.uniform(-math.pi, math.pi))
         if motion is MotionLevel.AGGRESSIVE:
             self.speed = aggressive_speed_mps
-            self.leg_m, self.turn_r_m = 30.0, 9.0
-            self.weave_m, self.weave_hz = 3.0, 0.25
+            # 8 m/s on 16 m turns with +-2.5 m/s surges: up to ~35 deg of bank, ~20 of pitch
+            self.leg_m, self.turn_r_m = 24.0, 16.0
+            self.surge_m, self.surge_hz = 2.0, 0.2
             self.alt_swing_m = 1.5
         else:
             self.speed = patrol_speed_mps if motion is MotionLevel.PATROL else 0.0
             self.leg_m, self.turn_r_m = 30.0, 12.0
-            self.weave_m, self.weave_hz = 0.0, 0.0
+            self.surge_m, self.surge_hz = 0.0, 0.0
             self.alt_swing_m = 0.0
         self.loop_m = 2 * self.leg_m + 2 * math.pi * self.turn_r_m
         self.s0 = float(rng.uniform(0, self.loop_m)) if self.speed > 0 else 0.0
 
-    def _loop_point(self, s: float) -> tuple[float, float]:
-        """Stadium loop of two straight legs and two half-turns, centred on the origin."""
+    def _loop_point(self, s: float) -> tuple[float, float, float, float]:
+        """Stadium loop of two straight legs and two half-turns, centred on the origin.
+
+        Returns the point and the unit tangent at arc length ``s``.
+        """
         L, R = self.leg_m, self.turn_r_m
         s = s % self.loop_m
         if s < L:
-            return -L / 2 + s, -R
+            return -L / 2 + s, -R, 1.0, 0.0
         s -= L
         if s < math.pi * R:
             a = -math.pi / 2 + s / R
-            return L / 2 + R * math.cos(a), R * math.sin(a)
+            return L / 2 + R * math.cos(a), R * math.sin(a), -math.sin(a), math.cos(a)
         s -= math.pi * R
         if s < L:
-            return L / 2 - s, R
+            return L / 2 - s, R, -1.0, 0.0
         s -= L
         a = math.pi / 2 + s / R
-        return -L / 2 + R * math.cos(a), R * math.sin(a)
+        return -L / 2 + R * math.cos(a), R * math.sin(a), -math.sin(a), math.cos(a)
 
     def position(self, t_s: float) -> tuple[float, float, float]:
         """ENU metres; altitude is above the ground plane."""
@@ -93,15 +97,10 @@ class Trajectory:
             z += self.drift_a[2, k] * math.sin(2 * math.pi * self.drift_f[2, k] * t_s
                                                + self.drift_ph[2, k])
         if self.speed > 0:
-            s = self.s0 + self.speed * t_s
-            px, py = self._loop_point(s)
-            if self.weave_m > 0:
-                qx, qy = self._loop_point(s + 0.5)
-                n = math.hypot(qx - px, qy - py) or 1.0
-                off = self.weave_m * math.sin(2 * math.pi * self.weave_hz * t_s)
-                nx, ny = -(qy - py) / n, (qx - px) / n
-                px += nx * off
-                py += ny * off
+            # Aggressive flight surges: arc length gets a sinusoidal term (speed +- surge).
+            s = (self.s0 + self.speed * t_s
+                 + self.surge_m * math.sin(2 * math.pi * self.surge_hz * t_s))
+            px, py, _, _ = self._loop_point(s)
             x += px
             y += py
             z += self.alt_swing_m * math.sin(2 * math.pi * 0.1 * t_s)
@@ -150,9 +149,8 @@ class Trajectory:
         """Upper bound of the attitude rate (vibration + turns), for the render step."""
         vib = 2 * math.pi * self.vib_hz * self.vib_amp_rad * (1.0 + 0.6)
         turn = self.speed / self.turn_r_m if self.speed > 0 else 0.0
-        weave = 0.5 if self.weave_m > 0 else 0.0  # roll changes while weaving
-        return vib + turn + weave
+        surge = 0.5 if self.surge_m > 0 else 0.0  # pitch changes while surging
+        return vib + turn + surge
 
     def max_ground_speed_mps(self) -> float:
-        extra = 2 * math.pi * self.weave_hz * self.weave_m
-        return self.speed + extra + 0.5
+        return self.speed + 2 * math.pi * self.surge_hz * self.surge_m + 0.5
