@@ -106,3 +106,28 @@ def _count_labels(apm: ApmFilter, batch: EventBatch, lab: np.ndarray, kept: dict
     for k, sel in classes.items():
         kept[k][0] += int(np.count_nonzero(m & sel))
         kept[k][1] += int(np.count_nonzero(sel))
+
+
+def run_file(path: str, overrides: list[str] | None = None) -> tuple[int, list[Detection]]:
+    """Run the pipeline on a recording (``open_file``, its own resolution): events, detections.
+
+    Fixed 10 ms packaging and no rate control, as in :func:`run_case`.
+    """
+    from payload.sources.registry import open_file
+
+    cfg = load_config(None, ["packaging.mode=fixed", "rate.control=false", *(overrides or [])])
+    src = open_file(path)
+    try:
+        pipe = build_pipeline(cfg, src.sensor)
+        n = 0
+        dets: list[Detection] = []
+        for sl in slice_batches(iter(src), cfg.source.slice_mode, cfg.source.slice_span_us,
+                                cfg.source.slice_count):
+            n += len(sl)
+            for res in pipe.feed(sl):
+                dets.extend(res.detections)
+        for res in pipe.flush():
+            dets.extend(res.detections)
+    finally:
+        src.close()
+    return n, dets

@@ -5,7 +5,8 @@
 
     rate meter -> rate control (random discard) -> closed-loop packaging
     -> per package: APM filter -> corners (eFAST | Arc*) -> corner tracks
-                    -> clustering (APM-kept events + corner tracks) -> detections
+                    -> clustering (APM-kept events + corner tracks)
+                    -> detection gate (merge, corner support, persistence) -> detections
 
 then feeds the time it spent back to the packager and the rate controller (the paper's two
 closed loops). Each package's detections go out as one ``/detections`` message (schema
@@ -22,6 +23,7 @@ from typing import Any
 
 from payload.apm import ApmFilter
 from payload.clustering import EventClusterer
+from payload.clustering.gate import DetectionGate
 from payload.config.schema import Pacing, PayloadConfig, SourceKind
 from payload.corners import CornerDetector, make_detector
 from payload.cornertracks import CornerTracker
@@ -55,10 +57,11 @@ class Pipeline:
     corners: CornerDetector
     corner_tracks: CornerTracker
     clustering: EventClusterer
+    gate: DetectionGate
 
     def stages(self) -> list[Any]:
         return [self.meter, self.control, self.packager, self.apm, self.corners,
-                self.corner_tracks, self.clustering]
+                self.corner_tracks, self.clustering, self.gate]
 
     def stats(self) -> list[StageStats]:
         return [s.stats for s in self.stages()]
@@ -77,7 +80,8 @@ class Pipeline:
         salient = self.apm.process(pkg)
         corners = self.corners.process(salient)
         tracks = self.corner_tracks.process(corners)
-        return self.clustering.process(salient, tracks)
+        clusters = self.clustering.process(salient, tracks)
+        return self.gate.process(clusters, tracks, pkg.t_end_us)
 
     def _process_package(self, pkg: EventBatch) -> PackageResult:
         t0 = time.perf_counter_ns()
@@ -104,4 +108,5 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor) -> Pipeline:
         corners=make_detector(cfg.corners, sensor),
         corner_tracks=CornerTracker(cfg.corner_tracks, sensor),
         clustering=EventClusterer(cfg.clustering, sensor),
+        gate=DetectionGate(cfg.detection, sensor),
     )

@@ -280,6 +280,38 @@ class ClusterConfig:
 
 
 @dataclass(frozen=True)
+class DetectionGateConfig:
+    """Clusters -> merged, persistent detections (seed 002 IV-C/D); ``payload.clustering.gate``.
+
+    Sizes in px for the default DAVIS346 behind a 6 mm lens at 20 m (6 cm/px); times in µs.
+    """
+
+    merge_gap_px: float = param(4.0, lo=0.0, hi=200.0,
+                                doc="cluster boxes closer than this are one object: the 20 px "
+                                    "join radius splits a 70 px car along its contour")
+    min_corner_tracks: int = param(3, lo=0, hi=1_000,
+                                   doc="an object's contour holds several corners (median 6 on "
+                                       "simulated intruders), a noise blob or leaf edge 1-2")
+    corner_margin_px: float = param(5.0, lo=0.0, hi=200.0,
+                                    doc="corner tracks count if inside the box dilated by this")
+    corner_max_age_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                   doc="an older corner track no longer supports an object")
+    assoc_margin_px: float = param(8.0, lo=0.0, hi=200.0,
+                                   doc="image motion allowed between packages: a 12 m/s car "
+                                       "moves 6.6 px in 33 ms at 6 cm/px")
+    object_timeout_us: int = param(150_000, lo=1_000, hi=10_000_000,
+                                   doc="an object unseen this long is forgotten (a slow walker "
+                                       "at night fires every few tens of ms)")
+    min_persistence_us: int = param(100_000, lo=0, hi=10_000_000,
+                                    doc="seen this long before it is reported: noise, flicker "
+                                        "and vibration clusters live for tens of ms")
+    min_hits: int = param(3, lo=1, hi=10_000, doc="packages that saw the object before it is reported")
+    min_travel_px: float = param(0.0, lo=0.0, hi=1_000.0,
+                                 doc="centroid travel from where first seen before it is "
+                                     "reported: intruders translate, vegetation sways in place")
+
+
+@dataclass(frozen=True)
 class ScoringConfig:
     """Offline detection scoring in fixed windows (docs/scoring.md states the rule)."""
 
@@ -684,6 +716,7 @@ class PayloadConfig:
     corners: CornerConfig = section(CornerConfig)
     corner_tracks: CornerTrackConfig = section(CornerTrackConfig)
     clustering: ClusterConfig = section(ClusterConfig)
+    detection: DetectionGateConfig = section(DetectionGateConfig)
     scoring: ScoringConfig = section(ScoringConfig)
     camera: CameraConfig = section(CameraConfig)
     tracking: TrackingConfig = section(TrackingConfig)

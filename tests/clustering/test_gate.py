@@ -1,0 +1,94 @@
+"""DetectionGate on constructed detections with known answers."""
+
+from __future__ import annotations
+
+import dataclasses
+
+from payload.clustering import CornerTracks
+from payload.clustering.gate import DetectionGate
+from payload.config import load_config
+from payload.detection import Detection
+from payload.events import Sensor
+
+SENSOR = Sensor(346, 260)
+CFG = load_config().detection
+
+
+def det(x0: float, y0: float, x1: float, y1: float, t_us: int, cid: int, n: int = 100
+        ) -> Detection:
+    return Detection(t_us, (x0, y0, x1, y1), ((x0 + x1) / 2, (y0 + y1) / 2), n, 1, 0.5, cid)
+
+
+def corners_in(x0: float, y0: float, x1: float, y1: float, k: int, t_us: int) -> CornerTracks:
+    xs = [x0 + (x1 - x0) * (i + 0.5) / k for i in range(k)]
+    ys = [y0 + (y1 - y0) * (i + 0.5) / k for i in range(k)]
+    return CornerTracks.of(xs, ys, [t_us] * k)
+
+
+def test_fragments_of_a_car_merge_into_one_detection() -> None:
+    cfg = dataclasses.replace(CFG, min_persistence_us=0, min_hits=1)
+    gate = DetectionGate(cfg, SENSOR)
+    parts = [det(100, 100, 125, 130, 5_000, 1, 200), det(127, 100, 150, 130, 6_000, 2, 100),
+             det(152, 98, 170, 131, 4_000, 3, 100)]
+    out = gate.process(parts, corners_in(100, 100, 170, 130, 6, 6_000), 10_000)
+    assert len(out) == 1
+    d = out[0]
+    assert d.box_px == (100.0, 98.0, 170.0, 131.0)
+    assert d.n_events == 400 and d.t_us == 6_000 and d.n_corner_tracks == 6
+    # event-weighted centroid: (112.5*200 + 138.5*100 + 161*100) / 400
+    assert abs(d.centroid_px[0] - 131.125) < 1e-9
+
+
+def test_separate_objects_stay_separate() -> None:
+    cfg = dataclasses.replace(CFG, min_persistence_us=0, min_hits=1, min_corner_tracks=0)
+    gate = DetectionGate(cfg, SENSOR)
+    out = gate.process([det(10, 10, 30, 30, 1, 1), det(60, 60, 80, 80, 1, 2)], None, 10_000)
+    assert len(out) == 2 and out[0].cluster_id != out[1].cluster_id
+
+
+def test_object_needs_corner_support() -> None:
+    cfg = dataclasses.replace(CFG, min_persistence_us=0, min_hits=1, min_corner_tracks=3)
+    gate = DetectionGate(cfg, SENSOR)
+    box = (10.0, 10.0, 30.0, 30.0)
+    assert gate.process([det(*box, 1_000, 1)], corners_in(*box, 2, 1_000), 10_000) == []
+    assert gate.stats.dropped["gate_few_corner_tracks"] == 1
+    assert len(gate.process([det(*box, 11_000, 1)], corners_in(*box, 3, 11_000), 20_000)) == 1
+
+
+def test_persistence_delays_then_keeps_a_stable_id() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=30_000, min_hits=3)
+    gate = DetectionGate(cfg, SENSOR)
+    outs = []
+    for k in range(6):  # a walker moving 1 px per 10 ms package
+        t = 10_000 * (k + 1)
+        outs.append(gate.process([det(50 + k, 50, 62 + k, 70, t, 100 + k)], None, t))
+    assert [len(o) for o in outs] == [0, 0, 0, 1, 1, 1]  # age 30 ms reached at the 4th
+    assert len({o[0].cluster_id for o in outs[3:]}) == 1
+    assert gate.stats.dropped["gate_unconfirmed"] == 3
+
+
+def test_blip_is_forgotten_after_timeout() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=20_000, min_hits=2,
+                              object_timeout_us=50_000)
+    gate = DetectionGate(cfg, SENSOR)
+    assert gate.process([det(10, 10, 20, 20, 10_000, 1)], None, 10_000) == []
+    # same place 200 ms later: a new object, not the continuation of the old one
+    assert gate.process([det(10, 10, 20, 20, 210_000, 2)], None, 210_000) == []
+    assert gate.n_objects == 1
+
+
+def test_swaying_object_without_travel_is_not_confirmed() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
+                              min_travel_px=8.0)
+    gate = DetectionGate(cfg, SENSOR)
+    got = []
+    for k in range(20):  # +-3 px sway
+        dx = 3 if k % 2 else -3
+        t = 10_000 * (k + 1)
+        got += gate.process([det(100 + dx, 100, 120 + dx, 120, t, 1)], None, t)
+    assert got == []
+    walker = []
+    for k in range(20):
+        t = 300_000 + 10_000 * k
+        walker += gate.process([det(200 + k, 100, 212 + k, 120, t, 2)], None, t)
+    assert walker and walker[0].t_us == 300_000 + 10_000 * 8  # 8 px travelled
