@@ -9,7 +9,8 @@ old contributions removed, and keeps an event when its (normalised) Omega exceed
   person at 6 cm/px). Raising 9 coarse cells costs 9 adds instead of (2r+1)^2 = 169 pixel
   updates, and a cell's value is then exactly the number of events inside the box around it.
 - **Decay**: exponential with time constant ``decay_us`` (30 ms), exact per event (each event
-  adds ``exp((t - t0)/tau)`` to a map kept in scaled units, rescaled every 16 tau), so the map
+  adds ``exp((t - t0)/tau)``, from two tables to within 2 ulp, to a map kept in scaled units,
+  rescaled every 16 tau), so the map
   does not depend on how the stream is packaged. 30 ms covers a vibration cycle (25-40 Hz) and
   the few ms between a walking person's events at night, and forgets a target 30 ms after it
   leaves: a walker moves < 1 px, a car ~5 px, in that time.

@@ -37,13 +37,18 @@ class ApmFilter:
         self.stats = StageStats(self.name)
         rows = -(-sensor.height_px // cfg.cell_px)
         cols = -(-sensor.width_px // cfg.cell_px)
-        self._map = np.zeros((rows, cols), dtype=np.float64)
+        pad = cfg.window_cells
+        # The kernel raises windows without clamping at the sensor edge: a border of
+        # ``pad`` cells takes the raises that fall off it; ``_map`` is the real cells.
+        self._padded = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float64)
+        self._map = self._padded[pad:pad + rows, pad:pad + cols]
         self._origin_us = np.zeros(1, dtype=np.int64)
         self._sum = np.zeros(1, dtype=np.float64)
         self._stationary = np.zeros((rows, cols), dtype=np.float64)
         self._keep = np.empty(0, dtype=np.bool_)
         self._inv_tau = 1.0 / cfg.decay_us
         self._horizon_us = _HORIZON_TAUS * cfg.decay_us
+        self._decay_hi, self._decay_lo = _kernels.decay_tables(self._inv_tau, self._horizon_us)
         self._gain_per_cell = cfg.background_gain / (rows * cols)
         side_px = (2 * cfg.window_cells + 1) * cfg.cell_px
         # Expected decayed count of the floor rate in one window: rate * tau * area.
@@ -69,8 +74,9 @@ class ApmFilter:
         if n:
             # Strided field views go straight in: copying them would cost more than the map.
             _kernels.apm_filter(
-                ev["t"], ev["x"], ev["y"], self._map, self._origin_us, self._sum,
-                self._stationary, keep, self.cfg.cell_px, self.cfg.window_cells,
+                ev["t"], ev["x"], ev["y"], self._padded, self._origin_us, self._sum,
+                self._stationary, keep, self._decay_hi, self._decay_lo,
+                self.cfg.cell_px, self.cfg.window_cells,
                 self._inv_tau, self._horizon_us, self.cfg.omega, self._gain_per_cell,
                 self._floor_count, self.cfg.stationary_gain)
             self._last_t_us = int(ev["t"][-1])

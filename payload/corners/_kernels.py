@@ -16,70 +16,111 @@ BORDER_PX = 4  # the radius-4 circle must fit inside the sensor
 
 
 @njit
-def _fast_arc(sae: np.ndarray, p: int, x: int, y: int, circle: np.ndarray,
-              min_arc: int, max_arc: int) -> bool:
-    """eFAST: some contiguous arc of min_arc..max_arc elements all newer than every other."""
-    n = circle.shape[0]
-    for i in range(n):
-        for size in range(min_arc, max_arc + 1):
-            ip = (i - 1 + n) % n
-            if sae[p, y + circle[i, 1], x + circle[i, 0]] < sae[p, y + circle[ip, 1], x + circle[ip, 0]]:
-                continue
-            ie = (i + size - 1) % n
-            inx = (i + size) % n
-            if sae[p, y + circle[ie, 1], x + circle[ie, 0]] < sae[p, y + circle[inx, 1], x + circle[inx, 0]]:
-                continue
-            min_t = sae[p, y + circle[i, 1], x + circle[i, 0]]
-            for j in range(1, size):
-                k = (i + j) % n
-                tj = sae[p, y + circle[k, 1], x + circle[k, 0]]
-                if tj < min_t:
-                    min_t = tj
-            ok = True
-            for j in range(size, n):
-                k = (i + j) % n
-                if sae[p, y + circle[k, 1], x + circle[k, 0]] >= min_t:
-                    ok = False
-                    break
-            if ok:
+def _offsets(circle: np.ndarray, width: int) -> np.ndarray:
+    """Flat offsets ``dy * width + dx`` of a circle's elements in one SAE plane."""
+    off = np.empty(circle.shape[0], np.int64)
+    for k in range(circle.shape[0]):
+        off[k] = circle[k, 1] * width + circle[k, 0]
+    return off
+
+
+@njit
+def _gather(flat: np.ndarray, base: int, off: np.ndarray, v: np.ndarray) -> None:
+    for k in range(off.shape[0]):
+        v[k] = flat[base + off[k]]
+
+
+@njit
+def _fast_arc(v: np.ndarray, min_arc: int, max_arc: int) -> bool:
+    """eFAST on the circle's values ``v``: some contiguous arc of min_arc..max_arc elements
+    all strictly newer than every element outside it (what the reference's arc loop tests;
+    its boundary checks follow from that).
+
+    Such an arc of size s is the set of the s newest elements, so it holds the newest one,
+    and growing an arc from there towards the newer neighbour reaches it: at each step the
+    neighbour inside the set is newer than the one outside. So one greedy growth decides
+    every size: size s passes iff exactly s elements are at least the grown arc's minimum.
+    That count never falls as the arc grows, so once it exceeds max_arc no size can pass.
+    About 30x cheaper than trying every start and size.
+    """
+    n = v.shape[0]
+    m = 0
+    for k in range(1, n):
+        if v[k] > v[m]:
+            m = k
+    lo_i = m  # the arc is lo_i .. hi_i clockwise (indices mod n)
+    hi_i = m
+    arc_min = v[m]
+    count = -1  # elements >= arc_min, recounted only when arc_min falls
+    for size in range(2, max_arc + 1):
+        left = v[(lo_i - 1 + n) % n]
+        right = v[(hi_i + 1) % n]
+        if right >= left:
+            hi_i = (hi_i + 1) % n
+            added = right
+        else:
+            lo_i = (lo_i - 1 + n) % n
+            added = left
+        if added < arc_min:
+            arc_min = added
+            count = -1
+        if size >= min_arc:
+            if count < 0:
+                count = 0
+                for k in range(n):
+                    count += v[k] >= arc_min
+            if count == size:
                 return True
+            if count > max_arc:
+                return False
     return False
 
 
 @njit
 def efast(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, sae: np.ndarray,
           circle3: np.ndarray, circle4: np.ndarray, is_corner: np.ndarray) -> int:
-    """Update the SAE with each event and test it; writes ``is_corner``, returns the count."""
+    """Update the SAE with each event and test it; writes ``is_corner``, returns the count.
+
+    ``sae`` must be C-contiguous: circle elements are read at flat offsets.
+    """
     _, height, width = sae.shape
+    flat = sae.ravel()
+    plane = height * width
+    off3 = _offsets(circle3, width)
+    off4 = _offsets(circle4, width)
+    v3 = np.empty(off3.shape[0], np.int64)
+    v4 = np.empty(off4.shape[0], np.int64)
     n_corner = 0
     for i in range(t.shape[0]):
         xi, yi, pi = x[i], y[i], p[i]
-        sae[pi, yi, xi] = t[i]
+        base = pi * plane + yi * width + xi
+        flat[base] = t[i]
         c = False
         if BORDER_PX <= xi < width - BORDER_PX and BORDER_PX <= yi < height - BORDER_PX:
-            c = _fast_arc(sae, pi, xi, yi, circle3, 3, 6) and _fast_arc(
-                sae, pi, xi, yi, circle4, 4, 8)
+            _gather(flat, base, off3, v3)
+            if _fast_arc(v3, 3, 6):
+                _gather(flat, base, off4, v4)
+                c = _fast_arc(v4, 4, 8)
         is_corner[i] = c
         n_corner += c
     return n_corner
 
 
 @njit
-def _arc_star(sae: np.ndarray, p: int, x: int, y: int, circle: np.ndarray,
-              min_arc: int, max_arc: int, majority: bool) -> bool:
-    """Arc*: grow the newest arc greedily from the newest element towards the newer side."""
-    n = circle.shape[0]
-    new_min = sae[p, y + circle[0, 1], x + circle[0, 0]]
+def _arc_star(v: np.ndarray, min_arc: int, max_arc: int, majority: bool) -> bool:
+    """Arc* on the circle's values ``v``: grow the newest arc greedily from the newest
+    element towards the newer side (arc_star_detector.cc, check for check)."""
+    n = v.shape[0]
+    new_min = v[0]
     right = 0
     for i in range(1, n):
-        ti = sae[p, y + circle[i, 1], x + circle[i, 0]]
-        if ti > new_min:
-            new_min = ti
+        if v[i] > new_min:
+            new_min = v[i]
             right = i
     left = (right - 1 + n) % n
     right = (right + 1) % n
-    left_v = sae[p, y + circle[left, 1], x + circle[left, 0]]
-    right_v = sae[p, y + circle[right, 1], x + circle[right, 0]]
+    left_v = v[left]
+    right_v = v[right]
     left_min = left_v
     right_min = right_v
     size = min_arc
@@ -93,7 +134,7 @@ def _arc_star(sae: np.ndarray, p: int, x: int, y: int, circle: np.ndarray,
             elif right_min < new_min:
                 new_min = right_min
             right = (right + 1) % n
-            right_v = sae[p, y + circle[right, 1], x + circle[right, 0]]
+            right_v = v[right]
             if right_v < right_min:
                 right_min = right_v
         else:
@@ -105,7 +146,7 @@ def _arc_star(sae: np.ndarray, p: int, x: int, y: int, circle: np.ndarray,
             elif left_min < new_min:
                 new_min = left_min
             left = (left - 1 + n) % n
-            left_v = sae[p, y + circle[left, 1], x + circle[left, 0]]
+            left_v = v[left]
             if left_v < left_min:
                 left_min = left_v
     if size <= max_arc:
@@ -122,21 +163,33 @@ def arc_star(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, sae: np
     An event updates the SAE only if its pixel's last same-polarity event is older than
     ``refractory_us`` or the opposite polarity fired since (a new edge); filtered events are
     never corners. ``sae_latest`` keeps the last event time of every pixel and polarity.
+    Both surfaces must be C-contiguous (flat offsets).
     """
     _, height, width = sae.shape
+    flat = sae.ravel()
+    latest = sae_latest.ravel()
+    plane = height * width
+    off3 = _offsets(circle3, width)
+    off4 = _offsets(circle4, width)
+    v3 = np.empty(off3.shape[0], np.int64)
+    v4 = np.empty(off4.shape[0], np.int64)
     n_corner = 0
     for i in range(t.shape[0]):
         xi, yi, pi = x[i], y[i], p[i]
         ti = t[i]
-        last = sae_latest[pi, yi, xi]
-        passed = ti > last + refractory_us or sae_latest[1 - pi, yi, xi] > last
-        sae_latest[pi, yi, xi] = ti
+        pix = yi * width + xi
+        base = pi * plane + pix
+        last = latest[base]
+        passed = ti > last + refractory_us or latest[(1 - pi) * plane + pix] > last
+        latest[base] = ti
         c = False
         if passed:
-            sae[pi, yi, xi] = ti
+            flat[base] = ti
             if BORDER_PX <= xi < width - BORDER_PX and BORDER_PX <= yi < height - BORDER_PX:
-                c = _arc_star(sae, pi, xi, yi, circle3, 3, 6, majority) and _arc_star(
-                    sae, pi, xi, yi, circle4, 4, 8, majority)
+                _gather(flat, base, off3, v3)
+                if _arc_star(v3, 3, 6, majority):
+                    _gather(flat, base, off4, v4)
+                    c = _arc_star(v4, 4, 8, majority)
         is_corner[i] = c
         n_corner += c
     return n_corner

@@ -7,8 +7,10 @@ import math
 import numpy as np
 
 
-def apm_filter(t, x, y, cell_map, origin_us, map_sum, stationary, cell_px, radius_cells,
-               inv_tau_per_us, horizon_us, omega, gain_per_cell, floor_count, stationary_gain):
+def apm_filter(t, x, y, cell_map, origin_us, map_sum, stationary, decay_hi, decay_lo, cell_px,
+               radius_cells, inv_tau_per_us, horizon_us, omega, gain_per_cell, floor_count,
+               stationary_gain):
+    """Unpadded map, clamped windows; ``exp(d / tau)`` as ``hi[d >> 12] * lo[d & 4095]``."""
     rows, cols = cell_map.shape
     keep = []
     for ti, xi, yi in zip(t.tolist(), x.tolist(), y.tolist(), strict=True):
@@ -17,7 +19,9 @@ def apm_filter(t, x, y, cell_map, origin_us, map_sum, stationary, cell_px, radiu
             cell_map *= f
             map_sum[0] *= f
             origin_us[0] = ti
-        w = math.exp((ti - origin_us[0]) * inv_tau_per_us)
+        d = ti - origin_us[0]
+        w = (decay_hi[d >> 12] * decay_lo[d & 4095] if d >= 0
+             else math.exp(d * inv_tau_per_us))
         cx, cy = xi // cell_px, yi // cell_px
         c0, c1 = max(cx - radius_cells, 0), min(cx + radius_cells, cols - 1)
         r0, r1 = max(cy - radius_cells, 0), min(cy + radius_cells, rows - 1)

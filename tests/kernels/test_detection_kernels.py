@@ -39,17 +39,23 @@ def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_g
     t, x, y, _ = _stream(seed, 600, w, h, 20 * tau_us, cluster=True)
     rows, cols = -(-h // cell_px), -(-w // cell_px)
     stationary = np.random.default_rng(seed).random((rows, cols)) * 3
-    args = (cell_px, radius, 1.0 / tau_us, 4 * tau_us, omega, gain / (rows * cols), 1.7, stat_gain)
-    m1, o1, s1 = np.zeros((rows, cols)), np.zeros(1, np.int64), np.zeros(1)
-    m2, o2, s2 = m1.copy(), o1.copy(), s1.copy()
+    hi, lo = apm_k.decay_tables(1.0 / tau_us, 4 * tau_us)
+    args = (hi, lo, cell_px, radius, 1.0 / tau_us, 4 * tau_us, omega, gain / (rows * cols), 1.7,
+            stat_gain)
+    # the kernel's map has a border of `radius` cells that absorbs off-sensor raises
+    padded = np.zeros((rows + 2 * radius, cols + 2 * radius))
+    m1 = padded[radius:radius + rows, radius:radius + cols]
+    o1, s1 = np.zeros(1, np.int64), np.zeros(1)
+    m2, o2, s2 = np.zeros((rows, cols)), o1.copy(), s1.copy()
     keep = np.zeros(t.size, np.bool_)
     # WHEN both run on it
-    n = apm_k.apm_filter(t, x, y, m1, o1, s1, stationary, keep, *args)
+    n = apm_k.apm_filter(t, x, y, padded, o1, s1, stationary, keep, *args)
     expected = ref.apm_filter(t, x, y, m2, o2, s2, stationary, *args)
     # THEN they keep the same events and end in the same state
     np.testing.assert_array_equal(keep, expected)
     assert n == expected.sum()
     np.testing.assert_allclose(m1, m2, rtol=1e-12)
+    np.testing.assert_allclose(s1, s2, rtol=1e-12)
     assert o1[0] == o2[0]
 
 
@@ -114,3 +120,22 @@ def test_corner_tracks_match_reference(seed, n_buf, min_nb, radius, split):
                      state["ty"][s, k].tolist(), state["tt"][s, k].tolist(),
                      state["tn"][s, k].tolist(), (s if split else 0 * s).tolist(), strict=True))
     assert got == r.snapshot()
+
+
+@settings(max_examples=300, deadline=None)
+@given(vals=st.lists(st.integers(0, 5), min_size=20, max_size=20), r4=st.booleans())
+def test_efast_greedy_arc_matches_definition_with_ties(vals, r4):
+    # GIVEN circle values with many ties (coarse times; the reference breaks ties as <, >=)
+    circle, lo, hi = (CIRCLE4, 4, 8) if r4 else (CIRCLE3, 3, 6)
+    v = np.array(vals[: circle.shape[0]], np.int64)
+    sae = np.full((1, 9, 9), SAE_EMPTY_US, np.int64)
+    sae[0, 4 + circle[:, 1], 4 + circle[:, 0]] = v
+    # THEN the one greedy growth decides like the search over every start and size
+    assert corner_k._fast_arc(v, lo, hi) == ref.fast_arc(sae, 0, 4, 4, circle, lo, hi)
+
+
+def test_apm_decay_tables_are_exp():
+    hi, lo = apm_k.decay_tables(1 / 30_000, 480_000)
+    d = np.arange(0, 480_001, 7)
+    w = hi[d >> apm_k.DECAY_LO_BITS] * lo[d & ((1 << apm_k.DECAY_LO_BITS) - 1)]
+    np.testing.assert_allclose(w, np.exp(d / 30_000), rtol=1e-14)
