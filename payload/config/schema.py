@@ -606,6 +606,15 @@ class MavlinkConfig:
     telemetry_history: int = param(256, lo=1, hi=100_000,
                                    doc="telemetry samples kept for geolocation lookups "
                                        "(~10 s at 25 Hz)")
+    track_list_period_s: float = param(1.0, lo=0.0, hi=60.0,
+                                       doc="TUNNEL track-list period (docs/mavlink.md); 1 Hz "
+                                           "costs ~150 B/s per 5 tracks; 0 = off")
+    track_list_payload_type: int = param(50000, lo=32768, hi=65535,
+                                         doc="TUNNEL payload_type of track lists: > 32767 is "
+                                             "MAVLink's unregistered (local) range")
+    track_list_max: int = param(20, lo=1, hi=255,
+                                doc="tracks per list (5 per TUNNEL message); the youngest "
+                                    "beyond it are left out (counted track_list_truncated)")
 
 
 class ZenohMode(str, Enum):

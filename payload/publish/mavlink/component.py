@@ -82,6 +82,7 @@ class MavlinkCamera:
         self._bucket = enc.TokenBucket(cfg.statustext_rate_hz, cfg.statustext_burst,
                                        time.monotonic())
         self._chunk_id = 0
+        self._track_list_seq = 0
         self.system_id = cfg.system_id  # 0 until learned from the autopilot's heartbeat
         self.intervals_s: dict[int, float] = {
             IMAGE_STATUS_ID: cfg.image_status_interval_s if cfg.stream_at_start else 0.0,
@@ -274,6 +275,8 @@ class MavlinkCamera:
             self._send_geo_status()
         if self._due("onboard", now, self.intervals_s[ONBOARD_STATUS_ID]):
             self._send_onboard_status()
+        if self._due("tracklist", now, self.cfg.track_list_period_s):
+            self._send_track_list()
         if self.cfg.adsb_enabled and self._due("adsb", now, self.cfg.adsb_period_s):
             with self._lock:
                 tracks = self._tracks
@@ -298,6 +301,20 @@ class MavlinkCamera:
             primary = self._sel.primary(self._tracks)
         tel = self._telemetry.latest()
         self._send(enc.tracking_geo_status(primary, None if tel is None else tel.enu_m))
+
+    def _send_track_list(self) -> None:
+        # TUNNEL carries the whole list (docs/mavlink.md): MAVLink has no track-list message
+        with self._lock:
+            tracks = self._tracks
+            primary = self._sel.primary(tracks)
+        self._track_list_seq = (self._track_list_seq + 1) & 0xFF
+        msgs, omitted = enc.track_list_tunnels(
+            tracks, None if primary is None else primary.track_id, self._sel,
+            self._track_list_seq, self.cfg.track_list_payload_type, self.cfg.track_list_max)
+        if omitted:
+            self._drop("track_list_truncated", omitted)
+        for msg in msgs:
+            self._send(msg)
 
     def _send_onboard_status(self) -> None:
         with self._lock:

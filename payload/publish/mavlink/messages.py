@@ -12,6 +12,7 @@ import time
 from typing import Any
 
 from payload.alerts import Alert
+from payload.publish import track_records as tr
 from payload.publish.mavlink._mav import mavlink
 from payload.publish.mavlink.selection import PickMode, PrimarySelector
 from payload.publish.mavlink.sysinfo import (
@@ -175,3 +176,26 @@ class TokenBucket:
             self.tokens -= n
             return True
         return False
+
+
+def track_list_tunnels(tracks: list[Track], primary_id: int | None, sel: PrimarySelector,
+                       list_seq: int, payload_type: int, max_tracks: int
+                       ) -> tuple[list[Any], int]:
+    """TUNNEL (385) messages carrying the reported tracks (confirmed, coasting), oldest
+    first, and how many were left out beyond ``max_tracks``. Format: ``track_records``."""
+    live = sorted((t for t in tracks if t.is_reported), key=lambda t: (-t.age_us, t.track_id))
+    omitted = max(0, len(live) - max_tracks)
+    recs = []
+    for t in live[:max_tracks]:
+        cx, cy = sel.normalised_centre(t)
+        x0, y0, x1, y1 = sel.normalised_box(t)
+        geo = t.geo
+        recs.append(tr.TrackRecord(
+            t.track_id, t.status.value, cx, cy, x1 - x0, y1 - y0, t.age_us // 1000,
+            None if geo is None else geo.lat_deg, None if geo is None else geo.lon_deg,
+            t.track_id == primary_id))
+    msgs = []
+    for payload in tr.pack_list(recs, list_seq):
+        padded = list(payload) + [0] * (tr.TUNNEL_PAYLOAD_BYTES - len(payload))
+        msgs.append(mavlink.MAVLink_tunnel_message(0, 0, payload_type, len(payload), padded))
+    return msgs, omitted

@@ -1,0 +1,153 @@
+"""Payload alerts on the MAVLink side: STATUSTEXT reassembly and the operator's alert book.
+
+Pure Python (no MAVProxy, no pymavlink), so the MAVProxy module's logic is tested alone.
+
+STATUSTEXT chunking (MAVLink 2, as the payload sends it, docs/mavlink.md): a text of at most
+50 bytes travels in one message with ``id = 0``; a longer one in several with the same
+non-zero ``id`` and ``chunk_seq`` 0, 1, ...; the last chunk is shorter than 50 bytes. A
+chunk set still open after ``timeout_s`` is shown as it is, marked incomplete, so a lost
+last chunk never hides an alert.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+CHUNK_BYTES = 50
+SEVERITY_NAMES = ("EMERGENCY", "ALERT", "CRITICAL", "ERROR", "WARNING", "NOTICE", "INFO",
+                  "DEBUG")
+
+
+def severity_name(severity: int) -> str:
+    return SEVERITY_NAMES[severity] if 0 <= severity < len(SEVERITY_NAMES) else str(severity)
+
+
+def _text(raw: str | bytes) -> str:
+    if isinstance(raw, bytes):
+        raw = raw.decode("ascii", "replace")
+    return raw.split("\0", 1)[0]
+
+
+@dataclass(frozen=True, slots=True)
+class StatusText:
+    """One whole alert text from a component.
+
+    :param system_id: sender's MAVLink system id.
+    :param component_id: sender's component id (100 for the payload camera).
+    :param severity: MAV_SEVERITY (0 most severe).
+    :param text: the reassembled text.
+    :param complete: False when chunks were missing (timed out or out of order).
+    :param first_s: monotonic time (s) the first chunk arrived.
+    """
+
+    system_id: int
+    component_id: int
+    severity: int
+    text: str
+    complete: bool
+    first_s: float
+
+
+@dataclass(slots=True)
+class _Pending:
+    severity: int
+    first_s: float
+    chunks: dict[int, str] = field(default_factory=dict)
+
+
+class StatustextAssembler:
+    """Reassembles chunked STATUSTEXT per (system, component, id).
+
+    :param timeout_s: an unfinished chunk set is released (incomplete) after this long.
+    """
+
+    def __init__(self, timeout_s: float = 2.0) -> None:
+        if timeout_s <= 0:
+            raise ValueError(f"timeout_s must be > 0, got {timeout_s}")
+        self.timeout_s = timeout_s
+        self._pending: dict[tuple[int, int, int], _Pending] = {}
+        self.incomplete = 0  # texts released with chunks missing
+
+    def feed(self, system_id: int, component_id: int, severity: int, text: str | bytes,
+             chunk_id: int, chunk_seq: int, now_s: float) -> StatusText | None:
+        """One STATUSTEXT; returns the whole text when this message completes it."""
+        part = _text(text)
+        if chunk_id == 0:
+            return StatusText(system_id, component_id, severity, part, True, now_s)
+        key = (system_id, component_id, chunk_id)
+        pend = self._pending.get(key)
+        if pend is None:
+            pend = self._pending[key] = _Pending(severity, now_s)
+        pend.chunks[chunk_seq] = part
+        if len(part.encode("ascii", "replace")) < CHUNK_BYTES:  # the last chunk
+            del self._pending[key]
+            return self._join(key, pend, chunk_seq)
+        return None
+
+    def expire(self, now_s: float) -> list[StatusText]:
+        """Texts whose chunk set timed out (marked incomplete)."""
+        old = [k for k, p in self._pending.items() if now_s - p.first_s > self.timeout_s]
+        out = []
+        for key in old:
+            pend = self._pending.pop(key)
+            out.append(self._join(key, pend, None))
+        return out
+
+    def _join(self, key: tuple[int, int, int], pend: _Pending, last: int | None) -> StatusText:
+        n = (max(pend.chunks) + 1) if last is None else last + 1
+        complete = last is not None and all(i in pend.chunks for i in range(n))
+        text = "".join(pend.chunks.get(i, "[...]") for i in range(n))
+        if not complete:
+            self.incomplete += 1
+            text += " [incomplete]"
+        return StatusText(key[0], key[1], pend.severity, text, complete, pend.first_s)
+
+
+@dataclass(slots=True)
+class BookEntry:
+    """An alert the operator has been shown; ``entry_id`` is what ``payload ack`` takes."""
+
+    entry_id: int
+    alert: StatusText
+    shown_s: float
+    acked: bool = False
+
+
+class AlertBook:
+    """Alerts shown to the operator, newest last, with acknowledgement.
+
+    :param keep: entries kept (oldest acknowledged ones are forgotten first).
+    """
+
+    def __init__(self, keep: int = 500) -> None:
+        self.keep = keep
+        self.entries: list[BookEntry] = []
+        self._next_id = 1
+
+    def add(self, alert: StatusText, now_s: float) -> BookEntry:
+        e = BookEntry(self._next_id, alert, now_s)
+        self._next_id += 1
+        self.entries.append(e)
+        while len(self.entries) > self.keep:
+            acked = next((i for i, x in enumerate(self.entries) if x.acked), 0)
+            del self.entries[acked]
+        return e
+
+    def ack(self, entry_id: int) -> bool:
+        """Acknowledge one entry; False when unknown or already acknowledged."""
+        for e in self.entries:
+            if e.entry_id == entry_id and not e.acked:
+                e.acked = True
+                return True
+        return False
+
+    def ack_all(self) -> int:
+        n = 0
+        for e in self.entries:
+            if not e.acked:
+                e.acked = True
+                n += 1
+        return n
+
+    def unacked(self) -> list[BookEntry]:
+        return [e for e in self.entries if not e.acked]

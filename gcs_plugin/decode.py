@@ -1,0 +1,158 @@
+"""MAVLink-side decoding for the ground station: track lists from TUNNEL, payload heartbeat
+watch, and the parameters of the camera track commands.
+
+Pure Python: messages are passed in as plain values, so this runs (and is tested) without
+MAVProxy or pymavlink. The track-record wire format is ``payload.publish.track_records``
+(stdlib only); docs/mavlink.md explains why TUNNEL carries it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from payload.publish.track_records import (
+    PAYLOAD_TYPE_DEFAULT,
+    Part,
+    TrackRecord,
+    TrackRecordError,
+    unpack_part,
+)
+
+__all__ = ["PAYLOAD_TYPE_DEFAULT", "HeartbeatWatch", "TrackList", "TrackListAssembler",
+           "TrackRecord", "TrackRecordError", "format_tracks", "point_params", "rect_params"]
+
+
+@dataclass(frozen=True, slots=True)
+class TrackList:
+    """A complete track list from one payload.
+
+    :param system_id: the payload's system id.
+    :param component_id: its component id.
+    :param list_seq: the list's sequence number (0..255, wraps).
+    :param records: the tracks, oldest first.
+    :param received_s: monotonic time (s) its last part arrived.
+    """
+
+    system_id: int
+    component_id: int
+    list_seq: int
+    records: tuple[TrackRecord, ...]
+    received_s: float
+
+
+class TrackListAssembler:
+    """Collects the TUNNEL parts of one list per (system, component); a part of a newer list
+    abandons an unfinished older one (counted in ``incomplete``)."""
+
+    def __init__(self, payload_type: int = PAYLOAD_TYPE_DEFAULT) -> None:
+        self.payload_type = payload_type
+        self._parts: dict[tuple[int, int], dict[int, Part]] = {}
+        self.incomplete = 0
+        self.bad = 0  # TUNNEL messages of our payload_type that did not decode
+        self.last_error = ""
+
+    def feed(self, system_id: int, component_id: int, payload_type: int,
+             payload: bytes | Sequence[int], length: int, now_s: float) -> TrackList | None:
+        """One TUNNEL message; returns the list it completes, if any."""
+        if payload_type != self.payload_type:
+            return None
+        try:
+            part = unpack_part(bytes(payload), length)
+        except TrackRecordError as exc:
+            self.bad += 1
+            self.last_error = str(exc)
+            return None
+        key = (system_id, component_id)
+        parts = self._parts.setdefault(key, {})
+        if parts and next(iter(parts.values())).list_seq != part.list_seq:
+            self.incomplete += 1
+            parts.clear()
+        parts[part.part] = part
+        if len(parts) < part.n_parts:
+            return None
+        del self._parts[key]
+        recs = tuple(r for i in range(part.n_parts) for r in parts[i].records)
+        return TrackList(system_id, component_id, part.list_seq, recs, now_s)
+
+
+class HeartbeatWatch:
+    """Says once when a component's heartbeat stops for ``timeout_s`` and once when it
+    comes back."""
+
+    def __init__(self, timeout_s: float) -> None:
+        self.timeout_s = timeout_s
+        self.last_s: float | None = None
+        self.lost = False
+        self.beats = 0
+
+    def beat(self, now_s: float) -> str | None:
+        """Record a heartbeat; ``"recovered"`` if the link was lost, else None."""
+        self.last_s = now_s
+        self.beats += 1
+        if self.lost:
+            self.lost = False
+            return "recovered"
+        return None
+
+    def check(self, now_s: float) -> str | None:
+        """``"lost"`` the first time the heartbeat is older than the timeout, else None."""
+        if self.last_s is None or self.lost:
+            return None
+        if now_s - self.last_s > self.timeout_s:
+            self.lost = True
+            return "lost"
+        return None
+
+
+def format_tracks(tl: TrackList | None, now_s: float, width_px: int = 0,
+                  height_px: int = 0) -> list[str]:
+    """Table lines: id, status, image centre (px if the sensor size is known, else
+    normalised), lat/lon, track age and the list's own age (s)."""
+    if tl is None:
+        return ["payload: no track list received yet"]
+    head = (f"payload tracks (sys {tl.system_id} comp {tl.component_id}, list {tl.list_seq}, "
+            f"{now_s - tl.received_s:.1f} s ago): {len(tl.records)}")
+    lines = [head]
+    for r in tl.records:
+        if width_px and height_px:
+            pos = f"x={r.cx * width_px:6.1f} y={r.cy * height_px:6.1f} px"
+        else:
+            pos = f"x={r.cx:.3f} y={r.cy:.3f}"
+        geo = (f"lat={r.lat_deg:.6f} lon={r.lon_deg:.6f}"
+               if r.lat_deg is not None and r.lon_deg is not None else "no fix")
+        star = "*" if r.primary else " "
+        lines.append(f"{star}#{r.track_id:<5d} {r.status:<9s} {pos}  {geo}  "
+                     f"age={r.age_ms / 1000:.1f} s")
+    return lines
+
+
+def _unit(name: str, v: float) -> float:
+    if not (math.isfinite(v) and 0.0 <= v <= 1.0):
+        raise ValueError(f"{name} must be a normalised image coordinate in 0..1, got {v}")
+    return v
+
+
+def point_params(x: float, y: float, radius: float = 0.0) -> tuple[float, float, float]:
+    """MAV_CMD_CAMERA_TRACK_POINT params 1-3 (normalised 0..1, top-left origin)."""
+    return _unit("x", x), _unit("y", y), _unit("radius", radius)
+
+
+def rect_params(x0: float, y0: float, x1: float, y1: float
+                ) -> tuple[float, float, float, float]:
+    """MAV_CMD_CAMERA_TRACK_RECTANGLE params 1-4: top-left then bottom-right corner."""
+    vals = (_unit("x0", x0), _unit("y0", y0), _unit("x1", x1), _unit("y1", y1))
+    if vals[2] < vals[0] or vals[3] < vals[1]:
+        raise ValueError(f"rectangle ({x0}, {y0}, {x1}, {y1}) needs x1 >= x0 and y1 >= y0")
+    return vals
+
+
+def track_point(tl: TrackList | None, track_id: int) -> tuple[float, float, float]:
+    """TRACK_POINT params that pick track ``track_id`` of the latest list (its box centre,
+    radius half its larger side); ``KeyError`` when the list has no such track."""
+    if tl is not None:
+        for r in tl.records:
+            if r.track_id == track_id:
+                return point_params(r.cx, r.cy, min(max(r.w, r.h) / 2, 1.0))
+    raise KeyError(track_id)

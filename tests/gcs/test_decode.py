@@ -1,0 +1,168 @@
+"""MAVLink-side decoding without MAVProxy: track records in TUNNEL, STATUSTEXT reassembly,
+alert book, heartbeat watch, command parameters."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from gcs_plugin import decode
+from gcs_plugin.alerts import AlertBook, StatustextAssembler
+from payload.alerts import Alert, AlertKind, Severity
+from payload.publish import track_records as tr
+from payload.publish.mavlink import messages as enc
+from payload.publish.mavlink.selection import PrimarySelector
+from payload.track import GeoFix, TrackStatus
+from tests.publish.mavlink_helpers import track
+
+
+def _records(n: int) -> list[tr.TrackRecord]:
+    return [tr.TrackRecord(i + 1, "confirmed", 0.1 * (i % 10), 0.5, 0.05, 0.04, 1000 * i,
+                           47.0 + i * 1e-4 if i % 2 else None, 8.0 if i % 2 else None, i == 0)
+            for i in range(n)]
+
+
+def test_a_list_of_seven_tracks_takes_two_tunnel_parts_and_reassembles_in_any_order():
+    # GIVEN seven records packed as list 9
+    parts = tr.pack_list(_records(7), list_seq=9)
+    assert [len(p) for p in parts] == [8 + 5 * 24, 8 + 2 * 24]
+    asm = decode.TrackListAssembler()
+    # WHEN the parts arrive in reverse order
+    assert asm.feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, parts[1], len(parts[1]), 1.0) is None
+    tl = asm.feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, parts[0], len(parts[0]), 2.0)
+    # THEN the list is whole, in order, with positions to 1/65535 and geo only where valid
+    assert tl is not None and tl.list_seq == 9 and tl.received_s == 2.0
+    assert [r.track_id for r in tl.records] == [1, 2, 3, 4, 5, 6, 7]
+    r1 = tl.records[1]
+    assert r1.cx == pytest.approx(0.1, abs=1 / 65535) and r1.age_ms == 1000
+    assert r1.lat_deg == pytest.approx(47.0001, abs=1e-7) and r1.lon_deg == pytest.approx(8.0)
+    assert tl.records[0].lat_deg is None and tl.records[0].primary
+
+
+def test_an_empty_list_is_one_part_and_a_newer_list_abandons_an_unfinished_one():
+    asm = decode.TrackListAssembler()
+    a = tr.pack_list(_records(6), 1)
+    asm.feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, a[0], len(a[0]), 0.0)  # part 2 lost
+    (empty,) = tr.pack_list([], 2)
+    tl = asm.feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, empty, len(empty), 1.0)
+    assert tl is not None and tl.records == () and asm.incomplete == 1
+    # another payload_type is someone else's tunnel: ignored, not counted as bad
+    assert asm.feed(1, 100, 33000, empty, len(empty), 1.0) is None and asm.bad == 0
+
+
+@pytest.mark.parametrize(("mutate", "msg"), [
+    (lambda b: b[:5], "shorter than"),
+    (lambda b: bytes([2]) + b[1:], "version 2"),
+    (lambda b: b[:-3], "not a multiple"),
+    (lambda b: b[:10] + bytes([9]) + b[11:], "unknown status code 9"),
+])
+def test_bad_parts_are_counted_with_the_reason(mutate, msg):
+    (raw,) = tr.pack_list(_records(1), 0)
+    bad = mutate(raw)
+    asm = decode.TrackListAssembler()
+    assert asm.feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, bad, len(bad), 0.0) is None
+    assert asm.bad == 1 and msg in asm.last_error
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 65535), st.sampled_from(list(tr.STATUS_CODES)),
+                          st.floats(0, 1), st.floats(0, 1), st.integers(0, 2**32 - 1),
+                          st.booleans()), max_size=30), st.integers(0, 255))
+def test_pack_unpack_round_trip(rows, seq):
+    recs = [tr.TrackRecord(i, s, x, y, 0.0, 1.0, age, 10.0 if g else None, -20.0 if g else None)
+            for i, s, x, y, age, g in rows]
+    got = [r for p in tr.pack_list(recs, seq) for r in tr.unpack_part(p, len(p)).records]
+    assert [(r.track_id, r.status, r.age_ms, r.lat_deg is None) for r in got] == \
+        [(r.track_id, r.status, r.age_ms, r.lat_deg is None) for r in recs]
+    assert all(abs(a.cx - b.cx) <= 0.5 / 65535 + 1e-12 for a, b in zip(got, recs, strict=True))
+
+
+def test_camera_encoder_sends_reported_tracks_oldest_first_and_counts_the_excess():
+    # GIVEN 7 confirmed tracks, one tentative, one geolocated, primary = id 2
+    sel = PrimarySelector(346, 260, 0.05)
+    geo = GeoFix(47.5, 8.5, 0.0, 2.0)
+    ts = [track(i, 20.0 * i, 100.0, age_us=1_000_000 * i, geo=geo if i == 4 else None)
+          for i in range(1, 8)]
+    ts.append(track(9, 10.0, 10.0, status=TrackStatus.TENTATIVE))
+    # WHEN the encoder is limited to 6 tracks
+    msgs, omitted = enc.track_list_tunnels(ts, 2, sel, 77, 50000, 6)
+    # THEN two TUNNEL messages carry the 6 oldest reported tracks; the youngest is counted
+    assert omitted == 1 and len(msgs) == 2
+    asm = decode.TrackListAssembler(50000)
+    tl = None
+    for m in msgs:
+        assert m.get_type() == "TUNNEL" and m.payload_type == 50000
+        tl = asm.feed(1, 100, m.payload_type, bytes(m.payload), m.payload_length, 0.0) or tl
+    assert tl is not None
+    assert [r.track_id for r in tl.records] == [7, 6, 5, 4, 3, 2]
+    by_id = {r.track_id: r for r in tl.records}
+    assert by_id[2].primary and not by_id[3].primary
+    assert by_id[4].lat_deg == pytest.approx(47.5) and by_id[5].lat_deg is None
+    assert by_id[3].cx == pytest.approx(60.0 / 346, abs=1e-4)
+    assert by_id[3].w == pytest.approx(20.0 / 346, abs=1e-4)
+    assert by_id[7].age_ms == 7000
+
+
+def test_statustext_chunks_of_the_payload_reassemble_exactly():
+    # GIVEN the payload's own chunker on texts of 10, 50, 100 and 120 bytes
+    asm = StatustextAssembler()
+    for n in (10, 50, 100, 120):
+        text = ("abcdefghij" * 12)[:n]
+        msgs, _ = enc.statustext_chunks(Alert(1, 0, AlertKind.INTRUDER_NEW, Severity.ALERT,
+                                              text), 42)
+        got = [asm.feed(1, 100, m.severity, m.text, m.id, m.chunk_seq, 0.0)
+               for m in msgs]
+        # THEN exactly the last message yields the whole text
+        assert all(g is None for g in got[:-1])
+        assert got[-1] is not None and got[-1].text == text and got[-1].complete
+
+
+def test_a_text_whose_last_chunk_is_lost_is_shown_incomplete_after_the_timeout():
+    asm = StatustextAssembler(timeout_s=2.0)
+    assert asm.feed(1, 100, 1, "x" * 50, 7, 0, 10.0) is None
+    assert asm.expire(11.0) == []
+    (late,) = asm.expire(12.5)
+    assert late.text == "x" * 50 + " [incomplete]" and not late.complete
+    assert asm.incomplete == 1
+    # a gap before the last chunk is incomplete too
+    asm.feed(1, 100, 1, "a" * 50, 8, 0, 20.0)
+    got = asm.feed(1, 100, 1, "end", 8, 2, 20.1)
+    assert got is not None and got.text == "a" * 50 + "[...]end [incomplete]"
+
+
+def test_alert_book_ack_one_and_all():
+    asm, book = StatustextAssembler(), AlertBook()
+    for i in range(3):
+        st_ = asm.feed(1, 100, 1, f"alert {i}", 0, 0, 0.0)
+        assert st_ is not None
+        book.add(st_, 0.0)
+    assert book.ack(2) and not book.ack(2) and not book.ack(99)
+    assert [e.entry_id for e in book.unacked()] == [1, 3]
+    assert book.ack_all() == 2 and book.unacked() == []
+
+
+def test_heartbeat_watch_warns_once_and_recovers():
+    w = decode.HeartbeatWatch(timeout_s=3.0)
+    assert w.check(100.0) is None  # never seen: nothing to lose yet
+    w.beat(0.0)
+    assert w.check(2.9) is None
+    assert w.check(3.1) == "lost" and w.check(4.0) is None
+    assert w.beat(5.0) == "recovered" and w.beat(6.0) is None
+
+
+def test_command_params_validate_and_pick_a_track_centre():
+    assert decode.point_params(0.5, 0.25) == (0.5, 0.25, 0.0)
+    with pytest.raises(ValueError, match="x must be"):
+        decode.point_params(1.5, 0.2)
+    with pytest.raises(ValueError, match="x1 >= x0"):
+        decode.rect_params(0.6, 0.1, 0.5, 0.2)
+    (raw,) = tr.pack_list(_records(2), 0)
+    tl = decode.TrackListAssembler().feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, raw, len(raw), 0.0)
+    x, y, r = decode.track_point(tl, 2)
+    assert x == pytest.approx(0.1, abs=1e-4) and y == pytest.approx(0.5, abs=1e-4)
+    assert r == pytest.approx(0.025, abs=1e-4)
+    with pytest.raises(KeyError):
+        decode.track_point(tl, 42)
+    lines = decode.format_tracks(tl, 0.0, 346, 260)
+    assert "#2" in lines[2] and "x=  34.6" in lines[2] and "lat=47.000100" in lines[2]
