@@ -236,3 +236,30 @@ def test_config_rejects_bad_values() -> None:
         SimConfig(ground_tile_px=1000)
     with pytest.raises(ConfigError, match="sim.min_step_us"):
         SimConfig(min_step_us=5000, max_step_us=1000)
+
+
+def test_camera_geometry_known_answers() -> None:
+    from payload.sources.sim.camera import PinholeCamera
+
+    cam = PinholeCamera(346, 260, 324.0, 0.0)
+    C = np.array([5.0, -3.0, 20.0])
+    R = cam.rot_world_cam(0.0, 0.0, 0.0)  # level, facing North
+    centre = cam.ground_point(R, C, 173.0, 130.0)
+    np.testing.assert_allclose(centre, [5.0, -3.0, 0.0], atol=1e-9)  # nadir
+    # image x runs East, image y runs South; 6.17 cm per pixel at 20 m
+    right = cam.ground_point(R, C, 173.0 + 100, 130.0)
+    down = cam.ground_point(R, C, 173.0, 130.0 + 100)
+    np.testing.assert_allclose(right - centre, [100 * 20 / 324, 0, 0], atol=1e-9)
+    np.testing.assert_allclose(down - centre, [0, -100 * 20 / 324, 0], atol=1e-9)
+    # tilted 30 deg forward: the centre looks 20 m * tan(30) ahead (North)
+    tilted = PinholeCamera(346, 260, 324.0, 30.0)
+    ahead = tilted.ground_point(tilted.rot_world_cam(0.0, 0.0, 0.0), C, 173.0, 130.0)
+    np.testing.assert_allclose(ahead, [5.0, -3.0 + 20 * math.tan(math.radians(30)), 0], atol=1e-9)
+    # yaw 90 deg (facing East): image up is East; projection inverts ground_point
+    Ry = cam.rot_world_cam(0.05, -0.1, math.pi / 2)
+    g = cam.ground_point(Ry, C, 40.0, 200.0)
+    uv, depth = cam.project(Ry, C, g)
+    np.testing.assert_allclose(uv, [40.0, 200.0], atol=1e-6)
+    assert depth > 0
+    up = cam.ground_point(cam.rot_world_cam(0.0, 0.0, math.pi / 2), C, 173.0, 0.0)
+    assert up[0] > C[0] + 7 and abs(up[1] - C[1]) < 1e-6
