@@ -41,7 +41,19 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
             rows += bench_other()
         return rows
 
-    return [("simulator", sim), ("recorder", recorder), ("readers", readers)]
+    pipe_cache: dict[str, Rows] = {}
+
+    def pipeline() -> Rows:
+        from payload.bench_pipeline import bench_pipeline
+
+        pipe_cache.update(bench_pipeline(quick))
+        return pipe_cache["pipeline"]
+
+    def pipeline_stages() -> Rows:  # filled by pipeline(), which runs first
+        return pipe_cache.get("pipeline_stages", [])
+
+    return [("simulator", sim), ("recorder", recorder), ("readers", readers),
+            ("pipeline", pipeline), ("pipeline_stages", pipeline_stages)]
 
 
 def _table(rows: Rows) -> str:
@@ -63,10 +75,13 @@ def _table(rows: Rows) -> str:
     return "\n".join(out)
 
 
-def main(json_out: bool = False, quick: bool = False) -> int:
+def main(json_out: bool = False, quick: bool = False, only: list[str] | None = None) -> int:
+    """``only``: section names to run (``pipeline`` also selects ``pipeline_stages``)."""
     results: dict[str, Any] = {"machine": {"python": platform.python_version(),
                                            "cpu": platform.processor() or platform.machine()}}
     for name, fn in _sections(quick):
+        if only and not any(name == o or name.startswith(o + "_") for o in only):
+            continue
         try:
             results[name] = fn()
         except ImportError as exc:  # a part not built yet is reported, not hidden

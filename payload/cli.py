@@ -46,6 +46,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p_bench = sub.add_parser("bench", help="print throughput and latency figures")
     p_bench.add_argument("--json", action="store_true")
     p_bench.add_argument("--quick", action="store_true", help="short streams (smoke test)")
+    p_bench.add_argument("--only", action="append", metavar="SECTION",
+                         help="run only this section (repeatable), e.g. pipeline")
 
     p_score = sub.add_parser("score", help="score a log against its ground truth")
     p_score.add_argument("logs", nargs="+", type=Path)
@@ -103,7 +105,7 @@ def cmd_convert(args: argparse.Namespace) -> int:
 def cmd_bench(args: argparse.Namespace) -> int:
     from payload.bench import main as bench_main
 
-    return bench_main(json_out=args.json, quick=args.quick)
+    return bench_main(json_out=args.json, quick=args.quick, only=args.only)
 
 
 def cmd_score(args: argparse.Namespace) -> int:

@@ -102,7 +102,9 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor) -> Pipeline:
     )
     return Pipeline(
         meter=RateMeter(cfg.rate, sensor),
-        control=RateController(cfg.rate, sensor, realtime=realtime),
+        control=RateController(cfg.rate, sensor, realtime=realtime,
+                               speed=cfg.source.speed if cfg.source.pacing is Pacing.FACTOR
+                               else 1.0),
         packager=Packager(cfg.packaging, sensor),
         apm=ApmFilter(cfg.apm, sensor),
         corners=make_detector(cfg.corners, sensor),

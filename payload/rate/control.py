@@ -5,7 +5,7 @@ its baseline work showed up to 20 % can go without hurting accuracy. Here the co
 estimates, from the pipeline's measured cost per kept event and the incoming event rate,
 which fraction of events it can afford within ``target_load`` of real time:
 
-    load(keep) = cost_ns_per_event * rate_hz * keep * 1e-9      (CPU seconds per stream second)
+    load(keep) = cost_ns_per_event * rate_hz * speed * keep * 1e-9   (CPU s per wall s)
     keep       = min(1, target_load / load(1))
 
 smoothed over packages (``smoothing``) so one slow package does not make it flap. It acts
@@ -27,10 +27,16 @@ from payload.stage import StageStats
 class RateController:
     name = "rate_control"
 
-    def __init__(self, cfg: RateConfig, sensor: Sensor, realtime: bool) -> None:
+    def __init__(self, cfg: RateConfig, sensor: Sensor, realtime: bool,
+                 speed: float = 1.0) -> None:
+        """``speed``: stream seconds delivered per wall second (``pacing = factor``); a
+        replay at 3x leaves a third of the CPU time per stream second."""
+        if not speed > 0:
+            raise ValueError(f"speed must be > 0, got {speed}")
         self.cfg = cfg
         self.sensor = sensor
         self.realtime = realtime
+        self.speed = speed
         self.stats = StageStats(self.name)
         self._rng = np.random.default_rng(cfg.discard_seed)
         self.discard = 0.0
@@ -49,7 +55,7 @@ class RateController:
         rate_hz = n_in * 1e6 / span_us
         # Fixed per-package costs do not shrink with discard; treat them as per-event cost:
         # conservative, the controller then discards a little more than strictly needed.
-        load_full = self._cost_ns * rate_hz * 1e-9
+        load_full = self._cost_ns * rate_hz * 1e-9 * self.speed
         keep = 1.0 if load_full <= self.cfg.target_load else self.cfg.target_load / load_full
         wanted = 1.0 - keep
         a = self.cfg.smoothing
