@@ -48,7 +48,7 @@ def test_bench_quick_json_has_every_section_with_sane_figures() -> None:
     # and every stage of every stream has its cost
     for name, sensor in names:
         got = {s["stage"]: s for s in stages if s["stream"] == name and s["sensor"] == sensor}
-        assert STAGES <= set(got)
+        assert set(got) >= STAGES
         assert all(_positive(got[s]["ns_per_event"]) for s in STAGES)
 
 
