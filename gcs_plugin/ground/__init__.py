@@ -1,0 +1,1 @@
+"""zenoh ground app (``gcs-ground``): fleet picture, alert rules, journal, browser view."""

@@ -1,0 +1,188 @@
+"""The zenoh ground app: subscribes to one or many vehicles, feeds the fleet picture and the
+alert rules, journals alerts, and takes acknowledgements.
+
+Keys (docs/zenoh_schema.md): ``<prefix>/<vehicle>/payload/{tracks,alerts,health,frames,...}``
+and the liveliness token ``<prefix>/<vehicle>/payload/alive``; ``vehicles = ("*",)`` takes
+every vehicle. zenoh runs the callbacks on its own threads and swallows their exceptions,
+so each one catches, counts (``FleetState.bad_messages``) and carries on.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+
+from gcs_plugin.ground.journal import Journal
+from gcs_plugin.ground.rules import Fired, RuleEngine, RulesConfig
+from gcs_plugin.ground.state import FleetState, GroundAlert
+from payload.publish import messages as m
+
+log = logging.getLogger(__name__)
+EventHook = Callable[[dict[str, Any]], None]
+
+
+def ground_config(connect: Sequence[str], listen: Sequence[str] = (),
+                  multicast: bool = False) -> zenoh.Config:
+    """A peer session that connects to the payloads (or a router) at explicit endpoints."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
+    conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    return conf
+
+
+def _vehicle_of(key: str, prefix: str) -> tuple[str, str]:
+    parts = key.split("/")
+    if len(parts) < 4 or parts[0] != prefix or parts[2] != "payload":
+        raise m.SchemaError(f"key {key!r} is not {prefix}/<vehicle>/payload/<kind>")
+    return parts[1], parts[3]
+
+
+class GroundApp:
+    """One zenoh session for the whole fleet.
+
+    :param connect: zenoh endpoints (one per payload, or a router).
+    :param rules: the operator's rules.
+    :param journal_path: JSON-lines alert journal (appended).
+    :param vehicles: vehicle names, or ``("*",)`` for all.
+    :param on_event: called with ``{"event": "alert"|"ack"|"presence", ...}`` (the CLI's
+        ``--events`` lines); runs on zenoh threads, must be quick.
+    """
+
+    def __init__(self, connect: Sequence[str], rules: RulesConfig, journal_path: str | Path,
+                 vehicles: Sequence[str] = ("*",), prefix: str = "uas",
+                 listen: Sequence[str] = (), on_event: EventHook | None = None) -> None:
+        self.prefix = prefix
+        self.vehicles = tuple(vehicles) or ("*",)
+        self.state = FleetState()
+        self.engine = RuleEngine(rules)
+        self.rules = rules
+        self.journal = Journal(journal_path)
+        self.on_event = on_event
+        self._engine_lock = threading.Lock()  # the engine is not thread-safe on its own
+        self._stop = threading.Event()
+        self._session = zenoh.open(ground_config(connect, listen))
+        self._subs: list[Any] = []
+        try:
+            for v in self.vehicles:
+                base = f"{prefix}/{v}/payload"
+                self._subs.append(self._session.declare_subscriber(f"{base}/**", self._on_sample))
+                self._subs.append(self._session.liveliness().declare_subscriber(
+                    f"{base}/alive", self._on_alive, history=True))
+        except Exception:
+            self._session.close()
+            raise
+        self._ticker = threading.Thread(target=self._tick_loop, name="ground-rules", daemon=True)
+        self._ticker.start()
+
+    # ---- inputs ----------------------------------------------------------------------
+
+    def _on_alive(self, s: zenoh.Sample) -> None:
+        try:
+            vehicle, _ = _vehicle_of(str(s.key_expr), self.prefix)
+            alive = s.kind == zenoh.SampleKind.PUT
+            self.state.set_presence(vehicle, alive)
+            self._emit({"event": "presence", "vehicle": vehicle, "alive": alive,
+                        "recv_ns": time.time_ns()})
+            with self._engine_lock:
+                fired = self.engine.on_presence(vehicle, alive, time.monotonic())
+            self._raise(fired)
+        except Exception as exc:
+            log.exception("liveliness sample failed")
+            self.state.bad(f"alive: {exc}")
+
+    def _on_sample(self, s: zenoh.Sample) -> None:
+        recv_ns = time.time_ns()
+        try:
+            vehicle, kind = _vehicle_of(str(s.key_expr), self.prefix)
+            msg = m.decode(s.payload.to_bytes())
+            if m.KEY_SUFFIX.get(msg.kind) != kind:
+                raise m.SchemaError(f"{msg.kind.value} message on key suffix {kind!r}")
+            self.state.note_seq(vehicle, msg.kind.value, msg.seq)
+            now = time.monotonic()
+            fired: list[Fired] = []
+            if msg.kind is m.Kind.TRACKS:
+                tracks = list(msg.body.get("tracks", []))
+                self.state.set_tracks(vehicle, msg.seq, msg.t_us, tracks)
+                with self._engine_lock:
+                    fired = self.engine.on_tracks(vehicle, msg.seq, tracks, now)
+            elif msg.kind is m.Kind.ALERT:
+                with self._engine_lock:
+                    fired = self.engine.on_payload_alert(vehicle, msg.seq, msg.body["alert"], now)
+                for f in fired:
+                    f.detail["source_wall_ns"] = msg.wall_time_ns
+            elif msg.kind is m.Kind.HEALTH:
+                self.state.set_health(vehicle, msg.body)
+                with self._engine_lock:
+                    fired = self.engine.on_health(vehicle, msg.body, now)
+            elif msg.kind is m.Kind.FRAME:
+                att = s.attachment.to_bytes() if s.attachment is not None else b""
+                img = msg.body.get("image", {})
+                if len(att) != int(img.get("bytes", -1)):
+                    raise m.SchemaError(f"frame {msg.seq}: attachment of {len(att)} bytes, "
+                                        f"image.bytes says {img.get('bytes')}")
+                self.state.set_frame(vehicle, msg.seq, msg.body, att)
+            for f in fired:
+                f.detail.setdefault("recv_ns", recv_ns)
+            self._raise(fired)
+        except Exception as exc:
+            log.warning("bad sample on %s: %s", s.key_expr, exc)
+            self.state.bad(f"{s.key_expr}: {exc}")
+
+    def _tick_loop(self) -> None:
+        while not self._stop.wait(0.5):
+            try:
+                with self._engine_lock:
+                    fired = self.engine.tick(time.monotonic())
+                self._raise(fired)
+            except Exception as exc:
+                log.exception("rule tick failed")
+                self.state.bad(f"tick: {exc}")
+
+    # ---- outputs ---------------------------------------------------------------------
+
+    def _raise(self, fired: list[Fired]) -> None:
+        for f in fired:
+            a = self.state.add_alert(f)
+            self.journal.write({"record": "alert", **a.to_json()})
+            self._emit({"event": "alert", **a.to_json()})
+
+    def _emit(self, obj: dict[str, Any]) -> None:
+        if self.on_event is not None:
+            try:
+                self.on_event(obj)
+            except Exception:
+                log.exception("event hook failed")
+
+    def ack(self, alert_id: int | None, by: str = "operator") -> list[GroundAlert]:
+        """Acknowledge one alert (None: all unacknowledged); journaled."""
+        done = self.state.ack(alert_id)
+        for a in done:
+            self.journal.write({"record": "ack", "alert_id": a.alert_id, "acked_ns": a.acked_ns,
+                                "by": by})
+            self._emit({"event": "ack", "alert_id": a.alert_id, "by": by})
+        return done
+
+    def close(self) -> None:
+        self._stop.set()
+        self._ticker.join(2.0)
+        try:
+            for sub in self._subs:
+                sub.undeclare()
+        finally:
+            self._session.close()
+            self.journal.close()
+
+    def __enter__(self) -> GroundApp:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,113 @@
+"""``gcs-ground``: the zenoh ground app from the command line.
+
+    gcs-ground --connect tcp/127.0.0.1:7447 [--connect ...] [--vehicle uas1 ...]
+               [--rules configs/gcs_rules.toml] [--journal logs/gcs_alerts.jsonl]
+               [--http-port 8080] [--view on|off|auto] [--events]
+
+stdin takes operator commands: ``ack <id>``, ``ack all``, ``quit``. ``--events`` prints one
+JSON line per event on stdout (``ready`` with the view's URL, ``presence``, ``alert``,
+``ack``), for scripts and tests.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+import time
+from typing import Any
+
+from gcs_plugin.ground import view
+from gcs_plugin.ground.app import GroundApp
+from gcs_plugin.ground.rules import load_rules
+from gcs_plugin.ground.web import WebView
+from payload.errors import ConfigError
+
+_out = threading.Lock()
+
+
+def _print(text: str) -> None:
+    with _out:
+        sys.stdout.write(text + "\n")
+        sys.stdout.flush()
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog="gcs-ground", description=__doc__.splitlines()[0])
+    ap.add_argument("--connect", action="append", default=[],
+                    help="zenoh endpoint of a payload or router (repeatable)")
+    ap.add_argument("--listen", action="append", default=[], help="endpoints to listen on")
+    ap.add_argument("--vehicle", action="append", default=[],
+                    help="vehicle name to follow (repeatable; default: all)")
+    ap.add_argument("--prefix", default="uas", help="key prefix (zenoh.key_prefix)")
+    ap.add_argument("--rules", default=None, help="alert rules TOML (configs/gcs_rules.toml)")
+    ap.add_argument("--journal", default="logs/gcs_alerts.jsonl", help="alert journal file")
+    ap.add_argument("--http-host", default="127.0.0.1")
+    ap.add_argument("--http-port", type=int, default=8080, help="browser view port (0: any)")
+    ap.add_argument("--no-http", action="store_true", help="no browser view")
+    ap.add_argument("--view", choices=("auto", "on", "off"), default="auto",
+                    help="terminal view (auto: when stdout is a terminal)")
+    ap.add_argument("--view-period-s", type=float, default=1.0)
+    ap.add_argument("--events", action="store_true", help="JSON event lines on stdout")
+    ap.add_argument("--duration-s", type=float, default=0.0, help="stop after this (0: never)")
+    a = ap.parse_args(argv)
+    if not a.connect and not a.listen:
+        a.connect = ["tcp/127.0.0.1:7447"]
+    return a
+
+
+def _commands(app: GroundApp, stop: threading.Event) -> None:
+    for line in sys.stdin:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] == "quit":
+            stop.set()
+            return
+        if words[0] == "ack" and len(words) == 2 and (words[1] == "all" or words[1].isdigit()):
+            done = app.ack(None if words[1] == "all" else int(words[1]), by="terminal")
+            _print(f"acknowledged {[a.alert_id for a in done]}")
+        else:
+            _print("commands: ack <id> | ack all | quit")
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = parse_args(argv)
+    try:
+        rules = load_rules(a.rules)
+    except ConfigError as exc:
+        print(f"gcs-ground: {exc}", file=sys.stderr)
+        return 2
+    on_event = (lambda obj: _print(json.dumps(obj))) if a.events else None
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    app = GroundApp(a.connect, rules, a.journal, a.vehicle or ("*",), a.prefix, a.listen,
+                    on_event)
+    web = None
+    try:
+        if not a.no_http:
+            web = WebView(app, a.http_host, a.http_port)
+        ready: dict[str, Any] = {"event": "ready", "url": None if web is None else web.url,
+                                 "journal": a.journal}
+        if a.events:
+            _print(json.dumps(ready))
+        elif web is not None:
+            print(f"gcs-ground: operator view at {web.url}", file=sys.stderr)
+        threading.Thread(target=_commands, args=(app, stop), daemon=True).start()
+        show = a.view == "on" or (a.view == "auto" and sys.stdout.isatty() and not a.events)
+        t_end = time.monotonic() + a.duration_s if a.duration_s > 0 else float("inf")
+        while not stop.wait(a.view_period_s) and time.monotonic() < t_end:
+            if show:
+                _print("\x1b[2J\x1b[H" + view.render(app.state.snapshot()))
+    finally:
+        if web is not None:
+            web.close()
+        app.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

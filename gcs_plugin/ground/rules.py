@@ -1,0 +1,297 @@
+"""Operator alert rules of the ground app, read from TOML, and their de-duplication.
+
+Rules (``configs/gcs_rules.toml`` is the commented example)::
+
+    [intruder_new]      enabled          a track seen confirmed for the first time, or the
+                                         payload's own intruder_new alert (same key: once)
+    [geofence]          enabled          a geolocated reported track inside a fence
+    [[geofence.fence]]  name, polygon = [[lat, lon], ...]
+    [payload_lost]      enabled          the vehicle's liveliness token went away
+    [payload_degraded]  enabled, max_discard_fraction, bad_recorder_states,
+                        bad_camera_states, health_timeout_s
+    [dedup]             cooldown_s       a cleared key fires again only after this
+
+Every alert has a key (rule, vehicle, subject). A key fires once and stays *active* until
+its condition clears (the track leaves the fence, the payload comes back, health is good
+again); the same key re-fires only after clearing and ``cooldown_s`` after its last firing.
+Repeats suppressed this way are counted in ``suppressed``.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gcs_plugin.ground.geofence import Geofence
+from payload.errors import ConfigError
+
+Key = tuple[str, str, str]
+SEVERITY = {"intruder_new": 1, "geofence": 1, "payload_lost": 2, "payload_degraded": 4,
+            "payload_alert": 4}
+
+
+@dataclass(frozen=True)
+class RulesConfig:
+    """The rules the operator configured (defaults: everything on, no fences)."""
+
+    intruder_new: bool = True
+    geofence: bool = True
+    fences: tuple[Geofence, ...] = ()
+    payload_lost: bool = True
+    payload_degraded: bool = True
+    max_discard_fraction: float = 0.5
+    bad_recorder_states: tuple[str, ...] = ("failed",)
+    bad_camera_states: tuple[str, ...] = ("lost",)
+    health_timeout_s: float = 5.0
+    cooldown_s: float = 30.0
+
+
+_KNOWN: dict[str, set[str]] = {
+    "intruder_new": {"enabled"}, "geofence": {"enabled", "fence"},
+    "payload_lost": {"enabled"},
+    "payload_degraded": {"enabled", "max_discard_fraction", "bad_recorder_states",
+                         "bad_camera_states", "health_timeout_s"},
+    "dedup": {"cooldown_s"},
+}
+
+
+def _num(d: Mapping[str, Any], key: str, dotted: str, default: float, lo: float,
+         hi: float) -> float:
+    v = d.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, int | float) or not lo <= v <= hi:
+        raise ConfigError(dotted, f"must be a number in [{lo}, {hi}], got {v!r}")
+    return float(v)
+
+
+def _bool(d: Mapping[str, Any], dotted: str) -> bool:
+    v = d.get("enabled", True)
+    if not isinstance(v, bool):
+        raise ConfigError(dotted + ".enabled", f"must be true or false, got {v!r}")
+    return v
+
+
+def _strs(d: Mapping[str, Any], key: str, dotted: str, default: tuple[str, ...]
+          ) -> tuple[str, ...]:
+    v = d.get(key, list(default))
+    if not isinstance(v, list) or not all(isinstance(s, str) for s in v):
+        raise ConfigError(dotted, f"must be a list of strings, got {v!r}")
+    return tuple(v)
+
+
+def _fence(i: int, f: Any) -> Geofence:
+    dotted = f"geofence.fence[{i}]"
+    if not isinstance(f, dict) or set(f) - {"name", "polygon"}:
+        raise ConfigError(dotted, "needs only 'name' and 'polygon' = [[lat, lon], ...]")
+    poly = f.get("polygon")
+    if not isinstance(poly, list) or not all(
+            isinstance(p, list) and len(p) == 2
+            and all(isinstance(c, int | float) and not isinstance(c, bool) for c in p)
+            for p in poly):
+        raise ConfigError(dotted + ".polygon", f"must be a list of [lat, lon] pairs, got {poly!r}")
+    try:
+        return Geofence(str(f.get("name", f"fence{i}")),
+                        tuple((float(a), float(b)) for a, b in poly))
+    except ValueError as exc:
+        raise ConfigError(dotted + ".polygon", str(exc)) from None
+
+
+def parse_rules(doc: Mapping[str, Any]) -> RulesConfig:
+    """A :class:`RulesConfig` from a parsed TOML document; unknown keys are errors."""
+    for section, val in doc.items():
+        if section not in _KNOWN:
+            raise ConfigError(section, f"unknown rules section; known: {sorted(_KNOWN)}")
+        if not isinstance(val, dict):
+            raise ConfigError(section, "must be a table")
+        extra = set(val) - _KNOWN[section]
+        if extra:
+            raise ConfigError(f"{section}.{sorted(extra)[0]}",
+                              f"unknown key; known: {sorted(_KNOWN[section])}")
+    g = doc.get("geofence", {})
+    fences = g.get("fence", [])
+    if not isinstance(fences, list):
+        raise ConfigError("geofence.fence", "must be an array of tables [[geofence.fence]]")
+    deg = doc.get("payload_degraded", {})
+    return RulesConfig(
+        intruder_new=_bool(doc.get("intruder_new", {}), "intruder_new"),
+        geofence=_bool(g, "geofence"),
+        fences=tuple(_fence(i, f) for i, f in enumerate(fences)),
+        payload_lost=_bool(doc.get("payload_lost", {}), "payload_lost"),
+        payload_degraded=_bool(deg, "payload_degraded"),
+        max_discard_fraction=_num(deg, "max_discard_fraction",
+                                  "payload_degraded.max_discard_fraction", 0.5, 0.0, 1.0),
+        bad_recorder_states=_strs(deg, "bad_recorder_states",
+                                  "payload_degraded.bad_recorder_states", ("failed",)),
+        bad_camera_states=_strs(deg, "bad_camera_states", "payload_degraded.bad_camera_states",
+                                ("lost",)),
+        health_timeout_s=_num(deg, "health_timeout_s", "payload_degraded.health_timeout_s",
+                              5.0, 0.5, 3600.0),
+        cooldown_s=_num(doc.get("dedup", {}), "cooldown_s", "dedup.cooldown_s", 30.0, 0.0,
+                        86400.0),
+    )
+
+
+def load_rules(path: str | Path | None) -> RulesConfig:
+    """Rules from a TOML file (None: the defaults)."""
+    if path is None:
+        return RulesConfig()
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except OSError as exc:
+        raise ConfigError("rules", f"cannot read {path}: {exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError("rules", f"{path} is not valid TOML: {exc}") from None
+    return parse_rules(doc)
+
+
+@dataclass(slots=True)
+class Fired:
+    """What a rule raised; the app numbers, journals and shows it."""
+
+    rule: str
+    vehicle: str
+    subject: str
+    text: str
+    severity: int
+    detail: dict[str, Any] = field(default_factory=dict)
+
+
+class Deduper:
+    """Active keys and their last firing (monotonic s); see the module docstring."""
+
+    def __init__(self, cooldown_s: float) -> None:
+        self.cooldown_s = cooldown_s
+        self.active: set[Key] = set()
+        self.last_s: dict[Key, float] = {}
+        self.suppressed = 0
+
+    def offer(self, key: Key, now_s: float) -> bool:
+        """True when ``key`` may fire now (and marks it active)."""
+        last = self.last_s.get(key)
+        if key in self.active or (last is not None and now_s - last < self.cooldown_s):
+            self.suppressed += 1
+            return False
+        self.active.add(key)
+        self.last_s[key] = now_s
+        return True
+
+    def clear(self, key: Key) -> None:
+        self.active.discard(key)
+
+
+class RuleEngine:
+    """Turns decoded payload messages and presence changes into de-duplicated alerts.
+
+    All inputs are plain values (already decoded), so the engine is tested without zenoh.
+    """
+
+    def __init__(self, cfg: RulesConfig) -> None:
+        self.cfg = cfg
+        self.dedup = Deduper(cfg.cooldown_s)
+        self._health_s: dict[str, float] = {}
+        self._alive: dict[str, bool] = {}
+
+    def _fire(self, out: list[Fired], rule: str, vehicle: str, subject: str, text: str,
+              now_s: float, **detail: Any) -> None:
+        if self.dedup.offer((rule, vehicle, subject), now_s):
+            out.append(Fired(rule, vehicle, subject, text, SEVERITY[rule], detail))
+
+    def on_tracks(self, vehicle: str, seq: int, tracks: list[dict[str, Any]],
+                  now_s: float) -> list[Fired]:
+        out: list[Fired] = []
+        for t in tracks:
+            tid = int(t["track_id"])
+            status = t.get("status")
+            if self.cfg.intruder_new and status == "confirmed":
+                self._fire(out, "intruder_new", vehicle, str(tid),
+                           f"{vehicle}: new confirmed intruder #{tid}", now_s, track_id=tid,
+                           seq=seq, source="tracks")
+            geo = t.get("geo")
+            if not (self.cfg.geofence and self.cfg.fences):
+                continue
+            reported = status in ("confirmed", "coasting")
+            for fence in self.cfg.fences:
+                key_subject = f"{fence.name}/{tid}"
+                lat = None if geo is None else geo.get("lat_deg")
+                lon = None if geo is None else geo.get("lon_deg")
+                inside = (reported and lat is not None and lon is not None
+                          and math.isfinite(lat) and math.isfinite(lon)
+                          and fence.contains(lat, lon))
+                if inside:
+                    self._fire(out, "geofence", vehicle, key_subject,
+                               f"{vehicle}: intruder #{tid} inside geofence {fence.name!r}",
+                               now_s, track_id=tid, seq=seq, fence=fence.name, lat_deg=lat,
+                               lon_deg=lon)
+                else:
+                    self.dedup.clear(("geofence", vehicle, key_subject))
+        return out
+
+    def on_payload_alert(self, vehicle: str, seq: int, alert: dict[str, Any],
+                         now_s: float) -> list[Fired]:
+        """The payload's own alerts: intruder_new shares the ground rule's key; the rest
+        are shown as they come (keyed by their alert id)."""
+        out: list[Fired] = []
+        kind = str(alert.get("kind"))
+        text = f"{vehicle}: {alert.get('text', kind)}"
+        detail = {"seq": seq, "alert_id": alert.get("alert_id"), "source": "payload",
+                  "track_id": alert.get("track_id", -1), "lat_deg": alert.get("lat_deg"),
+                  "lon_deg": alert.get("lon_deg"), "payload_severity": alert.get("severity")}
+        if kind == "intruder_new" and self.cfg.intruder_new:
+            self._fire(out, "intruder_new", vehicle, str(alert.get("track_id", -1)), text,
+                       now_s, **detail)
+        elif kind == "payload_degraded" and self.cfg.payload_degraded:
+            self._fire(out, "payload_degraded", vehicle, "health", text, now_s, **detail)
+        elif kind == "payload_recovered":
+            self.dedup.clear(("payload_degraded", vehicle, "health"))
+        elif kind != "intruder_new":
+            self._fire(out, "payload_alert", vehicle, f"alert/{alert.get('alert_id')}", text,
+                       now_s, **detail)
+        return out
+
+    def on_health(self, vehicle: str, health: dict[str, Any], now_s: float) -> list[Fired]:
+        out: list[Fired] = []
+        self._health_s[vehicle] = now_s
+        if not self.cfg.payload_degraded:
+            return out
+        why = []
+        disc = float(health.get("discard_fraction", 0.0))
+        if disc > self.cfg.max_discard_fraction:
+            why.append(f"discarding {disc:.0%} of events")
+        if health.get("recorder_state") in self.cfg.bad_recorder_states:
+            why.append(f"recorder {health.get('recorder_state')}")
+        if health.get("camera_state") in self.cfg.bad_camera_states:
+            why.append(f"camera {health.get('camera_state')}")
+        if why:
+            self._fire(out, "payload_degraded", vehicle, "health",
+                       f"{vehicle}: payload degraded: " + ", ".join(why), now_s, reasons=why)
+        else:
+            self.dedup.clear(("payload_degraded", vehicle, "health"))
+        return out
+
+    def on_presence(self, vehicle: str, alive: bool, now_s: float) -> list[Fired]:
+        out: list[Fired] = []
+        was = self._alive.get(vehicle)
+        self._alive[vehicle] = alive
+        if alive:
+            self.dedup.clear(("payload_lost", vehicle, "presence"))
+            self._health_s.setdefault(vehicle, now_s)
+        elif was and self.cfg.payload_lost:
+            self._fire(out, "payload_lost", vehicle, "presence",
+                       f"{vehicle}: payload lost (liveliness token gone)", now_s)
+        return out
+
+    def tick(self, now_s: float) -> list[Fired]:
+        """Time-based rules: an alive payload whose health reports stopped."""
+        out: list[Fired] = []
+        if not self.cfg.payload_degraded:
+            return out
+        for vehicle, last in self._health_s.items():
+            if self._alive.get(vehicle) and now_s - last > self.cfg.health_timeout_s:
+                self._fire(out, "payload_degraded", vehicle, "health",
+                           f"{vehicle}: payload degraded: no health report for "
+                           f"{now_s - last:.0f} s", now_s, reasons=["health stale"])
+        return out

@@ -1,0 +1,155 @@
+"""What the ground app knows about the fleet: per vehicle presence, tracks, health and the
+latest event frame; the alert feed with acknowledgement. Thread-safe (zenoh callbacks,
+the HTTP server and the terminal view all touch it)."""
+
+from __future__ import annotations
+
+import itertools
+import threading
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from gcs_plugin.ground.rules import Fired
+
+
+@dataclass(slots=True)
+class Vehicle:
+    """One payload as seen from the ground. Times are monotonic s; ``*_ns`` are wall ns."""
+
+    name: str
+    alive: bool = False
+    alive_changed_s: float = 0.0
+    last_msg_s: float = 0.0
+    tracks: list[dict[str, Any]] = field(default_factory=list)
+    tracks_seq: int = -1
+    tracks_t_us: int = 0
+    health: dict[str, Any] | None = None
+    health_s: float = 0.0
+    frame_jpeg: bytes = b""
+    frame_meta: dict[str, Any] = field(default_factory=dict)
+    frame_seq: int = -1
+    gaps: int = 0  # messages lost, from sequence gaps
+    last_seq: dict[str, int] = field(default_factory=dict)
+
+
+@dataclass(slots=True)
+class GroundAlert:
+    """An alert raised on the ground (journaled, shown, acknowledged)."""
+
+    alert_id: int
+    rule: str
+    vehicle: str
+    subject: str
+    text: str
+    severity: int
+    raised_ns: int
+    detail: dict[str, Any]
+    acked: bool = False
+    acked_ns: int = 0
+
+    def to_json(self) -> dict[str, Any]:
+        return {"alert_id": self.alert_id, "rule": self.rule, "vehicle": self.vehicle,
+                "subject": self.subject, "text": self.text, "severity": self.severity,
+                "raised_ns": self.raised_ns, "detail": self.detail, "acked": self.acked,
+                "acked_ns": self.acked_ns}
+
+
+class FleetState:
+    """The shared picture; every method takes the lock."""
+
+    def __init__(self, keep_alerts: int = 1000) -> None:
+        self._lock = threading.Lock()
+        self.vehicles: dict[str, Vehicle] = {}
+        self.alerts: list[GroundAlert] = []
+        self.keep_alerts = keep_alerts
+        self._ids = itertools.count(1)
+        self.bad_messages = 0
+        self.last_bad = ""
+
+    def vehicle(self, name: str) -> Vehicle:
+        # caller holds the lock
+        v = self.vehicles.get(name)
+        if v is None:
+            v = self.vehicles[name] = Vehicle(name)
+        return v
+
+    def note_seq(self, name: str, kind: str, seq: int) -> None:
+        with self._lock:
+            v = self.vehicle(name)
+            last = v.last_seq.get(kind)
+            if last is not None and seq > last + 1:
+                v.gaps += seq - last - 1
+            v.last_seq[kind] = seq
+            v.last_msg_s = time.monotonic()
+
+    def set_presence(self, name: str, alive: bool) -> None:
+        with self._lock:
+            v = self.vehicle(name)
+            v.alive = alive
+            v.alive_changed_s = time.monotonic()
+
+    def set_tracks(self, name: str, seq: int, t_us: int, tracks: list[dict[str, Any]]) -> None:
+        with self._lock:
+            v = self.vehicle(name)
+            v.tracks, v.tracks_seq, v.tracks_t_us = tracks, seq, t_us
+
+    def set_health(self, name: str, health: dict[str, Any]) -> None:
+        with self._lock:
+            v = self.vehicle(name)
+            v.health, v.health_s = health, time.monotonic()
+
+    def set_frame(self, name: str, seq: int, meta: dict[str, Any], jpeg: bytes) -> None:
+        with self._lock:
+            v = self.vehicle(name)
+            v.frame_seq, v.frame_meta, v.frame_jpeg = seq, meta, jpeg
+
+    def frame(self, name: str) -> bytes:
+        with self._lock:
+            v = self.vehicles.get(name)
+            return b"" if v is None else v.frame_jpeg
+
+    def bad(self, why: str) -> None:
+        with self._lock:
+            self.bad_messages += 1
+            self.last_bad = why
+
+    def add_alert(self, f: Fired) -> GroundAlert:
+        with self._lock:
+            a = GroundAlert(next(self._ids), f.rule, f.vehicle, f.subject, f.text, f.severity,
+                            time.time_ns(), f.detail)
+            self.alerts.append(a)
+            if len(self.alerts) > self.keep_alerts:
+                idx = next((i for i, x in enumerate(self.alerts) if x.acked), 0)
+                del self.alerts[idx]
+            return a
+
+    def ack(self, alert_id: int | None) -> list[GroundAlert]:
+        """Acknowledge one alert (``None``: all); returns those newly acknowledged."""
+        now = time.time_ns()
+        with self._lock:
+            done = []
+            for a in self.alerts:
+                if not a.acked and (alert_id is None or a.alert_id == alert_id):
+                    a.acked, a.acked_ns = True, now
+                    done.append(a)
+            return done
+
+    def snapshot(self) -> dict[str, Any]:
+        """JSON-able picture for the browser and the terminal view."""
+        now = time.monotonic()
+        with self._lock:
+            vehicles = {}
+            for v in self.vehicles.values():
+                vehicles[v.name] = {
+                    "alive": v.alive, "alive_for_s": now - v.alive_changed_s,
+                    "last_msg_age_s": None if not v.last_msg_s else now - v.last_msg_s,
+                    "tracks": v.tracks, "tracks_seq": v.tracks_seq, "tracks_t_us": v.tracks_t_us,
+                    "health": v.health,
+                    "health_age_s": None if v.health is None else now - v.health_s,
+                    "frame": ({"seq": v.frame_seq, **v.frame_meta} if v.frame_jpeg else None),
+                    "gaps": v.gaps,
+                }
+            return {"vehicles": vehicles, "alerts": [a.to_json() for a in self.alerts],
+                    "unacked": sum(1 for a in self.alerts if not a.acked),
+                    "bad_messages": self.bad_messages}
