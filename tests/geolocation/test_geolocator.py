@@ -36,7 +36,7 @@ def _cov(sigma_px: float) -> tuple:
 def _sim(**kw):
     cfg = SimConfig(altitude_m=30.0, duration_s=12.0, **kw)
     src = sim_source.SimSource(cfg)
-    tel = [src._telemetry(t) for t in range(0, 12_000_001, cfg.telemetry_period_us)]
+    tel = [src.telemetry_at(t) for t in range(0, 12_000_001, cfg.telemetry_period_us)]
     return cfg, src, tel
 
 
@@ -46,8 +46,8 @@ def _cases(cfg, src, step_us=50_000):
     The image velocity is taken over 200 ms, as a Kalman track smooths it: the default
     0.05 deg vibration at 25 Hz alone moves the image by ~45 px/s peak."""
     for t in range(220_000, 11_800_000, step_us):
-        now = src._truth(t)
-        before = {tg.target_id: tg for tg in src._truth(t - 200_000).targets}
+        now = src.truth_at(t)
+        before = {tg.target_id: tg for tg in src.truth_at(t - 200_000).targets}
         for tg in now.targets:
             if tg.kind is TargetKind.DISTRACTOR or not tg.visible:
                 continue
