@@ -1,0 +1,84 @@
+"""The operator view in a real headless browser: Debian chromium driven by playwright-core
+(``tests/gcs/browser/``) against the ground app fed by a running payload-side publisher.
+Screenshots land in ``artifacts/gcs/`` (git-ignored)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+
+import pytest
+
+from gcs_plugin.ground.journal import read_journal
+from tests.gcs import fleet_pub_process as fleet
+from tests.gcs._procs import REPO, free_port, start_py, stop, wait_json
+
+BROWSER_DIR = REPO / "tests" / "gcs" / "browser"
+ARTIFACTS = REPO / "artifacts" / "gcs"
+
+
+def _chromium() -> str:
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if exe is None:
+        pytest.skip("chromium is not installed (.ci/run installs it with apt-get install -y "
+                    "chromium); cannot run the browser test")
+    if shutil.which("node") is None or shutil.which("npm") is None:
+        pytest.skip("node/npm not installed: the playwright-core harness needs them")
+    return exe
+
+
+def _npm_ci() -> None:
+    """``npm ci`` once per package-lock (a stamp in node_modules caches it)."""
+    lock = BROWSER_DIR / "package-lock.json"
+    stamp = BROWSER_DIR / "node_modules" / ".ci-stamp"
+    if stamp.exists() and stamp.read_text() == lock.read_text():
+        return
+    r = subprocess.run(["npm", "ci", "--no-audit", "--no-fund"], cwd=BROWSER_DIR,
+                       capture_output=True, text=True, timeout=180)
+    if r.returncode != 0:
+        pytest.fail(f"npm ci failed in {BROWSER_DIR}: {r.stderr[-2000:]}")
+    stamp.write_text(lock.read_text())
+
+
+@pytest.mark.timeout(120)
+def test_browser_shows_track_frame_and_alert_and_acknowledges(tmp_path):
+    exe = _chromium()
+    _npm_ci()
+    # GIVEN a payload publishing and the ground app serving its view on localhost
+    port = free_port()
+    pub, pub_out = start_py("fleet_pub_process.py", "--port", str(port), "--vehicle", "uasA",
+                            "--enter-at", "20")
+    journal = tmp_path / "journal.jsonl"
+    rules = tmp_path / "rules.toml"
+    rules.write_text(f'[[geofence.fence]]\nname = "east field"\npolygon = {fleet.FENCE}\n')
+    g = None
+    try:
+        assert wait_json(pub_out, lambda d: d.get("event") == "ready", 20)
+        g, g_out = start_py("-m gcs_plugin.ground.cli", "--connect", f"tcp/127.0.0.1:{port}",
+                            "--journal", str(journal), "--rules", str(rules), "--http-port", "0", "--view", "off",
+                            "--events")
+        ready = wait_json(g_out, lambda d: d.get("event") == "ready", 20)
+        assert ready is not None and ready["url"].startswith("http://127.0.0.1:")
+        # WHEN chromium opens it, reads it and clicks an alert's Ack button
+        r = subprocess.run(["node", "view_test.mjs", ready["url"], str(ARTIFACTS), exe],
+                           cwd=BROWSER_DIR, capture_output=True, text=True, timeout=90)
+        lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+        assert lines, f"harness printed nothing: {r.stdout[-1000:]} {r.stderr[-2000:]}"
+        res = json.loads(lines[-1])
+        assert res["ok"], f"browser check failed: {res.get('error')}"
+        # THEN it showed the track box, the frame, the alert and the health of uasA
+        assert 1 in res["track_ids"] and 2 in res["track_ids"]
+        assert res["presence"] == "ALIVE" and res["frame_width"] > 0
+        assert any("intruder #1" in t.lower() for t in res["alert_texts"])
+        assert "Mev/s" in res["health"]
+        # and the acknowledgement reached the ground app and its journal
+        ack = wait_json(g_out, lambda d: d.get("event") == "ack", 10)
+        assert ack == {"event": "ack", "alert_id": res["acked_id"], "by": "browser"}
+        assert (ARTIFACTS / "view.png").stat().st_size > 10_000
+        assert (ARTIFACTS / "after_ack.png").exists()
+    finally:
+        stop(pub, *([g] if g is not None else []))
+    recs = read_journal(journal)
+    assert {"record": "ack", "alert_id": res["acked_id"], "by": "browser"}.items() <= \
+        next(r for r in recs if r["record"] == "ack").items()
