@@ -6,7 +6,10 @@ estimates, from the pipeline's measured cost per kept event and the incoming eve
 which fraction of events it can afford within ``target_load`` of real time:
 
     load(keep) = cost_ns_per_event * rate_hz * speed * keep * 1e-9   (CPU s per wall s)
-    keep       = min(1, target_load / load(1))
+    keep       = min(1, (target_load - own_load) / load(1))
+
+with ``own_load`` the controller's own cost on every incoming event (it draws and selects
+before anything is discarded), measured like the pipeline's;
 
 smoothed over packages (``smoothing``) so one slow package does not make it flap. It acts
 only when the stream has a deadline (live camera or paced replay): an offline run as fast as
@@ -16,6 +19,8 @@ reported as ``degraded``.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -41,6 +46,9 @@ class RateController:
         self._rng = np.random.default_rng(cfg.discard_seed)
         self.discard = 0.0
         self._cost_ns = 0.0  # EMA of pipeline ns per kept event
+        # EMA of this stage's own ns per *incoming* event: spent on every event, whatever
+        # the discard, so it is taken off the budget first (at a 3x replay it is not small).
+        self._own_ns = 0.0
         self.degraded = False
 
     def feedback(self, n_kept: int, busy_ns: int, span_us: int, n_in: int) -> None:
@@ -56,7 +64,8 @@ class RateController:
         # Fixed per-package costs do not shrink with discard; treat them as per-event cost:
         # conservative, the controller then discards a little more than strictly needed.
         load_full = self._cost_ns * rate_hz * 1e-9 * self.speed
-        keep = 1.0 if load_full <= self.cfg.target_load else self.cfg.target_load / load_full
+        budget = max(self.cfg.target_load - self._own_ns * rate_hz * 1e-9 * self.speed, 0.0)
+        keep = 1.0 if load_full <= budget else budget / load_full
         wanted = 1.0 - keep
         a = self.cfg.smoothing
         # React fast to overload, relax slowly: a late package costs more than a lost event.
@@ -72,8 +81,13 @@ class RateController:
             if self.discard <= 0.0 or n == 0:
                 out = batch
             else:
+                t0 = time.perf_counter_ns()
                 keep = self._rng.random(n) >= self.discard
-                out = batch.with_events(batch.events[keep])
+                # np.compress: 3x faster than a boolean index on the 16-byte records
+                out = batch.with_events(np.compress(keep, batch.events))
+                own = (time.perf_counter_ns() - t0) / n
+                a = self.cfg.smoothing
+                self._own_ns = own if self._own_ns == 0.0 else (1 - a) * self._own_ns + a * own
                 self.stats.drop("rate_control", n - len(out))
             io[:] = [n, len(out)]
             self.stats.gauges["discard_fraction"] = round(self.discard, 4)
