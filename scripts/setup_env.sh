@@ -17,6 +17,8 @@ if [ ! -f "$STAMP" ]; then
   echo "setup_env: installing dependencies into .venv (first run takes ~2-3 minutes)" >&2
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet -e ".[dev]"
+  # MAVProxy for the ground-station tests, without its GUI dependencies (pyproject.toml)
+  .venv/bin/python -m pip install --quiet --no-deps "MAVProxy>=1.8.70"
   rm -f .venv/.installed-*
   touch "$STAMP"
 fi
