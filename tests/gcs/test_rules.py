@@ -1,0 +1,115 @@
+"""Ground alert rules without zenoh: config parsing, geofence geometry, de-duplication."""
+
+from __future__ import annotations
+
+import tomllib
+
+import pytest
+
+from gcs_plugin.ground.geofence import Geofence, point_in_polygon
+from gcs_plugin.ground.journal import Journal, read_journal
+from gcs_plugin.ground.rules import RuleEngine, RulesConfig, load_rules, parse_rules
+from payload.errors import ConfigError
+from tests.gcs._procs import REPO
+
+SQUARE = ((0.0, 0.0), (0.0, 1.0), (1.0, 1.0), (1.0, 0.0))
+L_SHAPE = ((0, 0), (0, 2), (1, 2), (1, 1), (2, 1), (2, 0))  # (lat, lon)
+
+
+@pytest.mark.parametrize(("lat", "lon", "inside"), [
+    (0.5, 0.5, True), (1.5, 0.5, True), (1.5, 1.5, False), (0.5, 1.5, True), (-0.1, 0.5, False),
+    (2.5, 0.5, False), (0.5, 2.5, False)])
+def test_point_in_a_concave_polygon(lat, lon, inside):
+    assert point_in_polygon(lat, lon, L_SHAPE) is inside
+
+
+def test_fence_validation_names_the_problem():
+    with pytest.raises(ValueError, match="at least 3"):
+        Geofence("f", ((0.0, 0.0), (1.0, 1.0)))
+    with pytest.raises(ValueError, match="not a valid"):
+        Geofence("f", ((0.0, 0.0), (95.0, 1.0), (1.0, 0.0)))
+    with pytest.raises(ValueError, match="antimeridian"):
+        Geofence("f", ((0.0, -179.0), (0.0, 179.0), (1.0, 179.0)))
+
+
+def test_the_example_rules_file_loads():
+    cfg = load_rules(REPO / "configs" / "gcs_rules.toml")
+    assert cfg.fences[0].name == "example field" and cfg.fences[0].contains(47.3975, 8.5457)
+    assert cfg.cooldown_s == 30.0 and cfg.bad_recorder_states == ("failed",)
+
+
+@pytest.mark.parametrize(("text", "key"), [
+    ("[geofense]\nenabled = true", "geofense"),
+    ("[payload_lost]\nenable = true", "payload_lost.enable"),
+    ("[payload_degraded]\nmax_discard_fraction = 1.5", "payload_degraded.max_discard_fraction"),
+    ("[[geofence.fence]]\nname = 'a'\npolygon = [[0, 0], [1]]", "geofence.fence[0].polygon"),
+    ("[[geofence.fence]]\npolygon = [[0, 0], [1, 1]]", "geofence.fence[0].polygon"),
+    ("[intruder_new]\nenabled = 'yes'", "intruder_new.enabled"),
+])
+def test_bad_rules_name_the_dotted_key(text, key):
+    with pytest.raises(ConfigError) as e:
+        parse_rules(tomllib.loads(text))
+    assert key in str(e.value)
+
+
+def _t(tid, lat, lon, status="confirmed"):
+    return {"track_id": tid, "status": status, "geo": {"lat_deg": lat, "lon_deg": lon}}
+
+
+def test_geofence_fires_on_entry_only_and_again_after_leaving_and_cooldown():
+    eng = RuleEngine(RulesConfig(intruder_new=False, fences=(Geofence("sq", SQUARE),),
+                                 cooldown_s=10.0))
+    path = [(-0.2, 0.0), (-0.1, 1.0), (0.1, 2.0), (0.3, 3.0), (-0.1, 4.0), (0.2, 5.0),
+            (-0.1, 20.0), (0.5, 21.0)]
+    fired = {}
+    for seq, (lat, now) in enumerate(path):
+        out = eng.on_tracks("v", seq, [_t(1, lat, 0.5)], now)
+        if out:
+            fired[seq] = out[0]
+    # enters at seq 2; out at 4; back at 5 within the cooldown: suppressed; back at 7: fires
+    assert sorted(fired) == [2, 7]
+    assert fired[2].detail["seq"] == 2 and fired[2].subject == "sq/1"
+    assert eng.dedup.suppressed >= 2
+    # a tentative track inside never counts
+    assert eng.on_tracks("v", 9, [_t(2, 0.5, 0.5, "tentative")], 30.0) == []
+
+
+def test_intruder_new_once_per_vehicle_and_track_from_either_source():
+    eng = RuleEngine(RulesConfig())
+    a = eng.on_payload_alert("v1", 0, {"kind": "intruder_new", "track_id": 4, "alert_id": 1,
+                                       "text": "Intruder #4 confirmed"}, 0.0)
+    assert [f.rule for f in a] == ["intruder_new"]
+    assert eng.on_tracks("v1", 0, [_t(4, 1, 1)], 0.1) == []  # same key
+    assert [f.subject for f in eng.on_tracks("v2", 0, [_t(4, 1, 1)], 0.1)] == ["4"]
+    assert eng.on_tracks("v1", 1, [_t(5, 1, 1, "tentative")], 0.2) == []
+
+
+def test_lost_degraded_and_recovery():
+    eng = RuleEngine(RulesConfig(cooldown_s=0.0, health_timeout_s=2.0))
+    assert eng.on_presence("v", True, 0.0) == []
+    ok = {"discard_fraction": 0.1, "recorder_state": "open", "camera_state": "ok"}
+    assert eng.on_health("v", ok, 0.5) == []
+    bad = eng.on_health("v", {**ok, "recorder_state": "failed"}, 1.0)
+    assert [f.rule for f in bad] == ["payload_degraded"] and "recorder failed" in bad[0].text
+    assert eng.on_health("v", {**ok, "recorder_state": "failed"}, 1.5) == []  # still active
+    assert eng.on_health("v", ok, 2.0) == []  # cleared
+    stale = eng.tick(4.5)
+    assert [f.rule for f in stale] == ["payload_degraded"] and "no health" in stale[0].text
+    lost = eng.on_presence("v", False, 5.0)
+    assert [f.rule for f in lost] == ["payload_lost"]
+    assert eng.on_presence("v", False, 5.1) == []
+    assert eng.on_presence("v", True, 6.0) == [] and eng.on_presence("v", False, 7.0)
+
+
+def test_journal_appends_and_skips_a_cut_last_line(tmp_path):
+    p = tmp_path / "j.jsonl"
+    j = Journal(p)
+    j.write({"record": "alert", "alert_id": 1})
+    j.close()
+    j = Journal(p)  # reopened: appends
+    j.write({"record": "ack", "alert_id": 1})
+    j.close()
+    with open(p, "ab") as f:
+        f.write(b'{"record": "alert", "al')  # power cut mid-write
+    assert read_journal(p) == [{"record": "alert", "alert_id": 1},
+                               {"record": "ack", "alert_id": 1}]
