@@ -47,7 +47,7 @@ def emit(obj: dict) -> None:
 
 
 def main(port: int, vehicle: str, enter_at: int, max_s: float, alerts: int,
-         alert_every_s: float, degraded_after_s: float) -> None:
+         alert_every_s: float, degraded_after_s: float, alert_delay_s: float = 1.0) -> None:
     cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0, lease_ms=2000)
     sensor = Sensor(346, 260, "davis346")
     fcfg = FrameConfig(period_us=100_000)
@@ -58,7 +58,7 @@ def main(port: int, vehicle: str, enter_at: int, max_s: float, alerts: int,
     emit({"event": "ready"})
     t0 = time.monotonic()
     seq, alert_id, extra = 0, 0, 0
-    next_alert = t0 + 1.0
+    next_alert = t0 + alert_delay_s
     announced: set[int] = set()
     try:
         while time.monotonic() - t0 < max_s:
@@ -109,6 +109,7 @@ if __name__ == "__main__":
     ap.add_argument("--alert-every-s", type=float, default=0.2)
     ap.add_argument("--degraded-after-s", type=float, default=0.0,
                     help="report 80 %% discard after this many seconds (0: never)")
+    ap.add_argument("--alert-delay-s", type=float, default=1.0, help="first extra alert after")
     a = ap.parse_args()
     main(a.port, a.vehicle, a.enter_at, a.max_s, a.alerts, a.alert_every_s,
-         a.degraded_after_s)
+         a.degraded_after_s, a.alert_delay_s)
