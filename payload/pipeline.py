@@ -7,6 +7,7 @@
     -> per package: APM filter -> corners (eFAST | Arc*) -> corner tracks
                     -> clustering (APM-kept events + corner tracks)
                     -> detection gate (merge, corner support, persistence) -> detections
+                    -> tracking (Kalman tracker, tracking checker, geolocation) -> tracks
 
 then feeds the time it spent back to the packager and the rate controller (the paper's two
 closed loops). Each package's detections go out as one ``/detections`` message (schema
@@ -31,7 +32,10 @@ from payload.detection import DETECTION_SCHEMA, Detection
 from payload.events import EventBatch, Sensor
 from payload.packaging import Packager
 from payload.rate import RateController, RateMeter
+from payload.records import RecordingInfo
 from payload.stage import StageStats
+from payload.track import Track
+from payload.tracking.stage import TrackingStage
 
 DETECTIONS_TOPIC = "/detections"
 
@@ -44,6 +48,7 @@ class PackageResult:
     rate_hz: float
     busy_ns: int
     detections: list[Detection] = field(default_factory=list)
+    tracks: list[Track] = field(default_factory=list)
     messages: list[tuple[str, str, int, Any]] = field(default_factory=list)
     """``(topic, schema_name, t_us, json_obj)`` records for the log and publishers."""
 
@@ -58,13 +63,15 @@ class Pipeline:
     corner_tracks: CornerTracker
     clustering: EventClusterer
     gate: DetectionGate
+    tracking: TrackingStage
+    _salient: EventBatch | None = None
 
     def stages(self) -> list[Any]:
         return [self.meter, self.control, self.packager, self.apm, self.corners,
                 self.corner_tracks, self.clustering, self.gate]
 
     def stats(self) -> list[StageStats]:
-        return [s.stats for s in self.stages()]
+        return [s.stats for s in self.stages()] + self.tracking.snapshots()
 
     def feed(self, batch: EventBatch) -> list[PackageResult]:
         """One source slice in; zero or more finished packages out."""
@@ -75,18 +82,27 @@ class Pipeline:
     def flush(self) -> list[PackageResult]:
         return [self._process_package(pkg) for pkg in self.packager.flush()]
 
-    def detect(self, pkg: EventBatch) -> list[Detection]:
-        """The detection stages of seed 002 IV-B/C on one package."""
-        salient = self.apm.process(pkg)
+    def detect(self, pkg: EventBatch, trace: dict[str, Any] | None = None) -> list[Detection]:
+        """The detection stages of seed 002 IV-B/C on one package.
+
+        ``trace``, when given, receives every stage's output by stage name (diagnostics).
+        """
+        salient = self._salient = self.apm.process(pkg)
         corners = self.corners.process(salient)
         tracks = self.corner_tracks.process(corners)
         clusters = self.clustering.process(salient, tracks)
-        return self.gate.process(clusters, tracks, pkg.t_end_us)
+        dets = self.gate.process(clusters, tracks, pkg.t_end_us)
+        if trace is not None:
+            trace.update(apm=salient, corners=corners, corner_tracks=tracks,
+                         clustering=clusters, detections=dets)
+        return dets
 
     def _process_package(self, pkg: EventBatch) -> PackageResult:
         t0 = time.perf_counter_ns()
         result = PackageResult(package=pkg, rate_hz=self.meter.rate_hz, busy_ns=0)
         result.detections = self.detect(pkg)
+        assert self._salient is not None
+        result.tracks = self.tracking.process(pkg, self._salient, result.detections)
         result.messages.append((DETECTIONS_TOPIC, DETECTION_SCHEMA, pkg.t_end_us, {
             "t_us": pkg.t_end_us, "detections": [d.to_json() for d in result.detections]}))
         result.busy_ns = time.perf_counter_ns() - t0
@@ -96,7 +112,8 @@ class Pipeline:
         return result
 
 
-def build_pipeline(cfg: PayloadConfig, sensor: Sensor) -> Pipeline:
+def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
+                   info: RecordingInfo | None = None) -> Pipeline:
     realtime = cfg.rate.control and (
         cfg.source.pacing is not Pacing.FAST or cfg.source.kind is SourceKind.CAMERA
     )
@@ -111,4 +128,5 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor) -> Pipeline:
         corner_tracks=CornerTracker(cfg.corner_tracks, sensor),
         clustering=EventClusterer(cfg.clustering, sensor),
         gate=DetectionGate(cfg.detection, sensor),
+        tracking=TrackingStage(cfg, sensor, info),
     )

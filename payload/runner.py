@@ -88,7 +88,7 @@ def run(
     summary = RunSummary(log_path=None, info=source.info)
     try:
         sensor, info = source.sensor, source.info
-        pipeline = build_pipeline(cfg, sensor)
+        pipeline = build_pipeline(cfg, sensor, info)
         if cfg.recorder.enabled:
             log_path = out if out is not None else default_log_path(cfg, info)
             log_path.parent.mkdir(parents=True, exist_ok=True)

@@ -1,0 +1,77 @@
+"""The tracking stage as the pipeline runs it: tracker -> tracking checker -> geolocation.
+
+Once per package: the gate's detections update the Kalman tracker; the checker validates every
+confirmed track against the salient (APM-kept) events in its predicted box and sends failures
+to coasting; confirmed tracks get a ground fix when the recording has a camera model and the
+telemetry covers the package. Telemetry comes with the batches (simulator, files with a
+sidecar) or from the autopilot link (``feed_telemetry``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterable
+
+from payload.config.schema import PayloadConfig
+from payload.detection import Detection
+from payload.events import EventBatch, Sensor
+from payload.geolocation import Geolocator
+from payload.geolocation.telemetry import TelemetryHistory
+from payload.records import RecordingInfo, TelemetrySample
+from payload.stage import StageStats
+from payload.track import Track, TrackStatus
+from payload.tracking.checker import TrackingChecker
+from payload.tracking.tracker import MultiTargetTracker
+
+
+class TrackingStage:
+    name = "tracking"
+
+    def __init__(self, cfg: PayloadConfig, sensor: Sensor, info: RecordingInfo | None) -> None:
+        self.tracker = MultiTargetTracker(cfg.tracking, sensor)
+        self.checker = TrackingChecker(cfg.track_check, sensor)
+        self.history = TelemetryHistory()
+        self.geolocator: Geolocator | None = None
+        if (info is not None and info.camera is not None and info.origin_lat_deg is not None
+                and info.origin_lon_deg is not None):
+            self.geolocator = Geolocator(cfg.geolocation, info.camera,
+                                         (info.origin_lat_deg, info.origin_lon_deg))
+        self.stats = StageStats(self.name)
+
+    def feed_telemetry(self, samples: Iterable[TelemetrySample]) -> None:
+        self.history.extend(samples)
+
+    @property
+    def healthy(self) -> bool:
+        """True when at least one confirmed track passed its last check (track mode)."""
+        return bool(self.checker.healthy_tracks())
+
+    def process(self, pkg: EventBatch, salient: EventBatch,
+                detections: list[Detection]) -> list[Track]:
+        with self.stats.timed() as io:
+            self.history.extend(pkg.telemetry)
+            tracks = self.tracker.process(detections, pkg.t_end_us)
+            report = self.checker.process(salient, [t for t in tracks
+                                                   if t.status is TrackStatus.CONFIRMED])
+            failed = set(report.failed)
+            for tid in failed:
+                self.tracker.coast(tid)
+            if failed:
+                tracks = [dataclasses.replace(t, status=TrackStatus.COASTING)
+                          if t.track_id in failed else t for t in tracks]
+            if self.geolocator is not None and len(self.history):
+                tracks = [self._locate(t) for t in tracks]
+            io[:] = [len(detections), len(tracks)]
+            self.stats.gauges["confirmed"] = sum(t.status is TrackStatus.CONFIRMED for t in tracks)
+            self.stats.gauges["healthy"] = len(self.checker.healthy_tracks())
+        return tracks
+
+    def _locate(self, track: Track) -> Track:
+        if track.status not in (TrackStatus.CONFIRMED, TrackStatus.COASTING):
+            return track
+        assert self.geolocator is not None
+        fix = self.geolocator.locate(track, self.history)
+        return dataclasses.replace(track, geo=fix) if fix is not None else track
+
+    def snapshots(self) -> list[StageStats]:
+        return [self.stats, self.tracker.stats, self.checker.stats]
