@@ -1,29 +1,44 @@
-"""``payload run``: source -> window -> slicing -> pacing -> pipeline -> sinks (MCAP log).
+"""``payload run``: source -> window -> slicing -> pacing -> pipeline -> sinks.
 
-The loop never blocks on a sink: the recorder writes from its own thread behind a bounded
-queue and counts what it drops. Ctrl-C ends the run cleanly with a finalised log.
+Start-up order: open the source and build the pipeline, warm every numba kernel up (and pull
+the source's first slice, which compiles its own kernels), open the MCAP log, then *arm*:
+start zenoh (liveliness token) and the MAVLink camera, and print ``armed``. So the first
+packages and a SIGTERM never wait on compilation.
+
+The loop never blocks on a sink: the recorder and the publishers run their own threads behind
+bounded queues and count what they drop. SIGTERM and SIGINT (Ctrl-C) end the run at the next
+slice: the links close (zenoh's liveliness token disappears) and the log is finalised; a
+second signal interrupts at once (the log is still finalised).
 """
 
 from __future__ import annotations
 
+import itertools
+import signal
+import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import numpy as np
 
 from payload.config import PayloadConfig, config_to_json, config_to_toml
 from payload.errors import RecorderError
+from payload.events import EventBatch
 from payload.pipeline import PackageResult, Pipeline, build_pipeline
 from payload.recording.writer import McapRecorder
 from payload.records import RecordingInfo
 from payload.sinks import Sinks
+from payload.sources.base import Source
 from payload.sources.factory import open_source, window
 from payload.sources.pacing import Pacer
 from payload.sources.slicing import slice_batches
+from payload.track import TrackStatus
+from payload.warmup import warm_up
 
 
 @dataclass
@@ -36,37 +51,51 @@ class RunSummary:
     events_processed: int = 0
     latency_ms: dict[str, float] = field(default_factory=dict)
     detections: int = 0
+    confirmed_tracks: set[int] = field(default_factory=set)
+    geolocated_tracks: set[int] = field(default_factory=set)
     alerts: list[str] = field(default_factory=list)
     truth_samples: int = 0
     telemetry_samples: int = 0
+    mavlink_telemetry_samples: int = 0
     stream_s: float = 0.0
     wall_s: float = 0.0
+    warmup_s: float = 0.0
     interrupted: bool = False
     recorder: dict[str, Any] = field(default_factory=dict)
+    publish: dict[str, Any] = field(default_factory=dict)
     stages: list[dict[str, Any]] = field(default_factory=list)
 
     def to_text(self) -> str:
         rate = self.events / self.wall_s / 1e6 if self.wall_s > 0 else 0.0
         rt = self.stream_s / self.wall_s if self.wall_s > 0 else 0.0
+        tel = f"telemetry {self.telemetry_samples} samples"
+        if self.mavlink_telemetry_samples:
+            tel += f" (+{self.mavlink_telemetry_samples} from the MAVLink link)"
         lines = [
             f"source      {self.info.source_kind} {self.info.sensor_name} "
             f"{self.info.width_px}x{self.info.height_px}, lighting {self.info.lighting.value}, "
             f"motion {self.info.motion.value}",
-            f"processed   {self.events:,} events in {self.batches:,} packages, "
+            f"processed   {self.events:,} events in {self.batches:,} slices, "
             f"{self.stream_s:.2f} s of stream in {self.wall_s:.2f} s wall "
-            f"({rate:.2f} Mev/s, {rt:.1f}x real time)",
-            f"truth       {self.truth_samples} samples, telemetry {self.telemetry_samples} samples",
+            f"({rate:.2f} Mev/s, {rt:.1f}x real time; kernels warmed in {self.warmup_s:.2f} s)",
+            f"truth       {self.truth_samples} samples, {tel}",
             f"packages    {self.packages:,} (closed loop), {self.events_processed:,} events after "
             f"rate control; latency ms {self.latency_ms}",
+            f"detections  {self.detections:,}",
+            f"tracks      {len(self.confirmed_tracks)} confirmed "
+            f"{sorted(self.confirmed_tracks)[:12]}, {len(self.geolocated_tracks)} geolocated",
         ]
-        lines.append(f"detections  {self.detections:,}; alerts {len(self.alerts)}")
+        lines.append(f"alerts      {len(self.alerts)}")
         lines.extend(f"  alert     {a}" for a in self.alerts[:10])
+        if len(self.alerts) > 10:
+            lines.append(f"  ...       {len(self.alerts) - 10} more")
+        lines.extend(f"{k:<11} {v}" for k, v in self.publish.items())
         if self.log_path is not None:
             rec = self.recorder
             lines.append(f"log         {self.log_path} ({rec.get('bytes', 0) / 1e6:.1f} MB, "
                          f"dropped {rec.get('dropped', {})}, state {rec.get('state', '?')})")
         if self.interrupted:
-            lines.append("interrupted by the operator; log finalised")
+            lines.append("stopped by a signal; links closed, log finalised")
         return "\n".join(lines)
 
 
@@ -76,19 +105,156 @@ def default_log_path(cfg: PayloadConfig, info: RecordingInfo) -> Path:
     return Path(cfg.run.out_dir) / name
 
 
+class Delivery:
+    """Everything done with the pipeline's package results, shared by :func:`run` and the
+    publish benchmark: the log, the sinks, health/stats once per ``stats_period_s`` (of
+    stream time, or of wall time when the stream runs slower than real time), the recorder's
+    failure as one immediate alert, and MAVLink telemetry into geolocation when the source
+    brings none of its own."""
+
+    def __init__(self, pipeline: Pipeline, sinks: Sinks, recorder: McapRecorder | None,
+                 pacer: Pacer, stats_period_s: float, summary: RunSummary) -> None:
+        self.pipeline = pipeline
+        self.sinks = sinks
+        self.recorder = recorder
+        self.pacer = pacer
+        self.summary = summary
+        self.latencies_ms: list[float] = []
+        self._period_us = int(stats_period_s * 1e6)
+        self._period_s = stats_period_s
+        self._next_stats_us: int | None = None
+        self._next_stats_wall = time.monotonic() + stats_period_s
+        self._source_telemetry = False
+        self._mav_last_t_us: int | None = None
+
+    def before_feed(self, batch: EventBatch) -> None:
+        """Call before ``pipeline.feed(batch)``."""
+        if self._next_stats_us is None:
+            self._next_stats_us = batch.t_begin_us + self._period_us
+        if batch.telemetry:
+            self._source_telemetry = True
+        elif not self._source_telemetry and self.sinks.mavlink is not None:
+            self._feed_mavlink_telemetry()
+
+    def _feed_mavlink_telemetry(self) -> None:
+        cam = self.sinks.mavlink
+        latest = cam.latest_telemetry()
+        if latest is None or (self._mav_last_t_us is not None
+                              and latest.t_us <= self._mav_last_t_us):
+            return
+        last = self._mav_last_t_us
+        new = [s for s in cam.telemetry_history() if last is None or s.t_us > last]
+        self._mav_last_t_us = latest.t_us
+        self.pipeline.tracking.feed_telemetry(new)
+        self.sinks.on_link_telemetry(new)
+        self.summary.mavlink_telemetry_samples += len(new)
+
+    def deliver(self, results: list[PackageResult]) -> None:
+        s = self.summary
+        for r in results:
+            pkg = r.package
+            due = self.pacer.due_wall(pkg.t_end_us)
+            self.latencies_ms.append(((time.monotonic() - due) if due is not None
+                                      else r.busy_ns / 1e9) * 1e3)
+            s.packages += 1
+            s.events_processed += len(pkg)
+            s.detections += len(r.detections)
+            for tr in r.tracks:
+                if tr.status is TrackStatus.CONFIRMED:
+                    s.confirmed_tracks.add(tr.track_id)
+                    if tr.geo is not None:
+                        s.geolocated_tracks.add(tr.track_id)
+            rec = self.recorder
+            if rec is not None:
+                rec.write_batch(pkg)
+                for topic, schema, t_us, obj in r.messages:
+                    rec.write_json(topic, schema, t_us, obj)
+                failure = rec.poll_failure()
+                if failure is not None:
+                    self.sinks.on_recorder_failure(pkg.t_end_us, failure)
+            self.sinks.on_package(pkg, r.detections, r.tracks, pkg.telemetry)
+            now = time.monotonic()
+            assert self._next_stats_us is not None
+            if pkg.t_end_us >= self._next_stats_us or now >= self._next_stats_wall:
+                self.periodic(pkg.t_end_us)
+                self._next_stats_us = max(self._next_stats_us + self._period_us,
+                                          pkg.t_end_us)
+                self._next_stats_wall = now + self._period_s
+
+    def periodic(self, t_us: int) -> None:
+        """Stage counters to the log, health to every sink."""
+        snaps = self.snapshots()
+        if self.recorder is not None:
+            snaps.append(self.recorder.stats.snapshot())
+            self.recorder.write_stats(snaps, time.time(), t_us=t_us)
+        self.sinks.on_health(t_us, self.pipeline.meter.rate_hz, self.pipeline.control.discard,
+                             snaps)
+
+    def snapshots(self) -> list[dict[str, Any]]:
+        snaps = [st.snapshot() for st in self.pipeline.stats()]
+        snaps.append({"stage": "loop", "lag_s": round(self.pacer.lag_s, 4),
+                      "max_lag_s": round(self.pacer.max_lag_s, 4),
+                      "package_latency_ms": _percentiles(self.latencies_ms[-1000:])})
+        return snaps + self.sinks.snapshots()
+
+
+class _StopSignalError(Exception):
+    """A second SIGTERM/SIGINT: leave the loop now."""
+
+
+class _Signals:
+    """SIGTERM/SIGINT -> ``stop`` flag (checked per slice); a second one raises."""
+
+    def __init__(self) -> None:
+        self.stop = threading.Event()
+        self._prev: dict[int, Any] = {}
+
+    def _handler(self, signum: int, frame: FrameType | None) -> None:
+        if self.stop.is_set():
+            raise _StopSignalError(signal.Signals(signum).name)
+        self.stop.set()
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGTERM, signal.SIGINT):
+                self._prev[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, prev in self._prev.items():
+            signal.signal(sig, prev)
+
+
 def run(
     cfg: PayloadConfig,
     out: Path | None = None,
     echo: Callable[[str], None] = lambda s: None,
+    source: Source | None = None,
 ) -> RunSummary:
-    """Run the payload on ``cfg``'s source until it ends, ``run.duration_s`` or Ctrl-C."""
-    source = open_source(cfg)
+    """Run the payload on ``cfg``'s source (or ``source``) until it ends, ``run.duration_s``
+    or SIGTERM/SIGINT."""
+    with _Signals() as signals:
+        return _run(cfg, out, echo, source if source is not None else open_source(cfg),
+                    signals)
+
+
+def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], source: Source,
+         signals: _Signals) -> RunSummary:
     recorder = None
     sinks: Sinks | None = None
     summary = RunSummary(log_path=None, info=source.info)
     try:
         sensor, info = source.sensor, source.info
         pipeline = build_pipeline(cfg, sensor, info)
+        summary.warmup_s = warm_up(cfg, sensor)["warmup_s"]
+        stream: Iterator[EventBatch] = window(iter(source), cfg.source.start_us,
+                                              int(cfg.run.duration_s * 1e6),
+                                              cfg.source.max_events)
+        stream = slice_batches(stream, cfg.source.slice_mode, cfg.source.slice_span_us,
+                               cfg.source.slice_count)
+        first = next(stream, None)  # compiles the source's own kernels before arming
+        if first is not None:
+            stream = itertools.chain([first], stream)
         if cfg.recorder.enabled:
             log_path = out if out is not None else default_log_path(cfg, info)
             log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -96,63 +262,38 @@ def run(
                                     config_toml(cfg), config_to_json(cfg))
             summary.log_path = log_path
             echo(f"logging to {log_path}")
+        if signals.stop.is_set():  # stopped while warming up: never arm
+            summary.interrupted = True
+            return summary
         sinks = Sinks(cfg, sensor, info, recorder, config_to_json(cfg), echo)
         sinks.start()
-        stream = window(iter(source), cfg.source.start_us, int(cfg.run.duration_s * 1e6),
-                        cfg.source.max_events)
-        stream = slice_batches(stream, cfg.source.slice_mode, cfg.source.slice_span_us,
-                               cfg.source.slice_count)
+        echo(f"armed (kernels warmed in {summary.warmup_s:.2f} s)")
         pacer = Pacer(cfg.source.pacing, cfg.source.speed)
-        period_us = int(cfg.recorder.stats_period_s * 1e6)
-        next_stats_us: int | None = None
+        delivery = Delivery(pipeline, sinks, recorder, pacer, cfg.recorder.stats_period_s,
+                            summary)
         t_first: int | None = None
-        latencies_ms: list[float] = []
-
-        def sink(results: list[PackageResult]) -> None:
-            nonlocal next_stats_us
-            for r in results:
-                pkg = r.package
-                due = pacer.due_wall(pkg.t_end_us)
-                latencies_ms.append(((time.monotonic() - due) if due is not None
-                                     else r.busy_ns / 1e9) * 1e3)
-                summary.packages += 1
-                summary.events_processed += len(pkg)
-                detections = getattr(r, "detections", ())
-                tracks = getattr(r, "tracks", ())
-                summary.detections += len(detections)
-                if recorder is not None:
-                    recorder.write_batch(pkg)
-                    for topic, schema, t_us, obj in r.messages:
-                        recorder.write_json(topic, schema, t_us, obj)
-                sinks.on_package(pkg, detections, tracks, pkg.telemetry)
-                assert next_stats_us is not None
-                if pkg.t_end_us >= next_stats_us:
-                    snaps = _snapshots(pipeline, pacer, latencies_ms) + sinks.snapshots()
-                    if recorder is not None:
-                        snaps.append(recorder.stats.snapshot())
-                        recorder.write_stats(snaps, time.time(), t_us=pkg.t_end_us)
-                    sinks.on_health(pkg.t_end_us, pipeline.meter.rate_hz,
-                                    pipeline.control.discard, snaps)
-                    next_stats_us += period_us
-
         wall0 = time.perf_counter()
         try:
             for batch in pacer.pace(stream):
                 if t_first is None:
                     t_first = batch.t_begin_us
-                    next_stats_us = t_first + period_us
                 summary.batches += 1
                 summary.events += len(batch)
                 summary.truth_samples += len(batch.truth)
                 summary.telemetry_samples += len(batch.telemetry)
                 summary.stream_s = (batch.t_end_us - t_first) / 1e6
-                sink(pipeline.feed(batch))
-            sink(pipeline.flush())
-        except KeyboardInterrupt:
+                delivery.before_feed(batch)
+                delivery.deliver(pipeline.feed(batch))
+                if signals.stop.is_set():
+                    summary.interrupted = True
+                    break
+            else:
+                delivery.deliver(pipeline.flush())
+        except (KeyboardInterrupt, _StopSignalError):
             summary.interrupted = True
         summary.wall_s = time.perf_counter() - wall0
-        summary.stages = _snapshots(pipeline, pacer, latencies_ms) + sinks.snapshots()
-        summary.latency_ms = _percentiles(latencies_ms)
+        summary.stages = delivery.snapshots()
+        summary.latency_ms = _percentiles(delivery.latencies_ms)
         summary.alerts = [a.text for a in sinks.alerts_sent]
         if recorder is not None and t_first is not None:
             recorder.write_stats(summary.stages, time.time(),
@@ -161,6 +302,7 @@ def run(
         source.close()
         if sinks is not None:
             sinks.close()
+            summary.publish = sinks.summary()
         if recorder is not None:
             recorder.close()
             summary.recorder = _recorder_status(recorder)
@@ -171,7 +313,7 @@ def run(
 
 def _recorder_status(recorder: McapRecorder) -> dict[str, Any]:
     snap = recorder.stats.snapshot()
-    size = recorder.path.stat().st_size if recorder.path.exists() else 0
+    size = sum(p.stat().st_size for p in (recorder.paths or [recorder.path]) if p.exists())
     return {"state": recorder.state.value, "error": recorder.error, "bytes": size,
             "events_in": snap["events_in"], "dropped": snap["dropped"]}
 
@@ -184,16 +326,8 @@ def _percentiles(values: list[float]) -> dict[str, float]:
         "max": round(float(arr.max()), 3)}
 
 
-def _snapshots(pipeline: Pipeline, pacer: Pacer, latencies_ms: list[float]) -> list[dict[str, Any]]:
-    snaps = [s.snapshot() for s in pipeline.stats()]
-    snaps.append({"stage": "loop", "lag_s": round(pacer.lag_s, 4),
-                  "max_lag_s": round(pacer.max_lag_s, 4),
-                  "package_latency_ms": _percentiles(latencies_ms[-1000:])})
-    return snaps
-
-
 def config_toml(cfg: PayloadConfig) -> str:
     return config_to_toml(cfg)
 
 
-__all__ = ["RecorderError", "RunSummary", "default_log_path", "run"]
+__all__ = ["Delivery", "RecorderError", "RunSummary", "default_log_path", "run"]

@@ -3,6 +3,11 @@ frames and alert rules. Every sink is fed from the processing loop through calls
 enqueue (each sink has its own thread and bounded queue and counts what it drops), so a slow
 radio or disk never stalls detection. A sink that raises is counted, disabled and reported in
 health as degraded; detection and the other sinks go on.
+
+A recorder that stops (disk full) is reported at once as one PAYLOAD_DEGRADED alert
+(:meth:`Sinks.on_recorder_failure`); detection and publishing go on. MAVLink traffic in and
+out is logged on ``/mavlink/in`` and ``/mavlink/out``; telemetry that comes over the MAVLink
+link (``on_link_telemetry``) on ``/vehicle/location``.
 """
 
 from __future__ import annotations
@@ -30,6 +35,8 @@ TRACKS_TOPIC = "/tracks"
 TRACKS_SCHEMA = "uas_payload.TrackList"
 HEALTH_TOPIC = "/health"
 HEALTH_SCHEMA = "uas_payload.Health"
+MAVLINK_SCHEMA = "uas_payload.MavlinkMessage"
+VEHICLE_LOCATION_TOPIC = "/vehicle/location"
 
 
 class Sinks:
@@ -58,13 +65,16 @@ class Sinks:
         self.zenoh: Any = None
         self.mavlink: Any = None
         self._failed: dict[str, str] = {}
+        self._last_t_us = 0  # stream time of the latest package (MAVLink log records)
 
     def start(self) -> None:
         """Open the links (errors here are configuration errors: raised, run not started)."""
         if self.cfg.zenoh.enabled:
             from payload.publish.zenoh_pub import ZenohPublisher
 
-            self.zenoh = ZenohPublisher(self.cfg.zenoh, self.cfg.run.vehicle)
+            # the runner owns SIGTERM (stop, then close everything in order)
+            self.zenoh = ZenohPublisher(self.cfg.zenoh, self.cfg.run.vehicle,
+                                        handle_sigterm=False)
             self.zenoh.set_config_json(self._config_json)
             self.echo(f"zenoh: publishing on {', '.join(self.cfg.zenoh.listen) or 'peers'} "
                       f"under {self.cfg.zenoh.key_prefix}/{self.cfg.run.vehicle}/payload/*")
@@ -79,17 +89,16 @@ class Sinks:
                 rec = self.recorder
 
                 def log_mavlink(direction: str, msg: dict[str, Any]) -> None:
-                    rec.write_json(f"/mavlink/{direction}", "uas_payload.MavlinkMessage",
-                                   rec_t_us(), msg)
-
-                def rec_t_us() -> int:
-                    return self._last_t_us
+                    # runs on the MAVLink thread; the recorder's queue is thread-safe
+                    rec.write_json(f"/mavlink/{direction}", MAVLINK_SCHEMA, self._last_t_us,
+                                   msg)
 
                 self.mavlink.on_message = log_mavlink
             self.mavlink.start()
-            self.echo(f"mavlink: camera component on {self.cfg.mavlink.connection}")
-
-    _last_t_us = 0
+            sys_id = self.cfg.mavlink.system_id
+            self.echo(f"mavlink: camera component {self.cfg.mavlink.component_id} on "
+                      f"{self.cfg.mavlink.connection}, system id "
+                      f"{sys_id if sys_id else 'learnt from the autopilot heartbeat'}")
 
     # -- per slice / package ----------------------------------------------------------------
 
@@ -117,7 +126,7 @@ class Sinks:
                                        {"t_us": t_us, "tracks": [tr.to_json() for tr in tracks]})
                     if hasattr(rec, "write_location"):
                         for s in telemetry:
-                            rec.write_location("/vehicle/location", s.t_us, s.lat_deg,
+                            rec.write_location(VEHICLE_LOCATION_TOPIC, s.t_us, s.lat_deg,
                                                s.lon_deg, s.alt_m, None)
                         for tr in tracks:
                             if tr.geo is not None and tr.status is TrackStatus.CONFIRMED:
@@ -139,6 +148,26 @@ class Sinks:
             if self.mavlink is not None:
                 self._guard("mavlink", lambda: self.mavlink.update(list(tracks), t_us))
             self._emit(self.rules.on_tracks(t_us, tracks))
+
+    def on_link_telemetry(self, samples: Sequence[TelemetrySample]) -> None:
+        """Telemetry received from the autopilot (the source had none): to the map channel."""
+        rec = self.recorder
+        if rec is None or not samples:
+            return
+
+        def log() -> None:
+            for s in samples:
+                rec.write_location(VEHICLE_LOCATION_TOPIC, s.t_us, s.lat_deg, s.lon_deg,
+                                   s.alt_m, None)
+        self._guard("recorder", log)
+
+    def on_recorder_failure(self, t_us: int, error: str) -> None:
+        """The recorder stopped (e.g. disk full): one PAYLOAD_DEGRADED alert now, everywhere
+        (the health reports that follow add no second one)."""
+        self.echo(f"WARNING: logging stopped: {error}")
+        alert = self.rules.degraded_now("recorder", t_us, f"logging stopped ({error})")
+        if alert is not None:
+            self._emit_one(alert)
 
     def _frame_out(self, frame: Any, detections: Sequence[Detection], tracks: Sequence[Track],
                    truth: tuple[Any, ...]) -> None:
@@ -173,7 +202,8 @@ class Sinks:
             self._guard("zenoh", lambda: self.zenoh.set_status(
                 json.loads(json.dumps({"t_us": t_us, **health.to_json()}, default=str))))
         if self.mavlink is not None:
-            degraded = discard_fraction > self.cfg.alerts.discard_degraded or rec_state == "failed"
+            degraded = (discard_fraction > self.cfg.alerts.discard_degraded
+                        or rec_state == "failed" or bool(self.rules.degraded))
             self._guard("mavlink", lambda: self.mavlink.set_health(
                 {"degraded": degraded, "disk_full": rec_state == "failed"}))
         self._emit(self.rules.on_health(health))
@@ -202,7 +232,31 @@ class Sinks:
         if self.zenoh is not None:
             out.append(self.zenoh.stats.snapshot())
         if self.mavlink is not None:
-            out.append(self.mavlink.stats.snapshot())
+            out.append(self.mavlink.snapshot())
+        return out
+
+    def summary(self) -> dict[str, str]:
+        """One line per link for the run summary: what was sent, dropped, how fast."""
+        out: dict[str, str] = {}
+        if self.zenoh is not None:
+            st = self.zenoh.stats
+            sent = {k[5:]: int(v) for k, v in st.gauges.items() if k.startswith("sent_")}
+            out["zenoh"] = (f"sent {sent} on {', '.join(self.cfg.zenoh.listen) or 'peers'}; "
+                            f"dropped {dict(st.dropped)}")
+        if self.mavlink is not None:
+            cam = self.mavlink
+            snap = cam.snapshot()
+            lat = sorted(cam.send_latencies_s())
+            p50 = f"{lat[len(lat) // 2] * 1e3:.1f}" if lat else "-"
+            p99 = f"{lat[min(len(lat) - 1, int(len(lat) * 0.99))] * 1e3:.1f}" if lat else "-"
+            out["mavlink"] = (f"system {cam.system_id or '?'} component "
+                              f"{self.cfg.mavlink.component_id} on {self.cfg.mavlink.connection}:"
+                              f" {cam.msgs_out} messages out, {cam.msgs_in} in, "
+                              f"telemetry {snap['gauges'].get('telemetry_samples', 0):.0f} "
+                              f"samples; update-to-send ms p50 {p50} p99 {p99}; "
+                              f"dropped {snap['dropped']}")
+        if self._failed:
+            out["failed"] = str(self._failed)
         return out
 
     def close(self) -> None:

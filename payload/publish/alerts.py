@@ -155,6 +155,18 @@ class AlertRules:
                                        f"Payload recovered: {name} ok"))
         return out
 
+    def degraded_now(self, name: str, t_us: int, detail: str) -> Alert | None:
+        """Announce condition ``name`` degraded at once, without ``hold_us``: for facts, not
+        measurements (the recorder reporting a refused write). Health reports of the same
+        state afterwards add nothing; ``None`` if it is already announced."""
+        c = self._conditions[name]
+        if c.announced:
+            return None
+        c.raw, c.raw_since_us = True, int(t_us)
+        c.announced, c.last_announce_us = True, int(t_us)
+        return self._alert(t_us, AlertKind.PAYLOAD_DEGRADED, c.severity,
+                           f"Payload degraded: {detail}")
+
     @property
     def degraded(self) -> list[str]:
         """Names of the conditions currently announced as degraded."""
