@@ -329,6 +329,23 @@ class ScoringConfig:
 
 
 @dataclass(frozen=True)
+class EvaluationConfig:
+    """Offline evaluation beyond detection counts (``payload.evaluation``, docs/evaluation/)."""
+
+    track_max_lag_us: int = param(50_000, lo=0, hi=10_000_000,
+                                  doc="a track list older than this at a truth time counts as no "
+                                      "output: 5 packages of 10 ms, tracks are logged per package")
+    mot_min_iou: float = param(0.3, lo=0.01, hi=1.0,
+                               doc="MOTA/IDF1 match threshold; same loose IoU as detection scoring "
+                                   "since event boxes hug moving contours")
+    error_bound_m: float = param(1.0, lo=0.01, hi=100.0,
+                                 doc="seed 000's 'tracking accuracy under a physical bound': a "
+                                     "geolocated track within 1 m (a person's stride) is accurate")
+    pr_steps: int = param(20, lo=2, hi=200,
+                          doc="detection-score thresholds of the precision-recall curve (0..1)")
+
+
+@dataclass(frozen=True)
 class ApmConfig:
     """Attention priority map filter (seed 002 IV-B); docs/detection.md states the model.
 
@@ -727,6 +744,7 @@ class PayloadConfig:
     clustering: ClusterConfig = section(ClusterConfig)
     detection: DetectionGateConfig = section(DetectionGateConfig)
     scoring: ScoringConfig = section(ScoringConfig)
+    evaluation: EvaluationConfig = section(EvaluationConfig)
     camera: CameraConfig = section(CameraConfig)
     tracking: TrackingConfig = section(TrackingConfig)
     track_check: TrackCheckConfig = section(TrackCheckConfig)

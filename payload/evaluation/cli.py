@@ -1,0 +1,76 @@
+"""``payload score LOG [LOG...] [--json] [--truth FILE] [--plots DIR] [--progress]``.
+
+Per lighting condition and per motion level: detection precision / recall / accuracy / F1 and
+the confusion matrix, MOTA / IDF1, localisation errors (px, m), time to first detection,
+false alerts per hour. Exit 0 when every log was read (a damaged log is scored up to the
+damage, with a warning), 2 when a log cannot be read at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from payload.errors import PayloadError
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("logs", nargs="+", type=Path, help="MCAP logs written by 'payload run'")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.add_argument("--rows", action="store_true", help="with --json: per-window detection rows")
+    p.add_argument("--truth", type=Path, default=None, metavar="FILE",
+                   help="ground truth for recorded data (CSV / JSON / Prophesee _bbox.npy, "
+                        "docs/evaluation/ground_truth.md); replaces the logs' own /truth")
+    p.add_argument("--plots", type=Path, default=None, metavar="DIR",
+                   help="write PNG plots (PR curve, per-condition bars, error histograms, "
+                        "event frame with tracks and truth) into DIR")
+    p.add_argument("--progress", action="store_true",
+                   help="progress bars on stderr even when it is not a terminal")
+
+
+def parse_args(argv: Sequence[str] | None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="payload score", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return p.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    from payload.evaluation.logdata import load_log, progress_default
+    from payload.evaluation.metrics import evaluate_log, pool
+    from payload.evaluation.report import format_summary, to_json
+
+    if args.truth is not None and len(args.logs) > 1:
+        print("payload score: --truth annotates one recording: give one log", file=sys.stderr)
+        return 2
+    show = args.progress or progress_default()
+    evals = []
+    datas = []
+    for path in args.logs:
+        try:
+            data = load_log(path, args.truth, progress=show)
+        except (PayloadError, OSError) as exc:
+            print(f"payload score: {exc}", file=sys.stderr)
+            return 2
+        datas.append(data)
+        evals.append(evaluate_log(data))
+    groups = pool(evals)
+    if args.json:
+        print(json.dumps(to_json(groups, evals, rows=args.rows), indent=1))
+    else:
+        print(format_summary(groups, evals))
+    for e in evals:
+        for w in e.warnings:
+            print(f"payload score: warning: {e.path}: {w}", file=sys.stderr)
+    if args.plots is not None:
+        from payload.evaluation.plots import write_plots
+
+        for f in write_plots(args.plots, groups, datas):
+            print(f"wrote {f}", file=sys.stderr)
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run(parse_args(argv))
