@@ -12,6 +12,8 @@ MAVLink to independent peers on loopback.
 - run B (subprocess, SIGKILL): the liveliness token vanishes when the payload is killed.
 - run C (in process): a source without telemetry; the autopilot stand-in sends position and
   attitude over MAVLink and the tracks are geolocated where the simulator's targets are.
+- run D (in process, root only): the log's disk (a 1 MiB tmpfs) fills: one PAYLOAD_DEGRADED
+  alert at once, detection and zenoh publishing go on.
 
 Loopback only, free ports, every wait bounded.
 """
@@ -37,6 +39,7 @@ from payload.events import EventBatch, Sensor
 from payload.records import RecordingInfo, TruthSample
 from tests.publish._procs import LineReader, free_port, start_listener
 from tests.publish.mavlink_helpers import free_udp_port, wait_for
+from tests.recording.test_full_disk import small_disk  # noqa: F401 (fixture)
 
 mavsdk = pytest.importorskip("mavsdk")
 from mavsdk.plugins.mavlink_direct import MavlinkDirect, MavlinkMessage  # noqa: E402
@@ -347,3 +350,22 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     assert errors
     errors.sort()
     assert errors[len(errors) // 2] < 3.0, errors[len(errors) // 2]  # median within 3 m
+
+
+def test_full_disk_gives_one_degraded_alert_and_publishing_goes_on(
+        small_disk: Path) -> None:  # noqa: F811
+    from payload.runner import run
+
+    cfg = load_config(CONFIG, ["run.duration_s=2.0", "recorder.chunk_size_bytes=65536",
+                               f'zenoh.listen=["tcp/127.0.0.1:{free_port()}"]',
+                               "mavlink.enabled=false", "frames.enabled=false"])
+    summary = run(cfg, small_disk / "run.mcap")
+    assert summary.recorder["state"] == "failed"
+    degraded = [a for a in summary.alerts if a.startswith("Payload degraded")]
+    assert len(degraded) == 1 and "logging stopped" in degraded[0], summary.alerts
+    assert "No space left" in degraded[0]
+    assert summary.stream_s == pytest.approx(2.0, abs=0.05)  # detection went on to the end
+    assert summary.detections > 0
+    zenoh = next(s for s in summary.stages if s["stage"] == "zenoh")
+    assert zenoh["gauges"]["sent_alerts"] >= 1  # the degraded alert went out too
+    assert zenoh["gauges"]["sent_tracks"] > 0 and zenoh["gauges"]["sent_health"] >= 1
