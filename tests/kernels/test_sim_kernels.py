@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -298,3 +299,109 @@ def test_counting_sort_is_a_stable_sort(seed: int, n: int, span: int) -> None:
     order = np.argsort(t, kind="stable")
     for got, src in zip(out, (t, x, y, p, lab), strict=True):
         np.testing.assert_array_equal(got, src[order])
+
+
+# -- regions of interest: spans, masks, the vectorised log ------------------------------------
+def random_spans(rng: np.random.Generator, n_pix: int) -> np.ndarray:
+    """Ascending disjoint ``[i0, i1)`` runs, some crossing rows, some empty of neighbours."""
+    cuts = np.unique(rng.integers(0, n_pix + 1, 10))
+    pairs = [(int(a), int(b)) for a, b in itertools.pairwise(cuts) if b > a]
+    keep = [p for p in pairs if rng.random() < 0.6] or pairs[:1]
+    return np.array(keep, np.int64).reshape(-1, 2)
+
+
+def in_spans(spans: np.ndarray, n_pix: int) -> np.ndarray:
+    sel = np.zeros(n_pix, bool)
+    for a, b in spans:
+        sel[a:b] = True
+    return sel
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_render_ground_spans_renders_only_its_spans(seed: int) -> None:
+    M, C = camera(seed)
+    tex = tex16(seed)
+    rng = np.random.default_rng(seed + 3)
+    lights = np.column_stack([rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2),
+                              rng.uniform(0.5, 3, 2), rng.uniform(0, 0.5, 2)])
+    spans = random_spans(rng, W * H)
+    inten = np.full(W * H, -1.0, np.float32)
+    illum = np.full(W * H, -1.0, np.float32)
+    label = np.full(W * H, 7, np.int32)
+    K.render_ground_spans(M, C, tex, 0.3, lights, 2, 0.2, 0.7, W, spans, len(spans), inten,
+                          illum, label)
+    ri, re = ref_render_ground(M, C, tex, 0.3, lights, 0.2, 0.7)
+    sel = in_spans(spans, W * H)
+    np.testing.assert_allclose(inten[sel], ri[sel], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(illum[sel], re[sel], rtol=1e-5)
+    assert (label[sel] == 0).all()
+    assert (inten[~sel] == -1).all() and (illum[~sel] == -1).all() and (label[~sel] == 7).all()
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_dvs_spans_is_dvs_step_on_its_pixels_and_leaves_the_rest(seed: int) -> None:
+    f = np.float32
+    whole, part = dvs_state(seed), dvs_state(seed)
+    spans = random_spans(np.random.default_rng(seed), W * H)
+    sel = in_spans(spans, W * H)
+
+    def bufs():
+        return [np.empty(4000, np.int64), np.empty(4000, np.int16), np.empty(4000, np.int16),
+                np.empty(4000, np.uint8), np.empty(4000, np.int32)]
+
+    args = (f(5e-4), f(2000.0), f(20.0), 300, 1000, 2500, W)
+    b1, b2 = bufs(), bufs()
+    _, n1 = K.dvs_step(*whole.values(), *args, 0, *b1, 0)
+    nxt, n2 = K.dvs_spans(*part.values(), *args, spans, len(spans), 0, *b2, 0)
+    assert nxt == W * H
+    pix1 = b1[2][:n1].astype(int) * W + b1[1][:n1]
+    keep = sel[pix1]
+    assert n2 == keep.sum() and n2 > 0
+    for got, full in zip(b2, b1, strict=True):
+        np.testing.assert_array_equal(got[:n2], full[:n1][keep])
+    fresh = dvs_state(seed)
+    for k in ("lp", "mem", "ref", "last_t"):
+        np.testing.assert_array_equal(part[k][sel], whole[k][sel])
+        np.testing.assert_array_equal(part[k][~sel], fresh[k][~sel])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_mark_rects_and_mask_spans(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(0, 5))
+    x0 = rng.integers(0, W, n)
+    y0 = rng.integers(0, H, n)
+    rects = np.column_stack([x0, y0, x0 + rng.integers(0, W, n), y0 + rng.integers(0, H, n)])
+    rects[:, 2] = np.minimum(rects[:, 2], W)
+    rects[:, 3] = np.minimum(rects[:, 3], H)
+    rects = rects.astype(np.int64).reshape(-1, 4)
+    mask = np.zeros(W * H, np.uint8)
+    K.mark_rects(mask, rects, n, W)
+    ref = np.zeros((H, W), np.uint8)
+    for a, b, c, d in rects:
+        ref[b:d, a:c] = 1
+    np.testing.assert_array_equal(mask, ref.ravel())
+    on = np.empty((W * H // 2 + 1, 2), np.int64)
+    off = np.empty_like(on)
+    n_on, n_off = K.mask_spans(mask, on, off)
+    np.testing.assert_array_equal(in_spans(on[:n_on], W * H), mask == 1)
+    np.testing.assert_array_equal(in_spans(off[:n_off], W * H), mask == 0)
+    runs = sorted([tuple(r) for r in on[:n_on]] + [tuple(r) for r in off[:n_off]])
+    assert runs[0][0] == 0 and runs[-1][1] == W * H
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(runs))  # tiling
+    labels = np.arange(W * H, dtype=np.int32)
+    dst = np.full(W * H, -5, np.int32)
+    K.copy_spans(labels, dst, on, n_on)
+    np.testing.assert_array_equal(dst, np.where(mask == 1, labels, -5))
+
+
+def test_log_f32_matches_numpy() -> None:
+    from payload.sources.sim._dvs_kernels import log_f32
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.exp(rng.uniform(-12, 3, 3000)), [1.0, 2.0, 0.5, 5e-4, 1.4142135]])
+    x = x.astype(np.float32)
+    out = np.empty_like(x)
+    log_f32(x, out, len(x), np.empty(len(x), np.int32), np.empty(len(x), np.float32))
+    np.testing.assert_allclose(out, np.log(x.astype(np.float64)), rtol=0, atol=2e-6)

@@ -263,3 +263,36 @@ def test_camera_geometry_known_answers() -> None:
     assert depth > 0
     up = cam.ground_point(cam.rot_world_cam(0.0, 0.0, math.pi / 2), C, 173.0, 0.0)
     assert up[0] > C[0] + 7 and abs(up[1] - C[1]) < 1e-6
+
+
+def test_fine_substeps_in_the_region_of_interest_keep_the_stream_statistics() -> None:
+    """Sub-stepping only where things move gives the same rates as fine steps everywhere."""
+    cfg = SimConfig(duration_s=0.2, ground_tile_px=1024)  # default scene: a car in view
+    src = SimSource(cfg)
+    _, ev, lab = _run_source(src)
+    assert src.steps > src.frames  # the car / legs / crowns did ask for sub-steps
+
+    uniform = SimSource(cfg)
+    plan = uniform.planner.plan
+
+    def fine_everywhere(t_us: int, guess_us: int) -> tuple[int, int]:
+        dt, n_sub = plan(t_us, guess_us)
+        return max(dt // n_sub, cfg.min_step_us), 1
+
+    uniform.planner.plan = fine_everywhere  # type: ignore[method-assign]
+    _, ev_u, lab_u = _run_source(uniform)
+    assert uniform.steps == uniform.frames
+    for sel, sel_u, tol in (((lab == 0), (lab_u == 0), 0.1), ((lab > 0), (lab_u > 0), 0.1),
+                            ((lab <= -1000), (lab_u <= -1000), 0.1),
+                            ((lab == -1), (lab_u == -1), 0.15)):
+        a, b = int(sel.sum()), int(sel_u.sum())
+        assert b > 500 and abs(a - b) <= tol * b, (a, b)
+    assert abs(ev["p"].mean() - ev_u["p"].mean()) < 0.02
+
+
+def _run_source(src: SimSource) -> tuple[list, np.ndarray, np.ndarray]:
+    batches, labels = [], []
+    for b, lab in src.iter_labelled():
+        batches.append(b)
+        labels.append(lab)
+    return batches, np.concatenate([b.events for b in batches]), np.concatenate(labels)

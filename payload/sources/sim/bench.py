@@ -39,7 +39,7 @@ def bench_condition(name: str, seconds: float, base: SimConfig | None = None) ->
         n += len(batch)
     wall = time.perf_counter() - t0
     sim_s = cfg.duration_s - first.t_end_us * 1e-6
-    steps = max(src.steps - 1, 1)
+    frames = max(src.frames - 1, 1)  # whole-frame renders (coarse steps)
     return {
         "condition": name,
         "resolution": f"{cfg.width_px}x{cfg.height_px}",
@@ -47,8 +47,9 @@ def bench_condition(name: str, seconds: float, base: SimConfig | None = None) ->
         "stream_Mev_per_s": n / sim_s / 1e6,
         "gen_Mev_per_s": n / wall / 1e6,
         "realtime_factor": sim_s / wall,
-        "renders_per_s": steps / sim_s,
-        "ns_per_px_render": wall / steps / (cfg.width_px * cfg.height_px) * 1e9,
+        "renders_per_s": frames / sim_s,
+        "batches_per_s": max(src.steps - 1, 1) / sim_s,
+        "ns_per_px_render": wall / frames / (cfg.width_px * cfg.height_px) * 1e9,
         "setup_s": t0 - t_setup,
     }
 

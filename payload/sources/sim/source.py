@@ -1,16 +1,20 @@
 """``SimSource``: a simulated flight as an event stream with ground truth.
 
-Each step renders the scene at the step's end time (linear intensity per pixel), runs the
-DVS pixel model from the previous render to this one (events interpolated in between), adds
-shot noise and hot pixels, and sorts the step's events by time. One step is one batch, so
-batches tile stream time without gaps, with a natural span of ``min_step_us..max_step_us``
-chosen so that image motion per step stays below ``max_step_px`` and flicker is resolved.
+Each coarse step (image motion of the ground <= ``max_step_px``) is cut into sub-steps for
+what moves faster (``planner.StepPlanner``). The region of interest (image boxes of every
+part and light pool over the step) is rendered at each sub-step's end (linear intensity per
+pixel) and its pixels run the DVS model from render to render (events interpolated in
+between); the rest of the frame is rendered once, at the coarse step's end, and stepped
+once. Shot noise and hot pixels are added over the coarse step, its events sorted by time
+and cut at the sub-step boundaries: one sub-step is one batch, so batches tile stream time
+without gaps, with a natural span of ``min_step_us..max_step_us``.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Iterator
+from dataclasses import dataclass
 from typing import cast
 
 import numpy as np
@@ -21,6 +25,7 @@ from payload.events import EVENT_DTYPE, EventBatch, Sensor
 from payload.records import RecordingInfo, TelemetrySample, TruthSample
 from payload.sources.sim import _kernels as K
 from payload.sources.sim.camera import PinholeCamera, enu_to_latlon
+from payload.sources.sim.planner import StepPlanner, light_rects
 from payload.sources.sim.scene import Scene, truth_boxes
 from payload.sources.sim.texture import make_ground, mip_level
 from payload.sources.sim.trajectory import Pose, Trajectory
@@ -28,7 +33,6 @@ from payload.sources.sim.trajectory import Pose, Trajectory
 LABEL_NOISE = -1
 LABEL_BACKGROUND = 0
 _ILLUM_REF = 0.3  # mid-grey ground in daylight: the reference of cutoff_day_hz
-_FLICKER_SAMPLES = 8  # render steps per flicker (and vibration) period
 _PREROLL_US = 40_000  # simulated before t = 0 and discarded
 
 
@@ -60,11 +64,10 @@ class SimSource:
                    "n_people": cfg.n_people, "n_vehicles": cfg.n_vehicles,
                    "n_distractors": cfg.n_distractors,
                    "labels": "-1 noise, 0 background, k>0 target id, -(1000+j) distractor j"})
-        self.steps = 0
+        self.steps = 0  # batches (sub-steps) of the last run
+        self.frames = 0  # coarse steps (whole-frame renders) of the last run
         self._poses: dict[int, Pose] = {}
-        w, h = cfg.width_px, cfg.height_px
-        self._probe_px = np.array([[0.0, 0.0, 1.0], [w, 0.0, 1.0], [0.0, h, 1.0], [w, h, 1.0],
-                                   [w / 2, h / 2, 1.0]])
+        self.planner = StepPlanner(cfg, self.camera, self.scene, self)
 
     @property
     def sensor(self) -> Sensor:
@@ -105,50 +108,6 @@ class SimSource:
         R_wc = self.camera.rot_world_cam(pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
         return R_wc, np.array(pose.pos_m)
 
-    def _step_us(self, t_us: int, guess_us: int) -> int:
-        """Render step from ``t_us``: image motion of the ground (ego-motion incl. vibration,
-        measured by projecting probe points between the two poses) and of visible targets
-        stays <= ``max_step_px``; flicker and the vibration waveform are resolved."""
-        cfg = self.cfg
-        dt = int(min(max(guess_us, cfg.min_step_us), cfg.max_step_us))
-        d_px = self._motion_px(t_us, dt)
-        if d_px > cfg.max_step_px:
-            dt = int(dt * cfg.max_step_px / d_px)
-        if self.scene.lamps:
-            dt = min(dt, int(1e6 / (cfg.flicker_hz * _FLICKER_SAMPLES)))
-        if cfg.vibration_amp_deg > 0 and cfg.vibration_hz > 0:
-            dt = min(dt, int(1e6 / (cfg.vibration_hz * _FLICKER_SAMPLES)))
-        return int(min(max(dt, cfg.min_step_us), cfg.max_step_us))
-
-    def _motion_px(self, t_us: int, dt_us: int) -> float:
-        """Largest image displacement (px) of anything over ``[t, t + dt]``."""
-        cfg = self.cfg
-        t0, t1 = t_us * 1e-6, (t_us + dt_us) * 1e-6
-        R0, C0 = self._camera_at(self._pose(t_us))
-        R1, C1 = self._camera_at(self._pose(t_us + dt_us))
-        M0 = self.camera.ray_map(R0)
-        d = M0 @ self._probe_px.T  # (3, n) rays
-        s = -C0[2] / np.minimum(d[2], -1e-9)
-        g = C0[:, None] + s * d
-        uv1, _ = self.camera.project(R1, C1, g.T)
-        ego = float(np.max(np.hypot(*(uv1 - self._probe_px[:, :2]).T)))
-        ppm = cfg.focal_px / max(float(C0[2]) - 1.8, 1.0)  # scale at head/roof height
-        w, h = cfg.width_px, cfg.height_px
-        obj = self.scene.max_light_speed_mps * ppm * (t1 - t0)
-        tg_list = self.scene.targets
-        if tg_list:
-            pos = np.array([(*tg.state(t0)[:2], 0.0) for tg in tg_list])
-            uv, _ = self.camera.project(R0, C0, pos)
-            near = ((uv[:, 0] > -150) & (uv[:, 0] < w + 150)
-                    & (uv[:, 1] > -150) & (uv[:, 1] < h + 150))
-            for tg, in_view in zip(tg_list, near, strict=True):
-                if in_view:
-                    legs = 2.0 if tg.kind.value == "person" else 1.0  # a swinging leg: 2x body
-                    obj = max(obj, (tg.speed + 2 * math.pi * tg.wobble_hz * tg.wobble_m)
-                              * legs * ppm * (t1 - t0))
-        obj = max(obj, self.scene.max_sway_mps * ppm * (t1 - t0))
-        return max(ego, obj)
-
     def _part_table(self, t_s: float, R_wc: np.ndarray, C: np.ndarray) -> np.ndarray:
         rows = self.scene.parts(t_s)
         n = len(rows)
@@ -181,22 +140,30 @@ class SimSource:
         tab[~ok, K.P_X1] = tab[~ok, K.P_X0]  # behind the camera: nothing to scan
         return np.ascontiguousarray(tab)
 
-    def _render(self, t_us: int, levels: list, inten: np.ndarray, illum: np.ndarray,
-                label: np.ndarray) -> tuple[Pose, np.ndarray, np.ndarray]:
+    def _frame(self, t_us: int, levels: list) -> _Frame:
+        """Everything a render at ``t_us`` needs (pose, maps, lights, parts, their boxes)."""
         cfg = self.cfg
         t_s = t_us * 1e-6
-        pose = self._pose(t_us)
-        R_wc, C = self._camera_at(pose)
-        M = self.camera.ray_map(R_wc)
+        R_wc, C = self._camera_at(self._pose(t_us))
         tex, texel = mip_level(levels, cfg.ground_texel_m, C[2] / cfg.focal_px)
         lights = np.ascontiguousarray(self.scene.lights(t_s))
-        sc = self.scene
-        K.render_ground(M, C, tex, texel, lights, lights.shape[0], sc.base_illum, sc.sun_level,
-                        cfg.width_px, cfg.height_px, inten, illum, label)
         parts = self._part_table(t_s, R_wc, C)
-        K.render_parts(M, C, parts, parts.shape[0], tex, texel, sc.sun_level, cfg.width_px,
-                       inten, illum, label)
-        return pose, R_wc, C
+        boxes = np.concatenate([
+            parts[:, K.P_X0:K.P_Y1 + 1].astype(np.int64),
+            light_rects(self.camera, R_wc, C, lights, cfg.width_px, cfg.height_px)])
+        return _Frame(self.camera.ray_map(R_wc), C, tex, texel, lights, parts, boxes)
+
+    def _draw(self, fr: _Frame, spans: np.ndarray, n_spans: int, parts: bool, inten: np.ndarray,
+              illum: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray) -> None:
+        """Render the pixels of ``spans`` (their previous labels kept in ``lab_prev``)."""
+        sc = self.scene
+        K.copy_spans(lab_cur, lab_prev, spans, n_spans)
+        K.render_ground_spans(fr.M, fr.C, fr.tex, fr.texel, fr.lights, fr.lights.shape[0],
+                              sc.base_illum, sc.sun_level, self.cfg.width_px, spans, n_spans,
+                              inten, illum, lab_cur)
+        if parts:
+            K.render_parts(fr.M, fr.C, fr.parts, fr.parts.shape[0], fr.tex, fr.texel,
+                           sc.sun_level, self.cfg.width_px, inten, illum, lab_cur)
 
     # -- side records ------------------------------------------------------------------------
     def truth_at(self, t_us: int) -> TruthSample:
@@ -242,9 +209,11 @@ class SimSource:
 
         inten = np.empty(n_pix, f32)
         illum = np.empty(n_pix, f32)
-        lab_a = np.empty(n_pix, np.int32)
-        lab_b = np.empty(n_pix, np.int32)
-        self._render(-_PREROLL_US, levels, inten, illum, lab_a)
+        lab_cur = np.zeros(n_pix, np.int32)
+        lab_prev = np.zeros(n_pix, np.int32)
+        whole = np.array([[0, n_pix]], np.int64)
+        fr = self._frame(-_PREROLL_US, levels)
+        self._draw(fr, whole, 1, True, inten, illum, lab_cur, lab_prev)
         lp = np.log(inten + f32(cfg.dark_level))
         mem = (lp - phase * th_on).astype(f32)  # random reset phase: no synchronous burst
         ref = lp.copy()
@@ -255,48 +224,68 @@ class SimSource:
 
         cap = max(n_pix // 2, 1 << 16)  # grown on demand
         bufs = _Buffers(cap)
-        # float32 scalars keep the DVS pass in single precision (logf, not log).
+        # float32 scalars keep the DVS pass in single precision.
         w_per_inten = cast(float, f32(2 * math.pi * cfg.cutoff_day_hz / _ILLUM_REF))
         w_min = cast(float, f32(2 * math.pi * cfg.cutoff_min_hz))
         dark = cast(float, f32(cfg.dark_level))
+
+        def dvs(spans: np.ndarray, n_spans: int, t0_us: int, dt_us: int, n: int) -> int:
+            start = 0
+            while True:
+                start, n = K.dvs_spans(inten, lab_cur, lab_prev, lp, mem, ref, last_t, th_on,
+                                       th_off, leak, dark, w_per_inten, w_min,
+                                       cfg.refractory_us, t0_us, dt_us, w, spans, n_spans,
+                                       start, bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
+                if start >= n_pix:
+                    return n
+                bufs.grow(2 * bufs.cap)
+
         night_ratio = cfg.night_illum_ratio
         log_span = math.log(1.0 / night_ratio)
         rate_max = max(cfg.night_shot_noise_hz, cfg.shot_noise_hz)
         t_end_us = round(cfg.duration_s * 1e6)
         counts = np.empty(cfg.max_step_us + 2, np.int64)
+        mask = np.zeros(n_pix, np.uint8)
+        roi = np.empty((n_pix // 2 + 1, 2), np.int64)
+        rest = np.empty((n_pix // 2 + 1, 2), np.int64)
         # Pre-roll (events discarded): the sensor was running before the recording starts,
         # so pixels enter the stream in their steady state, not all freshly reset.
         t_us = -_PREROLL_US
-        dt_guess = cfg.max_step_us
         while t_us < 0:
             dt = min(cfg.max_step_us, -t_us)  # coarse: only the settled state is kept
-            lab_a, lab_b = lab_b, lab_a
-            self._render(t_us + dt, levels, inten, illum, lab_a)
-            start = 0
-            while start < n_pix:
-                start, _ = K.dvs_step(inten, lab_a, lab_b, lp, mem, ref, last_t, th_on, th_off,
-                                      leak, dark, w_per_inten, w_min,
-                                      cfg.refractory_us, t_us, dt, w, start, bufs.t, bufs.x,
-                                      bufs.y, bufs.p, bufs.lab, 0)
+            fr = self._frame(t_us + dt, levels)
+            self._draw(fr, whole, 1, True, inten, illum, lab_cur, lab_prev)
+            dvs(whole, 1, t_us, dt, 0)
             t_us += dt
         next_truth = 0
         next_tel = 0
-        self.steps = 0
+        self.steps = self.frames = 0
+        dt_guess = cfg.max_step_us
         while t_us < t_end_us:
-            dt = min(self._step_us(t_us, dt_guess), t_end_us - t_us)
+            dt, n_sub = self.planner.plan(t_us, dt_guess)
             dt_guess = dt * 5 // 4
-            t1 = t_us + dt
-            lab_a, lab_b = lab_b, lab_a  # lab_b: previous render
-            self._render(t1, levels, inten, illum, lab_a)
-            start, n = 0, 0
-            while True:
-                start, n = K.dvs_step(inten, lab_a, lab_b, lp, mem, ref, last_t, th_on, th_off,
-                                      leak, dark, w_per_inten, w_min,
-                                      cfg.refractory_us, t_us, dt, w, start, bufs.t, bufs.x,
-                                      bufs.y, bufs.p, bufs.lab, n)
-                if start >= n_pix:
-                    break
-                bufs.grow(2 * bufs.cap)
+            dt = min(dt, t_end_us - t_us)
+            n_sub = max(1, min(n_sub, dt // cfg.min_step_us))
+            bounds = [t_us + (j * dt) // n_sub for j in range(n_sub + 1)]
+            n = 0
+            if n_sub == 1:
+                fr = self._frame(bounds[1], levels)
+                self._draw(fr, whole, 1, True, inten, illum, lab_cur, lab_prev)
+                n = dvs(whole, 1, t_us, dt, 0)
+            else:
+                frames = [self._frame(b, levels) for b in bounds[1:]]
+                # Region of interest: every part / light box at the step's start and sub-steps.
+                boxes = np.concatenate([fr.boxes] + [f.boxes for f in frames])
+                mask[:] = 0
+                K.mark_rects(mask, boxes, boxes.shape[0], w)
+                n_roi, n_rest = K.mask_spans(mask, roi, rest)
+                for j, fj in enumerate(frames):
+                    self._draw(fj, roi, n_roi, True, inten, illum, lab_cur, lab_prev)
+                    n = dvs(roi, n_roi, bounds[j], bounds[j + 1] - bounds[j], n)
+                fr = frames[-1]
+                self._draw(fr, rest, n_rest, False, inten, illum, lab_cur, lab_prev)
+                n = dvs(rest, n_rest, t_us, dt, n)
+            self.frames += 1
             # Noise: shot candidates at the night rate (thinned per pixel), hot pixels.
             n_shot = int(rng.poisson(rate_max * n_pix * dt * 1e-6))
             hot_n = rng.poisson(hot_rate * dt * 1e-6) if n_hot else np.zeros(0, np.int64)
@@ -312,8 +301,8 @@ class SimSource:
                 c_p = rng.integers(0, 2, n_c).astype(np.uint8)
                 c_u = rng.random(n_c)
                 n = K.noise_step(c_pix, c_t, c_p, c_u, n_shot, illum, cfg.shot_noise_hz,
-                                 rate_max, 1.0, log_span, last_t, cfg.refractory_us, w, bufs.t, bufs.x, bufs.y, bufs.p,
-                                 bufs.lab, n)
+                                 rate_max, 1.0, log_span, last_t, cfg.refractory_us, w,
+                                 bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
             ev = np.empty(n, EVENT_DTYPE)
             labels = np.empty(n, np.int32)
             if n:
@@ -324,17 +313,36 @@ class SimSource:
                 ev["y"] = bufs.sy[:n]
                 ev["p"] = bufs.sp[:n]
                 labels[:] = bufs.slab[:n]
-            truth = []
-            while next_truth < t1:
-                truth.append(self.truth_at(next_truth))
-                next_truth += cfg.truth_period_us
-            tel = []
-            while next_tel < t1:
-                tel.append(self.telemetry_at(next_tel))
-                next_tel += cfg.telemetry_period_us
-            self.steps += 1
-            yield EventBatch(ev, self._sensor, t_us, t1, tuple(truth), tuple(tel)), labels
-            t_us = t1
+            cuts = np.searchsorted(bufs.st[:n], bounds) if n_sub > 1 else [0, n]
+            for j in range(n_sub):
+                t0, t1 = bounds[j], bounds[j + 1]
+                truth = []
+                while next_truth < t1:
+                    truth.append(self.truth_at(next_truth))
+                    next_truth += cfg.truth_period_us
+                tel = []
+                while next_tel < t1:
+                    tel.append(self.telemetry_at(next_tel))
+                    next_tel += cfg.telemetry_period_us
+                self.steps += 1
+                a, b = int(cuts[j]), int(cuts[j + 1])
+                yield (EventBatch(ev[a:b], self._sensor, t0, t1, tuple(truth), tuple(tel)),
+                       labels[a:b])
+            t_us += dt
+
+
+@dataclass(frozen=True, slots=True)
+class _Frame:
+    """Render inputs at one instant; ``boxes`` (n, 4) are the pixel boxes of its parts and
+    light pools (x0, y0, x1, y1 exclusive): what can differ from the bare lit ground."""
+
+    M: np.ndarray
+    C: np.ndarray
+    tex: np.ndarray
+    texel: float
+    lights: np.ndarray
+    parts: np.ndarray
+    boxes: np.ndarray
 
 
 class _Buffers:

@@ -1,0 +1,278 @@
+"""DVS pixel model, noise and sorting kernels of the simulator.
+
+The pixel model runs over *spans* (flat ``[i0, i1)`` pixel ranges in raster order), so a
+step can advance only the pixels of a region of interest. Inside a span it works on chunks:
+a branch-free pass (vectorised by LLVM) computes the log intensity, the low-pass and the
+threshold test for the whole chunk; a scalar pass then only stores the results and does the
+rare event work. Pure-Python twins live in ``tests/kernels/test_sim_kernels.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from payload._numba import njit
+
+_CHUNK = 512  # pixels per vectorised pass: scratch stays in L1
+_F1 = np.float32(1.0)
+# ``x ** -1`` compiles to 1 / x without numba's zero-division check, which would keep LLVM
+# from vectorising the loop (measured: 0.8 -> 0.16 ns per division).
+_FM1 = np.float32(-1.0)
+_LN2 = np.float32(math.log(2.0))
+# 2 atanh(s) series of log(m), m in [0.707, 1.414]: |s| <= 0.172, error < 3e-8.
+_C1 = np.float32(2.0)
+_C3 = np.float32(2.0 / 3.0)
+_C5 = np.float32(2.0 / 5.0)
+_C7 = np.float32(2.0 / 7.0)
+_C9 = np.float32(2.0 / 9.0)
+
+
+@njit
+def log_f32(x: np.ndarray, out: np.ndarray, n: int, mant: np.ndarray, expo: np.ndarray) -> None:
+    """``out[:n] = log(x[:n])`` for positive float32, vectorisable (libm's logf is not).
+
+    Splits ``x = 2^e * m`` through an int32 view of its bits (``mant``: int32 scratch,
+    ``expo``: float32 scratch, both at least ``n``), folds ``m`` into ``[0.707, 1.414)`` and
+    sums the odd series of ``2 atanh((m - 1) / (m + 1))``; relative error ~1e-7.
+    """
+    xi = x.view(np.int32)
+    for k in range(n):
+        b = xi[k]
+        m = b & 0x7FFFFF
+        big = m > 0x3504F3  # mantissa above sqrt(2): use m / 2 and e + 1
+        mant[k] = m | (0x3F000000 if big else 0x3F800000)
+        expo[k] = np.float32((b >> 23) - (126 if big else 127))
+    mf = mant.view(np.float32)
+    for k in range(n):
+        m = mf[k]
+        s = (m - _F1) * (m + _F1) ** _FM1  # x ** -1 == 1 / x, see _FM1
+        s2 = s * s
+        out[k] = expo[k] * _LN2 + s * (_C1 + s2 * (_C3 + s2 * (_C5 + s2 * (_C7 + s2 * _C9))))
+
+
+@njit
+def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
+              lp: np.ndarray, mem: np.ndarray, ref: np.ndarray, last_t: np.ndarray,
+              th_on: np.ndarray, th_off: np.ndarray, leak: np.ndarray,
+              dark: float, w_per_inten: float, w_min: float, refractory_us: int,
+              t0_us: int, dt_us: int, width: int, spans: np.ndarray, n_spans: int, start: int,
+              out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray, out_p: np.ndarray,
+              out_lab: np.ndarray, n_out: int) -> tuple[int, int]:
+    """Advance the pixels of ``spans[:n_spans]`` (rows ``[i0, i1)``, ascending, disjoint)
+    from ``t0_us`` to ``t0_us + dt_us`` against the new render.
+
+    Photoreceptor: ``L = log(I + dark)`` through a first-order low-pass whose angular cutoff
+    ``w = max(w_min, w_per_inten * I)`` (rad/s) falls with light (v2e); backward Euler so it
+    is stable at any step. Memory drifts down by ``leak`` (log/s) to make leak ON events.
+    Each threshold crossing is an event, its time interpolated linearly inside the step;
+    crossings within ``refractory_us`` of the pixel's last event are suppressed (the memory
+    still follows, as the reset samples the current level). An ON event is labelled -1
+    (leak) when the leak drift since the pixel's last event exceeds half a threshold while
+    the signal itself rose less than that (``ref``: filtered level at the last event).
+    ``dark``, ``w_per_inten`` and ``w_min`` are float32 (the whole pass is single precision).
+
+    Starts at pixel ``start`` (0 for a fresh step); returns ``(next_pixel, n_out)``.
+    ``next_pixel < inten.shape[0]`` means the output buffers were full before that pixel
+    (nothing of it was changed): grow them and call again from there.
+    """
+    n_pix = inten.shape[0]
+    cap = out_t.shape[0]
+    dt_s = np.float32(dt_us * 1e-6)
+    xs = np.empty(_CHUNK, np.float32)
+    logs = np.empty(_CHUNK, np.float32)
+    mant = np.empty(_CHUNK, np.int32)
+    expo = np.empty(_CHUNK, np.float32)
+    lp1s = np.empty(_CHUNK, np.float32)
+    m1s = np.empty(_CHUNK, np.float32)
+    fire = np.empty(_CHUNK, np.bool_)
+    for sp in range(n_spans):
+        i1 = spans[sp, 1]
+        if i1 <= start:
+            continue
+        i0 = max(spans[sp, 0], start)
+        for c0 in range(i0, i1, _CHUNK):
+            nc = min(_CHUNK, i1 - c0)
+            for k in range(nc):
+                xs[k] = inten[c0 + k] + dark
+            log_f32(xs, logs, nc, mant, expo)
+            for k in range(nc):  # branch-free: vectorised
+                i = c0 + k
+                w = max(w_min, w_per_inten * inten[i])
+                wd = w * dt_s
+                lp0 = lp[i]
+                lp1 = lp0 + wd * (_F1 + wd) ** _FM1 * (logs[k] - lp0)
+                m1 = mem[i] - leak[i] * dt_s
+                g1 = lp1 - m1
+                lp1s[k] = lp1
+                m1s[k] = m1
+                fire[k] = (g1 >= th_on[i]) | (g1 <= -th_off[i])
+            for k in range(nc):
+                i = c0 + k
+                if not fire[k]:
+                    lp[i] = lp1s[k]
+                    mem[i] = m1s[k]
+                    continue
+                n_out, full = _fire(i, lp1s[k], m1s[k], lab_cur, lab_prev, lp, mem, ref,
+                                    last_t, th_on[i], th_off[i], leak[i], refractory_us,
+                                    t0_us, dt_us, width, cap, out_t, out_x, out_y, out_p,
+                                    out_lab, n_out)
+                if full:
+                    return i, n_out
+    return n_pix, n_out
+
+
+@njit
+def _fire(i: int, lp1: float, m1: float, lab_cur: np.ndarray, lab_prev: np.ndarray,
+          lp: np.ndarray, mem: np.ndarray, ref: np.ndarray, last_t: np.ndarray, ton: float,
+          toff: float, leak: float, refractory_us: int, t0_us: int, dt_us: int, width: int,
+          cap: int, out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray,
+          out_p: np.ndarray, out_lab: np.ndarray, n_out: int) -> tuple[int, bool]:
+    """Events of one pixel whose level crossed a threshold; ``(n_out, True)`` if no room."""
+    lp0 = lp[i]
+    m0 = mem[i]
+    g0 = lp0 - m0
+    g1 = lp1 - m1
+    n_on = 0
+    n_off = 0
+    if g1 >= ton:
+        n_on = int(g1 / ton)
+    else:
+        n_off = int(-g1 / toff)
+    n = n_on + n_off
+    if n_out + n > cap:
+        return n_out, True
+    lab = lab_cur[i]
+    if lab == 0:
+        lab = lab_prev[i]
+    if (n_on > 0 and leak * (t0_us + dt_us - last_t[i]) * 1e-6 > 0.5 * ton
+            and lp1 - ref[i] < 0.5 * ton):
+        lab = -1  # leak drift since the last reset did most of the way: a leak event
+    x = i % width
+    y = i // width
+    dg = g1 - g0
+    lt = last_t[i]
+    emitted = False
+    for k in range(1, n + 1):
+        if n_on > 0:
+            level = k * ton
+        else:
+            level = -k * toff
+        # g0 can already sit past a threshold after a noise reset: fire at the start.
+        frac = (level - g0) / dg if dg != 0.0 else 0.0
+        if frac < 0.0:
+            frac = 0.0
+        elif frac > 1.0:
+            frac = 1.0
+        t = t0_us + int(frac * dt_us)
+        if t >= t0_us + dt_us:
+            t = t0_us + dt_us - 1
+        if t - lt >= refractory_us:
+            out_t[n_out] = t
+            out_x[n_out] = x
+            out_y[n_out] = y
+            out_p[n_out] = 1 if n_on > 0 else 0
+            out_lab[n_out] = lab
+            n_out += 1
+            lt = t
+            emitted = True
+    last_t[i] = lt
+    if emitted:
+        ref[i] = lp1
+    lp[i] = lp1
+    if n_on > 0:
+        mem[i] = m1 + n_on * ton
+    else:
+        mem[i] = m1 - n_off * toff
+    return n_out, False
+
+
+@njit
+def dvs_step(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
+             lp: np.ndarray, mem: np.ndarray, ref: np.ndarray, last_t: np.ndarray,
+             th_on: np.ndarray, th_off: np.ndarray, leak: np.ndarray,
+             dark: float, w_per_inten: float, w_min: float, refractory_us: int,
+             t0_us: int, dt_us: int, width: int, start: int,
+             out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray, out_p: np.ndarray,
+             out_lab: np.ndarray, n_out: int) -> tuple[int, int]:
+    """:func:`dvs_spans` over the whole image (one span)."""
+    spans = np.empty((1, 2), np.int64)
+    spans[0, 0] = 0
+    spans[0, 1] = inten.shape[0]
+    return dvs_spans(inten, lab_cur, lab_prev, lp, mem, ref, last_t, th_on, th_off, leak,
+                     dark, w_per_inten, w_min, refractory_us, t0_us, dt_us, width, spans, 1,
+                     start, out_t, out_x, out_y, out_p, out_lab, n_out)
+
+
+@njit
+def noise_step(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
+               cand_u: np.ndarray, n_shot: int, illum: np.ndarray,
+               rate_day: float, rate_night: float, illum_day: float, log_span: float,
+               last_t: np.ndarray, refractory_us: int, width: int,
+               out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray, out_p: np.ndarray,
+               out_lab: np.ndarray, n_out: int) -> int:
+    """Append shot-noise (first ``n_shot`` candidates) and hot-pixel events (the rest).
+
+    Shot candidates were drawn uniformly at the night rate; each is kept with probability
+    ``rate(pixel) / rate_night``, where the rate rises from ``rate_day`` to ``rate_night``
+    with the log of the light deficit ``log(illum_day / illum) / log_span`` (clipped 0..1).
+    Noise events leave the pixel's memory alone (a simplification: a real reset on a noisy
+    level would often add a rebound event of the other sign, which labels could not tell
+    from signal) but do make the pixel refractory; candidates within ``refractory_us`` of
+    the pixel's last event are lost. Caller guarantees capacity for every candidate. Label -1.
+    """
+    n_c = cand_pix.shape[0]
+    for k in range(n_c):
+        i = cand_pix[k]
+        if k < n_shot:
+            e = illum[i]
+            f = 1.0
+            if e > 0.0:
+                f = math.log(illum_day / e) / log_span
+                if f < 0.0:
+                    f = 0.0
+                elif f > 1.0:
+                    f = 1.0
+            r = rate_day + (rate_night - rate_day) * f
+            if cand_u[k] * rate_night >= r:
+                continue
+        t = cand_t[k]
+        if abs(t - last_t[i]) < refractory_us:
+            continue
+        if t > last_t[i]:
+            last_t[i] = t
+        p = cand_p[k]
+        out_t[n_out] = t
+        out_x[n_out] = i % width
+        out_y[n_out] = i // width
+        out_p[n_out] = p
+        out_lab[n_out] = -1
+        n_out += 1
+    return n_out
+
+
+@njit
+def counting_sort(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
+                  lab: np.ndarray, n: int, t0_us: int, span_us: int, counts: np.ndarray,
+                  st: np.ndarray, sx: np.ndarray, sy: np.ndarray, sp: np.ndarray,
+                  slab: np.ndarray) -> None:
+    """Stable sort of the first ``n`` events by ``t`` in ``[t0_us, t0_us + span_us)``.
+
+    ``counts`` has at least ``span_us + 1`` slots; O(n + span) instead of O(n log n).
+    """
+    for j in range(span_us + 1):
+        counts[j] = 0
+    for k in range(n):
+        counts[t[k] - t0_us + 1] += 1
+    for j in range(1, span_us + 1):
+        counts[j] += counts[j - 1]
+    for k in range(n):
+        b = t[k] - t0_us
+        d = counts[b]
+        counts[b] = d + 1
+        st[d] = t[k]
+        sx[d] = x[k]
+        sy[d] = y[k]
+        sp[d] = p[k]
+        slab[d] = lab[k]
