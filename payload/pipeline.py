@@ -4,7 +4,8 @@
 ``Pipeline.feed`` takes one slice from the source and runs, in flow order:
 
     rate meter -> rate control (random discard) -> closed-loop packaging
-    -> per package: APM filter -> corners (eFAST | Arc*) -> corner tracks
+    -> per package: noise filter (background activity) -> APM filter
+                    -> corners (eFAST | Arc*) -> corner tracks
                     -> clustering (APM-kept events + corner tracks)
                     -> detection gate (merge, corner support, persistence) -> detections
                     -> tracking (Kalman tracker, tracking checker, geolocation) -> tracks
@@ -30,6 +31,7 @@ from payload.corners import CornerDetector, make_detector
 from payload.cornertracks import CornerTracker
 from payload.detection import DETECTION_SCHEMA, Detection
 from payload.events import EventBatch, Sensor
+from payload.noisefilter import BackgroundActivityFilter
 from payload.packaging import Packager
 from payload.rate import RateController, RateMeter
 from payload.records import RecordingInfo
@@ -58,6 +60,7 @@ class Pipeline:
     meter: RateMeter
     control: RateController
     packager: Packager
+    noise_filter: BackgroundActivityFilter
     apm: ApmFilter
     corners: CornerDetector
     corner_tracks: CornerTracker
@@ -67,8 +70,8 @@ class Pipeline:
     _salient: EventBatch | None = None
 
     def stages(self) -> list[Any]:
-        return [self.meter, self.control, self.packager, self.apm, self.corners,
-                self.corner_tracks, self.clustering, self.gate]
+        return [self.meter, self.control, self.packager, self.noise_filter, self.apm,
+                self.corners, self.corner_tracks, self.clustering, self.gate]
 
     def stats(self) -> list[StageStats]:
         return [s.stats for s in self.stages()] + self.tracking.snapshots()
@@ -87,13 +90,14 @@ class Pipeline:
 
         ``trace``, when given, receives every stage's output by stage name (diagnostics).
         """
-        salient = self._salient = self.apm.process(pkg)
+        quiet = self.noise_filter.process(pkg)
+        salient = self._salient = self.apm.process(quiet)
         corners = self.corners.process(salient)
         tracks = self.corner_tracks.process(corners)
         clusters = self.clustering.process(salient, tracks)
         dets = self.gate.process(clusters, tracks, pkg.t_end_us)
         if trace is not None:
-            trace.update(apm=salient, corners=corners, corner_tracks=tracks,
+            trace.update(noise_filter=quiet, apm=salient, corners=corners, corner_tracks=tracks,
                          clustering=clusters, detections=dets)
         return dets
 
@@ -123,6 +127,7 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
                                speed=cfg.source.speed if cfg.source.pacing is Pacing.FACTOR
                                else 1.0),
         packager=Packager(cfg.packaging, sensor),
+        noise_filter=BackgroundActivityFilter(cfg.noise_filter, sensor),
         apm=ApmFilter(cfg.apm, sensor),
         corners=make_detector(cfg.corners, sensor),
         corner_tracks=CornerTracker(cfg.corner_tracks, sensor),

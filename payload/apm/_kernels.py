@@ -63,8 +63,8 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
     unpadded ``(rows, cols)``). The border takes the raises that fall off the sensor, so the
     window adds need no clamping; it is never read and ``map_sum`` counts real cells only.
 
-    Normalised value: ``W / (W + D)``, ``D = gain_per_cell * sum(W) + floor_count +
-    stationary_gain * stationary[cell]``, with ``W`` the decayed window count of the event's
+    Normalised value: ``W / (W + D)``, ``D = max(gain_per_cell * sum(W) + floor_count,
+    stationary_gain * stationary[cell])``, with ``W`` the decayed window count of the event's
     cell; the test is done without division as ``W * (1 - omega) > omega * D``. Writes
     ``keep[i]``; returns the number kept.
     """
@@ -130,7 +130,11 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
                     flat[o + dc] += w
         total += w * (lut_x[xi, 1] * lut_y[yi, 1])
         # D in scaled units: the scene term is already scaled, the per-cell terms are not.
-        expected = gain_per_cell * total + (floor_count + stationary_gain * stationary[cy, cx]) * w
+        # The bar is the larger of two estimates of what this cell holds without a target:
+        # the scene-wide level (+ floor) and the cell's own slow average. Summing them would
+        # count uniform noise twice (the slow average of a noise cell is the scene level).
+        expected = max(gain_per_cell * total + floor_count * w,
+                       stationary_gain * stationary[cy, cx] * w)
         k = flat[b] * one_minus_omega > omega * expected
         keep[i] = k
         n_kept += k

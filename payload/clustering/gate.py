@@ -10,7 +10,8 @@ vanish within tens of ms. Per package (never per event) this stage:
    (connected components): one object, one box, an event-weighted centroid;
 2. **recounts corner tracks** in each merged box and drops groups with fewer than
    ``min_corner_tracks`` (a real object's contour holds several corners, a noise blob or a
-   swaying leaf edge one or two);
+   swaying leaf edge one or two), and groups larger than ``max_size_m`` on the ground
+   (``max_size_m * focal_px / altitude_m`` px: sweeping light pools, flicker regions);
 3. **associates** groups with the objects of earlier packages (box overlap, dilated by
    ``assoc_margin_px``: image motion in one package), opening new objects for the rest and
    forgetting objects not seen for ``object_timeout_us``;
@@ -21,7 +22,7 @@ vanish within tens of ms. Per package (never per event) this stage:
 
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
-``stats.dropped``: ``gate_few_corner_tracks``, ``gate_unconfirmed`` (groups, per package).
+``stats.dropped``: ``gate_few_corner_tracks``, ``gate_too_large``, ``gate_unconfirmed`` (groups, per package).
 """
 
 from __future__ import annotations
@@ -82,6 +83,8 @@ class DetectionGate:
         self.stats = StageStats(self.name)
         self._objects: list[_Object] = []
         self._next_id = 0
+        # ground size -> px for a nadir camera at the mission altitude
+        self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
 
     @property
     def n_objects(self) -> int:
@@ -110,7 +113,7 @@ class DetectionGate:
         live = tr.t_last_us >= t_end_us - cfg.corner_max_age_us
         tx, ty = tr.x_px[live], tr.y_px[live]
         out: list[Detection] = []
-        few = 0
+        few = large = 0
         for g in np.unique(lab):
             sel = np.flatnonzero(lab == g)
             x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
@@ -120,6 +123,9 @@ class DetectionGate:
                                         & (ty >= y0 - mg) & (ty < y1 + mg)))
             if n_ct < cfg.min_corner_tracks:
                 few += 1
+                continue
+            if self._max_size_px > 0 and max(x1 - x0, y1 - y0) > self._max_size_px:
+                large += 1
                 continue
             w = n_ev[sel]
             tot = float(w.sum())
@@ -133,6 +139,7 @@ class DetectionGate:
                 score=max(d.score for d in members),
                 cluster_id=min(d.cluster_id for d in members)))
         self.stats.drop("gate_few_corner_tracks", few)
+        self.stats.drop("gate_too_large", large)
         return out
 
     # -- 3 + 4: persistence and travel ------------------------------------------------------

@@ -309,6 +309,15 @@ class DetectionGateConfig:
     min_travel_px: float = param(0.0, lo=0.0, hi=1_000.0,
                                  doc="centroid travel from where first seen before it is "
                                      "reported: intruders translate, vegetation sways in place")
+    max_size_m: float = param(6.0, lo=0.0, hi=1_000.0,
+                              doc="larger box side on the ground above which a group is no "
+                                  "intruder (a car is <= ~6 m with its shadow): light pools, "
+                                  "flicker regions, swept texture; 0 = off")
+    altitude_m: float = param(20.0, lo=1.0, hi=1_000.0,
+                              doc="mission height above ground, with focal_px it converts "
+                                  "max_size_m to pixels (nadir camera)")
+    focal_px: float = param(324.0, lo=10.0, hi=10_000.0,
+                            doc="lens focal length in pixels (DAVIS346 + 6 mm: 324)")
 
 
 @dataclass(frozen=True)
@@ -346,6 +355,19 @@ class EvaluationConfig:
 
 
 @dataclass(frozen=True)
+class NoiseFilterConfig:
+    """Background-activity noise filter ahead of the APM (``payload.noisefilter``)."""
+
+    enabled: bool = param(True, doc="false passes every event (ablation; issue 7 baseline off)")
+    window_us: int = param(10_000, lo=100, hi=1_000_000,
+                           doc="shot noise at 3.5 Hz/px (night) has a 3x3 neighbour within 10 ms "
+                               "with p ~ 0.24 (measured 0.3), a night walker's sparse edge "
+                               "keeps 76-82 % (5 ms: 55-61 %)")
+    min_support: int = param(1, lo=1, hi=8,
+                             doc="neighbours (of 8) that must have fired within window_us")
+
+
+@dataclass(frozen=True)
 class ApmConfig:
     """Attention priority map filter (seed 002 IV-B); docs/detection.md states the model.
 
@@ -368,9 +390,10 @@ class ApmConfig:
     floor_hz_per_px: float = param(1.0, lo=0.0, hi=10_000.0,
                                    doc="absolute floor so a quiet scene's noise (0.3 Hz/px day, "
                                        "3.5 night) never passes just because nothing else fires")
-    stationary_gain: float = param(1.0, lo=0.0, hi=1000.0,
+    stationary_gain: float = param(2.0, lo=0.0, hi=1000.0,
                                    doc="vibration/hover fire the same texture edges again and "
-                                       "again: a cell must beat this times its own slow average")
+                                       "again: a cell must beat this times its own slow average "
+                                       "(the bar is the larger of this and the scene term)")
     stationary_us: int = param(2_000_000, lo=10_000, hi=100_000_000,
                                doc="slow average time constant; >> a walker's 0.5-1 s dwell "
                                    "in one window, so intruders are not learnt as background")
@@ -738,6 +761,7 @@ class PayloadConfig:
     rate: RateConfig = section(RateConfig)
     packaging: PackagingConfig = section(PackagingConfig)
     recorder: RecorderConfig = section(RecorderConfig)
+    noise_filter: NoiseFilterConfig = section(NoiseFilterConfig)
     apm: ApmConfig = section(ApmConfig)
     corners: CornerConfig = section(CornerConfig)
     corner_tracks: CornerTrackConfig = section(CornerTrackConfig)

@@ -92,3 +92,19 @@ def test_swaying_object_without_travel_is_not_confirmed() -> None:
         t = 300_000 + 10_000 * k
         walker += gate.process([det(200 + k, 100, 212 + k, 120, t, 2)], None, t)
     assert walker and walker[0].t_us == 300_000 + 10_000 * 8  # 8 px travelled
+
+
+def test_group_larger_than_any_intruder_is_dropped() -> None:
+    # GIVEN 6 m at 20 m altitude behind a 324 px lens = 97.2 px
+    cfg = dataclasses.replace(CFG, min_persistence_us=0, min_hits=1, min_corner_tracks=0,
+                              max_size_m=6.0, altitude_m=20.0, focal_px=324.0)
+    gate = DetectionGate(cfg, SENSOR)
+    # WHEN a 90 px car-sized group and a 120 px light pool arrive
+    out = gate.process([det(10, 10, 100, 40, 1_000, 1), det(150, 100, 270, 220, 1_000, 2)],
+                       None, 10_000)
+    # THEN only the car passes and the pool is counted as too large
+    assert [d.box_px for d in out] == [(10.0, 10.0, 100.0, 40.0)]
+    assert gate.stats.dropped["gate_too_large"] == 1
+    # AND from 40 m the same 120 px pool is 14.8 m: still too large, a 90 px box (11 m) too
+    high = DetectionGate(dataclasses.replace(cfg, altitude_m=40.0), SENSOR)
+    assert high.process([det(10, 10, 100, 40, 1_000, 1)], None, 10_000) == []

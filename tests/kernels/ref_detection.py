@@ -29,7 +29,8 @@ def apm_filter(t, x, y, cell_map, origin_us, map_sum, stationary, decay_hi, deca
             for c in range(c0, c1 + 1):
                 cell_map[r, c] += w
         map_sum[0] += w * ((c1 - c0 + 1) * (r1 - r0 + 1))
-        d = gain_per_cell * map_sum[0] + (floor_count + stationary_gain * stationary[cy, cx]) * w
+        d = max(gain_per_cell * map_sum[0] + floor_count * w,
+                stationary_gain * stationary[cy, cx] * w)
         keep.append(cell_map[cy, cx] * (1.0 - omega) > omega * d)
     return np.array(keep, dtype=bool)
 

@@ -1,0 +1,237 @@
+"""Where detection quality is lost, stage by stage, measured with the simulator's labels.
+
+    .venv/bin/python scripts/diagnose_detection.py --seeds 1 2 3 --duration 4 --jobs 2
+
+Per case (condition x seed) it prints:
+
+- precision / recall as ``scripts/eval_detection.py`` scores them (``payload.scoring``);
+- the fraction of target / background / noise / distractor events kept after each
+  event stage (noise filter, APM, corners) and inside a published cluster;
+- per missed (window, visible target), the first stage that lost it: ``few_apm`` (fewer
+  than ``clustering.min_events`` APM-kept target events in the window), ``few_tracks``
+  (fewer than ``detection.min_corner_tracks`` live corner tracks in its box),
+  ``unclustered`` (no clusterer output fits its box), ``gated`` (the gate's merge or
+  persistence dropped it);
+- per false positive, the label class that dominates the APM-kept events in its box.
+
+Labels travel with the events in the two spare bytes of ``EVENT_DTYPE`` (offset 14): the
+stages select events with ``np.compress``, which copies whole records. Simulated streams
+are cached in ``--cache`` (default ``/tmp/diag_cache``) so that re-running with other
+``--set`` overrides costs only the pipeline.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pickle
+import sys
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from multiprocessing import Pool
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from payload.campaign import case_config
+from payload.detection import Detection
+from payload.events import EVENT_DTYPE, EventBatch, Sensor
+from payload.pipeline import build_pipeline
+from payload.records import TargetKind, TruthSample
+from payload.scoring import score_windows
+from payload.scoring.matching import dedup, fits
+from payload.sources.sim import SimSource
+
+LABEL_DTYPE = np.dtype({"names": ["t", "x", "y", "p", "lab"],
+                        "formats": ["<i8", "<i2", "<i2", "u1", "<i2"],
+                        "offsets": [0, 8, 10, 12, 14], "itemsize": 16})
+CLASSES = ("target", "background", "noise", "distractor")
+STAGES = ("input", "noise_filter", "apm", "corners", "clustered")
+PACKAGE_US = 10_000  # as campaign.run_case: fixed 10 ms packages
+
+
+def _classes(lab: np.ndarray) -> dict[str, np.ndarray]:
+    return {"target": lab > 0, "background": lab == 0, "noise": lab == -1,
+            "distractor": lab <= -1000}
+
+
+def load_stream(lighting: str, seed: int, duration_s: float, motion: str, cache: Path
+                ) -> tuple[np.ndarray, Sensor, list[TruthSample], int]:
+    """Events with labels in the padding, sensor, truth, stream end (µs); cached."""
+    path = cache / f"{lighting}_{seed}_{duration_s:g}_{motion}.pkl"
+    if path.exists():
+        with path.open("rb") as f:
+            return pickle.load(f)  # type: ignore[no-any-return]
+    cfg = case_config(lighting, seed, duration_s, motion)
+    src = SimSource(cfg.sim)
+    parts, truth, t_end = [], [], 0
+    for batch, lab in src.iter_labelled():
+        ev = batch.events.copy()
+        ev.view(LABEL_DTYPE)["lab"] = np.clip(lab, -32768, 32767)
+        parts.append(ev)
+        truth.extend(batch.truth)
+        t_end = batch.t_end_us
+    # raw bytes: structured copies (concat_events, slice assignment) drop the padding
+    raw = np.concatenate([p.view(np.uint8) for p in parts]) if parts else np.empty(0, np.uint8)
+    ev = raw.view(EVENT_DTYPE)
+    out = (ev, src.sensor, truth, t_end)
+    cache.mkdir(parents=True, exist_ok=True)
+    with path.open("wb") as f:
+        pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
+    return out
+
+
+def _labels(ev: np.ndarray) -> np.ndarray:
+    return ev.view(LABEL_DTYPE)["lab"].astype(np.int32)
+
+
+def _box_of(truth: list[TruthSample], w: int, window_us: int) -> dict[int, tuple]:
+    """Scored-target boxes of window ``w`` (middle truth sample), distractors excluded."""
+    inside = [s for s in truth if w * window_us <= s.t_us < (w + 1) * window_us]
+    if not inside:
+        return {}
+    mid = inside[len(inside) // 2]
+    return {tt.target_id: tt.box_px for tt in mid.targets if tt.kind is not TargetKind.DISTRACTOR}
+
+
+def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
+             overrides: list[str], cache: Path) -> dict[str, Any]:
+    ev, sensor, truth, t_end = load_stream(lighting, seed, duration_s, motion, cache)
+    cfg = case_config(lighting, seed, duration_s, motion, overrides)
+    pipe = build_pipeline(cfg, sensor)
+    win = cfg.scoring.window_us
+    kept = {s: Counter() for s in STAGES}
+    apm_by_win: dict[int, Counter] = defaultdict(Counter)
+    salient_by_win: dict[int, list[np.ndarray]] = defaultdict(list)
+    clusters_by_win: dict[int, list[Detection]] = defaultdict(list)
+    tracks_by_win: dict[int, np.ndarray] = {}
+    dets: list[Detection] = []
+    bounds = np.searchsorted(ev["t"], np.arange(0, t_end + PACKAGE_US, PACKAGE_US))
+    for k in range(len(bounds) - 1):
+        t0 = k * PACKAGE_US
+        pkg = EventBatch(ev[bounds[k]:bounds[k + 1]], sensor, t0, min(t0 + PACKAGE_US, t_end))
+        if pkg.t_end_us <= pkg.t_begin_us:
+            break
+        trace: dict[str, Any] = {}
+        out = pipe.detect(pkg, trace)
+        dets.extend(out)
+        w = t0 // win
+        for stage, batch in (("input", pkg), ("noise_filter", trace.get("noise_filter", pkg)),
+                             ("apm", trace["apm"]), ("corners", trace["corners"])):
+            for c, sel in _classes(_labels(batch.events)).items():
+                kept[stage][c] += int(np.count_nonzero(sel))
+        sal = trace["apm"].events
+        lab = _labels(sal)
+        ids = {d.cluster_id for d in trace["clustering"]}
+        in_cl = np.isin(pipe.clustering.last_labels, list(ids)) if ids else np.zeros(len(sal), bool)
+        for c, sel in _classes(lab).items():
+            kept["clustered"][c] += int(np.count_nonzero(sel & in_cl))
+        tid, cnt = np.unique(lab[lab > 0], return_counts=True)
+        apm_by_win[w].update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
+        salient_by_win[w].append(np.stack([sal["x"], sal["y"], lab], axis=1))
+        clusters_by_win[w].extend(trace["clustering"])
+        tracks_by_win[w] = trace["corner_tracks"]
+    score = score_windows(dets, truth, cfg.scoring)
+    misses: Counter = Counter()
+    fp_cause: Counter = Counter()
+    gate = cfg.detection
+    for row in score.rows:
+        w = row.index
+        boxes = _box_of(truth, w, win)
+        for tid in row.missed_target_ids:
+            box = boxes.get(tid)
+            if box is None:
+                continue
+            tr = tracks_by_win.get(w)
+            mg = gate.corner_margin_px
+            n_tr = 0 if tr is None else int(np.count_nonzero(
+                (tr["x"] >= box[0] - mg) & (tr["x"] < box[2] + mg)
+                & (tr["y"] >= box[1] - mg) & (tr["y"] < box[3] + mg)))
+            if apm_by_win[w][tid] < cfg.clustering.min_events:
+                misses["few_apm"] += 1
+            elif n_tr < gate.min_corner_tracks:
+                misses["few_tracks"] += 1
+            elif not any(fits(d, box, cfg.scoring)[0] for d in clusters_by_win[w]):
+                misses["unclustered"] += 1
+            else:
+                misses["gated"] += 1
+        if row.fp:
+            wd = dedup([d for d in dets if w * win <= d.t_us < (w + 1) * win])
+            matched = {m.detection_index for m in row.matches}
+            sal = (np.concatenate(salient_by_win[w]) if salient_by_win[w]
+                   else np.empty((0, 3), np.int64))
+            for i, d in enumerate(wd):
+                if i in matched or any(fits(d, b, cfg.scoring)[0] for b in boxes.values()):
+                    continue
+                x0, y0, x1, y1 = d.box_px
+                s = sal[(sal[:, 0] >= x0) & (sal[:, 0] < x1) & (sal[:, 1] >= y0)
+                        & (sal[:, 1] < y1)]
+                n = {c: int(np.count_nonzero(m)) for c, m in _classes(s[:, 2]).items()}
+                fp_cause[max(n, key=lambda c: n[c]) if s.size else "empty"] += 1
+    inp = kept["input"]
+    frac = {s: {c: (kept[s][c] / inp[c] if inp[c] else None) for c in CLASSES}
+            for s in STAGES[1:]}
+    return {"lighting": lighting, "seed": seed, "motion": motion, "duration_s": duration_s,
+            "precision": score.precision, "recall": score.recall,
+            "tp": score.counts.tp, "fp": score.counts.fp, "fn": score.counts.fn,
+            "input_events": dict(inp), "kept": frac, "misses": dict(misses),
+            "fp_cause": dict(fp_cause)}
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lighting", nargs="+", default=["day", "night", "dynamic"])
+    ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2, 3])
+    ap.add_argument("--motion", default="hover")
+    ap.add_argument("--duration", type=float, default=4.0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--set", dest="overrides", action="append", default=[])
+    ap.add_argument("--cache", type=Path, default=Path("/tmp/diag_cache"))
+    ap.add_argument("--json", action="store_true")
+    return ap.parse_args(argv)
+
+
+def _one(job: tuple[Any, ...]) -> dict[str, Any]:
+    return diagnose(*job)
+
+
+def _f(v: float | None) -> str:
+    return "  -  " if v is None else f"{v:5.2f}"
+
+
+def _print(rows: list[dict[str, Any]]) -> None:
+    tot: dict[str, Counter] = defaultdict(Counter)
+    for r in rows:
+        print(f"{r['lighting']:<8} seed {r['seed']}  P {_f(r['precision'])}  R {_f(r['recall'])}"
+              f"  TP {r['tp']:4d} FP {r['fp']:4d} FN {r['fn']:4d}")
+        for s, d in r["kept"].items():
+            print(f"    {s:<13}" + "  ".join(f"{c[:4]} {_f(v)}" for c, v in d.items()))
+        print(f"    misses {r['misses']}   fp_cause {r['fp_cause']}")
+        for k in ("tp", "fp", "fn"):
+            tot[r["lighting"]][k] += r[k]
+    for lt, c in tot.items():
+        p = c["tp"] / (c["tp"] + c["fp"]) if c["tp"] + c["fp"] else None
+        rc = c["tp"] / (c["tp"] + c["fn"]) if c["tp"] + c["fn"] else None
+        print(f"{lt:<8} all     P {_f(p)}  R {_f(rc)}  TP {c['tp']:4d} FP {c['fp']:4d} "
+              f"FN {c['fn']:4d}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = parse_args(argv)
+    jobs = [(lt, s, a.duration, a.motion, a.overrides, a.cache)
+            for lt in a.lighting for s in a.seeds]
+    if a.jobs > 1:
+        with Pool(a.jobs) as pool:
+            rows = pool.map(_one, jobs, chunksize=1)
+    else:
+        rows = [_one(j) for j in jobs]
+    if a.json:
+        print(json.dumps(rows, indent=1))
+    else:
+        _print(rows)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
