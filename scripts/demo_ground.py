@@ -24,8 +24,8 @@ from typing import Any
 
 os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: messages 275/276 need v2
 
-import zenoh  # noqa: E402
-from pymavlink import mavutil  # noqa: E402
+import zenoh
+from pymavlink import mavutil
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
