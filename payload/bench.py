@@ -52,8 +52,20 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
     def pipeline_stages() -> Rows:  # filled by pipeline(), which runs first
         return pipe_cache.get("pipeline_stages", [])
 
+    pub_cache: dict[str, Rows] = {}
+
+    def publish_latency() -> Rows:
+        from payload.bench_publish import bench_publish
+
+        pub_cache.update(bench_publish(quick))
+        return pub_cache["publish_latency"]
+
+    def publish_cost() -> Rows:  # filled by publish_latency(), which runs first
+        return pub_cache.get("publish_cost", [])
+
     return [("simulator", sim), ("recorder", recorder), ("readers", readers),
-            ("pipeline", pipeline), ("pipeline_stages", pipeline_stages)]
+            ("pipeline", pipeline), ("pipeline_stages", pipeline_stages),
+            ("publish_latency", publish_latency), ("publish_cost", publish_cost)]
 
 
 def _table(rows: Rows) -> str:
@@ -76,7 +88,8 @@ def _table(rows: Rows) -> str:
 
 
 def main(json_out: bool = False, quick: bool = False, only: list[str] | None = None) -> int:
-    """``only``: section names to run (``pipeline`` also selects ``pipeline_stages``)."""
+    """``only``: section names to run (``pipeline`` also selects ``pipeline_stages``,
+    ``publish`` both ``publish_latency`` and ``publish_cost``)."""
     results: dict[str, Any] = {"machine": {"python": platform.python_version(),
                                            "cpu": platform.processor() or platform.machine()}}
     for name, fn in _sections(quick):

@@ -1,0 +1,206 @@
+"""Publishing figures (``payload bench``, sections ``publish_latency`` and ``publish_cost``).
+
+Both run the real run-loop path (:class:`payload.runner.Delivery`: pipeline -> log -> sinks)
+on the simulator's streams of :mod:`payload.bench_pipeline`, re-timed to a wanted rate (day
+patrol at 346x260, time-compressed: ``dense_stream``).
+
+- ``publish_latency``: real-time pacing at 2 Mev/s and at the 12 Mev/s sensor peak, log on
+  (raw events), zenoh on a loopback port and the MAVLink camera on loopback UDP. Latency of a
+  package = wall time from the moment a live sensor would have delivered its last event
+  (``Pacer.due_wall(t_end_us)``) to (a) receipt by a zenoh subscriber in this process (its
+  detection list: one message per package) and (b) the MAVLink thread's send of a
+  CAMERA_TRACKING_IMAGE_STATUS carrying the newest package (streamed at the 10 ms minimum
+  interval, so up to 10 ms of it is the wait for the next slot).
+- ``publish_cost``: as fast as possible on the 12 Mev/s stream, whole-pipeline Mev/s with
+  logging of raw events off/on and publishing (zenoh, MAVLink, frames, alert rules) off/on,
+  and the throughput lost to them (target: at most 20 %); best of 3 interleaved repeats.
+
+Figures are printed, never asserted; this machine's cores are shared.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import zenoh
+
+from payload.bench_pipeline import PEAK_MEV_S, Stream, dense_stream, sim_stream
+from payload.config import PayloadConfig, config_to_json
+from payload.config.schema import Pacing
+from payload.pipeline import build_pipeline
+from payload.publish.messages import Kind
+from payload.recording.writer import McapRecorder
+from payload.records import Lighting, MotionLevel, RecordingInfo
+from payload.runner import Delivery, RunSummary
+from payload.sinks import Sinks
+from payload.sources.pacing import Pacer
+from payload.warmup import warm_up
+
+Rows = list[dict[str, Any]]
+
+
+def _free_port(kind: str) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET,
+                       socket.SOCK_STREAM if kind == "tcp" else socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _config(log: bool, publish: bool, pacing: Pacing) -> PayloadConfig:
+    c = PayloadConfig()
+    return dataclasses.replace(
+        c,
+        source=dataclasses.replace(c.source, pacing=pacing),
+        recorder=dataclasses.replace(c.recorder, enabled=log, record_events=log),
+        zenoh=dataclasses.replace(c.zenoh, enabled=publish,
+                                  listen=(f"tcp/127.0.0.1:{_free_port('tcp')}",)),
+        mavlink=dataclasses.replace(c.mavlink, enabled=publish, system_id=1,
+                                    connection=f"udpout:127.0.0.1:{_free_port('udp')}",
+                                    stream_at_start=True, image_status_interval_s=0.01),
+        frames=dataclasses.replace(c.frames, enabled=publish),
+    )
+
+
+def _info(stream: Stream) -> RecordingInfo:
+    return RecordingInfo("sim", stream.sensor.name, stream.sensor.width_px,
+                         stream.sensor.height_px, Lighting.DAY, MotionLevel.PATROL)
+
+
+class _Probe:
+    """Receipt times of zenoh detection lists and MAVLink image-status sends, as latency from
+    the due wall time of the package they carry."""
+
+    def __init__(self, pacer: Pacer) -> None:
+        self.pacer = pacer
+        self.lock = threading.Lock()
+        self.zenoh_s: list[float] = []
+        self.mavlink_s: list[float] = []
+        self.latest_t_us: int | None = None
+        self._mav_done: int | None = None
+
+    def on_zenoh(self, s: zenoh.Sample) -> None:
+        now = time.monotonic()
+        due = self.pacer.due_wall(int(json.loads(s.payload.to_bytes())["t_us"]))
+        if due is not None:
+            with self.lock:
+                self.zenoh_s.append(now - due)
+
+    def on_mavlink(self, direction: str, msg: dict[str, Any]) -> None:
+        if direction != "out" or msg.get("mavpackettype") != "CAMERA_TRACKING_IMAGE_STATUS":
+            return
+        now = time.monotonic()
+        with self.lock:
+            t = self.latest_t_us
+            if t is None or t == self._mav_done:
+                return  # no new package since the last send
+            self._mav_done = t
+        due = self.pacer.due_wall(t)
+        if due is not None:
+            with self.lock:
+                self.mavlink_s.append(now - due)
+
+
+def _pct(values_s: list[float], prefix: str) -> dict[str, Any]:
+    if not values_s:
+        return {f"{prefix}_n": 0}
+    p = np.percentile(np.asarray(values_s) * 1e3, [50, 99])
+    return {f"{prefix}_n": len(values_s), f"{prefix}_p50_ms": round(float(p[0]), 2),
+            f"{prefix}_p99_ms": round(float(p[1]), 2)}
+
+
+def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str, Any]:
+    info = _info(stream)
+    pipe = build_pipeline(cfg, stream.sensor, info)
+    rec = (McapRecorder(tmp / "bench.mcap", cfg.recorder, stream.sensor, info, "",
+                        config_to_json(cfg)) if cfg.recorder.enabled else None)
+    sinks = Sinks(cfg, stream.sensor, info, rec, config_to_json(cfg))
+    pacer = Pacer(cfg.source.pacing, cfg.source.speed)
+    pr = _Probe(pacer)
+    session = None
+    try:
+        sinks.start()
+        if probe and sinks.zenoh is not None:
+            conf = zenoh.Config()
+            conf.insert_json5("mode", '"peer"')
+            conf.insert_json5("connect/endpoints", json.dumps(list(cfg.zenoh.listen)))
+            conf.insert_json5("listen/endpoints", "[]")
+            conf.insert_json5("scouting/multicast/enabled", "false")
+            session = zenoh.open(conf)
+            session.declare_subscriber(sinks.zenoh.keys[Kind.DETECTIONS], pr.on_zenoh)
+            time.sleep(0.5)  # link up before the stream starts
+        if probe and sinks.mavlink is not None:
+            sinks.mavlink.on_message = pr.on_mavlink
+        summary = RunSummary(log_path=None, info=info)
+        delivery = Delivery(pipe, sinks, rec, pacer, cfg.recorder.stats_period_s, summary)
+        t0 = time.perf_counter()
+        for b in pacer.pace(stream.batches):
+            delivery.before_feed(b)
+            results = pipe.feed(b)
+            delivery.deliver(results)
+            if results:
+                with pr.lock:
+                    pr.latest_t_us = results[-1].package.t_end_us
+        delivery.deliver(pipe.flush())
+        wall_s = time.perf_counter() - t0
+        time.sleep(0.2 if probe else 0.0)  # the last messages in flight
+        row = {"Mev_per_s": round(stream.n_events / wall_s / 1e6, 2),
+               "discard_fraction": round(pipe.control.stats.dropped.get("rate_control", 0)
+                                         / max(stream.n_events, 1), 4),
+               **_pct([v / 1e3 for v in delivery.latencies_ms], "package")}
+        if probe:
+            with pr.lock:
+                row |= _pct(pr.zenoh_s, "zenoh") | _pct(pr.mavlink_s, "mavlink")
+        dropped: dict[str, int] = {}
+        for s in sinks.snapshots() + ([rec.stats.snapshot()] if rec is not None else []):
+            dropped |= {f"{s['stage']}.{k}": v for k, v in s["dropped"].items()
+                        if k != "rate_limited_frames"}
+        row["dropped"] = dropped or "none"
+        return row
+    finally:
+        if session is not None:
+            session.close()
+        sinks.close()
+        if rec is not None:
+            rec.close()
+
+
+def bench_publish(quick: bool = False) -> dict[str, Rows]:
+    """Rows for ``payload bench``: ``publish_latency`` and ``publish_cost``."""
+    base = sim_stream(Lighting.DAY, MotionLevel.PATROL, 346, 260, 0.3 if quick else 1.0)
+    warm_up(PayloadConfig(), base.sensor)
+    seconds = 0.5 if quick else 3.0
+    lat_rows: Rows = []
+    cost_rows: Rows = []
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        for rate in (2.0, PEAK_MEV_S):
+            stream = dense_stream(base, rate, seconds)
+            row = _run(stream, _config(True, True, Pacing.REALTIME), tmp, probe=True)
+            lat_rows.append({"stream_Mev_per_s": round(stream.rate_mev_s, 2),
+                             "stream_s": round(stream.span_us / 1e6, 2), "log_events": True,
+                             **{k: v for k, v in row.items() if k != "Mev_per_s"}})
+        stream = dense_stream(base, PEAK_MEV_S, seconds / 2)
+        combos = ((False, False), (True, False), (False, True), (True, True))
+        best: dict[tuple[bool, bool], dict[str, Any]] = {}
+        for _ in range(2 if quick else 3):  # interleaved repeats, best kept: shared cores
+            for combo in combos:
+                row = _run(stream, _config(*combo, Pacing.FAST), tmp, probe=False)
+                if combo not in best or row["Mev_per_s"] > best[combo]["Mev_per_s"]:
+                    best[combo] = row
+        ref = best[(False, False)]["Mev_per_s"]
+        for (log, publish), row in best.items():
+            mev = row["Mev_per_s"]
+            cost_rows.append({"stream": stream.name, "events": stream.n_events,
+                              "log_raw_events": log, "publish": publish, "Mev_per_s": mev,
+                              "cost_vs_bare_pct": round(100 * (1 - mev / ref), 1),
+                              "dropped": row["dropped"]})
+    return {"publish_latency": lat_rows, "publish_cost": cost_rows}

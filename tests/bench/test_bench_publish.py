@@ -1,0 +1,24 @@
+"""Smoke test of the publish benchmark's measuring path: every package's detection list is
+heard by the zenoh probe, MAVLink sends are timed, and the figures are sane."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from payload.bench_pipeline import Stream
+from payload.bench_publish import _config, _run
+from payload.config.schema import Pacing
+from payload.events import Sensor
+from payload.warmup import synthetic_scene
+
+
+def test_probe_hears_every_package_in_real_time(tmp_path: Path) -> None:
+    sensor = Sensor(346, 260, "test")
+    stream = Stream("square", sensor, synthetic_scene(sensor, duration_us=600_000))
+    row = _run(stream, _config(True, True, Pacing.REALTIME), tmp_path, probe=True)
+    assert row["package_n"] > 20
+    assert row["zenoh_n"] == row["package_n"], row  # nothing lost on loopback
+    assert 0 < row["zenoh_p50_ms"] < 1000 and row["zenoh_p99_ms"] >= row["zenoh_p50_ms"]
+    # image status every 10 ms over 0.6 s, one timed send per new package at most
+    assert 10 <= row["mavlink_n"] <= row["package_n"], row
+    assert row["dropped"] == "none"
