@@ -23,6 +23,11 @@ def test_defaults_load_and_use_the_simulator() -> None:
 
 @pytest.mark.parametrize("path", sorted(CONFIGS.glob("*.toml")), ids=lambda p: p.name)
 def test_every_shipped_config_is_valid(path: Path) -> None:
+    if path.name.startswith("gcs_"):  # ground-station rules have their own schema
+        from gcs_plugin.ground.rules import load_rules
+
+        load_rules(path)
+        return
     overrides = ["source.path=x.aedat4"] if "replay" in path.name else []
     load_config(path, overrides)
 
