@@ -1,4 +1,4 @@
-"""``payload`` command line: run | info | convert | bench | score | recover (glue only).
+"""``payload`` command line: run | info | convert | bench | score | evaluate | recover (glue only).
 
 Every subcommand returns an exit code; a :class:`~payload.errors.PayloadError` is printed
 as one line on stderr (exit 2), never as a traceback.
@@ -49,9 +49,17 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p_bench.add_argument("--only", action="append", metavar="SECTION",
                          help="run only this section (repeatable), e.g. pipeline")
 
-    p_score = sub.add_parser("score", help="score a log against its ground truth")
-    p_score.add_argument("logs", nargs="+", type=Path)
-    p_score.add_argument("--json", action="store_true")
+    p_score = sub.add_parser("score", help="score logs against ground truth: detection, "
+                             "tracking, localisation, alerts per lighting / motion")
+    from payload.evaluation.cli import add_arguments as score_arguments
+
+    score_arguments(p_score)
+
+    p_eval = sub.add_parser("evaluate", help="simulated campaign (day/night/dynamic, motion, "
+                            "vibration, baselines) -> logs -> scores -> Markdown report")
+    from payload.evaluation.campaign_cli import add_arguments as evaluate_arguments
+
+    evaluate_arguments(p_eval)
 
     p_rec = sub.add_parser("recover", help="rewrite a log cut by a crash into a valid MCAP "
                            "file, reporting what was kept and where the damage was")
@@ -109,10 +117,15 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 
 def cmd_score(args: argparse.Namespace) -> int:
-    from payload.scoring.cli import main as score_main
+    from payload.evaluation.cli import run as score_run
 
-    argv = [str(p) for p in args.logs] + (["--json"] if args.json else [])
-    return score_main(argv)
+    return score_run(args)
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from payload.evaluation.campaign_cli import run as evaluate_run
+
+    return evaluate_run(args)
 
 
 def cmd_recover(args: argparse.Namespace) -> int:
@@ -122,7 +135,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
 
 
 COMMANDS = {"run": cmd_run, "info": cmd_info, "convert": cmd_convert, "bench": cmd_bench,
-            "score": cmd_score, "recover": cmd_recover}
+            "score": cmd_score, "recover": cmd_recover, "evaluate": cmd_evaluate}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

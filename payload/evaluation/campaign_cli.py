@@ -1,0 +1,52 @@
+"""``payload evaluate`` / ``scripts/campaign.py``: run a campaign and write its report.
+
+    payload evaluate --quick                      # ~1 min: every code path, tiny flights
+    payload evaluate                              # ~10 min on 2 cores: docs/evaluation/report.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--quick", action="store_true", help="tiny campaign (tests, smoke runs)")
+    p.add_argument("--jobs", type=int, default=2, help="worker processes")
+    p.add_argument("--logs", type=Path, default=Path("logs/campaign"),
+                   help="where the flights' MCAP logs go")
+    p.add_argument("--report", type=Path, default=Path("docs/evaluation"),
+                   help="directory of report.md, report.json and img/")
+    p.add_argument("--quiet", action="store_true", help="no per-case progress on stderr")
+
+
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    p = argparse.ArgumentParser(prog="payload evaluate", description=__doc__.splitlines()[0])
+    add_arguments(p)
+    return p.parse_args(argv)
+
+
+def run(args: argparse.Namespace, command: str = "payload evaluate") -> int:
+    from payload.evaluation.campaign import plan, run_cases
+    from payload.evaluation.campaign_report import write_report
+
+    cases = plan("quick" if args.quick else "default")
+    t0 = time.monotonic()
+    outcomes = run_cases(cases, args.logs, args.jobs, progress=not args.quiet)
+    wall = time.monotonic() - t0
+    path = write_report(outcomes, args.report, command + (" --quick" if args.quick else ""),
+                        wall, args.jobs)
+    failed = sum(o.error is not None for o in outcomes)
+    print(f"{len(outcomes)} flights in {wall:.0f} s, {failed} failed; report: {path}")
+    return 1 if failed else 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    return run(parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
