@@ -127,5 +127,5 @@ class ApmFilter:
         """Normalised Omega in [0, 1) per cell (float32, rows x cols) at ``now_us``."""
         now = self._last_t_us if now_us is None else now_us
         w = self._map * self._scale(now)
-        d = self.expected_count(now) + self.cfg.stationary_gain * self._stationary
+        d = np.maximum(self.expected_count(now), self.cfg.stationary_gain * self._stationary)
         return (w / (w + d)).astype(np.float32)
