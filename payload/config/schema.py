@@ -66,10 +66,10 @@ class SourceConfig:
     pacing: Pacing = param(Pacing.FAST, doc="fast for offline runs, realtime to emulate flight")
     speed: float = param(1.0, lo=0.01, hi=1000.0, doc="stream/wall time ratio for pacing=factor")
     slice_mode: SliceMode = param(SliceMode.MIXED, doc="how batches are cut from the stream")
-    slice_span_us: int = param(10_000, lo=100, hi=10_000_000,
-                               doc="batch span; 10 ms keeps latency low at any rate")
-    slice_count: int = param(200_000, lo=1, hi=50_000_000,
-                             doc="batch event cap; bounds memory at the 12 Mev/s peak")
+    slice_span_us: int = param(2_000, lo=100, hi=10_000_000,
+                               doc="source slice span: the granularity of closed-loop packaging")
+    slice_count: int = param(50_000, lo=1, hi=50_000_000,
+                             doc="slice event cap: 4 ms at the 12 Mev/s DAVIS346 peak")
     start_us: int = param(0, lo=0, doc="skip events before this stream time (relative to first)")
     max_events: int = param(0, lo=0, doc="stop after this many events; 0 = no limit")
 
@@ -773,7 +773,7 @@ class PayloadConfig:
     tracking: TrackingConfig = section(TrackingConfig)
     track_check: TrackCheckConfig = section(TrackCheckConfig)
     geolocation: GeolocationConfig = section(GeolocationConfig)
-    mavlink: MavlinkConfig = section(MavlinkConfig)
     zenoh: ZenohConfig = section(ZenohConfig)
     frames: FrameConfig = section(FrameConfig)
     alerts: AlertConfig = section(AlertConfig)
+    mavlink: MavlinkConfig = section(MavlinkConfig)
