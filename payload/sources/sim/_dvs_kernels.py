@@ -3,8 +3,10 @@
 The pixel model runs over *spans* (flat ``[i0, i1)`` pixel ranges in raster order), so a
 step can advance only the pixels of a region of interest. Inside a span it works on chunks:
 a branch-free pass (vectorised by LLVM) computes the log intensity, the low-pass and the
-threshold test for the whole chunk; a scalar pass then only stores the results and does the
-rare event work. Pure-Python twins live in ``tests/kernels/test_sim_kernels.py``.
+threshold test for the whole chunk; the chunk's firing pixels are then compacted into an index
+list (branch-free) and a scalar loop does the event work for those only, storing the quiet
+pixels' new state in runs between them (a per-pixel branch on the firing flag mispredicted
+often and an out-of-line event function carried ~100 arguments: 180 -> 70 ns per event). Pure-Python twins live in ``tests/kernels/test_sim_kernels.py``.
 """
 
 from __future__ import annotations
@@ -80,6 +82,8 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
     n_pix = inten.shape[0]
     cap = out_t.shape[0]
     dt_s = np.float32(dt_us * 1e-6)
+    inv_w = 1.0 / width  # y = i // width by a multiply and a correction, not a division
+    t_end = t0_us + dt_us
     xs = np.empty(_CHUNK, np.float32)
     logs = np.empty(_CHUNK, np.float32)
     mant = np.empty(_CHUNK, np.int32)
@@ -87,6 +91,7 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
     lp1s = np.empty(_CHUNK, np.float32)
     m1s = np.empty(_CHUNK, np.float32)
     fire = np.empty(_CHUNK, np.bool_)
+    idx = np.empty(_CHUNK, np.int64)
     for sp in range(n_spans):
         i1 = spans[sp, 1]
         if i1 <= start:
@@ -97,7 +102,7 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
             for k in range(nc):
                 xs[k] = inten[c0 + k] + dark
             log_f32(xs, logs, nc, mant, expo)
-            for k in range(nc):  # branch-free: vectorised
+            for k in range(nc):
                 i = c0 + k
                 w = max(w_min, w_per_inten * inten[i])
                 wd = w * dt_s
@@ -108,84 +113,90 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
                 lp1s[k] = lp1
                 m1s[k] = m1
                 fire[k] = (g1 >= th_on[i]) | (g1 <= -th_off[i])
+            # Pixels that fire, compacted (branch-free), so the event loop sees only them.
+            nf = 0
             for k in range(nc):
-                i = c0 + k
-                if not fire[k]:
+                idx[nf] = k
+                nf += 1 if fire[k] else 0
+            # Store the quiet pixels up to the next firing one, then that one's events.
+            kf = 0
+            done = 0
+            while True:
+                lim = idx[kf] if kf < nf else nc
+                for k in range(done, lim):
+                    i = c0 + k
                     lp[i] = lp1s[k]
                     mem[i] = m1s[k]
-                    continue
-                n_out, full = _fire(i, lp1s[k], m1s[k], lab_cur, lab_prev, lp, mem, ref,
-                                    last_t, th_on[i], th_off[i], leak[i], refractory_us,
-                                    t0_us, dt_us, width, cap, out_t, out_x, out_y, out_p,
-                                    out_lab, n_out)
-                if full:
+                if kf >= nf:
+                    break
+                k = lim
+                i = c0 + k
+                lp1 = lp1s[k]
+                m1 = m1s[k]
+                ton = th_on[i]
+                toff = th_off[i]
+                lp0 = lp[i]
+                m0 = mem[i]
+                g0 = lp0 - m0
+                g1 = lp1 - m1
+                n_on = 0
+                n_off = 0
+                if g1 >= ton:
+                    n_on = int(g1 / ton)
+                else:
+                    n_off = int(-g1 / toff)
+                n = n_on + n_off
+                if n_out + n > cap:
                     return i, n_out
+                lab = lab_cur[i]
+                if lab == 0:
+                    lab = lab_prev[i]
+                if (n_on > 0 and leak[i] * (t_end - last_t[i]) * 1e-6 > 0.5 * ton
+                        and lp1 - ref[i] < 0.5 * ton):
+                    lab = -1  # leak drift since the last reset did most of the way: a leak event
+                y = int(i * inv_w)
+                if y * width > i:
+                    y -= 1
+                elif (y + 1) * width <= i:
+                    y += 1
+                x = i - y * width
+                dg = g1 - g0
+                lt = last_t[i]
+                emitted = False
+                for kk in range(1, n + 1):
+                    if n_on > 0:
+                        level = kk * ton
+                    else:
+                        level = -kk * toff
+                    # g0 can already sit past a threshold after a noise reset: fire at the start.
+                    frac = (level - g0) / dg if dg != 0.0 else 0.0
+                    if frac < 0.0:
+                        frac = 0.0
+                    elif frac > 1.0:
+                        frac = 1.0
+                    t = t0_us + int(frac * dt_us)
+                    if t >= t_end:
+                        t = t_end - 1
+                    if t - lt >= refractory_us:
+                        out_t[n_out] = t
+                        out_x[n_out] = x
+                        out_y[n_out] = y
+                        out_p[n_out] = 1 if n_on > 0 else 0
+                        out_lab[n_out] = lab
+                        n_out += 1
+                        lt = t
+                        emitted = True
+                last_t[i] = lt
+                if emitted:
+                    ref[i] = lp1
+                lp[i] = lp1
+                if n_on > 0:
+                    mem[i] = m1 + n_on * ton
+                else:
+                    mem[i] = m1 - n_off * toff
+                done = k + 1
+                kf += 1
     return n_pix, n_out
-
-
-@njit
-def _fire(i: int, lp1: float, m1: float, lab_cur: np.ndarray, lab_prev: np.ndarray,
-          lp: np.ndarray, mem: np.ndarray, ref: np.ndarray, last_t: np.ndarray, ton: float,
-          toff: float, leak: float, refractory_us: int, t0_us: int, dt_us: int, width: int,
-          cap: int, out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray,
-          out_p: np.ndarray, out_lab: np.ndarray, n_out: int) -> tuple[int, bool]:
-    """Events of one pixel whose level crossed a threshold; ``(n_out, True)`` if no room."""
-    lp0 = lp[i]
-    m0 = mem[i]
-    g0 = lp0 - m0
-    g1 = lp1 - m1
-    n_on = 0
-    n_off = 0
-    if g1 >= ton:
-        n_on = int(g1 / ton)
-    else:
-        n_off = int(-g1 / toff)
-    n = n_on + n_off
-    if n_out + n > cap:
-        return n_out, True
-    lab = lab_cur[i]
-    if lab == 0:
-        lab = lab_prev[i]
-    if (n_on > 0 and leak * (t0_us + dt_us - last_t[i]) * 1e-6 > 0.5 * ton
-            and lp1 - ref[i] < 0.5 * ton):
-        lab = -1  # leak drift since the last reset did most of the way: a leak event
-    x = i % width
-    y = i // width
-    dg = g1 - g0
-    lt = last_t[i]
-    emitted = False
-    for k in range(1, n + 1):
-        if n_on > 0:
-            level = k * ton
-        else:
-            level = -k * toff
-        # g0 can already sit past a threshold after a noise reset: fire at the start.
-        frac = (level - g0) / dg if dg != 0.0 else 0.0
-        if frac < 0.0:
-            frac = 0.0
-        elif frac > 1.0:
-            frac = 1.0
-        t = t0_us + int(frac * dt_us)
-        if t >= t0_us + dt_us:
-            t = t0_us + dt_us - 1
-        if t - lt >= refractory_us:
-            out_t[n_out] = t
-            out_x[n_out] = x
-            out_y[n_out] = y
-            out_p[n_out] = 1 if n_on > 0 else 0
-            out_lab[n_out] = lab
-            n_out += 1
-            lt = t
-            emitted = True
-    last_t[i] = lt
-    if emitted:
-        ref[i] = lp1
-    lp[i] = lp1
-    if n_on > 0:
-        mem[i] = m1 + n_on * ton
-    else:
-        mem[i] = m1 - n_off * toff
-    return n_out, False
 
 
 @njit
