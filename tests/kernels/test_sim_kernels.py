@@ -329,8 +329,9 @@ def test_render_ground_spans_renders_only_its_spans(seed: int) -> None:
     inten = np.full(W * H, -1.0, np.float32)
     illum = np.full(W * H, -1.0, np.float32)
     label = np.full(W * H, 7, np.int32)
-    K.render_ground_spans(M, C, tex, 0.3, lights, 2, 0.2, 0.7, W, spans, len(spans), inten,
-                          illum, label)
+    win = np.pad(tex, ((0, 1), (0, 1)), mode="wrap")  # the whole tile as a window
+    K.render_ground_spans(M, C, win, tex.shape[0], 0, 0, 0.3, lights, 2, 0.2, 0.7, W, spans,
+                          len(spans), inten, illum, label)
     ri, re = ref_render_ground(M, C, tex, 0.3, lights, 0.2, 0.7)
     sel = in_spans(spans, W * H)
     np.testing.assert_allclose(inten[sel], ri[sel], rtol=1e-5, atol=1e-6)
@@ -405,3 +406,36 @@ def test_log_f32_matches_numpy() -> None:
     out = np.empty_like(x)
     log_f32(x, out, len(x), np.empty(len(x), np.int32), np.empty(len(x), np.float32))
     np.testing.assert_allclose(out, np.log(x.astype(np.float64)), rtol=0, atol=2e-6)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_ground_window_renders_bit_for_bit_as_the_whole_tile(seed: int) -> None:
+    from payload.sources.sim.texwin import GroundWindow
+    M, C = camera(seed)
+    rng = np.random.default_rng(seed + 5)
+    n, texel = 1024, 0.05  # a 51 m tile: the 13 x 9 view covers a small window of it
+    tex = rng.uniform(0.05, 0.6, (n, n)).astype(np.float32)
+    # Anywhere on the tile, the wrap seam (+-25.6 m) included.
+    C = C + np.array([*rng.choice([0.0, 25.6, -25.6], 2), 0.0])
+    lights = np.zeros((0, K.N_LIGHT_COLS))
+    spans = np.array([[0, W * H]], np.int64)
+    outs = []
+    gw = GroundWindow(W, H)
+    for win, u0, v0 in (gw.get(M, C, tex, texel), (np.pad(tex, ((0, 1), (0, 1)), "wrap"), 0, 0)):
+        inten = np.empty(W * H, np.float32)
+        illum = np.empty(W * H, np.float32)
+        label = np.empty(W * H, np.int32)
+        K.render_ground_spans(M, C, win, n, u0, v0, texel, lights, 0, 0.2, 0.7, W, spans, 1,
+                              inten, illum, label)
+        outs.append((inten, illum))
+    assert gw.windows == 1 and gw.get(M, C, tex, texel)[0].shape[0] < n // 2  # a window
+    np.testing.assert_array_equal(outs[0][0], outs[1][0])
+    np.testing.assert_array_equal(outs[0][1], outs[1][1])
+
+
+def test_ground_window_copies_with_wrap() -> None:
+    tex = np.arange(64, dtype=np.float32).reshape(8, 8)
+    win = np.empty((3, 4), np.float32)
+    K.ground_window(tex, 6, 5, win)
+    np.testing.assert_array_equal(win, tex[np.ix_([6, 7, 0], [5, 6, 7, 0])])

@@ -23,8 +23,9 @@ import numpy as np
 from payload._numba import njit
 from payload.sources.sim._dvs_kernels import counting_sort, dvs_spans, dvs_step, noise_step
 
-__all__ = ["copy_spans", "counting_sort", "dvs_spans", "dvs_step", "mark_rects", "mask_spans", "noise_step",
-           "render_ground", "render_ground_spans", "render_parts", "sample_texture"]
+__all__ = ["copy_spans", "counting_sort", "dvs_spans", "dvs_step", "ground_window", "mark_rects",
+           "mask_spans", "noise_step", "render_ground", "render_ground_spans", "render_parts",
+           "sample_texture"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle
@@ -76,20 +77,29 @@ def sample_texture(tex: np.ndarray, texel_m: float, x_m: float, y_m: float) -> f
 
 
 @njit
-def render_ground_spans(M: np.ndarray, C: np.ndarray, tex: np.ndarray, texel_m: float,
-                        lights: np.ndarray, n_lights: int, base_illum: float,
-                        sun_level: float, width: int, spans: np.ndarray, n_spans: int,
-                        inten: np.ndarray, illum: np.ndarray, label: np.ndarray) -> None:
+def render_ground_spans(M: np.ndarray, C: np.ndarray, win: np.ndarray, tile_n: int, u0: int,
+                        v0: int, texel_m: float, lights: np.ndarray, n_lights: int,
+                        base_illum: float, sun_level: float, width: int, spans: np.ndarray,
+                        n_spans: int, inten: np.ndarray, illum: np.ndarray,
+                        label: np.ndarray) -> None:
     """Render the lit ground on the pixels of ``spans[:n_spans]`` (flat ``[i0, i1)``).
 
     ``inten = albedo * illum`` (linear), label 0. ``illum`` is sky/base light + sun + light
     pools (no shadows yet): objects use it too. Per row: ray/ground intersection, then each
-    light pool, then the bilinear texture lookup (:func:`sample_texture` on the flat tile),
-    each a branch-free loop that LLVM vectorises (gathers for the texels).
+    light pool, then the bilinear texture lookup (:func:`sample_texture` of the
+    ``tile_n``-texel tile), each a branch-free loop (LLVM vectorises the first two).
+
+    The texels come from ``win``, a window of the tile whose texel ``(0, 0)`` is the tile's
+    ``(v0, u0)`` (wrapping) and which holds every texel the spans need plus one row and
+    column (:func:`ground_window`): the camera footprint is a small part of the tile, and a
+    contiguous copy of it stays in cache. Indices are clamped into the window (only pixels
+    whose ray misses the ground, whose value is discarded, can reach the clamp).
     """
-    n = tex.shape[0]
+    n = tile_n
     mask = n - 1
-    flat = tex.ravel()
+    wh = win.shape[0]
+    ww = win.shape[1]
+    flat = win.ravel()
     inv = 1.0 / texel_m
     off = 0.5 * n - 0.5
     cx, cy, cz = C[0], C[1], C[2]
@@ -136,13 +146,14 @@ def render_ground_spans(M: np.ndarray, C: np.ndarray, tex: np.ndarray, texel_m: 
                 fv = math.floor(gv)
                 au = gu - fu
                 av = gv - fv
-                iu = int(fu) & mask
-                iv = int(fv) & mask
-                iu1 = (iu + 1) & mask
-                ra = iv * n
-                rb = ((iv + 1) & mask) * n
-                top = flat[ra + iu] + (flat[ra + iu1] - flat[ra + iu]) * au
-                bot = flat[rb + iu] + (flat[rb + iu1] - flat[rb + iu]) * au
+                iu = min((int(fu) - u0) & mask, ww - 2)
+                iv = min((int(fv) - v0) & mask, wh - 2)
+                ra = iv * ww + iu
+                rb = ra + ww
+                ta = flat[ra]
+                tb = flat[rb]
+                top = ta + (flat[ra + 1] - ta) * au
+                bot = tb + (flat[rb + 1] - tb) * au
                 i = base + u
                 ok = m20 * (u + 0.5) + r2 < -1e-9
                 e = es[u]
@@ -157,12 +168,25 @@ def render_ground(M: np.ndarray, C: np.ndarray, tex: np.ndarray, texel_m: float,
                   lights: np.ndarray, n_lights: int, base_illum: float, sun_level: float,
                   width: int, height: int,
                   inten: np.ndarray, illum: np.ndarray, label: np.ndarray) -> None:
-    """:func:`render_ground_spans` over the whole ``width x height`` image."""
+    """:func:`render_ground_spans` over the whole ``width x height`` image, whole tile."""
     spans = np.empty((1, 2), np.int64)
     spans[0, 0] = 0
     spans[0, 1] = width * height
-    render_ground_spans(M, C, tex, texel_m, lights, n_lights, base_illum, sun_level, width,
-                        spans, 1, inten, illum, label)
+    n = tex.shape[0]
+    win = np.empty((n + 1, n + 1), tex.dtype)
+    ground_window(tex, 0, 0, win)
+    render_ground_spans(M, C, win, n, 0, 0, texel_m, lights, n_lights, base_illum, sun_level,
+                        width, spans, 1, inten, illum, label)
+
+
+@njit
+def ground_window(tex: np.ndarray, v0: int, u0: int, win: np.ndarray) -> None:
+    """``win[r, c] = tex[(v0 + r) % n, (u0 + c) % n]`` (the tile wraps; ``n`` a power of 2)."""
+    mask = tex.shape[0] - 1
+    for r in range(win.shape[0]):
+        row = (v0 + r) & mask
+        for c in range(win.shape[1]):
+            win[r, c] = tex[row, (u0 + c) & mask]
 
 
 @njit

@@ -28,6 +28,7 @@ from payload.sources.sim.camera import PinholeCamera, enu_to_latlon
 from payload.sources.sim.planner import StepPlanner, light_rects
 from payload.sources.sim.scene import Scene, truth_boxes
 from payload.sources.sim.texture import make_ground, mip_level
+from payload.sources.sim.texwin import GroundWindow
 from payload.sources.sim.trajectory import Pose, Trajectory
 
 LABEL_NOISE = -1
@@ -68,6 +69,7 @@ class SimSource:
         self.frames = 0  # coarse steps (whole-frame renders) of the last run
         self._poses: dict[int, Pose] = {}
         self.planner = StepPlanner(cfg, self.camera, self.scene, self)
+        self._ground_window = GroundWindow(cfg.width_px, cfg.height_px)
 
     @property
     def sensor(self) -> Sensor:
@@ -151,16 +153,18 @@ class SimSource:
         boxes = np.concatenate([
             parts[:, K.P_X0:K.P_Y1 + 1].astype(np.int64),
             light_rects(self.camera, R_wc, C, lights, cfg.width_px, cfg.height_px)])
-        return _Frame(self.camera.ray_map(R_wc), C, tex, texel, lights, parts, boxes)
+        M = self.camera.ray_map(R_wc)
+        win, u0, v0 = self._ground_window.get(M, C, tex, texel)
+        return _Frame(M, C, tex, texel, lights, parts, boxes, win, u0, v0)
 
     def _draw(self, fr: _Frame, spans: np.ndarray, n_spans: int, parts: bool, inten: np.ndarray,
               illum: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray) -> None:
         """Render the pixels of ``spans`` (their previous labels kept in ``lab_prev``)."""
         sc = self.scene
         K.copy_spans(lab_cur, lab_prev, spans, n_spans)
-        K.render_ground_spans(fr.M, fr.C, fr.tex, fr.texel, fr.lights, fr.lights.shape[0],
-                              sc.base_illum, sc.sun_level, self.cfg.width_px, spans, n_spans,
-                              inten, illum, lab_cur)
+        K.render_ground_spans(fr.M, fr.C, fr.win, fr.tex.shape[0], fr.u0, fr.v0, fr.texel,
+                              fr.lights, fr.lights.shape[0], sc.base_illum, sc.sun_level,
+                              self.cfg.width_px, spans, n_spans, inten, illum, lab_cur)
         if parts:
             K.render_parts(fr.M, fr.C, fr.parts, fr.parts.shape[0], fr.tex, fr.texel,
                            sc.sun_level, self.cfg.width_px, inten, illum, lab_cur)
@@ -334,7 +338,8 @@ class SimSource:
 @dataclass(frozen=True, slots=True)
 class _Frame:
     """Render inputs at one instant; ``boxes`` (n, 4) are the pixel boxes of its parts and
-    light pools (x0, y0, x1, y1 exclusive): what can differ from the bare lit ground."""
+    light pools (x0, y0, x1, y1 exclusive): what can differ from the bare lit ground;
+    ``win`` is the texture window under the camera, tile texel ``(v0, u0)`` at its origin."""
 
     M: np.ndarray
     C: np.ndarray
@@ -343,6 +348,9 @@ class _Frame:
     lights: np.ndarray
     parts: np.ndarray
     boxes: np.ndarray
+    win: np.ndarray
+    u0: int
+    v0: int
 
 
 class _Buffers:
