@@ -38,7 +38,7 @@ def _pr(ax: Any, groups: Mapping[str, GroupSummary]) -> None:
             continue
         r, p, s = zip(*pts, strict=True)
         ax.plot(r, p, marker="o", ms=3, label=name.replace("lighting=", ""))
-        for k in (0, len(s) // 2):
+        for k in sorted({0, len(s) - 1}):  # the ends: every detection, the strictest cut
             ax.annotate(f"s>={s[k]:.2f}", (r[k], p[k]), fontsize=7, xytext=(3, 3),
                         textcoords="offset points")
     ax.set_xlabel("recall")

@@ -51,6 +51,7 @@ def test_quick_campaign_end_to_end(tmp_path, capsys):
     report = tmp_path / "report"
     assert main(["evaluate", "--quick", "--quiet", "--logs", str(tmp_path / "logs"),
                  "--report", str(report)]) == 0
+    assert "7 flights in" in capsys.readouterr().out
     md = (report / "report.md").read_text()
     assert "layout of seed 002 Table III" in md and "| Day |" in md and "| Night |" in md
     assert "| Dynamic lighting |" in md and "0.98 | 0.95 | 0.96 |" in md  # paper's day row
