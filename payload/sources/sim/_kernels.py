@@ -250,10 +250,19 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
                 covs[u] = cov if (ok and cov > 0.0) else 0.0
                 as_[u] = a + tdx
                 bs[u] = b + tdy
+            # Blend only between the row's first and last covered pixel: zero coverage
+            # leaves a pixel exactly as it was, and an ellipse or a turned rectangle covers
+            # a fraction of its box (a textured crown sampled its whole box).
+            ua = x0
+            while ua < x1 and covs[ua] == 0.0:
+                ua += 1
+            ub = x1
+            while ub > ua and covs[ub - 1] == 0.0:
+                ub -= 1
             base = v * width
             if mode == 1:
                 # Shadow: the sun's share of this pixel's light is blocked.
-                for u in range(x0, x1):
+                for u in range(ua, ub):
                     i = base + u
                     e = illum[i]
                     cov = covs[u]
@@ -261,14 +270,14 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
                     inten[i] = inten[i] * f if e > 0.0 else inten[i]
                     label[i] = lab if cov >= 0.5 else label[i]
             elif mode == 2:
-                for u in range(x0, x1):
+                for u in range(ua, ub):
                     i = base + u
                     cov = covs[u]
                     val = alb * sample_texture(tex, texel_m, as_[u], bs[u]) * illum[i]
                     inten[i] = inten[i] * (1.0 - cov) + val * cov
                     label[i] = lab if cov >= 0.5 else label[i]
             else:
-                for u in range(x0, x1):
+                for u in range(ua, ub):
                     i = base + u
                     cov = covs[u]
                     inten[i] = inten[i] * (1.0 - cov) + alb * illum[i] * cov

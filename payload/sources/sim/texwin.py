@@ -17,7 +17,7 @@ import numpy as np
 from payload.sources.sim import _kernels as K
 
 _MARGIN_TX = 48  # texels each side beyond the footprint: re-copy only after ~1 m of motion
-_FULL_FRACTION = 0.5  # a footprint wider than this share of the tile samples the whole tile
+_FULL_FRACTION = 0.9  # a footprint wider than this share of the tile samples the whole tile
 
 
 class GroundWindow:
