@@ -31,6 +31,7 @@ def main(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"{name:16s} {row['resolution']:>9s}  stream {row['stream_Mev_per_s']:6.2f} Mev/s"
                   f"  generated {row['gen_Mev_per_s']:6.2f} Mev/s"
+                  f" (CPU {row['gen_Mev_per_cpu_s']:5.2f}, {row['cpu_s_per_sim_s']:5.2f} CPU-s/s)"
                   f"  real-time x{row['realtime_factor']:5.2f}"
                   f"  {row['renders_per_s']:5.0f} renders/s"
                   f"  {row['ns_per_px_render']:5.1f} ns/px/render", flush=True)

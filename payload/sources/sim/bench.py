@@ -34,10 +34,12 @@ def bench_condition(name: str, seconds: float, base: SimConfig | None = None) ->
     t_setup = time.perf_counter()
     first = next(it)
     t0 = time.perf_counter()
+    c0 = time.process_time()  # CPU time too: on a shared machine wall time varies 1.5-2x
     n = 0
     for batch in it:
         n += len(batch)
     wall = time.perf_counter() - t0
+    cpu = max(time.process_time() - c0, 1e-9)
     sim_s = cfg.duration_s - first.t_end_us * 1e-6
     frames = max(src.frames - 1, 1)  # whole-frame renders (coarse steps)
     return {
@@ -46,6 +48,8 @@ def bench_condition(name: str, seconds: float, base: SimConfig | None = None) ->
         "events": n,
         "stream_Mev_per_s": n / sim_s / 1e6,
         "gen_Mev_per_s": n / wall / 1e6,
+        "gen_Mev_per_cpu_s": n / cpu / 1e6,
+        "cpu_s_per_sim_s": cpu / sim_s,
         "realtime_factor": sim_s / wall,
         "renders_per_s": frames / sim_s,
         "batches_per_s": max(src.steps - 1, 1) / sim_s,
