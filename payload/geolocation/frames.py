@@ -19,7 +19,6 @@ import numpy.typing as npt
 
 F64 = npt.NDArray[np.float64]
 
-EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius: the flat-earth scale used throughout
 
 ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 # columns: camera x, y, z in body FRD for the nadir mount
@@ -46,22 +45,6 @@ def rot_body_cam(mount_rpy_rad: tuple[float, float, float]) -> F64:
 def rot_world_cam(roll_rad: float, pitch_rad: float, yaw_rad: float, R_bc: F64) -> F64:
     """Camera -> world (ENU) rotation for a vehicle attitude and a mount ``R_bc``."""
     return ENU_FROM_NED @ rot_zyx(roll_rad, pitch_rad, yaw_rad) @ R_bc
-
-
-def enu_to_latlon(east_m: float, north_m: float, lat0_deg: float,
-                  lon0_deg: float) -> tuple[float, float]:
-    """Flat-earth (equirectangular) ENU -> WGS84 degrees; < 1 cm error within a few km."""
-    lat = lat0_deg + math.degrees(north_m / EARTH_RADIUS_M)
-    lon = lon0_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
-    return lat, lon
-
-
-def latlon_to_enu(lat_deg: float, lon_deg: float, lat0_deg: float,
-                  lon0_deg: float) -> tuple[float, float]:
-    """Inverse of :func:`enu_to_latlon`: (east, north) metres."""
-    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
-    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
-    return east, north
 
 
 def radius_for_probability(cov_m2: F64, probability: float = 0.95) -> float:

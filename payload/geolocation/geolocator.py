@@ -26,9 +26,8 @@ import numpy as np
 import numpy.typing as npt
 
 from payload.config.schema import GeolocationConfig
+from payload.geodesy import enu_to_latlon, latlon_to_enu
 from payload.geolocation.frames import (
-    enu_to_latlon,
-    latlon_to_enu,
     radius_for_probability,
     rot_body_cam,
     rot_world_cam,

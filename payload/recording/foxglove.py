@@ -18,9 +18,9 @@ from typing import Any
 
 import numpy as np
 
+from payload.geodesy import enu_to_latlon
 from payload.records import TargetKind, TruthSample
 
-EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius: the flat-earth scale of the simulator
 R95_PER_SIGMA = 2.4477  # radius holding 95 % of an isotropic 2D Gaussian, in sigmas
 
 LINE_LOOP = 2  # foxglove.PointsAnnotationType
@@ -173,13 +173,6 @@ def location_fix(t_us: int, lat_deg: float, lon_deg: float, alt_m: float,
             "longitude": float(lon_deg), "altitude": float(alt_m), "position_covariance": cov,
             "position_covariance_type": kind}
 
-
-def enu_to_latlon(east_m: float, north_m: float, lat0_deg: float,
-                  lon0_deg: float) -> tuple[float, float]:
-    """Flat-earth ENU -> WGS84 degrees, the simulator's frame (< 1 cm error within km)."""
-    lat = lat0_deg + math.degrees(north_m / EARTH_RADIUS_M)
-    lon = lon0_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
-    return lat, lon
 
 
 def truth_fixes(sample: TruthSample, lat0_deg: float, lon0_deg: float) -> list[dict[str, Any]]:

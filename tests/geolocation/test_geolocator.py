@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from payload.config.schema import GeolocationConfig, SimConfig
+from payload.geodesy import enu_to_latlon
 from payload.geolocation import Geolocator, TelemetryHistory
 from payload.geolocation.frames import radius_for_probability, rot_body_cam, rot_world_cam
 from payload.records import MotionLevel, TargetKind, TelemetrySample
@@ -93,7 +94,7 @@ def _noisy_history(tel, t_us, noise, rng):
     for s in tel:
         if abs(s.t_us - t_us) > 300_000:
             continue
-        lat, lon = sim_camera.enu_to_latlon(s.enu_m[0] + de, s.enu_m[1] + dn, 37.4109, -6.0016)
+        lat, lon = enu_to_latlon(s.enu_m[0] + de, s.enu_m[1] + dn, 37.4109, -6.0016)
         out.append(replace(s, lat_deg=lat, lon_deg=lon, alt_m=s.alt_m + da,
                            roll_rad=s.roll_rad + d_r, pitch_rad=s.pitch_rad + d_p,
                            yaw_rad=s.yaw_rad + d_y))

@@ -316,8 +316,8 @@ class _NoTelemetry:
 def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -> None:
     from mcap.reader import make_reader
 
+    from payload.geodesy import latlon_to_enu
     from payload.publish.mavlink.autopilot import AutopilotStandIn
-    from payload.publish.mavlink.telemetry import latlon_to_enu
     from payload.runner import run
     from payload.sources.sim import SimSource
 

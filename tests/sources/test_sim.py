@@ -11,10 +11,10 @@ import pytest
 from payload.config.schema import SimConfig
 from payload.errors import ConfigError
 from payload.events import EVENT_DTYPE
+from payload.geodesy import enu_to_latlon, latlon_to_enu
 from payload.records import Lighting, MotionLevel, TargetKind
 from payload.sources.base import Source
 from payload.sources.sim import SimSource
-from payload.sources.sim.camera import enu_to_latlon, latlon_to_enu
 
 # Small and short where the behaviour allows it: the whole file stays well under a minute.
 SMALL = dict(width_px=128, height_px=96, focal_px=120.0, ground_tile_px=1024)

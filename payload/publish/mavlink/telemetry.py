@@ -8,22 +8,12 @@ first fix received.
 
 from __future__ import annotations
 
-import math
 import threading
 from collections import deque
 from typing import Any
 
+from payload.geodesy import latlon_to_enu
 from payload.records import TelemetrySample
-
-EARTH_RADIUS_M = 6_378_137.0  # WGS84 equatorial radius: the same flat-earth frame as the sim
-
-
-def latlon_to_enu(lat_deg: float, lon_deg: float, lat0_deg: float, lon0_deg: float
-                  ) -> tuple[float, float]:
-    """(east, north) metres of a point from an origin, flat earth (fine within a few km)."""
-    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
-    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
-    return east, north
 
 
 class TelemetryAssembler:

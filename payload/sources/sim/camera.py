@@ -18,7 +18,6 @@ from payload.records import CameraModel
 
 F64 = npt.NDArray[np.float64]
 
-EARTH_RADIUS_M = 6_378_137.0
 
 # ENU from NED: swap the horizontal axes, flip z.
 _ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
@@ -91,17 +90,3 @@ class PinholeCamera:
         return C_m + s * d
 
 
-def enu_to_latlon(east_m: float, north_m: float, lat0_deg: float,
-                  lon0_deg: float) -> tuple[float, float]:
-    """Flat-earth (equirectangular) ENU -> WGS84; < 1 cm error within a few km."""
-    lat = lat0_deg + math.degrees(north_m / EARTH_RADIUS_M)
-    lon = lon0_deg + math.degrees(east_m / (EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))))
-    return lat, lon
-
-
-def latlon_to_enu(lat_deg: float, lon_deg: float, lat0_deg: float,
-                  lon0_deg: float) -> tuple[float, float]:
-    """Inverse of :func:`enu_to_latlon`: (east, north) metres."""
-    north = math.radians(lat_deg - lat0_deg) * EARTH_RADIUS_M
-    east = math.radians(lon_deg - lon0_deg) * EARTH_RADIUS_M * math.cos(math.radians(lat0_deg))
-    return east, north

@@ -22,9 +22,10 @@ import numpy.typing as npt
 
 from payload.config.schema import SimConfig
 from payload.events import EVENT_DTYPE, EventBatch, Sensor
+from payload.geodesy import enu_to_latlon
 from payload.records import RecordingInfo, TelemetrySample, TruthSample
 from payload.sources.sim import _kernels as K
-from payload.sources.sim.camera import PinholeCamera, enu_to_latlon
+from payload.sources.sim.camera import PinholeCamera
 from payload.sources.sim.planner import StepPlanner, light_rects
 from payload.sources.sim.scene import Scene, truth_boxes
 from payload.sources.sim.texture import make_ground, mip_level
