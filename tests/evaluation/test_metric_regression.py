@@ -6,7 +6,9 @@ Fails when detection precision or recall of a flight drops by more than ``TOLERA
 MOTA / IDF1 by more than ``TRACK_TOLERANCE`` below the baseline. An improvement beyond the
 tolerance only warns (detection is being tuned in parallel; the sibling
 ``tests/integration/test_detection_metrics.py`` guards detection counts strictly): refresh
-with ``UPDATE_BASELINES=1 pytest tests/evaluation/test_metric_regression.py``.
+with ``UPDATE_BASELINES=1 pytest tests/evaluation/test_metric_regression.py``, from a clean
+checkout of the commit (``git worktree add``): the working tree of parallel work may hold
+uncommitted detection changes that the baseline must not absorb.
 """
 
 from __future__ import annotations
