@@ -8,26 +8,36 @@ vanish within tens of ms. Per package (never per event) this stage:
 
 1. **merges** the clusterer's detections whose boxes, dilated by ``merge_gap_px``, overlap
    (connected components): one object, one box, an event-weighted centroid;
-2. **recounts corner tracks** in each merged box and drops groups with fewer than
-   ``min_corner_tracks`` (a real object's contour holds several corners, a noise blob or a
-   swaying leaf edge one or two), and groups larger than ``max_size_m`` on the ground
-   (``max_size_m * focal_px / altitude_m`` px: sweeping light pools, flicker regions);
+2. drops groups larger than ``max_size_m`` on the ground (``max_size_m * focal_px /
+   altitude_m`` px: sweeping light pools, flicker regions) and notes the live corner tracks
+   (ids) inside each group's box;
 3. **associates** groups with the objects of earlier packages (box overlap, dilated by
-   ``assoc_margin_px``: image motion in one package), opening new objects for the rest and
-   forgetting objects not seen for ``object_timeout_us``;
-4. **publishes** a group only once its object has been seen for at least
+   ``assoc_margin_px``, against each object's constant-velocity predicted box), opening new
+   objects for the rest and forgetting objects not seen for ``object_timeout_us`` (confirmed
+   objects: not before ``hold_us``);
+4. **accumulates support** per object over its last ``support_window_us``: the distinct
+   corner tracks seen in it and its events. A 7x9 px person carries fewer than
+   ``min_corner_tracks`` live tracks in most packages but more over 200-300 ms, while a noise
+   blob lives tens of ms and a leaf edge re-fires the same one or two tracks;
+5. **confirms** an object once it is supported, has been seen for at least
    ``min_persistence_us`` of stream time in ``min_hits`` packages and its centroid has
-   travelled at least ``min_travel_px`` from where it was first seen (vegetation sways in
-   place, intruders translate). A confirmed object stays confirmed while it lives.
+   travelled at least ``min_travel_px`` (vegetation sways in place, intruders translate);
+6. **reports** a confirmed object while it was supported within the last ``hold_us``: its
+   measured box when a group matched it in this package, else its predicted box (last box
+   moved at the centroid velocity over the support window), like a tracker coasting. At
+   night a walker's clusters drop out for 100-300 ms at a time.
 
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
-``stats.dropped``: ``gate_few_corner_tracks``, ``gate_too_large``, ``gate_unconfirmed`` (groups, per package).
+``stats.dropped``: ``gate_few_corner_tracks`` (groups without accumulated support, not
+held), ``gate_too_large``, ``gate_unconfirmed`` (groups, per package); ``stats.gauges["held"]``
+counts the predicted (coasted) detections of the last package.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -36,6 +46,14 @@ from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import Sensor
 from payload.stage import StageStats
+
+
+@dataclass
+class _Group:
+    """One merged group of one package: a detection plus the corner-track ids in its box."""
+
+    det: Detection
+    track_ids: np.ndarray
 
 
 @dataclass
@@ -48,6 +66,35 @@ class _Object:
     hits: int = 1
     travel_px: float = 0.0
     confirmed: bool = False
+    t_supported_us: int = -(2**62)
+    """last package end at which the accumulated support passed (µs)."""
+    t_first_supported_us: int = -1
+    """first group time (µs) with support: persistence counts from here."""
+    supported_hits: int = 0
+    t_alive_us: int = 0
+    """time (µs) of the first sighting or of the last supported one: the timeout counts
+    from here, so unsupported blobs next to an object do not keep it alive."""
+    last: Detection | None = None
+    """last matched group (the box that predictions start from)."""
+    vel_px_per_us: tuple[float, float] = (0.0, 0.0)
+    hist: deque[tuple[int, np.ndarray, int, tuple[float, float]]] = field(default_factory=deque)
+    """(t_us, corner-track ids, events, centroid px) of the matched groups in the window."""
+
+    def predicted_box(self, t_us: int) -> tuple[float, float, float, float]:
+        dt = t_us - self.t_last_us
+        dx, dy = self.vel_px_per_us[0] * dt, self.vel_px_per_us[1] * dt
+        x0, y0, x1, y1 = self.box
+        return (x0 + dx, y0 + dy, x1 + dx, y1 + dy)
+
+
+def _track_ids(tracks: CornerInput, n: int) -> np.ndarray:
+    """Stable id per corner track; without an ``id`` field, the track's pixel stands in."""
+    if isinstance(tracks, np.ndarray) and "id" in (tracks.dtype.names or ()):
+        return np.asarray(tracks["id"], dtype=np.int64)
+    tr = _as_tracks(tracks)
+    if n == 0:
+        return np.empty(0, np.int64)
+    return (np.floor(tr.x_px).astype(np.int64) << 20) | np.floor(tr.y_px).astype(np.int64)
 
 
 def _components(boxes: np.ndarray, gap_px: float) -> np.ndarray:
@@ -99,9 +146,9 @@ class DetectionGate:
         self.stats.gauges["objects"] = float(len(self._objects))
         return out
 
-    # -- 1 + 2: merge and corner support ----------------------------------------------------
+    # -- 1 + 2: merge, size, corner tracks in the box ---------------------------------------
     def _merge(self, dets: list[Detection], corner_tracks: CornerInput, t_end_us: int
-               ) -> list[Detection]:
+               ) -> list[_Group]:
         cfg = self.cfg
         if not dets:
             return []
@@ -110,59 +157,80 @@ class DetectionGate:
         cen = np.array([d.centroid_px for d in dets], dtype=np.float64)
         lab = _components(boxes, cfg.merge_gap_px)
         tr = _as_tracks(corner_tracks)
+        ids = _track_ids(corner_tracks, len(tr.x_px))
         live = tr.t_last_us >= t_end_us - cfg.corner_max_age_us
-        tx, ty = tr.x_px[live], tr.y_px[live]
-        out: list[Detection] = []
-        few = large = 0
+        tx, ty, tid = tr.x_px[live], tr.y_px[live], ids[live]
+        out: list[_Group] = []
+        large = 0
         for g in np.unique(lab):
             sel = np.flatnonzero(lab == g)
             x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
             x1, y1 = boxes[sel, 2].max(), boxes[sel, 3].max()
-            mg = cfg.corner_margin_px
-            n_ct = int(np.count_nonzero((tx >= x0 - mg) & (tx < x1 + mg)
-                                        & (ty >= y0 - mg) & (ty < y1 + mg)))
-            if n_ct < cfg.min_corner_tracks:
-                few += 1
-                continue
             if self._max_size_px > 0 and max(x1 - x0, y1 - y0) > self._max_size_px:
                 large += 1
                 continue
+            mg = cfg.corner_margin_px
+            inside = (tx >= x0 - mg) & (tx < x1 + mg) & (ty >= y0 - mg) & (ty < y1 + mg)
             w = n_ev[sel]
             tot = float(w.sum())
             members = [dets[i] for i in sel]
-            out.append(Detection(
+            out.append(_Group(Detection(
                 t_us=max(d.t_us for d in members),
                 box_px=(float(x0), float(y0), float(x1), float(y1)),
-                centroid_px=(float((cen[sel, 0] * w).sum() / tot),
-                             float((cen[sel, 1] * w).sum() / tot)),
-                n_events=int(tot), n_corner_tracks=n_ct,
+                centroid_px=(float((cen[sel, 0] * w).sum() / tot) if tot else float(cen[sel, 0].mean()),
+                             float((cen[sel, 1] * w).sum() / tot) if tot else float(cen[sel, 1].mean())),
+                n_events=int(tot), n_corner_tracks=int(np.count_nonzero(inside)),
                 score=max(d.score for d in members),
-                cluster_id=min(d.cluster_id for d in members)))
-        self.stats.drop("gate_few_corner_tracks", few)
+                cluster_id=min(d.cluster_id for d in members)), tid[inside]))
         self.stats.drop("gate_too_large", large)
         return out
 
-    # -- 3 + 4: persistence and travel ------------------------------------------------------
-    def _persist(self, groups: list[Detection], t_end_us: int) -> list[Detection]:
+    # -- 3 - 6: association, accumulated support, confirmation, hold ------------------------
+    def _associate(self, objs: list[_Object], taken: set[int], box: tuple[float, ...],
+                   t_us: int) -> int | None:
+        m = self.cfg.assoc_margin_px
+        bx0, by0, bx1, by1 = box
+        best, best_ov = None, 0.0
+        for k, o in enumerate(objs):
+            if k in taken:
+                continue
+            ox0, oy0, ox1, oy1 = o.predicted_box(t_us)
+            ov = (max(0.0, min(bx1, ox1 + m) - max(bx0, ox0 - m))
+                  * max(0.0, min(by1, oy1 + m) - max(by0, oy0 - m)))
+            if ov > best_ov:
+                best, best_ov = k, ov
+        return best
+
+    def _update(self, o: _Object, g: _Group, t_end_us: int) -> tuple[int, int]:
+        """Add a matched group to the object's history; (distinct tracks, events) in window."""
+        d = g.det
+        o.hist.append((d.t_us, g.track_ids, d.n_events, d.centroid_px))
+        while o.hist and o.hist[0][0] < t_end_us - self.cfg.support_window_us:
+            o.hist.popleft()
+        if not o.hist:  # support_window_us = 0: this package alone
+            o.hist.append((d.t_us, g.track_ids, d.n_events, d.centroid_px))
+        t0, _, _, c0 = o.hist[0]
+        dt = d.t_us - t0
+        # velocity over the window (>= 50 ms so that centroid jitter does not dominate)
+        o.vel_px_per_us = (((d.centroid_px[0] - c0[0]) / dt, (d.centroid_px[1] - c0[1]) / dt)
+                           if dt >= 50_000 else (0.0, 0.0))
+        n_tracks = len(np.unique(np.concatenate([h[1] for h in o.hist])))
+        return n_tracks, sum(h[2] for h in o.hist)
+
+    def _persist(self, groups: list[_Group], t_end_us: int) -> list[Detection]:
         cfg = self.cfg
-        objs = [o for o in self._objects if t_end_us - o.t_last_us <= cfg.object_timeout_us]
+        keep_confirmed_us = max(cfg.object_timeout_us, cfg.hold_us)
+        objs = [o for o in self._objects if t_end_us - o.t_alive_us
+                <= (keep_confirmed_us if o.confirmed else cfg.object_timeout_us)]
         taken: set[int] = set()
         out: list[Detection] = []
-        unconfirmed = 0
-        m = cfg.assoc_margin_px
-        for d in sorted(groups, key=lambda d: -d.n_events):
-            bx0, by0, bx1, by1 = d.box_px
-            best, best_ov = None, 0.0
-            for k, o in enumerate(objs):
-                if k in taken:
-                    continue
-                ox0, oy0, ox1, oy1 = o.box
-                ov = (max(0.0, min(bx1, ox1 + m) - max(bx0, ox0 - m))
-                      * max(0.0, min(by1, oy1 + m) - max(by0, oy0 - m)))
-                if ov > best_ov:
-                    best, best_ov = k, ov
+        unconfirmed = few = 0
+        for g in sorted(groups, key=lambda g: -g.det.n_events):
+            d = g.det
+            best = self._associate(objs, taken, d.box_px, d.t_us)
             if best is None:
-                o = _Object(self._next_id, d.box_px, d.t_us, d.t_us, d.centroid_px)
+                o = _Object(self._next_id, d.box_px, d.t_us, d.t_us, d.centroid_px,
+                            t_alive_us=d.t_us)
                 self._next_id += 1
                 objs.append(o)
                 taken.add(len(objs) - 1)
@@ -172,14 +240,45 @@ class DetectionGate:
                 o.box, o.t_last_us, o.hits = d.box_px, max(o.t_last_us, d.t_us), o.hits + 1
                 o.travel_px = max(o.travel_px, float(np.hypot(d.centroid_px[0] - o.c0[0],
                                                               d.centroid_px[1] - o.c0[1])))
+            n_tracks, n_events = self._update(o, g, t_end_us)
+            o.last = d
+            if n_tracks >= cfg.min_corner_tracks and n_events >= cfg.min_support_events:
+                o.t_supported_us = t_end_us
+                o.supported_hits += 1
+                o.t_alive_us = d.t_us
+                if o.t_first_supported_us < 0:
+                    o.t_first_supported_us = d.t_us
             if not o.confirmed:
-                o.confirmed = (o.t_last_us - o.t_first_us >= cfg.min_persistence_us
-                               and o.hits >= cfg.min_hits and o.travel_px >= cfg.min_travel_px)
+                # persistence of *supported* sightings: a blob that lingered unsupported and
+                # then caught 3 tracks once is not an object yet
+                o.confirmed = (o.t_supported_us == t_end_us
+                               and o.t_last_us - o.t_first_supported_us >= cfg.min_persistence_us
+                               and o.supported_hits >= cfg.min_hits
+                               and o.travel_px >= cfg.min_travel_px)
             if not o.confirmed:
-                unconfirmed += 1
+                if o.t_supported_us == t_end_us:
+                    unconfirmed += 1
+                else:
+                    few += 1
+                continue
+            if t_end_us - o.t_supported_us > cfg.hold_us:
+                few += 1
                 continue
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
-                                 d.n_corner_tracks, d.score, o.oid))
+                                 n_tracks, d.score, o.oid))
+        held = 0
+        for k, o in enumerate(objs):
+            # confirmed, unmatched in this package, supported recently: coast on the prediction
+            if (k in taken or not o.confirmed or o.last is None
+                    or t_end_us - o.t_supported_us > cfg.hold_us):
+                continue
+            box = o.predicted_box(t_end_us)
+            cx = (o.last.centroid_px[0] + box[0] - o.box[0])
+            cy = (o.last.centroid_px[1] + box[1] - o.box[1])
+            out.append(Detection(t_end_us, box, (cx, cy), 0, 0, o.last.score, o.oid))
+            held += 1
         self._objects = objs
         self.stats.drop("gate_unconfirmed", unconfirmed)
+        self.stats.drop("gate_few_corner_tracks", few)
+        self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

@@ -306,6 +306,20 @@ class DetectionGateConfig:
                                     doc="seen this long before it is reported: noise, flicker "
                                         "and vibration clusters live for tens of ms")
     min_hits: int = param(3, lo=1, hi=10_000, doc="packages that saw the object before it is reported")
+    support_window_us: int = param(0, lo=0, hi=10_000_000,
+                                   doc="corner tracks and events accumulated over the object's "
+                                       "last this-much history (0 = per package): a 7x9 px person "
+                                       "holds < 3 live tracks per package but more over 200-300 "
+                                       "ms; off: vegetation accumulates as fast (docs/detection.md)")
+    min_support_events: int = param(0, lo=0, hi=10_000_000,
+                                    doc="events accumulated over support_window_us needed as "
+                                        "well (0 = off): the clusterer's min_events already "
+                                        "bounds each package")
+    hold_us: int = param(0, lo=0, hi=10_000_000,
+                         doc="a confirmed object without support is still reported (its "
+                             "constant-velocity predicted box) this long, like a tracker "
+                             "coasting (0 = off): 100 ms lifts night recall on 4 s but costs "
+                             "day and night precision on 10 s (docs/detection.md)")
     min_travel_px: float = param(0.0, lo=0.0, hi=1_000.0,
                                  doc="centroid travel from where first seen before it is "
                                      "reported: intruders translate, vegetation sways in place")

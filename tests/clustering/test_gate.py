@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
+
 from payload.clustering import CornerTracks
 from payload.clustering.gate import DetectionGate
 from payload.config import load_config
+from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import Sensor
 
@@ -108,3 +111,93 @@ def test_group_larger_than_any_intruder_is_dropped() -> None:
     # AND from 40 m the same 120 px pool is 14.8 m: still too large, a 90 px box (11 m) too
     high = DetectionGate(dataclasses.replace(cfg, altitude_m=40.0), SENSOR)
     assert high.process([det(10, 10, 100, 40, 1_000, 1)], None, 10_000) == []
+
+
+def track_array(ids: list[int], xs: list[float], ys: list[float], t_us: int) -> np.ndarray:
+    """Corner tracks as CornerTracker returns them (with stable ids)."""
+    a = np.zeros(len(ids), dtype=[("id", "<i8"), ("x", "<i2"), ("y", "<i2"),
+                                  ("t_last_us", "<i8")])
+    a["id"], a["x"], a["y"], a["t_last_us"] = ids, xs, ys, t_us
+    return a
+
+
+def _person_run(cfg: DetectionGateConfig, n_pkg: int) -> list[list[Detection]]:
+    """A 7x9 px person walking 1 px per 10 ms package; each package sees only 2 live corner
+    tracks, and the track ids change every package (tracks die and are reborn)."""
+    gate = DetectionGate(cfg, SENSOR)
+    outs = []
+    for k in range(n_pkg):
+        t = 10_000 * (k + 1)
+        x0 = 100.0 + k
+        tracks = track_array([2 * k, 2 * k + 1], [x0 + 1, x0 + 5], [101, 107], t)
+        outs.append(gate.process([det(x0, 100, x0 + 7, 109, t, 1, 40)], tracks, t))
+    return outs
+
+
+def test_accumulated_corner_tracks_confirm_a_small_person() -> None:
+    base = dataclasses.replace(CFG, min_corner_tracks=3, min_persistence_us=30_000, min_hits=3)
+    # per package: 2 < 3 tracks, never reported
+    per_pkg = _person_run(dataclasses.replace(base, support_window_us=0), 10)
+    assert all(o == [] for o in per_pkg)
+    # over 300 ms: 4 distinct tracks from the 2nd package on; supported sightings from
+    # 20 ms, persistence 30 ms and 3 supported hits -> first report at 50 ms (5th package)
+    acc = _person_run(dataclasses.replace(base, support_window_us=300_000), 10)
+    assert [len(o) for o in acc] == [0, 0, 0, 0, 1, 1, 1, 1, 1, 1]
+    assert acc[4][0].n_corner_tracks == 10  # 5 packages x 2 distinct ids
+
+
+def test_support_window_forgets_old_tracks() -> None:
+    # the same 2 ids every package: never more than 2 distinct tracks, however long
+    cfg = dataclasses.replace(CFG, min_corner_tracks=3, min_persistence_us=0, min_hits=1,
+                              support_window_us=300_000)
+    gate = DetectionGate(cfg, SENSOR)
+    for k in range(30):
+        t = 10_000 * (k + 1)
+        out = gate.process([det(100, 100, 110, 110, t, 1)],
+                           track_array([7, 8], [102, 106], [102, 106], t), t)
+        assert out == []
+    assert gate.stats.dropped["gate_few_corner_tracks"] == 30
+
+
+def test_confirmed_object_is_held_on_its_predicted_box() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
+                              support_window_us=100_000, hold_us=30_000)
+    gate = DetectionGate(cfg, SENSOR)
+    # GIVEN a walker seen for 100 ms at 0.1 px/ms (1 px per package), box x 50..60
+    for k in range(11):
+        t = 10_000 * k
+        assert len(gate.process([det(50 + k, 50, 60 + k, 70, t, 1)], None, t)) == 1
+    # WHEN it drops out of the clusterer THEN it is reported on the predicted box for 30 ms
+    held = [gate.process([], None, 100_000 + 10_000 * j) for j in range(1, 5)]
+    assert [len(h) for h in held] == [1, 1, 1, 0]
+    assert gate.stats.gauges["held"] == 0.0
+    for j, h in enumerate(held[:3], start=1):
+        x0 = h[0].box_px[0]
+        assert abs(x0 - (60 + j)) < 1e-9 and h[0].t_us == 100_000 + 10_000 * j
+        assert h[0].cluster_id == held[0][0].cluster_id
+    # AND when it reappears near the prediction it keeps its id
+    again = gate.process([det(64, 50, 74, 70, 140_000, 9)], None, 140_000)
+    assert [d.cluster_id for d in again] == [held[0][0].cluster_id]
+
+
+def test_hold_off_reports_nothing_without_a_group() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1)
+    gate = DetectionGate(cfg, SENSOR)
+    assert len(gate.process([det(10, 10, 20, 20, 10_000, 1)], None, 10_000)) == 1
+    assert gate.process([], None, 20_000) == []
+
+
+def test_unsupported_blobs_do_not_keep_an_object_alive() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=3, min_persistence_us=0, min_hits=1,
+                              object_timeout_us=50_000)
+    gate = DetectionGate(cfg, SENSOR)
+    box = (10.0, 10.0, 30.0, 30.0)
+    first = gate.process([det(*box, 10_000, 1)], corners_in(*box, 3, 10_000), 10_000)
+    assert len(first) == 1
+    # 100 ms of unsupported blobs at the same place: the object times out and a new one opens
+    for k in range(1, 11):
+        t = 10_000 + 10_000 * k
+        assert gate.process([det(*box, t, 1)], None, t) == []
+    t = 130_000
+    later = gate.process([det(*box, t, 1)], corners_in(*box, 3, t), t)
+    assert len(later) == 1 and later[0].cluster_id != first[0].cluster_id
