@@ -13,19 +13,21 @@ vanish within tens of ms. Per package (never per event) this stage:
    (ids) inside each group's box;
 3. **associates** groups with the objects of earlier packages (box overlap, dilated by
    ``assoc_margin_px``, against each object's constant-velocity predicted box), opening new
-   objects for the rest and forgetting objects not seen for ``object_timeout_us`` (confirmed
-   objects: not before ``hold_us``);
-4. **accumulates support** per object over its last ``support_window_us``: the distinct
+   objects for the rest and forgetting objects without a *supported* sighting for
+   ``object_timeout_us`` (confirmed objects: not before ``hold_us``);
+4. **accumulates support** per object over its last ``support_window_us`` (0 = this
+   package only, the default: docs/detection.md has the measurements): the distinct
    corner tracks seen in it and its events. A 7x9 px person carries fewer than
-   ``min_corner_tracks`` live tracks in most packages but more over 200-300 ms, while a noise
-   blob lives tens of ms and a leaf edge re-fires the same one or two tracks;
-5. **confirms** an object once it is supported, has been seen for at least
+   ``min_corner_tracks`` live tracks in most packages but more over 200-300 ms, and a noise
+   blob lives tens of ms (measured: swaying vegetation accumulates as fast, its tracks are
+   reborn with new ids);
+5. **confirms** an object once it is supported, its supported sightings span at least
    ``min_persistence_us`` of stream time in ``min_hits`` packages and its centroid has
    travelled at least ``min_travel_px`` (vegetation sways in place, intruders translate);
 6. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
-   night a walker's clusters drop out for 100-300 ms at a time.
+   night a walker's clusters drop out for 100-300 ms at a time (``hold_us`` = 0: off).
 
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
