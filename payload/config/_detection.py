@@ -1,0 +1,224 @@
+"""Config sections of the detection stages: rate control, packaging, noise filter, APM, corners, corner tracks, clustering, detection gate.
+
+Part of the one config schema: ``payload.config.schema`` re-exports every name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from payload.config._loader import param
+from payload.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class RateConfig:
+    """Event rate computation and control (paper IV-A)."""
+
+    window_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                           doc="sliding window of the rate meter; 100 ms follows bursts")
+    control: bool = param(True, doc="random discard when a deadline exists (live/paced)")
+    target_load: float = param(0.8, lo=0.05, hi=1.0,
+                               doc="CPU share of real time the pipeline may use; 20 % headroom "
+                                   "absorbs bursts and the sinks")
+    max_discard: float = param(0.9, lo=0.0, hi=0.99,
+                               doc="never discard more; beyond 0.2 accuracy drops (paper), "
+                                   "so > 0.2 is flagged degraded in health")
+    smoothing: float = param(0.3, lo=0.01, hi=1.0, doc="EMA weight of the newest package")
+    discard_seed: int = param(12345, lo=0, doc="discard RNG seed: reproducible replays")
+
+
+class PackagingMode(str, Enum):
+    CLOSED_LOOP = "closed_loop"  # span follows the time spent on the last packages (paper)
+    FIXED = "fixed"  # constant span: deterministic offline runs and tests
+
+
+@dataclass(frozen=True)
+class PackagingConfig:
+    """Closed-loop event packaging (paper IV-A)."""
+
+    mode: PackagingMode = param(PackagingMode.CLOSED_LOOP, doc="closed_loop | fixed")
+    fixed_span_us: int = param(10_000, lo=100, hi=1_000_000, doc="span in fixed mode")
+    min_span_us: int = param(2_000, lo=100, hi=1_000_000,
+                             doc="floor: per-package overhead dominates below ~2 ms")
+    max_span_us: int = param(33_000, lo=1_000, hi=1_000_000,
+                             doc="ceiling: one 30 fps operator frame; bounds detection latency")
+    max_events: int = param(400_000, lo=1_000, hi=50_000_000,
+                            doc="count ceiling: 33 ms at the 12 Mev/s DAVIS346 peak")
+    history: int = param(4, lo=1, hi=100, doc="packages averaged for the span (the 'last packages')")
+
+    def __post_init__(self) -> None:
+        if self.min_span_us > self.max_span_us:
+            raise ConfigError("packaging.min_span_us",
+                              f"must be <= packaging.max_span_us ({self.max_span_us})")
+
+
+@dataclass(frozen=True)
+class NoiseFilterConfig:
+    """Background-activity noise filter ahead of the APM (``payload.noisefilter``)."""
+
+    enabled: bool = param(True, doc="false passes every event (ablation; issue 7 baseline off)")
+    window_us: int = param(10_000, lo=100, hi=1_000_000,
+                           doc="shot noise at 3.5 Hz/px (night) has a 3x3 neighbour within 10 ms "
+                               "with p ~ 0.24 (measured 0.3), a night walker's sparse edge "
+                               "keeps 76-82 % (5 ms: 55-61 %)")
+    min_support: int = param(1, lo=1, hi=8,
+                             doc="neighbours (of 8) that must have fired within window_us")
+
+
+@dataclass(frozen=True)
+class ApmConfig:
+    """Attention priority map filter (seed 002 IV-B); docs/detection.md states the model.
+
+    Omega is a decayed event count over a (2r+1)^2-cell window, normalised against the scene-wide
+    mean and an absolute noise floor: ``W / (W + gain * mean(W) + floor)`` in [0, 1).
+    """
+
+    enabled: bool = param(True, doc="false passes every event (for ablation runs)")
+    cell_px: int = param(4, lo=1, hi=64,
+                         doc="coarse map cell; 4 px keeps a 10 px person in >= 2x2 cells")
+    window_cells: int = param(1, lo=0, hi=8,
+                              doc="window radius in cells: 3x3 cells = 12 px, a person's size")
+    decay_us: int = param(30_000, lo=1_000, hi=2_000_000,
+                          doc="exponential memory; 30 ms spans one 25-40 Hz vibration cycle")
+    omega: float = param(0.5, lo=0.0, hi=1.0,
+                         doc="keep when Omega > omega; 0.5 = window count above the expected count")
+    background_gain: float = param(1.5, lo=0.0, hi=1000.0,
+                                   doc="ego-motion background fires everywhere; a target must be "
+                                       "this many times denser than the scene mean")
+    floor_hz_per_px: float = param(1.0, lo=0.0, hi=10_000.0,
+                                   doc="absolute floor so a quiet scene's noise (0.3 Hz/px day, "
+                                       "3.5 night) never passes just because nothing else fires")
+    stationary_gain: float = param(2.0, lo=0.0, hi=1000.0,
+                                   doc="vibration/hover fire the same texture edges again and "
+                                       "again: a cell must beat this times its own slow average "
+                                       "(the bar is the larger of this and the scene term)")
+    stationary_us: int = param(2_000_000, lo=10_000, hi=100_000_000,
+                               doc="slow average time constant; >> a walker's 0.5-1 s dwell "
+                                   "in one window, so intruders are not learnt as background")
+
+
+class CornerMethod(str, Enum):
+    EFAST = "efast"  # Mueggler et al. 2017, the paper's choice
+    ARC_STAR = "arc_star"  # Alzugaray & Chli 2018, ~6x cheaper
+
+
+@dataclass(frozen=True)
+class CornerConfig:
+    """Event corner detection on the APM-kept events (seed 002 IV-C)."""
+
+    method: CornerMethod = param(CornerMethod.EFAST, doc="efast | arc_star")
+    refractory_us: int = param(50_000, lo=0, hi=1_000_000,
+                               doc="Arc* filter: repeated same-polarity spikes within 50 ms "
+                                   "(reference value) do not update the SAE; µs, not px")
+    accept_majority_arcs: bool = param(True,
+                                       doc="Arc* also accepts newest arcs of 10-13/12-16 elements "
+                                           "(reference default): better repeatability")
+
+
+@dataclass(frozen=True)
+class CornerTrackConfig:
+    """Corner tracks as in grvc_ef_tracker (seed 002 IV-C): noisy corners removed."""
+
+    buffer_size: int = param(200, lo=2, hi=100_000,
+                             doc="FIFO of the last N corners; its oldest time is the 'recent' limit")
+    min_neighbours: int = param(1, lo=0, hi=8,
+                                doc="a corner is kept when more than this many other pixels of its "
+                                    "3x3 patch had a corner since the oldest buffered one (ref 1)")
+    window_px: int = param(10, lo=1, hi=200,
+                           doc="search window: tracks within window_px/2 (Euclidean) match")
+    split_polarity: bool = param(True, doc="track ON and OFF corners separately, as the paper does")
+    max_age_us: int = param(200_000, lo=1_000, hi=100_000_000,
+                            doc="tracks not updated for this long are expired at batch end (the "
+                                "reference keeps them until the next accepted corner)")
+
+
+@dataclass(frozen=True)
+class ClusterConfig:
+    """Event clustering (grvc_e_clustering, seed 002 IV-C) and the detections it publishes.
+
+    Pixel sizes are for the default DAVIS346 behind a 6 mm lens at 20-30 m (6-9 cm/px): a
+    person is ~10 px, a car ~70 px. Scale the ``*_px`` values with the focal length.
+    """
+
+    window_events: int = param(800, lo=16, hi=200_000,
+                               doc="count window of the reference code: the last N events are members")
+    window_span_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                doc="members also leave after this age: a walker (25 px/s) smears 2.5 px")
+    radius_px: float = param(20.0, lo=1.0, hi=500.0,
+                             doc="Manhattan join radius (reference 20 px: two person widths)")
+    kappa: int = param(1, lo=0, hi=64,
+                       doc="random member events tested when the centre is too far (reference 1)")
+    sample_size: int = param(16, lo=1, hi=1024,
+                             doc="recent members per cluster that kappa samples are drawn from")
+    centre_alpha: float = param(0.9, lo=0.0, hi=1.0,
+                                doc="weight the old centre keeps: mu <- a mu + (1-a) x, ~10-event mean")
+    cluster_timeout_us: int = param(50_000, lo=1_000, hi=10_000_000,
+                                    doc="a moving target fires every few ms even at night; 50 ms of "
+                                        "silence means it stopped or left, so the cluster expires")
+    max_clusters: int = param(256, lo=4, hi=65_536,
+                              doc="fixed capacity; events that would open one more are counted drops")
+    min_events: int = param(15, lo=1, hi=100_000,
+                            doc="members needed to publish (reference 15; a 10 px person gives more)")
+    min_corner_tracks: int = param(1, lo=0, hi=1_000,
+                                   doc="the paper drops clusters with too few corner tracks; 0 = off")
+    corner_margin_px: float = param(5.0, lo=0.0, hi=200.0,
+                                    doc="corner tracks count if inside the box dilated by this much")
+    corner_max_age_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                   doc="a corner track older than this no longer supports a cluster")
+
+
+@dataclass(frozen=True)
+class DetectionGateConfig:
+    """Clusters -> merged, persistent detections (seed 002 IV-C/D); ``payload.clustering.gate``.
+
+    Sizes in px for the default DAVIS346 behind a 6 mm lens at 20 m (6 cm/px); times in µs.
+    """
+
+    merge_gap_px: float = param(4.0, lo=0.0, hi=200.0,
+                                doc="cluster boxes closer than this are one object: the 20 px "
+                                    "join radius splits a 70 px car along its contour")
+    min_corner_tracks: int = param(3, lo=0, hi=1_000,
+                                   doc="an object's contour holds several corners (median 6 on "
+                                       "simulated intruders), a noise blob or leaf edge 1-2")
+    corner_margin_px: float = param(5.0, lo=0.0, hi=200.0,
+                                    doc="corner tracks count if inside the box dilated by this")
+    corner_max_age_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                   doc="an older corner track no longer supports an object")
+    assoc_margin_px: float = param(8.0, lo=0.0, hi=200.0,
+                                   doc="image motion allowed between packages: a 12 m/s car "
+                                       "moves 6.6 px in 33 ms at 6 cm/px")
+    object_timeout_us: int = param(150_000, lo=1_000, hi=10_000_000,
+                                   doc="an object unseen this long is forgotten (a slow walker "
+                                       "at night fires every few tens of ms)")
+    min_persistence_us: int = param(100_000, lo=0, hi=10_000_000,
+                                    doc="seen this long before it is reported: noise, flicker "
+                                        "and vibration clusters live for tens of ms")
+    min_hits: int = param(3, lo=1, hi=10_000, doc="packages that saw the object before it is reported")
+    support_window_us: int = param(0, lo=0, hi=10_000_000,
+                                   doc="corner tracks and events accumulated over the object's "
+                                       "last this-much history (0 = per package): a 7x9 px person "
+                                       "holds < 3 live tracks per package but more over 200-300 "
+                                       "ms; off: vegetation accumulates as fast (docs/detection.md)")
+    min_support_events: int = param(0, lo=0, hi=10_000_000,
+                                    doc="events accumulated over support_window_us needed as "
+                                        "well (0 = off): the clusterer's min_events already "
+                                        "bounds each package")
+    hold_us: int = param(0, lo=0, hi=10_000_000,
+                         doc="a confirmed object without support is still reported (its "
+                             "constant-velocity predicted box) this long, like a tracker "
+                             "coasting (0 = off): 100 ms lifts night recall on 4 s but costs "
+                             "day and night precision on 10 s (docs/detection.md)")
+    min_travel_px: float = param(0.0, lo=0.0, hi=1_000.0,
+                                 doc="centroid travel from where first seen before it is "
+                                     "reported: intruders translate, vegetation sways in place")
+    max_size_m: float = param(6.0, lo=0.0, hi=1_000.0,
+                              doc="larger box side on the ground above which a group is no "
+                                  "intruder (a car is <= ~6 m with its shadow): light pools, "
+                                  "flicker regions, swept texture; 0 = off")
+    altitude_m: float = param(20.0, lo=1.0, hi=1_000.0,
+                              doc="mission height above ground, with focal_px it converts "
+                                  "max_size_m to pixels (nadir camera)")
+    focal_px: float = param(324.0, lo=10.0, hi=10_000.0,
+                            doc="lens focal length in pixels (DAVIS346 + 6 mm: 324)")

@@ -1,0 +1,213 @@
+"""Config sections of the outputs: MCAP recorder, MAVLink, zenoh, event frames, alert rules.
+
+Part of the one config schema: ``payload.config.schema`` re-exports every name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from payload.config._loader import param
+from payload.errors import ConfigError
+
+
+class Compression(str, Enum):
+    NONE = "none"
+    LZ4 = "lz4"
+    ZSTD = "zstd"
+
+
+class FrameFormat(str, Enum):
+    """How the recorder stores event frames handed over as arrays."""
+
+    JPEG = "jpeg"  # foxglove.CompressedImage
+    PNG = "png"  # foxglove.CompressedImage, lossless
+    RAW = "raw"  # foxglove.RawImage rgb8/mono8
+
+
+@dataclass(frozen=True)
+class RecorderConfig:
+    enabled: bool = param(True, doc="write an MCAP log")
+    record_events: bool = param(True, doc="log raw events (big: 8 B/event)")
+    compression: Compression = param(Compression.LZ4, doc="lz4 keeps up with 12 Mev/s; zstd is smaller")
+    zstd_level: int = param(1, lo=1, hi=19,
+                            doc="zstd level 1 compresses ~95 Mev/s for 2 % more bytes than "
+                                "the library's level 3 (~30 Mev/s, below the 25 Mev/s budget)")
+    chunk_size_bytes: int = param(4 * 1024 * 1024, lo=64 * 1024, hi=256 * 1024 * 1024,
+                                  doc="MCAP chunk size; a crash loses at most one chunk")
+    queue_max_items: int = param(256, lo=1, hi=100_000,
+                                 doc="bounded queue to the writer thread; full = counted drop")
+    stats_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="stage counters period")
+    flush_period_s: float = param(0.5, lo=0.05, hi=60.0,
+                                  doc="close the chunk being built at least this often (wall "
+                                      "s): a kill -9 then loses at most this much plus the "
+                                      "queue; 0.5 s keeps the promised 1 s with margin")
+    rotate_bytes: int = param(0, lo=0, hi=2**50,
+                              doc="start the next file <stem>_NNN.mcap once the current one "
+                                  "holds this many bytes (0 = off); FAT32 cards stop at 4 GiB")
+    rotate_s: float = param(0.0, lo=0.0, hi=86_400.0,
+                            doc="start the next file after this much stream time (0 = off), "
+                                "so a long flight gives files one can copy and open quickly")
+    frame_format: FrameFormat = param(FrameFormat.JPEG,
+                                      doc="event frames given as arrays: jpeg (~15 kB at 346x260),"
+                                          " png (lossless) or raw rgb8 (270 kB, ~8 MB/s at 30 fps)")
+    frame_jpeg_quality: int = param(80, lo=10, hi=100,
+                                    doc="JPEG quality of event frames; 80 keeps 1-px events visible")
+
+    def __post_init__(self) -> None:
+        if self.rotate_bytes and self.rotate_bytes < self.chunk_size_bytes:
+            raise ConfigError("recorder.rotate_bytes", f"must be 0 (off) or at least "
+                              f"recorder.chunk_size_bytes ({self.chunk_size_bytes})")
+
+
+@dataclass(frozen=True)
+class MavlinkConfig:
+    """MAVLink camera component (payload.publish.mavlink); docs/mavlink.md states the messages."""
+
+    enabled: bool = param(False, doc="off unless a flight config says where the autopilot is")
+    connection: str = param("udpin:0.0.0.0:14550",
+                            doc="pymavlink string: udpin:/udpout:/tcp:/tcpin:host:port or "
+                                "serial '/dev/ttyACM0,57600'")
+    system_id: int = param(0, lo=0, hi=255,
+                           doc="0 = learn from the autopilot's heartbeat (silent until then)")
+    component_id: int = param(100, lo=1, hi=255, doc="MAV_COMP_ID_CAMERA (100); 101-105 for more")
+    heartbeat_hz: float = param(1.0, lo=0.1, hi=10.0,
+                                doc="1 Hz: GCS drop a component after ~3-5 s without one")
+    statustext_rate_hz: float = param(1.0, lo=0.01, hi=50.0,
+                                      doc="alerts per second sustained: a 57600-baud radio "
+                                          "carries ~100 STATUSTEXT/s shared with telemetry")
+    statustext_burst: int = param(5, lo=1, hi=100,
+                                  doc="token-bucket depth: several intruders may appear at once")
+    alert_queue_max: int = param(64, lo=1, hi=10_000,
+                                 doc="bounded alert queue to the MAVLink thread; full = drop")
+    onboard_status_period_s: float = param(5.0, lo=0.0, hi=600.0,
+                                           doc="ONBOARD_COMPUTER_STATUS period; 0 = off "
+                                               "(slow-changing, ~240 B each)")
+    image_status_interval_s: float = param(0.1, lo=0.01, hi=60.0,
+                                           doc="CAMERA_TRACKING_IMAGE_STATUS interval used for a "
+                                               "SET_MESSAGE_INTERVAL of 0 (default) and at start")
+    geo_status_interval_s: float = param(0.5, lo=0.01, hi=60.0,
+                                         doc="CAMERA_TRACKING_GEO_STATUS default interval: "
+                                             "geolocation changes slower than the image")
+    stream_at_start: bool = param(False,
+                                  doc="stream tracking status before a GCS asks: off to save "
+                                      "radio bandwidth; the demo config turns it on")
+    pick_radius: float = param(0.05, lo=0.0, hi=1.0,
+                               doc="TRACK_POINT: a track whose centre is within this normalised "
+                                   "distance (or the command's radius) of the point is eligible")
+    adsb_enabled: bool = param(False,
+                               doc="ADSB_VEHICLE per geolocated confirmed track; off because "
+                                   "autopilots with ADS-B avoidance may manoeuvre against them")
+    adsb_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="ADSB_VEHICLE period per track")
+    adsb_icao_base: int = param(0xFAB000, lo=0, hi=0xFFFF00,
+                                doc="synthetic ICAO address block: base + track_id % 256; agree "
+                                    "a block with the fleet so it collides with no real aircraft")
+    signing_key_path: str = param("", doc="file with the 32-byte MAVLink 2 signing key (raw or "
+                                          "64 hex chars); empty = unsigned; never in the repo")
+    telemetry_history: int = param(256, lo=1, hi=100_000,
+                                   doc="telemetry samples kept for geolocation lookups "
+                                       "(~10 s at 25 Hz)")
+    track_list_period_s: float = param(1.0, lo=0.0, hi=60.0,
+                                       doc="TUNNEL track-list period (docs/mavlink.md); 1 Hz "
+                                           "costs ~150 B/s per 5 tracks; 0 = off")
+    track_list_payload_type: int = param(50000, lo=32768, hi=65535,
+                                         doc="TUNNEL payload_type of track lists: > 32767 is "
+                                             "MAVLink's unregistered (local) range")
+    track_list_max: int = param(20, lo=1, hi=255,
+                                doc="tracks per list (5 per TUNNEL message); the youngest "
+                                    "beyond it are left out (counted track_list_truncated)")
+
+
+class ZenohMode(str, Enum):
+    PEER = "peer"  # talks to peers directly (one payload + one ground app on a link)
+    CLIENT = "client"  # goes through a zenoh router (fleet setups)
+
+
+@dataclass(frozen=True)
+class ZenohConfig:
+    """zenoh publishing (issue 6): session, key prefix, sender queue and QoS.
+
+    Defaults are loopback-only (listen on 127.0.0.1, no multicast scouting), so a test or the
+    demo never talks to a network it did not ask for; a flight config lists the radio's
+    address in ``listen`` or the ground router in ``connect``.
+    """
+
+    enabled: bool = param(True, doc="publish on zenoh; the loopback default is safe anywhere")
+    mode: ZenohMode = param(ZenohMode.PEER, doc="peer (direct) | client (through a router)")
+    listen: tuple[str, ...] = param(("tcp/127.0.0.1:7447",),
+                                    doc="endpoints the session listens on; 7447 is zenoh's port")
+    connect: tuple[str, ...] = param((), doc="endpoints to connect to (a router or ground peer)")
+    multicast_scouting: bool = param(False,
+                                     doc="UDP multicast discovery: off, it floods shared links "
+                                         "and lets tests find each other")
+    key_prefix: str = param("uas", doc="keys are <key_prefix>/<vehicle>/payload/<kind>")
+    lease_ms: int = param(10_000, lo=500, hi=600_000,
+                          doc="link lease: a silent peer is dropped (and its liveliness token "
+                              "removed) after this; zenoh's default, shorter leases break "
+                              "lossy radio links")
+    queue_tracks: int = param(8, lo=1, hi=10_000,
+                              doc="queued track lists; oldest dropped first (newest supersedes)")
+    queue_detections: int = param(8, lo=1, hi=10_000, doc="queued detection lists")
+    queue_health: int = param(4, lo=1, hi=1_000, doc="queued health reports (1 Hz)")
+    queue_alerts: int = param(256, lo=1, hi=100_000,
+                              doc="queued alerts: rare and rate-limited, so a large bound "
+                                  "never fills unless the link is dead")
+    queue_frames: int = param(2, lo=1, hi=1_000,
+                              doc="queued frames: the biggest, least important messages; "
+                                  "served last and dropped first")
+    frame_max_hz: float = param(10.0, lo=0.1, hi=1000.0,
+                                doc="frames published at most this often (a 346x260 JPEG is "
+                                    "~10 kB: 100 kB/s fits a telemetry radio's video budget)")
+    close_timeout_s: float = param(2.0, lo=0.0, hi=60.0,
+                                   doc="close() waits this long for queued messages to go out")
+
+
+@dataclass(frozen=True)
+class FrameConfig:
+    """Event frames for the operator view and the log (seed 000: 33 ms, 30 fps)."""
+
+    enabled: bool = param(True, doc="render event frames")
+    period_us: int = param(33_333, lo=1_000, hi=10_000_000,
+                           doc="accumulation time per frame: 30 fps as in seed 000")
+    saturation_events: int = param(2, lo=1, hi=65_535,
+                                   doc="events per pixel and polarity for full colour; 2 shows "
+                                       "single noise events at half brightness")
+    max_empty_frames: int = param(30, lo=0, hi=100_000,
+                                  doc="empty frames emitted across a gap in the stream (1 s at "
+                                      "30 fps); longer gaps are skipped and counted")
+    jpeg_quality: int = param(80, lo=1, hi=100,
+                              doc="cv2 JPEG quality: ~10 kB at 346x260, sharp boxes and text")
+    jpeg_max_width_px: int = param(640, lo=16, hi=4096,
+                                   doc="operator JPEG downscaled to this width (DAVIS346 kept "
+                                       "native, 1280-wide Prophesee sensors halved)")
+    draw_tentative: bool = param(False, doc="draw unconfirmed tracks too (debugging)")
+
+
+@dataclass(frozen=True)
+class AlertConfig:
+    """Alert rules (issue 6): which track and health transitions reach the operator."""
+
+    discard_degraded: float = param(0.2, lo=0.0, hi=1.0,
+                                    doc="rate control discarding more than this is degraded: the "
+                                        "paper shows no accuracy loss up to 20 %")
+    discard_recovered: float = param(0.15, lo=0.0, hi=1.0,
+                                     doc="recovered below this (hysteresis against flapping)")
+    hold_us: int = param(1_000_000, lo=0, hi=600_000_000,
+                         doc="a health condition must persist this long before it is reported")
+    min_repeat_us: int = param(10_000_000, lo=0, hi=3_600_000_000,
+                               doc="one degraded/recovered alert per condition per 10 s; a "
+                                   "flapping state is reported once it settles")
+    absent_lost_us: int = param(3_000_000, lo=0, hi=600_000_000,
+                                doc="an announced track missing from the lists this long is "
+                                    "lost even without a DELETED report; 0 = only on DELETED")
+    intruder_burst: int = param(5, lo=1, hi=1000,
+                                doc="intruder alerts allowed at once (token bucket size)")
+    intruder_per_s: float = param(1.0, lo=0.01, hi=1000.0,
+                                  doc="intruder alert refill rate: a noise burst cannot flood "
+                                      "the operator or the STATUSTEXT link")
+
+    def __post_init__(self) -> None:
+        if self.discard_recovered > self.discard_degraded:
+            raise ConfigError("alerts.discard_recovered",
+                              f"must be <= alerts.discard_degraded ({self.discard_degraded})")

@@ -1,0 +1,202 @@
+"""Config sections of the inputs: run, source, simulator, live camera.
+
+Part of the one config schema: ``payload.config.schema`` re-exports every name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from payload.config._loader import check_range, param
+from payload.errors import ConfigError
+from payload.records import Lighting, MotionLevel
+
+
+class SourceKind(str, Enum):
+    SIM = "sim"
+    FILE = "file"
+    CAMERA = "camera"
+
+
+class Pacing(str, Enum):
+    """How fast a recorded or simulated stream is delivered."""
+
+    FAST = "fast"  # as fast as the consumer takes it
+    REALTIME = "realtime"  # stream time follows wall time
+    FACTOR = "factor"  # stream time = speed * wall time
+
+
+class SliceMode(str, Enum):
+    """OpenEB-style slicing of the stream into batches."""
+
+    TIME = "time"  # fixed stream-time span per batch
+    COUNT = "count"  # fixed event count per batch
+    MIXED = "mixed"  # whichever limit is reached first
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    vehicle: str = param("uas1", doc="vehicle name used in zenoh keys and log names")
+    duration_s: float = param(0.0, lo=0.0, hi=86400.0,
+                              doc="stop after this much stream time; 0 = until the source ends")
+    out_dir: str = param("logs", doc="directory for MCAP logs (created if missing)")
+
+
+@dataclass(frozen=True)
+class SourceConfig:
+    kind: SourceKind = param(SourceKind.SIM, doc="sim | file | camera")
+    path: str = param("", doc="event file for kind=file")
+    pacing: Pacing = param(Pacing.FAST, doc="fast for offline runs, realtime to emulate flight")
+    speed: float = param(1.0, lo=0.01, hi=1000.0, doc="stream/wall time ratio for pacing=factor")
+    slice_mode: SliceMode = param(SliceMode.MIXED, doc="how batches are cut from the stream")
+    slice_span_us: int = param(2_000, lo=100, hi=10_000_000,
+                               doc="source slice span: the granularity of closed-loop packaging")
+    slice_count: int = param(50_000, lo=1, hi=50_000_000,
+                             doc="slice event cap: 4 ms at the 12 Mev/s DAVIS346 peak")
+    start_us: int = param(0, lo=0, doc="skip events before this stream time (relative to first)")
+    max_events: int = param(0, lo=0, doc="stop after this many events; 0 = no limit")
+
+    def __post_init__(self) -> None:
+        if self.kind is SourceKind.FILE and not self.path:
+            raise ConfigError("source.path", "required when source.kind = 'file'")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulated flight over a textured ground plane, with a DVS pixel model.
+
+    Defaults describe a DAVIS346 (18.5 µm pixels) behind a 6 mm lens (fx ≈ 324 px, 56° HFOV)
+    at 20 m: 6 cm per pixel, so a person is ~10 px and a car ~70 px across.
+    """
+
+    seed: int = param(1, lo=0, hi=2**31 - 1, doc="same seed, same stream")
+    duration_s: float = param(10.0, lo=0.01, hi=3600.0, doc="length of the simulated flight")
+    width_px: int = param(346, lo=32, hi=1280, doc="DAVIS346 width; up to 1280 (HD sensors)")
+    height_px: int = param(260, lo=32, hi=720, doc="DAVIS346 height; up to 720")
+    focal_px: float = param(324.0, lo=50.0, hi=5000.0, doc="6 mm lens / 18.5 µm pixel")
+    altitude_m: float = param(20.0, lo=2.0, hi=200.0, doc="height above the ground plane")
+    tilt_deg: float = param(0.0, lo=0.0, hi=60.0, doc="camera pitch from nadir, forward")
+    lighting: Lighting = param(Lighting.DAY, doc="day | night | dynamic")
+    motion: MotionLevel = param(MotionLevel.HOVER, doc="hover | patrol | aggressive")
+    hover_drift_m: float = param(0.3, lo=0.0, hi=10.0,
+                                 doc="GPS-hold wander amplitude of a hovering multirotor")
+    patrol_speed_mps: float = param(3.0, lo=0.0, hi=20.0, doc="ground speed in patrol motion")
+    vibration_hz: float = param(25.0, lo=0.0, hi=400.0,
+                                doc="airframe vibration frequency (props, flapping)")
+    vibration_amp_deg: float = param(0.05, lo=0.0, hi=5.0,
+                                     doc="angular vibration amplitude of the camera")
+    n_people: int = param(2, lo=0, hi=6, doc="walking/running intruders")
+    n_vehicles: int = param(1, lo=0, hi=6, doc="driving intruders")
+    n_distractors: int = param(3, lo=0, hi=20, doc="swaying vegetation patches (not intruders)")
+    contrast_on: float = param(0.25, lo=0.01, hi=2.0, doc="ON threshold in log units (DAVIS ~0.2-0.3)")
+    contrast_off: float = param(0.25, lo=0.01, hi=2.0, doc="OFF threshold in log units")
+    contrast_sigma: float = param(0.03, lo=0.0, hi=0.5,
+                                  doc="pixel-to-pixel threshold mismatch (std, log units)")
+    refractory_us: int = param(500, lo=0, hi=100_000, doc="per-pixel dead time after an event")
+    leak_rate_hz: float = param(0.1, lo=0.0, hi=100.0,
+                                doc="ON leak events per pixel (junction leakage)")
+    shot_noise_hz: float = param(0.2, lo=0.0, hi=100.0,
+                                 doc="day shot-noise events per pixel; night raises it")
+    night_shot_noise_hz: float = param(3.5, lo=0.0, hi=100.0,
+                                       doc="shot noise per pixel at night (>= 3 Hz measured)")
+    hot_pixel_fraction: float = param(1e-4, lo=0.0, hi=0.01, doc="pixels that fire constantly")
+    hot_pixel_rate_hz: float = param(200.0, lo=0.0, hi=10_000.0, doc="rate of a hot pixel")
+    truth_period_us: int = param(10_000, lo=1_000, hi=1_000_000, doc="ground-truth sample period")
+    telemetry_period_us: int = param(20_000, lo=1_000, hi=1_000_000,
+                                     doc="telemetry sample period (50 Hz autopilot stream)")
+    origin_lat_deg: float = param(37.4109, lo=-90.0, hi=90.0, doc="local ENU origin (Seville)")
+    origin_lon_deg: float = param(-6.0016, lo=-180.0, hi=180.0, doc="local ENU origin")
+    max_step_px: float = param(0.5, lo=0.05, hi=2.0,
+                               doc="adaptive render step: max image motion between renders")
+    min_step_us: int = param(200, lo=20, hi=5_000,
+                             doc="shortest render step (bounds cost under violent motion)")
+    max_step_us: int = param(5_000, lo=500, hi=20_000,
+                             doc="longest render step = longest batch (1-5 ms natural span)")
+    aggressive_speed_mps: float = param(8.0, lo=0.0, hi=30.0,
+                                        doc="ground speed in aggressive motion (fast weave)")
+    sun_elevation_deg: float = param(55.0, lo=10.0, hi=90.0,
+                                     doc="sun height: a 1.7 m person casts a 1.2 m shadow")
+    sun_azimuth_deg: float = param(135.0, lo=0.0, hi=360.0, doc="direction to the sun from North")
+    sky_fraction: float = param(0.3, lo=0.05, hi=1.0,
+                                doc="share of daylight from the sky: what is left in shadow")
+    night_illum_ratio: float = param(1.0 / 300.0, lo=1e-4, hi=0.1,
+                                     doc="night light / day light (100-1000x darker)")
+    dark_level: float = param(5e-4, lo=0.0, hi=0.1,
+                              doc="photodiode dark current, in units of day light on white: "
+                                  "compresses log contrast at night (v2e)")
+    cutoff_day_hz: float = param(1500.0, lo=1.0, hi=10_000.0,
+                                 doc="photoreceptor bandwidth at mid-grey (0.3) in daylight "
+                                     "(DVS: kHz at ~1 klux on chip); scales with photocurrent")
+    cutoff_min_hz: float = param(3.0, lo=0.1, hi=1000.0,
+                                 doc="bandwidth floor in the dark (source-follower limited)")
+    flicker_hz: float = param(100.0, lo=1.0, hi=1000.0,
+                              doc="lamp flicker: 100 Hz on 50 Hz mains (120 on 60 Hz)")
+    flicker_depth: float = param(0.6, lo=0.0, hi=1.0,
+                                 doc="flicker modulation depth (cheap LED/sodium lamps: 0.3-1)")
+    n_searchlights: int = param(2, lo=0, hi=8, doc="sweeping light spots in dynamic lighting")
+    n_flicker_lamps: int = param(1, lo=0, hi=8, doc="flickering lamp pools in dynamic lighting")
+    visible_fraction: float = param(0.5, lo=0.01, hi=1.0,
+                                    doc="truth visible flag: share of the box inside the image")
+    ground_texel_m: float = param(0.04, lo=0.005, hi=0.5,
+                                  doc="ground texture resolution: finer than the 6 cm pixel")
+    ground_tile_px: int = param(2048, lo=256, hi=8192,
+                                doc="ground tile side in texels (power of 2; 82 m at 4 cm)")
+
+    def __post_init__(self) -> None:
+        check_range("sim.n_people + sim.n_vehicles", self.n_people + self.n_vehicles, 0, 6)
+        if self.ground_tile_px & (self.ground_tile_px - 1):
+            raise ConfigError("sim.ground_tile_px", f"must be a power of 2, got {self.ground_tile_px}")
+        if self.min_step_us > self.max_step_us:
+            raise ConfigError("sim.min_step_us", "must not exceed sim.max_step_us")
+
+
+class NoiseFilterKind(str, Enum):
+    """Software noise filter applied to live camera events (dv-processing)."""
+
+    NONE = "none"
+    BACKGROUND_ACTIVITY = "background_activity"  # drop events with no recent neighbour
+    FAST_DECAY = "fast_decay"  # neighbourhood activity with exponential decay
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Live DAVIS346 / DVXplorer through dv-processing. Bias values of -1 keep the device
+    default (libcaer's defaults suit indoor use; configs/davis346_drone.toml sets outdoor ones)."""
+
+    serial: str = param("", doc="open this serial number; empty = first camera discovered")
+    bias_diff_coarse: int = param(-1, lo=-1, hi=7, doc="DAVIS346 DiffBn coarse: contrast reference")
+    bias_diff_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 DiffBn fine")
+    bias_on_coarse: int = param(-1, lo=-1, hi=7,
+                                doc="DAVIS346 OnBn coarse: higher = fewer ON events (less noise)")
+    bias_on_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 OnBn fine")
+    bias_off_coarse: int = param(-1, lo=-1, hi=7,
+                                 doc="DAVIS346 OffBn coarse: lower = fewer OFF events")
+    bias_off_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 OffBn fine")
+    bias_refr_coarse: int = param(-1, lo=-1, hi=7, doc="DAVIS346 RefrBp coarse: pixel dead time")
+    bias_refr_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 RefrBp fine")
+    hw_background_activity_us: int = param(
+        0, lo=0, hi=1_000_000,
+        doc="DAVIS on-chip background-activity filter window (250 µs steps); 0 = off")
+    hw_refractory_us: int = param(
+        0, lo=0, hi=1_000_000, doc="DAVIS on-chip refractory filter (250 µs steps); 0 = off")
+    dvx_contrast_on: int = param(-1, lo=-1, hi=255,
+                                 doc="DVXplorer ON contrast threshold; -1 = device default")
+    dvx_contrast_off: int = param(-1, lo=-1, hi=255,
+                                  doc="DVXplorer OFF contrast threshold; -1 = device default")
+    noise_filter: NoiseFilterKind = param(
+        NoiseFilterKind.NONE, doc="software filter; the APM stage already rejects most noise")
+    noise_filter_window_us: int = param(
+        2_000, lo=100, hi=1_000_000,
+        doc="background-activity window / fast-decay half-life (dv default 2 ms)")
+    poll_sleep_s: float = param(0.0005, lo=0.0, hi=0.1,
+                                doc="sleep when no packet is ready (USB packets come every ~1 ms)")
+    stall_timeout_s: float = param(
+        0.0, lo=0.0, hi=60.0,
+        doc="no events for this long = disconnected; 0 = off (a dark, still scene is quiet)")
+    reconnect_initial_s: float = param(0.5, lo=0.01, hi=60.0,
+                                       doc="first re-open delay after a disconnect")
+    reconnect_max_s: float = param(8.0, lo=0.01, hi=600.0,
+                                   doc="back-off ceiling: doubling delays stop here")
+    reconnect_max_attempts: int = param(0, lo=0, hi=1_000_000,
+                                        doc="give up after this many failed re-opens; 0 = never")

@@ -1,0 +1,125 @@
+"""Config sections of tracking, the tracking checker and geolocation.
+
+Part of the one config schema: ``payload.config.schema`` re-exports every name.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from payload.config._loader import param
+from payload.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    """Multi-target Kalman tracker (issue 5): noise model, gating, lifecycle.
+
+    Pixel values are for the default DAVIS346 + 6 mm lens at 20-30 m (6-9 cm/px): a walker
+    moves ~25 px/s, a car up to ~150 px/s. "Updates" are tracker calls (one per package).
+    """
+
+    q_accel_px_s2: float = param(100.0, lo=0.1, hi=100_000.0,
+                                 doc="white-acceleration std: a walker's 1-2 m/s^2 turns are "
+                                     "16-33 px/s^2, plus image acceleration from patrol turns "
+                                     "and vibration the CV model cannot separate")
+    r_floor_px: float = param(1.0, lo=0.01, hi=100.0,
+                              doc="centroid noise floor: pixel quantisation of a few-px cluster")
+    r_box_fraction: float = param(0.15, lo=0.0, hi=2.0,
+                                  doc="centroid wanders by ~1/6 of the box as parts of the "
+                                      "target fire (legs, shadow edge)")
+    init_speed_sigma_px_s: float = param(100.0, lo=0.1, hi=10_000.0,
+                                         doc="unknown initial speed: a car at 6 m/s is "
+                                             "~100 px/s at 6 cm/px")
+    gate_probability: float = param(0.999, lo=0.5, hi=0.999999,
+                                    doc="chi-square(2) gate keeps a true detection this often "
+                                        "(0.999 -> d2 <= 13.8)")
+    confirm_hits: int = param(5, lo=1, hi=100,
+                              doc="M of N: with 5 random detections per update over a DAVIS346 "
+                                  "image a clutter hit in one fresh gate has p ~ 2 %, so 5 of 8 "
+                                  "confirms clutter with p ~ 1e-5 per tentative track")
+    confirm_window: int = param(8, lo=1, hi=1000,
+                                doc="N updates a tentative track has to collect its M hits; "
+                                    "then it is deleted (tentative_expired)")
+    coast_after_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                doc="a confirmed track without a hit for this long coasts; "
+                                    "the clusterer republishes a live target every package")
+    coast_timeout_us: int = param(1_000_000, lo=10_000, hi=60_000_000,
+                                  doc="coasting tracks are deleted after this long unsupported: "
+                                      "a walker hidden 1 s moves ~1.5 m, the predicted gate "
+                                      "(q t^2/2 = 50 px) still separates most targets")
+    exit_margin_px: float = param(0.0, lo=-100.0, hi=1000.0,
+                                  doc="delete a track whose predicted centre is this far "
+                                      "outside the image (left_image)")
+    max_tracks: int = param(64, lo=1, hi=10_000,
+                            doc="capacity; births beyond it are counted drops (track_capacity)")
+    birth_min_score: float = param(0.0, lo=0.0, hi=1.0,
+                                   doc="detections below this score update tracks but never "
+                                       "start one")
+
+    def __post_init__(self) -> None:
+        if self.confirm_hits > self.confirm_window:
+            raise ConfigError("tracking.confirm_hits",
+                              f"must be <= tracking.confirm_window ({self.confirm_window})")
+        if self.coast_after_us > self.coast_timeout_us:
+            raise ConfigError("tracking.coast_after_us",
+                              f"must be <= tracking.coast_timeout_us ({self.coast_timeout_us})")
+
+
+@dataclass(frozen=True)
+class TrackCheckConfig:
+    """Tracking checker (seed 000): event support of each confirmed track, every package."""
+
+    enabled: bool = param(True, doc="false keeps every confirmed track healthy (ablation)")
+    margin_px: float = param(4.0, lo=0.0, hi=200.0,
+                             doc="count events in the predicted box dilated by this: the box "
+                                 "lags the target by up to one package of motion")
+    rate_alpha: float = param(0.1, lo=0.001, hi=1.0,
+                              doc="EMA weight of the newest judged window in the expected "
+                                  "event rate; ~10 windows of memory")
+    min_ratio: float = param(0.2, lo=0.0, hi=1.0,
+                             doc="fail when the window has fewer than this share of the "
+                                 "expected events: a target at 1/5 of its own usual rate has "
+                                 "stopped or was lost")
+    min_expected_events: float = param(20.0, lo=1.0, hi=1e6,
+                                       doc="accumulate packages until 20 events are expected: "
+                                           "a Poisson count of 20 falls below 4 with p < 1e-4")
+    warmup_us: int = param(50_000, lo=0, hi=10_000_000,
+                           doc="learn the expected rate this long after confirmation before "
+                               "judging")
+
+
+@dataclass(frozen=True)
+class GeolocationConfig:
+    """Ray to ground plane geolocation and its 95 % horizontal accuracy (issue 5 item 4).
+
+    Sigma defaults describe a small multirotor with GNSS (no RTK), EKF attitude and a
+    factory-calibrated camera mount; simulator runs with exact telemetry can set them lower.
+    """
+
+    target_height_m: float = param(0.8, lo=0.0, hi=10.0,
+                                   doc="height of the box centre above the ground: a 1.75 m "
+                                       "person's is 0.88 m, a 1.5 m car's 0.75 m")
+    target_height_sigma_m: float = param(0.4, lo=0.0, hi=10.0,
+                                         doc="crouching people to vans: 0.4-1.2 m centres")
+    pixel_sigma_floor_px: float = param(0.5, lo=0.0, hi=100.0,
+                                        doc="added to the track's position std: box centre vs "
+                                            "target centre offset of event boxes")
+    attitude_sigma_deg: float = param(0.5, lo=0.0, hi=20.0,
+                                      doc="roll/pitch: EKF attitude ~0.2 deg plus vibration the "
+                                          "50 Hz telemetry does not resolve plus mount error")
+    yaw_sigma_deg: float = param(2.0, lo=0.0, hi=45.0,
+                                 doc="compass heading near motors and power lines")
+    position_sigma_m: float = param(1.0, lo=0.0, hi=100.0,
+                                    doc="GNSS horizontal 1-sigma per axis without RTK")
+    altitude_sigma_m: float = param(0.5, lo=0.0, hi=100.0,
+                                    doc="height above ground: baro drift / rangefinder")
+    velocity_baseline_us: int = param(200_000, lo=1_000, hi=10_000_000,
+                                      doc="ground velocity from two fixes this far apart along "
+                                          "the track's image velocity: averages vibration")
+    max_off_nadir_deg: float = param(80.0, lo=1.0, hi=89.9,
+                                     doc="rays flatter than this hit the ground too far away "
+                                         "(error grows as 1/cos^2): no fix")
+    max_telemetry_gap_us: int = param(200_000, lo=1_000, hi=10_000_000,
+                                      doc="no fix when the pose must be extrapolated further "
+                                          "than this beyond the telemetry (stale autopilot link)")
