@@ -30,4 +30,7 @@ grep -v READY "$GROUND_OUT"
 LOG="$(ls -t logs/*.mcap | head -n 1)"
 echo
 .venv/bin/payload info "$LOG" | head -n 12
+echo
+echo "score against the simulator's ground truth (payload score; docs/scoring.md):"
+.venv/bin/payload score "$LOG" | head -n 5
 echo "open $LOG in Foxglove (app.foxglove.dev or the desktop app: File > Open local file)"
