@@ -29,8 +29,8 @@ echo
 grep -v READY "$GROUND_OUT"
 LOG="$(ls -t logs/*.mcap | head -n 1)"
 echo
-.venv/bin/payload info "$LOG" | head -n 12
+.venv/bin/payload info "$LOG" | head -n 12 || true
 echo
 echo "score against the simulator's ground truth (payload score; docs/scoring.md):"
-.venv/bin/payload score "$LOG" | head -n 5
+.venv/bin/payload score "$LOG" | head -n 5 || true
 echo "open $LOG in Foxglove (app.foxglove.dev or the desktop app: File > Open local file)"
