@@ -5,6 +5,7 @@
 
     rate meter -> rate control (random discard) -> closed-loop packaging
     -> per package: noise filter (background activity) -> APM filter
+                    -> detect/track mode (only the events near last package's tracks)
                     -> corners (eFAST | Arc*) -> corner tracks
                     -> clustering (APM-kept events + corner tracks)
                     -> detection gate (merge, corner support, persistence) -> detections
@@ -37,6 +38,7 @@ from payload.rate import RateController, RateMeter
 from payload.records import RecordingInfo
 from payload.stage import StageStats
 from payload.track import Track
+from payload.tracking.modes import ModeSelector
 from payload.tracking.stage import TrackingStage
 
 DETECTIONS_TOPIC = "/detections"
@@ -67,11 +69,13 @@ class Pipeline:
     clustering: EventClusterer
     gate: DetectionGate
     tracking: TrackingStage
+    modes: ModeSelector
     _salient: EventBatch | None = None
+    _tracks: list[Track] = field(default_factory=list)  # previous package's tracks
 
     def stages(self) -> list[Any]:
         return [self.meter, self.control, self.packager, self.noise_filter, self.apm,
-                self.corners, self.corner_tracks, self.clustering, self.gate]
+                self.modes, self.corners, self.corner_tracks, self.clustering, self.gate]
 
     def stats(self) -> list[StageStats]:
         return [s.stats for s in self.stages()] + self.tracking.snapshots()
@@ -92,13 +96,14 @@ class Pipeline:
         """
         quiet = self.noise_filter.process(pkg)
         salient = self._salient = self.apm.process(quiet)
-        corners = self.corners.process(salient)
+        roi = self.modes.process(salient, self._tracks)
+        corners = self.corners.process(roi)
         tracks = self.corner_tracks.process(corners)
-        clusters = self.clustering.process(salient, tracks)
+        clusters = self.clustering.process(roi, tracks)
         dets = self.gate.process(clusters, tracks, pkg.t_end_us)
         if trace is not None:
-            trace.update(noise_filter=quiet, apm=salient, corners=corners, corner_tracks=tracks,
-                         clustering=clusters, detections=dets)
+            trace.update(noise_filter=quiet, apm=salient, modes=roi, corners=corners,
+                         corner_tracks=tracks, clustering=clusters, detections=dets)
         return dets
 
     def _process_package(self, pkg: EventBatch) -> PackageResult:
@@ -106,7 +111,8 @@ class Pipeline:
         result = PackageResult(package=pkg, rate_hz=self.meter.rate_hz, busy_ns=0)
         result.detections = self.detect(pkg)
         assert self._salient is not None
-        result.tracks = self.tracking.process(pkg, self._salient, result.detections)
+        result.tracks = self._tracks = self.tracking.process(pkg, self._salient,
+                                                             result.detections)
         result.messages.append((DETECTIONS_TOPIC, DETECTION_SCHEMA, pkg.t_end_us, {
             "t_us": pkg.t_end_us, "detections": [d.to_json() for d in result.detections]}))
         result.busy_ns = time.perf_counter_ns() - t0
@@ -134,4 +140,5 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
         clustering=EventClusterer(cfg.clustering, sensor),
         gate=DetectionGate(cfg.detection, sensor),
         tracking=TrackingStage(cfg, sensor, info),
+        modes=ModeSelector(cfg.modes, sensor),
     )

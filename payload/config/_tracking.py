@@ -123,3 +123,31 @@ class GeolocationConfig:
     max_telemetry_gap_us: int = param(200_000, lo=1_000, hi=10_000_000,
                                       doc="no fix when the pose must be extrapolated further "
                                           "than this beyond the telemetry (stale autopilot link)")
+
+
+@dataclass(frozen=True)
+class ModeConfig:
+    """Detect mode and track mode (seed 000, issue 5 item 3).
+
+    In track mode (some confirmed track passed the tracking checker at the previous package)
+    the corner, corner-track and clustering stages see only the APM-kept events inside the
+    live tracks' boxes, swept along their velocity over the package and dilated by
+    ``roi_margin_px``; every ``detect_period_us`` one package runs on the full sensor to find
+    new intruders.
+    """
+
+    enabled: bool = param(False, doc="off by default: measured (docs/tracking_modes.md) it saves "
+                                     "little on the simulator and costs recall of targets "
+                                     "that appear between full passes")
+    detect_period_us: int = param(200_000, lo=1_000, hi=10_000_000,
+                                  doc="a full-sensor pass this often: a walker entering the "
+                                      "view waits at most 0.2 s (~5 px of motion) to be seen")
+    roi_margin_px: float = param(12.0, lo=0.0, hi=500.0,
+                                 doc="dilation of each track box: covers box-size error and "
+                                     "the corner stage's 9x9 neighbourhood plus the clusterer's "
+                                     "radius around the box edge")
+    include_tentative: bool = param(True, doc="tentative tracks get a region too, so a target "
+                                              "first seen at a full pass collects the M of N "
+                                              "hits that confirm it")
+    include_coasting: bool = param(True, doc="coasting tracks get a region too, so a briefly "
+                                             "hidden target is recovered with its id")

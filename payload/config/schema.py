@@ -48,6 +48,7 @@ from payload.config._sources import (
 )
 from payload.config._tracking import (
     GeolocationConfig,
+    ModeConfig,
     TrackCheckConfig,
     TrackingConfig,
 )
@@ -67,6 +68,7 @@ __all__ = [
     "FrameFormat",
     "GeolocationConfig",
     "MavlinkConfig",
+    "ModeConfig",
     "NoiseFilterConfig",
     "NoiseFilterKind",
     "Pacing",
@@ -109,6 +111,7 @@ class PayloadConfig:
     camera: CameraConfig = section(CameraConfig)
     tracking: TrackingConfig = section(TrackingConfig)
     track_check: TrackCheckConfig = section(TrackCheckConfig)
+    modes: ModeConfig = section(ModeConfig)
     geolocation: GeolocationConfig = section(GeolocationConfig)
     zenoh: ZenohConfig = section(ZenohConfig)
     frames: FrameConfig = section(FrameConfig)

@@ -31,3 +31,27 @@ def count_in_boxes(x: np.ndarray, y: np.ndarray, boxes: np.ndarray, counts: np.n
         if hit:
             n_in += 1
     return n_in
+
+
+@njit
+def mask_in_boxes(x: np.ndarray, y: np.ndarray, boxes: np.ndarray, keep: np.ndarray) -> int:
+    """Set ``keep[i]`` when event ``i``'s pixel centre lies in any of ``boxes`` (the ROI union).
+
+    Same box convention as :func:`count_in_boxes` (float64 ``(x0, y0, x1, y1)`` px, half-open,
+    pixel centres at ``+ 0.5``). ``keep`` is a ``(n,)`` bool array, overwritten in place.
+
+    :return: number of kept events.
+    """
+    n_in = 0
+    k = boxes.shape[0]
+    for i in range(x.shape[0]):
+        cx = x[i] + 0.5
+        cy = y[i] + 0.5
+        hit = False
+        for b in range(k):
+            # bitwise, not short-circuit: events are random w.r.t. boxes, branches mispredict
+            hit |= ((boxes[b, 0] <= cx) & (cx < boxes[b, 2])
+                    & (boxes[b, 1] <= cy) & (cy < boxes[b, 3]))
+        keep[i] = hit
+        n_in += hit
+    return n_in
