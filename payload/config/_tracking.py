@@ -136,12 +136,18 @@ class ModeConfig:
     new intruders.
     """
 
-    enabled: bool = param(False, doc="off by default: measured (docs/tracking_modes.md) it saves "
-                                     "little on the simulator and costs recall of targets "
-                                     "that appear between full passes")
-    detect_period_us: int = param(200_000, lo=1_000, hi=10_000_000,
-                                  doc="a full-sensor pass this often: a walker entering the "
-                                      "view waits at most 0.2 s (~5 px of motion) to be seen")
+    enabled: bool = param(True, doc="on: measured (docs/tracking_modes.md) 10-40 % less time "
+                                    "in corners + corner tracks + clustering; simulator F1 "
+                                    "day same, night/dynamic +1-2 pt; day recall -2.5 pt")
+    detect_period_us: int = param(100_000, lo=1_000, hi=10_000_000,
+                                  doc="a full-sensor pass starts this often: a walker entering "
+                                      "the view waits at most 0.1 s (~3 px of motion); 200 ms "
+                                      "cost 25 % of the recall under dynamic lighting")
+    detect_span_us: int = param(40_000, lo=0, hi=10_000_000,
+                                doc="a full pass covers every package starting this soon after "
+                                    "its start: a newcomer needs a few packages of corners and "
+                                    "corner tracks before the gate reports it (one 10 ms "
+                                    "package lost 10 % of the day recall)")
     roi_margin_px: float = param(12.0, lo=0.0, hi=500.0,
                                  doc="dilation of each track box: covers box-size error and "
                                      "the corner stage's 9x9 neighbourhood plus the clusterer's "

@@ -12,12 +12,14 @@ the APM-kept events of the package and the tracks the tracking stage returned fo
   full pass must keep being seen to collect the hits that confirm it, and a briefly hidden
   target must be seen again to recover its id.
 - **Full pass**: in track mode, the first package that starts ``detect_period_us`` or more
-  after the last full-sensor package runs on everything, to find new intruders.
+  after the last full-pass start, and every package that starts less than
+  ``detect_span_us`` after it, runs on everything, to find new intruders (a newcomer needs a
+  few packages of corners and corner tracks before the gate reports it).
 - **Detect mode**: no healthy track, so every package runs on the full sensor.
 
 Counters: ``stats.dropped["outside_roi"]`` (events skipped), gauges ``mode`` (0 detect,
 1 track), ``full_pass`` (1 when the package ran on the full sensor), ``mode_switches``,
-``full_passes``, ``roi_fraction`` (share of the sensor area in the regions, union upper
+``full_passes`` (pass starts, detect-mode packages included), ``roi_fraction`` (share of the sensor area in the regions, union upper
 bound: overlaps count twice).
 """
 
@@ -105,17 +107,21 @@ class ModeSelector:
         if mode is not self.mode:
             self._switches += 1
             self.mode = mode
-        due = (self._last_full_us is None
-               or salient.t_begin_us - self._last_full_us >= cfg.detect_period_us)
-        full = mode is Mode.DETECT or due
+        t_us = salient.t_begin_us
+        since_us = None if self._last_full_us is None else t_us - self._last_full_us
+        due = since_us is None or since_us >= cfg.detect_period_us
+        # a pass spans detect_span_us: corners and clusters of a newcomer need a few packages
+        in_pass = since_us is not None and since_us < cfg.detect_span_us
+        full = mode is Mode.DETECT or due or in_pass
         g = self.stats.gauges
         g["mode"] = float(mode)
         g["full_pass"] = float(full)
         g["mode_switches"] = float(self._switches)
         if full:
-            self._last_full_us = salient.t_begin_us
-            self._full_passes += 1
-            g["full_passes"] = float(self._full_passes)
+            if mode is Mode.DETECT or due:
+                self._last_full_us = t_us
+                self._full_passes += 1
+                g["full_passes"] = float(self._full_passes)
             g["roi_fraction"] = 1.0
             return salient
         boxes = self.regions(tracks, salient.t_end_us)

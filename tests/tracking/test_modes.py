@@ -40,7 +40,8 @@ def _noise(rng: np.random.Generator, n: int) -> list[tuple[int, int]]:
 
 def test_track_mode_keeps_only_events_in_the_swept_dilated_box() -> None:
     # GIVEN a confirmed track at (100, 100), 10x10 box, moving +1000 px/s; margin 5 px
-    sel = ModeSelector(ModeConfig(enabled=True, roi_margin_px=5.0, detect_period_us=10**6),
+    sel = ModeSelector(ModeConfig(enabled=True, roi_margin_px=5.0, detect_period_us=10**6,
+                                  detect_span_us=0),
                        SENSOR)
     assert sel.process(_pkg(0, [(5, 5)]), [_track(1, 100, 100, 0)]).events.size == 1  # full
     # WHEN the next 10 ms package comes: region x [90, 120) (10 px of sweep), y [90, 110)
@@ -69,7 +70,8 @@ def test_regions_are_clipped_and_only_live_statuses_count() -> None:
 def test_full_sensor_pass_every_detect_period() -> None:
     # GIVEN a healthy track and 100 noise events per 10 ms package, full pass every 100 ms
     rng = np.random.default_rng(1)
-    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=100_000), SENSOR)
+    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=100_000, detect_span_us=0),
+                       SENSOR)
     full = []
     for k in range(50):
         out = sel.process(_pkg(k * STEP_US, _noise(rng, 100)), [_track(1, 100, 100, k * STEP_US)])
@@ -80,6 +82,15 @@ def test_full_sensor_pass_every_detect_period() -> None:
     assert sel.stats.gauges["full_passes"] == 5.0
     assert sel.stats.events_in - sel.stats.events_out == sel.stats.dropped["outside_roi"] > 0
     assert sel.stats.gauges["mode_switches"] == 1.0  # detect -> track once
+
+
+def test_a_full_pass_spans_detect_span_us() -> None:
+    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=100_000, detect_span_us=25_000),
+                       SENSOR)
+    full = [len(sel.process(_pkg(k * STEP_US, [(300, 200)]), [_track(1, 100, 100, k * STEP_US)]))
+            for k in range(35)]
+    assert [k for k, f in enumerate(full) if f] == [0, 1, 2, 10, 11, 12, 20, 21, 22, 30, 31, 32]
+    assert sel.stats.gauges["full_passes"] == 4.0
 
 
 def test_disabled_or_no_confirmed_track_is_detect_mode() -> None:
@@ -105,7 +116,8 @@ def test_fallback_when_the_checker_fails_all_tracks() -> None:
     # GIVEN the real tracking stage and a target whose events stop at package 30
     rng = np.random.default_rng(3)
     stage = TrackingStage(PayloadConfig(), SENSOR, None)
-    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=10**6), SENSOR)
+    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=10**6, detect_span_us=0),
+                       SENSOR)
     tracks: list[Track] = []
     modes, full = [], []
     for k in range(60):
@@ -130,7 +142,8 @@ def test_new_target_away_from_tracks_is_found_at_the_next_full_pass() -> None:
     # GIVEN target A tracked from the start; B appears far away at package 25; full pass 100 ms
     rng = np.random.default_rng(4)
     stage = TrackingStage(PayloadConfig(), SENSOR, None)
-    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=100_000), SENSOR)
+    sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=100_000, detect_span_us=0),
+                       SENSOR)
     tracks: list[Track] = []
     seen_b, confirmed_b, full = [], [], []
     for k in range(60):
@@ -162,3 +175,16 @@ def test_constructor_validation() -> None:
         ModeSelector(PayloadConfig(), SENSOR)  # type: ignore[arg-type]
     with pytest.raises(TypeError, match="Sensor"):
         ModeSelector(ModeConfig(), (346, 260))  # type: ignore[arg-type]
+
+
+def test_pipeline_on_the_simulator_enters_track_mode_and_skips_events() -> None:
+    from payload.bench_pipeline import sim_stream
+    from payload.records import Lighting, MotionLevel
+    from payload.tracking.bench_modes import run
+
+    stream = sim_stream(Lighting.DAY, MotionLevel.HOVER, 346, 260, 1.0, seed=1)
+    off, on = run(stream, enabled=False), run(stream, enabled=True)
+    assert off["track_pkg_frac"] == 0.0 and off["skipped_frac"] == 0.0
+    assert on["track_pkg_frac"] > 0.3  # targets confirmed within the first ~0.1 s
+    assert 0.0 < on["full_pkg_frac"] < 1.0
+    assert on["skipped_frac"] > 0.0
