@@ -70,7 +70,7 @@ def run_case(lighting: str, seed: int, duration_s: float = 4.0, motion: str = "h
 
     cfg = case_config(lighting, seed, duration_s, motion, overrides)
     src = SimSource(cfg.sim)
-    pipe = build_pipeline(cfg, src.sensor)
+    pipe = build_pipeline(cfg, src.sensor, src.info)  # camera + origin: ground-frame gate
     probe = ApmFilter(cfg.apm, src.sensor) if labels else None
     dets: list[Detection] = []
     truth: list[TruthSample] = []

@@ -100,6 +100,7 @@ class Pipeline:
         corners = self.corners.process(roi)
         tracks = self.corner_tracks.process(corners)
         clusters = self.clustering.process(roi, tracks)
+        self.tracking.feed_package_telemetry(pkg)  # the gate puts sightings on the ground
         dets = self.gate.process(clusters, tracks, pkg.t_end_us)
         if trace is not None:
             trace.update(noise_filter=quiet, apm=salient, modes=roi, corners=corners,
@@ -127,6 +128,7 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
     realtime = cfg.rate.control and (
         cfg.source.pacing is not Pacing.FAST or cfg.source.kind is SourceKind.CAMERA
     )
+    tracking = TrackingStage(cfg, sensor, info)  # its geolocator + telemetry serve the gate too
     return Pipeline(
         meter=RateMeter(cfg.rate, sensor),
         control=RateController(cfg.rate, sensor, realtime=realtime,
@@ -138,7 +140,7 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
         corners=make_detector(cfg.corners, sensor),
         corner_tracks=CornerTracker(cfg.corner_tracks, sensor),
         clustering=EventClusterer(cfg.clustering, sensor),
-        gate=DetectionGate(cfg.detection, sensor),
-        tracking=TrackingStage(cfg, sensor, info),
+        gate=DetectionGate(cfg.detection, sensor, tracking.ground_frame()),
+        tracking=tracking,
         modes=ModeSelector(cfg.modes, sensor),
     )

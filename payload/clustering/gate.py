@@ -24,7 +24,14 @@ vanish within tens of ms. Per package (never per event) this stage:
 5. **confirms** an object once it is supported, its supported sightings span at least
    ``min_persistence_us`` of stream time in ``min_hits`` packages and its centroid has
    travelled at least ``min_travel_px`` (vegetation sways in place, intruders translate);
-6. **reports** a confirmed object while it was supported within the last ``hold_us``: its
+6. with a camera model and telemetry (``ground``: the tracking stage's geolocator and
+   telemetry history), **checks motion on the ground**: each sighting's centroid is put on
+   the ground with the pose at its time, and the object is reported only while its net
+   ground travel over ``ground_window_us`` (LSQ velocity x span) reaches
+   ``min_ground_travel_m`` and ``min_travel_snr`` standard errors (scatter about the line).
+   Hover drift and vibration cancel; vegetation and shadows sway about a fixed ground point.
+   Without camera model or telemetry (real files) the gate stays in image space;
+7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
    night a walker's clusters drop out for 100-300 ms at a time (``hold_us`` = 0: off).
@@ -32,7 +39,8 @@ vanish within tens of ms. Per package (never per event) this stage:
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
 ``stats.dropped``: ``gate_few_corner_tracks`` (groups without accumulated support, not
-held), ``gate_too_large``, ``gate_unconfirmed`` (groups, per package); ``stats.gauges["held"]``
+held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
+translating on the ground) (groups, per package); ``stats.gauges["held"]``
 counts the predicted (coasted) detections of the last package.
 """
 
@@ -44,6 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from payload.clustering.clusterer import CornerInput, _as_tracks
+from payload.clustering.ground import GroundFrame, ground_travel_m
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import Sensor
@@ -81,6 +90,12 @@ class _Object:
     vel_px_per_us: tuple[float, float] = (0.0, 0.0)
     hist: deque[tuple[int, np.ndarray, int, tuple[float, float]]] = field(default_factory=deque)
     """(t_us, corner-track ids, events, centroid px) of the matched groups in the window."""
+    ground: deque[tuple[int, float, float]] = field(default_factory=deque)
+    """(t_us, east_m, north_m) of the centroids of the matched groups in ground_window_us."""
+    ground_travel_m: float = 0.0
+    """net ground travel (m) over ground_window_us; see ``ground_travel_m``."""
+    ground_travel_se_m: float = 0.0
+    """standard error (m) of ground_travel_m, from the scatter about the fitted line."""
 
     def predicted_box(self, t_us: int) -> tuple[float, float, float, float]:
         dt = t_us - self.t_last_us
@@ -122,12 +137,16 @@ class DetectionGate:
 
     :param cfg: the ``detection`` config section.
     :param sensor: geometry (kept for the stage contract; all sizes are in px).
+    :param ground: the tracking stage's geolocator + telemetry (``TrackingStage.ground_frame``)
+        for the ground-motion check; ``None`` (no camera model) keeps the gate in image space.
     """
 
     name = "detection_gate"
 
-    def __init__(self, cfg: DetectionGateConfig, sensor: Sensor) -> None:
+    def __init__(self, cfg: DetectionGateConfig, sensor: Sensor,
+                 ground: GroundFrame | None = None) -> None:
         self.cfg = cfg
+        self.ground = ground if cfg.ground_validation else None
         self.sensor = sensor
         self.stats = StageStats(self.name)
         self._objects: list[_Object] = []
@@ -219,6 +238,24 @@ class DetectionGate:
         n_tracks = len(np.unique(np.concatenate([h[1] for h in o.hist])))
         return n_tracks, sum(h[2] for h in o.hist)
 
+    def _update_ground(self, o: _Object, d: Detection, t_end_us: int) -> None:
+        """Add the sighting's ground point (pose at its time) and refresh the net travel."""
+        if self.ground is None or not self.ground.active:
+            return
+        p = self.ground.point(d.t_us, d.centroid_px[0], d.centroid_px[1])
+        if p is not None:
+            o.ground.append((d.t_us, p[0], p[1]))
+        while o.ground and o.ground[0][0] < t_end_us - self.cfg.ground_window_us:
+            o.ground.popleft()
+        o.ground_travel_m, o.ground_travel_se_m = ground_travel_m(o.ground)
+
+    def _moves_on_ground(self, o: _Object) -> bool:
+        """Ground check; passes in image space (no camera model, no telemetry, no pose)."""
+        if self.ground is None or not self.ground.active or not o.ground:
+            return True
+        return (o.ground_travel_m >= self.cfg.min_ground_travel_m
+                and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
+
     def _persist(self, groups: list[_Group], t_end_us: int) -> list[Detection]:
         cfg = self.cfg
         keep_confirmed_us = max(cfg.object_timeout_us, cfg.hold_us)
@@ -226,7 +263,7 @@ class DetectionGate:
                 <= (keep_confirmed_us if o.confirmed else cfg.object_timeout_us)]
         taken: set[int] = set()
         out: list[Detection] = []
-        unconfirmed = few = 0
+        unconfirmed = few = static = 0
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us)
@@ -243,6 +280,7 @@ class DetectionGate:
                 o.travel_px = max(o.travel_px, float(np.hypot(d.centroid_px[0] - o.c0[0],
                                                               d.centroid_px[1] - o.c0[1])))
             n_tracks, n_events = self._update(o, g, t_end_us)
+            self._update_ground(o, d, t_end_us)
             o.last = d
             if n_tracks >= cfg.min_corner_tracks and n_events >= cfg.min_support_events:
                 o.t_supported_us = t_end_us
@@ -266,13 +304,17 @@ class DetectionGate:
             if t_end_us - o.t_supported_us > cfg.hold_us:
                 few += 1
                 continue
+            if not self._moves_on_ground(o):
+                static += 1
+                continue
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
                                  n_tracks, d.score, o.oid))
         held = 0
         for k, o in enumerate(objs):
             # confirmed, unmatched in this package, supported recently: coast on the prediction
             if (k in taken or not o.confirmed or o.last is None
-                    or t_end_us - o.t_supported_us > cfg.hold_us):
+                    or t_end_us - o.t_supported_us > cfg.hold_us
+                    or not self._moves_on_ground(o)):
                 continue
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])
@@ -282,5 +324,6 @@ class DetectionGate:
         self._objects = objs
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
+        self.stats.drop("gate_static_ground", static)
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

@@ -222,3 +222,25 @@ class DetectionGateConfig:
                                   "max_size_m to pixels (nadir camera)")
     focal_px: float = param(324.0, lo=10.0, hi=10_000.0,
                             doc="lens focal length in pixels (DAVIS346 + 6 mm: 324)")
+    ground_validation: bool = param(True,
+                                    doc="with a camera model and telemetry, report an object "
+                                        "only while its centroid translates on the ground "
+                                        "(pose at each sighting's time cancels hover drift and "
+                                        "vibration); without them the gate stays in image space")
+    ground_window_us: int = param(500_000, lo=10_000, hi=10_000_000,
+                                  doc="ground travel is measured over the object's sightings "
+                                      "in this last window: a 0.8 m/s walker covers 0.4 m, a "
+                                      "swaying crown or shadow returns to its place (25-40 cm "
+                                      "sway periods are 1-3 s, so half a period nets little)")
+    min_ground_travel_m: float = param(0.25, lo=0.0, hi=100.0,
+                                       doc="net ground travel (LSQ velocity x span) over "
+                                           "ground_window_us before an object is reported: a "
+                                           "walker at 0.8 m/s passes after ~0.3 s, a car at 3 "
+                                           "m/s in 0.1 s; vegetation and shadows oscillate by "
+                                           "cm-dm about a fixed point")
+    min_travel_snr: float = param(4.0, lo=0.0, hi=100.0,
+                                  doc="net ground travel must also exceed this many standard "
+                                      "errors (from the sightings' scatter about the fitted "
+                                      "line; 0 = off): a walker follows its line, a vegetation "
+                                      "group's centroid jumps by dm as its clusters split and "
+                                      "merge (4 s hover: 4 best F1, 8 costs day recall)")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Iterable
 
+from payload.clustering.ground import GroundFrame
 from payload.config.schema import PayloadConfig
 from payload.detection import Detection
 from payload.events import EventBatch, Sensor
@@ -37,6 +38,18 @@ class TrackingStage:
             self.geolocator = Geolocator(cfg.geolocation, info.camera,
                                          (info.origin_lat_deg, info.origin_lon_deg))
         self.stats = StageStats(self.name)
+        self._telemetry_until_us = -(2**62)  # end of the last package whose telemetry is in
+
+    def feed_package_telemetry(self, pkg: EventBatch) -> None:
+        """Add a package's telemetry once (idempotent per package): the pipeline calls it
+        before the detection gate, which puts sightings on the ground with the same history."""
+        if pkg.t_end_us > self._telemetry_until_us:
+            self.history.extend(pkg.telemetry)
+            self._telemetry_until_us = pkg.t_end_us
+
+    def ground_frame(self) -> GroundFrame | None:
+        """The geolocator and telemetry shared with the detection gate (None: image space)."""
+        return None if self.geolocator is None else GroundFrame(self.geolocator, self.history)
 
     def feed_telemetry(self, samples: Iterable[TelemetrySample]) -> None:
         self.history.extend(samples)
@@ -49,7 +62,7 @@ class TrackingStage:
     def process(self, pkg: EventBatch, salient: EventBatch,
                 detections: list[Detection]) -> list[Track]:
         with self.stats.timed() as io:
-            self.history.extend(pkg.telemetry)
+            self.feed_package_telemetry(pkg)
             tracks = self.tracker.process(detections, pkg.t_end_us)
             report = self.checker.process(salient, [t for t in tracks
                                                    if t.status is TrackStatus.CONFIRMED])

@@ -1,0 +1,122 @@
+"""Ground-frame motion check of the detection gate, on constructed sightings with known answers.
+
+A nadir camera at 20 m over a drone that drifts 1 m/s east: a point fixed on the ground slides
+across the image (~16 px/s) and must not be reported; a walker crossing the ground at 1.5 m/s
+under a hovering drone must be; without telemetry the gate falls back to image space.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from payload.clustering import CornerTracks
+from payload.clustering.gate import DetectionGate
+from payload.clustering.ground import GroundFrame, ground_travel_m
+from payload.config import load_config
+from payload.detection import Detection
+from payload.events import Sensor
+from payload.geodesy import enu_to_latlon
+from payload.geolocation import Geolocator, TelemetryHistory
+from payload.records import CameraModel, TelemetrySample
+
+SENSOR = Sensor(346, 260)
+ORIGIN = (37.4, -6.0)
+CAM = CameraModel(346, 260, 324.0, 324.0, 173.0, 130.0)
+CFG = dataclasses.replace(load_config().detection, min_persistence_us=0, min_hits=1,
+                          min_corner_tracks=0, min_ground_travel_m=0.25,
+                          ground_window_us=500_000, min_travel_snr=4.0)
+GEO = Geolocator(load_config().geolocation, CAM, ORIGIN)
+H = GEO.cfg.target_height_m
+
+
+def telemetry(t_end_us: int, drift_east_mps: float) -> TelemetryHistory:
+    out = []
+    for t in range(0, t_end_us + 20_000, 20_000):
+        e = drift_east_mps * t * 1e-6
+        lat, lon = enu_to_latlon(e, 0.0, *ORIGIN)
+        out.append(TelemetrySample(t, lat, lon, 20.0, (e, 0.0, 20.0), (drift_east_mps, 0.0, 0.0),
+                                   0.0, 0.0, 0.0))
+    return TelemetryHistory(out)
+
+
+def pixel_of(hist: TelemetryHistory, t_us: int, east_m: float, north_m: float
+             ) -> tuple[float, float]:
+    """Pixel seeing ground point (E, N) at t: invert the (exactly affine) nadir mapping."""
+    pose = hist.pose_at(t_us)
+    assert pose is not None
+    g0 = np.array(GEO.ground_point(173.0, 130.0, pose, H))
+    J = np.column_stack([np.array(GEO.ground_point(174.0, 130.0, pose, H)) - g0,
+                         np.array(GEO.ground_point(173.0, 131.0, pose, H)) - g0])
+    du, dv = np.linalg.solve(J, np.array([east_m, north_m]) - g0)
+    return 173.0 + float(du), 130.0 + float(dv)
+
+
+def run(gate: DetectionGate, hist: TelemetryHistory, ground_path: list[tuple[float, float]]
+        ) -> tuple[int, float]:
+    """Feed one sighting per 10 ms package; (packages reported, image travel px)."""
+    reported, first = 0, None
+    for k, (e, n) in enumerate(ground_path):
+        t = 10_000 * k + 5_000
+        u, v = pixel_of(hist, t, e, n)
+        first = first or (u, v)
+        d = Detection(t, (u - 4, v - 5, u + 4, v + 5), (u, v), 50, 3, 0.5, 1)
+        reported += len(gate.process([d], CornerTracks.of([u], [v], [t]), t + 5_000))
+    return reported, float(np.hypot(u - first[0], v - first[1]))
+
+
+def test_ground_travel_is_lsq_velocity_times_span() -> None:
+    rng = np.random.default_rng(3)
+    t = np.arange(0, 500_000, 10_000)
+    walk = [(int(ti), 1.0 * ti * 1e-6 + rng.normal(0, 0.05), rng.normal(0, 0.05)) for ti in t]
+    travel, se = ground_travel_m(walk)
+    # 50 sightings, 5 cm noise per axis: se = 0.05 x sqrt(12 / 50) = 0.024 m
+    assert abs(travel - 0.49) < 0.05 and 0.015 < se < 0.035
+    sway = [(int(ti), 0.2 * np.sin(2 * np.pi * ti * 1e-6 / 0.5), 0.0) for ti in t]
+    assert ground_travel_m(sway)[0] < 2 * 0.2  # an oscillation nets less than its peak to peak
+    assert ground_travel_m(walk[:4]) == (0.0, 0.0)
+
+
+def test_point_fixed_on_ground_is_rejected_while_the_drone_drifts() -> None:
+    hist = telemetry(1_000_000, drift_east_mps=1.0)
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    reported, image_px = run(gate, hist, [(3.0, 2.0)] * 100)
+    assert image_px > 14.0  # it moves in the image like a slow walker...
+    assert reported == 0  # ...but not on the ground
+    assert gate.stats.dropped["gate_static_ground"] == 100
+    image_only = DetectionGate(CFG, SENSOR)  # no camera model: the image-space gate reports it
+    assert run(image_only, hist, [(3.0, 2.0)] * 100)[0] == 100
+
+
+def test_walker_translating_on_ground_is_reported_once_it_travelled() -> None:
+    hist = telemetry(1_000_000, drift_east_mps=0.0)
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    path = [(1.5 * 0.01 * k, 0.0) for k in range(100)]  # 1.5 m/s east
+    reported, _ = run(gate, hist, path)
+    # 0.25 m at 1.5 m/s takes ~17 packages (LSQ over >= 5 sightings): reported after that
+    assert 80 <= reported <= 85
+
+
+def test_group_jumping_about_a_fixed_point_is_mostly_rejected_by_its_scatter() -> None:
+    # a vegetation group: its centroid jumps by dm as clusters split and merge over the crown
+    hist = telemetry(1_000_000, drift_east_mps=0.0)
+    rng = np.random.default_rng(7)
+    path = [(3.0 + float(rng.normal(0, 0.4)), 2.0 + float(rng.normal(0, 0.4)))
+            for _ in range(100)]
+    loose = DetectionGate(dataclasses.replace(CFG, min_travel_snr=0.0), SENSOR,
+                          GroundFrame(GEO, hist))
+    n_loose = run(loose, hist, path)[0]
+    assert n_loose > 20  # its LSQ travel alone passes 0.25 m often
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    assert run(gate, hist, path)[0] <= n_loose // 4  # 4 standard errors: a few chance runs
+
+
+def test_without_telemetry_the_gate_stays_in_image_space() -> None:
+    empty = TelemetryHistory()
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, empty))
+    d = Detection(5_000, (10, 10, 20, 20), (15.0, 15.0), 50, 3, 0.5, 1)
+    assert len(gate.process([d], None, 10_000)) == 1
+    off = DetectionGate(dataclasses.replace(CFG, ground_validation=False), SENSOR,
+                        GroundFrame(GEO, telemetry(100_000, 1.0)))
+    assert off.ground is None and len(off.process([d], None, 10_000)) == 1
