@@ -94,6 +94,8 @@ class _Object:
     """(t_us, east_m, north_m) of the centroids of the matched groups in ground_window_us."""
     ground_travel_m: float = 0.0
     """net ground travel (m) over ground_window_us; see ``ground_travel_m``."""
+    ground_passed: bool = False
+    """the ground check passed once (kept with ``ground_latch``)."""
     ground_travel_se_m: float = 0.0
     """standard error (m) of ground_travel_m, from the scatter about the fitted line."""
 
@@ -253,8 +255,11 @@ class DetectionGate:
         """Ground check; passes in image space (no camera model, no telemetry, no pose)."""
         if self.ground is None or not self.ground.active or not o.ground:
             return True
-        return (o.ground_travel_m >= self.cfg.min_ground_travel_m
-                and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
+        if o.ground_passed and self.cfg.ground_latch:
+            return True
+        o.ground_passed = (o.ground_travel_m >= self.cfg.min_ground_travel_m
+                           and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
+        return o.ground_passed
 
     def _persist(self, groups: list[_Group], t_end_us: int) -> list[Detection]:
         cfg = self.cfg

@@ -244,3 +244,7 @@ class DetectionGateConfig:
                                       "line; 0 = off): a walker follows its line, a vegetation "
                                       "group's centroid jumps by dm as its clusters split and "
                                       "merge (4 s hover: 4 best F1, 8 costs day recall)")
+    ground_latch: bool = param(False,
+                               doc="once an object passed the ground check it stays reported "
+                                   "(an intruder that pauses or whose sightings thin out); "
+                                   "measured in docs/detection.md")
