@@ -151,7 +151,13 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
                     pr.latest_t_us = results[-1].package.t_end_us
         delivery.deliver(pipe.flush())
         wall_s = time.perf_counter() - t0
-        time.sleep(0.2 if probe else 0.0)  # the last messages in flight
+        if probe:  # let the last messages in flight arrive (bounded: a loaded machine is slow)
+            deadline = time.monotonic() + 5.0
+            while time.monotonic() < deadline:
+                with pr.lock:
+                    if len(pr.zenoh_s) >= len(delivery.latencies_ms):
+                        break
+                time.sleep(0.05)
         row = {"Mev_per_s": round(stream.n_events / wall_s / 1e6, 2),
                "discard_fraction": round(pipe.control.stats.dropped.get("rate_control", 0)
                                          / max(stream.n_events, 1), 4),
