@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -38,7 +39,7 @@ class CornerDetector(Protocol):
     def process(self, batch: EventBatch) -> EventBatch: ...
 
 
-class SaeDetector:
+class SaeDetector(ABC):
     """Base of the SAE detectors: owns the surfaces, the output buffer and the stage stats."""
 
     name = "corners"
@@ -54,9 +55,10 @@ class SaeDetector:
             self._out = np.empty(max(n, 2 * self._out.shape[0]), dtype=np.bool_)
         return self._out[:n]
 
+    @abstractmethod
     def _run(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
              out: np.ndarray) -> None:
-        raise NotImplementedError
+        ...
 
     def mask(self, batch: EventBatch) -> np.ndarray:
         ev = batch.events

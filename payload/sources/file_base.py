@@ -9,6 +9,7 @@ has already been yielded.
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -20,7 +21,7 @@ from payload.records import RecordingInfo
 from payload.sources.sidecar import attach_side_records, read_sidecar, sidecar_path
 
 
-class FileSource:
+class FileSource(ABC):
     """Base of every file reader. Subclasses set ``_sensor`` and ``_info`` in ``__init__``."""
 
     format_name = "file"
@@ -59,8 +60,9 @@ class FileSource:
     def info(self) -> RecordingInfo:
         return self._info
 
+    @abstractmethod
     def _chunks(self) -> Iterator[EventArray]:
-        raise NotImplementedError
+        ...
 
     def _batches(self) -> Iterator[EventBatch]:
         prev: EventArray | None = None
@@ -93,7 +95,7 @@ class FileSource:
             return attach_side_records(self._batches(), self._truth, self._telemetry)
         return self._batches()
 
-    def close(self) -> None:
+    def close(self) -> None:  # noqa: B027 - a no-op default, not an abstract method
         """Release the file; subclasses holding handles override and call super()."""
 
     def __enter__(self) -> FileSource:

@@ -13,6 +13,7 @@ sensor is inferred from ``% plugin_name`` (gen3 -> VGA, gen41/imx636 -> HD).
 from __future__ import annotations
 
 import re
+from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, ClassVar
@@ -45,7 +46,7 @@ class EvtDecodeError(SourceError):
         super().__init__(f"bad EVT word at byte {offset}: {reason}")
 
 
-class _WordDecoder:
+class _WordDecoder(ABC):
     """Shared buffer handling: words from arbitrary byte cuts, output growth, counters."""
 
     word_bytes: ClassVar[int]
@@ -93,8 +94,9 @@ class _WordDecoder:
             "words_before_time": int(s[_k.S_NO_TIME]),
         }
 
+    @abstractmethod
     def _kernel(self, words: np.ndarray, start: int, out: np.ndarray, n: int) -> tuple[int, int]:
-        raise NotImplementedError
+        ...
 
     def decode(self, buf: bytes | bytearray | memoryview | np.ndarray) -> EventArray:
         """Decode the next piece of the stream; returns the events it completes."""

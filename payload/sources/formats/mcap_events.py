@@ -19,17 +19,18 @@ from payload.events import EventBatch, Sensor
 from payload.recording.reader import MAGIC, LogReader
 from payload.recording.writer import McapRecorder, RecorderState
 from payload.records import RecordingInfo
-from payload.sources.file_base import FileSource
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
 
 
-class McapSource(FileSource):
-    """Replay of a payload MCAP log (see the module docstring)."""
+class McapSource:
+    """Replay of a payload MCAP log (see the module docstring). Its batches come whole from
+    the log (truth and telemetry attached), so it is a plain ``Source``, not a chunked
+    ``FileSource``."""
 
     format_name = "mcap"
 
     def __init__(self, path: str | Path) -> None:
-        super().__init__(path)
+        self.path = Path(path)
         self._reader = LogReader(self.path, strict=True)
         self._sensor = self._reader.sensor
         info = self._reader.info
@@ -40,6 +41,23 @@ class McapSource(FileSource):
             origin_lon_deg=info.origin_lon_deg,
             extra={**info.extra, "format": "mcap", "recorded_source_kind": info.source_kind},
         )
+
+    @property
+    def sensor(self) -> Sensor:
+        return self._sensor
+
+    @property
+    def info(self) -> RecordingInfo:
+        return self._info
+
+    def close(self) -> None:
+        """Nothing held open: the reader opens the file for each pass."""
+
+    def __enter__(self) -> McapSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
     @property
     def reader(self) -> LogReader:
