@@ -17,24 +17,13 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from payload.geodesy import ENU_FROM_NED, rot_zyx
+
 F64 = npt.NDArray[np.float64]
 
 
-ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 # columns: camera x, y, z in body FRD for the nadir mount
 BODY_FROM_CAM_NADIR = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
-
-
-def rot_zyx(roll_rad: float, pitch_rad: float, yaw_rad: float) -> F64:
-    """Aerospace z-y-x rotation (body -> NED for an attitude)."""
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([
-        [cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
-        [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
-        [-sp, sr * cp, cr * cp],
-    ])
 
 
 def rot_body_cam(mount_rpy_rad: tuple[float, float, float]) -> F64:

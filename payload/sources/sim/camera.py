@@ -14,25 +14,12 @@ import math
 import numpy as np
 import numpy.typing as npt
 
+from payload.geodesy import ENU_FROM_NED, rot_zyx
 from payload.records import CameraModel
 
 F64 = npt.NDArray[np.float64]
 
 
-# ENU from NED: swap the horizontal axes, flip z.
-_ENU_FROM_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
-
-
-def rot_ned_body(roll_rad: float, pitch_rad: float, yaw_rad: float) -> F64:
-    """Body (FRD) to NED rotation, aerospace z-y-x order."""
-    cr, sr = math.cos(roll_rad), math.sin(roll_rad)
-    cp, sp = math.cos(pitch_rad), math.sin(pitch_rad)
-    cy, sy = math.cos(yaw_rad), math.sin(yaw_rad)
-    return np.array([
-        [cp * cy, sr * sp * cy - cr * sy, cr * sp * cy + sr * sy],
-        [cp * sy, sr * sp * sy + cr * cy, cr * sp * sy - sr * cy],
-        [-sp, sr * cp, cr * cp],
-    ])
 
 
 def rot_body_cam(tilt_rad: float) -> F64:
@@ -66,7 +53,7 @@ class PinholeCamera:
 
     def rot_world_cam(self, roll_rad: float, pitch_rad: float, yaw_rad: float) -> F64:
         """Camera-to-world (ENU) rotation for a body attitude."""
-        return _ENU_FROM_NED @ rot_ned_body(roll_rad, pitch_rad, yaw_rad) @ self._R_bc
+        return ENU_FROM_NED @ rot_zyx(roll_rad, pitch_rad, yaw_rad) @ self._R_bc
 
     def ray_map(self, R_wc: F64) -> F64:
         """``M`` with ``d = M @ (u, v, 1)``: world-frame ray direction of pixel ``(u, v)``."""
