@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from payload._buffers import GrowBuffer
 from payload.apm import _kernels
 from payload.config.schema import ApmConfig
 from payload.errors import ConfigError
@@ -45,7 +46,7 @@ class ApmFilter:
         self._origin_us = np.zeros(1, dtype=np.int64)
         self._sum = np.zeros(1, dtype=np.float64)
         self._stationary = np.zeros((rows, cols), dtype=np.float64)
-        self._keep = np.empty(0, dtype=np.bool_)
+        self._keep = GrowBuffer(np.bool_)
         self._inv_tau = 1.0 / cfg.decay_us
         self._horizon_us = _HORIZON_TAUS * cfg.decay_us
         self._decay_hi, self._decay_lo = _kernels.decay_tables(self._inv_tau, self._horizon_us)
@@ -68,9 +69,7 @@ class ApmFilter:
         n = len(ev)
         if not self.cfg.enabled:
             return np.ones(n, dtype=np.bool_)
-        if self._keep.shape[0] < n:
-            self._keep = np.empty(max(n, 2 * self._keep.shape[0]), dtype=np.bool_)
-        keep = self._keep[:n]
+        keep = self._keep.take(n)
         if n:
             # Strided field views go straight in: copying them would cost more than the map.
             _kernels.apm_filter(

@@ -7,6 +7,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from payload._buffers import GrowBuffer
 from payload.events import EventBatch, Sensor
 from payload.stage import StageStats
 
@@ -48,12 +49,7 @@ class SaeDetector(ABC):
         self.sensor = sensor
         self.stats = StageStats(self.name)
         self._sae = np.full((2, sensor.height_px, sensor.width_px), SAE_EMPTY_US, np.int64)
-        self._out = np.empty(0, dtype=np.bool_)
-
-    def _buffer(self, n: int) -> np.ndarray:
-        if self._out.shape[0] < n:
-            self._out = np.empty(max(n, 2 * self._out.shape[0]), dtype=np.bool_)
-        return self._out[:n]
+        self._out = GrowBuffer(np.bool_)
 
     @abstractmethod
     def _run(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
@@ -62,7 +58,7 @@ class SaeDetector(ABC):
 
     def mask(self, batch: EventBatch) -> np.ndarray:
         ev = batch.events
-        out = self._buffer(len(ev))
+        out = self._out.take(len(ev))
         if len(ev):
             self._run(np.ascontiguousarray(ev["t"]), np.ascontiguousarray(ev["x"]),
                       np.ascontiguousarray(ev["y"]), np.ascontiguousarray(ev["p"]), out)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from payload._buffers import GrowBuffer
 from payload.config.schema import NoiseFilterConfig
 from payload.events import EventBatch, Sensor
 from payload.noisefilter import _kernels
@@ -31,7 +32,7 @@ class BackgroundActivityFilter:
         self.sensor = sensor
         self.stats = StageStats(self.name)
         self._last_t = np.full((sensor.height_px + 2, sensor.width_px + 2), _NEVER_US, np.int64)
-        self._keep = np.empty(0, dtype=np.bool_)
+        self._keep = GrowBuffer(np.bool_)
 
     def mask(self, batch: EventBatch) -> np.ndarray:
         """Update the timestamp map with ``batch``; bool keep mask per event."""
@@ -39,9 +40,7 @@ class BackgroundActivityFilter:
         n = len(ev)
         if not self.cfg.enabled:
             return np.ones(n, dtype=np.bool_)
-        if self._keep.shape[0] < n:
-            self._keep = np.empty(max(n, 2 * self._keep.shape[0]), dtype=np.bool_)
-        keep = self._keep[:n]
+        keep = self._keep.take(n)
         if n:
             _kernels.ba_filter(ev["t"], ev["x"], ev["y"], self._last_t, self.cfg.window_us,
                                self.cfg.min_support, keep)
