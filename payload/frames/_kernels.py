@@ -41,3 +41,29 @@ def colorize(on: np.ndarray, off: np.ndarray, saturation: int, rgb: np.ndarray) 
             rgb[r, c, 0] = 255 if a > 255 else a
             rgb[r, c, 1] = 0
             rgb[r, c, 2] = 255 if b > 255 else b
+
+
+@njit
+def accumulate_until(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, i0: int,
+                     t_end_us: int, on: np.ndarray, off: np.ndarray,
+                     counts: np.ndarray) -> int:
+    """:func:`accumulate` for events ``i0, i0 + 1, ...`` while ``t[i] < t_end_us`` (``t``
+    sorted, µs); adds the ON / OFF events taken to ``counts[0]`` / ``counts[1]`` (int64).
+    Returns the index of the first event not taken. One pass over the strided event fields
+    instead of a ``searchsorted`` and a ``count_nonzero`` that each copy them first."""
+    n = t.shape[0]
+    i = i0
+    n_on = 0
+    while i < n and t[i] < t_end_us:
+        yy = y[i]
+        xx = x[i]
+        if p[i] != 0:
+            n_on += 1
+            if on[yy, xx] < COUNT_MAX:
+                on[yy, xx] += 1
+        elif off[yy, xx] < COUNT_MAX:
+            off[yy, xx] += 1
+        i += 1
+    counts[0] += n_on
+    counts[1] += i - i0 - n_on
+    return i

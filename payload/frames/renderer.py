@@ -30,6 +30,7 @@ from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 
 U8Image = npt.NDArray[np.uint8]
+_T_MAX_US = 2**62  # "no frame end": accumulate the rest of the batch
 
 # RGB box colours of the operator view.
 BOX_RGB: dict[TrackStatus, tuple[int, int, int]] = {
@@ -88,8 +89,7 @@ class EventFrameRenderer:
         h, w = sensor.height_px, sensor.width_px
         self._on = np.zeros((h, w), np.uint16)
         self._off = np.zeros((h, w), np.uint16)
-        self._n_on = 0
-        self._n_off = 0
+        self._counts = np.zeros(2, np.int64)  # ON, OFF events in the frame being built
         self._start_us: int | None = None
         self._empty_run = 0
         scale = min(1.0, cfg.jpeg_max_width_px / w)
@@ -109,16 +109,14 @@ class EventFrameRenderer:
         if self._start_us is None:
             self._start_us = batch.t_begin_us
         ev = batch.events
-        t = ev["t"]
+        t, x, y, p = ev["t"], ev["x"], ev["y"], ev["p"]
         n = len(ev)
         i = 0
         out: list[Frame] = []
         while self._start_us + period <= batch.t_end_us:
             end = self._start_us + period
-            j = int(np.searchsorted(t, end, side="left"))
-            self._add(ev[i:j])
-            i = j
-            if self._n_on + self._n_off == 0:
+            i = self._add(t, x, y, p, i, end)
+            if self._counts[0] + self._counts[1] == 0:
                 self._empty_run += 1
                 if self._empty_run > self.cfg.max_empty_frames:
                     # long silence: jump to the frame that holds the next event
@@ -131,17 +129,16 @@ class EventFrameRenderer:
                 self._empty_run = 0
             out.append(self._emit(self._start_us, end, tracks))
             self._start_us = end
-        self._add(ev[i:])
+        self._add(t, x, y, p, i, _T_MAX_US)
         return out
 
-    def _add(self, ev: np.ndarray) -> None:
-        if len(ev) == 0:
-            return
-        p = ev["p"]
-        n_on = int(np.count_nonzero(p))
-        self._n_on += n_on
-        self._n_off += len(ev) - n_on
-        _kernels.accumulate(ev["x"], ev["y"], p, self._on, self._off)
+    def _add(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, i0: int,
+             t_end_us: int) -> int:
+        """Accumulate events from ``i0`` up to (excluding) ``t_end_us``; next index."""
+        if i0 >= t.shape[0]:
+            return i0
+        return int(_kernels.accumulate_until(t, x, y, p, i0, t_end_us, self._on, self._off,
+                                             self._counts))
 
     def _emit(self, t0_us: int, t1_us: int, tracks: Sequence[Track]) -> Frame:
         h, w = self._on.shape
@@ -152,10 +149,11 @@ class EventFrameRenderer:
                                [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
         if not ok:  # cv2 reports failure without an exception; never expected for uint8
             raise RuntimeError(f"JPEG encoding of a {view.shape} frame failed")
-        frame = Frame(t0_us, t1_us, rgb, view, buf.tobytes(), self._n_on, self._n_off, ids)
+        frame = Frame(t0_us, t1_us, rgb, view, buf.tobytes(), int(self._counts[0]),
+                      int(self._counts[1]), ids)
         self._on.fill(0)
         self._off.fill(0)
-        self._n_on = self._n_off = 0
+        self._counts[:] = 0
         return frame
 
     def _operator_view(self, rgb: U8Image, tracks: Sequence[Track]

@@ -19,7 +19,8 @@ Layout (little-endian, message encoding ``uas_events_v1``; documented in ``docs/
 
 8.125 bytes per event instead of 16. Columns rather than records because each column is
 smooth on its own (dt grows slowly, x/y repeat near each other), which is what lz4/zstd chunk
-compression exploits. Encoding and decoding are whole-array numpy operations.
+compression exploits. Encoding is one compiled pass (``_kernels.pack_columns``), decoding
+whole-array numpy operations.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import struct
 import numpy as np
 
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
+from payload.recording import _kernels
 
 MAGIC = b"UEVB"
 VERSION = 1
@@ -53,21 +55,29 @@ def encode_batch(batch: EventBatch) -> bytes:
     :raises ValueError: if the events span more than ``MAX_SPAN_US`` µs (use
         :func:`split_for_codec` first) or the sensor is larger than u16.
     """
+    return encode_array(batch).tobytes()
+
+
+def encode_array(batch: EventBatch) -> np.ndarray:
+    """:func:`encode_batch` into a fresh uint8 array (no copy to ``bytes``: the recorder
+    hands ``memoryview(array)`` to the MCAP writer). Columns are packed by one compiled pass
+    (:func:`payload.recording._kernels.pack_columns`)."""
     ev = batch.events
     n = int(ev.shape[0])
     t = ev["t"]
     t_base = int(t[0]) if n else int(batch.t_begin_us)
     if n and int(t[-1]) - t_base > MAX_SPAN_US:
         raise ValueError(f"batch spans {int(t[-1]) - t_base} µs > {MAX_SPAN_US}; split it first")
-    head = HEADER.pack(MAGIC, VERSION, 0, t_base, int(batch.t_begin_us), int(batch.t_end_us), n,
-                       batch.sensor.width_px, batch.sensor.height_px)
-    if n == 0:
-        return head
-    dt = (t - t_base).astype("<u4")
-    x = ev["x"].astype("<u2")  # wraps negatives bit for bit; decode restores them
-    y = ev["y"].astype("<u2")
-    p = np.packbits(ev["p"] != 0, bitorder="little")
-    return b"".join((head, dt.data, x.data, y.data, p.data))
+    out = np.empty(encoded_size(n), np.uint8)
+    HEADER.pack_into(memoryview(out), 0, MAGIC, VERSION, 0, t_base, int(batch.t_begin_us),
+                     int(batch.t_end_us), n, batch.sensor.width_px, batch.sensor.height_px)
+    if n:
+        o = HEADER_SIZE  # 40: every column below starts aligned to its item size
+        _kernels.pack_columns(t, ev["x"], ev["y"], ev["p"], t_base,
+                              out[o:o + 4 * n].view("<u4"),
+                              out[o + 4 * n:o + 6 * n].view("<i2"),
+                              out[o + 6 * n:o + 8 * n].view("<i2"), out[o + 8 * n:])
+    return out
 
 
 def decode_header(data: bytes | memoryview) -> tuple[int, int, int, int, int, int]:

@@ -39,7 +39,7 @@ from payload.errors import RecorderError
 from payload.events import EventBatch, Sensor
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
-from payload.recording._event_codec import encode_batch, split_for_codec
+from payload.recording._event_codec import encode_array, split_for_codec
 from payload.recording._segment import Segment
 from payload.records import RecordingInfo
 from payload.stage import StageStats
@@ -333,8 +333,8 @@ class McapRecorder:
             return 0
         cid = self._seg.channel_id(ch.EVENTS_TOPIC)
         for part in split_for_codec(batch):
-            self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us), encode_batch(part),
-                                         wall_ns)
+            self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us),
+                                         memoryview(encode_array(part)), wall_ns)  # type: ignore[arg-type]
         return len(batch)
 
     def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,

@@ -19,3 +19,14 @@ def colorize(on: np.ndarray, off: np.ndarray, saturation: int) -> np.ndarray:
             rgb[r, c, 0] = min(255, int(on[r, c]) * 255 // saturation)
             rgb[r, c, 2] = min(255, int(off[r, c]) * 255 // saturation)
     return rgb
+
+
+def accumulate_until(t, x, y, p, i0: int, t_end_us: int, on: np.ndarray, off: np.ndarray,
+                     counts: np.ndarray) -> int:
+    i = i0
+    tl = t.tolist()
+    while i < len(tl) and tl[i] < t_end_us:
+        accumulate(x[i:i + 1], y[i:i + 1], p[i:i + 1], on, off)
+        counts[0 if p[i] else 1] += 1
+        i += 1
+    return i

@@ -42,3 +42,30 @@ def test_accumulate_reads_strided_event_fields():
     k.accumulate(ev["x"], ev["y"], ev["p"], on, off)
     # THEN counts land at (row y, col x)
     assert on[0, 1] == 2 and off[1, 2] == 1 and on.sum() == 2 and off.sum() == 1
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 300), i0_frac=st.floats(0, 1),
+       t_end=st.integers(-5, 1_100), preload=st.booleans())
+def test_accumulate_until_matches_reference(seed, n, i0_frac, t_end, preload):
+    # GIVEN sorted random events (as strided fields of a structured array), a start index
+    # and a frame end anywhere (before, inside or after the events)
+    from payload.events import make_events
+    rng = np.random.default_rng(seed)
+    w, h = 9, 7
+    ev = make_events(np.sort(rng.integers(0, 1_000, n)), rng.integers(0, w, n),
+                     rng.integers(0, h, n), rng.integers(0, 2, n))
+    i0 = int(i0_frac * n)
+    start = rng.integers(65530, 65536, (h, w)) if preload else np.zeros((h, w))
+    on1, off1 = start.astype(np.uint16), start.astype(np.uint16)
+    on2, off2 = on1.copy(), off1.copy()
+    c1, c2 = np.array([3, 4], np.int64), np.array([3, 4], np.int64)
+    # WHEN both versions accumulate up to t_end
+    j1 = k.accumulate_until(ev["t"], ev["x"], ev["y"], ev["p"], i0, t_end, on1, off1, c1)
+    j2 = ref.accumulate_until(ev["t"], ev["x"], ev["y"], ev["p"], i0, t_end, on2, off2, c2)
+    # THEN they stop at the same event (the first at or after t_end) with the same counts
+    assert j1 == j2 == max(i0, int(np.searchsorted(ev["t"], t_end, side="left")))
+    np.testing.assert_array_equal(c1, c2)
+    assert c1.sum() - 7 == j1 - i0
+    np.testing.assert_array_equal(on1, on2)
+    np.testing.assert_array_equal(off1, off2)
