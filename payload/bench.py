@@ -63,9 +63,13 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
     def publish_cost() -> Rows:  # filled by publish_latency(), which runs first
         return pub_cache.get("publish_cost", [])
 
+    def publish_writer() -> Rows:  # filled by publish_latency(), which runs first
+        return pub_cache.get("publish_writer", [])
+
     return [("simulator", sim), ("recorder", recorder), ("readers", readers),
             ("pipeline", pipeline), ("pipeline_stages", pipeline_stages),
-            ("publish_latency", publish_latency), ("publish_cost", publish_cost)]
+            ("publish_latency", publish_latency), ("publish_cost", publish_cost),
+            ("publish_writer", publish_writer)]
 
 
 def _table(rows: Rows) -> str:
@@ -89,7 +93,7 @@ def _table(rows: Rows) -> str:
 
 def main(json_out: bool = False, quick: bool = False, only: list[str] | None = None) -> int:
     """``only``: section names to run (``pipeline`` also selects ``pipeline_stages``,
-    ``publish`` both ``publish_latency`` and ``publish_cost``)."""
+    ``publish`` ``publish_latency``, ``publish_cost`` and ``publish_writer``)."""
     results: dict[str, Any] = {"machine": {"python": platform.python_version(),
                                            "cpu": platform.processor() or platform.machine()}}
     for name, fn in _sections(quick):

@@ -13,7 +13,13 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   interval, so up to 10 ms of it is the wait for the next slot).
 - ``publish_cost``: as fast as possible on the 12 Mev/s stream, whole-pipeline Mev/s with
   logging of raw events off/on and publishing (zenoh, MAVLink, frames, alert rules) off/on,
-  and the throughput lost to them (target: at most 20 %); best of 3 interleaved repeats.
+  and the throughput lost to them (target: at most 20 %); best of ``REPEATS`` interleaved
+  repeats (every repeat's figure is printed too), with the CPU each thread spent per event
+  (``cpu_ns_per_event``: loop, recorder, frames, zenoh sender, MAVLink; Linux only). On a
+  machine whose other core is taken by other work, the sinks' CPU comes straight off the
+  loop's throughput; with a free core only the ``loop`` figure does.
+- ``publish_writer``: the raw-event writer alone on the 12 Mev/s stream (lz4): Mev/s to a
+  finished file, its own ns/event and MB/s of encoded events, file bytes/event.
 
 Figures are printed, never asserted; this machine's cores are shared.
 """
@@ -22,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import tempfile
 import threading
 import time
@@ -36,6 +43,7 @@ from payload.config import PayloadConfig, config_to_json
 from payload.config.schema import Pacing
 from payload.pipeline import build_pipeline
 from payload.publish.messages import Kind
+from payload.recording._event_codec import encoded_size
 from payload.recording.writer import McapRecorder
 from payload.records import Lighting, MotionLevel, RecordingInfo
 from payload.runner import Delivery, RunSummary
@@ -44,6 +52,8 @@ from payload.sources.pacing import Pacer
 from payload.warmup import warm_up
 
 Rows = list[dict[str, Any]]
+REPEATS = 5  # interleaved repeats of each publish_cost configuration (best kept)
+REPEATS_QUICK = 2
 
 
 def _free_port(kind: str) -> int:
@@ -109,6 +119,34 @@ class _Probe:
                 self.mavlink_s.append(now - due)
 
 
+_THREAD_GROUPS = {"MainThread": "loop", "mcap-recorder": "recorder", "frame-worker": "frames",
+                  "zenoh-sender": "zenoh", "mavlink": "mavlink"}
+
+
+def _thread_cpu_s() -> dict[str, float]:
+    """CPU seconds (user + system) of this process's Python threads by role (Linux
+    ``/proc``; empty elsewhere). zenoh's own native threads are not Python threads and are
+    left out."""
+    names = {t.native_id: t.name for t in threading.enumerate()}
+    out: dict[str, float] = {}
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    tick = os.sysconf("SC_CLK_TCK")
+    for tid in tids:
+        role = _THREAD_GROUPS.get(names.get(int(tid), ""))
+        if role is None:
+            continue
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[role] = out.get(role, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
 def _pct(values_s: list[float], prefix: str) -> dict[str, Any]:
     if not values_s:
         return {f"{prefix}_n": 0}
@@ -141,6 +179,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
             sinks.mavlink.on_message = pr.on_mavlink
         summary = RunSummary(log_path=None, info=info)
         delivery = Delivery(pipe, sinks, rec, pacer, cfg.recorder.stats_period_s, summary)
+        cpu0 = _thread_cpu_s()
         t0 = time.perf_counter()
         for b in pacer.pace(stream.batches):
             delivery.before_feed(b)
@@ -151,6 +190,9 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
                     pr.latest_t_us = results[-1].package.t_end_us
         delivery.deliver(pipe.flush())
         wall_s = time.perf_counter() - t0
+        if sinks.frame_worker is not None:  # its queue is part of the run's work
+            sinks.frame_worker.close()
+        cpu = {k: v - cpu0.get(k, 0.0) for k, v in _thread_cpu_s().items()}
         if probe:  # let the last messages in flight arrive (bounded: a loaded machine is slow)
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline:
@@ -161,7 +203,9 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
         row = {"Mev_per_s": round(stream.n_events / wall_s / 1e6, 2),
                "discard_fraction": round(pipe.control.stats.dropped.get("rate_control", 0)
                                          / max(stream.n_events, 1), 4),
-               **_pct([v / 1e3 for v in delivery.latencies_ms], "package")}
+               **_pct([v / 1e3 for v in delivery.latencies_ms], "package"),
+               "cpu_ns_per_event": {k: round(v * 1e9 / max(stream.n_events, 1), 1)
+                                    for k, v in sorted(cpu.items()) if v > 0}}
         if probe:
             with pr.lock:
                 row |= _pct(pr.zenoh_s, "zenoh") | _pct(pr.mavlink_s, "mavlink")
@@ -177,6 +221,30 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
         sinks.close()
         if rec is not None:
             rec.close()
+
+
+def _writer_row(stream: Stream, cfg: PayloadConfig, tmp: Path) -> dict[str, Any]:
+    """The raw-event writer alone: the stream's slices through ``McapRecorder`` (waiting for
+    room, so nothing is dropped), timed from the first write to the finished file."""
+    info = _info(stream)
+    path = tmp / "writer.mcap"
+    n = stream.n_events
+    t0 = time.perf_counter()
+    with McapRecorder(path, cfg.recorder, stream.sensor, info, "", "{}",
+                      block_when_full=True) as rec:
+        for b in stream.batches:
+            rec.write_batch(b)
+    wall_s = time.perf_counter() - t0
+    busy_s = rec.stats.busy_ns / 1e9
+    size = path.stat().st_size
+    path.unlink()
+    encoded_mb = sum(encoded_size(len(b)) for b in stream.batches) / 1e6
+    return {"events": n, "compression": cfg.recorder.compression.value,
+            "Mev_per_s": round(n / wall_s / 1e6, 1),
+            "writer_ns_per_event": round(busy_s * 1e9 / max(n, 1), 1),
+            "writer_encoded_MB_per_s": round(encoded_mb / busy_s, 0) if busy_s else None,
+            "file_MB_per_s": round(size / 1e6 / wall_s, 0),
+            "file_bytes_per_event": round(size / max(n, 1), 2), "state": rec.state.value}
 
 
 def bench_publish(quick: bool = False) -> dict[str, Rows]:
@@ -197,9 +265,11 @@ def bench_publish(quick: bool = False) -> dict[str, Rows]:
         stream = dense_stream(base, PEAK_MEV_S, seconds / 2)
         combos = ((False, False), (True, False), (False, True), (True, True))
         best: dict[tuple[bool, bool], dict[str, Any]] = {}
-        for _ in range(2 if quick else 3):  # interleaved repeats, best kept: shared cores
-            for combo in combos:
+        runs: dict[tuple[bool, bool], list[float]] = {c: [] for c in combos}
+        for _ in range(REPEATS_QUICK if quick else REPEATS):  # interleaved, best kept:
+            for combo in combos:                               # the cores are shared
                 row = _run(stream, _config(*combo, Pacing.FAST), tmp, probe=False)
+                runs[combo].append(row["Mev_per_s"])
                 if combo not in best or row["Mev_per_s"] > best[combo]["Mev_per_s"]:
                     best[combo] = row
         ref = best[(False, False)]["Mev_per_s"]
@@ -208,5 +278,10 @@ def bench_publish(quick: bool = False) -> dict[str, Rows]:
             cost_rows.append({"stream": stream.name, "events": stream.n_events,
                               "log_raw_events": log, "publish": publish, "Mev_per_s": mev,
                               "cost_vs_bare_pct": round(100 * (1 - mev / ref), 1),
+                              "all_Mev_per_s": runs[(log, publish)],
+                              "cpu_ns_per_event": row["cpu_ns_per_event"],
                               "dropped": row["dropped"]})
-    return {"publish_latency": lat_rows, "publish_cost": cost_rows}
+        writer = [_writer_row(stream, _config(True, False, Pacing.FAST), tmp)
+                  for _ in range(1 if quick else 3)]
+        best_w = min(writer, key=lambda r: r["writer_ns_per_event"])
+    return {"publish_latency": lat_rows, "publish_cost": cost_rows, "publish_writer": [best_w]}

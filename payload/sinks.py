@@ -22,6 +22,7 @@ from payload.config import PayloadConfig
 from payload.detection import Detection
 from payload.events import EventBatch, Sensor
 from payload.frames import EventFrameRenderer
+from payload.frames.worker import FrameWorker
 from payload.publish.alerts import AlertRules
 from payload.publish.messages import Health
 from payload.recording.writer import McapRecorder
@@ -61,6 +62,7 @@ class Sinks:
         self._wall0 = time.monotonic()
         self._config_json = config_json
         self.frames = EventFrameRenderer(cfg.frames, sensor) if cfg.frames.enabled else None
+        self.frame_worker: FrameWorker | None = None  # started by start(): frames off the loop
         self.rules = AlertRules(cfg.alerts)
         self.zenoh: Any = None
         self.mavlink: Any = None
@@ -69,6 +71,9 @@ class Sinks:
 
     def start(self) -> None:
         """Open the links (errors here are configuration errors: raised, run not started)."""
+        if self.frames is not None:
+            self.frame_worker = FrameWorker(self.frames, self._frame_out,
+                                            self.cfg.frames.queue_packages)
         if self.cfg.zenoh.enabled:
             from payload.publish.zenoh_pub import ZenohPublisher
 
@@ -135,12 +140,12 @@ class Sinks:
                                                    tr.geo.horizontal_accuracy_m,
                                                    frame_id=f"track_{tr.track_id}")
                 self._guard("recorder", log)
-            frames = []
-            if self.frames is not None:
-                frames = self.frames.process(package, tracks)
-            truth = tuple(package.truth[-1:])
-            for frame in frames:
-                self._frame_out(frame, detections, tracks, truth)
+            if self.frame_worker is not None:
+                self.frame_worker.put(package, detections, tracks, tuple(package.truth[-1:]))
+            elif self.frames is not None:  # not started (direct use): render here
+                truth = tuple(package.truth[-1:])
+                for frame in self.frames.process(package, tracks):
+                    self._frame_out(frame, detections, tracks, truth)
             if self.zenoh is not None:
                 self._guard("zenoh", lambda: self.zenoh.publish_detections(t_us, detections))
                 if tracks:
@@ -184,6 +189,11 @@ class Sinks:
     def on_health(self, t_us: int, event_rate_hz: float, discard_fraction: float,
                   stages: Sequence[dict[str, Any]], camera_state: str = "none") -> Health:
         """Once per stats period: health to zenoh/MAVLink/log, degraded/recovered alerts."""
+        worker = self.frame_worker
+        if worker is not None and worker.failed is not None and "frames" not in self._failed:
+            self._failed["frames"] = worker.failed
+            self.stats.drop("sink_failed_frames")
+            self.echo(f"WARNING: sink frames failed and is disabled: {worker.failed}")
         rec_state = "off"
         if self.recorder is not None:
             rec_state = self.recorder.state.value
@@ -227,7 +237,10 @@ class Sinks:
 
     def snapshots(self) -> list[dict[str, Any]]:
         out = [self.stats.snapshot(), self.rules.stats.snapshot()]
-        if self.frames is not None and hasattr(self.frames, "stats"):
+        if self.frame_worker is not None:
+            out.append(self.frame_worker.renderer_snapshot())
+            out.append(self.frame_worker.stats.snapshot())
+        elif self.frames is not None and hasattr(self.frames, "stats"):
             out.append(self.frames.stats.snapshot())
         if self.zenoh is not None:
             out.append(self.zenoh.stats.snapshot())
@@ -260,6 +273,11 @@ class Sinks:
         return out
 
     def close(self) -> None:
+        if self.frame_worker is not None:  # first: its last frames go to zenoh and the log
+            self.frame_worker.close()
+            if self.frame_worker.failed and "frames" not in self._failed:
+                self._failed["frames"] = self.frame_worker.failed
+                self.stats.drop("sink_failed_frames")
         for name in ("mavlink", "zenoh"):
             sink = getattr(self, name)
             if sink is not None:

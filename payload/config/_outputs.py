@@ -182,6 +182,10 @@ class FrameConfig:
                                    doc="operator JPEG downscaled to this width (DAVIS346 kept "
                                        "native, 1280-wide Prophesee sensors halved)")
     draw_tentative: bool = param(False, doc="draw unconfirmed tracks too (debugging)")
+    queue_packages: int = param(64, lo=1, hi=10_000,
+                                doc="packages waiting for the frame thread (~0.1 s of stream at "
+                                    "the 2 ms minimum package span); a full queue drops the "
+                                    "package from the frames only, counted")
 
 
 @dataclass(frozen=True)

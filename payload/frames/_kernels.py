@@ -45,25 +45,22 @@ def colorize(on: np.ndarray, off: np.ndarray, saturation: int, rgb: np.ndarray) 
 
 @njit
 def accumulate_until(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, i0: int,
-                     t_end_us: int, on: np.ndarray, off: np.ndarray,
-                     counts: np.ndarray) -> int:
-    """:func:`accumulate` for events ``i0, i0 + 1, ...`` while ``t[i] < t_end_us`` (``t``
-    sorted, µs); adds the ON / OFF events taken to ``counts[0]`` / ``counts[1]`` (int64).
-    Returns the index of the first event not taken. One pass over the strided event fields
-    instead of a ``searchsorted`` and a ``count_nonzero`` that each copy them first."""
+                     t_end_us: int, hist: np.ndarray, counts: np.ndarray) -> int:
+    """Count events ``i0, i0 + 1, ...`` while ``t[i] < t_end_us`` (``t`` sorted, µs) into
+    ``hist`` uint16 ``(h, w, 2)``: ``[..., 0]`` ON (p != 0), ``[..., 1]`` OFF, saturating at
+    65535; add the ON / OFF events taken to ``counts[0]`` / ``counts[1]`` (int64). Returns
+    the index of the first event not taken. One pass over the strided event fields
+    (instead of a ``searchsorted`` and a ``count_nonzero`` that copy them first), and
+    branch-free on the polarity: a 50/50 ON/OFF branch mispredicts on every other event."""
     n = t.shape[0]
     i = i0
-    n_on = 0
+    n_off = 0
     while i < n and t[i] < t_end_us:
-        yy = y[i]
-        xx = x[i]
-        if p[i] != 0:
-            n_on += 1
-            if on[yy, xx] < COUNT_MAX:
-                on[yy, xx] += 1
-        elif off[yy, xx] < COUNT_MAX:
-            off[yy, xx] += 1
+        k = np.int64(p[i] == 0)
+        v = hist[y[i], x[i], k]
+        hist[y[i], x[i], k] = v + (v < COUNT_MAX)
+        n_off += int(k)
         i += 1
-    counts[0] += n_on
-    counts[1] += i - i0 - n_on
+    counts[0] += i - i0 - n_off
+    counts[1] += n_off
     return i

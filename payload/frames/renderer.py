@@ -87,8 +87,7 @@ class EventFrameRenderer:
         self.cfg = cfg
         self.sensor = sensor
         h, w = sensor.height_px, sensor.width_px
-        self._on = np.zeros((h, w), np.uint16)
-        self._off = np.zeros((h, w), np.uint16)
+        self._hist = np.zeros((h, w, 2), np.uint16)  # [..., 0] ON, [..., 1] OFF counts
         self._counts = np.zeros(2, np.int64)  # ON, OFF events in the frame being built
         self._start_us: int | None = None
         self._empty_run = 0
@@ -137,13 +136,14 @@ class EventFrameRenderer:
         """Accumulate events from ``i0`` up to (excluding) ``t_end_us``; next index."""
         if i0 >= t.shape[0]:
             return i0
-        return int(_kernels.accumulate_until(t, x, y, p, i0, t_end_us, self._on, self._off,
+        return int(_kernels.accumulate_until(t, x, y, p, i0, t_end_us, self._hist,
                                              self._counts))
 
     def _emit(self, t0_us: int, t1_us: int, tracks: Sequence[Track]) -> Frame:
-        h, w = self._on.shape
+        h, w = self._hist.shape[:2]
         rgb = np.empty((h, w, 3), np.uint8)
-        _kernels.colorize(self._on, self._off, self.cfg.saturation_events, rgb)
+        _kernels.colorize(self._hist[:, :, 0], self._hist[:, :, 1], self.cfg.saturation_events,
+                          rgb)
         view, ids = self._operator_view(rgb, tracks)
         ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(view[:, :, ::-1]),
                                [cv2.IMWRITE_JPEG_QUALITY, self.cfg.jpeg_quality])
@@ -151,8 +151,7 @@ class EventFrameRenderer:
             raise RuntimeError(f"JPEG encoding of a {view.shape} frame failed")
         frame = Frame(t0_us, t1_us, rgb, view, buf.tobytes(), int(self._counts[0]),
                       int(self._counts[1]), ids)
-        self._on.fill(0)
-        self._off.fill(0)
+        self._hist.fill(0)
         self._counts[:] = 0
         return frame
 

@@ -69,7 +69,7 @@ def encode_array(batch: EventBatch) -> np.ndarray:
     if n and int(t[-1]) - t_base > MAX_SPAN_US:
         raise ValueError(f"batch spans {int(t[-1]) - t_base} µs > {MAX_SPAN_US}; split it first")
     out = np.empty(encoded_size(n), np.uint8)
-    HEADER.pack_into(memoryview(out), 0, MAGIC, VERSION, 0, t_base, int(batch.t_begin_us),
+    HEADER.pack_into(out.data, 0, MAGIC, VERSION, 0, t_base, int(batch.t_begin_us),
                      int(batch.t_end_us), n, batch.sensor.width_px, batch.sensor.height_px)
     if n:
         o = HEADER_SIZE  # 40: every column below starts aligned to its item size

@@ -334,7 +334,7 @@ class McapRecorder:
         cid = self._seg.channel_id(ch.EVENTS_TOPIC)
         for part in split_for_codec(batch):
             self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us),
-                                         memoryview(encode_array(part)), wall_ns)  # type: ignore[arg-type]
+                                         encode_array(part).data, wall_ns)  # type: ignore[arg-type]
         return len(batch)
 
     def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,

@@ -21,12 +21,13 @@ def colorize(on: np.ndarray, off: np.ndarray, saturation: int) -> np.ndarray:
     return rgb
 
 
-def accumulate_until(t, x, y, p, i0: int, t_end_us: int, on: np.ndarray, off: np.ndarray,
+def accumulate_until(t, x, y, p, i0: int, t_end_us: int, hist: np.ndarray,
                      counts: np.ndarray) -> int:
     i = i0
     tl = t.tolist()
     while i < len(tl) and tl[i] < t_end_us:
-        accumulate(x[i:i + 1], y[i:i + 1], p[i:i + 1], on, off)
-        counts[0 if p[i] else 1] += 1
+        k = 0 if p[i] else 1
+        hist[y[i], x[i], k] = min(int(hist[y[i], x[i], k]) + 1, 65535)
+        counts[k] += 1
         i += 1
     return i

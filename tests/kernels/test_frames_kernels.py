@@ -56,16 +56,20 @@ def test_accumulate_until_matches_reference(seed, n, i0_frac, t_end, preload):
     ev = make_events(np.sort(rng.integers(0, 1_000, n)), rng.integers(0, w, n),
                      rng.integers(0, h, n), rng.integers(0, 2, n))
     i0 = int(i0_frac * n)
-    start = rng.integers(65530, 65536, (h, w)) if preload else np.zeros((h, w))
-    on1, off1 = start.astype(np.uint16), start.astype(np.uint16)
-    on2, off2 = on1.copy(), off1.copy()
+    start = rng.integers(65530, 65536, (h, w, 2)) if preload else np.zeros((h, w, 2))
+    h1 = start.astype(np.uint16)
+    h2 = h1.copy()
     c1, c2 = np.array([3, 4], np.int64), np.array([3, 4], np.int64)
     # WHEN both versions accumulate up to t_end
-    j1 = k.accumulate_until(ev["t"], ev["x"], ev["y"], ev["p"], i0, t_end, on1, off1, c1)
-    j2 = ref.accumulate_until(ev["t"], ev["x"], ev["y"], ev["p"], i0, t_end, on2, off2, c2)
+    j1 = k.accumulate_until(ev["t"], ev["x"], ev["y"], ev["p"], i0, t_end, h1, c1)
+    j2 = ref.accumulate_until(ev["t"], ev["x"], ev["y"], ev["p"], i0, t_end, h2, c2)
     # THEN they stop at the same event (the first at or after t_end) with the same counts
     assert j1 == j2 == max(i0, int(np.searchsorted(ev["t"], t_end, side="left")))
     np.testing.assert_array_equal(c1, c2)
     assert c1.sum() - 7 == j1 - i0
-    np.testing.assert_array_equal(on1, on2)
-    np.testing.assert_array_equal(off1, off2)
+    np.testing.assert_array_equal(h1, h2)
+    # and the ON plane matches the older two-array kernel on the same events
+    on, off = start[:, :, 0].astype(np.uint16), start[:, :, 1].astype(np.uint16)
+    k.accumulate(ev["x"][i0:j1], ev["y"][i0:j1], ev["p"][i0:j1], on, off)
+    np.testing.assert_array_equal(h1[:, :, 0], on)
+    np.testing.assert_array_equal(h1[:, :, 1], off)

@@ -1,0 +1,91 @@
+"""The frame thread renders exactly what the loop would, never blocks, counts what it drops."""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+
+from payload.config.schema import FrameConfig
+from payload.events import EventBatch, Sensor, make_events
+from payload.frames import EventFrameRenderer
+from payload.frames.worker import FrameWorker
+
+SENSOR = Sensor(64, 48, "test")
+
+
+def _batches(n_batches: int, seed: int = 0) -> list[EventBatch]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n_batches):
+        t0 = k * 10_000
+        n = int(rng.integers(0, 200))
+        ev = make_events(np.sort(rng.integers(t0, t0 + 10_000, n)), rng.integers(0, 64, n),
+                         rng.integers(0, 48, n), rng.integers(0, 2, n))
+        out.append(EventBatch(ev, SENSOR, t0, t0 + 10_000))
+    return out
+
+
+def test_worker_frames_equal_the_direct_renderer() -> None:
+    # GIVEN 30 batches rendered directly and through the worker
+    batches = _batches(30)
+    direct = EventFrameRenderer(FrameConfig(), SENSOR)
+    want = [f for b in batches for f in direct.process(b)]
+    got = []
+    w = FrameWorker(EventFrameRenderer(FrameConfig(), SENSOR),
+                    lambda f, d, t, tr: got.append((f, d, t, tr)), queue_packages=100)
+    for b in batches:
+        assert w.put(b, [], [], ("truth",))
+    w.close()
+    # THEN the same frames arrive, in order, with the package's side data
+    assert [(f.t_begin_us, f.n_on, f.n_off) for f, *_ in got] == [
+        (f.t_begin_us, f.n_on, f.n_off) for f in want]
+    assert all(np.array_equal(a[0].rgb, b.rgb) for a, b in zip(got, want, strict=True))
+    assert all(tr == ("truth",) for *_, tr in got)
+    st = w.stats
+    assert st.events_in == st.events_out == sum(len(b) for b in batches)
+    assert st.batches == 30 and not st.dropped
+    assert w.renderer_snapshot()["stage"] == "frames"
+
+
+def test_full_queue_drops_packages_and_counts_their_events() -> None:
+    # GIVEN a worker whose output is stalled and a queue of one package
+    release = threading.Event()
+    entered = threading.Event()
+
+    def stall(*_: object) -> None:
+        entered.set()
+        release.wait(10)
+
+    w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR), stall,
+                    queue_packages=1)
+    batches = _batches(6, seed=1)
+    assert w.put(batches[0], [], [], ())  # taken by the thread, which stalls in on_frame
+    assert entered.wait(10)
+    # WHEN the loop keeps handing packages over
+    results = [w.put(b, [], [], ()) for b in batches[1:]]
+    release.set()
+    w.close()
+    # THEN one more is queued, the rest dropped at once and counted (events and packages)
+    assert results == [True, False, False, False, False]
+    lost = sum(len(b) for b in batches[2:])
+    assert w.stats.dropped == {"queue_full_events": lost, "queue_full_packages": 4}
+    assert w.stats.events_out == len(batches[0]) + len(batches[1])
+    # and after close nothing is taken, but it is counted
+    assert not w.put(batches[0], [], [], ())
+    assert w.stats.dropped["closed_packages"] == 1
+
+
+def test_renderer_error_disables_the_worker_and_is_counted() -> None:
+    def boom(*_: object) -> None:
+        raise RuntimeError("drawing bug")
+
+    w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR), boom,
+                    queue_packages=10)
+    batches = _batches(4, seed=2)
+    for b in batches:
+        w.put(b, [], [], ())
+    w.close()
+    assert w.failed == "RuntimeError: drawing bug"
+    dropped = w.stats.dropped
+    assert dropped.get("frames_failed_events", 0) == sum(len(b) for b in batches)
