@@ -190,9 +190,10 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
                     pr.latest_t_us = results[-1].package.t_end_us
         delivery.deliver(pipe.flush())
         wall_s = time.perf_counter() - t0
-        if sinks.frame_worker is not None:  # its queue is part of the run's work
-            sinks.frame_worker.close()
         cpu = {k: v - cpu0.get(k, 0.0) for k, v in _thread_cpu_s().items()}
+        if sinks.frame_worker is not None:  # its queue is part of the run's work
+            sinks.frame_worker.close()  # (its thread ends: its own busy time stands in)
+            cpu["frames"] = sinks.frame_worker.stats.busy_ns / 1e9
         if probe:  # let the last messages in flight arrive (bounded: a loaded machine is slow)
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline:
