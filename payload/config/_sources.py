@@ -138,6 +138,10 @@ class SimConfig:
     n_flicker_lamps: int = param(1, lo=0, hi=8, doc="flickering lamp pools in dynamic lighting")
     visible_fraction: float = param(0.5, lo=0.01, hi=1.0,
                                     doc="truth visible flag: share of the box inside the image")
+    occluded_fraction_max: float = param(0.5, lo=0.0, hi=1.0,
+                                         doc="truth visible flag: at most this share of the "
+                                             "target's top is hidden under a tree crown (a "
+                                             "walker under a crown makes no events of its own)")
     ground_texel_m: float = param(0.04, lo=0.005, hi=0.5,
                                   doc="ground texture resolution: finer than the 6 cm pixel")
     ground_tile_px: int = param(2048, lo=256, hi=8192,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 
@@ -296,3 +297,36 @@ def _run_source(src: SimSource) -> tuple[list, np.ndarray, np.ndarray]:
         batches.append(b)
         labels.append(lab)
     return batches, np.concatenate([b.events for b in batches]), np.concatenate(labels)
+
+
+def test_occluded_fraction_known_answers() -> None:
+    from payload.sources.sim.scene import _box_corners, occluded_fraction
+
+    person = _box_corners(0.0, 0.0, 0.0, 0.3, 0.3, 1.75)  # at the origin, 1.75 m tall
+    cam = np.array([0.0, 0.0, 20.0])
+    over = np.array([[0.0, 0.0, 3.0, 2.0, 1.8]])  # a crown at 3 m right above
+    assert occluded_fraction(person, cam, over) == 1.0
+    assert occluded_fraction(person, cam, np.array([[6.0, 0.0, 3.0, 2.0, 1.8]])) == 0.0
+    # a crown below the person's top (a 1 m bush) hides nothing seen from above
+    assert occluded_fraction(person, cam, np.array([[0.0, 0.0, 1.0, 2.0, 1.8]])) == 0.0
+    # the crown's edge through the middle of the person: about half is hidden
+    half = occluded_fraction(person, cam, np.array([[-2.0, 0.0, 3.0, 2.0, 1.8]]))
+    assert 0.3 <= half <= 0.7
+    assert occluded_fraction(person, cam, np.zeros((0, 5))) == 0.0
+
+
+def test_a_walker_under_a_crown_is_not_visible_and_makes_no_events() -> None:
+    # Day seed 1 (the README demo's flight): person 1 walks under a tree crown after ~7 s.
+    # The truth's visible flag must follow occlusion, which the events confirm.
+    cfg = SimConfig(duration_s=9.0, seed=1)
+    src = SimSource(cfg)
+    counts = np.zeros(45, np.int64)
+    for b, lab in src.iter_labelled():
+        sel = lab == 1
+        np.add.at(counts, b.events["t"][sel] // 200_000, 1)
+    vis = np.array([[t.visible for t in src.truth_at(k * 200_000 + 100_000).targets
+                     if t.target_id == 1][0] for k in range(45)])
+    assert vis[:30].all() and not vis[38:].any()  # walks in the open, then under the crown
+    assert counts[:30].min() > 300 and counts[38:].max() < 30  # events per 200 ms
+    hidden = SimSource(dataclasses.replace(cfg, occluded_fraction_max=1.0))
+    assert all(t.visible for t in hidden.truth_at(8_500_000).targets if t.target_id == 1)

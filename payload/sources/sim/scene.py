@@ -263,6 +263,18 @@ class Scene:
                         (cx, cy, 0.0), (0.0, 0.0)))
         return out
 
+    def crowns(self, t_s: float) -> np.ndarray:
+        """Opaque tree crowns at ``t_s``: rows ``(cx, cy, z, ra, rb)`` (ENU m; axis-aligned
+        ellipses at height ``z``, as ``parts`` draws them)."""
+        rows = []
+        for d in self.distractors:
+            if d.shadow_only:
+                continue
+            dx, dy, _, _ = d.sway(t_s)
+            rows.append((d.pos[0] + dx, d.pos[1] + dy, d.height_m, d.radius_m,
+                         d.radius_m * 0.9))
+        return np.array(rows, dtype=np.float64).reshape(-1, 5)
+
     def max_target_speed_mps(self) -> float:
         return max([tg.speed + 2 * math.pi * tg.wobble_hz * tg.wobble_m
                     for tg in self.targets] + [0.0])
@@ -291,10 +303,50 @@ def _box_corners(x: float, y: float, h: float, ha: float, hb: float, hz: float) 
     return np.array(pts)
 
 
+# Where a target is sampled for occlusion: a 3x3 grid on its box's top face and at 3/4 of
+# its height (what a camera above sees: head and shoulders, a roof), as fractions of the box.
+_OCC_UV = np.array([(u, v) for u in (0.2, 0.5, 0.8) for v in (0.2, 0.5, 0.8)])
+_OCC_Z = (1.0, 0.75)
+
+
+def occluded_fraction(corners: np.ndarray, camera_m: np.ndarray, crowns: np.ndarray) -> float:
+    """Share of a target's sample points hidden from the camera by an opaque crown.
+
+    ``corners``: the 8 box corners of :meth:`Scene.boxes_3d` (4 at z = 0, then 4 on top);
+    ``camera_m``: camera centre (ENU m); ``crowns``: :meth:`Scene.crowns` rows. A point is
+    hidden when the ray from it to the camera crosses a crown's ellipse at the crown's
+    height, and the crown is above the point.
+    """
+    if crowns.shape[0] == 0:
+        return 0.0
+    top = corners[4:]
+    a, b, d = top[0], top[1], top[3]  # corner, its neighbour along hb, along ha
+    pts = []
+    for zf in _OCC_Z:
+        base = a.copy()
+        base[2] = a[2] * zf
+        for u, v in _OCC_UV:
+            pts.append(base + u * (d - a) * np.array([1.0, 1.0, 0.0])
+                       + v * (b - a) * np.array([1.0, 1.0, 0.0]))
+    p = np.array(pts)  # (n, 3)
+    cz = float(camera_m[2])
+    hidden = np.zeros(len(p), bool)
+    for cx, cy, z, ra, rb in crowns:
+        above = (p[:, 2] < z) & (z < cz)
+        s = (z - p[:, 2]) / np.maximum(cz - p[:, 2], 1e-9)  # ray parameter at the crown plane
+        qx = p[:, 0] + s * (camera_m[0] - p[:, 0])
+        qy = p[:, 1] + s * (camera_m[1] - p[:, 1])
+        hidden |= above & (((qx - cx) / ra) ** 2 + ((qy - cy) / rb) ** 2 <= 1.0)
+    return float(hidden.mean())
+
+
 def truth_boxes(items: list, project: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
                 width: int, height: int,
-                visible_fraction: float) -> tuple[TargetTruth, ...]:
-    """Project 3D boxes to clipped image boxes; visible if enough of the box is inside."""
+                visible_fraction: float, camera_m: np.ndarray | None = None,
+                crowns: np.ndarray | None = None,
+                occluded_max: float = 1.0) -> tuple[TargetTruth, ...]:
+    """Project 3D boxes to clipped image boxes; visible if enough of the box is inside and,
+    for intruders with ``crowns`` given, at most ``occluded_max`` of it is under a crown."""
     out = []
     for tid, kind, corners, pos, vel in items:
         uv, z = project(corners)
@@ -310,6 +362,9 @@ def truth_boxes(items: list, project: Callable[[np.ndarray], tuple[np.ndarray, n
             inside = max(cx1 - cx0, 0.0) * max(cy1 - cy0, 0.0)
             box = (float(cx0), float(cy0), float(cx1), float(cy1))
             vis = inside >= visible_fraction * area
+            if (vis and crowns is not None and camera_m is not None
+                    and kind is not TargetKind.DISTRACTOR):
+                vis = occluded_fraction(corners, camera_m, crowns) <= occluded_max
         out.append(TargetTruth(int(tid), kind, box, (float(pos[0]), float(pos[1]), 0.0),
                                (float(vel[0]), float(vel[1])), bool(vis)))
     return tuple(out)

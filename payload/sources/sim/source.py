@@ -177,7 +177,8 @@ class SimSource:
         R_wc, C = self._camera_at(self._pose(t_us))
         items = self.scene.boxes_3d(t_s)
         targets = truth_boxes(items, lambda p: self.camera.project(R_wc, C, p),
-                              self.cfg.width_px, self.cfg.height_px, self.cfg.visible_fraction)
+                              self.cfg.width_px, self.cfg.height_px, self.cfg.visible_fraction,
+                              C, self.scene.crowns(t_s), self.cfg.occluded_fraction_max)
         return TruthSample(t_us, targets)
 
     def telemetry_at(self, t_us: int) -> TelemetrySample:
