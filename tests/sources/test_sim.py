@@ -324,8 +324,8 @@ def test_a_walker_under_a_crown_is_not_visible_and_makes_no_events() -> None:
     for b, lab in src.iter_labelled():
         sel = lab == 1
         np.add.at(counts, b.events["t"][sel] // 200_000, 1)
-    vis = np.array([[t.visible for t in src.truth_at(k * 200_000 + 100_000).targets
-                     if t.target_id == 1][0] for k in range(45)])
+    vis = np.array([next(t.visible for t in src.truth_at(k * 200_000 + 100_000).targets
+                         if t.target_id == 1) for k in range(45)])
     assert vis[:30].all() and not vis[38:].any()  # walks in the open, then under the crown
     assert counts[:30].min() > 300 and counts[38:].max() < 30  # events per 200 ms
     hidden = SimSource(dataclasses.replace(cfg, occluded_fraction_max=1.0))
