@@ -17,6 +17,7 @@ from typing import Any
 
 from payload.evaluation.campaign import VARIANTS, CaseOutcome, evaluations
 from payload.evaluation.metrics import GroupSummary, LogEvaluation, pool
+from payload.evaluation.report import hota_json
 
 PAPER_TABLE_III = {"day": (0.98, 0.95, 0.96), "night": (0.95, 0.94, 0.95),
                    "dynamic": (0.95, 0.87, 0.90)}
@@ -96,16 +97,18 @@ def _motion_table(full: Sequence[LogEvaluation]) -> list[str]:
 
 
 def _tracking_table(groups: dict[str, GroupSummary]) -> list[str]:
-    lines = ["| set | MOTA | IDF1 | id sw./target-min | track err px (median) | "
-             "geo err m (median / p90) | within 1 m | first detection s (median) | "
-             "never detected | first alert s (median) | false alerts | false alerts / h |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| set | MOTA | IDF1 | HOTA | DetA | AssA | id sw./target-min | "
+             "track err px (median) | geo err m (median / p90) | within 1 m | "
+             "first detection s (median) | never detected | first alert s (median) | "
+             "false alerts | false alerts / h |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for name, g in groups.items():
         j = g.to_json()
         t = j["tracking"] or {}
         loc, ttfd = j["localisation"], j["time_to_first_detection_s"]
         lines.append(
-            f"| {name} | {_f(t.get('mota'))} | {_f(t.get('idf1'))} | "
+            f"| {name} | {_f(t.get('mota'))} | {_f(t.get('idf1'))} | {_f(t.get('hota'))} | "
+            f"{_f(t.get('deta'))} | {_f(t.get('assa'))} | "
             f"{_f(t.get('id_switches_per_target_minute'), 2)} | "
             f"{_f(loc['track_px']['median'], 1)} | {_f(loc['track_m']['median'], 2)} / "
             f"{_f(loc['track_m']['p90'], 2)} | {_f(loc['tracking_accuracy_within_bound'])} | "
@@ -204,8 +207,9 @@ def write_report(outcomes: Sequence[CaseOutcome], out_dir: str | Path, command: 
         "",
         "## Tracking, localisation, latency and alerts (full payload)",
         "",
-        "MOTA / IDF1 from py-motmetrics (IoU >= `evaluation.mot_min_iou`); HOTA is not "
-        "reported (TrackEval is not on PyPI as a maintained package). Geo errors compare "
+        "MOTA / IDF1 from py-motmetrics (IoU >= `evaluation.mot_min_iou`); HOTA / DetA / AssA "
+        "from TrackEval on the same frames (box IoU similarity, means over its thresholds "
+        "alpha = 0.05..0.95; `payload.tracking.hota`). Geo errors compare "
         "geolocated tracks with the targets' true ground positions; 'within 1 m' is the "
         "fraction of visible target-samples held by a track within `evaluation.error_bound_m`.",
         "",
@@ -251,7 +255,8 @@ def write_report(outcomes: Sequence[CaseOutcome], out_dir: str | Path, command: 
                    "pipeline_busy_s": o.pipeline_busy_s, "error": o.error,
                    "metrics": None if o.evaluation is None
                    else o.evaluation.detection.counts.metrics(),
-                   "mot": None if o.evaluation is None else o.evaluation.mot}
+                   "mot": None if o.evaluation is None else o.evaluation.mot,
+                   "hota": None if o.evaluation is None else hota_json(o.evaluation.hota)}
                   for o in outcomes],
         "groups": {k: g.to_json() for k, g in groups.items()},
     }

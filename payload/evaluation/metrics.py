@@ -5,7 +5,9 @@ For one log (:func:`evaluate_log`):
 - detection: ``payload.scoring.score_windows`` (the windowed one-to-one rule of
   ``docs/scoring.md``): TP / FP / FN / TN, precision, recall, F1, accuracy, confusion matrix;
 - precision-recall curve: the same scoring with detections of score >= s, s = k / pr_steps;
-- tracking: MOTA / IDF1 / id switches (``payload.tracking.metrics.mot_metrics``, py-motmetrics);
+- tracking: MOTA / IDF1 / id switches (``payload.tracking.metrics.mot_metrics``, py-motmetrics)
+  and HOTA / DetA / AssA / LocA (``payload.tracking.hota.hota_metrics``, TrackEval) on the
+  same frames; without TrackEval installed HOTA is left out with a warning;
 - localisation: pixel error of each TP detection's centroid and of each matched track's
   centre to the truth box centre; metre error of each matched geolocated track to the
   target's true ground position (east, north); the fraction of visible target-samples held
@@ -91,6 +93,7 @@ class LogEvaluation:
     alerts_new: int = 0
     false_alerts: int = 0
     n_tracks: int = 0
+    hota: dict[str, Any] | None = None  # payload.tracking.hota.hota_metrics
     damage: str | None = None
     warnings: list[str] = field(default_factory=list)
 
@@ -230,6 +233,16 @@ def _track_at(times: list[int], by_time: dict[int, list[Track]], t_us: int, trac
     return None
 
 
+def _hota(data: LogData, ev: LogEvaluation) -> None:
+    from payload.tracking.hota import HotaUnavailableError, hota_metrics
+
+    try:
+        ev.hota = hota_metrics(data.tracks_by_time, data.truth,
+                               max_lag_us=data.evaluation.track_max_lag_us)
+    except HotaUnavailableError as exc:  # optional: every other figure is still reported
+        ev.warnings.append(f"HOTA not computed: {exc}")
+
+
 def pr_thresholds(steps: int) -> list[float]:
     return [k / steps for k in range(steps)]
 
@@ -254,6 +267,7 @@ def evaluate_log(data: LogData) -> LogEvaluation:
 
     ev.mot = mot_metrics(data.tracks_by_time, data.truth, min_iou=data.evaluation.mot_min_iou,
                          max_lag_us=data.evaluation.track_max_lag_us)
+    _hota(data, ev)
     idx = _TruthIndex(data.truth)
     ev.det_err_px = _det_errors(data, det, idx)
     _track_errors(data, ev)
@@ -308,7 +322,19 @@ class GroupSummary:
         return {**s, "mota": mota,
                 "idf1": _ratio(2 * idtp, s["num_objects"] + s["num_predictions"]),
                 "id_switches_per_target_minute": _ratio(s["num_switches"], tmin),
-                "target_minutes": tmin}
+                "target_minutes": tmin, **self.hota()}
+
+    def hota(self) -> dict[str, float | None]:
+        """HOTA / DetA / AssA / LocA pooled as TrackEval pools sequences (None without
+        TrackEval, or when no log has a HOTA result)."""
+        res = [e.hota for e in self.evals if e.hota is not None]
+        keys = ("hota", "deta", "assa", "loca")
+        if not res:
+            return dict.fromkeys(keys)
+        from payload.tracking.hota import combine_hota
+
+        c = combine_hota(res)
+        return {k: None if c is None else float(c[k]) for k in keys}
 
     def pr_curve(self) -> list[dict[str, float | None]]:
         evs = [e for e in self.evals if e.pr_counts]

@@ -20,8 +20,8 @@ def _f(v: float | int | None, width: int = 6, digits: int = 3) -> str:
 def format_summary(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvaluation]) -> str:
     """One line per group; then the confusion matrix of ``all`` and every warning."""
     head = (f"{'set':<18} {'logs':>4} {'TP':>5} {'FP':>5} {'FN':>5} {'TN':>5} {'prec':>6} "
-            f"{'recall':>6} {'F1':>6} {'acc':>6} {'MOTA':>6} {'IDF1':>6} {'trk_px':>6} "
-            f"{'trk_m':>6} {'ttfd_s':>6} {'FA/h':>6}")
+            f"{'recall':>6} {'F1':>6} {'acc':>6} {'MOTA':>6} {'IDF1':>6} {'HOTA':>6} "
+            f"{'DetA':>6} {'AssA':>6} {'trk_px':>6} {'trk_m':>6} {'ttfd_s':>6} {'FA/h':>6}")
     lines = [head, "-" * len(head)]
     for name, g in groups.items():
         j = g.to_json()
@@ -31,7 +31,8 @@ def format_summary(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvalua
         lines.append(
             f"{name:<18} {j['logs']:>4} {c['tp']:>5} {c['fp']:>5} {c['fn']:>5} {c['tn']:>5} "
             f"{_f(m['precision'])} {_f(m['recall'])} {_f(m['f1'])} {_f(m['accuracy'])} "
-            f"{_f(trk.get('mota'))} {_f(trk.get('idf1'))} {_f(loc['track_px']['median'], 6, 1)} "
+            f"{_f(trk.get('mota'))} {_f(trk.get('idf1'))} {_f(trk.get('hota'))} "
+            f"{_f(trk.get('deta'))} {_f(trk.get('assa'))} {_f(loc['track_px']['median'], 6, 1)} "
             f"{_f(loc['track_m']['median'], 6, 2)} "
             f"{_f(j['time_to_first_detection_s']['median'], 6, 2)} "
             f"{_f(j['alerts']['false_per_hour'], 6, 1)}"
@@ -43,12 +44,18 @@ def format_summary(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvalua
                   f"  actual intruder (obj)  {a[0][0]:>9} {a[0][1]:>13}",
                   f"  actual none            {a[1][0]:>9} {a[1][1]:>13}   (TN counts windows)"]
     lines += ["", "prec/recall/F1/acc: windowed detection scoring (docs/scoring.md); MOTA/IDF1: "
-              "py-motmetrics; trk_px / trk_m: median track error to truth (px / m); ttfd_s: "
+              "py-motmetrics; HOTA/DetA/AssA: TrackEval, means over IoU thresholds 0.05..0.95; "
+              "trk_px / trk_m: median track error to truth (px / m); ttfd_s: "
               "median time to first detection; FA/h: false intruder alerts per hour"]
     for e in evals:
         for w in e.warnings:
             lines.append(f"WARNING {e.path}: {w}")
     return "\n".join(lines)
+
+
+def hota_json(h: dict[str, Any] | None) -> dict[str, Any] | None:
+    """A log's HOTA result without the per-alpha arrays (the groups hold the pooled values)."""
+    return None if h is None else {k: v for k, v in h.items() if k != "per_alpha"}
 
 
 def to_json(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvaluation],
@@ -60,7 +67,8 @@ def to_json(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvaluation],
                              "vibration_hz": e.vibration_hz, "duration_s": e.duration_s,
                              "has_truth": e.has_truth, "damage": e.damage,
                              "warnings": e.warnings,
-                             "detection": e.detection.to_json(rows=rows), "tracking": e.mot}
+                             "detection": e.detection.to_json(rows=rows), "tracking": e.mot,
+                             "hota": hota_json(e.hota)}
         logs.append(d)
     return {"schema": JSON_SCHEMA, "version": JSON_VERSION,
             "groups": {k: g.to_json() for k, g in groups.items()}, "logs": logs}

@@ -1,5 +1,7 @@
 """Multi-object tracking metrics (MOTA, IDF1, id switches) through py-motmetrics.
 
+HOTA / DetA / AssA / LocA (TrackEval) are in the sibling ``payload.tracking.hota``.
+
 One MOT frame per ground-truth sample: the truth's visible intruders (distractors and
 invisible targets are left out, neither misses nor false positives) against the reported
 tracks (confirmed and coasting) of the latest tracker output at or before the truth time and
@@ -13,13 +15,13 @@ visible: visible target-samples times the median truth period.
 from __future__ import annotations
 
 import bisect
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 import motmetrics as mm
 import numpy as np
 
-from payload.records import TargetKind, TruthSample
+from payload.records import TargetKind, TargetTruth, TruthSample
 from payload.track import Track
 
 _METRICS = ["num_frames", "num_objects", "num_predictions", "num_matches", "num_misses",
@@ -30,9 +32,8 @@ _METRICS = ["num_frames", "num_objects", "num_predictions", "num_matches", "num_
 Box = tuple[float, float, float, float]
 
 
-def iou_distance(gt: Sequence[Box], hyp: Sequence[Box], min_iou: float) -> np.ndarray:
-    """``1 - IoU`` per pair, nan (no match) below ``min_iou``. motmetrics 1.4's own
-    ``iou_matrix`` calls ``np.asfarray``, which numpy 2 removed."""
+def iou_matrix(gt: Sequence[Box], hyp: Sequence[Box]) -> np.ndarray:
+    """Box IoU per (truth, track) pair, shape ``(len(gt), len(hyp))``; 0 for empty boxes."""
     a = np.array(gt, dtype=np.float64).reshape(-1, 1, 4)
     b = np.array(hyp, dtype=np.float64).reshape(1, -1, 4)
     iw = np.clip(np.minimum(a[..., 2], b[..., 2]) - np.maximum(a[..., 0], b[..., 0]), 0, None)
@@ -41,7 +42,13 @@ def iou_distance(gt: Sequence[Box], hyp: Sequence[Box], min_iou: float) -> np.nd
     area_a = (a[..., 2] - a[..., 0]) * (a[..., 3] - a[..., 1])
     area_b = (b[..., 2] - b[..., 0]) * (b[..., 3] - b[..., 1])
     union = area_a + area_b - inter
-    iou = np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+    return np.where(union > 0, inter / np.where(union > 0, union, 1.0), 0.0)
+
+
+def iou_distance(gt: Sequence[Box], hyp: Sequence[Box], min_iou: float) -> np.ndarray:
+    """``1 - IoU`` per pair, nan (no match) below ``min_iou``. motmetrics 1.4's own
+    ``iou_matrix`` calls ``np.asfarray``, which numpy 2 removed."""
+    iou = iou_matrix(gt, hyp)
     return np.where(iou >= min_iou, 1.0 - iou, np.nan)
 
 
@@ -73,16 +80,10 @@ def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Se
         raise ValueError(f"match must be 'iou' or 'centre', got {match!r}")
     if not 0.0 < min_iou <= 1.0:
         raise ValueError(f"min_iou must be in (0, 1], got {min_iou}")
-    times = sorted(tracks_by_time)
     acc = mm.MOTAccumulator(auto_id=True)
     visible_samples = 0
-    for ts in truth_samples:
-        gt = [t for t in ts.targets if t.visible and t.kind is not TargetKind.DISTRACTOR]
+    for gt, hyp in mot_frames(tracks_by_time, truth_samples, max_lag_us):
         visible_samples += len(gt)
-        i = bisect.bisect_right(times, ts.t_us) - 1
-        hyp: list[Track] = []
-        if i >= 0 and ts.t_us - times[i] <= max_lag_us:
-            hyp = [tr for tr in tracks_by_time[times[i]] if tr.is_reported]
         gb = [t.box_px for t in gt]
         hb = [h.box_px for h in hyp]
         if match == "iou":
@@ -92,13 +93,33 @@ def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Se
         acc.update([t.target_id for t in gt], [h.track_id for h in hyp], dist)
     summary = mm.metrics.create().compute(acc, metrics=_METRICS, name="run")
     out: dict[str, Any] = {k: _plain(summary[k].iloc[0]) for k in _METRICS}
+    out["target_minutes"] = target_minutes(truth_samples, visible_samples)
+    out["id_switches_per_target_minute"] = (out["num_switches"] / out["target_minutes"]
+                                            if out["target_minutes"] > 0 else 0.0)
+    return out
+
+
+def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Sequence[TruthSample],
+               max_lag_us: int) -> Iterator[tuple[list[TargetTruth], list[Track]]]:
+    """One MOT frame per truth sample: (visible intruders, reported tracks of the latest
+    tracker output at or before it and no older than ``max_lag_us``). Shared by
+    :func:`mot_metrics` and ``payload.tracking.hota.hota_metrics`` so both score the same
+    frames."""
+    times = sorted(tracks_by_time)
+    for ts in truth_samples:
+        gt = [t for t in ts.targets if t.visible and t.kind is not TargetKind.DISTRACTOR]
+        i = bisect.bisect_right(times, ts.t_us) - 1
+        hyp: list[Track] = []
+        if i >= 0 and ts.t_us - times[i] <= max_lag_us:
+            hyp = [tr for tr in tracks_by_time[times[i]] if tr.is_reported]
+        yield gt, hyp
+
+
+def target_minutes(truth_samples: Sequence[TruthSample], visible_samples: int) -> float:
+    """Visible target-samples times the median truth period, in minutes."""
     periods = np.diff([ts.t_us for ts in truth_samples])
     period_s = float(np.median(periods)) * 1e-6 if len(periods) else 0.0
-    target_min = visible_samples * period_s / 60.0
-    out["target_minutes"] = target_min
-    out["id_switches_per_target_minute"] = (out["num_switches"] / target_min
-                                            if target_min > 0 else 0.0)
-    return out
+    return visible_samples * period_s / 60.0
 
 
 def _plain(v: Any) -> Any:

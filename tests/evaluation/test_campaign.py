@@ -57,11 +57,14 @@ def test_quick_campaign_end_to_end(tmp_path, capsys):
     assert "| Dynamic lighting |" in md and "0.98 | 0.95 | 0.96 |" in md  # paper's day row
     assert "| ba_filter |" in md and "| no_corners |" in md
     assert "Vibration sweep" in md and "| 50 Hz |" in md
+    assert "| set | MOTA | IDF1 | HOTA | DetA | AssA |" in md and "HOTA is not" not in md
     for png in ("pr_curve", "conditions", "errors", "frame", "vibration"):
         assert (report / "img" / f"{png}.png").stat().st_size > 1000
     doc = json.loads((report / "report.json").read_text())
     assert len(doc["cases"]) == len(plan("quick"))
     assert all(c["error"] is None for c in doc["cases"])
+    hota = doc["groups"]["all"]["tracking"]["hota"]
+    assert hota is not None and 0.0 <= hota <= 1.0
     day = doc["groups"]["lighting=day"]["detection"]["counts"]
     assert day["tp"] > 0  # the payload finds something on every quick day flight
     # every log the campaign wrote scores the same through the CLI

@@ -81,3 +81,27 @@ def test_cli_table_and_json_match(hand_log, capsys):
     line = next(ln for ln in out.splitlines() if ln.startswith("lighting=day"))
     assert line.split()[2:6] == ["3", "2", "4", "1"]
     assert "0.600" in line and "0.429" in line
+
+
+def test_hota_by_hand(hand_log, capsys):
+    # The frames of the MOTA test: 24 truth boxes, 22 track boxes. Track 1 sits 1 px right
+    # of the person: IoU 90/110 = 9/11, so it is a TP (15 of them) for the 16 alphas
+    # 0.05..0.80 and no match above. There DetA = 15 / (24 + 22 - 15); the one pair
+    # (person, track 1) has TPA 15, the person 17 boxes, track 1 18 (its list at 160 ms is
+    # reused at 170..190 ms): A = 15 / (17 + 18 - 15) = 0.75 = AssA. Alphas 0.85..0.95: 0.
+    # LocA: 9/11 where there are TPs, 1 (TrackEval's value without TPs) elsewhere.
+    t = pool([evaluate_log(load_log(hand_log))])["all"].to_json()["tracking"]
+    deta, assa = 15 / 31, 0.75
+    assert t["deta"] == pytest.approx(16 / 19 * deta)
+    assert t["assa"] == pytest.approx(16 / 19 * assa)
+    assert t["hota"] == pytest.approx(16 / 19 * math.sqrt(deta * assa))
+    assert t["loca"] == pytest.approx((16 * 9 / 11 + 3) / 19)
+    assert main([str(hand_log), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["logs"][0]["hota"]["hota"] == pytest.approx(t["hota"])
+    assert "per_alpha" not in doc["logs"][0]["hota"]
+    assert main([str(hand_log)]) == 0
+    head, _, line = capsys.readouterr().out.splitlines()[:3]
+    cols = head.split()
+    assert cols[12:15] == ["HOTA", "DetA", "AssA"]
+    assert float(line.split()[cols.index("HOTA")]) == pytest.approx(t["hota"], abs=5e-4)
