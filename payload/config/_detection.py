@@ -26,6 +26,9 @@ class RateConfig:
                                doc="never discard more; beyond 0.2 accuracy drops (paper), "
                                    "so > 0.2 is flagged degraded in health")
     smoothing: float = param(0.3, lo=0.01, hi=1.0, doc="EMA weight of the newest package")
+    cost_window_packages: int = param(32, lo=2, hi=10_000,
+                                      doc="memory of the fixed + per-event cost fit; ~0.1-1 s "
+                                          "of packages, long enough for sizes to vary")
     discard_seed: int = param(12345, lo=0, doc="discard RNG seed: reproducible replays")
 
 
@@ -47,6 +50,9 @@ class PackagingConfig:
     max_events: int = param(400_000, lo=1_000, hi=50_000_000,
                             doc="count ceiling: 33 ms at the 12 Mev/s DAVIS346 peak")
     history: int = param(4, lo=1, hi=100, doc="packages averaged for the span (the 'last packages')")
+    headroom: float = param(1.25, lo=1.0, hi=10.0,
+                            doc="span = busy time x this: 1.25 = 80 % load (rate.target_load); "
+                                "1.0 is the paper's rule, at 100 % load with no slack")
 
     def __post_init__(self) -> None:
         if self.min_span_us > self.max_span_us:

@@ -3,8 +3,12 @@
 The span of stream time in each package is made equal to the time the pipeline needed for
 the last packages: when processing takes 8 ms, the next package holds 8 ms of events, so the
 pipeline is neither starved (responsiveness) nor flooded (overflow). The span is the mean
-busy time of the last ``history`` packages, clamped to ``[min_span_us, max_span_us]``; a
-package also closes at ``max_events``. ``mode = fixed`` uses ``fixed_span_us`` instead,
+busy time of the last ``history`` packages times ``headroom``, clamped to
+``[min_span_us, max_span_us]``; a package also closes at ``max_events``. With the paper's
+span = busy time the loop runs at 100 % load by construction: any fixed per-package cost is
+never amortised and every hiccup (a sink taking the GIL) turns into lag. ``headroom`` = 1.25
+gives the 80 % load that rate control's ``target_load`` aims at, so rate control discards
+only when the per-event work itself is too much. ``mode = fixed`` uses ``fixed_span_us`` instead,
 for runs that must not depend on the machine's speed (tests, scoring campaigns).
 
 Packages are built from the source's slices (``source.slice_span_us``), which are never
@@ -37,7 +41,7 @@ class Packager:
             return self.cfg.fixed_span_us
         if not self._busy_us:
             return self.cfg.min_span_us
-        mean = sum(self._busy_us) / len(self._busy_us)
+        mean = sum(self._busy_us) / len(self._busy_us) * self.cfg.headroom
         return int(min(max(mean, self.cfg.min_span_us), self.cfg.max_span_us))
 
     def feedback(self, busy_ns: int) -> None:

@@ -2,14 +2,23 @@
 
 The paper (IV-A) discards events at random when the hardware cannot process them all, and
 its baseline work showed up to 20 % can go without hurting accuracy. Here the controller
-estimates, from the pipeline's measured cost per kept event and the incoming event rate,
-which fraction of events it can afford within ``target_load`` of real time:
+models the pipeline's cost of a package as a fixed part plus a part per kept event,
 
-    load(keep) = cost_ns_per_event * rate_hz * speed * keep * 1e-9   (CPU s per wall s)
-    keep       = min(1, (target_load - own_load) / load(1))
+    busy_ns(n_kept) = fixed_ns + cost_ns_per_event * n_kept
 
-with ``own_load`` the controller's own cost on every incoming event (it draws and selects
-before anything is discarded), measured like the pipeline's;
+fitted by exponentially weighted least squares over the last ~``cost_window_packages``
+packages, and keeps the fraction of events it can afford within ``target_load`` of real time:
+
+    keep = min(1, (target_load * span / speed - own - fixed) / (cost_ns_per_event * n_in))
+
+with ``own`` the controller's own cost on every incoming event (it draws and selects before
+anything is discarded), measured like the pipeline's. Discarding only shrinks the per-event
+part: the fixed part (per-package Python work in the gate, tracker, sinks' hand-off) is the
+closed-loop packager's to amortise, with longer packages. Treating it as a per-event cost,
+as a plain ns-per-event ratio does, made the controller discard up to ``max_discard`` at
+2 Mev/s with 2 ms packages whose cost hardly depended on their event count (1.2 ms for 2.6 k
+or 24 k events), without making the packages any cheaper. While the event counts have not
+varied enough to separate the two parts, the whole cost is taken as per event (conservative);
 
 smoothed over packages (``smoothing``) so one slow package does not make it flap. It acts
 only when the stream has a deadline (live camera or paced replay): an offline run as fast as
@@ -45,7 +54,10 @@ class RateController:
         self.stats = StageStats(self.name)
         self._rng = np.random.default_rng(cfg.discard_seed)
         self.discard = 0.0
-        self._cost_ns = 0.0  # EMA of pipeline ns per kept event
+        self._cost_ns = 0.0  # pipeline ns per kept event (slope of the cost model)
+        self._fixed_ns = 0.0  # pipeline ns per package whatever its size (intercept)
+        # Exponentially weighted sums for the least-squares fit: weight, n, busy, n^2, n*busy.
+        self._sums = np.zeros(5)
         # EMA of this stage's own ns per *incoming* event: spent on every event, whatever
         # the discard, so it is taken off the budget first (at a 3x replay it is not small).
         self._own_ns = 0.0
@@ -56,24 +68,42 @@ class RateController:
         stream time the package covered and the events that arrived in that time."""
         if not self.realtime or span_us <= 0:
             return
-        if n_kept > 0:
-            cost = busy_ns / n_kept
-            a = self.cfg.smoothing
-            self._cost_ns = cost if self._cost_ns == 0.0 else (1 - a) * self._cost_ns + a * cost
-        rate_hz = n_in * 1e6 / span_us
-        # Fixed per-package costs do not shrink with discard; treat them as per-event cost:
-        # conservative, the controller then discards a little more than strictly needed.
-        load_full = self._cost_ns * rate_hz * 1e-9 * self.speed
-        budget = max(self.cfg.target_load - self._own_ns * rate_hz * 1e-9 * self.speed, 0.0)
-        keep = 1.0 if load_full <= budget else budget / load_full
-        wanted = 1.0 - keep
+        self._fit(n_kept, busy_ns)
+        # CPU ns this package may take: its share of the wall time, minus the controller's own
+        # work on every incoming event and the pipeline's fixed cost.
+        budget_ns = (self.cfg.target_load * span_us * 1e3 / self.speed
+                     - self._own_ns * n_in - self._fixed_ns)
+        full_ns = self._cost_ns * n_in
+        if budget_ns <= 0.0:
+            # The fixed cost alone overruns this package's share: no discard fraction helps,
+            # the packager lengthens the next packages (closed loop). Hold the discard.
+            wanted = self.discard
+        else:
+            wanted = 1.0 - (1.0 if full_ns <= budget_ns else budget_ns / full_ns)
         a = self.cfg.smoothing
         # React fast to overload, relax slowly: a late package costs more than a lost event.
         self.discard = wanted if wanted > self.discard else (1 - a) * self.discard + a * wanted
-        self.degraded = self.discard > self.cfg.max_discard
+        self.degraded = bool(self.discard > self.cfg.max_discard)
         self.discard = min(self.discard, self.cfg.max_discard)
         if self.discard < 1e-3:
             self.discard = 0.0
+
+    def _fit(self, n_kept: int, busy_ns: int) -> None:
+        """Update the cost model ``busy = fixed + slope * n_kept`` with one package."""
+        decay = 1.0 - 1.0 / self.cfg.cost_window_packages
+        n, y = float(n_kept), float(busy_ns)
+        self._sums = self._sums * decay + np.array([1.0, n, y, n * n, n * y])
+        w, sn, sy, snn, sny = (float(v) for v in self._sums)
+        var_n = snn / w - (sn / w) ** 2
+        slope = (sny / w - (sn / w) * (sy / w)) / var_n if var_n > 0 else -1.0
+        # The fit needs package sizes that vary (>= 10 % relative spread) and a sane slope;
+        # otherwise (steady streams, start-up) the whole cost counts as per event.
+        if var_n > (0.1 * sn / w) ** 2 and slope > 0.0 and sy / w - slope * sn / w >= 0.0:
+            self._cost_ns = slope
+            self._fixed_ns = sy / w - slope * sn / w
+        elif sn > 0:
+            self._cost_ns = sy / sn
+            self._fixed_ns = 0.0
 
     def process(self, batch: EventBatch) -> EventBatch:
         with self.stats.timed() as io:
@@ -92,5 +122,6 @@ class RateController:
             io[:] = [n, len(out)]
             self.stats.gauges["discard_fraction"] = round(self.discard, 4)
             self.stats.gauges["cost_ns_per_event"] = round(self._cost_ns, 1)
+            self.stats.gauges["fixed_ns_per_package"] = round(self._fixed_ns, 1)
             self.stats.gauges["degraded"] = float(self.degraded)
         return out

@@ -107,9 +107,17 @@ def test_closed_loop_span_follows_processing_time_within_bounds() -> None:
         spans.append(pkgs[0].span_us)
         pk.feedback(busy_us * 1000)
     assert spans[0] == 2_000  # no history yet: the floor
-    assert spans[9] == 8_000  # follows an 8 ms pipeline
+    assert spans[9] == 10_000  # follows an 8 ms pipeline, at 80 % load (headroom 1.25)
     assert spans[19] == 2_000  # a fast pipeline: back to the floor
     assert spans[29] == 20_000  # a stalled pipeline: capped
+
+
+def test_headroom_one_is_the_papers_span_equals_busy_time() -> None:
+    pk = Packager(PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2,
+                                  headroom=1.0), SENSOR)
+    for _ in range(3):
+        pk.feedback(8_000_000)
+    assert pk.target_span_us == 8_000
 
 
 def test_package_count_cap() -> None:
@@ -124,3 +132,35 @@ def test_packaging_params_are_validated() -> None:
         load_config(None, ["packaging.min_span_us=50000", "packaging.max_span_us=10000"])
     with pytest.raises(ConfigError, match="rate.target_load"):
         load_config(None, ["rate.target_load=1.5"])
+
+
+def test_controller_does_not_discard_for_a_fixed_per_package_cost() -> None:
+    # GIVEN packages whose cost is mostly fixed (1.2 ms each, + 50 ns per event) at 2 Mev/s in
+    # 2 ms packages of varying size: discarding cannot make them cheaper, and they fit
+    ctl = RateController(RateConfig(target_load=0.8), SENSOR, realtime=True)
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        span = int(rng.integers(2_000, 3_000))  # the packager's 2 ms floor and above
+        n = 2 * span  # 2 events per µs
+        ctl.feedback(n, busy_ns=1_200_000 + 50 * n, span_us=span, n_in=n)
+    # THEN the fit separates the two parts and nothing is discarded
+    assert ctl._fixed_ns == pytest.approx(1_200_000, rel=0.01)
+    assert ctl._cost_ns == pytest.approx(50, rel=0.05)
+    # at 4000 events in 2 ms: 1.2 ms + 0.2 ms = 1.4 ms < 0.8 * 2 ms
+    assert ctl.discard == 0.0 and ctl.stats.dropped["rate_control"] == 0
+    # a package too short for its fixed cost is the packager's to lengthen: no discard
+    ctl.feedback(1_000, busy_ns=1_250_000, span_us=500, n_in=1_000)
+    assert ctl.discard == 0.0
+
+
+def test_controller_discards_the_per_event_share_it_must() -> None:
+    # GIVEN 0.2 ms fixed + 500 ns per event, 4000 events in 2 ms packages (sizes vary):
+    # the full stream needs 2.2 ms per 2 ms package, the budget is 1.6 ms
+    ctl = RateController(RateConfig(target_load=0.8, max_discard=0.95), SENSOR, realtime=True)
+    rng = np.random.default_rng(1)
+    for _ in range(300):
+        n_in = int(rng.integers(3_000, 5_000))
+        out = int(n_in * (1 - ctl.discard))
+        ctl.feedback(out, busy_ns=200_000 + 500 * out, span_us=n_in // 2, n_in=n_in)
+    # THEN it keeps (1.6 - 0.2) / (0.5 * 4) = 0.7 of the events (per package, in expectation)
+    assert ctl.discard == pytest.approx(0.3, abs=0.04)
