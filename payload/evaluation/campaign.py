@@ -65,6 +65,7 @@ class Case:
     vibration_hz: float | None = None  # None: the simulator's default
     vibration_amp_deg: float | None = None
     study: str = "main"  # "main" (Table III) or "vibration" (Table II)
+    extra_overrides: tuple[str, ...] = ()  # e.g. scripts/tracking_table.py --set key=value
 
     @property
     def name(self) -> str:
@@ -78,7 +79,7 @@ class Case:
             o.append(f"sim.vibration_hz={self.vibration_hz}")
         if self.vibration_amp_deg is not None:
             o.append(f"sim.vibration_amp_deg={self.vibration_amp_deg}")
-        return o + variant_overrides(self.variant)
+        return o + variant_overrides(self.variant) + list(self.extra_overrides)
 
 
 @dataclass
