@@ -44,10 +44,12 @@ class TrackingConfig:
     coast_after_us: int = param(100_000, lo=1_000, hi=10_000_000,
                                 doc="a confirmed track without a hit for this long coasts; "
                                     "the clusterer republishes a live target every package")
-    coast_timeout_us: int = param(1_000_000, lo=10_000, hi=60_000_000,
+    coast_timeout_us: int = param(300_000, lo=10_000, hi=60_000_000,
                                   doc="coasting tracks are deleted after this long unsupported: "
-                                      "a walker hidden 1 s moves ~1.5 m, the predicted gate "
-                                      "(q t^2/2 = 50 px) still separates most targets")
+                                      "bridges a night walker's 100-300 ms cluster dropouts; "
+                                      "1 s coasts were mostly predictions that had left their "
+                                      "target (sim, 3 seeds x 10 s hover: MOTA +0.23 day, "
+                                      "+0.10 night, +0.29 dynamic with 0.3 s)")
     exit_margin_px: float = param(0.0, lo=-100.0, hi=1000.0,
                                   doc="delete a track whose predicted centre is this far "
                                       "outside the image (left_image)")

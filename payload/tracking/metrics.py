@@ -2,10 +2,13 @@
 
 HOTA / DetA / AssA / LocA (TrackEval) are in the sibling ``payload.tracking.hota``.
 
-One MOT frame per ground-truth sample: the truth's visible intruders (distractors and
-invisible targets are left out, neither misses nor false positives) against the reported
+One MOT frame per ground-truth sample: the truth's visible intruders against the reported
 tracks (confirmed and coasting) of the latest tracker output at or before the truth time and
-no older than ``max_lag_us``. Pairs match when their box IoU is at least ``min_iou`` (or, with
+no older than ``max_lag_us``. Distractors are not intruders (a track on one is a false
+positive). An intruder in the image but not visible (under a tree crown, mostly outside the
+frame) is *don't-care*, as MOT benchmarks treat ignore regions: it is not a miss, and a track
+whose centre is in its box (and in no visible intruder's box) is removed from the frame
+instead of counting as a false positive; the detection scoring's ``ignored`` rule. Pairs match when their box IoU is at least ``min_iou`` (or, with
 ``match="centre"``, when the centres are at most ``max_centre_px`` apart).
 
 ``id_switches_per_target_minute`` divides the id switches by the time the truth targets were
@@ -107,12 +110,24 @@ def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Seq
     frames."""
     times = sorted(tracks_by_time)
     for ts in truth_samples:
-        gt = [t for t in ts.targets if t.visible and t.kind is not TargetKind.DISTRACTOR]
+        intruders = [t for t in ts.targets if t.kind is not TargetKind.DISTRACTOR]
+        gt = [t for t in intruders if t.visible]
+        dont_care = [t.box_px for t in intruders if not t.visible
+                     and t.box_px[2] > t.box_px[0] and t.box_px[3] > t.box_px[1]]
         i = bisect.bisect_right(times, ts.t_us) - 1
         hyp: list[Track] = []
         if i >= 0 and ts.t_us - times[i] <= max_lag_us:
             hyp = [tr for tr in tracks_by_time[times[i]] if tr.is_reported]
+        if dont_care and hyp:
+            seen = [t.box_px for t in gt]
+            hyp = [h for h in hyp if not (_centre_in_any(h.box_px, dont_care)
+                                          and not _centre_in_any(h.box_px, seen))]
         yield gt, hyp
+
+
+def _centre_in_any(box: Box, boxes: Sequence[Box]) -> bool:
+    cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+    return any(b[0] <= cx <= b[2] and b[1] <= cy <= b[3] for b in boxes)
 
 
 def target_minutes(truth_samples: Sequence[TruthSample], visible_samples: int) -> float:

@@ -62,3 +62,16 @@ def test_stale_output_counts_as_missing_and_centre_matching() -> None:
     assert m["num_matches"] == 1
     with pytest.raises(ValueError, match="match"):
         mot_metrics({}, truth, match="giou")
+
+
+def test_a_track_on_a_hidden_target_is_dont_care_and_one_on_a_distractor_is_not() -> None:
+    # GIVEN person 1 hidden under a crown (in the image, not visible), a visible person 2,
+    # and a distractor (a crown) 3; a track on each
+    hidden, crown = (50.0, 50.0, 66.0, 68.0), (200.0, 100.0, 280.0, 180.0)
+    truth = [TruthSample(0, (_gt(1, hidden, visible=False), _gt(2, B_BOX),
+                             _gt(3, crown, kind=TargetKind.DISTRACTOR)))]
+    tracks = {0: [_tr(1, 0, hidden), _tr(2, 0, B_BOX), _tr(3, 0, crown)]}
+    m = mot_metrics(tracks, truth, max_lag_us=0)
+    # THEN the hidden one is neither a miss nor a false positive; the crown's track is an FP
+    assert (m["num_objects"], m["num_matches"]) == (1, 1)
+    assert (m["num_misses"], m["num_false_positives"]) == (0, 1)

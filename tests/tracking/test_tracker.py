@@ -65,19 +65,22 @@ def test_crossing_targets_keep_their_ids() -> None:
 
 
 def test_vanishing_target_coasts_and_recovers_with_same_id() -> None:
-    # GIVEN a target at 80 px/s that is not detected for 300 ms (occluded), then reappears
-    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    # GIVEN a target at 80 px/s that is not detected for 250 ms (occluded; the coast timeout
+    # is 300 ms), then reappears
+    cfg = TrackingConfig()
+    assert cfg.coast_timeout_us > 250_000
+    tr = MultiTargetTracker(cfg, SENSOR)
     seen: dict[int, set[TrackStatus]] = {}
     for k in range(120):
         t = k * STEP_US
         x = 40 + 80 * t * 1e-6
-        dets = [] if 40 <= k < 70 else [det(t, x, 130)]
+        dets = [] if 40 <= k < 65 else [det(t, x, 130)]
         for tk in tr.process(dets, t):
             seen.setdefault(k, set()).add(tk.status)
             last = tk
     # THEN it coasts during the gap (after coast_after_us), is back confirmed after it,
     # and there was only ever one track, id 1
-    assert TrackStatus.COASTING in seen[65]
+    assert TrackStatus.COASTING in seen[60]
     assert seen[119] == {TrackStatus.CONFIRMED}
     assert last.track_id == 1
     assert tr.stats.dropped.get("coast_timeout", 0) == 0
