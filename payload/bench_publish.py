@@ -196,9 +196,11 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
             cpu["frames"] = sinks.frame_worker.stats.busy_ns / 1e9
         if probe:  # let the last messages in flight arrive (bounded: a loaded machine is slow)
             deadline = time.monotonic() + 5.0
-            while time.monotonic() < deadline:
+            while time.monotonic() < deadline and sinks.zenoh is not None:
+                gauges = sinks.zenoh.stats.gauges
                 with pr.lock:
-                    if len(pr.zenoh_s) >= len(delivery.latencies_ms):
+                    if (len(pr.zenoh_s) >= gauges.get("sent_detections", 0)
+                            and not gauges.get("queued_detections", 0)):
                         break
                 time.sleep(0.05)
         row = {"Mev_per_s": round(stream.n_events / wall_s / 1e6, 2),

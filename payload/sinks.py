@@ -73,7 +73,8 @@ class Sinks:
         """Open the links (errors here are configuration errors: raised, run not started)."""
         if self.frames is not None:
             self.frame_worker = FrameWorker(self.frames, self._frame_out,
-                                            self.cfg.frames.queue_packages)
+                                            self.cfg.frames.queue_packages,
+                                            self.cfg.frames.drain_period_s)
         if self.cfg.zenoh.enabled:
             from payload.publish.zenoh_pub import ZenohPublisher
 

@@ -38,6 +38,12 @@ class RecorderConfig:
                                   doc="MCAP chunk size; a crash loses at most one chunk")
     queue_max_items: int = param(256, lo=1, hi=100_000,
                                  doc="bounded queue to the writer thread; full = counted drop")
+    drain_period_s: float = param(0.02, lo=0.0, hi=0.25,
+                                  doc="the writer thread takes what is queued at most this "
+                                      "often (wall s): waking it per item (~4 per package, "
+                                      "~1500/s at 2 Mev/s) cost the loop a thread hand-off "
+                                      "and a GIL switch each; 20 ms holds ~50 items, well "
+                                      "inside queue_max_items; 0 = wake per item")
     stats_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="stage counters period")
     flush_period_s: float = param(0.5, lo=0.05, hi=60.0,
                                   doc="close the chunk being built at least this often (wall "
@@ -156,6 +162,12 @@ class ZenohConfig:
     queue_frames: int = param(2, lo=1, hi=1_000,
                               doc="queued frames: the biggest, least important messages; "
                                   "served last and dropped first")
+    lists_max_hz: float = param(30.0, lo=0.0, hi=1000.0,
+                                doc="track and detection lists sent at most this often, newest "
+                                    "wins (replaced lists counted, deletions carried): one per "
+                                    "package is ~300/s at 2 Mev/s, whose JSON work in the "
+                                    "sender thread competes for the GIL with the loop; 30 Hz "
+                                    "matches the frames; 0 = every package")
     frame_max_hz: float = param(10.0, lo=0.1, hi=1000.0,
                                 doc="frames published at most this often (a 346x260 JPEG is "
                                     "~10 kB: 100 kB/s fits a telemetry radio's video budget)")
@@ -182,6 +194,11 @@ class FrameConfig:
                                    doc="operator JPEG downscaled to this width (DAVIS346 kept "
                                        "native, 1280-wide Prophesee sensors halved)")
     draw_tentative: bool = param(False, doc="draw unconfirmed tracks too (debugging)")
+    drain_period_s: float = param(0.01, lo=0.0, hi=0.1,
+                                  doc="the frame thread takes the queued packages at most "
+                                      "this often (wall s): a wake-up per package (~300/s) "
+                                      "cost the loop a thread hand-off each; 10 ms is 5 "
+                                      "packages (of queue_packages) and a third of a frame")
     queue_packages: int = param(64, lo=1, hi=10_000,
                                 doc="packages waiting for the frame thread (~0.1 s of stream at "
                                     "the 2 ms minimum package span); a full queue drops the "

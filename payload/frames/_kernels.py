@@ -32,15 +32,21 @@ def colorize(on: np.ndarray, off: np.ndarray, saturation: int, rgb: np.ndarray) 
     """RGB (h, w, 3) uint8: red = ON level, blue = OFF level, green 0, black where silent.
 
     level = min(255, count * 255 // saturation): ``saturation`` events give full colour.
+    The levels come from a table of ``saturation + 1`` entries built once per frame: an
+    integer division per pixel and polarity was a third of the frame's cost.
     """
+    lut = np.empty(saturation + 1, np.uint8)
+    for c in range(saturation + 1):
+        v = c * 255 // saturation
+        lut[c] = 255 if v > 255 else v
     h, w = on.shape
     for r in range(h):
         for c in range(w):
-            a = np.int64(on[r, c]) * 255 // saturation
-            b = np.int64(off[r, c]) * 255 // saturation
-            rgb[r, c, 0] = 255 if a > 255 else a
+            a = on[r, c]
+            b = off[r, c]
+            rgb[r, c, 0] = lut[saturation if a > saturation else a]
             rgb[r, c, 1] = 0
-            rgb[r, c, 2] = 255 if b > 255 else b
+            rgb[r, c, 2] = lut[saturation if b > saturation else b]
 
 
 @njit

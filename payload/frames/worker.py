@@ -35,14 +35,19 @@ class FrameWorker:
         :meth:`start`).
     :param on_frame: ``(frame, detections, tracks, truth)``, called on the worker thread.
     :param queue_packages: packages waiting at most (``frames.queue_packages``).
+    :param drain_period_s: after rendering what was queued, sleep this long (s) before
+        looking again (``frames.drain_period_s``): fewer wake-ups of the thread.
     """
 
     name = "frame_worker"
 
     def __init__(self, renderer: EventFrameRenderer, on_frame: OnFrame,
-                 queue_packages: int) -> None:
+                 queue_packages: int, drain_period_s: float = 0.0) -> None:
         if queue_packages < 1:
             raise ValueError(f"queue_packages must be >= 1, got {queue_packages}")
+        if not 0.0 <= drain_period_s <= 1.0:
+            raise ValueError(f"drain_period_s must be in [0, 1], got {drain_period_s}")
+        self._drain_s = drain_period_s
         self.renderer = renderer
         self.on_frame = on_frame
         self.failed: str | None = None
@@ -73,28 +78,43 @@ class FrameWorker:
             self._stats.drop(f"{reason}_packages")
         return False
 
+    def _take(self) -> list[Any]:
+        """The next item (waiting for it) and whatever else is queued behind it."""
+        items = [self._queue.get()]
+        try:
+            while True:
+                items.append(self._queue.get_nowait())
+        except queue.Empty:
+            return items
+
     def _run(self) -> None:
         while True:
-            item = self._queue.get()
-            if item is _STOP:
-                return
-            package, detections, tracks, truth = item
-            if self.failed is not None:
-                with self._lock:
-                    self._stats.drop("frames_failed_events", len(package))
-                continue
-            t0 = time.perf_counter_ns()
-            try:
-                for frame in self.renderer.process(package, tracks):
-                    self.on_frame(frame, detections, tracks, truth)
-                snap = self.renderer.stats.snapshot()  # taken here: this thread mutates it
-                with self._lock:  # events_in was counted by put()
-                    self._stats.add(0, len(package), time.perf_counter_ns() - t0)
-                    self._renderer_snap = snap
-            except Exception as exc:  # never let a drawing bug pass silently
-                self.failed = f"{type(exc).__name__}: {exc}"
-                with self._lock:
-                    self._stats.drop("frames_failed_events", len(package))
+            for item in self._take():
+                if item is _STOP:
+                    return
+                self._render(*item)
+            # Let packages gather: a put then finds no waiting thread (no wake-up, no GIL
+            # hand-off on the loop's side), and one wake-up renders several packages.
+            time.sleep(self._drain_s)
+
+    def _render(self, package: EventBatch, detections: Sequence[Detection],
+                tracks: Sequence[Track], truth: tuple[Any, ...]) -> None:
+        if self.failed is not None:
+            with self._lock:
+                self._stats.drop("frames_failed_events", len(package))
+            return
+        t0 = time.perf_counter_ns()
+        try:
+            for frame in self.renderer.process(package, tracks):
+                self.on_frame(frame, detections, tracks, truth)
+            snap = self.renderer.stats.snapshot()  # taken here: this thread mutates it
+            with self._lock:  # events_in was counted by put()
+                self._stats.add(0, len(package), time.perf_counter_ns() - t0)
+                self._renderer_snap = snap
+        except Exception as exc:  # never let a drawing bug pass silently
+            self.failed = f"{type(exc).__name__}: {exc}"
+            with self._lock:
+                self._stats.drop("frames_failed_events", len(package))
 
     @property
     def stats(self) -> StageStats:

@@ -9,6 +9,15 @@ happens in the sender thread. Drops are counted in ``stats`` (a ``StageStats`` n
 ``rate_limited_frames``, ``send_error_<kind>``, ``unsent_<kind>`` (still queued at close).
 Sequence numbers are given at enqueue time, so a receiver sees every drop as a gap.
 
+Track and detection lists come once per package (~300/s at 2 Mev/s); they go out at most
+``lists_max_hz`` (30) times a second, newest wins: a list handed over while the previous one
+still waits for its slot replaces it (a track list keeps the ``deleted`` tracks of the list
+it replaces, so every deletion reaches the ground once). The replaced lists are counted
+(gauges ``coalesced_<kind>``, and ``coalesced`` in the status reply) and each message says
+how many it stands for (field ``coalesced``); their sequence numbers are given when they go
+out, so a gap still means a lost message. The one sent is the newest at its slot: coalescing
+adds no latency beyond the wait for that slot while packages keep coming.
+
 QoS: alerts are reliable, congestion control BLOCK (the sender thread waits, never the loop),
 priority INTERACTIVE_HIGH, express; tracks/detections/health BLOCK too, so congestion shows
 as counted queue drops instead of silent zenoh drops; frames DROP at priority DATA_LOW: under
@@ -22,6 +31,7 @@ session with callbacks hangs the interpreter at exit). SIGTERM and interpreter e
 from __future__ import annotations
 
 import atexit
+import dataclasses
 import itertools
 import json
 import logging
@@ -39,12 +49,12 @@ from payload.errors import PublishError
 from payload.publish import messages as m
 from payload.publish._queue import KindQueue
 from payload.stage import StageStats
+from payload.track import Track, TrackStatus
 
 if TYPE_CHECKING:
     from payload.alerts import Alert
     from payload.detection import Detection
     from payload.frames.renderer import Frame
-    from payload.track import Track
 
 log = logging.getLogger(__name__)
 
@@ -61,6 +71,27 @@ class _Item:
     seq: int
     body: Callable[[], dict[str, Any]]  # built in the sender thread (JSON work off the loop)
     attachment: bytes | None = None
+    coalesced: int = 0  # earlier lists this one replaced (coalesced kinds only)
+    tracks: tuple[Track, ...] = ()  # a track list's tracks (for the merge)
+
+
+_COALESCED = (m.Kind.TRACKS, m.Kind.DETECTIONS)
+_UNSET_SEQ = -1  # coalesced kinds: the sequence number is given when the item goes out
+
+
+def _merge_tracks(old: _Item, new: _Item) -> _Item:
+    """``new`` in place of ``old``, plus the tracks ``old`` reported deleted and ``new``
+    does not list (a deletion is reported once: it must not vanish with its list)."""
+    ids = {tr.track_id for tr in new.tracks}
+    carried = tuple(tr for tr in old.tracks
+                    if tr.status is TrackStatus.DELETED and tr.track_id not in ids)
+    snap = new.tracks + carried
+    return dataclasses.replace(new, body=lambda: m.tracks_body(snap), tracks=snap,
+                               coalesced=old.coalesced + 1 + new.coalesced)
+
+
+def _merge_newest(old: _Item, new: _Item) -> _Item:
+    return dataclasses.replace(new, coalesced=old.coalesced + 1 + new.coalesced)
 
 
 def session_config(cfg: ZenohConfig) -> zenoh.Config:
@@ -102,7 +133,12 @@ class ZenohPublisher:
         bounds = {m.Kind.ALERT: cfg.queue_alerts, m.Kind.TRACKS: cfg.queue_tracks,
                   m.Kind.HEALTH: cfg.queue_health, m.Kind.DETECTIONS: cfg.queue_detections,
                   m.Kind.FRAME: cfg.queue_frames}
-        self._queue = KindQueue([(_NAME[k], bounds[k]) for k in _ORDER])
+        interval_s = 1.0 / cfg.lists_max_hz if cfg.lists_max_hz > 0 else 0.0
+        self._queue = KindQueue(
+            [(_NAME[k], bounds[k]) for k in _ORDER],
+            min_interval_s={_NAME[k]: interval_s for k in _COALESCED},
+            merge={_NAME[m.Kind.TRACKS]: _merge_tracks,
+                   _NAME[m.Kind.DETECTIONS]: _merge_newest})
         self._seq = {k: itertools.count() for k in m.Kind}
         self._lock = threading.Lock()  # guards the counters shared with the sender thread
         self._sent: dict[str, int] = dict.fromkeys(_NAME.values(), 0)
@@ -156,9 +192,10 @@ class ZenohPublisher:
     def publish_tracks(self, t_us: int, tracks: Sequence[Track]) -> bool:
         """Queue the current track list (all live tracks plus those deleted now)."""
         snap = tuple(tracks)
-        return self._put(m.Kind.TRACKS, t_us, lambda: m.tracks_body(snap))
+        return self._put(m.Kind.TRACKS, t_us, lambda: m.tracks_body(snap), tracks=snap)
 
     def publish_detections(self, t_us: int, detections: Sequence[Detection]) -> bool:
+        """Queue one package's detection list (coalesced like track lists)."""
         snap = tuple(detections)
         return self._put(m.Kind.DETECTIONS, t_us, lambda: m.detections_body(snap))
 
@@ -183,9 +220,11 @@ class ZenohPublisher:
         return self._put(m.Kind.FRAME, frame.t_end_us, lambda: body, bytes(frame.jpeg))
 
     def _put(self, kind: m.Kind, t_us: int, body: Callable[[], dict[str, Any]],
-             attachment: bytes | None = None) -> bool:
+             attachment: bytes | None = None, tracks: tuple[Track, ...] = ()) -> bool:
         self._last_t_us = int(t_us)
-        item = _Item(int(t_us), time.time_ns(), next(self._seq[kind]), body, attachment)
+        coalesced = kind in _COALESCED and self.cfg.lists_max_hz > 0
+        seq = _UNSET_SEQ if coalesced else next(self._seq[kind])
+        item = _Item(int(t_us), time.time_ns(), seq, body, attachment, tracks=tracks)
         return self._queue.put(_NAME[kind], item)
 
     # -- queryables -------------------------------------------------------------------------
@@ -246,8 +285,12 @@ class ZenohPublisher:
             name, item = got
             kind = kinds[name]
             t0 = time.perf_counter_ns()
+            seq = next(self._seq[kind]) if item.seq == _UNSET_SEQ else item.seq
             try:
-                env = m.envelope(kind, self.vehicle, item.t_us, item.body(), seq=item.seq,
+                body = item.body()
+                if kind in _COALESCED:
+                    body["coalesced"] = item.coalesced
+                env = m.envelope(kind, self.vehicle, item.t_us, body, seq=seq,
                                  wall_time_ns=item.wall_time_ns)
                 self._pubs[kind].put(m.encode(env), attachment=item.attachment)
                 ok = True
@@ -265,7 +308,8 @@ class ZenohPublisher:
     def _counters(self) -> dict[str, Any]:
         # caller holds self._lock
         return {"sent": dict(self._sent), "dropped": {**self._queue.drops(),
-                                                      **dict(self._stats.dropped)}}
+                                                      **dict(self._stats.dropped)},
+                "coalesced": self._queue.coalesced_counts()}
 
     @property
     def stats(self) -> StageStats:
@@ -283,6 +327,8 @@ class ZenohPublisher:
                 st.gauges[f"queued_{name}"] = float(depth)
             for name, n in self._sent.items():
                 st.gauges[f"sent_{name}"] = float(n)
+            for name, n in self._queue.coalesced_counts().items():
+                st.gauges[f"coalesced_{name}"] = float(n)
             return st
 
     # -- shutdown ---------------------------------------------------------------------------

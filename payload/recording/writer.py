@@ -367,23 +367,44 @@ class McapRecorder:
             self._seg = self._open_segment(seg.index + 1)
             self._seg.t_first_us = t_us
 
-    def _handle(self, item: tuple[Any, ...]) -> None:
-        t0 = time.perf_counter_ns()
-        n_out = 0
+    def _handle(self, item: tuple[Any, ...]) -> int:
+        """Write one item; returns the events it wrote."""
         self._maybe_rotate(self._item_time_us(item))
         if item[0] == "batch":
-            n_out = self._write_batch(item[1], item[2])
-        elif item[0] == "frame":
+            return self._write_batch(item[1], item[2])
+        if item[0] == "frame":
             self._write_frame(item[1], item[2], item[3], item[4])
         else:
             self._json(*item[1:])
-        self._seg.fh.flush()  # a kill -9 then loses at most the chunk being built in memory
+        return 0
+
+    def _handle_all(self, items: list[tuple[Any, ...]]) -> None:
+        """Write what one wake-up took off the queue, then flush once (a kill -9 then loses
+        at most the chunk being built in memory) and update the counters once: a ``tell``
+        and a ``flush`` per item were each a system call that gave the GIL away."""
+        t0 = time.perf_counter_ns()
+        n_out = n_batches = 0
+        for k, item in enumerate(items):
+            try:
+                n_out += self._handle(item)
+                n_batches += item[0] == "batch"
+            except Exception as exc:  # OSError from the disk, or a bug: never kill the loop
+                for rest in items[k:]:
+                    self._drain_as_failed(rest)
+                self._fail(exc)
+                break
+        else:
+            try:
+                self._seg.fh.flush()
+            except Exception as exc:
+                self._fail(exc)
+        on_disk = self._bytes_done + (self._seg.bytes_on_disk() if not self.failed else 0)
         with self._lock:
-            self.stats.batches += item[0] == "batch"
+            self.stats.batches += n_batches
             self.stats.events_out += n_out
             self.stats.busy_ns += time.perf_counter_ns() - t0
-            self.stats.gauges["bytes_written"] = float(self._bytes_done
-                                                       + self._seg.bytes_on_disk())
+            if not self.failed:
+                self.stats.gauges["bytes_written"] = float(on_disk)
             self.stats.gauges["files"] = float(len(self.paths))
 
     def _drain_as_failed(self, item: tuple[Any, ...]) -> None:
@@ -400,35 +421,60 @@ class McapRecorder:
         self._seg.close_quietly()  # finalise if the OS still lets us (a failed write may
         self.state = RecorderState.FAILED  # have freed buffers); state last: see close()
 
+    def _take(self, timeout_s: float | None) -> tuple[list[tuple[Any, ...]], bool]:
+        """Everything queued (waiting up to ``timeout_s`` for the first item) and whether
+        the stop mark came; items behind the mark (a write racing ``close``) are counted."""
+        items: list[Any] = []
+        try:
+            items.append(self._queue.get(timeout=timeout_s))
+            while True:
+                items.append(self._queue.get_nowait())
+        except queue.Empty:
+            pass
+        for k, item in enumerate(items):
+            if item is _STOP:
+                for late in items[k + 1:]:
+                    self._count_late(late)
+                return items[:k], True
+        return items, False
+
+    def _count_late(self, item: tuple[Any, ...]) -> None:
+        if item[0] == "batch":
+            self._count_drops("recorder_closed", self._batch_drops(item[1]))
+        else:
+            topic = ch.FRAME_TOPIC if item[0] == "frame" else item[1]
+            self._count_drops("recorder_closed", {_drop_kind(topic): 1})
+
     def _run(self) -> None:
         _ZSTD.level.value = self.cfg.zstd_level
         period_s = self.cfg.flush_period_s
         deadline: float | None = None  # when the chunk being built must be written out
         while True:
             timeout = None if deadline is None else max(deadline - time.monotonic(), 0.0)
-            try:
-                item = self._queue.get(timeout=timeout)
-            except queue.Empty:
-                item = None
-            if item is _STOP:
-                break
+            items, stop = self._take(timeout)
             if self.state is RecorderState.FAILED:
-                if item is not None:
+                for item in items:
                     self._drain_as_failed(item)
-                continue
+                items = []
             try:
-                if item is not None:
+                if items:
                     pos = self._seg.bytes_on_disk()
-                    self._handle(item)
-                    if deadline is None or self._seg.bytes_on_disk() != pos:
+                    self._handle_all(items)
+                    if not self.failed and (deadline is None
+                                            or self._seg.bytes_on_disk() != pos):
                         deadline = time.monotonic() + period_s  # a chunk (re)started here
-                if deadline is not None and time.monotonic() >= deadline:
+                if (not self.failed and deadline is not None
+                        and time.monotonic() >= deadline):
                     self._seg.close_chunk()
                     deadline = None
-            except Exception as exc:  # OSError from the disk, or a bug: never kill the loop
-                if item is not None:
-                    self._drain_as_failed(item)
+            except Exception as exc:  # the disk, or a bug: stop logging, never the loop
                 self._fail(exc)
+            if stop:
+                break
+            if items and not self._block:
+                # Let the queue fill for a while: a put finds no waiting thread (no wake-up,
+                # no GIL hand-off), and one wake-up writes many items.
+                time.sleep(self.cfg.drain_period_s)
         if self.state is RecorderState.OPEN:
             try:
                 self._seg.finish()

@@ -16,6 +16,7 @@ from payload.frames.renderer import Frame
 from payload.publish import messages as m
 from payload.publish._queue import KindQueue
 from payload.publish.zenoh_pub import ZenohPublisher, session_config
+from payload.track import Track, TrackStatus
 from tests.publish._procs import free_port
 
 
@@ -35,6 +36,86 @@ def test_kind_queue_serves_by_priority_and_drops_oldest_per_kind():
     assert q.get(0)[1] == "t9" and q.get(0) is None  # type: ignore[index]
 
 
+class _Clock:
+    def __init__(self) -> None:
+        self.now_s = 100.0
+
+    def __call__(self) -> float:
+        return self.now_s
+
+
+def test_coalesced_kind_goes_out_once_per_interval_newest_first_merged_and_counted():
+    clock = _Clock()
+    q = KindQueue([("alerts", 4), ("tracks", 8)], min_interval_s={"tracks": 0.1},
+                  merge={"tracks": lambda old, new: old + new}, clock=clock)
+    # the first list goes out at once (its slot is open)
+    q.put("tracks", ["a"])
+    assert q.get(0) == ("tracks", ["a"])
+    # lists handed over inside the interval wait and fold into one (merge keeps both)
+    q.put("tracks", ["b"])
+    q.put("tracks", ["c"])
+    assert q.get(0) is None and q.coalesced_counts() == {"tracks": 1}
+    # alerts are never held back by the interval
+    q.put("alerts", "A")
+    assert q.get(0) == ("alerts", "A")
+    # once the interval has passed, the next put goes out at once, carrying what it replaced
+    clock.now_s += 0.1
+    q.put("tracks", ["d"])
+    assert q.get(0) == ("tracks", ["b", "c", "d"])
+    assert q.coalesced_counts() == {"tracks": 2} and q.put_count["tracks"] == 4
+    # a list nothing replaces goes out by timer, one interval after its slot opened
+    q.put("tracks", ["e"])
+    clock.now_s += 0.1  # slot open, but no newer put yet: still held for a newer one
+    assert q.get(0) is None
+    clock.now_s += 0.1
+    assert q.get(0) == ("tracks", ["e"])
+    # close flushes a held list at once
+    q.put("tracks", ["f"])
+    q.close()
+    assert q.get(0) == ("tracks", ["f"]) and q.get(0) is None
+    assert q.drops() == {}
+
+
+def test_track_lists_are_sent_at_most_lists_max_hz_with_deletions_carried():
+    # GIVEN a publisher at 5 lists/s and a subscriber
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), lists_max_hz=5.0)
+    got: list[m.Message] = []
+    sub_cfg = session_config(ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+    cov = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
+
+    def track(tid: int, t_us: int, status: TrackStatus) -> Track:
+        return Track(tid, t_us, (1.0, 1.0, 0.0, 0.0), cov, (0.0, 0.0, 2.0, 2.0), status, 3, 0)
+
+    with ZenohPublisher(cfg, "tl", handle_sigterm=False) as pub, zenoh.open(sub_cfg) as s:
+        s.declare_subscriber("uas/tl/payload/tracks",
+                             lambda smp: got.append(m.decode(smp.payload.to_bytes())))
+        time.sleep(0.5)
+        # WHEN 40 lists come within ~0.2 s; track 2 is reported deleted in list 3 only
+        for i in range(40):
+            tracks = [track(1, i, TrackStatus.CONFIRMED)]
+            if i < 3:
+                tracks.append(track(2, i, TrackStatus.CONFIRMED))
+            elif i == 3:
+                tracks.append(track(2, i, TrackStatus.DELETED))
+            pub.publish_tracks(i, tracks)
+            time.sleep(0.005)
+        deadline = time.monotonic() + 5
+        while sum(1 + msg.body["coalesced"] for msg in got) < 40 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        # THEN few messages went out, the last carries the newest list, every list is
+        # accounted for (sent or coalesced), seq has no gap and the deletion arrived
+        assert 2 <= len(got) <= 6
+        assert got[-1].t_us == 39
+        assert [msg.seq for msg in got] == list(range(len(got)))
+        assert sum(1 + msg.body["coalesced"] for msg in got) == 40
+        statuses = {(tr["track_id"], tr["status"]) for msg in got for tr in msg.body["tracks"]}
+        assert (2, "deleted") in statuses
+        st = pub.stats.snapshot()
+        assert st["gauges"]["coalesced_tracks"] == 40 - len(got)
+        assert st["gauges"]["sent_tracks"] == len(got) and not st["dropped"]
+
+
 def _frame(i: int) -> Frame:
     img = np.zeros((4, 4, 3), np.uint8)
     return Frame(i * 10, i * 10 + 10, img, img, b"\xff\xd8 fake", 0, 0, ())
@@ -45,7 +126,7 @@ def test_stalled_sender_drops_frames_first_and_counts_everything():
     # GIVEN a publisher and an in-process subscriber session on a loopback port
     port = free_port()
     cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0, queue_frames=2,
-                      queue_tracks=8)
+                      queue_tracks=8, lists_max_hz=0.0)  # every track list queued
     got: list[tuple[str, int]] = []
     sub_cfg = session_config(ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
     with ZenohPublisher(cfg, "tq", handle_sigterm=False) as pub, zenoh.open(sub_cfg) as s:
