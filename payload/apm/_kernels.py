@@ -10,7 +10,8 @@ State handed in by the wrapper and mutated here:
 - ``origin_us`` int64[1]: the time at which scaled and true values coincide.
 - ``map_sum`` float64[1]: sum of ``cell_map`` (scaled), i.e. the scene-wide total.
 - ``stationary`` float64 (rows, cols): slow time average of each cell's true windowed count,
-  updated once per package by :func:`update_stationary` (what the cell "usually" holds).
+  updated by :func:`update_stationary` at most every ``stationary_update_us`` of stream time
+  (what the cell "usually" holds).
 - ``decay_hi``, ``decay_lo`` float64: :func:`decay_tables`, so that an event's weight
   ``exp(d / tau)``, ``d = t - origin``, is ``decay_hi[d >> 12] * decay_lo[d & 4095]``: two
   loads and a multiply instead of a libm ``exp`` (~10 ns), within 2 ulp of ``exp``.
@@ -50,47 +51,53 @@ def rescale_map(cell_map: np.ndarray, origin_us: np.ndarray, map_sum: np.ndarray
     origin_us[0] = now_us
 
 
+def window_luts(width_px: int, height_px: int, cell_px: int, radius_cells: int
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel column / row: ``[cell index, real cells its window covers]`` (int64, shape
+    ``(width_px, 2)`` and ``(height_px, 2)``), built once per sensor: a runtime-divisor
+    floor division costs ~30 cycles, twice per event."""
+    rows = -(-height_px // cell_px)
+    cols = -(-width_px // cell_px)
+    out = []
+    for size, n_cells in ((width_px, cols), (height_px, rows)):
+        c = np.arange(size, dtype=np.int64) // cell_px
+        span = (np.minimum(c + radius_cells, n_cells - 1) - np.maximum(c - radius_cells, 0) + 1)
+        out.append(np.ascontiguousarray(np.stack([c, span], axis=1)))
+    return out[0], out[1]
+
+
 @njit
-def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray,
-               origin_us: np.ndarray, map_sum: np.ndarray, stationary: np.ndarray,
-               keep: np.ndarray, decay_hi: np.ndarray, decay_lo: np.ndarray, cell_px: int,
-               radius_cells: int, inv_tau_per_us: float, horizon_us: int, omega: float,
-               gain_per_cell: float, floor_count: float, stationary_gain: float) -> int:
+def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, words: np.ndarray,
+               out_words: np.ndarray, cell_map: np.ndarray, origin_us: np.ndarray,
+               map_sum: np.ndarray, stationary: np.ndarray, keep: np.ndarray,
+               lut_x: np.ndarray, lut_y: np.ndarray, decay_hi: np.ndarray,
+               decay_lo: np.ndarray, radius_cells: int, inv_tau_per_us: float,
+               horizon_us: int, omega: float, gain_per_cell: float, floor_count: float,
+               stationary_gain: float) -> tuple[int, int]:
     """Raise each event's window, then keep it if its cell's normalised value exceeds omega.
 
     ``cell_map`` is C-contiguous and *padded*: ``(rows + 2R, cols + 2R)`` for R =
     ``radius_cells``, real cell ``(r, c)`` at ``[r + R, c + R]`` (``stationary`` is the
     unpadded ``(rows, cols)``). The border takes the raises that fall off the sensor, so the
     window adds need no clamping; it is never read and ``map_sum`` counts real cells only.
+    ``lut_x`` / ``lut_y``: :func:`window_luts` of the sensor; an event outside them (off the
+    sensor) raises nothing and is not kept.
 
     Normalised value: ``W / (W + D)``, ``D = max(gain_per_cell * sum(W) + floor_count,
     stationary_gain * stationary[cell])``, with ``W`` the decayed window count of the event's
     cell; the test is done without division as ``W * (1 - omega) > omega * D``. Writes
-    ``keep[i]``; returns the number kept.
+    ``keep[i]``; when ``out_words`` has rows, also copies each kept event's row of ``words``
+    (the events as int64 ``(n, 2)``, 16 B each) to the next row of ``out_words``, so the
+    wrapper needs no separate compaction pass. Returns ``(kept, off_sensor)``.
     """
     pad = radius_cells
-    rows = cell_map.shape[0] - 2 * pad
-    cols = cell_map.shape[1] - 2 * pad
     stride = cell_map.shape[1]
     flat = cell_map.ravel()  # a view: contiguous
+    compact = out_words.shape[0] > 0
+    width = lut_x.shape[0]
+    height = lut_y.shape[0]
     n_kept = 0
-    # Per column / row, once per call: cell index and how many real cells its window
-    # covers. A runtime-divisor floor division costs ~30 cycles, twice per event.
-    xmax = 0
-    ymax = 0
-    for i in range(x.shape[0]):
-        xmax = max(xmax, x[i])
-        ymax = max(ymax, y[i])
-    lut_x = np.empty((xmax + 1, 2), np.int64)
-    for v in range(xmax + 1):
-        cx = v // cell_px
-        lut_x[v, 0] = cx
-        lut_x[v, 1] = min(cx + pad, cols - 1) - max(cx - pad, 0) + 1
-    lut_y = np.empty((ymax + 1, 2), np.int64)
-    for v in range(ymax + 1):
-        cy = v // cell_px
-        lut_y[v, 0] = cy
-        lut_y[v, 1] = min(cy + pad, rows - 1) - max(cy - pad, 0) + 1
+    n_off = 0
     # Scalars live in locals: LLVM cannot prove the state arrays do not alias cell_map, so
     # reading them through memory would reload them after every add.
     origin = origin_us[0]
@@ -98,6 +105,12 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
     one_minus_omega = 1.0 - omega
     for i in range(t.shape[0]):
         ti = t[i]
+        xi = x[i]
+        yi = y[i]
+        if xi < 0 or xi >= width or yi < 0 or yi >= height:
+            keep[i] = False
+            n_off += 1
+            continue
         if ti - origin > horizon_us:
             map_sum[0] = total
             rescale_map(cell_map, origin_us, map_sum, ti, inv_tau_per_us)
@@ -108,8 +121,6 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
             w = decay_hi[d >> DECAY_LO_BITS] * decay_lo[d & _LO_MASK]
         else:  # an event older than the origin (out-of-order input): off the tables
             w = math.exp(d * inv_tau_per_us)
-        xi = x[i]
-        yi = y[i]
         cx = lut_x[xi, 0]
         cy = lut_y[yi, 0]
         b = (cy + pad) * stride + cx + pad  # flat index of the event's own cell
@@ -137,9 +148,12 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, cell_map: np.ndarray
                        stationary_gain * stationary[cy, cx] * w)
         k = flat[b] * one_minus_omega > omega * expected
         keep[i] = k
+        if compact:  # branch-free: every row is written, only a kept one is not overwritten
+            out_words[n_kept, 0] = words[i, 0]
+            out_words[n_kept, 1] = words[i, 1]
         n_kept += k
     map_sum[0] = total
-    return n_kept
+    return n_kept, n_off
 
 
 @njit

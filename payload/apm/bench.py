@@ -1,13 +1,19 @@
 """ns/event of the APM filter beside dv-processing's BackgroundActivityNoiseFilter, on the
 same stream, plus the corner and corner-track stages that run after it.
 
-``python -m payload.apm.bench`` prints a table for 346x260 and 1280x720. Figures are
+``python -m payload.apm.bench`` prints a table for 346x260 and 1280x720;
+``python -m payload.apm.bench --cpu`` prints, per simulated bench stream of ``payload bench``,
+each pipeline stage's *CPU* ns per event (``time.thread_time_ns`` around its ``process``, so a
+neighbour's load on the shared cores does not count) and the whole pipeline's CPU Mev/s, with
+the APM alone and dv-processing's BA filter (CPU time too) on the same events. Figures are
 printed, never asserted (the machine is shared).
 """
 
 from __future__ import annotations
 
+import argparse
 import time
+from collections.abc import Callable, Sequence
 from datetime import timedelta
 from typing import Any
 
@@ -112,9 +118,111 @@ def bench_apm(width: int = 346, height: int = 260, rate_mev_s: float = 12.0,
     return out
 
 
-def main() -> int:
-    for w, h in ((346, 260), (1280, 720)):
-        print(bench_apm(w, h))
+def _cpu_timed(stage: Any, acc: dict[str, list[int]]) -> None:
+    """Wrap ``stage.process`` (instance attribute) to add its thread CPU ns and input
+    events to ``acc[stage.name]``."""
+    inner: Callable[..., Any] = stage.process
+    slot = acc.setdefault(stage.name, [0, 0])
+
+    def process(item: Any, *args: Any, **kwargs: Any) -> Any:
+        t0 = time.thread_time_ns()
+        out = inner(item, *args, **kwargs)
+        slot[0] += time.thread_time_ns() - t0
+        slot[1] += len(item) if isinstance(item, EventBatch) else 0
+        return out
+
+    stage.process = process
+
+
+def cpu_profile(stream: Any, dv_events: int = 1_000_000) -> dict[str, Any]:
+    """CPU ns/event of every stage (of its own input and of the stream's events) and the
+    whole pipeline's CPU Mev/s on a :class:`payload.bench_pipeline.Stream`."""
+    from payload import bench_pipeline as bp
+
+    pipe = bp.build_pipeline(bp._config(), stream.sensor)
+    acc: dict[str, list[int]] = {}
+    for st in pipe.stages():
+        _cpu_timed(st, acc)
+    n = stream.n_events
+    t0 = time.thread_time_ns()
+    for b in stream.batches:
+        pipe.feed(b)
+    pipe.flush()
+    cpu_ns = time.thread_time_ns() - t0
+    row: dict[str, Any] = {"stream": stream.name,
+                           "sensor": f"{stream.sensor.width_px}x{stream.sensor.height_px}",
+                           "events": n, "pipeline_cpu_Mev_s": round(n / cpu_ns * 1e3, 2)}
+    for name, (ns, n_in) in acc.items():
+        row[f"{name}_ns_per_in"] = round(ns / n_in, 1) if n_in else None
+        row[f"{name}_ns_per_stream_ev"] = round(ns / n, 1)
+    # The APM alone and dv's BA filter on the same first events, as bench_pipeline does.
+    batches = bp._take(stream.batches, dv_events)
+    apm = ApmFilter(bp.PayloadConfig().apm, stream.sensor)
+    t0 = time.thread_time_ns()
+    for b in batches:
+        apm.process(b)
+    row["apm_alone_cpu_ns"] = round((time.thread_time_ns() - t0) / apm.stats.events_in, 1)
+    dv = _dv_cpu_ns(batches, stream.sensor)
+    row["dv_ba_cpu_ns"] = None if dv is None else round(dv, 1)
+    return row
+
+
+def _dv_cpu_ns(batches: list[EventBatch], sensor: Sensor) -> float | None:
+    try:
+        import dv_processing as dv
+    except ImportError:
+        return None
+    stores = []
+    n = 0
+    for b in batches:
+        store = dv.EventStore()
+        for t, x, y, p in zip(b.events["t"].tolist(), b.events["x"].tolist(),
+                              b.events["y"].tolist(), b.events["p"].tolist(), strict=True):
+            store.push_back(t, x, y, bool(p))
+        stores.append(store)
+        n += len(b)
+    filt = dv.noise.BackgroundActivityNoiseFilter(
+        (sensor.width_px, sensor.height_px), backgroundActivityDuration=timedelta(milliseconds=2))
+    t0 = time.thread_time_ns()
+    for store in stores:
+        filt.accept(store)
+        filt.generateEvents()
+    return (time.thread_time_ns() - t0) / max(n, 1)
+
+
+def cpu_streams(quick: bool = False) -> list[Any]:
+    """The streams of ``payload bench --only pipeline`` (same seeds and lengths)."""
+    from payload import bench_pipeline as bp
+    from payload.records import Lighting, MotionLevel
+
+    s346, s_hd = (0.3, 0.05) if quick else (2.0, 0.4)
+    out = [bp.sim_stream(li, MotionLevel.HOVER, 346, 260, s346)
+           for li in (Lighting.DAY, Lighting.NIGHT, Lighting.DYNAMIC)]
+    out += [bp.sim_stream(li, MotionLevel.HOVER, 1280, 720, s_hd)
+            for li in (Lighting.DAY, Lighting.NIGHT, Lighting.DYNAMIC)]
+    base = bp.sim_stream(Lighting.DAY, MotionLevel.PATROL, 346, 260, 0.3 if quick else 1.5)
+    out.append(bp.dense_stream(base, bp.PEAK_MEV_S, 0.4 if quick else 2.0))
+    return out
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m payload.apm.bench")
+    ap.add_argument("--cpu", action="store_true", help="CPU-time profile of the bench streams")
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    if not args.cpu:
+        for w, h in ((346, 260), (1280, 720)):
+            print(bench_apm(w, h))
+        return 0
+    from payload import bench_pipeline as bp
+
+    warmed: set[tuple[int, int]] = set()
+    for stream in cpu_streams(args.quick):
+        key = (stream.sensor.width_px, stream.sensor.height_px)
+        if key not in warmed:
+            bp.warm_up(stream.sensor)
+            warmed.add(key)
+        print(cpu_profile(stream, 200_000 if args.quick else 1_000_000), flush=True)
     return 0
 
 

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from payload._buffers import GrowBuffer
 from payload.apm import _kernels
 from payload.config.schema import ApmConfig
 from payload.errors import ConfigError
-from payload.events import EventBatch, Sensor
+from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
 from payload.stage import StageStats
 
 # Rescale the scaled map once its scale reaches exp(16) ~ 9e6: far from float64 overflow and
@@ -23,8 +25,8 @@ class ApmFilter:
     :param sensor: geometry; the map has ``ceil(w / cell_px) x ceil(h / cell_px)`` cells.
 
     ``process(batch)`` returns the batch with only the kept events; the rest are counted as
-    ``stats.dropped["apm_low_priority"]``. ``priority_map()`` gives the normalised map (for
-    event-frame views and the log).
+    ``stats.dropped["apm_low_priority"]`` (events off the sensor as ``apm_off_sensor``).
+    ``priority_map()`` gives the normalised map (for event-frame views and the log).
     """
 
     name = "apm"
@@ -47,6 +49,9 @@ class ApmFilter:
         self._sum = np.zeros(1, dtype=np.float64)
         self._stationary = np.zeros((rows, cols), dtype=np.float64)
         self._keep = GrowBuffer(np.bool_)
+        self._no_rows = np.empty((0, 2), dtype=np.int64)
+        self._lut_x, self._lut_y = _kernels.window_luts(sensor.width_px, sensor.height_px,
+                                                        cfg.cell_px, cfg.window_cells)
         self._inv_tau = 1.0 / cfg.decay_us
         self._horizon_us = _HORIZON_TAUS * cfg.decay_us
         self._decay_hi, self._decay_lo = _kernels.decay_tables(self._inv_tau, self._horizon_us)
@@ -65,33 +70,46 @@ class ApmFilter:
 
     def mask(self, batch: EventBatch) -> np.ndarray:
         """Update the map with ``batch`` and return the keep mask (bool per event)."""
-        ev = batch.events
-        n = len(ev)
+        n = len(batch.events)
         if not self.cfg.enabled:
             return np.ones(n, dtype=np.bool_)
         keep = self._keep.take(n)
-        if n:
+        self._run(batch, keep, self._no_rows)
+        return keep
+
+    def _run(self, batch: EventBatch, keep: np.ndarray, out_rows: np.ndarray) -> tuple[int, int]:
+        ev = batch.events
+        n_kept = n_off = 0
+        if len(ev):
             # Strided field views go straight in: copying them would cost more than the map.
-            _kernels.apm_filter(
-                ev["t"], ev["x"], ev["y"], self._padded, self._origin_us, self._sum,
-                self._stationary, keep, self._decay_hi, self._decay_lo,
-                self.cfg.cell_px, self.cfg.window_cells,
+            n_kept, n_off = _kernels.apm_filter(
+                ev["t"], ev["x"], ev["y"], _rows(ev) if out_rows.shape[0] else self._no_rows,
+                out_rows, self._padded, self._origin_us, self._sum, self._stationary, keep,
+                self._lut_x, self._lut_y, self._decay_hi, self._decay_lo, self.cfg.window_cells,
                 self._inv_tau, self._horizon_us, self.cfg.omega, self._gain_per_cell,
                 self._floor_count, self.cfg.stationary_gain)
             self._last_t_us = int(ev["t"][-1])
         self._update_stationary(batch.t_end_us)
-        return keep
+        return n_kept, n_off
 
     def _update_stationary(self, now_us: int) -> None:
         # Exponential average of W with time constant stationary_us, bias-corrected during
         # the first stationary_us (a running mean) so that a scene is learnt from the start.
+        # Sampled at most every stationary_update_us (the all-cell pass per package was the
+        # APM's main fixed cost on sparse streams): a sample's weight follows the stream time
+        # since the last one, so the time constant does not depend on the cadence. While the
+        # average is young (the running mean) a 10 ms step would weigh the first, still empty
+        # maps too much: the step grows with the age, age / 32, up to stationary_update_us.
         if self._t_first_us is None:
             self._t_first_us = now_us
             alpha = 1.0
         else:
-            span_us = max(now_us - self._t_update_us, 0)
+            span_us = now_us - self._t_update_us
+            step_us = min(self.cfg.stationary_update_us, (now_us - self._t_first_us) >> 5)
+            if span_us < step_us or span_us <= 0:
+                return
             tau_us = min(self.cfg.stationary_us, max(now_us - self._t_first_us, span_us, 1))
-            alpha = float(-np.expm1(-span_us / tau_us))
+            alpha = -math.expm1(-span_us / tau_us)
         self._t_update_us = now_us
         if self.cfg.stationary_gain > 0.0:
             _kernels.update_stationary(self._map, self._origin_us, self._stationary, now_us,
@@ -99,18 +117,25 @@ class ApmFilter:
 
     def process(self, batch: EventBatch) -> EventBatch:
         with self.stats.timed() as io:
-            keep = self.mask(batch)
-            out = batch.with_events(np.compress(keep, batch.events))  # 2x faster than [keep]
-            n_in, n_out = len(batch), len(out)
+            n_in = len(batch.events)
+            if not self.cfg.enabled:
+                out, n_off = batch, 0
+            else:
+                # The kernel copies the kept rows itself (np.compress cost ~4 ns/event).
+                kept = np.empty(n_in, dtype=EVENT_DTYPE)
+                n_out, n_off = self._run(batch, self._keep.take(n_in), _rows(kept))
+                out = batch.with_events(kept[:n_out])
+            n_out = len(out.events)
             io[:] = [n_in, n_out]
-        self.stats.drop("apm_low_priority", n_in - n_out)
+        self.stats.drop("apm_low_priority", n_in - n_out - n_off)
+        self.stats.drop("apm_off_sensor", n_off)
         if n_in:
             self.stats.gauges["apm_keep_fraction"] = n_out / n_in
         self.stats.gauges["apm_expected_count"] = self.expected_count()
         return out
 
     def _scale(self, now_us: int) -> float:
-        return float(np.exp(-(now_us - int(self._origin_us[0])) * self._inv_tau))
+        return math.exp(-(now_us - int(self._origin_us[0])) * self._inv_tau)
 
     def expected_count(self, now_us: int | None = None) -> float:
         """Scene + floor part of the count a cell must beat (``omega = 0.5``), without the
@@ -128,3 +153,8 @@ class ApmFilter:
         w = self._map * self._scale(now)
         d = np.maximum(self.expected_count(now), self.cfg.stationary_gain * self._stationary)
         return (w / (w + d)).astype(np.float32)
+
+
+def _rows(ev: EventArray) -> np.ndarray:
+    """The events as int64 ``(n, 2)`` rows (16 B each, a view when contiguous)."""
+    return np.ascontiguousarray(ev).view(np.int64).reshape(-1, 2)

@@ -103,6 +103,11 @@ class ApmConfig:
     stationary_us: int = param(2_000_000, lo=10_000, hi=100_000_000,
                                doc="slow average time constant; >> a walker's 0.5-1 s dwell "
                                    "in one window, so intruders are not learnt as background")
+    stationary_update_us: int = param(10_000, lo=0, hi=1_000_000,
+                                      doc="sample the slow average at most this often (its "
+                                          "weight follows the elapsed time); 10 ms << the 2 s "
+                                          "time constant, and the per-package all-cell pass "
+                                          "dominated sparse streams (0 = every package)")
 
 
 class CornerMethod(str, Enum):

@@ -135,3 +135,35 @@ def test_disabled_passes_everything_and_stats_count_drops(blob_scene):
     assert on.stats.events_in == 5000
     assert on.stats.events_out == len(out)
     assert on.stats.dropped["apm_low_priority"] == 5000 - len(out)
+
+
+def test_sparse_stationary_sampling_changes_under_one_percent(blob_scene):
+    # GIVEN 2 ms packages, the slow average sampled every package vs every 10 ms (default)
+    ev, _ = blob_scene
+    every = _keep(dataclasses.replace(ApmConfig(), stationary_update_us=0), ev, Sensor(W, H),
+                  2_000)
+    lazy = _keep(ApmConfig(), ev, Sensor(W, H), 2_000)
+    # THEN the decisions barely move (the weights follow the elapsed time)
+    assert (every != lazy).mean() < 0.01  # measured 0.1-0.6 % on simulated day/night/dynamic
+
+
+def test_process_returns_exactly_the_masked_events(blob_scene):
+    ev, _ = blob_scene
+    sensor = Sensor(W, H)
+    by_mask, by_process = ApmFilter(ApmConfig(), sensor), ApmFilter(ApmConfig(), sensor)
+    for b in as_batches(ev[:60_000], sensor, 5_000):
+        want = b.events[by_mask.mask(b)]
+        got = by_process.process(b).events
+        for f in ("t", "x", "y", "p"):
+            np.testing.assert_array_equal(got[f], want[f])
+    assert by_process.stats.events_out < by_process.stats.events_in
+
+
+def test_events_off_the_sensor_are_counted_not_kept():
+    sensor = Sensor(32, 24)
+    ev = make_events(np.arange(4), [1, 32, 5, 3], [1, 2, -1, 23], np.zeros(4))
+    f = ApmFilter(dataclasses.replace(ApmConfig(), omega=0.0), sensor)
+    out = f.process(EventBatch(ev, sensor, 0, 10))
+    assert out.events["x"].tolist() == [1, 3]
+    assert f.stats.dropped["apm_off_sensor"] == 2
+    assert f.stats.dropped["apm_low_priority"] == 0

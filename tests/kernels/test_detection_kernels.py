@@ -10,6 +10,7 @@ from payload.apm import _kernels as apm_k
 from payload.corners import _kernels as corner_k
 from payload.corners.base import CIRCLE3, CIRCLE4, SAE_EMPTY_US
 from payload.cornertracks import _kernels as track_k
+from payload.events import make_events
 from tests.kernels import ref_detection as ref
 
 
@@ -42,21 +43,55 @@ def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_g
     hi, lo = apm_k.decay_tables(1.0 / tau_us, 4 * tau_us)
     args = (hi, lo, cell_px, radius, 1.0 / tau_us, 4 * tau_us, omega, gain / (rows * cols), 1.7,
             stat_gain)
+    lut_x, lut_y = apm_k.window_luts(w, h, cell_px, radius)
     # the kernel's map has a border of `radius` cells that absorbs off-sensor raises
     padded = np.zeros((rows + 2 * radius, cols + 2 * radius))
     m1 = padded[radius:radius + rows, radius:radius + cols]
     o1, s1 = np.zeros(1, np.int64), np.zeros(1)
     m2, o2, s2 = np.zeros((rows, cols)), o1.copy(), s1.copy()
     keep = np.zeros(t.size, np.bool_)
-    # WHEN both run on it
-    n = apm_k.apm_filter(t, x, y, padded, o1, s1, stationary, keep, *args)
+    ev = make_events(t, x, y, np.zeros(t.size))
+    words = ev.view(np.int64).reshape(-1, 2)
+    out = np.zeros(t.size, dtype=ev.dtype)
+    # WHEN both run on it (the kernel also copying the kept events)
+    n, n_off = apm_k.apm_filter(t, x, y, words, out.view(np.int64).reshape(-1, 2), padded, o1,
+                                s1, stationary, keep, lut_x, lut_y, hi, lo, *args[3:])
     expected = ref.apm_filter(t, x, y, m2, o2, s2, stationary, *args)
     # THEN they keep the same events and end in the same state
     np.testing.assert_array_equal(keep, expected)
-    assert n == expected.sum()
+    assert n == expected.sum() and n_off == 0
+    for f in ("t", "x", "y", "p"):
+        np.testing.assert_array_equal(out[f][:n], ev[f][expected])
     np.testing.assert_allclose(m1, m2, rtol=1e-12)
     np.testing.assert_allclose(s1, s2, rtol=1e-12)
     assert o1[0] == o2[0]
+
+
+def test_apm_kernel_skips_events_off_the_sensor():
+    # GIVEN a 16x12 sensor and events at x = 16, y = 12 and negative coordinates
+    lut_x, lut_y = apm_k.window_luts(16, 12, 4, 1)
+    padded = np.zeros((3 + 2, 4 + 2))
+    hi, lo = apm_k.decay_tables(1e-4, 40_000)
+    t = np.arange(5, dtype=np.int64)
+    x = np.array([1, 16, -1, 2, 3], np.int16)
+    y = np.array([1, 2, 3, 12, -5], np.int16)
+    keep = np.ones(5, np.bool_)
+    # WHEN filtered with a bar of zero (everything on the sensor passes)
+    n, n_off = apm_k.apm_filter(t, x, y, np.empty((0, 2), np.int64), np.empty((0, 2), np.int64),
+                                padded, np.zeros(1, np.int64), np.zeros(1), np.zeros((3, 4)),
+                                keep, lut_x, lut_y, hi, lo, 1, 1e-4, 40_000, 0.0, 0.0, 0.0, 0.0)
+    # THEN the four off-sensor events are counted, not kept, and raise nothing
+    assert (n, n_off) == (1, 4)
+    assert keep.tolist() == [True, False, False, False, False]
+    assert padded.sum() == 9.0
+
+
+def test_window_luts_match_division():
+    lut_x, lut_y = apm_k.window_luts(23, 9, 4, 1)
+    assert lut_x[:, 0].tolist() == [v // 4 for v in range(23)]
+    # 6 columns: a window covers 2 real columns at either edge, 3 inside
+    assert lut_x[[0, 3, 4, 20, 22], 1].tolist() == [2, 2, 3, 2, 2]
+    assert lut_y[:, 1].tolist() == [2] * 4 + [3] * 4 + [2]  # 3 rows: the middle one sees 3
 
 
 def test_apm_stationary_update_matches_formula():
