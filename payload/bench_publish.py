@@ -8,7 +8,8 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   (raw events), zenoh on a loopback port and the MAVLink camera on loopback UDP. Latency of a
   package = wall time from the moment a live sensor would have delivered its last event
   (``Pacer.due_wall(t_end_us)``) to (a) receipt by a zenoh subscriber in this process (its
-  detection list: one message per package) and (b) the MAVLink thread's send of a
+  detection list: one message per package, or per ``zenoh.lists_max_hz`` slot with the
+  replaced lists counted as ``zenoh_coalesced``) and (b) the MAVLink thread's send of a
   CAMERA_TRACKING_IMAGE_STATUS carrying the newest package (streamed at the 10 ms minimum
   interval, so up to 10 ms of it is the wait for the next slot).
 - ``publish_cost``: as fast as possible on the 12 Mev/s stream, whole-pipeline Mev/s with
@@ -46,7 +47,7 @@ from payload.publish.messages import Kind
 from payload.recording._event_codec import encoded_size
 from payload.recording.writer import McapRecorder
 from payload.records import Lighting, MotionLevel, RecordingInfo
-from payload.runner import Delivery, RunSummary
+from payload.runner import Delivery, RunSummary, freeze_heap
 from payload.sinks import Sinks
 from payload.sources.pacing import Pacer
 from payload.warmup import warm_up
@@ -179,6 +180,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
             sinks.mavlink.on_message = pr.on_mavlink
         summary = RunSummary(log_path=None, info=info)
         delivery = Delivery(pipe, sinks, rec, pacer, cfg.recorder.stats_period_s, summary)
+        freeze_heap()  # as payload run does once armed
         cpu0 = _thread_cpu_s()
         t0 = time.perf_counter()
         for b in pacer.pace(stream.batches):
@@ -212,6 +214,9 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
         if probe:
             with pr.lock:
                 row |= _pct(pr.zenoh_s, "zenoh") | _pct(pr.mavlink_s, "mavlink")
+            if sinks.zenoh is not None:  # lists replaced by newer ones (zenoh.lists_max_hz)
+                row["zenoh_coalesced"] = int(sinks.zenoh.stats.gauges.get(
+                    "coalesced_detections", 0))
         dropped: dict[str, int] = {}
         for s in sinks.snapshots() + ([rec.stats.snapshot()] if rec is not None else []):
             dropped |= {f"{s['stage']}.{k}": v for k, v in s["dropped"].items()

@@ -13,6 +13,7 @@ second signal interrupts at once (the log is still finalised).
 
 from __future__ import annotations
 
+import gc
 import itertools
 import signal
 import threading
@@ -164,6 +165,8 @@ class Delivery:
                     s.confirmed_tracks.add(tr.track_id)
                     if tr.geo is not None:
                         s.geolocated_tracks.add(tr.track_id)
+            # sinks first (zenoh and MAVLink hand-offs are the latency path), then the log
+            self.sinks.on_package(pkg, r.detections, r.tracks, pkg.telemetry)
             rec = self.recorder
             if rec is not None:
                 rec.write_batch(pkg)
@@ -172,7 +175,6 @@ class Delivery:
                 failure = rec.poll_failure()
                 if failure is not None:
                     self.sinks.on_recorder_failure(pkg.t_end_us, failure)
-            self.sinks.on_package(pkg, r.detections, r.tracks, pkg.telemetry)
             now = time.monotonic()
             assert self._next_stats_us is not None
             if pkg.t_end_us >= self._next_stats_us or now >= self._next_stats_wall:
@@ -267,6 +269,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             return summary
         sinks = Sinks(cfg, sensor, info, recorder, config_to_json(cfg), echo)
         sinks.start()
+        freeze_heap()
         echo(f"armed (kernels warmed in {summary.warmup_s:.2f} s)")
         pacer = Pacer(cfg.source.pacing, cfg.source.speed)
         delivery = Delivery(pipeline, sinks, recorder, pacer, cfg.recorder.stats_period_s,
@@ -311,6 +314,15 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
     return summary
 
 
+def freeze_heap() -> None:
+    """Move every object alive now (modules, compiled kernels, the pipeline's state: ~150 k
+    objects after warm-up) out of the garbage collector's reach: a full collection over them
+    paused the loop for ~80-100 ms (measured), a package latency spike every few seconds;
+    after the freeze it scans only what the run itself creates."""
+    gc.collect()
+    gc.freeze()
+
+
 def _recorder_status(recorder: McapRecorder) -> dict[str, Any]:
     snap = recorder.stats.snapshot()
     size = sum(p.stat().st_size for p in (recorder.paths or [recorder.path]) if p.exists())
@@ -330,4 +342,4 @@ def config_toml(cfg: PayloadConfig) -> str:
     return config_to_toml(cfg)
 
 
-__all__ = ["Delivery", "RecorderError", "RunSummary", "default_log_path", "run"]
+__all__ = ["Delivery", "RecorderError", "RunSummary", "default_log_path", "freeze_heap", "run"]

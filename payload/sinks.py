@@ -124,6 +124,13 @@ class Sinks:
         self._last_t_us = t_us
         with self.stats.timed() as io:
             io[:] = [len(package), len(package)]
+            # the links first: their hand-off is what the event-to-publish latency waits on
+            if self.zenoh is not None:
+                self._guard("zenoh", lambda: self.zenoh.publish_detections(t_us, detections))
+                if tracks:
+                    self._guard("zenoh", lambda: self.zenoh.publish_tracks(t_us, tracks))
+            if self.mavlink is not None:
+                self._guard("mavlink", lambda: self.mavlink.update(list(tracks), t_us))
             rec = self.recorder
             if rec is not None:
                 def log() -> None:
@@ -147,12 +154,6 @@ class Sinks:
                 truth = tuple(package.truth[-1:])
                 for frame in self.frames.process(package, tracks):
                     self._frame_out(frame, detections, tracks, truth)
-            if self.zenoh is not None:
-                self._guard("zenoh", lambda: self.zenoh.publish_detections(t_us, detections))
-                if tracks:
-                    self._guard("zenoh", lambda: self.zenoh.publish_tracks(t_us, tracks))
-            if self.mavlink is not None:
-                self._guard("mavlink", lambda: self.mavlink.update(list(tracks), t_us))
             self._emit(self.rules.on_tracks(t_us, tracks))
 
     def on_link_telemetry(self, samples: Sequence[TelemetrySample]) -> None:

@@ -13,8 +13,11 @@ The run loop learns of a failure by polling: ``recorder.failed`` (bool) and
 ``recorder.error`` (text) at any time, or ``recorder.poll_failure()`` once per package, which
 returns the error text exactly once so the loop raises one PAYLOAD_DEGRADED alert.
 
-The writer thread closes the chunk being built at least every ``flush_period_s`` (wall time,
-also when no item arrives), so a ``kill -9`` loses at most that much plus the queue. With
+The writer thread takes everything queued at once, then sleeps ``drain_period_s`` (20 ms)
+before looking again: a put then finds no waiting thread to wake (a hand-off and a GIL switch
+per record cost the loop more than the record), and one flush serves the whole drain. It
+closes the chunk being built at least every ``flush_period_s`` (wall time, also when no item
+arrives), so a ``kill -9`` loses at most that much plus the queue. With
 ``rotate_bytes`` / ``rotate_s`` it finishes the current file and continues in
 ``<stem>_001.mcap``, ``<stem>_002.mcap`` ... (``paths`` lists them), each a complete log.
 """

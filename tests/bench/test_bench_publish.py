@@ -17,11 +17,12 @@ def test_probe_hears_every_package_in_real_time(tmp_path: Path) -> None:
     stream = Stream("square", sensor, synthetic_scene(sensor, duration_us=600_000))
     row = _run(stream, _config(True, True, Pacing.REALTIME), tmp_path, probe=True)
     assert row["package_n"] > 20
-    # Every package's detection list is heard, or counted as dropped by the publisher's
-    # bounded queue (a starved machine may drop some; nothing may vanish uncounted).
+    # Every package's detection list is heard, replaced by a newer one within the
+    # zenoh.lists_max_hz slot (counted), or counted as dropped by the publisher's bounded
+    # queue (a starved machine may drop some; nothing may vanish uncounted).
     dropped = row["dropped"] if isinstance(row["dropped"], dict) else {}
     queue_drops = sum(v for k, v in dropped.items() if k.endswith("queue_full_detections"))
-    assert row["zenoh_n"] + queue_drops == row["package_n"], row
+    assert row["zenoh_n"] + row["zenoh_coalesced"] + queue_drops == row["package_n"], row
     assert 0 < row["zenoh_p50_ms"] < 1000 and row["zenoh_p99_ms"] >= row["zenoh_p50_ms"]
     # image status every 10 ms over 0.6 s, one timed send per new package at most
     assert 10 <= row["mavlink_n"] <= row["package_n"], row
