@@ -10,7 +10,8 @@ vanish within tens of ms. Per package (never per event) this stage:
    (connected components): one object, one box, an event-weighted centroid;
 2. drops groups larger than ``max_size_m`` on the ground (``max_size_m * focal_px /
    altitude_m`` px: sweeping light pools, flicker regions) and notes the live corner tracks
-   (ids) inside each group's box;
+   (ids) inside each group's box; the support bar is ``min_corner_tracks`` in image space
+   and ``min_corner_tracks_ground`` while the ground check (6) runs;
 3. **associates** groups with the objects of earlier packages (box overlap, dilated by
    ``assoc_margin_px``, against each object's constant-velocity predicted box), opening new
    objects for the rest and forgetting objects without a *supported* sighting for
@@ -269,6 +270,10 @@ class DetectionGate:
         taken: set[int] = set()
         out: list[Detection] = []
         unconfirmed = few = static = 0
+        # With the ground check running, what stays in place is rejected there; in image space
+        # corner support is the defence against vibration and flicker blobs.
+        on_ground = self.ground is not None and self.ground.active
+        min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us)
@@ -287,7 +292,7 @@ class DetectionGate:
             n_tracks, n_events = self._update(o, g, t_end_us)
             self._update_ground(o, d, t_end_us)
             o.last = d
-            if n_tracks >= cfg.min_corner_tracks and n_events >= cfg.min_support_events:
+            if n_tracks >= min_tracks and n_events >= cfg.min_support_events:
                 o.t_supported_us = t_end_us
                 o.supported_hits += 1
                 o.t_alive_us = d.t_us

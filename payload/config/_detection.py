@@ -191,8 +191,18 @@ class DetectionGateConfig:
                                 doc="cluster boxes closer than this are one object: the 20 px "
                                     "join radius splits a 70 px car along its contour")
     min_corner_tracks: int = param(3, lo=0, hi=1_000,
-                                   doc="an object's contour holds several corners (median 6 on "
-                                       "simulated intruders), a noise blob or leaf edge 1-2")
+                                   doc="in image space (no camera model or telemetry), corner "
+                                       "support is the gate's defence against vibration and "
+                                       "flicker blobs: an object's contour holds several "
+                                       "corners (median 6 on simulated intruders), a noise blob "
+                                       "or leaf edge 1-2")
+    min_corner_tracks_ground: int = param(0, lo=0, hi=1_000,
+                                          doc="the same while the ground-motion check runs, "
+                                              "which rejects what stays in place on the ground: "
+                                              "a 7-16 px person (night, long range) carries 1 "
+                                              "corner track, so 3 lost most of them (10 s "
+                                              "hover: night R 0.18 -> 0.33, docs/detection.md); "
+                                              "the clusterer's own >= 1 track still holds")
     corner_margin_px: float = param(5.0, lo=0.0, hi=200.0,
                                     doc="corner tracks count if inside the box dilated by this")
     corner_max_age_us: int = param(100_000, lo=1_000, hi=10_000_000,
@@ -243,18 +253,20 @@ class DetectionGateConfig:
                                       "in this last window: a 0.8 m/s walker covers 0.4 m, a "
                                       "swaying crown or shadow returns to its place (25-40 cm "
                                       "sway periods are 1-3 s, so half a period nets little)")
-    min_ground_travel_m: float = param(0.25, lo=0.0, hi=100.0,
+    min_ground_travel_m: float = param(0.4, lo=0.0, hi=100.0,
                                        doc="net ground travel (LSQ velocity x span) over "
                                            "ground_window_us before an object is reported: a "
-                                           "walker at 0.8 m/s passes after ~0.3 s, a car at 3 "
-                                           "m/s in 0.1 s; vegetation and shadows oscillate by "
-                                           "cm-dm about a fixed point")
-    min_travel_snr: float = param(4.0, lo=0.0, hi=100.0,
+                                           "walker at 0.8 m/s passes after ~0.5 s, a car at 3 "
+                                           "m/s in 0.15 s; vegetation and shadows oscillate by "
+                                           "cm-dm about a fixed point (0.4 with 6 sigma, once "
+                                           "corner support is off: docs/detection.md)")
+    min_travel_snr: float = param(6.0, lo=0.0, hi=100.0,
                                   doc="net ground travel must also exceed this many standard "
                                       "errors (from the sightings' scatter about the fitted "
                                       "line; 0 = off): a walker follows its line, a vegetation "
                                       "group's centroid jumps by dm as its clusters split and "
-                                      "merge (4 s hover: 4 best F1, 8 costs day recall)")
+                                      "merge (10 s hover without corner support: 4 -> 6 keeps "
+                                      "day precision 0.47 -> 0.58)")
     ground_latch: bool = param(False,
                                doc="once an object passed the ground check it stays reported "
                                    "(an intruder that pauses or whose sightings thin out); "

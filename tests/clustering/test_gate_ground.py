@@ -120,3 +120,18 @@ def test_without_telemetry_the_gate_stays_in_image_space() -> None:
     off = DetectionGate(dataclasses.replace(CFG, ground_validation=False), SENSOR,
                         GroundFrame(GEO, telemetry(100_000, 1.0)))
     assert off.ground is None and len(off.process([d], None, 10_000)) == 1
+
+
+def test_corner_support_bar_is_the_ground_one_while_the_ground_check_runs() -> None:
+    # GIVEN a walker whose groups carry one corner track (a 7-16 px person), and a gate that
+    # asks for 3 tracks in image space but none while the ground check runs
+    cfg = dataclasses.replace(CFG, min_corner_tracks=3, min_corner_tracks_ground=0)
+    hist = telemetry(1_000_000, drift_east_mps=0.0)
+    path = [(1.5 * 0.01 * k, 0.0) for k in range(100)]  # 1.5 m/s east
+    # THEN with telemetry it is reported once it has travelled (as with no corner bar) ...
+    on_ground = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
+    assert 80 <= run(on_ground, hist, path)[0] <= 85
+    # ... and without any telemetry (image space) the 3-track bar rejects every sighting
+    image = DetectionGate(cfg, SENSOR, GroundFrame(GEO, TelemetryHistory()))
+    assert run(image, hist, path)[0] == 0
+    assert image.stats.dropped["gate_few_corner_tracks"] == 100
