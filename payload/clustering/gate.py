@@ -31,7 +31,11 @@ vanish within tens of ms. Per package (never per event) this stage:
    ground travel over ``ground_window_us`` (LSQ velocity x span) reaches
    ``min_ground_travel_m`` and ``min_travel_snr`` standard errors (scatter about the line).
    Hover drift and vibration cancel; vegetation and shadows sway about a fixed ground point.
-   Without camera model or telemetry (real files) the gate stays in image space;
+   Without camera model or telemetry (real files) the gate stays in image space. With
+   ``clutter_min_deaths`` > 0, a ground clutter map also holds back objects born in a cell
+   where static objects keep dying (swaying crowns respawn groups in place; a walker crosses
+   a cell once) until they are ``clutter_escape_m`` from their birth point
+   (``gate_ground_clutter``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
@@ -99,6 +103,10 @@ class _Object:
     """the ground check passed once (kept with ``ground_latch``)."""
     ground_travel_se_m: float = 0.0
     """standard error (m) of ground_travel_m, from the scatter about the fitted line."""
+    birth_m: tuple[float, float] | None = None
+    """ground point (east, north m) of the first sighting with a pose."""
+    last_m: tuple[float, float] | None = None
+    """ground point of the latest sighting."""
 
     def predicted_box(self, t_us: int) -> tuple[float, float, float, float]:
         dt = t_us - self.t_last_us
@@ -154,6 +162,8 @@ class DetectionGate:
         self.stats = StageStats(self.name)
         self._objects: list[_Object] = []
         self._next_id = 0
+        self._clutter: dict[tuple[int, int], deque[int]] = {}
+        self._clutter_rejects = 0
         # ground size -> px for a nadir camera at the mission altitude
         self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
 
@@ -248,6 +258,9 @@ class DetectionGate:
         p = self.ground.point(d.t_us, d.centroid_px[0], d.centroid_px[1])
         if p is not None:
             o.ground.append((d.t_us, p[0], p[1]))
+            o.last_m = p
+            if o.birth_m is None:
+                o.birth_m = p
         while o.ground and o.ground[0][0] < t_end_us - self.cfg.ground_window_us:
             o.ground.popleft()
         o.ground_travel_m, o.ground_travel_se_m = ground_travel_m(o.ground)
@@ -260,13 +273,53 @@ class DetectionGate:
             return True
         o.ground_passed = (o.ground_travel_m >= self.cfg.min_ground_travel_m
                            and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
+        if o.ground_passed and self._in_clutter(o):
+            self._clutter_rejects += 1
+            return False
         return o.ground_passed
+
+    # -- ground clutter map: where objects keep appearing and dying in place ----------------
+    def _cell(self, p: tuple[float, float]) -> tuple[int, int]:
+        c = self.cfg.clutter_cell_m
+        return (int(np.floor(p[0] / c)), int(np.floor(p[1] / c)))
+
+    def _clutter_count(self, p: tuple[float, float], now_us: int) -> int:
+        ix, iy = self._cell(p)
+        horizon = now_us - self.cfg.clutter_memory_us
+        n = 0
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                q = self._clutter.get((ix + dx, iy + dy))
+                if q:
+                    while q and q[0] < horizon:
+                        q.popleft()
+                    n += len(q)
+        return n
+
+    def _in_clutter(self, o: _Object) -> bool:
+        """Born where static objects keep dying, and not (yet) escaped from there."""
+        if self.cfg.clutter_min_deaths <= 0 or o.birth_m is None or o.last_m is None:
+            return False
+        if self._clutter_count(o.birth_m, o.t_last_us) < self.cfg.clutter_min_deaths:
+            return False
+        esc = float(np.hypot(o.last_m[0] - o.birth_m[0], o.last_m[1] - o.birth_m[1]))
+        return esc < self.cfg.clutter_escape_m
+
+    def _note_death(self, o: _Object, t_us: int) -> None:
+        if o.ground_passed or o.birth_m is None or self.cfg.clutter_min_deaths <= 0:
+            return
+        self._clutter.setdefault(self._cell(o.birth_m), deque()).append(t_us)
 
     def _persist(self, groups: list[_Group], t_end_us: int) -> list[Detection]:
         cfg = self.cfg
         keep_confirmed_us = max(cfg.object_timeout_us, cfg.hold_us)
-        objs = [o for o in self._objects if t_end_us - o.t_alive_us
-                <= (keep_confirmed_us if o.confirmed else cfg.object_timeout_us)]
+        objs = []
+        for o in self._objects:
+            if t_end_us - o.t_alive_us <= (keep_confirmed_us if o.confirmed
+                                            else cfg.object_timeout_us):
+                objs.append(o)
+            else:
+                self._note_death(o, t_end_us)
         taken: set[int] = set()
         out: list[Detection] = []
         unconfirmed = few = static = 0
@@ -335,5 +388,7 @@ class DetectionGate:
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
         self.stats.drop("gate_static_ground", static)
+        self.stats.drop("gate_ground_clutter", self._clutter_rejects)
+        self._clutter_rejects = 0
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

@@ -267,6 +267,20 @@ class DetectionGateConfig:
                                       "group's centroid jumps by dm as its clusters split and "
                                       "merge (10 s hover without corner support: 4 -> 6 keeps "
                                       "day precision 0.47 -> 0.58)")
+    clutter_min_deaths: int = param(0, lo=0, hi=10_000,
+                                    doc="ground clutter map: objects that died without ever "
+                                        "moving on the ground mark their ground cell; an "
+                                        "object born where this many died (3x3 cells, "
+                                        "clutter_memory_us) is not reported until it escapes "
+                                        "(0 = off)")
+    clutter_cell_m: float = param(1.0, lo=0.1, hi=100.0,
+                                  doc="clutter map cell: a person's stride; a crown spans 3-8")
+    clutter_memory_us: int = param(5_000_000, lo=100_000, hi=600_000_000,
+                                   doc="how long a static death marks its cell")
+    clutter_escape_m: float = param(2.0, lo=0.0, hi=100.0,
+                                    doc="ground distance from its birth point after which an "
+                                        "object born in clutter is reported: a crown sways "
+                                        "by dm, its groups wander within its 3-8 m")
     ground_latch: bool = param(False,
                                doc="once an object passed the ground check it stays reported "
                                    "(an intruder that pauses or whose sightings thin out); "

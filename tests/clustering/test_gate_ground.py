@@ -135,3 +135,37 @@ def test_corner_support_bar_is_the_ground_one_while_the_ground_check_runs() -> N
     image = DetectionGate(cfg, SENSOR, GroundFrame(GEO, TelemetryHistory()))
     assert run(image, hist, path)[0] == 0
     assert image.stats.dropped["gate_few_corner_tracks"] == 100
+
+
+def test_ground_clutter_map_holds_back_objects_born_where_static_ones_died() -> None:
+    # GIVEN a gate with the clutter map on, and two short-lived static blobs at (3, 2) m
+    # (vegetation: each lives 100 ms, never moves on the ground, then dies)
+    cfg = dataclasses.replace(CFG, clutter_min_deaths=2, clutter_memory_us=10_000_000,
+                              clutter_escape_m=3.0, object_timeout_us=50_000)
+    hist = telemetry(4_000_000, drift_east_mps=0.0)
+    gate = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
+    t = 0
+
+    def feed(path: list[tuple[float, float]]) -> int:
+        nonlocal t
+        n = 0
+        for e, nn in path:
+            u, v = pixel_of(hist, t + 5_000, e, nn)
+            d = Detection(t + 5_000, (u - 4, v - 5, u + 4, v + 5), (u, v), 50, 3, 0.5, 1)
+            n += len(gate.process([d], CornerTracks.of([u], [v], [t + 5_000]), t + 10_000))
+            t += 10_000
+        return n
+
+    for _ in range(2):
+        assert feed([(3.0, 2.0)] * 10) == 0
+        t += 200_000  # silence: the blob times out and marks its cell
+    # WHEN a walker-like object starts there (1.5 m/s east, it passes the travel check early)
+    walk = [(3.0 + 0.015 * k, 2.0) for k in range(300)]
+    reported = feed(walk)
+    # THEN it is held back until it is 3 m from where it was born (2 s at 1.5 m/s), then
+    # reported; the same walk far from the clutter is reported after ~0.3 s
+    assert gate.stats.dropped["gate_ground_clutter"] > 150
+    assert 80 <= reported <= 105
+    fresh = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
+    t_fresh = run(fresh, hist, [(-5.0 + 0.015 * k, -3.0) for k in range(100)])[0]
+    assert 80 <= t_fresh <= 85
