@@ -23,9 +23,16 @@ Python reference reproduces them exactly.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from payload._numba import njit
+
+# Helpers called per event are inlined into the caller at numba IR level: a call that is not
+# inlined increfs and decrefs every array argument (atomic ops, ~20 cycles each), which was
+# ~1/3 of the kernel's time (measured with perf: NRT_incref/decref at the top). Inlined,
+# numba's refcount pruning removes them. Same code, same results; still callable from Python.
+_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 # cl_i columns
 I_N = 0  # member events currently in the window
@@ -61,7 +68,7 @@ _S27 = np.uint64(27)
 _S31 = np.uint64(31)
 
 
-@njit
+@_inline
 def draw_index(seq: int, uid: int, k: int, n: int) -> int:
     """Deterministic pseudo-random integer in ``[0, n)`` from (seq, uid, k) (splitmix64)."""
     z = np.uint64(seq) * _M1 + np.uint64(uid) * _M2 + np.uint64(k) + np.uint64(1)
@@ -94,7 +101,7 @@ def init_state(cl_i, samp_meta, act, free, pool_meta, ring_meta, counters):
         counters[k] = 0
 
 
-@njit
+@_inline
 def _release(c, cl_i, act, free, pool_meta):
     pos = cl_i[c, I_ACT_POS]
     last = pool_meta[0] - 1
@@ -109,7 +116,7 @@ def _release(c, cl_i, act, free, pool_meta):
     pool_meta[1] += 1
 
 
-@njit
+@_inline
 def _relabel(c, new, cl_i, ring_lab, ring_link):
     i = cl_i[c, I_HEAD]
     while i >= 0:
@@ -117,7 +124,7 @@ def _relabel(c, new, cl_i, ring_lab, ring_link):
         i = ring_link[i, 1]
 
 
-@njit
+@_inline
 def _append(c, e, cl_i, ring_link):
     tail = cl_i[c, I_TAIL]
     ring_link[e, 0] = tail
@@ -129,7 +136,7 @@ def _append(c, e, cl_i, ring_link):
     cl_i[c, I_TAIL] = e
 
 
-@njit
+@_inline
 def _unlink(c, e, cl_i, ring_link):
     prv = ring_link[e, 0]
     nxt = ring_link[e, 1]
@@ -143,7 +150,7 @@ def _unlink(c, e, cl_i, ring_link):
         cl_i[c, I_TAIL] = prv
 
 
-@njit
+@_inline
 def _pop_oldest(ring_lab, ring_link, ring_meta, cl_i, act, free, pool_meta, counters):
     w = ring_lab.shape[0]
     i = ring_meta[0]
@@ -158,7 +165,7 @@ def _pop_oldest(ring_lab, ring_link, ring_meta, cl_i, act, free, pool_meta, coun
             counters[K_EXPIRED_EMPTY] += 1
 
 
-@njit
+@_inline
 def advance_time(t_now_us, span_us, timeout_us, ring_t, ring_lab, ring_link, ring_meta, cl_i,
                  act, free, pool_meta, counters):
     """Age events out of the window and expire silent clusters as of ``t_now_us``.
@@ -186,7 +193,7 @@ def advance_time(t_now_us, span_us, timeout_us, ring_t, ring_lab, ring_link, rin
     ring_meta[2] = t_min
 
 
-@njit
+@_inline
 def _sample_push(c, x, y, samp, samp_meta):
     m = samp.shape[1]
     h = samp_meta[c, 1]
@@ -197,7 +204,7 @@ def _sample_push(c, x, y, samp, samp_meta):
         samp_meta[c, 0] += 1
 
 
-@njit
+@_inline
 def _merge(a, b, cl_f, cl_i, samp, samp_meta, ring_lab, ring_link, act, free, pool_meta,
            counters):
     """Absorb cluster ``b`` into ``a`` (count-weighted centre, b's samples appended)."""
@@ -253,10 +260,32 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
         yi = y[i]
         seq = counters[K_SEQ]
         counters[K_SEQ] = seq + 1
-        advance_time(ti, span_us, timeout_us, ring_t, ring_lab, ring_link, ring_meta, cl_i, act,
-                     free, pool_meta, counters)
-        if ring_meta[1] == w:
-            _pop_oldest(ring_lab, ring_link, ring_meta, cl_i, act, free, pool_meta, counters)
+        # The hot path calls no helper that takes arrays (see the note at ``_inline``): the
+        # tests that make advance_time / _release act are done here, their bodies when rare.
+        if ((ring_meta[1] > 0 and ti - ring_t[ring_meta[0]] > span_us)
+                or ti - ring_meta[2] > timeout_us):
+            advance_time(ti, span_us, timeout_us, ring_t, ring_lab, ring_link, ring_meta, cl_i,
+                         act, free, pool_meta, counters)
+        if ring_meta[1] == w:  # _pop_oldest, written out
+            e = ring_meta[0]
+            lab = ring_lab[e]
+            ring_meta[0] = e + 1 if e + 1 < w else 0
+            ring_meta[1] -= 1
+            if lab >= 0:
+                prv = ring_link[e, 0]
+                nxt = ring_link[e, 1]
+                if prv >= 0:
+                    ring_link[prv, 1] = nxt
+                else:
+                    cl_i[lab, I_HEAD] = nxt
+                if nxt >= 0:
+                    ring_link[nxt, 0] = prv
+                else:
+                    cl_i[lab, I_TAIL] = prv
+                cl_i[lab, I_N] -= 1
+                if cl_i[lab, I_N] == 0:
+                    _release(lab, cl_i, act, free, pool_meta)
+                    counters[K_EXPIRED_EMPTY] += 1
         n_match = 0
         for j in range(pool_meta[0]):
             c = act[j]
@@ -330,7 +359,12 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
             cl_i[target, I_T_LAST] = ti
             cl_f[target, 0] = alpha * cl_f[target, 0] + (1.0 - alpha) * xi
             cl_f[target, 1] = alpha * cl_f[target, 1] + (1.0 - alpha) * yi
-            _sample_push(target, xi, yi, samp, samp_meta)
+            h = samp_meta[target, 1]  # _sample_push, written out
+            samp[target, h, 0] = xi
+            samp[target, h, 1] = yi
+            samp_meta[target, 1] = h + 1 if h + 1 < m else 0
+            if samp_meta[target, 0] < m:
+                samp_meta[target, 0] += 1
             cl_i[target, I_BX0] = min(cl_i[target, I_BX0], xi)
             cl_i[target, I_BY0] = min(cl_i[target, I_BY0], yi)
             cl_i[target, I_BX1] = max(cl_i[target, I_BX1], xi)
@@ -346,8 +380,15 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
         ring_x[head] = xi
         ring_y[head] = yi
         ring_lab[head] = target
-        if target >= 0:
-            _append(target, head, cl_i, ring_link)
+        if target >= 0:  # _append, written out
+            tail = cl_i[target, I_TAIL]
+            ring_link[head, 0] = tail
+            ring_link[head, 1] = -1
+            if tail >= 0:
+                ring_link[tail, 1] = head
+            else:
+                cl_i[target, I_HEAD] = head
+            cl_i[target, I_TAIL] = head
         ring_meta[1] += 1
 
 
