@@ -58,7 +58,9 @@ def test_mavproxy_gets_alert_and_tracks_from_payload_run_and_selects_a_track(
     pl_lines: list[str] = []
     try:
         assert wait_line(mp_out, r"Loaded module uaspayload", 20, seen), seen[-10:]
-        pl, pl_out = start_payload_run("mp", 40.0, log, zenoh_port=free_port(),
+        # 60 s of flight: on a loaded machine the steps below can take tens of seconds, and
+        # once the flight is over no track is left to select
+        pl, pl_out = start_payload_run("mp", 60.0, log, zenoh_port=free_port(),
                                        mavlink_port=mport)
         assert wait_armed(pl_out, pl_lines), pl_lines[-20:]
         # THEN the payload's own intruder alert is shown whole by the module
