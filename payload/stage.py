@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import time
 from collections import Counter
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any, Protocol, TypeVar, runtime_checkable
 
@@ -42,15 +40,9 @@ class StageStats:
         if n:
             self.dropped[reason] += n
 
-    @contextmanager
-    def timed(self) -> Iterator[list[int]]:
+    def timed(self) -> _Timed:
         """``with stats.timed() as io: ...; io[:] = [n_in, n_out]`` records one batch."""
-        io = [0, 0]
-        t0 = time.perf_counter_ns()
-        try:
-            yield io
-        finally:
-            self.add(io[0], io[1], time.perf_counter_ns() - t0)
+        return _Timed(self)
 
     @property
     def ns_per_event(self) -> float:
@@ -67,6 +59,26 @@ class StageStats:
             "dropped": dict(self.dropped),
             "gauges": dict(self.gauges),
         }
+
+
+class _Timed:
+    """The context manager of :meth:`StageStats.timed`: a plain class, not a generator
+    (``contextlib.contextmanager`` costs ~2 µs per use; every stage enters one per package)."""
+
+    __slots__ = ("_io", "_stats", "_t0")
+
+    def __init__(self, stats: StageStats) -> None:
+        self._stats = stats
+        self._io = [0, 0]
+        self._t0 = 0
+
+    def __enter__(self) -> list[int]:
+        self._t0 = time.perf_counter_ns()
+        return self._io
+
+    def __exit__(self, *exc: object) -> None:
+        io = self._io
+        self._stats.add(io[0], io[1], time.perf_counter_ns() - self._t0)
 
 
 @runtime_checkable

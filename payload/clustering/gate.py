@@ -196,14 +196,32 @@ class DetectionGate:
         tx, ty, tid = tr.x_px[live], tr.y_px[live], ids[live]
         out: list[_Group] = []
         large = 0
-        for g in np.unique(lab):
+        mg = cfg.corner_margin_px
+        for g in np.unique(lab).tolist():
             sel = np.flatnonzero(lab == g)
+            if len(sel) == 1:
+                # a lone detection (most groups): Python floats, the same IEEE operations
+                # as the numpy path below on one element (a one-element sum is the element)
+                d = dets[int(sel[0])]
+                bx0, by0, bx1, by1 = d.box_px
+                if self._max_size_px > 0 and max(bx1 - bx0, by1 - by0) > self._max_size_px:
+                    large += 1
+                    continue
+                inside = (tx >= bx0 - mg) & (tx < bx1 + mg) & (ty >= by0 - mg) & (ty < by1 + mg)
+                tot1 = float(d.n_events)
+                cx, cy = d.centroid_px
+                out.append(_Group(Detection(
+                    t_us=d.t_us, box_px=(float(bx0), float(by0), float(bx1), float(by1)),
+                    centroid_px=((float(cx) * tot1 / tot1, float(cy) * tot1 / tot1) if tot1
+                                 else (float(cx), float(cy))),
+                    n_events=int(tot1), n_corner_tracks=int(np.count_nonzero(inside)),
+                    score=d.score, cluster_id=d.cluster_id), tid[inside]))
+                continue
             x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
             x1, y1 = boxes[sel, 2].max(), boxes[sel, 3].max()
             if self._max_size_px > 0 and max(x1 - x0, y1 - y0) > self._max_size_px:
                 large += 1
                 continue
-            mg = cfg.corner_margin_px
             inside = (tx >= x0 - mg) & (tx < x1 + mg) & (ty >= y0 - mg) & (ty < y1 + mg)
             w = n_ev[sel]
             tot = float(w.sum())

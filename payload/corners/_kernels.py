@@ -8,11 +8,16 @@ Arc*, Alzugaray & Chli RA-L 2018) check for check, on int64 µs timestamps. ``sa
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from payload._numba import njit
 
 BORDER_PX = 4  # the radius-4 circle must fit inside the sensor
+
+# Helpers called per event are inlined into the caller at numba IR level: a call that is not
+# inlined increfs and decrefs every array argument (atomic ops), as in the clustering kernel.
+_inline = numba.njit(cache=True, nogil=True, inline="always")
 
 
 @njit
@@ -24,13 +29,13 @@ def _offsets(circle: np.ndarray, width: int) -> np.ndarray:
     return off
 
 
-@njit
+@_inline
 def _gather(flat: np.ndarray, base: int, off: np.ndarray, v: np.ndarray) -> None:
     for k in range(off.shape[0]):
         v[k] = flat[base + off[k]]
 
 
-@njit
+@_inline
 def _fast_arc(v: np.ndarray, min_arc: int, max_arc: int) -> bool:
     """eFAST on the circle's values ``v``: some contiguous arc of min_arc..max_arc elements
     all strictly newer than every element outside it (what the reference's arc loop tests;
@@ -106,7 +111,7 @@ def efast(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, sae: np.nd
     return n_corner
 
 
-@njit
+@_inline
 def _arc_star(v: np.ndarray, min_arc: int, max_arc: int, majority: bool) -> bool:
     """Arc* on the circle's values ``v``: grow the newest arc greedily from the newest
     element towards the newer side (arc_star_detector.cc, check for check)."""

@@ -37,6 +37,15 @@ def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
     cap = tid.shape[1]
     r2 = radius_px * radius_px
     n_kept = 0
+    # per call, not per event: no slot at or above hi[s] holds a live track (a new track
+    # takes the lowest free slot, so hi[s] grows by one at most), and near holds the slots
+    # within range of the current corner
+    hi = np.zeros(csae.shape[0], np.int64)
+    for s in range(csae.shape[0]):
+        for k in range(cap):
+            if alive[s, k]:
+                hi[s] = k + 1
+    near = np.empty(cap, np.int64)
     for i in range(t.shape[0]):
         s = p[i] if split_polarity else 0
         ti, xi, yi = t[i], x[i], y[i]
@@ -59,26 +68,36 @@ def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
             continue
         kept[i] = True
         n_kept += 1
+        # One pass over the used slots (below hi[s]) instead of the reference's three (find
+        # the oldest track in range, delete the others in range, delete the stale ones): a
+        # track out of range is only subject to the stale test, whose outcome this corner
+        # does not change; the ones in range are collected and settled after the pass.
         best = -1
-        for k in range(cap):
-            if alive[s, k]:
-                dx = tx[s, k] - xi
-                dy = ty[s, k] - yi
-                if dx * dx + dy * dy <= r2 and (best < 0 or tid[s, k] < tid[s, best]):
+        free = -1
+        n_near = 0
+        for k in range(hi[s]):
+            if not alive[s, k]:
+                if free < 0:
+                    free = k  # lowest free slot, before this corner's deletions
+                continue
+            dx = tx[s, k] - xi
+            dy = ty[s, k] - yi
+            if dx * dx + dy * dy <= r2:
+                near[n_near] = k
+                n_near += 1
+                if best < 0 or tid[s, k] < tid[s, best]:
                     best = k
+            elif tt[s, k] <= oldest:
+                alive[s, k] = False
         if best >= 0:
-            for k in range(cap):
-                if alive[s, k] and k != best:
-                    dx = tx[s, k] - xi
-                    dy = ty[s, k] - yi
-                    if dx * dx + dy * dy <= r2:
-                        alive[s, k] = False
+            for j in range(n_near):
+                if near[j] != best:
+                    alive[s, near[j]] = False
             tn[s, best] += 1
         else:
-            for k in range(cap):
-                if not alive[s, k]:
-                    best = k
-                    break
+            best = free if free >= 0 else hi[s]
+            if best >= hi[s]:
+                hi[s] = best + 1
             tid[s, best] = next_id[0]
             next_id[0] += 1
             tn[s, best] = 1
@@ -86,7 +105,6 @@ def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
         tx[s, best] = xi
         ty[s, best] = yi
         tt[s, best] = ti
-        for k in range(cap):
-            if alive[s, k] and tt[s, k] <= oldest:
-                alive[s, k] = False
+        if ti <= oldest:  # all buffered corners at this very time: the reference deletes it
+            alive[s, best] = False
     return n_kept

@@ -19,6 +19,7 @@ Pure helpers (:func:`predict`, :func:`update`) and a factory that makes a filter
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -66,10 +67,12 @@ class NoiseModel:
 
     def measurement_noise(self, det: Detection) -> F64:
         """``R`` (px^2) of one detection."""
-        inflate = 1.0 / np.sqrt(max(det.score, _SCORE_FLOOR))
+        # math.sqrt and a literal 2x2: the same IEEE values as np.sqrt / np.diag, without
+        # numpy's per-call overhead (this runs per detection and per match every package)
+        inflate = 1.0 / math.sqrt(max(det.score, _SCORE_FLOOR))
         sx = (self.r_floor_px + self.r_box_fraction * det.width_px) * inflate
         sy = (self.r_floor_px + self.r_box_fraction * det.height_px) * inflate
-        return np.diag([sx * sx, sy * sy])
+        return np.array([[sx * sx, 0.0], [0.0, sy * sy]])
 
 
 def predict(x: F64, P: F64, dt_s: float, q_px_s2: float) -> tuple[F64, F64]:
@@ -125,8 +128,22 @@ class KalmanFilterFactory:
             self._dt_s = dt_s
             self._F = transition(dt_s)
             self._Q = process_noise(dt_s, self.noise.q_px_s2)
-        kf.predict(F=self._F, Q=self._Q)
+        # filterpy's ``predict(F=, Q=)`` step for step (alpha = 1, no control input), without
+        # its prior copies, which nothing reads: a few µs per track and package
+        F = self._F
+        kf.x = np.dot(F, kf.x)
+        kf.P = np.dot(np.dot(F, kf.P), F.T) + self._Q
 
     def update(self, kf: KalmanFilter, det: Detection) -> None:
-        kf.update(np.array(det.centroid_px, dtype=np.float64),
-                  R=self.noise.measurement_noise(det))
+        """filterpy's ``update(z, R=)`` step for step (Joseph form), without the copies of
+        z, x and P it keeps for inspection; the filter's ``y``, ``S``, ``K`` are kept."""
+        R = self.noise.measurement_noise(det)
+        Hk = kf.H
+        kf.y = np.array(det.centroid_px, dtype=np.float64) - np.dot(Hk, kf.x)
+        PHT = np.dot(kf.P, Hk.T)
+        kf.S = np.dot(Hk, PHT) + R
+        kf.SI = np.linalg.inv(kf.S)
+        kf.K = np.dot(PHT, kf.SI)
+        kf.x = kf.x + np.dot(kf.K, kf.y)
+        I_KH = kf._I - np.dot(kf.K, Hk)
+        kf.P = np.dot(np.dot(I_KH, kf.P), I_KH.T) + np.dot(np.dot(kf.K, R), kf.K.T)

@@ -52,16 +52,15 @@ class _TrackState:
     misses: int = 0
 
     def snapshot(self, status: TrackStatus | None = None) -> Track:
-        x = self.kf.x
+        x0, x1, x2, x3 = self.kf.x.tolist()  # Python floats: the values float(x[i]) gives
         w, h = self.size_px
         cov = tuple(map(tuple, self.kf.P.tolist()))
         return Track(
             track_id=self.track_id,
             t_us=self.t_us,
-            state=(float(x[0]), float(x[1]), float(x[2]), float(x[3])),
+            state=(x0, x1, x2, x3),
             covariance=cov,  # type: ignore[arg-type]
-            box_px=(float(x[0] - w / 2), float(x[1] - h / 2), float(x[0] + w / 2),
-                    float(x[1] + h / 2)),
+            box_px=(x0 - w / 2, x1 - h / 2, x0 + w / 2, x1 + h / 2),
             status=self.status if status is None else status,
             hits=self.hits,
             age_us=self.t_us - self.born_us,
@@ -210,12 +209,13 @@ class MultiTargetTracker:
     def _lifecycle(self, st: _TrackState, t_us: int) -> str | None:
         """Status change after the association; a drop reason when the track ends."""
         cfg = self.cfg
+        xs = st.kf.x.tolist()
         if self.sensor is not None:
-            x, y = float(st.kf.x[0]), float(st.kf.x[1])
+            x, y = xs[0], xs[1]
             m = cfg.exit_margin_px
             if not (-m <= x <= self.sensor.width_px + m and -m <= y <= self.sensor.height_px + m):
                 return "left_image"
-        if not all(math.isfinite(float(v)) for v in st.kf.x):
+        if not all(math.isfinite(v) for v in xs):
             return "diverged"
         if st.status is TrackStatus.TENTATIVE:
             return "tentative_expired" if st.updates >= cfg.confirm_window else None
