@@ -108,3 +108,43 @@ def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
         if ti <= oldest:  # all buffered corners at this very time: the reference deletes it
             alive[s, best] = False
     return n_kept
+
+
+@njit
+def expire_and_snapshot(tid: np.ndarray, tx: np.ndarray, ty: np.ndarray, tt: np.ndarray,
+                        tn: np.ndarray, alive: np.ndarray, split_polarity: bool,
+                        min_t_us: int, out: np.ndarray) -> tuple[int, int]:
+    """End-of-package step: expire live tracks last updated before ``min_t_us`` (µs), then
+    write the live ones into ``out`` (``TRACK_DTYPE``, capacity >= S * M) sorted by id.
+
+    One compiled call instead of ~15 small numpy operations per package. Returns
+    ``(n_live, n_expired)``; ``out[:n_live]`` is the track list.
+    """
+    n_slots, cap = tid.shape
+    n_expired = 0
+    n = 0
+    ids = np.empty(n_slots * cap, np.int64)
+    where = np.empty(n_slots * cap, np.int64)  # s * cap + k of each live track
+    for s in range(n_slots):
+        for k in range(cap):
+            if not alive[s, k]:
+                continue
+            if tt[s, k] < min_t_us:
+                alive[s, k] = False
+                n_expired += 1
+                continue
+            ids[n] = tid[s, k]
+            where[n] = s * cap + k
+            n += 1
+    order = np.argsort(ids[:n])  # ids are unique: any sort gives the one order
+    for j in range(n):
+        w = where[order[j]]
+        s = w // cap
+        k = w - s * cap
+        out[j].id = tid[s, k]
+        out[j].x = tx[s, k]
+        out[j].y = ty[s, k]
+        out[j].t_last_us = tt[s, k]
+        out[j].n_updates = tn[s, k]
+        out[j].polarity = s if split_polarity else 0
+    return n, n_expired

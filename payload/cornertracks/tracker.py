@@ -57,6 +57,7 @@ class CornerTracker:
         self._next_id = np.ones(1, np.int64)
         self._kept = np.empty(0, np.bool_)
         self._snapshot = np.empty(0, TRACK_DTYPE)
+        self._snap_buf = np.empty(slots * cap, TRACK_DTYPE)
 
     def process(self, corners: EventBatch) -> np.ndarray:
         with self.stats.timed() as io:
@@ -73,12 +74,15 @@ class CornerTracker:
                     self._tid, self._tx, self._ty, self._tt, self._tn, self._alive,
                     self._next_id, self.cfg.min_neighbours, self.cfg.window_px // 2,
                     self._kept[:n])
-            stale = self._alive & (self._tt < corners.t_end_us - self.cfg.max_age_us)
-            self._alive &= ~stale
-            self._snapshot = self._make_snapshot()
+            n_live, n_stale = _kernels.expire_and_snapshot(
+                self._tid, self._tx, self._ty, self._tt, self._tn, self._alive,
+                self.cfg.split_polarity, corners.t_end_us - self.cfg.max_age_us,
+                self._snap_buf)
+            # a copy: a consumer may keep the previous package's list
+            self._snapshot = self._snap_buf[:n_live].copy()
             io[:] = [n, n_kept]
         self.stats.drop("corner_noisy", n - n_kept)
-        self.stats.drop("track_expired", int(stale.sum()))
+        self.stats.drop("track_expired", n_stale)
         self.stats.gauges["corner_tracks"] = len(self._snapshot)
         return self._snapshot
 
@@ -89,14 +93,3 @@ class CornerTracker:
     def tracks_snapshot(self) -> np.ndarray:
         """The current track list (``TRACK_DTYPE``, sorted by id); see the class docstring."""
         return self._snapshot
-
-    def _make_snapshot(self) -> np.ndarray:
-        s_idx, k_idx = np.nonzero(self._alive)
-        out = np.empty(s_idx.size, TRACK_DTYPE)
-        out["id"] = self._tid[s_idx, k_idx]
-        out["x"] = self._tx[s_idx, k_idx]
-        out["y"] = self._ty[s_idx, k_idx]
-        out["t_last_us"] = self._tt[s_idx, k_idx]
-        out["n_updates"] = self._tn[s_idx, k_idx]
-        out["polarity"] = s_idx if self.cfg.split_polarity else 0
-        return out[np.argsort(out["id"], kind="stable")]

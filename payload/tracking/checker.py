@@ -136,12 +136,16 @@ class TrackingChecker:
         """Dilated boxes clipped to the sensor, ``(k, 4)`` float64 contiguous."""
         m = self.cfg.margin_px
         w, h = self.sensor.width_px, self.sensor.height_px
-        b = np.array([t.box_px for t in tracks], dtype=np.float64).reshape(-1, 4)
-        b[:, 0] = np.clip(b[:, 0] - m, 0.0, w)
-        b[:, 1] = np.clip(b[:, 1] - m, 0.0, h)
-        b[:, 2] = np.clip(b[:, 2] + m, 0.0, w)
-        b[:, 3] = np.clip(b[:, 3] + m, 0.0, h)
-        # a box pushed entirely off the sensor keeps zero area (and never expects events)
-        b[:, 2] = np.maximum(b[:, 2], b[:, 0])
-        b[:, 3] = np.maximum(b[:, 3], b[:, 1])
-        return np.ascontiguousarray(b)
+        rows = []
+        # plain floats for a handful of tracks: min(max(v, lo), hi) is np.clip's value
+        for t in tracks:
+            x0, y0, x1, y1 = t.box_px
+            x0 = min(max(x0 - m, 0.0), w)
+            y0 = min(max(y0 - m, 0.0), h)
+            x1 = min(max(x1 + m, 0.0), w)
+            y1 = min(max(y1 + m, 0.0), h)
+            # a box pushed entirely off the sensor keeps zero area (and never expects events);
+            # NaN propagates as np.maximum does
+            rows.append((x0, y0, x1 if x1 >= x0 or x1 != x1 else x0,
+                         y1 if y1 >= y0 or y1 != y1 else y0))
+        return np.array(rows, dtype=np.float64).reshape(-1, 4)
