@@ -56,6 +56,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from payload.clustering._gate_kernels import box_components
 from payload.clustering.clusterer import CornerInput, _as_tracks
 from payload.clustering.ground import GroundFrame, ground_travel_m
 from payload.config.schema import DetectionGateConfig
@@ -125,24 +126,6 @@ def _track_ids(tracks: CornerInput, n: int) -> np.ndarray:
     return (np.floor(tr.x_px).astype(np.int64) << 20) | np.floor(tr.y_px).astype(np.int64)
 
 
-def _components(boxes: np.ndarray, gap_px: float) -> np.ndarray:
-    """Label of the connected component of each box; boxes touch within ``gap_px``."""
-    n = len(boxes)
-    lab = np.arange(n)
-    if n < 2:
-        return lab
-    x0, y0, x1, y1 = (boxes[:, k] for k in range(4))
-    touch = ((x0[:, None] - gap_px < x1[None, :]) & (x0[None, :] - gap_px < x1[:, None])
-             & (y0[:, None] - gap_px < y1[None, :]) & (y0[None, :] - gap_px < y1[:, None]))
-    # label propagation: min label over neighbours until stable (<= n rounds, n is small)
-    for _ in range(n):
-        new = np.where(touch, lab[None, :], n).min(axis=1)
-        if np.array_equal(new, lab):
-            break
-        lab = new
-    return lab
-
-
 class DetectionGate:
     """Stage ``detection_gate``: ``process(detections, corner_tracks, t_end_us) -> list``.
 
@@ -189,7 +172,7 @@ class DetectionGate:
         boxes = np.array([d.box_px for d in dets], dtype=np.float64)
         n_ev = np.array([d.n_events for d in dets], dtype=np.float64)
         cen = np.array([d.centroid_px for d in dets], dtype=np.float64)
-        lab = _components(boxes, cfg.merge_gap_px)
+        lab = box_components(boxes, float(cfg.merge_gap_px))
         tr = _as_tracks(corner_tracks)
         ids = _track_ids(corner_tracks, len(tr.x_px))
         live = tr.t_last_us >= t_end_us - cfg.corner_max_age_us
@@ -239,14 +222,20 @@ class DetectionGate:
 
     # -- 3 - 6: association, accumulated support, confirmation, hold ------------------------
     def _associate(self, objs: list[_Object], taken: set[int], box: tuple[float, ...],
-                   t_us: int) -> int | None:
+                   t_us: int, pred: dict[int, list[tuple[float, float, float, float]]]
+                   ) -> int | None:
+        """Best-overlapping free object; ``pred`` caches this package's predicted boxes per
+        sighting time (an object changes only once taken, and objects born in this package
+        are taken at birth, so a cached box of a free object is always current)."""
         m = self.cfg.assoc_margin_px
         bx0, by0, bx1, by1 = box
         best, best_ov = None, 0.0
-        for k, o in enumerate(objs):
+        boxes = pred.get(t_us)
+        if boxes is None:
+            boxes = pred[t_us] = [o.predicted_box(t_us) for o in objs]
+        for k, (ox0, oy0, ox1, oy1) in enumerate(boxes):
             if k in taken:
                 continue
-            ox0, oy0, ox1, oy1 = o.predicted_box(t_us)
             ov = (max(0.0, min(bx1, ox1 + m) - max(bx0, ox0 - m))
                   * max(0.0, min(by1, oy1 + m) - max(by0, oy0 - m)))
             if ov > best_ov:
@@ -266,7 +255,9 @@ class DetectionGate:
         # velocity over the window (>= 50 ms so that centroid jitter does not dominate)
         o.vel_px_per_us = (((d.centroid_px[0] - c0[0]) / dt, (d.centroid_px[1] - c0[1]) / dt)
                            if dt >= 50_000 else (0.0, 0.0))
-        n_tracks = len(np.unique(np.concatenate([h[1] for h in o.hist])))
+        # distinct ids: a set of Python ints counts what np.unique counts, cheaper on the
+        # few-element arrays of one package
+        n_tracks = len({i for h in o.hist for i in h[1].tolist()})
         return n_tracks, sum(h[2] for h in o.hist)
 
     def _update_ground(self, o: _Object, d: Detection, t_end_us: int) -> None:
@@ -345,9 +336,10 @@ class DetectionGate:
         # corner support is the defence against vibration and flicker blobs.
         on_ground = self.ground is not None and self.ground.active
         min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
+        pred: dict[int, list[tuple[float, float, float, float]]] = {}
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
-            best = self._associate(objs, taken, d.box_px, d.t_us)
+            best = self._associate(objs, taken, d.box_px, d.t_us, pred)
             if best is None:
                 o = _Object(self._next_id, d.box_px, d.t_us, d.t_us, d.centroid_px,
                             t_alive_us=d.t_us)
