@@ -134,10 +134,12 @@ class KalmanFilterFactory:
         kf.x = np.dot(F, kf.x)
         kf.P = np.dot(np.dot(F, kf.P), F.T) + self._Q
 
-    def update(self, kf: KalmanFilter, det: Detection) -> None:
+    def update(self, kf: KalmanFilter, det: Detection, R: F64 | None = None) -> None:
         """filterpy's ``update(z, R=)`` step for step (Joseph form), without the copies of
-        z, x and P it keeps for inspection; the filter's ``y``, ``S``, ``K`` are kept."""
-        R = self.noise.measurement_noise(det)
+        z, x and P it keeps for inspection; the filter's ``y``, ``S``, ``K`` are kept.
+        ``R``: the detection's ``measurement_noise`` when the caller has it already."""
+        if R is None:
+            R = self.noise.measurement_noise(det)
         Hk = kf.H
         kf.y = np.array(det.centroid_px, dtype=np.float64) - np.dot(Hk, kf.x)
         PHT = np.dot(kf.P, Hk.T)

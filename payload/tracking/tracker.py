@@ -32,7 +32,7 @@ from payload.events import Sensor
 from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 from payload.tracking.association import assign, gate_threshold, mahalanobis_cost
-from payload.tracking.kalman import H, KalmanFilterFactory, NoiseModel
+from payload.tracking.kalman import KalmanFilterFactory, NoiseModel
 
 
 @dataclass
@@ -160,7 +160,7 @@ class MultiTargetTracker:
         for i, st in enumerate(self._tracks):
             j = matched.get(i)
             if j is not None:
-                self._hit(st, dets[j])
+                self._hit(st, dets[j], R[j])
             else:
                 st.misses += 1
         out: list[Track] = []
@@ -190,12 +190,14 @@ class MultiTargetTracker:
 
     def _cost(self, idx: list[int], z: np.ndarray, R: np.ndarray) -> np.ndarray:
         kfs = [self._tracks[i].kf for i in idx]
-        pred_z = np.array([H @ kf.x for kf in kfs])
-        pred_S = np.array([H @ kf.P @ H.T for kf in kfs])
+        # H selects (x, y): H x and H P H^T are these slices, bit for bit for finite states
+        # (a non-finite one is deleted as diverged, and could not be snapshot anyway)
+        pred_z = np.array([kf.x[:2] for kf in kfs])
+        pred_S = np.array([kf.P[:2, :2] for kf in kfs])
         return mahalanobis_cost(pred_z, pred_S, z, R)
 
-    def _hit(self, st: _TrackState, det: Detection) -> None:
-        self._factory.update(st.kf, det)
+    def _hit(self, st: _TrackState, det: Detection, R: np.ndarray) -> None:
+        self._factory.update(st.kf, det, R)
         st.hits += 1
         st.misses = 0
         st.last_hit_us = st.t_us
