@@ -12,7 +12,9 @@ machine's load), and simulated day/night/dynamic hover at 346x260 (these carry t
 the gate and the tracks use the ground frame and geolocation). CPU time is
 ``time.thread_time_ns`` around each stage call (the machine is shared). Per stage, a least-
 squares fit ``cpu_ns = fixed + per_event * n_in`` over the packages gives the fixed µs per
-package and the ns per input event; ``mean`` is the mean µs per package.
+package and the ns per input event (noisy on a shared machine: a neighbour's burst lands on a
+few packages); ``mean`` and ``median`` are µs per package (the median resists those bursts).
+``rest`` is the package time outside the stages (the detections' JSON, feedback, glue).
 """
 
 from __future__ import annotations
@@ -82,14 +84,15 @@ def instrument(pipe: Pipeline) -> dict[str, list[tuple[int, int]]]:
     return acc
 
 
-def _fit(rows: list[tuple[int, int]]) -> tuple[float, float, float]:
+def _fit(rows: list[tuple[int, int]]) -> tuple[float, float, float, float]:
+    """(fixed µs/package, ns/input event) of a least-squares line, mean and median µs."""
     ns = np.array([r[0] for r in rows], dtype=np.float64)
     n = np.array([r[1] for r in rows], dtype=np.float64)
     if np.ptp(n) > 0:
         slope, icpt = np.polyfit(n, ns, 1)
     else:
         slope, icpt = 0.0, float(ns.mean())
-    return float(icpt) / 1e3, float(slope), float(ns.mean()) / 1e3
+    return float(icpt) / 1e3, float(slope), float(ns.mean()) / 1e3, float(np.median(ns)) / 1e3
 
 
 def _track_json(t: Any) -> dict[str, Any]:
@@ -98,7 +101,8 @@ def _track_json(t: Any) -> dict[str, Any]:
     return d
 
 
-def run(stream: bp.Stream, dump: list[Any] | None) -> dict[str, tuple[float, float, float]]:
+def run(stream: bp.Stream, dump: list[Any] | None
+        ) -> dict[str, tuple[float, float, float, float]]:
     pipe = build_pipeline(_config(), stream.sensor)
     acc = instrument(pipe)
     for b in stream.batches:
@@ -114,7 +118,7 @@ def run(stream: bp.Stream, dump: list[Any] | None) -> dict[str, tuple[float, flo
     n_pkg = len(acc["package"])
     out = {k: _fit(v) for k, v in acc.items()}
     rest = (pkg_ns - stages) / n_pkg / 1e3
-    out["rest (json, glue)"] = (rest, 0.0, rest)
+    out["rest (json, glue)"] = (rest, 0.0, rest, rest)
     return out
 
 
@@ -135,9 +139,10 @@ def main() -> int:
         if dump is not None:
             dumps[s.name] = dump
         print(f"\n{s.name} 346x260 {s.rate_mev_s:.2f} Mev/s, {PKG_US / 1e3:.0f} ms packages")
-        print(f"{'stage':20s} {'fixed us/pkg':>12s} {'ns/event':>9s} {'mean us/pkg':>12s}")
-        for k, (fixed, per, mean) in res.items():
-            print(f"{k:20s} {fixed:12.1f} {per:9.1f} {mean:12.1f}")
+        print(f"{'stage':20s} {'fixed us/pkg':>12s} {'ns/event':>9s} {'mean us/pkg':>12s} "
+              f"{'median us/pkg':>13s}")
+        for k, (fixed, per, mean, med) in res.items():
+            print(f"{k:20s} {fixed:12.1f} {per:9.1f} {mean:12.1f} {med:13.1f}")
     if args.dump:
         with open(args.dump, "w") as f:
             json.dump(dumps, f)
