@@ -128,24 +128,13 @@ class KalmanFilterFactory:
             self._dt_s = dt_s
             self._F = transition(dt_s)
             self._Q = process_noise(dt_s, self.noise.q_px_s2)
-        # filterpy's ``predict(F=, Q=)`` step for step (alpha = 1, no control input), without
-        # its prior copies, which nothing reads: a few µs per track and package
-        F = self._F
-        kf.x = np.dot(F, kf.x)
-        kf.P = np.dot(np.dot(F, kf.P), F.T) + self._Q
+        # filterpy itself does the step (the issue asks for filterpy; its extra prior copies
+        # cost a few µs per track and package, measured, not worth a private re-implementation)
+        kf.predict(F=self._F, Q=self._Q)
 
     def update(self, kf: KalmanFilter, det: Detection, R: F64 | None = None) -> None:
-        """filterpy's ``update(z, R=)`` step for step (Joseph form), without the copies of
-        z, x and P it keeps for inspection; the filter's ``y``, ``S``, ``K`` are kept.
+        """Correct ``kf`` with the detection's centroid (filterpy's ``update``, Joseph form).
         ``R``: the detection's ``measurement_noise`` when the caller has it already."""
         if R is None:
             R = self.noise.measurement_noise(det)
-        Hk = kf.H
-        kf.y = np.array(det.centroid_px, dtype=np.float64) - np.dot(Hk, kf.x)
-        PHT = np.dot(kf.P, Hk.T)
-        kf.S = np.dot(Hk, PHT) + R
-        kf.SI = np.linalg.inv(kf.S)
-        kf.K = np.dot(PHT, kf.SI)
-        kf.x = kf.x + np.dot(kf.K, kf.y)
-        I_KH = kf._I - np.dot(kf.K, Hk)
-        kf.P = np.dot(np.dot(I_KH, kf.P), I_KH.T) + np.dot(np.dot(kf.K, R), kf.K.T)
+        kf.update(np.array(det.centroid_px, dtype=np.float64), R=R)
