@@ -117,7 +117,9 @@ def test_mavproxy_gets_alert_and_tracks_from_payload_run_and_selects_a_track(
     assert i_ack is not None, [d for d in out if d.get("mavpackettype") == "COMMAND_ACK"]
     # and its CAMERA_TRACKING_IMAGE_STATUS right after points at the selected spot
     status = [d for d in out[i_ack:] if d.get("mavpackettype") == "CAMERA_TRACKING_IMAGE_STATUS"
-              and d["tracking_status"] == 1][:5]
+              and d["tracking_status"] == 1][:20]
     assert status, "no active tracking status after the selection"
-    assert any(abs(d["point_x"] - x) < 0.05 and abs(d["point_y"] - y) < 0.05 for d in status), \
+    # (the click is at the track's place in a list up to ~1 s old: a walker moves up to ~0.07
+    # of the image in that time, so "at the selected spot" is within 0.1)
+    assert any(abs(d["point_x"] - x) < 0.1 and abs(d["point_y"] - y) < 0.1 for d in status), \
         (x, y, status)
