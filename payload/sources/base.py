@@ -8,7 +8,7 @@ count or both, and :class:`payload.sources.pacing.Pacer` paces them against the 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Protocol, runtime_checkable
+from typing import Protocol, Self, runtime_checkable
 
 from payload.events import EventBatch, Sensor
 from payload.records import RecordingInfo
@@ -32,3 +32,29 @@ class Source(Protocol):
     def __iter__(self) -> Iterator[EventBatch]: ...
 
     def close(self) -> None: ...
+
+
+class SourceBase:
+    """What every concrete source shares: ``sensor`` and ``info`` fixed at construction
+    (subclasses set ``_sensor`` and ``_info``), ``close`` (a no-op unless the source holds a
+    file or device) and the context manager that calls it."""
+
+    _sensor: Sensor
+    _info: RecordingInfo
+
+    @property
+    def sensor(self) -> Sensor:
+        return self._sensor
+
+    @property
+    def info(self) -> RecordingInfo:
+        return self._info
+
+    def close(self) -> None:
+        """Release files and devices (nothing to release here)."""
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

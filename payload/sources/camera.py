@@ -30,6 +30,7 @@ from payload.config.schema import CameraConfig, NoiseFilterKind
 from payload.errors import CameraError
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
 from payload.records import RecordingInfo
+from payload.sources.base import SourceBase
 
 log = logging.getLogger(__name__)
 
@@ -141,7 +142,7 @@ def _apply_settings(cam: Any, cfg: CameraConfig) -> None:
             cam.setContrastThresholdOff(cfg.dvx_contrast_off)
 
 
-class CameraSource:
+class CameraSource(SourceBase):
     """Live events as a :class:`~payload.sources.base.Source` (see the module docstring)."""
 
     def __init__(
@@ -164,14 +165,6 @@ class CameraSource:
                                          "stale_after_reopen": 0}
         self._closed = False
         self._t_end: int | None = None  # end of the last delivered batch
-
-    @property
-    def sensor(self) -> Sensor:
-        return self._sensor
-
-    @property
-    def info(self) -> RecordingInfo:
-        return self._info
 
     def _disconnected(self, why: str) -> None:
         self.counters["disconnects"] += 1
@@ -259,8 +252,3 @@ class CameraSource:
             self._dev.close()
             self._dev = None
 
-    def __enter__(self) -> CameraSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()

@@ -18,10 +18,11 @@ import numpy as np
 from payload.errors import CorruptFileError
 from payload.events import EventArray, EventBatch, Sensor
 from payload.records import RecordingInfo
+from payload.sources.base import SourceBase
 from payload.sources.sidecar import attach_side_records, read_sidecar, sidecar_path
 
 
-class FileSource(ABC):
+class FileSource(SourceBase, ABC):
     """Base of every file reader. Subclasses set ``_sensor`` and ``_info`` in ``__init__``."""
 
     format_name = "file"
@@ -51,14 +52,6 @@ class FileSource(ABC):
                 origin_lon_deg=info.origin_lon_deg,
                 extra={**info.extra, **self._info.extra},
             )
-
-    @property
-    def sensor(self) -> Sensor:
-        return self._sensor
-
-    @property
-    def info(self) -> RecordingInfo:
-        return self._info
 
     @abstractmethod
     def _chunks(self) -> Iterator[EventArray]:
@@ -94,16 +87,6 @@ class FileSource(ABC):
         if self._truth or self._telemetry:
             return attach_side_records(self._batches(), self._truth, self._telemetry)
         return self._batches()
-
-    def close(self) -> None:  # noqa: B027 - a no-op default, not an abstract method
-        """Release the file; subclasses holding handles override and call super()."""
-
-    def __enter__(self) -> FileSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
 
 def sort_if_needed(ev: EventArray) -> EventArray:
     """Stable-sort by time when a decoder's output is not monotonic (some cameras jitter)."""

@@ -19,10 +19,11 @@ from payload.events import EventBatch, Sensor
 from payload.recording.reader import MAGIC, LogReader
 from payload.recording.writer import McapRecorder, RecorderState
 from payload.records import RecordingInfo
+from payload.sources.base import SourceBase
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
 
 
-class McapSource:
+class McapSource(SourceBase):
     """Replay of a payload MCAP log (see the module docstring). Its batches come whole from
     the log (truth and telemetry attached), so it is a plain ``Source``, not a chunked
     ``FileSource``."""
@@ -42,22 +43,9 @@ class McapSource:
             extra={**info.extra, "format": "mcap", "recorded_source_kind": info.source_kind},
         )
 
-    @property
-    def sensor(self) -> Sensor:
-        return self._sensor
-
-    @property
-    def info(self) -> RecordingInfo:
-        return self._info
-
     def close(self) -> None:
         """Nothing held open: the reader opens the file for each pass."""
 
-    def __enter__(self) -> McapSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     @property
     def reader(self) -> LogReader:

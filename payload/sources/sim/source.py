@@ -24,6 +24,7 @@ from payload.config.schema import SimConfig
 from payload.events import EVENT_DTYPE, EventBatch, Sensor
 from payload.geodesy import enu_to_latlon
 from payload.records import RecordingInfo, TelemetrySample, TruthSample
+from payload.sources.base import SourceBase
 from payload.sources.sim import _kernels as K
 from payload.sources.sim.camera import PinholeCamera
 from payload.sources.sim.planner import StepPlanner, light_rects
@@ -38,7 +39,7 @@ _ILLUM_REF = 0.3  # mid-grey ground in daylight: the reference of cutoff_day_hz
 _PREROLL_US = 40_000  # simulated before t = 0 and discarded
 
 
-class SimSource:
+class SimSource(SourceBase):
     """Simulated DAVIS-like camera under a multirotor; deterministic for ``cfg.seed``.
 
     Construction is cheap (plans the flight and the scene); the ground texture is made on
@@ -72,14 +73,6 @@ class SimSource:
         self.planner = StepPlanner(cfg, self.camera, self.scene, self)
         self._ground_window = GroundWindow(cfg.width_px, cfg.height_px)
 
-    @property
-    def sensor(self) -> Sensor:
-        return self._sensor
-
-    @property
-    def info(self) -> RecordingInfo:
-        return self._info
-
     def __iter__(self) -> Iterator[EventBatch]:
         for batch, _ in self._run():
             yield batch
@@ -91,11 +84,6 @@ class SimSource:
     def close(self) -> None:
         pass
 
-    def __enter__(self) -> SimSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     # -- geometry ---------------------------------------------------------------------------
     def _pose(self, t_us: int) -> Pose:
