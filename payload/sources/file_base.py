@@ -88,6 +88,7 @@ class FileSource(SourceBase, ABC):
             return attach_side_records(self._batches(), self._truth, self._telemetry)
         return self._batches()
 
+
 def sort_if_needed(ev: EventArray) -> EventArray:
     """Stable-sort by time when a decoder's output is not monotonic (some cameras jitter)."""
     t = ev["t"]
