@@ -56,8 +56,9 @@ class RateController:
         self.discard = 0.0
         self._cost_ns = 0.0  # pipeline ns per kept event (slope of the cost model)
         self._fixed_ns = 0.0  # pipeline ns per package whatever its size (intercept)
-        # Exponentially weighted sums for the least-squares fit: weight, n, busy, n^2, n*busy.
-        self._sums = np.zeros(5)
+        # Exponentially weighted sums for the least-squares fit: weight, n, busy, n^2, n*busy
+        # (plain floats: this runs once per package, where numpy's call overhead dominates).
+        self._sums = (0.0, 0.0, 0.0, 0.0, 0.0)
         # EMA of this stage's own ns per *incoming* event: spent on every event, whatever
         # the discard, so it is taken off the budget first (at a 3x replay it is not small).
         self._own_ns = 0.0
@@ -92,8 +93,9 @@ class RateController:
         """Update the cost model ``busy = fixed + slope * n_kept`` with one package."""
         decay = 1.0 - 1.0 / self.cfg.cost_window_packages
         n, y = float(n_kept), float(busy_ns)
-        self._sums = self._sums * decay + np.array([1.0, n, y, n * n, n * y])
-        w, sn, sy, snn, sny = (float(v) for v in self._sums)
+        w, sn, sy, snn, sny = (v * decay + a for v, a in
+                               zip(self._sums, (1.0, n, y, n * n, n * y), strict=True))
+        self._sums = (w, sn, sy, snn, sny)
         var_n = snn / w - (sn / w) ** 2
         slope = (sny / w - (sn / w) * (sy / w)) / var_n if var_n > 0 else -1.0
         # The fit needs package sizes that vary (>= 10 % relative spread) and a sane slope;

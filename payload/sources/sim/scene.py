@@ -319,16 +319,10 @@ def occluded_fraction(corners: np.ndarray, camera_m: np.ndarray, crowns: np.ndar
     """
     if crowns.shape[0] == 0:
         return 0.0
-    top = corners[4:]
-    a, b, d = top[0], top[1], top[3]  # corner, its neighbour along hb, along ha
-    pts = []
-    for zf in _OCC_Z:
-        base = a.copy()
-        base[2] = a[2] * zf
-        for u, v in _OCC_UV:
-            pts.append(base + u * (d - a) * np.array([1.0, 1.0, 0.0])
-                       + v * (b - a) * np.array([1.0, 1.0, 0.0]))
-    p = np.array(pts)  # (n, 3)
+    a, b, d = corners[4], corners[5], corners[7]  # top corner, its neighbours along hb, ha
+    flat = np.array([1.0, 1.0, 0.0])  # the grid spans the top face; heights come from _OCC_Z
+    grid = a + _OCC_UV[:, :1] * ((d - a) * flat) + _OCC_UV[:, 1:] * ((b - a) * flat)  # (9, 3)
+    p = np.concatenate([grid * np.array([1.0, 1.0, zf]) for zf in _OCC_Z])  # (18, 3)
     cz = float(camera_m[2])
     hidden = np.zeros(len(p), bool)
     for cx, cy, z, ra, rb in crowns:
