@@ -51,7 +51,7 @@ counts the predicted (coasted) detections of the last package.
 
 from __future__ import annotations
 
-from collections import deque
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -146,7 +146,6 @@ class DetectionGate:
         self._objects: list[_Object] = []
         self._next_id = 0
         self._clutter: dict[tuple[int, int], deque[int]] = {}
-        self._clutter_rejects = 0
         # ground size -> px for a nadir camera at the mission altitude
         self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
 
@@ -274,18 +273,19 @@ class DetectionGate:
             o.ground.popleft()
         o.ground_travel_m, o.ground_travel_se_m = ground_travel_m(o.ground)
 
-    def _moves_on_ground(self, o: _Object) -> bool:
-        """Ground check; passes in image space (no camera model, no telemetry, no pose)."""
+    def _ground_verdict(self, o: _Object) -> str | None:
+        """Ground check: None when the object may be reported, else the drop reason
+        (``gate_static_ground``, ``gate_ground_clutter``). Passes in image space (no camera
+        model, no telemetry, no pose)."""
         if self.ground is None or not self.ground.active or not o.ground:
-            return True
+            return None
         if o.ground_passed and self.cfg.ground_latch:
-            return True
+            return None
         o.ground_passed = (o.ground_travel_m >= self.cfg.min_ground_travel_m
                            and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
-        if o.ground_passed and self._in_clutter(o):
-            self._clutter_rejects += 1
-            return False
-        return o.ground_passed
+        if not o.ground_passed:
+            return "gate_static_ground"
+        return "gate_ground_clutter" if self._in_clutter(o) else None
 
     # -- ground clutter map: where objects keep appearing and dying in place ----------------
     def _cell(self, p: tuple[float, float]) -> tuple[int, int]:
@@ -331,7 +331,8 @@ class DetectionGate:
                 self._note_death(o, t_end_us)
         taken: set[int] = set()
         out: list[Detection] = []
-        unconfirmed = few = static = 0
+        unconfirmed = few = 0
+        on_ground_drops: Counter[str] = Counter()
         # With the ground check running, what stays in place is rejected there; in image space
         # corner support is the defence against vibration and flicker blobs.
         on_ground = self.ground is not None and self.ground.active
@@ -377,8 +378,9 @@ class DetectionGate:
             if t_end_us - o.t_supported_us > cfg.hold_us:
                 few += 1
                 continue
-            if not self._moves_on_ground(o):
-                static += 1
+            reason = self._ground_verdict(o)
+            if reason is not None:
+                on_ground_drops[reason] += 1
                 continue
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
                                  n_tracks, d.score, o.oid))
@@ -387,7 +389,7 @@ class DetectionGate:
             # confirmed, unmatched in this package, supported recently: coast on the prediction
             if (k in taken or not o.confirmed or o.last is None
                     or t_end_us - o.t_supported_us > cfg.hold_us
-                    or not self._moves_on_ground(o)):
+                    or self._ground_verdict(o) is not None):
                 continue
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])
@@ -397,8 +399,7 @@ class DetectionGate:
         self._objects = objs
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
-        self.stats.drop("gate_static_ground", static)
-        self.stats.drop("gate_ground_clutter", self._clutter_rejects)
-        self._clutter_rejects = 0
+        for reason in ("gate_static_ground", "gate_ground_clutter"):
+            self.stats.drop(reason, on_ground_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)
