@@ -48,7 +48,10 @@ def emit(obj: dict) -> None:
 
 def main(port: int, vehicle: str, enter_at: int, max_s: float, alerts: int,
          alert_every_s: float, degraded_after_s: float, alert_delay_s: float = 1.0) -> None:
-    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0, lease_ms=2000)
+    # every list goes out (lists_max_hz = 0): the tests name lists by their seq, and a list
+    # coalesced after a stall on a loaded machine would shift the seq the ground sees
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0, lease_ms=2000,
+                      lists_max_hz=0.0)
     sensor = Sensor(346, 260, "davis346")
     fcfg = FrameConfig(period_us=100_000)
     EventFrameRenderer(fcfg, sensor).process(  # warm the kernels before SIGTERM can land
