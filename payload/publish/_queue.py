@@ -13,7 +13,9 @@ once (with what it replaced merged in), so the message carries the package just 
 and coalescing adds no latency while packages keep coming; an item nothing replaces goes out
 by timer one interval after its slot opened (the end of a burst). A stream of ~300
 packages/s then costs the sender (and the GIL) 30 messages/s instead of 300, and a ``put``
-wakes the sender only when its kind may go out: the coalesced ones cost no thread hand-off.
+wakes the sender when its kind may go out, or once per slot for the first item held back
+(so a sleeping sender arms the timer of that slot): the other coalesced puts cost no thread
+hand-off.
 """
 
 from __future__ import annotations
@@ -68,6 +70,7 @@ class KindQueue:
             q = self._q[kind]
             self.put_count[kind] += 1
             if kind in self._interval:
+                first = not q
                 if q:
                     old = q.pop()
                     self.coalesced[kind] += 1
@@ -76,6 +79,10 @@ class KindQueue:
                 q.append(item)
                 if self._clock() >= self._next_s[kind]:
                     self._ready[kind] = True
+                    self._cv.notify()
+                elif first:
+                    # a getter asleep on an empty queue must learn this item's due time
+                    # (else it sleeps out its whole timeout: 0.5 s at the end of a burst)
                     self._cv.notify()
                 return True
             if len(q) >= self._max[kind]:

@@ -76,6 +76,29 @@ def test_coalesced_kind_goes_out_once_per_interval_newest_first_merged_and_count
     assert q.drops() == {}
 
 
+def test_list_held_back_while_the_sender_sleeps_goes_out_one_interval_later():
+    # GIVEN a sender asleep on an empty queue (long timeout) just after serving a list
+    q = KindQueue([("tracks", 8)], min_interval_s={"tracks": 0.05})
+    q.put("tracks", "a")
+    assert q.get(0) == ("tracks", "a")
+    got: list[tuple[float, object]] = []
+
+    def sender() -> None:
+        item = q.get(timeout_s=5.0)
+        got.append((time.monotonic(), item))
+
+    th = threading.Thread(target=sender)
+    th.start()
+    time.sleep(0.01)
+    # WHEN the last list of a burst comes inside the interval (nothing replaces it)
+    t_put = time.monotonic()
+    q.put("tracks", "b")
+    th.join(6.0)
+    # THEN it goes out by the slot's timer (~2 intervals), not at the sender's 5 s timeout
+    assert got and got[0][1] == ("tracks", "b")
+    assert got[0][0] - t_put < 1.0
+
+
 def test_track_lists_are_sent_at_most_lists_max_hz_with_deletions_carried():
     # GIVEN a publisher at 5 lists/s and a subscriber
     port = free_port()
