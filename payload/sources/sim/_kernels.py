@@ -1,4 +1,5 @@
-"""Per-pixel kernels of the simulator: scene rendering, regions of interest; DVS re-exported.
+"""Per-pixel kernels of the simulator: scene rendering, regions of interest; DVS and the
+factored ground render (``_ground_kernels``: albedo x illumination) re-exported.
 
 Every function takes contiguous arrays and scalars, mutates the state arrays handed in and
 never allocates per pixel or per event. Pure-Python twins live in
@@ -22,10 +23,11 @@ import numpy as np
 
 from payload._numba import njit
 from payload.sources.sim._dvs_kernels import counting_sort, dvs_spans, dvs_step, noise_step
+from payload.sources.sim._ground_kernels import rect_spans, render_albedo_spans, shade_spans
 
 __all__ = ["copy_spans", "counting_sort", "dvs_spans", "dvs_step", "ground_window", "mark_rects",
-           "mask_spans", "noise_step", "render_ground", "render_ground_spans", "render_parts",
-           "sample_texture"]
+           "mask_spans", "noise_step", "rect_spans", "render_albedo_spans", "render_ground",
+           "render_ground_spans", "render_parts", "sample_texture", "shade_spans"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle

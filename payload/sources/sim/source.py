@@ -1,11 +1,13 @@
 """``SimSource``: a simulated flight as an event stream with ground truth.
 
 Each coarse step (image motion of the ground <= ``max_step_px``) is cut into sub-steps for
-what moves faster (``planner.StepPlanner``). The region of interest (image boxes of every
-part and light pool over the step) is rendered at each sub-step's end (linear intensity per
-pixel) and its pixels run the DVS model from render to render (events interpolated in
-between); the rest of the frame is rendered once, at the coarse step's end, and stepped
-once. Shot noise and hot pixels are added over the coarse step, its events sorted by time
+what moves faster (``planner.StepPlanner``). The ground's albedo is gathered from the texture
+once per coarse step, at its end (its start is the previous step's end). The region of
+interest (image boxes of every part and light pool over the step) is rendered at each
+sub-step's end (albedo interpolated in time, illumination and parts at that instant; linear
+intensity per pixel) and its pixels run the DVS model from render to render (events
+interpolated in between); the rest of the frame is shaded once, at the coarse step's end,
+and stepped once. Shot noise and hot pixels are added over the coarse step, its events sorted by time
 and cut at the sub-step boundaries: one sub-step is one batch, so batches tile stream time
 without gaps, with a natural span of ``min_step_us..max_step_us``.
 """
@@ -139,21 +141,27 @@ class SimSource(SourceBase):
         tex, texel = mip_level(levels, cfg.ground_texel_m, C[2] / cfg.focal_px)
         lights = np.ascontiguousarray(self.scene.lights(t_s))
         parts = self._part_table(t_s, R_wc, C)
-        boxes = np.concatenate([
-            parts[:, K.P_X0:K.P_Y1 + 1].astype(np.int64),
-            light_rects(self.camera, R_wc, C, lights, cfg.width_px, cfg.height_px)])
+        lboxes = light_rects(self.camera, R_wc, C, lights, cfg.width_px, cfg.height_px)
+        boxes = np.concatenate([parts[:, K.P_X0:K.P_Y1 + 1].astype(np.int64), lboxes])
         M = self.camera.ray_map(R_wc)
         win, u0, v0 = self._ground_window.get(M, C, tex, texel)
-        return _Frame(M, C, tex, texel, lights, parts, boxes, win, u0, v0)
+        return _Frame(M, C, tex, texel, lights, lboxes, parts, boxes, win, u0, v0)
 
-    def _draw(self, fr: _Frame, spans: np.ndarray, n_spans: int, parts: bool, inten: np.ndarray,
-              illum: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray) -> None:
-        """Render the pixels of ``spans`` (their previous labels kept in ``lab_prev``)."""
+    def _albedo(self, fr: _Frame, alb: np.ndarray) -> None:
+        """Ground albedo of the whole frame seen from ``fr``'s pose (0 where rays miss)."""
+        n_pix = alb.shape[0]
+        K.render_albedo_spans(fr.M, fr.C, fr.win, fr.tex.shape[0], fr.u0, fr.v0, fr.texel,
+                              self.cfg.width_px, np.array([[0, n_pix]], np.int64), 1, alb)
+
+    def _draw(self, fr: _Frame, spans: np.ndarray, n_spans: int, parts: bool, alb0: np.ndarray,
+              alb1: np.ndarray, frac: float, inten: np.ndarray, illum: np.ndarray,
+              lab_cur: np.ndarray, lab_prev: np.ndarray) -> None:
+        """Render the pixels of ``spans`` at ``fr``'s time, the ground albedo interpolated
+        ``frac`` of the way from ``alb0`` to ``alb1`` (previous labels kept in ``lab_prev``)."""
         sc = self.scene
-        K.copy_spans(lab_cur, lab_prev, spans, n_spans)
-        K.render_ground_spans(fr.M, fr.C, fr.win, fr.tex.shape[0], fr.u0, fr.v0, fr.texel,
-                              fr.lights, fr.lights.shape[0], sc.base_illum, sc.sun_level,
-                              self.cfg.width_px, spans, n_spans, inten, illum, lab_cur)
+        K.shade_spans(fr.M, fr.C, alb0, alb1, frac, fr.lights, fr.lights.shape[0], fr.lboxes,
+                      sc.base_illum, sc.sun_level, self.cfg.width_px, spans, n_spans, inten,
+                      illum, lab_cur, lab_prev)
         if parts:
             K.render_parts(fr.M, fr.C, fr.parts, fr.parts.shape[0], fr.tex, fr.texel,
                            sc.sun_level, self.cfg.width_px, inten, illum, lab_cur)
@@ -206,8 +214,12 @@ class SimSource(SourceBase):
         lab_cur = np.zeros(n_pix, np.int32)
         lab_prev = np.zeros(n_pix, np.int32)
         whole = np.array([[0, n_pix]], np.int64)
+        # Ground albedo at the current time and at the end of the coarse step (swapped).
+        alb0 = np.empty(n_pix, f32)
+        alb1 = np.empty(n_pix, f32)
         fr = self._frame(-_PREROLL_US, levels)
-        self._draw(fr, whole, 1, True, inten, illum, lab_cur, lab_prev)
+        self._albedo(fr, alb0)
+        self._draw(fr, whole, 1, True, alb0, alb0, 1.0, inten, illum, lab_cur, lab_prev)
         lp = np.log(inten + f32(cfg.dark_level))
         mem = (lp - phase * th_on).astype(f32)  # random reset phase: no synchronous burst
         ref = lp.copy()
@@ -239,7 +251,7 @@ class SimSource(SourceBase):
         rate_max = max(cfg.night_shot_noise_hz, cfg.shot_noise_hz)
         t_end_us = round(cfg.duration_s * 1e6)
         counts = np.empty(cfg.max_step_us + 2, np.int64)
-        mask = np.zeros(n_pix, np.uint8)
+        cover = np.zeros(n_pix + 1, np.int32)
         roi = np.empty((n_pix // 2 + 1, 2), np.int64)
         rest = np.empty((n_pix // 2 + 1, 2), np.int64)
         # Pre-roll (events discarded): the sensor was running before the recording starts,
@@ -248,8 +260,10 @@ class SimSource(SourceBase):
         while t_us < 0:
             dt = min(cfg.max_step_us, -t_us)  # coarse: only the settled state is kept
             fr = self._frame(t_us + dt, levels)
-            self._draw(fr, whole, 1, True, inten, illum, lab_cur, lab_prev)
+            self._albedo(fr, alb1)
+            self._draw(fr, whole, 1, True, alb1, alb1, 1.0, inten, illum, lab_cur, lab_prev)
             dvs(whole, 1, t_us, dt, 0)
+            alb0, alb1 = alb1, alb0
             t_us += dt
         next_truth = 0
         next_tel = 0
@@ -264,21 +278,27 @@ class SimSource(SourceBase):
             n = 0
             if n_sub == 1:
                 fr = self._frame(bounds[1], levels)
-                self._draw(fr, whole, 1, True, inten, illum, lab_cur, lab_prev)
+                self._albedo(fr, alb1)
+                self._draw(fr, whole, 1, True, alb1, alb1, 1.0, inten, illum, lab_cur, lab_prev)
                 n = dvs(whole, 1, t_us, dt, 0)
             else:
                 frames = [self._frame(b, levels) for b in bounds[1:]]
+                # The ground moves < max_step_px over the coarse step: its albedo is gathered
+                # at the end and interpolated from the start for the sub-steps.
+                self._albedo(frames[-1], alb1)
                 # Region of interest: every part / light box at the step's start and sub-steps.
                 boxes = np.concatenate([fr.boxes] + [f.boxes for f in frames])
-                mask[:] = 0
-                K.mark_rects(mask, boxes, boxes.shape[0], w)
-                n_roi, n_rest = K.mask_spans(mask, roi, rest)
+                n_roi, n_rest = K.rect_spans(boxes, boxes.shape[0], w, cover, roi, rest)
                 for j, fj in enumerate(frames):
-                    self._draw(fj, roi, n_roi, True, inten, illum, lab_cur, lab_prev)
+                    frac = (bounds[j + 1] - t_us) / dt
+                    self._draw(fj, roi, n_roi, True, alb0, alb1, frac, inten, illum, lab_cur,
+                               lab_prev)
                     n = dvs(roi, n_roi, bounds[j], bounds[j + 1] - bounds[j], n)
                 fr = frames[-1]
-                self._draw(fr, rest, n_rest, False, inten, illum, lab_cur, lab_prev)
+                self._draw(fr, rest, n_rest, False, alb1, alb1, 1.0, inten, illum, lab_cur,
+                           lab_prev)
                 n = dvs(rest, n_rest, t_us, dt, n)
+            alb0, alb1 = alb1, alb0
             self.frames += 1
             # Noise: shot candidates at the night rate (thinned per pixel), hot pixels.
             n_shot = int(rng.poisson(rate_max * n_pix * dt * 1e-6))
@@ -328,7 +348,8 @@ class SimSource(SourceBase):
 @dataclass(frozen=True, slots=True)
 class _Frame:
     """Render inputs at one instant; ``boxes`` (n, 4) are the pixel boxes of its parts and
-    light pools (x0, y0, x1, y1 exclusive): what can differ from the bare lit ground;
+    light pools (x0, y0, x1, y1 exclusive): what can differ from the bare lit ground
+    (``lboxes``: the light pools' alone, in ``lights`` order);
     ``win`` is the texture window under the camera, tile texel ``(v0, u0)`` at its origin."""
 
     M: np.ndarray
@@ -336,6 +357,7 @@ class _Frame:
     tex: np.ndarray
     texel: float
     lights: np.ndarray
+    lboxes: np.ndarray
     parts: np.ndarray
     boxes: np.ndarray
     win: np.ndarray

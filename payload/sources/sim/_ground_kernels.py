@@ -1,0 +1,224 @@
+"""Factored ground render: albedo (changes with the pose) x illumination (changes with time).
+
+The albedo image under the camera moves by less than ``max_step_px`` over a coarse step, so
+it is gathered from the texture once per coarse step (at its end; its start is the previous
+step's end) and interpolated linearly in time for the region-of-interest sub-steps, as the
+DVS pass already interpolates the rest of the frame across the whole coarse step. Only the
+illumination (sky + sun, analytic light pools, flicker) is evaluated per sub-step, and a
+light pool only over the pixels of its own box.
+
+Same conventions as ``_kernels.py`` (flat images, ray map ``M``, camera centre ``C``,
+spans ``[i0, i1)``). Pure-Python twins live in ``tests/kernels/test_sim_kernels.py``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from payload._numba import njit
+
+# Columns of the light table (as in _kernels.py; repeated to keep this module standalone).
+_L_CX = 0
+_L_CY = 1
+_L_R = 2
+_L_LEVEL = 3
+
+
+@njit
+def render_albedo_spans(M: np.ndarray, C: np.ndarray, win: np.ndarray, tile_n: int, u0: int,
+                        v0: int, texel_m: float, width: int, spans: np.ndarray, n_spans: int,
+                        alb: np.ndarray) -> None:
+    """Bilinear ground albedo of the pixels of ``spans[:n_spans]`` into ``alb`` (0 where the
+    ray misses the ground).
+
+    Same texels and weights as :func:`render_ground_spans` (``win`` is the texture window of
+    :func:`ground_window`, tile texel ``(v0, u0)`` at its origin). Per row, the ray/ground
+    intersection, texel index and weights go to scratch in one branch-free loop (LLVM
+    vectorises it), then a second loop does only the gathers and the blend: fused, the
+    scalar index maths sat between the loads (12.6 -> 5.7 ns/pixel at 346 x 260).
+    """
+    mask = tile_n - 1
+    wh = win.shape[0]
+    ww = win.shape[1]
+    flat = win.ravel()
+    inv = 1.0 / texel_m
+    off = 0.5 * tile_n - 0.5
+    cx, cy, cz = C[0], C[1], C[2]
+    m00, m10, m20 = M[0, 0], M[1, 0], M[2, 0]
+    idx = np.empty(width, np.int64)
+    aus = np.empty(width, np.float32)
+    avs = np.empty(width, np.float32)
+    oks = np.empty(width, np.float32)
+    for sp in range(n_spans):
+        i0 = spans[sp, 0]
+        i1 = spans[sp, 1]
+        v = i0 // width
+        while v * width < i1:
+            base = v * width
+            ua = max(i0 - base, 0)
+            ub = min(i1 - base, width)
+            vc = v + 0.5
+            r0 = M[0, 1] * vc + M[0, 2]
+            r1 = M[1, 1] * vc + M[1, 2]
+            r2 = M[2, 1] * vc + M[2, 2]
+            for u in range(ua, ub):
+                uc = u + 0.5
+                dz = m20 * uc + r2
+                ok = dz < -1e-9
+                # above the horizon the ray misses the ground: any finite point, masked below
+                s = -cz * (dz if ok else -1.0) ** -1.0  # 1 / x, vectorisable
+                gu = (cx + s * (m00 * uc + r0)) * inv + off
+                gv = (cy + s * (m10 * uc + r1)) * inv + off
+                fu = math.floor(gu)
+                fv = math.floor(gv)
+                aus[u] = gu - fu
+                avs[u] = gv - fv
+                iu = min((int(fu) - u0) & mask, ww - 2)
+                iv = min((int(fv) - v0) & mask, wh - 2)
+                idx[u] = iv * ww + iu
+                oks[u] = 1.0 if ok else 0.0
+            for u in range(ua, ub):
+                ra = idx[u]
+                rb = ra + ww
+                ta = flat[ra]
+                tb = flat[rb]
+                au = aus[u]
+                top = ta + (flat[ra + 1] - ta) * au
+                bot = tb + (flat[rb + 1] - tb) * au
+                alb[base + u] = (top + (bot - top) * avs[u]) * oks[u]
+            v += 1
+
+
+@njit
+def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray, frac: float,
+                lights: np.ndarray, n_lights: int, light_boxes: np.ndarray,
+                base_illum: float, sun_level: float, width: int, spans: np.ndarray,
+                n_spans: int, inten: np.ndarray, illum: np.ndarray, label: np.ndarray,
+                lab_prev: np.ndarray) -> None:
+    """Lit ground on the pixels of ``spans``: ``inten = (alb0 + frac (alb1 - alb0)) * illum``.
+
+    ``illum`` is sky/base light + sun + light pools (no shadows: objects use it too), or
+    ``base_illum`` where the ray of camera ``(M, C)`` misses the ground (``inten`` 0 there).
+    Light ``j`` is evaluated only inside its pixel box ``light_boxes[j]`` (``x0, y0, x1,
+    y1``, exclusive, which contains its whole pool). Each pixel's label moves to
+    ``lab_prev`` (what the previous render showed there) and becomes 0 (ground).
+    """
+    cx, cy, cz = C[0], C[1], C[2]
+    m00, m10, m20 = M[0, 0], M[1, 0], M[2, 0]
+    e0 = base_illum + sun_level
+    e0_f = np.float32(e0)  # the per-pixel blend in single precision, as inten and illum
+    base_f = np.float32(base_illum)
+    f = np.float32(frac)
+    gxs = np.empty(width)
+    gys = np.empty(width)
+    es = np.empty(width)
+    for sp in range(n_spans):
+        i0 = spans[sp, 0]
+        i1 = spans[sp, 1]
+        v = i0 // width
+        while v * width < i1:
+            base = v * width
+            ua = max(i0 - base, 0)
+            ub = min(i1 - base, width)
+            vc = v + 0.5
+            r0 = M[0, 1] * vc + M[0, 2]
+            r1 = M[1, 1] * vc + M[1, 2]
+            r2 = M[2, 1] * vc + M[2, 2]
+            lit = False
+            for j in range(n_lights):
+                lit |= (light_boxes[j, 1] <= v) & (v < light_boxes[j, 3])
+            if lit:
+                # Ground points of the row once for every pool on it (branch-free loops).
+                for u in range(ua, ub):
+                    uc = u + 0.5
+                    dz = m20 * uc + r2
+                    s = -cz * (dz if dz < -1e-9 else -1.0) ** -1.0  # 1 / x, vectorisable
+                    gxs[u] = cx + s * (m00 * uc + r0)
+                    gys[u] = cy + s * (m10 * uc + r1)
+                    es[u] = e0
+                for j in range(n_lights):
+                    if v < light_boxes[j, 1] or v >= light_boxes[j, 3]:
+                        continue
+                    lx = lights[j, _L_CX]
+                    ly = lights[j, _L_CY]
+                    ir2 = 1.0 / (lights[j, _L_R] * lights[j, _L_R])
+                    lev = lights[j, _L_LEVEL]
+                    for u in range(max(ua, light_boxes[j, 0]), min(ub, light_boxes[j, 2])):
+                        ddx = gxs[u] - lx
+                        ddy = gys[u] - ly
+                        q = 1.0 - (ddx * ddx + ddy * ddy) * ir2
+                        q = q if q > 0.0 else 0.0
+                        es[u] += lev * q * q
+                for u in range(ua, ub):
+                    i = base + u
+                    illum[i] = np.float32(es[u]) if m20 * (u + 0.5) + r2 < -1e-9 else base_f
+            else:
+                for u in range(ua, ub):
+                    i = base + u
+                    illum[i] = e0_f if m20 * (u + 0.5) + r2 < -1e-9 else base_f
+            # Separate loops: fused with the int32 label moves they did not vectorise.
+            for u in range(ua, ub):
+                i = base + u
+                a0 = alb0[i]
+                inten[i] = (a0 + f * (alb1[i] - a0)) * illum[i]
+            for u in range(ua, ub):
+                i = base + u
+                lab_prev[i] = label[i]
+                label[i] = 0
+            v += 1
+
+
+@njit
+def rect_spans(rects: np.ndarray, n_rects: int, width: int, diff: np.ndarray, on: np.ndarray,
+               off: np.ndarray) -> tuple[int, int]:
+    """Spans of the union of pixel rects ``(x0, y0, x1, y1)`` (exclusive) of a flat image.
+
+    ``diff`` (int32, at least ``n_pix + 1``, ``n_pix = len(diff) - 1``) is scratch: each
+    rect row adds +1 at its start and -1 at its end, and the running sum is the cover
+    count, so the cost is the rects' rows plus one pass, not their area (overlapping
+    light-pool boxes of every sub-step marked pixel by pixel cost 0.7 ms per coarse step).
+    Covered runs go to ``on``, the rest to ``off`` (each ``n_pix // 2 + 1`` rows);
+    returns ``(n_on, n_off)``.
+    """
+    n_pix = diff.shape[0] - 1
+    for i in range(n_pix + 1):
+        diff[i] = 0
+    for k in range(n_rects):
+        x0 = rects[k, 0]
+        x1 = rects[k, 2]
+        if x1 <= x0:
+            continue
+        for v in range(rects[k, 1], rects[k, 3]):
+            diff[v * width + x0] += 1
+            diff[v * width + x1] -= 1
+    n_on = 0
+    n_off = 0
+    run = 0
+    cover = 0
+    state = diff[0] > 0
+    for i in range(n_pix):
+        cover += diff[i]
+        now = cover > 0
+        if now != state:
+            if state:
+                on[n_on, 0] = run
+                on[n_on, 1] = i
+                n_on += 1
+            else:
+                off[n_off, 0] = run
+                off[n_off, 1] = i
+                n_off += 1
+            run = i
+            state = now
+    if n_pix > 0:
+        if state:
+            on[n_on, 0] = run
+            on[n_on, 1] = n_pix
+            n_on += 1
+        else:
+            off[n_off, 0] = run
+            off[n_off, 1] = n_pix
+            n_off += 1
+    return n_on, n_off
