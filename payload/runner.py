@@ -170,8 +170,8 @@ class Delivery:
             rec = self.recorder
             if rec is not None:
                 rec.write_batch(pkg)
-                for topic, schema, t_us, obj in r.messages:
-                    rec.write_json(topic, schema, t_us, obj)
+                for topic, schema, t_us, obj in r.messages:  # fresh per package: handed over
+                    rec.write_json_deferred(topic, schema, t_us, obj)
                 failure = rec.poll_failure()
                 if failure is not None:
                     self.sinks.on_recorder_failure(pkg.t_end_us, failure)

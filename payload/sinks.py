@@ -134,9 +134,10 @@ class Sinks:
             rec = self.recorder
             if rec is not None:
                 def log() -> None:
-                    if tracks:
-                        rec.write_json(TRACKS_TOPIC, TRACKS_SCHEMA, t_us,
-                                       {"t_us": t_us, "tracks": [tr.to_json() for tr in tracks]})
+                    if tracks:  # tracks are frozen: JSON built on the recorder thread
+                        snap = tuple(tracks)
+                        rec.write_json_deferred(TRACKS_TOPIC, TRACKS_SCHEMA, t_us, lambda: {
+                            "t_us": t_us, "tracks": [tr.to_json() for tr in snap]})
                     if hasattr(rec, "write_location"):
                         for s in telemetry:
                             rec.write_location(VEHICLE_LOCATION_TOPIC, s.t_us, s.lat_deg,

@@ -37,17 +37,14 @@ import mcap.writer as _mcap_writer
 import numpy as np
 import zstandard
 
-from payload.config.schema import FrameFormat, RecorderConfig
+from payload.config.schema import RecorderConfig
 from payload.errors import RecorderError
 from payload.events import EventBatch, Sensor
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
-from payload.recording._event_codec import encode_array, split_for_codec
-from payload.recording._segment import Segment
+from payload.recording._items import ItemWriter, drop_kind, log_time_ns
 from payload.records import RecordingInfo
 from payload.stage import StageStats
-
-_U64_MAX = 2**64 - 1
 
 
 class _ZstdAtThreadLevel:
@@ -72,20 +69,10 @@ class RecorderState(str, Enum):
     CLOSED = "closed"
 
 
-def log_time_ns(t_us: int) -> int:
-    """MCAP log_time (u64 ns) of a stream time; negative times clamp to 0 (the exact time is
-    always inside the message too)."""
-    return min(max(int(t_us), 0) * 1000, _U64_MAX)
-
-
-def _drop_kind(topic: str) -> str:
-    return topic.strip("/").replace("/", "_")
-
-
 _STOP = object()
 
 
-class McapRecorder:
+class McapRecorder(ItemWriter):
     """Write one flight's log. Use as a context manager or call :meth:`close`.
 
     :param path: output ``.mcap`` file (parent directories are created); rotated files go
@@ -191,7 +178,18 @@ class McapRecorder:
         and counted as ``schema_conflict_<topic>``."""
         data = json.dumps(obj, separators=(",", ":")).encode()
         self._put(("json", topic, schema_name, int(t_us), data, time.time_ns()),
-                  {_drop_kind(topic): 1})
+                  {drop_kind(topic): 1})
+
+    def write_json_deferred(self, topic: str, schema_name: str, t_us: int,
+                            obj: Any | Callable[[], Any]) -> None:
+        """As :meth:`write_json`, but serialised by the recorder thread: the JSON encoding
+        (~0.1 ms per package of detections and tracks) leaves the processing loop. ``obj``
+        is handed over (the caller never changes it afterwards) or is a zero-argument
+        callable that builds it on the recorder thread. An object that does not serialise
+        (or a builder that raises) is counted as ``invalid_<topic>`` with the text in
+        ``last_invalid``; the log goes on."""
+        self._put(("json_later", topic, schema_name, int(t_us), obj, time.time_ns()),
+                  {drop_kind(topic): 1})
 
     def write_stats(self, snapshots: Sequence[Mapping[str, Any]], wall_time_s: float,
                     t_us: int | None = None) -> None:
@@ -218,7 +216,7 @@ class McapRecorder:
         else:
             arr = np.array(fx.check_image(image), copy=True)
             item = ("frame", int(t_us), arr, self.cfg.frame_format.value, time.time_ns())
-        self._put(item, {_drop_kind(ch.FRAME_TOPIC): 1})
+        self._put(item, {drop_kind(ch.FRAME_TOPIC): 1})
 
     def write_annotations(self, t_us: int, detections: Iterable[Any] = (),
                           tracks: Iterable[Any] = (), truth: Any = None) -> None:
@@ -232,7 +230,7 @@ class McapRecorder:
             msg = fx.image_annotations(t_us, detections, tracks, truth)
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             self.last_invalid = f"{ch.ANNOTATIONS_TOPIC}: {type(exc).__name__}: {exc}"
-            self._count_drops("invalid", {_drop_kind(ch.ANNOTATIONS_TOPIC): 1})
+            self._count_drops("invalid", {drop_kind(ch.ANNOTATIONS_TOPIC): 1})
             return
         self.write_json(ch.ANNOTATIONS_TOPIC, ch.IMAGE_ANNOTATIONS_SCHEMA, t_us, msg)
 
@@ -241,7 +239,7 @@ class McapRecorder:
                        frame_id: str = "") -> None:
         """Queue one foxglove LocationFix on ``topic`` (``/vehicle/location``,
         ``/targets/location`` ...); ``horizontal_accuracy_m`` is a 95 % radius."""
-        self.write_json(topic, ch.LOCATION_FIX_SCHEMA, t_us, fx.location_fix(
+        self.write_json_deferred(topic, ch.LOCATION_FIX_SCHEMA, t_us, fx.location_fix(
             t_us, lat_deg, lon_deg, alt_m, horizontal_accuracy_m, frame_id))
 
     def write_track_locations(self, t_us: int, tracks: Iterable[Any]) -> int:
@@ -301,86 +299,6 @@ class McapRecorder:
 
     # ---- internals: writer thread -------------------------------------------------------
 
-    def _open_segment(self, index: int) -> Segment:
-        seg = Segment(self.path, index, self.cfg, self._metadata, self._opener)
-        self.paths.append(seg.path)
-        return seg
-
-    def _json(self, topic: str, schema_name: str, t_us: int, data: bytes, wall_ns: int) -> None:
-        cid = self._seg.json_channel(topic, schema_name)
-        if cid is None:
-            self._count_drops("schema_conflict", {_drop_kind(topic): 1})
-            return
-        self._seg.writer.add_message(cid, log_time_ns(t_us), data, wall_ns)
-
-    def _write_side(self, batch: EventBatch, wall_ns: int) -> None:
-        w = self._seg.writer
-        truth_cid = self._seg.channel_id(ch.TRUTH_TOPIC)
-        origin = (self.info.origin_lat_deg, self.info.origin_lon_deg)
-        for s in batch.truth:
-            w.add_message(truth_cid, log_time_ns(s.t_us),
-                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
-            if origin[0] is not None and origin[1] is not None:
-                for fix in fx.truth_fixes(s, origin[0], origin[1]):
-                    self._json(ch.TRUTH_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
-                               json.dumps(fix, separators=(",", ":")).encode(), wall_ns)
-        tel_cid = self._seg.channel_id(ch.TELEMETRY_TOPIC)
-        for s in batch.telemetry:
-            w.add_message(tel_cid, log_time_ns(s.t_us),
-                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
-
-    def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
-        self._write_side(batch, wall_ns)
-        if not self.cfg.record_events:
-            self._count_drops("not_recorded", {"events": len(batch)})
-            return 0
-        cid = self._seg.channel_id(ch.EVENTS_TOPIC)
-        for part in split_for_codec(batch):
-            self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us),
-                                         encode_array(part).data, wall_ns)  # type: ignore[arg-type]
-        return len(batch)
-
-    def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,
-                     wall_ns: int) -> None:
-        if isinstance(image, np.ndarray) and fmt == FrameFormat.RAW.value:
-            schema, msg = ch.RAW_IMAGE_SCHEMA, fx.raw_image(t_us, image, ch.CAMERA_FRAME_ID)
-        else:
-            data = image if isinstance(image, bytes) else fx.encode_image(
-                image, fmt, self.cfg.frame_jpeg_quality)
-            schema = ch.COMPRESSED_IMAGE_SCHEMA
-            msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
-        self._json(ch.FRAME_TOPIC, schema, t_us, json.dumps(msg).encode(), wall_ns)
-
-    @staticmethod
-    def _item_time_us(item: tuple[Any, ...]) -> int:
-        if item[0] == "batch":
-            return int(item[1].t_begin_us)
-        return int(item[1] if item[0] == "frame" else item[3])
-
-    def _maybe_rotate(self, t_us: int) -> None:
-        seg, cfg = self._seg, self.cfg
-        if seg.t_first_us is None:
-            seg.t_first_us = t_us
-            return
-        by_size = cfg.rotate_bytes > 0 and seg.bytes_on_disk() >= cfg.rotate_bytes
-        by_time = cfg.rotate_s > 0 and t_us - seg.t_first_us >= cfg.rotate_s * 1e6
-        if by_size or by_time:
-            self._bytes_done += seg.bytes_on_disk()  # the summary adds a few kB more
-            seg.finish()
-            self._seg = self._open_segment(seg.index + 1)
-            self._seg.t_first_us = t_us
-
-    def _handle(self, item: tuple[Any, ...]) -> int:
-        """Write one item; returns the events it wrote."""
-        self._maybe_rotate(self._item_time_us(item))
-        if item[0] == "batch":
-            return self._write_batch(item[1], item[2])
-        if item[0] == "frame":
-            self._write_frame(item[1], item[2], item[3], item[4])
-        else:
-            self._json(*item[1:])
-        return 0
-
     def _handle_all(self, items: list[tuple[Any, ...]]) -> None:
         """Write what one wake-up took off the queue, then flush once (a kill -9 then loses
         at most the chunk being built in memory) and update the counters once: a ``tell``
@@ -414,9 +332,9 @@ class McapRecorder:
         if item[0] == "batch":
             self._count_drops("recorder_failed", self._batch_drops(item[1]))
         elif item[0] == "frame":
-            self._count_drops("recorder_failed", {_drop_kind(ch.FRAME_TOPIC): 1})
+            self._count_drops("recorder_failed", {drop_kind(ch.FRAME_TOPIC): 1})
         else:
-            self._count_drops("recorder_failed", {_drop_kind(item[1]): 1})
+            self._count_drops("recorder_failed", {drop_kind(item[1]): 1})
 
     def _fail(self, exc: BaseException) -> None:
         where = self.paths[-1] if self.paths else self.path
@@ -446,7 +364,7 @@ class McapRecorder:
             self._count_drops("recorder_closed", self._batch_drops(item[1]))
         else:
             topic = ch.FRAME_TOPIC if item[0] == "frame" else item[1]
-            self._count_drops("recorder_closed", {_drop_kind(topic): 1})
+            self._count_drops("recorder_closed", {drop_kind(topic): 1})
 
     def _run(self) -> None:
         _ZSTD.level.value = self.cfg.zstd_level
@@ -484,3 +402,6 @@ class McapRecorder:
                 self.state = RecorderState.CLOSED
             except Exception as exc:
                 self._fail(exc)
+
+
+__all__ = ["McapRecorder", "RecorderState", "log_time_ns"]

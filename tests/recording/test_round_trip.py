@@ -93,6 +93,37 @@ def test_json_and_stats_channels(tmp_path: Path) -> None:
     assert stats[1]["t_us"] == 99
 
 
+def test_deferred_json_is_encoded_by_the_recorder_thread_and_bad_objects_are_counted(
+        tmp_path: Path) -> None:
+    # GIVEN records handed over as objects and as builders, one not serialisable, one raising
+    built_on: list[str] = []
+
+    def build() -> dict[str, object]:
+        import threading
+        built_on.append(threading.current_thread().name)
+        return {"t_us": 7, "tracks": [{"id": 3}]}
+
+    def broken() -> dict[str, object]:
+        raise KeyError("no such track")
+
+    with McapRecorder(tmp_path / "d.mcap", RecorderConfig(), SENSOR, INFO) as rec:
+        rec.write_json_deferred("/detections", "uas_payload.Detection", 5, {"detections": []})
+        rec.write_json_deferred("/tracks", "uas_payload.TrackList", 7, build)
+        rec.write_json_deferred("/tracks", "uas_payload.TrackList", 8, {"bad": {1, 2}})
+        rec.write_json_deferred("/tracks", "uas_payload.TrackList", 9, broken)
+        rec.write_json_deferred("/tracks", "uas_payload.TrackList", 10, {"t_us": 10})
+    # THEN the good ones are in the log in order, built on the recorder's thread, and the
+    # bad ones are counted, not raised, and do not stop the log
+    r = LogReader(tmp_path / "d.mcap")
+    assert list(r.iter_json("/detections")) == [(5, {"detections": []})]
+    assert list(r.iter_json("/tracks")) == [(7, {"t_us": 7, "tracks": [{"id": 3}]}),
+                                            (10, {"t_us": 10})]
+    assert built_on == ["mcap-recorder"]
+    assert rec.stats.dropped["invalid_tracks"] == 2
+    assert rec.last_invalid is not None and "KeyError" in rec.last_invalid
+    assert rec.state is RecorderState.CLOSED
+
+
 def test_side_records_without_events(tmp_path: Path) -> None:
     b = make_batches(2, 50)
     with McapRecorder(tmp_path / "n.mcap", RecorderConfig(record_events=False), SENSOR, INFO) as rec:

@@ -1,0 +1,146 @@
+"""The recorder thread's side of :class:`payload.recording.writer.McapRecorder`: how each
+queued item becomes MCAP messages in the current :class:`Segment` (JSON records, events,
+truth and telemetry, frames), and rotation to the next file. Only the recorder thread runs
+this code; a mixin so that the writer module stays about the queue, the state and the
+thread's drain loop."""
+
+from __future__ import annotations
+
+import json
+import threading
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from payload.config.schema import FrameFormat, RecorderConfig
+from payload.events import EventBatch
+from payload.recording import channels as ch
+from payload.recording import foxglove as fx
+from payload.recording._event_codec import encode_array, split_for_codec
+from payload.recording._segment import Segment
+from payload.records import RecordingInfo
+
+_U64_MAX = 2**64 - 1
+
+
+def log_time_ns(t_us: int) -> int:
+    """MCAP log_time (u64 ns) of a stream time; negative times clamp to 0 (the exact time is
+    always inside the message too)."""
+    return min(max(int(t_us), 0) * 1000, _U64_MAX)
+
+
+def drop_kind(topic: str) -> str:
+    return topic.strip("/").replace("/", "_")
+
+
+class ItemWriter:
+    """Writes queue items into the log's current segment (recorder thread only)."""
+
+    path: Path
+    cfg: RecorderConfig
+    info: RecordingInfo
+    paths: list[Path]
+    last_invalid: str | None
+    _seg: Segment
+    _metadata: dict[str, dict[str, str]]
+    _opener: Callable[[Path], IO[bytes]] | None
+    _bytes_done: int
+    _lock: threading.Lock
+
+    def _count_drops(self, prefix: str, kinds: Mapping[str, int]) -> None:
+        raise NotImplementedError
+
+    def _open_segment(self, index: int) -> Segment:
+        seg = Segment(self.path, index, self.cfg, self._metadata, self._opener)
+        self.paths.append(seg.path)
+        return seg
+
+    def _json(self, topic: str, schema_name: str, t_us: int, data: bytes, wall_ns: int) -> None:
+        cid = self._seg.json_channel(topic, schema_name)
+        if cid is None:
+            self._count_drops("schema_conflict", {drop_kind(topic): 1})
+            return
+        self._seg.writer.add_message(cid, log_time_ns(t_us), data, wall_ns)
+
+    def _write_side(self, batch: EventBatch, wall_ns: int) -> None:
+        w = self._seg.writer
+        truth_cid = self._seg.channel_id(ch.TRUTH_TOPIC)
+        origin = (self.info.origin_lat_deg, self.info.origin_lon_deg)
+        for s in batch.truth:
+            w.add_message(truth_cid, log_time_ns(s.t_us),
+                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+            if origin[0] is not None and origin[1] is not None:
+                for fix in fx.truth_fixes(s, origin[0], origin[1]):
+                    self._json(ch.TRUTH_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
+                               json.dumps(fix, separators=(",", ":")).encode(), wall_ns)
+        tel_cid = self._seg.channel_id(ch.TELEMETRY_TOPIC)
+        for s in batch.telemetry:
+            w.add_message(tel_cid, log_time_ns(s.t_us),
+                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+
+    def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
+        self._write_side(batch, wall_ns)
+        if not self.cfg.record_events:
+            self._count_drops("not_recorded", {"events": len(batch)})
+            return 0
+        cid = self._seg.channel_id(ch.EVENTS_TOPIC)
+        for part in split_for_codec(batch):
+            self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us),
+                                         encode_array(part).data, wall_ns)  # type: ignore[arg-type]
+        return len(batch)
+
+    def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,
+                     wall_ns: int) -> None:
+        if isinstance(image, np.ndarray) and fmt == FrameFormat.RAW.value:
+            schema, msg = ch.RAW_IMAGE_SCHEMA, fx.raw_image(t_us, image, ch.CAMERA_FRAME_ID)
+        else:
+            data = image if isinstance(image, bytes) else fx.encode_image(
+                image, fmt, self.cfg.frame_jpeg_quality)
+            schema = ch.COMPRESSED_IMAGE_SCHEMA
+            msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
+        self._json(ch.FRAME_TOPIC, schema, t_us, json.dumps(msg).encode(), wall_ns)
+
+    @staticmethod
+    def _item_time_us(item: tuple[Any, ...]) -> int:
+        if item[0] == "batch":
+            return int(item[1].t_begin_us)
+        return int(item[1] if item[0] == "frame" else item[3])
+
+    def _maybe_rotate(self, t_us: int) -> None:
+        seg, cfg = self._seg, self.cfg
+        if seg.t_first_us is None:
+            seg.t_first_us = t_us
+            return
+        by_size = cfg.rotate_bytes > 0 and seg.bytes_on_disk() >= cfg.rotate_bytes
+        by_time = cfg.rotate_s > 0 and t_us - seg.t_first_us >= cfg.rotate_s * 1e6
+        if by_size or by_time:
+            self._bytes_done += seg.bytes_on_disk()  # the summary adds a few kB more
+            seg.finish()
+            self._seg = self._open_segment(seg.index + 1)
+            self._seg.t_first_us = t_us
+
+    def _handle(self, item: tuple[Any, ...]) -> int:
+        """Write one item; returns the events it wrote."""
+        self._maybe_rotate(self._item_time_us(item))
+        if item[0] == "batch":
+            return self._write_batch(item[1], item[2])
+        if item[0] == "frame":
+            self._write_frame(item[1], item[2], item[3], item[4])
+        elif item[0] == "json_later":
+            self._json_later(*item[1:])
+        else:
+            self._json(*item[1:])
+        return 0
+
+    def _json_later(self, topic: str, schema_name: str, t_us: int, obj: Any,
+                    wall_ns: int) -> None:
+        try:
+            data = json.dumps(obj() if callable(obj) else obj,
+                              separators=(",", ":")).encode()
+        except Exception as exc:  # a caller's bad object must not stop the log
+            self.last_invalid = f"{topic}: {type(exc).__name__}: {exc}"
+            self._count_drops("invalid", {drop_kind(topic): 1})
+            return
+        self._json(topic, schema_name, t_us, data, wall_ns)
