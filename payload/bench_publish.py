@@ -12,6 +12,14 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   replaced lists counted as ``zenoh_coalesced``) and (b) the MAVLink thread's send of a
   CAMERA_TRACKING_IMAGE_STATUS carrying the newest package (streamed at the 10 ms minimum
   interval, so up to 10 ms of it is the wait for the next slot).
+  The first ``WARMUP_S`` of stream are run but left out of the percentiles (start-up: the
+  zenoh link, first wake-ups of every thread); then ``MEASURE_S`` (10 s) at 2 Mev/s, so its
+  p99 rests on ~30 packages instead of ~10. Beside the figures each row gives what the
+  machine did meanwhile: ``loop_cpu_s`` / ``loop_runqueue_s`` (the loop thread's run time and
+  its time runnable but waiting for a core, Linux schedstat), ``system_busy`` (fraction of
+  all cores busy, any process) and ``canary_*``: a separate, nearly idle process sleeping
+  2 ms at a time counts its wake-ups late by more than 10 / 30 ms: pauses no code of ours
+  can cause or avoid (the cores taken by others, or the virtual machine descheduled).
 - ``publish_cost``: as fast as possible on the 12 Mev/s stream, whole-pipeline Mev/s with
   logging of raw events off/on and publishing (zenoh, MAVLink, frames, alert rules) off/on,
   and the throughput lost to them (target: at most 20 %); best of ``REPEATS`` interleaved
@@ -30,6 +38,8 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import subprocess
+import sys
 import tempfile
 import threading
 import time
@@ -55,6 +65,74 @@ from payload.warmup import warm_up
 Rows = list[dict[str, Any]]
 REPEATS = 5  # interleaved repeats of each publish_cost configuration (best kept)
 REPEATS_QUICK = 2
+WARMUP_S = 2.0  # stream seconds run before the latency percentiles start
+MEASURE_S = {2.0: 10.0, PEAK_MEV_S: 3.0}  # measured stream seconds per rate (memory bound)
+
+_CANARY = '''
+import sys, time, json
+late = []
+t_end = time.monotonic() + float(sys.argv[1])
+while time.monotonic() < t_end:
+    t0 = time.monotonic()
+    time.sleep(0.002)
+    late.append(time.monotonic() - t0 - 0.002)
+s = float(sys.argv[1])
+print(json.dumps({"canary_late_gt_10ms_per_s": round(sum(x > 0.01 for x in late) / s, 2),
+                  "canary_late_gt_30ms_per_s": round(sum(x > 0.03 for x in late) / s, 2),
+                  "canary_late_max_ms": round(max(late, default=0.0) * 1e3, 1)}))
+'''
+
+
+class _Machine:
+    """What the machine did during a run: the loop thread's run and run-queue time
+    (``/proc/self/task/<tid>/schedstat``), the busy fraction of all cores (``/proc/stat``)
+    and the late wake-ups of an idle canary process. Linux only; empty elsewhere."""
+
+    def __init__(self, seconds: float) -> None:
+        self._tid = threading.get_native_id()
+        self._t0 = self._schedstat()
+        self._sys0 = self._busy()
+        self._canary: subprocess.Popen[str] | None = None
+        try:
+            self._canary = subprocess.Popen([sys.executable, "-c", _CANARY, str(seconds)],
+                                            stdout=subprocess.PIPE, text=True)
+        except OSError:
+            pass
+
+    def _schedstat(self) -> tuple[int, int] | None:
+        try:
+            with open(f"/proc/self/task/{self._tid}/schedstat") as f:
+                run, wait, _ = f.read().split()
+            return int(run), int(wait)
+        except (OSError, ValueError):
+            return None
+
+    @staticmethod
+    def _busy() -> tuple[int, int] | None:
+        try:
+            with open("/proc/stat") as f:
+                v = [int(x) for x in f.readline().split()[1:]]
+            return sum(v) - v[3] - v[4], sum(v)  # busy = all but idle and iowait
+        except (OSError, ValueError, IndexError):
+            return None
+
+    def finish(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        t1, sys1 = self._schedstat(), self._busy()
+        if self._t0 is not None and t1 is not None:
+            out["loop_cpu_s"] = round((t1[0] - self._t0[0]) / 1e9, 2)
+            out["loop_runqueue_s"] = round((t1[1] - self._t0[1]) / 1e9, 2)
+        if self._sys0 is not None and sys1 is not None and sys1[1] > self._sys0[1]:
+            out["system_busy"] = round((sys1[0] - self._sys0[0]) / (sys1[1] - self._sys0[1]),
+                                       2)
+        if self._canary is not None:
+            try:
+                text, _ = self._canary.communicate(timeout=30)
+                out |= json.loads(text)
+            except (subprocess.TimeoutExpired, ValueError):
+                self._canary.kill()
+                self._canary.wait()
+        return out
 
 
 def _free_port(kind: str) -> int:
@@ -90,8 +168,9 @@ class _Probe:
     """Receipt times of zenoh detection lists and MAVLink image-status sends, as latency from
     the due wall time of the package they carry."""
 
-    def __init__(self, pacer: Pacer) -> None:
+    def __init__(self, pacer: Pacer, t_measure_us: int = 0) -> None:
         self.pacer = pacer
+        self.t_measure_us = t_measure_us  # packages ending before this are start-up
         self.lock = threading.Lock()
         self.zenoh_s: list[float] = []
         self.mavlink_s: list[float] = []
@@ -100,8 +179,9 @@ class _Probe:
 
     def on_zenoh(self, s: zenoh.Sample) -> None:
         now = time.monotonic()
-        due = self.pacer.due_wall(int(json.loads(s.payload.to_bytes())["t_us"]))
-        if due is not None:
+        t_us = int(json.loads(s.payload.to_bytes())["t_us"])
+        due = self.pacer.due_wall(t_us)
+        if due is not None and t_us >= self.t_measure_us:
             with self.lock:
                 self.zenoh_s.append(now - due)
 
@@ -115,7 +195,7 @@ class _Probe:
                 return  # no new package since the last send
             self._mav_done = t
         due = self.pacer.due_wall(t)
-        if due is not None:
+        if due is not None and t >= self.t_measure_us:
             with self.lock:
                 self.mavlink_s.append(now - due)
 
@@ -156,14 +236,16 @@ def _pct(values_s: list[float], prefix: str) -> dict[str, Any]:
             f"{prefix}_p99_ms": round(float(p[1]), 2)}
 
 
-def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str, Any]:
+def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool,
+         warmup_s: float = 0.0) -> dict[str, Any]:
     info = _info(stream)
+    t_measure_us = stream.batches[0].t_begin_us + int(warmup_s * 1e6)
     pipe = build_pipeline(cfg, stream.sensor, info)
     rec = (McapRecorder(tmp / "bench.mcap", cfg.recorder, stream.sensor, info, "",
                         config_to_json(cfg)) if cfg.recorder.enabled else None)
     sinks = Sinks(cfg, stream.sensor, info, rec, config_to_json(cfg))
     pacer = Pacer(cfg.source.pacing, cfg.source.speed)
-    pr = _Probe(pacer)
+    pr = _Probe(pacer, t_measure_us)
     session = None
     try:
         sinks.start()
@@ -181,9 +263,13 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
         summary = RunSummary(log_path=None, info=info)
         delivery = Delivery(pipe, sinks, rec, pacer, cfg.recorder.stats_period_s, summary)
         freeze_heap()  # as payload run does once armed
+        machine = _Machine(stream.span_us / 1e6) if probe else None
         cpu0 = _thread_cpu_s()
         t0 = time.perf_counter()
+        n_warm: int | None = None  # package latencies of the start-up, left out
         for b in pacer.pace(stream.batches):
+            if n_warm is None and b.t_begin_us >= t_measure_us:
+                n_warm = len(delivery.latencies_ms)
             delivery.before_feed(b)
             results = pipe.feed(b)
             delivery.deliver(results)
@@ -193,6 +279,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
         delivery.deliver(pipe.flush())
         wall_s = time.perf_counter() - t0
         cpu = {k: v - cpu0.get(k, 0.0) for k, v in _thread_cpu_s().items()}
+        env = machine.finish() if machine is not None else {}
         if sinks.frame_worker is not None:  # its queue is part of the run's work
             sinks.frame_worker.close()  # (its thread ends: its own busy time stands in)
             cpu["frames"] = sinks.frame_worker.stats.busy_ns / 1e9
@@ -208,7 +295,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
         row = {"Mev_per_s": round(stream.n_events / wall_s / 1e6, 2),
                "discard_fraction": round(pipe.control.stats.dropped.get("rate_control", 0)
                                          / max(stream.n_events, 1), 4),
-               **_pct([v / 1e3 for v in delivery.latencies_ms], "package"),
+               **_pct([v / 1e3 for v in delivery.latencies_ms[n_warm or 0:]], "package"),
                "cpu_ns_per_event": {k: round(v * 1e9 / max(stream.n_events, 1), 1)
                                     for k, v in sorted(cpu.items()) if v > 0}}
         if probe:
@@ -217,6 +304,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool) -> dict[str
             if sinks.zenoh is not None:  # lists replaced by newer ones (zenoh.lists_max_hz)
                 row["zenoh_coalesced"] = int(sinks.zenoh.stats.gauges.get(
                     "coalesced_detections", 0))
+        row |= env
         dropped: dict[str, int] = {}
         for s in sinks.snapshots() + ([rec.stats.snapshot()] if rec is not None else []):
             dropped |= {f"{s['stage']}.{k}": v for k, v in s["dropped"].items()
@@ -265,10 +353,13 @@ def bench_publish(quick: bool = False) -> dict[str, Rows]:
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         for rate in (2.0, PEAK_MEV_S):
-            stream = dense_stream(base, rate, seconds)
-            row = _run(stream, _config(True, True, Pacing.REALTIME), tmp, probe=True)
+            warm_s = 0.1 if quick else min(WARMUP_S, MEASURE_S[rate] / 2)
+            stream = dense_stream(base, rate, seconds if quick else warm_s + MEASURE_S[rate])
+            row = _run(stream, _config(True, True, Pacing.REALTIME), tmp, probe=True,
+                       warmup_s=warm_s)
             lat_rows.append({"stream_Mev_per_s": round(stream.rate_mev_s, 2),
-                             "stream_s": round(stream.span_us / 1e6, 2), "log_events": True,
+                             "stream_s": round(stream.span_us / 1e6, 2),
+                             "warmup_s_excluded": warm_s, "log_events": True,
                              **{k: v for k, v in row.items() if k != "Mev_per_s"}})
         stream = dense_stream(base, PEAK_MEV_S, seconds / 2)
         combos = ((False, False), (True, False), (False, True), (True, True))
