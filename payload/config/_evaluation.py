@@ -37,6 +37,11 @@ class EvaluationConfig:
     mot_min_iou: float = param(0.3, lo=0.01, hi=1.0,
                                doc="MOTA/IDF1 match threshold; same loose IoU as detection scoring "
                                    "since event boxes hug moving contours")
+    mot_include_coasting: bool = param(False,
+                                       doc="MOTA/IDF1/HOTA hypotheses are the confirmed tracks; a "
+                                           "coasting track is a prediction without measurement "
+                                           "(SORT/DeepSORT report the same way); true scores "
+                                           "the operator's view with coasting tracks")
     error_bound_m: float = param(1.0, lo=0.01, hi=100.0,
                                  doc="seed 000's 'tracking accuracy under a physical bound': a "
                                      "geolocated track within 1 m (a person's stride) is accurate")

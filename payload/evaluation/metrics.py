@@ -238,7 +238,8 @@ def _hota(data: LogData, ev: LogEvaluation) -> None:
 
     try:
         ev.hota = hota_metrics(data.tracks_by_time, data.truth,
-                               max_lag_us=data.evaluation.track_max_lag_us)
+                               max_lag_us=data.evaluation.track_max_lag_us,
+                               include_coasting=data.evaluation.mot_include_coasting)
     except HotaUnavailableError as exc:  # optional: every other figure is still reported
         ev.warnings.append(f"HOTA not computed: {exc}")
 
@@ -266,7 +267,8 @@ def evaluate_log(data: LogData) -> LogEvaluation:
     from payload.tracking.metrics import mot_metrics
 
     ev.mot = mot_metrics(data.tracks_by_time, data.truth, min_iou=data.evaluation.mot_min_iou,
-                         max_lag_us=data.evaluation.track_max_lag_us)
+                         max_lag_us=data.evaluation.track_max_lag_us,
+                         include_coasting=data.evaluation.mot_include_coasting)
     _hota(data, ev)
     idx = _TruthIndex(data.truth)
     ev.det_err_px = _det_errors(data, det, idx)

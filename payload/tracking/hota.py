@@ -91,13 +91,15 @@ def _summary(res: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def hota_metrics(tracks_by_time: Mapping[int, Iterable[Track]],
-                 truth_samples: Sequence[TruthSample], *, max_lag_us: int = 50_000
-                 ) -> dict[str, Any]:
+                 truth_samples: Sequence[TruthSample], *, max_lag_us: int = 50_000,
+                 include_coasting: bool = False) -> dict[str, Any]:
     """HOTA of a run (inputs as :func:`payload.tracking.metrics.mot_metrics`).
 
     :param tracks_by_time: tracker output by stream time (µs).
     :param truth_samples: ground truth of the run, in time order.
     :param max_lag_us: a tracker output older than this at a truth time counts as no output.
+    :param include_coasting: score coasting tracks as hypotheses too (default: confirmed only,
+        the frames MOTA uses).
     :return: ``hota``, ``deta``, ``assa``, ``loca`` (and ``detre``, ``detpr``, ``assre``,
         ``asspr``): means over TrackEval's 19 alpha thresholds, in [0, 1];
         ``hota_alpha0`` (alpha = 0.05); ``num_gt_dets``, ``num_tracker_dets``,
@@ -107,7 +109,8 @@ def hota_metrics(tracks_by_time: Mapping[int, Iterable[Track]],
     hota_cls = _hota_class()
     frames = [([t.target_id for t in gt], [t.box_px for t in gt],
                [h.track_id for h in hyp], [h.box_px for h in hyp])
-              for gt, hyp in mot_frames(tracks_by_time, truth_samples, max_lag_us)]
+              for gt, hyp in mot_frames(tracks_by_time, truth_samples, max_lag_us,
+                                        include_coasting)]
     data = trackeval_data(frames)
     res = hota_cls().eval_sequence(data)
     out = _summary(res)

@@ -2,9 +2,12 @@
 
 HOTA / DetA / AssA / LocA (TrackEval) are in the sibling ``payload.tracking.hota``.
 
-One MOT frame per ground-truth sample: the truth's visible intruders against the reported
-tracks (confirmed and coasting) of the latest tracker output at or before the truth time and
-no older than ``max_lag_us``. Distractors are not intruders (a track on one is a false
+One MOT frame per ground-truth sample: the truth's visible intruders against the hypotheses
+of the latest tracker output at or before the truth time and no older than ``max_lag_us``.
+The hypotheses are the *confirmed* tracks: a coasting track is the tracker's prediction with
+no measurement behind it, kept so that the id survives a short gap, not a claim that a target
+is there (SORT and DeepSORT report the same way; ``include_coasting=True`` scores coasting
+tracks too, the operator's view). Distractors are not intruders (a track on one is a false
 positive). An intruder in the image but not visible (under a tree crown, mostly outside the
 frame) is *don't-care*, as MOT benchmarks treat ignore regions: it is not a miss, and a track
 whose centre is in its box (and in no visible intruder's box) is removed from the frame
@@ -25,7 +28,7 @@ import motmetrics as mm
 import numpy as np
 
 from payload.records import TargetKind, TargetTruth, TruthSample
-from payload.track import Track
+from payload.track import Track, TrackStatus
 
 _METRICS = ["num_frames", "num_objects", "num_predictions", "num_matches", "num_misses",
             "num_false_positives", "num_switches", "mota", "motp", "idf1", "idp", "idr",
@@ -66,7 +69,7 @@ def centre_distance(gt: Sequence[Box], hyp: Sequence[Box], max_px: float) -> np.
 
 def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Sequence[TruthSample],
                 *, min_iou: float = 0.3, match: str = "iou", max_centre_px: float = 10.0,
-                max_lag_us: int = 50_000) -> dict[str, Any]:
+                max_lag_us: int = 50_000, include_coasting: bool = False) -> dict[str, Any]:
     """MOT metrics of a run.
 
     :param tracks_by_time: tracker output by stream time (µs), e.g. ``{t_us: tracker.process(...)}``.
@@ -75,6 +78,7 @@ def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Se
     :param match: ``"iou"`` or ``"centre"`` (Euclidean centre distance in px).
     :param max_centre_px: centre distance limit for ``match="centre"`` (px).
     :param max_lag_us: a tracker output older than this at a truth time counts as no output.
+    :param include_coasting: score coasting tracks as hypotheses too (default: confirmed only).
     :return: ``mota``, ``motp``, ``idf1``, ``idp``, ``idr``, ``num_switches``,
         ``num_misses``, ``num_false_positives``, ``num_objects``, ... and
         ``id_switches_per_target_minute``, ``target_minutes``.
@@ -85,7 +89,8 @@ def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Se
         raise ValueError(f"min_iou must be in (0, 1], got {min_iou}")
     acc = mm.MOTAccumulator(auto_id=True)
     visible_samples = 0
-    for gt, hyp in mot_frames(tracks_by_time, truth_samples, max_lag_us):
+    for gt, hyp in mot_frames(tracks_by_time, truth_samples, max_lag_us,
+                               include_coasting):
         visible_samples += len(gt)
         gb = [t.box_px for t in gt]
         hb = [h.box_px for h in hyp]
@@ -103,11 +108,15 @@ def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Se
 
 
 def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Sequence[TruthSample],
-               max_lag_us: int) -> Iterator[tuple[list[TargetTruth], list[Track]]]:
-    """One MOT frame per truth sample: (visible intruders, reported tracks of the latest
-    tracker output at or before it and no older than ``max_lag_us``). Shared by
+               max_lag_us: int, include_coasting: bool = False
+               ) -> Iterator[tuple[list[TargetTruth], list[Track]]]:
+    """One MOT frame per truth sample: (visible intruders, confirmed tracks -- and coasting
+    ones with ``include_coasting`` -- of the latest tracker output at or before it and no
+    older than ``max_lag_us``). Shared by
     :func:`mot_metrics` and ``payload.tracking.hota.hota_metrics`` so both score the same
     frames."""
+    statuses = ((TrackStatus.CONFIRMED, TrackStatus.COASTING) if include_coasting
+                else (TrackStatus.CONFIRMED,))
     times = sorted(tracks_by_time)
     for ts in truth_samples:
         intruders = [t for t in ts.targets if t.kind is not TargetKind.DISTRACTOR]
@@ -117,7 +126,7 @@ def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Seq
         i = bisect.bisect_right(times, ts.t_us) - 1
         hyp: list[Track] = []
         if i >= 0 and ts.t_us - times[i] <= max_lag_us:
-            hyp = [tr for tr in tracks_by_time[times[i]] if tr.is_reported]
+            hyp = [tr for tr in tracks_by_time[times[i]] if tr.status in statuses]
         if dont_care and hyp:
             seen = [t.box_px for t in gt]
             hyp = [h for h in hyp if not (_centre_in_any(h.box_px, dont_care)

@@ -75,3 +75,18 @@ def test_a_track_on_a_hidden_target_is_dont_care_and_one_on_a_distractor_is_not(
     # THEN the hidden one is neither a miss nor a false positive; the crown's track is an FP
     assert (m["num_objects"], m["num_matches"]) == (1, 1)
     assert (m["num_misses"], m["num_false_positives"]) == (0, 1)
+
+
+def test_coasting_tracks_are_hypotheses_only_when_asked() -> None:
+    # GIVEN target A with a confirmed track on it and a coasting track (a prediction with no
+    # measurement) drifting 40 px away from it
+    truth = [TruthSample(0, (_gt(1, A_BOX),))]
+    drift = (50.0, 10.0, 60.0, 20.0)
+    tracks = {0: [_tr(1, 0, A_BOX), _tr(2, 0, drift, TrackStatus.COASTING)]}
+    # THEN by default only the confirmed track is scored (SORT's convention): a clean match
+    m = mot_metrics(tracks, truth, max_lag_us=0)
+    assert (m["num_matches"], m["num_false_positives"], m["mota"]) == (1, 0, 1.0)
+    # AND with include_coasting (the operator's view) the prediction is a false positive
+    m = mot_metrics(tracks, truth, max_lag_us=0, include_coasting=True)
+    assert (m["num_matches"], m["num_false_positives"]) == (1, 1)
+    assert m["mota"] == pytest.approx(0.0)
