@@ -70,12 +70,19 @@ function plan(s){
     pts.map(p => { const [x,y]=en([p.lat,p.lon]); return `<circle class="geo-track" data-vehicle="${esc(p.name)}" data-track="${p.t.track_id}" cx="${x}" cy="${-y}" r="${r*1.5}"/>`+
       `<text x="${x+2*r}" y="${-y}" fill="#fd0" font-size="${4*r}">${esc(p.name)} #${p.t.track_id}</text>`; }).join('');
 }
+// The list is rebuilt only when it changed, and Ack clicks are handled on the list itself:
+// replacing it on every 400 ms poll could swallow an operator's click that straddled a poll.
+let alertsHtml = null;
 function alerts(s){
   const ul = document.getElementById('alerts');
-  ul.innerHTML = s.alerts.slice().reverse().map(a => `<li class="alert${a.acked?' acked':''}" data-alert="${a.alert_id}">`+
+  const html = s.alerts.slice().reverse().map(a => `<li class="alert${a.acked?' acked':''}" data-alert="${a.alert_id}">`+
     `<b>[${a.alert_id}] ${esc(a.rule)}</b> ${esc(a.text)} <small>${new Date(a.raised_ns/1e6).toLocaleTimeString()}</small> `+
     (a.acked ? '<span class="ackstate">acknowledged</span>' : `<button class="ack" data-alert="${a.alert_id}">Ack</button>`)+'</li>').join('');
-  ul.querySelectorAll('button.ack').forEach(b => b.onclick = () => ack({alert_id: Number(b.dataset.alert)}));
+  if (html !== alertsHtml) { ul.innerHTML = html; alertsHtml = html; }
+  if (!ul.onclick) ul.onclick = e => {
+    const b = e.target.closest('button.ack');
+    if (b) ack({alert_id: Number(b.dataset.alert)});
+  };
 }
 async function poll(){
   try{
