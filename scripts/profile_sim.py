@@ -62,10 +62,8 @@ def _patch_class(cls: type, names: list[str]) -> None:
 
 def install() -> None:
     """Wrap every kernel and step-loop method the simulator has (missing names skipped)."""
-    _patch_module(K, ["render_ground_spans", "render_parts", "render_illum_spans",
-                      "render_albedo_spans", "shade_spans", "rect_spans", "dvs_spans", "noise_step",
-                      "counting_sort", "mark_rects", "mask_spans", "copy_spans",
-                      "pack_events", "ground_spans", "albedo_spans"], "K.")
+    _patch_module(K, ["render_parts", "render_albedo_spans", "shade_spans", "rect_spans",
+                      "dvs_spans", "noise_step", "counting_sort"], "K.")
     _patch_module(S, ["light_rects"], "py.")
     from payload.sources.sim.camera import PinholeCamera
     from payload.sources.sim.planner import StepPlanner

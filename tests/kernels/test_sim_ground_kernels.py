@@ -111,7 +111,7 @@ def test_shade_spans_matches_reference_with_light_boxes(seed: int, frac: float) 
 @settings(max_examples=15, deadline=None)
 @given(st.integers(0, 10_000))
 def test_albedo_then_shade_is_the_fused_ground_render(seed: int) -> None:
-    """frac = 1 on the end albedo gives what render_ground_spans gives (the old path)."""
+    """frac = 1 on the end albedo gives the reference ground render (albedo x lights)."""
     M, C = camera(seed)
     tex = tex16(seed)
     rng = np.random.default_rng(seed + 13)

@@ -141,24 +141,6 @@ def tex16(seed: int) -> np.ndarray:
 
 @settings(max_examples=25, deadline=None)
 @given(st.integers(0, 10_000))
-def test_render_ground_matches_reference(seed: int) -> None:
-    M, C = camera(seed)
-    tex = tex16(seed)
-    rng = np.random.default_rng(seed + 1)
-    lights = np.column_stack([rng.uniform(-3, 3, 3), rng.uniform(-3, 3, 3),
-                              rng.uniform(0.5, 3, 3), rng.uniform(0, 0.5, 3)])
-    inten = np.empty(W * H, np.float32)
-    illum = np.empty(W * H, np.float32)
-    label = np.full(W * H, 7, np.int32)
-    K.render_ground(M, C, tex, 0.3, lights, 3, 0.2, 0.7, W, H, inten, illum, label)
-    ri, re = ref_render_ground(M, C, tex, 0.3, lights, 0.2, 0.7)
-    np.testing.assert_allclose(inten, ri, rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(illum, re, rtol=1e-5)
-    assert (label == 0).all()
-
-
-@settings(max_examples=25, deadline=None)
-@given(st.integers(0, 10_000))
 def test_render_parts_matches_reference(seed: int) -> None:
     M, C = camera(seed)
     tex = tex16(seed)
@@ -317,29 +299,6 @@ def in_spans(spans: np.ndarray, n_pix: int) -> np.ndarray:
     return sel
 
 
-@settings(max_examples=25, deadline=None)
-@given(st.integers(0, 10_000))
-def test_render_ground_spans_renders_only_its_spans(seed: int) -> None:
-    M, C = camera(seed)
-    tex = tex16(seed)
-    rng = np.random.default_rng(seed + 3)
-    lights = np.column_stack([rng.uniform(-3, 3, 2), rng.uniform(-3, 3, 2),
-                              rng.uniform(0.5, 3, 2), rng.uniform(0, 0.5, 2)])
-    spans = random_spans(rng, W * H)
-    inten = np.full(W * H, -1.0, np.float32)
-    illum = np.full(W * H, -1.0, np.float32)
-    label = np.full(W * H, 7, np.int32)
-    win = np.pad(tex, ((0, 1), (0, 1)), mode="wrap")  # the whole tile as a window
-    K.render_ground_spans(M, C, win, tex.shape[0], 0, 0, 0.3, lights, 2, 0.2, 0.7, W, spans,
-                          len(spans), inten, illum, label)
-    ri, re = ref_render_ground(M, C, tex, 0.3, lights, 0.2, 0.7)
-    sel = in_spans(spans, W * H)
-    np.testing.assert_allclose(inten[sel], ri[sel], rtol=1e-5, atol=1e-6)
-    np.testing.assert_allclose(illum[sel], re[sel], rtol=1e-5)
-    assert (label[sel] == 0).all()
-    assert (inten[~sel] == -1).all() and (illum[~sel] == -1).all() and (label[~sel] == 7).all()
-
-
 @pytest.mark.parametrize("seed", range(6))
 def test_dvs_spans_is_dvs_step_on_its_pixels_and_leaves_the_rest(seed: int) -> None:
     f = np.float32
@@ -367,37 +326,6 @@ def test_dvs_spans_is_dvs_step_on_its_pixels_and_leaves_the_rest(seed: int) -> N
         np.testing.assert_array_equal(part[k][~sel], fresh[k][~sel])
 
 
-@settings(max_examples=40, deadline=None)
-@given(st.integers(0, 10_000))
-def test_mark_rects_and_mask_spans(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    n = int(rng.integers(0, 5))
-    x0 = rng.integers(0, W, n)
-    y0 = rng.integers(0, H, n)
-    rects = np.column_stack([x0, y0, x0 + rng.integers(0, W, n), y0 + rng.integers(0, H, n)])
-    rects[:, 2] = np.minimum(rects[:, 2], W)
-    rects[:, 3] = np.minimum(rects[:, 3], H)
-    rects = rects.astype(np.int64).reshape(-1, 4)
-    mask = np.zeros(W * H, np.uint8)
-    K.mark_rects(mask, rects, n, W)
-    ref = np.zeros((H, W), np.uint8)
-    for a, b, c, d in rects:
-        ref[b:d, a:c] = 1
-    np.testing.assert_array_equal(mask, ref.ravel())
-    on = np.empty((W * H // 2 + 1, 2), np.int64)
-    off = np.empty_like(on)
-    n_on, n_off = K.mask_spans(mask, on, off)
-    np.testing.assert_array_equal(in_spans(on[:n_on], W * H), mask == 1)
-    np.testing.assert_array_equal(in_spans(off[:n_off], W * H), mask == 0)
-    runs = sorted([tuple(r) for r in on[:n_on]] + [tuple(r) for r in off[:n_off]])
-    assert runs[0][0] == 0 and runs[-1][1] == W * H
-    assert all(a[1] == b[0] for a, b in itertools.pairwise(runs))  # tiling
-    labels = np.arange(W * H, dtype=np.int32)
-    dst = np.full(W * H, -5, np.int32)
-    K.copy_spans(labels, dst, on, n_on)
-    np.testing.assert_array_equal(dst, np.where(mask == 1, labels, -5))
-
-
 def test_log_f32_matches_numpy() -> None:
     from payload.sources.sim._dvs_kernels import log_f32
     rng = np.random.default_rng(0)
@@ -418,20 +346,15 @@ def test_ground_window_renders_bit_for_bit_as_the_whole_tile(seed: int) -> None:
     tex = rng.uniform(0.05, 0.6, (n, n)).astype(np.float32)
     # Anywhere on the tile, the wrap seam (+-25.6 m) included.
     C = C + np.array([*rng.choice([0.0, 25.6, -25.6], 2), 0.0])
-    lights = np.zeros((0, K.N_LIGHT_COLS))
     spans = np.array([[0, W * H]], np.int64)
     outs = []
     gw = GroundWindow(W, H)
     for win, u0, v0 in (gw.get(M, C, tex, texel), (np.pad(tex, ((0, 1), (0, 1)), "wrap"), 0, 0)):
-        inten = np.empty(W * H, np.float32)
-        illum = np.empty(W * H, np.float32)
-        label = np.empty(W * H, np.int32)
-        K.render_ground_spans(M, C, win, n, u0, v0, texel, lights, 0, 0.2, 0.7, W, spans, 1,
-                              inten, illum, label)
-        outs.append((inten, illum))
+        alb = np.empty(W * H, np.float32)
+        K.render_albedo_spans(M, C, win, n, u0, v0, texel, W, spans, 1, alb)
+        outs.append(alb)
     assert gw.windows == 1 and gw.get(M, C, tex, texel)[0].shape[0] < n // 2  # a window
-    np.testing.assert_array_equal(outs[0][0], outs[1][0])
-    np.testing.assert_array_equal(outs[0][1], outs[1][1])
+    np.testing.assert_array_equal(outs[0], outs[1])
 
 
 def test_ground_window_copies_with_wrap() -> None:

@@ -33,7 +33,7 @@ def render_albedo_spans(M: np.ndarray, C: np.ndarray, win: np.ndarray, tile_n: i
     """Bilinear ground albedo of the pixels of ``spans[:n_spans]`` into ``alb`` (0 where the
     ray misses the ground).
 
-    Same texels and weights as :func:`render_ground_spans` (``win`` is the texture window of
+    Texels and weights of the bilinear tile lookup (``win`` is the texture window of
     :func:`ground_window`, tile texel ``(v0, u0)`` at its origin). Per row, the ray/ground
     intersection, texel index and weights go to scratch in one branch-free loop (LLVM
     vectorises it), then a second loop does only the gathers and the blend: fused, the

@@ -25,9 +25,8 @@ from payload._numba import njit
 from payload.sources.sim._dvs_kernels import counting_sort, dvs_spans, dvs_step, noise_step
 from payload.sources.sim._ground_kernels import rect_spans, render_albedo_spans, shade_spans
 
-__all__ = ["copy_spans", "counting_sort", "dvs_spans", "dvs_step", "ground_window", "mark_rects",
-           "mask_spans", "noise_step", "rect_spans", "render_albedo_spans", "render_ground",
-           "render_ground_spans", "render_parts", "sample_texture", "shade_spans"]
+__all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_step", "rect_spans",
+           "render_albedo_spans", "render_parts", "sample_texture", "shade_spans"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle
@@ -76,109 +75,6 @@ def sample_texture(tex: np.ndarray, texel_m: float, x_m: float, y_m: float) -> f
     top = tex[iv, iu] * (1.0 - au) + tex[iv, iu1] * au
     bot = tex[iv1, iu] * (1.0 - au) + tex[iv1, iu1] * au
     return top * (1.0 - av) + bot * av
-
-
-@njit
-def render_ground_spans(M: np.ndarray, C: np.ndarray, win: np.ndarray, tile_n: int, u0: int,
-                        v0: int, texel_m: float, lights: np.ndarray, n_lights: int,
-                        base_illum: float, sun_level: float, width: int, spans: np.ndarray,
-                        n_spans: int, inten: np.ndarray, illum: np.ndarray,
-                        label: np.ndarray) -> None:
-    """Render the lit ground on the pixels of ``spans[:n_spans]`` (flat ``[i0, i1)``).
-
-    ``inten = albedo * illum`` (linear), label 0. ``illum`` is sky/base light + sun + light
-    pools (no shadows yet): objects use it too. Per row: ray/ground intersection, then each
-    light pool, then the bilinear texture lookup (:func:`sample_texture` of the
-    ``tile_n``-texel tile), each a branch-free loop (LLVM vectorises the first two).
-
-    The texels come from ``win``, a window of the tile whose texel ``(0, 0)`` is the tile's
-    ``(v0, u0)`` (wrapping) and which holds every texel the spans need plus one row and
-    column (:func:`ground_window`): the camera footprint is a small part of the tile, and a
-    contiguous copy of it stays in cache. Indices are clamped into the window (only pixels
-    whose ray misses the ground, whose value is discarded, can reach the clamp).
-    """
-    n = tile_n
-    mask = n - 1
-    wh = win.shape[0]
-    ww = win.shape[1]
-    flat = win.ravel()
-    inv = 1.0 / texel_m
-    off = 0.5 * n - 0.5
-    cx, cy, cz = C[0], C[1], C[2]
-    m00, m10, m20 = M[0, 0], M[1, 0], M[2, 0]
-    e0 = base_illum + sun_level
-    gxs = np.empty(width)
-    gys = np.empty(width)
-    es = np.empty(width)
-    for sp in range(n_spans):
-        i0 = spans[sp, 0]
-        i1 = spans[sp, 1]
-        v = i0 // width
-        while v * width < i1:
-            base = v * width
-            ua = max(i0 - base, 0)
-            ub = min(i1 - base, width)
-            vc = v + 0.5
-            # Row-constant parts of the ray direction.
-            r0 = M[0, 1] * vc + M[0, 2]
-            r1 = M[1, 1] * vc + M[1, 2]
-            r2 = M[2, 1] * vc + M[2, 2]
-            for u in range(ua, ub):
-                uc = u + 0.5
-                dz = m20 * uc + r2
-                # above the horizon the ray misses the ground: any finite point, masked below
-                s = -cz * (dz if dz < -1e-9 else -1.0) ** -1.0  # 1 / x, vectorisable
-                gxs[u] = cx + s * (m00 * uc + r0)
-                gys[u] = cy + s * (m10 * uc + r1)
-                es[u] = e0
-            for j in range(n_lights):
-                lx = lights[j, L_CX]
-                ly = lights[j, L_CY]
-                ir2 = 1.0 / (lights[j, L_R] * lights[j, L_R])
-                lev = lights[j, L_LEVEL]
-                for u in range(ua, ub):
-                    ddx = gxs[u] - lx
-                    ddy = gys[u] - ly
-                    f = 1.0 - (ddx * ddx + ddy * ddy) * ir2
-                    es[u] += lev * f * f if f > 0.0 else 0.0
-            for u in range(ua, ub):
-                gu = gxs[u] * inv + off
-                gv = gys[u] * inv + off
-                fu = math.floor(gu)
-                fv = math.floor(gv)
-                au = gu - fu
-                av = gv - fv
-                iu = min((int(fu) - u0) & mask, ww - 2)
-                iv = min((int(fv) - v0) & mask, wh - 2)
-                ra = iv * ww + iu
-                rb = ra + ww
-                ta = flat[ra]
-                tb = flat[rb]
-                top = ta + (flat[ra + 1] - ta) * au
-                bot = tb + (flat[rb + 1] - tb) * au
-                i = base + u
-                ok = m20 * (u + 0.5) + r2 < -1e-9
-                e = es[u]
-                illum[i] = e if ok else base_illum
-                inten[i] = (top + (bot - top) * av) * e if ok else 0.0
-                label[i] = 0
-            v += 1
-
-
-@njit
-def render_ground(M: np.ndarray, C: np.ndarray, tex: np.ndarray, texel_m: float,
-                  lights: np.ndarray, n_lights: int, base_illum: float, sun_level: float,
-                  width: int, height: int,
-                  inten: np.ndarray, illum: np.ndarray, label: np.ndarray) -> None:
-    """:func:`render_ground_spans` over the whole ``width x height`` image, whole tile."""
-    spans = np.empty((1, 2), np.int64)
-    spans[0, 0] = 0
-    spans[0, 1] = width * height
-    n = tex.shape[0]
-    win = np.empty((n + 1, n + 1), tex.dtype)
-    ground_window(tex, 0, 0, win)
-    render_ground_spans(M, C, win, n, 0, 0, texel_m, lights, n_lights, base_illum, sun_level,
-                        width, spans, 1, inten, illum, label)
 
 
 @njit
@@ -284,47 +180,3 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
                     cov = covs[u]
                     inten[i] = inten[i] * (1.0 - cov) + alb * illum[i] * cov
                     label[i] = lab if cov >= 0.5 else label[i]
-
-
-@njit
-def mark_rects(mask: np.ndarray, rects: np.ndarray, n_rects: int, width: int) -> None:
-    """``mask[y0:y1, x0:x1] = 1`` for each rect row ``(x0, y0, x1, y1)`` of a flat mask."""
-    for k in range(n_rects):
-        for v in range(rects[k, 1], rects[k, 3]):
-            for u in range(rects[k, 0], rects[k, 2]):
-                mask[v * width + u] = 1
-
-
-@njit
-def mask_spans(mask: np.ndarray, on: np.ndarray, off: np.ndarray) -> tuple[int, int]:
-    """Runs of a flat 0/1 mask as spans ``[i0, i1)``: set runs into ``on``, clear into ``off``.
-
-    Both need ``len(mask) // 2 + 1`` rows. Returns ``(n_on, n_off)``.
-    """
-    n = mask.shape[0]
-    n_on = 0
-    n_off = 0
-    i = 0
-    while i < n:
-        j = i
-        m = mask[i]
-        while j < n and mask[j] == m:
-            j += 1
-        if m:
-            on[n_on, 0] = i
-            on[n_on, 1] = j
-            n_on += 1
-        else:
-            off[n_off, 0] = i
-            off[n_off, 1] = j
-            n_off += 1
-        i = j
-    return n_on, n_off
-
-
-@njit
-def copy_spans(src: np.ndarray, dst: np.ndarray, spans: np.ndarray, n_spans: int) -> None:
-    """``dst[i0:i1] = src[i0:i1]`` for each span (the previous render's labels)."""
-    for sp in range(n_spans):
-        for i in range(spans[sp, 0], spans[sp, 1]):
-            dst[i] = src[i]

@@ -33,7 +33,7 @@ class GroundWindow:
 
     def get(self, M: np.ndarray, C: np.ndarray, tex: np.ndarray,
             texel_m: float) -> tuple[np.ndarray, int, int]:
-        """``(win, u0, v0)`` for :func:`K.render_ground_spans` at camera ``(M, C)``."""
+        """``(win, u0, v0)`` for :func:`K.render_albedo_spans` at camera ``(M, C)``."""
         n = tex.shape[0]
         d = self._corners @ M.T  # rays through the image corners
         if np.any(d[:, 2] >= -1e-9):
