@@ -34,22 +34,51 @@ class TrackingConfig:
     gate_probability: float = param(0.999, lo=0.5, hi=0.999999,
                                     doc="chi-square(2) gate keeps a true detection this often "
                                         "(0.999 -> d2 <= 13.8)")
-    confirm_hits: int = param(5, lo=1, hi=100,
+    confirm_hits: int = param(15, lo=1, hi=100,
                               doc="M of N: with 5 random detections per update over a DAVIS346 "
-                                  "image a clutter hit in one fresh gate has p ~ 2 %, so 5 of 8 "
-                                  "confirms clutter with p ~ 1e-5 per tentative track")
-    confirm_window: int = param(8, lo=1, hi=1000,
+                                  "image a clutter hit in one fresh gate has p ~ 2 %, so even 5 "
+                                  "of 8 confirms random clutter with p ~ 1e-5; the clutter that "
+                                  "remains is persistent (crowns, shadows, light edges), and "
+                                  "15 of 25 (150 ms of a 10 ms-package stream) drops more of it "
+                                  "than it delays real targets (sim 3 seeds x 6 s hover, with "
+                                  "the other new defaults: MOTA day/night/dynamic .08/.11/-.02 "
+                                  "at 5 of 8 -> .15/.13/.07, docs/tracking.md)")
+    confirm_window: int = param(25, lo=1, hi=1000,
                                 doc="N updates a tentative track has to collect its M hits; "
                                     "then it is deleted (tentative_expired)")
-    coast_after_us: int = param(100_000, lo=1_000, hi=10_000_000,
-                                doc="a confirmed track without a hit for this long coasts; "
-                                    "the clusterer republishes a live target every package")
+    confirm_min_displacement_px: float = param(
+        4.0, lo=0.0, hi=1000.0,
+        doc="a tentative track with its M hits confirms only once its filtered centre is this "
+            "far from its birth centroid: swaying crowns and texture under vibration oscillate "
+            "in place, a walker at 1 m/s (15 px/s) covers 4 px in ~0.3 s; 0 disables (sim: "
+            "dynamic FP -20 %, MOTA dynamic +.03-.05, day/night +-.01)")
+    confirm_max_age_us: int = param(500_000, lo=1_000, hi=60_000_000,
+                                    doc="a tentative track that has its M hits but not the "
+                                        "displacement is deleted this long after birth "
+                                        "(no_motion): a 0.5 m/s walker has moved 4 px by then")
+    size_window_hits: int = param(40, lo=1, hi=1000,
+                                  doc="the track box size is the per-axis median of the last "
+                                      "this many associated detection sizes: event boxes jump "
+                                      "when a cluster briefly merges with a shadow or crown "
+                                      "(sim: MOTA +.01-.06 in every condition vs the last "
+                                      "detection's size; 1 = last size)")
+    coast_after_us: int = param(50_000, lo=1_000, hi=10_000_000,
+                                doc="a confirmed track without a hit for this long coasts (is "
+                                    "no longer reported): the clusterer republishes a live "
+                                    "target every package, and a track left on vanished clutter "
+                                    "counted false positives for 100 ms (sim: 100 -> 50 ms "
+                                    "MOTA day +.05, dynamic +.05, night +.00)")
     coast_timeout_us: int = param(300_000, lo=10_000, hi=60_000_000,
                                   doc="coasting tracks are deleted after this long unsupported: "
                                       "bridges a night walker's 100-300 ms cluster dropouts; "
                                       "1 s coasts were mostly predictions that had left their "
                                       "target (sim, 3 seeds x 10 s hover: MOTA +0.23 day, "
                                       "+0.10 night, +0.29 dynamic with 0.3 s)")
+    reid_window_us: int = param(1_000_000, lo=0, hi=60_000_000,
+                                doc="a track deleted by the coast timeout gives its id to a new "
+                                    "track that confirms inside its predicted gate within this "
+                                    "long: in the sim every id switch was a walker re-found "
+                                    "0.3-0.6 s after its track timed out; 0 disables")
     exit_margin_px: float = param(0.0, lo=-100.0, hi=1000.0,
                                   doc="delete a track whose predicted centre is this far "
                                       "outside the image (left_image)")

@@ -9,11 +9,24 @@ detection of an established one. Then the lifecycle runs:
   is a second detection of a tracked object (a split cluster) and is counted as a drop
   (``duplicate_detections``), never a new track;
 - tentative -> confirmed once it has ``confirm_hits`` hits within its first
-  ``confirm_window`` updates; otherwise deleted (``tentative_expired``);
+  ``confirm_window`` updates (otherwise deleted, ``tentative_expired``) *and* its filtered
+  centre has moved ``confirm_min_displacement_px`` from its birth centroid: a track with the
+  hits but without the motion stays tentative (not reported) until ``confirm_max_age_us``
+  after birth (then ``no_motion``) or until unsupported for ``coast_after_us``
+  (``tentative_unsupported``). Swaying vegetation and texture under vibration oscillate in
+  place; intruders translate;
 - confirmed -> coasting when unsupported for ``coast_after_us`` (or when the tracking checker
   says so, :meth:`MultiTargetTracker.coast`); coasting -> confirmed on the next hit, same id;
 - deleted after ``coast_timeout_us`` without a hit (``coast_timeout``) or when the predicted
-  centre leaves the image (``left_image``).
+  centre leaves the image (``left_image``);
+- a track deleted by ``coast_timeout`` is remembered for ``reid_window_us``: a new track that
+  confirms inside its predicted gate takes its id back (gauge ``reidentified``). A walker
+  lost for longer than the coast timeout (a cluster dropout, a crown) comes back with its
+  id instead of counting an id switch.
+
+The box of a track is centred on the filtered centre with the per-axis median size of the
+last ``size_window_hits`` associated detections: a cluster that briefly merges with a shadow
+or a crown makes one huge box, which the median ignores.
 
 Ids come from a counter of this instance (starting at 1): two trackers never share state.
 """
@@ -21,7 +34,9 @@ Ids come from a counter of this instance (starting at 1): two trackers never sha
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import statistics
+from collections import deque
+from dataclasses import dataclass, field
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -33,6 +48,7 @@ from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 from payload.tracking.association import assign, gate_threshold, mahalanobis_cost
 from payload.tracking.kalman import KalmanFilterFactory, NoiseModel
+from payload.tracking.kalman import predict as kf_predict
 
 
 @dataclass
@@ -46,10 +62,13 @@ class _TrackState:
     last_hit_us: int
     size_px: tuple[float, float]
     score: float
+    born_px: tuple[float, float] = (0.0, 0.0)  # birth centroid (px), for the motion rule
     status: TrackStatus = TrackStatus.TENTATIVE
     hits: int = 1
     updates: int = 1  # tracker calls since birth, the birth call included
     misses: int = 0
+    hits_ok: bool = False  # M of N reached; confirmation may still wait for the motion
+    sizes: deque[tuple[float, float]] = field(default_factory=deque)  # recent (w, h) px
 
     def snapshot(self, status: TrackStatus | None = None) -> Track:
         x0, x1, x2, x3 = self.kf.x.tolist()  # Python floats: the values float(x[i]) gives
@@ -67,6 +86,16 @@ class _TrackState:
             misses=self.misses,
             score=self.score,
         )
+
+
+@dataclass(frozen=True, slots=True)
+class _Lost:
+    """A confirmed track deleted by the coast timeout, kept for re-identification."""
+
+    track_id: int
+    t_us: int  # time of its state
+    x: np.ndarray
+    P: np.ndarray
 
 
 class _IdAllocator:
@@ -101,6 +130,8 @@ class MultiTargetTracker:
         self._gate = gate_threshold(cfg.gate_probability)
         self._ids = _IdAllocator()
         self._tracks: list[_TrackState] = []
+        self._lost: list[_Lost] = []
+        self._reidentified = 0
         self._last_t_us: int | None = None
 
     # -- public API --------------------------------------------------------------------------
@@ -172,7 +203,11 @@ class MultiTargetTracker:
             else:
                 self.stats.drop(reason)
                 out.append(st.snapshot(TrackStatus.DELETED))
+                if reason == "coast_timeout" and self.cfg.reid_window_us > 0:
+                    self._lost.append(_Lost(st.track_id, st.t_us, st.kf.x.copy(),
+                                            st.kf.P.copy()))
         self._tracks = keep
+        self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us]
         born: list[Detection] = []
         for j in free:
             d = dets[j]
@@ -201,12 +236,52 @@ class MultiTargetTracker:
         st.hits += 1
         st.misses = 0
         st.last_hit_us = st.t_us
-        st.size_px = (det.width_px, det.height_px)
+        st.size_px = self._size(st, det)
         st.score = det.score
-        confirms = (st.status is TrackStatus.TENTATIVE and st.hits >= self.cfg.confirm_hits
-                    and st.updates <= self.cfg.confirm_window)
-        if st.status is TrackStatus.COASTING or confirms:
+        if st.status is TrackStatus.COASTING:
             st.status = TrackStatus.CONFIRMED
+        elif st.status is TrackStatus.TENTATIVE:
+            if st.hits >= self.cfg.confirm_hits and st.updates <= self.cfg.confirm_window:
+                st.hits_ok = True
+            if st.hits_ok and self._moved(st):
+                st.status = TrackStatus.CONFIRMED
+                self._reidentify(st)
+
+    def _reidentify(self, st: _TrackState) -> None:
+        """Give a newly confirmed track the id of the lost track whose prediction it fits best
+        (squared Mahalanobis distance of the two position estimates within the gate)."""
+        best, best_d2 = None, self._gate
+        for lo in self._lost:
+            x, P = kf_predict(lo.x, lo.P, (st.t_us - lo.t_us) * 1e-6, self.cfg.q_accel_px_s2)
+            y = st.kf.x[:2] - x[:2]
+            S = P[:2, :2] + st.kf.P[:2, :2]
+            d2 = float(y @ np.linalg.solve(S, y))
+            if d2 <= best_d2:
+                best, best_d2 = lo, d2
+        if best is not None:
+            self._lost.remove(best)
+            st.track_id = best.track_id
+            self._reidentified += 1
+            self.stats.gauges["reidentified"] = float(self._reidentified)
+
+    def _size(self, st: _TrackState, det: Detection) -> tuple[float, float]:
+        """Per-axis median (px) of the last ``size_window_hits`` detection sizes."""
+        st.sizes.append((det.width_px, det.height_px))
+        if len(st.sizes) > self.cfg.size_window_hits:
+            st.sizes.popleft()
+        if len(st.sizes) == 1:
+            return st.sizes[0]
+        # a handful of floats per track and package: statistics.median beats numpy's overhead
+        return (statistics.median(w for w, _ in st.sizes),
+                statistics.median(h for _, h in st.sizes))
+
+    def _moved(self, st: _TrackState) -> bool:
+        """Has the filtered centre left the birth centroid by the confirmation displacement?"""
+        d_min = self.cfg.confirm_min_displacement_px
+        if d_min <= 0.0:
+            return True
+        x, y = st.kf.x[0], st.kf.x[1]
+        return math.hypot(x - st.born_px[0], y - st.born_px[1]) >= d_min
 
     def _lifecycle(self, st: _TrackState, t_us: int) -> str | None:
         """Status change after the association; a drop reason when the track ends."""
@@ -219,9 +294,14 @@ class MultiTargetTracker:
                 return "left_image"
         if not all(math.isfinite(v) for v in xs):
             return "diverged"
-        if st.status is TrackStatus.TENTATIVE:
-            return "tentative_expired" if st.updates >= cfg.confirm_window else None
         unsupported_us = t_us - st.last_hit_us
+        if st.status is TrackStatus.TENTATIVE:
+            if not st.hits_ok:
+                return "tentative_expired" if st.updates >= cfg.confirm_window else None
+            # has the hits, waits for the motion: only while it is still seen
+            if t_us - st.born_us >= cfg.confirm_max_age_us:
+                return "no_motion"
+            return "tentative_unsupported" if unsupported_us >= cfg.coast_after_us else None
         if unsupported_us >= cfg.coast_timeout_us:
             return "coast_timeout"
         if st.status is TrackStatus.CONFIRMED and unsupported_us >= cfg.coast_after_us:
@@ -239,11 +319,15 @@ class MultiTargetTracker:
             self.stats.drop("track_capacity")
             return False
         kf = self._factory.create_filter(det)
-        self._tracks.append(_TrackState(
+        st = _TrackState(
             track_id=self._ids.take(), kf=kf, born_us=t_us, t_us=t_us, last_hit_us=t_us,
-            size_px=(det.width_px, det.height_px), score=det.score))
+            size_px=(det.width_px, det.height_px), score=det.score, born_px=det.centroid_px)
+        st.sizes.append(st.size_px)
+        self._tracks.append(st)
         if self.cfg.confirm_hits <= 1:
-            self._tracks[-1].status = TrackStatus.CONFIRMED
+            st.hits_ok = True
+            if self._moved(st):
+                st.status = TrackStatus.CONFIRMED
         return True
 
 

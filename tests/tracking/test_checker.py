@@ -86,8 +86,9 @@ def test_track_without_any_events_fails_after_warmup_and_others_are_unaffected()
 
 def test_checker_drives_tracker_to_coasting_and_detect_mode_fallback() -> None:
     # GIVEN a tracker fed by a detection that persists (a stale cluster) while the events stop
+    # (a static one: the tracker's motion rule is off, the checker is under test)
     rng = np.random.default_rng(3)
-    tracker = MultiTargetTracker(TrackingConfig(), SENSOR)
+    tracker = MultiTargetTracker(TrackingConfig(confirm_min_displacement_px=0.0), SENSOR)
     chk = TrackingChecker(TrackCheckConfig(), SENSOR)
     detect_mode = []
     for k in range(60):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -12,6 +14,11 @@ from payload.track import Track, TrackStatus
 from payload.tracking.modes import Mode, ModeSelector
 from payload.tracking.stage import TrackingStage
 from tests.tracking.helpers import SENSOR, STEP_US, det
+
+# the blobs here stand still: the tracker's motion rule is off, the modes are under test
+_STATIC_CFG = dataclasses.replace(
+    PayloadConfig(), tracking=dataclasses.replace(PayloadConfig().tracking,
+                                                  confirm_min_displacement_px=0.0))
 
 I4 = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
 
@@ -115,7 +122,7 @@ def _detect(roi: EventBatch, targets: list[tuple[float, float]], t_us: int) -> l
 def test_fallback_when_the_checker_fails_all_tracks() -> None:
     # GIVEN the real tracking stage and a target whose events stop at package 30
     rng = np.random.default_rng(3)
-    stage = TrackingStage(PayloadConfig(), SENSOR, None)
+    stage = TrackingStage(_STATIC_CFG, SENSOR, None)
     sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=10**6, detect_span_us=0),
                        SENSOR)
     tracks: list[Track] = []
@@ -141,7 +148,7 @@ def test_fallback_when_the_checker_fails_all_tracks() -> None:
 def test_new_target_away_from_tracks_is_found_at_the_next_full_pass() -> None:
     # GIVEN target A tracked from the start; B appears far away at package 25; full pass 100 ms
     rng = np.random.default_rng(4)
-    stage = TrackingStage(PayloadConfig(), SENSOR, None)
+    stage = TrackingStage(_STATIC_CFG, SENSOR, None)
     sel = ModeSelector(ModeConfig(enabled=True, detect_period_us=100_000, detect_span_us=0),
                        SENSOR)
     tracks: list[Track] = []
@@ -161,12 +168,12 @@ def test_new_target_away_from_tracks_is_found_at_the_next_full_pass() -> None:
                                for t in tracks))
     assert sel.mode is Mode.TRACK
     # THEN B is invisible in track mode until the next full pass, then kept (its
-    # tentative track has a region) until it is confirmed after 5 hits
+    # tentative track has a region) until it is confirmed after its M hits
     next_full = full.index(True, 25)
     assert 25 < next_full <= 25 + 10  # B appeared between full passes
     assert seen_b.index(True) == next_full
     assert all(seen_b[next_full:])
-    assert confirmed_b.index(True) == next_full + PayloadConfig().tracking.confirm_hits - 1
+    assert confirmed_b.index(True) == next_full + _STATIC_CFG.tracking.confirm_hits - 1
     assert not any(full[next_full + 1:next_full + 10])
 
 

@@ -17,7 +17,10 @@ from payload.tracking.kalman import NoiseModel
     ("tracking.r_floor_px=-1", "tracking.r_floor_px"),
     ("tracking.gate_probability=1.0", "tracking.gate_probability"),
     ("tracking.confirm_hits=0", "tracking.confirm_hits"),
-    ("tracking.confirm_hits=9", "tracking.confirm_hits"),  # > confirm_window (8)
+    ("tracking.confirm_hits=26", "tracking.confirm_hits"),  # > confirm_window (25)
+    ("tracking.confirm_min_displacement_px=-1", "tracking.confirm_min_displacement_px"),
+    ("tracking.confirm_max_age_us=0", "tracking.confirm_max_age_us"),
+    ("tracking.size_window_hits=0", "tracking.size_window_hits"),
     ("tracking.coast_after_us=2000000", "tracking.coast_after_us"),  # > coast_timeout_us
     ("tracking.max_tracks=0", "tracking.max_tracks"),
     ("tracking.birth_min_score=2", "tracking.birth_min_score"),
@@ -37,7 +40,7 @@ def test_invalid_value_names_key(override: str, key: str) -> None:
 
 def test_defaults_load() -> None:
     cfg = load_config()
-    assert (cfg.tracking.confirm_hits, cfg.tracking.confirm_window) == (5, 8)
+    assert (cfg.tracking.confirm_hits, cfg.tracking.confirm_window) == (15, 25)
     assert gate_threshold(cfg.tracking.gate_probability) == pytest.approx(13.8155, abs=1e-3)
 
 

@@ -103,7 +103,7 @@ def test_target_leaving_the_image_is_deleted() -> None:
 
 
 def test_target_gone_longer_than_coast_timeout_is_deleted() -> None:
-    cfg = TrackingConfig(coast_timeout_us=500_000)
+    cfg = TrackingConfig(coast_timeout_us=500_000, confirm_min_displacement_px=0.0)
     tr = MultiTargetTracker(cfg, SENSOR)
     for k in range(20):
         tr.process([det(k * STEP_US, 170, 130)], k * STEP_US)
@@ -143,13 +143,13 @@ def test_duplicate_detection_of_a_tracked_target_does_not_start_a_track() -> Non
 
 
 def test_checker_verdict_sends_confirmed_track_to_coasting_and_hit_recovers_it() -> None:
-    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
-    for k in range(10):
+    tr = MultiTargetTracker(TrackingConfig(confirm_min_displacement_px=0.0), SENSOR)
+    for k in range(20):
         out = tr.process([det(k * STEP_US, 100, 100)], k * STEP_US)
     assert out[0].status is TrackStatus.CONFIRMED
     assert tr.coast(out[0].track_id)
     assert tr.tracks()[0].status is TrackStatus.COASTING
-    out = tr.process([det(10 * STEP_US, 100, 100)], 10 * STEP_US)
+    out = tr.process([det(20 * STEP_US, 100, 100)], 20 * STEP_US)
     assert out[0].status is TrackStatus.CONFIRMED and out[0].track_id == 1
 
 
