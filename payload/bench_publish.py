@@ -24,11 +24,15 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   logging of raw events off/on and publishing (zenoh, MAVLink, frames, alert rules) off/on,
   and the throughput lost to them (target: at most 20 %); best of ``REPEATS`` interleaved
   repeats (every repeat's figure is printed too), with the CPU each thread spent per event
-  (``cpu_ns_per_event``: loop, recorder, frames, zenoh sender, MAVLink; Linux only). On a
-  machine whose other core is taken by other work, the sinks' CPU comes straight off the
-  loop's throughput; with a free core only the ``loop`` figure does.
-- ``publish_writer``: the raw-event writer alone on the 12 Mev/s stream (lz4): Mev/s to a
-  finished file, its own ns/event and MB/s of encoded events, file bytes/event.
+  (``cpu_ns_per_event``: loop, recorder, frames, zenoh sender, MAVLink; Linux only; the
+  recorder and frame threads finish their queues and count that too). On a machine whose
+  other core is taken by other work, the sinks' CPU comes straight off the loop's
+  throughput: ``cpu_cost_vs_bare_pct`` is that cost (1 - bare CPU / this row's CPU, all
+  threads), steadier than the wall-time figure when other processes come and go; with a
+  free core only the ``loop`` figure (and the GIL the sinks hold) does.
+- ``publish_writer``: the raw-event writer alone on the 12 Mev/s stream (default
+  compression): Mev/s to a finished file, its own ns/event (wall time busy, and CPU time of
+  its thread) and MB/s of encoded events, file bytes/event.
 
 Figures are printed, never asserted; this machine's cores are shared.
 """
@@ -247,6 +251,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool,
     pacer = Pacer(cfg.source.pacing, cfg.source.speed)
     pr = _Probe(pacer, t_measure_us)
     session = None
+    closed = False
     try:
         sinks.start()
         if probe and sinks.zenoh is not None:
@@ -280,9 +285,17 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool,
         wall_s = time.perf_counter() - t0
         cpu = {k: v - cpu0.get(k, 0.0) for k, v in _thread_cpu_s().items()}
         env = machine.finish() if machine is not None else {}
-        if sinks.frame_worker is not None:  # its queue is part of the run's work
-            sinks.frame_worker.close()  # (its thread ends: its own busy time stands in)
-            cpu["frames"] = sinks.frame_worker.stats.busy_ns / 1e9
+        # The frames' and the log's queues are part of the run's work: both threads finish
+        # them and stamp their own CPU time as they end (frames first: its last frames go to
+        # the log). Their start-up before cpu0 is idle waiting.
+        if sinks.frame_worker is not None:
+            sinks.frame_worker.close()
+            cpu["frames"] = sinks.frame_worker.thread_cpu_s or 0.0
+        if rec is not None and not probe:  # (probe: the messages still to come are logged)
+            sinks.close()  # first: the MAVLink thread logs what it sends
+            closed = True
+            rec.close()
+            cpu["recorder"] = rec.thread_cpu_s or 0.0
         if probe:  # let the last messages in flight arrive (bounded: a loaded machine is slow)
             deadline = time.monotonic() + 5.0
             while time.monotonic() < deadline and sinks.zenoh is not None:
@@ -314,9 +327,15 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool,
     finally:
         if session is not None:
             session.close()
-        sinks.close()
-        if rec is not None:
-            rec.close()
+        if not closed:
+            sinks.close()
+            if rec is not None:
+                rec.close()
+
+
+def _total_cpu(row: dict[str, Any]) -> float:
+    """CPU ns per event of all the run's Python threads (loop and sinks)."""
+    return float(sum(row["cpu_ns_per_event"].values()))
 
 
 def _writer_row(stream: Stream, cfg: PayloadConfig, tmp: Path) -> dict[str, Any]:
@@ -338,6 +357,7 @@ def _writer_row(stream: Stream, cfg: PayloadConfig, tmp: Path) -> dict[str, Any]
     return {"events": n, "compression": cfg.recorder.compression.value,
             "Mev_per_s": round(n / wall_s / 1e6, 1),
             "writer_ns_per_event": round(busy_s * 1e9 / max(n, 1), 1),
+            "writer_cpu_ns_per_event": round((rec.thread_cpu_s or 0.0) * 1e9 / max(n, 1), 1),
             "writer_encoded_MB_per_s": round(encoded_mb / busy_s, 0) if busy_s else None,
             "file_MB_per_s": round(size / 1e6 / wall_s, 0),
             "file_bytes_per_event": round(size / max(n, 1), 2), "state": rec.state.value}
@@ -372,13 +392,18 @@ def bench_publish(quick: bool = False) -> dict[str, Rows]:
                 if combo not in best or row["Mev_per_s"] > best[combo]["Mev_per_s"]:
                     best[combo] = row
         ref = best[(False, False)]["Mev_per_s"]
+        ref_cpu = _total_cpu(best[(False, False)])
         for (log, publish), row in best.items():
             mev = row["Mev_per_s"]
+            cpu_total = _total_cpu(row)
             cost_rows.append({"stream": stream.name, "events": stream.n_events,
                               "log_raw_events": log, "publish": publish, "Mev_per_s": mev,
                               "cost_vs_bare_pct": round(100 * (1 - mev / ref), 1),
                               "all_Mev_per_s": runs[(log, publish)],
                               "cpu_ns_per_event": row["cpu_ns_per_event"],
+                              "cpu_total_ns_per_event": round(cpu_total, 1),
+                              "cpu_cost_vs_bare_pct": round(100 * (1 - ref_cpu / cpu_total), 1)
+                              if cpu_total > 0 else None,
                               "dropped": row["dropped"]})
         writer = [_writer_row(stream, _config(True, False, Pacing.FAST), tmp)
                   for _ in range(1 if quick else 3)]

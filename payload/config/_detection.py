@@ -20,8 +20,11 @@ class RateConfig:
                            doc="sliding window of the rate meter; 100 ms follows bursts")
     control: bool = param(True, doc="random discard when a deadline exists (live/paced)")
     target_load: float = param(0.8, lo=0.05, hi=1.0,
-                               doc="CPU share of real time the pipeline may use; 20 % headroom "
-                                   "absorbs bursts and the sinks")
+                               doc="CPU share of real time the pipeline may use before events "
+                                   "are discarded; 20 % absorbs bursts and the sinks. The "
+                                   "packager keeps the loop far below it where the CPU allows "
+                                   "(packaging.headroom), so this is the overload line, not "
+                                   "the working point")
     max_discard: float = param(0.9, lo=0.0, hi=0.99,
                                doc="never discard more; beyond 0.2 accuracy drops (paper), "
                                    "so > 0.2 is flagged degraded in health")
@@ -50,9 +53,16 @@ class PackagingConfig:
     max_events: int = param(400_000, lo=1_000, hi=50_000_000,
                             doc="count ceiling: 33 ms at the 12 Mev/s DAVIS346 peak")
     history: int = param(4, lo=1, hi=100, doc="packages averaged for the span (the 'last packages')")
-    headroom: float = param(1.25, lo=1.0, hi=10.0,
-                            doc="span = busy time x this: 1.25 = 80 % load (rate.target_load); "
-                                "1.0 is the paper's rule, at 100 % load with no slack")
+    headroom: float = param(3.0, lo=1.0, hi=10.0,
+                            doc="span = busy time x this, i.e. the loop's load aim is 1/headroom "
+                                "(1.0 is the paper's rule, 100 % load, no slack). 3 (33 %): "
+                                "each package's ~1.5 ms fixed Python cost is amortised over "
+                                "~8 ms of stream at 2 Mev/s, a machine pause of D ms is worked "
+                                "off in ~D/2 ms instead of 4 D at 1.25 (80 %, which also made "
+                                "rate control discard 8-16 % at 2 Mev/s under load); loop CPU "
+                                "-40 %, package p50 latency +0.5-1 ms. Where the per-event "
+                                "work alone exceeds 1/3 (the 12 Mev/s peak) spans grow to "
+                                "max_span_us and rate control guards target_load")
 
     def __post_init__(self) -> None:
         if self.min_span_us > self.max_span_us:

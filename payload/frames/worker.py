@@ -51,6 +51,7 @@ class FrameWorker:
         self.renderer = renderer
         self.on_frame = on_frame
         self.failed: str | None = None
+        self.thread_cpu_s: float | None = None  # CPU time of the worker thread, once it ended
         self._stats = StageStats(self.name)
         self._lock = threading.Lock()
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_packages)
@@ -88,14 +89,17 @@ class FrameWorker:
             return items
 
     def _run(self) -> None:
-        while True:
-            for item in self._take():
-                if item is _STOP:
-                    return
-                self._render(*item)
-            # Let packages gather: a put then finds no waiting thread (no wake-up, no GIL
-            # hand-off on the loop's side), and one wake-up renders several packages.
-            time.sleep(self._drain_s)
+        try:
+            while True:
+                for item in self._take():
+                    if item is _STOP:
+                        return
+                    self._render(*item)
+                # Let packages gather: a put then finds no waiting thread (no wake-up, no
+                # GIL hand-off on the loop's side), and one wake-up renders several packages.
+                time.sleep(self._drain_s)
+        finally:  # for benchmarks: the thread's CPU (busy_ns is wall time, waits included)
+            self.thread_cpu_s = time.thread_time()
 
     def _render(self, package: EventBatch, detections: Sequence[Detection],
                 tracks: Sequence[Track], truth: tuple[Any, ...]) -> None:

@@ -6,10 +6,15 @@ pipeline is neither starved (responsiveness) nor flooded (overflow). The span is
 busy time of the last ``history`` packages times ``headroom``, clamped to
 ``[min_span_us, max_span_us]``; a package also closes at ``max_events``. With the paper's
 span = busy time the loop runs at 100 % load by construction: any fixed per-package cost is
-never amortised and every hiccup (a sink taking the GIL) turns into lag. ``headroom`` = 1.25
-gives the 80 % load that rate control's ``target_load`` aims at, so rate control discards
-only when the per-event work itself is too much. ``mode = fixed`` uses ``fixed_span_us`` instead,
-for runs that must not depend on the machine's speed (tests, scoring campaigns).
+never amortised and every hiccup (a sink taking the GIL) turns into lag. With ``headroom`` h
+the loop aims at a load of 1/h: for a cost ``busy = F + c R span`` (F fixed per package, c
+per event, R the event rate) the span settles at ``h F / (1 - h c R)``, and a pause of D ms
+(the machine descheduling the process) is worked off in ``D L / (1 - L)``. The default 3
+(33 %) amortises the ~1.5 ms fixed cost over ~8 ms packages at 2 Mev/s and works a pause
+off in D/2 (at 1.25, 80 %, it took 4 D and rate control discarded where the CPU would have
+sufficed); where the per-event work alone passes 1/h the span goes to ``max_span_us`` and
+rate control's ``target_load`` guards the overload. ``mode = fixed`` uses ``fixed_span_us``
+instead, for runs that must not depend on the machine's speed (tests, scoring campaigns).
 
 Packages are built from the source's slices (``source.slice_span_us``), which are never
 split: the slices set the granularity of the package span.

@@ -112,6 +112,7 @@ class McapRecorder(ItemWriter):
         self.error: str | None = None
         self.paths: list[Path] = []
         self.last_invalid: str | None = None
+        self.thread_cpu_s: float | None = None  # CPU time of the writer thread, once it ended
         self._failure_reported = False
         self._block = block_when_full
         self._lock = threading.Lock()
@@ -402,6 +403,8 @@ class McapRecorder(ItemWriter):
                 self.state = RecorderState.CLOSED
             except Exception as exc:
                 self._fail(exc)
+        # for benchmarks: the thread's CPU (stats.busy_ns is wall time, GIL waits included)
+        self.thread_cpu_s = time.thread_time()
 
 
 __all__ = ["McapRecorder", "RecorderState", "log_time_ns"]

@@ -97,7 +97,7 @@ def test_fixed_packages_have_the_fixed_span_and_keep_every_event() -> None:
 
 
 def test_closed_loop_span_follows_processing_time_within_bounds() -> None:
-    cfg = PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2)
+    cfg = PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2, headroom=1.25)
     pk = Packager(cfg, SENSOR)
     src = iter(_slices(400))
     spans = []
@@ -110,6 +110,14 @@ def test_closed_loop_span_follows_processing_time_within_bounds() -> None:
     assert spans[9] == 10_000  # follows an 8 ms pipeline, at 80 % load (headroom 1.25)
     assert spans[19] == 2_000  # a fast pipeline: back to the floor
     assert spans[29] == 20_000  # a stalled pipeline: capped
+
+
+def test_default_headroom_aims_at_a_third_of_real_time() -> None:
+    # 1.5 ms of work per package -> 4.5 ms packages: the loop is busy a third of the time
+    pk = Packager(PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2), SENSOR)
+    for _ in range(3):
+        pk.feedback(1_500_000)
+    assert pk.target_span_us == 4_500
 
 
 def test_headroom_one_is_the_papers_span_equals_busy_time() -> None:
