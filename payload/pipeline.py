@@ -84,10 +84,10 @@ class Pipeline:
         """One source slice in; zero or more finished packages out."""
         self.meter.process(batch)
         kept = self.control.process(batch)
-        return [self._process_package(pkg) for pkg in self.packager.process(kept)]
+        return [self.process_package(pkg) for pkg in self.packager.process(kept)]
 
     def flush(self) -> list[PackageResult]:
-        return [self._process_package(pkg) for pkg in self.packager.flush()]
+        return [self.process_package(pkg) for pkg in self.packager.flush()]
 
     def detect(self, pkg: EventBatch, trace: dict[str, Any] | None = None) -> list[Detection]:
         """The detection stages of seed 002 IV-B/C on one package.
@@ -107,10 +107,13 @@ class Pipeline:
                          corner_tracks=tracks, clustering=clusters, detections=dets)
         return dets
 
-    def _process_package(self, pkg: EventBatch) -> PackageResult:
+    def process_package(self, pkg: EventBatch, trace: dict[str, Any] | None = None
+                        ) -> PackageResult:
+        """One package through detection and tracking (``feed`` calls it per package; the
+        diagnostics call it directly on fixed packages, with a ``trace`` as ``detect``)."""
         t0 = time.perf_counter_ns()
         result = PackageResult(package=pkg, rate_hz=self.meter.rate_hz, busy_ns=0)
-        result.detections = self.detect(pkg)
+        result.detections = self.detect(pkg, trace)
         assert self._salient is not None
         result.tracks = self._tracks = self.tracking.process(pkg, self._salient,
                                                              result.detections)

@@ -30,7 +30,7 @@ from collections import Counter, defaultdict
 from collections.abc import Sequence
 from multiprocessing import Pool
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -38,7 +38,7 @@ from payload.campaign import case_config
 from payload.detection import Detection
 from payload.events import EVENT_DTYPE, EventBatch, Sensor
 from payload.pipeline import build_pipeline
-from payload.records import TargetKind, TruthSample
+from payload.records import RecordingInfo, TargetKind, TelemetrySample, TruthSample
 from payload.scoring import score_windows
 from payload.scoring.matching import dedup, fits
 from payload.sources.sim import SimSource
@@ -48,6 +48,15 @@ LABEL_DTYPE = np.dtype({"names": ["t", "x", "y", "p", "lab"],
                         "offsets": [0, 8, 10, 12, 14], "itemsize": 16})
 CLASSES = ("target", "background", "noise", "distractor")
 STAGES = ("input", "noise_filter", "apm", "corners", "clustered")
+
+
+class Stream(NamedTuple):
+    events: np.ndarray  # EVENT_DTYPE with the label in the padding (LABEL_DTYPE view)
+    sensor: Sensor
+    truth: list[TruthSample]
+    t_end_us: int
+    info: RecordingInfo
+    telemetry: list[TelemetrySample]
 PACKAGE_US = 10_000  # as campaign.run_case: fixed 10 ms packages
 
 
@@ -57,28 +66,31 @@ def _classes(lab: np.ndarray) -> dict[str, np.ndarray]:
 
 
 def load_stream(lighting: str, seed: int, duration_s: float, motion: str, cache: Path
-                ) -> tuple[np.ndarray, Sensor, list[TruthSample], int]:
-    """Events with labels in the padding, sensor, truth, stream end (µs); cached."""
-    path = cache / f"{lighting}_{seed}_{duration_s:g}_{motion}.pkl"
+                ) -> Stream:
+    """Events with labels in the padding, sensor, truth, stream end (µs), recording info
+    (camera model, origin) and telemetry; cached."""
+    path = cache / f"{lighting}_{seed}_{duration_s:g}_{motion}_v2.pkl"
     if path.exists():
         with path.open("rb") as f:
-            return pickle.load(f)  # type: ignore[no-any-return]
+            return Stream(*pickle.load(f))
     cfg = case_config(lighting, seed, duration_s, motion)
     src = SimSource(cfg.sim)
-    parts, truth, t_end = [], [], 0
+    parts, truth, telemetry, t_end = [], [], [], 0
     for batch, lab in src.iter_labelled():
         ev = batch.events.copy()
         ev.view(LABEL_DTYPE)["lab"] = np.clip(lab, -32768, 32767)
         parts.append(ev)
         truth.extend(batch.truth)
+        telemetry.extend(batch.telemetry)
         t_end = batch.t_end_us
     # raw bytes: structured copies (concat_events, slice assignment) drop the padding
     raw = np.concatenate([p.view(np.uint8) for p in parts]) if parts else np.empty(0, np.uint8)
     ev = raw.view(EVENT_DTYPE)
-    out = (ev, src.sensor, truth, t_end)
+    out = Stream(ev, src.sensor, truth, t_end, src.info, telemetry)
     cache.mkdir(parents=True, exist_ok=True)
     with path.open("wb") as f:
-        pickle.dump(out, f, protocol=pickle.HIGHEST_PROTOCOL)
+        # a plain tuple: the pickle then loads from any module that imports this one
+        pickle.dump(tuple(out), f, protocol=pickle.HIGHEST_PROTOCOL)
     return out
 
 
@@ -97,9 +109,11 @@ def _box_of(truth: list[TruthSample], w: int, window_us: int) -> dict[int, tuple
 
 def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
              overrides: list[str], cache: Path) -> dict[str, Any]:
-    ev, sensor, truth, t_end = load_stream(lighting, seed, duration_s, motion, cache)
+    st = load_stream(lighting, seed, duration_s, motion, cache)
+    ev, sensor, truth, t_end = st.events, st.sensor, st.truth, st.t_end_us
     cfg = case_config(lighting, seed, duration_s, motion, overrides)
-    pipe = build_pipeline(cfg, sensor)
+    pipe = build_pipeline(cfg, sensor, st.info)  # camera + origin: the ground-frame gate
+    tel_t = np.array([s.t_us for s in st.telemetry], dtype=np.int64)
     win = cfg.scoring.window_us
     kept = {s: Counter() for s in STAGES}
     apm_by_win: dict[int, Counter] = defaultdict(Counter)
@@ -110,11 +124,15 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
     bounds = np.searchsorted(ev["t"], np.arange(0, t_end + PACKAGE_US, PACKAGE_US))
     for k in range(len(bounds) - 1):
         t0 = k * PACKAGE_US
-        pkg = EventBatch(ev[bounds[k]:bounds[k + 1]], sensor, t0, min(t0 + PACKAGE_US, t_end))
+        t1 = min(t0 + PACKAGE_US, t_end)
+        a, b = np.searchsorted(tel_t, [t0, t1])
+        pkg = EventBatch(ev[bounds[k]:bounds[k + 1]], sensor, t0, t1,
+                         telemetry=st.telemetry[a:b])
         if pkg.t_end_us <= pkg.t_begin_us:
             break
         trace: dict[str, Any] = {}
-        out = pipe.detect(pkg, trace)
+        # the whole package path (detection, tracking, track-mode regions), as a run does
+        out = pipe.process_package(pkg, trace).detections
         dets.extend(out)
         w = t0 // win
         for stage, batch in (("input", pkg), ("noise_filter", trace.get("noise_filter", pkg)),
@@ -124,8 +142,11 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
         sal = trace["apm"].events
         lab = _labels(sal)
         ids = {d.cluster_id for d in trace["clustering"]}
-        in_cl = np.isin(pipe.clustering.last_labels, list(ids)) if ids else np.zeros(len(sal), bool)
-        for c, sel in _classes(lab).items():
+        # the clusterer labels the events of the track-mode regions (all of sal in detect mode)
+        roi_lab = _labels(trace["modes"].events)
+        in_cl = (np.isin(pipe.clustering.last_labels, list(ids)) if ids
+                 else np.zeros(len(roi_lab), bool))
+        for c, sel in _classes(roi_lab).items():
             kept["clustered"][c] += int(np.count_nonzero(sel & in_cl))
         tid, cnt = np.unique(lab[lab > 0], return_counts=True)
         apm_by_win[w].update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
@@ -136,6 +157,9 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
     misses: Counter = Counter()
     fp_cause: Counter = Counter()
     gate = cfg.detection
+    # the support bar in force: the gate's (ground or image space) and the clusterer's own
+    bar = max(gate.min_corner_tracks_ground if pipe.gate.ground is not None
+              else gate.min_corner_tracks, cfg.clustering.min_corner_tracks)
     for row in score.rows:
         w = row.index
         boxes = _box_of(truth, w, win)
@@ -150,7 +174,7 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
                 & (tr["y"] >= box[1] - mg) & (tr["y"] < box[3] + mg)))
             if apm_by_win[w][tid] < cfg.clustering.min_events:
                 misses["few_apm"] += 1
-            elif n_tr < gate.min_corner_tracks:
+            elif n_tr < bar:
                 misses["few_tracks"] += 1
             elif not any(fits(d, box, cfg.scoring)[0] for d in clusters_by_win[w]):
                 misses["unclustered"] += 1

@@ -1,4 +1,4 @@
-"""Per-stage CPU cost of ``Pipeline._process_package``: fixed µs per package and ns per event.
+"""Per-stage CPU cost of ``Pipeline.process_package``: fixed µs per package and ns per event.
 
 Usage::
 
@@ -80,7 +80,7 @@ def instrument(pipe: Pipeline) -> dict[str, list[tuple[int, int]]]:
     _wrap(pipe.tracking, "process", "tracking", acc, lambda pkg, sal, dets: len(sal))
     _wrap(pipe.tracking.tracker, "process", "  tracker", acc, _len0)
     _wrap(pipe.tracking.checker, "process", "  checker", acc, _len0)
-    _wrap(pipe, "_process_package", "package", acc, _len0)
+    _wrap(pipe, "process_package", "package", acc, _len0)
     return acc
 
 
