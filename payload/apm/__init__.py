@@ -4,10 +4,13 @@ Seed 002 (IV-B) defines the APM as a matrix Omega, raised in a window around eac
 old contributions removed, and keeps an event when its (normalised) Omega exceeds omega in
 [0, 1]. The exact choices here, and why (docs/detection.md has the long form):
 
-- **Window**: a coarse map of ``cell_px`` x ``cell_px`` cells (4 px); each event raises the
-  (2r+1)^2 cells around its own (r = ``window_cells`` = 1, i.e. a 12 px box, the size of a
-  person at 6 cm/px). Raising 9 coarse cells costs 9 adds instead of (2r+1)^2 = 169 pixel
-  updates, and a cell's value is then exactly the number of events inside the box around it.
+- **Window**: a coarse map of ``cell_px`` x ``cell_px`` cells (4 px); an event's window is
+  the (2r+1)^2 cells around its own (r = ``window_cells`` = 1, i.e. a 12 px box, the size of a
+  person at 6 cm/px), and its value W is exactly the number of events inside that box. The
+  map stores each cell's own count and reads W as the sum of the 9 cells: one add and 9
+  independent loads per event, which gives the same W as raising the 9 cells (the paper's
+  wording) without 9 read-modify-write chains, and costs far less than (2r+1)^2 = 169 pixel
+  updates.
 - **Decay**: exponential with time constant ``decay_us`` (30 ms), exact per event (each event
   adds ``exp((t - t0)/tau)``, from two tables to within 2 ulp, to a map kept in scaled units,
   rescaled every 16 tau), so the map

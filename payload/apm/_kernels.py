@@ -2,13 +2,18 @@
 
 State handed in by the wrapper and mutated here:
 
-- ``cell_map`` float64 (rows + 2R, cols + 2R), R = ``radius_cells`` (a border that is never
-  read, see :func:`apm_filter`): windowed event count of each cell in *scaled* units,
-  i.e. multiplied by ``exp((t_ref - t_origin) / tau)``. Storing scaled values lets each event
-  add one weight instead of decaying the whole map; the map is rescaled (O(cells)) only when
-  the scale would exceed ``exp(horizon / tau)``.
+- ``cell_map`` float64 (rows + 2R, cols + 2R), R = ``radius_cells``: the decayed event count
+  of each cell *on its own*, in *scaled* units, i.e. multiplied by
+  ``exp((t_ref - t_origin) / tau)``. An event raises only its own cell; a cell's windowed
+  count W (the sum over the (2R+1)^2 cells around it, which is what the paper's window
+  raise gives) is read as that box sum: one store and 9 independent loads per event instead
+  of 9 read-modify-write adds, whose store-to-load chains cost ~6 ns per event on sparse
+  streams. The border of R cells is never written and reads as zero. Storing scaled values
+  lets each event add one weight instead of decaying the whole map; the map is rescaled
+  (O(cells)) only when the scale would exceed ``exp(horizon / tau)``.
 - ``origin_us`` int64[1]: the time at which scaled and true values coincide.
-- ``map_sum`` float64[1]: sum of ``cell_map`` (scaled), i.e. the scene-wide total.
+- ``map_sum`` float64[1]: sum of the *windowed* map W over the real cells (scaled), i.e. the
+  scene-wide total the normalisation uses.
 - ``stationary`` float64 (rows, cols): slow time average of each cell's true windowed count,
   updated by :func:`update_stationary` at most every ``stationary_update_us`` of stream time
   (what the cell "usually" holds).
@@ -74,12 +79,13 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, words: np.ndarray,
                decay_lo: np.ndarray, radius_cells: int, inv_tau_per_us: float,
                horizon_us: int, omega: float, gain_per_cell: float, floor_count: float,
                stationary_gain: float) -> tuple[int, int]:
-    """Raise each event's window, then keep it if its cell's normalised value exceeds omega.
+    """Raise each event's cell, then keep it if its cell's normalised value exceeds omega.
 
     ``cell_map`` is C-contiguous and *padded*: ``(rows + 2R, cols + 2R)`` for R =
     ``radius_cells``, real cell ``(r, c)`` at ``[r + R, c + R]`` (``stationary`` is the
-    unpadded ``(rows, cols)``). The border takes the raises that fall off the sensor, so the
-    window adds need no clamping; it is never read and ``map_sum`` counts real cells only.
+    unpadded ``(rows, cols)``). The border stays zero, so the window's box sum needs no
+    clamping; ``map_sum`` counts the windowed values of real cells only (each event adds its
+    weight times the number of real cells its window covers).
     ``lut_x`` / ``lut_y``: :func:`window_luts` of the sensor; an event outside them (off the
     sensor) raises nothing and is not kept.
 
@@ -124,21 +130,21 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, words: np.ndarray,
         cx = lut_x[xi, 0]
         cy = lut_y[yi, 0]
         b = (cy + pad) * stride + cx + pad  # flat index of the event's own cell
-        if pad == 1:  # the default window, unrolled: 2x faster than the loop nest
-            flat[b - stride - 1] += w
-            flat[b - stride] += w
-            flat[b - stride + 1] += w
-            flat[b - 1] += w
-            flat[b] += w
-            flat[b + 1] += w
-            flat[b + stride - 1] += w
-            flat[b + stride] += w
-            flat[b + stride + 1] += w
+        # The window is read before the own cell is raised, so the loads do not wait for
+        # that store; the event's own weight is then added to the sum.
+        own = flat[b]
+        if pad == 1:  # the default window, unrolled
+            a = b - stride
+            c = b + stride
+            win = ((flat[a - 1] + flat[a] + flat[a + 1]) + (flat[b - 1] + own + flat[b + 1])
+                   + (flat[c - 1] + flat[c] + flat[c + 1])) + w
         else:
+            win = w
             for dr in range(-pad, pad + 1):
                 o = b + dr * stride
                 for dc in range(-pad, pad + 1):
-                    flat[o + dc] += w
+                    win += flat[o + dc]
+        flat[b] = own + w
         total += w * (lut_x[xi, 1] * lut_y[yi, 1])
         # D in scaled units: the scene term is already scaled, the per-cell terms are not.
         # The bar is the larger of two estimates of what this cell holds without a target:
@@ -146,7 +152,7 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, words: np.ndarray,
         # count uniform noise twice (the slow average of a noise cell is the scene level).
         expected = max(gain_per_cell * total + floor_count * w,
                        stationary_gain * stationary[cy, cx] * w)
-        k = flat[b] * one_minus_omega > omega * expected
+        k = win * one_minus_omega > omega * expected
         keep[i] = k
         if compact:  # branch-free: every row is written, only a kept one is not overwritten
             out_words[n_kept, 0] = words[i, 0]
@@ -157,11 +163,71 @@ def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, words: np.ndarray,
 
 
 @njit
-def update_stationary(cell_map: np.ndarray, origin_us: np.ndarray, stationary: np.ndarray,
-                      now_us: int, inv_tau_per_us: float, alpha: float) -> None:
-    """``stationary <- (1 - alpha) * stationary + alpha * W(now)`` per cell (true units)."""
-    f = math.exp(-(now_us - origin_us[0]) * inv_tau_per_us)
-    rows, cols = cell_map.shape
+def window_sums(cell_map: np.ndarray, radius_cells: int, row_sums: np.ndarray,
+                out: np.ndarray) -> None:
+    """``out[r, c]`` = sum of the padded own-cell ``cell_map`` over the (2R+1)^2 cells around
+    real cell ``(r, c)``: the windowed (scaled) count W of every cell. Separable, so that
+    LLVM vectorises both passes: ``row_sums`` (rows + 2R, cols) takes the sums along each
+    row, then ``out`` their sums down each column."""
+    rows, cols = out.shape
+    side = 2 * radius_cells + 1
+    if radius_cells == 1:  # the default window, unrolled (the generic loops do not vectorise)
+        for r in range(rows + 2):
+            src = cell_map[r]
+            dst = row_sums[r]
+            for c in range(cols):
+                dst[c] = src[c] + src[c + 1] + src[c + 2]
+        for r in range(rows):
+            a, b, d = row_sums[r], row_sums[r + 1], row_sums[r + 2]
+            o = out[r]
+            for c in range(cols):
+                o[c] = a[c] + b[c] + d[c]
+        return
+    for r in range(rows + side - 1):
+        for c in range(cols):
+            acc = 0.0
+            for dc in range(side):
+                acc += cell_map[r, c + dc]
+            row_sums[r, c] = acc
     for r in range(rows):
         for c in range(cols):
-            stationary[r, c] += alpha * (cell_map[r, c] * f - stationary[r, c])
+            acc = 0.0
+            for dr in range(side):
+                acc += row_sums[r + dr, c]
+            out[r, c] = acc
+
+
+@njit
+def update_stationary(cell_map: np.ndarray, radius_cells: int, row_sums: np.ndarray,
+                      origin_us: np.ndarray, stationary: np.ndarray, now_us: int,
+                      inv_tau_per_us: float, alpha: float) -> None:
+    """``stationary <- (1 - alpha) * stationary + alpha * W(now)`` per cell (true units), W
+    the window sum of the padded own-cell ``cell_map`` (as :func:`window_sums`, with its
+    column pass fused into the update: one kernel call per sample)."""
+    f = math.exp(-(now_us - origin_us[0]) * inv_tau_per_us)
+    rows, cols = stationary.shape
+    side = 2 * radius_cells + 1
+    for r in range(rows + side - 1):
+        src = cell_map[r]
+        dst = row_sums[r]
+        if radius_cells == 1:
+            for c in range(cols):
+                dst[c] = src[c] + src[c + 1] + src[c + 2]
+        else:
+            for c in range(cols):
+                acc = 0.0
+                for dc in range(side):
+                    acc += src[c + dc]
+                dst[c] = acc
+    for r in range(rows):
+        st = stationary[r]
+        if radius_cells == 1:
+            a, b, d = row_sums[r], row_sums[r + 1], row_sums[r + 2]
+            for c in range(cols):
+                st[c] += alpha * ((a[c] + b[c] + d[c]) * f - st[c])
+        else:
+            for c in range(cols):
+                acc = 0.0
+                for dr in range(side):
+                    acc += row_sums[r + dr, c]
+                st[c] += alpha * (acc * f - st[c])

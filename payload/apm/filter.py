@@ -41,10 +41,12 @@ class ApmFilter:
         rows = -(-sensor.height_px // cfg.cell_px)
         cols = -(-sensor.width_px // cfg.cell_px)
         pad = cfg.window_cells
-        # The kernel raises windows without clamping at the sensor edge: a border of
-        # ``pad`` cells takes the raises that fall off it; ``_map`` is the real cells.
+        # Own-cell counts with a zero border of ``pad`` cells, so that the kernel reads each
+        # event's window without clamping at the sensor edge; ``_windowed`` (W per real cell)
+        # is computed from it when the slow average or the priority map needs it.
         self._padded = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float64)
-        self._map = self._padded[pad:pad + rows, pad:pad + cols]
+        self._row_sums = np.zeros((rows + 2 * pad, cols), dtype=np.float64)
+        self._windowed = np.zeros((rows, cols), dtype=np.float64)
         self._origin_us = np.zeros(1, dtype=np.int64)
         self._sum = np.zeros(1, dtype=np.float64)
         self._stationary = np.zeros((rows, cols), dtype=np.float64)
@@ -112,8 +114,15 @@ class ApmFilter:
             alpha = -math.expm1(-span_us / tau_us)
         self._t_update_us = now_us
         if self.cfg.stationary_gain > 0.0:
-            _kernels.update_stationary(self._map, self._origin_us, self._stationary, now_us,
+            _kernels.update_stationary(self._padded, self.cfg.window_cells, self._row_sums,
+                                       self._origin_us, self._stationary, now_us,
                                        self._inv_tau, alpha)
+
+    def _window_map(self) -> np.ndarray:
+        """W per real cell, scaled units (a view of a buffer reused by the next call)."""
+        _kernels.window_sums(self._padded, self.cfg.window_cells, self._row_sums,
+                             self._windowed)
+        return self._windowed
 
     def process(self, batch: EventBatch) -> EventBatch:
         with self.stats.timed() as io:
@@ -150,11 +159,13 @@ class ApmFilter:
     def priority_map(self, now_us: int | None = None) -> np.ndarray:
         """Normalised Omega in [0, 1) per cell (float32, rows x cols) at ``now_us``."""
         now = self._last_t_us if now_us is None else now_us
-        w = self._map * self._scale(now)
+        w = self._window_map() * self._scale(now)
         d = np.maximum(self.expected_count(now), self.cfg.stationary_gain * self._stationary)
         return (w / (w + d)).astype(np.float32)
 
 
 def _rows(ev: EventArray) -> np.ndarray:
     """The events as int64 ``(n, 2)`` rows (16 B each, a view when contiguous)."""
+    if ev.flags.c_contiguous:  # a direct view: view + reshape cost ~2 us per package
+        return np.ndarray((ev.shape[0], 2), np.int64, ev.data if ev.shape[0] else None)
     return np.ascontiguousarray(ev).view(np.int64).reshape(-1, 2)

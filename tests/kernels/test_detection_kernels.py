@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -44,9 +45,8 @@ def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_g
     args = (hi, lo, cell_px, radius, 1.0 / tau_us, 4 * tau_us, omega, gain / (rows * cols), 1.7,
             stat_gain)
     lut_x, lut_y = apm_k.window_luts(w, h, cell_px, radius)
-    # the kernel's map has a border of `radius` cells that absorbs off-sensor raises
+    # the kernel's own-cell map has a zero border of `radius` cells; its window sums are W
     padded = np.zeros((rows + 2 * radius, cols + 2 * radius))
-    m1 = padded[radius:radius + rows, radius:radius + cols]
     o1, s1 = np.zeros(1, np.int64), np.zeros(1)
     m2, o2, s2 = np.zeros((rows, cols)), o1.copy(), s1.copy()
     keep = np.zeros(t.size, np.bool_)
@@ -62,9 +62,15 @@ def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_g
     assert n == expected.sum() and n_off == 0
     for f in ("t", "x", "y", "p"):
         np.testing.assert_array_equal(out[f][:n], ev[f][expected])
+    m1 = np.zeros((rows, cols))
+    apm_k.window_sums(padded, radius, np.zeros((rows + 2 * radius, cols)), m1)
     np.testing.assert_allclose(m1, m2, rtol=1e-12)
     np.testing.assert_allclose(s1, s2, rtol=1e-12)
     assert o1[0] == o2[0]
+    # the border is never written: it reads as zero in every window
+    border = padded.copy()
+    border[radius:radius + rows, radius:radius + cols] = 0.0
+    assert not border.any()
 
 
 def test_apm_kernel_skips_events_off_the_sensor():
@@ -83,7 +89,7 @@ def test_apm_kernel_skips_events_off_the_sensor():
     # THEN the four off-sensor events are counted, not kept, and raise nothing
     assert (n, n_off) == (1, 4)
     assert keep.tolist() == [True, False, False, False, False]
-    assert padded.sum() == 9.0
+    assert padded.sum() == 1.0 and padded[1, 1] == 1.0  # the kept event's own cell
 
 
 def test_window_luts_match_division():
@@ -94,13 +100,40 @@ def test_window_luts_match_division():
     assert lut_y[:, 1].tolist() == [2] * 4 + [3] * 4 + [2]  # 3 rows: the middle one sees 3
 
 
-def test_apm_stationary_update_matches_formula():
+@pytest.mark.parametrize("radius", [0, 1, 2])
+def test_apm_stationary_update_matches_formula(radius):
+    # GIVEN own-cell counts (zero border) and a slow average
     rng = np.random.default_rng(3)
-    cell_map, stationary = rng.random((5, 7)) * 10, rng.random((5, 7))
+    rows, cols = 5, 7
+    padded = np.zeros((rows + 2 * radius, cols + 2 * radius))
+    padded[radius:radius + rows, radius:radius + cols] = rng.random((rows, cols)) * 10
+    stationary = rng.random((rows, cols))
+    windowed = np.zeros((rows, cols))
+    apm_k.window_sums(padded, radius, np.zeros((rows + 2 * radius, cols)), windowed)
     origin = np.array([1000], np.int64)
-    expected = stationary + 0.25 * (cell_map * np.exp(-(5000 - 1000) / 2000.0) - stationary)
-    apm_k.update_stationary(cell_map, origin, stationary, 5000, 1 / 2000.0, 0.25)
+    # WHEN one sample is taken at 5000 us with alpha 0.25
+    expected = stationary + 0.25 * (windowed * np.exp(-(5000 - 1000) / 2000.0) - stationary)
+    apm_k.update_stationary(padded, radius, np.zeros((rows + 2 * radius, cols)), origin,
+                            stationary, 5000, 1 / 2000.0, 0.25)
+    # THEN it moved a quarter of the way to the decayed window sums
     np.testing.assert_allclose(stationary, expected, rtol=1e-12)
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), rows=st.integers(1, 9), cols=st.integers(1, 9),
+       radius=st.integers(0, 3))
+def test_window_sums_match_a_plain_box_sum(seed, rows, cols, radius):
+    # GIVEN own-cell counts with a zero border of `radius` cells
+    padded = np.zeros((rows + 2 * radius, cols + 2 * radius))
+    padded[radius:radius + rows, radius:radius + cols] = \
+        np.random.default_rng(seed).random((rows, cols)) * 5
+    # WHEN the kernel sums every real cell's window
+    out = np.zeros((rows, cols))
+    apm_k.window_sums(padded, radius, np.zeros((rows + 2 * radius, cols)), out)
+    # THEN each value is the plain sum of the (2R+1)^2 cells around it
+    side = 2 * radius + 1
+    expected = [[padded[r:r + side, c:c + side].sum() for c in range(cols)] for r in range(rows)]
+    np.testing.assert_allclose(out, expected, rtol=1e-12)
 
 
 @settings(max_examples=15, deadline=None)
