@@ -4,6 +4,10 @@ enqueue (each sink has its own thread and bounded queue and counts what it drops
 radio or disk never stalls detection. A sink that raises is counted, disabled and reported in
 health as degraded; detection and the other sinks go on.
 
+The background threads (the recorder's writer, the frame renderer) run nicer than the loop
+(``recorder.thread_nice``, ``frames.thread_nice``): where cores are contended they yield to
+the processing loop and to the zenoh and MAVLink threads on the latency path.
+
 A recorder that stops (disk full) is reported at once as one PAYLOAD_DEGRADED alert
 (:meth:`Sinks.on_recorder_failure`); detection and publishing go on. MAVLink traffic in and
 out is logged on ``/mavlink/in`` and ``/mavlink/out``; telemetry that comes over the MAVLink
@@ -13,6 +17,8 @@ link (``on_link_telemetry``) on ``/vehicle/location``.
 from __future__ import annotations
 
 import json
+import os
+import sys
 import time
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -38,6 +44,21 @@ HEALTH_TOPIC = "/health"
 HEALTH_SCHEMA = "uas_payload.Health"
 MAVLINK_SCHEMA = "uas_payload.MavlinkMessage"
 VEHICLE_LOCATION_TOPIC = "/vehicle/location"
+
+
+def renice_thread(native_id: int | None, increment: int) -> int | None:
+    """Make one thread ``increment`` nicer than it is (Linux threads are tasks with their own
+    nice value; raising it needs no privilege). Returns the new nice value, or None where the
+    OS has no per-thread priority or refuses: the thread then keeps running as it was."""
+    # elsewhere a thread id is no process id: setpriority would hit another process
+    if increment <= 0 or native_id is None or not sys.platform.startswith("linux"):
+        return None
+    try:
+        nice = min(19, os.getpriority(os.PRIO_PROCESS, native_id) + increment)
+        os.setpriority(os.PRIO_PROCESS, native_id, nice)
+        return nice
+    except OSError:
+        return None
 
 
 class Sinks:
@@ -68,6 +89,9 @@ class Sinks:
         self.mavlink: Any = None
         self._failed: dict[str, str] = {}
         self._last_t_us = 0  # stream time of the latest package (MAVLink log records)
+        # niceness given to the background threads (None: the OS refused or has no per-thread
+        # priority); the latency-path threads (zenoh sender, MAVLink) keep the loop's
+        self.thread_nice: dict[str, int | None] = {}
 
     def start(self) -> None:
         """Open the links (errors here are configuration errors: raised, run not started)."""
@@ -75,6 +99,11 @@ class Sinks:
             self.frame_worker = FrameWorker(self.frames, self._frame_out,
                                             self.cfg.frames.queue_packages,
                                             self.cfg.frames.drain_period_s)
+            self.thread_nice["frames"] = renice_thread(self.frame_worker.thread_id,
+                                                       self.cfg.frames.thread_nice)
+        if self.recorder is not None and hasattr(self.recorder, "thread_id"):
+            self.thread_nice["recorder"] = renice_thread(self.recorder.thread_id,
+                                                         self.cfg.recorder.thread_nice)
         if self.cfg.zenoh.enabled:
             from payload.publish.zenoh_pub import ZenohPublisher
 

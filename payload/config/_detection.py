@@ -22,9 +22,9 @@ class RateConfig:
     target_load: float = param(0.8, lo=0.05, hi=1.0,
                                doc="CPU share of real time the pipeline may use before events "
                                    "are discarded; 20 % absorbs bursts and the sinks. The "
-                                   "packager keeps the loop far below it where the CPU allows "
-                                   "(packaging.headroom), so this is the overload line, not "
-                                   "the working point")
+                                   "packager keeps the loop below it where the CPU allows "
+                                   "(packaging.fixed_share), so this is the overload line, "
+                                   "not the working point")
     max_discard: float = param(0.9, lo=0.0, hi=0.99,
                                doc="never discard more; beyond 0.2 accuracy drops (paper), "
                                    "so > 0.2 is flagged degraded in health")
@@ -53,16 +53,23 @@ class PackagingConfig:
     max_events: int = param(400_000, lo=1_000, hi=50_000_000,
                             doc="count ceiling: 33 ms at the 12 Mev/s DAVIS346 peak")
     history: int = param(4, lo=1, hi=100, doc="packages averaged for the span (the 'last packages')")
-    headroom: float = param(3.0, lo=1.0, hi=10.0,
-                            doc="span = busy time x this, i.e. the loop's load aim is 1/headroom "
-                                "(1.0 is the paper's rule, 100 % load, no slack). 3 (33 %): "
-                                "each package's ~1.5 ms fixed Python cost is amortised over "
-                                "~8 ms of stream at 2 Mev/s, a machine pause of D ms is worked "
-                                "off in ~D/2 ms instead of 4 D at 1.25 (80 %, which also made "
-                                "rate control discard 8-16 % at 2 Mev/s under load); loop CPU "
-                                "-40 %, package p50 latency +0.5-1 ms. Where the per-event "
-                                "work alone exceeds 1/3 (the 12 Mev/s peak) spans grow to "
-                                "max_span_us and rate control guards target_load")
+    headroom: float = param(1.25, lo=1.0, hi=10.0,
+                            doc="span = busy time x this: 1.25 = 80 % load (rate.target_load); "
+                                "1.0 is the paper's rule, at 100 % load with no slack. Larger "
+                                "values make the span grow with the per-event load too (2.5-4 "
+                                "gave 20-33 ms packages, 5-24 ms p50 at 2 Mev/s on a contended "
+                                "core): fixed_share is what amortises the per-package cost")
+    fixed_share: float = param(0.2, lo=0.0, hi=1.0,
+                               doc="span >= fitted fixed CPU cost per package / this: the "
+                                   "~1-2 ms of Python per package takes at most 20 % of real "
+                                   "time. 2 Mev/s on the loaded 2-core VM: ~6-9 ms packages, "
+                                   "package p50 2.9-3.1 ms, p99 47-60 ms, discard 0.4-3 % "
+                                   "(off: ~4 ms packages, p50 3-12 ms, p99 130 ms, discard "
+                                   "11 %; 0.1: 16-26 ms packages, p50 8-10 ms). At the 12 "
+                                   "Mev/s peak the headroom rule's span is larger. 0 = off")
+    fit_packages: int = param(32, lo=2, hi=10_000,
+                              doc="memory of the fixed + per-event cost fit behind fixed_share "
+                                  "(~0.2-1 s of packages, long enough for sizes to vary)")
 
     def __post_init__(self) -> None:
         if self.min_span_us > self.max_span_us:

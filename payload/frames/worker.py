@@ -121,6 +121,11 @@ class FrameWorker:
                 self._stats.drop("frames_failed_events", len(package))
 
     @property
+    def thread_id(self) -> int | None:
+        """Native (OS) id of the worker thread, e.g. to lower its scheduling priority."""
+        return self._thread.native_id
+
+    @property
     def stats(self) -> StageStats:
         """Packages rendered (``batches``), events queued (``events_in``) and rendered
         (``events_out``), busy time of the thread, drops, queue depth (gauge)."""

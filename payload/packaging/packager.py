@@ -9,20 +9,31 @@ span = busy time the loop runs at 100 % load by construction: any fixed per-pack
 never amortised and every hiccup (a sink taking the GIL) turns into lag. With ``headroom`` h
 the loop aims at a load of 1/h: for a cost ``busy = F + c R span`` (F fixed per package, c
 per event, R the event rate) the span settles at ``h F / (1 - h c R)``, and a pause of D ms
-(the machine descheduling the process) is worked off in ``D L / (1 - L)``. The default 3
-(33 %) amortises the ~1.5 ms fixed cost over ~8 ms packages at 2 Mev/s and works a pause
-off in D/2 (at 1.25, 80 %, it took 4 D and rate control discarded where the CPU would have
-sufficed); where the per-event work alone passes 1/h the span goes to ``max_span_us`` and
-rate control's ``target_load`` guards the overload. ``mode = fixed`` uses ``fixed_span_us``
-instead, for runs that must not depend on the machine's speed (tests, scoring campaigns).
+(the machine descheduling the process) is worked off in ``D L / (1 - L)`` at load L.
+``headroom`` = 1.25 gives the 80 % that rate control's ``target_load`` allows.
 
-Packages are built from the source's slices (``source.slice_span_us``), which are never
-split: the slices set the granularity of the package span.
+That alone leaves the loop at 80 % where the CPU would suffice many times over: at 2 Mev/s
+the ~1.5 ms fixed Python cost of a package was most of its cost, packages were ~2-4 ms, a
+100 ms pause took ~400 ms to work off and rate control discarded 8-16 % on a loaded machine.
+A larger headroom cannot fix it, since its span also grows with the per-event load and
+diverges to ``max_span_us`` where that load passes 1/h (33 ms packages, ~20 ms latency at
+2 Mev/s on a contended core with h = 2.5). So ``fixed_share`` adds a floor: the packager fits
+``cpu = F + slope n`` over its own packages (their sizes and the loop thread's CPU time
+each took, exponentially weighted over ~``fit_packages``) and keeps every span at least ``F / fixed_share``: the
+per-package overhead takes at most that share of real time, whatever the per-event load.
+Until the fit holds (sizes must vary by >= 10 %) only the headroom rule acts.
+
+``mode = fixed`` uses ``fixed_span_us`` instead, for runs that must not depend on the
+machine's speed (tests, scoring campaigns). Packages are built from the source's slices
+(``source.slice_span_us``), which are never split: the slices set the granularity of the
+package span.
 """
 
 from __future__ import annotations
 
+import time
 from collections import deque
+from collections.abc import Callable
 
 from payload.config.schema import PackagingConfig, PackagingMode
 from payload.events import EventBatch, Sensor, concat_events
@@ -32,13 +43,22 @@ from payload.stage import StageStats
 class Packager:
     name = "packaging"
 
-    def __init__(self, cfg: PackagingConfig, sensor: Sensor) -> None:
+    def __init__(self, cfg: PackagingConfig, sensor: Sensor,
+                 cpu_clock_ns: Callable[[], int] = time.thread_time_ns) -> None:
+        """``cpu_clock_ns``: CPU time of the calling (loop) thread in ns (a test hook)."""
         self.cfg = cfg
+        self._cpu_ns = cpu_clock_ns
         self.sensor = sensor
         self.stats = StageStats(self.name)
         self._parts: list[EventBatch] = []
         self._n = 0
         self._busy_us: deque[float] = deque(maxlen=cfg.history)
+        # (size, thread CPU ns at emission) of packages emitted, awaiting their feedback
+        self._sent: deque[tuple[int, int]] = deque(maxlen=64)
+        # Exponentially weighted sums of the cost fit cpu_us = fixed_us + slope * n: weight,
+        # n, busy, n^2, n*busy (plain floats, once per package)
+        self._sums = (0.0, 0.0, 0.0, 0.0, 0.0)
+        self.fixed_us: float | None = None  # fitted fixed cost per package (µs), if known
 
     @property
     def target_span_us(self) -> int:
@@ -46,12 +66,39 @@ class Packager:
             return self.cfg.fixed_span_us
         if not self._busy_us:
             return self.cfg.min_span_us
-        mean = sum(self._busy_us) / len(self._busy_us) * self.cfg.headroom
-        return int(min(max(mean, self.cfg.min_span_us), self.cfg.max_span_us))
+        span = sum(self._busy_us) / len(self._busy_us) * self.cfg.headroom
+        if self.fixed_us is not None and self.cfg.fixed_share > 0:
+            span = max(span, self.fixed_us / self.cfg.fixed_share)
+        return int(min(max(span, self.cfg.min_span_us), self.cfg.max_span_us))
 
     def feedback(self, busy_ns: int) -> None:
-        """Report the wall time the pipeline spent on the last package."""
+        """Report the wall time the pipeline spent on the last package (packages are
+        reported in the order they were emitted; a report with no package emitted before it
+        only feeds the headroom rule)."""
         self._busy_us.append(busy_ns / 1e3)
+        if self._sent:
+            # The fit takes the loop thread's CPU time from emission to this report, not the
+            # wall time: run-queue waits and machine pauses (tens of ms, unrelated to the
+            # package's size) made the wall-time intercept swing to 10+ ms.
+            n, cpu0_ns = self._sent.popleft()
+            self._fit(n, (self._cpu_ns() - cpu0_ns) / 1e3)
+
+    def _fit(self, n: int, cpu_us: float) -> None:
+        """Update ``cpu = fixed + slope * n`` with one package (CPU µs, ``n`` events). The fit needs package sizes
+        that vary (>= 10 % relative spread) and a positive slope and intercept; otherwise
+        ``fixed_us`` keeps its last value (None until the first good fit)."""
+        decay = 1.0 - 1.0 / self.cfg.fit_packages
+        x, y = float(n), cpu_us
+        w, sn, sy, snn, sny = (v * decay + a for v, a in
+                               zip(self._sums, (1.0, x, y, x * x, x * y), strict=True))
+        self._sums = (w, sn, sy, snn, sny)
+        var_n = snn / w - (sn / w) ** 2
+        if var_n > (0.1 * sn / w) ** 2:
+            slope = (sny / w - (sn / w) * (sy / w)) / var_n
+            fixed = sy / w - slope * sn / w
+            if slope > 0.0 and fixed >= 0.0:
+                self.fixed_us = fixed
+        self.stats.gauges["fixed_us"] = round(self.fixed_us or 0.0, 1)
 
     def _emit(self) -> EventBatch:
         parts = self._parts
@@ -66,6 +113,7 @@ class Packager:
             )
         self._parts = []
         self._n = 0
+        self._sent.append((len(pkg), self._cpu_ns()))
         self.stats.gauges["span_us"] = pkg.span_us
         self.stats.gauges["target_span_us"] = self.target_span_us
         return pkg

@@ -141,6 +141,11 @@ class McapRecorder(ItemWriter):
     # ---- state, for the run loop --------------------------------------------------------
 
     @property
+    def thread_id(self) -> int | None:
+        """Native (OS) id of the writer thread, e.g. to lower its scheduling priority."""
+        return self._thread.native_id
+
+    @property
     def failed(self) -> bool:
         """True once the disk refused a write: logging has stopped for this run."""
         return self.state is RecorderState.FAILED

@@ -2,14 +2,23 @@
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import sys
 import threading
+from pathlib import Path
 
 import numpy as np
+import pytest
 
+from payload.config import PayloadConfig
 from payload.config.schema import FrameConfig
 from payload.events import EventBatch, Sensor, make_events
 from payload.frames import EventFrameRenderer
 from payload.frames.worker import FrameWorker
+from payload.recording.writer import McapRecorder
+from payload.records import Lighting, MotionLevel, RecordingInfo
+from payload.sinks import Sinks, renice_thread
 
 SENSOR = Sensor(64, 48, "test")
 
@@ -89,3 +98,33 @@ def test_renderer_error_disables_the_worker_and_is_counted() -> None:
     assert w.failed == "RuntimeError: drawing bug"
     dropped = w.stats.dropped
     assert dropped.get("frames_failed_events", 0) == sum(len(b) for b in batches)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
+def test_sinks_run_the_frame_and_log_threads_nicer_than_the_loop(tmp_path: Path) -> None:
+    # GIVEN the sinks of a run with frames and a log, zenoh and MAVLink off
+    cfg = PayloadConfig()
+    cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False))
+    info = RecordingInfo("sim", SENSOR.name, SENSOR.width_px, SENSOR.height_px,
+                         Lighting.DAY, MotionLevel.HOVER)
+    rec = McapRecorder(tmp_path / "run.mcap", cfg.recorder, SENSOR, info)
+    sinks = Sinks(cfg, SENSOR, info, rec, "{}")
+    base = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    try:
+        sinks.start()
+        # THEN both background threads are niced by their config, the loop is untouched
+        assert sinks.frame_worker is not None
+        want = {"frames": min(19, base + cfg.frames.thread_nice),
+                "recorder": min(19, base + cfg.recorder.thread_nice)}
+        assert sinks.thread_nice == want
+        assert os.getpriority(os.PRIO_PROCESS, sinks.frame_worker.thread_id) == want["frames"]
+        assert os.getpriority(os.PRIO_PROCESS, rec.thread_id) == want["recorder"]
+        assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == base
+        # AND a zero increment, or no thread id, leaves a thread as it was
+        assert renice_thread(threading.get_native_id(), 0) is None
+        assert renice_thread(None, 5) is None
+        assert os.getpriority(os.PRIO_PROCESS, threading.get_native_id()) == base
+    finally:
+        sinks.close()
+        rec.close()

@@ -10,7 +10,7 @@ import pytest
 from payload.config import load_config
 from payload.config.schema import PackagingConfig, PackagingMode, RateConfig
 from payload.errors import ConfigError
-from payload.events import EventBatch, Sensor, concat_events
+from payload.events import EventBatch, Sensor, concat_events, make_events
 from payload.packaging import Packager
 from payload.rate import RateController, RateMeter
 from tests.conftest import batches_of, random_events
@@ -97,7 +97,7 @@ def test_fixed_packages_have_the_fixed_span_and_keep_every_event() -> None:
 
 
 def test_closed_loop_span_follows_processing_time_within_bounds() -> None:
-    cfg = PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2, headroom=1.25)
+    cfg = PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2)
     pk = Packager(cfg, SENSOR)
     src = iter(_slices(400))
     spans = []
@@ -112,12 +112,72 @@ def test_closed_loop_span_follows_processing_time_within_bounds() -> None:
     assert spans[29] == 20_000  # a stalled pipeline: capped
 
 
-def test_default_headroom_aims_at_a_third_of_real_time() -> None:
-    # 1.5 ms of work per package -> 4.5 ms packages: the loop is busy a third of the time
-    pk = Packager(PackagingConfig(min_span_us=2_000, max_span_us=20_000, history=2), SENSOR)
-    for _ in range(3):
-        pk.feedback(1_500_000)
-    assert pk.target_span_us == 4_500
+class _CpuClock:
+    """A thread-CPU clock the test advances by hand (ns)."""
+
+    def __init__(self) -> None:
+        self.ns = 0
+
+    def __call__(self) -> int:
+        return self.ns
+
+
+def _run_with_cost(pk: Packager, clock: _CpuClock, src: list[EventBatch], fixed_us: float,
+                   us_per_event: float) -> list[EventBatch]:
+    """Feed ``src``; every package costs ``fixed_us + us_per_event * n`` of loop CPU (and
+    as much wall time)."""
+    out = []
+    for b in src:
+        for pkg in pk.process(b):
+            cost_us = fixed_us + us_per_event * len(pkg)
+            clock.ns += int(cost_us * 1e3)
+            pk.feedback(int(cost_us * 1e3))
+            out.append(pkg)
+    return out
+
+
+def _varying_slices(n_slices: int, seed: int = 3) -> list[EventBatch]:
+    # 1 ms slices of 5-40 events: package sizes vary, so fixed and per-event cost separate
+    rng = np.random.default_rng(seed)
+    parts = [random_events(int(rng.integers(5, 40)), t0_us=k * 1_000, span_us=1_000,
+                           seed=seed + k) for k in range(n_slices)]
+    return batches_of(concat_events(parts), SENSOR, 1_000)
+
+
+def test_fixed_share_keeps_the_fitted_fixed_cost_to_its_share_of_real_time() -> None:
+    # GIVEN packages costing 1 ms fixed + 2 µs per event (~23 events per ms of stream:
+    # ~4.6 % per-event load, so headroom 1.25 alone would make ~1.3 ms packages at 80 % load)
+    clock = _CpuClock()
+    pk = Packager(PackagingConfig(min_span_us=1_000, max_span_us=33_000, fixed_share=0.2),
+                  SENSOR, cpu_clock_ns=clock)
+    out = _run_with_cost(pk, clock, _varying_slices(3_000), fixed_us=1_000, us_per_event=2.0)
+    # THEN the fit finds the fixed part and every span is at least fixed / 0.2 = 5 ms
+    assert pk.fixed_us == pytest.approx(1_000, rel=0.02)
+    assert pk.target_span_us == pytest.approx(5_000, abs=100)
+    assert all(p.span_us >= 4_900 for p in out[-50:])
+
+
+def test_fixed_share_zero_is_the_headroom_rule_alone() -> None:
+    clock = _CpuClock()
+    pk = Packager(PackagingConfig(min_span_us=1_000, max_span_us=33_000, fixed_share=0.0,
+                                  history=2), SENSOR, cpu_clock_ns=clock)
+    _run_with_cost(pk, clock, _varying_slices(1_000), fixed_us=1_000, us_per_event=2.0)
+    # span = 1.25 x busy: a ~1.3 ms fixed point (1 ms + 2 µs x ~23 events per ms)
+    assert pk.target_span_us < 2_000
+
+
+def test_packages_of_one_size_leave_the_fixed_cost_unknown() -> None:
+    # GIVEN identical packages (10 events each): fixed and per-event cost cannot separate
+    clock = _CpuClock()
+    pk = Packager(PackagingConfig(mode=PackagingMode.CLOSED_LOOP, min_span_us=5_000),
+                  SENSOR, cpu_clock_ns=clock)
+    src = [EventBatch(make_events(np.arange(10) * 100 + k * 1_000, np.arange(10),
+                                  np.arange(10), np.ones(10)), SENSOR, k * 1_000,
+                      (k + 1) * 1_000) for k in range(500)]
+    _run_with_cost(pk, clock, src, fixed_us=1_000, us_per_event=2.0)
+    # THEN no floor is made up: only the headroom rule (and min_span_us) act
+    assert pk.fixed_us is None
+    assert pk.target_span_us == 5_000
 
 
 def test_headroom_one_is_the_papers_span_equals_busy_time() -> None:
