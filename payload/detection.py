@@ -34,6 +34,10 @@ class Detection:
     :param cluster_id: the clusterer's id of the cluster (stable while the cluster lives,
         never reused within a run); -1 when unknown. Scoring and tracking may use it to
         recognise repeated detections of one cluster.
+    :param centroid_t_us: mean stream time (µs) of the member events, i.e. the instant the
+        centroid describes (up to half the clusterer's window before ``t_us``); -1 when
+        unknown (then ``t_us`` stands in). Putting a centroid on the ground with the pose at
+        ``t_us`` instead is off by the vehicle's travel in between: 12 cm at 5 m/s and 25 ms.
     """
 
     t_us: int
@@ -43,6 +47,12 @@ class Detection:
     n_corner_tracks: int
     score: float
     cluster_id: int = -1
+    centroid_t_us: int = -1
+
+    @property
+    def centroid_time_us(self) -> int:
+        """``centroid_t_us`` when known, else ``t_us``."""
+        return self.centroid_t_us if self.centroid_t_us >= 0 else self.t_us
 
     def __post_init__(self) -> None:
         x0, y0, x1, y1 = self.box_px
@@ -73,6 +83,7 @@ class Detection:
             "n_corner_tracks": self.n_corner_tracks,
             "score": self.score,
             "cluster_id": self.cluster_id,
+            "centroid_t_us": self.centroid_t_us,
         }
 
     @staticmethod
@@ -90,4 +101,5 @@ class Detection:
             n_corner_tracks=int(d["n_corner_tracks"]),
             score=float(d["score"]),
             cluster_id=int(d.get("cluster_id", -1)),
+            centroid_t_us=int(d.get("centroid_t_us", -1)),
         )

@@ -393,8 +393,9 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
 
 
 @njit
-def cluster_summaries(ring_x, ring_y, ring_lab, ring_meta, box, sums):
-    """Per slot: member box ``box[c] = (min x, min y, max x, max y)`` and ``sums[c] = (Σx, Σy)``.
+def cluster_summaries(ring_t, ring_x, ring_y, ring_lab, ring_meta, box, sums):
+    """Per slot: member box ``box[c] = (min x, min y, max x, max y)`` and ``sums[c] = (Σx, Σy,
+    Σ(t - t0))``, t0 the oldest event in the window (float64 stays exact on the offsets).
 
     Slots without members keep ``min > max``.
     """
@@ -406,8 +407,10 @@ def cluster_summaries(ring_x, ring_y, ring_lab, ring_meta, box, sums):
         box[c, 3] = -1
         sums[c, 0] = 0.0
         sums[c, 1] = 0.0
+        sums[c, 2] = 0.0
     w = ring_x.shape[0]
     i = ring_meta[0]
+    t0 = ring_t[i]
     for _ in range(ring_meta[1]):
         c = ring_lab[i]
         if c >= 0:
@@ -419,6 +422,7 @@ def cluster_summaries(ring_x, ring_y, ring_lab, ring_meta, box, sums):
             box[c, 3] = max(box[c, 3], yi)
             sums[c, 0] += xi
             sums[c, 1] += yi
+            sums[c, 2] += ring_t[i] - t0
         i += 1
         if i == w:
             i = 0

@@ -120,7 +120,7 @@ class EventClusterer:
         self._counters = np.zeros(K.N_COUNTERS, dtype=np.int64)
         self._scratch = np.zeros(cap, dtype=np.int64)
         self._box = np.zeros((cap, 4), dtype=np.int64)
-        self._sums = np.zeros((cap, 2), dtype=np.float64)
+        self._sums = np.zeros((cap, 3), dtype=np.float64)
         self._reported = np.zeros(K.N_COUNTERS, dtype=np.int64)
         self.last_labels: npt.NDArray[np.int64] = np.empty(0, dtype=np.int64)
         K.init_state(self._cl_i, self._samp_meta, self._act, self._free, self._pool_meta,
@@ -195,8 +195,9 @@ class EventClusterer:
         n_act = int(self._pool_meta[0])
         if n_act == 0:
             return []
-        K.cluster_summaries(self._ring_x, self._ring_y, self._ring_lab, self._ring_meta,
-                            self._box, self._sums)
+        K.cluster_summaries(self._ring_t, self._ring_x, self._ring_y, self._ring_lab,
+                            self._ring_meta, self._box, self._sums)
+        t_oldest = int(self._ring_t[self._ring_meta[0]]) if self._ring_meta[1] else 0
         slots = self._act[:n_act]
         cl = self._cl_i[slots]
         fresh = cl[:, K.I_T_LAST] >= batch.t_begin_us
@@ -233,6 +234,7 @@ class EventClusterer:
                 n_corner_tracks=n_ct,
                 score=s_ev * s_ct,
                 cluster_id=int(cl[j, K.I_UID]),
+                centroid_t_us=t_oldest + round(float(self._sums[c, 2]) / n_ev),
             ))
         self.stats.drop("cluster_few_corner_tracks", few)
         return out

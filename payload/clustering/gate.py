@@ -197,7 +197,8 @@ class DetectionGate:
                     centroid_px=((float(cx) * tot1 / tot1, float(cy) * tot1 / tot1) if tot1
                                  else (float(cx), float(cy))),
                     n_events=int(tot1), n_corner_tracks=int(np.count_nonzero(inside)),
-                    score=d.score, cluster_id=d.cluster_id), tid[inside]))
+                    score=d.score, cluster_id=d.cluster_id, centroid_t_us=d.centroid_t_us),
+                    tid[inside]))
                 continue
             x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
             x1, y1 = boxes[sel, 2].max(), boxes[sel, 3].max()
@@ -208,6 +209,8 @@ class DetectionGate:
             w = n_ev[sel]
             tot = float(w.sum())
             members = [dets[i] for i in sel]
+            # the merged centroid's instant: the event-weighted mean of the members' instants
+            ct = np.array([d.centroid_time_us for d in members], dtype=np.float64)
             out.append(_Group(Detection(
                 t_us=max(d.t_us for d in members),
                 box_px=(float(x0), float(y0), float(x1), float(y1)),
@@ -215,7 +218,9 @@ class DetectionGate:
                              float((cen[sel, 1] * w).sum() / tot) if tot else float(cen[sel, 1].mean())),
                 n_events=int(tot), n_corner_tracks=int(np.count_nonzero(inside)),
                 score=max(d.score for d in members),
-                cluster_id=min(d.cluster_id for d in members)), tid[inside]))
+                cluster_id=min(d.cluster_id for d in members),
+                centroid_t_us=round(float((ct * w).sum() / tot)) if tot else int(ct.max())),
+                tid[inside]))
         self.stats.drop("gate_too_large", large)
         return out
 
@@ -263,9 +268,12 @@ class DetectionGate:
         """Add the sighting's ground point (pose at its time) and refresh the net travel."""
         if self.ground is None or not self.ground.active:
             return
-        p = self.ground.point(d.t_us, d.centroid_px[0], d.centroid_px[1])
+        # the pose at the centroid's own instant: under ego-motion the pose at t_us would
+        # move the ground point by the vehicle's travel since the members' mean time
+        t_c = d.centroid_time_us
+        p = self.ground.point(t_c, d.centroid_px[0], d.centroid_px[1])
         if p is not None:
-            o.ground.append((d.t_us, p[0], p[1]))
+            o.ground.append((t_c, p[0], p[1]))
             o.last_m = p
             if o.birth_m is None:
                 o.birth_m = p
@@ -383,7 +391,7 @@ class DetectionGate:
                 on_ground_drops[reason] += 1
                 continue
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
-                                 n_tracks, d.score, o.oid))
+                                 n_tracks, d.score, o.oid, d.centroid_t_us))
         held = 0
         for k, o in enumerate(objs):
             # confirmed, unmatched in this package, supported recently: coast on the prediction

@@ -192,3 +192,23 @@ def test_accepts_corner_tracker_structured_array():
     assert len(dets) == 1 and contains(dets[0], 60, 60)
     with pytest.raises(ValueError, match="t_last_us"):
         EventClusterer(CFG, SENSOR).process(batch(ev, 0, 10_000), np.zeros(2, [("x", "i2")]))
+
+
+def test_detection_json_without_centroid_time_reads_as_unknown():
+    d = Detection(12, (1.0, 2.0, 5.0, 9.0), (3.0, 4.5), 20, 2, 0.25, 7, 11)
+    assert Detection.from_json(d.to_json()) == d
+    old = {k: v for k, v in d.to_json().items() if k != "centroid_t_us"}  # a v1 log before it
+    back = Detection.from_json(old)
+    assert back.centroid_t_us == -1 and back.centroid_time_us == 12
+
+
+def test_centroid_time_is_the_mean_time_of_the_members():
+    # GIVEN a blob whose 300 events are spread evenly over 0-10 ms
+    t = np.linspace(0, 9_999, 300).astype(np.int64)
+    ev = make_events(t, np.full(300, 60), np.full(300, 60), np.ones(300))
+    dets = EventClusterer(CFG, SENSOR).process(batch(ev, 0, 10_000), tracks_at((60, 60),
+                                                                                t_us=9_000))
+    # THEN the detection is stamped at its newest event and its centroid at their mean time
+    assert len(dets) == 1
+    assert dets[0].t_us == 9_999
+    assert abs(dets[0].centroid_t_us - t.mean()) <= 1.0
