@@ -60,13 +60,20 @@ class PackagingConfig:
                                 "gave 20-33 ms packages, 5-24 ms p50 at 2 Mev/s on a contended "
                                 "core): fixed_share is what amortises the per-package cost")
     fixed_share: float = param(0.2, lo=0.0, hi=1.0,
-                               doc="span >= fitted fixed CPU cost per package / this: the "
-                                   "~1-2 ms of Python per package takes at most 20 % of real "
-                                   "time. 2 Mev/s on the loaded 2-core VM: ~6-9 ms packages, "
-                                   "package p50 2.9-3.1 ms, p99 47-60 ms, discard 0.4-3 % "
-                                   "(off: ~4 ms packages, p50 3-12 ms, p99 130 ms, discard "
-                                   "11 %; 0.1: 16-26 ms packages, p50 8-10 ms). At the 12 "
+                               doc="span >= fitted fixed CPU cost per package / this (up to "
+                                   "fixed_floor_max_us): the ~1-2 ms of Python per package "
+                                   "takes at most 20 % of real time. 2 Mev/s on the loaded "
+                                   "2-core VM, A/B x3 against 0: ~9 ms packages instead of "
+                                   "~5, rate-control discard 0.2-3 % instead of 12-19 %, loop "
+                                   "CPU -15-25 %, package p50 3.4-4.3 ms (2.9-5.6), p99 "
+                                   "40-67 ms (38-170; the VM's pauses set it). At the 12 "
                                    "Mev/s peak the headroom rule's span is larger. 0 = off")
+    fixed_floor_max_us: int = param(8_000, lo=100, hi=1_000_000,
+                                    doc="cap of the fixed_share floor: the per-package cost is "
+                                        "concave in the size, so the intercept fitted over "
+                                        "big packages grows and the floor fed on itself (3-4 "
+                                        "ms fits, 17-33 ms packages, 8-10 ms p50 on the "
+                                        "loaded VM); 8 ms is the floor of a 1.6 ms fixed cost")
     fit_packages: int = param(32, lo=2, hi=10_000,
                               doc="memory of the fixed + per-event cost fit behind fixed_share "
                                   "(~0.2-1 s of packages, long enough for sizes to vary)")

@@ -51,7 +51,11 @@ class RecorderConfig:
                                  "processing loop, whose run-queue wait is the latency's tail "
                                  "(2 Mev/s on the loaded 2-core VM: loop waiting 3.8 -> 2.5 s "
                                  "of 12, package p99 ~170-260 -> 70-115 ms); it still gets a "
-                                 "core that is free. 0 = same priority as the loop")
+                                 "core that is free. The price where no core is free: at the "
+                                 "12 Mev/s peak on that VM the log dropped 15 % of the raw "
+                                 "events (queue_full_events, counted) while rate control "
+                                 "discarded 32 % of them instead of ~50 %: detection first. "
+                                 "0 = same priority as the loop")
     flush_period_s: float = param(0.5, lo=0.05, hi=60.0,
                                   doc="close the chunk being built at least this often (wall "
                                       "s): a kill -9 then loses at most this much plus the "

@@ -21,7 +21,10 @@ diverges to ``max_span_us`` where that load passes 1/h (33 ms packages, ~20 ms l
 ``cpu = F + slope n`` over its own packages (their sizes and the loop thread's CPU time
 each took, exponentially weighted over ~``fit_packages``) and keeps every span at least ``F / fixed_share``: the
 per-package overhead takes at most that share of real time, whatever the per-event load.
-Until the fit holds (sizes must vary by >= 10 %) only the headroom rule acts.
+Until the fit holds (sizes must vary by >= 10 %) only the headroom rule acts. The floor is
+capped at ``fixed_floor_max_us``: the cost is not quite linear in the size (concave), so the
+intercept fitted over bigger packages comes out bigger, and the floor could feed on itself
+(fits of 3-4 ms on the loaded VM, 17-33 ms packages, instead of ~1-1.5 ms).
 
 ``mode = fixed`` uses ``fixed_span_us`` instead, for runs that must not depend on the
 machine's speed (tests, scoring campaigns). Packages are built from the source's slices
@@ -68,7 +71,8 @@ class Packager:
             return self.cfg.min_span_us
         span = sum(self._busy_us) / len(self._busy_us) * self.cfg.headroom
         if self.fixed_us is not None and self.cfg.fixed_share > 0:
-            span = max(span, self.fixed_us / self.cfg.fixed_share)
+            span = max(span, min(self.fixed_us / self.cfg.fixed_share,
+                                 self.cfg.fixed_floor_max_us))
         return int(min(max(span, self.cfg.min_span_us), self.cfg.max_span_us))
 
     def feedback(self, busy_ns: int) -> None:

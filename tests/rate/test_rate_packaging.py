@@ -157,6 +157,17 @@ def test_fixed_share_keeps_the_fitted_fixed_cost_to_its_share_of_real_time() -> 
     assert all(p.span_us >= 4_900 for p in out[-50:])
 
 
+def test_fixed_share_floor_is_capped() -> None:
+    # GIVEN a 3 ms fixed cost: its floor 3 / 0.2 = 15 ms is past fixed_floor_max_us (8 ms)
+    clock = _CpuClock()
+    pk = Packager(PackagingConfig(min_span_us=1_000, max_span_us=33_000, fixed_share=0.2,
+                                  fixed_floor_max_us=8_000), SENSOR, cpu_clock_ns=clock)
+    _run_with_cost(pk, clock, _varying_slices(3_000), fixed_us=3_000, us_per_event=2.0)
+    # THEN the fit knows the cost, but the span stops at the cap
+    assert pk.fixed_us == pytest.approx(3_000, rel=0.02)
+    assert pk.target_span_us == 8_000
+
+
 def test_fixed_share_zero_is_the_headroom_rule_alone() -> None:
     clock = _CpuClock()
     pk = Packager(PackagingConfig(min_span_us=1_000, max_span_us=33_000, fixed_share=0.0,
