@@ -4,9 +4,10 @@ enqueue (each sink has its own thread and bounded queue and counts what it drops
 radio or disk never stalls detection. A sink that raises is counted, disabled and reported in
 health as degraded; detection and the other sinks go on.
 
-The background threads (the recorder's writer, the frame renderer) run nicer than the loop
-(``recorder.thread_nice``, ``frames.thread_nice``): where cores are contended they yield to
-the processing loop and to the zenoh and MAVLink threads on the latency path.
+The background threads (the recorder's writer, the frame renderer) can run nicer than the
+loop (``recorder.thread_nice``, ``frames.thread_nice``; off by default): where cores are
+contended they then yield to the processing loop and to the zenoh and MAVLink threads on the
+latency path, and drop (counted) what they cannot keep up with.
 
 A recorder that stops (disk full) is reported at once as one PAYLOAD_DEGRADED alert
 (:meth:`Sinks.on_recorder_failure`); detection and publishing go on. MAVLink traffic in and

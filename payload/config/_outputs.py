@@ -45,17 +45,16 @@ class RecorderConfig:
                                       "and a GIL switch each; 20 ms holds ~50 items, well "
                                       "inside queue_max_items; 0 = wake per item")
     stats_period_s: float = param(1.0, lo=0.1, hi=60.0, doc="stage counters period")
-    thread_nice: int = param(10, lo=0, hi=19,
-                             doc="the writer thread runs this much nicer than the process "
-                                 "(Linux): where the cores are contended it yields to the "
-                                 "processing loop, whose run-queue wait is the latency's tail "
-                                 "(2 Mev/s on the loaded 2-core VM: loop waiting 3.8 -> 2.5 s "
-                                 "of 12, package p99 ~170-260 -> 70-115 ms); it still gets a "
-                                 "core that is free. The price where no core is free: at the "
-                                 "12 Mev/s peak on that VM the log dropped 15 % of the raw "
-                                 "events (queue_full_events, counted) while rate control "
-                                 "discarded 32 % of them instead of ~50 %: detection first. "
-                                 "0 = same priority as the loop")
+    thread_nice: int = param(0, lo=0, hi=19,
+                             doc="run the writer thread this much nicer than the process "
+                                 "(Linux), so that on contended cores it yields to the "
+                                 "processing loop. Off: at 10 the 2 Mev/s A/B on the loaded "
+                                 "2-core VM gave loop run-queue wait 3.8 -> 2.5 s of 12 and "
+                                 "package p99 ~170-260 -> 70-115 ms, but with no core free "
+                                 "the writer starved: 15 % of the raw events dropped at the "
+                                 "12 Mev/s peak, 35-45 % in runs as fast as possible "
+                                 "(queue_full_events, counted). For flights where the log may "
+                                 "give way to detection and publishing under overload")
     flush_period_s: float = param(0.5, lo=0.05, hi=60.0,
                                   doc="close the chunk being built at least this often (wall "
                                       "s): a kill -9 then loses at most this much plus the "
@@ -210,11 +209,10 @@ class FrameConfig:
                                       "this often (wall s): a wake-up per package (~300/s) "
                                       "cost the loop a thread hand-off each; 10 ms is 5 "
                                       "packages (of queue_packages) and a third of a frame")
-    thread_nice: int = param(10, lo=0, hi=19,
-                             doc="the frame thread runs this much nicer than the process "
-                                 "(Linux): frames are the least urgent output, so where the "
-                                 "cores are contended it yields to the processing loop (see "
-                                 "recorder.thread_nice); 0 = same priority as the loop")
+    thread_nice: int = param(0, lo=0, hi=19,
+                             doc="run the frame thread this much nicer than the process "
+                                 "(Linux): see recorder.thread_nice; off, since a starved "
+                                 "frame thread drops packages from the pictures (counted)")
     queue_packages: int = param(64, lo=1, hi=10_000,
                                 doc="packages waiting for the frame thread (~0.1 s of stream at "
                                     "the 2 ms minimum package span); a full queue drops the "

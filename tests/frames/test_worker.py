@@ -102,10 +102,13 @@ def test_renderer_error_disables_the_worker_and_is_counted() -> None:
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
 def test_sinks_run_the_frame_and_log_threads_nicer_than_the_loop(tmp_path: Path) -> None:
-    # GIVEN the sinks of a run with frames and a log, zenoh and MAVLink off
+    # GIVEN the sinks of a run with frames and a log niced by 7 and 10, zenoh and MAVLink off
     cfg = PayloadConfig()
+    assert cfg.frames.thread_nice == 0 and cfg.recorder.thread_nice == 0  # off by default
     cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
-                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False))
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False),
+                              frames=dataclasses.replace(cfg.frames, thread_nice=7),
+                              recorder=dataclasses.replace(cfg.recorder, thread_nice=10))
     info = RecordingInfo("sim", SENSOR.name, SENSOR.width_px, SENSOR.height_px,
                          Lighting.DAY, MotionLevel.HOVER)
     rec = McapRecorder(tmp_path / "run.mcap", cfg.recorder, SENSOR, info)
@@ -115,8 +118,7 @@ def test_sinks_run_the_frame_and_log_threads_nicer_than_the_loop(tmp_path: Path)
         sinks.start()
         # THEN both background threads are niced by their config, the loop is untouched
         assert sinks.frame_worker is not None
-        want = {"frames": min(19, base + cfg.frames.thread_nice),
-                "recorder": min(19, base + cfg.recorder.thread_nice)}
+        want = {"frames": min(19, base + 7), "recorder": min(19, base + 10)}
         assert sinks.thread_nice == want
         assert os.getpriority(os.PRIO_PROCESS, sinks.frame_worker.thread_id) == want["frames"]
         assert os.getpriority(os.PRIO_PROCESS, rec.thread_id) == want["recorder"]
