@@ -94,13 +94,14 @@ class Pipeline:
 
         ``trace``, when given, receives every stage's output by stage name (diagnostics).
         """
+        # telemetry first: the APM's ground-cell average and the gate both use the pose
+        self.tracking.feed_package_telemetry(pkg)
         quiet = self.noise_filter.process(pkg)
         salient = self._salient = self.apm.process(quiet)
         roi = self.modes.process(salient, self._tracks)
         corners = self.corners.process(roi)
         tracks = self.corner_tracks.process(corners)
         clusters = self.clustering.process(roi, tracks)
-        self.tracking.feed_package_telemetry(pkg)  # the gate puts sightings on the ground
         dets = self.gate.process(clusters, tracks, pkg.t_end_us)
         if trace is not None:
             trace.update(noise_filter=quiet, apm=salient, modes=roi, corners=corners,
@@ -139,7 +140,7 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
                                else 1.0),
         packager=Packager(cfg.packaging, sensor),
         noise_filter=BackgroundActivityFilter(cfg.noise_filter, sensor),
-        apm=ApmFilter(cfg.apm, sensor),
+        apm=ApmFilter(cfg.apm, sensor, tracking.ground_frame()),
         corners=make_detector(cfg.corners, sensor),
         corner_tracks=CornerTracker(cfg.corner_tracks, sensor),
         clustering=EventClusterer(cfg.clustering, sensor),

@@ -30,6 +30,10 @@ old contributions removed, and keeps an event when its (normalised) Omega exceed
   normalised by the map maximum, which would pass the densest background when no target is
   present. ``mean`` and ``F`` are per cell and per pixel, so the same numbers hold at 346x260
   and at 1280x720.
+- **Slow average per place** (``stationary_gain``, ``stationary_us``): a cell must also beat
+  its own slow average. With a camera model and telemetry that average is kept per *ground*
+  cell (``payload.apm.ground``), so the texture a moving camera passes over is learnt; without
+  them, per image cell.
 - **Causality**: each event is judged after its own raise, on the map of all events up to it.
 
 Known limits: a hot pixel (200 Hz) can exceed the floor in a quiet scene and pass; the corner

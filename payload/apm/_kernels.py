@@ -231,3 +231,110 @@ def update_stationary(cell_map: np.ndarray, radius_cells: int, row_sums: np.ndar
                 for dr in range(side):
                     acc += row_sums[r + dr, c]
                 st[c] += alpha * (acc * f - st[c])
+
+
+# -- the slow average per ground cell (``payload.apm.ground``) ----------------------------
+NO_CELL = -(2**62)  # tag of a ground slot that holds no cell yet
+
+
+@njit
+def gather_ground(slot: np.ndarray, key: np.ndarray, s_ground: np.ndarray, tag: np.ndarray,
+                  fallback: np.ndarray, out: np.ndarray) -> int:
+    """``out[k]`` = the slow average of the ground cell ``key[k]`` that image cell ``k`` (flat
+    index) sees, held in slot ``slot[k]`` of the toroidal grid (flat), or ``fallback[k]``
+    (the image cell's own average) when that cell has not been seen (its slot holds another
+    cell or none) or the image cell sees no ground (``slot = -1``). Returns how many image
+    cells saw a known ground cell."""
+    n = 0
+    for k in range(out.shape[0]):
+        j = slot[k]
+        if j >= 0 and tag[j] == key[k]:
+            out[k] = s_ground[j]
+            n += 1
+        else:
+            out[k] = fallback[k]
+    return n
+
+
+@njit
+def update_ground(slot: np.ndarray, key: np.ndarray, windowed: np.ndarray, scale: float,
+                  prior: np.ndarray, now_us: int, tau_us: int, min_tau_us: int,
+                  s_ground: np.ndarray, tag: np.ndarray, t_first: np.ndarray,
+                  t_last: np.ndarray) -> int:
+    """One sample of every seen ground cell's slow average: ``S += alpha (W - S)``,
+    ``alpha = 1 - exp(-span / clip(age, min_tau, tau))`` with ``span`` the time since the
+    cell's last sample and ``age`` since its first. A new cell starts from ``prior`` (the
+    image cell's own average, true units), not from its first W: under ego-motion cells keep
+    entering the view, and one that enters with an intruder in it would otherwise learn the
+    intruder at once. ``windowed`` is W per image cell (flat) in scaled units (true = W *
+    ``scale``); ``slot``/``key`` as :func:`gather_ground`. A slot that holds another cell is taken over (the camera has moved
+    a whole grid away). Two image cells on one ground cell in one sample: the first one
+    samples it. Returns the slots taken over."""
+    taken = 0
+    # cells sampled together mostly share (span, tau): one expm1 for them, not one per cell
+    last_span = -1
+    last_tau = -1
+    alpha = 0.0
+    for k in range(windowed.shape[0]):
+        j = slot[k]
+        if j < 0:
+            continue
+        w = windowed[k] * scale
+        if tag[j] != key[k]:
+            if tag[j] != NO_CELL:
+                taken += 1
+            tag[j] = key[k]
+            s_ground[j] = prior[k]
+            t_first[j] = now_us
+            t_last[j] = now_us
+            continue
+        span = now_us - t_last[j]
+        if span <= 0:
+            continue
+        tau = min(tau_us, max(now_us - t_first[j], min_tau_us, span))
+        if span != last_span or tau != last_tau:
+            alpha = -math.expm1(-span / tau)
+            last_span = span
+            last_tau = tau
+        s_ground[j] += alpha * (w - s_ground[j])
+        t_last[j] = now_us
+    return taken
+
+
+@njit
+def ground_cells(n_xy: np.ndarray, R: np.ndarray, east_m: float, north_m: float,
+                 alt_m: float, cos_max: float, cell_m: float, ny_bits: int, nx_bits: int,
+                 slot: np.ndarray, key: np.ndarray) -> int:
+    """Ground cell of each normalised image point ``n_xy[k] = (xn, yn)`` seen from the camera
+    at ``(east, north, alt)`` with rotation ``R`` (camera -> ENU), on the plane z = 0: the
+    geolocator's ray model (``Geolocator.ground_points``). ``slot[k]`` = its flat slot in the
+    ``2^ny_bits x 2^nx_bits`` toroidal grid (power-of-two sides: the wrap is a mask, no
+    division), ``key[k]`` = ``x * 2^32 + y`` of cell ``(x, y) = floor(E / cell_m),
+    floor(N / cell_m)``; ``slot = -1`` and ``key = NO_CELL`` where the ray is
+    flatter than ``cos_max`` from nadir or does not descend. Returns the points on ground."""
+    n_ok = 0
+    inv_cell = 1.0 / cell_m
+    mx = (1 << nx_bits) - 1
+    my = (1 << ny_bits) - 1
+    for k in range(n_xy.shape[0]):
+        x = n_xy[k, 0]
+        y = n_xy[k, 1]
+        dx = R[0, 0] * x + R[0, 1] * y + R[0, 2]
+        dy = R[1, 0] * x + R[1, 1] * y + R[1, 2]
+        dz = R[2, 0] * x + R[2, 1] * y + R[2, 2]
+        norm = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if -dz < cos_max * norm or dz >= 0.0:
+            slot[k] = -1
+            key[k] = NO_CELL
+            continue
+        s = -alt_m / dz
+        if s <= 0.0:
+            slot[k] = -1
+            key[k] = NO_CELL
+            continue
+        gx = math.floor((east_m + s * dx) * inv_cell)
+        gy = math.floor((north_m + s * dy) * inv_cell)
+        slot[k] = ((gy & my) << nx_bits) | (gx & mx)
+        key[k] = gx * 4294967296 + gy
+        n_ok += 1
+    return n_ok

@@ -8,7 +8,9 @@ import numpy as np
 
 from payload._buffers import GrowBuffer
 from payload.apm import _kernels
-from payload.config.schema import ApmConfig
+from payload.apm.ground import GroundAnchor
+from payload.clustering.ground import GroundFrame
+from payload.config.schema import ApmConfig, StationaryFrame
 from payload.errors import ConfigError
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
 from payload.stage import StageStats
@@ -31,7 +33,8 @@ class ApmFilter:
 
     name = "apm"
 
-    def __init__(self, cfg: ApmConfig, sensor: Sensor) -> None:
+    def __init__(self, cfg: ApmConfig, sensor: Sensor, ground: GroundFrame | None = None
+                 ) -> None:
         if cfg.cell_px > max(sensor.width_px, sensor.height_px):
             raise ConfigError("apm.cell_px", f"{cfg.cell_px} px is larger than the sensor "
                                              f"{sensor.width_px}x{sensor.height_px}")
@@ -64,6 +67,15 @@ class ApmFilter:
         self._last_t_us = 0
         self._t_first_us: int | None = None
         self._t_update_us = 0
+        # With a pose: the slow average per ground cell (payload.apm.ground); ``_bar`` is
+        # what the kernel reads, gathered from the ground cells under the image cells.
+        self._anchor = (GroundAnchor(ground, rows, cols, cfg.cell_px, cfg.ground_refresh_px)
+                        if ground is not None and cfg.stationary_frame is StationaryFrame.GROUND
+                        else None)
+        self._bar = np.zeros((rows, cols), dtype=np.float64)
+        self._on_ground = False
+        self._t_ground_us = -(2**62)
+        self._image_sampled = True
 
     @property
     def floor_count(self) -> float:
@@ -82,11 +94,23 @@ class ApmFilter:
     def _run(self, batch: EventBatch, keep: np.ndarray, out_rows: np.ndarray) -> tuple[int, int]:
         ev = batch.events
         n_kept = n_off = 0
+        bar = self._stationary
+        anchor = self._anchor
+        self._on_ground = anchor is not None and anchor.update_table(
+            (batch.t_begin_us + batch.t_end_us) // 2)
+        if self._on_ground:
+            assert anchor is not None
+            # the image-cell average is the fallback under unseen ground cells, and it moves
+            # at its own samples: re-gather after either kind of change, not every package
+            if anchor.dirty or self._image_sampled:
+                anchor.gather(self._stationary, self._bar)
+                self._image_sampled = False
+            bar = self._bar
         if len(ev):
             # Strided field views go straight in: copying them would cost more than the map.
             n_kept, n_off = _kernels.apm_filter(
                 ev["t"], ev["x"], ev["y"], _rows(ev) if out_rows.shape[0] else self._no_rows,
-                out_rows, self._padded, self._origin_us, self._sum, self._stationary, keep,
+                out_rows, self._padded, self._origin_us, self._sum, bar, keep,
                 self._lut_x, self._lut_y, self._decay_hi, self._decay_lo, self.cfg.window_cells,
                 self._inv_tau, self._horizon_us, self.cfg.omega, self._gain_per_cell,
                 self._floor_count, self.cfg.stationary_gain)
@@ -95,6 +119,15 @@ class ApmFilter:
         return n_kept, n_off
 
     def _update_stationary(self, now_us: int) -> None:
+        self._update_image_stationary(now_us)
+        if (self._on_ground and self.cfg.stationary_gain > 0.0
+                and now_us - self._t_ground_us >= self.cfg.ground_update_us):
+            assert self._anchor is not None
+            self._anchor.sample(self._window_map(), self._scale(now_us), self._stationary,
+                                now_us, self.cfg.stationary_us, self.cfg.ground_min_tau_us)
+            self._t_ground_us = now_us
+
+    def _update_image_stationary(self, now_us: int) -> None:
         # Exponential average of W with time constant stationary_us, bias-corrected during
         # the first stationary_us (a running mean) so that a scene is learnt from the start.
         # Sampled at most every stationary_update_us (the all-cell pass per package was the
@@ -117,6 +150,12 @@ class ApmFilter:
             _kernels.update_stationary(self._padded, self.cfg.window_cells, self._row_sums,
                                        self._origin_us, self._stationary, now_us,
                                        self._inv_tau, alpha)
+            self._image_sampled = True
+
+    @property
+    def on_ground(self) -> bool:
+        """The last package's slow average came from ground cells (a pose was usable)."""
+        return self._on_ground
 
     def _window_map(self) -> np.ndarray:
         """W per real cell, scaled units (a view of a buffer reused by the next call)."""
@@ -141,6 +180,12 @@ class ApmFilter:
         if n_in:
             self.stats.gauges["apm_keep_fraction"] = n_out / n_in
         self.stats.gauges["apm_expected_count"] = self.expected_count()
+        if self._anchor is not None:
+            a = self._anchor
+            self.stats.gauges["apm_ground_frame"] = float(self._on_ground)
+            self.stats.gauges["apm_ground_refreshes"] = float(a.refreshes)
+            self.stats.gauges["apm_ground_cells_taken_over"] = float(a.taken_over)
+            self.stats.gauges["apm_ground_no_pose"] = float(a.no_pose)
         return out
 
     def _scale(self, now_us: int) -> float:

@@ -97,6 +97,11 @@ class NoiseFilterConfig:
                              doc="neighbours (of 8) that must have fired within window_us")
 
 
+class StationaryFrame(str, Enum):
+    IMAGE = "image"  # the slow average per image cell (no telemetry needed)
+    GROUND = "ground"  # per ground cell through the pose, when a camera model and pose exist
+
+
 @dataclass(frozen=True)
 class ApmConfig:
     """Attention priority map filter (seed 002 IV-B); docs/detection.md states the model.
@@ -132,6 +137,32 @@ class ApmConfig:
                                           "weight follows the elapsed time); 10 ms << the 2 s "
                                           "time constant, and the per-package all-cell pass "
                                           "dominated sparse streams (0 = every package)")
+    stationary_frame: StationaryFrame = param(
+        StationaryFrame.GROUND,
+        doc="ground: with a camera model and telemetry the slow average is kept per ground "
+            "cell (each image cell through the pose onto the ground plane), so static texture "
+            "and vegetation are learnt while the camera moves over them (patrol: the image-"
+            "cell average keeps 16-32 % of the background, docs/detection.md); without a pose "
+            "it falls back to image cells. image: always image cells")
+    ground_update_us: int = param(30_000, lo=0, hi=1_000_000,
+                                  doc="sample the ground cells' slow average at most this "
+                                      "often: a ground cell stays in view for seconds even at "
+                                      "5 m/s, so 30 ms samples it ~100 times per time constant "
+                                      "at a third of the per-package cost of every 10 ms")
+    ground_min_tau_us: int = param(0, lo=0, hi=100_000_000,
+                                   doc="a ground cell's average has a time constant of its age "
+                                       "(a running mean while young), at least this and at "
+                                       "most stationary_us; a new cell starts from the image "
+                                       "cell's average, not from its first count, which may hold "
+                                       "an intruder. 0.25-0.5 s learns vegetation and texture too "
+                                       "slowly under patrol (6 s patrol day P .82 -> .61-.66, "
+                                       "docs/detection.md)")
+    ground_refresh_px: float = param(2.0, lo=0.1, hi=100.0,
+                                     doc="the image-to-ground cell table is recomputed when the "
+                                         "pose has moved the image by this much (half a 4 px "
+                                         "cell; vibration of ~1 px does not trigger it), so a "
+                                         "hover costs almost nothing and a 5 m/s patrol one "
+                                         "refresh per ~25 ms")
 
 
 class CornerMethod(str, Enum):

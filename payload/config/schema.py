@@ -20,6 +20,7 @@ from payload.config._detection import (
     PackagingConfig,
     PackagingMode,
     RateConfig,
+    StationaryFrame,
 )
 from payload.config._evaluation import (
     EvaluationConfig,
@@ -83,6 +84,7 @@ __all__ = [
     "SliceMode",
     "SourceConfig",
     "SourceKind",
+    "StationaryFrame",
     "TrackCheckConfig",
     "TrackingConfig",
     "ZenohConfig",

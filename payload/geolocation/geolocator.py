@@ -103,6 +103,41 @@ class Geolocator:
                               np.array([target_height_m]))[0]
         return None if not np.all(np.isfinite(out)) else (float(out[0]), float(out[1]))
 
+    def normalised(self, uv_px: F64) -> F64:
+        """Undistorted normalised image coordinates ``(xn, yn)`` of pixels ``(n, 2)``: fixed
+        for a camera, so callers that project the same pixels at many poses compute it once."""
+        return self._normalised(uv_px)
+
+    def camera_in_world(self, pose: VehiclePose) -> tuple[F64, float, float]:
+        """``(R_wc, east_m, north_m)``: camera-to-ENU rotation (mount and attitude) and the
+        vehicle's ENU position at ``pose``; a ray ``(xn, yn, 1)`` of :meth:`normalised`
+        points along ``R_wc @ ray`` from ``(east, north, pose.alt_m)``."""
+        R = rot_world_cam(pose.roll_rad, pose.pitch_rad, pose.yaw_rad, self._R_bc)
+        e0, n0 = self._vehicle_enu(pose)
+        return R, float(e0), float(n0)
+
+    @property
+    def cos_max_off_nadir(self) -> float:
+        """Rays flatter than ``max_off_nadir_deg`` do not meet the ground (cosine)."""
+        return self._cos_max
+
+    def ground_points(self, n_xy: F64, pose: VehiclePose, height_m: float) -> F64:
+        """Vectorised :meth:`ground_point` for normalised points ``(n, 2)``
+        (:meth:`normalised`) at one pose: ``(n, 2)`` ENU (east, north) m, nan where the ray
+        does not reach the plane ``z = height_m`` below the camera."""
+        R = rot_world_cam(pose.roll_rad, pose.pitch_rad, pose.yaw_rad, self._R_bc)
+        d = n_xy @ R[:, :2].T + R[:, 2]
+        norm = np.sqrt((d * d).sum(axis=1))
+        dz = d[:, 2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = (height_m - pose.alt_m) / dz
+        ok = (-dz >= self._cos_max * norm) & (s > 0.0)
+        e0, n0 = self._vehicle_enu(pose)
+        out = np.full((n_xy.shape[0], 2), np.nan)
+        out[ok, 0] = e0 + s[ok] * d[ok, 0]
+        out[ok, 1] = n0 + s[ok] * d[ok, 1]
+        return out
+
     # -- internals ---------------------------------------------------------------------------
     def _fail(self, reason: str) -> GeoFix | None:
         self.failures[reason] = self.failures.get(reason, 0) + 1

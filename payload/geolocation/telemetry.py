@@ -40,7 +40,14 @@ class TelemetryHistory:
         if max_samples < 1:
             raise ValueError(f"max_samples must be >= 1, got {max_samples}")
         self._buf: deque[TelemetrySample] = deque(maxlen=max_samples)
-        self._arrays: np.ndarray | None = None
+        # The same samples as columns (t, lat, lon, alt, roll, pitch, unwrapped yaw), appended
+        # in place: rebuilding a 3000-row table whenever a package brought telemetry cost
+        # ~0.5 ms per package, and interpolating strided columns copied them every call.
+        self._cols = np.zeros((7, 2 * max_samples), dtype=np.float64)
+        self._start = 0
+        self._n = 0
+        self._yaw_raw = 0.0
+        self._yaw_unwrapped = 0.0
         self.out_of_order = 0  # samples dropped because they went back in time
         self.extend(samples)
 
@@ -48,28 +55,51 @@ class TelemetryHistory:
         return len(self._buf)
 
     def extend(self, samples: Iterable[TelemetrySample]) -> None:
+        cols = self._cols
+        cap = cols.shape[1]
         for s in samples:
             if self._buf and s.t_us <= self._buf[-1].t_us:
                 self.out_of_order += 1
                 continue
+            if self._n == self._buf.maxlen:  # the deque drops its oldest: so do the columns
+                self._start += 1
+                self._n -= 1
             self._buf.append(s)
-            self._arrays = None
+            if self._start + self._n == cap:
+                cols[:, :self._n] = cols[:, self._start:self._start + self._n]
+                self._start = 0
+            # yaw along the short way round from the previous sample (np.unwrap's rule)
+            if self._n or self._start:
+                self._yaw_unwrapped += math.remainder(s.yaw_rad - self._yaw_raw, 2 * math.pi)
+            else:
+                self._yaw_unwrapped = s.yaw_rad
+            self._yaw_raw = s.yaw_rad
+            cols[:, self._start + self._n] = (s.t_us, s.lat_deg, s.lon_deg, s.alt_m,
+                                              s.roll_rad, s.pitch_rad, self._yaw_unwrapped)
+            self._n += 1
 
     def _table(self) -> np.ndarray:
-        if self._arrays is None:
-            a = np.array([(s.t_us, s.lat_deg, s.lon_deg, s.alt_m, s.roll_rad, s.pitch_rad,
-                           s.yaw_rad) for s in self._buf], dtype=np.float64).reshape(-1, 7)
-            a[:, 6] = np.unwrap(a[:, 6])
-            self._arrays = a
-        return self._arrays
+        """The buffered samples as rows ``(t, lat, lon, alt, roll, pitch, unwrapped yaw)``."""
+        return self._cols[:, self._start:self._start + self._n].T
 
     def pose_at(self, t_us: int) -> VehiclePose | None:
         """Pose at ``t_us`` (µs), or ``None`` when there is no telemetry at all."""
-        if not self._buf:
+        if not self._n:
             return None
-        a = self._table()
-        t = a[:, 0]
+        cols = self._cols[:, self._start:self._start + self._n]
+        t = cols[0]
         gap = int(max(t[0] - t_us, t_us - t[-1], 0))
-        v = [float(np.interp(t_us, t, a[:, k])) for k in range(1, 7)]
+        # linear interpolation between the two samples around t_us, the nearest one held
+        # outside the span (np.interp's rule), with one search for all six values
+        i = int(np.searchsorted(t, t_us, side="right"))
+        if i <= 0:
+            v = cols[1:, 0].tolist()
+        elif i >= self._n:
+            v = cols[1:, -1].tolist()
+        else:
+            t0, t1 = float(t[i - 1]), float(t[i])
+            w = (t_us - t0) / (t1 - t0)
+            a, b = cols[1:, i - 1], cols[1:, i]
+            v = (a + (b - a) * w).tolist()
         yaw = math.remainder(v[5], 2 * math.pi)
         return VehiclePose(int(t_us), v[0], v[1], v[2], v[3], v[4], yaw, gap)

@@ -1,0 +1,61 @@
+"""TelemetryHistory against a plain reference: np.interp over the unwrapped table."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from payload.geolocation import TelemetryHistory
+from payload.records import TelemetrySample
+
+
+def _samples(seed: int, n: int) -> list[TelemetrySample]:
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.integers(1, 40_000, n))
+    yaw = np.cumsum(rng.normal(0.0, 1.5, n))  # crosses +-pi many times
+    return [TelemetrySample(int(t[i]), 37.0 + 1e-5 * i, -6.0 - 2e-5 * i, 20.0 + rng.normal(),
+                            (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), float(rng.normal(0, 0.1)),
+                            float(rng.normal(0, 0.1)), math.remainder(float(yaw[i]), 2 * math.pi))
+            for i in range(n)]
+
+
+def _reference(samples: list[TelemetrySample], t_us: int) -> list[float]:
+    a = np.array([(s.t_us, s.lat_deg, s.lon_deg, s.alt_m, s.roll_rad, s.pitch_rad, s.yaw_rad)
+                  for s in samples], dtype=np.float64)
+    a[:, 6] = np.unwrap(a[:, 6])
+    v = [float(np.interp(t_us, a[:, 0], a[:, k])) for k in range(1, 7)]
+    v[5] = math.remainder(v[5], 2 * math.pi)
+    return v
+
+
+@settings(max_examples=30, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(1, 60), keep=st.integers(1, 25),
+       frac=st.floats(-0.2, 1.2))
+def test_pose_matches_interpolation_of_the_kept_samples(seed, n, keep, frac):
+    # GIVEN a history that keeps the last `keep` of n samples (yaw wrapping around)
+    samples = _samples(seed, n)
+    hist = TelemetryHistory(samples[: n // 2], max_samples=keep)
+    hist.extend(samples[n // 2:])  # two batches: the in-place columns must append
+    kept = samples[-keep:]
+    t0, t1 = kept[0].t_us, kept[-1].t_us
+    t_us = int(t0 + frac * (t1 - t0))
+    # WHEN asked for the pose anywhere around the kept span
+    pose = hist.pose_at(t_us)
+    # THEN it is np.interp over the kept samples, the nearest held outside them
+    assert pose is not None and len(hist) == len(kept)
+    ref = _reference(kept, t_us)
+    got = [pose.lat_deg, pose.lon_deg, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad]
+    np.testing.assert_allclose(got[:5], ref[:5], rtol=1e-12, atol=1e-12)
+    assert abs(math.remainder(got[5] - ref[5], 2 * math.pi)) < 1e-9
+    assert pose.gap_us == max(t0 - t_us, t_us - t1, 0)
+
+
+def test_out_of_order_samples_are_counted_not_kept():
+    s = _samples(1, 5)
+    hist = TelemetryHistory(s)
+    hist.extend([s[2], s[4]])
+    assert hist.out_of_order == 2 and len(hist) == 5
+    assert TelemetryHistory().pose_at(0) is None
