@@ -240,16 +240,19 @@ NO_CELL = -(2**62)  # tag of a ground slot that holds no cell yet
 @njit
 def gather_ground(slot: np.ndarray, key: np.ndarray, s_ground: np.ndarray, tag: np.ndarray,
                   fallback: np.ndarray, out: np.ndarray) -> int:
-    """``out[k]`` = the slow average of the ground cell ``key[k]`` that image cell ``k`` (flat
-    index) sees, held in slot ``slot[k]`` of the toroidal grid (flat), or ``fallback[k]``
-    (the image cell's own average) when that cell has not been seen (its slot holds another
-    cell or none) or the image cell sees no ground (``slot = -1``). Returns how many image
-    cells saw a known ground cell."""
+    """``out[k]`` = the larger of the slow average of the ground cell ``key[k]`` that image
+    cell ``k`` (flat index) sees, held in slot ``slot[k]`` of the toroidal grid (flat), and
+    ``fallback[k]`` (the image cell's own average): two estimates of what the place usually
+    fires, the stricter one wins (as the bar takes the larger of its scene and stationary
+    terms), so a young ground average or a poor pose never lets through what the image cell
+    has learnt. ``fallback[k]`` alone when the ground cell has not been seen (its slot holds
+    another cell or none) or the image cell sees no ground (``slot = -1``). Returns how many
+    image cells saw a known ground cell."""
     n = 0
     for k in range(out.shape[0]):
         j = slot[k]
         if j >= 0 and tag[j] == key[k]:
-            out[k] = s_ground[j]
+            out[k] = max(s_ground[j], fallback[k])
             n += 1
         else:
             out[k] = fallback[k]

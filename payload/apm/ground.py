@@ -8,7 +8,10 @@ constant, so it learns nothing there, and at 5 m/s the APM keeps 16-32 % of the 
 in the image: each image cell is put on the ground plane with the pose (the tracking stage's
 geolocator and telemetry, the model the detection gate uses), S is read from the ground cell
 under each image cell for the package's events and sampled into it from the image cells'
-windowed counts. A walker moves on through ground cells already learnt as bare ground; a
+windowed counts. The bar takes the larger of the ground cell's and the image cell's
+averages: the image cell's has learnt a hovering camera's view from the start, the ground
+cell's learns what the camera moves over, and a poor pose can only make the bar stricter
+than the ground's. A walker moves on through ground cells already learnt as bare ground; a
 static tree crown (above the plane) drifts slowly across cells as the camera passes.
 
 Ground cells are the size of an image cell's footprint at the first pose's height
@@ -116,8 +119,9 @@ class GroundAnchor:
         return True
 
     def gather(self, fallback: F64, out: F64) -> int:
-        """The slow average under each image cell into ``out`` (rows, cols); ``fallback``
-        (the image cell's own average) where the ground cell is not known yet."""
+        """Per image cell into ``out`` (rows, cols): the larger of the slow average of the
+        ground cell under it and ``fallback`` (the image cell's own average), ``fallback``
+        where the ground cell is not known yet."""
         self.dirty = False
         return int(_kernels.gather_ground(self.slot, self.key, self.s_ground, self.tag,
                                           fallback.ravel(), out.ravel()))

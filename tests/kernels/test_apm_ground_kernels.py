@@ -90,12 +90,13 @@ def test_ground_average_update_and_gather_match_reference(seed):
         _ref_update(slot, key, windowed, 0.5, prior, now, 2_000_000, 20_000, *ref)
         for a, b in zip(state, ref, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12)
-        # WHEN gathered back for the image cells, THEN known cells give their average and
-        # the rest the fallback
+        # WHEN gathered back for the image cells, THEN known cells give the larger of their
+        # average and the fallback, the rest the fallback
         fallback = rng.random(n_img)
         out = np.empty(n_img)
         n = K.gather_ground(slot, key, state[0], state[1], fallback, out)
         known = (slot >= 0) & (state[1][np.maximum(slot, 0)] == key)
         assert n == int(known.sum())
-        np.testing.assert_array_equal(out[known], state[0][slot[known]])
+        np.testing.assert_array_equal(out[known], np.maximum(state[0][slot[known]],
+                                                             fallback[known]))
         np.testing.assert_array_equal(out[~known], fallback[~known])
