@@ -34,7 +34,7 @@ import numpy as np
 from payload.config.schema import Pacing, PayloadConfig, SimConfig
 from payload.events import EventBatch, Sensor, concat_events
 from payload.pipeline import Pipeline, build_pipeline
-from payload.records import Lighting, MotionLevel
+from payload.records import Lighting, MotionLevel, RecordingInfo
 from payload.sources.pacing import Pacer
 from payload.sources.sim import SimSource
 
@@ -53,6 +53,10 @@ class Stream:
     sensor: Sensor
     batches: list[EventBatch]
     note: str = ""
+    info: RecordingInfo | None = None
+    """camera model and origin (simulated streams): the pipeline then runs as on a flight
+    with telemetry (ground-frame APM average and gate, geolocated tracks); ``None`` (dense,
+    time-compressed streams, whose telemetry no longer matches) runs it in image space."""
 
     @property
     def n_events(self) -> int:
@@ -75,7 +79,7 @@ def sim_stream(lighting: Lighting, motion: MotionLevel, width_px: int, height_px
                     focal_px=SimConfig().focal_px * width_px / 346)
     src = SimSource(cfg)
     name = f"{lighting.value}_{motion.value}"
-    return Stream(name, src.sensor, list(src), f"simulator {name}, seed {seed}")
+    return Stream(name, src.sensor, list(src), f"simulator {name}, seed {seed}", src.info)
 
 
 def _slices(ev: np.ndarray, sensor: Sensor, t_begin_us: int, t_end_us: int) -> list[EventBatch]:
@@ -130,7 +134,7 @@ def _percentiles(lat_s: list[float]) -> dict[str, float | None]:
 
 def run_fast(stream: Stream) -> tuple[dict[str, Any], Rows]:
     """As fast as possible, no deadline: whole-pipeline Mev/s and per-stage rows."""
-    pipe = build_pipeline(_config(), stream.sensor)
+    pipe = build_pipeline(_config(), stream.sensor, stream.info)
     n = stream.n_events
     t0 = time.perf_counter_ns()
     n_pkg = 0
@@ -167,7 +171,7 @@ def _stage_rows(pipe: Pipeline, stream: Stream) -> Rows:
 def run_paced(stream: Stream, pacing: Pacing, speed: float = 1.0) -> dict[str, Any]:
     """Replay paced (rate control on): package latency percentiles and discard fraction."""
     pacer = Pacer(pacing, speed)
-    pipe = build_pipeline(_config(pacing, speed), stream.sensor)
+    pipe = build_pipeline(_config(pacing, speed), stream.sensor, stream.info)
     lat_s: list[float] = []
     for b in pacer.pace(stream.batches):
         results = pipe.feed(b)

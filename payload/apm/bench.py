@@ -139,7 +139,7 @@ def cpu_profile(stream: Any, dv_events: int = 1_000_000) -> dict[str, Any]:
     whole pipeline's CPU Mev/s on a :class:`payload.bench_pipeline.Stream`."""
     from payload import bench_pipeline as bp
 
-    pipe = bp.build_pipeline(bp._config(), stream.sensor)
+    pipe = bp.build_pipeline(bp._config(), stream.sensor, stream.info)
     acc: dict[str, list[int]] = {}
     for st in pipe.stages():
         _cpu_timed(st, acc)
