@@ -118,7 +118,7 @@ def _config(pacing: Pacing = Pacing.FAST, speed: float = 1.0) -> PayloadConfig:
 def warm_up(sensor: Sensor) -> None:
     """Compile (or load from cache) every kernel outside the timing."""
     ev = sim_stream(Lighting.DAY, MotionLevel.PATROL, sensor.width_px, sensor.height_px, 0.05)
-    pipe = build_pipeline(_config(), sensor)
+    pipe = build_pipeline(_config(), sensor, ev.info)  # the ground-frame kernels too
     for b in ev.batches:
         pipe.feed(b)
     pipe.flush()

@@ -15,6 +15,7 @@ import time
 
 import numpy as np
 
+from payload.apm.ground import compile_kernels as compile_ground_kernels
 from payload.config import PayloadConfig
 from payload.events import EVENT_DTYPE, EventBatch, Sensor, concat_events
 from payload.frames import EventFrameRenderer
@@ -71,5 +72,6 @@ def warm_up(cfg: PayloadConfig, sensor: Sensor) -> dict[str, float]:
             n_tracks = max(n_tracks, len(r.tracks))
             n_frames += len(frames.process(r.package, r.tracks))
     pipe.flush()
+    compile_ground_kernels()  # the scene has no camera model: the APM's ground path
     return {"warmup_s": round(time.perf_counter() - t0, 3), "tracks": float(n_tracks),
             "frames": float(n_frames)}

@@ -75,6 +75,7 @@ class ApmFilter:
         self._bar = np.zeros((rows, cols), dtype=np.float64)
         self._on_ground = False
         self._t_ground_us = -(2**62)
+        self._t_pose_us = -(2**62)
         self._image_sampled = True
 
     @property
@@ -96,12 +97,17 @@ class ApmFilter:
         n_kept = n_off = 0
         bar = self._stationary
         anchor = self._anchor
-        self._on_ground = anchor is not None and anchor.update_table(
-            (batch.t_begin_us + batch.t_end_us) // 2)
+        if anchor is not None and (batch.t_end_us - self._t_pose_us >= self.cfg.ground_check_us
+                                   or batch.t_end_us < self._t_pose_us):
+            # the pose is looked up at most every ground_check_us of stream time: small
+            # packages (fast replay, sparse streams) would otherwise pay it each time
+            self._on_ground = anchor.update_table((batch.t_begin_us + batch.t_end_us) // 2)
+            self._t_pose_us = batch.t_end_us
         if self._on_ground:
             assert anchor is not None
-            # the image-cell average is the fallback under unseen ground cells, and it moves
-            # at its own samples: re-gather after either kind of change, not every package
+            # the image-cell average is the lower bound under known ground cells and the value
+            # under unseen ones, and it moves at its own samples: re-gather after either kind
+            # of change (a refresh, a ground or an image sample), not every package
             if anchor.dirty or self._image_sampled:
                 anchor.gather(self._stationary, self._bar)
                 self._image_sampled = False

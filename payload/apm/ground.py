@@ -134,3 +134,17 @@ class GroundAnchor:
         self.taken_over += int(_kernels.update_ground(
             self.slot, self.key, windowed.ravel(), scale, prior.ravel(), now_us, tau_us,
             min_tau_us, self.s_ground, self.tag, self.t_first, self.t_last))
+
+
+def compile_kernels() -> None:
+    """Compile (or load) the ground-cell kernels on tiny inputs: a pipeline warmed up without
+    a camera model (``payload.warmup``) would otherwise compile them at the first package
+    with a pose, mid-flight."""
+    slot = np.zeros(1, dtype=np.int64)
+    key = np.zeros(1, dtype=np.int64)
+    one = np.zeros(1, dtype=np.float64)
+    _kernels.ground_cells(np.zeros((1, 2)), np.eye(3), 0.0, 0.0, 20.0, 0.2, 0.25, 1, 1, slot,
+                          key)
+    _kernels.gather_ground(slot, key, one.copy(), key.copy(), one, one.copy())
+    _kernels.update_ground(slot, key, one, 1.0, one, 0, 1, 0, one.copy(), key.copy(),
+                           key.copy(), key.copy())

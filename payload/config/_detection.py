@@ -157,6 +157,12 @@ class ApmConfig:
                                        "an intruder. 0.25-0.5 s learns vegetation and texture too "
                                        "slowly under patrol (6 s patrol day P .82 -> .61-.66, "
                                        "docs/detection.md)")
+    ground_check_us: int = param(5_000, lo=0, hi=1_000_000,
+                                 doc="the pose is looked up (and the image-to-ground table "
+                                     "refreshed if it moved by ground_refresh_px) at most this "
+                                     "often: in 5 ms a 5 m/s patrol at 20 m moves the image by "
+                                     "0.4 px, and a 25-40 Hz vibration is still sampled 5-8 "
+                                     "times per period; packages of 1-2 ms paid ~60 us each")
     ground_refresh_px: float = param(2.0, lo=0.1, hi=100.0,
                                      doc="the image-to-ground cell table is recomputed when the "
                                          "pose has moved the image by this much (half a 4 px "
