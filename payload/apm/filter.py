@@ -192,6 +192,7 @@ class ApmFilter:
             self.stats.gauges["apm_ground_refreshes"] = float(a.refreshes)
             self.stats.gauges["apm_ground_cells_taken_over"] = float(a.taken_over)
             self.stats.gauges["apm_ground_no_pose"] = float(a.no_pose)
+            self.stats.gauges["apm_ground_resizes"] = float(a.resizes)
         return out
 
     def _scale(self, now_us: int) -> float:

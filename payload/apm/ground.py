@@ -15,7 +15,8 @@ than the ground's. A walker moves on through ground cells already learnt as bare
 static tree crown (above the plane) drifts slowly across cells as the camera passes.
 
 Ground cells are the size of an image cell's footprint at the first pose's height
-(``cell_px * alt / fx``), held in a toroidal grid at least four times the image map per axis
+(``cell_px * alt / fx``, resized and relearnt after a climb or descent by a factor 1.5;
+image cells serve below 2 m, e.g. before take-off), held in a toroidal grid at least four times the image map per axis
 (power-of-two sides); a slot
 re-entered after a whole grid of travel is taken over by the new cell (counted). The
 image-to-ground table is recomputed when the pose has moved the image by ``refresh_px``.
@@ -36,6 +37,8 @@ I64 = npt.NDArray[np.int64]
 F64 = npt.NDArray[np.float64]
 
 _GRID_FACTOR = 4  # toroidal grid / image map, per axis: room for tilt, height and travel
+_MIN_ALT_M = 2.0  # below this (on the ground before take-off) image cells serve
+_RESCALE = 1.5  # height change factor after which the ground cells are resized (and relearnt)
 
 
 class GroundAnchor:
@@ -74,7 +77,9 @@ class GroundAnchor:
         self.tag = np.full(n_slots, _kernels.NO_CELL, dtype=np.int64)
         self.t_first = np.zeros(n_slots, dtype=np.int64)
         self.t_last = np.zeros(n_slots, dtype=np.int64)
-        self.cell_m = 0.0  # set from the first pose
+        self.cell_m = 0.0  # set from the first pose above _MIN_ALT_M
+        self._alt_ref_m = 0.0
+        self.resizes = 0
         self._pose: VehiclePose | None = None
         self.valid = False  # the table is for a usable pose
         self.refreshes = 0
@@ -103,11 +108,20 @@ class GroundAnchor:
             self.no_pose += 1
             self.valid = False
             return False
+        if pose.alt_m < _MIN_ALT_M:
+            self.valid = False  # a ground cell would be a few cm: no footprint to learn
+            return False
         if self.valid and self._pose is not None and \
                 self._moved_px(pose, self._pose) < self.refresh_px:
             return True
-        if self.cell_m <= 0.0:
-            self.cell_m = self.cell_px * max(pose.alt_m, 1.0) / self._fx
+        if self.cell_m <= 0.0 or not (self._alt_ref_m / _RESCALE <= pose.alt_m
+                                      <= self._alt_ref_m * _RESCALE):
+            # first pose, or a climb / descent by half or more (take-off, a new leg): cells
+            # one image cell wide at this height, learnt afresh (the grid must span the view)
+            self.cell_m = self.cell_px * pose.alt_m / self._fx
+            self._alt_ref_m = pose.alt_m
+            self.tag[:] = _kernels.NO_CELL
+            self.resizes += 1
         R, east, north = frame.geolocator.camera_in_world(pose)
         _kernels.ground_cells(self._n_xy, np.ascontiguousarray(R), east, north, pose.alt_m,
                               frame.geolocator.cos_max_off_nadir, self.cell_m, self._bits[0],

@@ -59,3 +59,27 @@ def test_without_telemetry_the_image_cells_serve():
         pipe.apm.process(batch)
     # THEN the APM runs on its image-cell average and says so
     assert not pipe.apm.on_ground and "apm_ground_frame" not in pipe.apm.stats.gauges
+
+
+def test_ground_cells_follow_the_height_and_wait_for_take_off():
+    from payload.apm.ground import GroundAnchor
+    from payload.clustering.ground import GroundFrame
+    from payload.config.schema import GeolocationConfig
+    from payload.geolocation import Geolocator, TelemetryHistory
+    from payload.records import CameraModel, TelemetrySample
+
+    cam = CameraModel(346, 260, 324.0, 324.0, 173.0, 130.0, (0.0,) * 5, (0.0, 0.0, 0.0))
+    # GIVEN a vehicle on the ground, then climbing to 20 m, then to 45 m
+    alts = [(0, 0.3), (1_000_000, 0.3), (2_000_000, 20.0), (3_000_000, 20.0),
+            (4_000_000, 45.0)]
+    hist = TelemetryHistory([TelemetrySample(t, 37.0, -6.0, a, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                             0.0, 0.0, 0.0) for t, a in alts])
+    anchor = GroundAnchor(GroundFrame(Geolocator(GeolocationConfig(), cam, (37.0, -6.0)), hist),
+                          65, 87, 4, 2.0)
+    # THEN on the ground the image cells serve; in the air the cells are one image cell's
+    # footprint at the current height, resized after a large climb
+    assert not anchor.update_table(500_000)
+    assert anchor.update_table(2_500_000)
+    assert abs(anchor.cell_m - 4 * 20.0 / 324.0) < 1e-9 and anchor.resizes == 1
+    assert anchor.update_table(4_000_000)
+    assert abs(anchor.cell_m - 4 * 45.0 / 324.0) < 1e-9 and anchor.resizes == 2
