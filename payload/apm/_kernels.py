@@ -198,39 +198,15 @@ def window_sums(cell_map: np.ndarray, radius_cells: int, row_sums: np.ndarray,
 
 
 @njit
-def update_stationary(cell_map: np.ndarray, radius_cells: int, row_sums: np.ndarray,
-                      origin_us: np.ndarray, stationary: np.ndarray, now_us: int,
-                      inv_tau_per_us: float, alpha: float) -> None:
-    """``stationary <- (1 - alpha) * stationary + alpha * W(now)`` per cell (true units), W
-    the window sum of the padded own-cell ``cell_map`` (as :func:`window_sums`, with its
-    column pass fused into the update: one kernel call per sample)."""
+def update_stationary(windowed: np.ndarray, origin_us: np.ndarray, stationary: np.ndarray,
+                      now_us: int, inv_tau_per_us: float, alpha: float) -> None:
+    """``stationary <- (1 - alpha) * stationary + alpha * W(now)`` per cell (true units);
+    ``windowed`` is W in scaled units (:func:`window_sums`)."""
     f = math.exp(-(now_us - origin_us[0]) * inv_tau_per_us)
     rows, cols = stationary.shape
-    side = 2 * radius_cells + 1
-    for r in range(rows + side - 1):
-        src = cell_map[r]
-        dst = row_sums[r]
-        if radius_cells == 1:
-            for c in range(cols):
-                dst[c] = src[c] + src[c + 1] + src[c + 2]
-        else:
-            for c in range(cols):
-                acc = 0.0
-                for dc in range(side):
-                    acc += src[c + dc]
-                dst[c] = acc
     for r in range(rows):
-        st = stationary[r]
-        if radius_cells == 1:
-            a, b, d = row_sums[r], row_sums[r + 1], row_sums[r + 2]
-            for c in range(cols):
-                st[c] += alpha * ((a[c] + b[c] + d[c]) * f - st[c])
-        else:
-            for c in range(cols):
-                acc = 0.0
-                for dr in range(side):
-                    acc += row_sums[r + dr, c]
-                st[c] += alpha * (acc * f - st[c])
+        for c in range(cols):
+            stationary[r, c] += alpha * (windowed[r, c] * f - stationary[r, c])
 
 
 # -- the slow average per ground cell (``payload.apm.ground``) ----------------------------
@@ -310,7 +286,7 @@ def ground_cells(n_xy: np.ndarray, R: np.ndarray, east_m: float, north_m: float,
                  slot: np.ndarray, key: np.ndarray) -> int:
     """Ground cell of each normalised image point ``n_xy[k] = (xn, yn)`` seen from the camera
     at ``(east, north, alt)`` with rotation ``R`` (camera -> ENU), on the plane z = 0: the
-    geolocator's ray model (``Geolocator.ground_points``). ``slot[k]`` = its flat slot in the
+    geolocator's ray model (``Geolocator.ground_point``). ``slot[k]`` = its flat slot in the
     ``2^ny_bits x 2^nx_bits`` toroidal grid (power-of-two sides: the wrap is a mask, no
     division), ``key[k]`` = ``x * 2^32 + y`` of cell ``(x, y) = floor(E / cell_m),
     floor(N / cell_m)``; ``slot = -1`` and ``key = NO_CELL`` where the ray is

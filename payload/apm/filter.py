@@ -76,7 +76,6 @@ class ApmFilter:
         self._on_ground = False
         self._t_ground_us = -(2**62)
         self._t_pose_us = -(2**62)
-        self._image_sampled = True
 
     @property
     def floor_count(self) -> float:
@@ -105,12 +104,10 @@ class ApmFilter:
             self._t_pose_us = batch.t_end_us
         if self._on_ground:
             assert anchor is not None
-            # the image-cell average is the lower bound under known ground cells and the value
-            # under unseen ones, and it moves at its own samples: re-gather after either kind
-            # of change (a refresh, a ground or an image sample), not every package
-            if anchor.dirty or self._image_sampled:
+            # re-gathered only after a change (a table refresh, a ground or an image sample:
+            # the image-cell average is the floor of the bar), not every package
+            if anchor.dirty:
                 anchor.gather(self._stationary, self._bar)
-                self._image_sampled = False
             bar = self._bar
         if len(ev):
             # Strided field views go straight in: copying them would cost more than the map.
@@ -125,15 +122,26 @@ class ApmFilter:
         return n_kept, n_off
 
     def _update_stationary(self, now_us: int) -> None:
-        self._update_image_stationary(now_us)
-        if (self._on_ground and self.cfg.stationary_gain > 0.0
-                and now_us - self._t_ground_us >= self.cfg.ground_update_us):
+        """Sample the image cells' slow average and, with a pose, the ground cells' (each at
+        its own cadence) from one window map."""
+        alpha = self._image_alpha(now_us)
+        ground_due = self._on_ground and now_us - self._t_ground_us >= self.cfg.ground_update_us
+        if self.cfg.stationary_gain <= 0.0 or (alpha is None and not ground_due):
+            return
+        windowed = self._window_map()
+        if alpha is not None:
+            _kernels.update_stationary(windowed, self._origin_us, self._stationary, now_us,
+                                       self._inv_tau, alpha)
+            if self._anchor is not None:
+                self._anchor.dirty = True  # the gathered bar takes this average as its floor
+        if ground_due:
             assert self._anchor is not None
-            self._anchor.sample(self._window_map(), self._scale(now_us), self._stationary,
-                                now_us, self.cfg.stationary_us, self.cfg.ground_min_tau_us)
+            self._anchor.sample(windowed, self._scale(now_us), self._stationary, now_us,
+                                self.cfg.stationary_us, self.cfg.ground_min_tau_us)
             self._t_ground_us = now_us
 
-    def _update_image_stationary(self, now_us: int) -> None:
+    def _image_alpha(self, now_us: int) -> float | None:
+        """Weight of an image-cell sample at ``now_us``, or None when none is due."""
         # Exponential average of W with time constant stationary_us, bias-corrected during
         # the first stationary_us (a running mean) so that a scene is learnt from the start.
         # Sampled at most every stationary_update_us (the all-cell pass per package was the
@@ -148,15 +156,11 @@ class ApmFilter:
             span_us = now_us - self._t_update_us
             step_us = min(self.cfg.stationary_update_us, (now_us - self._t_first_us) >> 5)
             if span_us < step_us or span_us <= 0:
-                return
+                return None
             tau_us = min(self.cfg.stationary_us, max(now_us - self._t_first_us, span_us, 1))
             alpha = -math.expm1(-span_us / tau_us)
         self._t_update_us = now_us
-        if self.cfg.stationary_gain > 0.0:
-            _kernels.update_stationary(self._padded, self.cfg.window_cells, self._row_sums,
-                                       self._origin_us, self._stationary, now_us,
-                                       self._inv_tau, alpha)
-            self._image_sampled = True
+        return alpha
 
     @property
     def on_ground(self) -> bool:

@@ -31,6 +31,7 @@ import numpy.typing as npt
 
 from payload.apm import _kernels
 from payload.clustering.ground import GroundFrame
+from payload.geodesy import latlon_to_enu
 from payload.geolocation.telemetry import VehiclePose
 
 I64 = npt.NDArray[np.int64]
@@ -85,7 +86,7 @@ class GroundAnchor:
         self.refreshes = 0
         self.taken_over = 0
         self.no_pose = 0
-        self.dirty = True  # the table or the averages changed since the last gather
+        self.dirty = True  # the table or an average changed since the last gather
 
     def _moved_px(self, a: VehiclePose, b: VehiclePose) -> float:
         """Image motion (px) between two poses, to first order: attitude x focal plus
@@ -93,8 +94,7 @@ class GroundAnchor:
         att = max(abs(a.roll_rad - b.roll_rad), abs(a.pitch_rad - b.pitch_rad),
                   abs(math.remainder(a.yaw_rad - b.yaw_rad, 2 * math.pi)))
         h = max(min(a.alt_m, b.alt_m), 1.0)
-        dn = (a.lat_deg - b.lat_deg) * 111_320.0
-        de = (a.lon_deg - b.lon_deg) * 111_320.0 * math.cos(math.radians(a.lat_deg))
+        de, dn = latlon_to_enu(a.lat_deg, a.lon_deg, b.lat_deg, b.lon_deg)
         half_diag = 0.5 * math.hypot(self.cols, self.rows) * self.cell_px
         return (att * self._fx * (1.0 + (half_diag / self._fx) ** 2)
                 + math.hypot(de, dn) * self._fx / h + abs(a.alt_m - b.alt_m) / h * half_diag)

@@ -121,23 +121,6 @@ class Geolocator:
         """Rays flatter than ``max_off_nadir_deg`` do not meet the ground (cosine)."""
         return self._cos_max
 
-    def ground_points(self, n_xy: F64, pose: VehiclePose, height_m: float) -> F64:
-        """Vectorised :meth:`ground_point` for normalised points ``(n, 2)``
-        (:meth:`normalised`) at one pose: ``(n, 2)`` ENU (east, north) m, nan where the ray
-        does not reach the plane ``z = height_m`` below the camera."""
-        R = rot_world_cam(pose.roll_rad, pose.pitch_rad, pose.yaw_rad, self._R_bc)
-        d = n_xy @ R[:, :2].T + R[:, 2]
-        norm = np.sqrt((d * d).sum(axis=1))
-        dz = d[:, 2]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s = (height_m - pose.alt_m) / dz
-        ok = (-dz >= self._cos_max * norm) & (s > 0.0)
-        e0, n0 = self._vehicle_enu(pose)
-        out = np.full((n_xy.shape[0], 2), np.nan)
-        out[ok, 0] = e0 + s[ok] * d[ok, 0]
-        out[ok, 1] = n0 + s[ok] * d[ok, 1]
-        return out
-
     # -- internals ---------------------------------------------------------------------------
     def _fail(self, reason: str) -> GeoFix | None:
         self.failures[reason] = self.failures.get(reason, 0) + 1

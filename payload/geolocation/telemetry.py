@@ -78,10 +78,6 @@ class TelemetryHistory:
                                               s.roll_rad, s.pitch_rad, self._yaw_unwrapped)
             self._n += 1
 
-    def _table(self) -> np.ndarray:
-        """The buffered samples as rows ``(t, lat, lon, alt, roll, pitch, unwrapped yaw)``."""
-        return self._cols[:, self._start:self._start + self._n].T
-
     def pose_at(self, t_us: int) -> VehiclePose | None:
         """Pose at ``t_us`` (µs), or ``None`` when there is no telemetry at all."""
         if not self._n:

@@ -36,7 +36,8 @@ def test_ground_cells_match_the_geolocator(roll, pitch, yaw, alt, cell_m):
     n = K.ground_cells(n_xy, np.ascontiguousarray(R), east, north, alt,
                        geo.cos_max_off_nadir, cell_m, 5, 6, slot, key)
     # THEN each is the cell of the geolocator's ground point, or no cell where it has none
-    g = geo.ground_points(n_xy, pose, 0.0)
+    pts = np.stack([uu.ravel(), vv.ravel()], axis=1)
+    g = np.array([geo.ground_point(u, v, pose, 0.0) or (np.nan, np.nan) for u, v in pts])
     ok = np.isfinite(g[:, 0])
     assert n == int(ok.sum())
     gx = np.floor(g[ok, 0] / cell_m).astype(np.int64)

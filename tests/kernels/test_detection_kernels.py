@@ -113,8 +113,7 @@ def test_apm_stationary_update_matches_formula(radius):
     origin = np.array([1000], np.int64)
     # WHEN one sample is taken at 5000 us with alpha 0.25
     expected = stationary + 0.25 * (windowed * np.exp(-(5000 - 1000) / 2000.0) - stationary)
-    apm_k.update_stationary(padded, radius, np.zeros((rows + 2 * radius, cols)), origin,
-                            stationary, 5000, 1 / 2000.0, 0.25)
+    apm_k.update_stationary(windowed, origin, stationary, 5000, 1 / 2000.0, 0.25)
     # THEN it moved a quarter of the way to the decayed window sums
     np.testing.assert_allclose(stationary, expected, rtol=1e-12)
 
