@@ -11,9 +11,10 @@ State handed in by the wrapper and mutated here:
   streams. The border of R cells is never written and reads as zero. Storing scaled values
   lets each event add one weight instead of decaying the whole map; the map is rescaled
   (O(cells)) only when the scale would exceed ``exp(horizon / tau)``.
-- ``origin_us`` int64[1]: the time at which scaled and true values coincide.
-- ``map_sum`` float64[1]: sum of the *windowed* map W over the real cells (scaled), i.e. the
-  scene-wide total the normalisation uses.
+- ``istate[I_ORIGIN]`` (int64): the time at which scaled and true values coincide.
+- ``fstate[F_SUM]`` (float64): sum of the *windowed* map W over the real cells (scaled),
+  i.e. the scene-wide total the normalisation uses. The other slots of ``istate`` /
+  ``fstate`` hold the kernel's parameters (one array each: fewer arguments to dispatch).
 - ``stationary`` float64 (rows, cols): slow time average of each cell's true windowed count,
   updated by :func:`update_stationary` at most every ``stationary_update_us`` of stream time
   (what the cell "usually" holds).
@@ -43,123 +44,151 @@ def decay_tables(inv_tau_per_us: float, horizon_us: int) -> tuple[np.ndarray, np
     return hi, lo
 
 
-@njit
-def rescale_map(cell_map: np.ndarray, origin_us: np.ndarray, map_sum: np.ndarray,
-                now_us: int, inv_tau_per_us: float) -> None:
-    """Move the scale origin to ``now_us`` (true values unchanged, scaled ones shrink)."""
-    f = math.exp(-(now_us - origin_us[0]) * inv_tau_per_us)
-    rows, cols = cell_map.shape
-    for r in range(rows):
-        for c in range(cols):
-            cell_map[r, c] *= f
-    map_sum[0] *= f
-    origin_us[0] = now_us
-
-
-def window_luts(width_px: int, height_px: int, cell_px: int, radius_cells: int
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel column / row: ``[cell index, real cells its window covers]`` (int64, shape
-    ``(width_px, 2)`` and ``(height_px, 2)``), built once per sensor: a runtime-divisor
-    floor division costs ~30 cycles, twice per event."""
+def window_lut(width_px: int, height_px: int, cell_px: int, radius_cells: int) -> np.ndarray:
+    """Per pixel column ``x`` (row ``x``) and pixel row ``y`` (row ``width_px + y``): the flat
+    offset of its cell in the padded map, its offset in the unpadded ``(rows, cols)`` map,
+    and how many real cells its window covers along that axis (uint64, ``(w + h, 3)``).
+    Built once per sensor: a runtime-divisor floor division costs ~30 cycles, twice per
+    event, and the kernel then adds one x and one y offset per map."""
     rows = -(-height_px // cell_px)
     cols = -(-width_px // cell_px)
-    out = []
-    for size, n_cells in ((width_px, cols), (height_px, rows)):
+    stride = cols + 2 * radius_cells
+    lut = np.empty((width_px + height_px, 3), dtype=np.uint64)
+    for lo, size, n_cells, step, flat_step in ((0, width_px, cols, 1, 1),
+                                               (width_px, height_px, rows, stride, cols)):
         c = np.arange(size, dtype=np.int64) // cell_px
-        span = (np.minimum(c + radius_cells, n_cells - 1) - np.maximum(c - radius_cells, 0) + 1)
-        out.append(np.ascontiguousarray(np.stack([c, span], axis=1)))
-    return out[0], out[1]
+        lut[lo:lo + size, 0] = (c + radius_cells) * step
+        lut[lo:lo + size, 1] = c * flat_step
+        lut[lo:lo + size, 2] = (np.minimum(c + radius_cells, n_cells - 1)
+                                - np.maximum(c - radius_cells, 0) + 1)
+    return lut
+
+
+# Slots of the kernel's int64 / float64 state and parameter arrays (one array each instead
+# of 11 arguments: numba's dispatch costs ~50 ns per argument and package).
+I_ORIGIN, I_HORIZON, I_RADIUS, I_WIDTH, I_HEIGHT = range(5)
+F_SUM, F_INV_TAU, F_OMEGA, F_GAIN, F_FLOOR, F_STAT_GAIN = range(6)
 
 
 @njit
-def apm_filter(t: np.ndarray, x: np.ndarray, y: np.ndarray, words: np.ndarray,
-               out_words: np.ndarray, cell_map: np.ndarray, origin_us: np.ndarray,
-               map_sum: np.ndarray, stationary: np.ndarray, keep: np.ndarray,
-               lut_x: np.ndarray, lut_y: np.ndarray, decay_hi: np.ndarray,
-               decay_lo: np.ndarray, radius_cells: int, inv_tau_per_us: float,
-               horizon_us: int, omega: float, gain_per_cell: float, floor_count: float,
-               stationary_gain: float) -> tuple[int, int]:
+def apm_filter(words: np.ndarray, out_words: np.ndarray, keep: np.ndarray,
+               cell_map: np.ndarray, stationary: np.ndarray, lut: np.ndarray,
+               decay_hi: np.ndarray, decay_lo: np.ndarray, istate: np.ndarray,
+               fstate: np.ndarray) -> tuple[int, int]:
     """Raise each event's cell, then keep it if its cell's normalised value exceeds omega.
 
-    ``cell_map`` is C-contiguous and *padded*: ``(rows + 2R, cols + 2R)`` for R =
-    ``radius_cells``, real cell ``(r, c)`` at ``[r + R, c + R]`` (``stationary`` is the
-    unpadded ``(rows, cols)``). The border stays zero, so the window's box sum needs no
-    clamping; ``map_sum`` counts the windowed values of real cells only (each event adds its
-    weight times the number of real cells its window covers).
-    ``lut_x`` / ``lut_y``: :func:`window_luts` of the sensor; an event outside them (off the
-    sensor) raises nothing and is not kept.
+    ``words``: the events' 16-byte rows as flat int64 (``2n``: ``t``, then ``x | y << 16 |
+    p << 32``, little-endian). ``cell_map`` is C-contiguous and *padded*: ``(rows + 2R, cols +
+    2R)`` for R = radius, real cell ``(r, c)`` at ``[r + R, c + R]`` (``stationary`` is the
+    unpadded, C-contiguous ``(rows, cols)``). The border stays zero, so the window's box sum
+    needs no clamping; the sum ``fstate[F_SUM]`` counts the windowed values of real cells only
+    (each event adds its weight times the number of real cells its window covers).
+    ``lut``: :func:`window_lut` of the sensor; an event off the sensor raises nothing and is
+    not kept. ``istate`` = ``[origin_us, horizon_us, radius, width, height]`` (the origin is
+    updated), ``fstate`` = ``[sum, 1/tau (1/us), omega, gain_per_cell, floor_count,
+    stationary_gain]`` (the sum is updated); :data:`I_ORIGIN` ... name the slots.
 
     Normalised value: ``W / (W + D)``, ``D = max(gain_per_cell * sum(W) + floor_count,
     stationary_gain * stationary[cell])``, with ``W`` the decayed window count of the event's
     cell; the test is done without division as ``W * (1 - omega) > omega * D``. Writes
-    ``keep[i]``; when ``out_words`` has rows, also copies each kept event's row of ``words``
-    (the events as int64 ``(n, 2)``, 16 B each) to the next row of ``out_words``, so the
-    wrapper needs no separate compaction pass. Returns ``(kept, off_sensor)``.
+    ``keep[i]`` unless ``keep`` is empty; when ``out_words`` is not empty, copies each kept
+    event's row to the next row of ``out_words``, so the wrapper needs no separate
+    compaction pass. Returns ``(kept, off_sensor)``.
+
+    Every index is unsigned: numba guards a signed index that could be negative with a
+    compare and a select, which on this loop's 14 indexed accesses cost a third of its time.
     """
-    pad = radius_cells
-    stride = cell_map.shape[1]
-    flat = cell_map.ravel()  # a view: contiguous
+    n = words.shape[0] >> 1
+    flat = cell_map.ravel()  # views: both are contiguous
+    sflat = stationary.ravel()
+    write_keep = keep.shape[0] > 0
     compact = out_words.shape[0] > 0
-    width = lut_x.shape[0]
-    height = lut_y.shape[0]
-    n_kept = 0
+    stride = np.uint64(cell_map.shape[1])
+    pad = istate[I_RADIUS]
+    upad = np.uint64(pad)
+    side = 2 * pad + 1
+    width = istate[I_WIDTH]
+    height = istate[I_HEIGHT]
+    horizon_us = istate[I_HORIZON]
+    inv_tau_per_us = fstate[F_INV_TAU]
+    omega = fstate[F_OMEGA]
+    gain_per_cell = fstate[F_GAIN]
+    floor_count = fstate[F_FLOOR]
+    stationary_gain = fstate[F_STAT_GAIN]
+    one = np.uint64(1)
+    two = np.uint64(2)
+    lo_bits = np.uint64(DECAY_LO_BITS)
+    lo_mask = np.uint64(_LO_MASK)
+    n_kept = np.uint64(0)
     n_off = 0
     # Scalars live in locals: LLVM cannot prove the state arrays do not alias cell_map, so
     # reading them through memory would reload them after every add.
-    origin = origin_us[0]
-    total = map_sum[0]
+    origin = istate[I_ORIGIN]
+    total = fstate[F_SUM]
     one_minus_omega = 1.0 - omega
-    for i in range(t.shape[0]):
-        ti = t[i]
-        xi = x[i]
-        yi = y[i]
+    for i in range(n):
+        ui = np.uint64(i) * two
+        ti = words[ui]
+        w1 = words[ui + one]
+        xi = (w1 << 48) >> 48  # the int16 x and y, sign-extended
+        yi = (w1 << 32) >> 48
         if xi < 0 or xi >= width or yi < 0 or yi >= height:
-            keep[i] = False
+            if write_keep:
+                keep[i] = False
             n_off += 1
             continue
         if ti - origin > horizon_us:
-            map_sum[0] = total
-            rescale_map(cell_map, origin_us, map_sum, ti, inv_tau_per_us)
-            origin = origin_us[0]
-            total = map_sum[0]
+            # move the scale origin to ti (every 16 tau): true values unchanged, scaled
+            # ones shrink
+            f = math.exp(-(ti - origin) * inv_tau_per_us)
+            for j in range(flat.shape[0]):
+                flat[j] *= f
+            total *= f
+            origin = ti
         d = ti - origin
         if d >= 0:
-            w = decay_hi[d >> DECAY_LO_BITS] * decay_lo[d & _LO_MASK]
+            ud = np.uint64(d)
+            w = decay_hi[ud >> lo_bits] * decay_lo[ud & lo_mask]
         else:  # an event older than the origin (out-of-order input): off the tables
             w = math.exp(d * inv_tau_per_us)
-        cx = lut_x[xi, 0]
-        cy = lut_y[yi, 0]
-        b = (cy + pad) * stride + cx + pad  # flat index of the event's own cell
+        ux = np.uint64(xi)
+        uy = np.uint64(yi + width)
+        b = lut[uy, 0] + lut[ux, 0]  # flat index of the event's own cell
         # The window is read before the own cell is raised, so the loads do not wait for
         # that store; the event's own weight is then added to the sum.
         own = flat[b]
         if pad == 1:  # the default window, unrolled
             a = b - stride
             c = b + stride
-            win = ((flat[a - 1] + flat[a] + flat[a + 1]) + (flat[b - 1] + own + flat[b + 1])
-                   + (flat[c - 1] + flat[c] + flat[c + 1])) + w
+            win = ((flat[a - one] + flat[a] + flat[a + one])
+                   + (flat[b - one] + own + flat[b + one])
+                   + (flat[c - one] + flat[c] + flat[c + one])) + w
         else:
             win = w
-            for dr in range(-pad, pad + 1):
-                o = b + dr * stride
-                for dc in range(-pad, pad + 1):
-                    win += flat[o + dc]
+            o = b - upad * stride - upad
+            for _ in range(side):
+                for dc in range(side):
+                    win += flat[o + np.uint64(dc)]
+                o += stride
         flat[b] = own + w
-        total += w * (lut_x[xi, 1] * lut_y[yi, 1])
+        total += w * np.float64(lut[ux, 2] * lut[uy, 2])
         # D in scaled units: the scene term is already scaled, the per-cell terms are not.
         # The bar is the larger of two estimates of what this cell holds without a target:
         # the scene-wide level (+ floor) and the cell's own slow average. Summing them would
         # count uniform noise twice (the slow average of a noise cell is the scene level).
         expected = max(gain_per_cell * total + floor_count * w,
-                       stationary_gain * stationary[cy, cx] * w)
+                       stationary_gain * sflat[lut[uy, 1] + lut[ux, 1]] * w)
         k = win * one_minus_omega > omega * expected
-        keep[i] = k
+        if write_keep:
+            keep[i] = k
         if compact:  # branch-free: every row is written, only a kept one is not overwritten
-            out_words[n_kept, 0] = words[i, 0]
-            out_words[n_kept, 1] = words[i, 1]
-        n_kept += k
-    map_sum[0] = total
-    return n_kept, n_off
+            o = n_kept * two
+            out_words[o] = ti
+            out_words[o + one] = w1
+        n_kept += np.uint64(k)
+    istate[I_ORIGIN] = origin
+    fstate[F_SUM] = total
+    return int(n_kept), n_off
 
 
 @njit

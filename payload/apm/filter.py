@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -50,13 +51,12 @@ class ApmFilter:
         self._padded = np.zeros((rows + 2 * pad, cols + 2 * pad), dtype=np.float64)
         self._row_sums = np.zeros((rows + 2 * pad, cols), dtype=np.float64)
         self._windowed = np.zeros((rows, cols), dtype=np.float64)
-        self._origin_us = np.zeros(1, dtype=np.int64)
-        self._sum = np.zeros(1, dtype=np.float64)
         self._stationary = np.zeros((rows, cols), dtype=np.float64)
         self._keep = GrowBuffer(np.bool_)
-        self._no_rows = np.empty((0, 2), dtype=np.int64)
-        self._lut_x, self._lut_y = _kernels.window_luts(sensor.width_px, sensor.height_px,
-                                                        cfg.cell_px, cfg.window_cells)
+        self._no_keep = np.zeros(0, dtype=np.bool_)
+        self._no_words = np.zeros(0, dtype=np.int64)
+        self._lut = _kernels.window_lut(sensor.width_px, sensor.height_px, cfg.cell_px,
+                                        cfg.window_cells)
         self._inv_tau = 1.0 / cfg.decay_us
         self._horizon_us = _HORIZON_TAUS * cfg.decay_us
         self._decay_hi, self._decay_lo = _kernels.decay_tables(self._inv_tau, self._horizon_us)
@@ -64,9 +64,18 @@ class ApmFilter:
         side_px = (2 * cfg.window_cells + 1) * cfg.cell_px
         # Expected decayed count of the floor rate in one window: rate * tau * area.
         self._floor_count = cfg.floor_hz_per_px * cfg.decay_us * 1e-6 * side_px * side_px
+        # the kernel's state and parameters (slots named by _kernels.I_* / F_*); the scale
+        # origin and the map sum are read through one-element views
+        self._istate = np.array([0, self._horizon_us, pad, sensor.width_px, sensor.height_px],
+                                dtype=np.int64)
+        self._fstate = np.array([0.0, self._inv_tau, cfg.omega, self._gain_per_cell,
+                                 self._floor_count, cfg.stationary_gain], dtype=np.float64)
+        self._origin_us = self._istate[_kernels.I_ORIGIN:_kernels.I_ORIGIN + 1]
+        self._sum = self._fstate[_kernels.F_SUM:_kernels.F_SUM + 1]
         self._last_t_us = 0
         self._t_first_us: int | None = None
         self._t_update_us = 0
+        self._step_us = 0  # image-sample step at the last sample (the step only grows)
         # With a pose: the slow average per ground cell (payload.apm.ground); ``_bar`` is
         # what the kernel reads, gathered from the ground cells under the image cells.
         self._anchor = (GroundAnchor(ground, rows, cols, cfg.cell_px, cfg.ground_refresh_px)
@@ -76,6 +85,8 @@ class ApmFilter:
         self._on_ground = False
         self._t_ground_us = -(2**62)
         self._t_pose_us = -(2**62)
+        if self._anchor is not None:
+            self._ground_gauges()
 
     @property
     def floor_count(self) -> float:
@@ -88,10 +99,11 @@ class ApmFilter:
         if not self.cfg.enabled:
             return np.ones(n, dtype=np.bool_)
         keep = self._keep.take(n)
-        self._run(batch, keep, self._no_rows)
+        self._run(batch, keep, self._no_words)
         return keep
 
-    def _run(self, batch: EventBatch, keep: np.ndarray, out_rows: np.ndarray) -> tuple[int, int]:
+    def _run(self, batch: EventBatch, keep: np.ndarray, out_words: np.ndarray
+             ) -> tuple[int, int]:
         ev = batch.events
         n_kept = n_off = 0
         bar = self._stationary
@@ -102,6 +114,7 @@ class ApmFilter:
             # packages (fast replay, sparse streams) would otherwise pay it each time
             self._on_ground = anchor.update_table((batch.t_begin_us + batch.t_end_us) // 2)
             self._t_pose_us = batch.t_end_us
+            self._ground_gauges()
         if self._on_ground:
             assert anchor is not None
             # re-gathered only after a change (a table refresh, a ground or an image sample:
@@ -109,16 +122,17 @@ class ApmFilter:
             if anchor.dirty:
                 anchor.gather(self._stationary, self._bar)
             bar = self._bar
-        if len(ev):
-            # Strided field views go straight in: copying them would cost more than the map.
-            n_kept, n_off = _kernels.apm_filter(
-                ev["t"], ev["x"], ev["y"], _rows(ev) if out_rows.shape[0] else self._no_rows,
-                out_rows, self._padded, self._origin_us, self._sum, bar, keep,
-                self._lut_x, self._lut_y, self._decay_hi, self._decay_lo, self.cfg.window_cells,
-                self._inv_tau, self._horizon_us, self.cfg.omega, self._gain_per_cell,
-                self._floor_count, self.cfg.stationary_gain)
-            self._last_t_us = int(ev["t"][-1])
-        self._update_stationary(batch.t_end_us)
+        if ev.shape[0]:
+            words = _words(ev)
+            n_kept, n_off = _kernels.apm_filter(words, out_words, keep, self._padded, bar,
+                                                self._lut, self._decay_hi, self._decay_lo,
+                                                self._istate, self._fstate)
+            self._last_t_us = int(words[-2])
+        now_us = batch.t_end_us
+        # a cheap test first: no sample can be due before the last sample's step has passed
+        if (now_us - self._t_update_us >= self._step_us or self._t_first_us is None
+                or (self._on_ground and now_us - self._t_ground_us >= self.cfg.ground_update_us)):
+            self._update_stationary(now_us)
         return n_kept, n_off
 
     def _update_stationary(self, now_us: int) -> None:
@@ -139,6 +153,7 @@ class ApmFilter:
             self._anchor.sample(windowed, self._scale(now_us), self._stationary, now_us,
                                 self.cfg.stationary_us, self.cfg.ground_min_tau_us)
             self._t_ground_us = now_us
+            self._ground_gauges()
 
     def _image_alpha(self, now_us: int) -> float | None:
         """Weight of an image-cell sample at ``now_us``, or None when none is due."""
@@ -160,6 +175,7 @@ class ApmFilter:
             tau_us = min(self.cfg.stationary_us, max(now_us - self._t_first_us, span_us, 1))
             alpha = -math.expm1(-span_us / tau_us)
         self._t_update_us = now_us
+        self._step_us = min(self.cfg.stationary_update_us, (now_us - self._t_first_us) >> 5)
         return alpha
 
     @property
@@ -174,30 +190,39 @@ class ApmFilter:
         return self._windowed
 
     def process(self, batch: EventBatch) -> EventBatch:
-        with self.stats.timed() as io:
-            n_in = len(batch.events)
-            if not self.cfg.enabled:
-                out, n_off = batch, 0
-            else:
-                # The kernel copies the kept rows itself (np.compress cost ~4 ns/event).
-                kept = np.empty(n_in, dtype=EVENT_DTYPE)
-                n_out, n_off = self._run(batch, self._keep.take(n_in), _rows(kept))
-                out = batch.with_events(kept[:n_out])
-            n_out = len(out.events)
-            io[:] = [n_in, n_out]
-        self.stats.drop("apm_low_priority", n_in - n_out - n_off)
-        self.stats.drop("apm_off_sensor", n_off)
+        # The stage's fixed cost per package is what sparse streams pay per event (~1500
+        # events per package at night): plain counters instead of a timing context, the
+        # ground gauges set where they change (``_ground_gauges``).
+        t0_ns = time.perf_counter_ns()
+        n_in = batch.events.shape[0]
+        if not self.cfg.enabled:
+            out, n_out, n_off = batch, n_in, 0
+        else:
+            # The kernel copies the kept rows itself (np.compress cost ~4 ns/event).
+            kept = np.empty(n_in, dtype=EVENT_DTYPE)
+            n_out, n_off = self._run(batch, self._no_keep, _words(kept))
+            out = batch.with_events(kept[:n_out])
+        stats = self.stats
+        stats.add(n_in, n_out, time.perf_counter_ns() - t0_ns)
+        if n_in - n_out - n_off:
+            stats.dropped["apm_low_priority"] += n_in - n_out - n_off
+        if n_off:
+            stats.dropped["apm_off_sensor"] += n_off
+        gauges = stats.gauges
         if n_in:
-            self.stats.gauges["apm_keep_fraction"] = n_out / n_in
-        self.stats.gauges["apm_expected_count"] = self.expected_count()
-        if self._anchor is not None:
-            a = self._anchor
-            self.stats.gauges["apm_ground_frame"] = float(self._on_ground)
-            self.stats.gauges["apm_ground_refreshes"] = float(a.refreshes)
-            self.stats.gauges["apm_ground_cells_taken_over"] = float(a.taken_over)
-            self.stats.gauges["apm_ground_no_pose"] = float(a.no_pose)
-            self.stats.gauges["apm_ground_resizes"] = float(a.resizes)
+            gauges["apm_keep_fraction"] = n_out / n_in
+        gauges["apm_expected_count"] = self.expected_count()
         return out
+
+    def _ground_gauges(self) -> None:
+        a = self._anchor
+        assert a is not None
+        gauges = self.stats.gauges
+        gauges["apm_ground_frame"] = float(self._on_ground)
+        gauges["apm_ground_refreshes"] = float(a.refreshes)
+        gauges["apm_ground_cells_taken_over"] = float(a.taken_over)
+        gauges["apm_ground_no_pose"] = float(a.no_pose)
+        gauges["apm_ground_resizes"] = float(a.resizes)
 
     def _scale(self, now_us: int) -> float:
         return math.exp(-(now_us - int(self._origin_us[0])) * self._inv_tau)
@@ -206,7 +231,9 @@ class ApmFilter:
         """Scene + floor part of the count a cell must beat (``omega = 0.5``), without the
         cell's own stationary term, at ``now_us`` (default: the last event)."""
         now = self._last_t_us if now_us is None else now_us
-        return self._gain_per_cell * float(self._sum[0]) * self._scale(now) + self._floor_count
+        scale = math.exp(-(now - int(self._istate[_kernels.I_ORIGIN])) * self._inv_tau)
+        return self._gain_per_cell * float(self._fstate[_kernels.F_SUM]) * scale \
+            + self._floor_count
 
     def stationary_map(self) -> np.ndarray:
         """Slow average of each cell's window count (events; rows x cols, a copy)."""
@@ -220,8 +247,8 @@ class ApmFilter:
         return (w / (w + d)).astype(np.float32)
 
 
-def _rows(ev: EventArray) -> np.ndarray:
-    """The events as int64 ``(n, 2)`` rows (16 B each, a view when contiguous)."""
-    if ev.flags.c_contiguous:  # a direct view: view + reshape cost ~2 us per package
-        return np.ndarray((ev.shape[0], 2), np.int64, ev.data if ev.shape[0] else None)
-    return np.ascontiguousarray(ev).view(np.int64).reshape(-1, 2)
+def _words(ev: EventArray) -> np.ndarray:
+    """The events' 16-byte rows as flat int64 (``2n``; a view when contiguous)."""
+    if ev.shape[0] and ev.flags.c_contiguous:
+        return np.frombuffer(ev, np.int64)  # the cheapest view: ~0.2 us, .view() ~0.35
+    return np.ascontiguousarray(ev).view(np.int64)

@@ -31,51 +31,89 @@ def _stream(seed: int, n: int, w: int, h: int, span_us: int, cluster: bool = Fal
     return t, x.astype(np.int16), y.astype(np.int16), p.astype(np.uint8)
 
 
+def _apm_state(w, h, radius, tau_us, horizon_us, omega, gain_per_cell, floor_count,
+               stat_gain):
+    """The kernel's int64 / float64 state arrays, origin and sum at zero."""
+    i = np.zeros(5, np.int64)
+    i[[apm_k.I_HORIZON, apm_k.I_RADIUS, apm_k.I_WIDTH, apm_k.I_HEIGHT]] = (horizon_us, radius,
+                                                                          w, h)
+    f = np.zeros(6)
+    f[[apm_k.F_INV_TAU, apm_k.F_OMEGA, apm_k.F_GAIN, apm_k.F_FLOOR, apm_k.F_STAT_GAIN]] = (
+        1.0 / tau_us, omega, gain_per_cell, floor_count, stat_gain)
+    return i, f
+
+
 @settings(max_examples=25, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), cell_px=st.integers(1, 6), radius=st.integers(0, 2),
        omega=st.floats(0.0, 1.0), gain=st.floats(0.0, 5.0), stat_gain=st.floats(0.0, 3.0),
-       tau_us=st.integers(500, 50_000))
-def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_gain, tau_us):
+       tau_us=st.integers(500, 50_000), compact=st.booleans())
+def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_gain, tau_us,
+                                      compact):
     # GIVEN a random stream long enough to cross the rescale horizon several times
     w, h = 40, 30
-    t, x, y, _ = _stream(seed, 600, w, h, 20 * tau_us, cluster=True)
+    t, x, y, p = _stream(seed, 600, w, h, 20 * tau_us, cluster=True)
     rows, cols = -(-h // cell_px), -(-w // cell_px)
     stationary = np.random.default_rng(seed).random((rows, cols)) * 3
     hi, lo = apm_k.decay_tables(1.0 / tau_us, 4 * tau_us)
     args = (hi, lo, cell_px, radius, 1.0 / tau_us, 4 * tau_us, omega, gain / (rows * cols), 1.7,
             stat_gain)
-    lut_x, lut_y = apm_k.window_luts(w, h, cell_px, radius)
+    lut = apm_k.window_lut(w, h, cell_px, radius)
+    istate, fstate = _apm_state(w, h, radius, tau_us, *args[5:])
     # the kernel's own-cell map has a zero border of `radius` cells; its window sums are W
     padded = np.zeros((rows + 2 * radius, cols + 2 * radius))
-    o1, s1 = np.zeros(1, np.int64), np.zeros(1)
-    m2, o2, s2 = np.zeros((rows, cols)), o1.copy(), s1.copy()
+    m2, o2, s2 = np.zeros((rows, cols)), np.zeros(1, np.int64), np.zeros(1)
     keep = np.zeros(t.size, np.bool_)
-    ev = make_events(t, x, y, np.zeros(t.size))
-    words = ev.view(np.int64).reshape(-1, 2)
+    ev = make_events(t, x, y, p)
+    words = ev.view(np.int64)
     out = np.zeros(t.size, dtype=ev.dtype)
-    # WHEN both run on it (the kernel also copying the kept events)
-    n, n_off = apm_k.apm_filter(t, x, y, words, out.view(np.int64).reshape(-1, 2), padded, o1,
-                                s1, stationary, keep, lut_x, lut_y, hi, lo, *args[3:])
+    # WHEN both run on it (the kernel also copying the kept events, or only writing the mask)
+    out_words = out.view(np.int64) if compact else np.zeros(0, np.int64)
+    n, n_off = apm_k.apm_filter(words, out_words, keep, padded, stationary, lut, hi, lo,
+                                istate, fstate)
     expected = ref.apm_filter(t, x, y, m2, o2, s2, stationary, *args)
     # THEN they keep the same events and end in the same state
     np.testing.assert_array_equal(keep, expected)
     assert n == expected.sum() and n_off == 0
-    for f in ("t", "x", "y", "p"):
-        np.testing.assert_array_equal(out[f][:n], ev[f][expected])
+    if compact:
+        for f in ("t", "x", "y", "p"):
+            np.testing.assert_array_equal(out[f][:n], ev[f][expected])
     m1 = np.zeros((rows, cols))
     apm_k.window_sums(padded, radius, np.zeros((rows + 2 * radius, cols)), m1)
     np.testing.assert_allclose(m1, m2, rtol=1e-12)
-    np.testing.assert_allclose(s1, s2, rtol=1e-12)
-    assert o1[0] == o2[0]
+    np.testing.assert_allclose(fstate[apm_k.F_SUM], s2[0], rtol=1e-12)
+    assert istate[apm_k.I_ORIGIN] == o2[0]
     # the border is never written: it reads as zero in every window
     border = padded.copy()
     border[radius:radius + rows, radius:radius + cols] = 0.0
     assert not border.any()
 
 
+def test_apm_kernel_compaction_without_mask_matches_mask():
+    # GIVEN a clustered stream; WHEN run once writing only the mask and once only compacting
+    t, x, y, p = _stream(7, 3000, 40, 30, 200_000, cluster=True)
+    ev = make_events(t, x, y, p)
+    hi, lo = apm_k.decay_tables(1 / 30_000, 480_000)
+    lut = apm_k.window_lut(40, 30, 4, 1)
+    runs = []
+    for compact in (False, True):
+        istate, fstate = _apm_state(40, 30, 1, 30_000, 480_000, 0.5, 1.5 / 80, 1.7, 2.0)
+        keep = np.zeros(t.size if not compact else 0, np.bool_)
+        out = np.zeros(t.size, dtype=ev.dtype)
+        n, _ = apm_k.apm_filter(ev.view(np.int64),
+                                out.view(np.int64) if compact else np.zeros(0, np.int64),
+                                keep, np.zeros((10, 12)), np.zeros((8, 10)), lut, hi, lo,
+                                istate, fstate)
+        runs.append((n, keep, out[:n]))
+    # THEN the compacted rows are exactly the masked events, every field
+    (n0, keep, _), (n1, _, out) = runs
+    assert 0 < n0 == n1 < t.size
+    for f in ("t", "x", "y", "p"):
+        np.testing.assert_array_equal(out[f], ev[f][keep])
+
+
 def test_apm_kernel_skips_events_off_the_sensor():
     # GIVEN a 16x12 sensor and events at x = 16, y = 12 and negative coordinates
-    lut_x, lut_y = apm_k.window_luts(16, 12, 4, 1)
+    lut = apm_k.window_lut(16, 12, 4, 1)
     padded = np.zeros((3 + 2, 4 + 2))
     hi, lo = apm_k.decay_tables(1e-4, 40_000)
     t = np.arange(5, dtype=np.int64)
@@ -83,21 +121,28 @@ def test_apm_kernel_skips_events_off_the_sensor():
     y = np.array([1, 2, 3, 12, -5], np.int16)
     keep = np.ones(5, np.bool_)
     # WHEN filtered with a bar of zero (everything on the sensor passes)
-    n, n_off = apm_k.apm_filter(t, x, y, np.empty((0, 2), np.int64), np.empty((0, 2), np.int64),
-                                padded, np.zeros(1, np.int64), np.zeros(1), np.zeros((3, 4)),
-                                keep, lut_x, lut_y, hi, lo, 1, 1e-4, 40_000, 0.0, 0.0, 0.0, 0.0)
+    istate, fstate = _apm_state(16, 12, 1, 10_000, 40_000, 0.0, 0.0, 0.0, 0.0)
+    n, n_off = apm_k.apm_filter(make_events(t, x, y, np.ones(5)).view(np.int64),
+                                np.zeros(0, np.int64), keep, padded, np.zeros((3, 4)), lut, hi,
+                                lo, istate, fstate)
     # THEN the four off-sensor events are counted, not kept, and raise nothing
     assert (n, n_off) == (1, 4)
     assert keep.tolist() == [True, False, False, False, False]
     assert padded.sum() == 1.0 and padded[1, 1] == 1.0  # the kept event's own cell
 
 
-def test_window_luts_match_division():
-    lut_x, lut_y = apm_k.window_luts(23, 9, 4, 1)
-    assert lut_x[:, 0].tolist() == [v // 4 for v in range(23)]
+def test_window_lut_matches_division():
+    w, h, stride = 23, 9, 6 + 2
+    lut = apm_k.window_lut(w, h, 4, 1)
+    assert lut.dtype == np.uint64 and lut.shape == (w + h, 3)
+    # map offsets: padded (cell + 1) per column, (cell + 1) * stride per row; plain ones too
+    assert lut[:w, 0].tolist() == [v // 4 + 1 for v in range(w)]
+    assert lut[w:, 0].tolist() == [(v // 4 + 1) * stride for v in range(h)]
+    assert lut[:w, 1].tolist() == [v // 4 for v in range(w)]
+    assert lut[w:, 1].tolist() == [(v // 4) * 6 for v in range(h)]
     # 6 columns: a window covers 2 real columns at either edge, 3 inside
-    assert lut_x[[0, 3, 4, 20, 22], 1].tolist() == [2, 2, 3, 2, 2]
-    assert lut_y[:, 1].tolist() == [2] * 4 + [3] * 4 + [2]  # 3 rows: the middle one sees 3
+    assert lut[[0, 3, 4, 20, 22], 2].tolist() == [2, 2, 3, 2, 2]
+    assert lut[w:, 2].tolist() == [2] * 4 + [3] * 4 + [2]  # 3 rows: the middle one sees 3
 
 
 @pytest.mark.parametrize("radius", [0, 1, 2])
