@@ -97,8 +97,10 @@ class Track:
     :param t_us: stream time (µs) the state refers to.
     :param state: ``(x, y, vx, vy)`` in px and px/s (centre of the box).
     :param covariance: 4x4 covariance of ``state`` (row-major tuple of tuples).
-    :param box_px: ``(x0, y0, x1, y1)`` px, the box centred on the state with the size of the
-        last associated detection (``x1``/``y1`` exclusive).
+    :param box_px: ``(x0, y0, x1, y1)`` px, the box centred on the state with the tracker's
+        size estimate (``x1``/``y1`` exclusive); for the parts of one object tracked in
+        lockstep (``payload.tracking.lockstep``), the union of the parts' boxes, and the
+        state's position is its centre.
     :param status: lifecycle state.
     :param hits: detections associated since the track was born.
     :param age_us: stream time (µs) since the track was born.

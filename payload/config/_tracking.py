@@ -74,11 +74,37 @@ class TrackingConfig:
                                       "1 s coasts were mostly predictions that had left their "
                                       "target (sim, 3 seeds x 10 s hover: MOTA +0.23 day, "
                                       "+0.10 night, +0.29 dynamic with 0.3 s)")
-    reid_window_us: int = param(1_000_000, lo=0, hi=60_000_000,
+    reid_window_us: int = param(1_500_000, lo=0, hi=60_000_000,
                                 doc="a track deleted by the coast timeout gives its id to a new "
                                     "track that confirms inside its predicted gate within this "
                                     "long: in the sim every id switch was a walker re-found "
                                     "0.3-0.6 s after its track timed out; 0 disables")
+    merge_after_us: int = param(200_000, lo=0, hi=10_000_000,
+                                doc="two confirmed/coasting tracks in lockstep this long are "
+                                    "parts of one object and are reported as one (older id, "
+                                    "union box): the clusterer splits a 70-90 px car into two "
+                                    "partial clusters whose tracks never reach IoU 0.3 alone; "
+                                    "0.2 s is 20 packages of agreement, longer than two "
+                                    "walkers passing stay side by side; 0 disables")
+    merge_max_gap_px: float = param(15.0, lo=0.0, hi=200.0,
+                                    doc="lockstep boxes are at most this far apart (Chebyshev "
+                                        "gap): the two parts of a car are 0-6 px apart (sim)")
+    merge_max_dv_px_s: float = param(40.0, lo=0.0, hi=10_000.0,
+                                     doc="lockstep velocities differ by at most this, on top of "
+                                         "the chi-square gate on the filters' velocity "
+                                         "covariance (a young track's passes any difference): "
+                                         "car parts 8-40 px/s apart, tracks of two different "
+                                         "targets side by side >= 60 px/s (sim)")
+    merge_max_dv_fraction: float = param(
+        0.5, lo=0.0, hi=10.0,
+        doc="lockstep velocities differ by at most this fraction of their mean speed: two "
+            "walkers passing each other differ by twice their speed, parts of a car at "
+            "100-150 px/s by 0.05-0.3 of it (sim); still clutter never merges")
+    merge_grace_us: int = param(50_000, lo=0, hi=10_000_000,
+                                doc="a lockstep pair stays locked through failed tests this "
+                                    "long: the part filters' velocities wander by 20-40 px/s "
+                                    "for a few packages when one part's cluster changes shape "
+                                    "(sim: the car parts passed 60-80 % of the packages)")
     exit_margin_px: float = param(0.0, lo=-100.0, hi=1000.0,
                                   doc="delete a track whose predicted centre is this far "
                                       "outside the image (left_image)")
@@ -92,6 +118,9 @@ class TrackingConfig:
         if self.confirm_hits > self.confirm_window:
             raise ConfigError("tracking.confirm_hits",
                               f"must be <= tracking.confirm_window ({self.confirm_window})")
+        if self.merge_after_us > 0 and self.merge_grace_us > self.merge_after_us:
+            raise ConfigError("tracking.merge_grace_us",
+                              f"must be <= tracking.merge_after_us ({self.merge_after_us})")
         if self.coast_after_us > self.coast_timeout_us:
             raise ConfigError("tracking.coast_after_us",
                               f"must be <= tracking.coast_timeout_us ({self.coast_timeout_us})")

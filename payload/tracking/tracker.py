@@ -22,7 +22,16 @@ detection of an established one. Then the lifecycle runs:
 - a track deleted by ``coast_timeout`` is remembered for ``reid_window_us``: a new track that
   confirms inside its predicted gate takes its id back (gauge ``reidentified``). A walker
   lost for longer than the coast timeout (a cluster dropout, a crown) comes back with its
-  id instead of counting an id switch.
+  id instead of counting an id switch;
+- two confirmed or coasting tracks in lockstep (``payload.tracking.lockstep``: boxes within
+  ``merge_max_gap_px``, velocities within ``merge_max_dv_px_s``, ``merge_max_dv_fraction`` of their speed and
+  the filters' gate) for
+  ``merge_after_us`` are the parts of one object (a car split into two clusters): they are
+  reported as one track with the older id and the union box; the younger id is reported
+  ``DELETED`` once (gauge ``merged``). Both part filters go on, each on its own cluster, and
+  the group keeps its id while any part lives (a car whose front part left the image keeps
+  its id on the rear part). A member out of lockstep with every other member for
+  ``merge_after_us`` leaves the group under a fresh id (gauge ``split``).
 
 The box of a track is centred on the filtered centre with the per-axis median size of the
 last ``size_window_hits`` associated detections: a cluster that briefly merges with a shadow
@@ -33,6 +42,7 @@ Ids come from a counter of this instance (starting at 1): two trackers never sha
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import statistics
 from collections import deque
@@ -49,6 +59,7 @@ from payload.track import Track, TrackStatus
 from payload.tracking.association import assign, gate_threshold, mahalanobis_cost
 from payload.tracking.kalman import KalmanFilterFactory, NoiseModel
 from payload.tracking.kalman import predict as kf_predict
+from payload.tracking.lockstep import group_snapshot, in_lockstep
 
 
 @dataclass
@@ -69,6 +80,13 @@ class _TrackState:
     misses: int = 0
     hits_ok: bool = False  # M of N reached; confirmation may still wait for the motion
     sizes: deque[tuple[float, float]] = field(default_factory=deque)  # recent (w, h) px
+    uid: int = 0  # internal key, never reported (track_id is shared within a lockstep group)
+    apart_since_us: int | None = None  # in a group but in lockstep with no other member
+
+    def box_px(self) -> tuple[float, float, float, float]:
+        x, y = float(self.kf.x[0]), float(self.kf.x[1])
+        w, h = self.size_px
+        return (x - w / 2, y - h / 2, x + w / 2, y + h / 2)
 
     def snapshot(self, status: TrackStatus | None = None) -> Track:
         x0, x1, x2, x3 = self.kf.x.tolist()  # Python floats: the values float(x[i]) gives
@@ -132,6 +150,11 @@ class MultiTargetTracker:
         self._tracks: list[_TrackState] = []
         self._lost: list[_Lost] = []
         self._reidentified = 0
+        self._merged = 0
+        self._split = 0
+        self._uids = _IdAllocator()
+        # (uid, uid) -> (in lockstep since, last package that passed the test) µs
+        self._lock_since: dict[tuple[int, int], tuple[int, int]] = {}
         self._last_t_us: int | None = None
 
     # -- public API --------------------------------------------------------------------------
@@ -150,17 +173,26 @@ class MultiTargetTracker:
         return out
 
     def coast(self, track_id: int) -> bool:
-        """Send a confirmed track to coasting (the tracking checker's verdict)."""
+        """Send a confirmed track (every part of a lockstep group) to coasting (the tracking
+        checker's verdict)."""
+        hit = False
         for st in self._tracks:
             if st.track_id == track_id and st.status is TrackStatus.CONFIRMED:
                 st.status = TrackStatus.COASTING
-                self.stats.drop("checker_coasted")
-                return True
-        return False
+                hit = True
+        if hit:
+            self.stats.drop("checker_coasted")
+        return hit
 
     def tracks(self) -> list[Track]:
-        """Snapshots of the live tracks at their last time."""
-        return [st.snapshot() for st in self._tracks]
+        """Snapshots of the live tracks at their last time (a lockstep group as one)."""
+        return self._reported()
+
+    def _reported(self) -> list[Track]:
+        groups: dict[int, list[Track]] = {}
+        for st in self._tracks:
+            groups.setdefault(st.track_id, []).append(st.snapshot())
+        return [group_snapshot(g) for g in groups.values()]
 
     # -- one step ----------------------------------------------------------------------------
     def _step(self, dets: list[Detection], t_us: int) -> list[Track]:
@@ -196,17 +228,22 @@ class MultiTargetTracker:
                 st.misses += 1
         out: list[Track] = []
         keep: list[_TrackState] = []
+        ended: list[tuple[_TrackState, str]] = []
         for st in self._tracks:
             reason = self._lifecycle(st, t_us)
             if reason is None:
                 keep.append(st)
             else:
                 self.stats.drop(reason)
-                out.append(st.snapshot(TrackStatus.DELETED))
-                if reason == "coast_timeout" and self.cfg.reid_window_us > 0:
-                    self._lost.append(_Lost(st.track_id, st.t_us, st.kf.x.copy(),
-                                            st.kf.P.copy()))
+                ended.append((st, reason))
         self._tracks = keep
+        live_ids = {st.track_id for st in keep}
+        for st, reason in ended:
+            if st.track_id in live_ids:
+                continue  # a part of a lockstep group ended; the group's id lives on
+            out.append(st.snapshot(TrackStatus.DELETED))
+            if reason == "coast_timeout" and self.cfg.reid_window_us > 0:
+                self._lost.append(_Lost(st.track_id, st.t_us, st.kf.x.copy(), st.kf.P.copy()))
         self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us]
         born: list[Detection] = []
         for j in free:
@@ -215,13 +252,78 @@ class MultiTargetTracker:
             dup = bool(in_gate[j]) or any(_inside(d.centroid_px, b.box_px) for b in born)
             if self._birth(d, t_us, dup):
                 born.append(d)
-        out.extend(st.snapshot() for st in self._tracks)
+        if self.cfg.merge_after_us > 0:
+            self._lockstep(t_us, out)
+        out.extend(self._reported())
         self.stats.gauges["tracks"] = float(len(self._tracks))
         self.stats.gauges["confirmed"] = float(sum(
             st.status is TrackStatus.CONFIRMED for st in self._tracks))
         self.stats.gauges["coasting"] = float(sum(
             st.status is TrackStatus.COASTING for st in self._tracks))
         return out
+
+    def _lockstep(self, t_us: int, out: list[Track]) -> None:
+        """Merge the tracks in lockstep for ``merge_after_us``; split the group members that
+        have left it for as long. ``out`` receives the ``DELETED`` report of a merged id."""
+        cfg = self.cfg
+        live = [st for st in self._tracks if st.status is not TrackStatus.TENTATIVE]
+        held: dict[tuple[int, int], tuple[int, int]] = {}
+        for i, a in enumerate(live):
+            box_a = a.box_px()
+            for b in live[i + 1:]:
+                key = (a.uid, b.uid) if a.uid < b.uid else (b.uid, a.uid)
+                since, last_ok = self._lock_since.get(key, (t_us, t_us))
+                if in_lockstep(a.kf.x, a.kf.P, box_a, b.kf.x, b.kf.P, b.box_px(),
+                               max_gap_px=cfg.merge_max_gap_px,
+                               max_dv_px_s=cfg.merge_max_dv_px_s,
+                               max_dv_fraction=cfg.merge_max_dv_fraction, gate=self._gate):
+                    held[key] = (since, t_us)
+                elif key in self._lock_since and t_us - last_ok <= cfg.merge_grace_us:
+                    held[key] = (since, last_ok)  # a noisy package does not break the lock
+        self._lock_since = held
+        by_uid = {st.uid: st for st in live}
+        for (ua, ub), (since, _) in sorted(held.items(), key=lambda kv: kv[1]):
+            a, b = by_uid[ua], by_uid[ub]
+            if t_us - since < cfg.merge_after_us or a.track_id == b.track_id:
+                continue
+            # the id of the group followed longest: its first member's birth
+            first = {tid: min(st.born_us for st in self._tracks if st.track_id == tid)
+                     for tid in (a.track_id, b.track_id)}
+            keep_id, gone_id = sorted((a.track_id, b.track_id), key=lambda i: (first[i], i))
+            gone = [st for st in self._tracks if st.track_id == gone_id]
+            out.append(dataclasses.replace(group_snapshot([st.snapshot() for st in gone]),
+                                           status=TrackStatus.DELETED))
+            for st in gone:
+                st.track_id = keep_id
+            self._merged += 1
+            self.stats.gauges["merged"] = float(self._merged)
+        self._split_apart(t_us, live, held)
+
+    def _split_apart(self, t_us: int, live: list[_TrackState],
+                     held: dict[tuple[int, int], tuple[int, int]]) -> None:
+        groups: dict[int, list[_TrackState]] = {}
+        for st in live:
+            groups.setdefault(st.track_id, []).append(st)
+        linked = {u for key in held for u in key}
+        for members in groups.values():
+            if len(members) < 2:
+                members[0].apart_since_us = None
+                continue
+            keep = max(members, key=lambda m: m.hits)  # the best-estimated part keeps the id
+            for st in members:
+                # linked to some live track; a group of 3+ is split one member at a time
+                if st.uid in linked and any(
+                        (min(st.uid, o.uid), max(st.uid, o.uid)) in held
+                        for o in members if o is not st):
+                    st.apart_since_us = None
+                    continue
+                if st.apart_since_us is None:
+                    st.apart_since_us = t_us
+                if st is not keep and t_us - st.apart_since_us >= self.cfg.merge_after_us:
+                    st.track_id = self._ids.take()
+                    st.apart_since_us = None
+                    self._split += 1
+                    self.stats.gauges["split"] = float(self._split)
 
     def _cost(self, idx: list[int], z: np.ndarray, R: np.ndarray) -> np.ndarray:
         kfs = [self._tracks[i].kf for i in idx]
@@ -321,7 +423,8 @@ class MultiTargetTracker:
         kf = self._factory.create_filter(det)
         st = _TrackState(
             track_id=self._ids.take(), kf=kf, born_us=t_us, t_us=t_us, last_hit_us=t_us,
-            size_px=(det.width_px, det.height_px), score=det.score, born_px=det.centroid_px)
+            size_px=(det.width_px, det.height_px), score=det.score, born_px=det.centroid_px,
+            uid=self._uids.take())
         st.sizes.append(st.size_px)
         self._tracks.append(st)
         if self.cfg.confirm_hits <= 1:
