@@ -66,39 +66,42 @@ def window_lut(width_px: int, height_px: int, cell_px: int, radius_cells: int) -
 
 # Slots of the kernel's int64 / float64 state and parameter arrays (one array each instead
 # of 11 arguments: numba's dispatch costs ~50 ns per argument and package).
-I_ORIGIN, I_HORIZON, I_RADIUS, I_WIDTH, I_HEIGHT = range(5)
+I_ORIGIN, I_HORIZON, I_RADIUS, I_WIDTH, I_HEIGHT, I_LAST_T = range(6)
 F_SUM, F_INV_TAU, F_OMEGA, F_GAIN, F_FLOOR, F_STAT_GAIN = range(6)
 
 
 @njit
-def apm_filter(words: np.ndarray, out_words: np.ndarray, keep: np.ndarray,
+def apm_filter(events: np.ndarray, out_events: np.ndarray, keep: np.ndarray,
                cell_map: np.ndarray, stationary: np.ndarray, lut: np.ndarray,
                decay_hi: np.ndarray, decay_lo: np.ndarray, istate: np.ndarray,
                fstate: np.ndarray) -> tuple[int, int]:
     """Raise each event's cell, then keep it if its cell's normalised value exceeds omega.
 
-    ``words``: the events' 16-byte rows as flat int64 (``2n``: ``t``, then ``x | y << 16 |
-    p << 32``, little-endian). ``cell_map`` is C-contiguous and *padded*: ``(rows + 2R, cols +
+    ``events``: C-contiguous ``EVENT_DTYPE`` array, read as its 16-byte rows (flat int64:
+    ``t``, then ``x | y << 16 | p << 32``, little-endian; a view taken here, which costs
+    less than numpy's view per package). ``cell_map`` is C-contiguous and *padded*: ``(rows + 2R, cols +
     2R)`` for R = radius, real cell ``(r, c)`` at ``[r + R, c + R]`` (``stationary`` is the
     unpadded, C-contiguous ``(rows, cols)``). The border stays zero, so the window's box sum
     needs no clamping; the sum ``fstate[F_SUM]`` counts the windowed values of real cells only
     (each event adds its weight times the number of real cells its window covers).
     ``lut``: :func:`window_lut` of the sensor; an event off the sensor raises nothing and is
-    not kept. ``istate`` = ``[origin_us, horizon_us, radius, width, height]`` (the origin is
-    updated), ``fstate`` = ``[sum, 1/tau (1/us), omega, gain_per_cell, floor_count,
+    not kept. ``istate`` = ``[origin_us, horizon_us, radius, width, height, last_t_us]``
+    (the origin and the last event's time are updated), ``fstate`` = ``[sum, 1/tau (1/us), omega, gain_per_cell, floor_count,
     stationary_gain]`` (the sum is updated); :data:`I_ORIGIN` ... name the slots.
 
     Normalised value: ``W / (W + D)``, ``D = max(gain_per_cell * sum(W) + floor_count,
     stationary_gain * stationary[cell])``, with ``W`` the decayed window count of the event's
     cell; the test is done without division as ``W * (1 - omega) > omega * D``. Writes
-    ``keep[i]`` unless ``keep`` is empty; when ``out_words`` is not empty, copies each kept
-    event's row to the next row of ``out_words``, so the wrapper needs no separate
-    compaction pass. Returns ``(kept, off_sensor)``.
+    ``keep[i]`` unless ``keep`` is empty; when ``out_events`` is not empty (C-contiguous,
+    room for every event), copies each kept event's row to its next row, so the wrapper
+    needs no separate compaction pass. Returns ``(kept, off_sensor)``.
 
     Every index is unsigned: numba guards a signed index that could be negative with a
     compare and a select, which on this loop's 14 indexed accesses cost a third of its time.
     """
-    n = words.shape[0] >> 1
+    words = events.view(np.int64)
+    out_words = out_events.view(np.int64)
+    n = events.shape[0]
     flat = cell_map.ravel()  # views: both are contiguous
     sflat = stationary.ravel()
     write_keep = keep.shape[0] > 0
@@ -187,6 +190,8 @@ def apm_filter(words: np.ndarray, out_words: np.ndarray, keep: np.ndarray,
             out_words[o + one] = w1
         n_kept += np.uint64(k)
     istate[I_ORIGIN] = origin
+    if n:
+        istate[I_LAST_T] = words[np.uint64(2 * n - 2)]
     fstate[F_SUM] = total
     return int(n_kept), n_off
 

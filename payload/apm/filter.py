@@ -54,7 +54,7 @@ class ApmFilter:
         self._stationary = np.zeros((rows, cols), dtype=np.float64)
         self._keep = GrowBuffer(np.bool_)
         self._no_keep = np.zeros(0, dtype=np.bool_)
-        self._no_words = np.zeros(0, dtype=np.int64)
+        self._no_events = np.zeros(0, dtype=EVENT_DTYPE)
         self._lut = _kernels.window_lut(sensor.width_px, sensor.height_px, cfg.cell_px,
                                         cfg.window_cells)
         self._inv_tau = 1.0 / cfg.decay_us
@@ -66,13 +66,12 @@ class ApmFilter:
         self._floor_count = cfg.floor_hz_per_px * cfg.decay_us * 1e-6 * side_px * side_px
         # the kernel's state and parameters (slots named by _kernels.I_* / F_*); the scale
         # origin and the map sum are read through one-element views
-        self._istate = np.array([0, self._horizon_us, pad, sensor.width_px, sensor.height_px],
-                                dtype=np.int64)
+        self._istate = np.array([0, self._horizon_us, pad, sensor.width_px, sensor.height_px,
+                                 0], dtype=np.int64)
         self._fstate = np.array([0.0, self._inv_tau, cfg.omega, self._gain_per_cell,
                                  self._floor_count, cfg.stationary_gain], dtype=np.float64)
         self._origin_us = self._istate[_kernels.I_ORIGIN:_kernels.I_ORIGIN + 1]
         self._sum = self._fstate[_kernels.F_SUM:_kernels.F_SUM + 1]
-        self._last_t_us = 0
         self._t_first_us: int | None = None
         self._t_update_us = 0
         self._step_us = 0  # image-sample step at the last sample (the step only grows)
@@ -99,10 +98,10 @@ class ApmFilter:
         if not self.cfg.enabled:
             return np.ones(n, dtype=np.bool_)
         keep = self._keep.take(n)
-        self._run(batch, keep, self._no_words)
+        self._run(batch, keep, self._no_events)
         return keep
 
-    def _run(self, batch: EventBatch, keep: np.ndarray, out_words: np.ndarray
+    def _run(self, batch: EventBatch, keep: np.ndarray, out_events: EventArray
              ) -> tuple[int, int]:
         ev = batch.events
         n_kept = n_off = 0
@@ -123,11 +122,11 @@ class ApmFilter:
                 anchor.gather(self._stationary, self._bar)
             bar = self._bar
         if ev.shape[0]:
-            words = _words(ev)
-            n_kept, n_off = _kernels.apm_filter(words, out_words, keep, self._padded, bar,
+            if not ev.flags.c_contiguous:
+                ev = np.ascontiguousarray(ev)
+            n_kept, n_off = _kernels.apm_filter(ev, out_events, keep, self._padded, bar,
                                                 self._lut, self._decay_hi, self._decay_lo,
                                                 self._istate, self._fstate)
-            self._last_t_us = int(words[-2])
         now_us = batch.t_end_us
         # a cheap test first: no sample can be due before the last sample's step has passed
         if (now_us - self._t_update_us >= self._step_us or self._t_first_us is None
@@ -200,7 +199,7 @@ class ApmFilter:
         else:
             # The kernel copies the kept rows itself (np.compress cost ~4 ns/event).
             kept = np.empty(n_in, dtype=EVENT_DTYPE)
-            n_out, n_off = self._run(batch, self._no_keep, _words(kept))
+            n_out, n_off = self._run(batch, self._no_keep, kept)
             out = batch.with_events(kept[:n_out])
         stats = self.stats
         stats.add(n_in, n_out, time.perf_counter_ns() - t0_ns)
@@ -224,6 +223,11 @@ class ApmFilter:
         gauges["apm_ground_no_pose"] = float(a.no_pose)
         gauges["apm_ground_resizes"] = float(a.resizes)
 
+    @property
+    def _last_t_us(self) -> int:
+        """Time of the last event the map has taken (µs; 0 before any)."""
+        return int(self._istate[_kernels.I_LAST_T])
+
     def _scale(self, now_us: int) -> float:
         return math.exp(-(now_us - int(self._origin_us[0])) * self._inv_tau)
 
@@ -245,10 +249,3 @@ class ApmFilter:
         w = self._window_map() * self._scale(now)
         d = np.maximum(self.expected_count(now), self.cfg.stationary_gain * self._stationary)
         return (w / (w + d)).astype(np.float32)
-
-
-def _words(ev: EventArray) -> np.ndarray:
-    """The events' 16-byte rows as flat int64 (``2n``; a view when contiguous)."""
-    if ev.shape[0] and ev.flags.c_contiguous:
-        return np.frombuffer(ev, np.int64)  # the cheapest view: ~0.2 us, .view() ~0.35
-    return np.ascontiguousarray(ev).view(np.int64)

@@ -34,7 +34,7 @@ def _stream(seed: int, n: int, w: int, h: int, span_us: int, cluster: bool = Fal
 def _apm_state(w, h, radius, tau_us, horizon_us, omega, gain_per_cell, floor_count,
                stat_gain):
     """The kernel's int64 / float64 state arrays, origin and sum at zero."""
-    i = np.zeros(5, np.int64)
+    i = np.zeros(6, np.int64)
     i[[apm_k.I_HORIZON, apm_k.I_RADIUS, apm_k.I_WIDTH, apm_k.I_HEIGHT]] = (horizon_us, radius,
                                                                           w, h)
     f = np.zeros(6)
@@ -64,12 +64,10 @@ def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_g
     m2, o2, s2 = np.zeros((rows, cols)), np.zeros(1, np.int64), np.zeros(1)
     keep = np.zeros(t.size, np.bool_)
     ev = make_events(t, x, y, p)
-    words = ev.view(np.int64)
     out = np.zeros(t.size, dtype=ev.dtype)
     # WHEN both run on it (the kernel also copying the kept events, or only writing the mask)
-    out_words = out.view(np.int64) if compact else np.zeros(0, np.int64)
-    n, n_off = apm_k.apm_filter(words, out_words, keep, padded, stationary, lut, hi, lo,
-                                istate, fstate)
+    n, n_off = apm_k.apm_filter(ev, out if compact else out[:0], keep, padded, stationary, lut,
+                                hi, lo, istate, fstate)
     expected = ref.apm_filter(t, x, y, m2, o2, s2, stationary, *args)
     # THEN they keep the same events and end in the same state
     np.testing.assert_array_equal(keep, expected)
@@ -82,6 +80,7 @@ def test_apm_kernel_matches_reference(seed, cell_px, radius, omega, gain, stat_g
     np.testing.assert_allclose(m1, m2, rtol=1e-12)
     np.testing.assert_allclose(fstate[apm_k.F_SUM], s2[0], rtol=1e-12)
     assert istate[apm_k.I_ORIGIN] == o2[0]
+    assert istate[apm_k.I_LAST_T] == t[-1]
     # the border is never written: it reads as zero in every window
     border = padded.copy()
     border[radius:radius + rows, radius:radius + cols] = 0.0
@@ -99,10 +98,8 @@ def test_apm_kernel_compaction_without_mask_matches_mask():
         istate, fstate = _apm_state(40, 30, 1, 30_000, 480_000, 0.5, 1.5 / 80, 1.7, 2.0)
         keep = np.zeros(t.size if not compact else 0, np.bool_)
         out = np.zeros(t.size, dtype=ev.dtype)
-        n, _ = apm_k.apm_filter(ev.view(np.int64),
-                                out.view(np.int64) if compact else np.zeros(0, np.int64),
-                                keep, np.zeros((10, 12)), np.zeros((8, 10)), lut, hi, lo,
-                                istate, fstate)
+        n, _ = apm_k.apm_filter(ev, out if compact else out[:0], keep, np.zeros((10, 12)),
+                                np.zeros((8, 10)), lut, hi, lo, istate, fstate)
         runs.append((n, keep, out[:n]))
     # THEN the compacted rows are exactly the masked events, every field
     (n0, keep, _), (n1, _, out) = runs
@@ -122,9 +119,9 @@ def test_apm_kernel_skips_events_off_the_sensor():
     keep = np.ones(5, np.bool_)
     # WHEN filtered with a bar of zero (everything on the sensor passes)
     istate, fstate = _apm_state(16, 12, 1, 10_000, 40_000, 0.0, 0.0, 0.0, 0.0)
-    n, n_off = apm_k.apm_filter(make_events(t, x, y, np.ones(5)).view(np.int64),
-                                np.zeros(0, np.int64), keep, padded, np.zeros((3, 4)), lut, hi,
-                                lo, istate, fstate)
+    ev = make_events(t, x, y, np.ones(5))
+    n, n_off = apm_k.apm_filter(ev, ev[:0], keep, padded, np.zeros((3, 4)), lut, hi, lo, istate,
+                                fstate)
     # THEN the four off-sensor events are counted, not kept, and raise nothing
     assert (n, n_off) == (1, 4)
     assert keep.tolist() == [True, False, False, False, False]
