@@ -256,7 +256,7 @@ def test_noise_step_thinning_and_refractory() -> None:
     out = [np.empty(20, np.int64), np.empty(20, np.int16), np.empty(20, np.int16),
            np.empty(20, np.uint8), np.empty(20, np.int32)]
     # last candidate (pixel 40) is a hot-pixel event: never thinned
-    n = K.noise_step(cand_pix, cand_t, cand_p, cand_u, 6, illum, 0.2, 4.0, 1.0,
+    n = K.noise_step(cand_pix, cand_t, cand_p, cand_u, 6, illum, 0.2, 4.0, 4.0, 1.0,
                      math.log(300), last_t, 500, W, *out, 0)
     # night pixels keep everything (rate = rate_night); day pixels keep u*4 < 0.2;
     # pixel 5 at t=1200 is refractory (last 1000), at 3000 it fires.
@@ -265,6 +265,39 @@ def test_noise_step_thinning_and_refractory() -> None:
     assert (out[4][:n] == -1).all()
     assert last_t[5] == 3000
 
+
+
+def test_shot_rate_and_thinning_from_a_lower_candidate_rate() -> None:
+    span = math.log(300)
+    assert K.shot_rate(1.0, 0.2, 4.0, 1.0, span) == pytest.approx(0.2)
+    assert K.shot_rate(1.0 / 300, 0.2, 4.0, 1.0, span) == pytest.approx(4.0)
+    assert K.shot_rate(0.0, 0.2, 4.0, 1.0, span) == pytest.approx(4.0)  # no light: night rate
+    assert K.shot_rate(2.0, 0.2, 4.0, 1.0, span) == pytest.approx(0.2)  # clipped
+    # A day frame draws its candidates at the day rate: each is kept with p = 0.2 / 0.2.
+    n_pix = W * H
+    rng = np.random.default_rng(4)
+    k = 50
+    cand = rng.integers(0, n_pix, k).astype(np.int64)
+    out = [np.empty(k, np.int64), np.empty(k, np.int16), np.empty(k, np.int16),
+           np.empty(k, np.uint8), np.empty(k, np.int32)]
+    n = K.noise_step(cand, np.arange(k, dtype=np.int64) * 1000, np.ones(k, np.uint8),
+                     rng.random(k), k, np.ones(n_pix, np.float32), 0.2, 4.0, 0.2, 1.0, span,
+                     np.full(n_pix, -(10**9), np.int64), 0, W, *out, 0)
+    assert n == k
+    # Half the frame at night level with candidates at the night rate: day pixels keep 5 %.
+    illum = np.ones(n_pix, np.float32)
+    illum[: n_pix // 2] = 1.0 / 300
+    big = 20_000
+    cand = rng.integers(0, n_pix, big).astype(np.int64)
+    out = [np.empty(big, np.int64), np.empty(big, np.int16), np.empty(big, np.int16),
+           np.empty(big, np.uint8), np.empty(big, np.int32)]
+    n = K.noise_step(cand, np.zeros(big, np.int64), np.ones(big, np.uint8), rng.random(big),
+                     big, illum, 0.2, 4.0, 4.0, 1.0, span, np.full(n_pix, -(10**9), np.int64),
+                     -1, W, *out, 0)
+    pix = out[2][:n].astype(int) * W + out[1][:n]
+    day = pix >= n_pix // 2
+    assert np.sum(~day) == np.sum(cand < n_pix // 2)  # night: all kept
+    assert np.sum(day) / np.sum(cand >= n_pix // 2) == pytest.approx(0.05, abs=0.01)
 
 @settings(max_examples=30, deadline=None)
 @given(st.integers(0, 10_000), st.integers(0, 300), st.integers(1, 5000))

@@ -317,21 +317,30 @@ def occluded_fraction(corners: np.ndarray, camera_m: np.ndarray, crowns: np.ndar
     hidden when the ray from it to the camera crosses a crown's ellipse at the crown's
     height, and the crown is above the point.
     """
-    if crowns.shape[0] == 0:
-        return 0.0
-    a, b, d = corners[4], corners[5], corners[7]  # top corner, its neighbours along hb, ha
+    return float(occluded_fractions(corners[None], camera_m, crowns)[0])
+
+
+def occluded_fractions(corners: np.ndarray, camera_m: np.ndarray,
+                       crowns: np.ndarray) -> np.ndarray:
+    """:func:`occluded_fraction` of every box of ``corners`` ``(n, 8, 3)`` at once."""
+    n = corners.shape[0]
+    if crowns.shape[0] == 0 or n == 0:
+        return np.zeros(n)
+    # top corner, its neighbours along hb, ha
+    a, b, d = corners[:, 4, None], corners[:, 5, None], corners[:, 7, None]
     flat = np.array([1.0, 1.0, 0.0])  # the grid spans the top face; heights come from _OCC_Z
-    grid = a + _OCC_UV[:, :1] * ((d - a) * flat) + _OCC_UV[:, 1:] * ((b - a) * flat)  # (9, 3)
-    p = np.concatenate([grid * np.array([1.0, 1.0, zf]) for zf in _OCC_Z])  # (18, 3)
+    grid = a + _OCC_UV[:, :1] * ((d - a) * flat) + _OCC_UV[:, 1:] * ((b - a) * flat)  # (n, 9, 3)
+    p = np.concatenate([grid * np.array([1.0, 1.0, zf]) for zf in _OCC_Z], axis=1)  # (n, 18, 3)
     cz = float(camera_m[2])
-    hidden = np.zeros(len(p), bool)
+    hidden = np.zeros(p.shape[:2], bool)
+    px, py, pz = p[..., 0], p[..., 1], p[..., 2]
     for cx, cy, z, ra, rb in crowns:
-        above = (p[:, 2] < z) & (z < cz)
-        s = (z - p[:, 2]) / np.maximum(cz - p[:, 2], 1e-9)  # ray parameter at the crown plane
-        qx = p[:, 0] + s * (camera_m[0] - p[:, 0])
-        qy = p[:, 1] + s * (camera_m[1] - p[:, 1])
+        above = (pz < z) & (z < cz)
+        s = (z - pz) / np.maximum(cz - pz, 1e-9)  # ray parameter at the crown plane
+        qx = px + s * (camera_m[0] - px)
+        qy = py + s * (camera_m[1] - py)
         hidden |= above & (((qx - cx) / ra) ** 2 + ((qy - cy) / rb) ** 2 <= 1.0)
-    return float(hidden.mean())
+    return hidden.mean(axis=1)
 
 
 def truth_boxes(items: list, project: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
@@ -340,25 +349,32 @@ def truth_boxes(items: list, project: Callable[[np.ndarray], tuple[np.ndarray, n
                 crowns: np.ndarray | None = None,
                 occluded_max: float = 1.0) -> tuple[TargetTruth, ...]:
     """Project 3D boxes to clipped image boxes; visible if enough of the box is inside and,
-    for intruders with ``crowns`` given, at most ``occluded_max`` of it is under a crown."""
+    for intruders with ``crowns`` given, at most ``occluded_max`` of it is under a crown.
+
+    All boxes in one projection and one occlusion test (per box, numpy's call overhead
+    made this ~0.5 ms per truth sample); the same arithmetic element by element."""
+    if not items:
+        return ()
+    uv, z = project(np.stack([it[2] for it in items]))  # (n, 8, 2), (n, 8)
+    lo = uv.min(axis=1)
+    hi = uv.max(axis=1)
+    ahead = np.all(z > 1e-3, axis=1)
+    x0, y0, x1, y1 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
+    area = np.maximum(x1 - x0, 1e-6) * np.maximum(y1 - y0, 1e-6)
+    cx0, cy0 = np.minimum(np.maximum(x0, 0.0), width), np.minimum(np.maximum(y0, 0.0), height)
+    cx1, cy1 = np.minimum(np.maximum(x1, 0.0), width), np.minimum(np.maximum(y1, 0.0), height)
+    inside = np.maximum(cx1 - cx0, 0.0) * np.maximum(cy1 - cy0, 0.0)
+    vis = ahead & (inside >= visible_fraction * area)
+    if crowns is not None and camera_m is not None:
+        test = vis & np.array([it[1] is not TargetKind.DISTRACTOR for it in items])
+        if test.any():
+            idx = np.flatnonzero(test)
+            occ = occluded_fractions(np.stack([items[k][2] for k in idx]), camera_m, crowns)
+            vis[idx] = occ <= occluded_max
     out = []
-    for tid, kind, corners, pos, vel in items:
-        uv, z = project(corners)
-        if np.any(z <= 1e-3):
-            box = (0.0, 0.0, 0.0, 0.0)
-            vis = False
-        else:
-            x0, y0 = uv.min(axis=0)
-            x1, y1 = uv.max(axis=0)
-            area = max(x1 - x0, 1e-6) * max(y1 - y0, 1e-6)
-            cx0, cy0 = min(max(x0, 0.0), width), min(max(y0, 0.0), height)
-            cx1, cy1 = min(max(x1, 0.0), width), min(max(y1, 0.0), height)
-            inside = max(cx1 - cx0, 0.0) * max(cy1 - cy0, 0.0)
-            box = (float(cx0), float(cy0), float(cx1), float(cy1))
-            vis = inside >= visible_fraction * area
-            if (vis and crowns is not None and camera_m is not None
-                    and kind is not TargetKind.DISTRACTOR):
-                vis = occluded_fraction(corners, camera_m, crowns) <= occluded_max
+    for k, (tid, kind, _, pos, vel) in enumerate(items):
+        box = ((float(cx0[k]), float(cy0[k]), float(cx1[k]), float(cy1[k])) if ahead[k]
+               else (0.0, 0.0, 0.0, 0.0))
         out.append(TargetTruth(int(tid), kind, box, (float(pos[0]), float(pos[1]), 0.0),
-                               (float(vel[0]), float(vel[1])), bool(vis)))
+                               (float(vel[0]), float(vel[1])), bool(vis[k])))
     return tuple(out)

@@ -39,6 +39,8 @@ LABEL_NOISE = -1
 LABEL_BACKGROUND = 0
 _ILLUM_REF = 0.3  # mid-grey ground in daylight: the reference of cutoff_day_hz
 _PREROLL_US = 40_000  # simulated before t = 0 and discarded
+_SA = np.array([1.0, 1.0, -1.0, -1.0])  # part corner signs along a, b
+_SB = np.array([1.0, -1.0, -1.0, 1.0])
 
 
 class SimSource(SourceBase):
@@ -116,20 +118,22 @@ class SimSource(SourceBase):
         cx, cy = tab[:, K.P_CX], tab[:, K.P_CY]
         co, si = tab[:, K.P_COS], tab[:, K.P_SIN]
         ha, hb = tab[:, K.P_HA], tab[:, K.P_HB]
+        # Corners (1, 1), (1, -1), (-1, -1), (-1, 1) of (a, b), broadcast (the same
+        # arithmetic as one corner at a time, in a quarter of the numpy calls).
+        ha_, hb_ = _SA * ha[:, None], _SB * hb[:, None]
+        co_, si_ = co[:, None], si[:, None]
         corners = np.empty((n, 4, 3))
-        for k, (sa, sb) in enumerate(((1, 1), (1, -1), (-1, -1), (-1, 1))):
-            corners[:, k, 0] = cx + sa * ha * co - sb * hb * si
-            corners[:, k, 1] = cy + sa * ha * si + sb * hb * co
-            corners[:, k, 2] = z
+        corners[:, :, 0] = cx[:, None] + ha_ * co_ - hb_ * si_
+        corners[:, :, 1] = cy[:, None] + ha_ * si_ + hb_ * co_
+        corners[:, :, 2] = z[:, None]
         uv, depth = self.camera.project(R_wc, C, corners)
         centre_depth = depth.mean(axis=1)
         tab[:, K.P_PX_PER_M] = self.cfg.focal_px / np.maximum(centre_depth, 1e-3)
         ok = np.all(depth > 1e-3, axis=1)
         w, h = self.cfg.width_px, self.cfg.height_px
-        tab[:, K.P_X0] = np.clip(np.floor(uv[..., 0].min(axis=1)) - 1, 0, w)
-        tab[:, K.P_Y0] = np.clip(np.floor(uv[..., 1].min(axis=1)) - 1, 0, h)
-        tab[:, K.P_X1] = np.clip(np.ceil(uv[..., 0].max(axis=1)) + 2, 0, w)
-        tab[:, K.P_Y1] = np.clip(np.ceil(uv[..., 1].max(axis=1)) + 2, 0, h)
+        lim = np.array([w, h])
+        tab[:, K.P_X0:K.P_Y0 + 1] = np.minimum(np.maximum(np.floor(uv.min(axis=1)) - 1, 0), lim)
+        tab[:, K.P_X1:K.P_Y1 + 1] = np.minimum(np.maximum(np.ceil(uv.max(axis=1)) + 2, 0), lim)
         tab[~ok, K.P_X1] = tab[~ok, K.P_X0]  # behind the camera: nothing to scan
         return np.ascontiguousarray(tab)
 
@@ -208,6 +212,8 @@ class SimSource(SourceBase):
         hot_pix = rng_pix.choice(n_pix, n_hot, replace=False).astype(np.int64)
         hot_rate = cfg.hot_pixel_rate_hz * rng_pix.uniform(0.5, 1.5, n_hot)
         phase = rng_pix.random(n_pix)
+        hot_cum = np.cumsum(hot_rate)
+        hot_total_hz = float(hot_cum[-1]) if n_hot else 0.0
 
         inten = np.empty(n_pix, f32)
         illum = np.empty(n_pix, f32)
@@ -300,23 +306,31 @@ class SimSource(SourceBase):
                 n = dvs(rest, n_rest, t_us, dt, n)
             alb0, alb1 = alb1, alb0
             self.frames += 1
-            # Noise: shot candidates at the night rate (thinned per pixel), hot pixels.
-            n_shot = int(rng.poisson(rate_max * n_pix * dt * 1e-6))
-            hot_n = rng.poisson(hot_rate * dt * 1e-6) if n_hot else np.zeros(0, np.int64)
-            n_hot_ev = int(hot_n.sum())
+            # Noise: shot candidates at the step's highest pixel rate (thinned per pixel to
+            # its own), hot pixels (one Poisson count for all, split by rate: the same law
+            # as one count each). Pixel, time and polarity of a candidate come from one
+            # uniform integer (three draws cost ~3x one).
+            rate_cand = K.shot_rate(float(illum.min()), cfg.shot_noise_hz, rate_max, 1.0,
+                                    log_span)
+            n_shot = int(rng.poisson(rate_cand * n_pix * dt * 1e-6))
+            n_hot_ev = int(rng.poisson(hot_total_hz * dt * 1e-6)) if n_hot else 0
             n_c = n_shot + n_hot_ev
             if n + n_c > bufs.cap:
                 bufs.grow(2 * (n + n_c))
             if n_c:
-                c_pix = np.empty(n_c, np.int64)
-                c_pix[:n_shot] = rng.integers(0, n_pix, n_shot)
-                c_pix[n_shot:] = np.repeat(hot_pix, hot_n)
-                c_t = t_us + rng.integers(0, dt, n_c)
-                c_p = rng.integers(0, 2, n_c).astype(np.uint8)
-                c_u = rng.random(n_c)
+                code = rng.integers(0, n_pix * dt * 2, n_c)
+                c_pix = code % n_pix
+                code //= n_pix
+                c_t = t_us + code % dt
+                c_p = (code // dt).astype(np.uint8)
+                if n_hot_ev:
+                    pick = np.searchsorted(hot_cum, rng.random(n_hot_ev) * hot_total_hz,
+                                           side="right")
+                    c_pix[n_shot:] = hot_pix[np.minimum(pick, n_hot - 1)]
+                c_u = rng.random(n_shot)
                 n = K.noise_step(c_pix, c_t, c_p, c_u, n_shot, illum, cfg.shot_noise_hz,
-                                 rate_max, 1.0, log_span, last_t, cfg.refractory_us, w,
-                                 bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
+                                 rate_max, rate_cand, 1.0, log_span, last_t, cfg.refractory_us,
+                                 w, bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
             ev = np.empty(n, EVENT_DTYPE)
             labels = np.empty(n, np.int32)
             if n:

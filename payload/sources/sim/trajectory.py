@@ -63,6 +63,13 @@ class Trajectory:
             self.surge_m, self.surge_hz = 0.0, 0.0
             self.alt_swing_m = 0.0
         self.loop_m = 2 * self.leg_m + 2 * math.pi * self.turn_r_m
+        # Per k: (amplitude, angular frequency, phase) of x, y, z as plain floats (numpy
+        # scalars cost ~10x a float per operation); 2 pi f is the same double as before.
+        self._drift_terms = tuple(
+            tuple((float(self.drift_a[i, k]), 2 * math.pi * float(self.drift_f[i, k]),
+                   float(self.drift_ph[i, k])) for i in range(3))
+            for k in range(3))
+        self._vib_ph = tuple(float(p) for p in self.vib_phase)
         self.s0 = float(rng.uniform(0, self.loop_m)) if self.speed > 0 else 0.0
 
     def _loop_point(self, s: float) -> tuple[float, float, float, float]:
@@ -89,49 +96,50 @@ class Trajectory:
         """ENU metres; altitude is above the ground plane."""
         x = y = 0.0
         z = self.altitude_m
-        for k in range(3):
-            x += self.drift_a[0, k] * math.sin(2 * math.pi * self.drift_f[0, k] * t_s
-                                               + self.drift_ph[0, k])
-            y += self.drift_a[1, k] * math.sin(2 * math.pi * self.drift_f[1, k] * t_s
-                                               + self.drift_ph[1, k])
-            z += self.drift_a[2, k] * math.sin(2 * math.pi * self.drift_f[2, k] * t_s
-                                               + self.drift_ph[2, k])
+        for (ax, wx, px), (ay, wy, py), (az, wz, pz) in self._drift_terms:
+            x += ax * math.sin(wx * t_s + px)
+            y += ay * math.sin(wy * t_s + py)
+            z += az * math.sin(wz * t_s + pz)
         if self.speed > 0:
             # Aggressive flight surges: arc length gets a sinusoidal term (speed +- surge).
             s = (self.s0 + self.speed * t_s
                  + self.surge_m * math.sin(2 * math.pi * self.surge_hz * t_s))
-            px, py, _, _ = self._loop_point(s)
-            x += px
-            y += py
+            px_, py_, _, _ = self._loop_point(s)
+            x += px_
+            y += py_
             z += self.alt_swing_m * math.sin(2 * math.pi * 0.1 * t_s)
         return x, y, z
 
-    def _yaw(self, t_s: float, vel: np.ndarray) -> float:
+    def _yaw(self, t_s: float, vel: tuple[float, float, float]) -> float:
         """NED yaw: along the ground track when moving, a slow wander in hover."""
         if self.speed > 0:
             return math.atan2(vel[0], vel[1])  # east, north -> heading from North
-        return self.yaw0 + 0.03 * math.sin(2 * math.pi * 0.02 * t_s + self.vib_phase[4])
+        return self.yaw0 + 0.03 * math.sin(2 * math.pi * 0.02 * t_s + self._vib_ph[4])
 
     def pose(self, t_s: float) -> Pose:
+        # Plain floats, not 3-vectors: numpy's per-call overhead made this ~20 us a pose,
+        # and the step loop takes ~6 poses per coarse step.
         h = _FD_STEP_S
-        p0 = np.array(self.position(t_s - h))
-        p1 = np.array(self.position(t_s))
-        p2 = np.array(self.position(t_s + h))
-        vel = (p2 - p0) / (2 * h)
-        acc = (p2 - 2 * p1 + p0) / (h * h)
+        x0, y0, z0 = self.position(t_s - h)
+        x1, y1, z1 = self.position(t_s)
+        x2, y2, z2 = self.position(t_s + h)
+        vel = ((x2 - x0) / (2 * h), (y2 - y0) / (2 * h), (z2 - z0) / (2 * h))
+        hh = h * h
+        acc = ((x2 - 2 * x1 + x0) / hh, (y2 - 2 * y1 + y0) / hh, (z2 - 2 * z1 + z0) / hh)
         yaw = self._yaw(t_s, vel)
         # Specific force in ENU; body up must point along it.
-        f = acc + DRAG_PER_S * vel + np.array([0.0, 0.0, G_MPS2])
-        fwd = np.array([math.sin(yaw), math.cos(yaw), 0.0])
-        right = np.array([math.cos(yaw), -math.sin(yaw), 0.0])
-        a_f = float(f @ fwd)
-        a_r = float(f @ right)
-        pitch = -math.atan2(a_f, f[2])
-        roll = math.atan2(a_r, math.hypot(a_f, f[2]))
+        fx = acc[0] + DRAG_PER_S * vel[0]
+        fy = acc[1] + DRAG_PER_S * vel[1]
+        fz = acc[2] + DRAG_PER_S * vel[2] + G_MPS2
+        # The projections on forward / right stay numpy dot products: the same rounding as
+        # before, so the same seed renders the same stream bit for bit.
+        f = np.array((fx, fy, fz))
+        a_f = float(f @ np.array((math.sin(yaw), math.cos(yaw), 0.0)))
+        a_r = float(f @ np.array((math.cos(yaw), -math.sin(yaw), 0.0)))
+        pitch = -math.atan2(a_f, fz)
+        roll = math.atan2(a_r, math.hypot(a_f, fz))
         roll_v, pitch_v, yaw_v = self.vibration(t_s)
-        return Pose(t_s, (float(p1[0]), float(p1[1]), float(p1[2])),
-                    (float(vel[0]), float(vel[1]), float(vel[2])),
-                    roll + roll_v, pitch + pitch_v, yaw + yaw_v)
+        return Pose(t_s, (x1, y1, z1), vel, roll + roll_v, pitch + pitch_v, yaw + yaw_v)
 
     def vibration(self, t_s: float) -> tuple[float, float, float]:
         """Attitude vibration (rad): fundamental on roll/pitch, harmonic, weak on yaw."""
@@ -139,7 +147,7 @@ class Trajectory:
             return 0.0, 0.0, 0.0
         w = 2 * math.pi * self.vib_hz * t_s
         a = self.vib_amp_rad
-        ph = self.vib_phase
+        ph = self._vib_ph
         roll = a * math.sin(w + ph[0]) + 0.3 * a * math.sin(2 * w + ph[2])
         pitch = 0.8 * a * math.sin(w + ph[1]) + 0.3 * a * math.sin(2 * w + ph[3])
         yaw = 0.2 * a * math.sin(w + ph[3])
