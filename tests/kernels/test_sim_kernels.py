@@ -395,3 +395,46 @@ def test_ground_window_copies_with_wrap() -> None:
     win = np.empty((3, 4), np.float32)
     K.ground_window(tex, 6, 5, win)
     np.testing.assert_array_equal(win, tex[np.ix_([6, 7, 0], [5, 6, 7, 0])])
+
+
+def ref_part_boxes(tab: np.ndarray, cam, R: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Scale and scan box of each part row, corner by corner through ``cam.project``."""
+    out = tab.copy()
+    for row in out:
+        pts = []
+        for sa, sb in ((1, 1), (1, -1), (-1, -1), (-1, 1)):
+            a, b = sa * row[K.P_HA], sb * row[K.P_HB]
+            pts.append((row[K.P_CX] + a * row[K.P_COS] - b * row[K.P_SIN],
+                        row[K.P_CY] + a * row[K.P_SIN] + b * row[K.P_COS], row[K.P_Z]))
+        uv, depth = cam.project(R, C, np.array(pts))
+        row[K.P_PX_PER_M] = cam.focal_px / max(depth.mean(), 1e-3)
+        row[K.P_X0] = min(max(math.floor(uv[:, 0].min()) - 1, 0), cam.width_px)
+        row[K.P_Y0] = min(max(math.floor(uv[:, 1].min()) - 1, 0), cam.height_px)
+        row[K.P_X1] = min(max(math.ceil(uv[:, 0].max()) + 2, 0), cam.width_px)
+        row[K.P_Y1] = min(max(math.ceil(uv[:, 1].max()) + 2, 0), cam.height_px)
+        if not np.all(depth > 1e-3):
+            row[K.P_X1] = row[K.P_X0]
+    return out
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000))
+def test_part_boxes_match_reference(seed: int) -> None:
+    from payload.sources.sim.camera import PinholeCamera
+    rng = np.random.default_rng(seed)
+    cam = PinholeCamera(64, 48, 50.0, float(rng.uniform(0, 60)))
+    R = cam.rot_world_cam(*rng.uniform(-0.5, 0.5, 2), float(rng.uniform(-3, 3)))
+    C = np.array([*rng.uniform(-3, 3, 2), rng.uniform(2, 10)])
+    n = 12
+    tab = np.zeros((n, K.N_PART_COLS))
+    tab[:, K.P_Z] = rng.uniform(0, 1.5, n)
+    tab[:, K.P_CX:K.P_CY + 1] = rng.uniform(-15, 15, (n, 2))  # some off-view, some behind
+    ang = rng.uniform(-math.pi, math.pi, n)
+    tab[:, K.P_COS], tab[:, K.P_SIN] = np.cos(ang), np.sin(ang)
+    tab[:, K.P_HA:K.P_HB + 1] = rng.uniform(0.05, 3, (n, 2))
+    expect = ref_part_boxes(tab, cam, R, C)
+    K.part_boxes(tab, n, R, C, cam.focal_px, cam.cx_px, cam.cy_px, cam.width_px,
+                 cam.height_px)
+    np.testing.assert_allclose(tab[:, K.P_PX_PER_M], expect[:, K.P_PX_PER_M], rtol=1e-12)
+    np.testing.assert_array_equal(tab[:, K.P_X0:], expect[:, K.P_X0:])
+    assert (tab[:, K.P_X1] > tab[:, K.P_X0]).any()  # some parts are in view

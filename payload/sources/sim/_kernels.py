@@ -31,8 +31,9 @@ from payload.sources.sim._dvs_kernels import (
 )
 from payload.sources.sim._ground_kernels import rect_spans, render_albedo_spans, shade_spans
 
-__all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_step", "rect_spans",
-           "render_albedo_spans", "render_parts", "sample_texture", "shade_spans", "shot_rate"]
+__all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_step", "part_boxes",
+           "rect_spans", "render_albedo_spans", "render_parts", "sample_texture", "shade_spans",
+           "shot_rate"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle
@@ -186,3 +187,56 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
                     cov = covs[u]
                     inten[i] = inten[i] * (1.0 - cov) + alb * illum[i] * cov
                     label[i] = lab if cov >= 0.5 else label[i]
+
+
+@njit
+def part_boxes(tab: np.ndarray, n: int, R_wc: np.ndarray, C: np.ndarray, focal_px: float,
+               cx_px: float, cy_px: float, width: int, height: int) -> None:
+    """Fill ``P_PX_PER_M`` and the scan box ``P_X0 .. P_Y1`` of part rows ``tab[:n]``.
+
+    The part's rectangle (``P_HA`` x ``P_HB`` about its centre, turned by ``P_COS`` /
+    ``P_SIN``, at height ``P_Z``) is projected through the pinhole (camera-to-world
+    ``R_wc``, centre ``C``): scale = focal / mean corner depth; box = the corners' pixel
+    bounds grown by 1 px before and 2 after (antialiasing, exclusive end), clipped to the
+    image; a part with a corner behind the camera gets an empty box. ``PinholeCamera.project``
+    per corner, in one call (numpy's per-call overhead was ~0.1 ms per part table).
+    """
+    for k in range(n):
+        z = tab[k, P_Z]
+        cx = tab[k, P_CX]
+        cy = tab[k, P_CY]
+        co = tab[k, P_COS]
+        si = tab[k, P_SIN]
+        ha = tab[k, P_HA]
+        hb = tab[k, P_HB]
+        u_lo = math.inf
+        u_hi = -math.inf
+        v_lo = math.inf
+        v_hi = -math.inf
+        depth_sum = 0.0
+        ok = True
+        for c in range(4):
+            sa = 1.0 if c < 2 else -1.0
+            sb = 1.0 if (c == 0 or c == 3) else -1.0
+            d0 = cx + sa * ha * co - sb * hb * si - C[0]
+            d1 = cy + sa * ha * si + sb * hb * co - C[1]
+            d2 = z - C[2]
+            p0 = d0 * R_wc[0, 0] + d1 * R_wc[1, 0] + d2 * R_wc[2, 0]
+            p1 = d0 * R_wc[0, 1] + d1 * R_wc[1, 1] + d2 * R_wc[2, 1]
+            depth = d0 * R_wc[0, 2] + d1 * R_wc[1, 2] + d2 * R_wc[2, 2]
+            zs = depth if depth > 1e-6 else 1e-6
+            u = focal_px * p0 / zs + cx_px
+            v = focal_px * p1 / zs + cy_px
+            u_lo = min(u_lo, u)
+            u_hi = max(u_hi, u)
+            v_lo = min(v_lo, v)
+            v_hi = max(v_hi, v)
+            depth_sum += depth
+            ok = ok and depth > 1e-3
+        tab[k, P_PX_PER_M] = focal_px / max(depth_sum / 4.0, 1e-3)
+        tab[k, P_X0] = min(max(math.floor(u_lo) - 1.0, 0.0), width)
+        tab[k, P_Y0] = min(max(math.floor(v_lo) - 1.0, 0.0), height)
+        tab[k, P_X1] = min(max(math.ceil(u_hi) + 2.0, 0.0), width)
+        tab[k, P_Y1] = min(max(math.ceil(v_hi) + 2.0, 0.0), height)
+        if not ok:
+            tab[k, P_X1] = tab[k, P_X0]  # behind the camera: nothing to scan

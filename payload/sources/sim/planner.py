@@ -25,6 +25,8 @@ _FLICKER_SAMPLES = 8  # render steps per flicker (and vibration) period
 class _Poses(Protocol):
     def _pose(self, t_us: int) -> Pose: ...
 
+    def _camera_t(self, t_us: int) -> tuple[np.ndarray, np.ndarray]: ...
+
 
 class StepPlanner:
     """Chooses ``(coarse_us, n_sub)`` from ``t_us``; deterministic (a function of time)."""
@@ -39,8 +41,7 @@ class StepPlanner:
                                    [w / 2, h / 2, 1.0]])
 
     def _camera_at(self, t_us: int) -> tuple[np.ndarray, np.ndarray]:
-        p = self.poses._pose(t_us)
-        return self.camera.rot_world_cam(p.roll_rad, p.pitch_rad, p.yaw_rad), np.array(p.pos_m)
+        return self.poses._camera_t(t_us)
 
     def plan(self, t_us: int, guess_us: int) -> tuple[int, int]:
         """Coarse step (ego-motion incl. vibration <= ``max_step_px``, vibration waveform

@@ -39,8 +39,6 @@ LABEL_NOISE = -1
 LABEL_BACKGROUND = 0
 _ILLUM_REF = 0.3  # mid-grey ground in daylight: the reference of cutoff_day_hz
 _PREROLL_US = 40_000  # simulated before t = 0 and discarded
-_SA = np.array([1.0, 1.0, -1.0, -1.0])  # part corner signs along a, b
-_SB = np.array([1.0, -1.0, -1.0, 1.0])
 
 
 class SimSource(SourceBase):
@@ -74,6 +72,7 @@ class SimSource(SourceBase):
         self.steps = 0  # batches (sub-steps) of the last run
         self.frames = 0  # coarse steps (whole-frame renders) of the last run
         self._poses: dict[int, Pose] = {}
+        self._cams: dict[int, tuple[np.ndarray, np.ndarray]] = {}
         self.planner = StepPlanner(cfg, self.camera, self.scene, self)
         self._ground_window = GroundWindow(cfg.width_px, cfg.height_px)
 
@@ -103,6 +102,16 @@ class SimSource(SourceBase):
         R_wc = self.camera.rot_world_cam(pose.roll_rad, pose.pitch_rad, pose.yaw_rad)
         return R_wc, np.array(pose.pos_m)
 
+    def _camera_t(self, t_us: int) -> tuple[np.ndarray, np.ndarray]:
+        """``(R_wc, C)`` at ``t_us``, memoised like :meth:`_pose` (the planner, the render
+        and the truth ask for the same instants); callers must not modify them."""
+        cam = self._cams.get(t_us)
+        if cam is None:
+            if len(self._cams) > 8:
+                self._cams.clear()
+            cam = self._cams[t_us] = self._camera_at(self._pose(t_us))
+        return cam
+
     def _part_table(self, t_s: float, R_wc: np.ndarray, C: np.ndarray) -> np.ndarray:
         rows = self.scene.parts(t_s)
         n = len(rows)
@@ -114,34 +123,16 @@ class SimSource(SourceBase):
         # albedo, label, tex_dx, tex_dy); PX_PER_M sits between label and tex offsets.
         tab[:, K.P_TEX_DY] = tab[:, 12]
         tab[:, K.P_TEX_DX] = tab[:, 11]
-        z = tab[:, K.P_Z]
-        cx, cy = tab[:, K.P_CX], tab[:, K.P_CY]
-        co, si = tab[:, K.P_COS], tab[:, K.P_SIN]
-        ha, hb = tab[:, K.P_HA], tab[:, K.P_HB]
-        # Corners (1, 1), (1, -1), (-1, -1), (-1, 1) of (a, b), broadcast (the same
-        # arithmetic as one corner at a time, in a quarter of the numpy calls).
-        ha_, hb_ = _SA * ha[:, None], _SB * hb[:, None]
-        co_, si_ = co[:, None], si[:, None]
-        corners = np.empty((n, 4, 3))
-        corners[:, :, 0] = cx[:, None] + ha_ * co_ - hb_ * si_
-        corners[:, :, 1] = cy[:, None] + ha_ * si_ + hb_ * co_
-        corners[:, :, 2] = z[:, None]
-        uv, depth = self.camera.project(R_wc, C, corners)
-        centre_depth = depth.mean(axis=1)
-        tab[:, K.P_PX_PER_M] = self.cfg.focal_px / np.maximum(centre_depth, 1e-3)
-        ok = np.all(depth > 1e-3, axis=1)
-        w, h = self.cfg.width_px, self.cfg.height_px
-        lim = np.array([w, h])
-        tab[:, K.P_X0:K.P_Y0 + 1] = np.minimum(np.maximum(np.floor(uv.min(axis=1)) - 1, 0), lim)
-        tab[:, K.P_X1:K.P_Y1 + 1] = np.minimum(np.maximum(np.ceil(uv.max(axis=1)) + 2, 0), lim)
-        tab[~ok, K.P_X1] = tab[~ok, K.P_X0]  # behind the camera: nothing to scan
-        return np.ascontiguousarray(tab)
+        cam = self.camera
+        K.part_boxes(tab, n, R_wc, C, cam.focal_px, cam.cx_px, cam.cy_px, cam.width_px,
+                     cam.height_px)
+        return tab
 
     def _frame(self, t_us: int, levels: list) -> _Frame:
         """Everything a render at ``t_us`` needs (pose, maps, lights, parts, their boxes)."""
         cfg = self.cfg
         t_s = t_us * 1e-6
-        R_wc, C = self._camera_at(self._pose(t_us))
+        R_wc, C = self._camera_t(t_us)
         tex, texel = mip_level(levels, cfg.ground_texel_m, C[2] / cfg.focal_px)
         lights = np.ascontiguousarray(self.scene.lights(t_s))
         parts = self._part_table(t_s, R_wc, C)
@@ -174,7 +165,7 @@ class SimSource(SourceBase):
     def truth_at(self, t_us: int) -> TruthSample:
         """Ground truth at any stream time (the stream carries it every truth period)."""
         t_s = t_us * 1e-6
-        R_wc, C = self._camera_at(self._pose(t_us))
+        R_wc, C = self._camera_t(t_us)
         items = self.scene.boxes_3d(t_s)
         targets = truth_boxes(items, lambda p: self.camera.project(R_wc, C, p),
                               self.cfg.width_px, self.cfg.height_px, self.cfg.visible_fraction,
@@ -256,6 +247,11 @@ class SimSource(SourceBase):
         log_span = math.log(1.0 / night_ratio)
         rate_max = max(cfg.night_shot_noise_hz, cfg.shot_noise_hz)
         t_end_us = round(cfg.duration_s * 1e6)
+        sc = self.scene
+        rate_ground, rate_sky = (K.shot_rate(float(f32(e)), cfg.shot_noise_hz, rate_max, 1.0,
+                                             log_span)
+                                 for e in (sc.base_illum + sc.sun_level, sc.base_illum))
+        corner_px = np.array([[0.0, 0.0, 1.0], [w, 0.0, 1.0], [0.0, h, 1.0], [w, h, 1.0]])
         counts = np.empty(cfg.max_step_us + 2, np.int64)
         cover = np.zeros(n_pix + 1, np.int32)
         roi = np.empty((n_pix // 2 + 1, 2), np.int64)
@@ -310,8 +306,10 @@ class SimSource(SourceBase):
             # its own), hot pixels (one Poisson count for all, split by rate: the same law
             # as one count each). Pixel, time and polarity of a candidate come from one
             # uniform integer (three draws cost ~3x one).
-            rate_cand = K.shot_rate(float(illum.min()), cfg.shot_noise_hz, rate_max, 1.0,
-                                    log_span)
+            # The lowest light of the frame: the sky level if a corner ray (so possibly a
+            # pixel) misses the ground, else the ground's (light pools only add to it).
+            sky = bool((corner_px @ fr.M.T)[:, 2].max() >= -1e-9)
+            rate_cand = rate_sky if sky else rate_ground
             n_shot = int(rng.poisson(rate_cand * n_pix * dt * 1e-6))
             n_hot_ev = int(rng.poisson(hot_total_hz * dt * 1e-6)) if n_hot else 0
             n_c = n_shot + n_hot_ev
@@ -331,17 +329,14 @@ class SimSource(SourceBase):
                 n = K.noise_step(c_pix, c_t, c_p, c_u, n_shot, illum, cfg.shot_noise_hz,
                                  rate_max, rate_cand, 1.0, log_span, last_t, cfg.refractory_us,
                                  w, bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
-            ev = np.empty(n, EVENT_DTYPE)
+            # Sorted straight into the batch's fields (strided views: no copies); zeros, so
+            # the dtype's padding bytes are the same on every run.
+            ev = np.zeros(n, EVENT_DTYPE)
             labels = np.empty(n, np.int32)
             if n:
                 K.counting_sort(bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n, t_us, dt, counts,
-                                bufs.st, bufs.sx, bufs.sy, bufs.sp, bufs.slab)
-                ev["t"] = bufs.st[:n]
-                ev["x"] = bufs.sx[:n]
-                ev["y"] = bufs.sy[:n]
-                ev["p"] = bufs.sp[:n]
-                labels[:] = bufs.slab[:n]
-            cuts = np.searchsorted(bufs.st[:n], bounds) if n_sub > 1 else [0, n]
+                                ev["t"], ev["x"], ev["y"], ev["p"], labels)
+            cuts = np.searchsorted(ev["t"], bounds) if n_sub > 1 else [0, n]
             for j in range(n_sub):
                 t0, t1 = bounds[j], bounds[j + 1]
                 truth = []
@@ -403,9 +398,4 @@ class _Buffers:
             k = self.cap
             for dst, src in zip((self.t, self.x, self.y, self.p, self.lab), old, strict=True):
                 dst[:k] = src[:k]
-        self.st = np.empty(cap, np.int64)
-        self.sx = np.empty(cap, np.int16)
-        self.sy = np.empty(cap, np.int16)
-        self.sp = np.empty(cap, np.uint8)
-        self.slab = np.empty(cap, np.int32)
         self.cap = cap
