@@ -2,6 +2,8 @@
 same stream, plus the corner and corner-track stages that run after it.
 
 ``python -m payload.apm.bench`` prints a table for 346x260 and 1280x720;
+``python -m payload.apm.bench --spans 0,500,2000,10000`` prints the APM alone and dv's filter
+on the sparse 346x260 streams re-packaged at fixed spans (per-package cost against span);
 ``python -m payload.apm.bench --cpu`` prints, per simulated bench stream of ``payload bench``,
 each pipeline stage's *CPU* ns per event (``time.thread_time_ns`` around its ``process``, so a
 neighbour's load on the shared cores does not count) and the whole pipeline's CPU Mev/s, with
@@ -23,7 +25,7 @@ from payload.apm.filter import ApmFilter
 from payload.config.schema import ApmConfig, CornerConfig, CornerMethod, CornerTrackConfig
 from payload.corners import make_detector
 from payload.cornertracks import CornerTracker
-from payload.events import EventArray, EventBatch, Sensor, make_events
+from payload.events import EventArray, EventBatch, Sensor, concat_events, make_events
 
 
 def synthetic_stream(width: int, height: int, rate_mev_s: float = 12.0, duration_s: float = 0.5,
@@ -190,6 +192,42 @@ def _dv_cpu_ns(batches: list[EventBatch], sensor: Sensor) -> float | None:
     return (time.thread_time_ns() - t0) / max(n, 1)
 
 
+def _rebatch(batches: list[EventBatch], span_us: int) -> list[EventBatch]:
+    """The batches' events cut into fixed ``span_us`` packages (same events, same order)."""
+    ev = concat_events([b.events for b in batches])
+    edges = np.arange(batches[0].t_begin_us, batches[-1].t_end_us + span_us, span_us)
+    idx = np.searchsorted(ev["t"], edges)
+    sensor = batches[0].sensor
+    return [EventBatch(ev[idx[i]:idx[i + 1]], sensor, int(edges[i]), int(edges[i + 1]))
+            for i in range(len(edges) - 1)]
+
+
+def span_profile(stream: Any, spans_us: Sequence[int], max_events: int = 1_000_000
+                 ) -> list[dict[str, Any]]:
+    """CPU ns/event of the APM alone and of dv's BA filter on the stream's first
+    ``max_events`` events re-packaged at each fixed span (0 = the stream's own batches):
+    how much of the figure is per-package cost (the pipeline's spans are closed-loop)."""
+    from payload import bench_pipeline as bp
+
+    base = bp._take(stream.batches, max_events)
+    rows = []
+    for span_us in spans_us:
+        batches = base if span_us == 0 else _rebatch(base, span_us)
+        apm = ApmFilter(bp.PayloadConfig().apm, stream.sensor)
+        t0 = time.thread_time_ns()
+        for b in batches:
+            apm.process(b)
+        apm_ns = (time.thread_time_ns() - t0) / max(apm.stats.events_in, 1)
+        dv = _dv_cpu_ns(batches, stream.sensor)
+        rows.append({"stream": stream.name,
+                     "sensor": f"{stream.sensor.width_px}x{stream.sensor.height_px}",
+                     "span_us": span_us or "stream", "packages": len(batches),
+                     "events_per_package": round(apm.stats.events_in / len(batches)),
+                     "apm_alone_cpu_ns": round(apm_ns, 1),
+                     "dv_ba_cpu_ns": None if dv is None else round(dv, 1)})
+    return rows
+
+
 def cpu_streams(quick: bool = False) -> list[Any]:
     """The streams of ``payload bench --only pipeline`` (same seeds and lengths)."""
     from payload import bench_pipeline as bp
@@ -209,7 +247,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m payload.apm.bench")
     ap.add_argument("--cpu", action="store_true", help="CPU-time profile of the bench streams")
     ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--spans", type=str, default="",
+                    help="comma-separated package spans (us; 0 = the stream's own) for the APM "
+                         "alone and dv on the 346x260 night and dynamic hover streams")
     args = ap.parse_args(argv)
+    if args.spans:
+        from payload import bench_pipeline as bp
+        from payload.records import Lighting, MotionLevel
+
+        spans = [int(v) for v in args.spans.split(",")]
+        bp.warm_up(Sensor(346, 260))
+        for li in (Lighting.NIGHT, Lighting.DYNAMIC):
+            stream = bp.sim_stream(li, MotionLevel.HOVER, 346, 260, 0.6 if args.quick else 2.0)
+            for row in span_profile(stream, spans, 200_000 if args.quick else 1_000_000):
+                print(row, flush=True)
+        return 0
     if not args.cpu:
         for w, h in ((346, 260), (1280, 720)):
             print(bench_apm(w, h))
