@@ -102,7 +102,7 @@ class Pipeline:
         corners = self.corners.process(roi)
         tracks = self.corner_tracks.process(corners)
         clusters = self.clustering.process(roi, tracks)
-        dets = self.gate.process(clusters, tracks, pkg.t_end_us)
+        dets = self.gate.process(clusters, tracks, pkg.t_end_us, salient.events)
         if trace is not None:
             trace.update(noise_filter=quiet, apm=salient, modes=roi, corners=corners,
                          corner_tracks=tracks, clustering=clusters, detections=dets)

@@ -36,16 +36,25 @@ vanish within tens of ms. Per package (never per event) this stage:
    where static objects keep dying (swaying crowns respawn groups in place; a walker crosses
    a cell once) until they are ``clutter_escape_m`` from their birth point
    (``gate_ground_clutter``);
+   With or without the ground check, an object larger than ``polarity_min_size_m`` whose
+   APM-kept events in its boxes are
+   significantly one-sided (``max_polarity_imbalance``, ``polarity_min_z``, decayed over
+   ``polarity_window_us``) is not reported either: an illumination edge, not a solid object
+   (``payload/clustering/_gate_rules.py``; it needs the events, ``process(..., events)``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
    night a walker's clusters drop out for 100-300 ms at a time (``hold_us`` = 0: off).
+   Reports of objects that move in lockstep within ``lockstep_gap_m`` of each other, faster
+   than a walker, are one report (the parts of a car, its headlight pool): the union box
+   under the oldest id.
 
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
 ``stats.dropped``: ``gate_few_corner_tracks`` (groups without accumulated support, not
 held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
-translating on the ground) (groups, per package); ``stats.gauges["held"]``
+translating on the ground), ``gate_one_polarity`` (an illumination edge),
+``gate_lockstep_merged`` (reports merged into another) (per package); ``stats.gauges["held"]``
 counts the predicted (coasted) detections of the last package.
 """
 
@@ -56,12 +65,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from payload.clustering._gate_kernels import box_components
+from payload.clustering._gate_kernels import box_components, box_polarity_counts
+from payload.clustering._gate_rules import CentroidPath, PolarityCount, merge_lockstep
 from payload.clustering.clusterer import CornerInput, _as_tracks
 from payload.clustering.ground import GroundFrame, ground_travel_m
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
-from payload.events import Sensor
+from payload.events import EventArray, Sensor
 from payload.stage import StageStats
 
 
@@ -71,6 +81,9 @@ class _Group:
 
     det: Detection
     track_ids: np.ndarray
+    on: int = 0
+    off: int = 0
+    """ON / OFF events of the package inside the group's box (0 / 0 without events)."""
 
 
 @dataclass
@@ -108,6 +121,10 @@ class _Object:
     """ground point (east, north m) of the first sighting with a pose."""
     last_m: tuple[float, float] | None = None
     """ground point of the latest sighting."""
+    polarity: PolarityCount | None = None
+    """ON / OFF events in the matched boxes, decayed over ``polarity_window_us``."""
+    path: CentroidPath | None = None
+    """centroids of the matched groups in ``lockstep_window_us``."""
 
     def predicted_box(self, t_us: int) -> tuple[float, float, float, float]:
         dt = t_us - self.t_last_us
@@ -148,15 +165,22 @@ class DetectionGate:
         self._clutter: dict[tuple[int, int], deque[int]] = {}
         # ground size -> px for a nadir camera at the mission altitude
         self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
+        self._polarity_min_px = cfg.polarity_min_size_m * cfg.focal_px / cfg.altitude_m
+        self._lockstep_gap_px = cfg.lockstep_gap_m * cfg.focal_px / cfg.altitude_m
+        self._lockstep_speed_px_s = cfg.lockstep_min_speed_mps * cfg.focal_px / cfg.altitude_m
 
     @property
     def n_objects(self) -> int:
         return len(self._objects)
 
-    def process(self, dets: list[Detection], corner_tracks: CornerInput, t_end_us: int
-                ) -> list[Detection]:
+    def process(self, dets: list[Detection], corner_tracks: CornerInput, t_end_us: int,
+                events: EventArray | None = None) -> list[Detection]:
+        """``events``: the package's APM-kept events, for the polarity check (without them
+        the check is off)."""
         with self.stats.timed() as io:
             groups = self._merge(dets, corner_tracks, t_end_us)
+            if events is not None and groups and self.cfg.max_polarity_imbalance < 1.0:
+                self._count_polarity(groups, events)
             out = self._persist(groups, t_end_us)
             io[:] = [len(dets), len(out)]
         self.stats.gauges["objects"] = float(len(self._objects))
@@ -223,6 +247,24 @@ class DetectionGate:
                 tid[inside]))
         self.stats.drop("gate_too_large", large)
         return out
+
+    @staticmethod
+    def _count_polarity(groups: list[_Group], events: EventArray) -> None:
+        boxes = np.array([g.det.box_px for g in groups], dtype=np.float64)
+        counts = np.empty((len(groups), 2), dtype=np.int64)
+        box_polarity_counts(events["x"], events["y"], events["p"], boxes, counts)
+        for g, (on, off) in zip(groups, counts.tolist(), strict=True):
+            g.on, g.off = on, off
+
+    def _one_polarity(self, o: _Object) -> bool:
+        """The object is larger than a person and its events are significantly one-sided:
+        an illumination edge (``_gate_rules``). In low light the photoreceptor is slow to
+        darken, so a lit walker fires ON at its front and little OFF behind: person-sized
+        objects are exempt."""
+        x0, y0, x1, y1 = o.box
+        if o.polarity is None or (x1 - x0) * (y1 - y0) < self._polarity_min_px ** 2:
+            return False
+        return o.polarity.one_sided(self.cfg.max_polarity_imbalance, self.cfg.polarity_min_z)
 
     # -- 3 - 6: association, accumulated support, confirmation, hold ------------------------
     def _associate(self, objs: list[_Object], taken: set[int], box: tuple[float, ...],
@@ -346,6 +388,7 @@ class DetectionGate:
         on_ground = self.ground is not None and self.ground.active
         min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
         pred: dict[int, list[tuple[float, float, float, float]]] = {}
+        reported: list[_Object] = []
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us, pred)
@@ -363,6 +406,12 @@ class DetectionGate:
                                                               d.centroid_px[1] - o.c0[1])))
             n_tracks, n_events = self._update(o, g, t_end_us)
             self._update_ground(o, d, t_end_us)
+            if o.polarity is None:
+                o.polarity = PolarityCount(cfg.polarity_window_us)
+                o.path = CentroidPath(cfg.lockstep_window_us)
+            assert o.path is not None
+            o.polarity.add(g.on, g.off, d.t_us)
+            o.path.add(d.t_us, d.centroid_px[0], d.centroid_px[1], t_end_us)
             o.last = d
             if n_tracks >= min_tracks and n_events >= cfg.min_support_events:
                 o.t_supported_us = t_end_us
@@ -387,27 +436,38 @@ class DetectionGate:
                 few += 1
                 continue
             reason = self._ground_verdict(o)
+            if reason is None and self._one_polarity(o):
+                reason = "gate_one_polarity"
+
             if reason is not None:
                 on_ground_drops[reason] += 1
                 continue
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
                                  n_tracks, d.score, o.oid, d.centroid_t_us))
+            reported.append(o)
         held = 0
         for k, o in enumerate(objs):
             # confirmed, unmatched in this package, supported recently: coast on the prediction
             if (k in taken or not o.confirmed or o.last is None
                     or t_end_us - o.t_supported_us > cfg.hold_us
-                    or self._ground_verdict(o) is not None):
+                    or self._ground_verdict(o) is not None or self._one_polarity(o)):
                 continue
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])
             cy = (o.last.centroid_px[1] + box[1] - o.box[1])
             out.append(Detection(t_end_us, box, (cx, cy), 0, 0, o.last.score, o.oid))
+            reported.append(o)
             held += 1
         self._objects = objs
+        if self._lockstep_gap_px > 0 and len(out) > 1:
+            out, merged = merge_lockstep(
+                out, [None if o.path is None else o.path.velocity_px_s() for o in reported],
+                self._lockstep_speed_px_s, cfg.lockstep_max_dv, self._lockstep_gap_px,
+                self._max_size_px)
+            self.stats.drop("gate_lockstep_merged", merged)
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
-        for reason in ("gate_static_ground", "gate_ground_clutter"):
+        for reason in ("gate_static_ground", "gate_ground_clutter", "gate_one_polarity"):
             self.stats.drop(reason, on_ground_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

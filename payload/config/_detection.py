@@ -342,6 +342,52 @@ class DetectionGateConfig:
                                     doc="ground distance from its birth point after which an "
                                         "object born in clutter is reported: a crown sways "
                                         "by dm, its groups wander within its 3-8 m")
+    max_polarity_imbalance: float = param(
+        0.7, lo=0.0, hi=1.0,
+        doc="an object is not reported while |ON - OFF| / (ON + OFF) of the APM-kept events "
+            "in its boxes (decayed over polarity_window_us) exceeds this, significantly "
+            "(polarity_min_z): an illumination edge (a light pool's rim, a moving shadow) "
+            "changes each place's brightness one way, so one polarity, whereas a solid "
+            "object has a leading and a trailing edge inside its box. 1 = off. Measured "
+            "(docs/detection.md): 0.7 drops 60 % of dynamic-lighting false positives and "
+            "< 1 % of true detections in every lighting; 0.5 costs 18 % of night ones")
+    polarity_min_z: float = param(
+        5.0, lo=0.0, hi=1000.0,
+        doc="the imbalance must also be this many Poisson standard deviations "
+            "(|ON - OFF| / sqrt(ON + OFF)): a night walker's 20-50 events are one-sided by "
+            "chance, a light edge's hundreds are not")
+    polarity_min_size_m: float = param(
+        1.8, lo=0.0, hi=100.0,
+        doc="the polarity check applies to objects whose box (geometric-mean side, on the "
+            "ground at altitude_m) is at least this: in low light the photoreceptor is slow "
+            "to darken, so a lit walker fires ON at its front and little OFF behind "
+            "(measured: night walkers 85 % ON, boxes 11-16 px ~ 1 m), whereas the light-pool "
+            "rims that pass the ground check are 2.5-4 m boxes (96 % above 30 px ~ 1.8 m)")
+    polarity_window_us: int = param(
+        1_000_000, lo=10_000, hi=100_000_000,
+        doc="time constant (µs) of the objects' decayed ON / OFF counts: long enough to "
+            "gather a sparse night object's events, short against a light pool's sweep")
+    lockstep_gap_m: float = param(
+        2.0, lo=0.0, hi=100.0,
+        doc="reported objects closer than this on the ground (box gap at altitude_m) that "
+            "move in lockstep are one object (0 = off): the clusterer splits a 4-5 m car "
+            "into front and rear parts, and at night its headlight pool ahead of it is a "
+            "second moving group; these duplicates were 2/3 of the simulator's false "
+            "positives (docs/detection.md)")
+    lockstep_min_speed_mps: float = param(
+        2.5, lo=0.0, hi=100.0,
+        doc="both objects must move at least this fast (image speed at altitude_m): faster "
+            "than a walker (0.5-2 m/s), so two people walking side by side stay two")
+    lockstep_max_dv: float = param(
+        0.5, lo=0.0, hi=10.0,
+        doc="their velocities (least squares over lockstep_window_us) may differ by at most "
+            "this fraction of the faster one: parts of one rigid body move together, but a "
+            "partial cluster's centroid slides along the body as its box grows and shrinks "
+            "(measured 20-40 % on cars; 0.3 kept 1/3 of the duplicates that 0.5 merges)")
+    lockstep_window_us: int = param(
+        200_000, lo=10_000, hi=10_000_000,
+        doc="image velocity of an object from its centroids over this window (endpoints; "
+            ">= 50 ms of history needed): a car at 10 m/s moves ~30 px in it")
     ground_latch: bool = param(False,
                                doc="once an object passed the ground check it stays reported "
                                    "(an intruder that pauses or whose sightings thin out); "

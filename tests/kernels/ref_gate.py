@@ -22,3 +22,14 @@ def box_components(boxes: np.ndarray, gap_px: float) -> np.ndarray:
             break
         lab = new
     return lab
+
+
+def box_polarity_counts(x: np.ndarray, y: np.ndarray, p: np.ndarray, boxes: np.ndarray
+                        ) -> np.ndarray:
+    """``(m, 2)`` ON / OFF event counts inside each box (``x1``/``y1`` exclusive)."""
+    out = np.zeros((len(boxes), 2), np.int64)
+    for k, (x0, y0, x1, y1) in enumerate(boxes):
+        inside = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+        out[k, 0] = np.count_nonzero(inside & (p != 0))
+        out[k, 1] = np.count_nonzero(inside & (p == 0))
+    return out

@@ -6,7 +6,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from payload.clustering._gate_kernels import box_components
+from payload.clustering._gate_kernels import box_components, box_polarity_counts
 from tests.kernels import ref_gate as ref
 
 
@@ -29,3 +29,28 @@ def test_box_components_known_answer() -> None:
     # 0 and 1 are joined through 2 only when the 1 px gaps count
     assert box_components(boxes, 0.0).tolist() == [0, 1, 2, 3]
     assert box_components(boxes, 1.5).tolist() == [0, 0, 0, 3]
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 400), m=st.integers(0, 8))
+def test_box_polarity_counts_match_reference(seed: int, n: int, m: int) -> None:
+    rng = np.random.default_rng(seed)
+    x = rng.integers(0, 60, n).astype(np.int16)
+    y = rng.integers(0, 40, n).astype(np.int16)
+    p = rng.integers(0, 2, n).astype(np.uint8)
+    lo = rng.uniform(-5, 55, (m, 2)).round(1)
+    boxes = np.ascontiguousarray(np.hstack([lo, lo + rng.uniform(0, 20, (m, 2)).round(1)]))
+    out = np.full((m, 2), -7, np.int64)
+    box_polarity_counts(x, y, p, boxes, out)
+    np.testing.assert_array_equal(out, ref.box_polarity_counts(x, y, p, boxes))
+
+
+def test_box_polarity_counts_known_answer() -> None:
+    x = np.array([1, 2, 3, 10, 10], np.int16)
+    y = np.array([1, 1, 1, 5, 6], np.int16)
+    p = np.array([1, 0, 1, 1, 1], np.uint8)
+    boxes = np.array([[0.0, 0.0, 3.0, 3.0], [0.0, 0.0, 11.0, 6.0]])
+    out = np.zeros((2, 2), np.int64)
+    box_polarity_counts(x, y, p, boxes, out)
+    # x = 3 is outside the first box (exclusive edge), y = 6 outside the second
+    assert out.tolist() == [[1, 1], [3, 1]]

@@ -1,0 +1,142 @@
+"""Two reporting rules of the detection gate (``payload.clustering.gate``), per object:
+
+- **polarity**: an illumination edge (a light pool's rim, a moving shadow) changes each
+  place's brightness one way, so it fires one polarity; a solid object has a leading and a
+  trailing edge inside its box and fires both. ``PolarityCount`` keeps an object's ON / OFF
+  events, exponentially decayed, and says when they are significantly one-sided.
+- **lockstep**: the clusterer splits a car into front and rear parts, and at night its
+  headlight pool ahead of it is a second moving group. Parts of one rigid body move with one
+  velocity, close together: ``merge_lockstep`` reports them as one object.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from payload.detection import Detection
+
+
+@dataclass
+class PolarityCount:
+    """ON / OFF events of an object, decayed with time constant ``window_us``."""
+
+    window_us: int
+    on: float = 0.0
+    off: float = 0.0
+    t_us: int = 0
+
+    def add(self, on: int, off: int, t_us: int) -> None:
+        if self.on or self.off:
+            f = math.exp(-max(0, t_us - self.t_us) / self.window_us)
+            self.on *= f
+            self.off *= f
+        self.on += on
+        self.off += off
+        self.t_us = max(self.t_us, t_us)
+
+    def one_sided(self, max_imbalance: float, min_z: float) -> bool:
+        """``|ON - OFF| > max_imbalance * n`` and ``> min_z * sqrt(n)`` (Poisson sigmas)."""
+        n = self.on + self.off
+        if n <= 0.0:
+            return False
+        d = abs(self.on - self.off)
+        return d > max_imbalance * n and d > min_z * math.sqrt(n)
+
+
+@dataclass
+class CentroidPath:
+    """An object's centroids over the last ``window_us``, for its image velocity."""
+
+    window_us: int
+    points: deque[tuple[int, float, float]] = field(default_factory=deque)
+
+    def add(self, t_us: int, x_px: float, y_px: float, now_us: int) -> None:
+        self.points.append((t_us, x_px, y_px))
+        while self.points and self.points[0][0] < now_us - self.window_us:
+            self.points.popleft()
+
+    def velocity_px_s(self) -> tuple[float, float] | None:
+        """Least-squares px/s; None with fewer than 3 points or 50 ms of path. Least squares,
+        not endpoints: a partial cluster's centroid slides along the body by several px from
+        package to package as its box grows and shrinks."""
+        if len(self.points) < 3 or self.points[-1][0] - self.points[0][0] < 50_000:
+            return None
+        a = np.array(self.points, dtype=np.float64)
+        t = (a[:, 0] - a[:, 0].mean()) * 1e-6
+        tt = float(t @ t)
+        return (float(t @ a[:, 1]) / tt, float(t @ a[:, 2]) / tt)
+
+
+def in_lockstep(va: tuple[float, float] | None, vb: tuple[float, float] | None,
+                box_a: tuple[float, ...], box_b: tuple[float, ...], min_speed_px_s: float,
+                max_dv: float, max_gap_px: float) -> bool:
+    """Both move at ``min_speed_px_s`` or more, their velocities differ by at most
+    ``max_dv`` of the faster one, and their boxes are at most ``max_gap_px`` apart."""
+    if va is None or vb is None:
+        return False
+    sa, sb = math.hypot(*va), math.hypot(*vb)
+    if min(sa, sb) < min_speed_px_s:
+        return False
+    if math.hypot(va[0] - vb[0], va[1] - vb[1]) > max_dv * max(sa, sb):
+        return False
+    gap = max(box_b[0] - box_a[2], box_a[0] - box_b[2], box_b[1] - box_a[3],
+              box_a[1] - box_b[3], 0.0)
+    return gap <= max_gap_px
+
+
+def merge_lockstep(reports: list[Detection], velocities: Sequence[tuple[float, float] | None],
+                   min_speed_px_s: float, max_dv: float, max_gap_px: float,
+                   max_size_px: float) -> tuple[list[Detection], int]:
+    """Reports of objects in lockstep (transitively) become one: the union box under the
+    smallest (oldest) id, events summed, event-weighted centroid; when the union would be
+    larger than ``max_size_px`` (> 0), the member with the most events stands for the
+    group. Returns the reports and how many were merged away."""
+    n = len(reports)
+    parent = list(range(n))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i in range(n):
+        for j in range(i + 1, n):
+            if in_lockstep(velocities[i], velocities[j], reports[i].box_px,
+                           reports[j].box_px, min_speed_px_s, max_dv, max_gap_px):
+                parent[root(j)] = root(i)
+    groups: dict[int, list[Detection]] = {}
+    for i in range(n):
+        groups.setdefault(root(i), []).append(reports[i])
+    if len(groups) == n:
+        return reports, 0
+    out: list[Detection] = []
+    for ds in groups.values():
+        out.append(ds[0] if len(ds) == 1 else _union(ds, max_size_px))
+    return out, n - len(out)
+
+
+def _union(ds: list[Detection], max_size_px: float) -> Detection:
+    oid = min(d.cluster_id for d in ds)
+    big = max(ds, key=lambda d: d.n_events)
+    x0, y0 = min(d.box_px[0] for d in ds), min(d.box_px[1] for d in ds)
+    x1, y1 = max(d.box_px[2] for d in ds), max(d.box_px[3] for d in ds)
+    if max_size_px > 0 and max(x1 - x0, y1 - y0) > max_size_px:
+        return Detection(big.t_us, big.box_px, big.centroid_px, big.n_events,
+                         big.n_corner_tracks, big.score, oid, big.centroid_t_us)
+    tot = sum(d.n_events for d in ds)
+    if tot:
+        cx = sum(d.centroid_px[0] * d.n_events for d in ds) / tot
+        cy = sum(d.centroid_px[1] * d.n_events for d in ds) / tot
+        ct = round(sum(d.centroid_time_us * d.n_events for d in ds) / tot)
+    else:  # held (predicted) reports carry no events
+        cx = sum(d.centroid_px[0] for d in ds) / len(ds)
+        cy = sum(d.centroid_px[1] for d in ds) / len(ds)
+        ct = big.centroid_time_us
+    return Detection(max(d.t_us for d in ds), (x0, y0, x1, y1), (cx, cy), tot,
+                     sum(d.n_corner_tracks for d in ds), max(d.score for d in ds), oid, ct)
