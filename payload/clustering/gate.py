@@ -37,10 +37,10 @@ vanish within tens of ms. Per package (never per event) this stage:
    a cell once) until they are ``clutter_escape_m`` from their birth point
    (``gate_ground_clutter``);
    With or without the ground check, an object larger than ``polarity_min_size_m`` whose
-   APM-kept events in its boxes are
-   significantly one-sided (``max_polarity_imbalance``, ``polarity_min_z``, decayed over
-   ``polarity_window_us``) is not reported either: an illumination edge, not a solid object
-   (``payload/clustering/_gate_rules.py``; it needs the events, ``process(..., events)``);
+   APM-kept events in its boxes are significantly one-sided (``max_polarity_imbalance``,
+   ``polarity_min_z``, decayed over ``polarity_window_us``) is not reported either: an
+   illumination edge, not a solid object (``payload/clustering/_gate_rules.py``; it needs
+   the events, ``process(..., events)``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
