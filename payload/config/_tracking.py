@@ -68,6 +68,19 @@ class TrackingConfig:
                                     "target every package, and a track left on vanished clutter "
                                     "counted false positives for 100 ms (sim: 100 -> 50 ms "
                                     "MOTA day +.05, dynamic +.05, night +.00)")
+    established_hits: int = param(80, lo=1, hi=100_000,
+                                  doc="a track with this many hits (0.8 s of support at 10 ms "
+                                      "packages) coasts only after established_coast_after_us: "
+                                      "the clutter that vanishes (light edges, crowns) is "
+                                      "mostly younger than that, a real target is missed for "
+                                      "100-300 ms under a crown or in a cluster dropout")
+    established_coast_after_us: int = param(
+        200_000, lo=1_000, hi=10_000_000,
+        doc="an established track (established_hits) without a hit for this long coasts; "
+            "until then its prediction is reported (the tracking checker still coasts it "
+            "when its region has lost the events). Sim hover/patrol 6 s s1-3 replay: MOTA "
+            "day +.02, night +.01, dynamic +-.005 vs 50 ms for every track; 200 ms for "
+            "every track lost .01-.03 in dynamic lighting")
     coast_timeout_us: int = param(300_000, lo=10_000, hi=60_000_000,
                                   doc="coasting tracks are deleted after this long unsupported: "
                                       "bridges a night walker's 100-300 ms cluster dropouts; "
@@ -124,6 +137,12 @@ class TrackingConfig:
         if self.coast_after_us > self.coast_timeout_us:
             raise ConfigError("tracking.coast_after_us",
                               f"must be <= tracking.coast_timeout_us ({self.coast_timeout_us})")
+        if not (self.coast_after_us <= self.established_coast_after_us
+                <= self.coast_timeout_us):
+            raise ConfigError("tracking.established_coast_after_us",
+                              f"must be within [tracking.coast_after_us, "
+                              f"tracking.coast_timeout_us] ([{self.coast_after_us}, "
+                              f"{self.coast_timeout_us}])")
 
 
 @dataclass(frozen=True)

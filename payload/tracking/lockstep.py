@@ -18,14 +18,22 @@ chi-square as low as 0.4, while the two parts of one car had ``|dv|`` 8-40 px/s 
 
 The tracker keeps both part tracks (each follows its own cluster, so one part can coast
 while the other is seen) and reports them as one track: the older id, the union of the
-members' boxes, the union's centre as position. Pure helpers here; the state lives in
-``payload.tracking.tracker``.
+members' boxes, the union's centre as position. :class:`LockstepGroups` keeps the pair
+timers and re-labels the tracker's track states; the pure helpers below it do the geometry.
+
+Only two *confirmed* tracks build up a lock: a coasting track's velocity is a frozen guess,
+so a car's track coasting past a walker whose cluster had fused with the car's (night
+patrol, sim) would otherwise merge with the walker's track and hand the walker the car's id.
+A group member that is coasting still counts as in lockstep for the split test (it ends at
+the coast timeout anyway).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 import numpy.typing as npt
@@ -93,3 +101,116 @@ def group_snapshot(members: Sequence[Track]) -> Track:
         state=(cx, cy, best.state[2], best.state[3]), covariance=best.covariance,
         box_px=box, status=status, hits=best.hits, age_us=max(m.age_us for m in members),
         misses=min(m.misses for m in members), score=best.score)
+
+
+class _Part(Protocol):
+    """What :class:`LockstepGroups` needs of the tracker's per-track state."""
+
+    uid: int
+    track_id: int
+    own_id: int
+    born_us: int
+    hits: int
+    status: TrackStatus
+    kf: Any
+    apart_since_us: int | None
+
+    def box_px(self) -> Box: ...
+
+    def snapshot(self, status: TrackStatus | None = None) -> Track: ...
+
+
+@dataclasses.dataclass
+class LockstepGroups:
+    """Pair timers and group labels (a group is the tracks sharing one ``track_id``).
+
+    :param merge_after_us: lockstep this long merges two tracks (µs).
+    :param grace_us: failed tests this long do not break a lock (µs).
+    :param take_id: the tracker's id source, for a member split off under a fresh id.
+    """
+
+    merge_after_us: int
+    grace_us: int
+    max_gap_px: float
+    max_dv_px_s: float
+    max_dv_fraction: float
+    gate: float
+    take_id: Callable[[], int]
+    confirmed_only: bool = True  # only two confirmed tracks build up a lock (ablation: False)
+    merged: int = 0
+    split: int = 0
+    # (uid, uid) -> (in lockstep since, last package that passed the test), µs
+    _since: dict[tuple[int, int], tuple[int, int]] = dataclasses.field(default_factory=dict)
+
+    def update(self, t_us: int, parts: Sequence[_Part]) -> list[Track]:
+        """Merge and split ``parts`` (every live track) at ``t_us``; returns the ``DELETED``
+        reports of the ids merged away."""
+        live = [p for p in parts if p.status is not TrackStatus.TENTATIVE]
+        held: dict[tuple[int, int], tuple[int, int]] = {}
+        linked: set[tuple[int, int]] = set()
+        for i, a in enumerate(live):
+            box_a = a.box_px()
+            for b in live[i + 1:]:
+                key = (a.uid, b.uid) if a.uid < b.uid else (b.uid, a.uid)
+                ok = in_lockstep(a.kf.x, a.kf.P, box_a, b.kf.x, b.kf.P, b.box_px(),
+                                 max_gap_px=self.max_gap_px, max_dv_px_s=self.max_dv_px_s,
+                                 max_dv_fraction=self.max_dv_fraction, gate=self.gate)
+                if ok:
+                    linked.add(key)
+                both = not self.confirmed_only or (a.status is TrackStatus.CONFIRMED
+                                                   and b.status is TrackStatus.CONFIRMED)
+                since, last_ok = self._since.get(key, (t_us, t_us))
+                if ok and both:
+                    held[key] = (since, t_us)
+                elif key in self._since and t_us - last_ok <= self.grace_us:
+                    held[key] = (since, last_ok)  # a noisy package does not break the lock
+        self._since = held
+        out = self._merge(t_us, parts, live, held)
+        self._split_apart(t_us, parts, live, linked | set(held))
+        return out
+
+    def _merge(self, t_us: int, parts: Sequence[_Part], live: Sequence[_Part],
+               held: dict[tuple[int, int], tuple[int, int]]) -> list[Track]:
+        by_uid = {p.uid: p for p in live}
+        out: list[Track] = []
+        for (ua, ub), (since, _) in sorted(held.items(), key=lambda kv: kv[1]):
+            a, b = by_uid[ua], by_uid[ub]
+            if t_us - since < self.merge_after_us or a.track_id == b.track_id:
+                continue
+            # the id of the group followed longest: its first member's birth
+            first = {tid: min(p.born_us for p in parts if p.track_id == tid)
+                     for tid in (a.track_id, b.track_id)}
+            keep_id, gone_id = sorted((a.track_id, b.track_id), key=lambda i: (first[i], i))
+            gone = [p for p in parts if p.track_id == gone_id]
+            out.append(dataclasses.replace(group_snapshot([p.snapshot() for p in gone]),
+                                           status=TrackStatus.DELETED))
+            for p in gone:
+                p.track_id = keep_id
+            self.merged += 1
+        return out
+
+    def _split_apart(self, t_us: int, parts: Sequence[_Part], live: Sequence[_Part],
+                     linked: set[tuple[int, int]]) -> None:
+        groups: dict[int, list[_Part]] = {}
+        for p in live:
+            groups.setdefault(p.track_id, []).append(p)
+        for members in groups.values():
+            if len(members) < 2:
+                members[0].apart_since_us = None
+                continue
+            keep = max(members, key=lambda m: m.hits)  # the best-estimated part keeps the id
+            for p in members:
+                if any((min(p.uid, o.uid), max(p.uid, o.uid)) in linked
+                       for o in members if o is not p):
+                    p.apart_since_us = None
+                    continue
+                if p.apart_since_us is None:
+                    p.apart_since_us = t_us
+                if p is not keep and t_us - p.apart_since_us >= self.merge_after_us:
+                    # back to its own id (reported deleted at the merge, as after a timeout
+                    # and re-identification) unless another track holds it or it is the
+                    # group's own id
+                    taken = p.own_id == p.track_id or any(o.track_id == p.own_id for o in parts)
+                    p.track_id = p.own_id = self.take_id() if taken else p.own_id
+                    p.apart_since_us = None
+                    self.split += 1

@@ -15,8 +15,10 @@ detection of an established one. Then the lifecycle runs:
   after birth (then ``no_motion``) or until unsupported for ``coast_after_us``
   (``tentative_unsupported``). Swaying vegetation and texture under vibration oscillate in
   place; intruders translate;
-- confirmed -> coasting when unsupported for ``coast_after_us`` (or when the tracking checker
-  says so, :meth:`MultiTargetTracker.coast`); coasting -> confirmed on the next hit, same id;
+- confirmed -> coasting when unsupported for ``coast_after_us``, or for
+  ``established_coast_after_us`` once it has ``established_hits`` hits (or when the tracking
+  checker says so, :meth:`MultiTargetTracker.coast`); coasting -> confirmed on the next hit,
+  same id;
 - deleted after ``coast_timeout_us`` without a hit (``coast_timeout``) or when the predicted
   centre leaves the image (``left_image``);
 - a track deleted by ``coast_timeout`` is remembered for ``reid_window_us``: a new track that
@@ -42,7 +44,6 @@ Ids come from a counter of this instance (starting at 1): two trackers never sha
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import statistics
 from collections import deque
@@ -59,7 +60,7 @@ from payload.track import Track, TrackStatus
 from payload.tracking.association import assign, gate_threshold, mahalanobis_cost
 from payload.tracking.kalman import KalmanFilterFactory, NoiseModel
 from payload.tracking.kalman import predict as kf_predict
-from payload.tracking.lockstep import group_snapshot, in_lockstep
+from payload.tracking.lockstep import LockstepGroups, group_snapshot
 
 
 @dataclass
@@ -81,6 +82,7 @@ class _TrackState:
     hits_ok: bool = False  # M of N reached; confirmation may still wait for the motion
     sizes: deque[tuple[float, float]] = field(default_factory=deque)  # recent (w, h) px
     uid: int = 0  # internal key, never reported (track_id is shared within a lockstep group)
+    own_id: int = 0  # the id it had before joining a lockstep group (== track_id outside one)
     apart_since_us: int | None = None  # in a group but in lockstep with no other member
 
     def box_px(self) -> tuple[float, float, float, float]:
@@ -150,11 +152,10 @@ class MultiTargetTracker:
         self._tracks: list[_TrackState] = []
         self._lost: list[_Lost] = []
         self._reidentified = 0
-        self._merged = 0
-        self._split = 0
         self._uids = _IdAllocator()
-        # (uid, uid) -> (in lockstep since, last package that passed the test) µs
-        self._lock_since: dict[tuple[int, int], tuple[int, int]] = {}
+        self._groups = LockstepGroups(
+            cfg.merge_after_us, cfg.merge_grace_us, cfg.merge_max_gap_px, cfg.merge_max_dv_px_s,
+            cfg.merge_max_dv_fraction, self._gate, self._ids.take)
         self._last_t_us: int | None = None
 
     # -- public API --------------------------------------------------------------------------
@@ -239,12 +240,20 @@ class MultiTargetTracker:
         self._tracks = keep
         live_ids = {st.track_id for st in keep}
         for st, reason in ended:
+            lost_id = st.track_id
             if st.track_id in live_ids:
-                continue  # a part of a lockstep group ended; the group's id lives on
-            out.append(st.snapshot(TrackStatus.DELETED))
+                # a part of a lockstep group ended; the group's id lives on. A part that had
+                # an id of its own before (a walker whose cluster fused with a passing car's)
+                # leaves it for re-identification, so the walker re-found gets it back
+                if st.own_id == st.track_id or st.own_id in live_ids:
+                    continue
+                lost_id = st.own_id
+            else:
+                out.append(st.snapshot(TrackStatus.DELETED))
             if reason == "coast_timeout" and self.cfg.reid_window_us > 0:
-                self._lost.append(_Lost(st.track_id, st.t_us, st.kf.x.copy(), st.kf.P.copy()))
-        self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us]
+                self._lost.append(_Lost(lost_id, st.t_us, st.kf.x.copy(), st.kf.P.copy()))
+        self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us
+                      and self._predicted_in_image(lo, t_us)]
         born: list[Detection] = []
         for j in free:
             d = dets[j]
@@ -253,7 +262,9 @@ class MultiTargetTracker:
             if self._birth(d, t_us, dup):
                 born.append(d)
         if self.cfg.merge_after_us > 0:
-            self._lockstep(t_us, out)
+            out.extend(self._groups.update(t_us, self._tracks))
+            self.stats.gauges["merged"] = float(self._groups.merged)
+            self.stats.gauges["split"] = float(self._groups.split)
         out.extend(self._reported())
         self.stats.gauges["tracks"] = float(len(self._tracks))
         self.stats.gauges["confirmed"] = float(sum(
@@ -261,69 +272,6 @@ class MultiTargetTracker:
         self.stats.gauges["coasting"] = float(sum(
             st.status is TrackStatus.COASTING for st in self._tracks))
         return out
-
-    def _lockstep(self, t_us: int, out: list[Track]) -> None:
-        """Merge the tracks in lockstep for ``merge_after_us``; split the group members that
-        have left it for as long. ``out`` receives the ``DELETED`` report of a merged id."""
-        cfg = self.cfg
-        live = [st for st in self._tracks if st.status is not TrackStatus.TENTATIVE]
-        held: dict[tuple[int, int], tuple[int, int]] = {}
-        for i, a in enumerate(live):
-            box_a = a.box_px()
-            for b in live[i + 1:]:
-                key = (a.uid, b.uid) if a.uid < b.uid else (b.uid, a.uid)
-                since, last_ok = self._lock_since.get(key, (t_us, t_us))
-                if in_lockstep(a.kf.x, a.kf.P, box_a, b.kf.x, b.kf.P, b.box_px(),
-                               max_gap_px=cfg.merge_max_gap_px,
-                               max_dv_px_s=cfg.merge_max_dv_px_s,
-                               max_dv_fraction=cfg.merge_max_dv_fraction, gate=self._gate):
-                    held[key] = (since, t_us)
-                elif key in self._lock_since and t_us - last_ok <= cfg.merge_grace_us:
-                    held[key] = (since, last_ok)  # a noisy package does not break the lock
-        self._lock_since = held
-        by_uid = {st.uid: st for st in live}
-        for (ua, ub), (since, _) in sorted(held.items(), key=lambda kv: kv[1]):
-            a, b = by_uid[ua], by_uid[ub]
-            if t_us - since < cfg.merge_after_us or a.track_id == b.track_id:
-                continue
-            # the id of the group followed longest: its first member's birth
-            first = {tid: min(st.born_us for st in self._tracks if st.track_id == tid)
-                     for tid in (a.track_id, b.track_id)}
-            keep_id, gone_id = sorted((a.track_id, b.track_id), key=lambda i: (first[i], i))
-            gone = [st for st in self._tracks if st.track_id == gone_id]
-            out.append(dataclasses.replace(group_snapshot([st.snapshot() for st in gone]),
-                                           status=TrackStatus.DELETED))
-            for st in gone:
-                st.track_id = keep_id
-            self._merged += 1
-            self.stats.gauges["merged"] = float(self._merged)
-        self._split_apart(t_us, live, held)
-
-    def _split_apart(self, t_us: int, live: list[_TrackState],
-                     held: dict[tuple[int, int], tuple[int, int]]) -> None:
-        groups: dict[int, list[_TrackState]] = {}
-        for st in live:
-            groups.setdefault(st.track_id, []).append(st)
-        linked = {u for key in held for u in key}
-        for members in groups.values():
-            if len(members) < 2:
-                members[0].apart_since_us = None
-                continue
-            keep = max(members, key=lambda m: m.hits)  # the best-estimated part keeps the id
-            for st in members:
-                # linked to some live track; a group of 3+ is split one member at a time
-                if st.uid in linked and any(
-                        (min(st.uid, o.uid), max(st.uid, o.uid)) in held
-                        for o in members if o is not st):
-                    st.apart_since_us = None
-                    continue
-                if st.apart_since_us is None:
-                    st.apart_since_us = t_us
-                if st is not keep and t_us - st.apart_since_us >= self.cfg.merge_after_us:
-                    st.track_id = self._ids.take()
-                    st.apart_since_us = None
-                    self._split += 1
-                    self.stats.gauges["split"] = float(self._split)
 
     def _cost(self, idx: list[int], z: np.ndarray, R: np.ndarray) -> np.ndarray:
         kfs = [self._tracks[i].kf for i in idx]
@@ -362,9 +310,22 @@ class MultiTargetTracker:
                 best, best_d2 = lo, d2
         if best is not None:
             self._lost.remove(best)
-            st.track_id = best.track_id
+            st.track_id = st.own_id = best.track_id
             self._reidentified += 1
             self.stats.gauges["reidentified"] = float(self._reidentified)
+
+    def _predicted_in_image(self, lo: _Lost, t_us: int) -> bool:
+        """Is a lost track's constant-velocity prediction still in the image? One that has
+        left would have been deleted (``left_image``) had it lived: its id is not handed on
+        (night patrol, sim: a 1.45 s old track predicted 44 px left of the image gave its
+        id to a new target)."""
+        if self.sensor is None:
+            return True
+        dt_s = (t_us - lo.t_us) * 1e-6
+        x = float(lo.x[0] + lo.x[2] * dt_s)
+        y = float(lo.x[1] + lo.x[3] * dt_s)
+        m = self.cfg.exit_margin_px
+        return -m <= x <= self.sensor.width_px + m and -m <= y <= self.sensor.height_px + m
 
     def _size(self, st: _TrackState, det: Detection) -> tuple[float, float]:
         """Per-axis median (px) of the last ``size_window_hits`` detection sizes."""
@@ -406,7 +367,10 @@ class MultiTargetTracker:
             return "tentative_unsupported" if unsupported_us >= cfg.coast_after_us else None
         if unsupported_us >= cfg.coast_timeout_us:
             return "coast_timeout"
-        if st.status is TrackStatus.CONFIRMED and unsupported_us >= cfg.coast_after_us:
+        # a long-supported track is most likely a real target missed for a few packages
+        coast_us = (cfg.established_coast_after_us if st.hits >= cfg.established_hits
+                    else cfg.coast_after_us)
+        if st.status is TrackStatus.CONFIRMED and unsupported_us >= coast_us:
             st.status = TrackStatus.COASTING
         return None
 
@@ -425,6 +389,7 @@ class MultiTargetTracker:
             track_id=self._ids.take(), kf=kf, born_us=t_us, t_us=t_us, last_hit_us=t_us,
             size_px=(det.width_px, det.height_px), score=det.score, born_px=det.centroid_px,
             uid=self._uids.take())
+        st.own_id = st.track_id
         st.sizes.append(st.size_px)
         self._tracks.append(st)
         if self.cfg.confirm_hits <= 1:

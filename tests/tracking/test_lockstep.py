@@ -104,23 +104,54 @@ def test_group_keeps_its_id_when_the_older_part_leaves_the_image() -> None:
     assert tr.stats.dropped["left_image"] >= 1  # the front part's track did leave
 
 
-def test_a_part_that_leaves_the_lockstep_is_split_off_with_a_fresh_id() -> None:
+def test_a_part_that_leaves_the_lockstep_is_split_off_under_its_own_id() -> None:
     # GIVEN two tracks merged in lockstep, then one of them turns away at 60 px/s
     cfg = TrackingConfig()
     tr = MultiTargetTracker(cfg, SENSOR)
     out: list[Track] = []
+    deleted: list[int] = []
     for k in range(150):
         t = k * STEP_US
         s = t * 1e-6
         a = (60 + 40 * s, 100.0)
         b = (80 + 40 * s, 100.0 + (60 * (s - 0.7) if s > 0.7 else 0.0))
         out = tr.process([det(t, *a, size=16), det(t, *b, size=16)], t)
+        deleted += [o.track_id for o in out if o.status is TrackStatus.DELETED]
         if k == 69:
             assert [o.track_id for o in _reported(out)] == [1]  # merged by 0.7 s
-    # THEN after merge_after_us apart, the turned part is its own track under a new id
-    rep = sorted(o.track_id for o in _reported(out))
-    assert rep[0] == 1 and len(rep) == 2 and rep[1] > 2
+    # THEN after merge_after_us apart, the turned part is its own track again, under the id
+    # it had before the merge (reported deleted at the merge, like a re-identified track)
+    assert deleted == [2]
+    assert sorted(o.track_id for o in _reported(out)) == [1, 2]
     assert tr.stats.gauges["split"] == 1.0
+    turned = next(o for o in out if o.track_id == 2)
+    assert turned.state[1] > 110.0 and turned.state[3] == pytest.approx(60.0, abs=10.0)
+
+
+@pytest.mark.parametrize("coasting_may_lock, merged", [(False, 0.0), (True, 1.0)])
+def test_a_coasting_track_does_not_merge_with_a_confirmed_one(coasting_may_lock: bool,
+                                                              merged: float) -> None:
+    # GIVEN a track B that is confirmed beside a confirmed track A (same velocity, boxes
+    # 4 px apart) and loses its detections 2 packages later: it coasts beside A for the
+    # 0.3 s coast timeout, in lockstep by prediction only
+    cfg = TrackingConfig()
+    tr = MultiTargetTracker(cfg, SENSOR)
+    if coasting_may_lock:  # the rule under test switched off: coasting tracks build locks
+        tr._groups.confirmed_only = False
+    stop_b = None
+    for k in range(100):
+        t = k * STEP_US
+        s = t * 1e-6
+        dets = [det(t, 60 + 40 * s, 100.0, size=16)]
+        if k >= 20 and (stop_b is None or k < stop_b):
+            dets.append(det(t, 80 + 40 * s, 100.0, size=16))
+        out = tr.process(dets, t)
+        if stop_b is None and any(o.track_id == 2 and o.status is TrackStatus.CONFIRMED
+                                  for o in out):
+            stop_b = k + 3
+    # THEN B never merged into A; A is reported alone under its id
+    assert tr.stats.gauges["merged"] == merged
+    assert [o.track_id for o in _reported(out)] == [1]
 
 
 def test_merge_disabled_keeps_parts_apart() -> None:

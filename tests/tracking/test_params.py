@@ -23,6 +23,11 @@ from payload.tracking.kalman import NoiseModel
     ("tracking.size_window_hits=0", "tracking.size_window_hits"),
     ("tracking.coast_after_us=2000000", "tracking.coast_after_us"),  # > coast_timeout_us
     ("tracking.max_tracks=0", "tracking.max_tracks"),
+    ("tracking.merge_max_gap_px=-1", "tracking.merge_max_gap_px"),
+    ("tracking.merge_max_dv_fraction=-0.1", "tracking.merge_max_dv_fraction"),
+    ("tracking.merge_grace_us=300000", "tracking.merge_grace_us"),  # > merge_after_us
+    ("tracking.established_coast_after_us=10000", "tracking.established_coast_after_us"),
+    ("tracking.established_hits=0", "tracking.established_hits"),
     ("tracking.birth_min_score=2", "tracking.birth_min_score"),
     ("tracking.confirm='yes'", "tracking.confirm"),
     ("track_check.min_ratio=1.5", "track_check.min_ratio"),
