@@ -240,18 +240,14 @@ class MultiTargetTracker:
         self._tracks = keep
         live_ids = {st.track_id for st in keep}
         for st, reason in ended:
-            lost_id = st.track_id
             if st.track_id in live_ids:
-                # a part of a lockstep group ended; the group's id lives on. A part that had
-                # an id of its own before (a walker whose cluster fused with a passing car's)
-                # leaves it for re-identification, so the walker re-found gets it back
-                if st.own_id == st.track_id or st.own_id in live_ids:
-                    continue
-                lost_id = st.own_id
-            else:
-                out.append(st.snapshot(TrackStatus.DELETED))
+                # a part of a lockstep group ended; the group's id lives on. Its own id from
+                # before the merge is not offered for re-identification: a car's part that
+                # timed out handed it to the car re-found later (sim, day hover s4)
+                continue
+            out.append(st.snapshot(TrackStatus.DELETED))
             if reason == "coast_timeout" and self.cfg.reid_window_us > 0:
-                self._lost.append(_Lost(lost_id, st.t_us, st.kf.x.copy(), st.kf.P.copy()))
+                self._lost.append(_Lost(st.track_id, st.t_us, st.kf.x.copy(), st.kf.P.copy()))
         self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us
                       and self._predicted_in_image(lo, t_us)]
         born: list[Detection] = []

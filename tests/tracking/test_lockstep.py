@@ -211,3 +211,27 @@ def test_group_snapshot_shows_confirmed_parts_only() -> None:
 def test_merge_grace_longer_than_merge_time_is_rejected() -> None:
     with pytest.raises(ConfigError, match="tracking.merge_grace_us"):
         TrackingConfig(merge_after_us=100_000, merge_grace_us=200_000)
+
+
+def test_a_timed_out_part_does_not_hand_its_old_id_to_a_new_track() -> None:
+    # GIVEN a car merged from two part tracks (the rear part's id is reported deleted at the
+    # merge) whose rear part loses its cluster for 0.4 s (its track times out inside the
+    # group), then the rear cluster is seen again while the front part is still tracked
+    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    merged_away: list[int] = []
+    ids_after: set[int] = set()
+    for k in range(160):
+        t = k * STEP_US
+        front, rear = _car_parts(t, 110 + 100 * t * 1e-6)
+        dets = [front] if 50 <= k < 90 else [front, rear]
+        out = tr.process(dets if k >= 5 else [front], t)
+        if k < 50:
+            merged_away += [o.track_id for o in out if o.status is TrackStatus.DELETED]
+        if k >= 90:
+            ids_after |= {o.track_id for o in out if o.status is TrackStatus.CONFIRMED}
+    # THEN the re-found part is a new track (then merged again), never the old part id: in
+    # the sim a car's part timed out inside its group handed its old id to the whole car
+    # re-found later (an id switch)
+    assert len(merged_away) == 1 and merged_away[0] != 1
+    assert 1 in ids_after and merged_away[0] not in ids_after
+    assert tr.stats.gauges["merged"] == 2.0
