@@ -63,14 +63,15 @@ def _patch_class(cls: type, names: list[str]) -> None:
 def install() -> None:
     """Wrap every kernel and step-loop method the simulator has (missing names skipped)."""
     _patch_module(K, ["render_parts", "render_albedo_spans", "shade_spans", "rect_spans",
-                      "dvs_spans", "noise_step", "counting_sort"], "K.")
+                      "dvs_spans", "noise_step", "counting_sort", "part_boxes"], "K.")
     _patch_module(S, ["light_rects"], "py.")
     from payload.sources.sim.camera import PinholeCamera
     from payload.sources.sim.planner import StepPlanner
     from payload.sources.sim.scene import Scene
     from payload.sources.sim.texwin import GroundWindow
     _patch_class(S.SimSource, ["_frame", "_part_table", "_draw", "truth_at", "telemetry_at",
-                               "_pose", "_camera_at", "_noise", "_pack", "_step_frames"])
+                               "_pose", "_camera_at", "_camera_t", "_noise", "_pack",
+                               "_step_frames"])
     _patch_class(StepPlanner, ["plan"])
     _patch_class(Scene, ["lights", "parts"])
     _patch_class(GroundWindow, ["get"])

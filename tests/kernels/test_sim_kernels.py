@@ -267,12 +267,8 @@ def test_noise_step_thinning_and_refractory() -> None:
 
 
 
-def test_shot_rate_and_thinning_from_a_lower_candidate_rate() -> None:
+def test_noise_step_thins_to_the_pixel_rate_from_the_candidate_rate() -> None:
     span = math.log(300)
-    assert K.shot_rate(1.0, 0.2, 4.0, 1.0, span) == pytest.approx(0.2)
-    assert K.shot_rate(1.0 / 300, 0.2, 4.0, 1.0, span) == pytest.approx(4.0)
-    assert K.shot_rate(0.0, 0.2, 4.0, 1.0, span) == pytest.approx(4.0)  # no light: night rate
-    assert K.shot_rate(2.0, 0.2, 4.0, 1.0, span) == pytest.approx(0.2)  # clipped
     # A day frame draws its candidates at the day rate: each is kept with p = 0.2 / 0.2.
     n_pix = W * H
     rng = np.random.default_rng(4)
@@ -422,13 +418,15 @@ def ref_part_boxes(tab: np.ndarray, cam, R: np.ndarray, C: np.ndarray) -> np.nda
 def test_part_boxes_match_reference(seed: int) -> None:
     from payload.sources.sim.camera import PinholeCamera
     rng = np.random.default_rng(seed)
-    cam = PinholeCamera(64, 48, 50.0, float(rng.uniform(0, 60)))
-    R = cam.rot_world_cam(*rng.uniform(-0.5, 0.5, 2), float(rng.uniform(-3, 3)))
+    cam = PinholeCamera(64, 48, 50.0, float(rng.uniform(0, 30)))
+    R = cam.rot_world_cam(*rng.uniform(-0.3, 0.3, 2), float(rng.uniform(-3, 3)))
     C = np.array([*rng.uniform(-3, 3, 2), rng.uniform(2, 10)])
     n = 12
     tab = np.zeros((n, K.N_PART_COLS))
     tab[:, K.P_Z] = rng.uniform(0, 1.5, n)
     tab[:, K.P_CX:K.P_CY + 1] = rng.uniform(-15, 15, (n, 2))  # some off-view, some behind
+    centre = cam.ground_point(R, C, 32.0, 24.0)  # where the optical axis meets the ground
+    tab[:3, K.P_CX:K.P_CY + 1] = centre[:2] + rng.uniform(-0.5, 0.5, (3, 2))  # in view
     ang = rng.uniform(-math.pi, math.pi, n)
     tab[:, K.P_COS], tab[:, K.P_SIN] = np.cos(ang), np.sin(ang)
     tab[:, K.P_HA:K.P_HB + 1] = rng.uniform(0.05, 3, (n, 2))

@@ -228,7 +228,7 @@ def noise_step(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
     Shot candidates were drawn uniformly at ``rate_cand`` (at least the highest pixel rate);
     each is kept with probability ``rate(pixel) / rate_cand``, where the rate rises from
     ``rate_day`` to ``rate_night`` with the log of the light deficit ``log(illum_day /
-    illum) / log_span`` (clipped 0..1): :func:`shot_rate`.
+    illum) / log_span`` (clipped 0..1).
     Noise events leave the pixel's memory alone (a simplification: a real reset on a noisy
     level would often add a rebound event of the other sign, which labels could not tell
     from signal) but do make the pixel refractory; candidates within ``refractory_us`` of
@@ -288,19 +288,3 @@ def counting_sort(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
         sy[d] = y[k]
         sp[d] = p[k]
         slab[d] = lab[k]
-
-
-@njit
-def shot_rate(illum: float, rate_day: float, rate_night: float, illum_day: float,
-              log_span: float) -> float:
-    """Shot-noise rate (Hz) of a pixel lit ``illum``, as :func:`noise_step` thins to it: the
-    candidate rate of a step is this at the step's lowest illumination (rates fall with
-    light), so daylight steps draw ~0.2 Hz of candidates per pixel, not the night's 3.5."""
-    f = 1.0
-    if illum > 0.0:
-        f = math.log(illum_day / illum) / log_span
-        if f < 0.0:
-            f = 0.0
-        elif f > 1.0:
-            f = 1.0
-    return rate_day + (rate_night - rate_day) * f

@@ -27,13 +27,11 @@ from payload.sources.sim._dvs_kernels import (
     dvs_spans,
     dvs_step,
     noise_step,
-    shot_rate,
 )
 from payload.sources.sim._ground_kernels import rect_spans, render_albedo_spans, shade_spans
 
 __all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_step", "part_boxes",
-           "rect_spans", "render_albedo_spans", "render_parts", "sample_texture", "shade_spans",
-           "shot_rate"]
+           "rect_spans", "render_albedo_spans", "render_parts", "sample_texture", "shade_spans"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle

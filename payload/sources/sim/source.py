@@ -185,7 +185,10 @@ class SimSource(SourceBase):
         cfg = self.cfg
         w, h = cfg.width_px, cfg.height_px
         n_pix = w * h
-        roads = tuple((round(tg.p0[0], 6), round(tg.p0[1], 6),
+        # numpy's rounding (scale, rint, unscale) for the positions, as when they were
+        # numpy scalars: Python's round() can differ in the last bit, and the roads are
+        # drawn into the texture.
+        roads = tuple((float(np.round(tg.p0[0], 6)), float(np.round(tg.p0[1], 6)),
                        round(math.pi / 2 - tg.heading, 9))
                       for tg in self.scene.targets if tg.kind.value == "vehicle")
         levels = make_ground(cfg.seed, cfg.ground_tile_px, cfg.ground_texel_m, roads)
@@ -203,8 +206,6 @@ class SimSource(SourceBase):
         hot_pix = rng_pix.choice(n_pix, n_hot, replace=False).astype(np.int64)
         hot_rate = cfg.hot_pixel_rate_hz * rng_pix.uniform(0.5, 1.5, n_hot)
         phase = rng_pix.random(n_pix)
-        hot_cum = np.cumsum(hot_rate)
-        hot_total_hz = float(hot_cum[-1]) if n_hot else 0.0
 
         inten = np.empty(n_pix, f32)
         illum = np.empty(n_pix, f32)
@@ -248,9 +249,9 @@ class SimSource(SourceBase):
         rate_max = max(cfg.night_shot_noise_hz, cfg.shot_noise_hz)
         t_end_us = round(cfg.duration_s * 1e6)
         sc = self.scene
-        rate_ground, rate_sky = (K.shot_rate(float(f32(e)), cfg.shot_noise_hz, rate_max, 1.0,
-                                             log_span)
-                                 for e in (sc.base_illum + sc.sun_level, sc.base_illum))
+        # The ground's light (as shade_spans stores it) at or above the day level: every
+        # pixel's shot rate is the day rate unless a ray misses the ground.
+        day_lit = float(f32(sc.base_illum + sc.sun_level)) >= 1.0
         corner_px = np.array([[0.0, 0.0, 1.0], [w, 0.0, 1.0], [0.0, h, 1.0], [w, h, 1.0]])
         counts = np.empty(cfg.max_step_us + 2, np.int64)
         cover = np.zeros(n_pix + 1, np.int32)
@@ -302,30 +303,27 @@ class SimSource(SourceBase):
                 n = dvs(rest, n_rest, t_us, dt, n)
             alb0, alb1 = alb1, alb0
             self.frames += 1
-            # Noise: shot candidates at the step's highest pixel rate (thinned per pixel to
-            # its own), hot pixels (one Poisson count for all, split by rate: the same law
-            # as one count each). Pixel, time and polarity of a candidate come from one
-            # uniform integer (three draws cost ~3x one).
-            # The lowest light of the frame: the sky level if a corner ray (so possibly a
-            # pixel) misses the ground, else the ground's (light pools only add to it).
+            # Noise: shot candidates drawn at the night rate and thinned per pixel to its own
+            # rate, or at the day rate when the whole frame is lit at least at day level (a
+            # corner ray missing the ground may show the darker sky; light pools only add):
+            # a day step then draws ~0.2 Hz of candidates per pixel instead of 3.5 and
+            # thins none. Same draws as before otherwise, so night and dynamic lighting give
+            # the same stream bit for bit.
             sky = bool((corner_px @ fr.M.T)[:, 2].max() >= -1e-9)
-            rate_cand = rate_sky if sky else rate_ground
+            rate_cand = rate_max if sky or not day_lit else cfg.shot_noise_hz
             n_shot = int(rng.poisson(rate_cand * n_pix * dt * 1e-6))
-            n_hot_ev = int(rng.poisson(hot_total_hz * dt * 1e-6)) if n_hot else 0
+            hot_n = rng.poisson(hot_rate * dt * 1e-6) if n_hot else np.zeros(0, np.int64)
+            n_hot_ev = int(hot_n.sum())
             n_c = n_shot + n_hot_ev
             if n + n_c > bufs.cap:
                 bufs.grow(2 * (n + n_c))
             if n_c:
-                code = rng.integers(0, n_pix * dt * 2, n_c)
-                c_pix = code % n_pix
-                code //= n_pix
-                c_t = t_us + code % dt
-                c_p = (code // dt).astype(np.uint8)
-                if n_hot_ev:
-                    pick = np.searchsorted(hot_cum, rng.random(n_hot_ev) * hot_total_hz,
-                                           side="right")
-                    c_pix[n_shot:] = hot_pix[np.minimum(pick, n_hot - 1)]
-                c_u = rng.random(n_shot)
+                c_pix = np.empty(n_c, np.int64)
+                c_pix[:n_shot] = rng.integers(0, n_pix, n_shot)
+                c_pix[n_shot:] = np.repeat(hot_pix, hot_n)
+                c_t = t_us + rng.integers(0, dt, n_c)
+                c_p = rng.integers(0, 2, n_c).astype(np.uint8)
+                c_u = rng.random(n_c)
                 n = K.noise_step(c_pix, c_t, c_p, c_u, n_shot, illum, cfg.shot_noise_hz,
                                  rate_max, rate_cand, 1.0, log_span, last_t, cfg.refractory_us,
                                  w, bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
