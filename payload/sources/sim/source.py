@@ -307,8 +307,7 @@ class SimSource(SourceBase):
             # rate, or at the day rate when the whole frame is lit at least at day level (a
             # corner ray missing the ground may show the darker sky; light pools only add):
             # a day step then draws ~0.2 Hz of candidates per pixel instead of 3.5 and
-            # thins none. Same draws as before otherwise, so night and dynamic lighting give
-            # the same stream bit for bit.
+            # thins none. Night and dynamic lighting make the same random draws as before.
             sky = bool((corner_px @ fr.M.T)[:, 2].max() >= -1e-9)
             rate_cand = rate_max if sky or not day_lit else cfg.shot_noise_hz
             n_shot = int(rng.poisson(rate_cand * n_pix * dt * 1e-6))
