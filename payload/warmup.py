@@ -16,6 +16,7 @@ import time
 import numpy as np
 
 from payload.apm.ground import compile_kernels as compile_ground_kernels
+from payload.clustering.gate import compile_kernels as compile_gate_kernels
 from payload.config import PayloadConfig
 from payload.events import EVENT_DTYPE, EventBatch, Sensor, concat_events
 from payload.frames import EventFrameRenderer
@@ -73,5 +74,6 @@ def warm_up(cfg: PayloadConfig, sensor: Sensor) -> dict[str, float]:
             n_frames += len(frames.process(r.package, r.tracks))
     pipe.flush()
     compile_ground_kernels()  # the scene has no camera model: the APM's ground path
+    compile_gate_kernels()  # the scene's square is smaller than the polarity rule's bar
     return {"warmup_s": round(time.perf_counter() - t0, 3), "tracks": float(n_tracks),
             "frames": float(n_frames)}

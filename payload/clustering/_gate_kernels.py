@@ -45,29 +45,29 @@ def box_components(boxes: np.ndarray, gap_px: float) -> np.ndarray:
 
 
 @njit
-def box_polarity_counts(x: np.ndarray, y: np.ndarray, p: np.ndarray, boxes: np.ndarray,
-                        out: np.ndarray) -> None:
+def box_polarity_counts(rows: np.ndarray, boxes: np.ndarray, out: np.ndarray) -> None:
     """``out[k] = (ON, OFF)`` events inside box ``k`` (``(m, 4)`` float64 ``x0, y0, x1, y1``
     px, ``x1``/``y1`` exclusive; an event at pixel ``(x, y)`` is inside when
     ``x0 <= x < x1`` and ``y0 <= y < y1``); ``out`` is ``(m, 2)`` int64, zeroed here. An
-    event inside several boxes counts in each."""
+    event inside several boxes counts in each. ``rows`` are the events as contiguous
+    ``(n, 8)`` int16 rows of ``EVENT_DTYPE`` (x at 4, y at 5, the polarity byte low in 6):
+    strided field views cost ~3 ns per event here."""
     m = boxes.shape[0]
     out[:, :] = 0
-    if m == 0:
-        return
-    # the union of the boxes: most events of a package lie outside every box
-    ux0, uy0, ux1, uy1 = boxes[0, 0], boxes[0, 1], boxes[0, 2], boxes[0, 3]
-    for k in range(1, m):
-        ux0 = min(ux0, boxes[k, 0])
-        uy0 = min(uy0, boxes[k, 1])
-        ux1 = max(ux1, boxes[k, 2])
-        uy1 = max(uy1, boxes[k, 3])
-    for i in range(x.shape[0]):
-        xi = float(x[i])
-        yi = float(y[i])
-        if xi < ux0 or xi >= ux1 or yi < uy0 or yi >= uy1:
-            continue
-        col = 0 if p[i] else 1
-        for k in range(m):
-            if boxes[k, 0] <= xi < boxes[k, 2] and boxes[k, 1] <= yi < boxes[k, 3]:
-                out[k, col] += 1
+    # integer bounds (pixels are integers: x >= x0 <=> x >= ceil(x0), x < x1 <=> x < ceil(x1))
+    # and branch-free sums: events fall in and out of the boxes at random
+    for k in range(m):
+        x0 = np.int64(np.ceil(boxes[k, 0]))
+        x1 = np.int64(np.ceil(boxes[k, 2]))
+        y0 = np.int64(np.ceil(boxes[k, 1]))
+        y1 = np.int64(np.ceil(boxes[k, 3]))
+        n_in = 0
+        n_on = 0
+        for i in range(rows.shape[0]):
+            xi = np.int64(rows[i, 4])
+            yi = np.int64(rows[i, 5])
+            inside = np.int64((xi >= x0) & (xi < x1) & (yi >= y0) & (yi < y1))
+            n_in += inside
+            n_on += inside & np.int64((rows[i, 6] & 0xFF) != 0)
+        out[k, 0] = n_on
+        out[k, 1] = n_in - n_on

@@ -133,6 +133,19 @@ class _Object:
         return (x0 + dx, y0 + dy, x1 + dx, y1 + dy)
 
 
+def compile_kernels() -> None:
+    """Compile (or load) the polarity kernel: it runs only for groups larger than a person,
+    which the warm-up scene (``payload.warmup``) does not make."""
+    box_polarity_counts(np.zeros((1, 8), np.int16), np.zeros((1, 4)), np.zeros((1, 2), np.int64))
+
+
+def _rows16(ev: EventArray) -> np.ndarray:
+    """The events as contiguous ``(n, 8)`` int16 rows (a view when contiguous)."""
+    if ev.flags.c_contiguous:
+        return np.ndarray((ev.shape[0], 8), np.int16, ev.data if ev.shape[0] else None)
+    return np.ascontiguousarray(ev).view(np.int16).reshape(-1, 8)
+
+
 def _track_ids(tracks: CornerInput, n: int) -> np.ndarray:
     """Stable id per corner track; without an ``id`` field, the track's pixel stands in."""
     if isinstance(tracks, np.ndarray) and "id" in (tracks.dtype.names or ()):
@@ -248,12 +261,19 @@ class DetectionGate:
         self.stats.drop("gate_too_large", large)
         return out
 
-    @staticmethod
-    def _count_polarity(groups: list[_Group], events: EventArray) -> None:
-        boxes = np.array([g.det.box_px for g in groups], dtype=np.float64)
-        counts = np.empty((len(groups), 2), dtype=np.int64)
-        box_polarity_counts(events["x"], events["y"], events["p"], boxes, counts)
-        for g, (on, off) in zip(groups, counts.tolist(), strict=True):
+    def _count_polarity(self, groups: list[_Group], events: EventArray) -> None:
+        # only groups large enough for the rule (most are person-sized): the kernel's pass
+        # over the package's events is then skipped in most packages
+        a_min = self._polarity_min_px ** 2
+        big = [g for g in groups
+               if (g.det.box_px[2] - g.det.box_px[0]) * (g.det.box_px[3] - g.det.box_px[1])
+               >= a_min]
+        if not big:
+            return
+        boxes = np.array([g.det.box_px for g in big], dtype=np.float64)
+        counts = np.empty((len(big), 2), dtype=np.int64)
+        box_polarity_counts(_rows16(events), boxes, counts)
+        for g, (on, off) in zip(big, counts.tolist(), strict=True):
             g.on, g.off = on, off
 
     def _one_polarity(self, o: _Object) -> bool:

@@ -7,6 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from payload.clustering._gate_kernels import box_components, box_polarity_counts
+from payload.clustering.gate import _rows16
+from payload.events import make_events
 from tests.kernels import ref_gate as ref
 
 
@@ -41,7 +43,7 @@ def test_box_polarity_counts_match_reference(seed: int, n: int, m: int) -> None:
     lo = rng.uniform(-5, 55, (m, 2)).round(1)
     boxes = np.ascontiguousarray(np.hstack([lo, lo + rng.uniform(0, 20, (m, 2)).round(1)]))
     out = np.full((m, 2), -7, np.int64)
-    box_polarity_counts(x, y, p, boxes, out)
+    box_polarity_counts(_rows16(make_events(np.zeros(n), x, y, p)), boxes, out)
     np.testing.assert_array_equal(out, ref.box_polarity_counts(x, y, p, boxes))
 
 
@@ -51,6 +53,6 @@ def test_box_polarity_counts_known_answer() -> None:
     p = np.array([1, 0, 1, 1, 1], np.uint8)
     boxes = np.array([[0.0, 0.0, 3.0, 3.0], [0.0, 0.0, 11.0, 6.0]])
     out = np.zeros((2, 2), np.int64)
-    box_polarity_counts(x, y, p, boxes, out)
+    box_polarity_counts(_rows16(make_events(np.zeros(5), x, y, p)), boxes, out)
     # x = 3 is outside the first box (exclusive edge), y = 6 outside the second
     assert out.tolist() == [[1, 1], [3, 1]]
