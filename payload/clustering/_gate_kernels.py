@@ -61,8 +61,8 @@ def box_polarity_counts(rows: np.ndarray, boxes: np.ndarray, out: np.ndarray) ->
         x1 = np.int64(np.ceil(boxes[k, 2]))
         y0 = np.int64(np.ceil(boxes[k, 1]))
         y1 = np.int64(np.ceil(boxes[k, 3]))
-        n_in = 0
-        n_on = 0
+        n_in = np.int64(0)
+        n_on = np.int64(0)
         for i in range(rows.shape[0]):
             xi = np.int64(rows[i, 4])
             yi = np.int64(rows[i, 5])
