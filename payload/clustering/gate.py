@@ -402,7 +402,7 @@ class DetectionGate:
         taken: set[int] = set()
         out: list[Detection] = []
         unconfirmed = few = 0
-        on_ground_drops: Counter[str] = Counter()
+        report_drops: Counter[str] = Counter()
         # With the ground check running, what stays in place is rejected there; in image space
         # corner support is the defence against vibration and flicker blobs.
         on_ground = self.ground is not None and self.ground.active
@@ -458,9 +458,8 @@ class DetectionGate:
             reason = self._ground_verdict(o)
             if reason is None and self._one_polarity(o):
                 reason = "gate_one_polarity"
-
             if reason is not None:
-                on_ground_drops[reason] += 1
+                report_drops[reason] += 1
                 continue
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
                                  n_tracks, d.score, o.oid, d.centroid_t_us))
@@ -488,6 +487,6 @@ class DetectionGate:
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
         for reason in ("gate_static_ground", "gate_ground_clutter", "gate_one_polarity"):
-            self.stats.drop(reason, on_ground_drops[reason])
+            self.stats.drop(reason, report_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)
