@@ -61,26 +61,33 @@ class CentroidPath:
             self.points.popleft()
 
     def velocity_px_s(self) -> tuple[float, float] | None:
-        """Least-squares px/s; None with fewer than 3 points or 50 ms of path. Least squares,
-        not endpoints: a partial cluster's centroid slides along the body by several px from
-        package to package as its box grows and shrinks."""
-        if len(self.points) < 3 or self.points[-1][0] - self.points[0][0] < 50_000:
-            return None
-        a = np.array(self.points, dtype=np.float64)
-        t = (a[:, 0] - a[:, 0].mean()) * 1e-6
-        tt = float(t @ t)
-        return (float(t @ a[:, 1]) / tt, float(t @ a[:, 2]) / tt)
+        """Least-squares px/s (``lsq_velocity``)."""
+        return lsq_velocity(self.points)
+
+
+def lsq_velocity(points: Sequence[tuple[int, float, float]]) -> tuple[float, float] | None:
+    """Least-squares velocity (units per second) of ``(t_us, a, b)`` points; None with
+    fewer than 3 points or 50 ms of them. Least squares, not endpoints: a partial cluster's
+    centroid slides along the body by several px from package to package as its box grows
+    and shrinks."""
+    if len(points) < 3 or points[-1][0] - points[0][0] < 50_000:
+        return None
+    a = np.array(points, dtype=np.float64)
+    t = (a[:, 0] - a[:, 0].mean()) * 1e-6
+    tt = float(t @ t)
+    return (float(t @ a[:, 1]) / tt, float(t @ a[:, 2]) / tt)
 
 
 def in_lockstep(va: tuple[float, float] | None, vb: tuple[float, float] | None,
-                box_a: tuple[float, ...], box_b: tuple[float, ...], min_speed_px_s: float,
+                box_a: tuple[float, ...], box_b: tuple[float, ...], min_speed: float,
                 max_dv: float, max_gap_px: float) -> bool:
-    """Both move at ``min_speed_px_s`` or more, their velocities differ by at most
-    ``max_dv`` of the faster one, and their boxes are at most ``max_gap_px`` apart."""
+    """Both move at ``min_speed`` or more (the velocities' units), their velocities differ
+    by at most ``max_dv`` of the faster one, and their boxes are at most ``max_gap_px``
+    apart."""
     if va is None or vb is None:
         return False
     sa, sb = math.hypot(*va), math.hypot(*vb)
-    if min(sa, sb) < min_speed_px_s:
+    if min(sa, sb) < min_speed:
         return False
     if math.hypot(va[0] - vb[0], va[1] - vb[1]) > max_dv * max(sa, sb):
         return False
@@ -90,7 +97,7 @@ def in_lockstep(va: tuple[float, float] | None, vb: tuple[float, float] | None,
 
 
 def merge_lockstep(reports: list[Detection], velocities: Sequence[tuple[float, float] | None],
-                   min_speed_px_s: float, max_dv: float, max_gap_px: float,
+                   min_speed: float, max_dv: float, max_gap_px: float,
                    max_size_px: float) -> tuple[list[Detection], int]:
     """Reports of objects in lockstep (transitively) become one: the union box under the
     smallest (oldest) id, events summed, event-weighted centroid; when the union would be
@@ -108,7 +115,7 @@ def merge_lockstep(reports: list[Detection], velocities: Sequence[tuple[float, f
     for i in range(n):
         for j in range(i + 1, n):
             if in_lockstep(velocities[i], velocities[j], reports[i].box_px,
-                           reports[j].box_px, min_speed_px_s, max_dv, max_gap_px):
+                           reports[j].box_px, min_speed, max_dv, max_gap_px):
                 parent[root(j)] = root(i)
     groups: dict[int, list[Detection]] = {}
     for i in range(n):

@@ -46,8 +46,8 @@ vanish within tens of ms. Per package (never per event) this stage:
    moved at the centroid velocity over the support window), like a tracker coasting. At
    night a walker's clusters drop out for 100-300 ms at a time (``hold_us`` = 0: off).
    Reports of objects that move in lockstep within ``lockstep_gap_m`` of each other, faster
-   than a walker, are one report (the parts of a car, its headlight pool): the union box
-   under the oldest id.
+   than a walker (over the ground when the ground check runs), are one report (the parts
+   of a car, its headlight pool): the union box under the oldest id.
 
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
@@ -66,7 +66,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from payload.clustering._gate_kernels import box_components, box_polarity_counts
-from payload.clustering._gate_rules import CentroidPath, PolarityCount, merge_lockstep
+from payload.clustering._gate_rules import CentroidPath, PolarityCount, lsq_velocity, merge_lockstep
 from payload.clustering.clusterer import CornerInput, _as_tracks
 from payload.clustering.ground import GroundFrame, ground_travel_m
 from payload.config.schema import DetectionGateConfig
@@ -180,7 +180,7 @@ class DetectionGate:
         self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
         self._polarity_min_px = cfg.polarity_min_size_m * cfg.focal_px / cfg.altitude_m
         self._lockstep_gap_px = cfg.lockstep_gap_m * cfg.focal_px / cfg.altitude_m
-        self._lockstep_speed_px_s = cfg.lockstep_min_speed_mps * cfg.focal_px / cfg.altitude_m
+        self._m_per_px = cfg.altitude_m / cfg.focal_px
 
     @property
     def n_objects(self) -> int:
@@ -275,6 +275,15 @@ class DetectionGate:
         box_polarity_counts(_rows16(events), boxes, counts)
         for g, (on, off) in zip(big, counts.tolist(), strict=True):
             g.on, g.off = on, off
+
+    def _velocity_mps(self, o: _Object) -> tuple[float, float] | None:
+        """The object's velocity for the lockstep rule, m/s: over the ground when the ground
+        check runs (under ego-motion two walkers passing each other move fast and alike in
+        the image), else its image velocity at the mission altitude (nadir camera)."""
+        if self.ground is not None and self.ground.active:
+            return lsq_velocity(o.ground)
+        v = None if o.path is None else o.path.velocity_px_s()
+        return None if v is None else (v[0] * self._m_per_px, v[1] * self._m_per_px)
 
     def _one_polarity(self, o: _Object) -> bool:
         """The object is larger than a person and its events are significantly one-sided:
@@ -480,9 +489,8 @@ class DetectionGate:
         self._objects = objs
         if self._lockstep_gap_px > 0 and len(out) > 1:
             out, merged = merge_lockstep(
-                out, [None if o.path is None else o.path.velocity_px_s() for o in reported],
-                self._lockstep_speed_px_s, cfg.lockstep_max_dv, self._lockstep_gap_px,
-                self._max_size_px)
+                out, [self._velocity_mps(o) for o in reported], cfg.lockstep_min_speed_mps,
+                cfg.lockstep_max_dv, self._lockstep_gap_px, self._max_size_px)
             self.stats.drop("gate_lockstep_merged", merged)
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)

@@ -376,8 +376,10 @@ class DetectionGateConfig:
             "positives (docs/detection.md)")
     lockstep_min_speed_mps: float = param(
         2.5, lo=0.0, hi=100.0,
-        doc="both objects must move at least this fast (image speed at altitude_m): faster "
-            "than a walker (0.5-2 m/s), so two people walking side by side stay two")
+        doc="both objects must move at least this fast (over the ground when the ground "
+            "check runs, else image speed at altitude_m): faster than a walker (0.5-2 m/s), "
+            "so two people walking side by side stay two; on the ground because under "
+            "ego-motion two walkers passing each other move fast and alike in the image")
     lockstep_max_dv: float = param(
         0.5, lo=0.0, hi=10.0,
         doc="their velocities (least squares over lockstep_window_us) may differ by at most "
