@@ -27,6 +27,8 @@ os.environ["MAVLINK20"] = "1"  # before pymavlink is imported: messages 275/276 
 import zenoh
 from pymavlink import mavutil
 
+from gcs_plugin.ground.app import ground_config
+
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -92,11 +94,7 @@ def main(args: argparse.Namespace) -> int:
     except OSError as exc:
         print(f"demo_ground: cannot open MAVLink {args.mavlink}: {exc}", file=sys.stderr)
         return 2
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("connect/endpoints", json.dumps([args.zenoh]))
-    conf.insert_json5("listen/endpoints", "[]")
-    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf = ground_config([args.zenoh])  # the ground app's session: fast connect retries
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -28,12 +28,20 @@ log = logging.getLogger(__name__)
 EventHook = Callable[[dict[str, Any]], None]
 
 
+CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
+
+
 def ground_config(connect: Sequence[str], listen: Sequence[str] = (),
                   multicast: bool = False) -> zenoh.Config:
-    """A peer session that connects to the payloads (or a router) at explicit endpoints."""
+    """A peer session that connects to the payloads (or a router) at explicit endpoints.
+
+    It retries a payload that is not up yet every 0.1 s, growing to 0.5 s: a ground station
+    is started before the vehicle, and zenoh's peer default (1 s doubling to 4 s) missed the
+    first seconds of tracks and alerts once the payload came up."""
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
+    conf.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
     return conf

@@ -43,6 +43,10 @@ def main(connect: list[str], prefix: str, vehicle: str, gets: list[str], duratio
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("connect/endpoints", json.dumps(connect))
+    # started before the payload in tests and demos: retry every 0.1-0.5 s, not zenoh's
+    # peer default of 1 s doubling to 4 s, which misses the payload's first seconds
+    conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 500, '
+                      '"period_increase_factor": 1.5}')
     conf.insert_json5("listen/endpoints", "[]")
     conf.insert_json5("scouting/multicast/enabled", "false")
     base = f"{prefix}/{vehicle}/payload"
