@@ -23,12 +23,10 @@ from gcs_plugin.ground.journal import Journal
 from gcs_plugin.ground.rules import Fired, RuleEngine, RulesConfig
 from gcs_plugin.ground.state import FleetState, GroundAlert
 from payload.publish import messages as m
+from payload.publish.listen import GROUND_CONNECT_RETRY
 
 log = logging.getLogger(__name__)
 EventHook = Callable[[dict[str, Any]], None]
-
-
-CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 500, "period_increase_factor": 1.5}
 
 
 def ground_config(connect: Sequence[str], listen: Sequence[str] = (),
@@ -41,7 +39,7 @@ def ground_config(connect: Sequence[str], listen: Sequence[str] = (),
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("connect/endpoints", json.dumps(list(connect)))
-    conf.insert_json5("connect/retry", json.dumps(CONNECT_RETRY))
+    conf.insert_json5("connect/retry", json.dumps(GROUND_CONNECT_RETRY))
     conf.insert_json5("listen/endpoints", json.dumps(list(listen)))
     conf.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
     return conf

@@ -16,8 +16,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-import numpy as np
-
+from payload.clustering.ground import lsq_velocity
 from payload.detection import Detection
 
 
@@ -63,19 +62,6 @@ class CentroidPath:
     def velocity_px_s(self) -> tuple[float, float] | None:
         """Least-squares px/s (``lsq_velocity``)."""
         return lsq_velocity(self.points)
-
-
-def lsq_velocity(points: Sequence[tuple[int, float, float]]) -> tuple[float, float] | None:
-    """Least-squares velocity (units per second) of ``(t_us, a, b)`` points; None with
-    fewer than 3 points or 50 ms of them. Least squares, not endpoints: a partial cluster's
-    centroid slides along the body by several px from package to package as its box grows
-    and shrinks."""
-    if len(points) < 3 or points[-1][0] - points[0][0] < 50_000:
-        return None
-    a = np.array(points, dtype=np.float64)
-    t = (a[:, 0] - a[:, 0].mean()) * 1e-6
-    tt = float(t @ t)
-    return (float(t @ a[:, 1]) / tt, float(t @ a[:, 2]) / tt)
 
 
 def in_lockstep(va: tuple[float, float] | None, vb: tuple[float, float] | None,

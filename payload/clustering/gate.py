@@ -66,9 +66,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from payload.clustering._gate_kernels import box_components, box_polarity_counts
-from payload.clustering._gate_rules import CentroidPath, PolarityCount, lsq_velocity, merge_lockstep
+from payload.clustering._gate_rules import CentroidPath, PolarityCount, merge_lockstep
 from payload.clustering.clusterer import CornerInput, _as_tracks
-from payload.clustering.ground import GroundFrame, ground_travel_m
+from payload.clustering.ground import GroundFrame, ground_travel_m, lsq_velocity
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import EventArray, Sensor

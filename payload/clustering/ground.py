@@ -59,6 +59,26 @@ class GroundFrame:
         return g
 
 
+def _fit(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
+    """Least-squares line through ``(t_us, a, b)`` rows: centred times (s), centred a and b,
+    sum of squared centred times, and the velocity (units per second)."""
+    tc = a[:, 0] * 1e-6
+    tc = tc - tc.mean()
+    den = float(tc @ tc)
+    da, db = a[:, 1] - a[:, 1].mean(), a[:, 2] - a[:, 2].mean()
+    return tc, da, db, den, float(tc @ da) / den, float(tc @ db) / den
+
+
+def lsq_velocity(samples: Sequence[tuple[int, float, float]]) -> tuple[float, float] | None:
+    """Least-squares velocity (units per second) of ``(t_us, a, b)`` samples; None with
+    fewer than 3 samples or 50 ms of them. Least squares, not endpoints: a partial
+    cluster's centroid slides along the body by several px from package to package as its
+    box grows and shrinks."""
+    if len(samples) < 3 or samples[-1][0] - samples[0][0] < 50_000:
+        return None
+    return _fit(np.asarray(samples, dtype=np.float64))[4:]
+
+
 def ground_travel_m(samples: Sequence[tuple[int, float, float]]) -> tuple[float, float]:
     """Net ground travel (m) of ``(t_us, east_m, north_m)`` samples and its standard error (m).
 
@@ -71,13 +91,9 @@ def ground_travel_m(samples: Sequence[tuple[int, float, float]]) -> tuple[float,
     if len(samples) < _MIN_SAMPLES:
         return 0.0, 0.0
     a = np.asarray(samples, dtype=np.float64)
-    t = a[:, 0] * 1e-6
-    span_s = float(t[-1] - t[0])
+    span_s = float(a[-1, 0] - a[0, 0]) * 1e-6
     if span_s <= 0.0:
         return 0.0, 0.0
-    tc = t - t.mean()
-    den = float(tc @ tc)
-    de, dn = a[:, 1] - a[:, 1].mean(), a[:, 2] - a[:, 2].mean()
-    ve, vn = float(tc @ de) / den, float(tc @ dn) / den
-    res2 = float(((de - ve * tc) ** 2 + (dn - vn * tc) ** 2).sum()) / (2 * (len(t) - 2))
+    tc, de, dn, den, ve, vn = _fit(a)
+    res2 = float(((de - ve * tc) ** 2 + (dn - vn * tc) ** 2).sum()) / (2 * (len(a) - 2))
     return math.hypot(ve, vn) * span_s, math.sqrt(res2 / den) * span_s

@@ -31,6 +31,12 @@ def emit(obj: dict[str, Any]) -> None:
         sys.stdout.flush()
 
 
+# A ground side is started before the payload: retry every 0.1 s growing to 0.5 s, not
+# zenoh's peer default of 1 s doubling to 4 s, which missed the payload's first seconds.
+GROUND_CONNECT_RETRY = {"period_init_ms": 100, "period_max_ms": 500,
+                        "period_increase_factor": 1.5}
+
+
 def _parse(payload: bytes) -> Any:
     try:
         return json.loads(payload)
@@ -43,10 +49,7 @@ def main(connect: list[str], prefix: str, vehicle: str, gets: list[str], duratio
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("connect/endpoints", json.dumps(connect))
-    # started before the payload in tests and demos: retry every 0.1-0.5 s, not zenoh's
-    # peer default of 1 s doubling to 4 s, which misses the payload's first seconds
-    conf.insert_json5("connect/retry", '{"period_init_ms": 100, "period_max_ms": 500, '
-                      '"period_increase_factor": 1.5}')
+    conf.insert_json5("connect/retry", json.dumps(GROUND_CONNECT_RETRY))
     conf.insert_json5("listen/endpoints", "[]")
     conf.insert_json5("scouting/multicast/enabled", "false")
     base = f"{prefix}/{vehicle}/payload"

@@ -88,9 +88,10 @@ def test_gap_zero_turns_it_off() -> None:
     assert all(len(o) == 2 for o in out)
 
 
-def test_on_the_ground_walkers_passing_under_ego_motion_stay_two() -> None:
-    # GIVEN a camera flying east at 5 m/s, and two walkers 1.5 m apart walking east and
-    # west at 1.3 m/s: in the image both move at 3.7-6.3 m/s, within 0.5 of each other
+def _drive_on_ground(parts: list[tuple[float, float, float, float, float]],
+                     packages: int) -> tuple[DetectionGate, list[int]]:
+    """A camera flying east at 5 m/s over parts ``(east0_m, north_m, v_east_mps, half_w_px,
+    half_h_px)`` moving on the ground; the gate with the ground check, reports per package."""
     from payload.clustering.ground import GroundFrame
     from tests.clustering.test_gate_ground import GEO, pixel_of, telemetry
 
@@ -99,32 +100,26 @@ def test_on_the_ground_walkers_passing_under_ego_motion_stay_two() -> None:
                                      min_travel_snr=4.0)
     gate = DetectionGate(ground_cfg, SENSOR, GroundFrame(GEO, hist))
     counts = []
-    for k in range(100):
+    for k in range(packages):
         t = 10_000 * k + 5_000
         dets = []
-        for east0, north, v in ((-2.0, 0.0, 1.3), (2.0, 1.5, -1.3)):
+        for east0, north, v, hw, hh in parts:
             u, vv = pixel_of(hist, t, east0 + v * t * 1e-6, north)
-            dets.append(_det((u - 5, vv - 8, u + 5, vv + 8), t, 80))
+            dets.append(_det((u - hw, vv - hh, u + hw, vv + hh), t, 80))
         counts.append(len(gate.process(dets, None, t + 5_000)))
+    return gate, counts
+
+
+def test_on_the_ground_walkers_passing_under_ego_motion_stay_two() -> None:
+    # GIVEN a camera flying east at 5 m/s, and two walkers 1.5 m apart walking east and
+    # west at 1.3 m/s: in the image both move at 3.7-6.3 m/s, within 0.5 of each other
+    gate, counts = _drive_on_ground([(-2.0, 0.0, 1.3, 5, 8), (2.0, 1.5, -1.3, 5, 8)], 100)
     # THEN, once both pass the ground check, both are reported in every package
     assert counts[-30:] == [2] * 30
     assert gate.stats.dropped.get("gate_lockstep_merged", 0) == 0
 
 
 def test_on_the_ground_a_car_in_two_parts_under_ego_motion_is_one() -> None:
-    from payload.clustering.ground import GroundFrame
-    from tests.clustering.test_gate_ground import GEO, pixel_of, telemetry
-
-    hist = telemetry(2_000_000, 5.0)
-    ground_cfg = dataclasses.replace(CFG, min_ground_travel_m=0.25, ground_window_us=500_000,
-                                     min_travel_snr=4.0)
-    gate = DetectionGate(ground_cfg, SENSOR, GroundFrame(GEO, hist))
-    counts = []
-    for k in range(60):
-        t = 10_000 * k + 5_000
-        dets = []
-        for north in (0.0, 2.4):  # front and rear, 2.4 m apart centre to centre
-            u, vv = pixel_of(hist, t, 8.0 * t * 1e-6, north)
-            dets.append(_det((u - 20, vv - 15, u + 20, vv + 15), t, 200))
-        counts.append(len(gate.process(dets, None, t + 5_000)))
+    # front and rear parts 2.4 m apart centre to centre, at 8 m/s on the ground
+    _, counts = _drive_on_ground([(0.0, 0.0, 8.0, 20, 15), (0.0, 2.4, 8.0, 20, 15)], 60)
     assert counts[-20:] == [1] * 20
