@@ -91,7 +91,8 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
     lp1s = np.empty(_CHUNK, np.float32)
     m1s = np.empty(_CHUNK, np.float32)
     fire = np.empty(_CHUNK, np.bool_)
-    idx = np.empty(_CHUNK, np.int64)
+    idx = np.empty(_CHUNK, np.int32)
+    ncross = np.empty(_CHUNK, np.int32)
     for sp in range(n_spans):
         i1 = spans[sp, 1]
         if i1 <= start:
@@ -113,46 +114,47 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
                 lp1s[k] = lp1
                 m1s[k] = m1
                 fire[k] = (g1 >= th_on[i]) | (g1 <= -th_off[i])
-            # Pixels that fire, compacted (branch-free), so the event loop sees only them.
+            # Pixels that fire, compacted (branch-free), so the event loops see only them.
             nf = 0
             for k in range(nc):
                 idx[nf] = k
                 nf += 1 if fire[k] else 0
-            # Store the quiet pixels up to the next firing one, then that one's events.
-            kf = 0
-            done = 0
-            while True:
-                lim = idx[kf] if kf < nf else nc
-                for k in range(done, lim):
-                    i = c0 + k
-                    lp[i] = lp1s[k]
-                    mem[i] = m1s[k]
-                if kf >= nf:
+            # Crossings per firing pixel; stop before the first pixel whose events might
+            # not fit (nothing of it or after it is changed: the caller grows and resumes).
+            lim = nc
+            need = n_out
+            for kf in range(nf):
+                k = idx[kf]
+                i = c0 + k
+                g1 = lp1s[k] - m1s[k]
+                if g1 >= th_on[i]:
+                    nk = int(g1 / th_on[i])
+                else:
+                    nk = -int(-g1 / th_off[i])  # OFF counted negative
+                ncross[kf] = nk
+                need += abs(nk)
+                if need > cap:
+                    lim = k
+                    nf = kf
                     break
-                k = lim
+            # Event work for the firing pixels (old lp, mem still in place), new memory
+            # level into the scratch; then every pixel's state is stored in one pass.
+            for kf in range(nf):
+                k = idx[kf]
                 i = c0 + k
                 lp1 = lp1s[k]
                 m1 = m1s[k]
-                ton = th_on[i]
-                toff = th_off[i]
-                lp0 = lp[i]
-                m0 = mem[i]
-                g0 = lp0 - m0
+                nk = ncross[kf]
+                on = nk > 0
+                n = nk if on else -nk
+                step = th_on[i] if on else -th_off[i]
+                g0 = lp[i] - mem[i]
                 g1 = lp1 - m1
-                n_on = 0
-                n_off = 0
-                if g1 >= ton:
-                    n_on = int(g1 / ton)
-                else:
-                    n_off = int(-g1 / toff)
-                n = n_on + n_off
-                if n_out + n > cap:
-                    return i, n_out
                 lab = lab_cur[i]
                 if lab == 0:
                     lab = lab_prev[i]
-                if (n_on > 0 and leak[i] * (t_end - last_t[i]) * 1e-6 > 0.5 * ton
-                        and lp1 - ref[i] < 0.5 * ton):
+                if (on and leak[i] * (t_end - last_t[i]) * 1e-6 > 0.5 * step
+                        and lp1 - ref[i] < 0.5 * step):
                     lab = -1  # leak drift since the last reset did most of the way: a leak event
                 y = int(i * inv_w)
                 if y * width > i:
@@ -161,27 +163,19 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
                     y += 1
                 x = i - y * width
                 dg = g1 - g0
+                inv_dg = 1.0 / dg if dg != 0.0 else 0.0
                 lt = last_t[i]
                 emitted = False
+                pol = 1 if on else 0
                 for kk in range(1, n + 1):
-                    if n_on > 0:
-                        level = kk * ton
-                    else:
-                        level = -kk * toff
                     # g0 can already sit past a threshold after a noise reset: fire at the start.
-                    frac = (level - g0) / dg if dg != 0.0 else 0.0
-                    if frac < 0.0:
-                        frac = 0.0
-                    elif frac > 1.0:
-                        frac = 1.0
-                    t = t0_us + int(frac * dt_us)
-                    if t >= t_end:
-                        t = t_end - 1
+                    frac = min(max((kk * step - g0) * inv_dg, 0.0), 1.0)
+                    t = min(t0_us + int(frac * dt_us), t_end - 1)
                     if t - lt >= refractory_us:
                         out_t[n_out] = t
                         out_x[n_out] = x
                         out_y[n_out] = y
-                        out_p[n_out] = 1 if n_on > 0 else 0
+                        out_p[n_out] = pol
                         out_lab[n_out] = lab
                         n_out += 1
                         lt = t
@@ -189,13 +183,12 @@ def dvs_spans(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
                 last_t[i] = lt
                 if emitted:
                     ref[i] = lp1
-                lp[i] = lp1
-                if n_on > 0:
-                    mem[i] = m1 + n_on * ton
-                else:
-                    mem[i] = m1 - n_off * toff
-                done = k + 1
-                kf += 1
+                m1s[k] = m1 + n * step
+            for k in range(lim):
+                lp[c0 + k] = lp1s[k]
+                mem[c0 + k] = m1s[k]
+            if lim < nc:
+                return c0 + lim, n_out
     return n_pix, n_out
 
 

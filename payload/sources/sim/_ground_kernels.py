@@ -37,17 +37,24 @@ def render_albedo_spans(M: np.ndarray, C: np.ndarray, win: np.ndarray, tile_n: i
     :func:`ground_window`, tile texel ``(v0, u0)`` at its origin). Per row, the ray/ground
     intersection, texel index and weights go to scratch in one branch-free loop (LLVM
     vectorises it), then a second loop does only the gathers and the blend: fused, the
-    scalar index maths sat between the loads (12.6 -> 5.7 ns/pixel at 346 x 260).
+    scalar index maths sat between the loads (12.6 -> 5.7 ns/pixel at 346 x 260). Indices
+    are int32 (a window is far below 2^31 texels): in the step loop, between DVS passes
+    that evict the window from L2, int64 indices cost 920 vs 640 us per 346 x 260 frame.
     """
-    mask = tile_n - 1
+    mask = np.int32(tile_n - 1)
     wh = win.shape[0]
     ww = win.shape[1]
+    ww_i = np.int32(ww)
+    u0_i = np.int32(u0)
+    v0_i = np.int32(v0)
+    last_u = np.int32(ww - 2)
+    last_v = np.int32(wh - 2)
     flat = win.ravel()
     inv = 1.0 / texel_m
     off = 0.5 * tile_n - 0.5
     cx, cy, cz = C[0], C[1], C[2]
     m00, m10, m20 = M[0, 0], M[1, 0], M[2, 0]
-    idx = np.empty(width, np.int64)
+    idx = np.empty(width, np.int32)
     aus = np.empty(width, np.float32)
     avs = np.empty(width, np.float32)
     oks = np.empty(width, np.float32)
@@ -71,13 +78,16 @@ def render_albedo_spans(M: np.ndarray, C: np.ndarray, win: np.ndarray, tile_n: i
                 s = -cz * (dz if ok else -1.0) ** -1.0  # 1 / x, vectorisable
                 gu = (cx + s * (m00 * uc + r0)) * inv + off
                 gv = (cy + s * (m10 * uc + r1)) * inv + off
+                # in int32 range (grazing rays); the tile wraps, so only its texel matters
+                gu = min(max(gu, -1e9), 1e9)
+                gv = min(max(gv, -1e9), 1e9)
                 fu = math.floor(gu)
                 fv = math.floor(gv)
                 aus[u] = gu - fu
                 avs[u] = gv - fv
-                iu = min((int(fu) - u0) & mask, ww - 2)
-                iv = min((int(fv) - v0) & mask, wh - 2)
-                idx[u] = iv * ww + iu
+                iu = min((np.int32(fu) - u0_i) & mask, last_u)
+                iv = min((np.int32(fv) - v0_i) & mask, last_v)
+                idx[u] = iv * ww_i + iu
                 oks[u] = 1.0 if ok else 0.0
             for u in range(ua, ub):
                 ra = idx[u]

@@ -102,13 +102,18 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
     changes intensity gradually, as the photodiode area integrates it. A pixel takes the
     part's label when the part covers at least half of it. Per part row: coverage (and the
     part-plane coordinates) in one branch-free loop, then the blend; zero coverage leaves a
-    pixel exactly as it was.
+    pixel exactly as it was. Each row is scanned only where the part's projected
+    quadrilateral (its rectangle grown by the antialiasing width: outside it the coverage
+    is exactly 0) crosses the row, plus a pixel: a turned car fills ~40 % of its box.
     """
     cx, cy, cz = C[0], C[1], C[2]
     m00, m10, m20 = M[0, 0], M[1, 0], M[2, 0]
     covs = np.empty(width)
     as_ = np.empty(width)
     bs = np.empty(width)
+    quad = np.empty((4, 2))
+    Mi = np.empty((3, 3))
+    inverse_3x3(M, Mi)
     for k in range(n_parts):
         z = parts[k, P_Z]
         pcx = parts[k, P_CX]
@@ -131,12 +136,41 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
         y0 = int(parts[k, P_Y0])
         x1 = int(parts[k, P_X1])
         y1 = int(parts[k, P_Y1])
+        if x1 <= x0:
+            continue
+        # Where coverage can be > 0: |a| < ga, |b| < gb in the part's plane.
+        if ellipse:
+            grow = 1.0 + 0.5 / (ppm * hmin)
+            ga = ha * grow
+            gb = hb * grow
+        else:
+            ga = ha + 0.5 / ppm
+            gb = hb + 0.5 / ppm
+        in_front = project_rect(Mi, C, pcx, pcy, z, co, si, 1.0001 * ga, 1.0001 * gb, quad)
         for v in range(y0, y1):
             vc = v + 0.5
+            ra = x0
+            rb = x1
+            if in_front:
+                lo = math.inf
+                hi = -math.inf
+                for e in range(4):
+                    pu, pv = quad[e, 0], quad[e, 1]
+                    qu, qv = quad[(e + 1) & 3, 0], quad[(e + 1) & 3, 1]
+                    if (pv - vc) * (qv - vc) <= 0.0 and pv != qv:
+                        uu = pu + (vc - pv) * (qu - pu) / (qv - pv)
+                        lo = min(lo, uu)
+                        hi = max(hi, uu)
+                if hi < lo:
+                    continue  # the row misses the quad: no coverage
+                ra = max(x0, math.floor(lo - 0.5) - 1)
+                rb = min(x1, math.ceil(hi - 0.5) + 2)
+                if rb <= ra:
+                    continue
             r0 = M[0, 1] * vc + M[0, 2]
             r1 = M[1, 1] * vc + M[1, 2]
             r2 = M[2, 1] * vc + M[2, 2]
-            for u in range(x0, x1):
+            for u in range(ra, rb):
                 uc = u + 0.5
                 dz = m20 * uc + r2
                 ok = dz < -1e-9
@@ -156,10 +190,10 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
             # Blend only between the row's first and last covered pixel: zero coverage
             # leaves a pixel exactly as it was, and an ellipse or a turned rectangle covers
             # a fraction of its box (a textured crown sampled its whole box).
-            ua = x0
-            while ua < x1 and covs[ua] == 0.0:
+            ua = ra
+            while ua < rb and covs[ua] == 0.0:
                 ua += 1
-            ub = x1
+            ub = rb
             while ub > ua and covs[ub - 1] == 0.0:
                 ub -= 1
             base = v * width
@@ -185,6 +219,51 @@ def render_parts(M: np.ndarray, C: np.ndarray, parts: np.ndarray, n_parts: int,
                     cov = covs[u]
                     inten[i] = inten[i] * (1.0 - cov) + alb * illum[i] * cov
                     label[i] = lab if cov >= 0.5 else label[i]
+
+
+@njit
+def inverse_3x3(M: np.ndarray, out: np.ndarray) -> None:
+    """``out = M^-1`` by the adjugate (a ray map is well conditioned)."""
+    a, b, c = M[0, 0], M[0, 1], M[0, 2]
+    d, e, f = M[1, 0], M[1, 1], M[1, 2]
+    g, h, i = M[2, 0], M[2, 1], M[2, 2]
+    A = e * i - f * h
+    B = f * g - d * i
+    Cc = d * h - e * g
+    inv_det = 1.0 / (a * A + b * B + c * Cc)
+    out[0, 0] = A * inv_det
+    out[0, 1] = (c * h - b * i) * inv_det
+    out[0, 2] = (b * f - c * e) * inv_det
+    out[1, 0] = B * inv_det
+    out[1, 1] = (a * i - c * g) * inv_det
+    out[1, 2] = (c * d - a * f) * inv_det
+    out[2, 0] = Cc * inv_det
+    out[2, 1] = (b * g - a * h) * inv_det
+    out[2, 2] = (a * e - b * d) * inv_det
+
+
+@njit
+def project_rect(Mi: np.ndarray, C: np.ndarray, pcx: float, pcy: float, z: float, co: float,
+                 si: float, ha: float, hb: float, quad: np.ndarray) -> bool:
+    """Pixel corners (u, v) of the rectangle ``|a| <= ha, |b| <= hb`` (axis ``a`` at
+    ``(co, si)``) at height ``z`` into ``quad`` (4 x 2, in order round it), through the
+    inverse ray map ``Mi``; False if a corner is not in front of the camera."""
+    ok = True
+    for c in range(4):
+        sa = 1.0 if c < 2 else -1.0
+        sb = 1.0 if (c == 0 or c == 3) else -1.0
+        d0 = pcx + sa * ha * co - sb * hb * si - C[0]
+        d1 = pcy + sa * ha * si + sb * hb * co - C[1]
+        d2 = z - C[2]
+        q0 = Mi[0, 0] * d0 + Mi[0, 1] * d1 + Mi[0, 2] * d2
+        q1 = Mi[1, 0] * d0 + Mi[1, 1] * d1 + Mi[1, 2] * d2
+        q2 = Mi[2, 0] * d0 + Mi[2, 1] * d1 + Mi[2, 2] * d2
+        if q2 <= 1e-9:
+            ok = False
+            q2 = 1e-9
+        quad[c, 0] = q0 / q2
+        quad[c, 1] = q1 / q2
+    return ok
 
 
 @njit
