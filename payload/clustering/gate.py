@@ -31,7 +31,10 @@ vanish within tens of ms. Per package (never per event) this stage:
    ground travel over ``ground_window_us`` (LSQ velocity x span) reaches
    ``min_ground_travel_m`` and ``min_travel_snr`` standard errors (scatter about the line).
    Hover drift and vibration cancel; vegetation and shadows sway about a fixed ground point.
-   Without camera model or telemetry (real files) the gate stays in image space. With
+   Without camera model or telemetry (a fixed camera, real files) the same travel test runs
+   on the centroid in the image, scaled to metres at the mission altitude
+   against ``image_min_travel_m`` (``gate_static_image``): a twinkling light or a swaying
+   limb stays in place. With
    ``clutter_min_deaths`` > 0, a ground clutter map also holds back objects born in a cell
    where static objects keep dying (swaying crowns respawn groups in place; a walker crosses
    a cell once) until they are ``clutter_escape_m`` from their birth point
@@ -53,7 +56,8 @@ Published detections carry the object id as ``cluster_id`` (stable across packag
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
 ``stats.dropped``: ``gate_few_corner_tracks`` (groups without accumulated support, not
 held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
-translating on the ground), ``gate_one_polarity`` (an illumination edge),
+translating on the ground), ``gate_static_image`` (the same in the image, no pose),
+``gate_one_polarity`` (an illumination edge),
 ``gate_lockstep_merged`` (reports merged into another) (per package); ``stats.gauges["held"]``
 counts the predicted (coasted) detections of the last package.
 """
@@ -110,7 +114,10 @@ class _Object:
     hist: deque[tuple[int, np.ndarray, int, tuple[float, float]]] = field(default_factory=deque)
     """(t_us, corner-track ids, events, centroid px) of the matched groups in the window."""
     ground: deque[tuple[int, float, float]] = field(default_factory=deque)
-    """(t_us, east_m, north_m) of the centroids of the matched groups in ground_window_us."""
+    """(t_us, east_m, north_m) of the centroids of the matched groups in ground_window_us;
+    in the image check (no pose), (t_us, x, y) px scaled to m at the mission altitude."""
+    frame: str = ""
+    """what ``ground`` holds: "ground", "image" or "" (not yet sampled)."""
     ground_travel_m: float = 0.0
     """net ground travel (m) over ground_window_us; see ``ground_travel_m``."""
     ground_passed: bool = False
@@ -335,36 +342,62 @@ class DetectionGate:
         n_tracks = len({i for h in o.hist for i in h[1].tolist()})
         return n_tracks, sum(h[2] for h in o.hist)
 
+    def _motion_frame(self) -> str | None:
+        """Where travel is measured: "ground" (camera model + telemetry), "image" (the image
+        check while there is no pose) or None (neither check is on)."""
+        if self.ground is not None and self.ground.active:
+            return "ground"
+        return "image" if self.cfg.image_min_travel_m > 0 else None
+
     def _update_ground(self, o: _Object, d: Detection, t_end_us: int) -> None:
-        """Add the sighting's ground point (pose at its time) and refresh the net travel."""
-        if self.ground is None or not self.ground.active:
+        """Add the sighting's ground point (pose at its time; the scaled image point while
+        there is no pose) and refresh the net travel."""
+        frame = self._motion_frame()
+        if frame is None:
             return
+        if frame != o.frame:  # telemetry came up: image points do not mix with ground ones
+            o.ground.clear()
+            o.frame = frame
         # the pose at the centroid's own instant: under ego-motion the pose at t_us would
         # move the ground point by the vehicle's travel since the members' mean time
         t_c = d.centroid_time_us
+        if frame == "image":
+            o.ground.append((t_c, d.centroid_px[0] * self._m_per_px,
+                             d.centroid_px[1] * self._m_per_px))
+            self._trim_travel(o, t_end_us)
+            return
+        assert self.ground is not None
         p = self.ground.point(t_c, d.centroid_px[0], d.centroid_px[1])
         if p is not None:
             o.ground.append((t_c, p[0], p[1]))
             o.last_m = p
             if o.birth_m is None:
                 o.birth_m = p
+        self._trim_travel(o, t_end_us)
+
+    def _trim_travel(self, o: _Object, t_end_us: int) -> None:
         while o.ground and o.ground[0][0] < t_end_us - self.cfg.ground_window_us:
             o.ground.popleft()
         o.ground_travel_m, o.ground_travel_se_m = ground_travel_m(o.ground)
 
     def _ground_verdict(self, o: _Object) -> str | None:
-        """Ground check: None when the object may be reported, else the drop reason
-        (``gate_static_ground``, ``gate_ground_clutter``). Passes in image space (no camera
-        model, no telemetry, no pose)."""
-        if self.ground is None or not self.ground.active or not o.ground:
+        """Motion check: None when the object may be reported, else the drop reason
+        (``gate_static_ground``, ``gate_ground_clutter``; ``gate_static_image`` for the
+        image check while there is no pose). Passes when neither check is on, and while the
+        ground check has no pose for the object's sightings."""
+        frame = self._motion_frame()
+        if frame is None or frame != o.frame or not o.ground:
             return None
         if o.ground_passed and self.cfg.ground_latch:
             return None
-        o.ground_passed = (o.ground_travel_m >= self.cfg.min_ground_travel_m
+        bar_m = (self.cfg.min_ground_travel_m if frame == "ground"
+                 else self.cfg.image_min_travel_m)
+        o.ground_passed = (o.ground_travel_m >= bar_m
                            and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
         if not o.ground_passed:
-            return "gate_static_ground"
-        return "gate_ground_clutter" if self._in_clutter(o) else None
+            return "gate_static_ground" if frame == "ground" else "gate_static_image"
+        # the clutter map is a ground map: image cells of a drifting camera are no places
+        return "gate_ground_clutter" if frame == "ground" and self._in_clutter(o) else None
 
     # -- ground clutter map: where objects keep appearing and dying in place ----------------
     def _cell(self, p: tuple[float, float]) -> tuple[int, int]:
@@ -494,7 +527,8 @@ class DetectionGate:
             self.stats.drop("gate_lockstep_merged", merged)
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
-        for reason in ("gate_static_ground", "gate_ground_clutter", "gate_one_polarity"):
+        for reason in ("gate_static_ground", "gate_static_image", "gate_ground_clutter",
+                       "gate_one_polarity"):
             self.stats.drop(reason, report_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

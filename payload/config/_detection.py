@@ -309,6 +309,17 @@ class DetectionGateConfig:
                                         "only while its centroid translates on the ground "
                                         "(pose at each sighting's time cancels hover drift and "
                                         "vibration); without them the gate stays in image space")
+    image_min_travel_m: float = param(
+        0.2, lo=0.0, hi=100.0,
+        doc="while the ground check cannot run (no camera model or no telemetry: a fixed "
+            "camera, a replayed file), the object's centroid must travel this far in the "
+            "image over ground_window_us (at altitude_m / focal_px m per px; 0.2 m = 3.2 px "
+            "at 20 m), with min_travel_snr, before it is reported: intruders cross the view, "
+            "a twinkling light or a swaying limb stays in place (real EVK4 night recording: "
+            "931 -> 236 detections). Lower than the ground bar (0.4 m): in the image the "
+            "centroid of a partial cluster scatters, and a new object took so long to net "
+            "0.4 m that day recall fell .63 -> .54 on the simulator without telemetry "
+            "(0.2 m: .63 -> .61; docs/detection.md round 7). 0 = off")
     ground_window_us: int = param(500_000, lo=10_000, hi=10_000_000,
                                   doc="ground travel is measured over the object's sightings "
                                       "in this last window: a 0.8 m/s walker covers 0.4 m, a "

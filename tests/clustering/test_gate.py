@@ -14,7 +14,9 @@ from payload.detection import Detection
 from payload.events import Sensor
 
 SENSOR = Sensor(346, 260)
-CFG = load_config().detection
+# the image-space rules on still constructed boxes: the travel check (its own tests in
+# test_gate_ground.py) off
+CFG = dataclasses.replace(load_config().detection, image_min_travel_m=0.0)
 
 
 def det(x0: float, y0: float, x1: float, y1: float, t_us: int, cid: int, n: int = 100

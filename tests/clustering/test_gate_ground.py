@@ -2,7 +2,7 @@
 
 A nadir camera at 20 m over a drone that drifts 1 m/s east: a point fixed on the ground slides
 across the image (~16 px/s) and must not be reported; a walker crossing the ground at 1.5 m/s
-under a hovering drone must be; without telemetry the gate falls back to image space.
+under a hovering drone must be; without telemetry the same travel test runs in the image.
 """
 
 from __future__ import annotations
@@ -26,19 +26,24 @@ ORIGIN = (37.4, -6.0)
 CAM = CameraModel(346, 260, 324.0, 324.0, 173.0, 130.0)
 CFG = dataclasses.replace(load_config().detection, min_persistence_us=0, min_hits=1,
                           min_corner_tracks=0, min_ground_travel_m=0.25,
-                          ground_window_us=500_000, min_travel_snr=4.0)
+                          image_min_travel_m=0.25, ground_window_us=500_000,
+                          min_travel_snr=4.0)
 GEO = Geolocator(load_config().geolocation, CAM, ORIGIN)
 H = GEO.cfg.target_height_m
 
 
 def telemetry(t_end_us: int, drift_east_mps: float) -> TelemetryHistory:
+    return TelemetryHistory(telemetry_samples(t_end_us, drift_east_mps))
+
+
+def telemetry_samples(t_end_us: int, drift_east_mps: float) -> list[TelemetrySample]:
     out = []
     for t in range(0, t_end_us + 20_000, 20_000):
         e = drift_east_mps * t * 1e-6
         lat, lon = enu_to_latlon(e, 0.0, *ORIGIN)
         out.append(TelemetrySample(t, lat, lon, 20.0, (e, 0.0, 20.0), (drift_east_mps, 0.0, 0.0),
                                    0.0, 0.0, 0.0))
-    return TelemetryHistory(out)
+    return out
 
 
 def pixel_of(hist: TelemetryHistory, t_us: int, east_m: float, north_m: float
@@ -85,8 +90,12 @@ def test_point_fixed_on_ground_is_rejected_while_the_drone_drifts() -> None:
     assert image_px > 14.0  # it moves in the image like a slow walker...
     assert reported == 0  # ...but not on the ground
     assert gate.stats.dropped["gate_static_ground"] == 100
-    image_only = DetectionGate(CFG, SENSOR)  # no camera model: the image-space gate reports it
-    assert run(image_only, hist, [(3.0, 2.0)] * 100)[0] == 100
+    # no camera model: the image check sees it slide 16 px/s (1 m/s at 20 m) and passes it
+    # once it has covered 0.25 m (4 px, ~25 packages); what telemetry is for
+    image_only = DetectionGate(CFG, SENSOR)
+    assert 73 <= run(image_only, hist, [(3.0, 2.0)] * 100)[0] <= 79
+    no_check = DetectionGate(dataclasses.replace(CFG, image_min_travel_m=0.0), SENSOR)
+    assert run(no_check, hist, [(3.0, 2.0)] * 100)[0] == 100
 
 
 def test_walker_translating_on_ground_is_reported_once_it_travelled() -> None:
@@ -112,14 +121,54 @@ def test_group_jumping_about_a_fixed_point_is_mostly_rejected_by_its_scatter() -
     assert run(gate, hist, path)[0] <= n_loose // 4  # 4 standard errors: a few chance runs
 
 
-def test_without_telemetry_the_gate_stays_in_image_space() -> None:
+def test_without_telemetry_the_gate_checks_travel_in_the_image() -> None:
+    # GIVEN no telemetry (a fixed camera, a replayed file): 0.25 m at 20 m / 324 px = 4 px
     empty = TelemetryHistory()
+    still = [(5_000 + 10_000 * k, 100.0, 100.0) for k in range(60)]
+    walker = [(5_000 + 10_000 * k, 100.0 + 0.16 * k, 100.0) for k in range(60)]  # 16 px/s
+
+    def feed(gate: DetectionGate, path: list[tuple[int, float, float]]) -> int:
+        n = 0
+        for t, u, v in path:
+            d = Detection(t, (u - 4, v - 5, u + 4, v + 5), (u, v), 50, 3, 0.5, 1)
+            n += len(gate.process([d], None, t + 5_000))
+        return n
+
+    # THEN what stays in place (a twinkling light, a flickering lamp) is never reported ...
     gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, empty))
-    d = Detection(5_000, (10, 10, 20, 20), (15.0, 15.0), 50, 3, 0.5, 1)
-    assert len(gate.process([d], None, 10_000)) == 1
-    off = DetectionGate(dataclasses.replace(CFG, ground_validation=False), SENSOR,
-                        GroundFrame(GEO, telemetry(100_000, 1.0)))
-    assert off.ground is None and len(off.process([d], None, 10_000)) == 1
+    assert feed(gate, still) == 0
+    assert gate.stats.dropped["gate_static_image"] == 60
+    assert gate.stats.dropped.get("gate_static_ground", 0) == 0
+    # ... a walker crossing the view is, once 0.25 m / 4 px of travel stand out of its scatter
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, empty))
+    assert 30 <= feed(gate, walker) <= 35
+    # ... and with the image check off the gate reports the still blob as before
+    off = DetectionGate(dataclasses.replace(CFG, image_min_travel_m=0.0), SENSOR,
+                        GroundFrame(GEO, empty))
+    assert feed(off, still) == 60
+    # ground_validation=false drops the ground frame; the image check still runs
+    no_ground = DetectionGate(dataclasses.replace(CFG, ground_validation=False), SENSOR,
+                              GroundFrame(GEO, telemetry(100_000, 1.0)))
+    assert no_ground.ground is None and feed(no_ground, still) == 0
+
+
+def test_image_sightings_are_dropped_when_telemetry_comes_up() -> None:
+    # GIVEN a walker seen 0.3 s without telemetry (image check), then the link comes up
+    hist = TelemetryHistory()
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+
+    def sight(t_us: int) -> None:
+        d = Detection(t_us, (96, 95, 104, 105), (100.0, 100.0), 50, 3, 0.5, 1)
+        gate.process([d], None, t_us + 5_000)
+
+    for k in range(30):
+        sight(10_000 * k + 5_000)
+    (o,) = gate._objects
+    assert o.frame == "image" and len(o.ground) == 30
+    hist.extend(telemetry_samples(1_000_000, 0.0))
+    sight(305_000)
+    # THEN its travel restarts from ground points only (image px do not mix with metres)
+    assert o.frame == "ground" and len(o.ground) == 1
 
 
 def test_corner_support_bar_is_the_ground_one_while_the_ground_check_runs() -> None:
@@ -131,7 +180,7 @@ def test_corner_support_bar_is_the_ground_one_while_the_ground_check_runs() -> N
     # THEN with telemetry it is reported once it has travelled (as with no corner bar) ...
     on_ground = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
     assert 80 <= run(on_ground, hist, path)[0] <= 85
-    # ... and without any telemetry (image space) the 3-track bar rejects every sighting
+    # ... and without any telemetry (image check) the 3-track bar rejects every sighting
     image = DetectionGate(cfg, SENSOR, GroundFrame(GEO, TelemetryHistory()))
     assert run(image, hist, path)[0] == 0
     assert image.stats.dropped["gate_few_corner_tracks"] == 100
