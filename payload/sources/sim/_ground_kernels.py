@@ -24,6 +24,8 @@ _L_CX = 0
 _L_CY = 1
 _L_R = 2
 _L_LEVEL = 3
+_ONE = np.float32(1.0)
+_ZERO = np.float32(0.0)
 
 
 @njit
@@ -121,9 +123,11 @@ def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray
     e0_f = np.float32(e0)  # the per-pixel blend in single precision, as inten and illum
     base_f = np.float32(base_illum)
     f = np.float32(frac)
-    gxs = np.empty(width)
-    gys = np.empty(width)
-    es = np.empty(width)
+    # Pool maths in single precision (ground points to ~1e-5 m, illum is stored float32
+    # anyway): twice the SIMD width of the loop that dominates dynamic lighting.
+    gxs = np.empty(width, np.float32)
+    gys = np.empty(width, np.float32)
+    es = np.empty(width, np.float32)
     for sp in range(n_spans):
         i0 = spans[sp, 0]
         i1 = spans[sp, 1]
@@ -147,23 +151,23 @@ def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray
                     s = -cz * (dz if dz < -1e-9 else -1.0) ** -1.0  # 1 / x, vectorisable
                     gxs[u] = cx + s * (m00 * uc + r0)
                     gys[u] = cy + s * (m10 * uc + r1)
-                    es[u] = e0
+                    es[u] = e0_f
                 for j in range(n_lights):
                     if v < light_boxes[j, 1] or v >= light_boxes[j, 3]:
                         continue
-                    lx = lights[j, _L_CX]
-                    ly = lights[j, _L_CY]
-                    ir2 = 1.0 / (lights[j, _L_R] * lights[j, _L_R])
-                    lev = lights[j, _L_LEVEL]
+                    lx = np.float32(lights[j, _L_CX])
+                    ly = np.float32(lights[j, _L_CY])
+                    ir2 = np.float32(1.0 / (lights[j, _L_R] * lights[j, _L_R]))
+                    lev = np.float32(lights[j, _L_LEVEL])
                     for u in range(max(ua, light_boxes[j, 0]), min(ub, light_boxes[j, 2])):
                         ddx = gxs[u] - lx
                         ddy = gys[u] - ly
-                        q = 1.0 - (ddx * ddx + ddy * ddy) * ir2
-                        q = q if q > 0.0 else 0.0
+                        q = _ONE - (ddx * ddx + ddy * ddy) * ir2
+                        q = q if q > _ZERO else _ZERO
                         es[u] += lev * q * q
                 for u in range(ua, ub):
                     i = base + u
-                    illum[i] = np.float32(es[u]) if m20 * (u + 0.5) + r2 < -1e-9 else base_f
+                    illum[i] = es[u] if m20 * (u + 0.5) + r2 < -1e-9 else base_f
             else:
                 for u in range(ua, ub):
                     i = base + u
@@ -185,50 +189,71 @@ def rect_spans(rects: np.ndarray, n_rects: int, width: int, diff: np.ndarray, on
                off: np.ndarray) -> tuple[int, int]:
     """Spans of the union of pixel rects ``(x0, y0, x1, y1)`` (exclusive) of a flat image.
 
-    ``diff`` (int32, at least ``n_pix + 1``, ``n_pix = len(diff) - 1``) is scratch: each
-    rect row adds +1 at its start and -1 at its end, and the running sum is the cover
-    count, so the cost is the rects' rows plus one pass, not their area (overlapping
-    light-pool boxes of every sub-step marked pixel by pixel cost 0.7 ms per coarse step).
-    Covered runs go to ``on``, the rest to ``off`` (each ``n_pix // 2 + 1`` rows);
-    returns ``(n_on, n_off)``.
+    ``diff`` (int32, at least ``n_pix + 1``; ``n_pix = len(diff) - 1``) only gives the image
+    size. Per row, the rects crossing it (taken in order of ``x0``, sorted once) are merged
+    into covered intervals, so the cost is rows x rects, not pixels (a running cover count
+    over every pixel cost ~70 us per coarse step at 346 x 260; pixel marking 0.7 ms).
+    Covered runs go to ``on``, the rest to ``off`` (each ``n_pix // 2 + 1`` rows), both
+    maximal in raster order (a run may continue across rows); returns ``(n_on, n_off)``.
     """
     n_pix = diff.shape[0] - 1
-    for i in range(n_pix + 1):
-        diff[i] = 0
-    for k in range(n_rects):
-        x0 = rects[k, 0]
-        x1 = rects[k, 2]
-        if x1 <= x0:
-            continue
-        for v in range(rects[k, 1], rects[k, 3]):
-            diff[v * width + x0] += 1
-            diff[v * width + x1] -= 1
+    height = n_pix // width if width > 0 else 0
+    order = np.argsort(rects[:n_rects, 0], kind="mergesort")
     n_on = 0
     n_off = 0
+    kind = -1  # of the open run: 1 covered, 0 not, -1 none yet
     run = 0
-    cover = 0
-    state = diff[0] > 0
-    for i in range(n_pix):
-        cover += diff[i]
-        now = cover > 0
-        if now != state:
-            if state:
-                on[n_on, 0] = run
-                on[n_on, 1] = i
-                n_on += 1
+    for v in range(height):
+        base = v * width
+        pos = 0  # first pixel of the row not yet assigned
+        cov_a = -1  # open covered interval [cov_a, cov_b) of this row
+        cov_b = -1
+        for j in range(n_rects + 1):
+            if j < n_rects:
+                k = order[j]
+                x0 = rects[k, 0]
+                x1 = rects[k, 2]
+                if x1 <= x0 or v < rects[k, 1] or v >= rects[k, 3]:
+                    continue
+                if cov_a >= 0 and x0 <= cov_b:
+                    cov_b = max(cov_b, x1)
+                    continue
             else:
-                off[n_off, 0] = run
-                off[n_off, 1] = i
-                n_off += 1
-            run = i
-            state = now
-    if n_pix > 0:
-        if state:
-            on[n_on, 0] = run
-            on[n_on, 1] = n_pix
-            n_on += 1
-        else:
-            off[n_off, 0] = run
-            off[n_off, 1] = n_pix
-            n_off += 1
+                x0 = width  # the end of the row closes the open interval
+                x1 = width
+            if cov_a >= 0:
+                # gap [pos, cov_a) then covered [cov_a, cov_b), each appended to the runs
+                for seg_a, seg_b, seg_kind in ((pos, cov_a, 0), (cov_a, cov_b, 1)):
+                    if seg_b <= seg_a:
+                        continue
+                    if seg_kind != kind:
+                        if kind == 1:
+                            on[n_on, 0] = run
+                            on[n_on, 1] = base + seg_a
+                            n_on += 1
+                        elif kind == 0:
+                            off[n_off, 0] = run
+                            off[n_off, 1] = base + seg_a
+                            n_off += 1
+                        run = base + seg_a
+                        kind = seg_kind
+                pos = cov_b
+            cov_a = x0
+            cov_b = x1
+        if pos < width:  # the row's uncovered tail
+            if kind != 0:
+                if kind == 1:
+                    on[n_on, 0] = run
+                    on[n_on, 1] = base + pos
+                    n_on += 1
+                run = base + pos
+                kind = 0
+    if kind == 1:
+        on[n_on, 0] = run
+        on[n_on, 1] = n_pix
+        n_on += 1
+    elif kind == 0:
+        off[n_off, 0] = run
+        off[n_off, 1] = n_pix
+        n_off += 1
     return n_on, n_off
