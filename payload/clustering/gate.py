@@ -29,7 +29,8 @@ vanish within tens of ms. Per package (never per event) this stage:
    telemetry history), **checks motion on the ground**: each sighting's centroid is put on
    the ground with the pose at its time, and the object is reported only while its net
    ground travel over ``ground_window_us`` (LSQ velocity x span) reaches
-   ``min_ground_travel_m`` and ``min_travel_snr`` standard errors (scatter about the line).
+   ``min_ground_travel_m`` and ``min_travel_snr`` standard errors (scatter about the line;
+   ``payload/clustering/_gate_motion.py``).
    Hover drift and vibration cancel; vegetation and shadows sway about a fixed ground point.
    Without camera model or telemetry (a fixed camera, real files) the same travel test runs
    on the centroid in the image, scaled to metres at the mission altitude
@@ -70,9 +71,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from payload.clustering._gate_kernels import box_components, box_polarity_counts
+from payload.clustering._gate_motion import MotionCheck, MotionState
 from payload.clustering._gate_rules import CentroidPath, PolarityCount, merge_lockstep
 from payload.clustering.clusterer import CornerInput, _as_tracks
-from payload.clustering.ground import GroundFrame, ground_travel_m, lsq_velocity
+from payload.clustering.ground import GroundFrame, lsq_velocity
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import EventArray, Sensor
@@ -113,21 +115,8 @@ class _Object:
     vel_px_per_us: tuple[float, float] = (0.0, 0.0)
     hist: deque[tuple[int, np.ndarray, int, tuple[float, float]]] = field(default_factory=deque)
     """(t_us, corner-track ids, events, centroid px) of the matched groups in the window."""
-    ground: deque[tuple[int, float, float]] = field(default_factory=deque)
-    """(t_us, east_m, north_m) of the centroids of the matched groups in ground_window_us;
-    in the image check (no pose), (t_us, x, y) px scaled to m at the mission altitude."""
-    frame: str = ""
-    """what ``ground`` holds: "ground", "image" or "" (not yet sampled)."""
-    ground_travel_m: float = 0.0
-    """net ground travel (m) over ground_window_us; see ``ground_travel_m``."""
-    ground_passed: bool = False
-    """the ground check passed once (kept with ``ground_latch``)."""
-    ground_travel_se_m: float = 0.0
-    """standard error (m) of ground_travel_m, from the scatter about the fitted line."""
-    birth_m: tuple[float, float] | None = None
-    """ground point (east, north m) of the first sighting with a pose."""
-    last_m: tuple[float, float] | None = None
-    """ground point of the latest sighting."""
+    motion: MotionState = field(default_factory=MotionState)
+    """sightings and verdict of the motion check (``_gate_motion``)."""
     polarity: PolarityCount | None = None
     """ON / OFF events in the matched boxes, decayed over ``polarity_window_us``."""
     path: CentroidPath | None = None
@@ -182,12 +171,12 @@ class DetectionGate:
         self.stats = StageStats(self.name)
         self._objects: list[_Object] = []
         self._next_id = 0
-        self._clutter: dict[tuple[int, int], deque[int]] = {}
         # ground size -> px for a nadir camera at the mission altitude
         self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
         self._polarity_min_px = cfg.polarity_min_size_m * cfg.focal_px / cfg.altitude_m
         self._lockstep_gap_px = cfg.lockstep_gap_m * cfg.focal_px / cfg.altitude_m
         self._m_per_px = cfg.altitude_m / cfg.focal_px
+        self._motion = MotionCheck(cfg, self.ground, self._m_per_px)
 
     @property
     def n_objects(self) -> int:
@@ -287,8 +276,9 @@ class DetectionGate:
         """The object's velocity for the lockstep rule, m/s: over the ground when the ground
         check runs (under ego-motion two walkers passing each other move fast and alike in
         the image), else its image velocity at the mission altitude (nadir camera)."""
-        if self.ground is not None and self.ground.active:
-            return lsq_velocity(o.ground)
+        on_ground = o.motion.ground_samples
+        if self._motion.on_ground and on_ground is not None:
+            return lsq_velocity(on_ground)
         v = None if o.path is None else o.path.velocity_px_s()
         return None if v is None else (v[0] * self._m_per_px, v[1] * self._m_per_px)
 
@@ -342,95 +332,6 @@ class DetectionGate:
         n_tracks = len({i for h in o.hist for i in h[1].tolist()})
         return n_tracks, sum(h[2] for h in o.hist)
 
-    def _motion_frame(self) -> str | None:
-        """Where travel is measured: "ground" (camera model + telemetry), "image" (the image
-        check while there is no pose) or None (neither check is on)."""
-        if self.ground is not None and self.ground.active:
-            return "ground"
-        return "image" if self.cfg.image_min_travel_m > 0 else None
-
-    def _update_ground(self, o: _Object, d: Detection, t_end_us: int) -> None:
-        """Add the sighting's ground point (pose at its time; the scaled image point while
-        there is no pose) and refresh the net travel."""
-        frame = self._motion_frame()
-        if frame is None:
-            return
-        if frame != o.frame:  # telemetry came up: image points do not mix with ground ones
-            o.ground.clear()
-            o.frame = frame
-        # the pose at the centroid's own instant: under ego-motion the pose at t_us would
-        # move the ground point by the vehicle's travel since the members' mean time
-        t_c = d.centroid_time_us
-        if frame == "image":
-            o.ground.append((t_c, d.centroid_px[0] * self._m_per_px,
-                             d.centroid_px[1] * self._m_per_px))
-            self._trim_travel(o, t_end_us)
-            return
-        assert self.ground is not None
-        p = self.ground.point(t_c, d.centroid_px[0], d.centroid_px[1])
-        if p is not None:
-            o.ground.append((t_c, p[0], p[1]))
-            o.last_m = p
-            if o.birth_m is None:
-                o.birth_m = p
-        self._trim_travel(o, t_end_us)
-
-    def _trim_travel(self, o: _Object, t_end_us: int) -> None:
-        while o.ground and o.ground[0][0] < t_end_us - self.cfg.ground_window_us:
-            o.ground.popleft()
-        o.ground_travel_m, o.ground_travel_se_m = ground_travel_m(o.ground)
-
-    def _ground_verdict(self, o: _Object) -> str | None:
-        """Motion check: None when the object may be reported, else the drop reason
-        (``gate_static_ground``, ``gate_ground_clutter``; ``gate_static_image`` for the
-        image check while there is no pose). Passes when neither check is on, and while the
-        ground check has no pose for the object's sightings."""
-        frame = self._motion_frame()
-        if frame is None or frame != o.frame or not o.ground:
-            return None
-        if o.ground_passed and self.cfg.ground_latch:
-            return None
-        bar_m = (self.cfg.min_ground_travel_m if frame == "ground"
-                 else self.cfg.image_min_travel_m)
-        o.ground_passed = (o.ground_travel_m >= bar_m
-                           and o.ground_travel_m >= self.cfg.min_travel_snr * o.ground_travel_se_m)
-        if not o.ground_passed:
-            return "gate_static_ground" if frame == "ground" else "gate_static_image"
-        # the clutter map is a ground map: image cells of a drifting camera are no places
-        return "gate_ground_clutter" if frame == "ground" and self._in_clutter(o) else None
-
-    # -- ground clutter map: where objects keep appearing and dying in place ----------------
-    def _cell(self, p: tuple[float, float]) -> tuple[int, int]:
-        c = self.cfg.clutter_cell_m
-        return (int(np.floor(p[0] / c)), int(np.floor(p[1] / c)))
-
-    def _clutter_count(self, p: tuple[float, float], now_us: int) -> int:
-        ix, iy = self._cell(p)
-        horizon = now_us - self.cfg.clutter_memory_us
-        n = 0
-        for dx in (-1, 0, 1):
-            for dy in (-1, 0, 1):
-                q = self._clutter.get((ix + dx, iy + dy))
-                if q:
-                    while q and q[0] < horizon:
-                        q.popleft()
-                    n += len(q)
-        return n
-
-    def _in_clutter(self, o: _Object) -> bool:
-        """Born where static objects keep dying, and not (yet) escaped from there."""
-        if self.cfg.clutter_min_deaths <= 0 or o.birth_m is None or o.last_m is None:
-            return False
-        if self._clutter_count(o.birth_m, o.t_last_us) < self.cfg.clutter_min_deaths:
-            return False
-        esc = float(np.hypot(o.last_m[0] - o.birth_m[0], o.last_m[1] - o.birth_m[1]))
-        return esc < self.cfg.clutter_escape_m
-
-    def _note_death(self, o: _Object, t_us: int) -> None:
-        if o.ground_passed or o.birth_m is None or self.cfg.clutter_min_deaths <= 0:
-            return
-        self._clutter.setdefault(self._cell(o.birth_m), deque()).append(t_us)
-
     def _persist(self, groups: list[_Group], t_end_us: int) -> list[Detection]:
         cfg = self.cfg
         keep_confirmed_us = max(cfg.object_timeout_us, cfg.hold_us)
@@ -440,14 +341,14 @@ class DetectionGate:
                                             else cfg.object_timeout_us):
                 objs.append(o)
             else:
-                self._note_death(o, t_end_us)
+                self._motion.note_death(o.motion, t_end_us)
         taken: set[int] = set()
         out: list[Detection] = []
         unconfirmed = few = 0
         report_drops: Counter[str] = Counter()
         # With the ground check running, what stays in place is rejected there; in image space
         # corner support is the defence against vibration and flicker blobs.
-        on_ground = self.ground is not None and self.ground.active
+        on_ground = self._motion.on_ground
         min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
         pred: dict[int, list[tuple[float, float, float, float]]] = {}
         reported: list[_Object] = []
@@ -467,7 +368,7 @@ class DetectionGate:
                 o.travel_px = max(o.travel_px, float(np.hypot(d.centroid_px[0] - o.c0[0],
                                                               d.centroid_px[1] - o.c0[1])))
             n_tracks, n_events = self._update(o, g, t_end_us)
-            self._update_ground(o, d, t_end_us)
+            self._motion.update(o.motion, d.centroid_time_us, d.centroid_px, t_end_us)
             if o.polarity is None:
                 o.polarity = PolarityCount(cfg.polarity_window_us)
                 o.path = CentroidPath(cfg.lockstep_window_us)
@@ -497,7 +398,7 @@ class DetectionGate:
             if t_end_us - o.t_supported_us > cfg.hold_us:
                 few += 1
                 continue
-            reason = self._ground_verdict(o)
+            reason = self._motion.verdict(o.motion, o.t_last_us)
             if reason is None and self._one_polarity(o):
                 reason = "gate_one_polarity"
             if reason is not None:
@@ -511,7 +412,8 @@ class DetectionGate:
             # confirmed, unmatched in this package, supported recently: coast on the prediction
             if (k in taken or not o.confirmed or o.last is None
                     or t_end_us - o.t_supported_us > cfg.hold_us
-                    or self._ground_verdict(o) is not None or self._one_polarity(o)):
+                    or self._motion.verdict(o.motion, o.t_last_us) is not None
+                    or self._one_polarity(o)):
                 continue
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])

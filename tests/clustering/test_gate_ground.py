@@ -12,6 +12,7 @@ import dataclasses
 import numpy as np
 
 from payload.clustering import CornerTracks
+from payload.clustering._gate_motion import MotionFrame
 from payload.clustering.gate import DetectionGate
 from payload.clustering.ground import GroundFrame, ground_travel_m
 from payload.config import load_config
@@ -164,11 +165,11 @@ def test_image_sightings_are_dropped_when_telemetry_comes_up() -> None:
     for k in range(30):
         sight(10_000 * k + 5_000)
     (o,) = gate._objects
-    assert o.frame == "image" and len(o.ground) == 30
+    assert o.motion.frame is MotionFrame.IMAGE and len(o.motion.samples) == 30
     hist.extend(telemetry_samples(1_000_000, 0.0))
     sight(305_000)
     # THEN its travel restarts from ground points only (image px do not mix with metres)
-    assert o.frame == "ground" and len(o.ground) == 1
+    assert o.motion.frame is MotionFrame.GROUND and len(o.motion.samples) == 1
 
 
 def test_corner_support_bar_is_the_ground_one_while_the_ground_check_runs() -> None:
