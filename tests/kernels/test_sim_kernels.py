@@ -436,3 +436,62 @@ def test_part_boxes_match_reference(seed: int) -> None:
     np.testing.assert_allclose(tab[:, K.P_PX_PER_M], expect[:, K.P_PX_PER_M], rtol=1e-12)
     np.testing.assert_array_equal(tab[:, K.P_X0:], expect[:, K.P_X0:])
     assert (tab[:, K.P_X1] > tab[:, K.P_X0]).any()  # some parts are in view
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_project_rect_matches_the_camera_projection_of_its_corners(seed: int) -> None:
+    """The quad that bounds a part's row scan: its corners are the pinhole projection."""
+    from payload.sources.sim.camera import PinholeCamera
+    rng = np.random.default_rng(seed)
+    cam = PinholeCamera(64, 48, 50.0, float(rng.uniform(0, 30)))
+    R = cam.rot_world_cam(*rng.uniform(-0.3, 0.3, 2), float(rng.uniform(-3, 3)))
+    C = np.array([*rng.uniform(-3, 3, 2), rng.uniform(4, 8)])
+    M = cam.ray_map(R)
+    Mi = np.empty((3, 3))
+    K.inverse_3x3(M, Mi)
+    np.testing.assert_allclose(Mi @ M, np.eye(3), atol=1e-9)
+    pcx, pcy = C[:2] + rng.uniform(-2, 2, 2)
+    z, ang = float(rng.uniform(0, 1.5)), float(rng.uniform(0, 6.3))
+    ha, hb = rng.uniform(0.2, 2.0, 2)
+    co, si = math.cos(ang), math.sin(ang)
+    quad = np.empty((4, 2))
+    assert K.project_rect(Mi, C, pcx, pcy, z, co, si, ha, hb, quad)
+    corners = [(pcx + sa * ha * co - sb * hb * si, pcy + sa * ha * si + sb * hb * co, z)
+               for sa, sb in ((1, 1), (1, -1), (-1, -1), (-1, 1))]
+    uv, depth = cam.project(R, C, np.array(corners))
+    assert np.all(depth > 0)
+    np.testing.assert_allclose(quad, uv, atol=1e-6)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_rect_spans_of_many_overlapping_rects_tile_the_union(seed: int) -> None:
+    """As in a dynamic-lighting step (~100 rects: parts and pools of every sub-step), with
+    empty, touching and whole-frame rects: maximal runs, the union and its complement."""
+    w, h = 23, 17
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(0, 80))
+    x0 = rng.integers(0, w + 1, n)
+    y0 = rng.integers(0, h + 1, n)
+    rects = np.column_stack([x0, y0, np.minimum(x0 + rng.integers(0, 8, n), w),
+                             np.minimum(y0 + rng.integers(0, 8, n), h)]).astype(np.int64)
+    if n and rng.random() < 0.2:
+        rects[0] = (0, 0, w, h)
+    if n > 2:
+        rects[1, 0] = rects[2, 2]  # touching in x
+    rects = rects.reshape(-1, 4)
+    ref = np.zeros((h, w), bool)
+    for a, b, c, d in rects:
+        ref[b:d, a:c] = True
+    diff = np.empty(w * h + 1, np.int32)
+    on = np.empty((w * h // 2 + 1, 2), np.int64)
+    off = np.empty_like(on)
+    n_on, n_off = K.rect_spans(rects, len(rects), w, diff, on, off)
+    np.testing.assert_array_equal(in_spans(on[:n_on], w * h), ref.ravel())
+    np.testing.assert_array_equal(in_spans(off[:n_off], w * h), ~ref.ravel())
+    runs = sorted([tuple(r) for r in on[:n_on]] + [tuple(r) for r in off[:n_off]])
+    assert runs[0][0] == 0 and runs[-1][1] == w * h
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(runs))
+    kinds = [bool(ref.ravel()[a]) for a, _ in runs]
+    assert all(p != q for p, q in itertools.pairwise(kinds))

@@ -4,9 +4,12 @@ The pixel model runs over *spans* (flat ``[i0, i1)`` pixel ranges in raster orde
 step can advance only the pixels of a region of interest. Inside a span it works on chunks:
 a branch-free pass (vectorised by LLVM) computes the log intensity, the low-pass and the
 threshold test for the whole chunk; the chunk's firing pixels are then compacted into an index
-list (branch-free) and a scalar loop does the event work for those only, storing the quiet
-pixels' new state in runs between them (a per-pixel branch on the firing flag mispredicted
-often and an out-of-line event function carried ~100 arguments: 180 -> 70 ns per event). Pure-Python twins live in ``tests/kernels/test_sim_kernels.py``.
+list (branch-free), their crossings counted (so a full buffer stops before any write), a
+scalar loop does the event work for those only, and one vectorised pass stores every pixel's
+new state (a per-pixel branch on the firing flag mispredicted often and an out-of-line event
+function carried ~100 arguments: 180 -> 70 ns per event; storing quiet pixels in runs between
+firing ones cost a loop per ~20-pixel run). Pure-Python twins live in
+``tests/kernels/test_sim_kernels.py``.
 """
 
 from __future__ import annotations
