@@ -15,6 +15,7 @@ from typing import IO
 from mcap.writer import CompressionType, Writer
 
 from payload.config.schema import Compression, RecorderConfig
+from payload.recording import _mcap_fast
 from payload.recording import channels as ch
 
 _COMPRESSION = {
@@ -29,12 +30,15 @@ FIXED_JSON_CHANNELS = ((ch.TRUTH_TOPIC, ch.TRUTH_SCHEMA),
 
 def _new_writer(fh: IO[bytes], cfg: RecorderConfig) -> Writer:
     """An MCAP writer with chunk CRCs and, where mcap supports it, the data-section CRC
-    (whole-file integrity for readers that check it, e.g. the Rust crate; ~2 GB/s)."""
+    (whole-file integrity for readers that check it, e.g. the Rust crate), with the chunk
+    buffer and the fast CRC of :mod:`payload.recording._mcap_fast`."""
     kwargs = {"chunk_size": cfg.chunk_size_bytes, "compression": _COMPRESSION[cfg.compression]}
     try:
-        return Writer(fh, enable_data_crcs=True, **kwargs)  # type: ignore[arg-type]
+        writer = Writer(fh, enable_data_crcs=True, **kwargs)  # type: ignore[arg-type]
     except TypeError:  # mcap < 1.4 has no data-section CRC
-        return Writer(fh, **kwargs)  # type: ignore[arg-type]
+        writer = Writer(fh, **kwargs)  # type: ignore[arg-type]
+    _mcap_fast.install(writer, cfg.chunk_size_bytes)  # before any record enters a chunk
+    return writer
 
 
 def segment_path(first: Path, index: int) -> Path:
