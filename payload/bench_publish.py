@@ -22,8 +22,17 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   can cause or avoid (the cores taken by others, or the virtual machine descheduled).
 - ``publish_cost``: as fast as possible on the 12 Mev/s stream, whole-pipeline Mev/s with
   logging of raw events off/on and publishing (zenoh, MAVLink, frames, alert rules) off/on,
-  and the throughput lost to them (target: at most 20 %); best of ``REPEATS`` interleaved
-  repeats (every repeat's figure is printed too), with the CPU each thread spent per event
+  and the throughput lost to them (target: at most 20 %), by the median and by the best of
+  ``REPEATS`` interleaved repeats (every repeat's figure is printed too). Every
+  configuration runs the same packages: packaging fixed at the span the closed loop settles
+  at on this stream (``packaging.fixed_floor_max_us``, 8 ms). The closed loop itself is
+  bistable at start-up, in every configuration: when its first packages give it no cost
+  fit it stays at ~4 ms packages, twice as many (~470 instead of ~196 on 18 M events),
+  and the whole pipeline at ~28 instead of ~34 Mev/s with no sink at all (8 runs: bare 3
+  of 8, log + publish 4 of 8), which buried the sinks' cost in a coin toss.
+  The rows with ``packaging = closed_loop`` run the default packaging (bare, and log +
+  publish) with the packages of each run, to show it. Rows give the CPU each thread spent
+  per event (of the median run)
   (``cpu_ns_per_event``: loop, recorder, frames, zenoh sender, MAVLink; Linux only; the
   recorder and frame threads finish their queues and count that too). On a machine whose
   other core is taken by other work, the sinks' CPU comes straight off the loop's
@@ -55,7 +64,7 @@ import zenoh
 
 from payload.bench_pipeline import PEAK_MEV_S, Stream, dense_stream, sim_stream
 from payload.config import PayloadConfig, config_to_json
-from payload.config.schema import Pacing
+from payload.config.schema import Pacing, PackagingMode
 from payload.pipeline import build_pipeline
 from payload.publish.messages import Kind
 from payload.recording._event_codec import encoded_size
@@ -148,10 +157,15 @@ def _free_port(kind: str) -> int:
         return int(s.getsockname()[1])
 
 
-def _config(log: bool, publish: bool, pacing: Pacing) -> PayloadConfig:
+def _config(log: bool, publish: bool, pacing: Pacing,
+            fixed_span_us: int | None = None) -> PayloadConfig:
+    """The benchmark's configuration; ``fixed_span_us`` pins the packaging to that span."""
     c = PayloadConfig()
+    packaging = c.packaging if fixed_span_us is None else dataclasses.replace(
+        c.packaging, mode=PackagingMode.FIXED, fixed_span_us=fixed_span_us)
     return dataclasses.replace(
         c,
+        packaging=packaging,
         source=dataclasses.replace(c.source, pacing=pacing),
         recorder=dataclasses.replace(c.recorder, enabled=log, record_events=log),
         zenoh=dataclasses.replace(c.zenoh, enabled=publish,
@@ -382,30 +396,51 @@ def bench_publish(quick: bool = False) -> dict[str, Rows]:
                              "warmup_s_excluded": warm_s, "log_events": True,
                              **{k: v for k, v in row.items() if k != "Mev_per_s"}})
         stream = dense_stream(base, PEAK_MEV_S, seconds / 2)
+        span_us = PayloadConfig().packaging.fixed_floor_max_us
         combos = ((False, False), (True, False), (False, True), (True, True))
-        best: dict[tuple[bool, bool], dict[str, Any]] = {}
-        runs: dict[tuple[bool, bool], list[float]] = {c: [] for c in combos}
-        for _ in range(REPEATS_QUICK if quick else REPEATS):  # interleaved, best kept:
-            for combo in combos:                               # the cores are shared
-                row = _run(stream, _config(*combo, Pacing.FAST), tmp, probe=False)
-                runs[combo].append(row["Mev_per_s"])
-                if combo not in best or row["Mev_per_s"] > best[combo]["Mev_per_s"]:
-                    best[combo] = row
-        ref = best[(False, False)]["Mev_per_s"]
-        ref_cpu = _total_cpu(best[(False, False)])
-        for (log, publish), row in best.items():
-            mev = row["Mev_per_s"]
-            cpu_total = _total_cpu(row)
-            cost_rows.append({"stream": stream.name, "events": stream.n_events,
-                              "log_raw_events": log, "publish": publish, "Mev_per_s": mev,
-                              "cost_vs_bare_pct": round(100 * (1 - mev / ref), 1),
-                              "all_Mev_per_s": runs[(log, publish)],
-                              "cpu_ns_per_event": row["cpu_ns_per_event"],
-                              "cpu_total_ns_per_event": round(cpu_total, 1),
-                              "cpu_cost_vs_bare_pct": round(100 * (1 - ref_cpu / cpu_total), 1)
-                              if cpu_total > 0 else None,
-                              "dropped": row["dropped"]})
+        runs: dict[tuple[bool, bool, bool], list[dict[str, Any]]] = {}
+        for _ in range(REPEATS_QUICK if quick else REPEATS):  # interleaved: the cores
+            for closed, combo in ([(False, c) for c in combos]  # are shared
+                                  + [(True, c) for c in (combos[0], combos[-1])]):
+                row = _run(stream, _config(*combo, Pacing.FAST,
+                                           None if closed else span_us), tmp, probe=False)
+                runs.setdefault((closed, *combo), []).append(row)
+        cost_rows = _cost_rows(stream, runs, False) + _cost_rows(stream, runs, True)
         writer = [_writer_row(stream, _config(True, False, Pacing.FAST), tmp)
                   for _ in range(1 if quick else 3)]
         best_w = min(writer, key=lambda r: r["writer_ns_per_event"])
     return {"publish_latency": lat_rows, "publish_cost": cost_rows, "publish_writer": [best_w]}
+
+
+def _cost_rows(stream: Stream, runs: dict[tuple[bool, bool, bool], list[dict[str, Any]]],
+               closed: bool) -> Rows:
+    """One row per configuration: median and best Mev/s of its repeats and their cost
+    against the bare pipeline's; CPU per thread of the median run."""
+    def median_run(rows: list[dict[str, Any]]) -> dict[str, Any]:
+        return sorted(rows, key=lambda r: r["Mev_per_s"])[len(rows) // 2]
+
+    bare = runs[(closed, False, False)]
+    ref_med = float(np.median([r["Mev_per_s"] for r in bare]))
+    ref_best = max(r["Mev_per_s"] for r in bare)
+    ref_cpu = _total_cpu(median_run(bare))
+    out: Rows = []
+    for (c, log, publish), rows in runs.items():
+        if c != closed:
+            continue
+        mevs = [r["Mev_per_s"] for r in rows]
+        med, best = float(np.median(mevs)), max(mevs)
+        row = median_run(rows)
+        cpu_total = _total_cpu(row)
+        out.append({"stream": stream.name, "events": stream.n_events,
+                    "packaging": "closed_loop" if closed else "fixed_8ms",
+                    "log_raw_events": log, "publish": publish,
+                    "Mev_per_s_median": round(med, 2), "Mev_per_s_best": best,
+                    "cost_vs_bare_median_pct": round(100 * (1 - med / ref_med), 1),
+                    "cost_vs_bare_best_pct": round(100 * (1 - best / ref_best), 1),
+                    "all_Mev_per_s": mevs, "all_packages": [r["package_n"] for r in rows],
+                    "cpu_ns_per_event": row["cpu_ns_per_event"],
+                    "cpu_total_ns_per_event": round(cpu_total, 1),
+                    "cpu_cost_vs_bare_pct": round(100 * (1 - ref_cpu / cpu_total), 1)
+                    if cpu_total > 0 else None,
+                    "dropped": row["dropped"]})
+    return out
