@@ -10,6 +10,8 @@ the loop waits after each of its GIL-free kernels.
 - :class:`BufferChunkBuilder` replaces the writer's chunk builder with one whose records go
   into one preallocated, reused numpy buffer: a large payload is copied by numpy, which
   releases the GIL, and the buffer's pages are touched once per file, not once per chunk.
+  The writer's own record builder (every finished, compressed chunk passes through it on
+  its way to the file) gets the same kind of buffer.
   The bytes written are exactly those of mcap's own builder (tests compare whole files).
 - :data:`crc32` is zlib-ng's CRC-32 (same polynomial and results, PCLMUL/ARMv8 CRC:
   ~20 GB/s here) when the ``zlib-ng`` package is installed, else zlib's.
@@ -101,12 +103,17 @@ class BufferChunkBuilder(ChunkBuilder):
 
 
 def install(writer: _mcap_writer.Writer, chunk_size_b: int) -> bool:
-    """Give ``writer`` (before its first message) the buffer chunk builder; True when the
-    writer had the builder this module knows how to replace."""
-    name = "_Writer__chunk_builder"
-    if type(getattr(writer, name, None)) is not ChunkBuilder:
+    """Give ``writer`` (before its first record) buffer builders for its chunks and for the
+    records it writes to the file (each finished chunk passes through the latter, ~4.5 B
+    per event after lz4); True when the writer had the builders this module knows how to
+    replace (else it is left as it is)."""
+    chunks, records = "_Writer__chunk_builder", "_Writer__record_builder"
+    old_records = getattr(writer, records, None)
+    if (type(getattr(writer, chunks, None)) is not ChunkBuilder
+            or type(old_records) is not RecordBuilder or old_records.count != 0):
         return False
-    setattr(writer, name, BufferChunkBuilder(chunk_size_b + chunk_size_b // 4))
+    setattr(writer, chunks, BufferChunkBuilder(chunk_size_b + chunk_size_b // 4))
+    setattr(writer, records, _BufferRecordBuilder(chunk_size_b + chunk_size_b // 4))
     return True
 
 
