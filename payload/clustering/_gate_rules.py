@@ -4,6 +4,11 @@
   place's brightness one way, so it fires one polarity; a solid object has a leading and a
   trailing edge inside its box and fires both. ``PolarityCount`` keeps an object's ON / OFF
   events, exponentially decayed, and says when they are significantly one-sided.
+- **light edge**: the same physics seen locally. Per map cell, the ON / OFF counts of the
+  APM-kept events are decayed over tens of ms (``LightEdgeMap``); a cell whose window of
+  cells is nearly all one polarity lies on a moving light edge. An object most of whose
+  events lie in such cells is a light edge, whatever its size (``PolarityCount`` keeps its
+  decayed (edge, other) event counts). It runs on the package's cells, not per event.
 - **lockstep**: the clusterer splits a car into front and rear parts, and at night its
   headlight pool ahead of it is a second moving group. Parts of one rigid body move with one
   velocity, close together: ``merge_lockstep`` reports them as one object.
@@ -15,6 +20,8 @@ import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+
+import numpy as np
 
 from payload.clustering.ground import lsq_velocity
 from payload.detection import Detection
@@ -37,6 +44,12 @@ class PolarityCount:
         self.on += on
         self.off += off
         self.t_us = max(self.t_us, t_us)
+
+    def share_on(self, min_events: float) -> float:
+        """The first count's share of both (0 below ``min_events`` decayed events). As
+        (edge, other) counts: the share of an object's events on a light edge."""
+        n = self.on + self.off
+        return self.on / n if n >= min_events and n > 0.0 else 0.0
 
     def one_sided(self, max_imbalance: float, min_z: float) -> bool:
         """``|ON - OFF| > max_imbalance * n`` and ``> min_z * sqrt(n)`` (Poisson sigmas)."""
@@ -133,3 +146,78 @@ def _union(ds: list[Detection], max_size_px: float) -> Detection:
         ct = big.centroid_time_us
     return Detection(max(d.t_us for d in ds), (x0, y0, x1, y1), (cx, cy), tot,
                      sum(d.n_corner_tracks for d in ds), max(d.score for d in ds), oid, ct)
+
+
+class LightEdgeMap:
+    """Per-cell ON / OFF counts of the APM-kept events, decayed package by package.
+
+    A cell is on a light edge when its window of ``(2 radius + 1)^2`` cells holds at least
+    ``min_events`` decayed events, more than ``(1 + max_imbalance) / 2`` of them of one
+    polarity. ``update`` adds a package; ``edge_counts(box)`` gives (this package's events in
+    the box's edge cells, all of this package's events in the box's cells). Whole cells: an
+    event in a cell the box only touches counts too.
+    """
+
+    def __init__(self, width_px: int, height_px: int, cell_px: int, radius_cells: int,
+                 decay_us: int, max_imbalance: float, min_events: float) -> None:
+        self.cell_px = cell_px
+        self.rows = -(-height_px // cell_px)
+        self.cols = -(-width_px // cell_px)
+        self.radius = radius_cells
+        self.decay_us = decay_us
+        self.max_imbalance = max_imbalance
+        self.min_events = min_events
+        self._on = np.zeros((self.rows, self.cols))
+        self._off = np.zeros((self.rows, self.cols))
+        self._count = np.zeros((self.rows, self.cols))
+        self._t_us: int | None = None
+
+    def update(self, x_px: np.ndarray, y_px: np.ndarray, p: np.ndarray, t_end_us: int) -> None:
+        if self._t_us is not None:
+            f = math.exp(-max(0, t_end_us - self._t_us) / self.decay_us)
+            self._on *= f
+            self._off *= f
+        self._t_us = t_end_us
+        idx = (y_px.astype(np.int64) // self.cell_px) * self.cols + x_px // self.cell_px
+        size = self.rows * self.cols
+        on = np.bincount(idx, weights=(p != 0).astype(np.float64), minlength=size)
+        tot = np.bincount(idx, minlength=size).astype(np.float64)
+        self._on += on.reshape(self.rows, self.cols)
+        self._off += (tot - on).reshape(self.rows, self.cols)
+        self._count = tot.reshape(self.rows, self.cols)
+
+    def _edges_in(self, ra: int, rb: int, ca: int, cb: int) -> np.ndarray:
+        """Bool ``(rb - ra, cb - ca)``: which cells of that range are on a light edge. The
+        window sums come from a local integral image over the range +- radius, so the cost
+        is the box's area, not the sensor's (1280x720: 57 600 cells)."""
+        r = self.radius
+        r0, r1 = max(ra - r, 0), min(rb + r, self.rows)
+        c0, c1 = max(ca - r, 0), min(cb + r, self.cols)
+        sums = []
+        for grid in (self._on, self._off):
+            ii = np.zeros((r1 - r0 + 1, c1 - c0 + 1))
+            ii[1:, 1:] = grid[r0:r1, c0:c1].cumsum(0).cumsum(1)
+            # window of cell (i, j): rows i - r .. i + r, cols j - r .. j + r, clipped
+            ya = np.clip(np.arange(ra, rb) - r, r0, r1) - r0
+            yb = np.clip(np.arange(ra, rb) + r + 1, r0, r1) - r0
+            xa = np.clip(np.arange(ca, cb) - r, c0, c1) - c0
+            xb = np.clip(np.arange(ca, cb) + r + 1, c0, c1) - c0
+            sums.append(ii[yb][:, xb] - ii[ya][:, xb] - ii[yb][:, xa] + ii[ya][:, xa])
+        on, off = sums
+        n = on + off
+        return (n >= self.min_events) & (np.abs(on - off) > self.max_imbalance * n)
+
+    def edge_cells(self) -> np.ndarray:
+        """Bool ``(rows, cols)``: the cells on a light edge after the last ``update``."""
+        return self._edges_in(0, self.rows, 0, self.cols)
+
+    def edge_counts(self, box_px: tuple[float, float, float, float]) -> tuple[int, int]:
+        """(this package's events in the box's light-edge cells, in all its cells)."""
+        x0, y0, x1, y1 = box_px
+        c = self.cell_px
+        ca, cb = max(int(x0) // c, 0), min(math.ceil(x1) // c + 1, self.cols)
+        ra, rb = max(int(y0) // c, 0), min(math.ceil(y1) // c + 1, self.rows)
+        if ca >= cb or ra >= rb:
+            return 0, 0
+        cnt = self._count[ra:rb, ca:cb]
+        return int((cnt * self._edges_in(ra, rb, ca, cb)).sum()), int(cnt.sum())

@@ -44,7 +44,9 @@ vanish within tens of ms. Per package (never per event) this stage:
    APM-kept events in its boxes are significantly one-sided (``max_polarity_imbalance``,
    ``polarity_min_z``, decayed over ``polarity_window_us``) is not reported either: an
    illumination edge, not a solid object (``payload/clustering/_gate_rules.py``; it needs
-   the events, ``process(..., events)``);
+   the events, ``process(..., events)``); and an object most of whose events
+   (``max_light_edge_share``) lie in cells whose neighbourhood fires one polarity only is a
+   light edge at any size (``gate_light_edge``, ``LightEdgeMap``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
@@ -58,7 +60,7 @@ reused), which is what scoring's deduplication and the tracker want. Drops are c
 ``stats.dropped``: ``gate_few_corner_tracks`` (groups without accumulated support, not
 held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
 translating on the ground), ``gate_static_image`` (the same in the image, no pose),
-``gate_one_polarity`` (an illumination edge),
+``gate_one_polarity`` (an illumination edge), ``gate_light_edge`` (its local version),
 ``gate_lockstep_merged`` (reports merged into another) (per package); ``stats.gauges["held"]``
 counts the predicted (coasted) detections of the last package.
 """
@@ -72,13 +74,20 @@ import numpy as np
 
 from payload.clustering._gate_kernels import box_components, box_polarity_counts
 from payload.clustering._gate_motion import MotionCheck, MotionState
-from payload.clustering._gate_rules import CentroidPath, PolarityCount, merge_lockstep
+from payload.clustering._gate_rules import (
+    CentroidPath,
+    LightEdgeMap,
+    PolarityCount,
+    merge_lockstep,
+)
 from payload.clustering.clusterer import CornerInput, _as_tracks
 from payload.clustering.ground import GroundFrame, lsq_velocity
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import EventArray, Sensor
 from payload.stage import StageStats
+
+_EDGE_CELL_PX = 4  # the light-edge map's cell, as the APM's map
 
 
 @dataclass
@@ -90,6 +99,9 @@ class _Group:
     on: int = 0
     off: int = 0
     """ON / OFF events of the package inside the group's box (0 / 0 without events)."""
+    edge: int = 0
+    cell_events: int = 0
+    """events of the package in the box's light-edge cells / in all its cells."""
 
 
 @dataclass
@@ -119,6 +131,8 @@ class _Object:
     """sightings and verdict of the motion check (``_gate_motion``)."""
     polarity: PolarityCount | None = None
     """ON / OFF events in the matched boxes, decayed over ``polarity_window_us``."""
+    edge: PolarityCount | None = None
+    """(light-edge, other) events of the matched boxes' cells, decayed likewise."""
     path: CentroidPath | None = None
     """centroids of the matched groups in ``lockstep_window_us``."""
 
@@ -177,6 +191,10 @@ class DetectionGate:
         self._lockstep_gap_px = cfg.lockstep_gap_m * cfg.focal_px / cfg.altitude_m
         self._m_per_px = cfg.altitude_m / cfg.focal_px
         self._motion = MotionCheck(cfg, self.ground, self._m_per_px)
+        self._edges = (LightEdgeMap(sensor.width_px, sensor.height_px, _EDGE_CELL_PX,
+                                    cfg.light_edge_window_cells, cfg.light_edge_decay_us,
+                                    cfg.light_edge_imbalance, cfg.light_edge_min_events)
+                       if cfg.max_light_edge_share < 1.0 else None)
 
     @property
     def n_objects(self) -> int:
@@ -190,6 +208,11 @@ class DetectionGate:
             groups = self._merge(dets, corner_tracks, t_end_us)
             if events is not None and groups and self.cfg.max_polarity_imbalance < 1.0:
                 self._count_polarity(groups, events)
+            if events is not None and self._edges is not None:
+                # every package, groups or not: the cells' counts decay and refill
+                self._edges.update(events["x"], events["y"], events["p"], t_end_us)
+                for g in groups:
+                    g.edge, g.cell_events = self._edges.edge_counts(g.det.box_px)
             out = self._persist(groups, t_end_us)
             io[:] = [len(dets), len(out)]
         self.stats.gauges["objects"] = float(len(self._objects))
@@ -292,6 +315,12 @@ class DetectionGate:
             return False
         return o.polarity.one_sided(self.cfg.max_polarity_imbalance, self.cfg.polarity_min_z)
 
+    def _light_edge(self, o: _Object) -> bool:
+        """Most of the object's events lie where the light changes (``_gate_rules``)."""
+        if self._edges is None or o.edge is None:
+            return False
+        return o.edge.share_on(self.cfg.light_edge_min_events) > self.cfg.max_light_edge_share
+
     # -- 3 - 6: association, accumulated support, confirmation, hold ------------------------
     def _associate(self, objs: list[_Object], taken: set[int], box: tuple[float, ...],
                    t_us: int, pred: dict[int, list[tuple[float, float, float, float]]]
@@ -371,7 +400,10 @@ class DetectionGate:
             self._motion.update(o.motion, d.centroid_time_us, d.centroid_px, t_end_us)
             if o.polarity is None:
                 o.polarity = PolarityCount(cfg.polarity_window_us)
+                o.edge = PolarityCount(cfg.polarity_window_us)
                 o.path = CentroidPath(cfg.lockstep_window_us)
+            assert o.edge is not None
+            o.edge.add(g.edge, g.cell_events - g.edge, d.t_us)
             assert o.path is not None
             o.polarity.add(g.on, g.off, d.t_us)
             o.path.add(d.t_us, d.centroid_px[0], d.centroid_px[1], t_end_us)
@@ -401,6 +433,8 @@ class DetectionGate:
             reason = self._motion.verdict(o.motion, o.t_last_us)
             if reason is None and self._one_polarity(o):
                 reason = "gate_one_polarity"
+            if reason is None and self._light_edge(o):
+                reason = "gate_light_edge"
             if reason is not None:
                 report_drops[reason] += 1
                 continue
@@ -413,7 +447,7 @@ class DetectionGate:
             if (k in taken or not o.confirmed or o.last is None
                     or t_end_us - o.t_supported_us > cfg.hold_us
                     or self._motion.verdict(o.motion, o.t_last_us) is not None
-                    or self._one_polarity(o)):
+                    or self._one_polarity(o) or self._light_edge(o)):
                 continue
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])
@@ -430,7 +464,7 @@ class DetectionGate:
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
         for reason in ("gate_static_ground", "gate_static_image", "gate_ground_clutter",
-                       "gate_one_polarity"):
+                       "gate_one_polarity", "gate_light_edge"):
             self.stats.drop(reason, report_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

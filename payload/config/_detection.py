@@ -378,6 +378,31 @@ class DetectionGateConfig:
         1_000_000, lo=10_000, hi=100_000_000,
         doc="time constant (µs) of the objects' decayed ON / OFF counts: long enough to "
             "gather a sparse night object's events, short against a light pool's sweep")
+    max_light_edge_share: float = param(
+        0.5, lo=0.0, hi=1.0,
+        doc="an object is not reported while more than this share of its APM-kept events "
+            "(decayed over polarity_window_us) lie in light-edge cells: cells whose window "
+            "(light_edge_window_cells) fires > (1 + light_edge_imbalance) / 2 of one polarity, "
+            "a light pool's rim or a moving shadow's edge at any size. Measured "
+            "(docs/detection.md round 7): false positives -17 to -38 % in day, night and "
+            "dynamic, hover and patrol, held-out seeds too, at -0 to -3 true positives of "
+            "400-1100; 0.4 and 0.6 within a few FPs of 0.5. 1 = off")
+    light_edge_window_cells: int = param(
+        5, lo=1, hi=32,
+        doc="window radius in 4 px cells: 11x11 cells = 44 px holds a walker's or a car's "
+            "leading and trailing edges, so an object's window is mixed")
+    light_edge_imbalance: float = param(
+        0.8, lo=0.0, hi=1.0,
+        doc="|ON - OFF| / (ON + OFF) of a window above this (90 % one polarity) marks its "
+            "cell as a light edge; on APM-kept events it marks 48 % of dynamic and 65 % of "
+            "night background, 2.4 % / 0.8 % of target events (7x7 cells)")
+    light_edge_min_events: float = param(
+        10.0, lo=0.0, hi=1e6,
+        doc="decayed events a window needs before its balance counts (sparse windows are "
+            "never an edge)")
+    light_edge_decay_us: int = param(
+        30_000, lo=1_000, hi=10_000_000,
+        doc="time constant of the cells' ON / OFF counts, as the APM's window")
     lockstep_gap_m: float = param(
         2.0, lo=0.0, hi=100.0,
         doc="reported objects closer than this on the ground (box gap at altitude_m) that "

@@ -12,7 +12,8 @@ from payload.events import Sensor
 
 SENSOR = Sensor(346, 260)
 # image space, no corner support, confirm at once: only the lockstep rule is under test
-CFG = dataclasses.replace(load_config().detection, image_min_travel_m=0.0, min_corner_tracks=0, min_persistence_us=0,
+CFG = dataclasses.replace(load_config().detection, image_min_travel_m=0.0, min_corner_tracks=0,
+                          min_persistence_us=0,
                           min_hits=1, min_travel_px=0.0, min_support_events=0)
 
 

@@ -14,8 +14,11 @@ from payload.events import Sensor, make_events
 
 SENSOR = Sensor(346, 260)
 # image space, no corner support, confirm at once: only the polarity rule is under test
-CFG = dataclasses.replace(load_config().detection, image_min_travel_m=0.0, min_corner_tracks=0, min_persistence_us=0,
-                          min_hits=1, min_travel_px=0.0, min_support_events=0)
+# (its local twin, the light-edge rule, has its own tests: off here)
+CFG = dataclasses.replace(load_config().detection, image_min_travel_m=0.0,
+                          max_light_edge_share=1.0, min_corner_tracks=0,
+                          min_persistence_us=0, min_hits=1, min_travel_px=0.0,
+                          min_support_events=0)
 
 
 def _events_in(box: tuple[float, float, float, float], n_on: int, n_off: int, t_us: int,
