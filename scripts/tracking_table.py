@@ -41,6 +41,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--logs", type=Path, default=None,
                     help="keep the flights' MCAP logs here (default: a temporary directory)")
     ap.add_argument("--cases", action="store_true", help="also print one row per flight")
+    ap.add_argument("--breakdown", action="store_true",
+                    help="also print the misses and false positives by cause per lighting "
+                         "(payload.tracking.breakdown)")
     ap.add_argument("--json", action="store_true", help="print JSON instead of a table")
     ap.add_argument("--quiet", action="store_true", help="no per-case progress on stderr")
     return ap.parse_args(argv)
@@ -104,6 +107,34 @@ def format_table(table: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def breakdown_rows(outcomes: Sequence[CaseOutcome]) -> list[dict[str, Any]]:
+    """Per lighting condition (seeds pooled), the MOT samples by cause (reads the logs)."""
+    from payload.evaluation.logdata import load_log
+    from payload.tracking.breakdown import mot_breakdown, pooled
+
+    out = []
+    for lt in LIGHTINGS:
+        counts = []
+        for o in outcomes:
+            if o.case.lighting != lt or o.error:
+                continue
+            d = load_log(o.log)
+            counts.append(mot_breakdown(d.tracks_by_time, d.truth,
+                                        min_iou=d.evaluation.mot_min_iou,
+                                        max_lag_us=d.evaluation.track_max_lag_us))
+        if counts:
+            out.append({"set": lt, **pooled(counts)})
+    return out
+
+
+def format_breakdown(table: Sequence[dict[str, Any]]) -> str:
+    from payload.tracking.breakdown import CATEGORIES
+
+    head = f"{'set':<10} " + " ".join(f"{c:>22}" for c in CATEGORIES)
+    return "\n".join([head] + [f"{r['set']:<10} " + " ".join(f"{r[c]:>22}" for c in CATEGORIES)
+                               for r in table])
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = parse_args(argv)
     from payload.tracking.hota import INSTALL_HINT, hota_available
@@ -120,12 +151,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         t0 = time.monotonic()
         outcomes = run_cases(cases, logs, args.jobs, progress=not args.quiet)
         wall = time.monotonic() - t0
+        causes = breakdown_rows(outcomes) if args.breakdown else []
     failed = [o for o in outcomes if o.error]
     table = rows(outcomes, args.cases)
     if args.json:
         print(json.dumps({"motion": args.motion, "duration_s": args.duration,
                           "seeds": args.seeds, "overrides": args.overrides, "wall_s": wall,
-                          "rows": table, "failed": {o.case.name: o.error for o in failed}},
+                          "rows": table, "breakdown": causes, "failed": {o.case.name: o.error for o in failed}},
                          indent=1))
     else:
         print(f"motion={args.motion}, {args.duration:g} s per flight, seeds "
@@ -133,6 +165,9 @@ def main(argv: Sequence[str] | None = None) -> int:
               f"on {args.jobs} worker(s)" + (f"; --set {' '.join(args.overrides)}"
                                              if args.overrides else ""))
         print(format_table(table))
+        if causes:
+            print("\nsamples by cause (payload.tracking.breakdown):")
+            print(format_breakdown(causes))
         for o in failed:
             print(f"FAILED {o.case.name}: {o.error}")
     return 1 if failed else 0

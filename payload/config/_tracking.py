@@ -102,6 +102,14 @@ class TrackingConfig:
     merge_max_gap_px: float = param(15.0, lo=0.0, hi=200.0,
                                     doc="lockstep boxes are at most this far apart (Chebyshev "
                                         "gap): the two parts of a car are 0-6 px apart (sim)")
+    merge_max_gap_along_px: float = param(
+        40.0, lo=0.0, hi=500.0,
+        doc="lockstep boxes further apart than merge_max_gap_px still pass when one follows "
+            "the other along their mean velocity (across it within merge_max_gap_px) at most "
+            "this far: a car moving along its length fires at its leading and trailing edges "
+            "(its roof makes no events), 16-55 px apart on a 70-90 px car, about half its "
+            "length (sim); replay hover s1-3 / s4-6 / patrol MOTA +-0 / day +.010, dynamic "
+            "+.004 / night +.015, flat from 30 to 60 px; <= merge_max_gap_px disables")
     merge_max_dv_px_s: float = param(40.0, lo=0.0, hi=10_000.0,
                                      doc="lockstep velocities differ by at most this, on top of "
                                          "the chi-square gate on the filters' velocity "

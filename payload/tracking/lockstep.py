@@ -15,6 +15,11 @@ tracks of two different targets passing at 2-10 px had ``|dv|`` >= 60 px/s with 
 chi-square as low as 0.4, while the two parts of one car had ``|dv|`` 8-40 px/s at
 100-150 px/s. The relative bound keeps two walkers passing each other apart at any speed
 (opposite directions: ``|dv|`` is twice their speed) and never merges still clutter.
+Boxes further apart than ``max_gap_px`` are still in lockstep when one follows the other
+along their mean velocity by at most ``max_gap_along_px`` (:func:`motion_gaps_px`): a car
+moving along its length fires at its leading and trailing edges, its roof in between makes
+no events (sim: 16-55 px apart on 70-90 px cars); two walkers abreast are apart across the
+motion and stay apart.
 
 The tracker keeps both part tracks (each follows its own cluster, so one part can coast
 while the other is seen) and reports them as one track: the older id, the union of the
@@ -49,12 +54,42 @@ def box_gap_px(a: Box, b: Box) -> float:
     return max(a[0] - b[2], b[0] - a[2], a[1] - b[3], b[1] - a[3])
 
 
+def motion_gaps_px(a: Box, b: Box, vx: float, vy: float) -> tuple[float, float]:
+    """Gaps (px) between two boxes projected on the motion direction ``(vx, vy)`` and on
+    its normal: ``(along, across)``, each < 0 when the projections overlap. A box's
+    projection on a unit vector ``n`` is its centre's ``c . n`` +- ``|w nx| / 2 + |h ny| / 2``."""
+    speed = math.hypot(vx, vy)
+    if not speed > 0.0:
+        return math.inf, math.inf
+    ux, uy = vx / speed, vy / speed
+
+    def gap(nx: float, ny: float) -> float:
+        ca = 0.5 * ((a[0] + a[2]) * nx + (a[1] + a[3]) * ny)
+        cb = 0.5 * ((b[0] + b[2]) * nx + (b[1] + b[3]) * ny)
+        ra = 0.5 * (abs((a[2] - a[0]) * nx) + abs((a[3] - a[1]) * ny))
+        rb = 0.5 * (abs((b[2] - b[0]) * nx) + abs((b[3] - b[1]) * ny))
+        return abs(ca - cb) - ra - rb
+
+    return gap(ux, uy), gap(-uy, ux)
+
+
 def in_lockstep(xa: F64, Pa: F64, box_a: Box, xb: F64, Pb: F64, box_b: Box, *,
                 max_gap_px: float, max_dv_px_s: float, max_dv_fraction: float,
-                gate: float) -> bool:
-    """Do two tracks (CV states ``x``, covariances ``P``, boxes px) move as one object?"""
+                gate: float, max_gap_along_px: float | None = None) -> bool:
+    """Do two tracks (CV states ``x``, covariances ``P``, boxes px) move as one object?
+
+    ``max_gap_along_px`` (default: ``max_gap_px``): boxes further apart than ``max_gap_px``
+    still pass when one follows the other along their mean velocity (projections on its
+    normal overlap or are within ``max_gap_px``) at most this far behind: the leading and
+    trailing edges of a vehicle moving along its length (a uniform surface in between
+    makes no events)."""
     if box_gap_px(box_a, box_b) > max_gap_px:
-        return False
+        if max_gap_along_px is None or max_gap_along_px <= max_gap_px:
+            return False
+        along, across = motion_gaps_px(box_a, box_b, 0.5 * float(xa[2] + xb[2]),
+                                       0.5 * float(xa[3] + xb[3]))
+        if along > max_gap_along_px or across > max_gap_px:
+            return False
     dvx = float(xa[2] - xb[2])
     dvy = float(xa[3] - xb[3])
     dv = math.hypot(dvx, dvy)
@@ -136,6 +171,7 @@ class LockstepGroups:
     max_dv_fraction: float
     gate: float
     take_id: Callable[[], int]
+    max_gap_along_px: float | None = None  # see in_lockstep; None: max_gap_px
     confirmed_only: bool = True  # only two confirmed tracks build up a lock (ablation: False)
     merged: int = 0
     split: int = 0
@@ -154,7 +190,8 @@ class LockstepGroups:
                 key = (a.uid, b.uid) if a.uid < b.uid else (b.uid, a.uid)
                 ok = in_lockstep(a.kf.x, a.kf.P, box_a, b.kf.x, b.kf.P, b.box_px(),
                                  max_gap_px=self.max_gap_px, max_dv_px_s=self.max_dv_px_s,
-                                 max_dv_fraction=self.max_dv_fraction, gate=self.gate)
+                                 max_dv_fraction=self.max_dv_fraction, gate=self.gate,
+                                 max_gap_along_px=self.max_gap_along_px)
                 if ok:
                     linked.add(key)
                 both = not self.confirmed_only or (a.status is TrackStatus.CONFIRMED

@@ -26,7 +26,8 @@ detection of an established one. Then the lifecycle runs:
   lost for longer than the coast timeout (a cluster dropout, a crown) comes back with its
   id instead of counting an id switch;
 - two confirmed or coasting tracks in lockstep (``payload.tracking.lockstep``: boxes within
-  ``merge_max_gap_px``, velocities within ``merge_max_dv_px_s``, ``merge_max_dv_fraction`` of their speed and
+  ``merge_max_gap_px``, or one behind the other along the motion within
+  ``merge_max_gap_along_px``, a car's leading and trailing edges; velocities within ``merge_max_dv_px_s``, ``merge_max_dv_fraction`` of their speed and
   the filters' gate) for
   ``merge_after_us`` are the parts of one object (a car split into two clusters): they are
   reported as one track with the older id and the union box; the younger id is reported
@@ -155,7 +156,8 @@ class MultiTargetTracker:
         self._uids = _IdAllocator()
         self._groups = LockstepGroups(
             cfg.merge_after_us, cfg.merge_grace_us, cfg.merge_max_gap_px, cfg.merge_max_dv_px_s,
-            cfg.merge_max_dv_fraction, self._gate, self._ids.take)
+            cfg.merge_max_dv_fraction, self._gate, self._ids.take,
+            max_gap_along_px=cfg.merge_max_gap_along_px)
         self._last_t_us: int | None = None
 
     # -- public API --------------------------------------------------------------------------

@@ -10,7 +10,13 @@ from payload.detection import Detection
 from payload.errors import ConfigError
 from payload.track import Track, TrackStatus
 from payload.tracking import MultiTargetTracker
-from payload.tracking.lockstep import box_gap_px, group_snapshot, in_lockstep, union_box
+from payload.tracking.lockstep import (
+    box_gap_px,
+    group_snapshot,
+    in_lockstep,
+    motion_gaps_px,
+    union_box,
+)
 from tests.tracking.helpers import SENSOR, STEP_US, det
 
 
@@ -235,3 +241,76 @@ def test_a_timed_out_part_does_not_hand_its_old_id_to_a_new_track() -> None:
     assert len(merged_away) == 1 and merged_away[0] != 1
     assert 1 in ids_after and merged_away[0] not in ids_after
     assert tr.stats.gauges["merged"] == 2.0
+
+
+def _edges(t_us: int, front_x: float, y: float = 130.0, hole_px: float = 30.0) -> list[Detection]:
+    """A car moving along +x seen as its leading and trailing edges (16 px clusters each):
+    its uniform roof in between makes no events, so the clusters are ``hole_px`` apart."""
+    rear_x1 = front_x - 16 - hole_px
+    return [_box_det(t_us, front_x - 16, y - 15, front_x, y + 15),
+            _box_det(t_us, rear_x1 - 16, y - 15, rear_x1, y + 15)]
+
+
+def test_motion_gaps_project_on_the_velocity_and_its_normal() -> None:
+    a, b = (0.0, 0.0, 10.0, 10.0), (40.0, 2.0, 50.0, 12.0)
+    # moving along x: 30 px apart along the motion, overlapping across it
+    assert motion_gaps_px(a, b, 100.0, 0.0) == pytest.approx((30.0, -8.0))
+    # moving along y: the same boxes are side by side
+    assert motion_gaps_px(a, b, 0.0, -50.0) == pytest.approx((-8.0, 30.0))
+    # diagonal motion: projections of 10 px squares on a unit diagonal are 14.1 px long
+    along, across = motion_gaps_px((0.0, 0.0, 10.0, 10.0), (30.0, 30.0, 40.0, 40.0), 1.0, 1.0)
+    assert along == pytest.approx(30.0 * 2**0.5 - 10.0 * 2**0.5)
+    assert across == pytest.approx(-10.0 * 2**0.5)
+    assert motion_gaps_px(a, b, 0.0, 0.0) == (float("inf"), float("inf"))
+
+
+def test_lockstep_allows_a_longer_gap_only_along_the_motion() -> None:
+    P = np.diag([4.0, 4.0, 25.0, 25.0])
+    kw = {"max_gap_px": 15.0, "max_dv_px_s": 40.0, "max_dv_fraction": 0.5, "gate": 13.8}
+    front, rear = (150.0, 90.0, 166.0, 110.0), (104.0, 90.0, 120.0, 110.0)  # 30 px apart in x
+    along_x = np.array([158.0, 100.0, 100.0, 0.0]), np.array([112.0, 100.0, 100.0, 0.0])
+    assert not in_lockstep(along_x[0], P, front, along_x[1], P, rear, **kw)
+    assert in_lockstep(along_x[0], P, front, along_x[1], P, rear, **kw, max_gap_along_px=40.0)
+    # beyond the along-motion bound
+    assert not in_lockstep(along_x[0], P, front, along_x[1], P, rear, **kw,
+                           max_gap_along_px=25.0)
+    # the same boxes moving along y are side by side (two walkers abreast): apart
+    along_y = np.array([158.0, 100.0, 0.0, 100.0]), np.array([112.0, 100.0, 0.0, 100.0])
+    assert not in_lockstep(along_y[0], P, front, along_y[1], P, rear, **kw,
+                           max_gap_along_px=40.0)
+    # following along x but offset across it by 20 px (> max_gap_px): apart
+    low = (104.0, 130.0, 120.0, 150.0)
+    assert not in_lockstep(along_x[0], P, front, along_x[1], P, low, **kw,
+                           max_gap_along_px=40.0)
+
+
+def test_leading_and_trailing_edges_of_a_car_become_one_track() -> None:
+    # GIVEN a car at 100 px/s seen as its two edges 30 px apart along its motion
+    def run(cfg: TrackingConfig) -> list[Track]:
+        tr = MultiTargetTracker(cfg, SENSOR)
+        for k in range(80):
+            t = k * STEP_US
+            out = tr.process(_edges(t, 110 + 100 * t * 1e-6), t)
+        return _reported(out)
+
+    # THEN with the along-motion gap (default 40 px) it is one track with the union box
+    last = run(TrackingConfig())
+    assert [o.track_id for o in last] == [1]
+    front = 110 + 100 * 79 * STEP_US * 1e-6
+    x0, _, x1, _ = last[0].box_px
+    assert x0 == pytest.approx(front - 62, abs=2.0) and x1 == pytest.approx(front, abs=2.0)
+    # and without it (15 px, the box gap alone) the two edges stay two tracks
+    assert len(run(TrackingConfig(merge_max_gap_along_px=15.0))) == 2
+
+
+def test_two_walkers_abreast_at_the_along_gap_stay_two() -> None:
+    # GIVEN two walkers side by side, 30 px apart across their common motion (25 px/s along x)
+    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    for k in range(150):
+        t = k * STEP_US
+        x = 100 + 25 * t * 1e-6
+        out = tr.process([_box_det(t, x - 6, 100, x + 6, 120),
+                          _box_det(t, x - 6, 150, x + 6, 170)], t)
+    # THEN they are never merged: the longer gap holds only along the motion
+    assert tr.stats.gauges.get("merged", 0.0) == 0.0
+    assert sorted(o.track_id for o in _reported(out)) == [1, 2]

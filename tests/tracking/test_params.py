@@ -24,6 +24,7 @@ from payload.tracking.kalman import NoiseModel
     ("tracking.coast_after_us=2000000", "tracking.coast_after_us"),  # > coast_timeout_us
     ("tracking.max_tracks=0", "tracking.max_tracks"),
     ("tracking.merge_max_gap_px=-1", "tracking.merge_max_gap_px"),
+    ("tracking.merge_max_gap_along_px=-1", "tracking.merge_max_gap_along_px"),
     ("tracking.merge_max_dv_fraction=-0.1", "tracking.merge_max_dv_fraction"),
     ("tracking.merge_grace_us=300000", "tracking.merge_grace_us"),  # > merge_after_us
     ("tracking.established_coast_after_us=10000", "tracking.established_coast_after_us"),
