@@ -77,6 +77,12 @@ class PackagingConfig:
     fit_packages: int = param(32, lo=2, hi=10_000,
                               doc="memory of the fixed + per-event cost fit behind fixed_share "
                                   "(~0.2-1 s of packages, long enough for sizes to vary)")
+    fit_dither: float = param(0.2, lo=0.0, hi=0.9,
+                              doc="while the packages' sizes spread by < 10 % (a steady "
+                                  "stream) the span alternates by +- this share, so the cost "
+                                  "fit can separate fixed and per-event cost: without it the "
+                                  "12 Mev/s bench stream settled at ~3 or ~8 ms packages from "
+                                  "run to run (28 / 34 Mev/s). 0 = off")
 
     def __post_init__(self) -> None:
         if self.min_span_us > self.max_span_us:

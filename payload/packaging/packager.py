@@ -21,7 +21,14 @@ diverges to ``max_span_us`` where that load passes 1/h (33 ms packages, ~20 ms l
 ``cpu = F + slope n`` over its own packages (their sizes and the loop thread's CPU time
 each took, exponentially weighted over ~``fit_packages``) and keeps every span at least ``F / fixed_share``: the
 per-package overhead takes at most that share of real time, whatever the per-event load.
-Until the fit holds (sizes must vary by >= 10 %) only the headroom rule acts. The floor is
+The fit needs sizes that vary (>= 10 % relative spread); a steady stream makes packages of
+one size, and the fit then never held, so that the same stream settled at ~3 ms packages on
+one run and ~8 ms on the next (1.56 s of the 12 Mev/s bench stream: 380-620 packages against
+196, 28 against 34 Mev/s), as its first packages happened to vary or not. While the sizes do
+not vary enough and no fit has held yet, the packager alternates its span by
+``+- fit_dither`` (persistent excitation, as in any system identification): the fit holds
+within ~``fit_packages`` packages, and the dithering stops for good (dithering on would keep
+the spans varying about the floor and pull the concave fit's intercept down). The floor is
 capped at ``fixed_floor_max_us``: the cost is not quite linear in the size (concave), so the
 intercept fitted over bigger packages comes out bigger, and the floor could feed on itself
 (fits of 3-4 ms on the loaded VM, 17-33 ms packages, instead of ~1-1.5 ms).
@@ -62,6 +69,8 @@ class Packager:
         # n, busy, n^2, n*busy (plain floats, once per package)
         self._sums = (0.0, 0.0, 0.0, 0.0, 0.0)
         self.fixed_us: float | None = None  # fitted fixed cost per package (µs), if known
+        self._sizes_vary = False  # the fit's package sizes spread by >= 10 %
+        self._dither_up = False  # the sign of the next package's span dither
 
     @property
     def target_span_us(self) -> int:
@@ -73,7 +82,15 @@ class Packager:
         if self.fixed_us is not None and self.cfg.fixed_share > 0:
             span = max(span, min(self.fixed_us / self.cfg.fixed_share,
                                  self.cfg.fixed_floor_max_us))
-        return int(min(max(span, self.cfg.min_span_us), self.cfg.max_span_us))
+        span = min(max(span, self.cfg.min_span_us), self.cfg.max_span_us)
+        if (self.cfg.fixed_share > 0 and self.fixed_us is None and not self._sizes_vary
+                and self._sums[0] >= 3.0):
+            # excite the fit (one size cannot separate fixed from per-event cost); after
+            # the clamp, so that a span held at a bound varies too
+            d = self.cfg.fit_dither
+            span = min(max(span * (1.0 + (d if self._dither_up else -d)),
+                           self.cfg.min_span_us), self.cfg.max_span_us)
+        return int(span)
 
     def feedback(self, busy_ns: int) -> None:
         """Report the wall time the pipeline spent on the last package (packages are
@@ -97,7 +114,8 @@ class Packager:
                                zip(self._sums, (1.0, x, y, x * x, x * y), strict=True))
         self._sums = (w, sn, sy, snn, sny)
         var_n = snn / w - (sn / w) ** 2
-        if var_n > (0.1 * sn / w) ** 2:
+        self._sizes_vary = var_n > (0.1 * sn / w) ** 2
+        if self._sizes_vary:
             slope = (sny / w - (sn / w) * (sy / w)) / var_n
             fixed = sy / w - slope * sn / w
             if slope > 0.0 and fixed >= 0.0:
@@ -118,6 +136,7 @@ class Packager:
         self._parts = []
         self._n = 0
         self._sent.append((len(pkg), self._cpu_ns()))
+        self._dither_up = not self._dither_up
         self.stats.gauges["span_us"] = pkg.span_us
         self.stats.gauges["target_span_us"] = self.target_span_us
         return pkg

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 
 import numpy as np
@@ -177,18 +178,30 @@ def test_fixed_share_zero_is_the_headroom_rule_alone() -> None:
     assert pk.target_span_us < 2_000
 
 
-def test_packages_of_one_size_leave_the_fixed_cost_unknown() -> None:
-    # GIVEN identical packages (10 events each): fixed and per-event cost cannot separate
+def _steady_slices(n_slices: int, per_slice: int = 20) -> list[EventBatch]:
+    # 1 ms slices of exactly per_slice events: a steady stream
+    return [EventBatch(make_events(k * 1_000 + np.arange(per_slice) * (1_000 // per_slice),
+                                   np.arange(per_slice), np.arange(per_slice),
+                                   np.ones(per_slice)), SENSOR, k * 1_000, (k + 1) * 1_000)
+            for k in range(n_slices)]
+
+
+def test_a_steady_stream_is_dithered_until_the_fixed_cost_is_known() -> None:
+    # GIVEN a steady stream costing 1 ms fixed + 2 us per event (40 events per 2 ms):
+    # headroom alone wants ~1.35 ms, so every package is held at min_span_us, one size
     clock = _CpuClock()
-    pk = Packager(PackagingConfig(mode=PackagingMode.CLOSED_LOOP, min_span_us=5_000),
-                  SENSOR, cpu_clock_ns=clock)
-    src = [EventBatch(make_events(np.arange(10) * 100 + k * 1_000, np.arange(10),
-                                  np.arange(10), np.ones(10)), SENSOR, k * 1_000,
-                      (k + 1) * 1_000) for k in range(500)]
-    _run_with_cost(pk, clock, src, fixed_us=1_000, us_per_event=2.0)
-    # THEN no floor is made up: only the headroom rule (and min_span_us) act
-    assert pk.fixed_us is None
-    assert pk.target_span_us == 5_000
+    cfg = PackagingConfig(min_span_us=2_000, max_span_us=33_000, fixed_share=0.2)
+    pk = Packager(cfg, SENSOR, cpu_clock_ns=clock)
+    out = _run_with_cost(pk, clock, _steady_slices(3_000), fixed_us=1_000, us_per_event=2.0)
+    # THEN the packager alternates its span until the fit holds, and the floor applies
+    assert pk.fixed_us == pytest.approx(1_000, rel=0.05)
+    assert all(p.span_us >= 4_000 for p in out[-50:])
+    # ... and without the dither the fit never holds and the packages stay small
+    clock = _CpuClock()
+    still = Packager(dataclasses.replace(cfg, fit_dither=0.0), SENSOR, cpu_clock_ns=clock)
+    out = _run_with_cost(still, clock, _steady_slices(3_000), fixed_us=1_000, us_per_event=2.0)
+    assert still.fixed_us is None
+    assert all(p.span_us == 2_000 for p in out[-50:])
 
 
 def test_headroom_one_is_the_papers_span_equals_busy_time() -> None:
