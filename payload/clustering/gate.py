@@ -46,7 +46,11 @@ vanish within tens of ms. Per package (never per event) this stage:
    illumination edge, not a solid object (``payload/clustering/_gate_rules.py``; it needs
    the events, ``process(..., events)``); and an object most of whose events
    (``max_light_edge_share``) lie in cells whose neighbourhood fires one polarity only is a
-   light edge at any size (``gate_light_edge``, ``LightEdgeMap``);
+   light edge at any size (``gate_light_edge``, ``LightEdgeMap``); and an object whose
+   corner tracks move slower than ``min_texture_speed_ratio`` of its centroid is a box
+   sliding over the ground's own texture, a light pool or a shadow's rim
+   (``gate_static_texture``, ``payload/clustering/_gate_texture.py``), judged only while the
+   camera's ground footprint is nearly still (``texture_max_camera_speed_mps``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
@@ -61,12 +65,14 @@ reused), which is what scoring's deduplication and the tracker want. Drops are c
 held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
 translating on the ground), ``gate_static_image`` (the same in the image, no pose),
 ``gate_one_polarity`` (an illumination edge), ``gate_light_edge`` (its local version),
+``gate_static_texture`` (static corners under a moving box),
 ``gate_lockstep_merged`` (reports merged into another) (per package); ``stats.gauges["held"]``
 counts the predicted (coasted) detections of the last package.
 """
 
 from __future__ import annotations
 
+import math
 from collections import Counter, deque
 from dataclasses import dataclass, field
 
@@ -80,6 +86,7 @@ from payload.clustering._gate_rules import (
     PolarityCount,
     merge_lockstep,
 )
+from payload.clustering._gate_texture import TextureMotion, TrackOrigins
 from payload.clustering.clusterer import CornerInput, _as_tracks
 from payload.clustering.ground import GroundFrame, lsq_velocity
 from payload.config.schema import DetectionGateConfig
@@ -102,6 +109,8 @@ class _Group:
     edge: int = 0
     cell_events: int = 0
     """events of the package in the box's light-edge cells / in all its cells."""
+    track_speed_px_s: float = math.nan
+    """median speed of the live corner tracks in the box old enough to have one."""
 
 
 @dataclass
@@ -135,6 +144,8 @@ class _Object:
     """(light-edge, other) events of the matched boxes' cells, decayed likewise."""
     path: CentroidPath | None = None
     """centroids of the matched groups in ``lockstep_window_us``."""
+    texture: TextureMotion | None = None
+    """decayed (tracks' speed, centroid speed) of the sightings, for the texture rule."""
 
     def predicted_box(self, t_us: int) -> tuple[float, float, float, float]:
         dt = t_us - self.t_last_us
@@ -156,9 +167,23 @@ def _rows16(ev: EventArray) -> np.ndarray:
     return np.ascontiguousarray(ev).view(np.int16).reshape(-1, 8)
 
 
+def _has_ids(tracks: CornerInput) -> bool:
+    return isinstance(tracks, np.ndarray) and "id" in (tracks.dtype.names or ())
+
+
+def _median(speed: np.ndarray | None, inside: np.ndarray) -> float:
+    """Median of the speeds selected by ``inside`` that are known (NaN without any)."""
+    if speed is None:
+        return math.nan
+    s = speed[inside]
+    s = s[np.isfinite(s)]
+    return float(np.median(s)) if len(s) else math.nan
+
+
 def _track_ids(tracks: CornerInput, n: int) -> np.ndarray:
     """Stable id per corner track; without an ``id`` field, the track's pixel stands in."""
-    if isinstance(tracks, np.ndarray) and "id" in (tracks.dtype.names or ()):
+    if _has_ids(tracks):
+        assert isinstance(tracks, np.ndarray)
         return np.asarray(tracks["id"], dtype=np.int64)
     tr = _as_tracks(tracks)
     if n == 0:
@@ -195,6 +220,8 @@ class DetectionGate:
                                     cfg.light_edge_window_cells, cfg.light_edge_decay_us,
                                     cfg.light_edge_imbalance, cfg.light_edge_min_events)
                        if cfg.max_light_edge_share < 1.0 else None)
+        self._origins = TrackOrigins() if cfg.min_texture_speed_ratio > 0 else None
+        self._texture_live = False
 
     @property
     def n_objects(self) -> int:
@@ -232,6 +259,10 @@ class DetectionGate:
         ids = _track_ids(corner_tracks, len(tr.x_px))
         live = tr.t_last_us >= t_end_us - cfg.corner_max_age_us
         tx, ty, tid = tr.x_px[live], tr.y_px[live], ids[live]
+        # speeds need real track ids (without them the pixel stands in: no track moves)
+        speed = (self._origins.speeds_px_s(ids, tr.x_px, tr.y_px, tr.t_last_us,
+                                           cfg.texture_min_track_age_us)[live]
+                 if self._origins is not None and _has_ids(corner_tracks) else None)
         out: list[_Group] = []
         large = 0
         mg = cfg.corner_margin_px
@@ -254,7 +285,7 @@ class DetectionGate:
                                  else (float(cx), float(cy))),
                     n_events=int(tot1), n_corner_tracks=int(np.count_nonzero(inside)),
                     score=d.score, cluster_id=d.cluster_id, centroid_t_us=d.centroid_t_us),
-                    tid[inside]))
+                    tid[inside], track_speed_px_s=_median(speed, inside)))
                 continue
             x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
             x1, y1 = boxes[sel, 2].max(), boxes[sel, 3].max()
@@ -276,7 +307,7 @@ class DetectionGate:
                 score=max(d.score for d in members),
                 cluster_id=min(d.cluster_id for d in members),
                 centroid_t_us=round(float((ct * w).sum() / tot)) if tot else int(ct.max())),
-                tid[inside]))
+                tid[inside], track_speed_px_s=_median(speed, inside)))
         self.stats.drop("gate_too_large", large)
         return out
 
@@ -320,6 +351,28 @@ class DetectionGate:
         if self._edges is None or o.edge is None:
             return False
         return o.edge.share_on(self.cfg.light_edge_min_events) > self.cfg.max_light_edge_share
+
+    def _texture_on(self, t_end_us: int) -> bool:
+        """The texture rule runs: on, and the camera (nearly) still over the ground."""
+        self._texture_live = False
+        if self._origins is None:
+            return False
+        if self._motion.on_ground:
+            assert self.ground is not None
+            cfg = self.cfg
+            w, h = self.sensor.width_px, self.sensor.height_px
+            v = self.ground.footprint_speed_mps(t_end_us, cfg.texture_camera_window_us,
+                                                w / 2, h / 2)
+            if v is not None and v > cfg.texture_max_camera_speed_mps:
+                return False
+        self._texture_live = True
+        return True
+
+    def _static_texture(self, o: _Object) -> bool:
+        """The corners in its box stay while its box moves (``_gate_texture``)."""
+        return (self._texture_live and o.texture is not None
+                and o.texture.static_texture(self.cfg.min_texture_speed_ratio,
+                                             self.cfg.texture_min_samples))
 
     # -- 3 - 6: association, accumulated support, confirmation, hold ------------------------
     def _associate(self, objs: list[_Object], taken: set[int], box: tuple[float, ...],
@@ -381,6 +434,7 @@ class DetectionGate:
         min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
         pred: dict[int, list[tuple[float, float, float, float]]] = {}
         reported: list[_Object] = []
+        texture_on = self._texture_on(t_end_us)
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us, pred)
@@ -407,6 +461,12 @@ class DetectionGate:
             assert o.path is not None
             o.polarity.add(g.on, g.off, d.t_us)
             o.path.add(d.t_us, d.centroid_px[0], d.centroid_px[1], t_end_us)
+            if texture_on and math.isfinite(g.track_speed_px_s):
+                v = o.path.velocity_px_s()
+                if v is not None:
+                    if o.texture is None:
+                        o.texture = TextureMotion(cfg.texture_decay_us)
+                    o.texture.add(g.track_speed_px_s, math.hypot(*v), d.t_us)
             o.last = d
             if n_tracks >= min_tracks and n_events >= cfg.min_support_events:
                 o.t_supported_us = t_end_us
@@ -435,6 +495,8 @@ class DetectionGate:
                 reason = "gate_one_polarity"
             if reason is None and self._light_edge(o):
                 reason = "gate_light_edge"
+            if reason is None and self._static_texture(o):
+                reason = "gate_static_texture"
             if reason is not None:
                 report_drops[reason] += 1
                 continue
@@ -447,7 +509,8 @@ class DetectionGate:
             if (k in taken or not o.confirmed or o.last is None
                     or t_end_us - o.t_supported_us > cfg.hold_us
                     or self._motion.verdict(o.motion, o.t_last_us) is not None
-                    or self._one_polarity(o) or self._light_edge(o)):
+                    or self._one_polarity(o) or self._light_edge(o)
+                    or self._static_texture(o)):
                 continue
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])
@@ -464,7 +527,7 @@ class DetectionGate:
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
         for reason in ("gate_static_ground", "gate_static_image", "gate_ground_clutter",
-                       "gate_one_polarity", "gate_light_edge"):
+                       "gate_one_polarity", "gate_light_edge", "gate_static_texture"):
             self.stats.drop(reason, report_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

@@ -58,6 +58,31 @@ class GroundFrame:
             self.failures += 1
         return g
 
+    def footprint_speed_mps(self, t_us: int, window_us: int, u_px: float, v_px: float
+                            ) -> float | None:
+        """Ground speed (m/s) of the point seen at pixel ``(u, v)``, from its ground points at
+        ``t_us - window_us`` and ``t_us``: the camera's own image motion of the ground
+        (translation and attitude), netted over the window so that vibration cancels; over
+        the telemetry there is when the window reaches back further, if that is a fifth of
+        it. None without poses (not counted as failures: nothing was sighted)."""
+        geo = self.geolocator
+        t_first = self.history.t_first_us
+        if t_first is None:
+            return None
+        t0 = max(t_us - window_us, t_first)
+        if t_us - t0 < window_us // 5:
+            return None
+        pts = []
+        for t in (t0, t_us):
+            pose = self.history.pose_at(t)
+            if pose is None or pose.gap_us > geo.cfg.max_telemetry_gap_us:
+                return None
+            g = geo.ground_point(u_px, v_px, pose, geo.cfg.target_height_m)
+            if g is None:
+                return None
+            pts.append(g)
+        return math.hypot(pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]) / ((t_us - t0) * 1e-6)
+
 
 def _fit(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:
     """Least-squares line through ``(t_us, a, b)`` rows: centred times (s), centred a and b,

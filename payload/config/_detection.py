@@ -409,6 +409,39 @@ class DetectionGateConfig:
     light_edge_decay_us: int = param(
         30_000, lo=1_000, hi=10_000_000,
         doc="time constant of the cells' ON / OFF counts, as the APM's window")
+    min_texture_speed_ratio: float = param(
+        0.5, lo=0.0, hi=10.0,
+        doc="an object is not reported while the live corner tracks in its box move (median "
+            "speed since each track was first seen, decayed sums over texture_decay_us) "
+            "slower than this fraction of its centroid: an intruder carries its corners "
+            "along, a light pool or a shadow's rim sweeps over the ground's own texture, "
+            "fixed in place (gate_static_texture). Measured (docs/detection.md round 8): "
+            "hover dynamic false positives -39 % (s1-3) / -20 % (s4-6), night -21 % (s4-6), "
+            "at -1 % of true ones; 0.6 and 0.7 cost 3-7 % of night and dynamic true ones. "
+            "0 = off")
+    texture_min_samples: int = param(
+        10, lo=1, hi=100_000,
+        doc="sightings with both speeds before the texture rule judges an object: a new "
+            "object's first tracks are too young to have a speed")
+    texture_min_track_age_us: int = param(
+        20_000, lo=1_000, hi=10_000_000,
+        doc="a corner track has a speed once it is this old: a walker (25 px/s) moves 0.5 "
+            "px in 20 ms, below that a track's speed is its corner's 1 px jitter")
+    texture_max_camera_speed_mps: float = param(
+        2.0, lo=0.0, hi=100.0,
+        doc="the texture rule runs only while the ground under the image centre moves "
+            "slower than this (m/s, netted over texture_camera_window_us; always without "
+            "telemetry): under ego-motion the ground's own texture moves in the image too, "
+            "so static corners no longer tell a light pool from an intruder (patrol at "
+            "3 m/s: the rule cost 3-8 % of true detections and raised day FPs, "
+            "docs/detection.md round 8); hover with vibration passes 1 m/s at times")
+    texture_camera_window_us: int = param(
+        500_000, lo=10_000, hi=10_000_000,
+        doc="window of the camera's ground speed: vibration (tens of Hz) nets out, hover "
+            "drift (0.3 m over seconds) stays below 2 m/s, a 3 m/s patrol does not")
+    texture_decay_us: int = param(
+        1_000_000, lo=10_000, hi=100_000_000,
+        doc="time constant of an object's decayed speed sums, as polarity_window_us")
     lockstep_gap_m: float = param(
         2.0, lo=0.0, hi=100.0,
         doc="reported objects closer than this on the ground (box gap at altitude_m) that "

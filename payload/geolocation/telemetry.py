@@ -54,6 +54,11 @@ class TelemetryHistory:
     def __len__(self) -> int:
         return len(self._buf)
 
+    @property
+    def t_first_us(self) -> int | None:
+        """Time of the oldest buffered sample (None when empty)."""
+        return int(self._cols[0, self._start]) if self._n else None
+
     def extend(self, samples: Iterable[TelemetrySample]) -> None:
         cols = self._cols
         cap = cols.shape[1]
