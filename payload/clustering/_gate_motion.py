@@ -6,7 +6,10 @@ ground with the pose at its time, and an object is reported only while its net t
 ``min_travel_snr`` standard errors: hover drift and vibration cancel, vegetation and shadows
 sway about a fixed ground point (``gate_static_ground``). A ground clutter map
 (``clutter_min_deaths`` > 0) also holds back objects born where static ones keep dying
-(``gate_ground_clutter``).
+(``gate_ground_clutter``). Travel faster than ``max_ground_speed_mps`` is no intruder
+(``gate_too_fast``), and while the camera moves a sighting at the sensor's edge does not
+count: the edge pins a cut group's centroid while the scene flows through it
+(``gate_at_border``).
 
 Without a pose (no camera model, or no telemetry yet: a fixed camera, a replayed file) the
 same test runs on the centroid in the image, scaled to metres at the mission altitude,
@@ -51,6 +54,9 @@ class MotionState:
     """ground point (east, north m) of the first sighting with a pose."""
     last_m: tuple[float, float] | None = None
     """ground point of the latest sighting with a pose."""
+    at_border: bool = False
+    """the latest sighting's box reached the sensor's edge (``border_margin_px``) while the
+    camera moved."""
 
     @property
     def ground_samples(self) -> deque[tuple[int, float, float]] | None:
@@ -84,10 +90,12 @@ class MotionCheck:
         return MotionFrame.IMAGE if self.cfg.image_min_travel_m > 0 else None
 
     def update(self, m: MotionState, t_c_us: int, centroid_px: tuple[float, float],
-               t_end_us: int) -> None:
+               t_end_us: int, at_border: bool = False) -> None:
         """Add a sighting (centroid at its own instant ``t_c_us``: under ego-motion the pose
         at the package time would move the ground point by the vehicle's travel since) and
-        refresh the net travel."""
+        refresh the net travel. A sighting ``at_border`` is not added: its centroid is
+        pinned by the sensor's edge, not carried by the object."""
+        m.at_border = at_border
         frame = self.frame()
         if frame is None:
             return
@@ -95,23 +103,30 @@ class MotionCheck:
             m.samples.clear()
             m.frame = frame
         u, v = centroid_px
-        if frame is MotionFrame.IMAGE:
+        if at_border:
+            pass  # the window still slides below: old sightings leave
+        elif frame is MotionFrame.IMAGE:
             m.samples.append((t_c_us, u * self._m_per_px, v * self._m_per_px))
-        else:
-            assert self.ground is not None
-            p = self.ground.point(t_c_us, u, v)
-            if p is not None:
-                m.samples.append((t_c_us, p[0], p[1]))
-                m.last_m = p
-                if m.birth_m is None:
-                    m.birth_m = p
+        elif (p := self._ground_point(t_c_us, u, v)) is not None:
+            m.samples.append((t_c_us, p[0], p[1]))
+            m.last_m = p
+            if m.birth_m is None:
+                m.birth_m = p
         while m.samples and m.samples[0][0] < t_end_us - self.cfg.ground_window_us:
             m.samples.popleft()
         m.travel_m, m.travel_se_m = ground_travel_m(m.samples)
 
+    def _ground_point(self, t_us: int, u: float, v: float) -> tuple[float, float] | None:
+        assert self.ground is not None
+        return self.ground.point(t_us, u, v)
+
     def verdict(self, m: MotionState, t_last_us: int) -> str | None:
         """None when the object may be reported, else the drop reason. Passes when neither
-        check is on, and while the ground check has no pose for the object's sightings."""
+        check is on, and while the ground check has no pose for the object's sightings;
+        not while the latest box is at the sensor's edge (``at_border``), unless the object
+        passed away from it (an intruder leaving the view)."""
+        if m.at_border and not m.passed:
+            return "gate_at_border"
         frame = self.frame()
         if frame is None or frame is not m.frame or not m.samples:
             return None
@@ -123,6 +138,11 @@ class MotionCheck:
         if not m.passed:
             return ("gate_static_ground" if frame is MotionFrame.GROUND
                     else "gate_static_image")
+        span_s = (m.samples[-1][0] - m.samples[0][0]) * 1e-6
+        vmax = self.cfg.max_ground_speed_mps
+        if vmax > 0 and span_s > 0 and m.travel_m > vmax * span_s:
+            m.passed = False
+            return "gate_too_fast"
         # the clutter map is a ground map: image cells of a drifting camera are no places
         if frame is MotionFrame.GROUND and self._in_clutter(m, t_last_us):
             return "gate_ground_clutter"

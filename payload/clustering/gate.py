@@ -32,6 +32,10 @@ vanish within tens of ms. Per package (never per event) this stage:
    ``min_ground_travel_m`` and ``min_travel_snr`` standard errors (scatter about the line;
    ``payload/clustering/_gate_motion.py``).
    Hover drift and vibration cancel; vegetation and shadows sway about a fixed ground point.
+   Faster than ``max_ground_speed_mps`` is no intruder (``gate_too_fast``: groups hopping
+   between texture patches under fast ego-motion), and while the camera moves a group cut
+   by the sensor's edge (``border_margin_px``) has its centroid pinned there: it is not
+   reported unless it passed away from the edge (``gate_at_border``).
    Without camera model or telemetry (a fixed camera, real files) the same travel test runs
    on the centroid in the image, scaled to metres at the mission altitude
    against ``image_min_travel_m`` (``gate_static_image``): a twinkling light or a swaying
@@ -50,7 +54,7 @@ vanish within tens of ms. Per package (never per event) this stage:
    corner tracks move slower than ``min_texture_speed_ratio`` of its centroid is a box
    sliding over the ground's own texture, a light pool or a shadow's rim
    (``gate_static_texture``, ``payload/clustering/_gate_texture.py``), judged only while the
-   camera's ground footprint is nearly still (``texture_max_camera_speed_mps``);
+   camera's ground footprint is nearly still (``still_camera_max_speed_mps``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
    moved at the centroid velocity over the support window), like a tracker coasting. At
@@ -65,7 +69,8 @@ reused), which is what scoring's deduplication and the tracker want. Drops are c
 held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
 translating on the ground), ``gate_static_image`` (the same in the image, no pose),
 ``gate_one_polarity`` (an illumination edge), ``gate_light_edge`` (its local version),
-``gate_static_texture`` (static corners under a moving box),
+``gate_static_texture`` (static corners under a moving box), ``gate_too_fast``,
+``gate_at_border``,
 ``gate_lockstep_merged`` (reports merged into another) (per package); ``stats.gauges["held"]``
 counts the predicted (coasted) detections of the last package.
 """
@@ -352,21 +357,30 @@ class DetectionGate:
             return False
         return o.edge.share_on(self.cfg.light_edge_min_events) > self.cfg.max_light_edge_share
 
-    def _texture_on(self, t_end_us: int) -> bool:
-        """The texture rule runs: on, and the camera (nearly) still over the ground."""
-        self._texture_live = False
-        if self._origins is None:
+    def _at_border(self, box: tuple[float, float, float, float]) -> bool:
+        """The box comes within ``border_margin_px`` of the sensor's edge."""
+        m = self.cfg.border_margin_px
+        if m <= 0:
             return False
-        if self._motion.on_ground:
-            assert self.ground is not None
-            cfg = self.cfg
-            w, h = self.sensor.width_px, self.sensor.height_px
-            v = self.ground.footprint_speed_mps(t_end_us, cfg.texture_camera_window_us,
-                                                w / 2, h / 2)
-            if v is not None and v > cfg.texture_max_camera_speed_mps:
-                return False
-        self._texture_live = True
-        return True
+        x0, y0, x1, y1 = box
+        return (x0 < m or y0 < m or x1 > self.sensor.width_px - m
+                or y1 > self.sensor.height_px - m)
+
+    def _camera_moving(self, t_end_us: int) -> bool:
+        """The ground under the image centre moves faster than ``still_camera_max_speed_mps``
+        (False without a pose: a fixed camera, a replayed file)."""
+        if not self._motion.on_ground:
+            return False
+        assert self.ground is not None
+        cfg = self.cfg
+        v = self.ground.footprint_speed_mps(t_end_us, cfg.camera_speed_window_us,
+                                            self.sensor.width_px / 2, self.sensor.height_px / 2)
+        return v is not None and v > cfg.still_camera_max_speed_mps
+
+    def _texture_on(self, camera_moving: bool) -> bool:
+        """The texture rule runs: on, and the camera (nearly) still over the ground."""
+        self._texture_live = self._origins is not None and not camera_moving
+        return self._texture_live
 
     def _static_texture(self, o: _Object) -> bool:
         """The corners in its box stay while its box moves (``_gate_texture``)."""
@@ -434,7 +448,8 @@ class DetectionGate:
         min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
         pred: dict[int, list[tuple[float, float, float, float]]] = {}
         reported: list[_Object] = []
-        texture_on = self._texture_on(t_end_us)
+        camera_moving = self._camera_moving(t_end_us)
+        texture_on = self._texture_on(camera_moving)
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us, pred)
@@ -451,7 +466,9 @@ class DetectionGate:
                 o.travel_px = max(o.travel_px, float(np.hypot(d.centroid_px[0] - o.c0[0],
                                                               d.centroid_px[1] - o.c0[1])))
             n_tracks, n_events = self._update(o, g, t_end_us)
-            self._motion.update(o.motion, d.centroid_time_us, d.centroid_px, t_end_us)
+            # the edge pins a cut group's centroid only while the scene flows through it
+            self._motion.update(o.motion, d.centroid_time_us, d.centroid_px, t_end_us,
+                                camera_moving and self._at_border(d.box_px))
             if o.polarity is None:
                 o.polarity = PolarityCount(cfg.polarity_window_us)
                 o.edge = PolarityCount(cfg.polarity_window_us)
@@ -526,8 +543,9 @@ class DetectionGate:
             self.stats.drop("gate_lockstep_merged", merged)
         self.stats.drop("gate_unconfirmed", unconfirmed)
         self.stats.drop("gate_few_corner_tracks", few)
-        for reason in ("gate_static_ground", "gate_static_image", "gate_ground_clutter",
-                       "gate_one_polarity", "gate_light_edge", "gate_static_texture"):
+        for reason in ("gate_at_border", "gate_static_ground", "gate_static_image",
+                       "gate_too_fast", "gate_ground_clutter", "gate_one_polarity",
+                       "gate_light_edge", "gate_static_texture"):
             self.stats.drop(reason, report_drops[reason])
         self.stats.gauges["held"] = float(held)
         return sorted(out, key=lambda d: d.cluster_id)

@@ -326,6 +326,35 @@ class DetectionGateConfig:
             "centroid of a partial cluster scatters, and a new object took so long to net "
             "0.4 m that day recall fell .63 -> .54 on the simulator without telemetry "
             "(0.2 m: .63 -> .61; docs/detection.md round 7). 0 = off")
+    max_ground_speed_mps: float = param(
+        25.0, lo=0.0, hi=1_000.0,
+        doc="an object whose net travel over its sightings (LSQ, as min_ground_travel_m) "
+            "is faster than this is no ground intruder (gate_too_fast): people run at <= 10 "
+            "m/s, a car on a road at 90 km/h is 25; background groups that hop from texture "
+            "patch to texture patch under fast ego-motion 'travel' at 20-200 m/s (aggressive "
+            "8 m/s flight). In the image check, at the mission altitude. 0 = off")
+    still_camera_max_speed_mps: float = param(
+        2.0, lo=0.0, hi=100.0,
+        doc="the camera counts as moving while the ground under the image centre moves "
+            "faster than this (m/s, netted over camera_speed_window_us; never without "
+            "telemetry). Still: the texture rule runs (under ego-motion the ground's own "
+            "texture moves in the image too, and in patrol the rule cost 3-8 % of true "
+            "detections). Moving: the border rule runs (docs/detection.md round 8). Hover "
+            "with vibration passes 1 m/s at times, a 3 m/s patrol is moving")
+    camera_speed_window_us: int = param(
+        500_000, lo=10_000, hi=10_000_000,
+        doc="window of the camera's ground speed: vibration (tens of Hz) nets out, hover "
+            "drift (0.3 m over seconds) stays below 2 m/s, a 3 m/s patrol does not")
+    border_margin_px: float = param(
+        6.0, lo=0.0, hi=100.0,
+        doc="while the camera moves, a sighting whose box comes this close to the sensor's "
+            "edge does not count towards the object's travel, and the object is not reported "
+            "then unless it passed the motion check away from the edge (gate_at_border): a "
+            "group cut by the edge has its centroid pinned there while the scene flows "
+            "through it, so it travels with the camera over the ground (aggressive 8 m/s "
+            "flight: most false positives). Always on, it cost 12-21 % of hover true "
+            "detections (targets entering the view). The corner detector's ring never fires "
+            "at the edge, so boxes stop 2-4 px short of it. 0 = off")
     ground_window_us: int = param(500_000, lo=10_000, hi=10_000_000,
                                   doc="ground travel is measured over the object's sightings "
                                       "in this last window: a 0.8 m/s walker covers 0.4 m, a "
@@ -427,18 +456,6 @@ class DetectionGateConfig:
         20_000, lo=1_000, hi=10_000_000,
         doc="a corner track has a speed once it is this old: a walker (25 px/s) moves 0.5 "
             "px in 20 ms, below that a track's speed is its corner's 1 px jitter")
-    texture_max_camera_speed_mps: float = param(
-        2.0, lo=0.0, hi=100.0,
-        doc="the texture rule runs only while the ground under the image centre moves "
-            "slower than this (m/s, netted over texture_camera_window_us; always without "
-            "telemetry): under ego-motion the ground's own texture moves in the image too, "
-            "so static corners no longer tell a light pool from an intruder (patrol at "
-            "3 m/s: the rule cost 3-8 % of true detections and raised day FPs, "
-            "docs/detection.md round 8); hover with vibration passes 1 m/s at times")
-    texture_camera_window_us: int = param(
-        500_000, lo=10_000, hi=10_000_000,
-        doc="window of the camera's ground speed: vibration (tens of Hz) nets out, hover "
-            "drift (0.3 m over seconds) stays below 2 m/s, a 3 m/s patrol does not")
     texture_decay_us: int = param(
         1_000_000, lo=10_000, hi=100_000_000,
         doc="time constant of an object's decayed speed sums, as polarity_window_us")

@@ -219,3 +219,65 @@ def test_ground_clutter_map_holds_back_objects_born_where_static_ones_died() -> 
     fresh = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
     t_fresh = run(fresh, hist, [(-5.0 + 0.015 * k, -3.0) for k in range(100)])[0]
     assert 80 <= t_fresh <= 85
+
+
+def test_group_pinned_at_the_edge_under_ego_motion_is_not_an_intruder() -> None:
+    # GIVEN a patrol at 3 m/s east and a group cut by the right edge of the sensor: texture
+    # streams through it, its box and centroid stay at the edge, so on the ground it travels
+    # with the camera
+    hist = telemetry(1_000_000, drift_east_mps=3.0)
+
+    def feed(gate: DetectionGate) -> int:
+        n = 0
+        for k in range(100):
+            t = 10_000 * k + 5_000
+            d = Detection(t, (337.0, 125.0, 344.0, 135.0), (340.5, 130.0), 50, 3, 0.5, 1)
+            n += len(gate.process([d], None, t + 5_000))
+        return n
+
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    assert feed(gate) == 0
+    # (the first 100 ms give no camera speed yet: a fifth of its 0.5 s window)
+    assert gate.stats.dropped["gate_at_border"] >= 90
+    # THEN without the border rule its 'travel' passes the ground check
+    off = DetectionGate(dataclasses.replace(CFG, border_margin_px=0.0), SENSOR,
+                        GroundFrame(GEO, hist))
+    assert feed(off) > 50
+    # ... and with the camera still the rule does not run (a walker entering the view)
+    still = DetectionGate(CFG, SENSOR, GroundFrame(GEO, telemetry(1_000_000, 0.0)))
+    feed(still)
+    assert still.stats.dropped.get("gate_at_border", 0) == 0
+
+
+def test_walker_leaving_the_view_under_ego_motion_stays_reported() -> None:
+    # GIVEN a patrol at 3 m/s east and a walker going north at 1.5 m/s: the camera overtakes
+    # it, so it drifts to the image's edge and out
+    hist = telemetry(4_000_000, drift_east_mps=3.0)
+    gate = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    reported_at_edge = 0
+    for k in range(400):
+        t = 10_000 * k + 5_000
+        u, v = pixel_of(hist, t, 0.0, 0.015 * k)
+        box = (u - 4, v - 5, u + 4, v + 5)
+        if box[0] < 0 or box[2] > 346 or box[1] < 0 or box[3] > 260:
+            break
+        d = Detection(t, box, (u, v), 50, 3, 0.5, 1)
+        out = gate.process([d], None, t + 5_000)
+        if gate._at_border(box):
+            reported_at_edge += len(out)
+    # THEN it reached the edge after it had passed the ground check inside: still reported
+    assert reported_at_edge >= 5
+    assert gate.stats.dropped.get("gate_at_border", 0) == 0
+
+
+def test_ground_travel_faster_than_any_intruder_is_rejected() -> None:
+    # GIVEN a hovering drone and two 'objects' crossing the ground east: one at 40 m/s (a
+    # background group hopping between texture patches), one at 10 m/s (a fast car)
+    hist = telemetry(1_000_000, drift_east_mps=0.0)
+    fast = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    n_fast, _ = run(fast, hist, [(-6.0 + 0.4 * k, 0.0) for k in range(30)])
+    car = DetectionGate(CFG, SENSOR, GroundFrame(GEO, hist))
+    n_car, _ = run(car, hist, [(-6.0 + 0.1 * k, 0.0) for k in range(30)])
+    # THEN the first is never reported (max_ground_speed_mps 25), the car is
+    assert n_fast == 0 and fast.stats.dropped["gate_too_fast"] > 20
+    assert n_car > 20
