@@ -25,11 +25,11 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   and the throughput lost to them (target: at most 20 %), by the median and by the best of
   ``REPEATS`` interleaved repeats (every repeat's figure is printed too). Every
   configuration runs the same packages: packaging fixed at the span the closed loop settles
-  at on this stream (``packaging.fixed_floor_max_us``, 8 ms). The closed loop itself is
-  bistable at start-up, in every configuration: when its first packages give it no cost
-  fit it stays at ~4 ms packages, twice as many (~470 instead of ~196 on 18 M events),
-  and the whole pipeline at ~28 instead of ~34 Mev/s with no sink at all (8 runs: bare 3
-  of 8, log + publish 4 of 8), which buried the sinks' cost in a coin toss.
+  at on this stream (``packaging.fixed_floor_max_us``, 8 ms). The closed loop itself
+  settles at different spans from run to run: its package count on the 18 M events was
+  ~196 or ~470 (a start-up without a cost fit, before ``packaging.fit_dither``) and is
+  now spread over 230-510 on a loaded VM (2026-12-12: bare 278-512, log + publish
+  226-421), which would bury the sinks' cost in the packaging's own variation.
   The rows with ``packaging = closed_loop`` run the default packaging (bare, and log +
   publish) with the packages of each run, to show it. Rows give the CPU each thread spent
   per event (of the median run)
