@@ -100,6 +100,7 @@ from payload.events import EventArray, Sensor
 from payload.stage import StageStats
 
 _EDGE_CELL_PX = 4  # the light-edge map's cell, as the APM's map
+_CAMERA_SPEED_STEP_US = 10_000
 
 
 @dataclass
@@ -227,6 +228,7 @@ class DetectionGate:
                        if cfg.max_light_edge_share < 1.0 else None)
         self._origins = TrackOrigins() if cfg.min_texture_speed_ratio > 0 else None
         self._texture_live = False
+        self._moving, self._moving_t_us = False, -(2**62)
 
     @property
     def n_objects(self) -> int:
@@ -368,14 +370,20 @@ class DetectionGate:
 
     def _camera_moving(self, t_end_us: int) -> bool:
         """The ground under the image centre moves faster than ``still_camera_max_speed_mps``
-        (False without a pose: a fixed camera, a replayed file)."""
+        (False without a pose: a fixed camera, a replayed file). Refreshed at most every
+        ``_CAMERA_SPEED_STEP_US`` of stream time: a speed over a 0.5 s window changes
+        little in 10 ms, and two poses and rays per 2-5 ms package add up."""
         if not self._motion.on_ground:
             return False
+        if t_end_us - self._moving_t_us < _CAMERA_SPEED_STEP_US:
+            return self._moving
         assert self.ground is not None
         cfg = self.cfg
         v = self.ground.footprint_speed_mps(t_end_us, cfg.camera_speed_window_us,
                                             self.sensor.width_px / 2, self.sensor.height_px / 2)
-        return v is not None and v > cfg.still_camera_max_speed_mps
+        self._moving = v is not None and v > cfg.still_camera_max_speed_mps
+        self._moving_t_us = t_end_us
+        return self._moving
 
     def _texture_on(self, camera_moving: bool) -> bool:
         """The texture rule runs: on, and the camera (nearly) still over the ground."""
@@ -448,7 +456,8 @@ class DetectionGate:
         min_tracks = cfg.min_corner_tracks_ground if on_ground else cfg.min_corner_tracks
         pred: dict[int, list[tuple[float, float, float, float]]] = {}
         reported: list[_Object] = []
-        camera_moving = self._camera_moving(t_end_us)
+        # nothing to judge, no camera speed needed
+        camera_moving = self._camera_moving(t_end_us) if objs or groups else False
         texture_on = self._texture_on(camera_moving)
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
