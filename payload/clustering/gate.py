@@ -100,7 +100,7 @@ from payload.events import EventArray, Sensor
 from payload.stage import StageStats
 
 _EDGE_CELL_PX = 4  # the light-edge map's cell, as the APM's map
-_CAMERA_SPEED_STEP_US = 10_000
+_CAMERA_SPEED_STEP_US = 50_000
 
 
 @dataclass
@@ -178,12 +178,15 @@ def _has_ids(tracks: CornerInput) -> bool:
 
 
 def _median(speed: np.ndarray | None, inside: np.ndarray) -> float:
-    """Median of the speeds selected by ``inside`` that are known (NaN without any)."""
+    """Median of the speeds selected by ``inside`` that are known (NaN without any). A
+    sorted list: a box holds a few tracks, where ``np.median`` costs ~80 µs a call."""
     if speed is None:
         return math.nan
-    s = speed[inside]
-    s = s[np.isfinite(s)]
-    return float(np.median(s)) if len(s) else math.nan
+    v = sorted(x for x in speed[inside].tolist() if x == x)  # NaN != NaN
+    n = len(v)
+    if not n:
+        return math.nan
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
 
 
 def _track_ids(tracks: CornerInput, n: int) -> np.ndarray:
@@ -372,7 +375,7 @@ class DetectionGate:
         """The ground under the image centre moves faster than ``still_camera_max_speed_mps``
         (False without a pose: a fixed camera, a replayed file). Refreshed at most every
         ``_CAMERA_SPEED_STEP_US`` of stream time: a speed over a 0.5 s window changes
-        little in 10 ms, and two poses and rays per 2-5 ms package add up."""
+        little in 50 ms, and two poses and rays (~0.2 ms) per 2-10 ms package add up."""
         if not self._motion.on_ground:
             return False
         if t_end_us - self._moving_t_us < _CAMERA_SPEED_STEP_US:
@@ -382,7 +385,8 @@ class DetectionGate:
         v = self.ground.footprint_speed_mps(t_end_us, cfg.camera_speed_window_us,
                                             self.sensor.width_px / 2, self.sensor.height_px / 2)
         self._moving = v is not None and v > cfg.still_camera_max_speed_mps
-        self._moving_t_us = t_end_us
+        if v is not None:  # no speed yet (telemetry just came up): ask again next package
+            self._moving_t_us = t_end_us
         return self._moving
 
     def _texture_on(self, camera_moving: bool) -> bool:
