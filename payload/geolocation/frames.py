@@ -36,26 +36,40 @@ def rot_world_cam(roll_rad: float, pitch_rad: float, yaw_rad: float, R_bc: F64) 
     return ENU_FROM_NED @ rot_zyx(roll_rad, pitch_rad, yaw_rad) @ R_bc
 
 
+# the angles of the quarter turn the radius integral runs over (the ellipse is symmetric)
+_PHI = (np.arange(256) + 0.5) * (math.pi / 2 / 256)
+_COS2, _SIN2 = np.cos(_PHI) ** 2, np.sin(_PHI) ** 2
+
+
 def radius_for_probability(cov_m2: F64, probability: float = 0.95) -> float:
     """Radius (m) of the circle centred on the mean holding ``probability`` of a 2D Gaussian.
 
     Exact for any 2x2 covariance: with eigen-stds ``s1, s2`` and the radius ``r`` of a
     standard 2D normal at angle ``phi``, ``P(|X| < R) = mean_phi(1 - exp(-R^2 / (2 (s1^2
-    cos^2 phi + s2^2 sin^2 phi))))``; solved for ``R`` by bisection. A circular Gaussian gives
-    ``2.4477 sigma`` at 95 %.
+    cos^2 phi + s2^2 sin^2 phi))))``; solved for ``R`` by Newton steps inside a bisection
+    bracket (5-8 evaluations; plain bisection took 60 and was a fifth of the pipeline's time
+    with one track per package). A circular Gaussian gives ``2.4477 sigma`` at 95 %.
     """
     lam = np.clip(np.linalg.eigvalsh(cov_m2), 0.0, None)
-    if lam.max() <= 0.0:
+    s_max = math.sqrt(float(lam.max()))
+    if s_max <= 0.0:
         return 0.0
-    phi = (np.arange(256) + 0.5) * (math.pi / 2 / 256)  # symmetric: a quarter turn suffices
-    var_phi = lam[0] * np.cos(phi) ** 2 + lam[1] * np.sin(phi) ** 2
-    var_phi = np.maximum(var_phi, 1e-30)
-    lo, hi = 0.0, 4.0 * math.sqrt(float(lam.max()))
-    for _ in range(60):
-        mid = 0.5 * (lo + hi)
-        p = float(np.mean(1.0 - np.exp(-mid * mid / (2.0 * var_phi))))
-        if p < probability:
-            lo = mid
+    half_inv_var = 0.5 / np.maximum(lam[0] * _COS2 + lam[1] * _SIN2, 1e-30)
+    lo, hi = 0.0, 4.0 * s_max
+    # start at the circular answer for the larger std: at or above the root
+    r = min(hi, math.sqrt(-2.0 * math.log(max(1.0 - probability, 1e-300))) * s_max)
+    for _ in range(100):
+        e = np.exp(-r * r * half_inv_var)
+        g = 1.0 - float(e.mean()) - probability
+        if g < 0.0:
+            lo = r
         else:
-            hi = mid
-    return 0.5 * (lo + hi)
+            hi = r
+        d = 2.0 * r * float((e * half_inv_var).mean())  # dP/dR
+        nxt = r - g / d if d > 0.0 else 0.5 * (lo + hi)
+        if not lo < nxt < hi:
+            nxt = 0.5 * (lo + hi)
+        if abs(nxt - r) <= 1e-12 * s_max:
+            return nxt
+        r = nxt
+    return r

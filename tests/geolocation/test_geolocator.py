@@ -13,6 +13,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from payload.config.schema import GeolocationConfig, SimConfig
 from payload.geodesy import enu_to_latlon
@@ -204,3 +206,32 @@ def test_radius_for_probability_known_values() -> None:
     x = rng.multivariate_normal([0, 0], C, 200_000)
     r = radius_for_probability(C, 0.95)
     assert float(np.mean(np.hypot(x[:, 0], x[:, 1]) <= r)) == pytest.approx(0.95, abs=0.003)
+
+
+def _radius_by_bisection(cov: np.ndarray, probability: float) -> float:
+    """The plain reference: 60 bisection steps on the same quarter-turn integral."""
+    lam = np.clip(np.linalg.eigvalsh(cov), 0.0, None)
+    if lam.max() <= 0.0:
+        return 0.0
+    phi = (np.arange(256) + 0.5) * (np.pi / 2 / 256)
+    var = np.maximum(lam[0] * np.cos(phi) ** 2 + lam[1] * np.sin(phi) ** 2, 1e-30)
+    lo, hi = 0.0, 4.0 * float(np.sqrt(lam.max()))
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if float(np.mean(1.0 - np.exp(-mid * mid / (2.0 * var)))) < probability:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(1e-6, 1e4), st.floats(0.0, 1.0), st.floats(0.0, 3.14159),
+       st.sampled_from([0.5, 0.68, 0.9, 0.95, 0.99]))
+def test_radius_newton_agrees_with_bisection(s1: float, ratio: float, angle: float,
+                                            probability: float) -> None:
+    c, s = np.cos(angle), np.sin(angle)
+    R = np.array([[c, -s], [s, c]])
+    cov = R @ np.diag([s1 * s1, (ratio * s1) ** 2]) @ R.T
+    assert radius_for_probability(cov, probability) == pytest.approx(
+        _radius_by_bisection(cov, probability), rel=1e-9, abs=1e-12 * s1)
