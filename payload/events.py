@@ -58,10 +58,17 @@ def concat_events(parts: Sequence[EventArray]) -> EventArray:
     the structured dtype to a packed one without padding)."""
     n = sum(int(p.shape[0]) for p in parts)
     out = np.empty(n, dtype=EVENT_DTYPE)
+    raw = out.view(np.uint8)
+    size = EVENT_DTYPE.itemsize
     i = 0
     for part in parts:
         k = int(part.shape[0])
-        out[i : i + k] = part
+        if part.dtype == EVENT_DTYPE and part.flags.c_contiguous:
+            # whole records as bytes: a structured slice assignment converts field by
+            # field (~15 ns an event, the packager's whole cost at 12 Mev/s)
+            raw[i * size:(i + k) * size] = part.view(np.uint8)
+        else:
+            out[i : i + k] = part
         i += k
     return out
 
