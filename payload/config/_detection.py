@@ -339,7 +339,7 @@ class DetectionGateConfig:
             "faster than this (m/s, netted over camera_speed_window_us; never without "
             "telemetry). Still: the texture rule runs (under ego-motion the ground's own "
             "texture moves in the image too, and in patrol the rule cost 3-8 % of true "
-            "detections). Moving: the border rule runs (docs/detection.md round 8). Hover "
+            "detections). Moving: the border rule runs (docs/detection.md rounds 8, 8b). Hover "
             "with vibration passes 1 m/s at times, a 3 m/s patrol is moving")
     camera_speed_window_us: int = param(
         500_000, lo=10_000, hi=10_000_000,
@@ -446,8 +446,8 @@ class DetectionGateConfig:
             "along, a light pool or a shadow's rim sweeps over the ground's own texture, "
             "fixed in place (gate_static_texture). Measured (docs/detection.md round 8): "
             "hover dynamic false positives -39 % (s1-3) / -20 % (s4-6), night -21 % (s4-6), "
-            "at -1 % of true ones; 0.6 and 0.7 cost 3-7 % of night and dynamic true ones. "
-            "0 = off")
+            "at -1 % of true ones on 10 s flights, -4-5 % on 30 s ones; 0.6 and 0.7 cost 3-7 % "
+            "of night and dynamic true ones. 0 = off")
     texture_min_samples: int = param(
         10, lo=1, hi=100_000,
         doc="sightings with both speeds before the texture rule judges an object: a new "
