@@ -28,8 +28,8 @@ patrol at 346x260, time-compressed: ``dense_stream``).
   at on this stream (``packaging.fixed_floor_max_us``, 8 ms). The closed loop itself
   settles at different spans from run to run: its package count on the 18 M events was
   ~196 or ~470 (a start-up without a cost fit, before ``packaging.fit_dither``) and is
-  now spread over 230-510 on a loaded VM (2026-12-12: bare 278-512, log + publish
-  226-421), which would bury the sinks' cost in the packaging's own variation.
+  now spread over 230-660 from run to run (2026-12-12, four benches), which would bury
+  the sinks' cost in the packaging's own variation.
   The rows with ``packaging = closed_loop`` run the default packaging (bare, and log +
   publish) with the packages of each run, to show it. Rows give the CPU each thread spent
   per event (of the median run)
