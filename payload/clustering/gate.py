@@ -7,7 +7,8 @@ along its contour, and sensor noise, vibration and flicker make short-lived clus
 vanish within tens of ms. Per package (never per event) this stage:
 
 1. **merges** the clusterer's detections whose boxes, dilated by ``merge_gap_px``, overlap
-   (connected components): one object, one box, an event-weighted centroid;
+   (connected components): one object, one box, an event-weighted centroid (steps 1-2:
+   ``payload/clustering/_gate_merge.py``);
 2. drops groups larger than ``max_size_m`` on the ground (``max_size_m * focal_px /
    altitude_m`` px: sweeping light pools, flicker regions) and notes the live corner tracks
    (ids) inside each group's box; the support bar is ``min_corner_tracks`` in image space
@@ -83,7 +84,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from payload.clustering._gate_kernels import box_components, box_polarity_counts
+from payload.clustering._gate_kernels import box_polarity_counts
+from payload.clustering._gate_merge import Group, GroupMerger
 from payload.clustering._gate_motion import MotionCheck, MotionState
 from payload.clustering._gate_rules import (
     CentroidPath,
@@ -92,7 +94,7 @@ from payload.clustering._gate_rules import (
     merge_lockstep,
 )
 from payload.clustering._gate_texture import TextureMotion, TrackOrigins
-from payload.clustering.clusterer import CornerInput, _as_tracks
+from payload.clustering.clusterer import CornerInput
 from payload.clustering.ground import GroundFrame, lsq_velocity
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
@@ -101,22 +103,6 @@ from payload.stage import StageStats
 
 _EDGE_CELL_PX = 4  # the light-edge map's cell, as the APM's map
 _CAMERA_SPEED_STEP_US = 50_000
-
-
-@dataclass
-class _Group:
-    """One merged group of one package: a detection plus the corner-track ids in its box."""
-
-    det: Detection
-    track_ids: np.ndarray
-    on: int = 0
-    off: int = 0
-    """ON / OFF events of the package inside the group's box (0 / 0 without events)."""
-    edge: int = 0
-    cell_events: int = 0
-    """events of the package in the box's light-edge cells / in all its cells."""
-    track_speed_px_s: float = math.nan
-    """median speed of the live corner tracks in the box old enough to have one."""
 
 
 @dataclass
@@ -166,40 +152,6 @@ def compile_kernels() -> None:
     box_polarity_counts(np.zeros((1, 8), np.int16), np.zeros((1, 4)), np.zeros((1, 2), np.int64))
 
 
-def _rows16(ev: EventArray) -> np.ndarray:
-    """The events as contiguous ``(n, 8)`` int16 rows (a view when contiguous)."""
-    if ev.flags.c_contiguous:
-        return np.ndarray((ev.shape[0], 8), np.int16, ev.data if ev.shape[0] else None)
-    return np.ascontiguousarray(ev).view(np.int16).reshape(-1, 8)
-
-
-def _has_ids(tracks: CornerInput) -> bool:
-    return isinstance(tracks, np.ndarray) and "id" in (tracks.dtype.names or ())
-
-
-def _median(speed: np.ndarray | None, inside: np.ndarray) -> float:
-    """Median of the speeds selected by ``inside`` that are known (NaN without any). A
-    sorted list: a box holds a few tracks, where ``np.median`` costs ~80 µs a call."""
-    if speed is None:
-        return math.nan
-    v = sorted(x for x in speed[inside].tolist() if x == x)  # NaN != NaN
-    n = len(v)
-    if not n:
-        return math.nan
-    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
-
-
-def _track_ids(tracks: CornerInput, n: int) -> np.ndarray:
-    """Stable id per corner track; without an ``id`` field, the track's pixel stands in."""
-    if _has_ids(tracks):
-        assert isinstance(tracks, np.ndarray)
-        return np.asarray(tracks["id"], dtype=np.int64)
-    tr = _as_tracks(tracks)
-    if n == 0:
-        return np.empty(0, np.int64)
-    return (np.floor(tr.x_px).astype(np.int64) << 20) | np.floor(tr.y_px).astype(np.int64)
-
-
 class DetectionGate:
     """Stage ``detection_gate``: ``process(detections, corner_tracks, t_end_us) -> list``.
 
@@ -232,6 +184,8 @@ class DetectionGate:
         self._origins = TrackOrigins() if cfg.min_texture_speed_ratio > 0 else None
         self._texture_live = False
         self._moving, self._moving_t_us = False, -(2**62)
+        self._merger = GroupMerger(cfg, self._max_size_px, self._polarity_min_px,
+                                   self._origins, self.stats)
 
     @property
     def n_objects(self) -> int:
@@ -242,9 +196,9 @@ class DetectionGate:
         """``events``: the package's APM-kept events, for the polarity check (without them
         the check is off)."""
         with self.stats.timed() as io:
-            groups = self._merge(dets, corner_tracks, t_end_us)
+            groups = self._merger.merge(dets, corner_tracks, t_end_us)
             if events is not None and groups and self.cfg.max_polarity_imbalance < 1.0:
-                self._count_polarity(groups, events)
+                self._merger.count_polarity(groups, events)
             if events is not None and self._edges is not None:
                 # every package, groups or not: the cells' counts decay and refill
                 self._edges.update(events["x"], events["y"], events["p"], t_end_us)
@@ -254,87 +208,6 @@ class DetectionGate:
             io[:] = [len(dets), len(out)]
         self.stats.gauges["objects"] = float(len(self._objects))
         return out
-
-    # -- 1 + 2: merge, size, corner tracks in the box ---------------------------------------
-    def _merge(self, dets: list[Detection], corner_tracks: CornerInput, t_end_us: int
-               ) -> list[_Group]:
-        cfg = self.cfg
-        if not dets:
-            return []
-        boxes = np.array([d.box_px for d in dets], dtype=np.float64)
-        n_ev = np.array([d.n_events for d in dets], dtype=np.float64)
-        cen = np.array([d.centroid_px for d in dets], dtype=np.float64)
-        lab = box_components(boxes, float(cfg.merge_gap_px))
-        tr = _as_tracks(corner_tracks)
-        ids = _track_ids(corner_tracks, len(tr.x_px))
-        live = tr.t_last_us >= t_end_us - cfg.corner_max_age_us
-        tx, ty, tid = tr.x_px[live], tr.y_px[live], ids[live]
-        # speeds need real track ids (without them the pixel stands in: no track moves)
-        speed = (self._origins.speeds_px_s(ids, tr.x_px, tr.y_px, tr.t_last_us,
-                                           cfg.texture_min_track_age_us)[live]
-                 if self._origins is not None and _has_ids(corner_tracks) else None)
-        out: list[_Group] = []
-        large = 0
-        mg = cfg.corner_margin_px
-        for g in np.unique(lab).tolist():
-            sel = np.flatnonzero(lab == g)
-            if len(sel) == 1:
-                # a lone detection (most groups): Python floats, the same IEEE operations
-                # as the numpy path below on one element (a one-element sum is the element)
-                d = dets[int(sel[0])]
-                bx0, by0, bx1, by1 = d.box_px
-                if self._max_size_px > 0 and max(bx1 - bx0, by1 - by0) > self._max_size_px:
-                    large += 1
-                    continue
-                inside = (tx >= bx0 - mg) & (tx < bx1 + mg) & (ty >= by0 - mg) & (ty < by1 + mg)
-                tot1 = float(d.n_events)
-                cx, cy = d.centroid_px
-                out.append(_Group(Detection(
-                    t_us=d.t_us, box_px=(float(bx0), float(by0), float(bx1), float(by1)),
-                    centroid_px=((float(cx) * tot1 / tot1, float(cy) * tot1 / tot1) if tot1
-                                 else (float(cx), float(cy))),
-                    n_events=int(tot1), n_corner_tracks=int(np.count_nonzero(inside)),
-                    score=d.score, cluster_id=d.cluster_id, centroid_t_us=d.centroid_t_us),
-                    tid[inside], track_speed_px_s=_median(speed, inside)))
-                continue
-            x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
-            x1, y1 = boxes[sel, 2].max(), boxes[sel, 3].max()
-            if self._max_size_px > 0 and max(x1 - x0, y1 - y0) > self._max_size_px:
-                large += 1
-                continue
-            inside = (tx >= x0 - mg) & (tx < x1 + mg) & (ty >= y0 - mg) & (ty < y1 + mg)
-            w = n_ev[sel]
-            tot = float(w.sum())
-            members = [dets[i] for i in sel]
-            # the merged centroid's instant: the event-weighted mean of the members' instants
-            ct = np.array([d.centroid_time_us for d in members], dtype=np.float64)
-            out.append(_Group(Detection(
-                t_us=max(d.t_us for d in members),
-                box_px=(float(x0), float(y0), float(x1), float(y1)),
-                centroid_px=(float((cen[sel, 0] * w).sum() / tot) if tot else float(cen[sel, 0].mean()),
-                             float((cen[sel, 1] * w).sum() / tot) if tot else float(cen[sel, 1].mean())),
-                n_events=int(tot), n_corner_tracks=int(np.count_nonzero(inside)),
-                score=max(d.score for d in members),
-                cluster_id=min(d.cluster_id for d in members),
-                centroid_t_us=round(float((ct * w).sum() / tot)) if tot else int(ct.max())),
-                tid[inside], track_speed_px_s=_median(speed, inside)))
-        self.stats.drop("gate_too_large", large)
-        return out
-
-    def _count_polarity(self, groups: list[_Group], events: EventArray) -> None:
-        # only groups large enough for the rule (most are person-sized): the kernel's pass
-        # over the package's events is then skipped in most packages
-        a_min = self._polarity_min_px ** 2
-        big = [g for g in groups
-               if (g.det.box_px[2] - g.det.box_px[0]) * (g.det.box_px[3] - g.det.box_px[1])
-               >= a_min]
-        if not big:
-            return
-        boxes = np.array([g.det.box_px for g in big], dtype=np.float64)
-        counts = np.empty((len(big), 2), dtype=np.int64)
-        box_polarity_counts(_rows16(events), boxes, counts)
-        for g, (on, off) in zip(big, counts.tolist(), strict=True):
-            g.on, g.off = on, off
 
     def _velocity_mps(self, o: _Object) -> tuple[float, float] | None:
         """The object's velocity for the lockstep rule, m/s: over the ground when the ground
@@ -422,7 +295,7 @@ class DetectionGate:
                 best, best_ov = k, ov
         return best
 
-    def _update(self, o: _Object, g: _Group, t_end_us: int) -> tuple[int, int]:
+    def _update(self, o: _Object, g: Group, t_end_us: int) -> tuple[int, int]:
         """Add a matched group to the object's history; (distinct tracks, events) in window."""
         d = g.det
         o.hist.append((d.t_us, g.track_ids, d.n_events, d.centroid_px))
@@ -440,7 +313,7 @@ class DetectionGate:
         n_tracks = len({i for h in o.hist for i in h[1].tolist()})
         return n_tracks, sum(h[2] for h in o.hist)
 
-    def _persist(self, groups: list[_Group], t_end_us: int) -> list[Detection]:
+    def _persist(self, groups: list[Group], t_end_us: int) -> list[Detection]:
         cfg = self.cfg
         keep_confirmed_us = max(cfg.object_timeout_us, cfg.hold_us)
         objs = []
