@@ -36,7 +36,7 @@ class PolarityCount:
     off: float = 0.0
     t_us: int = 0
 
-    def add(self, on: int, off: int, t_us: int) -> None:
+    def add(self, on: float, off: float, t_us: int) -> None:
         if self.on or self.off:
             f = math.exp(-max(0, t_us - self.t_us) / self.window_us)
             self.on *= f

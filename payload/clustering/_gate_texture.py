@@ -13,10 +13,11 @@ back while the tracks move much slower than the box (``gate_static_texture``).
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from payload.clustering._gate_rules import PolarityCount
 
 
 class TrackOrigins:
@@ -40,12 +41,6 @@ class TrackOrigins:
         """Register the snapshot ``ids`` (unique) and return each track's mean speed (px/s)
         since first seen; NaN for tracks younger than ``min_age_us`` (one corner's jitter
         is not a speed)."""
-        v = self.velocities_px_s(ids, x_px, y_px, t_last_us, min_age_us)
-        return np.hypot(v[:, 0], v[:, 1])
-
-    def velocities_px_s(self, ids: np.ndarray, x_px: np.ndarray, y_px: np.ndarray,
-                        t_last_us: np.ndarray, min_age_us: int) -> np.ndarray:
-        """As ``speeds_px_s``, the mean velocity (vx, vy) px/s: an ``(n, 2)`` array."""
         order = np.argsort(np.asarray(ids, np.int64), kind="stable")
         sid = np.asarray(ids, np.int64)[order]
         t_now = np.asarray(t_last_us, np.int64)[order]
@@ -62,37 +57,32 @@ class TrackOrigins:
             t0, x0, y0 = t_now, x_now, y_now
         self.ids, self._t0, self._x0, self._y0 = sid, t0, x0, y0
         age_us = t_now - t0
-        v = np.full((len(sid), 2), np.nan)
         old = age_us >= max(min_age_us, 1)
-        v[old, 0] = (x_now - x0)[old] / age_us[old] * 1e6
-        v[old, 1] = (y_now - y0)[old] / age_us[old] * 1e6
-        out = np.empty((len(sid), 2), np.float64)
-        out[order] = v
+        sp = np.full(len(sid), np.nan)
+        sp[old] = np.hypot(x_now - x0, y_now - y0)[old] / age_us[old] * 1e6
+        out = np.empty(len(sid), np.float64)
+        out[order] = sp
         return out
 
 
 @dataclass
 class TextureMotion:
-    """An object's decayed sums of (tracks' median speed, centroid speed) and sample count."""
+    """An object's (tracks' median speed, centroid speed) sums, decayed with time constant
+    ``decay_us`` (``PolarityCount``'s two decayed sums), and its sample count."""
 
     decay_us: int
-    track_px_s: float = 0.0
-    centroid_px_s: float = 0.0
+    sums: PolarityCount = field(init=False)
     n: int = 0
-    t_us: int = 0
+
+    def __post_init__(self) -> None:
+        self.sums = PolarityCount(self.decay_us)
 
     def add(self, track_px_s: float, centroid_px_s: float, t_us: int) -> None:
-        if self.n:
-            f = math.exp(-max(0, t_us - self.t_us) / self.decay_us)
-            self.track_px_s *= f
-            self.centroid_px_s *= f
-        self.track_px_s += track_px_s
-        self.centroid_px_s += centroid_px_s
+        self.sums.add(track_px_s, centroid_px_s, t_us)
         self.n += 1
-        self.t_us = max(self.t_us, t_us)
 
     def static_texture(self, min_ratio: float, min_samples: int) -> bool:
         """After ``min_samples`` sightings, the tracks move slower than ``min_ratio`` of the
         centroid."""
-        return (self.n >= min_samples and self.centroid_px_s > 0.0
-                and self.track_px_s < min_ratio * self.centroid_px_s)
+        track, centroid = self.sums.on, self.sums.off
+        return self.n >= min_samples and centroid > 0.0 and track < min_ratio * centroid

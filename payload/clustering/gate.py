@@ -262,11 +262,6 @@ class DetectionGate:
             self._moving_t_us = t_end_us
         return self._moving
 
-    def _texture_on(self, camera_moving: bool) -> bool:
-        """The texture rule runs: on, and the camera (nearly) still over the ground."""
-        self._texture_live = self._origins is not None and not camera_moving
-        return self._texture_live
-
     def _static_texture(self, o: _Object) -> bool:
         """The corners in its box stay while its box moves (``_gate_texture``)."""
         return (self._texture_live and o.texture is not None
@@ -335,7 +330,8 @@ class DetectionGate:
         reported: list[_Object] = []
         # nothing to judge, no camera speed needed
         camera_moving = self._camera_moving(t_end_us) if objs or groups else False
-        texture_on = self._texture_on(camera_moving)
+        # the texture rule runs while on and the camera is (nearly) still over the ground
+        self._texture_live = self._origins is not None and not camera_moving
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us, pred)
@@ -364,7 +360,7 @@ class DetectionGate:
             assert o.path is not None
             o.polarity.add(g.on, g.off, d.t_us)
             o.path.add(d.t_us, d.centroid_px[0], d.centroid_px[1], t_end_us)
-            if texture_on and math.isfinite(g.track_speed_px_s):
+            if self._texture_live and math.isfinite(g.track_speed_px_s):
                 v = o.path.velocity_px_s()
                 if v is not None:
                     if o.texture is None:

@@ -48,15 +48,18 @@ class GroundFrame:
     def point(self, t_us: int, u_px: float, v_px: float) -> tuple[float, float] | None:
         """ENU (east, north) m of pixel ``(u, v)`` at ``t_us`` (µs), on the plane at the
         geolocator's ``target_height_m`` (the centroid of a standing target is above ground)."""
-        pose = self.history.pose_at(t_us)
-        geo = self.geolocator
-        if pose is None or pose.gap_us > geo.cfg.max_telemetry_gap_us:
-            self.failures += 1
-            return None
-        g = geo.ground_point(u_px, v_px, pose, geo.cfg.target_height_m)
+        g = self._point(t_us, u_px, v_px)
         if g is None:
             self.failures += 1
         return g
+
+    def _point(self, t_us: int, u_px: float, v_px: float) -> tuple[float, float] | None:
+        """``point`` without counting failures."""
+        pose = self.history.pose_at(t_us)
+        geo = self.geolocator
+        if pose is None or pose.gap_us > geo.cfg.max_telemetry_gap_us:
+            return None
+        return geo.ground_point(u_px, v_px, pose, geo.cfg.target_height_m)
 
     def footprint_speed_mps(self, t_us: int, window_us: int, u_px: float, v_px: float
                             ) -> float | None:
@@ -65,23 +68,16 @@ class GroundFrame:
         (translation and attitude), netted over the window so that vibration cancels; over
         the telemetry there is when the window reaches back further, if that is a fifth of
         it. None without poses (not counted as failures: nothing was sighted)."""
-        geo = self.geolocator
         t_first = self.history.t_first_us
         if t_first is None:
             return None
         t0 = max(t_us - window_us, t_first)
         if t_us - t0 < window_us // 5:
             return None
-        pts = []
-        for t in (t0, t_us):
-            pose = self.history.pose_at(t)
-            if pose is None or pose.gap_us > geo.cfg.max_telemetry_gap_us:
-                return None
-            g = geo.ground_point(u_px, v_px, pose, geo.cfg.target_height_m)
-            if g is None:
-                return None
-            pts.append(g)
-        return math.hypot(pts[1][0] - pts[0][0], pts[1][1] - pts[0][1]) / ((t_us - t0) * 1e-6)
+        a, b = self._point(t0, u_px, v_px), self._point(t_us, u_px, v_px)
+        if a is None or b is None:
+            return None
+        return math.hypot(b[0] - a[0], b[1] - a[1]) / ((t_us - t0) * 1e-6)
 
 
 def _fit(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float, float, float]:

@@ -48,9 +48,9 @@ class ItemWriter:
     _opener: Callable[[Path], IO[bytes]] | None
     _bytes_done: int
     _lock: threading.Lock
-
-    def _count_drops(self, prefix: str, kinds: Mapping[str, int]) -> None:
-        raise NotImplementedError
+    _count_drops: Callable[[str, Mapping[str, int]], None]
+    """counts dropped items by kind under a prefix (the writer's method, which holds the
+    stats lock)."""
 
     def _open_segment(self, index: int) -> Segment:
         seg = Segment(self.path, index, self.cfg, self._metadata, self._opener)

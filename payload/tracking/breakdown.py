@@ -58,8 +58,11 @@ def mot_breakdown(tracks_by_time: Mapping[int, Iterable[Track]],
     ev = acc.mot_events
     ev = ev[ev["Type"].isin(["MATCH", "SWITCH", "MISS", "FP"])]
     per_frame: dict[int, list[tuple[str, object, object]]] = {}
-    for (fid, _), row in ev.iterrows():
-        per_frame.setdefault(int(fid), []).append((str(row["Type"]), row["OId"], row["HId"]))
+    # the columns zipped, not iterrows: a Series per row costs ~50 µs, and a 6 s flight
+    # has thousands of events
+    for fid, kind, oid, hid in zip(ev.index.get_level_values(0).tolist(), ev["Type"].tolist(),
+                                   ev["OId"].tolist(), ev["HId"].tolist(), strict=True):
+        per_frame.setdefault(int(fid), []).append((str(kind), oid, hid))
     for fid, (ts, (gt, hyp)) in enumerate(zip(truth_samples, frames, strict=True)):
         i = bisect.bisect_right(times, ts.t_us) - 1
         alive = by_time[times[i]] if i >= 0 and ts.t_us - times[i] <= max_lag_us else []
