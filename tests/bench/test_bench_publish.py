@@ -7,13 +7,17 @@ from pathlib import Path
 
 from payload.bench_pipeline import Stream
 from payload.bench_publish import _config, _run
+from payload.config import PayloadConfig
 from payload.config.schema import Pacing
 from payload.events import Sensor
-from payload.warmup import synthetic_scene
+from payload.warmup import synthetic_scene, warm_up
 
 
 def test_probe_hears_every_package_in_real_time(tmp_path: Path) -> None:
     sensor = Sensor(346, 260, "test")
+    # As the bench's main does: on a fresh machine (no numba cache yet) the first package
+    # would otherwise wait 2-3 s for the kernels to compile and the p50 bound below fails.
+    warm_up(PayloadConfig(), sensor)
     stream = Stream("square", sensor, synthetic_scene(sensor, duration_us=600_000))
     row = _run(stream, _config(True, True, Pacing.REALTIME), tmp_path, probe=True)
     assert row["package_n"] > 20
