@@ -21,14 +21,17 @@ SENSOR = Sensor(346, 260)
 @settings(max_examples=60, deadline=None)
 @given(
     n=st.integers(0, 3000),
-    in_span=st.integers(1, 50_000),
+    in_span=st.integers(20, 50_000),
     span=st.integers(1, 50_000),
     count=st.integers(1, 2000),
     mode=st.sampled_from(list(SliceMode)),
     seed=st.integers(0, 100),
 )
 def test_slices_tile_time_and_keep_every_event(n, in_span, span, count, mode, seed) -> None:
-    ev = random_events(n, span_us=200_000, seed=seed)
+    # 20 ms of events: with 1 us input batches over 200 ms the test spent a minute building
+    # 200 k input batches; 20 us batches over 20 ms keep the same cases (empty batches,
+    # slices far shorter and far longer than the input) at 1/100 of the cost.
+    ev = random_events(n, span_us=20_000, seed=seed)
     src = batches_of(ev, SENSOR, in_span)
     out = list(slice_batches(src, mode, span, count))
     for b in out:
