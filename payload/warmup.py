@@ -21,6 +21,7 @@ from payload.config import PayloadConfig
 from payload.events import EVENT_DTYPE, EventBatch, Sensor, concat_events
 from payload.frames import EventFrameRenderer
 from payload.pipeline import build_pipeline
+from payload.rate.control import compile_kernels as compile_rate_kernels
 
 _STEP_US = 1_000  # one edge sweep per millisecond
 _SLICE_US = 2_000
@@ -75,5 +76,6 @@ def warm_up(cfg: PayloadConfig, sensor: Sensor) -> dict[str, float]:
     pipe.flush()
     compile_ground_kernels()  # the scene has no camera model: the APM's ground path
     compile_gate_kernels()  # the scene's square is smaller than the polarity rule's bar
+    compile_rate_kernels()  # rate control is off here: discard runs only under overload
     return {"warmup_s": round(time.perf_counter() - t0, 3), "tracks": float(n_tracks),
             "frames": float(n_frames)}

@@ -34,8 +34,19 @@ import time
 import numpy as np
 
 from payload.config.schema import RateConfig
-from payload.events import EventBatch, Sensor
+from payload.events import EVENT_DTYPE, EventBatch, Sensor
+from payload.rate import _kernels
 from payload.stage import StageStats
+
+_TWO_53 = float(1 << 53)
+
+
+def compile_kernels() -> None:
+    """Compile (or load) the discard kernel: it runs only under overload, which the warm-up
+    (``payload.warmup``, fed as fast as possible with rate control off) never makes; compiled
+    there instead, it would stall the first overloaded package by ~0.5 s."""
+    words = np.zeros((1, 2), np.uint64)
+    _kernels.random_keep(words, words.copy(), np.uint64(1), np.zeros(1, np.uint64))
 
 
 class RateController:
@@ -52,7 +63,7 @@ class RateController:
         self.realtime = realtime
         self.speed = speed
         self.stats = StageStats(self.name)
-        self._rng = np.random.default_rng(cfg.discard_seed)
+        self._rng_state = np.array([cfg.discard_seed], np.uint64)  # splitmix64 counter
         self.discard = 0.0
         self._cost_ns = 0.0  # pipeline ns per kept event (slope of the cost model)
         self._fixed_ns = 0.0  # pipeline ns per package whatever its size (intercept)
@@ -107,6 +118,16 @@ class RateController:
             self._cost_ns = sy / sn
             self._fixed_ns = 0.0
 
+    def _keep(self, events: np.ndarray) -> np.ndarray:
+        """Each event kept with probability ``1 - discard``, in order (one compiled pass)."""
+        src = np.ascontiguousarray(events)
+        out = np.empty(len(src), EVENT_DTYPE)
+        keep_below = np.uint64(round((1.0 - self.discard) * _TWO_53))
+        n = _kernels.random_keep(src.view(np.uint64).reshape(-1, 2),
+                                 out.view(np.uint64).reshape(-1, 2), keep_below,
+                                 self._rng_state)
+        return out[:n]
+
     def process(self, batch: EventBatch) -> EventBatch:
         with self.stats.timed() as io:
             n = len(batch)
@@ -114,9 +135,7 @@ class RateController:
                 out = batch
             else:
                 t0 = time.perf_counter_ns()
-                keep = self._rng.random(n) >= self.discard
-                # np.compress: 3x faster than a boolean index on the 16-byte records
-                out = batch.with_events(np.compress(keep, batch.events))
+                out = batch.with_events(self._keep(batch.events))
                 own = (time.perf_counter_ns() - t0) / n
                 a = self.cfg.smoothing
                 self._own_ns = own if self._own_ns == 0.0 else (1 - a) * self._own_ns + a * own
