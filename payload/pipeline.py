@@ -132,13 +132,13 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
     realtime = cfg.rate.control and (
         cfg.source.pacing is not Pacing.FAST or cfg.source.kind is SourceKind.CAMERA
     )
+    # stream s per wall s: rate control's budget and the packager's spans scale with it
+    speed = cfg.source.speed if cfg.source.pacing is Pacing.FACTOR else 1.0
     tracking = TrackingStage(cfg, sensor, info)  # its geolocator + telemetry serve the gate too
     return Pipeline(
         meter=RateMeter(cfg.rate, sensor),
-        control=RateController(cfg.rate, sensor, realtime=realtime,
-                               speed=cfg.source.speed if cfg.source.pacing is Pacing.FACTOR
-                               else 1.0),
-        packager=Packager(cfg.packaging, sensor),
+        control=RateController(cfg.rate, sensor, realtime=realtime, speed=speed),
+        packager=Packager(cfg.packaging, sensor, speed=speed),
         noise_filter=BackgroundActivityFilter(cfg.noise_filter, sensor),
         apm=ApmFilter(cfg.apm, sensor, tracking.ground_frame()),
         corners=make_detector(cfg.corners, sensor),

@@ -54,9 +54,15 @@ class Packager:
     name = "packaging"
 
     def __init__(self, cfg: PackagingConfig, sensor: Sensor,
-                 cpu_clock_ns: Callable[[], int] = time.thread_time_ns) -> None:
-        """``cpu_clock_ns``: CPU time of the calling (loop) thread in ns (a test hook)."""
+                 cpu_clock_ns: Callable[[], int] = time.thread_time_ns,
+                 speed: float = 1.0) -> None:
+        """``cpu_clock_ns``: CPU time of the calling (loop) thread in ns (a test hook).
+        ``speed``: stream seconds delivered per wall second (1 for a live camera; a replay
+        at ``pacing = factor``): busy times are wall time, spans stream time."""
+        if not speed > 0:
+            raise ValueError(f"speed must be > 0, got {speed}")
         self.cfg = cfg
+        self.speed = speed
         self._cpu_ns = cpu_clock_ns
         self.sensor = sensor
         self.stats = StageStats(self.name)
@@ -82,6 +88,11 @@ class Packager:
         if self.fixed_us is not None and self.cfg.fixed_share > 0:
             span = max(span, min(self.fixed_us / self.cfg.fixed_share,
                                  self.cfg.fixed_floor_max_us))
+        # Wall µs -> stream µs. A replay at k x real time delivers k µs of stream per wall µs:
+        # spans equal to the busy time then held 1/k of the events the pipeline could take
+        # and never caught up (3x overload bench: spans pinned at 8 ms while each took 4.8 ms
+        # of the 4 ms of wall time they covered; latency grew without bound).
+        span *= self.speed
         span = min(max(span, self.cfg.min_span_us), self.cfg.max_span_us)
         if (self.cfg.fixed_share > 0 and self.fixed_us is None and not self._sizes_vary
                 and self._sums[0] >= 3.0):

@@ -212,6 +212,21 @@ def test_headroom_one_is_the_papers_span_equals_busy_time() -> None:
     assert pk.target_span_us == 8_000
 
 
+def test_spans_are_stream_time_under_a_faster_replay() -> None:
+    # GIVEN a pipeline that takes 4 ms of wall time per package, fed at 3x real time
+    cfg = PackagingConfig(min_span_us=2_000, max_span_us=33_000, history=2, fixed_share=0.0)
+    live, fast = Packager(cfg, SENSOR), Packager(cfg, SENSOR, speed=3.0)
+    for _ in range(3):
+        live.feedback(4_000_000)
+        fast.feedback(4_000_000)
+    # THEN a live camera's packages span 5 ms (80 % load), and the 3x replay's 15 ms of
+    # stream: the 5 ms of wall time those events take to arrive (the same 80 % load)
+    assert live.target_span_us == 5_000
+    assert fast.target_span_us == 15_000
+    with pytest.raises(ValueError, match="speed"):
+        Packager(cfg, SENSOR, speed=0.0)
+
+
 def test_package_count_cap() -> None:
     pk = Packager(PackagingConfig(mode=PackagingMode.FIXED, fixed_span_us=1_000_000,
                                   max_events=1_000), SENSOR)
