@@ -43,6 +43,6 @@ def random_keep(words_in: np.ndarray, words_out: np.ndarray, keep_below: np.uint
         # (3.1 ns an event at any fraction, 5 ns with the branch at 10 % kept); j <= i < n
         words_out[j, 0] = words_in[i, 0]
         words_out[j, 1] = words_in[i, 1]
-        j += np.int64((z >> _S11) < keep_below)
+        j += int((z >> _S11) < keep_below)
     state[0] = s
     return j
