@@ -27,6 +27,7 @@ import numpy.typing as npt
 
 from payload.config.schema import GeolocationConfig
 from payload.geodesy import enu_to_latlon, latlon_to_enu
+from payload.geolocation import _kernels
 from payload.geolocation.frames import (
     radius_for_probability,
     rot_body_cam,
@@ -139,18 +140,12 @@ class Geolocator:
                    h_m: F64) -> F64:
         """Rows of (normalised point, attitude, vehicle height, target height) -> (E, N) m;
         nan where the ray does not reach the plane below the camera."""
-        out = np.full((n.shape[0], 2), np.nan)
-        for k in range(n.shape[0]):
-            R = rot_world_cam(rpy[k, 0], rpy[k, 1], rpy[k, 2], self._R_bc)
-            d = R @ np.array([n[k, 0], n[k, 1], 1.0])
-            dz = d[2]
-            if -dz < self._cos_max * float(np.linalg.norm(d)):  # too flat or upward
-                continue
-            s = (h_m[k] - alt_m[k]) / dz
-            if s <= 0.0:
-                continue
-            out[k, 0] = en_m[0] + s * d[0]
-            out[k, 1] = en_m[1] + s * d[1]
+        out = np.empty((n.shape[0], 2))
+        _kernels.intersect_rows(np.ascontiguousarray(n, dtype=np.float64),
+                                np.ascontiguousarray(rpy, dtype=np.float64), self._R_bc,
+                                float(en_m[0]), float(en_m[1]),
+                                np.ascontiguousarray(alt_m, dtype=np.float64),
+                                np.ascontiguousarray(h_m, dtype=np.float64), self._cos_max, out)
         return out
 
     def _covariance(self, track: Track, pose: VehiclePose) -> F64:
