@@ -2,7 +2,9 @@
 
 The span of stream time in each package is made equal to the time the pipeline needed for
 the last packages: when processing takes 8 ms, the next package holds 8 ms of events, so the
-pipeline is neither starved (responsiveness) nor flooded (overflow). The span is the mean
+pipeline is neither starved (responsiveness) nor flooded (overflow). Busy times are wall
+time and spans stream time: a replay at ``speed`` k delivers k ms of stream per wall ms, so
+spans are the wall-time rule times k (a live camera: k = 1). The span is the mean
 busy time of the last ``history`` packages times ``headroom``, clamped to
 ``[min_span_us, max_span_us]``; a package also closes at ``max_events``. With the paper's
 span = busy time the loop runs at 100 % load by construction: any fixed per-package cost is
