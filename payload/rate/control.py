@@ -121,7 +121,10 @@ class RateController:
     def _keep(self, events: np.ndarray) -> np.ndarray:
         """Each event kept with probability ``1 - discard``, in order (one compiled pass)."""
         src = np.ascontiguousarray(events)
-        out = np.empty(len(src), EVENT_DTYPE)
+        if src.dtype.itemsize != EVENT_DTYPE.itemsize:
+            raise ValueError(f"events must be {EVENT_DTYPE.itemsize}-byte records "
+                             f"(EVENT_DTYPE), got {src.dtype}")
+        out = np.empty(len(src), src.dtype)  # a labelled view (diagnostics) stays one
         keep_below = np.uint64(round((1.0 - self.discard) * _TWO_53))
         n = _kernels.random_keep(src.view(np.uint64).reshape(-1, 2),
                                  out.view(np.uint64).reshape(-1, 2), keep_below,
