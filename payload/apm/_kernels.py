@@ -233,14 +233,30 @@ def window_sums(cell_map: np.ndarray, radius_cells: int, row_sums: np.ndarray,
 
 @njit
 def update_stationary(windowed: np.ndarray, origin_us: np.ndarray, stationary: np.ndarray,
-                      now_us: int, inv_tau_per_us: float, alpha: float) -> None:
-    """``stationary <- (1 - alpha) * stationary + alpha * W(now)`` per cell (true units);
-    ``windowed`` is W in scaled units (:func:`window_sums`)."""
+                      now_us: int, inv_tau_per_us: float, alpha: float, bar_s: np.ndarray,
+                      scene_count: float, gain: float, keep_ratio: float,
+                      salient_fraction: float) -> int:
+    """``stationary <- (1 - a) * stationary + a * W(now)`` per cell (true units);
+    ``windowed`` is W in scaled units (:func:`window_sums`). ``a = alpha``, except for a
+    cell whose W is above the bar the filter applies, ``keep_ratio * max(scene_count,
+    gain * bar_s)`` (``bar_s``: the slow average the filter reads), which learns at
+    ``alpha * salient_fraction`` (selective update: what the filter keeps is learnt slowly,
+    so an intruder that dwells is not absorbed into the background). The first sample
+    (``alpha >= 1``) sets every cell. Returns the cells that learnt slowly."""
     f = math.exp(-(now_us - origin_us[0]) * inv_tau_per_us)
     rows, cols = stationary.shape
+    slow = alpha * salient_fraction
+    selective = salient_fraction < 1.0 and alpha < 1.0
+    n = 0
     for r in range(rows):
         for c in range(cols):
-            stationary[r, c] += alpha * (windowed[r, c] * f - stationary[r, c])
+            w = windowed[r, c] * f
+            a = alpha
+            if selective and w > keep_ratio * max(scene_count, gain * bar_s[r, c]):
+                a = slow
+                n += 1
+            stationary[r, c] += a * (w - stationary[r, c])
+    return n
 
 
 # -- the slow average per ground cell (``payload.apm.ground``) ----------------------------
@@ -273,7 +289,8 @@ def gather_ground(slot: np.ndarray, key: np.ndarray, s_ground: np.ndarray, tag: 
 def update_ground(slot: np.ndarray, key: np.ndarray, windowed: np.ndarray, scale: float,
                   prior: np.ndarray, now_us: int, tau_us: int, min_tau_us: int,
                   s_ground: np.ndarray, tag: np.ndarray, t_first: np.ndarray,
-                  t_last: np.ndarray) -> int:
+                  t_last: np.ndarray, bar_s: np.ndarray, scene_count: float, gain: float,
+                  keep_ratio: float, salient_fraction: float) -> int:
     """One sample of every seen ground cell's slow average: ``S += alpha (W - S)``,
     ``alpha = 1 - exp(-span / clip(age, min_tau, tau))`` with ``span`` the time since the
     cell's last sample and ``age`` since its first. A new cell starts from ``prior`` (the
@@ -282,7 +299,10 @@ def update_ground(slot: np.ndarray, key: np.ndarray, windowed: np.ndarray, scale
     intruder at once. ``windowed`` is W per image cell (flat) in scaled units (true = W *
     ``scale``); ``slot``/``key`` as :func:`gather_ground`. A slot that holds another cell is taken over (the camera has moved
     a whole grid away). Two image cells on one ground cell in one sample: the first one
-    samples it. Returns the slots taken over."""
+    samples it. An image cell whose W is above the filter's bar (``keep_ratio *
+    max(scene_count, gain * bar_s[k])``, ``bar_s`` the gathered slow average the filter
+    read) samples its ground cell at ``alpha * salient_fraction``, as
+    :func:`update_stationary`. Returns the slots taken over."""
     taken = 0
     # cells sampled together mostly share (span, tau): one expm1 for them, not one per cell
     last_span = -1
@@ -309,7 +329,10 @@ def update_ground(slot: np.ndarray, key: np.ndarray, windowed: np.ndarray, scale
             alpha = -math.expm1(-span / tau)
             last_span = span
             last_tau = tau
-        s_ground[j] += alpha * (w - s_ground[j])
+        a = alpha
+        if salient_fraction < 1.0 and w > keep_ratio * max(scene_count, gain * bar_s[k]):
+            a = alpha * salient_fraction
+        s_ground[j] += a * (w - s_ground[j])
         t_last[j] = now_us
     return taken
 

@@ -58,6 +58,8 @@ class ApmFilter:
         self._lut = _kernels.window_lut(sensor.width_px, sensor.height_px, cfg.cell_px,
                                         cfg.window_cells)
         self._inv_tau = 1.0 / cfg.decay_us
+        # W is kept when W / (W + D) > omega, i.e. W > D * omega / (1 - omega)
+        self._keep_ratio = cfg.omega / (1.0 - cfg.omega) if cfg.omega < 1.0 else math.inf
         self._horizon_us = _HORIZON_TAUS * cfg.decay_us
         self._decay_hi, self._decay_lo = _kernels.decay_tables(self._inv_tau, self._horizon_us)
         self._gain_per_cell = cfg.background_gain / (rows * cols)
@@ -142,15 +144,23 @@ class ApmFilter:
         if self.cfg.stationary_gain <= 0.0 or (alpha is None and not ground_due):
             return
         windowed = self._window_map()
+        cfg = self.cfg
+        # the bar this package's events met: a cell above it learns at salient_learn_fraction
+        bar_s = self._bar if self._on_ground else self._stationary
+        scene = self.expected_count(now_us)
         if alpha is not None:
-            _kernels.update_stationary(windowed, self._origin_us, self._stationary, now_us,
-                                       self._inv_tau, alpha)
+            n_slow = _kernels.update_stationary(
+                windowed, self._origin_us, self._stationary, now_us, self._inv_tau, alpha,
+                bar_s, scene, cfg.stationary_gain, self._keep_ratio, cfg.salient_learn_fraction)
+            self.stats.gauges["apm_salient_cells"] = float(n_slow)
             if self._anchor is not None:
                 self._anchor.dirty = True  # the gathered bar takes this average as its floor
         if ground_due:
             assert self._anchor is not None
             self._anchor.sample(windowed, self._scale(now_us), self._stationary, now_us,
-                                self.cfg.stationary_us, self.cfg.ground_min_tau_us)
+                                cfg.stationary_us, cfg.ground_min_tau_us, bar_s, scene,
+                                cfg.stationary_gain, self._keep_ratio,
+                                cfg.salient_learn_fraction)
             self._t_ground_us = now_us
             self._ground_gauges()
 

@@ -141,13 +141,19 @@ class GroundAnchor:
                                           fallback.ravel(), out.ravel()))
 
     def sample(self, windowed: F64, scale: float, prior: F64, now_us: int, tau_us: int,
-               min_tau_us: int) -> None:
+               min_tau_us: int, bar_s: F64 | None = None, scene_count: float = 0.0,
+               gain: float = 0.0, keep_ratio: float = math.inf,
+               salient_fraction: float = 1.0) -> None:
         """One sample of the image cells' windowed counts into their ground cells; a cell
-        seen for the first time starts from ``prior`` (the image cell's average)."""
+        seen for the first time starts from ``prior`` (the image cell's average). Cells above
+        the filter's bar (``bar_s``: the slow average it read, ``scene_count``, ``gain``,
+        ``keep_ratio``) learn at ``salient_fraction`` of the rate."""
         self.dirty = True
+        bar = prior if bar_s is None else bar_s
         self.taken_over += int(_kernels.update_ground(
             self.slot, self.key, windowed.ravel(), scale, prior.ravel(), now_us, tau_us,
-            min_tau_us, self.s_ground, self.tag, self.t_first, self.t_last))
+            min_tau_us, self.s_ground, self.tag, self.t_first, self.t_last, bar.ravel(),
+            scene_count, gain, keep_ratio, salient_fraction))
 
 
 def compile_kernels() -> None:
@@ -161,4 +167,4 @@ def compile_kernels() -> None:
                           key)
     _kernels.gather_ground(slot, key, one.copy(), key.copy(), one, one.copy())
     _kernels.update_ground(slot, key, one, 1.0, one, 0, 1, 0, one.copy(), key.copy(),
-                           key.copy(), key.copy())
+                           key.copy(), key.copy(), one, 0.0, 2.0, 1.0, 1.0)

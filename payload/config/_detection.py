@@ -138,6 +138,12 @@ class ApmConfig:
     stationary_us: int = param(2_000_000, lo=10_000, hi=100_000_000,
                                doc="slow average time constant; >> a walker's 0.5-1 s dwell "
                                    "in one window, so intruders are not learnt as background")
+    salient_learn_fraction: float = param(
+        1.0, lo=0.0, hi=1.0,
+        doc="a cell whose window count is above the bar (its events are being kept) learns "
+            "its slow average at this fraction of the rate (selective update, as background "
+            "models do): a walker that dwells ~1.5-2 s in a window is otherwise absorbed "
+            "after tau ln 2 = 1.4 s; 1 = every cell at the full rate")
     stationary_update_us: int = param(10_000, lo=0, hi=1_000_000,
                                       doc="sample the slow average at most this often (its "
                                           "weight follows the elapsed time); 10 ms << the 2 s "

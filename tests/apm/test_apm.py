@@ -167,3 +167,31 @@ def test_events_off_the_sensor_are_counted_not_kept():
     assert out.events["x"].tolist() == [1, 3]
     assert f.stats.dropped["apm_off_sensor"] == 2
     assert f.stats.dropped["apm_low_priority"] == 0
+
+
+def test_selective_learning_keeps_a_dwelling_target():
+    # GIVEN 1 s of day-level noise, then a 12 px patch firing 30 Hz/px that stands in place
+    # for 3 s (a walker dwelling in one window, longer than tau ln 2 = 1.4 s)
+    rng = np.random.default_rng(11)
+    width, height, t_in, dur = 120, 80, 1_000_000, 4_000_000
+    n_noise = int(1.0 * width * height * dur * 1e-6)
+    n_tgt = int(30 * 12 * 12 * (dur - t_in) * 1e-6)
+    t = np.r_[rng.integers(t_in, dur, n_tgt), rng.integers(0, dur, n_noise)]
+    x = np.r_[60 + rng.integers(0, 12, n_tgt), rng.integers(0, width, n_noise)]
+    y = np.r_[40 + rng.integers(0, 12, n_tgt), rng.integers(0, height, n_noise)]
+    lab = np.r_[np.ones(n_tgt), np.zeros(n_noise)]
+    o = np.argsort(t, kind="stable")
+    ev = make_events(t[o], x[o], y[o], np.zeros(t.size))
+    lab = lab[o]
+    sensor = Sensor(width, height)
+    late = (ev["t"] > t_in + 2_500_000) & (lab == 1)
+    # WHEN filtered with every cell learning at the full rate, and with cells above the bar
+    # learning at a quarter of it
+    full = _keep(ApmConfig(), ev, sensor)
+    selective = _keep(dataclasses.replace(ApmConfig(), salient_learn_fraction=0.25), ev, sensor)
+    # THEN the full rate has absorbed the patch by its last half second, the selective
+    # update still keeps most of it, and noise away from the patch's windows stays out
+    assert full[late].mean() < 0.2
+    assert selective[late].mean() > 0.6
+    away = ((ev["x"] < 48) | (ev["x"] >= 84) | (ev["y"] < 28) | (ev["y"] >= 64)) & (lab == 0)
+    assert selective[(ev["t"] > WARMUP_US) & away].mean() < 0.01

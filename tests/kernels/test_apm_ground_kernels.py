@@ -51,7 +51,7 @@ def test_ground_cells_match_the_geolocator(roll, pitch, yaw, alt, cell_m):
 
 
 def _ref_update(slot, key, windowed, scale, prior, now, tau_us, min_tau_us, s_g, tag, t_first,
-                t_last):
+                t_last, bar, scene, gain, ratio, fraction):
     for k in range(len(slot)):
         j = slot[k]
         if j < 0:
@@ -64,7 +64,10 @@ def _ref_update(slot, key, windowed, scale, prior, now, tau_us, min_tau_us, s_g,
         if span <= 0:
             continue
         tau = min(tau_us, max(now - t_first[j], min_tau_us, span))
-        s_g[j] += (1.0 - math.exp(-span / tau)) * (w - s_g[j])
+        a = 1.0 - math.exp(-span / tau)
+        if fraction < 1.0 and w > ratio * max(scene, gain * bar[k]):
+            a *= fraction  # selective update: a cell above the filter's bar learns slowly
+        s_g[j] += a * (w - s_g[j])
         t_last[j] = now
 
 
@@ -87,8 +90,10 @@ def test_ground_average_update_and_gather_match_reference(seed):
         windowed = rng.random(n_img) * 10
         prior = rng.random(n_img) * 3
         now = 10_000 * (step + 1) + int(rng.integers(0, 5_000))
-        K.update_ground(slot, key, windowed, 0.5, prior, now, 2_000_000, 20_000, *state)
-        _ref_update(slot, key, windowed, 0.5, prior, now, 2_000_000, 20_000, *ref)
+        bar = rng.random(n_img) * 3
+        sel = (bar, 1.0, 2.0, 1.0, 0.25 if step % 2 else 1.0)  # selective on odd steps
+        K.update_ground(slot, key, windowed, 0.5, prior, now, 2_000_000, 20_000, *state, *sel)
+        _ref_update(slot, key, windowed, 0.5, prior, now, 2_000_000, 20_000, *ref, *sel)
         for a, b in zip(state, ref, strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12)
         # WHEN gathered back for the image cells, THEN known cells give the larger of their

@@ -155,9 +155,41 @@ def test_apm_stationary_update_matches_formula(radius):
     origin = np.array([1000], np.int64)
     # WHEN one sample is taken at 5000 us with alpha 0.25
     expected = stationary + 0.25 * (windowed * np.exp(-(5000 - 1000) / 2000.0) - stationary)
-    apm_k.update_stationary(windowed, origin, stationary, 5000, 1 / 2000.0, 0.25)
+    bar = stationary.copy()
+    apm_k.update_stationary(windowed, origin, stationary, 5000, 1 / 2000.0, 0.25, bar, 0.0,
+                            2.0, 1.0, 1.0)
     # THEN it moved a quarter of the way to the decayed window sums
     np.testing.assert_allclose(stationary, expected, rtol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), fraction=st.sampled_from([0.0, 0.2, 1.0]),
+       alpha=st.sampled_from([0.1, 0.5, 1.0]), omega=st.sampled_from([0.3, 0.5, 0.8]))
+def test_apm_selective_update_matches_reference(seed, fraction, alpha, omega):
+    # GIVEN window counts, a slow average, the bar the filter read and a scene count
+    rng = np.random.default_rng(seed)
+    rows, cols = 6, 5
+    windowed = rng.random((rows, cols)) * 20
+    stationary = rng.random((rows, cols)) * 8
+    bar = stationary * rng.uniform(0.5, 1.5, (rows, cols))
+    scene = float(rng.random() * 6)
+    ratio = omega / (1 - omega)
+    origin = np.array([0], np.int64)
+    ref = stationary.copy()
+    # WHEN sampled by the kernel and by the plain-Python rule
+    n = apm_k.update_stationary(windowed, origin, stationary, 0, 1 / 2000.0, alpha, bar,
+                                scene, 2.0, ratio, fraction)
+    n_ref = 0
+    for r in range(rows):
+        for c in range(cols):
+            a = alpha
+            if fraction < 1 and alpha < 1 and windowed[r, c] > ratio * max(scene,
+                                                                            2.0 * bar[r, c]):
+                a, n_ref = alpha * fraction, n_ref + 1
+            ref[r, c] += a * (windowed[r, c] - ref[r, c])
+    # THEN both agree, and cells above the bar moved by the slow rate only
+    np.testing.assert_allclose(stationary, ref, rtol=1e-12)
+    assert n == n_ref
 
 
 @settings(max_examples=20, deadline=None)
