@@ -107,6 +107,11 @@ def _box_of(truth: list[TruthSample], w: int, window_us: int) -> dict[int, tuple
     return {tt.target_id: tt.box_px for tt in mid.targets if tt.kind is not TargetKind.DISTRACTOR}
 
 
+def _as_det(box: tuple) -> Detection:
+    cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
+    return Detection(0, box, (cx, cy), 0, 0, 0.0, -1)
+
+
 def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
              overrides: list[str], cache: Path) -> dict[str, Any]:
     st = load_stream(lighting, seed, duration_s, motion, cache)
@@ -120,6 +125,7 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
     salient_by_win: dict[int, list[np.ndarray]] = defaultdict(list)
     clusters_by_win: dict[int, list[Detection]] = defaultdict(list)
     tracks_by_win: dict[int, np.ndarray] = {}
+    verdicts_by_win: dict[int, list[tuple[Any, ...]]] = defaultdict(list)
     dets: list[Detection] = []
     bounds = np.searchsorted(ev["t"], np.arange(0, t_end + PACKAGE_US, PACKAGE_US))
     for k in range(len(bounds) - 1):
@@ -153,15 +159,24 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
         salient_by_win[w].append(np.stack([sal["x"], sal["y"], lab], axis=1))
         clusters_by_win[w].extend(trace["clustering"])
         tracks_by_win[w] = trace["corner_tracks"]
+        verdicts_by_win[w].extend((b, r, (len(m.samples), round(m.travel_m, 2),
+                                          round(m.travel_se_m, 3)))
+                                  for b, r, m in pipe.gate.last_verdicts)
     score = score_windows(dets, truth, cfg.scoring)
     misses: Counter = Counter()
     fp_cause: Counter = Counter()
+    gated_why: Counter = Counter()
+    static: list[tuple[int, float, float]] = []  # (sightings, travel m, its se) of gated misses
     gate = cfg.detection
     # the support bar in force: the gate's (ground or image space) and the clusterer's own
     bar = max(gate.min_corner_tracks_ground if pipe.gate.ground is not None
               else gate.min_corner_tracks, cfg.clustering.min_corner_tracks)
+    by_s: dict[int, Counter] = defaultdict(Counter)  # recall over the flight: start-up vs later
     for row in score.rows:
         w = row.index
+        sec = row.t_begin_us // 1_000_000
+        by_s[sec]["tp"] += row.tp
+        by_s[sec]["fn"] += row.fn
         boxes = _box_of(truth, w, win)
         for tid in row.missed_target_ids:
             box = boxes.get(tid)
@@ -174,12 +189,21 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
                 & (tr["y"] >= box[1] - mg) & (tr["y"] < box[3] + mg)))
             if apm_by_win[w][tid] < cfg.clustering.min_events:
                 misses["few_apm"] += 1
+                by_s[sec]["few_apm"] += 1
             elif n_tr < bar:
                 misses["few_tracks"] += 1
             elif not any(fits(d, box, cfg.scoring)[0] for d in clusters_by_win[w]):
                 misses["unclustered"] += 1
             else:
                 misses["gated"] += 1
+                # what the gate did with the groups that fit the target's box
+                fit = [(r, m) for b, r, m in verdicts_by_win[w]
+                       if fits(_as_det(b), box, cfg.scoring)[0]]
+                why = Counter(r for r, _ in fit)
+                gated_why[why.most_common(1)[0][0] if why else "merged_away"] += 1
+                for r, m in fit[-1:]:
+                    if r == "gate_static_ground":
+                        static.append(m)
         if row.fp:
             wd = dedup([d for d in dets if w * win <= d.t_us < (w + 1) * win])
             matched = {m.detection_index for m in row.matches}
@@ -200,7 +224,11 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
             "precision": score.precision, "recall": score.recall,
             "tp": score.counts.tp, "fp": score.counts.fp, "fn": score.counts.fn,
             "input_events": dict(inp), "kept": frac, "misses": dict(misses),
-            "fp_cause": dict(fp_cause)}
+            "fp_cause": dict(fp_cause), "gated_why": dict(gated_why),
+            "static_ground": static,
+            "recall_by_s": {k: (round(c["tp"] / (c["tp"] + c["fn"]), 2)
+                                if c["tp"] + c["fn"] else None) for k, c in sorted(by_s.items())},
+            "few_apm_by_s": {k: c["few_apm"] for k, c in sorted(by_s.items())}}
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -232,6 +260,9 @@ def _print(rows: list[dict[str, Any]]) -> None:
         for s, d in r["kept"].items():
             print(f"    {s:<13}" + "  ".join(f"{c[:4]} {_f(v)}" for c, v in d.items()))
         print(f"    misses {r['misses']}   fp_cause {r['fp_cause']}")
+        print(f"    gated {r['gated_why']}")
+        print("    recall by second " + " ".join(
+            "-" if v is None else f"{v:.2f}" for v in r["recall_by_s"].values()))
         for k in ("tp", "fp", "fn"):
             tot[r["lighting"]][k] += r[k]
     for lt, c in tot.items():

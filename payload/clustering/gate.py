@@ -170,6 +170,10 @@ class DetectionGate:
         self.sensor = sensor
         self.stats = StageStats(self.name)
         self._objects: list[_Object] = []
+        # per group of the last package: its box, what the gate did with it ("reported" or
+        # the drop reason) and its object's motion state, for diagnostics
+        # (scripts/diagnose_detection.py)
+        self.last_verdicts: list[tuple[tuple[float, float, float, float], str, MotionState]] = []
         self._next_id = 0
         # ground size -> px for a nadir camera at the mission altitude
         self._max_size_px = cfg.max_size_m * cfg.focal_px / cfg.altitude_m
@@ -332,6 +336,7 @@ class DetectionGate:
         camera_moving = self._camera_moving(t_end_us) if objs or groups else False
         # the texture rule runs while on and the camera is (nearly) still over the ground
         self._texture_live = self._origins is not None and not camera_moving
+        verdicts: list[tuple[tuple[float, float, float, float], str, MotionState]] = []
         for g in sorted(groups, key=lambda g: -g.det.n_events):
             d = g.det
             best = self._associate(objs, taken, d.box_px, d.t_us, pred)
@@ -383,11 +388,14 @@ class DetectionGate:
             if not o.confirmed:
                 if o.t_supported_us == t_end_us:
                     unconfirmed += 1
+                    verdicts.append((d.box_px, "gate_unconfirmed", o.motion))
                 else:
                     few += 1
+                    verdicts.append((d.box_px, "gate_few_corner_tracks", o.motion))
                 continue
             if t_end_us - o.t_supported_us > cfg.hold_us:
                 few += 1
+                verdicts.append((d.box_px, "gate_few_corner_tracks", o.motion))
                 continue
             reason = self._motion.verdict(o.motion, o.t_last_us)
             if reason is None and self._one_polarity(o):
@@ -398,7 +406,9 @@ class DetectionGate:
                 reason = "gate_static_texture"
             if reason is not None:
                 report_drops[reason] += 1
+                verdicts.append((d.box_px, reason, o.motion))
                 continue
+            verdicts.append((d.box_px, "reported", o.motion))
             out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events,
                                  n_tracks, d.score, o.oid, d.centroid_t_us))
             reported.append(o)
@@ -418,6 +428,7 @@ class DetectionGate:
             reported.append(o)
             held += 1
         self._objects = objs
+        self.last_verdicts = verdicts
         if self._lockstep_gap_px > 0 and len(out) > 1:
             out, merged = merge_lockstep(
                 out, [self._velocity_mps(o) for o in reported], cfg.lockstep_min_speed_mps,
