@@ -328,7 +328,7 @@ class DetectionGateConfig:
             "image over ground_window_us (at altitude_m / focal_px m per px; 0.2 m = 3.2 px "
             "at 20 m), with min_travel_snr, before it is reported: intruders cross the view, "
             "a twinkling light or a swaying limb stays in place (real EVK4 night recording: "
-            "931 -> 236 detections). Lower than the ground bar (0.4 m): in the image the "
+            "931 -> 236 detections). Lower than the ground bar (0.3 m): in the image the "
             "centroid of a partial cluster scatters, and a new object took so long to net "
             "0.4 m that day recall fell .63 -> .54 on the simulator without telemetry "
             "(0.2 m: .63 -> .61; docs/detection.md round 7). 0 = off")
@@ -366,13 +366,18 @@ class DetectionGateConfig:
                                       "in this last window: a 0.8 m/s walker covers 0.4 m, a "
                                       "swaying crown or shadow returns to its place (25-40 cm "
                                       "sway periods are 1-3 s, so half a period nets little)")
-    min_ground_travel_m: float = param(0.4, lo=0.0, hi=100.0,
+    min_ground_travel_m: float = param(0.3, lo=0.0, hi=100.0,
                                        doc="net ground travel (LSQ velocity x span) over "
                                            "ground_window_us before an object is reported: a "
-                                           "walker at 0.8 m/s passes after ~0.5 s, a car at 3 "
-                                           "m/s in 0.15 s; vegetation and shadows oscillate by "
-                                           "cm-dm about a fixed point (0.4 with 6 sigma, once "
-                                           "corner support is off: docs/detection.md)")
+                                           "walker at 0.6 m/s (a slow or creeping intruder; "
+                                           "people walk at 0.6-1.5 m/s) passes after ~0.5 s, a "
+                                           "car at 3 m/s in 0.1 s; vegetation and shadows "
+                                           "oscillate by cm-dm about a fixed point, and "
+                                           "min_travel_snr holds back their jumping centroids. "
+                                           "0.4 (a 0.8 m/s bar) held back slow walkers whose "
+                                           "centroids follow their line within 1-2 cm: F1 "
+                                           "higher with 0.3 in all six hover / patrol cases "
+                                           "(docs/detection.md round 10)")
     min_travel_snr: float = param(6.0, lo=0.0, hi=100.0,
                                   doc="net ground travel must also exceed this many standard "
                                       "errors (from the sightings' scatter about the fitted "

@@ -281,3 +281,24 @@ def test_ground_travel_faster_than_any_intruder_is_rejected() -> None:
     # THEN the first is never reported (max_ground_speed_mps 25), the car is
     assert n_fast == 0 and fast.stats.dropped["gate_too_fast"] > 20
     assert n_car > 20
+
+
+def test_slow_walker_passes_the_default_travel_bar_and_verdicts_say_why() -> None:
+    # GIVEN the default travel bar and snr (only persistence and corner support relaxed) and
+    # a walker creeping at 0.65 m/s along a clean line (centroid scatter 1 cm)
+    cfg = dataclasses.replace(load_config().detection, min_persistence_us=0, min_hits=1,
+                              min_corner_tracks=0)
+    hist = telemetry(1_000_000, drift_east_mps=0.0)
+    rng = np.random.default_rng(2)
+    path = [(0.65 * 0.01 * k + float(rng.normal(0, 0.01)), float(rng.normal(0, 0.01)))
+            for k in range(100)]
+    gate = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
+    reported, _ = run(gate, hist, path)
+    # THEN it is reported once its 500 ms window nets 0.3 m (~46 packages), not before, and
+    # the gate's per-group verdicts name the reason of the last package
+    assert 45 <= reported <= 58
+    assert [r for _, r, _ in gate.last_verdicts] == ["reported"]
+    early = DetectionGate(cfg, SENSOR, GroundFrame(GEO, hist))
+    run(early, hist, path[:30])
+    assert [r for _, r, _ in early.last_verdicts] == ["gate_static_ground"]
+    assert early.last_verdicts[0][2].travel_m < cfg.min_ground_travel_m
