@@ -6,9 +6,11 @@ to send latency (p50/p99), and the cost of update() in the processing loop.
 
 from __future__ import annotations
 
+import argparse
 import statistics
 import sys
 import time
+from collections.abc import Sequence
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -25,7 +27,13 @@ def _pct(v: list[float], q: float) -> float:
     return sorted(v)[min(len(v) - 1, int(q * len(v)))] if v else float("nan")
 
 
-def main() -> int:
+def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    return ap.parse_args(argv)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parse_args(argv)
     port = free_udp_port()
     cam = MavlinkCamera(MavlinkConfig(enabled=True, connection=f"udpout:127.0.0.1:{port}",
                                       system_id=1), Sensor(346, 260, "DAVIS346"))

@@ -10,9 +10,15 @@ what each scene holds (round 7) and which counts are right.
 from __future__ import annotations
 
 import argparse
+import sys
 from collections.abc import Sequence
 from multiprocessing import Pool
 from pathlib import Path
+
+# the recordings are the conformance test's cases (tests/sources/test_real_data.py), so the
+# census and the test never disagree on which files there are; run as a script, only
+# scripts/ is on the path
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from payload.campaign import run_file
 from tests.sources.test_real_data import CASES
