@@ -24,6 +24,16 @@ class ConfigError(PayloadError):
         super().__init__(f"config key '{key}': {message}")
 
 
+class ConfigFileError(ConfigError):
+    """The configuration file itself is missing, unreadable or not valid TOML (``key`` holds
+    its path)."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.key = path
+        self.detail = message
+        PayloadError.__init__(self, f"config file '{path}': {message}")
+
+
 class SourceError(PayloadError):
     """An event source cannot be opened or read."""
 

@@ -19,7 +19,7 @@ from payload.config.schema import (
     SourceConfig,
     SourceKind,
 )
-from payload.errors import ConfigError
+from payload.errors import ConfigFileError
 
 __all__ = [
     "Compression",
@@ -48,9 +48,11 @@ def load_config(
         try:
             data = tomllib.loads(p.read_text(encoding="utf-8"))
         except FileNotFoundError:
-            raise ConfigError(str(p), "config file not found") from None
+            raise ConfigFileError(str(p), "not found") from None
+        except (IsADirectoryError, PermissionError, UnicodeDecodeError) as exc:
+            raise ConfigFileError(str(p), f"cannot be read ({exc.__class__.__name__})") from None
         except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(str(p), f"invalid TOML: {exc}") from None
+            raise ConfigFileError(str(p), f"invalid TOML: {exc}") from None
     data = apply_overrides(data, overrides or [])
     return build(PayloadConfig, data)
 

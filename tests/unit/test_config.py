@@ -80,8 +80,13 @@ def test_invalid_toml_and_missing_file_are_clear_errors(tmp_path: Path) -> None:
     p.write_text("[sim\nseed = 3\n")
     with pytest.raises(ConfigError, match="invalid TOML"):
         load_config(p)
-    with pytest.raises(ConfigError, match="not found"):
+    with pytest.raises(ConfigError, match=r"config file '.*nope\.toml': not found"):
         load_config(tmp_path / "nope.toml")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_config(tmp_path)  # a directory
+    (tmp_path / "latin1.toml").write_bytes(b"[sim]\nname = '\xe9'\n")
+    with pytest.raises(ConfigError, match="cannot be read"):
+        load_config(tmp_path / "latin1.toml")
 
 
 def test_resolved_config_round_trips_through_toml(tmp_path: Path) -> None:
