@@ -92,7 +92,12 @@ def test_mavproxy_gets_alert_and_tracks_from_payload_run_and_selects_a_track(
                 acked = (tid, (float(sent.group(1)), float(sent.group(2))))
                 break
         # THEN the payload acknowledges it
-        assert acked is not None, f"TRACK_POINT never ACCEPTED: {seen[-30:]}"
+        if acked is None:  # what both sides said, for a failure that is rare and load-bound
+            send(mp, "payload status")
+            wait_line(mp_out, r"(?!)", 2, seen)
+            wait_line(pl_out, r"(?!)", 1, pl_lines)
+        assert acked is not None, (f"TRACK_POINT never ACCEPTED: MAVProxy {seen[-30:]}; "
+                                   f"payload {pl_lines[-15:]}")
         # and, a moment later, the module lists it as primary
         time.sleep(1.5)
         rows = _track_rows(mp, mp_out, seen, 6.0)

@@ -256,3 +256,68 @@ def test_idle_status_without_tracks() -> None:
         cam.close()
         peer.close()
     assert cam.stats.dropped == {}
+
+
+def test_a_track_with_a_nan_fix_is_sent_without_geo_and_the_streams_go_on() -> None:
+    from payload.publish.track_records import unpack_part
+    from payload.track import GeoFix
+
+    # GIVEN a confirmed track whose fix is NaN (a bad upstream value, e.g. a replayed log)
+    bad = GeoFix(math.nan, -6.00155, 0.0, 2.5, 0.0, 0.0)
+    cam, port = _camera(system_id=1, stream_at_start=True, image_status_interval_s=0.05,
+                        geo_status_interval_s=0.05, adsb_enabled=True, adsb_period_s=0.05)
+    cam.update([track(3, 100.0, 100.0, geo=bad)], 0)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        got: dict[str, Any] = {}
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end and len(got) < 3:
+            m = peer.recv_match(type=["CAMERA_TRACKING_GEO_STATUS", "TUNNEL",
+                                      "CAMERA_TRACKING_IMAGE_STATUS"], blocking=True,
+                                timeout=0.2)
+            if m is not None:
+                got[m.get_type()] = m
+        adsb = peer.recv_match(type="ADSB_VEHICLE", blocking=True, timeout=0.3)
+    finally:
+        cam.close()
+        peer.close()
+    # THEN image status, an idle geo status and the track list (its record without a fix)
+    # all keep coming, no ADSB_VEHICLE is made of the NaN, and nothing failed
+    assert set(got) == {"CAMERA_TRACKING_GEO_STATUS", "TUNNEL", "CAMERA_TRACKING_IMAGE_STATUS"}
+    assert got["CAMERA_TRACKING_GEO_STATUS"].tracking_status == 0
+    assert got["CAMERA_TRACKING_IMAGE_STATUS"].tracking_status != 0
+    part = unpack_part(bytes(got["TUNNEL"].payload), got["TUNNEL"].payload_length)
+    assert [(r.track_id, r.lat_deg) for r in part.records] == [(3, None)]
+    assert adsb is None
+    assert cam.stats.dropped == {}
+
+
+def test_one_failing_stream_does_not_stop_the_track_list(monkeypatch: pytest.MonkeyPatch
+                                                          ) -> None:
+    import payload.publish.mavlink.component as component
+
+    # GIVEN a geo-status encoder that fails on every call (a bug on some track)
+    def broken(*_a: Any, **_k: Any) -> Any:
+        raise RuntimeError("encoder bug")
+
+    monkeypatch.setattr(component.enc, "tracking_geo_status", broken)
+    cam, port = _camera(system_id=1, stream_at_start=True, geo_status_interval_s=0.05)
+    cam.update([track(4, 100.0, 100.0)], 0)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        lists = 0
+        t_end = time.monotonic() + 3.0
+        while time.monotonic() < t_end and lists < 2:
+            if peer.recv_match(type="TUNNEL", blocking=True, timeout=0.2) is not None:
+                lists += 1
+    finally:
+        cam.close()
+        peer.close()
+    # THEN the track list still comes (the stream after the failing one), and the failure
+    # is counted under its stream's name
+    assert lists == 2
+    assert cam.stats.dropped.get("internal_error_geo_status", 0) >= 1

@@ -114,3 +114,23 @@ def test_config_section_defaults_and_ranges() -> None:
         build(schema.PayloadConfig, {"mavlink": {"system_id": 300}})
     with pytest.raises(ConfigError, match="mavlink.bogus"):
         build(schema.PayloadConfig, {"mavlink": {"bogus": 1}})
+
+
+def test_adsb_without_a_ground_velocity_says_heading_and_velocity_are_invalid() -> None:
+    from payload.track import GeoFix
+
+    mav = mavlink.MAVLink(None, 1, 100)
+    # GIVEN a fix with a known velocity, and one whose velocity is not known yet (NaN)
+    known = enc.adsb_vehicle(track(2, 50.0, 50.0, geo=GeoFix(37.4, -6.0, 0.0, 2.0, 0.0, 3.0)),
+                             0xFAB000, 0.0)
+    unknown = enc.adsb_vehicle(track(2, 50.0, 50.0, geo=GeoFix(37.4, -6.0, 0.0, 2.0, math.nan,
+                                                                 math.nan)), 0xFAB000, 0.0)
+    # THEN both pack, the first with heading 0 (north) at 3 m/s, flagged valid; the second
+    # with heading and velocity flagged invalid; and a NaN position makes no message
+    for m in (known, unknown):
+        assert mav.decode(bytearray(m.pack(mav))) is not None
+    valid = mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY
+    assert known.hor_velocity == 300 and known.flags & valid == valid
+    assert unknown.flags & valid == 0 and unknown.flags & mavlink.ADSB_FLAGS_VALID_COORDS
+    nan_fix = GeoFix(math.nan, -6.0, 0.0, 2.0, 0.0, 0.0)
+    assert enc.adsb_vehicle(track(2, 50.0, 50.0, geo=nan_fix), 0xFAB000, 0.0) is None

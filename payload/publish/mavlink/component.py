@@ -269,21 +269,36 @@ class MavlinkCamera:
             state = mavlink.MAV_STATE_CRITICAL if degraded else mavlink.MAV_STATE_ACTIVE
             self._send(mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_CAMERA, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3))
+        # each stream on its own: one that fails on some track must not stop the others
+        # (the track list and the status messages after it in this order)
         if self._due("image", now, self.intervals_s[IMAGE_STATUS_ID]):
-            self._send_image_status()
+            self._guarded("image_status", self._send_image_status)
         if self._due("geo", now, self.intervals_s[GEO_STATUS_ID]):
-            self._send_geo_status()
+            self._guarded("geo_status", self._send_geo_status)
         if self._due("onboard", now, self.intervals_s[ONBOARD_STATUS_ID]):
-            self._send_onboard_status()
+            self._guarded("onboard_status", self._send_onboard_status)
         if self._due("tracklist", now, self.cfg.track_list_period_s):
-            self._send_track_list()
+            self._guarded("track_list", self._send_track_list)
         if self.cfg.adsb_enabled and self._due("adsb", now, self.cfg.adsb_period_s):
-            with self._lock:
-                tracks = self._tracks
-            for t in tracks:
-                if t.status is TrackStatus.CONFIRMED and t.geo is not None:
-                    msg = enc.adsb_vehicle(t, self.cfg.adsb_icao_base,
-                                           self._telemetry.amsl_offset_m)
+            self._guarded("adsb", self._send_adsb)
+
+    def _guarded(self, name: str, send: Callable[[], None]) -> None:
+        """``send()``; an exception is logged (first time per stream) and counted as
+        ``internal_error_<name>``, and the other streams go on."""
+        try:
+            send()
+        except Exception:
+            if not self.stats.dropped.get(f"internal_error_{name}"):
+                _log.exception("mavlink %s failed", name)
+            self._drop(f"internal_error_{name}")
+
+    def _send_adsb(self) -> None:
+        with self._lock:
+            tracks = self._tracks
+        for t in tracks:
+            if t.status is TrackStatus.CONFIRMED:
+                msg = enc.adsb_vehicle(t, self.cfg.adsb_icao_base, self._telemetry.amsl_offset_m)
+                if msg is not None:  # no (usable) fix
                     self._send(msg)
 
     def _send_image_status(self) -> None:

@@ -22,7 +22,7 @@ from payload.publish.mavlink.sysinfo import (
     UINT32_UNUSED,
     HostStatus,
 )
-from payload.track import Track, TrackStatus
+from payload.track import GeoFix, Track, TrackStatus
 
 STATUSTEXT_CHUNK = 50  # bytes of text in one STATUSTEXT
 MAX_CHUNKS = 6  # 300 characters: longer texts are truncated (and counted) rather than flood
@@ -67,6 +67,14 @@ def tracking_image_status(primary: Track | None, sel: PrimarySelector) -> Any:
         cx, cy, radius, x0, y0, x1, y1, 0)
 
 
+def _usable(geo: GeoFix | None) -> GeoFix | None:
+    """``geo`` if its latitude and longitude are finite, else None (no fix): a NaN or an
+    infinity cannot be sent as MAVLink's degE7 integers."""
+    if geo is None or not (math.isfinite(geo.lat_deg) and math.isfinite(geo.lon_deg)):
+        return None
+    return geo
+
+
 def tracking_geo_status(primary: Track | None, vehicle_enu_m: tuple[float, float, float] | None
                         ) -> Any:
     """CAMERA_TRACKING_GEO_STATUS (276): lat/lon/alt, accuracy, NED velocity, distance.
@@ -74,7 +82,7 @@ def tracking_geo_status(primary: Track | None, vehicle_enu_m: tuple[float, float
     ``vehicle_enu_m`` (the vehicle's local ENU position) gives the distance when the track's
     fix has ENU coordinates; otherwise ``dist`` is NaN.
     """
-    geo = None if primary is None else primary.geo
+    geo = None if primary is None else _usable(primary.geo)
     if geo is None:
         return mavlink.MAVLink_camera_tracking_geo_status_message(
             mavlink.CAMERA_TRACKING_STATUS_FLAGS_IDLE, 0, 0, NAN, NAN, NAN, NAN, NAN, NAN,
@@ -146,18 +154,24 @@ def adsb_vehicle(track: Track, icao_base: int, amsl_offset_m: float) -> Any | No
     ``amsl_offset_m`` converts the fix's altitude (telemetry datum: height above home) to
     the geometric altitude ADS-B carries. None when the track has no fix.
     """
-    geo = track.geo
+    geo = _usable(track.geo)
     if geo is None:
         return None
     speed = math.hypot(geo.velocity_east_mps, geo.velocity_north_mps)
-    hdg_cdeg = round(math.degrees(math.atan2(geo.velocity_east_mps, geo.velocity_north_mps))
-                     % 360 * 100) % 36000
+    flags = ADSB_FLAGS
+    if math.isfinite(speed):
+        hdg_cdeg = round(math.degrees(math.atan2(geo.velocity_east_mps,
+                                                 geo.velocity_north_mps)) % 360 * 100) % 36000
+        speed_cms = min(round(speed * 100), 65535)
+    else:  # no ground velocity yet: say so rather than send a made-up one
+        hdg_cdeg, speed_cms = 0, 0
+        flags &= ~(mavlink.ADSB_FLAGS_VALID_HEADING | mavlink.ADSB_FLAGS_VALID_VELOCITY)
     return mavlink.MAVLink_adsb_vehicle_message(
         (icao_base + track.track_id % 256) & 0xFFFFFF, round(geo.lat_deg * 1e7),
         round(geo.lon_deg * 1e7), mavlink.ADSB_ALTITUDE_TYPE_GEOMETRIC,
-        round((geo.alt_m + amsl_offset_m) * 1000), hdg_cdeg, min(round(speed * 100), 65535),
+        round((geo.alt_m + amsl_offset_m) * 1000), hdg_cdeg, speed_cms,
         0, f"EVT{track.track_id % 100000:05d}".encode(), mavlink.ADSB_EMITTER_TYPE_UAV, 0,
-        ADSB_FLAGS, 0)
+        flags, 0)
 
 
 class TokenBucket:
@@ -189,7 +203,7 @@ def track_list_tunnels(tracks: list[Track], primary_id: int | None, sel: Primary
     for t in live[:max_tracks]:
         cx, cy = sel.normalised_centre(t)
         x0, y0, x1, y1 = sel.normalised_box(t)
-        geo = t.geo
+        geo = _usable(t.geo)
         recs.append(tr.TrackRecord(
             t.track_id, t.status.value, cx, cy, x1 - x0, y1 - y0, t.age_us // 1000,
             None if geo is None else geo.lat_deg, None if geo is None else geo.lon_deg,
