@@ -25,25 +25,25 @@ _ROW = r"(?:^|MAV> )([* ])#(\d+)\s+(confirmed|coasting)\s+x=([0-9.]+) y=([0-9.]+
 CAMERA_TRACK_POINT = 2004
 
 
-def _track_rows(mp, mp_out, seen: list[str], timeout_s: float
-                ) -> dict[int, tuple[bool, float, float]]:
-    """``payload tracks`` until a list with a confirmed track is shown: id -> (primary, x, y)
-    of its confirmed tracks."""
+def _track_rows(mp, mp_out, seen: list[str], timeout_s: float, min_seq: int = 0
+                ) -> tuple[dict[int, tuple[bool, float, float]], int]:
+    """``payload tracks`` until a list numbered ``min_seq`` or later with a confirmed track
+    is shown: (id -> (primary, x, y) of its confirmed tracks, the list's number)."""
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         send(mp, "payload tracks")
-        head = wait_line(mp_out, r"payload tracks \(sys 1 comp 100, list \d+, .*\): (\d+)", 3,
-                         seen)
+        head = wait_line(mp_out, r"payload tracks \(sys 1 comp 100, list (\d+), .*\): (\d+)",
+                         3, seen)
         rows: dict[int, tuple[bool, float, float]] = {}
-        for _ in range(int(head.group(1)) if head else 0):
+        for _ in range(int(head.group(2)) if head else 0):
             row = wait_line(mp_out, _ROW, 2, seen)
             if row and row.group(3) == "confirmed":
                 rows[int(row.group(2))] = (row.group(1) == "*", float(row.group(4)),
                                            float(row.group(5)))
-        if rows:
-            return rows
+        if rows and head and int(head.group(1)) >= min_seq:
+            return rows, int(head.group(1))
         time.sleep(0.7)  # the list comes at 1 Hz
-    return {}
+    return {}, -1
 
 
 @pytest.mark.timeout(150)
@@ -72,15 +72,19 @@ def test_mavproxy_gets_alert_and_tracks_from_payload_run_and_selects_a_track(
                          pl_lines), pl_lines[-10:]
 
         # WHEN the operator lists the tracks, THEN the real confirmed tracks are there
-        rows = _track_rows(mp, mp_out, seen, 20.0)
+        rows, _seq = _track_rows(mp, mp_out, seen, 20.0)
         assert rows, f"no confirmed track listed: {seen[-20:]}"
         assert all(0.0 <= x <= 1.0 and 0.0 <= y <= 1.0 for _p, x, y in rows.values())
         assert sum(p for p, _x, _y in rows.values()) <= 1  # at most one primary
 
         # WHEN the operator selects a track (a non-primary one when there is a choice)
         acked = None
+        min_seq = 0
         for _attempt in range(4):  # a track can end between the list and the command
-            rows = _track_rows(mp, mp_out, seen, 10.0)
+            # (after a miss, a newer list: under load MAVProxy can work off queued commands
+            # in one burst, all against the list it held then)
+            rows, seq = _track_rows(mp, mp_out, seen, 10.0, min_seq)
+            min_seq = seq + 1
             tid = next((t for t, (p, _x, _y) in rows.items() if not p), next(iter(rows), None))
             assert tid is not None, seen[-20:]
             send(mp, f"payload track {tid}")
@@ -100,7 +104,7 @@ def test_mavproxy_gets_alert_and_tracks_from_payload_run_and_selects_a_track(
                                    f"payload {pl_lines[-15:]}")
         # and, a moment later, the module lists it as primary
         time.sleep(1.5)
-        rows = _track_rows(mp, mp_out, seen, 6.0)
+        rows, _seq = _track_rows(mp, mp_out, seen, 6.0)
         if acked[0] in rows:  # (the track may have ended since)
             assert rows[acked[0]][0], (acked, rows)
         time.sleep(1.0)
