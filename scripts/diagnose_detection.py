@@ -12,7 +12,10 @@ Per case (condition x seed) it prints:
   (fewer than ``detection.min_corner_tracks`` live corner tracks in its box),
   ``unclustered`` (no clusterer output fits its box), ``gated`` (the gate's merge or
   persistence dropped it);
-- per false positive, the label class that dominates the APM-kept events in its box.
+- per false positive, the label class that dominates the APM-kept events in its box;
+- per missed target, its misses and the events it fired (the simulator's, before any stage)
+  and the APM kept, per missed window: a target that fires fewer than
+  ``clustering.min_events`` in the first place is below what a 33 ms window can find.
 
 Labels travel with the events in the two spare bytes of ``EVENT_DTYPE`` (offset 14): the
 stages select events with ``np.compress``, which copies whole records. Simulated streams
@@ -122,6 +125,7 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
     win = cfg.scoring.window_us
     kept = {s: Counter() for s in STAGES}
     apm_by_win: dict[int, Counter] = defaultdict(Counter)
+    raw_by_win: dict[int, Counter] = defaultdict(Counter)  # the simulator's, before any stage
     salient_by_win: dict[int, list[np.ndarray]] = defaultdict(list)
     clusters_by_win: dict[int, list[Detection]] = defaultdict(list)
     tracks_by_win: dict[int, np.ndarray] = {}
@@ -156,6 +160,9 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
             kept["clustered"][c] += int(np.count_nonzero(sel & in_cl))
         tid, cnt = np.unique(lab[lab > 0], return_counts=True)
         apm_by_win[w].update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
+        raw_lab = _labels(pkg.events)
+        tid, cnt = np.unique(raw_lab[raw_lab > 0], return_counts=True)
+        raw_by_win[w].update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
         salient_by_win[w].append(np.stack([sal["x"], sal["y"], lab], axis=1))
         clusters_by_win[w].extend(trace["clustering"])
         tracks_by_win[w] = trace["corner_tracks"]
@@ -172,6 +179,9 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
     bar = max(gate.min_corner_tracks_ground if pipe.gate.ground is not None
               else gate.min_corner_tracks, cfg.clustering.min_corner_tracks)
     by_s: dict[int, Counter] = defaultdict(Counter)  # recall over the flight: start-up vs later
+    # per missed target: its misses and the events it fired / the APM kept in those windows
+    per_target: dict[int, Counter] = defaultdict(Counter)
+    kinds = {tt.target_id: tt.kind.value for s in truth for tt in s.targets}
     for row in score.rows:
         w = row.index
         sec = row.t_begin_us // 1_000_000
@@ -182,6 +192,10 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
             box = boxes.get(tid)
             if box is None:
                 continue
+            pt = per_target[tid]
+            pt["misses"] += 1
+            pt["raw"] += raw_by_win[w][tid]
+            pt["apm"] += apm_by_win[w][tid]
             tr = tracks_by_win.get(w)
             mg = gate.corner_margin_px
             n_tr = 0 if tr is None else int(np.count_nonzero(
@@ -228,7 +242,11 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
             "static_ground": static,
             "recall_by_s": {k: (round(c["tp"] / (c["tp"] + c["fn"]), 2)
                                 if c["tp"] + c["fn"] else None) for k, c in sorted(by_s.items())},
-            "few_apm_by_s": {k: c["few_apm"] for k, c in sorted(by_s.items())}}
+            "few_apm_by_s": {k: c["few_apm"] for k, c in sorted(by_s.items())},
+            "missed_targets": {t: {"kind": kinds.get(t), "misses": c["misses"],
+                                   "raw_per_window": round(c["raw"] / c["misses"], 1),
+                                   "apm_per_window": round(c["apm"] / c["misses"], 1)}
+                               for t, c in sorted(per_target.items())}}
 
 
 def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
@@ -263,6 +281,9 @@ def _print(rows: list[dict[str, Any]]) -> None:
         print(f"    gated {r['gated_why']}")
         print("    recall by second " + " ".join(
             "-" if v is None else f"{v:.2f}" for v in r["recall_by_s"].values()))
+        print("    missed targets (id kind: misses, events per missed window raw / APM-kept) "
+              + "; ".join(f"{t} {m['kind']}: {m['misses']}, {m['raw_per_window']:g} / "
+                          f"{m['apm_per_window']:g}" for t, m in r["missed_targets"].items()))
         for k in ("tp", "fp", "fn"):
             tot[r["lighting"]][k] += r[k]
     for lt, c in tot.items():
