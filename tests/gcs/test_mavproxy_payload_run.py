@@ -81,8 +81,8 @@ def test_mavproxy_gets_alert_and_tracks_from_payload_run_and_selects_a_track(
         acked = None
         min_seq = 0
         for _attempt in range(4):  # a track can end between the list and the command
-            # (after a miss, a newer list: under load MAVProxy can work off queued commands
-            # in one burst, all against the list it held then)
+            # (after a miss, a newer list: the list comes at 1 Hz and an attempt takes a few
+            # ms, so without this all four ran against the one list whose track had ended)
             rows, seq = _track_rows(mp, mp_out, seen, 10.0, min_seq)
             min_seq = seq + 1
             tid = next((t for t, (p, _x, _y) in rows.items() if not p), next(iter(rows), None))
