@@ -101,6 +101,12 @@ def _labels(ev: np.ndarray) -> np.ndarray:
     return ev.view(LABEL_DTYPE)["lab"].astype(np.int32)
 
 
+def _count_targets(counts: Counter, lab: np.ndarray) -> None:
+    """Add the events per target id (labels > 0) to ``counts``."""
+    tid, cnt = np.unique(lab[lab > 0], return_counts=True)
+    counts.update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
+
+
 def _box_of(truth: list[TruthSample], w: int, window_us: int) -> dict[int, tuple]:
     """Scored-target boxes of window ``w`` (middle truth sample), distractors excluded."""
     inside = [s for s in truth if w * window_us <= s.t_us < (w + 1) * window_us]
@@ -145,12 +151,15 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
         out = pipe.process_package(pkg, trace).detections
         dets.extend(out)
         w = t0 // win
-        for stage, batch in (("input", pkg), ("noise_filter", trace.get("noise_filter", pkg)),
-                             ("apm", trace["apm"]), ("corners", trace["corners"])):
-            for c, sel in _classes(_labels(batch.events)).items():
-                kept[stage][c] += int(np.count_nonzero(sel))
+        raw_lab = _labels(pkg.events)
         sal = trace["apm"].events
         lab = _labels(sal)
+        for stage, stage_lab in (
+                ("input", raw_lab), ("noise_filter", _labels(trace["noise_filter"].events)
+                                     if "noise_filter" in trace else raw_lab),
+                ("apm", lab), ("corners", _labels(trace["corners"].events))):
+            for c, sel in _classes(stage_lab).items():
+                kept[stage][c] += int(np.count_nonzero(sel))
         ids = {d.cluster_id for d in trace["clustering"]}
         # the clusterer labels the events of the track-mode regions (all of sal in detect mode)
         roi_lab = _labels(trace["modes"].events)
@@ -158,11 +167,8 @@ def diagnose(lighting: str, seed: int, duration_s: float, motion: str,
                  else np.zeros(len(roi_lab), bool))
         for c, sel in _classes(roi_lab).items():
             kept["clustered"][c] += int(np.count_nonzero(sel & in_cl))
-        tid, cnt = np.unique(lab[lab > 0], return_counts=True)
-        apm_by_win[w].update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
-        raw_lab = _labels(pkg.events)
-        tid, cnt = np.unique(raw_lab[raw_lab > 0], return_counts=True)
-        raw_by_win[w].update(dict(zip(tid.tolist(), cnt.tolist(), strict=True)))
+        _count_targets(apm_by_win[w], lab)
+        _count_targets(raw_by_win[w], raw_lab)
         salient_by_win[w].append(np.stack([sal["x"], sal["y"], lab], axis=1))
         clusters_by_win[w].extend(trace["clustering"])
         tracks_by_win[w] = trace["corner_tracks"]
