@@ -18,20 +18,19 @@ class ConfigError(PayloadError):
     :param message: what is wrong and what is allowed.
     """
 
+    what = "config key"  # how the message names ``key``
+
     def __init__(self, key: str, message: str) -> None:
         self.key = key
         self.detail = message
-        super().__init__(f"config key '{key}': {message}")
+        super().__init__(f"{self.what} '{key}': {message}")
 
 
 class ConfigFileError(ConfigError):
     """The configuration file itself is missing, unreadable or not valid TOML (``key`` holds
     its path)."""
 
-    def __init__(self, path: str, message: str) -> None:
-        self.key = path
-        self.detail = message
-        PayloadError.__init__(self, f"config file '{path}': {message}")
+    what = "config file"
 
 
 class SourceError(PayloadError):
