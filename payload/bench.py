@@ -49,8 +49,10 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
         pipe_cache.update(bench_pipeline(quick))
         return pipe_cache["pipeline"]
 
-    def pipeline_stages() -> Rows:  # filled by pipeline(), which runs first
-        return pipe_cache.get("pipeline_stages", [])
+    def pipeline_stages() -> Rows:  # filled by pipeline(); run it when asked alone
+        if not pipe_cache:
+            pipeline()
+        return pipe_cache["pipeline_stages"]
 
     pub_cache: dict[str, Rows] = {}
 
@@ -60,11 +62,15 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
         pub_cache.update(bench_publish(quick))
         return pub_cache["publish_latency"]
 
-    def publish_cost() -> Rows:  # filled by publish_latency(), which runs first
-        return pub_cache.get("publish_cost", [])
+    def publish_cost() -> Rows:  # filled by publish_latency(); run it when asked alone
+        if not pub_cache:
+            publish_latency()
+        return pub_cache["publish_cost"]
 
-    def publish_writer() -> Rows:  # filled by publish_latency(), which runs first
-        return pub_cache.get("publish_writer", [])
+    def publish_writer() -> Rows:  # filled by publish_latency(); run it when asked alone
+        if not pub_cache:
+            publish_latency()
+        return pub_cache["publish_writer"]
 
     return [("simulator", sim), ("recorder", recorder), ("readers", readers),
             ("pipeline", pipeline), ("pipeline_stages", pipeline_stages),
@@ -93,7 +99,9 @@ def _table(rows: Rows) -> str:
 
 def main(json_out: bool = False, quick: bool = False, only: list[str] | None = None) -> int:
     """``only``: section names to run (``pipeline`` also selects ``pipeline_stages``,
-    ``publish`` ``publish_latency``, ``publish_cost`` and ``publish_writer``)."""
+    ``publish`` ``publish_latency``, ``publish_cost`` and ``publish_writer``). A section
+    whose rows come from another's run (``pipeline_stages``, ``publish_cost``,
+    ``publish_writer``) runs that one unprinted when asked for alone."""
     results: dict[str, Any] = {"machine": {"python": platform.python_version(),
                                            "cpu": platform.processor() or platform.machine()}}
     for name, fn in _sections(quick):
