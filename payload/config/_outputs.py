@@ -97,6 +97,10 @@ class MavlinkConfig:
                                   doc="token-bucket depth: several intruders may appear at once")
     alert_queue_max: int = param(64, lo=1, hi=10_000,
                                  doc="bounded alert queue to the MAVLink thread; full = drop")
+    statustext_max_delay_s: float = param(
+        10.0, lo=0.0, hi=600.0,
+        doc="an alert waits (in order) for a token this long at most, then is dropped as "
+            "statustext_stale: a burst of intruders still reaches the operator, not minutes late")
     onboard_status_period_s: float = param(5.0, lo=0.0, hi=600.0,
                                            doc="ONBOARD_COMPUTER_STATUS period; 0 = off "
                                                "(slow-changing, ~240 B each)")

@@ -159,8 +159,19 @@ def test_connection_strings() -> None:
         open_connection("/dev/null,fast", 1, 100)
 
 
-def test_statustext_rate_limit_drops_are_counted() -> None:
-    cam, port = _camera(system_id=1, statustext_rate_hz=0.01, statustext_burst=2)
+def _statustexts(peer: Any, seconds: float) -> list[tuple[str, float]]:
+    texts = []
+    t0 = time.monotonic()
+    while time.monotonic() < t0 + seconds:
+        m = peer.recv_match(type="STATUSTEXT", blocking=True, timeout=0.1)
+        if m is not None:
+            texts.append((m.text, time.monotonic() - t0))
+    return texts
+
+
+def test_statustext_burst_beyond_the_bucket_is_paced_in_order_not_dropped() -> None:
+    # GIVEN a bucket of 2 refilled at 5 Hz, and 5 alerts at once
+    cam, port = _camera(system_id=1, statustext_rate_hz=5.0, statustext_burst=2)
     peer = _peer(port)
     cam.start()
     try:
@@ -168,14 +179,30 @@ def test_statustext_rate_limit_drops_are_counted() -> None:
         assert wait_for(lambda: cam.msgs_in > 0)
         for i in range(5):
             assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
-        assert wait_for(lambda: cam.stats.dropped["statustext_rate"] == 3, 3.0)
-        texts = []
-        t_end = time.monotonic() + 1.0
-        while time.monotonic() < t_end:
-            m = peer.recv_match(type="STATUSTEXT", blocking=True, timeout=0.1)
-            if m is not None:
-                texts.append(m.text)
-        assert texts == ["intruder 0", "intruder 1"]
+        got = _statustexts(peer, 1.5)
+        # THEN all five arrive, in order, the three beyond the burst ~0.2 s apart
+        assert [t for t, _ in got] == [f"intruder {i}" for i in range(5)]
+        assert got[4][1] - got[1][1] >= 0.4
+        assert not cam.stats.dropped
+    finally:
+        cam.close()
+        peer.close()
+
+
+def test_statustext_waiting_longer_than_max_delay_is_dropped_stale_and_counted() -> None:
+    # GIVEN a bucket of 2 that refills once per 100 s, alerts may wait 0.3 s
+    cam, port = _camera(system_id=1, statustext_rate_hz=0.01, statustext_burst=2,
+                        statustext_max_delay_s=0.3)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        assert wait_for(lambda: cam.msgs_in > 0)
+        for i in range(5):
+            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+        # THEN two are sent and the other three are dropped as stale, each counted
+        assert wait_for(lambda: cam.stats.dropped["statustext_stale"] == 3, 3.0)
+        assert [t for t, _ in _statustexts(peer, 0.5)] == ["intruder 0", "intruder 1"]
     finally:
         cam.close()
         peer.close()

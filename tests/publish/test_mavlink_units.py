@@ -58,6 +58,9 @@ def test_token_bucket() -> None:
     assert [b.take(0.0) for _ in range(4)] == [True, True, True, False]
     assert b.take(0.5) and not b.take(0.5)  # one token per 0.5 s
     assert [b.take(100.0) for _ in range(4)] == [True, True, True, False]  # capped at burst
+    # empty at t = 100: the next token is 0.5 s away, 0.25 s later half of that
+    assert b.wait_s(100.0) == pytest.approx(0.5) and b.wait_s(100.25) == pytest.approx(0.25)
+    assert b.wait_s(100.5) == 0.0 and b.take(100.5)
 
 
 def test_primary_auto_is_oldest_reported() -> None:

@@ -81,6 +81,8 @@ class MavlinkCamera:
         self._alerts: queue.Queue[tuple[Alert, float]] = queue.Queue(cfg.alert_queue_max)
         self._bucket = enc.TokenBucket(cfg.statustext_rate_hz, cfg.statustext_burst,
                                        time.monotonic())
+        # the alert whose turn it is, waiting for a token (the thread's own; FIFO order)
+        self._alert_head: tuple[Alert, float] | None = None
         self._chunk_id = 0
         self._track_list_seq = 0
         self.system_id = cfg.system_id  # 0 until learned from the autopilot's heartbeat
@@ -217,7 +219,10 @@ class MavlinkCamera:
                 _log.exception("mavlink thread error")
                 self._drop("internal_error")
                 time.sleep(0.01)
-            wait = min([MAX_WAIT_S, *(t - time.monotonic() for t in self._next_s.values())])
+            mono = time.monotonic()
+            wait = min([MAX_WAIT_S, *(t - mono for t in self._next_s.values())])
+            if self._alert_head is not None:  # wake up when its token is there
+                wait = min(wait, self._bucket.wait_s(mono))
             fds = [self._wake_r]
             fd = getattr(self._conn, "fd", None)
             if fd is not None:
@@ -337,14 +342,24 @@ class MavlinkCamera:
         self._send(enc.onboard_computer_status(self._host.read(), flags))
 
     def _send_alerts(self, now: float) -> None:
+        """Send queued alerts in order as the token bucket allows. One that has waited
+        longer than ``statustext_max_delay_s`` is dropped (``statustext_stale``) instead:
+        a burst is paced, not cut, so the operator's alert book does not miss the "lost"
+        of an intruder whose "new" it showed."""
         while True:
-            try:
-                alert, t_enq = self._alerts.get_nowait()
-            except queue.Empty:
-                return
-            if not self._bucket.take(now):
-                self._drop("statustext_rate")
+            if self._alert_head is None:
+                try:
+                    self._alert_head = self._alerts.get_nowait()
+                except queue.Empty:
+                    return
+            alert, t_enq = self._alert_head
+            if now - t_enq > self.cfg.statustext_max_delay_s:
+                self._alert_head = None
+                self._drop("statustext_stale")
                 continue
+            if not self._bucket.take(now):
+                return  # keeps its turn; _run wakes up when the next token is due
+            self._alert_head = None
             self._chunk_id = self._chunk_id % 65535 + 1
             msgs, truncated = enc.statustext_chunks(alert, self._chunk_id)
             if truncated:

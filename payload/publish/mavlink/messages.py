@@ -191,6 +191,11 @@ class TokenBucket:
             return True
         return False
 
+    def wait_s(self, now_s: float, n: float = 1.0) -> float:
+        """Seconds from ``now_s`` until ``take(n)`` can succeed (0 when it can now)."""
+        tokens = min(self.burst, self.tokens + (now_s - self._t) * self.rate_hz)
+        return max(0.0, (n - tokens) / self.rate_hz)
+
 
 def track_list_tunnels(tracks: list[Track], primary_id: int | None, sel: PrimarySelector,
                        list_seq: int, payload_type: int, max_tracks: int
