@@ -40,12 +40,11 @@ class SourceError(PayloadError):
 class UnsupportedFormatError(SourceError):
     """The input's format is not one the payload reads."""
 
-    def __init__(self, path: str, supported: list[str]) -> None:
+    def __init__(self, path: str, supported: list[str],
+                 what: str = "unknown event-file format") -> None:
         self.path = path
         self.supported = supported
-        super().__init__(
-            f"{path}: unknown event-file format; supported formats: {', '.join(supported)}"
-        )
+        super().__init__(f"{path}: {what}; supported formats: {', '.join(supported)}")
 
 
 class CorruptFileError(SourceError):

@@ -122,8 +122,10 @@ def detect_format(path: str | Path) -> FileFormat:
     if by_content:
         return by_content[0]
     raise UnsupportedFormatError(
-        str(p), [f"{f.name} ({', '.join(f.extensions)})" for f in _FORMATS.values()]
-    )
+        str(p), [f"{f.name} ({', '.join(f.extensions)})" for f in _FORMATS.values()],
+        # a folder is read only when it is a recording (a ROS 2 bag): say so, not "format"
+        "a directory, and not a recording folder (a ROS 2 bag)" if p.is_dir()
+        else "unknown event-file format")
 
 
 def open_file(path: str | Path, **options: Any) -> Source:

@@ -406,6 +406,12 @@ def test_unknown_format_names_supported(tmp_path: Path) -> None:
         assert name in msg
 
 
+def test_a_plain_directory_is_named_as_one(tmp_path: Path) -> None:
+    (tmp_path / "notes.txt.bak").write_text("x")
+    with pytest.raises(UnsupportedFormatError, match="a directory, and not a recording"):
+        open_file(tmp_path)
+
+
 def test_jaer_unknown_chip_is_clear(tmp_path: Path) -> None:
     p = tmp_path / "u.aedat"
     p.write_bytes(b"#!AER-DAT2.0\r\n# AEChip: some.unknown.Chip\r\n" + bytes(16))
