@@ -1,0 +1,123 @@
+"""Command handlers of the MAVLink camera component: ``(self, msg) -> (MAV_RESULT,
+messages to send after the ACK)``, looked up in :data:`COMMANDS` by command id.
+
+A mixin of :class:`payload.publish.mavlink.component.MavlinkCamera`: the handlers run on
+its thread and read the state it owns (declared below); the component sends the ACK, then
+the follow-up messages.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+from payload.config.schema import MavlinkConfig
+from payload.events import Sensor
+from payload.publish.mavlink import messages as enc
+from payload.publish.mavlink._mav import mavlink
+from payload.publish.mavlink.selection import PrimarySelector
+from payload.publish.mavlink.sysinfo import HostMonitor
+from payload.publish.mavlink.telemetry import TelemetryAssembler
+from payload.track import Track
+
+IMAGE_STATUS_ID = 275
+GEO_STATUS_ID = 276
+ONBOARD_STATUS_ID = 390
+CAMERA_INFORMATION_ID = 259
+MIN_INTERVAL_S = 0.01  # faster requests are clamped: 100 Hz is beyond any GCS display
+
+
+class CommandHandlers:
+    """MAV_CMD_REQUEST_MESSAGE (and the deprecated REQUEST_CAMERA_INFORMATION),
+    SET/GET_MESSAGE_INTERVAL, CAMERA_TRACK_POINT / _RECTANGLE, CAMERA_STOP_TRACKING."""
+
+    cfg: MavlinkConfig
+    sensor: Sensor
+    intervals_s: dict[int, float]
+    _lock: threading.Lock
+    _sel: PrimarySelector
+    _tracks: list[Track]
+    _telemetry: TelemetryAssembler
+    _host: HostMonitor
+    _next_s: dict[str, float]
+    _t0: float
+
+    def _cmd_request_message(self, msg: Any) -> tuple[int, list[Any]]:
+        msg_id = int(msg.param1) if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE \
+            else CAMERA_INFORMATION_ID
+        if msg_id == CAMERA_INFORMATION_ID:
+            info = enc.camera_information(int((time.monotonic() - self._t0) * 1000),
+                                          self.sensor.width_px, self.sensor.height_px,
+                                          f"event camera {self.sensor.name}")
+            return mavlink.MAV_RESULT_ACCEPTED, [info]
+        with self._lock:
+            primary = self._sel.primary(self._tracks)
+        if msg_id == IMAGE_STATUS_ID:
+            return mavlink.MAV_RESULT_ACCEPTED, [enc.tracking_image_status(primary, self._sel)]
+        if msg_id == GEO_STATUS_ID:
+            tel = self._telemetry.latest()
+            return mavlink.MAV_RESULT_ACCEPTED, [
+                enc.tracking_geo_status(primary, None if tel is None else tel.enu_m)]
+        if msg_id == ONBOARD_STATUS_ID:
+            return mavlink.MAV_RESULT_ACCEPTED, [enc.onboard_computer_status(self._host.read())]
+        return mavlink.MAV_RESULT_DENIED, []
+
+    def _cmd_set_interval(self, msg: Any) -> tuple[int, list[Any]]:
+        msg_id, interval_us = int(msg.param1), float(msg.param2)
+        defaults = {IMAGE_STATUS_ID: self.cfg.image_status_interval_s,
+                    GEO_STATUS_ID: self.cfg.geo_status_interval_s,
+                    ONBOARD_STATUS_ID: self.cfg.onboard_status_period_s}
+        if msg_id not in defaults or not math.isfinite(interval_us):
+            return mavlink.MAV_RESULT_DENIED, []
+        if interval_us < 0:
+            period = 0.0
+        elif interval_us == 0:
+            period = defaults[msg_id]
+        else:
+            period = max(interval_us * 1e-6, MIN_INTERVAL_S)
+        self.intervals_s[msg_id] = period
+        self._next_s.pop({IMAGE_STATUS_ID: "image", GEO_STATUS_ID: "geo",
+                          ONBOARD_STATUS_ID: "onboard"}[msg_id], None)
+        return mavlink.MAV_RESULT_ACCEPTED, []
+
+    def _cmd_get_interval(self, msg: Any) -> tuple[int, list[Any]]:
+        msg_id = int(msg.param1)
+        if msg_id not in self.intervals_s:
+            return mavlink.MAV_RESULT_DENIED, []
+        period = self.intervals_s[msg_id]
+        return mavlink.MAV_RESULT_ACCEPTED, [
+            mavlink.MAVLink_message_interval_message(msg_id, round(period * 1e6) if period else -1)]
+
+    def _cmd_track(self, msg: Any) -> tuple[int, list[Any]]:
+        p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
+        n = 2 if msg.command == mavlink.MAV_CMD_CAMERA_TRACK_POINT else 4
+        if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:n]):
+            return mavlink.MAV_RESULT_DENIED, []
+        with self._lock:
+            tracks = self._tracks
+            if n == 2:
+                picked = self._sel.pick_point(tracks, p[0], p[1], p[2])
+            else:
+                picked = self._sel.pick_rectangle(tracks, *p)
+        if picked is None:
+            return mavlink.MAV_RESULT_FAILED, []
+        return mavlink.MAV_RESULT_ACCEPTED, [enc.tracking_image_status(picked, self._sel)]
+
+    def _cmd_stop_tracking(self, msg: Any) -> tuple[int, list[Any]]:
+        with self._lock:
+            self._sel.release()
+        return mavlink.MAV_RESULT_ACCEPTED, []
+
+
+COMMANDS: dict[int, Callable[[Any, Any], tuple[int, list[Any]]]] = {
+    mavlink.MAV_CMD_REQUEST_MESSAGE: CommandHandlers._cmd_request_message,
+    mavlink.MAV_CMD_REQUEST_CAMERA_INFORMATION: CommandHandlers._cmd_request_message,
+    mavlink.MAV_CMD_SET_MESSAGE_INTERVAL: CommandHandlers._cmd_set_interval,
+    mavlink.MAV_CMD_GET_MESSAGE_INTERVAL: CommandHandlers._cmd_get_interval,
+    mavlink.MAV_CMD_CAMERA_TRACK_POINT: CommandHandlers._cmd_track,
+    mavlink.MAV_CMD_CAMERA_TRACK_RECTANGLE: CommandHandlers._cmd_track,
+    mavlink.MAV_CMD_CAMERA_STOP_TRACKING: CommandHandlers._cmd_stop_tracking,
+}
