@@ -180,10 +180,18 @@ def _track_errors(data: LogData, ev: LogEvaluation) -> None:
 
 def _first_times(data: LogData, ev: LogEvaluation, idx: _TruthIndex) -> None:
     cfg = data.scoring
-    appear: dict[int, int] = {}
+    appear: dict[int, int] = {}  # first sample with the target visible (scored)
+    # first sample with any of its box in view: a detection while it enters (not yet
+    # "visible") counts as found at once, as an alert then already does (clamped to 0)
+    in_view: dict[int, int] = {}
     for s in data.truth:
         for t in s.targets:
-            if t.visible and _is_intruder(t) and t.target_id not in appear:
+            if not _is_intruder(t):
+                continue
+            x0, y0, x1, y1 = t.box_px
+            if x1 > x0 and y1 > y0 and t.target_id not in in_view:
+                in_view[t.target_id] = s.t_us
+            if t.visible and t.target_id not in appear:
                 appear[t.target_id] = s.t_us
     ev.targets_seen = len(appear)
     dets = sorted(data.detections, key=lambda d: d.t_us)
@@ -195,13 +203,13 @@ def _first_times(data: LogData, ev: LogEvaluation, idx: _TruthIndex) -> None:
         return tt is not None and box_fits(box, centre, tt.box_px, cfg)
 
     for tid, t0 in appear.items():
-        k = bisect.bisect_left(d_times, t0)
+        k = bisect.bisect_left(d_times, min(t0, in_view.get(tid, t0)))
         hit = next((d for d in dets[k:] if fits_target(d.box_px, d.centroid_px, d.t_us, tid)),
                    None)
         if hit is None:
             ev.targets_never_detected += 1
         else:
-            ev.first_det_s.append((hit.t_us - t0) / 1e6)
+            ev.first_det_s.append(max(0.0, (hit.t_us - t0) / 1e6))
     times = sorted(data.tracks_by_time)
     first_alert: dict[int, float] = {}
     for a in data.alerts:

@@ -10,7 +10,8 @@ import pytest
 
 from payload.evaluation import evaluate_log, load_log, pool
 from payload.evaluation.cli import main
-from tests.evaluation._logs import hand_flight, write_log
+from payload.records import TruthSample
+from tests.evaluation._logs import det, hand_flight, tgt, write_log
 
 
 @pytest.fixture()
@@ -105,3 +106,15 @@ def test_hota_by_hand(hand_log, capsys):
     cols = head.split()
     assert cols[12:15] == ["HOTA", "DetA", "AssA"]
     assert float(line.split()[cols.index("HOTA")]) == pytest.approx(t["hota"], abs=5e-4)
+
+
+def test_a_target_found_while_it_enters_is_found_at_once(tmp_path):
+    # GIVEN a person in view from 0 ms but "visible" (scored) only from 30 ms, as a target
+    # entering the image, and a detection on it at 10 ms, the next one at 60 ms
+    truth = [TruthSample(t, (tgt(1, (0, 10, 6, 20), visible=t >= 30_000),))
+             for t in range(0, 100_000, 10_000)]
+    path = tmp_path / "enter.mcap"
+    write_log(path, truth, [det(10_000, (0, 10, 6, 20)), det(60_000, (0, 10, 6, 20))], {}, [])
+    ttfd = pool([evaluate_log(load_log(path))])["all"].to_json()["time_to_first_detection_s"]
+    # THEN its time to first detection is 0 (found before it counted), not 30 ms
+    assert (ttfd["n"], ttfd["never_detected"], ttfd["mean"]) == (1, 0, 0.0)
