@@ -110,6 +110,26 @@ def test_silent_until_system_id_known() -> None:
         peer.close()
 
 
+def test_alerts_raised_before_the_autopilot_is_heard_go_out_once_it_is() -> None:
+    # GIVEN alerts queued while no autopilot heartbeat has come, longer ago than the
+    # largest wait allowed for tokens
+    cam, port = _camera(system_id=0, statustext_max_delay_s=0.1)
+    peer = _peer(port)
+    cam.start()
+    try:
+        for i in range(2):
+            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+        time.sleep(0.3)
+        # WHEN the autopilot is heard
+        peer.mav.heartbeat_send(2, 3, 0, 0, 4)  # quadrotor, ArduPilot
+        # THEN both go out (the wait for the link is not a wait for tokens)
+        assert [t for t, _ in _statustexts(peer, 1.0)] == ["intruder 0", "intruder 1"]
+        assert "statustext_stale" not in cam.stats.dropped
+    finally:
+        cam.close()
+        peer.close()
+
+
 def test_signed_peer_accepted_unsigned_rejected(tmp_path: Any) -> None:
     key = bytes(range(1, 33))
     key_file = tmp_path / "mav.key"

@@ -95,6 +95,8 @@ class MavlinkCamera(CommandHandlers):
         self._next_s: dict[str, float] = {}
         self._latency_s: deque[float] = deque(maxlen=4096)
         self._t0 = time.monotonic()
+        # since when alerts can go out (a system id known): their wait counts from then
+        self._link_up_mono = self._t0
         self._conn: Any = None
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
@@ -344,9 +346,10 @@ class MavlinkCamera(CommandHandlers):
 
     def _send_alerts(self, now: float) -> None:
         """Send queued alerts in order as the token bucket allows. One that has waited
-        longer than ``statustext_max_delay_s`` is dropped (``statustext_stale``) instead:
-        a burst is paced, not cut, so the operator's alert book does not miss the "lost"
-        of an intruder whose "new" it showed."""
+        for tokens longer than ``statustext_max_delay_s`` is dropped (``statustext_stale``)
+        instead: a burst is paced, not cut, so the operator's alert book does not miss the
+        "lost" of an intruder whose "new" it showed. Time before the autopilot's system id
+        was known does not count: those alerts go out once the link is up."""
         while True:
             if self._alert_head is None:
                 try:
@@ -354,7 +357,7 @@ class MavlinkCamera(CommandHandlers):
                 except queue.Empty:
                     return
             alert, t_enq = self._alert_head
-            if now - t_enq > self.cfg.statustext_max_delay_s:
+            if now - max(t_enq, self._link_up_mono) > self.cfg.statustext_max_delay_s:
                 self._alert_head = None
                 self._drop("statustext_stale")
                 continue
@@ -405,6 +408,7 @@ class MavlinkCamera(CommandHandlers):
             if (not self.system_id and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
                     and msg.type != mavlink.MAV_TYPE_GCS):
                 self.system_id = src_sys
+                self._link_up_mono = time.monotonic()
                 self._conn.mav.srcSystem = src_sys
         elif mtype in ("GLOBAL_POSITION_INT", "ATTITUDE"):
             if src_sys != self.system_id:
