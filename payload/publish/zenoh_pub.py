@@ -152,8 +152,13 @@ class ZenohPublisher:
         try:
             self._session = zenoh.open(session_config(cfg))
         except zenoh.ZError as exc:
+            # a client needs its router at start-up; a peer connects whenever it appears
+            hint = ("; a client needs its router up at start-up: mode = \"peer\" with the "
+                    "router in zenoh.connect starts without it and connects when it is up"
+                    if cfg.mode is ZenohMode.CLIENT else "")
             raise PublishError(f"cannot open zenoh session (mode {cfg.mode.value}, listen "
-                               f"{list(cfg.listen)}, connect {list(cfg.connect)}): {exc}") from None
+                               f"{list(cfg.listen)}, connect {list(cfg.connect)}): {exc}{hint}"
+                               ) from None
         try:
             self._declare()
         except Exception:

@@ -226,3 +226,35 @@ def test_session_errors_name_the_endpoint():
         session_config(ZenohConfig(mode=ZenohMode.CLIENT))
     with pytest.raises(PublishError, match="not-an-endpoint"):
         ZenohPublisher(ZenohConfig(listen=("not-an-endpoint",)), "tx", handle_sigterm=False)
+
+
+def test_a_client_without_its_router_fails_at_start_and_says_what_to_do():
+    cfg = ZenohConfig(mode=ZenohMode.CLIENT, listen=(),
+                      connect=(f"tcp/127.0.0.1:{free_port()}",))
+    with pytest.raises(PublishError, match="a client needs its router up at start-up"):
+        ZenohPublisher(cfg, "tn", handle_sigterm=False)
+
+
+def test_a_peer_starts_without_its_router_and_publishes_once_it_is_up():
+    # GIVEN the payload as a peer that connects to a router not running yet
+    port = free_port()
+    cfg = ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",))
+    with ZenohPublisher(cfg, "tp", handle_sigterm=False) as pub:
+        got: list[int] = []
+        router = zenoh.Config()
+        router.insert_json5("mode", '"router"')
+        router.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
+        router.insert_json5("scouting/multicast/enabled", "false")
+        pub.publish_tracks(0, [])
+        time.sleep(0.5)
+        # WHEN the router comes up later, with a subscriber on it
+        with zenoh.open(router) as r:
+            r.declare_subscriber("uas/tp/payload/tracks", lambda s: got.append(1))
+            t_end = time.monotonic() + 15.0  # zenoh retries connects 1 s doubling to 4 s
+            i = 1
+            while not got and time.monotonic() < t_end:
+                pub.publish_tracks(i * 100_000, [])
+                i += 1
+                time.sleep(0.2)
+            # THEN the track lists reach it
+            assert got
