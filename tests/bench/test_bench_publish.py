@@ -32,5 +32,5 @@ def test_probe_hears_every_package_in_real_time(tmp_path: Path) -> None:
     assert 10 <= row["mavlink_n"] <= row["package_n"], row
     # other drops are counted reasons of their own (a starved machine fills other queues;
     # the alert rules rate-limit bursts), never a loss of the detection lists checked above
-    counted = ("queue_full_", "alerts.", "mavlink.statustext_stale", "frame_worker")
+    counted = ("queue_full_", "alerts.", "mavlink.statustext_", "frame_worker")
     assert all(any(c in k for c in counted) for k in dropped), row

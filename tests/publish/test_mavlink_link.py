@@ -110,6 +110,23 @@ def test_silent_until_system_id_known() -> None:
         peer.close()
 
 
+def test_alerts_still_waiting_at_close_are_counted_unsent() -> None:
+    cam, port = _camera(system_id=1, statustext_rate_hz=0.01, statustext_burst=1)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        assert wait_for(lambda: cam.msgs_in > 0)
+        for i in range(3):
+            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+        assert [t for t, _ in _statustexts(peer, 0.5)] == ["intruder 0"]
+    finally:
+        cam.close()
+        cam.close()  # a second close counts nothing twice
+        peer.close()
+    assert cam.stats.dropped["statustext_unsent"] == 2
+
+
 def test_alerts_raised_before_the_autopilot_is_heard_go_out_once_it_is() -> None:
     # GIVEN alerts queued while no autopilot heartbeat has come, longer ago than the
     # largest wait allowed for tokens

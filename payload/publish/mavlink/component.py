@@ -187,6 +187,17 @@ class MavlinkCamera(CommandHandlers):
         if self._thread is not None:
             self._thread.join(timeout_s)
             self._thread = None
+        # alerts still waiting for a token (or for the link) are counted, not lost silently
+        unsent = int(self._alert_head is not None)
+        self._alert_head = None
+        while True:
+            try:
+                self._alerts.get_nowait()
+            except queue.Empty:
+                break
+            unsent += 1
+        if unsent:
+            self._drop("statustext_unsent", unsent)
         if self._conn is not None:
             self._conn.close()
             self._conn = None
