@@ -4,8 +4,11 @@ system-id learning, signing, rate limiting, logging hook."""
 from __future__ import annotations
 
 import math
+import os
+import pty
 import subprocess
 import sys
+import tempfile
 import time
 from typing import Any
 
@@ -17,6 +20,7 @@ from payload.errors import ConfigError
 from payload.events import Sensor
 from payload.publish.mavlink import MavlinkCamera
 from payload.publish.mavlink._mav import load_signing_key, mavutil, open_connection
+from payload.publish.mavlink._mav import mavlink as mav
 from payload.publish.mavlink.autopilot import AutopilotStandIn, fixed_pose
 from payload.records import TelemetrySample
 from payload.track import TrackStatus
@@ -385,3 +389,50 @@ def test_one_failing_stream_does_not_stop_the_track_list(monkeypatch: pytest.Mon
     # is counted under its stream's name
     assert lists == 2
     assert cam.stats.dropped.get("internal_error_geo_status", 0) >= 1
+
+
+def test_a_serial_device_that_vanishes_is_retried_gently_and_reopened() -> None:
+    # GIVEN the camera on a serial device (a pty behind a stable path, as udev gives one)
+    d = tempfile.mkdtemp()
+    link = os.path.join(d, "ttyFC")
+    m1, s1 = pty.openpty()
+    os.symlink(os.ttyname(s1), link)
+    cam = MavlinkCamera(MavlinkConfig(enabled=True, connection=f"{link},57600", system_id=1),
+                        SENSOR)
+    cam.start()
+    m2 = s2 = -1
+    try:
+        time.sleep(0.3)
+        # WHEN the device goes away (the adapter shaken loose) for 1.5 s
+        os.close(m1)
+        os.close(s1)
+        time.sleep(1.5)
+        # THEN the thread pauses between attempts instead of failing reads in a loop
+        # (before: ~120 k recv errors per second, a whole core), and counts what it could not send
+        assert 0 < cam.stats.dropped["recv_error"] < 100
+        # WHEN it comes back at the same path
+        m2, s2 = pty.openpty()
+        os.unlink(link)
+        os.symlink(os.ttyname(s2), link)
+        # THEN the link is re-opened and heartbeats arrive on the new device
+        parser = mav.MAVLink(None)
+        parser.robust_parsing = True
+        beats = []
+        t_end = time.monotonic() + 6.0
+        os.set_blocking(m2, False)
+        while not beats and time.monotonic() < t_end:
+            try:
+                data = os.read(m2, 4096)
+            except BlockingIOError:
+                time.sleep(0.05)
+                continue
+            for msg in parser.parse_buffer(data) or []:
+                if msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 100:
+                    beats.append(msg)
+        assert beats
+        assert cam.snapshot()["gauges"]["link_reopens"] >= 1
+    finally:
+        cam.close()
+        for fd in (m2, s2):
+            if fd >= 0:
+                os.close(fd)

@@ -37,7 +37,7 @@ from payload.publish.mavlink._commands import (
     ONBOARD_STATUS_ID,
     CommandHandlers,
 )
-from payload.publish.mavlink._mav import load_signing_key, mavlink, open_connection
+from payload.publish.mavlink._mav import load_signing_key, mavlink, mavutil, open_connection
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
 from payload.publish.mavlink.telemetry import TelemetryAssembler
@@ -48,6 +48,10 @@ from payload.track import Track, TrackStatus
 _log = logging.getLogger(__name__)
 MessageHook = Callable[[str, dict[str, Any]], None]
 MAX_WAIT_S = 0.05  # longest select() sleep: bounds stop latency
+# Pause after a receive error, doubling up to the longest: a serial device that vanished
+# (a USB adapter shaken loose) stays readable to select() and failed ~120 k reads per
+# second, a whole core, until it came back.
+RECV_BACKOFF_S = (0.05, 2.0)
 _HEALTH_FLAGS = {
     "disk_full": mavlink.COMPUTER_STATUS_FLAGS_DISK_FULL,
     "cpu_throttle": mavlink.COMPUTER_STATUS_FLAGS_CPU_THROTTLE,
@@ -104,6 +108,9 @@ class MavlinkCamera(CommandHandlers):
         os.set_blocking(self._wake_w, False)
         self.msgs_in = 0
         self.msgs_out = 0
+        self._rx_backoff_s = 0.0  # pause after the last receive error (0: link healthy)
+        self._rx_resume = 0.0  # monotonic time before which the link is not read
+        self.link_reopens = 0  # serial device re-opened after a loss
 
     # ---- processing-loop side: never blocks -------------------------------------------
 
@@ -163,6 +170,7 @@ class MavlinkCamera(CommandHandlers):
     def snapshot(self) -> dict[str, Any]:
         with self._lock:
             self.stats.gauges.update(msgs_in=self.msgs_in, msgs_out=self.msgs_out,
+                                     link_reopens=self.link_reopens,
                                      system_id=self.system_id,
                                      telemetry_samples=self._telemetry.samples)
             return self.stats.snapshot()
@@ -225,7 +233,8 @@ class MavlinkCamera(CommandHandlers):
         while not self._stop.is_set():
             now = time.monotonic()
             try:
-                self._receive()
+                if now >= self._rx_resume:
+                    self._receive(now)
                 if self.system_id:
                     self._periodic(now)
                     self._send_alerts(now)
@@ -239,7 +248,9 @@ class MavlinkCamera(CommandHandlers):
                 wait = min(wait, self._bucket.wait_s(mono))
             fds = [self._wake_r]
             fd = getattr(self._conn, "fd", None)
-            if fd is not None:
+            if mono < self._rx_resume:  # a failing link is not watched until its pause ends
+                wait = min(wait, self._rx_resume - mono)
+            elif fd is not None:
                 fds.append(fd)
             try:
                 ready, _, _ = select.select(fds, [], [], max(wait, 0.0))
@@ -250,9 +261,19 @@ class MavlinkCamera(CommandHandlers):
                 os.read(self._wake_r, 4096)
 
     def _send(self, msg: Any) -> bool:
+        if getattr(self._conn, "portdead", False):  # a lost serial device
+            now = time.monotonic()
+            if now >= self._rx_resume:
+                self._link_failed(now)  # try to re-open it, at the receive side's pace
+            if getattr(self._conn, "portdead", False):
+                self._drop("send_error")
+                return False
         try:
             self._conn.mav.send(msg)
         except OSError:
+            self._drop("send_error")
+            return False
+        if getattr(self._conn, "portdead", False):  # pymavlink's serial write failed
             self._drop("send_error")
             return False
         self.msgs_out += 1
@@ -386,16 +407,31 @@ class MavlinkCamera(CommandHandlers):
 
     # ---- receiving ----------------------------------------------------------------------
 
-    def _receive(self) -> None:
+    def _receive(self, now: float) -> None:
         for _ in range(256):  # bounded: periodic sends must not starve under a flood
             try:
                 msg = self._conn.recv_msg()
             except (OSError, ValueError):
                 self._drop("recv_error")
+                self._link_failed(now)
                 return
+            self._rx_backoff_s = 0.0
             if msg is None:
                 return
             self._on_msg(msg)
+
+    def _link_failed(self, now: float) -> None:
+        """Pause reading (``RECV_BACKOFF_S``, doubling) and try to re-open a serial device:
+        pymavlink re-opens one only when a write fails, and reads of a vanished device fail
+        at once, so without a pause the thread spins a core until it comes back."""
+        lo, hi = RECV_BACKOFF_S
+        self._rx_backoff_s = min(max(2.0 * self._rx_backoff_s, lo), hi)
+        self._rx_resume = now + self._rx_backoff_s
+        if isinstance(self._conn, mavutil.mavserial) and self._conn.reset():
+            self.link_reopens += 1
+            self._conn.portdead = False
+            self._rx_backoff_s = 0.0
+            self._rx_resume = now
 
     def _stream_time_us(self, mono: float) -> int:
         with self._lock:
