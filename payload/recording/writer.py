@@ -377,6 +377,11 @@ class McapRecorder(ItemWriter):
         period_s = self.cfg.flush_period_s
         deadline: float | None = None  # when the chunk being built must be written out
         while True:
+            if self.failed:
+                # nothing is written any more: wait for items (to count) or the stop mark. A
+                # deadline left from before the failure made every wait 0 s: the thread spun,
+                # and its GIL hand-offs slowed the processing loop ~10x (0.1x real time)
+                deadline = None
             timeout = None if deadline is None else max(deadline - time.monotonic(), 0.0)
             items, stop = self._take(timeout)
             if self.state is RecorderState.FAILED:

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import errno
 import io
+import os
 import threading
 import time
 from pathlib import Path
 from typing import IO
+
+import pytest
 
 from payload.config.schema import RecorderConfig
 from payload.recording import LogReader, McapRecorder, RecorderState
@@ -102,10 +105,39 @@ def test_disk_full_stops_logging_cleanly(tmp_path: Path) -> None:
 
 
 def test_unwritable_path_fails_at_construction(tmp_path: Path) -> None:
-    import pytest
-
     from payload.errors import RecorderError
 
     (tmp_path / "afile").write_text("x")
     with pytest.raises(RecorderError, match="cannot start the MCAP log"):
         McapRecorder(tmp_path / "afile" / "x.mcap", RecorderConfig(), SENSOR, INFO)
+
+
+def _thread_cpu_s(native_id: int) -> float:
+    with open(f"/proc/self/task/{native_id}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@pytest.mark.skipif(not Path("/proc/self/task").exists(), reason="Linux /proc")
+def test_a_failed_recorder_waits_idle_instead_of_spinning(tmp_path: Path) -> None:
+    # GIVEN a recorder whose disk fills while a chunk is being built (a flush deadline set,
+    # which passes 0.2 s later)
+    cfg = RecorderConfig(chunk_size_bytes=64 * 1024, flush_period_s=0.2)
+    rec = McapRecorder(tmp_path / "full.mcap", cfg, SENSOR, INFO,
+                       _open=lambda p: FullDisk(p, 150_000))
+    try:
+        for b in make_batches(40, 6000, seed=3):
+            rec.write_batch(b)
+            time.sleep(0.002)
+        deadline = time.monotonic() + 5.0
+        while not rec.failed and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert rec.failed
+        # WHEN nothing more comes
+        time.sleep(0.2)
+        c0 = _thread_cpu_s(rec.thread_id)
+        time.sleep(1.0)
+        # THEN its thread sleeps (it spun a whole core before, stealing the loop's GIL)
+        assert _thread_cpu_s(rec.thread_id) - c0 < 0.2
+    finally:
+        rec.close()
