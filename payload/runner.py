@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from payload.config import PayloadConfig, config_to_json, config_to_toml
+from payload.config.schema import Pacing, SourceKind
 from payload.errors import RecorderError
 from payload.events import EventBatch
 from payload.pipeline import PackageResult, Pipeline, build_pipeline
@@ -227,6 +228,15 @@ class _Signals:
             signal.signal(sig, prev)
 
 
+def offline_run(cfg: PayloadConfig) -> bool:
+    """A replay as fast as possible of the simulator or a file: nothing waits on it, so the
+    log must hold everything and a full recorder queue holds the loop back instead of
+    dropping (a fast file replay dropped ~2.5 % of its events from the log). A live camera
+    (its config says ``pacing = "fast"``: it paces itself) and paced replays drop, counted,
+    as in flight."""
+    return cfg.source.pacing is Pacing.FAST and cfg.source.kind is not SourceKind.CAMERA
+
+
 def run(
     cfg: PayloadConfig,
     out: Path | None = None,
@@ -261,7 +271,8 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             log_path = out if out is not None else default_log_path(cfg, info)
             log_path.parent.mkdir(parents=True, exist_ok=True)
             recorder = McapRecorder(log_path, cfg.recorder, sensor, info,
-                                    config_toml(cfg), config_to_json(cfg))
+                                    config_toml(cfg), config_to_json(cfg),
+                                    block_when_full=offline_run(cfg))
             summary.log_path = log_path
             echo(f"logging to {log_path}")
         if signals.stop.is_set():  # stopped while warming up: never arm

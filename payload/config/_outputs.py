@@ -37,7 +37,8 @@ class RecorderConfig:
     chunk_size_bytes: int = param(4 * 1024 * 1024, lo=64 * 1024, hi=256 * 1024 * 1024,
                                   doc="MCAP chunk size; a crash loses at most one chunk")
     queue_max_items: int = param(256, lo=1, hi=100_000,
-                                 doc="bounded queue to the writer thread; full = counted drop")
+                                 doc="bounded queue to the writer thread; full = counted drop in "
+                                     "flight, a wait in offline runs (pacing fast, sim/file)")
     drain_period_s: float = param(0.02, lo=0.0, hi=0.25,
                                   doc="the writer thread takes what is queued at most this "
                                       "often (wall s): waking it per item (~4 per package, "

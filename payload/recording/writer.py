@@ -295,7 +295,14 @@ class McapRecorder(ItemWriter):
             return
         try:
             if self._block:
-                self._queue.put(item)
+                # wait for room while the writer thread lives (it never waits on the caller)
+                while True:
+                    try:
+                        self._queue.put(item, timeout=1.0)
+                        break
+                    except queue.Full:
+                        if not self._thread.is_alive():
+                            raise
             else:
                 self._queue.put_nowait(item)
         except queue.Full:

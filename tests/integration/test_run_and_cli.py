@@ -93,3 +93,40 @@ def test_console_script_entry_point_runs() -> None:
     res = subprocess.run([sys.executable, "-m", "payload", "--help"], capture_output=True,
                          text=True, timeout=60)
     assert res.returncode == 0 and "run" in res.stdout and "convert" in res.stdout
+
+
+def _npz(path: Path, n: int) -> np.ndarray:
+    from payload.events import EVENT_DTYPE
+
+    rng = np.random.default_rng(4)
+    ev = np.zeros(n, EVENT_DTYPE)
+    ev["t"] = np.sort(rng.integers(0, 1_000_000, n))
+    ev["x"] = rng.integers(0, 346, n)
+    ev["y"] = rng.integers(0, 260, n)
+    ev["p"] = rng.integers(0, 2, n)
+    np.savez(path, events=ev, width=346, height=260)
+    return ev
+
+
+def test_a_fast_file_replay_logs_every_event_even_with_a_tiny_recorder_queue(
+        tmp_path: Path) -> None:
+    # GIVEN a file replayed as fast as possible in 1 ms slices, the recorder queue 2 items
+    ev = _npz(tmp_path / "f.npz", 100_000)
+    cfg = load_config(None, ["source.kind=file", f"source.path={tmp_path / 'f.npz'}",
+                             "source.pacing=fast", "source.slice_span_us=1000",
+                             "recorder.queue_max_items=2", "zenoh.enabled=false"])
+    summary = run(cfg, tmp_path / "o.mcap")
+    # THEN nothing was dropped from the log (offline: the loop waits for the writer) and
+    # the log holds every event (before: queue_full_events, ~2.5 % of a fast replay lost)
+    assert not summary.recorder["dropped"], summary.recorder["dropped"]
+    got = concat_events([b.events for b in LogReader(tmp_path / "o.mcap").iter_batches()])
+    assert np.array_equal(got["t"], ev["t"]) and np.array_equal(got["x"], ev["x"])
+
+
+def test_a_live_camera_config_is_not_an_offline_run() -> None:
+    from payload.runner import offline_run
+
+    assert offline_run(load_config(None, ["source.pacing=fast"]))  # the simulator
+    assert not offline_run(load_config(None, ["source.pacing=realtime"]))
+    # a live camera paces itself: its config says "fast", but it must never wait on the log
+    assert not offline_run(load_config(None, ["source.kind=camera", "source.pacing=fast"]))
