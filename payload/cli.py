@@ -85,6 +85,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                           "stages": summary.stages}, default=str))
     else:
         print(summary.to_text())
+    if summary.source_error is not None:  # the log holds everything before it
+        print(f"payload run: error: {summary.source_error}", file=sys.stderr)
+        return 2
     return 0
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from payload.config import PayloadConfig, config_to_json, config_to_toml
 from payload.config.schema import Pacing, SourceKind
-from payload.errors import RecorderError
+from payload.errors import RecorderError, SourceError
 from payload.events import EventBatch
 from payload.pipeline import PackageResult, Pipeline, build_pipeline
 from payload.recording.writer import McapRecorder
@@ -66,6 +66,9 @@ class RunSummary:
     recorder: dict[str, Any] = field(default_factory=dict)
     publish: dict[str, Any] = field(default_factory=dict)
     stages: list[dict[str, Any]] = field(default_factory=list)
+    # the source failed (a corrupt or truncated file): the stream ended there, everything
+    # before it was processed and logged (``payload run`` then exits with status 2)
+    source_error: SourceError | None = None
 
     def to_text(self) -> str:
         rate = self.events / self.wall_s / 1e6 if self.wall_s > 0 else 0.0
@@ -98,6 +101,9 @@ class RunSummary:
                          f"dropped {rec.get('dropped', {})}, state {rec.get('state', '?')})")
         if self.interrupted:
             lines.append("stopped by a signal; links closed, log finalised")
+        if self.source_error is not None:
+            lines.append(f"source      ended early: {self.source_error}; every event before it "
+                         "was processed and logged")
         return "\n".join(lines)
 
 
@@ -259,7 +265,8 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         sensor, info = source.sensor, source.info
         pipeline = build_pipeline(cfg, sensor, info)
         summary.warmup_s = warm_up(cfg, sensor)["warmup_s"]
-        stream: Iterator[EventBatch] = window(iter(source), cfg.source.start_us,
+        stream: Iterator[EventBatch] = window(_until_source_error(source, summary),
+                                              cfg.source.start_us,
                                               int(cfg.run.duration_s * 1e6),
                                               cfg.source.max_events)
         stream = slice_batches(stream, cfg.source.slice_mode, cfg.source.slice_span_us,
@@ -323,6 +330,17 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             if recorder.error:
                 echo(f"WARNING: logging stopped: {recorder.error}")
     return summary
+
+
+def _until_source_error(source: Source, summary: RunSummary) -> Iterator[EventBatch]:
+    """The source's batches; a ``SourceError`` (corrupt or truncated file, lost camera that
+    gave up) ends the stream instead of unwinding the loop, so the slices, packages and
+    detections still pending (~1 k events of a DAVIS346 file cut inside a packet) are
+    processed and logged like those before; the error is kept in ``summary``."""
+    try:
+        yield from source
+    except SourceError as exc:
+        summary.source_error = exc
 
 
 def freeze_heap() -> None:

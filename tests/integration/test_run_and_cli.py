@@ -130,3 +130,37 @@ def test_a_live_camera_config_is_not_an_offline_run() -> None:
     assert not offline_run(load_config(None, ["source.pacing=realtime"]))
     # a live camera paces itself: its config says "fast", but it must never wait on the log
     assert not offline_run(load_config(None, ["source.kind=camera", "source.pacing=fast"]))
+
+
+def test_a_file_cut_mid_packet_ends_the_run_with_everything_before_it_logged(
+        tmp_path: Path, capsys) -> None:
+    from payload.errors import CorruptFileError
+    from payload.sources.registry import open_file
+    from tests.conftest import real_data_dir
+
+    # GIVEN a real DAVIS346 recording cut at 60 % of its bytes (inside an AEDAT4 packet)
+    src = real_data_dir() / "davis346-lab-robot-flicker" / "davis.aedat4"
+    if not src.exists():
+        pytest.skip("real recordings not present")
+    data = src.read_bytes()
+    cut = tmp_path / "cut.aedat4"
+    cut.write_bytes(data[: len(data) * 6 // 10])
+    before: list[np.ndarray] = []
+    with pytest.raises(CorruptFileError):
+        for b in open_file(cut):
+            before.append(b.events)
+    n_before = sum(len(e) for e in before)
+    # WHEN the payload runs on it
+    cfg = load_config(None, ["source.kind=file", f"source.path={cut}", "source.pacing=fast",
+                             "zenoh.enabled=false"])
+    summary = run(cfg, tmp_path / "o.mcap")
+    # THEN the run ends at the damage with the error kept, and the log holds every event
+    # the reader gave before it (before: the slices and package still pending were lost)
+    assert isinstance(summary.source_error, CorruptFileError)
+    logged = sum(len(b.events) for b in LogReader(tmp_path / "o.mcap").iter_batches())
+    assert logged == n_before > 0
+    # and the command line prints the summary, then the error, with status 2
+    assert main(["run", "--set", "source.kind=file", "--set", f"source.path={cut}",
+                 "--set", "zenoh.enabled=false", "--out", str(tmp_path / "o2.mcap")]) == 2
+    out, err = capsys.readouterr()
+    assert "ended early" in out and "corrupt or truncated at byte" in err
