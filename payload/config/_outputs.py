@@ -189,6 +189,11 @@ class ZenohConfig:
     close_timeout_s: float = param(2.0, lo=0.0, hi=60.0,
                                    doc="close() waits this long for queued messages to go out")
 
+    def __post_init__(self) -> None:
+        if not self.key_prefix or any(c in self.key_prefix for c in "/*$?#"):
+            raise ConfigError("zenoh.key_prefix", f"must be a non-empty name without / * $ ? #, "
+                                                  f"got {self.key_prefix!r}")
+
 
 @dataclass(frozen=True)
 class FrameConfig:

@@ -42,6 +42,13 @@ class RunConfig:
                               doc="stop after this much stream time; 0 = until the source ends")
     out_dir: str = param("logs", doc="directory for MCAP logs (created if missing)")
 
+    def __post_init__(self) -> None:
+        # part of every zenoh key and of the log's file name: checked here, before anything
+        # starts, rather than when the publisher opens
+        if not self.vehicle or any(c in self.vehicle for c in "/\\*$?#"):
+            raise ConfigError("run.vehicle", f"must be a non-empty name without / \\ * $ ? #, "
+                                             f"got {self.vehicle!r}")
+
 
 @dataclass(frozen=True)
 class SourceConfig:

@@ -96,3 +96,12 @@ def test_resolved_config_round_trips_through_toml(tmp_path: Path) -> None:
     p = tmp_path / "resolved.toml"
     p.write_text(text)
     assert load_config(p) == cfg
+
+
+@pytest.mark.parametrize("key,value", [("run.vehicle", "a/b"), ("run.vehicle", "x*"),
+                                       ("run.vehicle", ""), ("zenoh.key_prefix", "u$")])
+def test_names_in_zenoh_keys_and_log_names_are_checked_at_load(key: str, value: str) -> None:
+    # a vehicle name is part of every zenoh key and of the log file's name: refused before
+    # anything starts (it was refused only when the publisher opened, after the log's)
+    with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
+        load_config(None, [f"{key}={value}"])
