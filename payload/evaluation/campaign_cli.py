@@ -34,6 +34,14 @@ def run(args: argparse.Namespace, command: str = "payload evaluate") -> int:
     from payload.evaluation.campaign_report import write_report
 
     cases = plan("quick" if args.quick else "default")
+    # the report's folder is made before the flights, not after minutes of them
+    for where in (Path(args.report) / "img", Path(args.logs)):
+        try:
+            where.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            print(f"{command}: error: cannot create {where}: {exc.strerror or exc}",
+                  file=sys.stderr)
+            return 2
     t0 = time.monotonic()
     outcomes = run_cases(cases, args.logs, args.jobs, progress=not args.quiet)
     wall = time.monotonic() - t0

@@ -28,7 +28,7 @@ from mcap.opcode import Opcode
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
-from payload.errors import CorruptFileError
+from payload.errors import CorruptFileError, SourceError
 from payload.events import EventBatch, Sensor, empty_events
 from payload.recording import channels as ch
 from payload.recording._event_codec import HEADER_SIZE, EventCodecError, decode_batch, decode_header
@@ -178,6 +178,10 @@ class LogReader:
         self._cur_path = path
         try:
             fh: IO[bytes] = open(path, "rb")  # noqa: SIM115
+        except FileNotFoundError:
+            if path == self.paths[0]:  # nothing to read at all: not a damaged log
+                raise SourceError(f"{path}: no such file") from None
+            raise CorruptFileError(str(path), 0, "the file vanished") from None
         except OSError as exc:
             raise CorruptFileError(str(path), 0, f"cannot open: {exc}") from None
         with fh:

@@ -88,3 +88,20 @@ def test_bad_annotation_csv_names_line(tmp_path, capsys, content, needle):
     assert main([str(log), "--truth", str(gt)]) == 2
     err = capsys.readouterr().err
     assert "gt.csv" in err and needle in err
+
+
+def test_a_missing_log_is_named_missing_not_corrupt(tmp_path, capsys):
+    assert main([str(tmp_path / "nope.mcap")]) == 2
+    err = capsys.readouterr().err
+    assert "nope.mcap: no such file" in err and "corrupt" not in err
+
+
+def test_evaluate_refuses_an_unusable_report_folder_before_any_flight(tmp_path, capsys):
+    from payload.evaluation.campaign_cli import main as evaluate
+
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")  # a file where the report folder should go
+    assert evaluate(["--quick", "--quiet", "--report", str(blocker / "rep"),
+                     "--logs", str(tmp_path / "logs")]) == 2
+    assert "cannot create" in capsys.readouterr().err
+    assert not (tmp_path / "logs").exists() or not any((tmp_path / "logs").iterdir())
