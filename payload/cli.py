@@ -40,6 +40,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p_conv.add_argument("input", help="event file, or 'sim' for the simulator")
     p_conv.add_argument("output", type=Path)
     p_conv.add_argument("--config", type=Path, default=None, help="config for input 'sim'")
+    p_conv.add_argument("--force", action="store_true",
+                        help="replace an existing output file (never the input)")
     p_conv.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE")
 
@@ -108,7 +110,7 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_convert(args: argparse.Namespace) -> int:
     from payload.convert import convert
 
-    n = convert(args.input, args.output, args.config, args.overrides)
+    n = convert(args.input, args.output, args.config, args.overrides, force=args.force)
     print(f"wrote {n:,} events to {args.output}")
     return 0
 

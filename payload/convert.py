@@ -6,10 +6,12 @@ a ``<OUT>.truth.json`` sidecar so the converted flight replays with its truth.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
 from payload.config import load_config
+from payload.errors import SourceError
 from payload.events import EventBatch
 from payload.records import TelemetrySample, TruthSample
 from payload.sources.base import Source
@@ -25,10 +27,28 @@ def _open_input(spec: str, config: Path | None, overrides: list[str]) -> Source:
     return open_file(spec)
 
 
+def _check_output(spec: str, out: Path, force: bool) -> None:
+    """Never destroy a recording: the input itself (writing it truncated the file being
+    read: a 1.2 MB AEDAT4 left 773 bytes) or, without ``force``, any existing file (swapped
+    arguments)."""
+    if not out.exists():
+        return
+    if spec != "sim" and Path(spec).exists() and out.samefile(spec):
+        raise SourceError(f"{out}: is the input; write the conversion to another file")
+    if not force:
+        raise SourceError(f"{out}: exists; give --force to replace it")
+
+
 def convert(spec: str, out: Path, config: Path | None = None,
-            overrides: list[str] | None = None) -> int:
-    """Convert ``spec`` (a path, or ``sim``) to ``out``; returns the number of events."""
+            overrides: list[str] | None = None, force: bool = False) -> int:
+    """Convert ``spec`` (a path, or ``sim``) to ``out``; returns the number of events.
+
+    The output is written to a temporary file beside ``out`` and renamed over it only when
+    complete: a failed conversion (a corrupt input, a full disk) leaves no partial file and
+    an existing ``out`` (with ``force``) as it was.
+    """
     writer = writer_for(out)  # fail on an unknown output format before reading anything
+    _check_output(spec, out, force)
     src = _open_input(spec, config, overrides or [])
     truth: list[TruthSample] = []
     telemetry: list[TelemetrySample] = []
@@ -39,11 +59,15 @@ def convert(spec: str, out: Path, config: Path | None = None,
             telemetry.extend(b.telemetry)
             yield b
 
+    # same suffix: a writer may go by it (np.savez would append ".npz" to other names)
+    part = out.with_name(f".{out.stem}.converting{out.suffix}")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        n = writer.write(out, collect(iter(src)), src.sensor, src.info)
+        n = writer.write(part, collect(iter(src)), src.sensor, src.info)
+        os.replace(part, out)
         if truth or telemetry or src.info.camera is not None:
             write_sidecar(sidecar_path(out), src.info, truth, telemetry)
     finally:
         src.close()
+        part.unlink(missing_ok=True)
     return n

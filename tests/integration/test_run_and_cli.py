@@ -164,3 +164,29 @@ def test_a_file_cut_mid_packet_ends_the_run_with_everything_before_it_logged(
                  "--set", "zenoh.enabled=false", "--out", str(tmp_path / "o2.mcap")]) == 2
     out, err = capsys.readouterr()
     assert "ended early" in out and "corrupt or truncated at byte" in err
+
+
+def test_convert_never_destroys_a_recording(tmp_path: Path, capsys) -> None:
+    from tests.conftest import real_data_dir
+
+    src = real_data_dir() / "davis346-lab-robot-flicker" / "davis.aedat4"
+    if not src.exists():
+        pytest.skip("real recordings not present")
+    rec = tmp_path / "d.aedat4"
+    rec.write_bytes(src.read_bytes())
+    size = rec.stat().st_size
+    # onto itself: refused, the recording intact (it was truncated to 773 bytes before)
+    assert main(["convert", str(rec), str(rec)]) == 2
+    assert "is the input" in capsys.readouterr().err and rec.stat().st_size == size
+    # onto an existing file: refused without --force, replaced with it
+    other = tmp_path / "o.h5"
+    other.write_bytes(b"keep me")
+    assert main(["convert", str(rec), str(other)]) == 2
+    assert "--force" in capsys.readouterr().err and other.read_bytes() == b"keep me"
+    assert main(["convert", str(rec), str(other), "--force"]) == 0
+    assert other.stat().st_size > 1000
+    # a conversion that fails half-way (a cut input) leaves no partial output behind
+    cut = tmp_path / "cut.aedat4"
+    cut.write_bytes(src.read_bytes()[: size * 6 // 10])
+    assert main(["convert", str(cut), str(tmp_path / "c.h5")]) == 2
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.aedat4", "d.aedat4", "o.h5"]
