@@ -7,6 +7,7 @@ as one line on stderr (exit 2), never as a traceback.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 from collections.abc import Sequence
@@ -30,6 +31,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p_run.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                        help="stop after this much stream time (overrides run.duration_s)")
     p_run.add_argument("--out", type=Path, default=None, help="MCAP log path")
+    p_run.add_argument("--force", action="store_true",
+                       help="replace an existing log at --out (and its rotated parts)")
     p_run.add_argument("--json", action="store_true", help="print the run summary as JSON")
 
     p_info = sub.add_parser("info", help="describe an event file or MCAP log")
@@ -79,6 +82,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None:
         overrides.append(f"run.duration_s={float(args.duration)}")
     cfg = load_config(args.config, overrides)
+    if args.out is not None:
+        _free_log_path(args.out, args.force)
     summary = run(cfg, args.out, echo=lambda s: print(s, file=sys.stderr))
     if args.json:
         print(json.dumps({"log": str(summary.log_path), "events": summary.events,
@@ -91,6 +96,24 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"payload run: error: {summary.source_error}", file=sys.stderr)
         return 2
     return 0
+
+
+def _free_log_path(out: Path, force: bool) -> None:
+    """A log already at ``out`` is a previous flight: kept unless ``force``, which also
+    removes its rotated parts (``out_001.mcap`` ...), so none is read back as part of the
+    new log."""
+    from payload.errors import RecorderError
+    from payload.recording._segment import segment_path
+
+    if not out.exists():
+        return
+    rotated = itertools.takewhile(Path.exists, (segment_path(out, i) for i in itertools.count(1)))
+    parts = [out, *rotated]
+    if not force:
+        raise RecorderError(f"{out}: a log is already there (a previous flight?); give "
+                            "another --out, or --force to replace it")
+    for p in parts:
+        p.unlink(missing_ok=True)
 
 
 def cmd_info(args: argparse.Namespace) -> int:

@@ -190,3 +190,21 @@ def test_convert_never_destroys_a_recording(tmp_path: Path, capsys) -> None:
     cut.write_bytes(src.read_bytes()[: size * 6 // 10])
     assert main(["convert", str(cut), str(tmp_path / "c.h5")]) == 2
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.aedat4", "d.aedat4", "o.h5"]
+
+
+def test_run_keeps_a_previous_log_at_out_unless_forced(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "flight.mcap"
+    base = ["run", "--duration", "0.2", "--set", "zenoh.enabled=false", "--out", str(out)]
+    # GIVEN a first flight logged in two rotated parts
+    assert main([*base, "--set", "recorder.rotate_s=0.1"]) == 0
+    first = out.read_bytes()
+    assert (tmp_path / "flight_001.mcap").exists()
+    capsys.readouterr()
+    # WHEN a second run is given the same --out: refused, the first log untouched
+    assert main(base) == 2
+    assert "already there" in capsys.readouterr().err and out.read_bytes() == first
+    # WITH --force it replaces the log and removes the old rotated parts (else read back
+    # as part of the new log)
+    assert main([*base, "--force"]) == 0
+    assert not (tmp_path / "flight_001.mcap").exists()
+    assert LogReader(out).summary().t_last_us is not None
