@@ -109,8 +109,13 @@ class RunSummary:
 
 def default_log_path(cfg: PayloadConfig, info: RecordingInfo) -> Path:
     stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
-    name = f"{cfg.run.vehicle}_{info.source_kind}_{info.lighting.value}_{stamp}.mcap"
-    return Path(cfg.run.out_dir) / name
+    base = f"{cfg.run.vehicle}_{info.source_kind}_{info.lighting.value}_{stamp}"
+    path = Path(cfg.run.out_dir) / f"{base}.mcap"
+    n = 1
+    while path.exists():  # two runs in the same second: never over another run's log
+        path = Path(cfg.run.out_dir) / f"{base}-{n}.mcap"
+        n += 1
+    return path
 
 
 class Delivery:

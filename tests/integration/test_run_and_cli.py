@@ -208,3 +208,15 @@ def test_run_keeps_a_previous_log_at_out_unless_forced(tmp_path: Path, capsys) -
     assert main([*base, "--force"]) == 0
     assert not (tmp_path / "flight_001.mcap").exists()
     assert LogReader(out).summary().t_last_us is not None
+
+
+def test_default_log_names_of_runs_in_the_same_second_differ(tmp_path: Path) -> None:
+    from payload.runner import default_log_path
+    from payload.sources.sim import SimSource
+
+    cfg = load_config(None, [f"run.out_dir={tmp_path}"])
+    info = SimSource(cfg.sim).info
+    first = default_log_path(cfg, info)
+    first.write_bytes(b"a previous run's log")
+    second = default_log_path(cfg, info)
+    assert second != first and second.parent == first.parent and second.suffix == ".mcap"
