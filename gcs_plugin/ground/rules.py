@@ -14,7 +14,9 @@ Rules (``configs/gcs_rules.toml`` is the commented example)::
 Every alert has a key (rule, vehicle, subject). A key fires once and stays *active* until
 its condition clears (the track leaves the fence, the payload comes back, health is good
 again); the same key re-fires only after clearing and ``cooldown_s`` after its last firing.
-Repeats suppressed this way are counted in ``suppressed``.
+Repeats suppressed this way are counted in ``suppressed``. A payload that restarts (its
+per-kind message counter ``seq`` goes back) numbers its tracks and alerts from 1 again: the
+keys of its previous run are forgotten, so its new intruder #1 is announced (``restarts``).
 """
 
 from __future__ import annotations
@@ -194,6 +196,24 @@ class RuleEngine:
         self.dedup = Deduper(cfg.cooldown_s)
         self._health_s: dict[str, float] = {}
         self._alive: dict[str, bool] = {}
+        self._last_seq: dict[tuple[str, str], int] = {}
+        self.restarts: dict[str, int] = {}  # payload restarts seen per vehicle
+
+    def _seen(self, vehicle: str, kind: str, seq: int) -> None:
+        """Track the per-kind message counter. One that goes back means the payload restarted:
+        its track ids and alert ids start again from 1, so the keys of its previous run
+        (intruder #1, alert 3, a fence entry of #2) must not hide the new run's alerts."""
+        last = self._last_seq.get((vehicle, kind))
+        self._last_seq[(vehicle, kind)] = seq
+        if last is None or seq >= last:
+            return
+        self.restarts[vehicle] = self.restarts.get(vehicle, 0) + 1
+        for key in [k for k in self.dedup.active | set(self.dedup.last_s)
+                    if k[1] == vehicle and k[0] in ("intruder_new", "payload_alert", "geofence")]:
+            self.dedup.active.discard(key)
+            self.dedup.last_s.pop(key, None)
+        for other in [k for k in self._last_seq if k[0] == vehicle and k[1] != kind]:
+            del self._last_seq[other]  # the other kinds' counters restarted too
 
     def _fire(self, out: list[Fired], rule: str, vehicle: str, subject: str, text: str,
               now_s: float, **detail: Any) -> None:
@@ -203,6 +223,7 @@ class RuleEngine:
     def on_tracks(self, vehicle: str, seq: int, tracks: list[dict[str, Any]],
                   now_s: float) -> list[Fired]:
         out: list[Fired] = []
+        self._seen(vehicle, "tracks", seq)
         for t in tracks:
             tid = int(t["track_id"])
             status = t.get("status")
@@ -235,6 +256,7 @@ class RuleEngine:
         """The payload's own alerts: intruder_new shares the ground rule's key; the rest
         are shown as they come (keyed by their alert id)."""
         out: list[Fired] = []
+        self._seen(vehicle, "alerts", seq)
         kind = str(alert.get("kind"))
         text = f"{vehicle}: {alert.get('text', kind)}"
         detail = {"seq": seq, "alert_id": alert.get("alert_id"), "source": "payload",

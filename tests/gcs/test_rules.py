@@ -113,3 +113,25 @@ def test_journal_appends_and_skips_a_cut_last_line(tmp_path):
         f.write(b'{"record": "alert", "al')  # power cut mid-write
     assert read_journal(p) == [{"record": "alert", "alert_id": 1},
                                {"record": "ack", "alert_id": 1}]
+
+
+def test_a_restarted_payload_announces_its_new_intruder_1():
+    eng = RuleEngine(RulesConfig(cooldown_s=30.0))
+    # GIVEN intruder #1 of a first run, announced (from the track lists and its own alert)
+    assert [f.rule for f in eng.on_tracks("v1", 40, [_t(1, 1, 1)], 0.0)] == ["intruder_new"]
+    assert eng.on_payload_alert("v1", 3, {"alert_id": 4, "kind": "intruder_new",
+                                          "track_id": 1, "text": "Intruder #1"}, 0.1) == []
+    assert eng.on_tracks("v1", 41, [_t(1, 1, 1)], 0.2) == []  # the same intruder: once
+    assert [f.rule for f in eng.on_payload_alert(
+        "v1", 4, {"alert_id": 5, "kind": "intruder_lost", "track_id": 1,
+                  "text": "Intruder #1 lost"}, 0.3)] == ["payload_alert"]
+    # WHEN the payload restarts (a power glitch): its counters and ids start again
+    fired = eng.on_tracks("v1", 0, [_t(1, 2, 2)], 5.0)
+    # THEN its new intruder #1 is announced, and its alerts numbered from 1 again show
+    assert [f.rule for f in fired] == ["intruder_new"] and eng.restarts == {"v1": 1}
+    lost = eng.on_payload_alert("v1", 0, {"alert_id": 5, "kind": "intruder_lost",
+                                          "track_id": 1, "text": "Intruder #1 lost"}, 6.0)
+    assert [f.rule for f in lost] == ["payload_alert"]
+    # another vehicle's keys are untouched
+    assert [f.rule for f in eng.on_tracks("v2", 0, [_t(1, 1, 1)], 6.0)] == ["intruder_new"]
+    assert eng.on_tracks("v2", 1, [_t(1, 1, 1)], 6.1) == []
