@@ -3,6 +3,7 @@ system-id learning, signing, rate limiting, logging hook."""
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import pty
@@ -10,6 +11,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -52,6 +54,27 @@ def _ack(peer: Any, command: int, timeout_s: float = 2.0) -> Any:
         peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # keep the udpin side's reply address fresh
     return None
 
+
+
+@contextlib.contextmanager
+def _linked(**kw: Any) -> Iterator[tuple[MavlinkCamera, Any]]:
+    """A started camera (system id 1) and a peer it has heard from (so the udpin side knows
+    where to send); both closed on exit."""
+    cam, port = _camera(system_id=1, **kw)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        assert wait_for(lambda: cam.msgs_in > 0)
+        yield cam, peer
+    finally:
+        cam.close()
+        peer.close()
+
+
+def _raise_alerts(cam: MavlinkCamera, n: int) -> None:
+    for i in range(n):
+        assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
 
 def test_autopilot_telemetry_reaches_latest_telemetry() -> None:
     cam, port = _camera(system_id=0)  # learn the system id from the autopilot
@@ -115,19 +138,11 @@ def test_silent_until_system_id_known() -> None:
 
 
 def test_alerts_still_waiting_at_close_are_counted_unsent() -> None:
-    cam, port = _camera(system_id=1, statustext_rate_hz=0.01, statustext_burst=1)
-    peer = _peer(port)
-    cam.start()
-    try:
-        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
-        assert wait_for(lambda: cam.msgs_in > 0)
-        for i in range(3):
-            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+    with _linked(statustext_rate_hz=0.01, statustext_burst=1) as (cam, peer):
+        _raise_alerts(cam, 3)
         assert [t for t, _ in _statustexts(peer, 0.5)] == ["intruder 0"]
-    finally:
         cam.close()
-        cam.close()  # a second close counts nothing twice
-        peer.close()
+    # closed twice (here and on leaving): nothing counted twice
     assert cam.stats.dropped["statustext_unsent"] == 2
 
 
@@ -138,8 +153,7 @@ def test_alerts_raised_before_the_autopilot_is_heard_go_out_once_it_is() -> None
     peer = _peer(port)
     cam.start()
     try:
-        for i in range(2):
-            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+        _raise_alerts(cam, 2)
         time.sleep(0.3)
         # WHEN the autopilot is heard
         peer.mav.heartbeat_send(2, 3, 0, 0, 4)  # quadrotor, ArduPilot
@@ -212,41 +226,23 @@ def _statustexts(peer: Any, seconds: float) -> list[tuple[str, float]]:
 
 def test_statustext_burst_beyond_the_bucket_is_paced_in_order_not_dropped() -> None:
     # GIVEN a bucket of 2 refilled at 5 Hz, and 5 alerts at once
-    cam, port = _camera(system_id=1, statustext_rate_hz=5.0, statustext_burst=2)
-    peer = _peer(port)
-    cam.start()
-    try:
-        peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # so the udpin side knows where to send
-        assert wait_for(lambda: cam.msgs_in > 0)
-        for i in range(5):
-            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+    with _linked(statustext_rate_hz=5.0, statustext_burst=2) as (cam, peer):
+        _raise_alerts(cam, 5)
         got = _statustexts(peer, 1.5)
         # THEN all five arrive, in order, the three beyond the burst ~0.2 s apart
         assert [t for t, _ in got] == [f"intruder {i}" for i in range(5)]
         assert got[4][1] - got[1][1] >= 0.4
         assert not cam.stats.dropped
-    finally:
-        cam.close()
-        peer.close()
 
 
 def test_statustext_waiting_longer_than_max_delay_is_dropped_stale_and_counted() -> None:
     # GIVEN a bucket of 2 that refills once per 100 s, alerts may wait 0.3 s
-    cam, port = _camera(system_id=1, statustext_rate_hz=0.01, statustext_burst=2,
-                        statustext_max_delay_s=0.3)
-    peer = _peer(port)
-    cam.start()
-    try:
-        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
-        assert wait_for(lambda: cam.msgs_in > 0)
-        for i in range(5):
-            assert cam.alert(Alert(i, 0, AlertKind.INTRUDER_NEW, Severity.ALERT, f"intruder {i}"))
+    with _linked(statustext_rate_hz=0.01, statustext_burst=2,
+                 statustext_max_delay_s=0.3) as (cam, peer):
+        _raise_alerts(cam, 5)
         # THEN two are sent and the other three are dropped as stale, each counted
         assert wait_for(lambda: cam.stats.dropped["statustext_stale"] == 3, 3.0)
         assert [t for t, _ in _statustexts(peer, 0.5)] == ["intruder 0", "intruder 1"]
-    finally:
-        cam.close()
-        peer.close()
 
 
 def test_alert_queue_full_is_counted() -> None:
