@@ -125,6 +125,14 @@ def check_range(key: str, value: float, lo: float | None, hi: float | None) -> N
         raise ConfigError(key, f"must be in {_describe_range(lo, hi)}, got {value}")
 
 
+def check_name(key: str, value: str, forbidden: str) -> None:
+    """For ``__post_init__``: a name used inside zenoh keys or file names must be non-empty
+    and hold none of ``forbidden``."""
+    if not value or any(c in value for c in forbidden):
+        raise ConfigError(key, f"must be a non-empty name without {' '.join(forbidden)}, "
+                               f"got {value!r}")
+
+
 def parse_override(text: str) -> tuple[list[str], Any]:
     """Parse ``section.key=value``; the value is a TOML literal, else a bare string."""
     if "=" not in text:

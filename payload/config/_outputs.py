@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-from payload.config._loader import param
+from payload.config._loader import check_name, param
 from payload.errors import ConfigError
 
 
@@ -190,9 +190,7 @@ class ZenohConfig:
                                    doc="close() waits this long for queued messages to go out")
 
     def __post_init__(self) -> None:
-        if not self.key_prefix or any(c in self.key_prefix for c in "/*$?#"):
-            raise ConfigError("zenoh.key_prefix", f"must be a non-empty name without / * $ ? #, "
-                                                  f"got {self.key_prefix!r}")
+        check_name("zenoh.key_prefix", self.key_prefix, "/*$?#")
 
 
 @dataclass(frozen=True)

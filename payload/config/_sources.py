@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-from payload.config._loader import check_range, param
+from payload.config._loader import check_name, check_range, param
 from payload.errors import ConfigError
 from payload.records import Lighting, MotionLevel
 
@@ -45,9 +45,7 @@ class RunConfig:
     def __post_init__(self) -> None:
         # part of every zenoh key and of the log's file name: checked here, before anything
         # starts, rather than when the publisher opens
-        if not self.vehicle or any(c in self.vehicle for c in "/\\*$?#"):
-            raise ConfigError("run.vehicle", f"must be a non-empty name without / \\ * $ ? #, "
-                                             f"got {self.vehicle!r}")
+        check_name("run.vehicle", self.vehicle, "/\\*$?#")
 
 
 @dataclass(frozen=True)
