@@ -261,24 +261,26 @@ class MavlinkCamera(CommandHandlers):
                 os.read(self._wake_r, 4096)
 
     def _send(self, msg: Any) -> bool:
-        if getattr(self._conn, "portdead", False):  # a lost serial device
-            now = time.monotonic()
-            if now >= self._rx_resume:
-                self._link_failed(now)  # try to re-open it, at the receive side's pace
-            if getattr(self._conn, "portdead", False):
-                self._drop("send_error")
-                return False
+        now = time.monotonic()
+        if self._port_dead and now >= self._rx_resume:
+            self._link_failed(now)  # a lost serial device: re-open it, at the receive pace
         try:
+            if self._port_dead:
+                raise OSError("serial device gone")
             self._conn.mav.send(msg)
+            if self._port_dead:  # pymavlink's serial write reports a failure only so
+                raise OSError("serial write failed")
         except OSError:
-            self._drop("send_error")
-            return False
-        if getattr(self._conn, "portdead", False):  # pymavlink's serial write failed
             self._drop("send_error")
             return False
         self.msgs_out += 1
         self._hook("out", msg)
         return True
+
+    @property
+    def _port_dead(self) -> bool:
+        """The serial device has gone (pymavlink's flag; never set on UDP/TCP links)."""
+        return bool(getattr(self._conn, "portdead", False))
 
     def _hook(self, direction: str, msg: Any) -> None:
         if self.on_message is None:
@@ -427,9 +429,8 @@ class MavlinkCamera(CommandHandlers):
         lo, hi = RECV_BACKOFF_S
         self._rx_backoff_s = min(max(2.0 * self._rx_backoff_s, lo), hi)
         self._rx_resume = now + self._rx_backoff_s
-        if isinstance(self._conn, mavutil.mavserial) and self._conn.reset():
+        if isinstance(self._conn, mavutil.mavserial) and self._conn.reset():  # clears portdead
             self.link_reopens += 1
-            self._conn.portdead = False
             self._rx_backoff_s = 0.0
             self._rx_resume = now
 
