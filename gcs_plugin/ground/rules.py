@@ -184,6 +184,14 @@ class Deduper:
     def clear(self, key: Key) -> None:
         self.active.discard(key)
 
+    def forget(self, vehicle: str, rules: tuple[str, ...]) -> None:
+        """Drop ``vehicle``'s keys of ``rules`` altogether (active and cooldown): their
+        subjects now name other things (a restarted payload's ids)."""
+        for key in [k for k in self.active | set(self.last_s)
+                    if k[1] == vehicle and k[0] in rules]:
+            self.active.discard(key)
+            self.last_s.pop(key, None)
+
 
 class RuleEngine:
     """Turns decoded payload messages and presence changes into de-duplicated alerts.
@@ -208,10 +216,7 @@ class RuleEngine:
         if last is None or seq >= last:
             return
         self.restarts[vehicle] = self.restarts.get(vehicle, 0) + 1
-        for key in [k for k in self.dedup.active | set(self.dedup.last_s)
-                    if k[1] == vehicle and k[0] in ("intruder_new", "payload_alert", "geofence")]:
-            self.dedup.active.discard(key)
-            self.dedup.last_s.pop(key, None)
+        self.dedup.forget(vehicle, ("intruder_new", "payload_alert", "geofence"))
         for other in [k for k in self._last_seq if k[0] == vehicle and k[1] != kind]:
             del self._last_seq[other]  # the other kinds' counters restarted too
 
