@@ -61,6 +61,11 @@ class SourceConfig:
                              doc="slice event cap: 4 ms at the 12 Mev/s DAVIS346 peak")
     start_us: int = param(0, lo=0, doc="skip events before this stream time (relative to first)")
     max_events: int = param(0, lo=0, doc="stop after this many events; 0 = no limit")
+    max_gap_s: float = param(60.0, lo=0.0, hi=1e9,
+                             doc="a file whose timestamps jump ahead by more than this is "
+                                 "damaged there (a working sensor's noise alone fires "
+                                 "thousands of events a second; real files gap <= 61 ms); "
+                                 "0 = replay across any gap")
 
     def __post_init__(self) -> None:
         if self.kind is SourceKind.FILE and not self.path:

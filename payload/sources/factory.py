@@ -18,9 +18,13 @@ def open_source(cfg: PayloadConfig) -> Source:
 
         return SimSource(cfg.sim)
     if cfg.source.kind is SourceKind.FILE:
+        from payload.sources.file_base import FileSource
         from payload.sources.registry import open_file
 
-        return open_file(cfg.source.path)
+        src = open_file(cfg.source.path)
+        if isinstance(src, FileSource):
+            src.max_gap_us = int(cfg.source.max_gap_s * 1e6)
+        return src
     from payload.sources.camera import CameraSource  # optional hardware path
 
     return CameraSource(cfg.camera)  # type: ignore[attr-defined]

@@ -4,7 +4,9 @@ A reader subclasses :class:`FileSource` and implements ``_chunks()``, a generato
 ``EVENT_DTYPE`` arrays in file order. This base turns them into batches that tile stream time
 without gaps, attaches a ground-truth sidecar when one exists, and guarantees that when the
 reader raises :class:`~payload.errors.CorruptFileError` every event decoded before the damage
-has already been yielded.
+has already been yielded. Stream time is checked on the way (:mod:`payload.sources._time_order`):
+jitter is sorted, a timestamp reset or a jump ahead beyond ``max_gap_us`` is reported as damage
+at that event.
 """
 
 from __future__ import annotations
@@ -18,6 +20,12 @@ import numpy as np
 from payload.errors import CorruptFileError
 from payload.events import EventArray, EventBatch, Sensor
 from payload.records import RecordingInfo
+from payload.sources._time_order import (
+    DEFAULT_MAX_GAP_US,
+    MAX_DISORDER_US,
+    TimeOrder,
+    max_step_back_us,
+)
 from payload.sources.base import SourceBase
 from payload.sources.sidecar import attach_side_records, read_sidecar, sidecar_path
 
@@ -26,9 +34,13 @@ class FileSource(SourceBase, ABC):
     """Base of every file reader. Subclasses set ``_sensor`` and ``_info`` in ``__init__``."""
 
     format_name = "file"
+    max_gap_us: int = DEFAULT_MAX_GAP_US
+    """Largest forward jump (µs) between consecutive events read as one stream (0 = no
+    limit); :func:`payload.sources.factory.open_source` sets it from ``source.max_gap_s``."""
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        self.counters: dict[str, int] = {"late_events_clamped": 0}
         self._sensor: Sensor
         self._info: RecordingInfo
         self._truth: list = []
@@ -60,6 +72,7 @@ class FileSource(SourceBase, ABC):
     def _batches(self) -> Iterator[EventBatch]:
         prev: EventArray | None = None
         t_begin = 0
+        order = TimeOrder(str(self.path), self.max_gap_us)
         chunks = self._chunks()
         while True:
             try:
@@ -73,13 +86,20 @@ class FileSource(SourceBase, ABC):
                 raise
             if len(chunk) == 0:
                 continue
-            if prev is not None:
-                t_end = max(int(chunk["t"][0]), int(prev["t"][-1]) + 1)
-                yield EventBatch(prev, self._sensor, t_begin, t_end)
-                t_begin = t_end
-            else:
-                t_begin = int(chunk["t"][0])
-            prev = chunk
+            chunk, damage = order.check(chunk)
+            self.counters["late_events_clamped"] = order.late_events_clamped
+            if len(chunk):
+                if prev is not None:
+                    t_end = max(int(chunk["t"][0]), int(prev["t"][-1]) + 1)
+                    yield EventBatch(prev, self._sensor, t_begin, t_end)
+                    t_begin = t_end
+                else:
+                    t_begin = int(chunk["t"][0])
+                prev = chunk
+            if damage is not None:
+                if prev is not None:
+                    yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
+                raise damage
         if prev is not None:
             yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
 
@@ -90,8 +110,11 @@ class FileSource(SourceBase, ABC):
 
 
 def sort_if_needed(ev: EventArray) -> EventArray:
-    """Stable-sort by time when a decoder's output is not monotonic (some cameras jitter)."""
+    """Stable-sort by time when a decoder's output jitters (some cameras do). A chunk that
+    goes back by more than ``MAX_DISORDER_US`` holds a timestamp reset: it is returned as
+    it is, and :class:`FileSource` reports the reset at its event instead of sorting two
+    time bases into one."""
     t = ev["t"]
-    if len(t) > 1 and np.any(t[1:] < t[:-1]):
+    if len(t) > 1 and np.any(t[1:] < t[:-1]) and max_step_back_us(t) <= MAX_DISORDER_US:
         return ev[np.argsort(t, kind="stable")]
     return ev

@@ -60,8 +60,10 @@ def _need(rel: str) -> Path:
     return p
 
 
-def read_all(path: Path, **opts) -> tuple[EventArray, object]:
+def read_all(path: Path, max_gap_us: int | None = None, **opts) -> tuple[EventArray, object]:
     src = open_file(path, **opts)
+    if max_gap_us is not None:
+        src.max_gap_us = max_gap_us
     batches = list(src)
     for b in batches:
         b.validate()
@@ -271,7 +273,8 @@ def test_aedat31_ts_overflow(tmp_path: Path) -> None:
     ev = make_events(t, [1, 2, 3, 4], [5, 6, 7, 8], [0, 1, 0, 1])
     p = tmp_path / "o.aedat"
     aedat31_file(p, ev, packet=1, extra_packet=False)  # one overflow epoch per packet
-    np.testing.assert_array_equal(read_all(p)[0]["t"], t)
+    # the epochs jump 36 min at a time: beyond the default source.max_gap_s, so turned off
+    np.testing.assert_array_equal(read_all(p, max_gap_us=0)[0]["t"], t)
 
 
 @pytest.mark.parametrize("writer", [evt3_file, evt2_file, dat_file, aedat2_dvs128_file])
