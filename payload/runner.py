@@ -35,7 +35,7 @@ from payload.pipeline import PackageResult, Pipeline, build_pipeline
 from payload.recording.writer import McapRecorder
 from payload.records import RecordingInfo
 from payload.sinks import Sinks
-from payload.sources.base import Source
+from payload.sources.base import Source, SourceBase
 from payload.sources.factory import open_source, window
 from payload.sources.pacing import Pacer
 from payload.sources.slicing import slice_batches
@@ -126,8 +126,10 @@ class Delivery:
     brings none of its own."""
 
     def __init__(self, pipeline: Pipeline, sinks: Sinks, recorder: McapRecorder | None,
-                 pacer: Pacer, stats_period_s: float, summary: RunSummary) -> None:
+                 pacer: Pacer, stats_period_s: float, summary: RunSummary,
+                 source: SourceBase | None = None) -> None:
         self.pipeline = pipeline
+        self.source = source
         self.sinks = sinks
         self.recorder = recorder
         self.pacer = pacer
@@ -209,6 +211,9 @@ class Delivery:
         snaps.append({"stage": "loop", "lag_s": round(self.pacer.lag_s, 4),
                       "max_lag_s": round(self.pacer.max_lag_s, 4),
                       "package_latency_ms": _percentiles(self.latencies_ms[-1000:])})
+        src = self.source.snapshot() if self.source is not None else None
+        if src is not None:
+            snaps.insert(0, src)
         return snaps + self.sinks.snapshots()
 
 
@@ -296,7 +301,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         echo(f"armed (kernels warmed in {summary.warmup_s:.2f} s)")
         pacer = Pacer(cfg.source.pacing, cfg.source.speed)
         delivery = Delivery(pipeline, sinks, recorder, pacer, cfg.recorder.stats_period_s,
-                            summary)
+                            summary, source if isinstance(source, SourceBase) else None)
         t_first: int | None = None
         wall0 = time.perf_counter()
         try:

@@ -8,7 +8,7 @@ count or both, and :class:`payload.sources.pacing.Pacer` paces them against the 
 from __future__ import annotations
 
 from collections.abc import Iterator
-from typing import Protocol, Self, runtime_checkable
+from typing import Any, Protocol, Self, runtime_checkable
 
 from payload.events import EventBatch, Sensor
 from payload.records import RecordingInfo
@@ -52,6 +52,12 @@ class SourceBase:
 
     def close(self) -> None:
         """Release files and devices (nothing to release here)."""
+
+    def snapshot(self) -> dict[str, Any] | None:
+        """The source's own counters as a stats record of stage ``source`` (``dropped``:
+        events it dropped, by reason; ``gauges``: everything else), or ``None`` when it
+        keeps none. The run loop logs it with the stages' counters."""
+        return None
 
     def __enter__(self) -> Self:
         return self

@@ -14,6 +14,17 @@ empty batches covering the elapsed wall time are yielded so the pipeline keeps t
 (health, telemetry). Events older than the last delivered batch after a re-open are counted
 as ``stale_after_reopen`` and dropped. The disconnect path is tested with an injected fake
 device (``device_factory``), since no camera is attached to the test machines.
+
+Clock steps: dv-processing aligns device time to the host's wall clock when it opens the
+camera, and companion computers step that clock (NTP or GPS time arriving after boot, often
+by hours or years). A re-open after such a step, or a device timestamp reset, moved the
+stream's time by the step: back, every event was dropped as stale until the new clock caught
+up (a blind payload for as long as the step); ahead, one empty batch spanned the step and
+the loop sliced it into 2 ms packages for minutes. Stream time is therefore checked against
+the monotonic clock: a packet whose first event is more than ``CLOCK_STEP_US`` older than
+the stream, or newer than the stream plus the monotonic time elapsed, is moved (with every
+later event) to continue the stream (``clock_steps``), and outage batches follow the
+monotonic clock when the wall clock jumped.
 """
 
 from __future__ import annotations
@@ -142,6 +153,12 @@ def _apply_settings(cam: Any, cfg: CameraConfig) -> None:
             cam.setContrastThresholdOff(cfg.dvx_contrast_off)
 
 
+# Device time runs with real time; packets arrive within milliseconds (dv-processing's
+# buffer holds at most ~1 s under a stalled loop), so a disagreement of a second with the
+# monotonic clock is a clock step, not latency.
+CLOCK_STEP_US = 1_000_000
+
+
 class CameraSource(SourceBase):
     """Live events as a :class:`~payload.sources.base.Source` (see the module docstring)."""
 
@@ -151,18 +168,22 @@ class CameraSource(SourceBase):
         device_factory: Callable[[CameraConfig], CameraDevice] | None = None,
         clock_us: Callable[[], int] = lambda: time.time_ns() // 1000,
         sleep: Callable[[float], None] = time.sleep,
+        monotonic_us: Callable[[], int] = lambda: time.monotonic_ns() // 1000,
     ) -> None:
         self.cfg = cfg or CameraConfig()
         self._factory: Callable[[CameraConfig], CameraDevice] = device_factory or DvCamera
         self._clock_us = clock_us
+        self._mono_us = monotonic_us
         self._sleep = sleep
+        self._offset_us = 0  # added to device time after a clock step
+        self._mono_at_t_end = 0  # monotonic time when _t_end was last set
         self._dev: CameraDevice | None = self._factory(self.cfg)
         dev = self._dev
         self._sensor = Sensor(dev.width_px, dev.height_px, dev.name)
         self._info = RecordingInfo(source_kind="camera", sensor_name=dev.name,
                                    width_px=dev.width_px, height_px=dev.height_px)
         self.counters: dict[str, int] = {"disconnects": 0, "reopen_attempts": 0, "reopens": 0,
-                                         "stale_after_reopen": 0}
+                                         "stale_after_reopen": 0, "clock_steps": 0}
         self._closed = False
         self._t_end: int | None = None  # end of the last delivered batch
 
@@ -184,6 +205,10 @@ class CameraSource(SourceBase):
         while not self._closed:
             self._sleep(delay)
             now = self._clock_us()
+            mono = self._mono_us()
+            if self._t_end is not None and now - t_end > mono - self._mono_at_t_end + \
+                    CLOCK_STEP_US:
+                now = t_end + (mono - self._mono_at_t_end)  # the wall clock jumped ahead
             if now > t_end:
                 yield EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_end, now)
                 t_end = now
@@ -207,7 +232,7 @@ class CameraSource(SourceBase):
             self._dev = dev
             self.counters["reopens"] += 1
             log.warning("camera %s re-opened after %d attempt(s)", dev.name, failures + 1)
-            self._t_end = t_end
+            self._set_t_end(t_end, mono)
             return
 
     def __iter__(self) -> Iterator[EventBatch]:
@@ -235,6 +260,7 @@ class CameraSource(SourceBase):
                     self._sleep(self.cfg.poll_sleep_s)
                 continue
             last_event_wall = time.monotonic()
+            ev = self._continue_clock(ev)
             if self._t_end is not None and int(ev["t"][0]) < self._t_end:
                 keep = ev["t"] >= self._t_end
                 self.counters["stale_after_reopen"] += int(len(ev) - keep.sum())
@@ -243,8 +269,41 @@ class CameraSource(SourceBase):
                     continue
             t0 = int(ev["t"][0]) if self._t_end is None else self._t_end
             t1 = int(ev["t"][-1]) + 1
-            self._t_end = t1
+            self._set_t_end(t1, self._mono_us())
             yield EventBatch(ev, self._sensor, t0, t1)
+
+    def snapshot(self) -> dict[str, Any] | None:
+        """Drops (``stale_after_reopen``) and the link's counters (disconnects, re-opens,
+        clock steps) for the log."""
+        c = dict(self.counters)
+        return {"stage": "source", "dropped": {"stale_after_reopen": c.pop("stale_after_reopen")},
+                "gauges": c}
+
+    def _set_t_end(self, t_end: int, mono_us: int) -> None:
+        self._t_end = t_end
+        self._mono_at_t_end = mono_us
+
+    def _continue_clock(self, ev: EventArray) -> EventArray:
+        """Device time + offset; a clock step (see the module docstring) re-bases the offset so
+        that this packet ends now on the stream's clock."""
+        if self._offset_us:
+            ev = ev.copy()  # the device's buffer is not ours to change
+            ev["t"] += self._offset_us
+        if self._t_end is None:
+            return ev
+        first, last = int(ev["t"][0]), int(ev["t"][-1])
+        elapsed = self._mono_us() - self._mono_at_t_end
+        if first < self._t_end - CLOCK_STEP_US or first > self._t_end + elapsed + CLOCK_STEP_US:
+            target_first = self._t_end + max(0, elapsed - (last - first))
+            shift = target_first - first
+            self._offset_us += shift
+            self.counters["clock_steps"] += 1
+            log.warning("camera clock stepped by %.3f s (device time reset or host clock "
+                        "changed); stream time continues from %d us", -shift / 1e6,
+                        target_first)
+            ev = ev.copy()
+            ev["t"] += shift
+        return ev
 
     def close(self) -> None:
         self._closed = True

@@ -14,6 +14,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -64,6 +65,11 @@ class FileSource(SourceBase, ABC):
                 origin_lon_deg=info.origin_lon_deg,
                 extra={**info.extra, **self._info.extra},
             )
+
+    def snapshot(self) -> dict[str, Any] | None:
+        """``late_events_clamped``: jittered events of a later chunk moved up to the
+        stream's time (none dropped)."""
+        return {"stage": "source", "dropped": {}, "gauges": dict(self.counters)}
 
     @abstractmethod
     def _chunks(self) -> Iterator[EventArray]:

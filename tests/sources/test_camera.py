@@ -95,7 +95,7 @@ def test_disconnect_is_counted_and_reopened(caplog: pytest.LogCaptureFixture) ->
     assert [len(b) for b in batches] == [5, 5, 0, 0, 5]
     assert (batches[2].t_begin_us, batches[2].t_end_us) == (2041, 5000)
     assert src.counters == {"disconnects": 1, "reopen_attempts": 2, "reopens": 1,
-                            "stale_after_reopen": 5}
+                            "stale_after_reopen": 5, "clock_steps": 0}
     assert sleeps[:2] == [0.5, 0.8]  # doubled, capped at reconnect_max_s
     assert first.closed
     assert any("disconnected" in r.message for r in caplog.records)
@@ -115,3 +115,99 @@ def test_gives_up_after_max_attempts() -> None:
     with pytest.raises(CameraError, match="after 3 attempts"):
         list(src)
     assert src.counters["disconnects"] == 1 and src.counters["reopen_attempts"] == 3
+
+
+class FakeClock:
+    """Wall and monotonic µs that tests move by hand."""
+
+    def __init__(self, wall_us: int) -> None:
+        self.wall = wall_us
+        self.mono = 0
+
+    def advance(self, us: int) -> None:
+        self.wall += us
+        self.mono += us
+
+
+def _clocked_source(packets: list, clock: FakeClock, then: list | None = None,
+                    wall_step_on_sleep_us: int = 0) -> CameraSource:
+    """A camera whose device plays ``packets`` while ``clock`` advances 1 ms per read; a
+    RuntimeError in the list disconnects it and ``then`` is the re-opened device. Each
+    back-off sleep advances both clocks, and the wall clock by ``wall_step_on_sleep_us``
+    more (a host clock step during the outage)."""
+    devices = [_TickingDevice(packets, clock)]
+    if then is not None:
+        devices.append(_TickingDevice(then, clock))
+
+    def sleep(s: float) -> None:
+        clock.advance(int(s * 1e6))
+        clock.wall += wall_step_on_sleep_us
+
+    return CameraSource(CameraConfig(reconnect_initial_s=0.5), device_factory=lambda c:
+                        devices.pop(0), clock_us=lambda: clock.wall,
+                        monotonic_us=lambda: clock.mono, sleep=sleep)
+
+
+class _TickingDevice(FakeDevice):
+    def __init__(self, packets: list, clock: FakeClock) -> None:
+        super().__init__(packets)
+        self.clock = clock
+
+    def read(self):
+        self.clock.advance(1000)
+        return super().read()
+
+
+def _run_until_empty(src: CameraSource, n_packets: int) -> list:
+    out = []
+    for b in src:
+        b.validate()
+        out.append(b)
+        if sum(1 for x in out if len(x)) == n_packets:
+            src.close()
+    for a, b in itertools.pairwise(out):
+        assert b.t_begin_us == a.t_end_us  # gap-free stream time
+    return out
+
+
+def test_a_device_clock_reset_continues_the_stream_instead_of_dropping_everything() -> None:
+    # GIVEN a camera whose timestamps jump back by an hour (a timestamp reset, or a re-open
+    # after the host clock was stepped back)
+    t0 = 1_700_000_000_000_000
+    clock = FakeClock(t0)
+    hour = 3_600_000_000
+    packets = [packet(t0 + 1000), packet(t0 + 2000), packet(t0 + 3000 - hour),
+               packet(t0 + 4000 - hour)]
+    src = _clocked_source(packets, clock)
+    out = _run_until_empty(src, 4)
+    # THEN no event is dropped as stale and time stays within a second of the monotonic clock
+    assert sum(len(b) for b in out) == 20
+    assert src.counters["stale_after_reopen"] == 0 and src.counters["clock_steps"] == 1
+    assert out[-1].t_end_us - out[0].t_begin_us < 10_000
+
+
+def test_a_clock_jump_ahead_does_not_make_an_hour_long_batch() -> None:
+    t0 = 1_700_000_000_000_000
+    clock = FakeClock(t0)
+    hour = 3_600_000_000
+    src = _clocked_source([packet(t0 + 1000), packet(t0 + 2000 + hour),
+                           packet(t0 + 3000 + hour)], clock)
+    out = _run_until_empty(src, 3)
+    assert src.counters["clock_steps"] == 1
+    assert max(b.span_us for b in out) < 10_000 and sum(len(b) for b in out) == 15
+
+
+def test_an_outage_while_the_wall_clock_jumps_ahead_follows_the_monotonic_clock() -> None:
+    # GIVEN a camera lost for ~0.5 s while NTP steps the host clock a day ahead; the
+    # re-opened camera is aligned to the new wall clock
+    t0 = 1_700_000_000_000_000
+    day = 86_400_000_000
+    clock = FakeClock(t0)
+    first = [packet(t0 + 1000), RuntimeError("USB transfer failed")]
+    src = _clocked_source(first, clock, then=[packet(t0 + day + 600_000)],
+                          wall_step_on_sleep_us=day)
+    out = _run_until_empty(src, 2)
+    # THEN the outage's empty batches span the ~0.5 s that passed, not a day, and the
+    # re-opened camera's events continue the stream
+    assert out[-1].t_end_us - out[0].t_begin_us < 2_000_000
+    assert sum(len(b) for b in out) == 10 and src.counters["clock_steps"] == 1

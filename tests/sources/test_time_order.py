@@ -124,3 +124,26 @@ def test_the_run_stops_at_a_gap_and_max_gap_zero_replays_across_it(tmp_path: Pat
     _out, err = capsys.readouterr()
     assert "jump ahead by" in err and "source.max_gap_s = 2 s" in err
     assert main([*common, "--set", "source.max_gap_s=0", "--out", str(tmp_path / "b.mcap")]) == 0
+
+
+def test_jitter_across_chunks_is_counted_in_the_log(tmp_path: Path, monkeypatch) -> None:
+    import json
+
+    from mcap.reader import make_reader
+
+    from payload.config import load_config
+    from payload.runner import run
+
+    monkeypatch.setattr(npz_mod, "CHUNK_EVENTS", 1000)
+    t = random_events(5000, span_us=500_000, seed=5)["t"].copy()
+    t[1000:1003] -= 3_000  # the second chunk starts with three events 3 ms late
+    path = tmp_path / "jitter.npz"
+    _save_npz(path, t)
+    cfg = load_config(None, ["source.kind=file", f"source.path={path}", "zenoh.enabled=false"])
+    summary = run(cfg, tmp_path / "j.mcap")
+    assert summary.events == 5000 and summary.source_error is None
+    with open(tmp_path / "j.mcap", "rb") as fh:
+        stats = [json.loads(m.data) for _s, ch, m in make_reader(fh).iter_messages()
+                 if ch.topic == "/stats"]
+    source = [s for s in stats[-1]["stages"] if s["stage"] == "source"]
+    assert source and source[0]["gauges"]["late_events_clamped"] >= 3
