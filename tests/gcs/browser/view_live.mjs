@@ -38,6 +38,11 @@ try {
     .evaluateAll(els => els.map(e => Number(e.dataset.track)));
   result.frame_width = await card.locator('img.frame').evaluate(e => e.naturalWidth);
   result.alert_texts = await page.locator('li.alert').allTextContents();
+  // health comes once per stats period (1 s): the first alert can come before it
+  await page.waitForFunction((v) => {
+    const h = document.querySelector(`.vehicle[data-vehicle="${v}"] .health`);
+    return h && h.textContent.includes('Mev/s');
+  }, vehicle).catch(() => {});
   result.health = await card.locator('.health').textContent();
   await page.screenshot({ path: join(outDir, 'live_view.png'), fullPage: true });
   const id = Number(await alert.getAttribute('data-alert'));
