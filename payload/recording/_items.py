@@ -6,7 +6,6 @@ thread's drain loop."""
 
 from __future__ import annotations
 
-import json
 import threading
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -16,11 +15,13 @@ import numpy as np
 
 from payload.config.schema import FrameFormat, RecorderConfig
 from payload.events import EventBatch
+from payload.recording import _json
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
 from payload.recording._event_codec import encode_array, split_for_codec
 from payload.recording._segment import Segment
 from payload.records import RecordingInfo
+from payload.stage import StageStats
 
 _U64_MAX = 2**64 - 1
 
@@ -48,9 +49,20 @@ class ItemWriter:
     _opener: Callable[[Path], IO[bytes]] | None
     _bytes_done: int
     _lock: threading.Lock
+    stats: StageStats
     _count_drops: Callable[[str, Mapping[str, int]], None]
     """counts dropped items by kind under a prefix (the writer's method, which holds the
     stats lock)."""
+
+    def _dumps(self, obj: Any, compact: bool = True) -> bytes:
+        """JSON bytes of a record; NaN / infinity written as null and counted in the gauge
+        ``json_nonfinite_nulled`` (see :mod:`payload.recording._json`). Any thread."""
+        data, n = _json.dumps(obj, compact)
+        if n:
+            with self._lock:
+                g = self.stats.gauges
+                g["json_nonfinite_nulled"] = g.get("json_nonfinite_nulled", 0) + n
+        return data
 
     def _open_segment(self, index: int) -> Segment:
         seg = Segment(self.path, index, self.cfg, self._metadata, self._opener)
@@ -70,15 +82,15 @@ class ItemWriter:
         origin = (self.info.origin_lat_deg, self.info.origin_lon_deg)
         for s in batch.truth:
             w.add_message(truth_cid, log_time_ns(s.t_us),
-                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+                          self._dumps(s.to_json()), wall_ns)
             if origin[0] is not None and origin[1] is not None:
                 for fix in fx.truth_fixes(s, origin[0], origin[1]):
                     self._json(ch.TRUTH_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
-                               json.dumps(fix, separators=(",", ":")).encode(), wall_ns)
+                               self._dumps(fix), wall_ns)
         tel_cid = self._seg.channel_id(ch.TELEMETRY_TOPIC)
         for s in batch.telemetry:
             w.add_message(tel_cid, log_time_ns(s.t_us),
-                          json.dumps(s.to_json(), separators=(",", ":")).encode(), wall_ns)
+                          self._dumps(s.to_json()), wall_ns)
 
     def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
         self._write_side(batch, wall_ns)
@@ -100,7 +112,7 @@ class ItemWriter:
                 image, fmt, self.cfg.frame_jpeg_quality)
             schema = ch.COMPRESSED_IMAGE_SCHEMA
             msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
-        self._json(ch.FRAME_TOPIC, schema, t_us, json.dumps(msg).encode(), wall_ns)
+        self._json(ch.FRAME_TOPIC, schema, t_us, self._dumps(msg, compact=False), wall_ns)
 
     @staticmethod
     def _item_time_us(item: tuple[Any, ...]) -> int:
@@ -137,8 +149,7 @@ class ItemWriter:
     def _json_later(self, topic: str, schema_name: str, t_us: int, obj: Any,
                     wall_ns: int) -> None:
         try:
-            data = json.dumps(obj() if callable(obj) else obj,
-                              separators=(",", ":")).encode()
+            data = self._dumps(obj() if callable(obj) else obj)
         except Exception as exc:  # a caller's bad object must not stop the log
             self.last_invalid = f"{topic}: {type(exc).__name__}: {exc}"
             self._count_drops("invalid", {drop_kind(topic): 1})

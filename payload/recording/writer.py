@@ -182,7 +182,7 @@ class McapRecorder(ItemWriter):
         ``t_us``. ``obj`` is serialised here, so the caller may reuse it afterwards. A topic
         keeps the schema of its first record; a record with another schema name is dropped
         and counted as ``schema_conflict_<topic>``."""
-        data = json.dumps(obj, separators=(",", ":")).encode()
+        data = self._dumps(obj)
         self._put(("json", topic, schema_name, int(t_us), data, time.time_ns()),
                   {drop_kind(topic): 1})
 
