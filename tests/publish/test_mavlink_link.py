@@ -109,6 +109,44 @@ def test_autopilot_telemetry_reaches_latest_telemetry() -> None:
     assert ap.sent["HEARTBEAT"] >= 1 and ap.sent["GLOBAL_POSITION_INT"] >= 5
 
 
+def test_positions_without_a_fix_never_become_telemetry() -> None:
+    # GIVEN an ArduPilot-like autopilot (system 1) that sends lat = lon = 0 until its EKF
+    # has an origin, then a real fix, then loses it again
+    cam, port = _camera(system_id=1)
+    ap = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                    source_component=1)
+    cam.start()
+
+    def send_pos(lat_e7: int, lon_e7: int, n: int = 3) -> None:
+        for _ in range(n):
+            ap.mav.global_position_int_send(0, lat_e7, lon_e7, 120_000, 20_000, 0, 0, 0, 0)
+            ap.mav.attitude_send(0, 0.01, -0.02, 1.0, 0, 0, 0)
+            time.sleep(0.01)
+
+    def no_fix() -> int:
+        return int(cam.snapshot()["dropped"].get("no_fix_positions", 0))
+
+    try:
+        send_pos(0, 0)
+        assert wait_for(lambda: no_fix() == 3)
+        assert cam.latest_telemetry() is None  # no sample at Null Island
+        send_pos(374_109_000, -60_016_000)
+        assert wait_for(lambda: cam.latest_telemetry() is not None)
+        fix = cam.latest_telemetry()
+        assert fix is not None and abs(fix.lat_deg - 37.4109) < 1e-6
+        # THEN the ENU origin is the first real fix, not (0, 0)
+        assert abs(fix.enu_m[0]) < 1.0 and abs(fix.enu_m[1]) < 1.0
+        n_before = cam.snapshot()["gauges"]["telemetry_samples"]
+        send_pos(0, 0)  # the fix is lost: no more samples (geolocation goes stale)
+        assert wait_for(lambda: no_fix() == 6)
+        ap.mav.attitude_send(0, 0.01, -0.02, 1.0, 0, 0, 0)
+        time.sleep(0.1)
+        assert cam.snapshot()["gauges"]["telemetry_samples"] == n_before
+    finally:
+        cam.close()
+        ap.close()
+
+
 def test_autopilot_cli_runs_and_stops() -> None:
     port = free_udp_port()
     listener = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}")

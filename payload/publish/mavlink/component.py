@@ -173,6 +173,11 @@ class MavlinkCamera(CommandHandlers):
                                      link_reopens=self.link_reopens,
                                      system_id=self.system_id,
                                      telemetry_samples=self._telemetry.samples)
+            tel = self._telemetry
+            for reason, n in (("no_fix_positions", tel.no_fix_positions),
+                              ("invalid_attitudes", tel.invalid_attitudes)):
+                if n:  # totals kept by the assembler (a Counter.update would add them up)
+                    self.stats.dropped[reason] = n
             return self.stats.snapshot()
 
     # ---- lifecycle ----------------------------------------------------------------------

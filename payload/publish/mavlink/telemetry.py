@@ -4,10 +4,18 @@
 the simulator use; the AMSL offset (``alt - relative_alt``) is kept for ADS-B. ENU is a flat
 local frame around an origin: the one the runner sets (the recording's origin), else the
 first fix received.
+
+GLOBAL_POSITION_INT has no validity flag: ArduPilot sends latitude and longitude 0 until its
+EKF has an origin (and again when the position is lost), and some stacks send INT32_MAX for
+"unknown". Such a position would become the ENU origin (Null Island, 5000 km from the
+flight) and geolocate intruders there; it is counted (``no_fix_positions``) and stops the
+samples until a real fix returns, so geolocation reports stale telemetry instead of a wrong
+place. A non-finite ATTITUDE does the same (``invalid_attitudes``).
 """
 
 from __future__ import annotations
 
+import math
 import threading
 from collections import deque
 from typing import Any
@@ -27,16 +35,28 @@ class TelemetryAssembler:
         self._origin: tuple[float, float] | None = None
         self.amsl_offset_m = 0.0
         self.samples = 0
+        self.no_fix_positions = 0
+        self.invalid_attitudes = 0
 
     def set_origin(self, lat_deg: float, lon_deg: float) -> None:
         with self._lock:
             self._origin = (lat_deg, lon_deg)
 
     def on_attitude(self, msg: Any, t_us: int) -> TelemetrySample | None:
-        self._att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
+        att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
+        if not all(math.isfinite(a) for a in att):
+            self.invalid_attitudes += 1
+            self._att = None
+            return None
+        self._att = att
         return self._emit(t_us)
 
     def on_global_position(self, msg: Any, t_us: int) -> TelemetrySample | None:
+        if (msg.lat == 0 and msg.lon == 0) or abs(msg.lat) > 900_000_000 \
+                or abs(msg.lon) > 1_800_000_000:
+            self.no_fix_positions += 1
+            self._pos = None
+            return None
         self._pos = {"lat": msg.lat * 1e-7, "lon": msg.lon * 1e-7, "rel": msg.relative_alt * 1e-3,
                      "amsl": msg.alt * 1e-3, "vn": msg.vx * 1e-2, "ve": msg.vy * 1e-2,
                      "vd": msg.vz * 1e-2}
