@@ -270,6 +270,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
          signals: _Signals) -> RunSummary:
     recorder = None
     sinks: Sinks | None = None
+    armed = False
     summary = RunSummary(log_path=None, info=source.info)
     try:
         sensor, info = source.sensor, source.info
@@ -297,6 +298,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             return summary
         sinks = Sinks(cfg, sensor, info, recorder, config_to_json(cfg), echo)
         sinks.start()
+        armed = True
         freeze_heap()
         echo(f"armed (kernels warmed in {summary.warmup_s:.2f} s)")
         pacer = Pacer(cfg.source.pacing, cfg.source.speed)
@@ -339,7 +341,20 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             summary.recorder = _recorder_status(recorder)
             if recorder.error:
                 echo(f"WARNING: logging stopped: {recorder.error}")
+            if not armed:
+                _discard_unarmed_log(recorder, summary, echo)
     return summary
+
+
+def _discard_unarmed_log(recorder: McapRecorder, summary: RunSummary,
+                         echo: Callable[[str], None]) -> None:
+    """A run that never armed (a link failed to open, stopped during warm-up) recorded no
+    event: its log holds only the config. Left in ``logs/``, every failed start added an
+    empty flight that ``payload score logs/`` and the campaign tools then read."""
+    for p in recorder.paths or [recorder.path]:
+        p.unlink(missing_ok=True)
+    summary.log_path = None
+    echo(f"log {recorder.path} removed: the run never armed, nothing was recorded")
 
 
 def _until_source_error(source: Source, summary: RunSummary) -> Iterator[EventBatch]:

@@ -156,6 +156,10 @@ class ZenohPublisher:
             hint = ("; a client needs its router up at start-up: mode = \"peer\" with the "
                     "router in zenoh.connect starts without it and connects when it is up"
                     if cfg.mode is ZenohMode.CLIENT else "")
+            if "Address already in use" in str(exc):
+                hint += ("; another payload or zenoh router already listens there: stop it, "
+                         "or give this one another port with --set zenoh.listen='[\"tcp/"
+                         "127.0.0.1:7448\"]'")
             raise PublishError(f"cannot open zenoh session (mode {cfg.mode.value}, listen "
                                f"{list(cfg.listen)}, connect {list(cfg.connect)}): {exc}{hint}"
                                ) from None

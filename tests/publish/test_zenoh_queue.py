@@ -235,6 +235,30 @@ def test_a_client_without_its_router_fails_at_start_and_says_what_to_do():
         ZenohPublisher(cfg, "tn", handle_sigterm=False)
 
 
+def test_a_taken_listen_port_fails_the_run_clearly_and_leaves_no_empty_log(
+        tmp_path, capsys):
+    import json
+
+    from payload.cli import main
+
+    # GIVEN another zenoh node (a second payload, a router) listening on the port
+    port = free_port()
+    other = zenoh.Config()
+    other.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    other.insert_json5("scouting/multicast/enabled", "false")
+    with zenoh.open(other):
+        out = tmp_path / "run.mcap"
+        # WHEN the payload starts listening there
+        rc = main(["run", "--duration", "1", "--out", str(out), "--set", "mavlink.enabled=false",
+                   "--set", f'zenoh.listen=["tcp/127.0.0.1:{port}"]'])
+    # THEN it stops with status 2, says what to do, and leaves no log of a flight that never
+    # started (before: a valid empty log per failed start, read back by payload score)
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "Address already in use" in err and "another port" in err
+    assert not out.exists()
+
+
 def test_a_peer_starts_without_its_router_and_publishes_once_it_is_up():
     # GIVEN the payload as a peer that connects to a router not running yet
     port = free_port()
