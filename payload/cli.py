@@ -68,9 +68,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
 
     p_rec = sub.add_parser("recover", help="rewrite a log cut by a crash into a valid MCAP "
                            "file, reporting what was kept and where the damage was")
-    p_rec.add_argument("broken", type=Path, help="damaged .mcap log (e.g. cut by kill -9)")
-    p_rec.add_argument("out", type=Path, help="where to write the recovered, finalised log")
-    p_rec.add_argument("--json", action="store_true", help="print the report as JSON")
+    from payload.recording.cli import add_recover_args
+
+    add_recover_args(p_rec)
     return parser.parse_args(argv)
 
 
@@ -159,7 +159,7 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 def cmd_recover(args: argparse.Namespace) -> int:
     from payload.recording.cli import run_recover
 
-    return run_recover(args.broken, args.out, args.json)
+    return run_recover(args.broken, args.out, args.json, args.force)
 
 
 COMMANDS = {"run": cmd_run, "info": cmd_info, "convert": cmd_convert, "bench": cmd_bench,

@@ -2,13 +2,16 @@
 
 Prints what was kept (messages per topic, events, chunks, stream-time span) and where the
 damage was (byte offset and reason). Exit codes: 0 written (damaged or not), 2 on an error
-(not a payload log, unreadable input, OUT equal to BROKEN).
+(not a payload log, unreadable input, OUT equal to BROKEN, OUT already there without
+``--force``). The log is written next to OUT under a temporary name and renamed when
+complete, so a failed recovery leaves no partial OUT and never half-replaces an old one.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -21,6 +24,8 @@ def add_recover_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("broken", type=Path, help="damaged .mcap log (e.g. cut by kill -9)")
     parser.add_argument("out", type=Path, help="where to write the recovered, finalised log")
     parser.add_argument("--json", action="store_true", help="print the report as JSON")
+    parser.add_argument("--force", action="store_true",
+                        help="replace OUT if it exists (e.g. an earlier recovery)")
 
 
 def report_json(r: RecoverReport, src: Path, dst: Path) -> dict[str, object]:
@@ -45,14 +50,21 @@ def report_text(r: RecoverReport, src: Path, dst: Path) -> str:
     return "\n".join(lines)
 
 
-def run_recover(src: Path, dst: Path, as_json: bool = False) -> int:
+def run_recover(src: Path, dst: Path, as_json: bool = False, force: bool = False) -> int:
     """Recover ``src`` into ``dst`` and print the report; the exit code."""
     if src.resolve() == dst.resolve():
         raise PayloadError(f"{dst}: the output must not overwrite the damaged input")
+    if dst.exists() and not force:
+        raise PayloadError(f"{dst} already exists (an earlier recovery, or another flight's "
+                           "log): choose another OUT, or --force to replace it")
+    part = dst.with_name(f".{dst.stem}.recovering{dst.suffix}")
     try:
-        r = recover(src, dst)
+        r = recover(src, part)
+        os.replace(part, dst)
     except OSError as exc:  # the output cannot be written (the input's errors are named)
         raise PayloadError(f"{dst}: cannot write the recovered log: {exc}") from exc
+    finally:
+        part.unlink(missing_ok=True)
     print(json.dumps(report_json(r, src, dst)) if as_json else report_text(r, src, dst))
     return 0
 
@@ -63,7 +75,7 @@ def recover_main(argv: Sequence[str] | None = None) -> int:
     add_recover_args(parser)
     args = parser.parse_args(argv)
     try:
-        return run_recover(args.broken, args.out, args.json)
+        return run_recover(args.broken, args.out, args.json, args.force)
     except PayloadError as exc:
         print(f"payload recover: error: {exc}", file=sys.stderr)
         return 2

@@ -36,7 +36,9 @@ def test_recover_reports_kept_counts_and_the_damage(tmp_path: Path,
     assert f"kept        {sum(s.messages.values()):,} messages ({s.events:,} events)" in text
     assert f"of {size:,}" in text and "truncated record" in text
 
-    assert recover_main([str(cut), str(out), "--json"]) == 0
+    assert recover_main([str(cut), str(out), "--json"]) == 2  # out exists: kept
+    assert "already exists" in capsys.readouterr().err and LogReader(out).summary().complete
+    assert recover_main([str(cut), str(out), "--json", "--force"]) == 0
     rep = json.loads(capsys.readouterr().out)
     assert rep["damaged"] and rep["events"] == s.events and rep["topics"] == s.messages
     assert 0 < rep["damage_offset"] < size and rep["t_last_us"] <= s.t_last_us
@@ -61,3 +63,6 @@ def test_recover_errors_are_one_line_with_exit_2(tmp_path: Path,
     assert main(["recover", str(cut), str(cut)]) == 2
     assert "must not overwrite" in capsys.readouterr().err
     assert cut.stat().st_size > 0
+    # a recovery that fails leaves neither OUT nor its temporary file
+    assert recover_main([str(junk), str(tmp_path / "never.mcap")]) == 2
+    assert not [p for p in tmp_path.iterdir() if "never" in p.name]
