@@ -285,10 +285,11 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool,
         machine = _Machine(stream.span_us / 1e6) if probe else None
         cpu0 = _thread_cpu_s()
         t0 = time.perf_counter()
-        n_warm: int | None = None  # package latencies of the start-up, left out
+        warm = True  # package latencies of the start-up, left out
         for b in pacer.pace(stream.batches):
-            if n_warm is None and b.t_begin_us >= t_measure_us:
-                n_warm = len(delivery.latencies_ms)
+            if warm and b.t_begin_us >= t_measure_us:
+                delivery.latency.reset()
+                warm = False
             delivery.before_feed(b)
             results = pipe.feed(b)
             delivery.deliver(results)
@@ -322,7 +323,7 @@ def _run(stream: Stream, cfg: PayloadConfig, tmp: Path, probe: bool,
         row = {"Mev_per_s": round(stream.n_events / wall_s / 1e6, 2),
                "discard_fraction": round(pipe.control.stats.dropped.get("rate_control", 0)
                                          / max(stream.n_events, 1), 4),
-               **_pct([v / 1e3 for v in delivery.latencies_ms[n_warm or 0:]], "package"),
+               **_pct((delivery.latency.values() / 1e3).tolist(), "package"),
                "cpu_ns_per_event": {k: round(v * 1e9 / max(stream.n_events, 1), 1)
                                     for k, v in sorted(cpu.items()) if v > 0}}
         if probe:

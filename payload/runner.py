@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from payload._latency import LatencyLog
 from payload.config import PayloadConfig, config_to_json, config_to_toml
 from payload.config.schema import Pacing, SourceKind
 from payload.errors import RecorderError, SourceError
@@ -134,7 +135,7 @@ class Delivery:
         self.recorder = recorder
         self.pacer = pacer
         self.summary = summary
-        self.latencies_ms: list[float] = []
+        self.latency = LatencyLog()  # package latencies (ms), bounded memory
         self._period_us = int(stats_period_s * 1e6)
         self._period_s = stats_period_s
         self._next_stats_us: int | None = None
@@ -169,8 +170,8 @@ class Delivery:
         for r in results:
             pkg = r.package
             due = self.pacer.due_wall(pkg.t_end_us)
-            self.latencies_ms.append(((time.monotonic() - due) if due is not None
-                                      else r.busy_ns / 1e9) * 1e3)
+            self.latency.add(((time.monotonic() - due) if due is not None
+                              else r.busy_ns / 1e9) * 1e3)
             s.packages += 1
             s.events_processed += len(pkg)
             s.detections += len(r.detections)
@@ -210,7 +211,7 @@ class Delivery:
         snaps = [st.snapshot() for st in self.pipeline.stats()]
         snaps.append({"stage": "loop", "lag_s": round(self.pacer.lag_s, 4),
                       "max_lag_s": round(self.pacer.max_lag_s, 4),
-                      "package_latency_ms": _percentiles(self.latencies_ms[-1000:])})
+                      "package_latency_ms": _percentiles(self.latency.recent())})
         src = self.source.snapshot() if self.source is not None else None
         if src is not None:
             snaps.insert(0, src)
@@ -326,7 +327,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             summary.interrupted = True
         summary.wall_s = time.perf_counter() - wall0
         summary.stages = delivery.snapshots()
-        summary.latency_ms = _percentiles(delivery.latencies_ms)
+        summary.latency_ms = delivery.latency.percentiles()
         summary.alerts = [a.text for a in sinks.alerts_sent]
         if recorder is not None and t_first is not None:
             recorder.write_stats(summary.stages, time.time(),
