@@ -167,6 +167,10 @@ class ZenohConfig:
                           doc="link lease: a silent peer is dropped (and its liveliness token "
                               "removed) after this; zenoh's default, shorter leases break "
                               "lossy radio links")
+    reconnect_max_ms: int = param(1_000, lo=100, hi=60_000,
+                                  doc="retry a lost zenoh.connect endpoint at least this often "
+                                      "(from 100 ms, x1.5): zenoh's default 4 s kept the "
+                                      "ground blind ~5 s after a restarted router was back")
     queue_tracks: int = param(8, lo=1, hi=10_000,
                               doc="queued track lists; oldest dropped first (newest supersedes)")
     queue_detections: int = param(8, lo=1, hi=10_000, doc="queued detection lists")

@@ -107,6 +107,9 @@ def session_config(cfg: ZenohConfig) -> zenoh.Config:
             conf.insert_json5("listen/endpoints", json.dumps(list(cfg.listen)))
         conf.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
         conf.insert_json5("transport/link/tx/lease", str(cfg.lease_ms))
+        conf.insert_json5("connect/retry", json.dumps({
+            "period_init_ms": min(100, cfg.reconnect_max_ms),
+            "period_max_ms": cfg.reconnect_max_ms, "period_increase_factor": 1.5}))
     except zenoh.ZError as exc:
         raise PublishError(f"zenoh config rejected: {exc} (listen={list(cfg.listen)}, "
                            f"connect={list(cfg.connect)})") from None

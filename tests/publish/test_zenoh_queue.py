@@ -282,3 +282,42 @@ def test_a_peer_starts_without_its_router_and_publishes_once_it_is_up():
                 time.sleep(0.2)
             # THEN the track lists reach it
             assert got
+
+
+def test_a_restarted_router_gets_the_payload_back_within_about_a_second():
+    # GIVEN the payload as a peer of a ground router, its track lists arriving
+    port = free_port()
+    cfg = ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",))
+
+    def router_with(got: list[float]) -> zenoh.Session:
+        conf = zenoh.Config()
+        conf.insert_json5("mode", '"router"')
+        conf.insert_json5("listen/endpoints", f'["tcp/127.0.0.1:{port}"]')
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        r = zenoh.open(conf)
+        r.declare_subscriber("uas/tr/payload/tracks", lambda s: got.append(time.monotonic()))
+        return r
+
+    def publish_until(pub: ZenohPublisher, done, limit_s: float) -> None:
+        t_end = time.monotonic() + limit_s
+        while not done() and time.monotonic() < t_end:
+            pub.publish_tracks(int(time.monotonic() * 1e6), [])
+            time.sleep(0.05)
+
+    before: list[float] = []
+    r = router_with(before)
+    with ZenohPublisher(cfg, "tr", handle_sigterm=False) as pub:
+        publish_until(pub, lambda: bool(before), 10.0)
+        assert before
+        # WHEN the router goes away for 3.5 s and comes back
+        r.close()
+        publish_until(pub, lambda: False, 3.5)
+        after: list[float] = []
+        r = router_with(after)
+        t_up = time.monotonic()
+        publish_until(pub, lambda: bool(after), 10.0)
+        r.close()
+    # THEN the lists arrive again within about a second (zenoh's default retry, 1 s doubling
+    # to 4 s, tried again only 7 s after the loss here: 3.5 s after the router was back)
+    assert after, "the payload never reconnected to the restarted router"
+    assert after[0] - t_up < 2.5, f"reconnected {after[0] - t_up:.2f} s after the router"
