@@ -470,3 +470,20 @@ def test_a_serial_device_that_vanishes_is_retried_gently_and_reopened() -> None:
         for fd in (m2, s2):
             if fd >= 0:
                 os.close(fd)
+
+
+def test_a_command_with_a_nan_message_id_is_denied_not_ignored() -> None:
+    # GIVEN a linked camera and a GCS that sends id parameters as NaN / infinity (floats on
+    # the wire; a buggy GCS script, a fuzzer)
+    nan, inf = float("nan"), float("inf")
+    with _linked() as (cam, peer):
+        for command, p1 in ((mav.MAV_CMD_REQUEST_MESSAGE, nan),
+                            (mav.MAV_CMD_SET_MESSAGE_INTERVAL, inf),
+                            (mav.MAV_CMD_GET_MESSAGE_INTERVAL, nan)):
+            peer.mav.command_long_send(1, 100, command, 0, p1, 100_000, 0, 0, 0, 0, 0)
+            # THEN each gets a COMMAND_ACK DENIED (before: no answer, an internal error)
+            ack = _ack(peer, command)
+            assert ack is not None and ack.result == mav.MAV_RESULT_DENIED, command
+        snap = cam.snapshot()
+        assert snap["dropped"]["command_invalid"] == 3
+        assert "internal_error" not in snap["dropped"]

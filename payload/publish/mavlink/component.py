@@ -484,7 +484,13 @@ class MavlinkCamera(CommandHandlers):
             if msg.target_component != 0:  # broadcasts are for someone else to answer
                 self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
             return
-        result, follow_up = handler(self, msg)
+        try:
+            result, follow_up = handler(self, msg)
+        except (ValueError, OverflowError):
+            # a NaN or infinite id parameter (int() refuses it): the command is invalid, and
+            # MAVLink's command protocol wants an answer, not silence until the GCS times out
+            self._drop("command_invalid")
+            result, follow_up = mavlink.MAV_RESULT_DENIED, []
         self._ack(msg, result)
         for m in follow_up:
             self._send(m)
