@@ -487,3 +487,25 @@ def test_a_command_with_a_nan_message_id_is_denied_not_ignored() -> None:
         snap = cam.snapshot()
         assert snap["dropped"]["command_invalid"] == 3
         assert "internal_error" not in snap["dropped"]
+
+
+def test_a_message_whose_handling_fails_is_counted_and_the_next_one_served(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    from payload.publish.mavlink import _commands
+
+    # GIVEN a handler with a bug (injected: CAMERA_INFORMATION requests raise)
+    def broken(self: Any, msg: Any) -> Any:
+        raise RuntimeError("injected bug")
+
+    monkeypatch.setitem(_commands.COMMANDS, mav.MAV_CMD_REQUEST_CAMERA_INFORMATION, broken)
+    with _linked() as (cam, peer):
+        # WHEN a burst holds the failing command and, right behind it, a good one
+        peer.mav.command_long_send(1, 100, mav.MAV_CMD_REQUEST_CAMERA_INFORMATION, 0, 1, 0, 0, 0,
+                                   0, 0, 0)
+        peer.mav.command_long_send(1, 100, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 275, 100_000,
+                                   0, 0, 0, 0, 0)
+        # THEN the good one is still answered, and the failure is counted against the
+        # message (before: as the thread's internal_error, skipping that turn's sends)
+        ack = _ack(peer, mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+        assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
+        assert wait_for(lambda: cam.snapshot()["dropped"].get("message_error", 0) == 1)

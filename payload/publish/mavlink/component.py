@@ -425,7 +425,11 @@ class MavlinkCamera(CommandHandlers):
             self._rx_backoff_s = 0.0
             if msg is None:
                 return
-            self._on_msg(msg)
+            try:
+                self._on_msg(msg)
+            except Exception:  # one message's bug must not drop the rest of the burst
+                _log.exception("handling a received %s failed", msg.get_type())
+                self._drop("message_error")
 
     def _link_failed(self, now: float) -> None:
         """Pause reading (``RECV_BACKOFF_S``, doubling) and try to re-open a serial device:
