@@ -41,6 +41,11 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
             rows += bench_other()
         return rows
 
+    def cores() -> Rows:
+        from payload.bench_cores import bench_cores
+
+        return bench_cores(quick)
+
     pipe_cache: dict[str, Rows] = {}
 
     def pipeline() -> Rows:
@@ -75,7 +80,7 @@ def _sections(quick: bool) -> list[tuple[str, Callable[[], Rows]]]:
     return [("simulator", sim), ("recorder", recorder), ("readers", readers),
             ("pipeline", pipeline), ("pipeline_stages", pipeline_stages),
             ("publish_latency", publish_latency), ("publish_cost", publish_cost),
-            ("publish_writer", publish_writer)]
+            ("publish_writer", publish_writer), ("cores", cores)]
 
 
 def _table(rows: Rows) -> str:

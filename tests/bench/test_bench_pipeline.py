@@ -5,8 +5,10 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -66,3 +68,31 @@ def test_dense_stream_is_compressed_to_the_rate_and_tiled_in_order() -> None:
         assert a.t_end_us == b.t_begin_us
         if len(a):
             assert a.t_begin_us <= a.events["t"][0] and a.events["t"][-1] < a.t_end_us
+
+
+def test_bench_cores_measures_the_kernel_alone_and_beside_each_sibling() -> None:
+    from payload.bench_cores import bench_cores
+
+    rows = bench_cores(quick=True)
+    if "error" in rows[0]:
+        pytest.skip(rows[0]["error"])
+    assert [r["case"] for r in rows] == ["alone", "alu_sibling", "l2_sibling", "dram_sibling"]
+    assert all(_positive(r["noise_filter_ns_per_event"]) for r in rows)
+    assert rows[0]["slowdown_pct"] == 0.0
+    # the spinners were stopped: no child of this process is left running
+    assert not _children()
+
+
+def _children() -> list[int]:
+    """Pids whose parent is this process (Linux /proc; processes may exit meanwhile)."""
+    me, out = str(os.getpid()), []
+    for p in Path("/proc").iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            fields = (p / "stat").read_text().rsplit(") ", 1)[1].split()
+        except OSError:
+            continue
+        if fields[1] == me and fields[0] != "Z":
+            out.append(int(p.name))
+    return out
