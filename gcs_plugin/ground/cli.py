@@ -19,6 +19,8 @@ import threading
 import time
 from typing import Any
 
+import zenoh
+
 from gcs_plugin.ground import view
 from gcs_plugin.ground.app import GroundApp
 from gcs_plugin.ground.rules import load_rules
@@ -84,12 +86,23 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    app = GroundApp(a.connect, rules, a.journal, a.vehicle or ("*",), a.prefix, a.listen,
-                    on_event)
+    try:
+        app = GroundApp(a.connect, rules, a.journal, a.vehicle or ("*",), a.prefix, a.listen,
+                        on_event)
+    except (zenoh.ZError, OSError) as exc:
+        print(f"gcs-ground: cannot start (connect {a.connect}, listen {a.listen}): {exc}",
+              file=sys.stderr)
+        return 2
     web = None
     try:
         if not a.no_http:
-            web = WebView(app, a.http_host, a.http_port)
+            try:
+                web = WebView(app, a.http_host, a.http_port)
+            except OSError as exc:
+                print(f"gcs-ground: cannot serve the operator view on {a.http_host}:"
+                      f"{a.http_port}: {exc} (another gcs-ground there? --http-port 0 takes "
+                      "any free port, --no-http none)", file=sys.stderr)
+                return 2
         ready: dict[str, Any] = {"event": "ready", "url": None if web is None else web.url,
                                  "journal": a.journal}
         if a.events:
