@@ -85,17 +85,19 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.out is not None:
         _free_log_path(args.out, args.force)
     summary = run(cfg, args.out, echo=lambda s: print(s, file=sys.stderr))
-    if args.json:
-        print(json.dumps({"log": str(summary.log_path), "events": summary.events,
-                          "batches": summary.batches, "stream_s": summary.stream_s,
-                          "wall_s": summary.wall_s, "recorder": summary.recorder,
-                          "stages": summary.stages}, default=str))
-    else:
-        print(summary.to_text())
-    if summary.source_error is not None:  # the log holds everything before it
-        print(f"payload run: error: {summary.source_error}", file=sys.stderr)
-        return 2
-    return 0
+    try:
+        if args.json:
+            print(json.dumps({"log": str(summary.log_path), "events": summary.events,
+                              "batches": summary.batches, "stream_s": summary.stream_s,
+                              "wall_s": summary.wall_s, "recorder": summary.recorder,
+                              "stages": summary.stages}, default=str))
+        else:
+            print(summary.to_text())
+        if summary.source_error is not None:  # the log holds everything before it
+            print(f"payload run: error: {summary.source_error}", file=sys.stderr)
+    except OSError:  # the terminal hung up during the run: the log says it all
+        pass
+    return 2 if summary.source_error is not None else 0
 
 
 def _free_log_path(out: Path, force: bool) -> None:

@@ -29,7 +29,7 @@ import numpy as np
 
 from payload._latency import LatencyLog
 from payload.config import PayloadConfig, config_to_json, config_to_toml
-from payload.config.schema import Pacing, SourceKind
+from payload.config.schema import HangupAction, Pacing, SourceKind
 from payload.errors import RecorderError, SourceError
 from payload.events import EventBatch
 from payload.pipeline import PackageResult, Pipeline, build_pipeline
@@ -64,6 +64,7 @@ class RunSummary:
     wall_s: float = 0.0
     warmup_s: float = 0.0
     interrupted: bool = False
+    hangups: int = 0  # terminal hang-ups (SIGHUP) flown through (run.on_hangup = continue)
     recorder: dict[str, Any] = field(default_factory=dict)
     publish: dict[str, Any] = field(default_factory=dict)
     stages: list[dict[str, Any]] = field(default_factory=list)
@@ -102,6 +103,9 @@ class RunSummary:
                          f"dropped {rec.get('dropped', {})}, state {rec.get('state', '?')})")
         if self.interrupted:
             lines.append("stopped by a signal; links closed, log finalised")
+        if self.hangups:
+            lines.append(f"terminal hung up {self.hangups} time(s); the run went on "
+                         "(run.on_hangup = continue)")
         if self.source_error is not None:
             lines.append(f"source      ended early: {self.source_error}; every event before it "
                          "was processed and logged")
@@ -223,10 +227,17 @@ class _StopSignalError(Exception):
 
 
 class _Signals:
-    """SIGTERM/SIGINT -> ``stop`` flag (checked per slice); a second one raises."""
+    """SIGTERM/SIGINT -> ``stop`` flag (checked per slice); a second one raises. SIGHUP (the
+    terminal or SSH session went away) is killed the process before the log was finalised:
+    it now stops the run the same way, or with ``run.on_hangup = continue`` is counted and
+    flown through, the terminal output switched off (``echo``)."""
 
-    def __init__(self) -> None:
+    def __init__(self, on_hangup: HangupAction = HangupAction.STOP,
+                 echo: _Echo | None = None) -> None:
         self.stop = threading.Event()
+        self.hangups = 0
+        self._on_hangup = on_hangup
+        self._echo = echo
         self._prev: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
@@ -234,15 +245,45 @@ class _Signals:
             raise _StopSignalError(signal.Signals(signum).name)
         self.stop.set()
 
+    def _hangup(self, signum: int, frame: FrameType | None) -> None:
+        if self._on_hangup is HangupAction.STOP:
+            self._handler(signum, frame)
+            return
+        self.hangups += 1
+        if self._echo is not None:
+            self._echo.off()  # the terminal is gone: writing to it would fail (EIO)
+
     def __enter__(self) -> _Signals:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self._prev[sig] = signal.signal(sig, self._handler)
+            if hasattr(signal, "SIGHUP"):
+                self._prev[signal.SIGHUP] = signal.signal(signal.SIGHUP, self._hangup)
         return self
 
     def __exit__(self, *exc: object) -> None:
         for sig, prev in self._prev.items():
             signal.signal(sig, prev)
+
+
+class _Echo:
+    """The run's screen output; a write that fails (the terminal hung up: EIO, EPIPE) or
+    :meth:`off` silences it for the rest of the run instead of failing the loop."""
+
+    def __init__(self, echo: Callable[[str], None]) -> None:
+        self._echo = echo
+        self.on = True
+
+    def off(self) -> None:
+        self.on = False
+
+    def __call__(self, text: str) -> None:
+        if not self.on:
+            return
+        try:
+            self._echo(text)
+        except OSError:
+            self.on = False
 
 
 def offline_run(cfg: PayloadConfig) -> bool:
@@ -262,9 +303,12 @@ def run(
 ) -> RunSummary:
     """Run the payload on ``cfg``'s source (or ``source``) until it ends, ``run.duration_s``
     or SIGTERM/SIGINT."""
-    with _Signals() as signals:
-        return _run(cfg, out, echo, source if source is not None else open_source(cfg),
-                    signals)
+    safe = _Echo(echo)
+    with _Signals(cfg.run.on_hangup, safe) as signals:
+        summary = _run(cfg, out, safe, source if source is not None else open_source(cfg),
+                       signals)
+        summary.hangups = signals.hangups
+        return summary
 
 
 def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], source: Source,

@@ -19,6 +19,14 @@ class SourceKind(str, Enum):
     CAMERA = "camera"
 
 
+class HangupAction(str, Enum):
+    """What ``payload run`` does when its terminal hangs up (SIGHUP: the SSH session to the
+    companion computer dropped, the terminal was closed)."""
+
+    STOP = "stop"  # as SIGTERM: stop cleanly, the log finalised
+    CONTINUE = "continue"  # keep flying; output to the lost terminal stops
+
+
 class Pacing(str, Enum):
     """How fast a recorded or simulated stream is delivered."""
 
@@ -41,6 +49,10 @@ class RunConfig:
     duration_s: float = param(0.0, lo=0.0, hi=86400.0,
                               doc="stop after this much stream time; 0 = until the source ends")
     out_dir: str = param("logs", doc="directory for MCAP logs (created if missing)")
+    on_hangup: HangupAction = param(
+        HangupAction.STOP, doc="stop | continue when the terminal hangs up (SIGHUP); stop "
+                               "finalises the log (before: killed, log left unfinished); a "
+                               "flight config keeps detecting with continue")
 
     def __post_init__(self) -> None:
         # part of every zenoh key and of the log's file name: checked here, before anything

@@ -39,6 +39,7 @@ from payload.config._outputs import (
 )
 from payload.config._sources import (
     CameraConfig,
+    HangupAction,
     NoiseFilterKind,
     Pacing,
     RunConfig,
@@ -68,6 +69,7 @@ __all__ = [
     "FrameConfig",
     "FrameFormat",
     "GeolocationConfig",
+    "HangupAction",
     "MavlinkConfig",
     "ModeConfig",
     "NoiseFilterConfig",
