@@ -50,7 +50,7 @@ def test_a_hangup_stops_the_run_cleanly_by_default(tmp_path: Path) -> None:
     assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status
     assert after_s < 10
     s = LogReader(log).summary()
-    assert s.complete and 0 < s.events
+    assert s.complete and s.events > 0
 
 
 @pytest.mark.timeout(180)
