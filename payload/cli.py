@@ -30,7 +30,8 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                        metavar="KEY=VALUE", help="override a config value, e.g. sim.seed=3")
     p_run.add_argument("--duration", type=float, default=None, metavar="SECONDS",
                        help="stop after this much stream time (overrides run.duration_s)")
-    p_run.add_argument("--out", type=Path, default=None, help="MCAP log path")
+    p_run.add_argument("--out", type=Path, default=None,
+                       help="MCAP log path, or an existing folder to put the log in")
     p_run.add_argument("--force", action="store_true",
                        help="replace an existing log at --out (and its rotated parts)")
     p_run.add_argument("--json", action="store_true", help="print the run summary as JSON")
@@ -81,10 +82,14 @@ def cmd_run(args: argparse.Namespace) -> int:
     overrides = list(args.overrides)
     if args.duration is not None:
         overrides.append(f"run.duration_s={float(args.duration)}")
+    out = args.out
+    if out is not None and out.is_dir():  # like cp FILE DIR/: the log goes inside, named
+        overrides.append(f"run.out_dir={out}")
+        out = None
     cfg = load_config(args.config, overrides)
-    if args.out is not None:
-        _free_log_path(args.out, args.force)
-    summary = run(cfg, args.out, echo=lambda s: print(s, file=sys.stderr))
+    if out is not None:
+        _free_log_path(out, args.force)
+    summary = run(cfg, out, echo=lambda s: print(s, file=sys.stderr))
     try:
         if args.json:
             print(json.dumps({"log": str(summary.log_path), "events": summary.events,

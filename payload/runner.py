@@ -332,7 +332,14 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             stream = itertools.chain([first], stream)
         if cfg.recorder.enabled:
             log_path = out if out is not None else default_log_path(cfg, info)
-            log_path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                log_path.parent.mkdir(parents=True, exist_ok=True)
+            except (FileExistsError, NotADirectoryError) as exc:
+                raise RecorderError(f"cannot create the log folder {log_path.parent}: "
+                                    f"{exc.filename} is a file, not a folder") from None
+            except OSError as exc:  # no permission, read-only disk
+                raise RecorderError(f"cannot create the log folder {log_path.parent}: "
+                                    f"{exc.strerror or exc}") from None
             recorder = McapRecorder(log_path, cfg.recorder, sensor, info,
                                     config_toml(cfg), config_to_json(cfg),
                                     block_when_full=offline_run(cfg))

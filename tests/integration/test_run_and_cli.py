@@ -210,6 +210,24 @@ def test_run_keeps_a_previous_log_at_out_unless_forced(tmp_path: Path, capsys) -
     assert LogReader(out).summary().t_last_us is not None
 
 
+def test_out_as_a_folder_puts_the_log_inside_and_a_file_in_the_way_is_named(
+        tmp_path: Path, capsys) -> None:
+    base = ["run", "--duration", "0.2", "--set", "zenoh.enabled=false"]
+    # an existing folder: the log goes in it under its default name (before: "a log is
+    # already there", and --force tried to unlink the folder)
+    folder = tmp_path / "flights"
+    folder.mkdir()
+    assert main([*base, "--out", str(folder)]) == 0
+    logs = list(folder.glob("*.mcap"))
+    assert len(logs) == 1 and LogReader(logs[0]).summary().complete
+    # a file where the log's folder should be: one line, status 2 (before: a traceback)
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("x")
+    capsys.readouterr()
+    assert main([*base, "--out", str(blocker / "f.mcap")]) == 2
+    assert f"{blocker} is a file, not a folder" in capsys.readouterr().err
+
+
 def test_default_log_names_of_runs_in_the_same_second_differ(tmp_path: Path) -> None:
     from payload.runner import default_log_path
     from payload.sources.sim import SimSource
