@@ -1,5 +1,9 @@
 """``payload score LOG [LOG...] [--json] [--truth FILE] [--plots DIR] [--progress]``.
 
+A LOG may be a folder: every ``.mcap`` in it. A rotated log is scored once, from its first
+file (which reads its parts): ``payload score logs/*.mcap`` scored every part a second time
+on its own (a 3 s flight in three parts counted 6 s and 2.3x its true positives).
+
 Per lighting condition and per motion level: detection precision / recall / accuracy / F1 and
 the confusion matrix, MOTA / IDF1, localisation errors (px, m), time to first detection,
 false alerts per hour. Exit 0 when every log was read (a damaged log is scored up to the
@@ -18,7 +22,8 @@ from payload.errors import PayloadError
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("logs", nargs="+", type=Path, help="MCAP logs written by 'payload run'")
+    p.add_argument("logs", nargs="+", type=Path,
+                   help="MCAP logs written by 'payload run', or folders of them")
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
     p.add_argument("--rows", action="store_true", help="with --json: per-window detection rows")
     p.add_argument("--truth", type=Path, default=None, metavar="FILE",
@@ -46,9 +51,14 @@ def run(args: argparse.Namespace) -> int:
         print("payload score: --truth annotates one recording: give one log", file=sys.stderr)
         return 2
     show = args.progress or progress_default()
+    try:
+        paths = _flights(args.logs)
+    except (PayloadError, OSError) as exc:
+        print(f"payload score: {exc}", file=sys.stderr)
+        return 2
     evals = []
     datas = []
-    for path in args.logs:
+    for path in paths:
         try:
             data = load_log(path, args.truth, progress=show)
         except (PayloadError, OSError) as exc:
@@ -70,6 +80,36 @@ def run(args: argparse.Namespace) -> int:
         for f in write_plots(args.plots, groups, datas):
             print(f"wrote {f}", file=sys.stderr)
     return 0
+
+
+def _flights(given: Sequence[Path]) -> list[Path]:
+    """The logs to score: folders expanded to their ``.mcap`` files, and the rotated parts
+    whose first file is scored too left out (reading a first file reads its parts)."""
+    from payload.recording.reader import rotated_part_of
+
+    files: list[Path] = []
+    for p in given:
+        if p.is_dir():
+            found = sorted(p.glob("*.mcap"))
+            if not found:
+                raise PayloadError(f"{p}: a folder with no .mcap log in it")
+            files.extend(found)
+        else:
+            files.append(p)
+    firsts = {f.resolve() for f in files}
+    out: list[Path] = []
+    for f in files:
+        try:
+            part = rotated_part_of(f) if f.exists() else None
+        except PayloadError:
+            part = None  # not a log: load_log names the problem below
+        if part is not None:
+            if part[1].resolve() in firsts:
+                continue
+            print(f"payload score: warning: {f} is part {part[0]} of the rotated log "
+                  f"{part[1]}, scored without the start of its flight", file=sys.stderr)
+        out.append(f)
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:

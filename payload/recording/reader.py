@@ -83,6 +83,20 @@ def _segment_meta(meta: dict[str, dict[str, str]]) -> tuple[int, str] | None:
         return None
 
 
+def rotated_part_of(path: str | Path) -> tuple[int, Path] | None:
+    """``(index, first file)`` when ``path`` continues a rotated log (``<stem>_001.mcap``
+    ...: its segment index is above 0), else ``None``. Reading the first file reads the
+    parts too, so a tool given both must not read the part again.
+
+    :raises CorruptFileError: not a payload log (as :class:`LogReader`).
+    """
+    p = Path(path)
+    seg = _segment_meta(LogReader(p, follow_segments=False).metadata)
+    if seg is None or seg[0] == 0:
+        return None
+    return seg[0], p.with_name(f"{seg[1]}{p.suffix}")
+
+
 class LogReader:
     """A payload MCAP log. ``strict`` decides what damage does (see the module docstring).
 

@@ -105,3 +105,34 @@ def test_evaluate_refuses_an_unusable_report_folder_before_any_flight(tmp_path, 
                      "--logs", str(tmp_path / "logs")]) == 2
     assert "cannot create" in capsys.readouterr().err
     assert not (tmp_path / "logs").exists() or not any((tmp_path / "logs").iterdir())
+
+
+def test_a_rotated_log_is_scored_once_however_it_is_given(tmp_path, capsys):
+    import json
+
+    from payload.cli import main as payload_main
+
+    # GIVEN a 1.5 s simulated flight logged in three parts (rotation every 0.5 s)
+    flights = tmp_path / "flights"
+    first = flights / "f.mcap"
+    assert payload_main(["run", "--duration", "1.5", "--set", "zenoh.enabled=false",
+                         "--set", "mavlink.enabled=false", "--set", "recorder.rotate_s=0.5",
+                         "--out", str(first)]) == 0
+    parts = sorted(flights.glob("*.mcap"))
+    assert len(parts) >= 3
+    capsys.readouterr()
+
+    def score(*args: str) -> dict[str, object]:
+        assert main(["--json", *args]) == 0
+        doc = json.loads(capsys.readouterr().out)
+        g = doc["groups"]["lighting=day"]
+        return {"logs": g["logs"], "s": g["duration_s"], "counts": g["detection"]["counts"]}
+
+    # WHEN it is scored from its first file, from every file (a shell glob), or its folder
+    alone = score(str(first))
+    # THEN all three give the same figures (before: the glob scored each part once more)
+    assert score(*map(str, parts)) == alone == score(str(flights))
+    assert alone["logs"] == 1 and 1.4 <= alone["s"] <= 1.6
+    # and a part given without its first file is scored, with a warning
+    assert main([str(parts[-1])]) == 0
+    assert "scored without the start of its flight" in capsys.readouterr().err
