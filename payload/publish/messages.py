@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Protocol
 
+from payload import _json
 from payload.errors import PublishError
 
 SCHEMA_PREFIX = "uas_payload."
@@ -141,10 +142,17 @@ def envelope(kind: Kind, vehicle: str, t_us: int, body: Mapping[str, Any], *, se
 
 
 def encode(obj: Mapping[str, Any]) -> bytes:
-    """Compact UTF-8 JSON; NaN/inf are refused (JSON has none; a ground parser would choke)."""
+    """Compact UTF-8 JSON; NaN/inf written as null (see :func:`encode_counted`)."""
+    return encode_counted(obj)[0]
+
+
+def encode_counted(obj: Mapping[str, Any]) -> tuple[bytes, int]:
+    """Compact UTF-8 JSON and the number of NaN/inf written as null: JSON has neither, a
+    ground parser would refuse the token, and refusing the message lost it (every health
+    report, while one gauge was NaN). Other unserialisable content raises PublishError."""
     try:
-        return json.dumps(obj, separators=(",", ":"), allow_nan=False).encode()
-    except ValueError as exc:
+        return _json.dumps(obj)
+    except (TypeError, ValueError) as exc:
         raise PublishError(f"{obj.get('schema')}: not valid JSON ({exc})") from None
 
 

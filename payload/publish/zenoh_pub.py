@@ -243,14 +243,16 @@ class ZenohPublisher:
 
     def set_status(self, status: Mapping[str, Any]) -> None:
         """What ``.../payload/status`` answers (plus the publisher's own counters)."""
-        json.dumps(status, allow_nan=False)  # refuse now, not inside a zenoh callback
+        # serialised now, not inside a zenoh callback; a NaN gauge becomes null (raising here
+        # disabled the whole zenoh sink for the rest of the flight)
+        clean = json.loads(m.encode(dict(status)))
         with self._lock:
-            self._status = dict(status)
+            self._status = clean
 
     def set_config_json(self, config: str | Mapping[str, Any]) -> None:
         """The resolved config ``.../payload/config`` answers (JSON text or a mapping)."""
         obj = json.loads(config) if isinstance(config, str) else dict(config)
-        json.dumps(obj, allow_nan=False)
+        obj = json.loads(m.encode(obj))
         with self._lock:
             self._config_json = obj
 
@@ -304,7 +306,8 @@ class ZenohPublisher:
                     body["coalesced"] = item.coalesced
                 env = m.envelope(kind, self.vehicle, item.t_us, body, seq=seq,
                                  wall_time_ns=item.wall_time_ns)
-                self._pubs[kind].put(m.encode(env), attachment=item.attachment)
+                data, nulled = m.encode_counted(env)
+                self._pubs[kind].put(data, attachment=item.attachment)
                 ok = True
             except Exception:
                 log.exception("zenoh: sending %s failed", name)
@@ -314,6 +317,9 @@ class ZenohPublisher:
                 self._busy_ns += dt
                 if ok:
                     self._sent[name] += 1
+                    if nulled:
+                        g = self._stats.gauges
+                        g["json_nonfinite_nulled"] = g.get("json_nonfinite_nulled", 0) + nulled
                 else:
                     self._stats.drop(f"send_error_{name}")
 

@@ -13,9 +13,9 @@ from typing import IO, Any
 
 import numpy as np
 
+from payload import _json
 from payload.config.schema import FrameFormat, RecorderConfig
 from payload.events import EventBatch
-from payload.recording import _json
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
 from payload.recording._event_codec import encode_array, split_for_codec
@@ -56,7 +56,7 @@ class ItemWriter:
 
     def _dumps(self, obj: Any, compact: bool = True) -> bytes:
         """JSON bytes of a record; NaN / infinity written as null and counted in the gauge
-        ``json_nonfinite_nulled`` (see :mod:`payload.recording._json`). Any thread."""
+        ``json_nonfinite_nulled`` (see :mod:`payload._json`). Any thread."""
         data, n = _json.dumps(obj, compact)
         if n:
             with self._lock:

@@ -63,9 +63,13 @@ def test_decode_rejects_other_kind_and_non_json():
         m.decode(b"[1]")
 
 
-def test_encode_refuses_nan_and_body_clashes():
+def test_encode_writes_nan_as_null_and_refuses_body_clashes():
+    data, n = m.encode_counted(m.envelope(m.Kind.HEALTH, "v", 0, {"x": float("nan"),
+                                                                 "y": [float("inf"), 1.0]}))
+    assert n == 2 and m.decode(data).body == {"x": None, "y": [None, 1.0]}
+    assert b"NaN" not in data and b"Infinity" not in data
     with pytest.raises(PublishError, match="not valid JSON"):
-        m.encode(m.envelope(m.Kind.HEALTH, "v", 0, {"x": float("nan")}))
+        m.encode(m.envelope(m.Kind.HEALTH, "v", 0, {"x": object()}))
     with pytest.raises(PublishError, match="redefines"):
         m.envelope(m.Kind.HEALTH, "v", 0, {"seq": 1})
 

@@ -321,3 +321,33 @@ def test_a_restarted_router_gets_the_payload_back_within_about_a_second():
     # to 4 s, tried again only 7 s after the loss here: 3.5 s after the router was back)
     assert after, "the payload never reconnected to the restarted router"
     assert after[0] - t_up < 2.5, f"reconnected {after[0] - t_up:.2f} s after the router"
+
+
+def test_a_nan_in_health_reaches_the_ground_as_null_and_keeps_zenoh_up():
+    # GIVEN a health report with a NaN gauge (a stage's 0/0, an unknown MAVLink field)
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",))
+    health = m.Health(t_us=5, event_rate_hz=float("nan"), discard_fraction=0.0,
+                      recorder_state="open", camera_state="none",
+                      stages=({"stage": "x", "gauges": {"g": float("inf")}},))
+    with ZenohPublisher(cfg, "tq", handle_sigterm=False) as pub:
+        got: list[m.Message] = []
+        sub_cfg = session_config(ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+        with zenoh.open(sub_cfg) as s:
+            s.declare_subscriber("uas/tq/payload/health",
+                                 lambda smp: got.append(m.decode(smp.payload.to_bytes())))
+            time.sleep(0.3)
+            # WHEN it is published and set as the status (before: set_status raised, which
+            # disabled the zenoh sink for the rest of the flight; the message was refused)
+            pub.set_status({"t_us": 5, **health.to_json()})
+            t_end = time.monotonic() + 5
+            while not got and time.monotonic() < t_end:
+                pub.publish_health(health)
+                time.sleep(0.1)
+            (r,) = list(s.get("uas/tq/payload/status", timeout=3.0))
+            status = m.decode(r.ok.payload.to_bytes(), m.Kind.STATUS).body["status"]
+    # THEN the ground gets it, the unknowns as null
+    assert got and got[0].body["event_rate_hz"] is None
+    assert got[0].body["stages"][0]["gauges"]["g"] is None
+    assert status["event_rate_hz"] is None
+    assert pub.stats.gauges["json_nonfinite_nulled"] >= 2

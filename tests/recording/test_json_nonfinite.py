@@ -1,5 +1,5 @@
 """Log records are valid JSON even when they hold NaN (MAVLink's "unknown"): strict readers
-(Foxglove's JSON.parse) refuse the bare token Python writes (payload/recording/_json.py)."""
+(Foxglove's JSON.parse) refuse the bare token Python writes (payload/_json.py)."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from hypothesis import given
 from hypothesis import strategies as st
 from mcap.reader import make_reader
 
+from payload import _json
 from payload.config.schema import RecorderConfig
 from payload.publish.mavlink.messages import tracking_image_status
-from payload.recording import _json
 from payload.recording.writer import McapRecorder
 from tests.recording._helpers import INFO, SENSOR
 

@@ -1,10 +1,11 @@
-"""JSON bytes of a log record, valid JSON even when the record holds NaN or infinity.
+"""JSON bytes that are valid JSON even when the object holds NaN or infinity (the log's
+records and the zenoh messages).
 
 MAVLink uses NaN for "unknown" (the payload's own idle CAMERA_TRACKING_IMAGE_STATUS, and
 PX4's ALTITUDE, BATTERY_STATUS, ... fields), and Python's ``json`` writes it as the bare
 token ``NaN``, which is not JSON: Foxglove's ``JSON.parse`` and every strict reader refuse
 the whole message (demo logs of 2026-12-24 had 29 such ``/mavlink/out`` records). A
-non-finite float becomes ``null``, JSON's own "no value", and is counted.
+non-finite float becomes ``null``, JSON's own "no value", and is counted by the caller.
 """
 
 from __future__ import annotations
