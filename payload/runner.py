@@ -228,9 +228,9 @@ class _StopSignalError(Exception):
 
 class _Signals:
     """SIGTERM/SIGINT -> ``stop`` flag (checked per slice); a second one raises. SIGHUP (the
-    terminal or SSH session went away) is killed the process before the log was finalised:
-    it now stops the run the same way, or with ``run.on_hangup = continue`` is counted and
-    flown through, the terminal output switched off (``echo``)."""
+    terminal or SSH session went away) used to kill the process before the log was
+    finalised; it now stops the run the same way, or with ``run.on_hangup = continue`` is
+    counted and flown through with the terminal output switched off (``echo``)."""
 
     def __init__(self, on_hangup: HangupAction = HangupAction.STOP,
                  echo: _Echo | None = None) -> None:

@@ -206,9 +206,9 @@ class CameraSource(SourceBase):
             self._sleep(delay)
             now = self._clock_us()
             mono = self._mono_us()
-            if self._t_end is not None and now - t_end > mono - self._mono_at_t_end + \
-                    CLOCK_STEP_US:
-                now = t_end + (mono - self._mono_at_t_end)  # the wall clock jumped ahead
+            if self._t_end is not None and abs((now - t_end) - (mono - self._mono_at_t_end)) \
+                    > CLOCK_STEP_US:
+                now = t_end + (mono - self._mono_at_t_end)  # the wall clock stepped
             if now > t_end:
                 yield EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_end, now)
                 t_end = now

@@ -197,17 +197,20 @@ def test_a_clock_jump_ahead_does_not_make_an_hour_long_batch() -> None:
     assert max(b.span_us for b in out) < 10_000 and sum(len(b) for b in out) == 15
 
 
-def test_an_outage_while_the_wall_clock_jumps_ahead_follows_the_monotonic_clock() -> None:
-    # GIVEN a camera lost for ~0.5 s while NTP steps the host clock a day ahead; the
-    # re-opened camera is aligned to the new wall clock
+@pytest.mark.parametrize("step_days", [1, -1])
+def test_an_outage_while_the_wall_clock_steps_follows_the_monotonic_clock(
+        step_days: int) -> None:
+    # GIVEN a camera lost for ~0.5 s while NTP steps the host clock a day ahead (or back);
+    # the re-opened camera is aligned to the new wall clock
     t0 = 1_700_000_000_000_000
-    day = 86_400_000_000
+    day = 86_400_000_000 * step_days
     clock = FakeClock(t0)
     first = [packet(t0 + 1000), RuntimeError("USB transfer failed")]
     src = _clocked_source(first, clock, then=[packet(t0 + day + 600_000)],
                           wall_step_on_sleep_us=day)
     out = _run_until_empty(src, 2)
-    # THEN the outage's empty batches span the ~0.5 s that passed, not a day, and the
-    # re-opened camera's events continue the stream
+    # THEN the outage's empty batches span the ~0.5 s that passed, not a day (nor stop),
+    # and the re-opened camera's events continue the stream
     assert out[-1].t_end_us - out[0].t_begin_us < 2_000_000
+    assert any(len(b) == 0 and b.span_us > 0 for b in out)  # the outage kept ticking
     assert sum(len(b) for b in out) == 10 and src.counters["clock_steps"] == 1
