@@ -12,6 +12,8 @@ import platform
 from collections.abc import Callable
 from typing import Any
 
+from payload.errors import PayloadError
+
 Rows = list[dict[str, Any]]
 
 
@@ -107,9 +109,15 @@ def main(json_out: bool = False, quick: bool = False, only: list[str] | None = N
     ``publish`` ``publish_latency``, ``publish_cost`` and ``publish_writer``). A section
     whose rows come from another's run (``pipeline_stages``, ``publish_cost``,
     ``publish_writer``) runs that one unprinted when asked for alone."""
+    sections = _sections(quick)
+    names = [n for n, _ in sections]
+    unknown = [o for o in only or () if not any(n == o or n.startswith(o + "_") for n in names)]
+    if unknown:  # a typo ran nothing and said nothing
+        raise PayloadError(f"unknown bench section(s) {unknown}; sections: {', '.join(names)}"
+                           " (a prefix such as 'publish' selects publish_*)")
     results: dict[str, Any] = {"machine": {"python": platform.python_version(),
                                            "cpu": platform.processor() or platform.machine()}}
-    for name, fn in _sections(quick):
+    for name, fn in sections:
         if only and not any(name == o or name.startswith(o + "_") for o in only):
             continue
         try:

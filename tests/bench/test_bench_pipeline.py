@@ -96,3 +96,12 @@ def _children() -> list[int]:
         if fields[1] == me and fields[0] != "Z":
             out.append(int(p.name))
     return out
+
+
+def test_an_unknown_bench_section_is_an_error_naming_the_sections(capsys) -> None:
+    from payload.cli import main
+
+    # before: a typo ran no section and exited 0
+    assert main(["bench", "--only", "pipline"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown bench section(s) ['pipline']" in err and "pipeline_stages" in err
