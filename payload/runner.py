@@ -257,7 +257,8 @@ class _Signals:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGTERM, signal.SIGINT):
                 self._prev[sig] = signal.signal(sig, self._handler)
-            if hasattr(signal, "SIGHUP"):
+            # started under nohup (SIGHUP ignored): the user asked to fly through hang-ups
+            if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
                 self._prev[signal.SIGHUP] = signal.signal(signal.SIGHUP, self._hangup)
         return self
 

@@ -63,3 +63,21 @@ def test_with_on_hangup_continue_the_flight_goes_on(tmp_path: Path) -> None:
     assert s.complete
     assert s.t_last_us is not None and s.t_first_us is not None
     assert s.t_last_us - s.t_first_us > 3_900_000
+
+
+@pytest.mark.timeout(180)
+def test_under_nohup_a_hangup_is_still_ignored(tmp_path: Path) -> None:
+    import signal
+
+    # GIVEN payload run started with SIGHUP ignored (nohup); the default on_hangup = stop
+    # must not override the user's choice
+    log = tmp_path / "nohup.mcap"
+    prev = signal.signal(signal.SIGHUP, signal.SIG_IGN)  # inherited by the forked child
+    try:
+        status, _ = _run_in_a_terminal_that_hangs_up(log)
+    finally:
+        signal.signal(signal.SIGHUP, prev)
+    assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0, status
+    s = LogReader(log).summary()
+    assert s.complete and s.t_last_us is not None and s.t_first_us is not None
+    assert s.t_last_us - s.t_first_us > 3_900_000  # flew the whole 4 s
