@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from payload.errors import CorruptFileError
-from payload.events import EventArray, EventBatch, Sensor
+from payload.events import EventArray, EventBatch, Sensor, concat_events
 from payload.records import RecordingInfo
 from payload.sources._time_order import (
     DEFAULT_MAX_GAP_US,
@@ -94,6 +94,11 @@ class FileSource(SourceBase, ABC):
                 continue
             chunk, damage = order.check(chunk)
             self.counters["late_events_clamped"] = order.late_events_clamped
+            if prev is not None and len(chunk) and chunk["t"][0] <= prev["t"][-1]:
+                # events at the previous chunk's last time (a tie across the boundary, or
+                # late ones moved up to it) belong to its batch: the next batch starts after
+                k = int(np.searchsorted(chunk["t"], prev["t"][-1], side="right"))
+                prev, chunk = concat_events([prev, chunk[:k]]), chunk[k:]
             if len(chunk):
                 if prev is not None:
                     t_end = max(int(chunk["t"][0]), int(prev["t"][-1]) + 1)

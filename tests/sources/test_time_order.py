@@ -3,6 +3,7 @@ reported as damage at their event (payload/sources/_time_order.py)."""
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -147,3 +148,18 @@ def test_jitter_across_chunks_is_counted_in_the_log(tmp_path: Path, monkeypatch)
                  if ch.topic == "/stats"]
     source = [s for s in stats[-1]["stages"] if s["stage"] == "source"]
     assert source and source[0]["gauges"]["late_events_clamped"] >= 3
+
+
+def test_batches_hold_their_events_when_times_tie_or_are_late_across_chunks(
+        tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(npz_mod, "CHUNK_EVENTS", 1000)
+    t = random_events(5000, span_us=500_000, seed=6)["t"].copy()
+    t[1000:1003] = t[999]  # a tie across the first boundary
+    t[2000:2002] = t[1999] - 2_000  # two late events at the second one
+    path = tmp_path / "ties.npz"
+    _save_npz(path, t)
+    batches = list(open_file(path))
+    for b in batches:
+        b.validate()  # every event inside its batch's [t_begin, t_end) (before: ties fell out)
+    assert sum(len(b) for b in batches) == 5000
+    assert all(a.t_end_us == b.t_begin_us for a, b in itertools.pairwise(batches))
