@@ -208,8 +208,11 @@ class Delivery:
         if self.recorder is not None:
             snaps.append(self.recorder.stats.snapshot())
             self.recorder.write_stats(snaps, time.time(), t_us=t_us)
+        # the source's own state: a lost camera was reported as "none", so it never
+        # raised the payload-degraded alert the operator relies on
+        camera = self.source.camera_state if self.source is not None else "none"
         self.sinks.on_health(t_us, self.pipeline.meter.rate_hz, self.pipeline.control.discard,
-                             snaps)
+                             snaps, camera_state=camera)
 
     def snapshots(self) -> list[dict[str, Any]]:
         snaps = [st.snapshot() for st in self.pipeline.stats()]

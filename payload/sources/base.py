@@ -53,6 +53,12 @@ class SourceBase:
     def close(self) -> None:
         """Release files and devices (nothing to release here)."""
 
+    @property
+    def camera_state(self) -> str:
+        """``ok`` | ``lost`` for a live camera, ``none`` for a file or the simulator: the
+        health reports' ``camera_state`` (a lost camera is a degraded payload)."""
+        return "none"
+
     def snapshot(self) -> dict[str, Any] | None:
         """The source's own counters as a stats record of stage ``source`` (``dropped``:
         events it dropped, by reason; ``gauges``: everything else), or ``None`` when it

@@ -202,16 +202,17 @@ class CameraSource(SourceBase):
         """Re-open with doubling delays; yields empty batches for the outage."""
         delay = self.cfg.reconnect_initial_s
         failures = 0
+        mono_ref = self._mono_at_t_end if self._t_end is not None else None  # mono at t_end
         while not self._closed:
             self._sleep(delay)
             now = self._clock_us()
             mono = self._mono_us()
-            if self._t_end is not None and abs((now - t_end) - (mono - self._mono_at_t_end)) \
-                    > CLOCK_STEP_US:
-                now = t_end + (mono - self._mono_at_t_end)  # the wall clock stepped
+            if mono_ref is not None and abs((now - t_end) - (mono - mono_ref)) > CLOCK_STEP_US:
+                now = t_end + (mono - mono_ref)  # the wall clock stepped
             if now > t_end:
                 yield EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_end, now)
                 t_end = now
+                mono_ref = mono
             self.counters["reopen_attempts"] += 1
             try:
                 dev = self._factory(self.cfg)
@@ -271,6 +272,11 @@ class CameraSource(SourceBase):
             t1 = int(ev["t"][-1]) + 1
             self._set_t_end(t1, self._mono_us())
             yield EventBatch(ev, self._sensor, t0, t1)
+
+    @property
+    def camera_state(self) -> str:
+        """``lost`` from a disconnect until the camera is re-opened, else ``ok``."""
+        return "lost" if self._dev is None and not self._closed else "ok"
 
     def snapshot(self) -> dict[str, Any] | None:
         """Drops (``stale_after_reopen``) and the link's counters (disconnects, re-opens,

@@ -214,3 +214,54 @@ def test_an_outage_while_the_wall_clock_steps_follows_the_monotonic_clock(
     assert out[-1].t_end_us - out[0].t_begin_us < 2_000_000
     assert any(len(b) == 0 and b.span_us > 0 for b in out)  # the outage kept ticking
     assert sum(len(b) for b in out) == 10 and src.counters["clock_steps"] == 1
+
+
+def test_a_lost_camera_is_reported_degraded_and_recovered_by_the_run(tmp_path) -> None:
+    from payload.config import load_config
+    from payload.runner import run
+
+    # GIVEN a camera that streams for 2 s, is lost for ~5 s (re-opens failing), then comes
+    # back for 10 s (a recovery is announced at most 10 s after the degradation: the
+    # alerts' min_repeat_us); 20 ms of device time per read, the clocks moved by the reads
+    # and the back-off
+    t0 = 1_700_000_000_000_000
+    clock = FakeClock(t0)
+
+    class _Device(FakeDevice):
+        def read(self):
+            clock.advance(20_000)
+            return super().read()
+
+    def packets(start_us: int, n: int) -> list:
+        return [packet(start_us + i * 20_000, 50) for i in range(n)]
+
+    first = _Device([*packets(t0 + 20_000, 100), RuntimeError("USB transfer failed")])
+    opens: list = [first, *[CameraError("not yet")] * 6]
+
+    def factory(cfg: CameraConfig):
+        if opens:
+            item = opens.pop(0)
+            if isinstance(item, Exception):
+                raise item
+            return item
+        return _Device(packets(clock.wall + 20_000, 500))
+
+    def sleep(s: float) -> None:
+        clock.advance(int(s * 1e6))
+
+    src = CameraSource(CameraConfig(reconnect_initial_s=0.5, reconnect_max_s=1.0),
+                       device_factory=factory, clock_us=lambda: clock.wall,
+                       monotonic_us=lambda: clock.mono, sleep=sleep)
+    cfg = load_config(None, ["zenoh.enabled=false", "mavlink.enabled=false",
+                             "run.duration_s=17", "frames.enabled=false"])
+    # WHEN the payload runs on it
+    summary = run(cfg, tmp_path / "cam.mcap", source=src)
+    # THEN the operator is told the camera was lost, and that it came back (before: the
+    # health reports said camera "none" throughout and no alert was raised)
+    degraded = [a for a in summary.alerts if "degraded" in a.lower() and "camera" in a.lower()]
+    recovered = [a for a in summary.alerts if "recovered: camera" in a.lower()]
+    assert degraded and recovered, (summary.alerts, summary.stream_s, summary.events, src.counters)
+    assert src.counters["disconnects"] == 1 and src.counters["reopens"] == 1
+    # and the outage took the ~5.5 s of the back-off, not more: the re-opened camera's
+    # events came within the 17 s (before this test: outage time ran away, quadratically)
+    assert summary.events > 5000
