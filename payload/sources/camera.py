@@ -176,6 +176,7 @@ class CameraSource(SourceBase):
         self._mono_us = monotonic_us
         self._sleep = sleep
         self._offset_us = 0  # added to device time after a clock step
+        self._filtered_before = 0  # events dv's noise filter removed on earlier devices
         self._mono_at_t_end = 0  # monotonic time when _t_end was last set
         self._dev: CameraDevice | None = self._factory(self.cfg)
         dev = self._dev
@@ -189,6 +190,7 @@ class CameraSource(SourceBase):
 
     def _disconnected(self, why: str) -> None:
         self.counters["disconnects"] += 1
+        self._filtered_before += int(getattr(self._dev, "filtered_events", 0))
         log.warning("camera %s disconnected (%s); re-opening with back-off", self._sensor.name,
                     why)
         if self._dev is not None:
@@ -279,11 +281,15 @@ class CameraSource(SourceBase):
         return "lost" if self._dev is None and not self._closed else "ok"
 
     def snapshot(self) -> dict[str, Any] | None:
-        """Drops (``stale_after_reopen``) and the link's counters (disconnects, re-opens,
-        clock steps) for the log."""
+        """Drops (``stale_after_reopen``; ``noise_filter``: removed by dv-processing's filter
+        when ``camera.noise_filter`` asks for one) and the link's counters (disconnects,
+        re-opens, clock steps) for the log."""
         c = dict(self.counters)
-        return {"stage": "source", "dropped": {"stale_after_reopen": c.pop("stale_after_reopen")},
-                "gauges": c}
+        dropped = {"stale_after_reopen": c.pop("stale_after_reopen")}
+        filtered = self._filtered_before + int(getattr(self._dev, "filtered_events", 0))
+        if filtered:
+            dropped["noise_filter"] = filtered
+        return {"stage": "source", "dropped": dropped, "gauges": c}
 
     def _set_t_end(self, t_end: int, mono_us: int) -> None:
         self._t_end = t_end

@@ -265,3 +265,19 @@ def test_a_lost_camera_is_reported_degraded_and_recovered_by_the_run(tmp_path) -
     # and the outage took the ~5.5 s of the back-off, not more: the re-opened camera's
     # events came within the 17 s (before this test: outage time ran away, quadratically)
     assert summary.events > 5000
+
+
+def test_events_the_device_filter_removed_are_counted_across_reopens() -> None:
+    first = FakeDevice([packet(1000), RuntimeError("gone")])
+    first.filtered_events = 7  # as DvCamera counts what dv's noise filter removed
+    second = FakeDevice([packet(2_000_000)])
+    second.filtered_events = 5
+    devices = [first, second]
+    src = CameraSource(CameraConfig(reconnect_initial_s=0.5), device_factory=lambda c:
+                       devices.pop(0), clock_us=lambda: 1_000_000, sleep=lambda s: None)
+    for b in src:
+        if len(b) and int(b.events["t"][0]) >= 2_000_000:
+            break
+    snap = src.snapshot()
+    assert snap is not None and snap["dropped"]["noise_filter"] == 12
+    assert snap["gauges"]["disconnects"] == 1
