@@ -72,6 +72,16 @@ class RunSummary:
     # before it was processed and logged (``payload run`` then exits with status 2)
     source_error: SourceError | None = None
 
+    def _source_counters(self) -> str:
+        """The source's non-zero counters (camera disconnects, re-opens, clock steps, drops;
+        a file's late events), for the operator at the end of a flight."""
+        src = next((s for s in self.stages if s.get("stage") == "source"), None)
+        if src is None:
+            return ""
+        got = {k: v for k, v in {**src.get("gauges", {}), **src.get("dropped", {})}.items()
+               if v}
+        return f"; {', '.join(f'{k} {v}' for k, v in got.items())}" if got else ""
+
     def to_text(self) -> str:
         rate = self.events / self.wall_s / 1e6 if self.wall_s > 0 else 0.0
         rt = self.stream_s / self.wall_s if self.wall_s > 0 else 0.0
@@ -81,7 +91,7 @@ class RunSummary:
         lines = [
             f"source      {self.info.source_kind} {self.info.sensor_name} "
             f"{self.info.width_px}x{self.info.height_px}, lighting {self.info.lighting.value}, "
-            f"motion {self.info.motion.value}",
+            f"motion {self.info.motion.value}{self._source_counters()}",
             f"processed   {self.events:,} events in {self.batches:,} slices, "
             f"{self.stream_s:.2f} s of stream in {self.wall_s:.2f} s wall "
             f"({rate:.2f} Mev/s, {rt:.1f}x real time; kernels warmed in {self.warmup_s:.2f} s)",

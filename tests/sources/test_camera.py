@@ -262,6 +262,8 @@ def test_a_lost_camera_is_reported_degraded_and_recovered_by_the_run(tmp_path) -
     recovered = [a for a in summary.alerts if "recovered: camera" in a.lower()]
     assert degraded and recovered, (summary.alerts, summary.stream_s, summary.events, src.counters)
     assert src.counters["disconnects"] == 1 and src.counters["reopens"] == 1
+    # and the summary on screen says what the camera went through
+    assert "disconnects 1, reopen_attempts 7, reopens 1" in summary.to_text()
     # and the outage took the ~5.5 s of the back-off, not more: the re-opened camera's
     # events came within the 17 s (before this test: outage time ran away, quadratically)
     assert summary.events > 5000
