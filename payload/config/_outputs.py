@@ -85,7 +85,8 @@ class MavlinkConfig:
     enabled: bool = param(False, doc="off unless a flight config says where the autopilot is")
     connection: str = param("udpin:0.0.0.0:14550",
                             doc="pymavlink string: udpin:/udpout:/tcp:/tcpin:host:port or "
-                                "serial '/dev/ttyACM0,57600'")
+                                "serial '/dev/ttyACM0,57600'; MAVSDK URLs too (udp://:14540, "
+                                "serial:///dev/ttyACM0:57600)")
     system_id: int = param(0, lo=0, hi=255,
                            doc="0 = learn from the autopilot's heartbeat (silent until then)")
     component_id: int = param(100, lo=1, hi=255, doc="MAV_COMP_ID_CAMERA (100); 101-105 for more")

@@ -509,3 +509,19 @@ def test_a_message_whose_handling_fails_is_counted_and_the_next_one_served(
         ack = _ack(peer, mav.MAV_CMD_SET_MESSAGE_INTERVAL)
         assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
         assert wait_for(lambda: cam.snapshot()["dropped"].get("message_error", 0) == 1)
+
+
+def test_a_mavsdk_style_url_opens_a_real_link() -> None:
+    port = free_udp_port()
+    cam = MavlinkCamera(MavlinkConfig(enabled=True, connection=f"udpin://127.0.0.1:{port}",
+                                      system_id=1), SENSOR)
+    peer = _peer(port)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        assert wait_for(lambda: cam.msgs_in > 0)
+        hb = peer.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        assert hb is not None and hb.get_srcComponent() == 100
+    finally:
+        cam.close()
+        peer.close()

@@ -137,3 +137,34 @@ def test_adsb_without_a_ground_velocity_says_heading_and_velocity_are_invalid() 
     assert unknown.flags & valid == 0 and unknown.flags & mavlink.ADSB_FLAGS_VALID_COORDS
     nan_fix = GeoFix(math.nan, -6.0, 0.0, 2.0, 0.0, 0.0)
     assert enc.adsb_vehicle(track(2, 50.0, 50.0, geo=nan_fix), 0xFAB000, 0.0) is None
+
+
+@pytest.mark.parametrize(("given", "device", "baud"), [
+    ("udpin:0.0.0.0:14550", "udpin:0.0.0.0:14550", 57600),
+    ("udpout:127.0.0.1:14550", "udpout:127.0.0.1:14550", 57600),
+    ("tcp:127.0.0.1:5760", "tcp:127.0.0.1:5760", 57600),
+    ("/dev/ttyACM0,921600", "/dev/ttyACM0", 921600),
+    ("/dev/ttyACM0", "/dev/ttyACM0", 57600),
+    # MAVSDK's URLs, as its users write them
+    ("udp://:14540", "udpin:0.0.0.0:14540", 57600),
+    ("udpin://0.0.0.0:14540", "udpin:0.0.0.0:14540", 57600),
+    ("udpout://192.168.1.5:14550", "udpout:192.168.1.5:14550", 57600),
+    ("tcp://127.0.0.1:5760", "tcp:127.0.0.1:5760", 57600),
+    ("tcpin://0.0.0.0:5760", "tcpin:0.0.0.0:5760", 57600),
+    ("serial:///dev/ttyUSB0:57600", "/dev/ttyUSB0", 57600),
+    ("serial:///dev/ttyAMA0:921600", "/dev/ttyAMA0", 921600),
+    ("serial:/dev/ttyTHS1:115200", "/dev/ttyTHS1", 115200),
+])
+def test_connection_strings_as_users_know_them(given: str, device: str, baud: int) -> None:
+    from payload.publish.mavlink._mav import parse_connection
+
+    assert parse_connection(given) == (device, baud)
+
+
+@pytest.mark.parametrize("bad", ["bogus", "udp://host", "ftp://x:1", "udpin:0.0.0.0:99999",
+                                 "/dev/ttyACM0,fast"])
+def test_bad_connection_strings_name_the_key(bad: str) -> None:
+    from payload.publish.mavlink._mav import parse_connection
+
+    with pytest.raises(ConfigError, match="mavlink.connection"):
+        parse_connection(bad)

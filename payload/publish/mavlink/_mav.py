@@ -28,32 +28,62 @@ SIGNING_KEY_BYTES = 32
 _PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "udpbcast:")
 
 
-def open_connection(connection: str, source_system: int, source_component: int,
-                    key: str = "mavlink.connection") -> Any:
-    """Open a pymavlink connection from a user string.
+_URL_KINDS = {"udp": "udpin", "udpin": "udpin", "udpout": "udpout", "tcp": "tcp",
+              "tcpout": "tcp", "tcpin": "tcpin"}
 
-    Accepts ``udpin:0.0.0.0:14550``, ``udpout:127.0.0.1:14550``, ``tcp:127.0.0.1:5760``,
-    ``tcpin:0.0.0.0:5760`` and serial ``/dev/ttyACM0,57600`` (or ``/dev/ttyACM0`` at 57600).
-    Raises :class:`ConfigError` for a malformed string and :class:`PublishError` when the
-    port cannot be opened.
+
+def parse_connection(connection: str, key: str = "mavlink.connection") -> tuple[str, int]:
+    """``(pymavlink device string, baud)`` of a user's connection string.
+
+    pymavlink / MAVProxy forms: ``udpin:0.0.0.0:14550``, ``udpout:127.0.0.1:14550``,
+    ``tcp:127.0.0.1:5760``, ``tcpin:0.0.0.0:5760``, serial ``/dev/ttyACM0,57600`` (or
+    ``/dev/ttyACM0`` at 57600). MAVSDK's URLs are accepted too: ``udp://:14540`` and
+    ``udpin://0.0.0.0:14540`` (listen), ``udpout://host:14550``, ``tcp://host:5760`` (connect),
+    ``tcpin://0.0.0.0:5760``, ``serial:///dev/ttyACM0:57600``.
+    :raises ConfigError: a malformed string, naming ``key``.
     """
     s = connection.strip()
+    scheme, sep, rest = s.partition("://")
+    if sep:
+        if scheme == "serial":
+            s = rest if rest.startswith("/") else "/" + rest
+            dev, colon, rate = s.rpartition(":")
+            s = f"{dev},{rate}" if colon and rate.isdigit() else s
+        elif scheme in _URL_KINDS:
+            host, _, port = rest.rpartition(":")
+            s = f"{_URL_KINDS[scheme]}:{host or '0.0.0.0'}:{port}"
+        else:
+            raise ConfigError(key, f"unknown connection scheme {scheme!r} in {connection!r}")
+    elif s.startswith("serial:"):  # serial:/dev/ttyACM0:57600
+        dev, colon, rate = s[len("serial:"):].rpartition(":")
+        s = f"{dev},{rate}" if colon and rate.isdigit() else s[len("serial:"):]
     baud = 57600
     if s.startswith(_PREFIXES):
         host_port = s.split(":", 1)[1]
         host, _, port = host_port.rpartition(":")
         if not host or not port.isdigit() or not 0 < int(port) < 65536:
             raise ConfigError(key, f"expected <kind>:<host>:<port>, got {connection!r}")
-        device = s
-    elif s.startswith(("/dev/", "COM")) or os.path.exists(s.split(",")[0]):
+        return s, baud
+    if s.startswith(("/dev/", "COM")) or os.path.exists(s.split(",")[0]):
         device, _, b = s.partition(",")
         if b:
             if not b.isdigit():
                 raise ConfigError(key, f"serial baud rate must be an integer, got {b!r}")
             baud = int(b)
-    else:
-        raise ConfigError(key, f"unknown connection {connection!r}; use udpin:/udpout:/tcp:/"
-                               "tcpin:<host>:<port> or a serial device '/dev/ttyX,baud'")
+        return device, baud
+    raise ConfigError(key, f"unknown connection {connection!r}; use udpin:/udpout:/tcp:/"
+                           "tcpin:<host>:<port>, a serial device '/dev/ttyX,baud', or a "
+                           "MAVSDK URL (udp://:14540, serial:///dev/ttyX:57600)")
+
+
+def open_connection(connection: str, source_system: int, source_component: int,
+                    key: str = "mavlink.connection") -> Any:
+    """Open a pymavlink connection from a user string (:func:`parse_connection`).
+
+    Raises :class:`ConfigError` for a malformed string and :class:`PublishError` when the
+    port cannot be opened.
+    """
+    device, baud = parse_connection(connection, key)
     try:
         conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
                                           source_component=source_component,
