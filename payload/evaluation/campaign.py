@@ -15,6 +15,7 @@ writes the Markdown report. Variants (the baselines of issue 7):
 
 from __future__ import annotations
 
+import signal
 import sys
 import time
 from collections.abc import Iterable, Sequence
@@ -132,6 +133,10 @@ def run_one(job: tuple[Case, str]) -> CaseOutcome:
 
         cfg = load_config(None, case.overrides())
         summary = run(cfg, log)
+        if summary.interrupted and _IN_WORKER:
+            # Ctrl-C / the pool stopping: the flight's log is finalised; leave the pool now
+            # (going back for the next task would block on a queue lock the parent holds)
+            raise SystemExit(130)
         busy = sum(int(s.get("busy_ns", 0)) for s in summary.stages
                    if s.get("stage") not in _NOT_PIPELINE) / 1e9
         ev = evaluate_log(load_log(log))
@@ -140,6 +145,34 @@ def run_one(job: tuple[Case, str]) -> CaseOutcome:
                            summary.wall_s, busy)
     except Exception as exc:  # one failing case must not lose the campaign
         return CaseOutcome(case, str(log), None, error=f"{type(exc).__name__}: {exc}")
+
+
+_IN_WORKER = False  # set in pool workers by _worker_start
+
+
+def _worker_start() -> None:
+    """Pool worker start-up. Ctrl-C reaches the whole process group and the pool's shutdown
+    sends SIGTERM: an idle worker leaves by SystemExit (an exception, so the queue lock it
+    waits under is released, and multiprocessing prints no traceback for it); a worker in a
+    flight has the run's own handlers, which finalise the log, and leaves after it (see
+    run_one). Before, the run handled the pool's SIGTERM, its worker went back for a task
+    and blocked on the queue lock the stopping parent held: Ctrl-C hung the campaign. A
+    worker also dies with its parent (Linux PR_SET_PDEATHSIG): none is left orphaned."""
+    global _IN_WORKER
+    _IN_WORKER = True
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, _leave)
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        try:
+            ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG
+        except (OSError, AttributeError):
+            pass
+
+
+def _leave(signum: int, frame: object) -> None:
+    raise SystemExit(128 + signum)
 
 
 def run_cases(cases: Sequence[Case], out_dir: str | Path, jobs: int = 2,
@@ -159,7 +192,7 @@ def run_cases(cases: Sequence[Case], out_dir: str | Path, jobs: int = 2,
             sys.stderr.flush()
 
     if jobs > 1:
-        with get_context("fork").Pool(jobs) as pool:
+        with get_context("fork").Pool(jobs, initializer=_worker_start) as pool:
             for o in pool.imap_unordered(run_one, work, chunksize=1):
                 note(o)
     else:

@@ -43,7 +43,12 @@ def run(args: argparse.Namespace, command: str = "payload evaluate") -> int:
                   file=sys.stderr)
             return 2
     t0 = time.monotonic()
-    outcomes = run_cases(cases, args.logs, args.jobs, progress=not args.quiet)
+    try:
+        outcomes = run_cases(cases, args.logs, args.jobs, progress=not args.quiet)
+    except KeyboardInterrupt:  # Ctrl-C: the flights done so far keep their logs
+        print(f"{command}: interrupted after {time.monotonic() - t0:.0f} s; the finished "
+              f"flights' logs are in {args.logs}, no report written", file=sys.stderr)
+        return 130
     wall = time.monotonic() - t0
     path = write_report(outcomes, args.report, command + (" --quick" if args.quick else ""),
                         wall, args.jobs)
