@@ -168,3 +168,14 @@ def test_bad_connection_strings_name_the_key(bad: str) -> None:
 
     with pytest.raises(ConfigError, match="mavlink.connection"):
         parse_connection(bad)
+
+
+def test_an_unresolvable_udpout_host_is_warned_about_not_refused(
+        caplog: pytest.LogCaptureFixture) -> None:
+    from payload.publish.mavlink._mav import open_connection
+
+    # a flight may start before its DNS / mDNS is up: warned, not refused
+    with caplog.at_level("WARNING", logger="payload.publish.mavlink._mav"):
+        conn = open_connection("udpout:no-such-host.invalid:14550", 1, 100)
+    conn.close()
+    assert any("does not resolve" in r.message for r in caplog.records)

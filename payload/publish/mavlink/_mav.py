@@ -9,7 +9,9 @@ pymavlink earlier without it. Import ``mavutil``/``mavlink`` from here, never di
 
 from __future__ import annotations
 
+import logging
 import os
+import socket
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +27,7 @@ from payload.errors import ConfigError, PublishError
 mavlink: Any = mavutil.mavlink
 
 SIGNING_KEY_BYTES = 32
+_log = logging.getLogger(__name__)
 _PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "udpbcast:")
 
 
@@ -84,6 +87,14 @@ def open_connection(connection: str, source_system: int, source_component: int,
     port cannot be opened.
     """
     device, baud = parse_connection(connection, key)
+    if device.startswith("udpout:"):
+        # pymavlink swallows send errors: an unknown host name would look like a quiet link
+        host, _, port = device[len("udpout:"):].rpartition(":")
+        try:
+            socket.getaddrinfo(host, int(port), type=socket.SOCK_DGRAM)
+        except OSError as exc:
+            _log.warning("MAVLink host %r does not resolve (%s): nothing reaches it until it "
+                         "does", host, exc)
     try:
         conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
                                           source_component=source_component,
