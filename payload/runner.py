@@ -15,21 +15,19 @@ from __future__ import annotations
 
 import gc
 import itertools
-import signal
-import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
-from types import FrameType
 from typing import Any
 
 import numpy as np
 
 from payload._latency import LatencyLog
+from payload._signals import RunSignals, SafeEcho, StopSignalError
 from payload.config import PayloadConfig, config_to_json, config_to_toml
-from payload.config.schema import HangupAction, Pacing, SourceKind
+from payload.config.schema import Pacing, SourceKind
 from payload.errors import RecorderError, SourceError
 from payload.events import EventBatch
 from payload.pipeline import PackageResult, Pipeline, build_pipeline
@@ -235,71 +233,6 @@ class Delivery:
         return snaps + self.sinks.snapshots()
 
 
-class _StopSignalError(Exception):
-    """A second SIGTERM/SIGINT: leave the loop now."""
-
-
-class _Signals:
-    """SIGTERM/SIGINT -> ``stop`` flag (checked per slice); a second one raises. SIGHUP (the
-    terminal or SSH session went away) used to kill the process before the log was
-    finalised; it now stops the run the same way, or with ``run.on_hangup = continue`` is
-    counted and flown through with the terminal output switched off (``echo``)."""
-
-    def __init__(self, on_hangup: HangupAction = HangupAction.STOP,
-                 echo: _Echo | None = None) -> None:
-        self.stop = threading.Event()
-        self.hangups = 0
-        self._on_hangup = on_hangup
-        self._echo = echo
-        self._prev: dict[int, Any] = {}
-
-    def _handler(self, signum: int, frame: FrameType | None) -> None:
-        if self.stop.is_set():
-            raise _StopSignalError(signal.Signals(signum).name)
-        self.stop.set()
-
-    def _hangup(self, signum: int, frame: FrameType | None) -> None:
-        if self._on_hangup is HangupAction.STOP:
-            self._handler(signum, frame)
-            return
-        self.hangups += 1
-        if self._echo is not None:
-            self._echo.off()  # the terminal is gone: writing to it would fail (EIO)
-
-    def __enter__(self) -> _Signals:
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGTERM, signal.SIGINT):
-                self._prev[sig] = signal.signal(sig, self._handler)
-            # started under nohup (SIGHUP ignored): the user asked to fly through hang-ups
-            if hasattr(signal, "SIGHUP") and signal.getsignal(signal.SIGHUP) is not signal.SIG_IGN:
-                self._prev[signal.SIGHUP] = signal.signal(signal.SIGHUP, self._hangup)
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        for sig, prev in self._prev.items():
-            signal.signal(sig, prev)
-
-
-class _Echo:
-    """The run's screen output; a write that fails (the terminal hung up: EIO, EPIPE) or
-    :meth:`off` silences it for the rest of the run instead of failing the loop."""
-
-    def __init__(self, echo: Callable[[str], None]) -> None:
-        self._echo = echo
-        self.on = True
-
-    def off(self) -> None:
-        self.on = False
-
-    def __call__(self, text: str) -> None:
-        if not self.on:
-            return
-        try:
-            self._echo(text)
-        except OSError:
-            self.on = False
-
-
 def offline_run(cfg: PayloadConfig) -> bool:
     """A replay as fast as possible of the simulator or a file: nothing waits on it, so the
     log must hold everything and a full recorder queue holds the loop back instead of
@@ -317,8 +250,8 @@ def run(
 ) -> RunSummary:
     """Run the payload on ``cfg``'s source (or ``source``) until it ends, ``run.duration_s``
     or SIGTERM/SIGINT."""
-    safe = _Echo(echo)
-    with _Signals(cfg.run.on_hangup, safe) as signals:
+    safe = SafeEcho(echo)
+    with RunSignals(cfg.run.on_hangup, safe) as signals:
         summary = _run(cfg, out, safe, source if source is not None else open_source(cfg),
                        signals)
         summary.hangups = signals.hangups
@@ -326,7 +259,7 @@ def run(
 
 
 def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], source: Source,
-         signals: _Signals) -> RunSummary:
+         signals: RunSignals) -> RunSummary:
     recorder = None
     sinks: Sinks | None = None
     armed = False
@@ -388,7 +321,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
                     break
             else:
                 delivery.deliver(pipeline.flush())
-        except (KeyboardInterrupt, _StopSignalError):
+        except (KeyboardInterrupt, StopSignalError):
             summary.interrupted = True
         summary.wall_s = time.perf_counter() - wall0
         summary.stages = delivery.snapshots()
