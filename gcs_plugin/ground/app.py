@@ -158,7 +158,8 @@ class GroundApp:
     def _raise(self, fired: list[Fired]) -> None:
         for f in fired:
             a = self.state.add_alert(f)
-            self.journal.write({"record": "alert", **a.to_json()})
+            if not self.journal.write({"record": "alert", **a.to_json()}):
+                self.state.journal_failed(self.journal.last_error)
             self._emit({"event": "alert", **a.to_json()})
 
     def _emit(self, obj: dict[str, Any]) -> None:
@@ -172,8 +173,9 @@ class GroundApp:
         """Acknowledge one alert (None: all unacknowledged); journaled."""
         done = self.state.ack(alert_id)
         for a in done:
-            self.journal.write({"record": "ack", "alert_id": a.alert_id, "acked_ns": a.acked_ns,
-                                "by": by})
+            if not self.journal.write({"record": "ack", "alert_id": a.alert_id,
+                                       "acked_ns": a.acked_ns, "by": by}):
+                self.state.journal_failed(self.journal.last_error)
             self._emit({"event": "ack", "alert_id": a.alert_id, "by": by})
         return done
 

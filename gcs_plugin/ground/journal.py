@@ -13,6 +13,8 @@ import threading
 from pathlib import Path
 from typing import Any
 
+from payload import _json
+
 
 class Journal:
     """Append-only JSON-lines file; thread-safe.
@@ -23,22 +25,50 @@ class Journal:
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._f = open(self.path, "ab")  # noqa: SIM115 - kept open for the app's lifetime
+        # unbuffered: a refused write leaves nothing behind for close() to fail on again
+        self._f = open(self.path, "ab", buffering=0)  # noqa: SIM115 - open for the app's life
         self._lock = threading.Lock()
         self.records = 0
+        self.errors = 0
+        self.last_error: str | None = None
+        self._cut = False  # the last failed write left part of its line in the file
 
-    def write(self, record: dict[str, Any]) -> None:
-        line = json.dumps(record, separators=(",", ":"), allow_nan=False).encode() + b"\n"
+    def write(self, record: dict[str, Any]) -> bool:
+        """Append one record (NaN written as null); False when it could not be written (a
+        full disk, a removed drive: counted in ``errors``, the text in ``last_error``). The
+        caller goes on: an alert the journal cannot take must still reach the operator
+        (before, the exception lost it and every alert raised with it)."""
+        try:
+            line = _json.dumps(record)[0] + b"\n"
+        except (TypeError, ValueError) as exc:
+            return self._failed(f"record not JSON: {exc}")
         with self._lock:
-            self._f.write(line)
-            self._f.flush()
-            os.fsync(self._f.fileno())
+            if self._cut:  # a record cut by an earlier failure: end it (read_journal skips it)
+                line = b"\n" + line
+            try:
+                done = 0
+                while done < len(line):  # an unbuffered write may take part of it
+                    done += self._f.write(line[done:]) or 0
+                os.fsync(self._f.fileno())
+            except (OSError, ValueError) as exc:  # ValueError: written after close
+                self._cut = self._cut or done > 0
+                return self._failed(f"{self.path}: {exc}")
+            self._cut = False
             self.records += 1
+        return True
+
+    def _failed(self, why: str) -> bool:
+        self.errors += 1
+        self.last_error = why
+        return False
 
     def close(self) -> None:
         with self._lock:
             if not self._f.closed:
-                self._f.close()
+                try:
+                    self._f.close()
+                except OSError as exc:
+                    self._failed(f"{self.path}: {exc}")
 
 
 def read_journal(path: str | Path) -> list[dict[str, Any]]:

@@ -66,6 +66,7 @@ class FleetState:
         self._ids = itertools.count(1)
         self.bad_messages = 0
         self.last_bad = ""
+        self.journal_error: str | None = None  # the alert journal's last failed write
 
     def vehicle(self, name: str) -> Vehicle:
         # caller holds the lock
@@ -108,6 +109,10 @@ class FleetState:
         with self._lock:
             v = self.vehicles.get(name)
             return b"" if v is None else v.frame_jpeg
+
+    def journal_failed(self, why: str | None) -> None:
+        with self._lock:
+            self.journal_error = why
 
     def bad(self, why: str) -> None:
         with self._lock:
@@ -152,4 +157,4 @@ class FleetState:
                 }
             return {"vehicles": vehicles, "alerts": [a.to_json() for a in self.alerts],
                     "unacked": sum(1 for a in self.alerts if not a.acked),
-                    "bad_messages": self.bad_messages}
+                    "bad_messages": self.bad_messages, "journal_error": self.journal_error}

@@ -9,6 +9,8 @@ def render(snap: dict[str, Any], max_alerts: int = 8) -> str:
     """One screen of text from ``FleetState.snapshot()``."""
     lines = [f"== UAS payload ground view: {len(snap['vehicles'])} vehicle(s), "
              f"{snap['unacked']} unacknowledged alert(s), {snap['bad_messages']} bad message(s)"]
+    if snap.get("journal_error"):
+        lines.append(f"!! ALERT JOURNAL NOT WRITTEN: {snap['journal_error']}")
     for name, v in sorted(snap["vehicles"].items()):
         h = v["health"]
         health = ("no health report" if h is None else

@@ -37,3 +37,31 @@ def test_a_taken_zenoh_listen_port_is_a_clear_error(tmp_path,
                    "--journal", str(tmp_path / "j.jsonl"), "--duration-s", "0.1"])
     assert rc == 2
     assert "gcs-ground: cannot start" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(not __import__("os").path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_full_disk_under_the_journal_still_shows_every_alert(tmp_path):
+    from gcs_plugin.ground.app import GroundApp
+    from gcs_plugin.ground.rules import Fired, RulesConfig
+    from gcs_plugin.ground.view import render
+
+    # GIVEN the ground app journaling to a full disk (/dev/full: every write is ENOSPC)
+    seen: list[dict] = []
+    app = GroundApp([f"tcp/127.0.0.1:{free_port()}"], RulesConfig(), "/dev/full",
+                    on_event=seen.append)
+    try:
+        # WHEN two alerts fire together, one with an unknown (NaN) position
+        app._raise([Fired("intruder_new", "v1", "1", "new intruder #1", 1,
+                          {"lat_deg": float("nan")}),
+                    Fired("intruder_new", "v1", "2", "new intruder #2", 1)])
+        acked = app.ack(None, by="test")
+        snap = app.state.snapshot()
+    finally:
+        app.close()
+    # THEN both reach the operator and the hook (before: the first write raised and both
+    # were lost), the acknowledgement is kept, and the view says the journal is not written
+    assert [a["text"] for a in snap["alerts"]] == ["new intruder #1", "new intruder #2"]
+    assert [e["event"] for e in seen].count("alert") == 2 and len(acked) == 2
+    assert "No space left" in (snap["journal_error"] or "")
+    assert "ALERT JOURNAL NOT WRITTEN" in render(snap)
+    assert app.journal.errors == 4 and app.journal.records == 0
