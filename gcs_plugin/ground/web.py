@@ -20,6 +20,7 @@ from urllib.parse import parse_qs, urlparse
 
 from gcs_plugin.ground._page import PAGE
 from gcs_plugin.ground.app import GroundApp
+from payload import _json
 
 MAX_BODY = 4096
 
@@ -39,7 +40,9 @@ class _Handler(BaseHTTPRequestHandler):
         self.wfile.write(body)
 
     def _json(self, code: int, obj: Any) -> None:
-        self._send(code, json.dumps(obj, allow_nan=False).encode(), "application/json")
+        # NaN as null: a message that brought one (Python's json.loads takes the token) made
+        # every /api/state fail, and the operator's page stopped updating
+        self._send(code, _json.dumps(obj)[0], "application/json")
 
     def do_GET(self) -> None:
         url = urlparse(self.path)

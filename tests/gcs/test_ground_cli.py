@@ -65,3 +65,26 @@ def test_a_full_disk_under_the_journal_still_shows_every_alert(tmp_path):
     assert "No space left" in (snap["journal_error"] or "")
     assert "ALERT JOURNAL NOT WRITTEN" in render(snap)
     assert app.journal.errors == 4 and app.journal.records == 0
+
+
+def test_a_nan_from_a_publisher_does_not_stop_the_operator_page(tmp_path):
+    import urllib.request
+
+    from gcs_plugin.ground.app import GroundApp
+    from gcs_plugin.ground.rules import RulesConfig
+    from gcs_plugin.ground.web import WebView
+
+    app = GroundApp([f"tcp/127.0.0.1:{free_port()}"], RulesConfig(), tmp_path / "j.jsonl")
+    web = WebView(app)
+    try:
+        # GIVEN a health report that arrived with a NaN (json.loads takes the bare token)
+        app.state.set_health("v1", json.loads('{"event_rate_hz": NaN, "discard_fraction": 0}'))
+        # WHEN the page polls the state (before: every poll failed while it was there)
+        with urllib.request.urlopen(web.url + "api/state", timeout=5) as r:
+            body = r.read()
+    finally:
+        web.close()
+        app.close()
+    # THEN it gets strict JSON with the unknown as null
+    state = json.loads(body, parse_constant=lambda c: pytest.fail(f"bare {c} in /api/state"))
+    assert state["vehicles"]["v1"]["health"]["event_rate_hz"] is None
