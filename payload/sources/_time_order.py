@@ -78,35 +78,34 @@ class TimeOrder:
             run = np.maximum(run, floor)
         back = run - t
         n = len(t)
-        bad = n
-        err: CorruptFileError | None = None
+        found: list[tuple[int, str, str]] = []  # (event index, what, what to do): earliest wins
         over = np.flatnonzero(back > MAX_DISORDER_US)
         if len(over):
             i = int(over[0])
-            bad = i
-            err = CorruptFileError(
-                self.path, self.events_seen + i,
-                f"event timestamps go back by {_duration(int(back[i]))} (to {int(t[i])} µs "
-                f"after {int(run[i])} µs): a camera timestamp reset or two recordings joined "
-                "end to end; the events before it were read (split the file there to replay "
-                "the rest)", "event")
+            found.append((i, f"event timestamps go back by {_duration(int(back[i]))} (to "
+                             f"{int(t[i])} µs after {int(run[i])} µs): a camera timestamp reset "
+                             "or two recordings joined end to end",
+                          "split the file there to replay the rest"))
         if self.max_gap_us and n:
             prev = np.empty(n, np.int64)
             prev[0] = floor if floor is not None else t[0]
             prev[1:] = run[:-1]
             jumps = np.flatnonzero(run - prev > self.max_gap_us)
-            if len(jumps) and int(jumps[0]) < bad:
+            if len(jumps):
                 j = int(jumps[0])
-                bad = j
-                err = CorruptFileError(
-                    self.path, self.events_seen + j,
-                    f"event timestamps jump ahead by {_duration(int(run[j] - prev[j]))} (from "
-                    f"{int(prev[j])} to {int(t[j])} µs), more than source.max_gap_s = "
-                    f"{self.max_gap_us / 1e6:g} s: a damaged timestamp or a paused recording; "
-                    "the events before it were read (set source.max_gap_s higher, or 0, to "
-                    "replay across it)", "event")
+                found.append((j, f"event timestamps jump ahead by "
+                                 f"{_duration(int(run[j] - prev[j]))} (from {int(prev[j])} to "
+                                 f"{int(t[j])} µs), more than source.max_gap_s = "
+                                 f"{self.max_gap_us / 1e6:g} s: a damaged timestamp or a paused "
+                                 "recording",
+                          "set source.max_gap_s higher, or 0, to replay across it"))
+        bad, err = n, None
+        if found:
+            bad, why, hint = min(found, key=lambda f: f[0])  # a tie: the reset, found first
+            err = CorruptFileError(self.path, self.events_seen + bad,
+                                   f"{why}; the events before it were read ({hint})", "event")
         good = chunk[:bad]
-        if len(good) > 1 and max_step_back_us(good["t"]) > 0:
+        if len(good) > 1 and bool(np.any(back[:bad] > 0)):  # disorder: the maximum run has it
             good = good[np.argsort(good["t"], kind="stable")]
         if floor is not None and len(good) and int(good["t"][0]) < floor:
             late = good["t"] < floor
