@@ -6,10 +6,10 @@ a ``<OUT>.truth.json`` sidecar so the converted flight replays with its truth.
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from pathlib import Path
 
+from payload._files import replaced_when_complete
 from payload.config import load_config
 from payload.errors import SourceError
 from payload.events import EventBatch
@@ -59,15 +59,12 @@ def convert(spec: str, out: Path, config: Path | None = None,
             telemetry.extend(b.telemetry)
             yield b
 
-    # same suffix: a writer may go by it (np.savez would append ".npz" to other names)
-    part = out.with_name(f".{out.stem}.converting{out.suffix}")
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
-        n = writer.write(part, collect(iter(src)), src.sensor, src.info)
-        os.replace(part, out)
+        with replaced_when_complete(out, "converting") as part:
+            n = writer.write(part, collect(iter(src)), src.sensor, src.info)
         if truth or telemetry or src.info.camera is not None:
             write_sidecar(sidecar_path(out), src.info, truth, telemetry)
     finally:
         src.close()
-        part.unlink(missing_ok=True)
     return n

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from payload._files import replaced_when_complete
 from payload.errors import PayloadError
 from payload.recording.recover import RecoverReport, recover
 
@@ -57,14 +57,11 @@ def run_recover(src: Path, dst: Path, as_json: bool = False, force: bool = False
     if dst.exists() and not force:
         raise PayloadError(f"{dst} already exists (an earlier recovery, or another flight's "
                            "log): choose another OUT, or --force to replace it")
-    part = dst.with_name(f".{dst.stem}.recovering{dst.suffix}")
     try:
-        r = recover(src, part)
-        os.replace(part, dst)
+        with replaced_when_complete(dst, "recovering") as part:
+            r = recover(src, part)
     except OSError as exc:  # the output cannot be written (the input's errors are named)
         raise PayloadError(f"{dst}: cannot write the recovered log: {exc}") from exc
-    finally:
-        part.unlink(missing_ok=True)
     print(json.dumps(report_json(r, src, dst)) if as_json else report_text(r, src, dst))
     return 0
 

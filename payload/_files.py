@@ -1,0 +1,22 @@
+"""Files written whole or not at all (a private helper of the commands that write them)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+
+@contextmanager
+def replaced_when_complete(dst: Path, tag: str) -> Iterator[Path]:
+    """Yield a hidden sibling of ``dst`` to write (``.<stem>.<tag><suffix>``: the same
+    suffix, since some writers go by it; np.savez appends ".npz" to other names). When the
+    block ends without an error it is renamed over ``dst``; in any case it is gone after, so
+    a failed write leaves neither a partial ``dst`` nor a half-replaced old one."""
+    part = dst.with_name(f".{dst.stem}.{tag}{dst.suffix}")
+    try:
+        yield part
+        os.replace(part, dst)
+    finally:
+        part.unlink(missing_ok=True)
