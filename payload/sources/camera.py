@@ -298,23 +298,22 @@ class CameraSource(SourceBase):
     def _continue_clock(self, ev: EventArray) -> EventArray:
         """Device time + offset; a clock step (see the module docstring) re-bases the offset so
         that this packet ends now on the stream's clock."""
+        if self._t_end is not None:
+            first = int(ev["t"][0]) + self._offset_us
+            last = int(ev["t"][-1]) + self._offset_us
+            elapsed = self._mono_us() - self._mono_at_t_end
+            if (first < self._t_end - CLOCK_STEP_US
+                    or first > self._t_end + elapsed + CLOCK_STEP_US):
+                target_first = self._t_end + max(0, elapsed - (last - first))
+                shift = target_first - first
+                self._offset_us += shift
+                self.counters["clock_steps"] += 1
+                log.warning("camera clock stepped by %.3f s (device time reset or host clock "
+                            "changed); stream time continues from %d us", -shift / 1e6,
+                            target_first)
         if self._offset_us:
             ev = ev.copy()  # the device's buffer is not ours to change
             ev["t"] += self._offset_us
-        if self._t_end is None:
-            return ev
-        first, last = int(ev["t"][0]), int(ev["t"][-1])
-        elapsed = self._mono_us() - self._mono_at_t_end
-        if first < self._t_end - CLOCK_STEP_US or first > self._t_end + elapsed + CLOCK_STEP_US:
-            target_first = self._t_end + max(0, elapsed - (last - first))
-            shift = target_first - first
-            self._offset_us += shift
-            self.counters["clock_steps"] += 1
-            log.warning("camera clock stepped by %.3f s (device time reset or host clock "
-                        "changed); stream time continues from %d us", -shift / 1e6,
-                        target_first)
-            ev = ev.copy()
-            ev["t"] += shift
         return ev
 
     def close(self) -> None:
