@@ -41,7 +41,7 @@ class FileSource(SourceBase, ABC):
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.counters: dict[str, int] = {"late_events_clamped": 0}
+        self._order: TimeOrder | None = None  # the stream-time check of the current read
         self._sensor: Sensor
         self._info: RecordingInfo
         self._truth: list = []
@@ -69,7 +69,8 @@ class FileSource(SourceBase, ABC):
     def snapshot(self) -> dict[str, Any] | None:
         """``late_events_clamped``: jittered events of a later chunk moved up to the
         stream's time (none dropped)."""
-        return {"stage": "source", "dropped": {}, "gauges": dict(self.counters)}
+        late = self._order.late_events_clamped if self._order is not None else 0
+        return {"stage": "source", "dropped": {}, "gauges": {"late_events_clamped": late}}
 
     @abstractmethod
     def _chunks(self) -> Iterator[EventArray]:
@@ -78,7 +79,7 @@ class FileSource(SourceBase, ABC):
     def _batches(self) -> Iterator[EventBatch]:
         prev: EventArray | None = None
         t_begin = 0
-        order = TimeOrder(str(self.path), self.max_gap_us)
+        order = self._order = TimeOrder(str(self.path), self.max_gap_us)
         chunks = self._chunks()
         while True:
             try:
@@ -93,7 +94,6 @@ class FileSource(SourceBase, ABC):
             if len(chunk) == 0:
                 continue
             chunk, damage = order.check(chunk)
-            self.counters["late_events_clamped"] = order.late_events_clamped
             if prev is not None and len(chunk) and chunk["t"][0] <= prev["t"][-1]:
                 # events at the previous chunk's last time (a tie across the boundary, or
                 # late ones moved up to it) belong to its batch: the next batch starts after
