@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from payload._latency import LatencyLog
+from payload._memory import rss_mb, trim_heap
 from payload._signals import RunSignals, SafeEcho, StopSignalError
 from payload.config import PayloadConfig, config_to_json, config_to_toml
 from payload.config.schema import Pacing, SourceKind
@@ -226,7 +227,8 @@ class Delivery:
         snaps = [st.snapshot() for st in self.pipeline.stats()]
         snaps.append({"stage": "loop", "lag_s": round(self.pacer.lag_s, 4),
                       "max_lag_s": round(self.pacer.max_lag_s, 4),
-                      "package_latency_ms": _percentiles(self.latency.recent())})
+                      "package_latency_ms": _percentiles(self.latency.recent()),
+                      "rss_mb": rss_mb()})
         src = self.source.snapshot() if self.source is not None else None
         if src is not None:
             snaps.insert(0, src)
@@ -371,9 +373,11 @@ def freeze_heap() -> None:
     """Move every object alive now (modules, compiled kernels, the pipeline's state: ~150 k
     objects after warm-up) out of the garbage collector's reach: a full collection over them
     paused the loop for ~80-100 ms (measured), a package latency spike every few seconds;
-    after the freeze it scans only what the run itself creates."""
+    after the freeze it scans only what the run itself creates. Then the heap's free pages go
+    back to the system (the set-up's temporaries: ~200 MB after the simulator's texture)."""
     gc.collect()
     gc.freeze()
+    trim_heap()
 
 
 def _recorder_status(recorder: McapRecorder) -> dict[str, Any]:

@@ -47,6 +47,9 @@ def test_run_logs_every_event_truth_telemetry_config_and_stats(sim_log) -> None:
     assert len(stats) >= 1
     stages = {s["stage"] for rec in stats for s in rec["stages"]}
     assert {"rate_meter", "rate_control", "packaging"} <= stages
+    # the process's resident memory, for memory over a flight (scripts/bench_soak.py)
+    rss = [s["rss_mb"] for rec in stats for s in rec["stages"] if s["stage"] == "loop"]
+    assert rss and all(50 < r < 20_000 for r in rss)
 
 
 def test_cli_run_prints_a_summary_and_info_reads_the_log(tmp_path: Path, capsys) -> None:
