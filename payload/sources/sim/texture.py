@@ -92,6 +92,7 @@ def make_ground(seed: int, n: int, texel_m: float,
     # 2x2 box-summed white noise: texel-scale grain (grass blades, gravel), unit variance.
     grain = (white + np.roll(white, 1, 0) + np.roll(white, 1, 1)
              + np.roll(white, (1, 1), (0, 1))) * np.float32(0.5)
+    del white  # each layer is dropped once used: a 2048^2 tile is 16 MB per array
 
     # Land cover: grass (dark, fine grain), soil (mid), gravel (bright, speckled).
     grass = 0.13 * np.exp(0.25 * broad + 0.08 * grain)
@@ -99,18 +100,24 @@ def make_ground(seed: int, n: int, texel_m: float,
     gravel = 0.36 * np.exp(0.12 * broad + 0.15 * grain)
     w_soil = _smoothstep(cover - 0.6, 0.3)
     w_gravel = _smoothstep(cover - 1.4, 0.2)
+    del cover
     alb = grass * (1 - w_soil) + soil * w_soil
+    del grass, soil, w_soil
     alb = alb * (1 - w_gravel) + gravel * w_gravel
+    del gravel, w_gravel
 
     # Winding dirt paths: level sets of a slow field, soft 15 cm edges.
     path_field = _spectral(rng, rad, 2.0, 15.0, 80.0)
     gy, gx = np.gradient(path_field, texel_m)
     grad = np.hypot(gx, gy) + 1e-6
+    del gx, gy
     for level in rng.uniform(-0.5, 0.5, 1):
         d = np.abs(path_field - level) / grad
         width = float(rng.uniform(0.6, 1.2))
         w = _smoothstep(width - d, 0.15)
         alb = alb * (1 - w) + 0.38 * np.exp(0.1 * broad + 0.08 * grain) * w
+        del d, w
+    del path_field, grad, rad
 
     # Paved patio near the origin: 60 cm slabs, per-slab shade, dark joints, hard border.
     pcx, pcy = rng.uniform(-8, 8, 2)
@@ -146,10 +153,13 @@ def make_ground(seed: int, n: int, texel_m: float,
         asphalt = 0.09 * np.exp(0.08 * broad + 0.1 * grain)
         w = _smoothstep(3.2 - np.abs(across), 0.04)
         alb = alb * (1 - w) + asphalt * w
+        del asphalt, w
         kerb = _smoothstep(0.15 - np.abs(np.abs(across) - 3.35), 0.04)
         alb = alb * (1 - kerb) + 0.5 * kerb
         dash = _smoothstep(0.06 - np.abs(across), 0.04) * (np.mod(along, 9.0) < 3.0)
         alb = alb * (1 - dash) + 0.6 * dash
+        del along, across, kerb, dash
+    del X, Y, broad, grain
 
     tex = np.clip(alb, 0.04, 0.65).astype(np.float32)
     levels = [tex]
