@@ -293,7 +293,10 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
                                     config_toml(cfg), config_to_json(cfg),
                                     block_when_full=offline_run(cfg))
             summary.log_path = log_path
-            echo(f"logging to {log_path}")
+            limit = recorder.size_limit
+            echo(f"logging to {log_path}" if limit is None else
+                 f"logging to {log_path} (files rotate at {recorder.rotate_bytes / 2**30:.2f} "
+                 f"GiB: {limit.reason})")
         if signals.stop.is_set():  # stopped while warming up: never arm
             summary.interrupted = True
             return summary

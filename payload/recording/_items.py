@@ -48,6 +48,7 @@ class ItemWriter:
     _metadata: dict[str, dict[str, str]]
     _opener: Callable[[Path], IO[bytes]] | None
     _bytes_done: int
+    rotate_bytes: int  # the config's, or lower below the filesystem's file-size limit
     _lock: threading.Lock
     stats: StageStats
     _count_drops: Callable[[str, Mapping[str, int]], None]
@@ -125,7 +126,7 @@ class ItemWriter:
         if seg.t_first_us is None:
             seg.t_first_us = t_us
             return
-        by_size = cfg.rotate_bytes > 0 and seg.bytes_on_disk() >= cfg.rotate_bytes
+        by_size = self.rotate_bytes > 0 and seg.bytes_on_disk() >= self.rotate_bytes
         by_time = cfg.rotate_s > 0 and t_us - seg.t_first_us >= cfg.rotate_s * 1e6
         if by_size or by_time:
             self._bytes_done += seg.bytes_on_disk()  # the summary adds a few kB more

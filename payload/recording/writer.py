@@ -20,6 +20,9 @@ closes the chunk being built at least every ``flush_period_s`` (wall time, also 
 arrives), so a ``kill -9`` loses at most that much plus the queue. With
 ``rotate_bytes`` / ``rotate_s`` it finishes the current file and continues in
 ``<stem>_001.mcap``, ``<stem>_002.mcap`` ... (``paths`` lists them), each a complete log.
+On a filesystem with a file-size limit (FAT32: 4 GiB) or under ``ulimit -f`` it rotates
+below that limit even when ``rotate_bytes`` is off (``size_limit``, ``rotate_bytes``), instead
+of failing at the limit for the rest of the flight (``_fs_limits``).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from payload.errors import RecorderError
 from payload.events import EventBatch, Sensor
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
+from payload.recording._fs_limits import SizeLimit, effective_rotate_bytes, file_size_limit
 from payload.recording._items import ItemWriter, drop_kind, log_time_ns
 from payload.records import RecordingInfo
 from payload.stage import StageStats
@@ -120,6 +124,8 @@ class McapRecorder(ItemWriter):
         self._closing = False
         self._opener = _open
         self._bytes_done = 0  # bytes of the files already finished
+        self.size_limit: SizeLimit | None = None
+        self.rotate_bytes = cfg.rotate_bytes
         self._metadata = {
             ch.META_CONFIG: {"toml": config_toml, "json": config_json},
             ch.META_RECORDING: {
@@ -131,6 +137,9 @@ class McapRecorder(ItemWriter):
         }
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.size_limit = file_size_limit(self.path.parent)
+            self.rotate_bytes = effective_rotate_bytes(cfg.rotate_bytes, cfg.chunk_size_bytes,
+                                                       self.size_limit)
             self._seg = self._open_segment(0)
         except OSError as exc:
             raise RecorderError(f"{self.path}: cannot start the MCAP log: {exc}") from exc
