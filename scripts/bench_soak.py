@@ -7,10 +7,11 @@
 Runs ``payload run`` (fast pacing, every sink on: MCAP log with raw events, zenoh on a free
 loopback port, MAVLink udpout to a socket this script drains) with ``gcs-ground`` connected
 over zenoh, as separate processes like on the vehicle and the ground. The payload's memory is
-read from its own log (``rss_mb`` of the loop's ``/stats`` record, 1 Hz of stream time), the
-ground's from ``/proc`` every second, and each process's peak from the kernel at exit.
-Prints both at the start, quartiles and end, and the growth over the second half as a least
-squares slope in MB per hour (of stream for the payload, of wall time for the ground): a
+read from its own log (``rss_mb`` of the loop's ``/stats`` record, 1 Hz of stream time; from
+``/proc`` every second of wall time when the recorder is off), the ground's from ``/proc``,
+and each process's peak from the kernel at exit. Prints both at the start, quartiles and
+end, and the growth over the second half as a least squares slope in MB per hour (of stream
+for the payload's log, of wall time for ``/proc`` samples): a
 leak shows as a slope that stays positive however long the run; a queue or cache filling up
 settles in the first half. No threshold: figures for the closing note and README.
 """
@@ -135,6 +136,8 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
     ground = None
     g_t: list[float] = []
     g_r: list[float] = []
+    w_t: list[float] = []  # the payload from /proc too: its log has none without a recorder
+    w_r: list[float] = []
     wall0 = time.monotonic()
     try:
         if not args.no_ground:
@@ -143,6 +146,10 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
                  "--journal", str(tmp / "alerts.jsonl"), "--events"],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         while payload.poll() is None:
+            r = _status_mb(payload.pid)
+            if r is not None:
+                w_t.append(time.monotonic() - wall0)
+                w_r.append(r)
             if ground is not None:
                 r = _status_mb(ground.pid)
                 if r is not None:
@@ -169,15 +176,19 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
         udp.close()
     if payload.returncode != 0:
         raise SystemExit(f"payload run failed (rc {payload.returncode}):\n{out[-3000:]}")
-    p_t, p_r = _payload_series(log)
     size_mb = sum(p.stat().st_size for p in tmp.glob("soak*.mcap")) / 2**20
+    if log.exists():
+        p_t, p_r, p_unit = *_payload_series(log), "stream"
+    else:  # recorder off: wall-time samples
+        p_t, p_r, p_unit = np.asarray(w_t), np.asarray(w_r), "wall"
     result: dict[str, Any] = {
         "config": args.config, "overrides": args.overrides, "stream_s": args.duration_s,
         "wall_s": round(wall_s, 1), "log_mb": round(size_mb, 1),
         "mavlink_datagrams": counts["datagrams"],
-        "payload_rss_mb": profile(p_t, p_r, p_peak)}
+        "payload_rss_mb": profile(p_t, p_r, p_peak) | {"time": p_unit}}
     if ground is not None:
-        result["ground_rss_mb"] = profile(np.asarray(g_t), np.asarray(g_r), g_peak)
+        result["ground_rss_mb"] = profile(np.asarray(g_t), np.asarray(g_r), g_peak) | {
+            "time": "wall"}
     return result
 
 
@@ -198,7 +209,7 @@ def main(args: argparse.Namespace) -> int:
     print(f"soak: {res['config']} {' '.join(res['overrides'])}: {res['stream_s']:.0f} s of "
           f"stream in {res['wall_s']:.0f} s wall, log {res['log_mb']:.0f} MB, "
           f"{res['mavlink_datagrams']} MAVLink datagrams")
-    print(_line("payload", "stream", res["payload_rss_mb"]))
+    print(_line("payload", res["payload_rss_mb"]["time"], res["payload_rss_mb"]))
     if "ground_rss_mb" in res:
         print(_line("ground", "wall", res["ground_rss_mb"]))
     return 0
