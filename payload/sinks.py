@@ -234,7 +234,8 @@ class Sinks:
             t_us=t_us, event_rate_hz=event_rate_hz, discard_fraction=discard_fraction,
             recorder_state=rec_state, camera_state=camera_state, stages=tuple(stages),
             uptime_s=time.monotonic() - self._wall0,
-            extra={"failed_sinks": dict(self._failed)},
+            extra={"failed_sinks": dict(self._failed)}, wall_time_s=time.time(),
+            clock_offset_s=None if self.mavlink is None else self.mavlink.clock_offset_s,
         )
         rec = self.recorder
         if rec is not None:
@@ -245,8 +246,10 @@ class Sinks:
             self._guard("zenoh", lambda: self.zenoh.set_status(
                 json.loads(json.dumps({"t_us": t_us, **health.to_json()}, default=str))))
         if self.mavlink is not None:
+            # a wrong clock spoils log times, not surveillance: no CRITICAL heartbeat for it
             degraded = (discard_fraction > self.cfg.alerts.discard_degraded
-                        or rec_state == "failed" or bool(self.rules.degraded))
+                        or rec_state == "failed"
+                        or any(n != "clock" for n in self.rules.degraded))
             self._guard("mavlink", lambda: self.mavlink.set_health(
                 {"degraded": degraded, "disk_full": rec_state == "failed"}))
         self._emit(self.rules.on_health(health))

@@ -254,6 +254,12 @@ class AlertConfig:
     intruder_per_s: float = param(1.0, lo=0.01, hi=1000.0,
                                   doc="intruder alert refill rate: a noise burst cannot flood "
                                       "the operator or the STATUSTEXT link")
+    clock_offset_degraded_s: float = param(
+        2.0, lo=0.01, hi=86_400.0,
+        doc="the host clock this far from the autopilot's GPS time (SYSTEM_TIME) is announced: "
+            "log names, MCAP log/publish times and the ground's latencies use it. NTP or GPS "
+            "keep it within milliseconds and SYSTEM_TIME over a link jitters by tens of ms; a "
+            "companion computer without an RTC boots hours or years off")
 
     def __post_init__(self) -> None:
         if self.discard_recovered > self.discard_degraded:

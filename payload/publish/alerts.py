@@ -9,15 +9,17 @@
   lists for ``absent_lost_us`` (a tracker that forgets silently still ends its alert).
 - ``PAYLOAD_DEGRADED`` / ``PAYLOAD_RECOVERED`` per condition (``discard``: rate control
   above ``discard_degraded``, back below ``discard_recovered``; ``recorder``: recorder
-  failed; ``camera``: camera lost). A change must persist ``hold_us``; a condition is
-  re-announced at most every ``min_repeat_us`` and only if its state differs from the last
-  announcement, so a flapping state yields one alert once it settles.
+  failed; ``camera``: camera lost; ``clock``: the host clock unset, or off the autopilot's
+  GPS time by more than ``clock_offset_degraded_s``). A change must persist ``hold_us``; a
+  condition is re-announced at most every ``min_repeat_us`` and only if its state differs
+  from the last announcement, so a flapping state yields one alert once it settles.
 
 All times are stream time (µs) taken from the inputs: the rules replay identically on logs.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -37,6 +39,33 @@ class _Condition:
     raw_since_us: int = 0
     announced: bool = False
     last_announce_us: int | None = None
+
+
+# A host clock before this (2025-01-01 UTC) has not been set since boot: a board without a
+# real-time clock starts at 1970 (or at its last shutdown, which only the autopilot shows).
+CLOCK_FLOOR_S = 1_735_689_600.0
+
+
+def clock_wrong(health: Health, max_offset_s: float) -> bool | None:
+    """The host clock is unset, or off the autopilot's GPS time by more than the bar; None
+    when the report says nothing about it (a health record of an older log)."""
+    if health.wall_time_s is None and health.clock_offset_s is None:
+        return None
+    if health.wall_time_s is not None and health.wall_time_s < CLOCK_FLOOR_S:
+        return True
+    return health.clock_offset_s is not None and abs(health.clock_offset_s) > max_offset_s
+
+
+def _describe_clock(h: Health) -> str:
+    why = "log names and times use it"
+    if h.clock_offset_s is not None:
+        off = abs(h.clock_offset_s)
+        size = (f"{off:.1f} s" if off < 120 else f"{off / 60:.0f} min" if off < 7200
+                else f"{off / 3600:.1f} h" if off < 172_800 else f"{off / 86_400:.0f} days")
+        side = "behind" if h.clock_offset_s > 0 else "ahead of"
+        return f"host clock {size} {side} the autopilot's GPS time ({why})"
+    stamp = time.strftime("%Y-%m-%d", time.gmtime(h.wall_time_s or 0.0))
+    return f"host clock not set (reads {stamp}; {why})"
 
 
 class AlertRules:
@@ -59,6 +88,7 @@ class AlertRules:
             "recorder": _Condition("recorder", Severity.ERROR,
                                    lambda h: f"recorder {h.recorder_state}"),
             "camera": _Condition("camera", Severity.CRITICAL, lambda h: "camera lost"),
+            "clock": _Condition("clock", Severity.WARNING, _describe_clock),
         }
 
     def _alert(self, t_us: int, kind: AlertKind, severity: Severity, text: str,
@@ -135,6 +165,7 @@ class AlertRules:
                         else None),  # inside the hysteresis band: unchanged
             "recorder": health.recorder_state == "failed",
             "camera": health.camera_state == "lost",
+            "clock": clock_wrong(health, cfg.clock_offset_degraded_s),
         }
         out: list[Alert] = []
         for name, bad in raw_now.items():

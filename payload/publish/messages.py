@@ -82,6 +82,9 @@ class Health:
     :param stages: ``StageStats.snapshot()`` of every stage (and of the publisher).
     :param uptime_s: wall time (s) since the payload started.
     :param extra: anything else worth showing (free-form, JSON-able).
+    :param wall_time_s: the host's clock (Unix s) at the report; None when not known.
+    :param clock_offset_s: the autopilot's GPS time minus the host's clock (s), from its
+        SYSTEM_TIME; None without an autopilot or before its GPS has the time.
     """
 
     t_us: int
@@ -92,13 +95,16 @@ class Health:
     stages: tuple[Mapping[str, Any], ...] = ()
     uptime_s: float = 0.0
     extra: Mapping[str, Any] = field(default_factory=dict)
+    wall_time_s: float | None = None
+    clock_offset_s: float | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {
             "event_rate_hz": self.event_rate_hz, "discard_fraction": self.discard_fraction,
             "recorder_state": self.recorder_state, "camera_state": self.camera_state,
             "stages": [dict(s) for s in self.stages], "uptime_s": self.uptime_s,
-            "extra": dict(self.extra),
+            "extra": dict(self.extra), "wall_time_s": self.wall_time_s,
+            "clock_offset_s": self.clock_offset_s,
         }
 
     @staticmethod
@@ -108,8 +114,13 @@ class Health:
             discard_fraction=float(d["discard_fraction"]),
             recorder_state=str(d["recorder_state"]), camera_state=str(d["camera_state"]),
             stages=tuple(d.get("stages", ())), uptime_s=float(d.get("uptime_s", 0.0)),
-            extra=dict(d.get("extra", {})),
+            extra=dict(d.get("extra", {})), wall_time_s=_opt_float(d.get("wall_time_s")),
+            clock_offset_s=_opt_float(d.get("clock_offset_s")),
         )
+
+
+def _opt_float(v: Any) -> float | None:
+    return None if v is None else float(v)
 
 
 @dataclass(frozen=True, slots=True)

@@ -352,6 +352,37 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     assert errors[len(errors) // 2] < 3.0, errors[len(errors) // 2]  # median within 3 m
 
 
+def test_a_host_clock_off_the_autopilots_gps_time_is_announced_and_logged(
+        tmp_path: Path) -> None:
+    """A companion computer without an RTC booted 3 h behind: the operator hears it, the log's
+    health records hold the offset so its wall times can be corrected, and detection is not
+    reported degraded for it (the heartbeat stays ACTIVE)."""
+    from payload.publish.mavlink.autopilot import AutopilotStandIn, fixed_pose
+    from payload.recording.reader import LogReader
+    from payload.runner import run
+
+    port = free_udp_port()
+    cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
+                               "frames.enabled=false", "mavlink.system_id=0",
+                               f"mavlink.connection=udpin:127.0.0.1:{port}"])
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}",
+                          [fixed_pose(37.41, -6.0, 20.0)], gps_clock_offset_s=10_800.0)
+    ap.start()
+    try:
+        summary = run(cfg, tmp_path / "clock.mcap")
+    finally:
+        ap.close()
+    clock = [a for a in summary.alerts if "clock" in a]
+    assert clock == ["Payload degraded: host clock 3.0 h behind the autopilot's GPS time "
+                     "(log names and times use it)"], summary.alerts
+    offsets = [h["clock_offset_s"] for _, h in LogReader(tmp_path / "clock.mcap")
+               .iter_json("/health") if h.get("clock_offset_s") is not None]
+    assert offsets and all(abs(o - 10_800.0) < 1.0 for o in offsets)
+    beats = [d for _, d in LogReader(tmp_path / "clock.mcap").iter_json("/mavlink/out")
+             if d.get("mavpackettype") == "HEARTBEAT"]
+    assert beats and all(d["system_status"] == 4 for d in beats)  # MAV_STATE_ACTIVE
+
+
 def test_full_disk_gives_one_degraded_alert_and_publishing_goes_on(
         small_disk: Path) -> None:  # noqa: F811
     from payload.runner import run

@@ -110,3 +110,37 @@ def test_flapping_condition_is_reported_once_it_settles():
     assert [(a.kind, a.t_us) for a in out] == [
         (AlertKind.PAYLOAD_DEGRADED, 0), (AlertKind.PAYLOAD_RECOVERED, 11 * S)]
     assert r.stats.dropped["held_back_discard"] > 0
+
+
+def _clock(t_us: int, wall_s: float | None = 1.79e9, offset_s: float | None = None) -> Health:
+    return Health(t_us=t_us, wall_time_s=wall_s, clock_offset_s=offset_s)
+
+
+def test_clock_off_the_autopilots_gps_time_is_announced_and_recovers_when_set():
+    # GIVEN a companion computer whose clock is 3 h behind the autopilot's GPS time
+    r = AlertRules(AlertConfig(hold_us=S, min_repeat_us=0))
+    assert r.on_health(_clock(0, offset_s=10_800.0)) == []  # held for hold_us first
+    (a,) = r.on_health(_clock(S, offset_s=10_800.0))
+    assert a.kind is AlertKind.PAYLOAD_DEGRADED and a.severity is Severity.WARNING
+    assert "host clock 3.0 h behind the autopilot's GPS time" in a.text
+    # WHEN NTP or chrony sets it: recovered
+    r.on_health(_clock(2 * S, offset_s=0.05))
+    (b,) = r.on_health(_clock(3 * S, offset_s=0.05))
+    assert b.kind is AlertKind.PAYLOAD_RECOVERED and "clock" in b.text
+
+
+def test_clock_jitter_within_the_bar_and_no_autopilot_are_silent():
+    r = AlertRules(AlertConfig(hold_us=0, min_repeat_us=0, clock_offset_degraded_s=2.0))
+    for i, off in enumerate((0.3, -1.9, 1.5, None, None)):
+        assert r.on_health(_clock(i * S, offset_s=off)) == []
+    (a,) = r.on_health(_clock(9 * S, offset_s=-95.0))
+    assert "95.0 s ahead of the autopilot's GPS time" in a.text
+
+
+def test_an_unset_clock_is_announced_without_an_autopilot():
+    # GIVEN a board without a real-time clock, booted without network: it reads 1970
+    r = AlertRules(AlertConfig(hold_us=0, min_repeat_us=0))
+    (a,) = r.on_health(_clock(0, wall_s=131.0))
+    assert a.kind is AlertKind.PAYLOAD_DEGRADED
+    assert "host clock not set (reads 1970-01-01" in a.text
+    assert r.on_health(_clock(S, wall_s=None)) == []  # unknown is not a change

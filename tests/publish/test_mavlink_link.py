@@ -525,3 +525,46 @@ def test_a_mavsdk_style_url_opens_a_real_link() -> None:
     finally:
         cam.close()
         peer.close()
+
+
+def test_the_autopilots_gps_time_gives_the_host_clock_offset() -> None:
+    # GIVEN an autopilot whose GPS time is 3 h ahead of this host's clock, and a ground
+    # station (system 255) that sends its own SYSTEM_TIME, as QGroundControl does
+    cam, port = _camera(system_id=0)
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", [fixed_pose(37.41, -6.0, 20.0)],
+                          system_id=1, gps_clock_offset_s=10_800.0)
+    gcs = _peer(port)
+    cam.start()
+    ap.start()
+    try:
+        gcs.mav.system_time_send(int((time.time() - 5_000.0) * 1e6), 0)
+        assert wait_for(lambda: cam.clock_offset_s is not None, 5.0)
+        # THEN the offset is the autopilot's (link and scheduling delay: well under 1 s)
+        assert cam.clock_offset_s == pytest.approx(10_800.0, abs=1.0)
+        gcs.mav.system_time_send(int((time.time() - 5_000.0) * 1e6), 0)
+        time.sleep(0.2)
+        assert cam.clock_offset_s == pytest.approx(10_800.0, abs=1.0)
+        snap = cam.snapshot()["gauges"]
+        assert snap["system_time_samples"] >= 1
+        assert snap["clock_offset_s"] == pytest.approx(10_800.0, abs=1.0)
+    finally:
+        ap.close()
+        cam.close()
+        gcs.close()
+    assert ap.sent["SYSTEM_TIME"] >= 1
+
+
+def test_an_autopilot_without_gps_time_leaves_the_offset_unknown() -> None:
+    cam, port = _camera(system_id=0)
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", [fixed_pose(37.41, -6.0, 20.0)],
+                          system_id=1, gps_clock_offset_s=None)  # time_unix_usec = 0
+    cam.start()
+    ap.start()
+    try:
+        assert wait_for(lambda: ap.sent["SYSTEM_TIME"] >= 2 and cam.system_id == 1, 5.0)
+        time.sleep(0.2)
+        assert cam.clock_offset_s is None
+        assert "clock_offset_s" not in cam.snapshot()["gauges"]
+    finally:
+        ap.close()
+        cam.close()

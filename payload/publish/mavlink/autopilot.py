@@ -1,7 +1,7 @@
-"""A small autopilot stand-in (no SITL runs here): heartbeat, position and attitude.
+"""A small autopilot stand-in (no SITL runs here): heartbeat, position, attitude and time.
 
-It speaks as a quadrotor autopilot (system 1, component 1 by default): HEARTBEAT at 1 Hz,
-GLOBAL_POSITION_INT and ATTITUDE at their own rates, replaying a list of
+It speaks as a quadrotor autopilot (system 1, component 1 by default): HEARTBEAT and
+SYSTEM_TIME (its GPS time) at 1 Hz, GLOBAL_POSITION_INT and ATTITUDE at their own rates, replaying a list of
 :class:`TelemetrySample` (the simulator's telemetry, looped) or holding a fixed pose.
 ``alt_m`` of a sample is sent as ``relative_alt`` (height above home) and
 ``alt_m + home_amsl_m`` as ``alt``.
@@ -56,12 +56,16 @@ class AutopilotStandIn:
     :param position_hz: GLOBAL_POSITION_INT rate.
     :param attitude_hz: ATTITUDE rate.
     :param signing_key: 32-byte MAVLink 2 key to sign with, or None.
+    :param gps_clock_offset_s: its GPS time minus this host's clock, in the SYSTEM_TIME it
+        sends at 1 Hz (a companion computer whose clock is off shows as a non-zero offset);
+        None sends ``time_unix_usec = 0``, an autopilot without a GPS time yet.
     """
 
     def __init__(self, connection: str, samples: Sequence[TelemetrySample],
                  position_hz: float = 10.0, attitude_hz: float = 25.0,
                  system_id: int = 1, component_id: int = 1, home_amsl_m: float = 0.0,
-                 signing_key: bytes | None = None) -> None:
+                 signing_key: bytes | None = None,
+                 gps_clock_offset_s: float | None = 0.0) -> None:
         if not samples:
             raise ValueError("autopilot stand-in needs at least one telemetry sample")
         if position_hz <= 0 or attitude_hz <= 0:
@@ -75,7 +79,9 @@ class AutopilotStandIn:
         self.conn = open_connection(connection, system_id, component_id, key="--connect")
         if signing_key is not None:
             self.conn.setup_signing(signing_key, sign_outgoing=True)
-        self.sent = {"HEARTBEAT": 0, "GLOBAL_POSITION_INT": 0, "ATTITUDE": 0}
+        self.gps_clock_offset_s = gps_clock_offset_s
+        self.sent = {"HEARTBEAT": 0, "GLOBAL_POSITION_INT": 0, "ATTITUDE": 0,
+                     "SYSTEM_TIME": 0}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -86,8 +92,9 @@ class AutopilotStandIn:
 
     def run(self, duration_s: float = math.inf) -> None:
         t0 = time.monotonic()
-        nxt = {"hb": t0, "pos": t0, "att": t0}
-        periods = {"hb": 1.0, "pos": 1.0 / self.position_hz, "att": 1.0 / self.attitude_hz}
+        nxt = {"hb": t0, "pos": t0, "att": t0, "time": t0}
+        periods = {"hb": 1.0, "pos": 1.0 / self.position_hz, "att": 1.0 / self.attitude_hz,
+                   "time": 1.0}
         while not self._stop.is_set():
             now = time.monotonic()
             if now - t0 >= duration_s:
@@ -105,6 +112,10 @@ class AutopilotStandIn:
                         mavlink.MAV_STATE_ACTIVE, 3)
                 elif name == "pos":
                     msg = global_position_int(s, boot_ms, self.home_amsl_m)
+                elif name == "time":
+                    off = self.gps_clock_offset_s
+                    unix_us = 0 if off is None else int((time.time() + off) * 1e6)
+                    msg = mavlink.MAVLink_system_time_message(unix_us, boot_ms)
                 else:
                     msg = attitude(s, boot_ms)
                 self.conn.mav.send(msg)
@@ -146,6 +157,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p.add_argument("--position-hz", type=float, default=10.0)
     p.add_argument("--attitude-hz", type=float, default=25.0)
     p.add_argument("--system-id", type=int, default=1)
+    p.add_argument("--gps-clock-offset-s", type=float, default=0.0,
+                   help="SYSTEM_TIME's GPS time minus this host's clock (s)")
     p.add_argument("--duration", type=float, default=math.inf, help="seconds; default forever")
     return p.parse_args(argv)
 
@@ -154,7 +167,8 @@ def main(args: argparse.Namespace) -> int:
     samples = (load_telemetry(args.telemetry) if args.telemetry else
                [fixed_pose(args.lat, args.lon, args.alt, math.radians(args.yaw_deg))])
     ap = AutopilotStandIn(args.connect, samples, args.position_hz, args.attitude_hz,
-                          system_id=args.system_id, home_amsl_m=args.home_amsl)
+                          system_id=args.system_id, home_amsl_m=args.home_amsl,
+                          gps_clock_offset_s=args.gps_clock_offset_s)
     try:
         ap.run(args.duration)
     except KeyboardInterrupt:

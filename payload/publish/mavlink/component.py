@@ -111,6 +111,10 @@ class MavlinkCamera(CommandHandlers):
         self._rx_backoff_s = 0.0  # pause after the last receive error (0: link healthy)
         self._rx_resume = 0.0  # monotonic time before which the link is not read
         self.link_reopens = 0  # serial device re-opened after a loss
+        # the autopilot's GPS time minus the host clock (SYSTEM_TIME), None until it has one
+        self.clock_offset_s: float | None = None
+        self.system_time_samples = 0
+        self.wall_clock: Callable[[], float] = time.time  # injectable for tests
 
     # ---- processing-loop side: never blocks -------------------------------------------
 
@@ -172,7 +176,10 @@ class MavlinkCamera(CommandHandlers):
             self.stats.gauges.update(msgs_in=self.msgs_in, msgs_out=self.msgs_out,
                                      link_reopens=self.link_reopens,
                                      system_id=self.system_id,
-                                     telemetry_samples=self._telemetry.samples)
+                                     telemetry_samples=self._telemetry.samples,
+                                     system_time_samples=self.system_time_samples)
+            if self.clock_offset_s is not None:
+                self.stats.gauges["clock_offset_s"] = round(self.clock_offset_s, 3)
             tel = self._telemetry
             for reason, n in (("no_fix_positions", tel.no_fix_positions),
                               ("invalid_attitudes", tel.invalid_attitudes)):
@@ -477,6 +484,11 @@ class MavlinkCamera(CommandHandlers):
                 self._telemetry.on_global_position(msg, t_us)
         elif mtype in ("COMMAND_LONG", "COMMAND_INT") and self.system_id:
             self._on_command(msg)
+        elif mtype == "SYSTEM_TIME" and src_sys == self.system_id and msg.time_unix_usec:
+            # 0 until the autopilot's GPS has the time; a ground station's own SYSTEM_TIME
+            # (QGroundControl sends one) comes from another system id
+            self.clock_offset_s = msg.time_unix_usec * 1e-6 - self.wall_clock()
+            self.system_time_samples += 1
 
     def _on_command(self, msg: Any) -> None:
         if msg.target_system not in (0, self.system_id):
