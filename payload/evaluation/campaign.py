@@ -20,9 +20,9 @@ import sys
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from multiprocessing import get_context
 from pathlib import Path
 
+from payload.evaluation._workers import run_parallel
 from payload.evaluation.metrics import LogEvaluation
 
 _COMMON = ["packaging.mode=fixed", "rate.control=false", "recorder.record_events=false",
@@ -134,8 +134,7 @@ def run_one(job: tuple[Case, str]) -> CaseOutcome:
         cfg = load_config(None, case.overrides())
         summary = run(cfg, log)
         if summary.interrupted and _IN_WORKER:
-            # Ctrl-C / the pool stopping: the flight's log is finalised; leave the pool now
-            # (going back for the next task would block on a queue lock the parent holds)
+            # stopped by the parent (Ctrl-C): the flight's log is finalised; no result
             raise SystemExit(130)
         busy = sum(int(s.get("busy_ns", 0)) for s in summary.stages
                    if s.get("stage") not in _NOT_PIPELINE) / 1e9
@@ -151,13 +150,11 @@ _IN_WORKER = False  # set in pool workers by _worker_start
 
 
 def _worker_start() -> None:
-    """Pool worker start-up. Ctrl-C reaches the whole process group and the pool's shutdown
-    sends SIGTERM: an idle worker leaves by SystemExit (an exception, so the queue lock it
-    waits under is released, and multiprocessing prints no traceback for it); a worker in a
+    """Worker start-up (``payload.evaluation._workers``: one child per case). The parent's
+    SIGTERM makes a worker outside a flight leave by SystemExit (no traceback); one in a
     flight has the run's own handlers, which finalise the log, and leaves after it (see
-    run_one). Before, the run handled the pool's SIGTERM, its worker went back for a task
-    and blocked on the queue lock the stopping parent held: Ctrl-C hung the campaign. A
-    worker also dies with its parent (Linux PR_SET_PDEATHSIG): none is left orphaned."""
+    run_one). A worker also dies with its parent (Linux PR_SET_PDEATHSIG): none is left
+    orphaned."""
     global _IN_WORKER
     _IN_WORKER = True
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -173,6 +170,12 @@ def _worker_start() -> None:
 
 def _leave(signum: int, frame: object) -> None:
     raise SystemExit(128 + signum)
+
+
+def _lost(job: tuple[Case, str], exitcode: int | None) -> CaseOutcome:
+    case, out_dir = job
+    return CaseOutcome(case, str(Path(out_dir) / f"{case.name}.mcap"), None,
+                       error=f"worker process exited with code {exitcode} and no result")
 
 
 def run_cases(cases: Sequence[Case], out_dir: str | Path, jobs: int = 2,
@@ -192,9 +195,7 @@ def run_cases(cases: Sequence[Case], out_dir: str | Path, jobs: int = 2,
             sys.stderr.flush()
 
     if jobs > 1:
-        with get_context("fork").Pool(jobs, initializer=_worker_start) as pool:
-            for o in pool.imap_unordered(run_one, work, chunksize=1):
-                note(o)
+        run_parallel(run_one, work, jobs, _worker_start, note, _lost)
     else:
         for w in work:
             note(run_one(w))

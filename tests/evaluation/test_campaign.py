@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 
 import pytest
 
@@ -72,3 +73,47 @@ def test_quick_campaign_end_to_end(tmp_path, capsys):
     assert main(["score", str(tmp_path / "logs" / "main_full_day_hover_s1.mcap"), "--json"]) == 0
     got = json.loads(capsys.readouterr().out)["groups"]["all"]["detection"]["metrics"]
     assert got == log["metrics"]
+
+
+def test_ctrl_c_stops_the_campaign_at_once_with_complete_logs(tmp_path):
+    """Ctrl-C as a terminal sends it (SIGINT to the whole process group) while two flights
+    run. Before, with multiprocessing.Pool, the campaign hung until a second Ctrl-C."""
+    import os
+    import signal
+    import subprocess
+    import threading
+    import time
+    from pathlib import Path
+
+    from payload.recording.reader import LogReader
+
+    logs = tmp_path / "logs"
+    exe = Path(sys.executable).parent / "payload"
+    p = subprocess.Popen([str(exe), "evaluate", "--quick", "--jobs", "2", "--logs", str(logs),
+                          "--report", str(tmp_path / "report")], stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(p.stdout or ()), daemon=True)
+    reader.start()
+    try:
+        # once a flight is done: one worker scores or starts the next flight, one flies
+        t_end = time.monotonic() + 120
+        while not any(line.startswith("[  1/") for line in lines):
+            assert p.poll() is None and time.monotonic() < t_end, "".join(lines)
+            time.sleep(0.05)
+        time.sleep(0.5)
+        os.killpg(p.pid, signal.SIGINT)
+        p.wait(timeout=60)  # hung for good before
+        reader.join(5)
+        out = "".join(lines)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert p.returncode == 130, out[-2000:]
+    assert "interrupted after" in out and "no report written" in out
+    assert not (tmp_path / "report" / "report.md").exists()
+    left = subprocess.run(["pgrep", "-f", str(logs)], capture_output=True, text=True).stdout
+    assert left.strip() == ""  # no worker left behind
+    for log in logs.glob("*.mcap"):  # the interrupted flights' logs were finalised
+        assert LogReader(log).summary().complete, log
