@@ -113,7 +113,10 @@ def measure_zenoh(n: int, every_s: float) -> list[float]:
             t_end = time.monotonic() + 10 + n * every_s
             while len(shown) < n and time.monotonic() < t_end:
                 d = wait_json(g_out, lambda d: d.get("event") == "alert", 0.5)
-                if d is not None and d["detail"].get("source") == "payload":
+                # the fleet stand-in's first alerts precede the ground: they come from the
+                # payload's alert history ("late"), not the live path measured here
+                if (d is not None and d["detail"].get("source") == "payload"
+                        and not d["detail"].get("late")):
                     shown[int(d["detail"]["alert_id"])] = time.time_ns()
                 _created(pub_out, created, 0.0)
             _created(pub_out, created, 0.5)
@@ -229,7 +232,8 @@ def measure_run(seed: int, run_s: float, into: dict[str, list[float]]) -> tuple[
                 for t, ln in g_out.drain():
                     if ln.startswith("{"):
                         d = json.loads(ln)
-                        if d.get("event") == "alert" and d.get("rule") == "intruder_new":
+                        if (d.get("event") == "alert" and d.get("rule") == "intruder_new"
+                                and not d["detail"].get("late")):  # history: not live
                             zen.setdefault(int(d["subject"]),
                                            (t, d["detail"].get("source_wall_ns")))
                 for t, ln in mp_out.drain():

@@ -5,12 +5,17 @@ Keys (docs/zenoh_schema.md): ``<prefix>/<vehicle>/payload/{tracks,alerts,health,
 and the liveliness token ``<prefix>/<vehicle>/payload/alive``; ``vehicles = ("*",)`` takes
 every vehicle. zenoh runs the callbacks on its own threads and swallows their exceptions,
 so each one catches, counts (``FleetState.bad_messages``) and carries on.
+
+Alerts the link lost (a radio dropout, this app started after the payload) are asked for
+from the payload's alert history when an alert seq jumps or the payload's liveliness token
+appears (``_history.AlertGaps``); they are raised once, marked "delivered late".
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import queue
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -19,6 +24,7 @@ from typing import Any
 
 import zenoh
 
+from gcs_plugin.ground._history import AlertGaps
 from gcs_plugin.ground.journal import Journal
 from gcs_plugin.ground.rules import Fired, RuleEngine, RulesConfig
 from gcs_plugin.ground.state import FleetState, GroundAlert
@@ -26,6 +32,7 @@ from payload.publish import messages as m
 from payload.publish.listen import GROUND_CONNECT_RETRY
 
 log = logging.getLogger(__name__)
+HISTORY_TIMEOUT_S = 3.0  # an alert-history query over a slow radio link
 EventHook = Callable[[dict[str, Any]], None]
 
 
@@ -76,6 +83,10 @@ class GroundApp:
         self._engine_lock = threading.Lock()  # the engine is not thread-safe on its own
         self._stop = threading.Event()
         self._session = zenoh.open(ground_config(connect, listen))
+        self._gaps = AlertGaps()
+        self._fetches: queue.Queue[tuple[str, int]] = queue.Queue()
+        self.history_fetches = 0  # alert-history queries sent (a gap, the token back)
+        self.late_alerts = 0  # alerts that came only from the history
         self._subs: list[Any] = []
         try:
             for v in self.vehicles:
@@ -88,6 +99,10 @@ class GroundApp:
             raise
         self._ticker = threading.Thread(target=self._tick_loop, name="ground-rules", daemon=True)
         self._ticker.start()
+        # history queries wait for replies: never inside a zenoh callback
+        self._fetcher = threading.Thread(target=self._fetch_loop, name="ground-history",
+                                         daemon=True)
+        self._fetcher.start()
 
     # ---- inputs ----------------------------------------------------------------------
 
@@ -96,6 +111,8 @@ class GroundApp:
             vehicle, _ = _vehicle_of(str(s.key_expr), self.prefix)
             alive = s.kind == zenoh.SampleKind.PUT
             self.state.set_presence(vehicle, alive)
+            if alive:  # back after a dropout, or first seen: ask what was missed
+                self._fetches.put((vehicle, self._gaps.since_for_presence(vehicle)))
             self._emit({"event": "presence", "vehicle": vehicle, "alive": alive,
                         "recv_ns": time.time_ns()})
             with self._engine_lock:
@@ -121,10 +138,15 @@ class GroundApp:
                 with self._engine_lock:
                     fired = self.engine.on_tracks(vehicle, msg.seq, tracks, now)
             elif msg.kind is m.Kind.ALERT:
-                with self._engine_lock:
-                    fired = self.engine.on_payload_alert(vehicle, msg.seq, msg.body["alert"], now)
-                for f in fired:
-                    f.detail["source_wall_ns"] = msg.wall_time_ns
+                new, since = self._gaps.live(vehicle, msg.seq, msg.wall_time_ns)
+                if since is not None:
+                    self._fetches.put((vehicle, since))
+                if new:
+                    with self._engine_lock:
+                        fired = self.engine.on_payload_alert(vehicle, msg.seq,
+                                                             msg.body["alert"], now)
+                    for f in fired:
+                        f.detail["source_wall_ns"] = msg.wall_time_ns
             elif msg.kind is m.Kind.HEALTH:
                 self.state.set_health(vehicle, msg.body)
                 with self._engine_lock:
@@ -152,6 +174,42 @@ class GroundApp:
             except Exception as exc:
                 log.exception("rule tick failed")
                 self.state.bad(f"tick: {exc}")
+
+    def _fetch_loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                vehicle, since = self._fetches.get(timeout=0.5)
+            except queue.Empty:
+                continue
+            try:
+                self._fetch_history(vehicle, since)
+            except Exception as exc:
+                log.exception("alert history query failed")
+                self.state.bad(f"alert history of {vehicle}: {exc}")
+
+    def _fetch_history(self, vehicle: str, since: int) -> None:
+        key = f"{self.prefix}/{vehicle}/payload/{m.ALERT_HISTORY_SUFFIX}"
+        self.history_fetches += 1
+        # every reply has the same key: zenoh's default consolidation would keep one
+        for reply in self._session.get(f"{key}?since={since}", timeout=HISTORY_TIMEOUT_S,
+                                       consolidation=zenoh.ConsolidationMode.NONE):
+            if reply.ok is None:
+                err = reply.err
+                self.state.bad(f"{key}: {err.payload.to_bytes()!r}" if err else f"{key}: ?")
+                continue
+            msg = m.decode(reply.ok.payload.to_bytes())
+            if msg.kind is not m.Kind.ALERT or msg.vehicle != vehicle:
+                raise m.SchemaError(f"{key} replied {msg.kind.value} of {msg.vehicle!r}")
+            if not self._gaps.recovered(vehicle, msg.seq, msg.wall_time_ns):
+                continue
+            self.late_alerts += 1
+            with self._engine_lock:
+                fired = self.engine.on_payload_alert(vehicle, msg.seq, msg.body["alert"],
+                                                     time.monotonic(), late=True)
+            for f in fired:
+                f.detail["source_wall_ns"] = msg.wall_time_ns
+                f.detail["recv_ns"] = time.time_ns()
+            self._raise(fired)
 
     # ---- outputs ---------------------------------------------------------------------
 
@@ -182,6 +240,7 @@ class GroundApp:
     def close(self) -> None:
         self._stop.set()
         self._ticker.join(2.0)
+        self._fetcher.join(HISTORY_TIMEOUT_S + 1.0)
         try:
             for sub in self._subs:
                 sub.undeclare()

@@ -257,14 +257,20 @@ class RuleEngine:
         return out
 
     def on_payload_alert(self, vehicle: str, seq: int, alert: dict[str, Any],
-                         now_s: float) -> list[Fired]:
+                         now_s: float, late: bool = False) -> list[Fired]:
         """The payload's own alerts: intruder_new shares the ground rule's key; the rest
-        are shown as they come (keyed by their alert id)."""
+        are shown as they come (keyed by their alert id). ``late``: fetched from the
+        payload's alert history after the link was down (its seq is older than the live
+        ones, which is not a restart)."""
         out: list[Fired] = []
-        self._seen(vehicle, "alerts", seq)
+        if not late:
+            self._seen(vehicle, "alerts", seq)
         kind = str(alert.get("kind"))
         text = f"{vehicle}: {alert.get('text', kind)}"
+        if late:
+            text += " (delivered late: missed on the link)"
         detail = {"seq": seq, "alert_id": alert.get("alert_id"), "source": "payload",
+                  "late": late,
                   "track_id": alert.get("track_id", -1), "lat_deg": alert.get("lat_deg"),
                   "lon_deg": alert.get("lon_deg"), "payload_severity": alert.get("severity")}
         if kind == "intruder_new" and self.cfg.intruder_new:

@@ -176,6 +176,11 @@ class ZenohConfig:
                               doc="queued track lists; oldest dropped first (newest supersedes)")
     queue_detections: int = param(8, lo=1, hi=10_000, doc="queued detection lists")
     queue_health: int = param(4, lo=1, hi=1_000, doc="queued health reports (1 Hz)")
+    alert_history: int = param(
+        512, lo=0, hi=100_000,
+        doc="alerts kept for a ground station that missed them (radio dropout, started or "
+            "restarted late), answered on .../payload/alerts/history?since=<seq>; 512 is "
+            "hours of a busy patrol at ~1 kB each; 0 = none")
     queue_alerts: int = param(256, lo=1, hi=100_000,
                               doc="queued alerts: rare and rate-limited, so a large bound "
                                   "never fills unless the link is dead")

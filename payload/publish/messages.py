@@ -49,6 +49,7 @@ KEY_SUFFIX: dict[Kind, str] = {
     Kind.HEALTH: "health", Kind.FRAME: "frames", Kind.STATUS: "status", Kind.CONFIG: "config",
 }
 ALIVE_SUFFIX = "alive"
+ALERT_HISTORY_SUFFIX = "alerts/history"  # queryable: the alert envelopes kept, ?since=<seq>
 
 _ENVELOPE_FIELDS = ("schema", "version", "vehicle", "t_us", "wall_time_ns", "seq")
 

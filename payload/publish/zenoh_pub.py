@@ -23,6 +23,11 @@ priority INTERACTIVE_HIGH, express; tracks/detections/health BLOCK too, so conge
 as counted queue drops instead of silent zenoh drops; frames DROP at priority DATA_LOW: under
 congestion zenoh itself may discard them (not countable here; their ``seq`` shows it).
 
+Reliable QoS holds only while a link is up: an alert published during a radio dropout, or
+before the ground station started, reaches no one. The last ``alert_history`` alert
+envelopes are kept and answered on ``<prefix>/<vehicle>/payload/alerts/history?since=<seq>``
+(the ground app asks when an alert seq jumps or the payload's token comes back).
+
 Close with :meth:`close` (or ``with``): it flushes the queue for up to
 ``close_timeout_s``, undeclares the liveliness token, then closes the session (an unclosed
 session with callbacks hangs the interpreter at exit). SIGTERM and interpreter exit close it.
@@ -38,6 +43,7 @@ import logging
 import signal
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -131,6 +137,9 @@ class ZenohPublisher:
         self.cfg = cfg
         self.vehicle = vehicle
         self.keys = {k: m.key_expr(cfg.key_prefix, vehicle, k) for k in m.Kind}
+        self.key_alert_history = m.key_expr(cfg.key_prefix, vehicle, m.ALERT_HISTORY_SUFFIX)
+        # (seq, envelope bytes) of the alerts sent: a ground that missed them asks for them
+        self._alert_history: deque[tuple[int, bytes]] = deque(maxlen=cfg.alert_history)
         self.key_alive = m.key_expr(cfg.key_prefix, vehicle, m.ALIVE_SUFFIX)
         self._stats = StageStats(self.name)
         bounds = {m.Kind.ALERT: cfg.queue_alerts, m.Kind.TRACKS: cfg.queue_tracks,
@@ -197,6 +206,7 @@ class ZenohPublisher:
         self._queryables = [
             s.declare_queryable(self.keys[k.STATUS], self._on_status_query),
             s.declare_queryable(self.keys[k.CONFIG], self._on_config_query),
+            s.declare_queryable(self.key_alert_history, self._on_history_query),
         ]
 
     # -- the processing loop's side: never blocks ------------------------------------------
@@ -273,6 +283,29 @@ class ZenohPublisher:
         except Exception as exc:
             self._query_failed(query, "config", exc)
 
+    def _on_history_query(self, query: zenoh.Query) -> None:
+        """Every kept alert envelope with a seq above ``since`` (default: all), oldest first,
+        as published, one reply each. An alert sent while the link was down reached no one;
+        ``docs/zenoh_schema.md``, "Alert history"."""
+        try:
+            raw = query.parameters.get("since")
+            since = int(raw) if raw not in (None, "") else -1
+        except (TypeError, ValueError):
+            with self._lock:
+                self._stats.drop("query_error_history")
+            query.reply_err(f"since must be an integer seq, got {raw!r}".encode())
+            return
+        try:
+            with self._lock:
+                kept = [data for seq, data in self._alert_history if seq > since]
+                self._stats.gauges["history_replies"] = (
+                    int(self._stats.gauges.get("history_replies", 0)) + len(kept))
+            for data in kept:
+                query.reply(self.key_alert_history, data,
+                            encoding=zenoh.Encoding.APPLICATION_JSON)
+        except Exception as exc:
+            self._query_failed(query, "history", exc)
+
     def _reply(self, query: zenoh.Query, kind: m.Kind, body: dict[str, Any]) -> None:
         env = m.envelope(kind, self.vehicle, self._last_t_us, body, seq=next(self._seq[kind]))
         query.reply(self.keys[kind], m.encode(env), encoding=zenoh.Encoding.APPLICATION_JSON)
@@ -307,6 +340,9 @@ class ZenohPublisher:
                 env = m.envelope(kind, self.vehicle, item.t_us, body, seq=seq,
                                  wall_time_ns=item.wall_time_ns)
                 data, nulled = m.encode_counted(env)
+                if kind is m.Kind.ALERT:  # kept even if the put fails: the ground can ask
+                    with self._lock:
+                        self._alert_history.append((seq, data))
                 self._pubs[kind].put(data, attachment=item.attachment)
                 ok = True
             except Exception:

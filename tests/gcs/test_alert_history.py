@@ -1,0 +1,219 @@
+"""Alerts the link lost reach the operator late, once: the ground app asks the payload's alert
+history when the payload's token appears (ground started late, link back after a dropout).
+
+Real zenoh sessions over loopback TCP; the radio dropout is a TCP relay between the ground and
+the payload whose connections are cut and later let through again."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+
+from gcs_plugin.ground._history import AlertGaps
+from gcs_plugin.ground.app import GroundApp
+from gcs_plugin.ground.rules import RulesConfig
+from payload.alerts import Alert, AlertKind, Severity
+from payload.config.schema import ZenohConfig
+from payload.publish.messages import Health
+from payload.publish.zenoh_pub import ZenohPublisher
+from tests.gcs._procs import free_port
+
+
+class Relay:
+    """A TCP relay ``127.0.0.1:port -> 127.0.0.1:target``: ``cut()`` drops every connection
+    and refuses new ones (a radio out of range), ``restore()`` lets them through again."""
+
+    def __init__(self, target: int) -> None:
+        self.target = target
+        self.port = free_port()
+        self._open = threading.Event()
+        self._open.set()
+        self._socks: list[socket.socket] = []
+        self._lock = threading.Lock()
+        self._srv = socket.create_server(("127.0.0.1", self.port))
+        self._srv.settimeout(0.1)
+        self._stop = threading.Event()
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self) -> None:
+        while not self._stop.is_set():
+            try:
+                c, _ = self._srv.accept()
+            except TimeoutError:
+                continue
+            except OSError:  # closed
+                return
+            if not self._open.is_set():
+                c.close()
+                continue
+            try:
+                u = socket.create_connection(("127.0.0.1", self.target))
+            except OSError:
+                c.close()
+                continue
+            with self._lock:
+                self._socks += [c, u]
+            for a, b in ((c, u), (u, c)):
+                threading.Thread(target=self._pipe, args=(a, b), daemon=True).start()
+
+    def _pipe(self, a: socket.socket, b: socket.socket) -> None:
+        try:
+            while data := a.recv(65536):
+                b.sendall(data)
+        except OSError:
+            pass
+        for s in (a, b):
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+
+    def cut(self) -> None:
+        self._open.clear()
+        with self._lock:
+            socks, self._socks = self._socks, []
+        for s in socks:
+            try:
+                s.shutdown(socket.SHUT_RDWR)
+            except OSError:
+                pass
+            s.close()
+
+    def restore(self) -> None:
+        self._open.set()
+
+    def close(self) -> None:
+        self._stop.set()
+        self.cut()
+        time.sleep(0.2)  # the accept loop sees the stop within its 0.1 s timeout
+        self._srv.close()
+
+
+def _alert(i: int) -> Alert:
+    return Alert(i, i * 1_000_000, AlertKind.INTRUDER_NEW, Severity.ALERT,
+                 f"Intruder #{i} confirmed", track_id=i)
+
+
+def _until(pred: Callable[[], bool], timeout_s: float) -> bool:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(0.05)
+    return pred()
+
+
+def _texts(app: GroundApp) -> list[str]:
+    """The payload's alerts the ground raised (not its own rules': this stand-in sends no
+    health reports, so "no health report" fires too)."""
+    return [a.text for a in app.state.alerts if "Intruder #" in a.text]
+
+
+def _publisher(port: int) -> ZenohPublisher:
+    return ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
+                          handle_sigterm=False)
+
+
+def _sent_alerts(pub: ZenohPublisher) -> int:
+    return int(pub.stats.gauges.get("sent_alerts", 0))
+
+
+@pytest.mark.timeout(60)
+def test_a_ground_started_after_the_alerts_still_gets_them_once(tmp_path: Path) -> None:
+    port = free_port()
+    pub = _publisher(port)
+    app = None
+    try:
+        # GIVEN three alerts published before any ground station listened
+        for i in (1, 2, 3):
+            pub.publish_alert(_alert(i))
+        assert _until(lambda: _sent_alerts(pub) == 3, 5)
+        # WHEN the ground app starts
+        app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), tmp_path / "j.jsonl")
+        # THEN it has them, marked late, and a new one comes live, each once
+        assert _until(lambda: len(_texts(app)) == 3, 10), _texts(app)
+        assert all("delivered late" in t for t in _texts(app))
+        pub.publish_alert(_alert(4))
+        assert _until(lambda: len(_texts(app)) == 4, 10), _texts(app)
+        time.sleep(0.5)
+        texts = _texts(app)
+        assert len(texts) == 4 and sorted(texts) == sorted(set(texts))
+        assert "Intruder #4 confirmed" in texts[-1] and "late" not in texts[-1]
+        assert app.late_alerts == 3
+    finally:
+        if app is not None:
+            app.close()
+        pub.close()
+
+
+@pytest.mark.timeout(90)
+def test_alerts_sent_during_a_radio_dropout_arrive_when_the_link_is_back(
+        tmp_path: Path) -> None:
+    port = free_port()
+    pub = _publisher(port)
+    relay = Relay(port)
+    app = None
+    try:
+        app = GroundApp([f"tcp/127.0.0.1:{relay.port}"], RulesConfig(), tmp_path / "j.jsonl")
+        # the link is up both ways once a live message arrives (the token comes first,
+        # before the payload knows the ground's subscription)
+        def heard() -> bool:
+            pub.publish_health(Health(0))
+            v = app.state.vehicles.get("uas1")
+            return v is not None and v.alive and bool(v.health)
+        assert _until(heard, 10)
+        pub.publish_alert(_alert(1))
+        assert _until(lambda: len(_texts(app)) == 1, 10), _texts(app)
+        # WHEN the link drops (the ground sees the payload go) and two alerts are sent
+        relay.cut()
+        assert _until(lambda: not app.state.vehicles["uas1"].alive, 15)
+        lost_at = len(_texts(app))
+        pub.publish_alert(_alert(2))
+        pub.publish_alert(_alert(3))
+        assert _until(lambda: _sent_alerts(pub) == 3, 5)
+        time.sleep(0.5)
+        assert len(_texts(app)) == lost_at == 1  # nobody heard them
+        # WHEN the link is back
+        relay.restore()
+        assert _until(lambda: app.state.vehicles["uas1"].alive, 15)
+        # THEN both arrive, late, once; the next one is live; no payload restart is seen
+        assert _until(lambda: sum("delivered late" in t for t in _texts(app)) == 2, 10), \
+            _texts(app)
+        pub.publish_alert(_alert(4))
+        assert _until(lambda: any("Intruder #4" in t for t in _texts(app)), 10)
+        time.sleep(0.5)
+        payload_alerts = _texts(app)
+        assert [t.split(":", 1)[1].split(" (")[0].strip() for t in payload_alerts] == [
+            f"Intruder #{i} confirmed" for i in (1, 2, 3, 4)]
+        assert [("late" in t) for t in payload_alerts] == [False, True, True, False]
+        assert app.engine.restarts == {}
+    finally:
+        if app is not None:
+            app.close()
+        relay.close()
+        pub.close()
+
+
+def test_gap_tracker_asks_from_the_last_seen_and_delivers_each_alert_once() -> None:
+    g = AlertGaps()
+    assert g.since_for_presence("v") == -1  # never heard: everything kept
+    assert g.live("v", 0, 100) == (True, None)
+    assert g.live("v", 1, 101) == (True, None)
+    assert g.live("v", 4, 104) == (True, 1)  # 2 and 3 never came: ask from 1
+    assert g.recovered("v", 2, 102) and g.recovered("v", 3, 103)
+    assert not g.recovered("v", 4, 104)  # already delivered live
+    assert g.live("v", 3, 103) == (False, None)  # a live copy of a recovered one
+    assert g.since_for_presence("v") == 4
+    # the token comes back: the history answers from 4; one alert is new
+    assert not g.recovered("v", 4, 104) and g.recovered("v", 5, 105)
+    assert g.live("v", 5, 105) == (False, None)  # its live copy, behind the reply
+    # a payload restart: seqs from 0 again, with other wall times; delivered afresh
+    assert g.live("v", 0, 900) == (True, None)
+    assert g.live("v", 1, 901) == (True, None)
+    assert g.since_for_presence("v") == 1
+    assert g.live("v", 3, 903) == (True, 1)
