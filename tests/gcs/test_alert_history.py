@@ -217,3 +217,40 @@ def test_gap_tracker_asks_from_the_last_seen_and_delivers_each_alert_once() -> N
     assert g.live("v", 1, 901) == (True, None)
     assert g.since_for_presence("v") == 1
     assert g.live("v", 3, 903) == (True, 1)
+
+
+@pytest.mark.timeout(30)
+def test_history_query_answers_above_since_and_refuses_a_bad_since() -> None:
+    import zenoh
+
+    from gcs_plugin.ground.app import ground_config
+    from payload.publish import messages as m
+
+    port = free_port()
+    pub = _publisher(port)
+    sess = zenoh.open(ground_config([f"tcp/127.0.0.1:{port}"]))
+    try:
+        for i in (1, 2, 3):
+            pub.publish_alert(_alert(i))
+        assert _until(lambda: _sent_alerts(pub) == 3, 5)
+        key = pub.key_alert_history
+
+        def ask(selector: str) -> list[zenoh.Reply]:
+            for _ in range(50):  # the session may still be connecting
+                got = list(sess.get(selector, timeout=2.0,
+                                    consolidation=zenoh.ConsolidationMode.NONE))
+                if got:
+                    return got
+                time.sleep(0.1)
+            return []
+
+        seqs = [m.decode(r.ok.payload.to_bytes()).seq for r in ask(f"{key}?since=0")
+                if r.ok is not None]
+        assert seqs == [1, 2]  # above since, oldest first, as published
+        assert len([r for r in ask(key) if r.ok is not None]) == 3  # no since: all
+        (bad,) = ask(f"{key}?since=abc")
+        assert bad.ok is None and bad.err is not None
+        assert b"since must be an integer" in bad.err.payload.to_bytes()
+    finally:
+        sess.close()
+        pub.close()
