@@ -7,7 +7,8 @@ and measured over long runs (``scripts/bench_soak.py``).
 glibc keeps freed memory of the main heap for reuse instead of returning it: after a large
 free its mmap threshold rises (up to 32 MB), so later arrays of that size come from the heap
 and stay resident once freed. The simulator's ground texture (FFTs of a 2048^2 tile) left
-~200 MB resident that nothing used again. :func:`trim_heap` returns such pages
+~200 MB resident that nothing used again (it now frees its layers as it goes, which leaves
+~10 MB; other set-up work can do the same). :func:`trim_heap` returns such pages
 (``malloc_trim``); it is called once, before the payload arms, never in the loop (it walks
 the whole heap).
 """

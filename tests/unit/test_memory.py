@@ -27,24 +27,30 @@ def test_rss_follows_memory_touched_and_released() -> None:
     assert mb is not None and abs(mb - after / 2**20) < 16
 
 
-def test_trim_heap_returns_what_the_simulator_texture_left_resident() -> None:
-    """The ground texture's FFT temporaries stay in glibc's heap once freed (~200 MB at the
-    default 2048^2 tile); the payload trims before it arms. In a fresh interpreter, where
-    the heap holds nothing else."""
+def test_trim_heap_returns_freed_heap_that_glibc_keeps() -> None:
+    """glibc's mmap threshold rises to the size of a freed mmapped block (up to 32 MB): the
+    next arrays of that size come from the heap and, once freed below a live one, stay
+    resident. That is how set-up temporaries (the simulator texture's FFTs kept ~200 MB)
+    outlive their use; the payload trims before it arms. In a fresh interpreter."""
     code = textwrap.dedent("""
+        import numpy as np
         from payload._memory import rss_mb, trim_heap
-        from payload.sources.sim.texture import make_ground
-        levels = make_ground(3, 2048, 0.04, ((0.0, 0.0, 0.3),))
+        big = np.ones(24 * 2**20, np.uint8)
+        del big  # mmapped and freed: the threshold rises to 24 MB
+        arrs = [np.ones(16 * 2**20, np.uint8) for _ in range(10)]  # from the heap now
+        keep = arrs[-1]  # the top of the heap stays in use
+        del arrs[:-1]
         before = rss_mb()
         ok = trim_heap()
-        print(before, rss_mb(), ok)
+        print(before, rss_mb(), ok, int(keep[-1]))
     """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
     before, after, ok = float(out[0]), float(out[1]), out[2] == "True"
     if not ok:
         pytest.skip("not glibc: nothing to trim")
-    assert before - after > 100, (before, after)
+    assert out[3] == "1"  # the live array is intact
+    assert before - after > 100, (before, after)  # 9 x 16 MB freed back
 
 
 def test_trim_heap_keeps_live_data() -> None:
