@@ -51,3 +51,44 @@ def test_score_log_finds_true_positives(sim_log, capsys) -> None:
     assert res.precision is not None and res.precision > 0.3
     assert main(["score", str(out)]) == 0
     assert "day" in capsys.readouterr().out
+
+
+def test_detections_and_tracks_do_not_depend_on_the_stream_epoch() -> None:
+    """The same flight with every time shifted to Unix-epoch microseconds (AEDAT4 and DV
+    recordings start near 1.7e15 us) gives the same detections and tracks: no stage may hold
+    time in floats that lose microseconds there (float32 keeps 7 digits, float64 16)."""
+    import dataclasses
+
+    from payload.events import EventBatch
+    from payload.pipeline import build_pipeline
+    from payload.sources.sim import SimSource
+
+    cfg = load_config(None, ["sim.duration_s=2.0", "sim.seed=2", "packaging.mode=fixed",
+                             "rate.control=false"])
+    src = SimSource(cfg.sim)
+    batches = list(src)
+    epoch = 1_766_000_000_000_000  # 2025-12-17 in Unix microseconds
+
+    def shifted(b: EventBatch) -> EventBatch:
+        ev = b.events.copy()
+        ev["t"] += epoch
+        return EventBatch(ev, b.sensor, b.t_begin_us + epoch, b.t_end_us + epoch,
+                          tuple(dataclasses.replace(s, t_us=s.t_us + epoch) for s in b.truth),
+                          tuple(dataclasses.replace(s, t_us=s.t_us + epoch)
+                                for s in b.telemetry))
+
+    def outputs(stream: list[EventBatch], off: int) -> list[tuple]:
+        pipe = build_pipeline(cfg, src.sensor, src.info)
+        out: list[tuple] = []
+        for b in stream:
+            for r in pipe.feed(b):
+                t = r.package.t_end_us - off
+                out += [("det", t, tuple(round(v, 3) for v in d.box_px), d.n_events)
+                        for d in r.detections]
+                out += [("trk", t, tr.track_id, tr.status.value,
+                         tuple(round(v, 3) for v in tr.box_px)) for tr in r.tracks]
+        return out
+
+    base = outputs(batches, 0)
+    assert sum(o[0] == "det" for o in base) > 50 and any(o[0] == "trk" for o in base)
+    assert outputs([shifted(b) for b in batches], epoch) == base
