@@ -62,6 +62,17 @@ class AlertGaps:
             self._mark(v, seq, wall_ns)
             return True, since
 
+    def restarted(self, vehicle: str, newest_seq: int) -> bool:
+        """The payload restarted (its history answered seqs at or below the one asked from,
+        up to ``newest_seq``): forget what was delivered of its previous run, unless a live
+        alert of the new run did that already. True when it forgot."""
+        with self._lock:
+            v = self._v.get(vehicle)
+            if v is None or v.last is None or v.last <= newest_seq:
+                return False
+            del self._v[vehicle]
+            return True
+
     def since_for_presence(self, vehicle: str) -> int:
         """The seq to ask from when the payload's token appears (link back, ground started
         late): the last delivered, or -1 (everything kept)."""

@@ -191,6 +191,7 @@ class GroundApp:
         key = f"{self.prefix}/{vehicle}/payload/{m.ALERT_HISTORY_SUFFIX}"
         self.history_fetches += 1
         # every reply has the same key: zenoh's default consolidation would keep one
+        got: list[m.Message] = []
         for reply in self._session.get(f"{key}?since={since}", timeout=HISTORY_TIMEOUT_S,
                                        consolidation=zenoh.ConsolidationMode.NONE):
             if reply.ok is None:
@@ -200,6 +201,14 @@ class GroundApp:
             msg = m.decode(reply.ok.payload.to_bytes())
             if msg.kind is not m.Kind.ALERT or msg.vehicle != vehicle:
                 raise m.SchemaError(f"{key} replied {msg.kind.value} of {msg.vehicle!r}")
+            got.append(msg)
+        # the payload answers from its start only when ``since`` is beyond its own alerts:
+        # it restarted (systemd, a crash) while this app was not hearing it
+        if (any(msg.seq <= since for msg in got)
+                and self._gaps.restarted(vehicle, max(msg.seq for msg in got))):
+            with self._engine_lock:
+                self.engine.payload_restarted(vehicle)
+        for msg in got:
             if not self._gaps.recovered(vehicle, msg.seq, msg.wall_time_ns):
                 continue
             self.late_alerts += 1

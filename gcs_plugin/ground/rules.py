@@ -215,9 +215,15 @@ class RuleEngine:
         self._last_seq[(vehicle, kind)] = seq
         if last is None or seq >= last:
             return
+        self.payload_restarted(vehicle, keep=kind)
+
+    def payload_restarted(self, vehicle: str, keep: str | None = None) -> None:
+        """Forget the keys of the payload's previous run (seen by a counter that went back,
+        or by its alert history answering from the start); ``keep``: the kind whose counter
+        already belongs to the new run."""
         self.restarts[vehicle] = self.restarts.get(vehicle, 0) + 1
         self.dedup.forget(vehicle, ("intruder_new", "payload_alert", "geofence"))
-        for other in [k for k in self._last_seq if k[0] == vehicle and k[1] != kind]:
+        for other in [k for k in self._last_seq if k[0] == vehicle and k[1] != keep]:
             del self._last_seq[other]  # the other kinds' counters restarted too
 
     def _fire(self, out: list[Fired], rule: str, vehicle: str, subject: str, text: str,

@@ -285,8 +285,9 @@ class ZenohPublisher:
 
     def _on_history_query(self, query: zenoh.Query) -> None:
         """Every kept alert envelope with a seq above ``since`` (default: all), oldest first,
-        as published, one reply each. An alert sent while the link was down reached no one;
-        ``docs/zenoh_schema.md``, "Alert history"."""
+        as published, one reply each; all of them when ``since`` is above this run's newest
+        seq (a ground that heard the payload before it restarted). An alert sent while the
+        link was down reached no one; ``docs/zenoh_schema.md``, "Alert history"."""
         try:
             raw = query.parameters.get("since")
             since = int(raw) if raw not in (None, "") else -1
@@ -297,6 +298,9 @@ class ZenohPublisher:
             return
         try:
             with self._lock:
+                newest = self._alert_history[-1][0] if self._alert_history else -1
+                if since > newest:  # the querier counts a previous run's alerts: all of ours
+                    since = -1
                 kept = [data for seq, data in self._alert_history if seq > since]
                 self._stats.gauges["history_replies"] = (
                     int(self._stats.gauges.get("history_replies", 0)) + len(kept))

@@ -199,6 +199,50 @@ def test_alerts_sent_during_a_radio_dropout_arrive_when_the_link_is_back(
         pub.close()
 
 
+@pytest.mark.timeout(90)
+def test_alerts_of_a_payload_restarted_while_unheard_are_not_taken_for_old_ones(
+        tmp_path: Path) -> None:
+    """systemd restarts the payload during a dropout; the new run's first alerts (seqs from
+    0, track ids from 1 again) are published before the ground hears it. The ground asks
+    from the old run's last seq; the payload answers all of its own; the ground sees the
+    restart and shows them, not taking "Intruder #1" for the old run's."""
+    port = free_port()
+    pub = _publisher(port)
+    relay = Relay(port)
+    app = None
+    try:
+        app = GroundApp([f"tcp/127.0.0.1:{relay.port}"], RulesConfig(), tmp_path / "j.jsonl")
+
+        def heard() -> bool:
+            pub.publish_health(Health(0))
+            v = app.state.vehicles.get("uas1")
+            return v is not None and v.alive and bool(v.health)
+        assert _until(heard, 10)
+        for i in (1, 2, 3):
+            pub.publish_alert(_alert(i))
+        assert _until(lambda: len(_texts(app)) == 3, 10), _texts(app)
+        relay.cut()
+        assert _until(lambda: not app.state.vehicles["uas1"].alive, 15)
+        pub.close()
+        pub = _publisher(port)  # the restarted payload
+        pub.publish_alert(_alert(1))
+        pub.publish_alert(_alert(2))
+        assert _until(lambda: _sent_alerts(pub) == 2, 5)
+        relay.restore()
+        assert _until(lambda: len(_texts(app)) == 5, 15), _texts(app)
+        time.sleep(0.5)
+        texts = _texts(app)
+        assert len(texts) == 5
+        assert ["late" in t for t in texts] == [False, False, False, True, True]
+        assert "Intruder #1 confirmed" in texts[3] and "Intruder #2 confirmed" in texts[4]
+        assert app.engine.restarts == {"uas1": 1}
+    finally:
+        if app is not None:
+            app.close()
+        relay.close()
+        pub.close()
+
+
 def test_gap_tracker_asks_from_the_last_seen_and_delivers_each_alert_once() -> None:
     g = AlertGaps()
     assert g.since_for_presence("v") == -1  # never heard: everything kept
@@ -217,6 +261,9 @@ def test_gap_tracker_asks_from_the_last_seen_and_delivers_each_alert_once() -> N
     assert g.live("v", 1, 901) == (True, None)
     assert g.since_for_presence("v") == 1
     assert g.live("v", 3, 903) == (True, 1)
+    # a history that answers from its start after a restart the live path has not seen
+    assert not g.restarted("v", 5)  # ours is older than its newest: nothing to forget
+    assert g.restarted("v", 1) and g.since_for_presence("v") == -1
 
 
 @pytest.mark.timeout(30)
