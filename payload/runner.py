@@ -377,7 +377,7 @@ def freeze_heap() -> None:
     objects after warm-up) out of the garbage collector's reach: a full collection over them
     paused the loop for ~80-100 ms (measured), a package latency spike every few seconds;
     after the freeze it scans only what the run itself creates. Then the heap's free pages go
-    back to the system (the set-up's temporaries: ~200 MB after the simulator's texture)."""
+    back to the system: the set-up's temporaries that glibc keeps (``payload._memory``)."""
     gc.collect()
     gc.freeze()
     trim_heap()
