@@ -48,19 +48,32 @@ def trim_heap() -> bool:
     return True
 
 
-def rss_bytes() -> int | None:
-    """Resident set size of this process, or None where ``/proc`` is not there."""
+def rss_bytes(pid: int | None = None) -> int | None:
+    """Resident set size of this process (or of ``pid``), or None where ``/proc`` is not
+    there or the process is gone."""
     try:
-        with open("/proc/self/statm", "rb") as f:
+        with open(f"/proc/{pid or 'self'}/statm", "rb") as f:
             return int(f.read().split()[1]) * _PAGE_BYTES
     except (OSError, ValueError, IndexError):
         return None
 
 
-def rss_mb() -> float | None:
+def peak_rss_bytes(pid: int | None = None) -> int | None:
+    """Largest resident set size so far (``VmHWM``) of this process or of ``pid``."""
+    try:
+        with open(f"/proc/{pid or 'self'}/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def rss_mb(pid: int | None = None) -> float | None:
     """:func:`rss_bytes` in MiB, rounded to 0.1."""
-    b = rss_bytes()
+    b = rss_bytes(pid)
     return None if b is None else round(b / 2**20, 1)
 
 
-__all__ = ["rss_bytes", "rss_mb", "trim_heap"]
+__all__ = ["peak_rss_bytes", "rss_bytes", "rss_mb", "trim_heap"]

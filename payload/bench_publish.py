@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 import zenoh
 
+from payload._net import free_local_port
 from payload.bench_pipeline import PEAK_MEV_S, Stream, dense_stream, sim_stream
 from payload.config import PayloadConfig, config_to_json
 from payload.config.schema import Pacing, PackagingMode
@@ -148,15 +149,6 @@ class _Machine:
         return out
 
 
-def _free_port(kind: str) -> int:
-    import socket
-
-    with socket.socket(socket.AF_INET,
-                       socket.SOCK_STREAM if kind == "tcp" else socket.SOCK_DGRAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _config(log: bool, publish: bool, pacing: Pacing,
             fixed_span_us: int | None = None) -> PayloadConfig:
     """The benchmark's configuration; ``fixed_span_us`` pins the packaging to that span."""
@@ -169,9 +161,9 @@ def _config(log: bool, publish: bool, pacing: Pacing,
         source=dataclasses.replace(c.source, pacing=pacing),
         recorder=dataclasses.replace(c.recorder, enabled=log, record_events=log),
         zenoh=dataclasses.replace(c.zenoh, enabled=publish,
-                                  listen=(f"tcp/127.0.0.1:{_free_port('tcp')}",)),
+                                  listen=(f"tcp/127.0.0.1:{free_local_port('tcp')}",)),
         mavlink=dataclasses.replace(c.mavlink, enabled=publish, system_id=1,
-                                    connection=f"udpout:127.0.0.1:{_free_port('udp')}",
+                                    connection=f"udpout:127.0.0.1:{free_local_port('udp')}",
                                     stream_at_start=True, image_status_interval_s=0.01),
         frames=dataclasses.replace(c.frames, enabled=publish),
     )

@@ -33,6 +33,8 @@ from typing import Any
 
 import numpy as np
 
+from payload._memory import peak_rss_bytes, rss_mb
+from payload._net import free_local_port
 from payload.recording.reader import LogReader
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -50,44 +52,26 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return p.parse_args(argv)
 
 
-def _free_port(kind: int) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-def _status_mb(pid: int, field: str = "VmRSS:") -> float | None:
-    """A memory field of ``/proc/<pid>/status`` (VmRSS: now, VmHWM: peak) in MB."""
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            for line in f:
-                if line.startswith(field):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        return None
-    return None
-
-
-def growth_mb_per_h(t_s: np.ndarray, rss_mb: np.ndarray) -> float:
+def growth_mb_per_h(t_s: np.ndarray, rss: np.ndarray) -> float:
     """Least-squares slope of the second half of the samples, in MB per hour."""
     half = len(t_s) // 2
-    t, r = t_s[half:], rss_mb[half:]
+    t, r = t_s[half:], rss[half:]
     if len(t) < 3 or float(t[-1] - t[0]) <= 0:
         return float("nan")
     return float(np.polyfit(t, r, 1)[0] * 3600.0)
 
 
-def profile(t_s: np.ndarray, rss_mb: np.ndarray, peak_mb: float | None) -> dict[str, Any]:
+def profile(t_s: np.ndarray, rss: np.ndarray, peak_mb: float | None) -> dict[str, Any]:
     """Start, quartiles, end, peak and second-half growth of one RSS series."""
-    if len(rss_mb) == 0:
+    if len(rss) == 0:
         return {"samples": 0}
-    q = {f"at_{p}pct": round(float(rss_mb[min(len(rss_mb) - 1, len(rss_mb) * p // 100)]), 1)
+    q = {f"at_{p}pct": round(float(rss[min(len(rss) - 1, len(rss) * p // 100)]), 1)
          for p in (25, 50, 75)}
-    return {"samples": len(rss_mb), "span_s": round(float(t_s[-1] - t_s[0]), 1),
-            "start": round(float(rss_mb[0]), 1), **q, "end": round(float(rss_mb[-1]), 1),
-            "max_sampled": round(float(rss_mb.max()), 1),
+    return {"samples": len(rss), "span_s": round(float(t_s[-1] - t_s[0]), 1),
+            "start": round(float(rss[0]), 1), **q, "end": round(float(rss[-1]), 1),
+            "max_sampled": round(float(rss.max()), 1),
             "peak": None if peak_mb is None else round(peak_mb, 1),
-            "growth_mb_per_h": round(growth_mb_per_h(t_s, rss_mb), 1)}
+            "growth_mb_per_h": round(growth_mb_per_h(t_s, rss), 1)}
 
 
 def _drain_udp(sock: socket.socket, stop: threading.Event, counts: dict[str, int]) -> None:
@@ -116,7 +100,7 @@ def _payload_series(log: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
-    zport, mport = _free_port(socket.SOCK_STREAM), _free_port(socket.SOCK_DGRAM)
+    zport, mport = free_local_port("tcp"), free_local_port("udp")
     endpoint = f"tcp/127.0.0.1:{zport}"
     udp = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     udp.bind(("127.0.0.1", mport))
@@ -146,12 +130,12 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
                  "--journal", str(tmp / "alerts.jsonl"), "--events"],
                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
         while payload.poll() is None:
-            r = _status_mb(payload.pid)
+            r = rss_mb(payload.pid)
             if r is not None:
                 w_t.append(time.monotonic() - wall0)
                 w_r.append(r)
             if ground is not None:
-                r = _status_mb(ground.pid)
+                r = rss_mb(ground.pid)
                 if r is not None:
                     g_t.append(time.monotonic() - wall0)
                     g_r.append(r)
@@ -165,7 +149,8 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
             payload.kill()
         g_peak = None
         if ground is not None:
-            g_peak = _status_mb(ground.pid, "VmHWM:")
+            peak_b = peak_rss_bytes(ground.pid)
+            g_peak = None if peak_b is None else peak_b / 2**20
             ground.terminate()
             try:
                 ground.wait(10)

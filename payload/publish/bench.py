@@ -8,7 +8,6 @@ at a steady rate. Also the loop-side cost of each ``publish_*`` call and of rend
 from __future__ import annotations
 
 import json
-import socket
 import subprocess
 import sys
 import threading
@@ -18,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from payload._net import free_local_port
 from payload.config.schema import FrameConfig, ZenohConfig
 from payload.detection import Detection
 from payload.events import EventBatch, Sensor, make_events
@@ -30,19 +30,13 @@ _LISTEN = Path(__file__).with_name("listen.py")
 _COV = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
 def _pct(v: list[float], q: float, nd: int = 3) -> float | None:
     return round(float(np.percentile(v, q)), nd) if v else None
 
 
 def _run(rate_hz: float, duration_s: float, n_tracks: int, frames: bool,
          ev_per_frame: int) -> dict[str, Any]:
-    port = _free_port()
+    port = free_local_port()
     vehicle = "bench"
     cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0)
     sensor = Sensor(346, 260, "davis346")

@@ -57,3 +57,17 @@ def test_trim_heap_keeps_live_data() -> None:
     a = np.arange(1_000_000, dtype=np.int64)
     assert isinstance(trim_heap(), bool)
     assert int(a.sum()) == 999_999 * 1_000_000 // 2
+
+
+def test_another_process_is_read_by_pid_and_a_gone_one_is_none() -> None:
+    import os
+
+    from payload._memory import peak_rss_bytes
+
+    me, by_pid = rss_bytes(), rss_bytes(os.getpid())
+    assert me is not None and by_pid is not None and abs(me - by_pid) < 16 * 2**20
+    peak = peak_rss_bytes(os.getpid())
+    assert peak is not None and peak >= by_pid - 2**20
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()
+    assert rss_bytes(child.pid) is None and peak_rss_bytes(child.pid) is None
