@@ -124,8 +124,6 @@ class McapRecorder(ItemWriter):
         self._closing = False
         self._opener = _open
         self._bytes_done = 0  # bytes of the files already finished
-        self.size_limit: SizeLimit | None = None
-        self.rotate_bytes = cfg.rotate_bytes
         self._metadata = {
             ch.META_CONFIG: {"toml": config_toml, "json": config_json},
             ch.META_RECORDING: {
@@ -137,7 +135,7 @@ class McapRecorder(ItemWriter):
         }
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.size_limit = file_size_limit(self.path.parent)
+            self.size_limit: SizeLimit | None = file_size_limit(self.path.parent)
             self.rotate_bytes = effective_rotate_bytes(cfg.rotate_bytes, cfg.chunk_size_bytes,
                                                        self.size_limit)
             self._seg = self._open_segment(0)

@@ -114,7 +114,6 @@ class MavlinkCamera(CommandHandlers):
         # the autopilot's GPS time minus the host clock (SYSTEM_TIME), None until it has one
         self.clock_offset_s: float | None = None
         self.system_time_samples = 0
-        self.wall_clock: Callable[[], float] = time.time  # injectable for tests
 
     # ---- processing-loop side: never blocks -------------------------------------------
 
@@ -487,7 +486,7 @@ class MavlinkCamera(CommandHandlers):
         elif mtype == "SYSTEM_TIME" and src_sys == self.system_id and msg.time_unix_usec:
             # 0 until the autopilot's GPS has the time; a ground station's own SYSTEM_TIME
             # (QGroundControl sends one) comes from another system id
-            self.clock_offset_s = msg.time_unix_usec * 1e-6 - self.wall_clock()
+            self.clock_offset_s = msg.time_unix_usec * 1e-6 - time.time()
             self.system_time_samples += 1
 
     def _on_command(self, msg: Any) -> None:
