@@ -6,10 +6,11 @@ the payload whose connections are cut and later let through again."""
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -22,6 +23,7 @@ from payload.config.schema import ZenohConfig
 from payload.publish.messages import Health
 from payload.publish.zenoh_pub import ZenohPublisher
 from tests.gcs._procs import free_port
+from tests.publish.mavlink_helpers import wait_for
 
 
 class Relay:
@@ -99,15 +101,6 @@ def _alert(i: int) -> Alert:
                  f"Intruder #{i} confirmed", track_id=i)
 
 
-def _until(pred: Callable[[], bool], timeout_s: float) -> bool:
-    t_end = time.monotonic() + timeout_s
-    while time.monotonic() < t_end:
-        if pred():
-            return True
-        time.sleep(0.05)
-    return pred()
-
-
 def _texts(app: GroundApp) -> list[str]:
     """The payload's alerts the ground raised (not its own rules': this stand-in sends no
     health reports, so "no health report" fires too)."""
@@ -123,6 +116,48 @@ def _sent_alerts(pub: ZenohPublisher) -> int:
     return int(pub.stats.gauges.get("sent_alerts", 0))
 
 
+class _Link:
+    """A payload publisher and a ground app talking through a :class:`Relay`."""
+
+    def __init__(self, tmp_path: Path) -> None:
+        self.port = free_port()
+        self.pub = _publisher(self.port)
+        self.relay = Relay(self.port)
+        self.app = GroundApp([f"tcp/127.0.0.1:{self.relay.port}"], RulesConfig(),
+                             tmp_path / "j.jsonl")
+
+    def wait_heard(self) -> None:
+        """The link is up both ways once a live message arrives (the token comes first,
+        before the payload knows the ground's subscription)."""
+        def heard() -> bool:
+            self.pub.publish_health(Health(0))
+            v = self.app.state.vehicles.get("uas1")
+            return v is not None and v.alive and bool(v.health)
+        assert wait_for(heard, 10)
+
+    def alive(self) -> bool:
+        return self.app.state.vehicles["uas1"].alive
+
+    def restart_payload(self) -> None:
+        self.pub.close()
+        self.pub = _publisher(self.port)
+
+    def close(self) -> None:
+        self.app.close()
+        self.relay.close()
+        self.pub.close()
+
+
+@contextlib.contextmanager
+def _relayed_link(tmp_path: Path) -> Iterator[_Link]:
+    link = _Link(tmp_path)
+    try:
+        link.wait_heard()
+        yield link
+    finally:
+        link.close()
+
+
 @pytest.mark.timeout(60)
 def test_a_ground_started_after_the_alerts_still_gets_them_once(tmp_path: Path) -> None:
     port = free_port()
@@ -132,14 +167,14 @@ def test_a_ground_started_after_the_alerts_still_gets_them_once(tmp_path: Path) 
         # GIVEN three alerts published before any ground station listened
         for i in (1, 2, 3):
             pub.publish_alert(_alert(i))
-        assert _until(lambda: _sent_alerts(pub) == 3, 5)
+        assert wait_for(lambda: _sent_alerts(pub) == 3, 5)
         # WHEN the ground app starts
         app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), tmp_path / "j.jsonl")
         # THEN it has them, marked late, and a new one comes live, each once
-        assert _until(lambda: len(_texts(app)) == 3, 10), _texts(app)
+        assert wait_for(lambda: len(_texts(app)) == 3, 10), _texts(app)
         assert all("delivered late" in t for t in _texts(app))
         pub.publish_alert(_alert(4))
-        assert _until(lambda: len(_texts(app)) == 4, 10), _texts(app)
+        assert wait_for(lambda: len(_texts(app)) == 4, 10), _texts(app)
         time.sleep(0.5)
         texts = _texts(app)
         assert len(texts) == 4 and sorted(texts) == sorted(set(texts))
@@ -154,49 +189,33 @@ def test_a_ground_started_after_the_alerts_still_gets_them_once(tmp_path: Path) 
 @pytest.mark.timeout(90)
 def test_alerts_sent_during_a_radio_dropout_arrive_when_the_link_is_back(
         tmp_path: Path) -> None:
-    port = free_port()
-    pub = _publisher(port)
-    relay = Relay(port)
-    app = None
-    try:
-        app = GroundApp([f"tcp/127.0.0.1:{relay.port}"], RulesConfig(), tmp_path / "j.jsonl")
-        # the link is up both ways once a live message arrives (the token comes first,
-        # before the payload knows the ground's subscription)
-        def heard() -> bool:
-            pub.publish_health(Health(0))
-            v = app.state.vehicles.get("uas1")
-            return v is not None and v.alive and bool(v.health)
-        assert _until(heard, 10)
+    with _relayed_link(tmp_path) as link:
+        pub, app = link.pub, link.app
         pub.publish_alert(_alert(1))
-        assert _until(lambda: len(_texts(app)) == 1, 10), _texts(app)
+        assert wait_for(lambda: len(_texts(app)) == 1, 10), _texts(app)
         # WHEN the link drops (the ground sees the payload go) and two alerts are sent
-        relay.cut()
-        assert _until(lambda: not app.state.vehicles["uas1"].alive, 15)
+        link.relay.cut()
+        assert wait_for(lambda: not link.alive(), 15)
         lost_at = len(_texts(app))
         pub.publish_alert(_alert(2))
         pub.publish_alert(_alert(3))
-        assert _until(lambda: _sent_alerts(pub) == 3, 5)
+        assert wait_for(lambda: _sent_alerts(pub) == 3, 5)
         time.sleep(0.5)
         assert len(_texts(app)) == lost_at == 1  # nobody heard them
         # WHEN the link is back
-        relay.restore()
-        assert _until(lambda: app.state.vehicles["uas1"].alive, 15)
+        link.relay.restore()
+        assert wait_for(link.alive, 15)
         # THEN both arrive, late, once; the next one is live; no payload restart is seen
-        assert _until(lambda: sum("delivered late" in t for t in _texts(app)) == 2, 10), \
+        assert wait_for(lambda: sum("delivered late" in t for t in _texts(app)) == 2, 10), \
             _texts(app)
         pub.publish_alert(_alert(4))
-        assert _until(lambda: any("Intruder #4" in t for t in _texts(app)), 10)
+        assert wait_for(lambda: any("Intruder #4" in t for t in _texts(app)), 10)
         time.sleep(0.5)
         payload_alerts = _texts(app)
         assert [t.split(":", 1)[1].split(" (")[0].strip() for t in payload_alerts] == [
             f"Intruder #{i} confirmed" for i in (1, 2, 3, 4)]
         assert [("late" in t) for t in payload_alerts] == [False, True, True, False]
         assert app.engine.restarts == {}
-    finally:
-        if app is not None:
-            app.close()
-        relay.close()
-        pub.close()
 
 
 @pytest.mark.timeout(90)
@@ -206,41 +225,25 @@ def test_alerts_of_a_payload_restarted_while_unheard_are_not_taken_for_old_ones(
     0, track ids from 1 again) are published before the ground hears it. The ground asks
     from the old run's last seq; the payload answers all of its own; the ground sees the
     restart and shows them, not taking "Intruder #1" for the old run's."""
-    port = free_port()
-    pub = _publisher(port)
-    relay = Relay(port)
-    app = None
-    try:
-        app = GroundApp([f"tcp/127.0.0.1:{relay.port}"], RulesConfig(), tmp_path / "j.jsonl")
-
-        def heard() -> bool:
-            pub.publish_health(Health(0))
-            v = app.state.vehicles.get("uas1")
-            return v is not None and v.alive and bool(v.health)
-        assert _until(heard, 10)
+    with _relayed_link(tmp_path) as link:
+        app = link.app
         for i in (1, 2, 3):
-            pub.publish_alert(_alert(i))
-        assert _until(lambda: len(_texts(app)) == 3, 10), _texts(app)
-        relay.cut()
-        assert _until(lambda: not app.state.vehicles["uas1"].alive, 15)
-        pub.close()
-        pub = _publisher(port)  # the restarted payload
-        pub.publish_alert(_alert(1))
-        pub.publish_alert(_alert(2))
-        assert _until(lambda: _sent_alerts(pub) == 2, 5)
-        relay.restore()
-        assert _until(lambda: len(_texts(app)) == 5, 15), _texts(app)
+            link.pub.publish_alert(_alert(i))
+        assert wait_for(lambda: len(_texts(app)) == 3, 10), _texts(app)
+        link.relay.cut()
+        assert wait_for(lambda: not link.alive(), 15)
+        link.restart_payload()
+        link.pub.publish_alert(_alert(1))
+        link.pub.publish_alert(_alert(2))
+        assert wait_for(lambda: _sent_alerts(link.pub) == 2, 5)
+        link.relay.restore()
+        assert wait_for(lambda: len(_texts(app)) == 5, 15), _texts(app)
         time.sleep(0.5)
         texts = _texts(app)
         assert len(texts) == 5
         assert ["late" in t for t in texts] == [False, False, False, True, True]
         assert "Intruder #1 confirmed" in texts[3] and "Intruder #2 confirmed" in texts[4]
         assert app.engine.restarts == {"uas1": 1}
-    finally:
-        if app is not None:
-            app.close()
-        relay.close()
-        pub.close()
 
 
 def test_gap_tracker_asks_from_the_last_seen_and_delivers_each_alert_once() -> None:
@@ -279,7 +282,7 @@ def test_history_query_answers_above_since_and_refuses_a_bad_since() -> None:
     try:
         for i in (1, 2, 3):
             pub.publish_alert(_alert(i))
-        assert _until(lambda: _sent_alerts(pub) == 3, 5)
+        assert wait_for(lambda: _sent_alerts(pub) == 3, 5)
         key = pub.key_alert_history
 
         def ask(selector: str) -> list[zenoh.Reply]:
