@@ -72,6 +72,12 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     from payload.recording.cli import add_recover_args
 
     add_recover_args(p_rec)
+
+    p_exp = sub.add_parser("export", help="a log's intruder tracks, alerts and vehicle path "
+                           "as GeoJSON, KML (maps) or CSV (spreadsheets)")
+    from payload.export.cli import add_arguments as export_arguments
+
+    export_arguments(p_exp)
     return parser.parse_args(argv)
 
 
@@ -169,8 +175,15 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return run_recover(args.broken, args.out, args.json, args.force)
 
 
+def cmd_export(args: argparse.Namespace) -> int:
+    from payload.export.cli import run as export_run
+
+    return export_run(args)
+
+
 COMMANDS = {"run": cmd_run, "info": cmd_info, "convert": cmd_convert, "bench": cmd_bench,
-            "score": cmd_score, "recover": cmd_recover, "evaluate": cmd_evaluate}
+            "score": cmd_score, "recover": cmd_recover, "evaluate": cmd_evaluate,
+            "export": cmd_export}
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -1,0 +1,116 @@
+"""Flight paths as KML 2.2 (Google Earth, QGIS, ATAK): a Document with one Folder each for
+intruder tracks, alerts, the vehicle and (when asked for) the ground truth.
+
+Every geometry is ``clampToGround``: intruders are on the ground, and the log's altitude is
+in the telemetry's datum (see ``payload.export.geojson``), which Google Earth would misplace.
+A track's Placemark holds its path and a Point at its last fix, and a ``TimeSpan`` from the
+logged UTC times, so Google Earth's time slider replays the flight.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+from pathlib import Path
+from typing import Any
+
+from payload.export._collect import FlightPaths, PathPoint
+from payload.export._props import (
+    COORD_DECIMALS,
+    alert_properties,
+    path_properties,
+    track_properties,
+)
+
+KML_NS = "http://www.opengis.net/kml/2.2"
+# KML colours are aabbggrr
+_STYLES = {"track": ("ff0000ff", 3.0), "alert": ("ff00ffff", 1.0),
+           "vehicle": ("ffffaa00", 2.0), "truth": ("ffff00ff", 1.5)}
+
+
+def _sub(parent: ET.Element, tag: str, text: str | None = None) -> ET.Element:
+    e = ET.SubElement(parent, tag)
+    if text is not None:
+        e.text = text
+    return e
+
+
+def _coords(pts: list[PathPoint]) -> str:
+    return " ".join(f"{p.lon_deg:.{COORD_DECIMALS}f},{p.lat_deg:.{COORD_DECIMALS}f},0"
+                    for p in pts)
+
+
+def _geometry(parent: ET.Element, kind: str, pts: list[PathPoint]) -> None:
+    if len(pts) > 1:
+        ls = _sub(parent, "LineString")
+        _sub(ls, "tessellate", "1")
+        _sub(ls, "altitudeMode", "clampToGround")
+        _sub(ls, "coordinates", _coords(pts))
+    if len(pts) == 1 or kind == "track":
+        pt = _sub(parent, "Point")
+        _sub(pt, "altitudeMode", "clampToGround")
+        _sub(pt, "coordinates", _coords(pts[-1:]))
+
+
+def _description(props: dict[str, Any]) -> str:
+    return "\n".join(f"{k}: {v}" for k, v in props.items() if k not in ("kind", "name")
+                     and v is not None)
+
+
+def _placemark(folder: ET.Element, props: dict[str, Any], pts: list[PathPoint],
+               begin: str, end: str) -> None:
+    pm = _sub(folder, "Placemark")
+    _sub(pm, "name", str(props["name"]))
+    _sub(pm, "description", _description(props))
+    span = _sub(pm, "TimeSpan")
+    _sub(span, "begin", begin)
+    _sub(span, "end", end)
+    _sub(pm, "styleUrl", f"#{props['kind']}")
+    geom = _sub(pm, "MultiGeometry") if props["kind"] == "track" and len(pts) > 1 else pm
+    _geometry(geom, props["kind"], pts)
+
+
+def document(fp: FlightPaths) -> ET.Element:
+    root = ET.Element("kml", xmlns=KML_NS)
+    doc = _sub(root, "Document")
+    _sub(doc, "name", Path(fp.path).name)
+    _sub(doc, "description", f"{fp.info.lighting.value} / {fp.info.motion.value}, sensor "
+                             f"{fp.info.sensor_name}: intruder tracks of the payload's log")
+    for kind, (colour, width) in _STYLES.items():
+        st = _sub(doc, "Style", None)
+        st.set("id", kind)
+        ic = _sub(st, "IconStyle")  # the schema's order: IconStyle before LineStyle
+        _sub(ic, "color", colour)
+        ls = _sub(st, "LineStyle")
+        _sub(ls, "color", colour)
+        _sub(ls, "width", f"{width:g}")
+    tracks = _sub(doc, "Folder")
+    _sub(tracks, "name", "Intruder tracks")
+    for tp in sorted(fp.geolocated_tracks, key=lambda t: t.track_id):
+        props = track_properties(tp)
+        _placemark(tracks, props, tp.fixes, props["first_seen_utc"], props["last_seen_utc"])
+    alerts = _sub(doc, "Folder")
+    _sub(alerts, "name", "Alerts")
+    for a, utc in fp.alerts:
+        if a.lat_deg is None or a.lon_deg is None:
+            continue
+        props = alert_properties(a, utc)
+        _placemark(alerts, props, [PathPoint(a.t_us, utc, a.lat_deg, a.lon_deg)],
+                   props["utc"], props["utc"])
+    if fp.vehicle:
+        veh = _sub(doc, "Folder")
+        _sub(veh, "name", "Vehicle")
+        props = path_properties("vehicle", "vehicle", fp.vehicle)
+        _placemark(veh, props, fp.vehicle, props["first_utc"], props["last_utc"])
+    if fp.truth:
+        gt = _sub(doc, "Folder")
+        _sub(gt, "name", "Ground truth (simulator)")
+        for tid, pts in sorted(fp.truth.items()):
+            props = path_properties("truth", f"GT{tid}", pts, target_id=tid)
+            _placemark(gt, props, pts, props["first_utc"], props["last_utc"])
+    return root
+
+
+def write_kml(fp: FlightPaths, out: Path) -> None:
+    tree = ET.ElementTree(document(fp))
+    ET.indent(tree, space=" ")
+    tree.write(out, encoding="utf-8", xml_declaration=True)
