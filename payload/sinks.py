@@ -236,6 +236,7 @@ class Sinks:
             uptime_s=time.monotonic() - self._wall0,
             extra={"failed_sinks": dict(self._failed)}, wall_time_s=time.time(),
             clock_offset_s=None if self.mavlink is None else self.mavlink.clock_offset_s,
+            mavlink_send_error=None if self.mavlink is None else self.mavlink.send_failure,
         )
         rec = self.recorder
         if rec is not None:
@@ -246,10 +247,11 @@ class Sinks:
             self._guard("zenoh", lambda: self.zenoh.set_status(
                 json.loads(json.dumps({"t_us": t_us, **health.to_json()}, default=str))))
         if self.mavlink is not None:
-            # a wrong clock spoils log times, not surveillance: no CRITICAL heartbeat for it
+            # a wrong clock spoils log times, not surveillance, and a link whose sends fail
+            # carries no heartbeat: no CRITICAL heartbeat for either
             degraded = (discard_fraction > self.cfg.alerts.discard_degraded
                         or rec_state == "failed"
-                        or any(n != "clock" for n in self.rules.degraded))
+                        or any(n not in ("clock", "mavlink") for n in self.rules.degraded))
             self._guard("mavlink", lambda: self.mavlink.set_health(
                 {"degraded": degraded, "disk_full": rec_state == "failed"}))
         self._emit(self.rules.on_health(health))

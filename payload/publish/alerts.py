@@ -10,9 +10,11 @@
 - ``PAYLOAD_DEGRADED`` / ``PAYLOAD_RECOVERED`` per condition (``discard``: rate control
   above ``discard_degraded``, back below ``discard_recovered``; ``recorder``: recorder
   failed; ``camera``: camera lost; ``clock``: the host clock unset, or off the autopilot's
-  GPS time by more than ``clock_offset_degraded_s``). A change must persist ``hold_us``; a
-  condition is re-announced at most every ``min_repeat_us`` and only if its state differs
-  from the last announcement, so a flapping state yields one alert once it settles.
+  GPS time by more than ``clock_offset_degraded_s``; ``mavlink``: the MAVLink link's sends
+  fail, told over zenoh and the log since MAVLink cannot carry it). A change must persist
+  ``hold_us``; a condition is re-announced at most every ``min_repeat_us`` and only if its
+  state differs from the last announcement, so a flapping state yields one alert once it
+  settles.
 
 All times are stream time (µs) taken from the inputs: the rules replay identically on logs.
 """
@@ -89,6 +91,8 @@ class AlertRules:
                                    lambda h: f"recorder {h.recorder_state}"),
             "camera": _Condition("camera", Severity.CRITICAL, lambda h: "camera lost"),
             "clock": _Condition("clock", Severity.WARNING, _describe_clock),
+            "mavlink": _Condition("mavlink", Severity.WARNING,
+                                  lambda h: f"MAVLink sends fail: {h.mavlink_send_error}"),
         }
 
     def _alert(self, t_us: int, kind: AlertKind, severity: Severity, text: str,
@@ -166,6 +170,7 @@ class AlertRules:
             "recorder": health.recorder_state == "failed",
             "camera": health.camera_state == "lost",
             "clock": clock_wrong(health, cfg.clock_offset_degraded_s),
+            "mavlink": health.mavlink_send_error is not None,
         }
         out: list[Alert] = []
         for name, bad in raw_now.items():

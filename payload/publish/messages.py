@@ -86,6 +86,8 @@ class Health:
     :param wall_time_s: the host's clock (Unix s) at the report; None when not known.
     :param clock_offset_s: the autopilot's GPS time minus the host's clock (s), from its
         SYSTEM_TIME; None without an autopilot or before its GPS has the time.
+    :param mavlink_send_error: why the MAVLink link's sends fail now (e.g. "[Errno 101]
+        Network is unreachable ..."); None while they go out, or without a MAVLink link.
     """
 
     t_us: int
@@ -98,6 +100,7 @@ class Health:
     extra: Mapping[str, Any] = field(default_factory=dict)
     wall_time_s: float | None = None
     clock_offset_s: float | None = None
+    mavlink_send_error: str | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -106,6 +109,7 @@ class Health:
             "stages": [dict(s) for s in self.stages], "uptime_s": self.uptime_s,
             "extra": dict(self.extra), "wall_time_s": self.wall_time_s,
             "clock_offset_s": self.clock_offset_s,
+            "mavlink_send_error": self.mavlink_send_error,
         }
 
     @staticmethod
@@ -117,6 +121,8 @@ class Health:
             stages=tuple(d.get("stages", ())), uptime_s=float(d.get("uptime_s", 0.0)),
             extra=dict(d.get("extra", {})), wall_time_s=_opt_float(d.get("wall_time_s")),
             clock_offset_s=_opt_float(d.get("clock_offset_s")),
+            mavlink_send_error=None if d.get("mavlink_send_error") is None
+            else str(d["mavlink_send_error"]),
         )
 
 

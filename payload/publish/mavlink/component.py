@@ -38,6 +38,7 @@ from payload.publish.mavlink._commands import (
     CommandHandlers,
 )
 from payload.publish.mavlink._mav import load_signing_key, mavlink, mavutil, open_connection
+from payload.publish.mavlink._sendwatch import SendWatch, describe
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
 from payload.publish.mavlink.telemetry import TelemetryAssembler
@@ -114,6 +115,10 @@ class MavlinkCamera(CommandHandlers):
         # the autopilot's GPS time minus the host clock (SYSTEM_TIME), None until it has one
         self.clock_offset_s: float | None = None
         self.system_time_samples = 0
+        self._watch: SendWatch | None = None
+        # why sends fail now (None: they go out); read by the health report
+        self.send_failure: str | None = None
+        self._send_failures = 0  # in the current run of failures
 
     # ---- processing-loop side: never blocks -------------------------------------------
 
@@ -176,7 +181,10 @@ class MavlinkCamera(CommandHandlers):
                                      link_reopens=self.link_reopens,
                                      system_id=self.system_id,
                                      telemetry_samples=self._telemetry.samples,
-                                     system_time_samples=self.system_time_samples)
+                                     system_time_samples=self.system_time_samples,
+                                     send_failing=int(self.send_failure is not None))
+            if self._watch is not None and self._watch.partial_sends:
+                self.stats.gauges["tcp_partial_sends"] = self._watch.partial_sends
             if self.clock_offset_s is not None:
                 self.stats.gauges["clock_offset_s"] = round(self.clock_offset_s, 3)
             tel = self._telemetry
@@ -192,6 +200,7 @@ class MavlinkCamera(CommandHandlers):
         """Open the link (PublishError/ConfigError if it cannot) and start the thread."""
         cfg = self.cfg
         self._conn = open_connection(cfg.connection, cfg.system_id or 1, cfg.component_id)
+        self._watch = SendWatch(self._conn)
         if self._key is not None:
             self._conn.setup_signing(self._key, sign_outgoing=True)
         self._thread = threading.Thread(target=self._run, name="mavlink", daemon=True)
@@ -278,15 +287,35 @@ class MavlinkCamera(CommandHandlers):
         try:
             if self._port_dead:
                 raise OSError("serial device gone")
+            watch = self._watch
+            if watch is not None:
+                watch.ensure()  # a TCP reconnect made a new socket
             self._conn.mav.send(msg)
             if self._port_dead:  # pymavlink's serial write reports a failure only so
                 raise OSError("serial write failed")
-        except OSError:
-            self._drop("send_error")
+            err = None if watch is None else watch.take_error()
+            if err is not None:  # pymavlink swallowed it (UDP, TCP)
+                raise err
+        except OSError as exc:
+            self._send_failed(exc)
             return False
+        if self.send_failure is not None:
+            _log.warning("MAVLink sends on %s go out again (%d failed)", self.cfg.connection,
+                         self._send_failures)
+            self.send_failure, self._send_failures = None, 0
         self.msgs_out += 1
         self._hook("out", msg)
         return True
+
+    def _send_failed(self, exc: OSError) -> None:
+        """Count a failed send; say so once per run of failures (or when the reason changes)."""
+        self._drop("send_error")
+        text = describe(exc)
+        if text != self.send_failure:
+            _log.warning("MAVLink sends on %s fail: %s; counted as send_error until they go "
+                         "out again", self.cfg.connection, text)
+        self.send_failure = text
+        self._send_failures += 1
 
     @property
     def _port_dead(self) -> bool:
