@@ -46,6 +46,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
     p_conv.add_argument("--config", type=Path, default=None, help="config for input 'sim'")
     p_conv.add_argument("--force", action="store_true",
                         help="replace an existing output file (never the input)")
+    p_conv.add_argument("--partial", action="store_true",
+                        help="a damaged input (cut, timestamp reset): convert the events "
+                             "before the damage and report it, instead of failing")
     p_conv.add_argument("--set", dest="overrides", action="append", default=[],
                         metavar="KEY=VALUE")
 
@@ -146,8 +149,13 @@ def cmd_info(args: argparse.Namespace) -> int:
 def cmd_convert(args: argparse.Namespace) -> int:
     from payload.convert import convert
 
-    n = convert(args.input, args.output, args.config, args.overrides, force=args.force)
-    print(f"wrote {n:,} events to {args.output}")
+    r = convert(args.input, args.output, args.config, args.overrides, force=args.force,
+                partial=args.partial)
+    upto = "" if r.damage is None else " (everything before the damage)"
+    print(f"wrote {r.events:,} events to {args.output}{upto}")
+    if r.damage is not None:
+        print(f"payload convert: warning: input damaged, converted up to it: {r.damage}",
+              file=sys.stderr)
     return 0
 
 

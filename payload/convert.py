@@ -2,16 +2,21 @@
 
 When the input has ground truth (the simulator, or a file with a sidecar), the output gets
 a ``<OUT>.truth.json`` sidecar so the converted flight replays with its truth.
+
+A damaged input (cut mid-packet, a camera timestamp reset, a jump ahead past
+``source.max_gap_s``) fails the conversion and writes nothing, unless ``partial`` is given:
+then every event before the damage is converted and the damage is reported with the count.
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 from payload._files import replaced_when_complete
 from payload.config import load_config
-from payload.errors import SourceError
+from payload.errors import CorruptFileError, SourceError
 from payload.events import EventBatch
 from payload.records import TelemetrySample, TruthSample
 from payload.sources.base import Source
@@ -39,13 +44,22 @@ def _check_output(spec: str, out: Path, force: bool) -> None:
         raise SourceError(f"{out}: exists; give --force to replace it")
 
 
+@dataclass(frozen=True)
+class ConvertResult:
+    events: int
+    damage: CorruptFileError | None = None  # with ``partial``: where the input stopped
+
+
 def convert(spec: str, out: Path, config: Path | None = None,
-            overrides: list[str] | None = None, force: bool = False) -> int:
-    """Convert ``spec`` (a path, or ``sim``) to ``out``; returns the number of events.
+            overrides: list[str] | None = None, force: bool = False,
+            partial: bool = False) -> ConvertResult:
+    """Convert ``spec`` (a path, or ``sim``) to ``out``.
 
     The output is written to a temporary file beside ``out`` and renamed over it only when
     complete: a failed conversion (a corrupt input, a full disk) leaves no partial file and
-    an existing ``out`` (with ``force``) as it was.
+    an existing ``out`` (with ``force``) as it was. With ``partial``, damage in the input
+    ends the input there instead: the events before it are written, and the result says
+    where it was.
     """
     writer = writer_for(out)  # fail on an unknown output format before reading anything
     _check_output(spec, out, force)
@@ -53,11 +67,18 @@ def convert(spec: str, out: Path, config: Path | None = None,
     truth: list[TruthSample] = []
     telemetry: list[TelemetrySample] = []
 
+    damage: list[CorruptFileError] = []
+
     def collect(batches: Iterator[EventBatch]) -> Iterator[EventBatch]:
-        for b in batches:
-            truth.extend(b.truth)
-            telemetry.extend(b.telemetry)
-            yield b
+        try:
+            for b in batches:
+                truth.extend(b.truth)
+                telemetry.extend(b.telemetry)
+                yield b
+        except CorruptFileError as exc:  # every event before it was yielded
+            if not partial:
+                raise
+            damage.append(exc)
 
     try:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -67,4 +88,4 @@ def convert(spec: str, out: Path, config: Path | None = None,
             write_sidecar(sidecar_path(out), src.info, truth, telemetry)
     finally:
         src.close()
-    return n
+    return ConvertResult(n, damage[0] if damage else None)

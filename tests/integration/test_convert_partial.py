@@ -1,0 +1,78 @@
+"""`payload convert --partial`: a damaged input (a timestamp reset, a cut file) converts up to
+the damage instead of failing whole; without the flag nothing is written."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from payload.cli import main
+from payload.errors import CorruptFileError
+from payload.events import EVENT_DTYPE, concat_events
+from payload.sources.registry import open_file
+
+
+def _reset_npz(path: Path) -> np.ndarray:
+    """1 s of events, then the camera's clock reset: 0.5 s more from t = 0. Returns the first
+    recording's events (the ones before the reset)."""
+    rng = np.random.default_rng(7)
+    parts = []
+    for n, span_us in ((60_000, 1_000_000), (30_000, 500_000)):
+        ev = np.zeros(n, EVENT_DTYPE)
+        ev["t"] = np.sort(rng.integers(0, span_us, n))
+        ev["x"] = rng.integers(0, 346, n)
+        ev["y"] = rng.integers(0, 260, n)
+        ev["p"] = rng.integers(0, 2, n)
+        parts.append(ev)
+    np.savez(path, events=np.concatenate(parts), width=346, height=260)
+    return parts[0]
+
+
+def _read(path: Path) -> np.ndarray:
+    return concat_events([b.events for b in open_file(path)])
+
+
+def test_a_timestamp_reset_fails_the_conversion_unless_partial(tmp_path: Path,
+                                                               capsys: pytest.CaptureFixture[str]
+                                                               ) -> None:
+    src = tmp_path / "reset.npz"
+    before = _reset_npz(src)
+    out = tmp_path / "out.h5"
+    # without --partial: the reset is an error naming it, and no file is left
+    assert main(["convert", str(src), str(out)]) == 2
+    assert "timestamp reset" in capsys.readouterr().err
+    assert not out.exists()
+    # with it: exactly the events before the reset, and the reset reported
+    assert main(["convert", str(src), str(out), "--partial"]) == 0
+    o, err = capsys.readouterr()
+    assert f"wrote {len(before):,} events" in o and "before the damage" in o
+    assert "warning: input damaged" in err and "timestamp reset" in err
+    got = _read(out)
+    for f in ("t", "x", "y", "p"):
+        assert np.array_equal(got[f], before[f]), f
+
+
+def test_a_cut_real_recording_converts_every_event_before_the_cut(tmp_path: Path,
+                                                                  capsys: pytest.CaptureFixture[str]
+                                                                  ) -> None:
+    from tests.conftest import real_data_dir
+
+    src = real_data_dir() / "davis346-lab-robot-flicker" / "davis.aedat4"
+    if not src.exists():
+        pytest.skip("real recordings not present")
+    data = src.read_bytes()
+    cut = tmp_path / "cut.aedat4"
+    cut.write_bytes(data[: len(data) * 6 // 10])
+    prefix: list[np.ndarray] = []
+    with pytest.raises(CorruptFileError):
+        for b in open_file(cut):
+            prefix.append(b.events)
+    want = concat_events(prefix)
+    out = tmp_path / "cut.h5"
+    assert main(["convert", str(cut), str(out), "--partial"]) == 0
+    assert "corrupt or truncated at byte" in capsys.readouterr().err
+    got = _read(out)
+    assert len(got) == len(want) > 0 and np.array_equal(got["t"], want["t"])
+    assert np.array_equal(got["x"], want["x"]) and np.array_equal(got["p"], want["p"])
