@@ -47,3 +47,33 @@ def test_cut_log_through_open_file(tmp_path: Path) -> None:
         for b in open_file(path):
             got.append(b)
     assert 0 < len(got) < 40 and all(same_batch(a, b) for a, b in zip(batches, got, strict=False))
+
+
+def test_a_log_joined_from_two_flights_is_refused_at_the_step_back(tmp_path: Path) -> None:
+    # GIVEN a log whose second half restarts stream time (two flights written as one)
+    first = make_batches(10, 2000, seed=3)
+    second = make_batches(5, 2000, seed=4)  # 0 .. 50 ms again
+    path = tmp_path / "joined.mcap"
+    with McapRecorder(path, RecorderConfig(), SENSOR, INFO) as rec:
+        for b in [*first, *second]:
+            rec.write_batch(b)
+    # THEN the replay yields the first flight whole, then names the step back
+    got = []
+    with pytest.raises(CorruptFileError, match="timestamp reset or two recordings joined"):
+        for b in open_file(path):
+            got.append(b)
+    assert len(got) == 10 and all(same_batch(a, b) for a, b in zip(first, got, strict=True))
+
+
+def test_a_log_with_a_long_pause_replays_across_it(tmp_path: Path) -> None:
+    # a live camera's log may pause for minutes (unplugged, re-opened): no gap limit here
+    batches = make_batches(4, 1000, seed=5)
+    late = [b.__class__(b.events.copy(), b.sensor, b.t_begin_us + 600_000_000,
+                        b.t_end_us + 600_000_000) for b in make_batches(2, 1000, seed=6)]
+    for b in late:
+        b.events["t"] += 600_000_000
+    path = tmp_path / "pause.mcap"
+    with McapRecorder(path, RecorderConfig(), SENSOR, INFO) as rec:
+        for b in [*batches, *late]:
+            rec.write_batch(b)
+    assert sum(len(b) for b in open_file(path)) == sum(len(b) for b in [*batches, *late])

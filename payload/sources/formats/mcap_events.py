@@ -19,6 +19,7 @@ from payload.events import EventBatch, Sensor
 from payload.recording.reader import MAGIC, LogReader
 from payload.recording.writer import McapRecorder, RecorderState
 from payload.records import RecordingInfo
+from payload.sources._time_order import TimeOrder
 from payload.sources.base import SourceBase
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
 
@@ -53,7 +54,20 @@ class McapSource(SourceBase):
         return self._reader
 
     def __iter__(self) -> Iterator[EventBatch]:
-        return self._reader.iter_batches()
+        # A log the payload wrote is in time order by construction; one joined from two
+        # flights (or written by other code) is refused at its step back, as any file is.
+        # No gap limit: a live camera's log may pause for minutes (unplugged, re-opened).
+        order = TimeOrder(str(self.path), max_gap_us=0)
+        for b in self._reader.iter_batches():
+            ev, err = order.check(b.events)
+            if err is not None:
+                if len(ev):
+                    t_end = max(b.t_begin_us, int(ev["t"][-1]) + 1)
+                    yield EventBatch(ev, b.sensor, b.t_begin_us, t_end,
+                                     tuple(s for s in b.truth if s.t_us < t_end),
+                                     tuple(s for s in b.telemetry if s.t_us < t_end))
+                raise err
+            yield b.with_events(ev)
 
 
 def _sniff(head: bytes, path: Path) -> bool:
