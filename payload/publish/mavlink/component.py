@@ -39,12 +39,13 @@ from payload.publish.mavlink._commands import (
 )
 from payload.publish.mavlink._mav import load_signing_key, mavlink, mavutil, open_connection
 from payload.publish.mavlink._sendwatch import SendWatch, describe
+from payload.publish.mavlink._streams import PeriodicStreams
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
 from payload.publish.mavlink.telemetry import TelemetryAssembler
 from payload.records import TelemetrySample
 from payload.stage import StageStats
-from payload.track import Track, TrackStatus
+from payload.track import Track
 
 _log = logging.getLogger(__name__)
 MessageHook = Callable[[str, dict[str, Any]], None]
@@ -53,15 +54,9 @@ MAX_WAIT_S = 0.05  # longest select() sleep: bounds stop latency
 # (a USB adapter shaken loose) stays readable to select() and failed ~120 k reads per
 # second, a whole core, until it came back.
 RECV_BACKOFF_S = (0.05, 2.0)
-_HEALTH_FLAGS = {
-    "disk_full": mavlink.COMPUTER_STATUS_FLAGS_DISK_FULL,
-    "cpu_throttle": mavlink.COMPUTER_STATUS_FLAGS_CPU_THROTTLE,
-    "thermal_throttle": mavlink.COMPUTER_STATUS_FLAGS_THERMAL_THROTTLE,
-    "under_voltage": mavlink.COMPUTER_STATUS_FLAGS_UNDER_VOLTAGE,
-}
 
 
-class MavlinkCamera(CommandHandlers):
+class MavlinkCamera(CommandHandlers, PeriodicStreams):
     """Camera component (MAV_COMP_ID_CAMERA by default) at the autopilot's system id.
 
     :param cfg: the ``mavlink`` config section.
@@ -331,121 +326,6 @@ class MavlinkCamera(CommandHandlers):
             self.on_message(direction, d)
         except Exception:  # a logging hook must never take the link down
             self._drop("on_message_error")
-
-    def _due(self, name: str, now: float, period_s: float) -> bool:
-        if period_s <= 0:
-            self._next_s.pop(name, None)
-            return False
-        nxt = self._next_s.get(name)
-        if nxt is None or now >= nxt:
-            # catch up without bursting after a stall
-            self._next_s[name] = now + period_s if nxt is None or now - nxt > period_s \
-                else nxt + period_s
-            return True
-        return False
-
-    def _periodic(self, now: float) -> None:
-        if self._due("heartbeat", now, 1.0 / self.cfg.heartbeat_hz):
-            with self._lock:
-                degraded = bool(self._health.get("degraded"))
-            state = mavlink.MAV_STATE_CRITICAL if degraded else mavlink.MAV_STATE_ACTIVE
-            self._send(mavlink.MAVLink_heartbeat_message(
-                mavlink.MAV_TYPE_CAMERA, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3))
-        # each stream on its own: one that fails on some track must not stop the others
-        # (the track list and the status messages after it in this order)
-        if self._due("image", now, self.intervals_s[IMAGE_STATUS_ID]):
-            self._guarded("image_status", self._send_image_status)
-        if self._due("geo", now, self.intervals_s[GEO_STATUS_ID]):
-            self._guarded("geo_status", self._send_geo_status)
-        if self._due("onboard", now, self.intervals_s[ONBOARD_STATUS_ID]):
-            self._guarded("onboard_status", self._send_onboard_status)
-        if self._due("tracklist", now, self.cfg.track_list_period_s):
-            self._guarded("track_list", self._send_track_list)
-        if self.cfg.adsb_enabled and self._due("adsb", now, self.cfg.adsb_period_s):
-            self._guarded("adsb", self._send_adsb)
-
-    def _guarded(self, name: str, send: Callable[[], None]) -> None:
-        """``send()``; an exception is logged (first time per stream) and counted as
-        ``internal_error_<name>``, and the other streams go on."""
-        try:
-            send()
-        except Exception:
-            if not self.stats.dropped.get(f"internal_error_{name}"):
-                _log.exception("mavlink %s failed", name)
-            self._drop(f"internal_error_{name}")
-
-    def _send_adsb(self) -> None:
-        with self._lock:
-            tracks = self._tracks
-        for t in tracks:
-            if t.status is TrackStatus.CONFIRMED:
-                msg = enc.adsb_vehicle(t, self.cfg.adsb_icao_base, self._telemetry.amsl_offset_m)
-                if msg is not None:  # no (usable) fix
-                    self._send(msg)
-
-    def _send_image_status(self) -> None:
-        with self._lock:
-            primary = self._sel.primary(self._tracks)
-            fresh = not self._tracks_sent
-            self._tracks_sent = True
-            t_update = self._tracks_mono
-        if self._send(enc.tracking_image_status(primary, self._sel)) and fresh:
-            with self._lock:
-                self._latency_s.append(time.monotonic() - t_update)
-
-    def _send_geo_status(self) -> None:
-        with self._lock:
-            primary = self._sel.primary(self._tracks)
-        tel = self._telemetry.latest()
-        self._send(enc.tracking_geo_status(primary, None if tel is None else tel.enu_m))
-
-    def _send_track_list(self) -> None:
-        # TUNNEL carries the whole list (docs/mavlink.md): MAVLink has no track-list message
-        with self._lock:
-            tracks = self._tracks
-            primary = self._sel.primary(tracks)
-        self._track_list_seq = (self._track_list_seq + 1) & 0xFF
-        msgs, omitted = enc.track_list_tunnels(
-            tracks, None if primary is None else primary.track_id, self._sel,
-            self._track_list_seq, self.cfg.track_list_payload_type, self.cfg.track_list_max)
-        if omitted:
-            self._drop("track_list_truncated", omitted)
-        for msg in msgs:
-            self._send(msg)
-
-    def _send_onboard_status(self) -> None:
-        with self._lock:
-            flags = sum(f for k, f in _HEALTH_FLAGS.items() if self._health.get(k))
-        self._send(enc.onboard_computer_status(self._host.read(), flags))
-
-    def _send_alerts(self, now: float) -> None:
-        """Send queued alerts in order as the token bucket allows. One that has waited
-        for tokens longer than ``statustext_max_delay_s`` is dropped (``statustext_stale``)
-        instead: a burst is paced, not cut, so the operator's alert book does not miss the
-        "lost" of an intruder whose "new" it showed. Time before the autopilot's system id
-        was known does not count: those alerts go out once the link is up."""
-        while True:
-            if self._alert_head is None:
-                try:
-                    self._alert_head = self._alerts.get_nowait()
-                except queue.Empty:
-                    return
-            alert, t_enq = self._alert_head
-            if now - max(t_enq, self._link_up_mono) > self.cfg.statustext_max_delay_s:
-                self._alert_head = None
-                self._drop("statustext_stale")
-                continue
-            if not self._bucket.take(now):
-                return  # keeps its turn; _run wakes up when the next token is due
-            self._alert_head = None
-            self._chunk_id = self._chunk_id % 65535 + 1
-            msgs, truncated = enc.statustext_chunks(alert, self._chunk_id)
-            if truncated:
-                self._drop("statustext_truncated")
-            sent = [self._send(m) for m in msgs]
-            if sent[0]:
-                with self._lock:
-                    self._latency_s.append(time.monotonic() - t_enq)
 
     # ---- receiving ----------------------------------------------------------------------
 
