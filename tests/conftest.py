@@ -43,6 +43,26 @@ def batches_of(ev: EventArray, sensor: Sensor, span_us: int) -> list[EventBatch]
     return out
 
 
+def cut_real_recording(dst: Path, fraction: float = 0.6) -> tuple[Path, EventArray]:
+    """The real DAVIS346 recording cut at ``fraction`` of its bytes (inside an AEDAT4 packet),
+    written to ``dst``, and every event its reader yields before the damage it then reports.
+    Skips the test when the real recordings are absent."""
+    from payload.errors import CorruptFileError
+    from payload.events import concat_events
+    from payload.sources.registry import open_file
+
+    src = real_data_dir() / "davis346-lab-robot-flicker" / "davis.aedat4"
+    if not src.exists():
+        pytest.skip("real recordings not present")
+    data = src.read_bytes()
+    dst.write_bytes(data[: int(len(data) * fraction)])
+    before: list[EventArray] = []
+    with pytest.raises(CorruptFileError):
+        for b in open_file(dst):
+            before.append(b.events)
+    return dst, concat_events(before)
+
+
 @pytest.fixture
 def real_data() -> Path:
     d = real_data_dir()

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from payload.cli import main
-from payload.errors import CorruptFileError
 from payload.events import EVENT_DTYPE, concat_events
 from payload.sources.registry import open_file
+from tests.conftest import cut_real_recording
 
 
 def _reset_npz(path: Path) -> np.ndarray:
@@ -57,19 +57,7 @@ def test_a_timestamp_reset_fails_the_conversion_unless_partial(tmp_path: Path,
 def test_a_cut_real_recording_converts_every_event_before_the_cut(tmp_path: Path,
                                                                   capsys: pytest.CaptureFixture[str]
                                                                   ) -> None:
-    from tests.conftest import real_data_dir
-
-    src = real_data_dir() / "davis346-lab-robot-flicker" / "davis.aedat4"
-    if not src.exists():
-        pytest.skip("real recordings not present")
-    data = src.read_bytes()
-    cut = tmp_path / "cut.aedat4"
-    cut.write_bytes(data[: len(data) * 6 // 10])
-    prefix: list[np.ndarray] = []
-    with pytest.raises(CorruptFileError):
-        for b in open_file(cut):
-            prefix.append(b.events)
-    want = concat_events(prefix)
+    cut, want = cut_real_recording(tmp_path / "cut.aedat4")
     out = tmp_path / "cut.h5"
     assert main(["convert", str(cut), str(out), "--partial"]) == 0
     assert "corrupt or truncated at byte" in capsys.readouterr().err

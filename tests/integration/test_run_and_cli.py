@@ -138,21 +138,11 @@ def test_a_live_camera_config_is_not_an_offline_run() -> None:
 def test_a_file_cut_mid_packet_ends_the_run_with_everything_before_it_logged(
         tmp_path: Path, capsys) -> None:
     from payload.errors import CorruptFileError
-    from payload.sources.registry import open_file
-    from tests.conftest import real_data_dir
+    from tests.conftest import cut_real_recording
 
     # GIVEN a real DAVIS346 recording cut at 60 % of its bytes (inside an AEDAT4 packet)
-    src = real_data_dir() / "davis346-lab-robot-flicker" / "davis.aedat4"
-    if not src.exists():
-        pytest.skip("real recordings not present")
-    data = src.read_bytes()
-    cut = tmp_path / "cut.aedat4"
-    cut.write_bytes(data[: len(data) * 6 // 10])
-    before: list[np.ndarray] = []
-    with pytest.raises(CorruptFileError):
-        for b in open_file(cut):
-            before.append(b.events)
-    n_before = sum(len(e) for e in before)
+    cut, before = cut_real_recording(tmp_path / "cut.aedat4")
+    n_before = len(before)
     # WHEN the payload runs on it
     cfg = load_config(None, ["source.kind=file", f"source.path={cut}", "source.pacing=fast",
                              "zenoh.enabled=false"])
