@@ -59,6 +59,9 @@ def _report(fp: FlightPaths, out: Path, fmt: ExportFormat) -> ExportReport:
     geo = fp.geolocated_tracks
     written = list(fp.tracks.values()) if csv else geo
     warnings = list(fp.warnings)
+    if not csv and not geo and not fp.vehicle and not fp.alerts and not fp.truth:
+        warnings.append("nothing in the log has a ground position (no telemetry, no "
+                        "geolocated track): the map is empty")
     if not csv and fp.image_only_tracks:
         warnings.append(f"{len(fp.image_only_tracks)} track(s) have no ground position (no "
                         "telemetry in the log): not on the map; a .csv export lists them "

@@ -161,6 +161,17 @@ def test_csv_lists_every_reported_point_with_image_only_tracks(flight: Path, tmp
     assert r.tracks == 3 and r.track_points == 103 and not r.warnings
 
 
+def test_a_log_without_ground_positions_gives_an_empty_map_and_says_so(tmp_path: Path) -> None:
+    log = tmp_path / "bench.mcap"  # a bench recording: no telemetry, no tracks
+    info = RecordingInfo("file", "DAVIS346", 346, 260)
+    with McapRecorder(log, RecorderConfig(record_events=False), SENSOR, info) as rec:
+        rec.write_batch(EventBatch(empty_events(), SENSOR, 0, 10_000))
+    r = export_log(log, tmp_path / "empty.geojson")
+    assert json.loads((tmp_path / "empty.geojson").read_text()) == {
+        "type": "FeatureCollection", "features": []}
+    assert any("the map is empty" in w for w in r.warnings)
+
+
 @given(st.lists(st.integers(0, 10_000), min_size=0, max_size=60), st.integers(0, 3_000))
 def test_thinning_keeps_ends_and_spaces_the_rest(ts: list[int], step: int) -> None:
     pts = [PathPoint(t, 0) for t in sorted(ts)]
@@ -253,8 +264,9 @@ def test_a_simulated_flight_exports_tracks_on_the_true_intruders(tmp_path: Path)
     from payload.runner import run
 
     log = tmp_path / "sim.mcap"
+    # fixed packages: closed-loop spans follow the machine's speed, and with them the tracks
     run(load_config(None, ["sim.duration_s=3", "sim.seed=1", "zenoh.enabled=false",
-                           "recorder.record_events=false"]), log)
+                           "recorder.record_events=false", "packaging.mode=fixed"]), log)
     out = tmp_path / "sim.kml"
     r = export_log(log, out, truth=True)
     kml.KML.parse(out, strict=True, validate=True)
@@ -273,5 +285,7 @@ def test_a_simulated_flight_exports_tracks_on_the_true_intruders(tmp_path: Path)
                 best = min(best, math.hypot(e - qe, n - qn))
             errors_m.append(best)
     errors_m.sort()
-    # each reported fix is on a true intruder: the tracks' own accuracy is ~2.5 m (95 %)
-    assert errors_m[len(errors_m) // 2] < 1.0 and errors_m[-1] < 3.0, errors_m[-5:]
+    median, p95 = errors_m[len(errors_m) // 2], errors_m[int(0.95 * (len(errors_m) - 1))]
+    # the reported fixes are on true intruders, as well as the tracks claim (~2.5 m, 95 %);
+    # the issue's geolocation bound is median <= 1 m, p95 <= 3 m
+    assert median < 1.0 and p95 < 3.0, (median, p95, errors_m[-5:])
