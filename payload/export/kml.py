@@ -51,20 +51,27 @@ def _geometry(parent: ET.Element, kind: str, pts: list[PathPoint]) -> None:
         _sub(pt, "coordinates", _coords(pts[-1:]))
 
 
-def _description(props: dict[str, Any]) -> str:
-    return "\n".join(f"{k}: {v}" for k, v in props.items() if k not in ("kind", "name")
-                     and v is not None)
+def _extended_data(parent: ET.Element, props: dict[str, Any]) -> None:
+    """The properties as ExtendedData: QGIS reads them as attributes, Google Earth shows
+    them as a table in the balloon."""
+    ext = _sub(parent, "ExtendedData")
+    for k, v in props.items():
+        if k in ("kind", "name") or v is None:
+            continue
+        d = _sub(ext, "Data")
+        d.set("name", k)
+        _sub(d, "value", str(v).lower() if isinstance(v, bool) else str(v))
 
 
 def _placemark(folder: ET.Element, props: dict[str, Any], pts: list[PathPoint],
                begin: str, end: str) -> None:
     pm = _sub(folder, "Placemark")
     _sub(pm, "name", str(props["name"]))
-    _sub(pm, "description", _description(props))
     span = _sub(pm, "TimeSpan")
     _sub(span, "begin", begin)
     _sub(span, "end", end)
     _sub(pm, "styleUrl", f"#{props['kind']}")
+    _extended_data(pm, props)  # the schema's order: after the style, before the geometry
     geom = _sub(pm, "MultiGeometry") if props["kind"] == "track" and len(pts) > 1 else pm
     _geometry(geom, props["kind"], pts)
 

@@ -142,6 +142,8 @@ def test_kml_validates_against_the_kml_schema_and_holds_the_same_paths(
     assert last.coords[0][:2] == pytest.approx((LON0 + 180e-6, LAT0 + 90e-6))
     span = marks["T1"].times
     assert span.begin.dt <= span.end.dt
+    data = {d.name: d.value for d in marks["T1"].extended_data.elements}
+    assert data["track_id"] == "1" and data["ended"] == "true" and data["points"] == "6"
     assert marks["T4"].geometry.geom_type == "Point"
     assert [p.name for p in folders["Alerts"].features] == ["Intruder #1 confirmed"]
 
