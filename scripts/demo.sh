@@ -33,4 +33,7 @@ echo
 echo
 echo "score against the simulator's ground truth (payload score; docs/scoring.md):"
 .venv/bin/payload score "$LOG" | head -n 5 || true
+KML="${LOG%.mcap}.kml"
+.venv/bin/payload export "$LOG" "$KML" --force >/dev/null && \
+    echo "intruder tracks, alerts and the flight path for Google Earth / QGIS: $KML (payload export)"
 echo "open $LOG in Foxglove (app.foxglove.dev or the desktop app: File > Open local file)"
