@@ -21,6 +21,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
         prog="payload", description="Event-camera surveillance payload for drones.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
+    from payload._version import describe
+
+    parser.add_argument("--version", action="version", version=describe())
     sub = parser.add_subparsers(dest="command", required=True)
 
     p_run = sub.add_parser("run", help="run the payload on the configured source, log to MCAP")

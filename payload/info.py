@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from payload._version import describe
 from payload.errors import CorruptFileError
 from payload.sources.base import Source
 
@@ -39,6 +40,7 @@ class StreamSummary:
     damage: str | None = None
     read_s: float = 0.0
     extra: dict[str, Any] = field(default_factory=dict)
+    software: dict[str, str] = field(default_factory=dict)  # of a payload log: who wrote it
 
     @property
     def duration_s(self) -> float:
@@ -64,6 +66,10 @@ class StreamSummary:
             f"recording   lighting {self.lighting}, motion {self.motion}, truth {self.has_truth} "
             f"({self.truth_samples} samples), telemetry {self.telemetry_samples} samples",
         ]
+        if self.software:
+            sw = self.software
+            lines.append(f"software    {describe(sw)}, on {sw.get('host', '?')} (Python "
+                         f"{sw.get('python', '?')}, numba {sw.get('numba', '?')})")
         if self.damage:
             lines.append(f"DAMAGED     {self.damage}")
         return "\n".join(lines)
@@ -77,6 +83,7 @@ def summarize(source: Source, path: str = "", format_name: str = "") -> StreamSu
         width_px=source.sensor.width_px, height_px=source.sensor.height_px,
         lighting=info.lighting.value, motion=info.motion.value, has_truth=info.has_truth,
         extra=dict(info.extra),
+        software=dict(getattr(getattr(source, "reader", None), "software", None) or {}),
     )
     t0 = time.perf_counter()
     prev_last: int | None = None

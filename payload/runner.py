@@ -27,6 +27,7 @@ import numpy as np
 from payload._latency import LatencyLog
 from payload._memory import rss_mb, trim_heap
 from payload._signals import RunSignals, SafeEcho, StopSignalError
+from payload._version import describe
 from payload.config import PayloadConfig, config_to_json, config_to_toml
 from payload.config.schema import Pacing, SourceKind
 from payload.errors import RecorderError, SourceError
@@ -304,7 +305,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         sinks.start()
         armed = True
         freeze_heap()
-        echo(f"armed (kernels warmed in {summary.warmup_s:.2f} s)")
+        echo(f"armed (kernels warmed in {summary.warmup_s:.2f} s; {describe()})")
         pacer = Pacer(cfg.source.pacing, cfg.source.speed)
         delivery = Delivery(pipeline, sinks, recorder, pacer, cfg.recorder.stats_period_s,
                             summary, source if isinstance(source, SourceBase) else None)

@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 from collections.abc import Sequence
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from payload._version import software
 from payload.evaluation.campaign import VARIANTS, CaseOutcome, evaluations
 from payload.evaluation.metrics import GroupSummary, LogEvaluation, pool
 from payload.evaluation.report import hota_json
@@ -44,17 +44,12 @@ def blurred_fraction(vib_hz: float, amp_deg: float, focal_px: float, exposure_s:
 
 
 def _git_commit() -> str:
-    """Short HEAD, plus how many tracked ``payload/`` files differ from it (the figures are
-    those of the working tree, which may hold uncommitted work)."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True,
-                              text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no",
-                                "payload"], capture_output=True, text=True,
-                               check=True).stdout.splitlines()
-    except (OSError, subprocess.CalledProcessError):
+    """The commit the figures come from, and whether the working tree differed from it
+    (they are those of the working tree, which may hold uncommitted work)."""
+    sw = software()
+    if not sw["commit"]:
         return "`unknown`"
-    return f"`{head}`" + (f" with {len(dirty)} uncommitted payload/ file(s)" if dirty else "")
+    return f"`{sw['commit']}`" + (" with uncommitted changes" if sw["modified"] == "true" else "")
 
 
 def _group_by(evals: Sequence[LogEvaluation], key: str) -> dict[str, GroupSummary]:

@@ -50,6 +50,7 @@ from typing import TYPE_CHECKING, Any
 
 import zenoh
 
+from payload._version import software
 from payload.config.schema import ZenohConfig, ZenohMode
 from payload.errors import PublishError
 from payload.publish import messages as m
@@ -270,7 +271,8 @@ class ZenohPublisher:
         # zenoh prints and swallows callback exceptions: catch, count, answer with an error.
         try:
             with self._lock:
-                body = {"status": dict(self._status), "publisher": self._counters()}
+                body = {"status": dict(self._status), "publisher": self._counters(),
+                        "software": software()}
             self._reply(query, m.Kind.STATUS, body)
         except Exception as exc:
             self._query_failed(query, "status", exc)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 from typing import Any
 
+from payload import __version__
 from payload.recording._foxglove_schemas import (
     COMPRESSED_IMAGE,
     FOXGLOVE_SCHEMAS,
@@ -21,7 +22,7 @@ from payload.recording._foxglove_schemas import (
 )
 
 PROFILE = "uas_payload"
-LIBRARY = "uas-event-payload recorder"
+LIBRARY = f"uas-event-payload {__version__} recorder"  # the MCAP header's writer
 
 EVENTS_TOPIC = "/events"
 EVENTS_SCHEMA = "uas_payload.EventPacket"
@@ -61,6 +62,8 @@ META_CONFIG = "uas_payload.config"  # {"toml": resolved TOML, "json": resolved J
 META_RECORDING = "uas_payload.recording"  # {"info": RecordingInfo JSON, "width_px", "height_px"}
 # {"index": "0", "stem": "<stem of the first file>"}: which file of a rotated log this is
 META_SEGMENT = "uas_payload.segment"
+# {"name", "version", "commit", "modified", "python", "numpy", "numba", "mcap", "host"}
+META_SOFTWARE = "uas_payload.software"
 
 _NUM = {"type": "number"}
 _INT = {"type": "integer"}

@@ -135,6 +135,8 @@ class LogReader:
         cfg = self.metadata.get(ch.META_CONFIG, {})
         self.config_toml: str = cfg.get("toml", "")
         self.config_json: str = cfg.get("json", "{}")
+        # which software wrote it (empty for logs from before this record existed)
+        self.software: dict[str, str] = dict(self.metadata.get(ch.META_SOFTWARE, {}))
 
     def _read_metadata(self, path: Path) -> dict[str, dict[str, str]]:
         """Metadata records before the first chunk of ``path`` (no damage reported)."""

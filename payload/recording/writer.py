@@ -40,6 +40,7 @@ import mcap.writer as _mcap_writer
 import numpy as np
 import zstandard
 
+from payload._version import software
 from payload.config.schema import RecorderConfig
 from payload.errors import RecorderError
 from payload.events import EventBatch, Sensor
@@ -132,6 +133,7 @@ class McapRecorder(ItemWriter):
                 "height_px": str(sensor.height_px),
                 "sensor_name": sensor.name,
             },
+            ch.META_SOFTWARE: software(),
         }
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)

@@ -11,6 +11,8 @@ from typing import Any
 
 import pytest
 
+from payload import __version__
+from payload._version import firmware_version_u32
 from payload.alerts import Alert, AlertKind, Severity
 from payload.config.schema import MavlinkConfig
 from payload.events import Sensor
@@ -110,8 +112,10 @@ def test_camera_information_on_request_has_tracking_flags(
     n0 = len(peer.got("CAMERA_INFORMATION"))
     assert peer.command(512, 259) == 0  # MAV_CMD_REQUEST_MESSAGE -> ACCEPTED
     assert wait_for(lambda: len(peer.got("CAMERA_INFORMATION")) > n0, 3.0)
-    flags = peer.got("CAMERA_INFORMATION")[-1][1]["flags"]
+    info = peer.got("CAMERA_INFORMATION")[-1][1]  # as MAVSDK decoded it
+    flags = info["flags"]
     assert flags & 512 and flags & 1024 and flags & 2048  # point, rectangle, geo status
+    assert info["firmware_version"] == firmware_version_u32(__version__)
     assert peer.command(512, 9999) == 2  # a message we do not provide -> DENIED
 
 

@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from payload import __version__
 from payload.publish import messages as m
 from tests.publish._procs import free_port, start_listener, start_publisher
 
@@ -63,6 +64,7 @@ def test_listener_in_another_process_gets_every_kind_and_sees_token_vanish_on_ki
         assert img["bytes"] == n and head.startswith("ffd8")  # the whole JPEG came along
         assert replies["Status"].body["status"] == {"state": "running", "source": "test"}
         assert replies["Status"].body["publisher"]["sent"]["tracks"] > 0
+        assert replies["Status"].body["software"]["version"] == __version__
         assert replies["ResolvedConfig"].body["config"]["run"]["vehicle"] == "tv"
         assert alive == ["put"]
 

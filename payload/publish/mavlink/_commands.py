@@ -14,6 +14,8 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from payload import __version__
+from payload._version import firmware_version_u32
 from payload.config.schema import MavlinkConfig
 from payload.events import Sensor
 from payload.publish.mavlink import messages as enc
@@ -51,7 +53,8 @@ class CommandHandlers:
         if msg_id == CAMERA_INFORMATION_ID:
             info = enc.camera_information(int((time.monotonic() - self._t0) * 1000),
                                           self.sensor.width_px, self.sensor.height_px,
-                                          f"event camera {self.sensor.name}")
+                                          f"event camera {self.sensor.name}",
+                                          firmware_version=firmware_version_u32(__version__))
             return mavlink.MAV_RESULT_ACCEPTED, [info]
         with self._lock:
             primary = self._sel.primary(self._tracks)
