@@ -57,7 +57,8 @@ def test_recorder_on_a_full_tmpfs_fails_once_and_keeps_a_readable_prefix(small_d
 
 @pytest.mark.slow
 def test_run_loop_goes_on_when_the_log_disk_fills(small_disk: Path) -> None:
-    cfg = load_config(None, ["run.duration_s=1.0", "recorder.chunk_size_bytes=65536"])
+    cfg = load_config(None, ["run.duration_s=1.0", "recorder.chunk_size_bytes=65536",
+                             "zenoh.enabled=false"])  # the log's test: no port 7447 needed
     summary = run(cfg, small_disk / "run.mcap")
     assert summary.recorder["state"] == "failed"
     assert "No space left" in (summary.recorder["error"] or "")

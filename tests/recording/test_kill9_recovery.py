@@ -41,7 +41,7 @@ def test_kill9_then_recover_keeps_all_but_the_last_second(tmp_path: Path) -> Non
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     proc = subprocess.Popen(
         [sys.executable, "-m", "payload", "run", "--duration", "120", "--out", str(log),
-         "--set", "source.pacing=realtime"],
+         "--set", "source.pacing=realtime", "--set", "zenoh.enabled=false"],  # not zenoh's test
         cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         _wait_for_size(log, 200_000, proc, timeout_s=40.0)  # events are flowing
