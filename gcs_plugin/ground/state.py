@@ -11,6 +11,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gcs_plugin.ground.rules import Fired
+from gcs_plugin.ground.trails import Trails
+from payload.export._collect import FlightPaths
 
 
 @dataclass(slots=True)
@@ -31,6 +33,7 @@ class Vehicle:
     frame_seq: int = -1
     gaps: int = 0  # messages lost, from sequence gaps
     last_seq: dict[str, int] = field(default_factory=dict)
+    trails: Trails = field(default_factory=Trails)  # for the live map feed
 
 
 @dataclass(slots=True)
@@ -94,6 +97,7 @@ class FleetState:
         with self._lock:
             v = self.vehicle(name)
             v.tracks, v.tracks_seq, v.tracks_t_us = tracks, seq, t_us
+            v.trails.update(tracks)
 
     def set_health(self, name: str, health: dict[str, Any]) -> None:
         with self._lock:
@@ -104,6 +108,11 @@ class FleetState:
         with self._lock:
             v = self.vehicle(name)
             v.frame_seq, v.frame_meta, v.frame_jpeg = seq, meta, jpeg
+
+    def flights(self) -> dict[str, FlightPaths]:
+        """Every vehicle's intruder trails (``gcs_plugin.ground.trails``), for the map feed."""
+        with self._lock:
+            return {v.name: v.trails.flight(v.name) for v in self.vehicles.values()}
 
     def frame(self, name: str) -> bytes:
         with self._lock:

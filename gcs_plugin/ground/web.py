@@ -6,8 +6,13 @@ Routes::
     GET  /api/state              FleetState.snapshot() + the geofences
     GET  /api/frame?vehicle=V    the latest event frame of V (image/jpeg; 404 when none)
     POST /api/ack                {"alert_id": N} or {"all": true} -> {"acked": [ids]}
+    GET  /live.kml               every vehicle's intruders with their trails, KML 2.2
+    GET  /live.geojson           the same as GeoJSON (RFC 7946)
+    GET  /live-link.kml          a KML NetworkLink to /live.kml refreshed every 2 s: open it
+                                 once in Google Earth (or QGIS) for a live map
 
-No internet resources (no map tiles, no CDN): the plan view is SVG in local metres.
+No internet resources (no map tiles, no CDN): the plan view is SVG in local metres; the map
+feeds leave the tiles to the GIS that reads them.
 """
 
 from __future__ import annotations
@@ -21,8 +26,11 @@ from urllib.parse import parse_qs, urlparse
 from gcs_plugin.ground._page import PAGE
 from gcs_plugin.ground.app import GroundApp
 from payload import _json
+from payload.export import geojson, kml
 
 MAX_BODY = 4096
+KML_TYPE = "application/vnd.google-earth.kml+xml"
+LIVE_REFRESH_S = 2.0  # the track lists come at ~10 Hz; a map every 2 s is what a GIS manages
 
 
 class _Handler(BaseHTTPRequestHandler):
@@ -61,6 +69,18 @@ class _Handler(BaseHTTPRequestHandler):
                 self._send(200, jpeg, "image/jpeg")
             else:
                 self._json(404, {"error": f"no frame from vehicle {vehicle!r} yet"})
+        elif url.path == "/live.kml":
+            doc = kml.fleet_document("uas payloads: live intruders", app.state.flights())
+            self._send(200, kml.to_bytes(doc), KML_TYPE)
+        elif url.path == "/live.geojson":
+            fc = geojson.fleet_feature_collection(app.state.flights())
+            self._send(200, _json.dumps(fc)[0], "application/geo+json")
+        elif url.path == "/live-link.kml":
+            addr = self.server.server_address
+            host = self.headers.get("Host") or f"{addr[0]!s}:{addr[1]}"
+            link = kml.network_link("uas payloads: live intruders", f"http://{host}/live.kml",
+                                    LIVE_REFRESH_S)
+            self._send(200, kml.to_bytes(link), KML_TYPE)
         else:
             self._json(404, {"error": f"no route {url.path}"})
 

@@ -11,6 +11,7 @@ ground in the simulator); it is not a height a map should draw.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -49,6 +50,17 @@ def feature_collection(fp: FlightPaths) -> dict[str, Any]:
                               path_properties("vehicle", "vehicle", fp.vehicle)))
     feats += [_feature(_geometry(pts), path_properties("truth", f"GT{tid}", pts, target_id=tid))
               for tid, pts in sorted(fp.truth.items()) if pts]
+    return {"type": "FeatureCollection", "features": feats}
+
+
+def fleet_feature_collection(flights: Mapping[str, FlightPaths]) -> dict[str, Any]:
+    """Several vehicles (the ground app's live picture): every feature also names its
+    ``vehicle``."""
+    feats = []
+    for name, fp in sorted(flights.items()):
+        for f in feature_collection(fp)["features"]:
+            f["properties"] = {"vehicle": name, **f["properties"]}
+            feats.append(f)
     return {"type": "FeatureCollection", "features": feats}
 
 

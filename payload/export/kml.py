@@ -9,7 +9,9 @@ logged UTC times, so Google Earth's time slider replays the flight.
 
 from __future__ import annotations
 
+import io
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -76,12 +78,11 @@ def _placemark(folder: ET.Element, props: dict[str, Any], pts: list[PathPoint],
     _geometry(geom, props["kind"], pts)
 
 
-def document(fp: FlightPaths) -> ET.Element:
+def _document(name: str, description: str) -> tuple[ET.Element, ET.Element]:
     root = ET.Element("kml", xmlns=KML_NS)
     doc = _sub(root, "Document")
-    _sub(doc, "name", Path(fp.path).name)
-    _sub(doc, "description", f"{fp.info.lighting.value} / {fp.info.motion.value}, sensor "
-                             f"{fp.info.sensor_name}: intruder tracks of the payload's log")
+    _sub(doc, "name", name)
+    _sub(doc, "description", description)
     for kind, (colour, width) in _STYLES.items():
         st = _sub(doc, "Style", None)
         st.set("id", kind)
@@ -90,12 +91,16 @@ def document(fp: FlightPaths) -> ET.Element:
         ls = _sub(st, "LineStyle")
         _sub(ls, "color", colour)
         _sub(ls, "width", f"{width:g}")
-    tracks = _sub(doc, "Folder")
+    return root, doc
+
+
+def _flight_folders(parent: ET.Element, fp: FlightPaths) -> None:
+    tracks = _sub(parent, "Folder")
     _sub(tracks, "name", "Intruder tracks")
     for tp in sorted(fp.geolocated_tracks, key=lambda t: t.track_id):
         props = track_properties(tp)
         _placemark(tracks, props, tp.fixes, props["first_seen_utc"], props["last_seen_utc"])
-    alerts = _sub(doc, "Folder")
+    alerts = _sub(parent, "Folder")
     _sub(alerts, "name", "Alerts")
     for a, utc in fp.alerts:
         if a.lat_deg is None or a.lon_deg is None:
@@ -104,20 +109,57 @@ def document(fp: FlightPaths) -> ET.Element:
         _placemark(alerts, props, [PathPoint(a.t_us, utc, a.lat_deg, a.lon_deg)],
                    props["utc"], props["utc"])
     if fp.vehicle:
-        veh = _sub(doc, "Folder")
+        veh = _sub(parent, "Folder")
         _sub(veh, "name", "Vehicle")
         props = path_properties("vehicle", "vehicle", fp.vehicle)
         _placemark(veh, props, fp.vehicle, props["first_utc"], props["last_utc"])
     if fp.truth:
-        gt = _sub(doc, "Folder")
+        gt = _sub(parent, "Folder")
         _sub(gt, "name", "Ground truth (simulator)")
         for tid, pts in sorted(fp.truth.items()):
             props = path_properties("truth", f"GT{tid}", pts, target_id=tid)
             _placemark(gt, props, pts, props["first_utc"], props["last_utc"])
+
+
+def document(fp: FlightPaths) -> ET.Element:
+    """One log's flight."""
+    root, doc = _document(Path(fp.path).name,
+                          f"{fp.info.lighting.value} / {fp.info.motion.value}, sensor "
+                          f"{fp.info.sensor_name}: intruder tracks of the payload's log")
+    _flight_folders(doc, fp)
     return root
 
 
-def write_kml(fp: FlightPaths, out: Path) -> None:
-    tree = ET.ElementTree(document(fp))
+def fleet_document(title: str, flights: Mapping[str, FlightPaths]) -> ET.Element:
+    """Several vehicles (the ground app's live picture): a Folder per vehicle."""
+    root, doc = _document(title, f"intruder tracks of {len(flights)} vehicle(s)")
+    for name, fp in sorted(flights.items()):
+        folder = _sub(doc, "Folder")
+        _sub(folder, "name", name)
+        _flight_folders(folder, fp)
+    return root
+
+
+def network_link(title: str, href: str, refresh_s: float) -> ET.Element:
+    """A KML that makes Google Earth (or QGIS) fetch ``href`` every ``refresh_s``: open it once
+    and the live picture stays current."""
+    root = ET.Element("kml", xmlns=KML_NS)
+    link = _sub(root, "NetworkLink")
+    _sub(link, "name", title)
+    ln = _sub(link, "Link")
+    _sub(ln, "href", href)
+    _sub(ln, "refreshMode", "onInterval")
+    _sub(ln, "refreshInterval", f"{refresh_s:g}")
+    return root
+
+
+def to_bytes(root: ET.Element) -> bytes:
+    tree = ET.ElementTree(root)
     ET.indent(tree, space=" ")
-    tree.write(out, encoding="utf-8", xml_declaration=True)
+    buf = io.BytesIO()
+    tree.write(buf, encoding="utf-8", xml_declaration=True)
+    return buf.getvalue()
+
+
+def write_kml(fp: FlightPaths, out: Path) -> None:
+    out.write_bytes(to_bytes(document(fp)))

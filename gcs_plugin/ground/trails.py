@@ -1,0 +1,111 @@
+"""Where each vehicle's intruders have been: a short trail per reported track, for the live
+map feed (``/live.kml``, ``/live.geojson``: Google Earth, QGIS, any GIS that refreshes a URL).
+
+A trail keeps a point per ``step_s`` of the payload's stream time (``max_points``: 2 min at
+0.5 s) while the track is reported (confirmed or coasting) with a ground fix. A track that
+leaves the lists (deleted, or the payload gone) stays on the map ``keep_lost_s`` with
+``ended`` set (also when its reports stop for ``stale_s``: the payload or the link gone), so
+the operator sees where an intruder was last placed; then it is dropped.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+from payload.export._collect import FlightPaths, PathPoint, TrackPath
+from payload.records import RecordingInfo
+
+REPORTED = ("confirmed", "coasting")
+
+
+def _num(d: dict[str, Any], key: str) -> float:
+    v = d.get(key)
+    try:
+        return float(v) if v is not None else math.nan
+    except (TypeError, ValueError):
+        return math.nan
+
+
+@dataclass
+class _Trail:
+    points: deque[PathPoint]
+    last_seen_s: float
+    ended: bool = False
+
+
+@dataclass
+class Trails:
+    """The trails of one vehicle's tracks (not thread-safe: :class:`FleetState` locks)."""
+
+    step_s: float = 0.5
+    max_points: int = 240
+    keep_lost_s: float = 120.0
+    stale_s: float = 5.0  # no report for this long: the track has ended as far as we know
+    _trails: dict[int, _Trail] = field(default_factory=dict)
+
+    def update(self, tracks: list[dict[str, Any]], now_s: float | None = None,
+               utc_ns: int | None = None) -> None:
+        now_s = time.monotonic() if now_s is None else now_s
+        utc_ns = time.time_ns() if utc_ns is None else utc_ns
+        listed: set[int] = set()
+        for t in tracks:
+            try:
+                tid = int(t["track_id"])
+            except (KeyError, TypeError, ValueError):
+                continue
+            listed.add(tid)
+            status = str(t.get("status"))
+            trail = self._trails.get(tid)
+            if status not in REPORTED:
+                if trail is not None and status == "deleted":
+                    trail.ended = True
+                continue
+            geo = t.get("geo") or {}
+            p = self._point(t, geo, utc_ns)
+            if p is None:
+                continue
+            if trail is None:
+                trail = self._trails[tid] = _Trail(deque(maxlen=self.max_points), now_s)
+            trail.last_seen_s, trail.ended = now_s, False
+            pts = trail.points
+            if len(pts) >= 2 and pts[-1].t_us - pts[-2].t_us < self.step_s * 1e6:
+                pts[-1] = p  # the head has not made a step from the last kept point: it moves
+            else:
+                pts.append(p)
+        for tid, trail in list(self._trails.items()):
+            if tid not in listed:
+                trail.ended = True
+            if now_s - trail.last_seen_s > self.keep_lost_s:
+                del self._trails[tid]
+
+    @staticmethod
+    def _point(t: dict[str, Any], geo: dict[str, Any], utc_ns: int) -> PathPoint | None:
+        lat, lon = _num(geo, "lat_deg"), _num(geo, "lon_deg")
+        if not (math.isfinite(lat) and math.isfinite(lon)
+                and -90 <= lat <= 90 and -180 <= lon <= 180):
+            return None
+        state = t.get("state") or [math.nan, math.nan]
+        t_us, hits = _num(t, "t_us"), _num(t, "hits")
+        return PathPoint(int(t_us) if math.isfinite(t_us) else 0, utc_ns, lat, lon,
+                         _num(geo, "alt_m"), _num(geo, "horizontal_accuracy_m"),
+                         _num(geo, "velocity_east_mps"), _num(geo, "velocity_north_mps"),
+                         float(state[0]), float(state[1]), str(t.get("status")),
+                         int(hits) if math.isfinite(hits) else 0, _num(t, "score"))
+
+    def flight(self, vehicle: str, now_s: float | None = None) -> FlightPaths:
+        """The trails as of ``now_s``: a track whose reports stopped ``stale_s`` ago (the
+        payload or the link gone) counts as ended, and is dropped after ``keep_lost_s``."""
+        now_s = time.monotonic() if now_s is None else now_s
+        fp = FlightPaths(f"live:{vehicle}", RecordingInfo("live", vehicle, 0, 0))
+        for tid, trail in list(self._trails.items()):
+            age_s = now_s - trail.last_seen_s
+            if age_s > self.keep_lost_s:
+                del self._trails[tid]
+            elif trail.points:
+                fp.tracks[tid] = TrackPath(tid, list(trail.points),
+                                           trail.ended or age_s > self.stale_s)
+        return fp

@@ -1,0 +1,115 @@
+"""The ground app's live map feed: intruder trails per vehicle (`gcs_plugin/ground/trails.py`)
+served as KML and GeoJSON, read back by fastkml (against the OGC KML schema) and the geojson
+package; end to end from a real zenoh publisher over loopback."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import urllib.request
+from pathlib import Path
+from typing import Any
+
+import geojson
+import pytest
+from fastkml import kml
+
+from gcs_plugin.ground.app import GroundApp
+from gcs_plugin.ground.rules import RulesConfig
+from gcs_plugin.ground.trails import Trails
+from gcs_plugin.ground.web import WebView
+from payload.config.schema import ZenohConfig
+from payload.publish.zenoh_pub import ZenohPublisher
+from payload.track import GeoFix, TrackStatus
+from tests.gcs._procs import free_port
+from tests.publish.mavlink_helpers import track, wait_for
+
+
+def _t(tid: int, t_us: int, status: str = "confirmed", lat: float = 47.0, lon: float = 8.0
+       ) -> dict[str, Any]:
+    return {"track_id": tid, "t_us": t_us, "status": status, "state": [10.0, 20.0, 0, 0],
+            "hits": 9, "score": 0.8,
+            "geo": {"lat_deg": lat, "lon_deg": lon, "alt_m": 0.0, "horizontal_accuracy_m": 2.0,
+                    "velocity_east_mps": 1.0, "velocity_north_mps": 0.0}}
+
+
+def test_a_trail_keeps_a_point_per_step_and_a_moving_head() -> None:
+    tr = Trails(step_s=0.5)
+    for k in range(31):  # 3 s of track lists at 10 Hz
+        tr.update([_t(1, k * 100_000, lon=8.0 + k * 1e-5)], now_s=k * 0.1)
+    pts = tr.flight("v", now_s=3.0).tracks[1].points
+    assert [p.t_us for p in pts] == [0, 500_000, 1_000_000, 1_500_000, 2_000_000, 2_500_000,
+                                     3_000_000]
+    assert pts[-1].lon_deg == 8.0 + 30 * 1e-5  # the head is the latest fix
+
+
+def test_tentative_tracks_and_fixes_without_a_position_stay_off_the_map() -> None:
+    tr = Trails()
+    tr.update([_t(1, 0, status="tentative"), _t(2, 0, lat=math.nan), _t(3, 0, lat=123.0),
+               {"track_id": 4, "t_us": 0, "status": "confirmed", "geo": None}], now_s=0.0)
+    assert tr.flight("v", now_s=0.0).tracks == {}
+
+
+def test_a_track_that_ends_stays_marked_ended_then_goes() -> None:
+    tr = Trails(keep_lost_s=60.0, stale_s=5.0)
+    tr.update([_t(1, 0), _t(2, 0)], now_s=0.0)
+    tr.update([_t(1, 100_000, status="deleted"), _t(2, 100_000)], now_s=0.1)
+    fp = tr.flight("v", now_s=0.2)
+    assert fp.tracks[1].ended and not fp.tracks[2].ended
+    assert tr.flight("v", now_s=6.0).tracks[2].ended  # no report for 5 s: the link is gone
+    assert tr.flight("v", now_s=61.0).tracks == {}  # forgotten after keep_lost_s
+
+
+def _get(url: str) -> tuple[str, bytes]:
+    with urllib.request.urlopen(url, timeout=5) as r:
+        return r.headers.get("Content-Type", ""), r.read()
+
+
+def test_live_feed_shows_a_published_intruder_in_kml_and_geojson(tmp_path: Path) -> None:
+    port = free_port()
+    pub = ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
+                         handle_sigterm=False)
+    app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), tmp_path / "j.jsonl")
+    web = WebView(app)
+    try:
+        # GIVEN a payload publishing a geolocated intruder that walks east, and a tentative one
+        for k in range(12):
+            fix = GeoFix(47.1, 8.2 + k * 1e-5, 0.0, 2.5, velocity_east_mps=1.2)
+            t_us = 1_000_000 + k * 250_000
+            pub.publish_tracks(t_us, [
+                dataclasses.replace(track(7, 100.0 + k, 80.0, geo=fix), t_us=t_us),
+                track(9, 200.0, 50.0, status=TrackStatus.TENTATIVE, geo=fix)])
+            assert wait_for(lambda k=k: app.state.snapshot()["vehicles"].get("uas1", {})
+                            .get("tracks_t_us") == 1_000_000 + k * 250_000, 10)
+        # WHEN a GIS fetches the feeds
+        ctype, body = _get(web.url + "live.kml")
+        _, gj = _get(web.url + "live.geojson")
+        _, link = _get(web.url + "live-link.kml")
+    finally:
+        web.close()
+        app.close()
+        pub.close()
+    # THEN the KML is valid KML 2.2 with the intruder under its vehicle, on its last fix
+    assert ctype == "application/vnd.google-earth.kml+xml"
+    (kml_path := tmp_path / "live.kml").write_bytes(body)
+    doc = kml.KML.parse(kml_path, strict=True, validate=True).features[0]
+    (vehicle,) = doc.features
+    assert vehicle.name == "uas1"
+    marks = {p.name: p for f in vehicle.features for p in f.features}
+    assert set(marks) == {"T7"}
+    geoms = {g.geom_type: g for g in marks["T7"].geometry.geoms}
+    assert geoms["Point"].coords[0][:2] == pytest.approx((8.2 + 11e-5, 47.1))
+    assert len(geoms["LineString"].coords) >= 3  # a trail, one point per 0.5 s and the head
+    # AND the GeoJSON holds the same, naming the vehicle
+    fc = geojson.loads(gj.decode())
+    assert fc.is_valid
+    (feat,) = fc["features"]
+    assert feat["properties"]["vehicle"] == "uas1" and feat["properties"]["track_id"] == 7
+    assert feat["geometry"]["coordinates"][-1] == pytest.approx([8.2 + 11e-5, 47.1])
+    # AND the network link points Google Earth at this server's feed, refreshed
+    (link_path := tmp_path / "link.kml").write_bytes(link)
+    kml.KML.parse(link_path, strict=True, validate=True)
+    text = link.decode()
+    assert f"<href>{web.url}live.kml</href>" in text and "<refreshMode>onInterval" in text
+    assert json.loads(gj)["type"] == "FeatureCollection"
