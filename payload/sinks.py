@@ -18,6 +18,7 @@ link (``on_link_telemetry``) on ``/vehicle/location``.
 from __future__ import annotations
 
 import json
+import math
 import os
 import sys
 import time
@@ -62,6 +63,12 @@ def renice_thread(native_id: int | None, increment: int) -> int | None:
         return None
 
 
+def _position(s: TelemetrySample) -> dict[str, float]:
+    """Health's ``vehicle_position``: where the ground draws the vehicle."""
+    return {"t_us": float(s.t_us), "lat_deg": s.lat_deg, "lon_deg": s.lon_deg,
+            "alt_m": s.alt_m, "yaw_deg": math.degrees(s.yaw_rad)}
+
+
 class Sinks:
     """All outputs of one run. Build, ``start()``, feed, ``close()``."""
 
@@ -81,6 +88,7 @@ class Sinks:
         self.echo = echo
         self.stats = StageStats("sinks")
         self.alerts_sent: list[Alert] = []
+        self._position: TelemetrySample | None = None  # the latest telemetry, for health
         self._wall0 = time.monotonic()
         self._config_json = config_json
         self.frames = EventFrameRenderer(cfg.frames, sensor) if cfg.frames.enabled else None
@@ -152,6 +160,8 @@ class Sinks:
                    tracks: Sequence[Track], telemetry: Sequence[TelemetrySample]) -> None:
         t_us = package.t_end_us
         self._last_t_us = t_us
+        if telemetry:
+            self._position = telemetry[-1]
         with self.stats.timed() as io:
             io[:] = [len(package), len(package)]
             # the links first: their hand-off is what the event-to-publish latency waits on
@@ -189,6 +199,8 @@ class Sinks:
 
     def on_link_telemetry(self, samples: Sequence[TelemetrySample]) -> None:
         """Telemetry received from the autopilot (the source had none): to the map channel."""
+        if samples:
+            self._position = samples[-1]
         rec = self.recorder
         if rec is None or not samples:
             return
@@ -237,6 +249,7 @@ class Sinks:
             extra={"failed_sinks": dict(self._failed)}, wall_time_s=time.time(),
             clock_offset_s=None if self.mavlink is None else self.mavlink.clock_offset_s,
             mavlink_send_error=None if self.mavlink is None else self.mavlink.send_failure,
+            vehicle_position=None if self._position is None else _position(self._position),
         )
         rec = self.recorder
         if rec is not None:

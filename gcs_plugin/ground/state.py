@@ -103,6 +103,7 @@ class FleetState:
         with self._lock:
             v = self.vehicle(name)
             v.health, v.health_s = health, time.monotonic()
+            v.trails.update_vehicle(health.get("vehicle_position"))
 
     def set_frame(self, name: str, seq: int, meta: dict[str, Any], jpeg: bytes) -> None:
         with self._lock:

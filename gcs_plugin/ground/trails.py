@@ -1,7 +1,8 @@
 """Where each vehicle's intruders have been: a short trail per reported track, for the live
 map feed (``/live.kml``, ``/live.geojson``: Google Earth, QGIS, any GIS that refreshes a URL).
 
-A trail keeps a point per ``step_s`` of the payload's stream time (``max_points``: 2 min at
+The vehicle's own path comes from its health reports (``vehicle_position``, ~1 Hz; the last
+4 min). A trail keeps a point per ``step_s`` of the payload's stream time (``max_points``: 2 min at
 0.5 s) while the track is reported (confirmed or coasting) with a ground fix. A track that
 leaves the lists (deleted, or the payload gone) stays on the map ``keep_lost_s`` with
 ``ended`` set (also when its reports stop for ``stale_s``: the payload or the link gone), so
@@ -46,6 +47,20 @@ class Trails:
     keep_lost_s: float = 120.0
     stale_s: float = 5.0  # no report for this long: the track has ended as far as we know
     _trails: dict[int, _Trail] = field(default_factory=dict)
+    _vehicle: deque[PathPoint] = field(default_factory=lambda: deque(maxlen=240))
+
+    def update_vehicle(self, pos: Any, utc_ns: int | None = None) -> None:
+        """The vehicle's own position (health's ``vehicle_position``, ~1 Hz)."""
+        if not isinstance(pos, dict):
+            return
+        lat, lon = _num(pos, "lat_deg"), _num(pos, "lon_deg")
+        if not (math.isfinite(lat) and math.isfinite(lon)
+                and -90 <= lat <= 90 and -180 <= lon <= 180):
+            return
+        t_us = _num(pos, "t_us")
+        self._vehicle.append(PathPoint(int(t_us) if math.isfinite(t_us) else 0,
+                                       time.time_ns() if utc_ns is None else utc_ns, lat, lon,
+                                       _num(pos, "alt_m")))
 
     def update(self, tracks: list[dict[str, Any]], now_s: float | None = None,
                utc_ns: int | None = None) -> None:
@@ -100,7 +115,8 @@ class Trails:
         """The trails as of ``now_s``: a track whose reports stopped ``stale_s`` ago (the
         payload or the link gone) counts as ended, and is dropped after ``keep_lost_s``."""
         now_s = time.monotonic() if now_s is None else now_s
-        fp = FlightPaths(f"live:{vehicle}", RecordingInfo("live", vehicle, 0, 0))
+        fp = FlightPaths(f"live:{vehicle}", RecordingInfo("live", vehicle, 0, 0),
+                         vehicle=list(self._vehicle))
         for tid, trail in list(self._trails.items()):
             age_s = now_s - trail.last_seen_s
             if age_s > self.keep_lost_s:

@@ -88,6 +88,8 @@ class Health:
         SYSTEM_TIME; None without an autopilot or before its GPS has the time.
     :param mavlink_send_error: why the MAVLink link's sends fail now (e.g. "[Errno 101]
         Network is unreachable ..."); None while they go out, or without a MAVLink link.
+    :param vehicle_position: where the vehicle is, from its latest telemetry: ``t_us``,
+        ``lat_deg``, ``lon_deg``, ``alt_m``, ``yaw_deg``; None before any telemetry.
     """
 
     t_us: int
@@ -101,6 +103,7 @@ class Health:
     wall_time_s: float | None = None
     clock_offset_s: float | None = None
     mavlink_send_error: str | None = None
+    vehicle_position: Mapping[str, float] | None = None
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -110,6 +113,8 @@ class Health:
             "extra": dict(self.extra), "wall_time_s": self.wall_time_s,
             "clock_offset_s": self.clock_offset_s,
             "mavlink_send_error": self.mavlink_send_error,
+            "vehicle_position": None if self.vehicle_position is None
+            else dict(self.vehicle_position),
         }
 
     @staticmethod
@@ -123,6 +128,8 @@ class Health:
             clock_offset_s=_opt_float(d.get("clock_offset_s")),
             mavlink_send_error=None if d.get("mavlink_send_error") is None
             else str(d["mavlink_send_error"]),
+            vehicle_position=None if not isinstance(d.get("vehicle_position"), dict)
+            else {k: float(v) for k, v in d["vehicle_position"].items()},
         )
 
 

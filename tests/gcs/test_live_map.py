@@ -20,6 +20,7 @@ from gcs_plugin.ground.rules import RulesConfig
 from gcs_plugin.ground.trails import Trails
 from gcs_plugin.ground.web import WebView
 from payload.config.schema import ZenohConfig
+from payload.publish.messages import Health
 from payload.publish.zenoh_pub import ZenohPublisher
 from payload.track import GeoFix, TrackStatus
 from tests.gcs._procs import free_port
@@ -82,6 +83,14 @@ def test_live_feed_shows_a_published_intruder_in_kml_and_geojson(tmp_path: Path)
                 track(9, 200.0, 50.0, status=TrackStatus.TENTATIVE, geo=fix)])
             assert wait_for(lambda k=k: app.state.snapshot()["vehicles"].get("uas1", {})
                             .get("tracks_t_us") == 1_000_000 + k * 250_000, 10)
+        # AND its health reports say where the drone is
+        for k in range(3):
+            pub.publish_health(Health(t_us=4_000_000 + k * 1_000_000, vehicle_position={
+                "t_us": 4e6 + k * 1e6, "lat_deg": 47.099, "lon_deg": 8.2 + k * 1e-4,
+                "alt_m": 30.0, "yaw_deg": 90.0}))
+            assert wait_for(lambda k=k: (app.state.snapshot()["vehicles"]["uas1"]["health"]
+                                         or {}).get("vehicle_position", {}).get("lon_deg")
+                            == 8.2 + k * 1e-4, 10)
         # WHEN a GIS fetches the feeds
         ctype, body = _get(web.url + "live.kml")
         _, gj = _get(web.url + "live.geojson")
@@ -96,15 +105,20 @@ def test_live_feed_shows_a_published_intruder_in_kml_and_geojson(tmp_path: Path)
     doc = kml.KML.parse(kml_path, strict=True, validate=True).features[0]
     (vehicle,) = doc.features
     assert vehicle.name == "uas1"
-    marks = {p.name: p for f in vehicle.features for p in f.features}
+    folders = {f.name: f for f in vehicle.features}
+    marks = {p.name: p for p in folders["Intruder tracks"].features}
     assert set(marks) == {"T7"}
+    (drone,) = folders["Vehicle"].features  # the drone's path from its health reports
+    assert [c[:2] for c in drone.geometry.coords][-1] == pytest.approx((8.2 + 2e-4, 47.099))
     geoms = {g.geom_type: g for g in marks["T7"].geometry.geoms}
     assert geoms["Point"].coords[0][:2] == pytest.approx((8.2 + 11e-5, 47.1))
     assert len(geoms["LineString"].coords) >= 3  # a trail, one point per 0.5 s and the head
     # AND the GeoJSON holds the same, naming the vehicle
     fc = geojson.loads(gj.decode())
     assert fc.is_valid
-    (feat,) = fc["features"]
+    by_kind = {f["properties"]["kind"]: f for f in fc["features"]}
+    assert set(by_kind) == {"track", "vehicle"}
+    feat = by_kind["track"]
     assert feat["properties"]["vehicle"] == "uas1" and feat["properties"]["track_id"] == 7
     assert feat["geometry"]["coordinates"][-1] == pytest.approx([8.2 + 11e-5, 47.1])
     # AND the network link points Google Earth at this server's feed, refreshed
@@ -113,3 +127,26 @@ def test_live_feed_shows_a_published_intruder_in_kml_and_geojson(tmp_path: Path)
     text = link.decode()
     assert f"<href>{web.url}live.kml</href>" in text and "<refreshMode>onInterval" in text
     assert json.loads(gj)["type"] == "FeatureCollection"
+
+
+def test_health_carries_the_vehicles_latest_position() -> None:
+    from payload.config.schema import PayloadConfig
+    from payload.events import EventBatch, Sensor, empty_events
+    from payload.records import RecordingInfo, TelemetrySample
+    from payload.sinks import Sinks
+
+    cfg = PayloadConfig()
+    cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False),
+                              frames=dataclasses.replace(cfg.frames, enabled=False))
+    sensor = Sensor(346, 260, "sim")
+    sinks = Sinks(cfg, sensor, RecordingInfo("sim", "sim", 346, 260), None, "{}")
+    assert sinks.on_health(0, 0.0, 0.0, []).vehicle_position is None  # no telemetry yet
+    tel = [TelemetrySample(t, 47.0, 8.0 + t * 1e-9, 30.0, (0, 0, 30), (0, 0, 0), 0.0, 0.0,
+                           math.pi / 2) for t in (10_000, 20_000)]
+    sinks.on_package(EventBatch(empty_events(), sensor, 0, 30_000), [], [], tel)
+    pos = sinks.on_health(30_000, 0.0, 0.0, []).vehicle_position
+    assert pos == {"t_us": 20_000.0, "lat_deg": 47.0, "lon_deg": 8.0 + 2e-5, "alt_m": 30.0,
+                   "yaw_deg": pytest.approx(90.0)}
+    back = Health.from_json(30_000, Health(30_000, vehicle_position=pos).to_json())
+    assert back.vehicle_position == pos
