@@ -12,7 +12,7 @@ main{display:grid;grid-template-columns:1fr 380px;gap:10px;padding:10px}
 .framebox img{display:block;width:100%}.framebox svg{position:absolute;left:0;top:0;width:100%;height:100%}
 rect.track{fill:none;stroke:#ff0;stroke-width:2}text.tl{fill:#ff0;font-size:12px}
 #plan{width:100%;height:320px;background:#0b0f13}
-polygon.fence{fill:rgba(255,80,80,.15);stroke:#f55}circle.geo-track{fill:#fd0}
+polygon.fence{fill:rgba(255,80,80,.15);stroke:#f55}circle.geo-track{fill:#fd0}rect.uav{fill:#4cf}
 li.alert{margin:4px 0;padding:4px;border-left:4px solid #f55;background:#231a1a;list-style:none}
 li.alert.acked{border-color:#555;opacity:.6}ul{padding:0;margin:0}
 button{background:#345;color:#fff;border:0;padding:3px 8px;border-radius:3px;cursor:pointer}
@@ -57,7 +57,10 @@ function vehicleCard(name, v){
 function plan(s){
   const pts = [];
   for(const [name,v] of Object.entries(s.vehicles)) for(const t of v.tracks) if(t.geo && t.status!=='deleted') pts.push({name, t, lat:t.geo.lat_deg, lon:t.geo.lon_deg});
-  const all = pts.map(p=>[p.lat,p.lon]).concat(...s.fences.map(f=>f.polygon));
+  const uavs = [];  // the drones themselves, from their health reports
+  for(const [name,v] of Object.entries(s.vehicles)){ const q = v.health && v.health.vehicle_position;
+    if(q && Number.isFinite(q.lat_deg) && Number.isFinite(q.lon_deg)) uavs.push({name, lat:q.lat_deg, lon:q.lon_deg}); }
+  const all = pts.map(p=>[p.lat,p.lon]).concat(uavs.map(p=>[p.lat,p.lon]), ...s.fences.map(f=>f.polygon));
   const svg = document.getElementById('plan');
   if(!all.length){ svg.innerHTML = '<text x="10" y="20" fill="#888">no geolocated tracks</text>'; return; }
   const lat0 = all[0][0], lon0 = all[0][1], k = Math.cos(lat0*Math.PI/180)*111320;
@@ -67,6 +70,8 @@ function plan(s){
   svg.setAttribute('viewBox', `${minx} ${-maxy} ${maxx-minx} ${maxy-miny}`);
   const r = (maxx-minx)/100;
   svg.innerHTML = s.fences.map(f => `<polygon class="fence" data-fence="${esc(f.name)}" points="${f.polygon.map(p=>{const [x,y]=en(p);return x+','+(-y);}).join(' ')}" stroke-width="${r/2}"/>`).join('') +
+    uavs.map(p => { const [x,y]=en([p.lat,p.lon]); return `<rect class="uav" data-vehicle="${esc(p.name)}" x="${x-1.5*r}" y="${-y-1.5*r}" width="${3*r}" height="${3*r}"/>`+
+      `<text x="${x+2*r}" y="${-y+4*r}" fill="#4cf" font-size="${4*r}">${esc(p.name)}</text>`; }).join('') +
     pts.map(p => { const [x,y]=en([p.lat,p.lon]); return `<circle class="geo-track" data-vehicle="${esc(p.name)}" data-track="${p.t.track_id}" cx="${x}" cy="${-y}" r="${r*1.5}"/>`+
       `<text x="${x+2*r}" y="${-y}" fill="#fd0" font-size="${4*r}">${esc(p.name)} #${p.t.track_id}</text>`; }).join('');
 }

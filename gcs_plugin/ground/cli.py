@@ -108,7 +108,8 @@ def main(argv: list[str] | None = None) -> int:
         if a.events:
             _print(json.dumps(ready))
         elif web is not None:
-            print(f"gcs-ground: operator view at {web.url}", file=sys.stderr)
+            print(f"gcs-ground: operator view at {web.url}; live map for Google Earth or QGIS: "
+                  f"{web.url}live-link.kml", file=sys.stderr)
         threading.Thread(target=_commands, args=(app, stop), daemon=True).start()
         show = a.view == "on" or (a.view == "auto" and sys.stdout.isatty() and not a.events)
         t_end = time.monotonic() + a.duration_s if a.duration_s > 0 else float("inf")

@@ -58,6 +58,7 @@ def test_browser_shows_track_and_alert_from_payload_run_and_acknowledges(
         assert res["track_ids"] and all(t >= 1 for t in res["track_ids"])
         assert res["plan_ids"] and res["presence"] == "ALIVE" and res["frame_width"] == 346
         assert "Mev/s" in res["health"]
+        assert res["uav_markers"] == 1  # the drone itself on the plan view
         texts = [t for t in res["alert_texts"] if re.search(r"(?i)intruder #\d+", t)]
         assert texts, res["alert_texts"]
         # and the acknowledgement reached the ground app

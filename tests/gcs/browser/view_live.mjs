@@ -44,6 +44,10 @@ try {
     return h && h.textContent.includes('Mev/s');
   }, vehicle).catch(() => {});
   result.health = await card.locator('.health').textContent();
+  // the drone on the plan, from the vehicle_position of its health reports
+  await page.locator(`#plan rect.uav[data-vehicle="${vehicle}"]`).first().waitFor({ timeout: 5000 })
+    .catch(() => {});
+  result.uav_markers = await page.locator(`#plan rect.uav[data-vehicle="${vehicle}"]`).count();
   await page.screenshot({ path: join(outDir, 'live_view.png'), fullPage: true });
   const id = Number(await alert.getAttribute('data-alert'));
   await alert.locator('button.ack').click();
