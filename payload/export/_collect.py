@@ -175,7 +175,8 @@ def collect(log: str | Path, min_interval_s: float = 0.2, truth: bool = False) -
         out.warnings.append(f"{out.unreadable_records} unreadable records skipped in total")
     if reader.damage is not None:
         out.damage = str(reader.damage)
-        out.warnings.append(f"log damaged: exported up to the damage: {reader.damage}")
+        out.warnings.append("log damaged (cut by a crash, or still being written): exported "
+                            f"up to the damage: {reader.damage}")
     if truth and not out.truth:
         out.warnings.append("no ground truth positions in the log (/truth/location: simulated "
                             "flights with an origin only)")
