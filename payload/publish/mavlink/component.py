@@ -40,6 +40,7 @@ from payload.publish.mavlink._commands import (
 from payload.publish.mavlink._mav import load_signing_key, mavlink, mavutil, open_connection
 from payload.publish.mavlink._sendwatch import SendWatch, describe
 from payload.publish.mavlink._streams import PeriodicStreams
+from payload.publish.mavlink._tcp import TcpRelink
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
 from payload.publish.mavlink.telemetry import TelemetryAssembler
@@ -111,6 +112,7 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
         self.clock_offset_s: float | None = None
         self.system_time_samples = 0
         self._watch: SendWatch | None = None
+        self._relink: TcpRelink | None = None  # tcp: links, reconnected off pymavlink's sleep
         # why sends fail now (None: they go out); read by the health report
         self.send_failure: str | None = None
         self._send_failures = 0  # in the current run of failures
@@ -178,6 +180,8 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
                                      telemetry_samples=self._telemetry.samples,
                                      system_time_samples=self.system_time_samples,
                                      send_failing=int(self.send_failure is not None))
+            if self._relink is not None:
+                self.stats.gauges["tcp_reconnects"] = self._relink.reconnects
             if self._watch is not None and self._watch.partial_sends:
                 self.stats.gauges["tcp_partial_sends"] = self._watch.partial_sends
             if self.clock_offset_s is not None:
@@ -196,6 +200,7 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
         cfg = self.cfg
         self._conn = open_connection(cfg.connection, cfg.system_id or 1, cfg.component_id)
         self._watch = SendWatch(self._conn)
+        self._relink = TcpRelink(self._conn) if TcpRelink.applies(self._conn) else None
         if self._key is not None:
             self._conn.setup_signing(self._key, sign_outgoing=True)
         self._thread = threading.Thread(target=self._run, name="mavlink", daemon=True)
@@ -222,7 +227,8 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
         if unsent:
             self._drop("statustext_unsent", unsent)
         if self._conn is not None:
-            self._conn.close()
+            if self._relink is None or not self._relink.down:  # no socket to close
+                self._conn.close()
             self._conn = None
         for fd in (self._wake_r, self._wake_w):
             try:
@@ -247,8 +253,12 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
     def _run(self) -> None:
         while not self._stop.is_set():
             now = time.monotonic()
+            link_up = True
             try:
-                if now >= self._rx_resume:
+                # a tcp: link whose peer went away is re-connected here, one bounded try at
+                # a time; pymavlink's own reconnect slept up to 6 s in recv/write
+                link_up = self._relink is None or self._relink.poll(now)
+                if link_up and now >= self._rx_resume:
                     self._receive(now)
                 if self.system_id:
                     self._periodic(now)
@@ -265,7 +275,7 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
             fd = getattr(self._conn, "fd", None)
             if mono < self._rx_resume:  # a failing link is not watched until its pause ends
                 wait = min(wait, self._rx_resume - mono)
-            elif fd is not None:
+            elif fd is not None and link_up:
                 fds.append(fd)
             try:
                 ready, _, _ = select.select(fds, [], [], max(wait, 0.0))
