@@ -61,3 +61,28 @@ def test_a_tcp_peer_that_restarts_gets_the_camera_back(capfd: pytest.CaptureFixt
         gcs.close()
     out = capfd.readouterr().out
     assert "sleeping" not in out and "Attempting reconnect" not in out  # pymavlink's retries
+
+
+def test_a_camera_started_before_its_tcp_peer_connects_once_the_peer_is_up() -> None:
+    # GIVEN the payload booting before mavlink-router: nothing listens on the port yet
+    port = _free_tcp_port()
+    cam = MavlinkCamera(MavlinkConfig(enabled=True, connection=f"tcp:127.0.0.1:{port}",
+                                      system_id=1), Sensor(346, 260, "DAVIS346"))
+    t0 = time.monotonic()
+    cam.start()  # before: pymavlink tried 6 times 1 s apart, then the run ended with exit 2
+    gcs = None
+    try:
+        assert time.monotonic() - t0 < 1.0
+        # THEN it runs, counting its sends as failed and saying why
+        assert wait_for(lambda: cam.send_failure is not None, 3.0)
+        assert "TCP link down" in cam.send_failure
+        # WHEN the peer comes up
+        gcs = mavutil.mavlink_connection(f"tcpin:127.0.0.1:{port}", source_system=255)
+        # THEN the camera connects and its heartbeats arrive
+        assert wait_for(lambda: cam.send_failure is None, 8.0)
+        assert _heartbeats(gcs, 2.5) >= 2
+        assert cam.snapshot()["gauges"]["tcp_reconnects"] == 1
+    finally:
+        cam.close()
+        if gcs is not None:
+            gcs.close()

@@ -95,6 +95,10 @@ def open_connection(connection: str, source_system: int, source_component: int,
         except OSError as exc:
             _log.warning("MAVLink host %r does not resolve (%s): nothing reaches it until it "
                          "does", host, exc)
+    if device.startswith("tcp:"):
+        from payload.publish.mavlink._tcp import open_tcp
+
+        return open_tcp(device[len("tcp:"):], source_system, source_component)
     try:
         conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
                                           source_component=source_component,

@@ -24,13 +24,44 @@ CONNECT_TIMEOUT_S = 0.5  # one attempt's longest hold of the thread (an unreacha
 BACKOFF_S = (0.5, 5.0)  # between attempts, doubling while the peer stays away
 
 
+class _StartsDown(mavutil.mavtcp):  # type: ignore[misc]
+    """pymavlink's TCP client link whose first connect is one try without a sleep; refused,
+    the link starts down (a placeholder socket gives pymavlink's constructor its fd) and
+    :class:`TcpRelink` connects it once the peer is there."""
+
+    started_down: OSError | None = None
+    port: Any  # pymavlink's socket, or None while down
+
+    def do_connect(self) -> None:
+        self.retries = 0  # pymavlink: "try at least once", no sleep
+        try:
+            super().do_connect()
+        except OSError as exc:
+            self.started_down = exc
+            self.port = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+
+
+def open_tcp(address: str, source_system: int, source_component: int) -> Any:
+    """A ``tcp:host:port`` link that starts even when the peer is not up yet (mavlink-router
+    starting after the payload at boot): the run records and publishes on zenoh meanwhile,
+    and the sends count as failed until the link is there."""
+    conn = _StartsDown(address, autoreconnect=True, source_system=source_system,
+                       source_component=source_component)
+    if conn.started_down is not None:
+        conn.port.close()
+        conn.port = None
+        _log.warning("MAVLink TCP peer %s is not there (%s): starting without it; connecting "
+                     "every %.1f-%.0f s", address, conn.started_down, *BACKOFF_S)
+    return conn
+
+
 class TcpRelink:
     """Reconnects ``conn`` (a pymavlink ``mavtcp``) from :meth:`poll`, never blocking long."""
 
     def __init__(self, conn: Any) -> None:
         self.conn = conn
         self.reconnects = 0
-        self.down_since: float | None = None
+        self.down_since: float | None = time.monotonic() if conn.port is None else None
         self._next_try = 0.0
         self._backoff_s = 0.0
         # pymavlink calls these on EOF, ECONNRESET and EPIPE (the first two print, then
