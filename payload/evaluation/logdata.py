@@ -51,6 +51,7 @@ class LogData:
     scoring: ScoringConfig = field(default_factory=ScoringConfig)
     evaluation: EvaluationConfig = field(default_factory=EvaluationConfig)
     config: dict[str, Any] = field(default_factory=dict)
+    software: dict[str, str] = field(default_factory=dict)  # who wrote the log (may be empty)
     truth_source: str = "log"
 
     @property
@@ -130,7 +131,8 @@ def load_log(path: str | Path, truth: str | Path | None = None, progress: bool =
     info = reader.info
     data = LogData(str(path), info, info.lighting.value, info.motion.value, config=cfg,
                    scoring=_section(cfg, "scoring", ScoringConfig),
-                   evaluation=_section(cfg, "evaluation", EvaluationConfig))
+                   evaluation=_section(cfg, "evaluation", EvaluationConfig),
+                   software=dict(reader.software))
     total = sum(p.stat().st_size for p in reader.paths)
     bar = Progress(Path(path).name, total, progress)
     bad = 0

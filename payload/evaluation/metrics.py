@@ -96,6 +96,7 @@ class LogEvaluation:
     hota: dict[str, Any] | None = None  # payload.tracking.hota.hota_metrics
     damage: str | None = None
     warnings: list[str] = field(default_factory=list)
+    software: dict[str, str] = field(default_factory=dict)  # who wrote the log
 
 
 class _TruthIndex:
@@ -268,7 +269,7 @@ def evaluate_log(data: LogData) -> LogEvaluation:
         _pr_counts(data.detections, data.truth, data.scoring, thr) if data.has_truth else [],
         None, n_tracks=len({tr.track_id for lst in data.tracks_by_time.values() for tr in lst
                             if tr.is_reported}),
-        damage=data.damage, warnings=list(data.warnings))
+        damage=data.damage, warnings=list(data.warnings), software=dict(data.software))
     ev.alerts_new = sum(a.kind is AlertKind.INTRUDER_NEW for a in data.alerts)
     if not data.has_truth:
         return ev

@@ -66,7 +66,7 @@ def to_json(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvaluation],
         d: dict[str, Any] = {"path": e.path, "lighting": e.lighting, "motion": e.motion,
                              "vibration_hz": e.vibration_hz, "duration_s": e.duration_s,
                              "has_truth": e.has_truth, "damage": e.damage,
-                             "warnings": e.warnings,
+                             "warnings": e.warnings, "software": e.software,
                              "detection": e.detection.to_json(rows=rows), "tracking": e.mot,
                              "hota": hota_json(e.hota)}
         logs.append(d)

@@ -8,6 +8,7 @@ import math
 
 import pytest
 
+from payload import __version__
 from payload.evaluation import evaluate_log, load_log, pool
 from payload.evaluation.cli import main
 from payload.records import TruthSample
@@ -77,6 +78,8 @@ def test_cli_table_and_json_match(hand_log, capsys):
     assert doc["schema"] == "uas_payload.evaluation"
     assert set(doc["groups"]) == {"lighting=day", "motion=hover", "all"}
     assert doc["groups"]["lighting=day"]["detection"]["counts"]["tp"] == 3
+    (log,) = doc["logs"]  # each log says which software wrote it, to compare across updates
+    assert log["software"]["version"] == __version__
     assert main([str(hand_log)]) == 0
     out = capsys.readouterr().out
     line = next(ln for ln in out.splitlines() if ln.startswith("lighting=day"))
