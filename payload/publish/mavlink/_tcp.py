@@ -7,7 +7,9 @@ with a 1 s sleep between, printing "Connection refused sleeping" to stdout. Whil
 sat there, up to 6 s per attempt: no receive, no send counted, no alert. :class:`TcpRelink`
 replaces the connection's ``reconnect`` with one that only marks the link down; the thread
 then tries one bounded connect (``CONNECT_TIMEOUT_S``) at a backing-off pace and hands the
-new socket back to pymavlink, while the sends due meanwhile are counted as failed.
+new socket back to pymavlink, while the sends due meanwhile are counted as failed. A peer
+not up at start-up (mavlink-router after the payload at boot) likewise leaves the link
+down instead of ending the run (:func:`open_tcp`).
 """
 
 from __future__ import annotations
@@ -21,21 +23,31 @@ from payload.publish.mavlink._mav import mavutil
 
 _log = logging.getLogger(__name__)
 CONNECT_TIMEOUT_S = 0.5  # one attempt's longest hold of the thread (an unreachable host)
+START_TIMEOUT_S = 2.0  # the first try, before the thread runs: a slow network's handshake
 BACKOFF_S = (0.5, 5.0)  # between attempts, doubling while the peer stays away
 
 
+def _connect(addr: tuple[str, int], timeout_s: float) -> socket.socket:
+    """What pymavlink's ``do_connect`` sets up, in one bounded try (Python sockets are
+    close-on-exec already)."""
+    sock = socket.create_connection(addr, timeout=timeout_s)
+    sock.setblocking(False)
+    sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return sock
+
+
 class _StartsDown(mavutil.mavtcp):  # type: ignore[misc]
-    """pymavlink's TCP client link whose first connect is one try without a sleep; refused,
-    the link starts down (a placeholder socket gives pymavlink's constructor its fd) and
-    :class:`TcpRelink` connects it once the peer is there."""
+    """pymavlink's TCP client link whose first connect is one bounded try; refused (or no
+    answer within ``START_TIMEOUT_S``), the link starts down (a placeholder socket gives
+    pymavlink's constructor its fd) and :class:`TcpRelink` connects it once the peer is
+    there. pymavlink's own tried 6 times 1 s apart, each blocking without a timeout."""
 
     started_down: OSError | None = None
     port: Any  # pymavlink's socket, or None while down
 
     def do_connect(self) -> None:
-        self.retries = 0  # pymavlink: "try at least once", no sleep
         try:
-            super().do_connect()
+            self.port = _connect(self.destination_addr, START_TIMEOUT_S)
         except OSError as exc:
             self.started_down = exc
             self.port = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
@@ -98,15 +110,12 @@ class TcpRelink:
         if now < self._next_try:
             return False
         try:
-            sock = socket.create_connection(self.conn.destination_addr,
-                                            timeout=CONNECT_TIMEOUT_S)
+            sock = _connect(self.conn.destination_addr, CONNECT_TIMEOUT_S)
         except OSError:
             lo, hi = BACKOFF_S
             self._backoff_s = min(max(2 * self._backoff_s, lo), hi)
             self._next_try = time.monotonic() + self._backoff_s
             return False
-        sock.setblocking(False)
-        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.conn.port = sock
         self.conn.fd = sock.fileno()
         self.reconnects += 1
