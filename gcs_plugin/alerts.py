@@ -67,16 +67,20 @@ class StatustextAssembler:
         self.timeout_s = timeout_s
         self._pending: dict[tuple[int, int, int], _Pending] = {}
         self.incomplete = 0  # texts released with chunks missing
+        self.started: dict[tuple[int, int], int] = {}  # texts begun per (system, component)
 
     def feed(self, system_id: int, component_id: int, severity: int, text: str | bytes,
              chunk_id: int, chunk_seq: int, now_s: float) -> StatusText | None:
         """One STATUSTEXT; returns the whole text when this message completes it."""
         part = _text(text)
+        src = (system_id, component_id)
         if chunk_id == 0:
+            self.started[src] = self.started.get(src, 0) + 1
             return StatusText(system_id, component_id, severity, part, True, now_s)
         key = (system_id, component_id, chunk_id)
         pend = self._pending.get(key)
         if pend is None:
+            self.started[src] = self.started.get(src, 0) + 1  # counted at its first chunk
             pend = self._pending[key] = _Pending(severity, now_s)
         pend.chunks[chunk_seq] = part
         if len(part.encode("ascii", "replace")) < CHUNK_BYTES:  # the last chunk
@@ -151,3 +155,31 @@ class AlertBook:
 
     def unacked(self) -> list[BookEntry]:
         return [e for e in self.entries if not e.acked]
+
+
+class MissedAlerts:
+    """How many of a payload's alerts never reached this station over MAVLink.
+
+    Each TUNNEL track list carries the camera's count of alerts finished (sent as STATUSTEXT
+    or dropped); the station counts the texts it began to receive. The first list sets the
+    offset (alerts from before this station listened are not "missed"), and so does a count
+    that goes back (the payload restarted). The count is a u16: a run of 65536 alerts wraps
+    it, far beyond any flight.
+    """
+
+    def __init__(self) -> None:
+        self.missed = 0  # in total, over payload restarts
+        self._offset = 0
+        self._epoch_missed = 0  # since the offset was set
+        self._last: int | None = None
+
+    def update(self, alerts_done: int, texts_seen: int) -> int:
+        """A track list's count; returns how many more alerts are known missed."""
+        if self._last is None or alerts_done < self._last:
+            self._offset, self._epoch_missed = alerts_done - texts_seen, 0
+        self._last = alerts_done
+        now_missed = max(0, alerts_done - self._offset - texts_seen)
+        new = max(0, now_missed - self._epoch_missed)
+        self._epoch_missed = max(self._epoch_missed, now_missed)
+        self.missed += new
+        return new

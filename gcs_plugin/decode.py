@@ -33,6 +33,9 @@ class TrackList:
     :param list_seq: the list's sequence number (0..255, wraps).
     :param records: the tracks, oldest first.
     :param received_s: monotonic time (s) its last part arrived.
+    :param alerts_done: alerts the camera had finished when it sent the list (STATUSTEXT
+        sent or dropped; mod 2^16): :class:`gcs_plugin.alerts.MissedAlerts` compares it with
+        the texts that arrived.
     """
 
     system_id: int
@@ -40,6 +43,7 @@ class TrackList:
     list_seq: int
     records: tuple[TrackRecord, ...]
     received_s: float
+    alerts_done: int = 0
 
 
 class TrackListAssembler:
@@ -74,7 +78,7 @@ class TrackListAssembler:
             return None
         del self._parts[key]
         recs = tuple(r for i in range(part.n_parts) for r in parts[i].records)
-        return TrackList(system_id, component_id, part.list_seq, recs, now_s)
+        return TrackList(system_id, component_id, part.list_seq, recs, now_s, part.alerts_done)
 
 
 class HeartbeatWatch:

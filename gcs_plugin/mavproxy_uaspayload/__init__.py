@@ -32,7 +32,7 @@ from MAVProxy.modules.lib import mp_module, mp_settings
 from pymavlink import mavutil
 
 from gcs_plugin import decode
-from gcs_plugin.alerts import AlertBook, StatustextAssembler, severity_name
+from gcs_plugin.alerts import AlertBook, MissedAlerts, StatustextAssembler, severity_name
 
 _TRACK_CMDS = {2004: "TRACK_POINT", 2005: "TRACK_RECTANGLE", 2010: "STOP_TRACKING"}
 _RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
@@ -64,6 +64,7 @@ class UasPayloadModule(mp_module.MPModule):
         self.watch = decode.HeartbeatWatch(self.pl_settings.timeout)
         self.payload_sysid = 0
         self.counts = {"alerts": 0, "track_lists": 0, "acks": 0, "heartbeats": 0}
+        self.missed = MissedAlerts()
 
     # ---- output --------------------------------------------------------------------------
 
@@ -101,6 +102,13 @@ class UasPayloadModule(mp_module.MPModule):
             if tl is not None:
                 self.latest = tl
                 self.counts["track_lists"] += 1
+                seen = self.texts.started.get((m.get_srcSystem(), comp), 0)
+                new = self.missed.update(tl.alerts_done, seen)
+                if new:
+                    self._say(f"PAYLOAD WARNING: {new} payload alert(s) did not reach this "
+                              f"station over MAVLink ({self.missed.missed} in all; radio "
+                              "dropout?): the zenoh ground app and the payload's log have "
+                              "them", fg="red")
                 if self.pl_settings.verbose:
                     self._print_tracks()
         elif mtype == "COMMAND_ACK" and m.command in _TRACK_CMDS:
@@ -190,7 +198,8 @@ class UasPayloadModule(mp_module.MPModule):
         n_tracks = 0 if self.latest is None else len(self.latest.records)
         return (f"payload: sys {self.payload_sysid} comp {self.pl_settings.compid} {state}, "
                 f"heartbeat {hb}; {n_tracks} track(s); alerts {self.counts['alerts']} "
-                f"({len(self.book.unacked())} unacked); track lists "
+                f"({len(self.book.unacked())} unacked, {self.missed.missed} missed on the "
+                f"link); track lists "
                 f"{self.counts['track_lists']} (incomplete {self.tracks.incomplete}, bad "
                 f"{self.tracks.bad}); texts incomplete {self.texts.incomplete}")
 

@@ -83,6 +83,7 @@ class Part:
     n_parts: int
     total: int
     records: tuple[TrackRecord, ...]
+    alerts_done: int = 0  # alerts the camera had finished (STATUSTEXT sent or dropped), mod 2^16
 
 
 def _norm(v: float) -> int:
@@ -101,15 +102,19 @@ def pack_record(r: TrackRecord) -> bytes:
                        lat, lon)
 
 
-def pack_list(records: Sequence[TrackRecord], list_seq: int) -> list[bytes]:
-    """The TUNNEL payloads (each <= 128 bytes) of one track list; at least one."""
+def pack_list(records: Sequence[TrackRecord], list_seq: int, alerts_done: int = 0
+              ) -> list[bytes]:
+    """The TUNNEL payloads (each <= 128 bytes) of one track list; at least one.
+    ``alerts_done`` (the header's last u16, 0 before it was used) lets a ground station
+    count the alerts that never reached it."""
     n_parts = max(1, math.ceil(len(records) / RECORDS_PER_MESSAGE))
     if n_parts > 255 or len(records) > _U16:
         raise ValueError(f"{len(records)} track records do not fit in 255 TUNNEL parts")
     out = []
     for part in range(n_parts):
         chunk = records[part * RECORDS_PER_MESSAGE:(part + 1) * RECORDS_PER_MESSAGE]
-        head = HEADER.pack(FORMAT_VERSION, list_seq & 0xFF, part, n_parts, len(records), 0)
+        head = HEADER.pack(FORMAT_VERSION, list_seq & 0xFF, part, n_parts, len(records),
+                           alerts_done & 0xFFFF)
         out.append(head + b"".join(pack_record(r) for r in chunk))
     return out
 
@@ -120,7 +125,7 @@ def unpack_part(payload: bytes | bytearray | Sequence[int], length: int) -> Part
     if length < HEADER.size or len(raw) < length:
         raise TrackRecordError(f"track-record part of {length} bytes is shorter than its "
                                f"{HEADER.size}-byte header")
-    version, seq, part, n_parts, total, _ = HEADER.unpack_from(raw)
+    version, seq, part, n_parts, total, alerts_done = HEADER.unpack_from(raw)
     if version != FORMAT_VERSION:
         raise TrackRecordError(f"track-record format version {version}, expected "
                                f"{FORMAT_VERSION}")
@@ -139,4 +144,4 @@ def unpack_part(payload: bytes | bytearray | Sequence[int], length: int) -> Part
         recs.append(TrackRecord(tid, STATUS_NAMES[st], cx / _U16, cy / _U16, w / _U16,
                                 h / _U16, age, lat * 1e-7 if geo else None,
                                 lon * 1e-7 if geo else None, bool(flags & FLAG_PRIMARY)))
-    return Part(seq, part, n_parts, total, tuple(recs))
+    return Part(seq, part, n_parts, total, tuple(recs), alerts_done)

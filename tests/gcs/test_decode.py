@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs_plugin import decode
-from gcs_plugin.alerts import AlertBook, StatustextAssembler
+from gcs_plugin.alerts import AlertBook, MissedAlerts, StatustextAssembler
 from payload.alerts import Alert, AlertKind, Severity
 from payload.publish import track_records as tr
 from payload.publish.mavlink import messages as enc
@@ -166,3 +166,38 @@ def test_command_params_validate_and_pick_a_track_centre():
         decode.track_point(tl, 42)
     lines = decode.format_tracks(tl, 0.0, 346, 260)
     assert "#2" in lines[2] and "x=  34.6" in lines[2] and "lat=47.000100" in lines[2]
+
+
+def test_missed_alerts_count_what_the_camera_finished_and_the_station_never_saw():
+    asm = StatustextAssembler()
+    missed = MissedAlerts()
+    # GIVEN a station that starts listening after the payload's first 3 alerts
+    assert missed.update(3, asm.started.get((1, 100), 0)) == 0
+    # WHEN two alerts arrive (one chunked: counted at its first chunk) and a list says 5
+    asm.feed(1, 100, 1, "short", 0, 0, 0.0)
+    asm.feed(1, 100, 1, "y" * 50, 9, 0, 0.1)
+    assert missed.update(5, asm.started[(1, 100)]) == 0
+    # WHEN the radio drops two alerts and the next list says 7
+    assert missed.update(7, asm.started[(1, 100)]) == 2 and missed.missed == 2
+    assert missed.update(7, asm.started[(1, 100)]) == 0  # told once
+    # WHEN the payload restarts (its count goes back) and one of its new alerts is lost
+    assert missed.update(1, asm.started[(1, 100)]) == 0
+    asm.feed(1, 100, 1, "again", 0, 0, 1.0)
+    assert missed.update(2, asm.started[(1, 100)]) == 0
+    assert missed.update(3, asm.started[(1, 100)]) == 1 and missed.missed == 3
+    # another component's texts are not the camera's
+    asm.feed(1, 1, 1, "autopilot", 0, 0, 2.0)
+    assert asm.started[(1, 100)] == 3 and asm.started[(1, 1)] == 1
+
+
+def test_the_track_list_header_carries_the_cameras_finished_alerts():
+    sel = PrimarySelector(346, 260, 0.05)
+    msgs, _ = enc.track_list_tunnels([track(1, 50.0, 50.0)], None, sel, 3, 50000, 20,
+                                     alerts_done=70_001)
+    asm = decode.TrackListAssembler()
+    (m,) = msgs
+    tl = asm.feed(1, 100, m.payload_type, bytes(m.payload), m.payload_length, 0.0)
+    assert tl is not None and tl.alerts_done == 70_001 & 0xFFFF
+    # a list from before the field (0 there) still decodes, as 0
+    old = tr.HEADER.pack(tr.FORMAT_VERSION, 4, 0, 1, 0, 0)
+    assert asm.feed(1, 100, 50000, old, len(old), 1.0).alerts_done == 0  # type: ignore[union-attr]

@@ -568,3 +568,21 @@ def test_an_autopilot_without_gps_time_leaves_the_offset_unknown() -> None:
     finally:
         ap.close()
         cam.close()
+
+
+def test_the_track_list_counts_the_alerts_the_camera_finished() -> None:
+    from gcs_plugin.decode import TrackListAssembler
+
+    with _linked(track_list_period_s=0.2) as (cam, peer):
+        _raise_alerts(cam, 3)
+        asm = TrackListAssembler()
+        t_end = time.monotonic() + 5.0
+        done = -1
+        while time.monotonic() < t_end and done != 3:
+            m = peer.recv_match(type="TUNNEL", blocking=True, timeout=0.2)
+            if m is not None:
+                tl = asm.feed(m.get_srcSystem(), m.get_srcComponent(), m.payload_type,
+                              bytes(m.payload), m.payload_length, 0.0)
+                done = done if tl is None else tl.alerts_done
+            peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # keep the udpin side's reply address
+        assert done == 3 and cam.alerts_done == 3

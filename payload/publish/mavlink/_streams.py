@@ -59,6 +59,7 @@ class PeriodicStreams:
     _link_up_mono: float
     _bucket: enc.TokenBucket
     _chunk_id: int
+    alerts_done: int  # alerts finished: STATUSTEXT sent, or dropped (stale, queue full)
 
     def _send(self, msg: Any) -> bool:
         raise NotImplementedError  # the component's
@@ -141,7 +142,8 @@ class PeriodicStreams:
         self._track_list_seq = (self._track_list_seq + 1) & 0xFF
         msgs, omitted = enc.track_list_tunnels(
             tracks, None if primary is None else primary.track_id, self._sel,
-            self._track_list_seq, self.cfg.track_list_payload_type, self.cfg.track_list_max)
+            self._track_list_seq, self.cfg.track_list_payload_type, self.cfg.track_list_max,
+            self.alerts_done)
         if omitted:
             self._drop("track_list_truncated", omitted)
         for msg in msgs:
@@ -168,6 +170,8 @@ class PeriodicStreams:
             if now - max(t_enq, self._link_up_mono) > self.cfg.statustext_max_delay_s:
                 self._alert_head = None
                 self._drop("statustext_stale")
+                with self._lock:
+                    self.alerts_done += 1
                 continue
             if not self._bucket.take(now):
                 return  # keeps its turn; _run wakes up when the next token is due
@@ -177,6 +181,7 @@ class PeriodicStreams:
             if truncated:
                 self._drop("statustext_truncated")
             sent = [self._send(m) for m in msgs]
-            if sent[0]:
-                with self._lock:
+            with self._lock:
+                self.alerts_done += 1
+                if sent[0]:
                     self._latency_s.append(time.monotonic() - t_enq)

@@ -116,6 +116,9 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
         # why sends fail now (None: they go out); read by the health report
         self.send_failure: str | None = None
         self._send_failures = 0  # in the current run of failures
+        # alerts finished (sent, or dropped): the TUNNEL track list carries the count, so a
+        # ground station can tell how many never reached it
+        self.alerts_done = 0
 
     # ---- processing-loop side: never blocks -------------------------------------------
 
@@ -136,6 +139,8 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
             self._alerts.put_nowait((alert, time.monotonic()))
         except queue.Full:
             self._drop("alert_queue_full")
+            with self._lock:
+                self.alerts_done += 1
             return False
         try:
             os.write(self._wake_w, b"\0")

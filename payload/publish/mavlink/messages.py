@@ -198,8 +198,8 @@ class TokenBucket:
 
 
 def track_list_tunnels(tracks: list[Track], primary_id: int | None, sel: PrimarySelector,
-                       list_seq: int, payload_type: int, max_tracks: int
-                       ) -> tuple[list[Any], int]:
+                       list_seq: int, payload_type: int, max_tracks: int,
+                       alerts_done: int = 0) -> tuple[list[Any], int]:
     """TUNNEL (385) messages carrying the reported tracks (confirmed, coasting), oldest
     first, and how many were left out beyond ``max_tracks``. Format: ``track_records``."""
     live = sorted((t for t in tracks if t.is_reported), key=lambda t: (-t.age_us, t.track_id))
@@ -214,7 +214,7 @@ def track_list_tunnels(tracks: list[Track], primary_id: int | None, sel: Primary
             None if geo is None else geo.lat_deg, None if geo is None else geo.lon_deg,
             t.track_id == primary_id))
     msgs = []
-    for payload in tr.pack_list(recs, list_seq):
+    for payload in tr.pack_list(recs, list_seq, alerts_done):
         padded = list(payload) + [0] * (tr.TUNNEL_PAYLOAD_BYTES - len(payload))
         msgs.append(mavlink.MAVLink_tunnel_message(0, 0, payload_type, len(payload), padded))
     return msgs, omitted
