@@ -13,7 +13,7 @@ import json
 import logging
 import threading
 from collections import deque
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import zenoh
@@ -38,9 +38,7 @@ class Queryables:
     _status: dict[str, Any]
     _config_json: Any
     _alert_history: deque[tuple[int, bytes]]
-
-    def _counters(self) -> dict[str, Any]:
-        raise NotImplementedError  # the publisher's
+    _counters: Callable[[], dict[str, Any]]  # the publisher's own counters
 
     def set_status(self, status: Mapping[str, Any]) -> None:
         """What ``.../payload/status`` answers (plus the publisher's own counters)."""

@@ -60,12 +60,9 @@ class PeriodicStreams:
     _bucket: enc.TokenBucket
     _chunk_id: int
     alerts_done: int  # alerts finished: STATUSTEXT sent, or dropped (stale, queue full)
-
-    def _send(self, msg: Any) -> bool:
-        raise NotImplementedError  # the component's
-
-    def _drop(self, reason: str, n: int = 1) -> None:
-        raise NotImplementedError  # the component's
+    # the component's methods: send one message (False when it failed), count a drop
+    _send: Callable[[Any], bool]
+    _drop: Callable[..., None]
 
     def _due(self, name: str, now: float, period_s: float) -> bool:
         if period_s <= 0:
