@@ -260,11 +260,8 @@ class Sinks:
             self._guard("zenoh", lambda: self.zenoh.set_status(
                 json.loads(json.dumps({"t_us": t_us, **health.to_json()}, default=str))))
         if self.mavlink is not None:
-            # a wrong clock spoils log times, not surveillance, and a link whose sends fail
-            # carries no heartbeat: no CRITICAL heartbeat for either
             degraded = (discard_fraction > self.cfg.alerts.discard_degraded
-                        or rec_state == "failed"
-                        or any(n not in ("clock", "mavlink") for n in self.rules.degraded))
+                        or rec_state == "failed" or self.rules.heartbeat_critical)
             self._guard("mavlink", lambda: self.mavlink.set_health(
                 {"degraded": degraded, "disk_full": rec_state == "failed"}))
         self._emit(self.rules.on_health(health))

@@ -37,6 +37,9 @@ class _Condition:
     name: str
     severity: Severity
     describe: Callable[[Health], str]
+    # degraded, it makes the MAVLink heartbeat CRITICAL; not so for a wrong host clock (it
+    # spoils log times, not surveillance) or failing MAVLink sends (no heartbeat gets out)
+    heartbeat_critical: bool = True
     raw: bool = False
     raw_since_us: int = 0
     announced: bool = False
@@ -90,9 +93,11 @@ class AlertRules:
             "recorder": _Condition("recorder", Severity.ERROR,
                                    lambda h: f"recorder {h.recorder_state}"),
             "camera": _Condition("camera", Severity.CRITICAL, lambda h: "camera lost"),
-            "clock": _Condition("clock", Severity.WARNING, _describe_clock),
+            "clock": _Condition("clock", Severity.WARNING, _describe_clock,
+                                heartbeat_critical=False),
             "mavlink": _Condition("mavlink", Severity.WARNING,
-                                  lambda h: f"MAVLink sends fail: {h.mavlink_send_error}"),
+                                  lambda h: f"MAVLink sends fail: {h.mavlink_send_error}",
+                                  heartbeat_critical=False),
         }
 
     def _alert(self, t_us: int, kind: AlertKind, severity: Severity, text: str,
@@ -207,3 +212,8 @@ class AlertRules:
     def degraded(self) -> list[str]:
         """Names of the conditions currently announced as degraded."""
         return [n for n, c in self._conditions.items() if c.announced]
+
+    @property
+    def heartbeat_critical(self) -> bool:
+        """A condition that makes the MAVLink heartbeat CRITICAL is announced degraded."""
+        return any(c.announced and c.heartbeat_critical for c in self._conditions.values())
