@@ -17,10 +17,9 @@ from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
-from payload.export._collect import FlightPaths, PathPoint, TrackPath
+from payload.export._collect import FlightPaths, PathPoint, TrackPath, track_point
 from payload.records import RecordingInfo
-
-REPORTED = ("confirmed", "coasting")
+from payload.track import Track, TrackStatus
 
 
 def _num(d: dict[str, Any], key: str) -> float:
@@ -53,38 +52,36 @@ class Trails:
         """The vehicle's own position (health's ``vehicle_position``, ~1 Hz)."""
         if not isinstance(pos, dict):
             return
-        lat, lon = _num(pos, "lat_deg"), _num(pos, "lon_deg")
-        if not (math.isfinite(lat) and math.isfinite(lon)
-                and -90 <= lat <= 90 and -180 <= lon <= 180):
-            return
         t_us = _num(pos, "t_us")
-        self._vehicle.append(PathPoint(int(t_us) if math.isfinite(t_us) else 0,
-                                       time.time_ns() if utc_ns is None else utc_ns, lat, lon,
-                                       _num(pos, "alt_m")))
+        p = PathPoint(int(t_us) if math.isfinite(t_us) else 0,
+                      time.time_ns() if utc_ns is None else utc_ns, _num(pos, "lat_deg"),
+                      _num(pos, "lon_deg"), _num(pos, "alt_m"))
+        if p.has_fix:
+            self._vehicle.append(p)
 
     def update(self, tracks: list[dict[str, Any]], now_s: float | None = None,
                utc_ns: int | None = None) -> None:
+        """One track list as received (``Track.to_json`` dicts)."""
         now_s = time.monotonic() if now_s is None else now_s
         utc_ns = time.time_ns() if utc_ns is None else utc_ns
         listed: set[int] = set()
-        for t in tracks:
+        for d in tracks:
             try:
-                tid = int(t["track_id"])
-            except (KeyError, TypeError, ValueError):
+                tr = Track.from_json(d)
+            except (KeyError, TypeError, ValueError):  # unreadable: not on the map
                 continue
-            listed.add(tid)
-            status = str(t.get("status"))
-            trail = self._trails.get(tid)
-            if status not in REPORTED:
-                if trail is not None and status == "deleted":
+            listed.add(tr.track_id)
+            trail = self._trails.get(tr.track_id)
+            if not tr.is_reported:
+                if trail is not None and tr.status is TrackStatus.DELETED:
                     trail.ended = True
                 continue
-            geo = t.get("geo") or {}
-            p = self._point(t, geo, utc_ns)
-            if p is None:
+            p = track_point(tr, utc_ns)
+            if not p.has_fix:
                 continue
             if trail is None:
-                trail = self._trails[tid] = _Trail(deque(maxlen=self.max_points), now_s)
+                trail = self._trails[tr.track_id] = _Trail(deque(maxlen=self.max_points),
+                                                           now_s)
             trail.last_seen_s, trail.ended = now_s, False
             pts = trail.points
             if len(pts) >= 2 and pts[-1].t_us - pts[-2].t_us < self.step_s * 1e6:
@@ -96,20 +93,6 @@ class Trails:
                 trail.ended = True
             if now_s - trail.last_seen_s > self.keep_lost_s:
                 del self._trails[tid]
-
-    @staticmethod
-    def _point(t: dict[str, Any], geo: dict[str, Any], utc_ns: int) -> PathPoint | None:
-        lat, lon = _num(geo, "lat_deg"), _num(geo, "lon_deg")
-        if not (math.isfinite(lat) and math.isfinite(lon)
-                and -90 <= lat <= 90 and -180 <= lon <= 180):
-            return None
-        state = t.get("state") or [math.nan, math.nan]
-        t_us, hits = _num(t, "t_us"), _num(t, "hits")
-        return PathPoint(int(t_us) if math.isfinite(t_us) else 0, utc_ns, lat, lon,
-                         _num(geo, "alt_m"), _num(geo, "horizontal_accuracy_m"),
-                         _num(geo, "velocity_east_mps"), _num(geo, "velocity_north_mps"),
-                         float(state[0]), float(state[1]), str(t.get("status")),
-                         int(hits) if math.isfinite(hits) else 0, _num(t, "score"))
 
     def flight(self, vehicle: str, now_s: float | None = None) -> FlightPaths:
         """The trails as of ``now_s``: a track whose reports stopped ``stale_s`` ago (the

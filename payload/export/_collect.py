@@ -57,7 +57,9 @@ class PathPoint:
 
     @property
     def has_fix(self) -> bool:
-        return math.isfinite(self.lat_deg) and math.isfinite(self.lon_deg)
+        """A position a map can draw: finite and on the globe."""
+        return (math.isfinite(self.lat_deg) and math.isfinite(self.lon_deg)
+                and -90 <= self.lat_deg <= 90 and -180 <= self.lon_deg <= 180)
 
 
 @dataclass
@@ -95,7 +97,8 @@ class FlightPaths:
         return [tp for tp in self.tracks.values() if not tp.fixes]
 
 
-def _track_point(tr: Track, utc_ns: int) -> PathPoint:
+def track_point(tr: Track, utc_ns: int) -> PathPoint:
+    """One point of ``tr``'s path (its ground fix when it has one, and its image position)."""
     g = tr.geo
     x, y = tr.position_px
     common: dict[str, Any] = {"t_us": tr.t_us, "utc_ns": utc_ns, "x_px": x, "y_px": y,
@@ -147,7 +150,7 @@ def collect(log: str | Path, min_interval_s: float = 0.2, truth: bool = False) -
                     tr = Track.from_json(d)
                     if tr.is_reported:
                         tp = out.tracks.setdefault(tr.track_id, TrackPath(tr.track_id))
-                        tp.points.append(_track_point(tr, m.publish_time_ns))
+                        tp.points.append(track_point(tr, m.publish_time_ns))
                     elif tr.status is TrackStatus.DELETED and tr.track_id in out.tracks:
                         out.tracks[tr.track_id].ended = True
                     elif tr.status is TrackStatus.TENTATIVE:

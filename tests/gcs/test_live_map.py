@@ -29,10 +29,10 @@ from tests.publish.mavlink_helpers import track, wait_for
 
 def _t(tid: int, t_us: int, status: str = "confirmed", lat: float = 47.0, lon: float = 8.0
        ) -> dict[str, Any]:
-    return {"track_id": tid, "t_us": t_us, "status": status, "state": [10.0, 20.0, 0, 0],
-            "hits": 9, "score": 0.8,
-            "geo": {"lat_deg": lat, "lon_deg": lon, "alt_m": 0.0, "horizontal_accuracy_m": 2.0,
-                    "velocity_east_mps": 1.0, "velocity_north_mps": 0.0}}
+    """A track as the ground receives it (``Track.to_json``)."""
+    fix = GeoFix(lat, lon, 0.0, 2.0, velocity_east_mps=1.0)
+    return dataclasses.replace(track(tid, 10.0, 20.0, status=TrackStatus(status), geo=fix),
+                               t_us=t_us).to_json()
 
 
 def test_a_trail_keeps_a_point_per_step_and_a_moving_head() -> None:
@@ -48,7 +48,7 @@ def test_a_trail_keeps_a_point_per_step_and_a_moving_head() -> None:
 def test_tentative_tracks_and_fixes_without_a_position_stay_off_the_map() -> None:
     tr = Trails()
     tr.update([_t(1, 0, status="tentative"), _t(2, 0, lat=math.nan), _t(3, 0, lat=123.0),
-               {"track_id": 4, "t_us": 0, "status": "confirmed", "geo": None}], now_s=0.0)
+               {**_t(4, 0), "geo": None}], now_s=0.0)
     assert tr.flight("v", now_s=0.0).tracks == {}
 
 
