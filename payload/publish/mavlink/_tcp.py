@@ -124,7 +124,3 @@ class TcpRelink:
         _log.warning("MAVLink TCP peer %s:%s back after %.1f s", *self.conn.destination_addr,
                      down_s)
         return True
-
-    def wait_s(self, now: float) -> float | None:
-        """Seconds until the next attempt while down (None: up)."""
-        return max(self._next_try - now, 0.0) if self.down else None
