@@ -69,3 +69,38 @@ def real_data() -> Path:
     if not d.is_dir():
         pytest.skip(f"real recordings not found at {d}")
     return d
+
+
+_GUARDED_SIGNALS = [s for s in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(__import__("signal"), s)]
+
+
+@pytest.fixture(autouse=True)
+def _signal_handlers_restored():  # type: ignore[no-untyped-def]
+    """A test that leaves a signal handler of its own installed fails, and the handler is
+    put back: a forked child inherits it, and a leftover ``ZenohPublisher._on_sigterm`` in a
+    child made SIGTERM call into a zenoh session whose runtime did not survive the fork, so
+    the child never exited and the suite hung at exit (CI, 2026-12-24)."""
+    import signal
+
+    before = {name: signal.getsignal(getattr(signal, name)) for name in _GUARDED_SIGNALS}
+    yield
+    changed = []
+    for name, handler in before.items():
+        now = signal.getsignal(getattr(signal, name))
+        if now is not handler and now != handler:
+            changed.append(f"{name}: {now!r}")
+            signal.signal(getattr(signal, name), handler)
+    assert not changed, f"the test left signal handlers installed: {changed}"
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Kill any multiprocessing child a test left behind: the interpreter's exit joins them,
+    so one that ignores SIGTERM would hang the suite after its summary (and CI until its
+    limit) instead of failing it."""
+    import multiprocessing
+    import sys
+
+    for child in multiprocessing.active_children():
+        sys.stderr.write(f"conftest: killing leftover child process {child.name} (pid {child.pid})\n")
+        child.kill()
+        child.join(5)

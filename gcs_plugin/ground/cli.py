@@ -23,7 +23,7 @@ import zenoh
 
 from gcs_plugin.ground import view
 from gcs_plugin.ground.app import GroundApp
-from gcs_plugin.ground.rules import load_rules
+from gcs_plugin.ground.rules import RulesConfig, load_rules
 from gcs_plugin.ground.web import WebView
 from payload.errors import ConfigError
 
@@ -82,10 +82,22 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"gcs-ground: {exc}", file=sys.stderr)
         return 2
-    on_event = (lambda obj: _print(json.dumps(obj))) if a.events else None
     stop = threading.Event()
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    # SIGTERM/SIGINT stop the loop; the caller's handlers come back afterwards, since a stale
+    # handler that only sets this dead Event would make that process ignore both for good
+    prev: dict[signal.Signals, Any] = {}
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            prev[sig] = signal.signal(sig, lambda *_: stop.set())
+    try:
+        return _serve(a, rules, stop)
+    finally:
+        for sig, handler in prev.items():
+            signal.signal(sig, handler)
+
+
+def _serve(a: argparse.Namespace, rules: RulesConfig, stop: threading.Event) -> int:
+    on_event = (lambda obj: _print(json.dumps(obj))) if a.events else None
     try:
         app = GroundApp(a.connect, rules, a.journal, a.vehicle or ("*",), a.prefix, a.listen,
                         on_event)

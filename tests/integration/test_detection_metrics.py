@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 from multiprocessing import get_context
 from pathlib import Path
 
@@ -32,9 +33,15 @@ def _score(case: tuple[str, int]) -> dict[str, float | None]:
             "tp": r.score.counts.tp, "fp": r.score.counts.fp, "fn": r.score.counts.fn}
 
 
+def _default_signals() -> None:
+    # a forked worker must die of the pool's SIGTERM whatever handler the suite's process had
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, signal.SIG_DFL)
+
+
 @pytest.mark.slow
 def test_detection_metrics_do_not_regress() -> None:
-    with get_context("fork").Pool(2) as pool:
+    with get_context("fork").Pool(2, initializer=_default_signals) as pool:
         got = dict(zip([f"{c}_{s}" for c, s in CASES], pool.map(_score, CASES), strict=True))
     if os.environ.get("UPDATE_BASELINES"):
         BASELINE.write_text(json.dumps({"duration_s": DURATION_S, "tolerance": TOLERANCE,
