@@ -126,7 +126,9 @@ class Sinks:
             from payload.publish.mavlink.component import MavlinkCamera
 
             self.mavlink = MavlinkCamera(self.cfg.mavlink, self.sensor,
-                                         storage_path=self.cfg.run.out_dir)
+                                         storage_path=self.cfg.run.out_dir,
+                                         keep_in_view=self.cfg.keep_in_view)
+            self.mavlink.set_camera(self.info.camera)
             if self.info.origin_lat_deg is not None and self.info.origin_lon_deg is not None:
                 self.mavlink.set_origin(self.info.origin_lat_deg, self.info.origin_lon_deg)
             if self.recorder is not None:

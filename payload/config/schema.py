@@ -26,6 +26,7 @@ from payload.config._evaluation import (
     EvaluationConfig,
     ScoringConfig,
 )
+from payload.config._guidance import KeepInViewConfig, KeepInViewMethod
 from payload.config._loader import section
 from payload.config._outputs import (
     AlertConfig,
@@ -70,6 +71,8 @@ __all__ = [
     "FrameFormat",
     "GeolocationConfig",
     "HangupAction",
+    "KeepInViewConfig",
+    "KeepInViewMethod",
     "MavlinkConfig",
     "ModeConfig",
     "NoiseFilterConfig",
@@ -121,3 +124,4 @@ class PayloadConfig:
     frames: FrameConfig = section(FrameConfig)
     alerts: AlertConfig = section(AlertConfig)
     mavlink: MavlinkConfig = section(MavlinkConfig)
+    keep_in_view: KeepInViewConfig = section(KeepInViewConfig)

@@ -32,3 +32,41 @@ def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
             return True
         time.sleep(0.01)
     return pred()
+
+
+class UdpHub:
+    """A MAVLink router's fan-out on loopback (what mavlink-router or MAVProxy does on a
+    vehicle): every datagram from one client goes to every other client seen so far. Peers
+    connect with ``udpout:127.0.0.1:<port>``; a udpin endpoint would answer only the peer it
+    heard last, and the camera must reach the GCS and the autopilot both."""
+
+    def __init__(self) -> None:
+        import threading
+
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.05)
+        self.port = int(self.sock.getsockname()[1])
+        self._clients: set[tuple[str, int]] = set()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="udp-hub", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = self.sock.recvfrom(65536)
+            except (TimeoutError, OSError):
+                continue
+            self._clients.add(addr)
+            for c in list(self._clients):
+                if c != addr:
+                    try:
+                        self.sock.sendto(data, c)
+                    except OSError:
+                        pass
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(1.0)
+        self.sock.close()

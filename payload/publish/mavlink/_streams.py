@@ -151,6 +151,16 @@ class PeriodicStreams:
             flags = sum(f for k, f in _HEALTH_FLAGS.items() if self._health.get(k))
         self._send(enc.onboard_computer_status(self._host.read(), flags))
 
+    def _send_statustext(self, severity: int, text: str) -> None:
+        """One text for the operator outside the alert queue (keep-in-view's start and stop:
+        rare, answers to the operator's own commands), chunked like alerts."""
+        self._chunk_id = self._chunk_id % 65535 + 1
+        msgs, truncated = enc.text_chunks(text, int(severity), self._chunk_id)
+        if truncated:
+            self._drop("statustext_truncated")
+        for m in msgs:
+            self._send(m)
+
     def _send_alerts(self, now: float) -> None:
         """Send queued alerts in order as the token bucket allows. One that has waited
         for tokens longer than ``statustext_max_delay_s`` is dropped (``statustext_stale``)

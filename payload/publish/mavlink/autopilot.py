@@ -4,7 +4,14 @@ It speaks as a quadrotor autopilot (system 1, component 1 by default): HEARTBEAT
 SYSTEM_TIME (its GPS time) at 1 Hz, GLOBAL_POSITION_INT and ATTITUDE at their own rates, replaying a list of
 :class:`TelemetrySample` (the simulator's telemetry, looped) or holding a fixed pose.
 ``alt_m`` of a sample is sent as ``relative_alt`` (height above home) and
-``alt_m + home_amsl_m`` as ``alt``.
+``alt_m + home_amsl_m`` as ``alt``. Its heartbeat says armed, in flight mode ``custom_mode``.
+
+It flies what the keep-in-view guidance asks (``payload.guidance``), as an autopilot in a
+guided mode would: MAV_CMD_DO_REPOSITION moves it towards the point at the asked ground speed
+(capped at ``max_speed_mps``) and turns it to the asked heading, MAV_CMD_DO_SET_ROI_LOCATION
+turns its nose to the point, MAV_CMD_DO_SET_ROI_NONE gives the heading back, each at
+``yaw_rate_deg_s`` and ACKed (DENIED when ``accept_guidance`` is off); the replayed
+telemetry is shifted by how far it has flown. ``set_mode`` / ``set_armed`` play the pilot.
 
     python -m payload.publish.mavlink.autopilot --connect udpout:127.0.0.1:14550
 """
@@ -18,10 +25,12 @@ import math
 import sys
 import threading
 import time
+from collections import Counter
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from payload.geodesy import enu_to_latlon, latlon_to_enu
 from payload.publish.mavlink._mav import mavlink, open_connection
 from payload.records import TelemetrySample
 
@@ -65,7 +74,8 @@ class AutopilotStandIn:
                  position_hz: float = 10.0, attitude_hz: float = 25.0,
                  system_id: int = 1, component_id: int = 1, home_amsl_m: float = 0.0,
                  signing_key: bytes | None = None,
-                 gps_clock_offset_s: float | None = 0.0) -> None:
+                 gps_clock_offset_s: float | None = 0.0, custom_mode: int = 4,
+                 max_speed_mps: float = 5.0, yaw_rate_deg_s: float = 45.0) -> None:
         if not samples:
             raise ValueError("autopilot stand-in needs at least one telemetry sample")
         if position_hz <= 0 or attitude_hz <= 0:
@@ -84,6 +94,89 @@ class AutopilotStandIn:
                      "SYSTEM_TIME": 0}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self.system_id = system_id
+        self.component_id = component_id
+        self.custom_mode = custom_mode  # 4: ArduCopter GUIDED
+        self.armed = True
+        self.accept_guidance = True
+        self.max_speed_mps = max_speed_mps
+        self.yaw_rate_deg_s = yaw_rate_deg_s
+        self.commands: Counter[str] = Counter()  # guidance commands received, by name
+        self._flown_en = [0.0, 0.0]  # metres flown away from the replayed track
+        self._goal: tuple[float, float, float] | None = None  # lat, lon, speed
+        self._heading: float | None = None  # commanded heading (deg); None = the replay's
+        self._yaw_goal: float | None = None  # heading to turn to, deg
+        self._roi: tuple[float, float] | None = None
+        self._last_tick: float | None = None
+
+    def set_mode(self, custom_mode: int) -> None:
+        """The pilot switches flight mode: guidance goals are dropped, as autopilots do."""
+        self.custom_mode = custom_mode
+        self._goal, self._roi, self._yaw_goal = None, None, None
+
+    def set_armed(self, armed: bool) -> None:
+        self.armed = armed
+
+    def pose(self, elapsed_us: int) -> TelemetrySample:
+        """The replayed sample at ``elapsed_us``, shifted by what guidance made it fly."""
+        s = self.sample_at(elapsed_us)
+        lat, lon = enu_to_latlon(self._flown_en[0], self._flown_en[1], s.lat_deg, s.lon_deg)
+        yaw = s.yaw_rad if self._heading is None else math.radians(self._heading)
+        return TelemetrySample(s.t_us, lat, lon, s.alt_m, s.enu_m, s.velocity_enu_mps,
+                               s.roll_rad, s.pitch_rad, yaw)
+
+    def _fly(self, now: float, elapsed_us: int) -> None:
+        dt = 0.0 if self._last_tick is None else now - self._last_tick
+        self._last_tick = now
+        here = self.pose(elapsed_us)
+        if self._goal is not None:
+            e, n = latlon_to_enu(self._goal[0], self._goal[1], here.lat_deg, here.lon_deg)
+            dist = math.hypot(e, n)
+            step = min(dist, min(self._goal[2], self.max_speed_mps) * dt)
+            if dist > 1e-6:
+                self._flown_en[0] += e / dist * step
+                self._flown_en[1] += n / dist * step
+        want = self._yaw_goal
+        if self._roi is not None:
+            e, n = latlon_to_enu(self._roi[0], self._roi[1], here.lat_deg, here.lon_deg)
+            if math.hypot(e, n) > 0.5:
+                want = math.degrees(math.atan2(e, n)) % 360.0
+        if want is not None:
+            cur = math.degrees(here.yaw_rad) % 360.0
+            err = (want - cur + 180.0) % 360.0 - 180.0
+            turn = max(-self.yaw_rate_deg_s * dt, min(self.yaw_rate_deg_s * dt, err))
+            self._heading = (cur + turn) % 360.0
+
+    def _on_message(self, msg: Any) -> None:
+        if msg.get_type() not in ("COMMAND_INT", "COMMAND_LONG"):
+            return
+        if msg.target_system != self.system_id or msg.target_component not in (
+                0, self.component_id):
+            return
+        known = {mavlink.MAV_CMD_DO_REPOSITION: "DO_REPOSITION",
+                 mavlink.MAV_CMD_DO_SET_ROI_LOCATION: "DO_SET_ROI_LOCATION",
+                 mavlink.MAV_CMD_DO_SET_ROI_NONE: "DO_SET_ROI_NONE"}
+        name = known.get(msg.command)
+        if name is None:
+            return
+        self.commands[name] += 1
+        ok = self.accept_guidance and self.armed
+        if ok and name != "DO_SET_ROI_NONE":
+            if msg.get_type() == "COMMAND_INT":
+                lat, lon = msg.x * 1e-7, msg.y * 1e-7
+            else:
+                lat, lon = float(msg.param5), float(msg.param6)
+            if name == "DO_REPOSITION":
+                speed = float(msg.param1) if msg.param1 > 0 else self.max_speed_mps
+                self._goal = (lat, lon, speed)
+                self._yaw_goal = None if math.isnan(msg.param4) else float(msg.param4)
+            else:
+                self._roi = (lat, lon)
+        elif ok:
+            self._roi, self._yaw_goal = None, None
+        self.conn.mav.send(mavlink.MAVLink_command_ack_message(
+            msg.command, mavlink.MAV_RESULT_ACCEPTED if ok else mavlink.MAV_RESULT_DENIED, 0, 0,
+            msg.get_srcSystem(), msg.get_srcComponent()))
 
     def sample_at(self, elapsed_us: int) -> TelemetrySample:
         """The replayed sample at ``elapsed_us`` since start (last one at or before it)."""
@@ -100,16 +193,18 @@ class AutopilotStandIn:
             if now - t0 >= duration_s:
                 break
             boot_ms = int((now - t0) * 1000)
-            s = self.sample_at(int((now - t0) * 1e6))
+            self._fly(now, int((now - t0) * 1e6))
+            s = self.pose(int((now - t0) * 1e6))
             for name, due in nxt.items():
                 if now < due:
                     continue
                 nxt[name] = max(due + periods[name], now)
                 if name == "hb":
+                    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | (
+                        mavlink.MAV_MODE_FLAG_SAFETY_ARMED if self.armed else 0)
                     msg = mavlink.MAVLink_heartbeat_message(
-                        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC,
-                        mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0,
-                        mavlink.MAV_STATE_ACTIVE, 3)
+                        mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, base,
+                        self.custom_mode, mavlink.MAV_STATE_ACTIVE, 3)
                 elif name == "pos":
                     msg = global_position_int(s, boot_ms, self.home_amsl_m)
                 elif name == "time":
@@ -120,9 +215,11 @@ class AutopilotStandIn:
                     msg = attitude(s, boot_ms)
                 self.conn.mav.send(msg)
                 self.sent[msg.get_type()] += 1
-            while self.conn.recv_msg() is not None:
-                pass  # drain (the camera's heartbeats); nothing to answer
-            time.sleep(max(0.0, min(nxt.values()) - time.monotonic()))
+            while (m := self.conn.recv_msg()) is not None:
+                self._on_message(m)  # guidance commands; the camera's heartbeats are ignored
+            # wake at least every 20 ms: a command is answered and flown without waiting for
+            # the next 1 Hz heartbeat
+            time.sleep(max(0.0, min(min(nxt.values()) - time.monotonic(), 0.02)))
 
     def start(self) -> None:
         self._thread = threading.Thread(target=self.run, name="autopilot", daemon=True)

@@ -27,7 +27,7 @@ from collections.abc import Callable, Sequence
 from typing import Any
 
 from payload.alerts import Alert
-from payload.config.schema import MavlinkConfig
+from payload.config.schema import KeepInViewConfig, MavlinkConfig
 from payload.events import Sensor
 from payload.publish.mavlink import messages as enc
 from payload.publish.mavlink._commands import (
@@ -37,6 +37,7 @@ from payload.publish.mavlink._commands import (
     ONBOARD_STATUS_ID,
     CommandHandlers,
 )
+from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD, GuidanceLink
 from payload.publish.mavlink._mav import load_signing_key, mavlink, mavutil, open_connection
 from payload.publish.mavlink._sendwatch import SendWatch, describe
 from payload.publish.mavlink._streams import PeriodicStreams
@@ -55,17 +56,20 @@ MAX_WAIT_S = 0.05  # longest select() sleep: bounds stop latency
 # (a USB adapter shaken loose) stays readable to select() and failed ~120 k reads per
 # second, a whole core, until it came back.
 RECV_BACKOFF_S = (0.05, 2.0)
+_GUIDANCE_COMMANDS = {KEEP_IN_VIEW_CMD: GuidanceLink._cmd_keep_in_view}
 
 
-class MavlinkCamera(CommandHandlers, PeriodicStreams):
+class MavlinkCamera(CommandHandlers, PeriodicStreams, GuidanceLink):
     """Camera component (MAV_COMP_ID_CAMERA by default) at the autopilot's system id.
 
     :param cfg: the ``mavlink`` config section.
     :param sensor: sensor geometry (normalises image coordinates; CAMERA_INFORMATION).
     :param storage_path: directory whose disk usage ONBOARD_COMPUTER_STATUS reports.
+    :param keep_in_view: the ``keep_in_view`` section (None: its defaults, not allowed).
     """
 
-    def __init__(self, cfg: MavlinkConfig, sensor: Sensor, storage_path: str = ".") -> None:
+    def __init__(self, cfg: MavlinkConfig, sensor: Sensor, storage_path: str = ".",
+                 keep_in_view: KeepInViewConfig | None = None) -> None:
         self.cfg = cfg
         self.sensor = sensor
         self.stats = StageStats("mavlink")
@@ -119,6 +123,7 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
         # alerts finished (sent, or dropped): the TUNNEL track list carries the count, so a
         # ground station can tell how many never reached it
         self.alerts_done = 0
+        self._init_guidance(keep_in_view, sensor.width_px, sensor.height_px)
 
     # ---- processing-loop side: never blocks -------------------------------------------
 
@@ -191,6 +196,15 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
                 self.stats.gauges["tcp_partial_sends"] = self._watch.partial_sends
             if self.clock_offset_s is not None:
                 self.stats.gauges["clock_offset_s"] = round(self.clock_offset_s, 3)
+            if self._kiv.cfg.enabled:
+                kiv = self._kiv.snapshot()
+                self.stats.gauges.update(
+                    keep_in_view_engaged=int(kiv["engaged"]),
+                    keep_in_view_commands=sum(kiv["commands"].values()),
+                    keep_in_view_refused=kiv["refused"],
+                    keep_in_view_leash_clipped=kiv["leash_clipped"],
+                    **{f"keep_in_view_hold_{k}": v for k, v in kiv["holds"].items()},
+                    keep_in_view_disengages=sum(kiv["disengages"].values()))
             tel = self._telemetry
             for reason, n in (("no_fix_positions", tel.no_fix_positions),
                               ("invalid_attitudes", tel.invalid_attitudes)):
@@ -268,6 +282,7 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
                 if self.system_id:
                     self._periodic(now)
                     self._send_alerts(now)
+                    self._guide(now)
             except Exception:  # a bug must not silently end the link: count, keep serving
                 _log.exception("mavlink thread error")
                 self._drop("internal_error")
@@ -397,16 +412,23 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
                 self.system_id = src_sys
                 self._link_up_mono = time.monotonic()
                 self._conn.mav.srcSystem = src_sys
+            if (src_sys == self.system_id and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
+                    and msg.type != mavlink.MAV_TYPE_GCS):
+                self._on_autopilot_heartbeat(msg, time.monotonic())
         elif mtype in ("GLOBAL_POSITION_INT", "ATTITUDE"):
             if src_sys != self.system_id:
                 return
             t_us = self._stream_time_us(time.monotonic())
             if mtype == "ATTITUDE":
-                self._telemetry.on_attitude(msg, t_us)
+                sample = self._telemetry.on_attitude(msg, t_us)
             else:
-                self._telemetry.on_global_position(msg, t_us)
+                sample = self._telemetry.on_global_position(msg, t_us)
+            if sample is not None:
+                self._tel_mono = time.monotonic()
         elif mtype in ("COMMAND_LONG", "COMMAND_INT") and self.system_id:
             self._on_command(msg)
+        elif mtype == "COMMAND_ACK" and self.system_id:
+            self._on_command_ack(msg)
         elif mtype == "SYSTEM_TIME" and src_sys == self.system_id and msg.time_unix_usec:
             # 0 until the autopilot's GPS has the time; a ground station's own SYSTEM_TIME
             # (QGroundControl sends one) comes from another system id
@@ -418,7 +440,7 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams):
             return
         if msg.target_component not in (0, self.cfg.component_id):
             return
-        handler = COMMANDS.get(msg.command)
+        handler = COMMANDS.get(msg.command) or _GUIDANCE_COMMANDS.get(msg.command)
         if handler is None:
             if msg.target_component != 0:  # broadcasts are for someone else to answer
                 self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)

@@ -101,18 +101,23 @@ def tracking_geo_status(primary: Track | None, vehicle_enu_m: tuple[float, float
 
 
 def statustext_chunks(alert: Alert, chunk_id: int) -> tuple[list[Any], bool]:
-    """STATUSTEXT messages for one alert, and whether the text had to be truncated.
+    """STATUSTEXT messages for one alert (:func:`text_chunks` of its text and severity)."""
+    return text_chunks(alert.text, int(alert.severity), chunk_id)
+
+
+def text_chunks(text: str, severity: int, chunk_id: int) -> tuple[list[Any], bool]:
+    """STATUSTEXT messages for one text, and whether the text had to be truncated.
 
     A text of at most 50 bytes goes in one message with ``id = 0`` (emit at once). Longer
     texts share ``id = chunk_id`` (non-zero) with ``chunk_seq`` 0, 1, ...; the last chunk is
     shorter than 50 bytes (an empty one is added when the length is a multiple of 50) so
     receivers know the text is complete.
     """
-    raw = alert.text.encode("ascii", "replace")
+    raw = text.encode("ascii", "replace")
     truncated = len(raw) > STATUSTEXT_CHUNK * MAX_CHUNKS - 1
     if truncated:
         raw = raw[:STATUSTEXT_CHUNK * MAX_CHUNKS - 4] + b"..."
-    sev = int(alert.severity)
+    sev = severity
     if len(raw) <= STATUSTEXT_CHUNK:
         return [mavlink.MAVLink_statustext_message(sev, raw, 0, 0)], truncated
     if not 0 < chunk_id < 65536:
