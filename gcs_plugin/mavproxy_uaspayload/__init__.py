@@ -34,11 +34,13 @@ from pymavlink import mavutil
 from gcs_plugin import decode
 from gcs_plugin.alerts import AlertBook, MissedAlerts, StatustextAssembler, severity_name
 
-_TRACK_CMDS = {2004: "TRACK_POINT", 2005: "TRACK_RECTANGLE", 2010: "STOP_TRACKING"}
+# 31010 (MAV_CMD_USER_1): the payload's keep-in-view start (param1 1) / stop (0)
+_TRACK_CMDS = {2004: "TRACK_POINT", 2005: "TRACK_RECTANGLE", 2010: "STOP_TRACKING",
+               31010: "KEEP_IN_VIEW"}
 _RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
             4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
 _USAGE = ("usage: payload [status|tracks|alerts|ack <id>|all|track <id>|point x y [r]|"
-          "rect x0 y0 x1 y1|stop|set <name> <value>]")
+          "rect x0 y0 x1 y1|stop|keep on|off|set <name> <value>]")
 
 
 class UasPayloadModule(mp_module.MPModule):
@@ -56,7 +58,8 @@ class UasPayloadModule(mp_module.MPModule):
             ("verbose", bool, False),
         ])
         self.add_command("payload", self.cmd_payload, "event-camera payload",
-                         ["status", "tracks", "alerts", "ack", "track", "set (PAYLOADSETTING)"])
+                         ["status", "tracks", "alerts", "ack", "track", "keep <on|off>",
+                          "set (PAYLOADSETTING)"])
         self.texts = StatustextAssembler()
         self.book = AlertBook()
         self.tracks = decode.TrackListAssembler(self.pl_settings.payload_type)
@@ -156,6 +159,13 @@ class UasPayloadModule(mp_module.MPModule):
                                                           "unknown or already acknowledged"))
         elif args[0] == "track":
             self._cmd_track(args[1:])
+        elif args[0] == "keep":
+            # the operator's start/stop of keep-in-view: the payload then commands the
+            # vehicle (only if its config allows it; a mode change takes it back)
+            on = {"on": 1.0, "off": 0.0}.get(args[1])
+            if on is None:
+                raise ValueError(f"keep takes on or off, not {args[1]!r}")
+            self._send_cmd(31010, (on,))
         elif args[0] == "set":
             self.pl_settings.command(args[1:])
         else:

@@ -54,6 +54,10 @@ def test_mavproxy_module_shows_alerts_tracks_selects_a_track_and_warns_on_silenc
         send(mp, "payload track stop")
         assert wait_line(mp_out, r"payload: STOP_TRACKING ACCEPTED", 5, seen), seen[-10:]
         assert wait_json(pl_out, lambda d: d.get("event") == "primary", 5)["track_id"] == 3
+        # WHEN the operator asks for keep-in-view, which this payload's config does not allow
+        send(mp, "payload keep on")
+        # THEN the payload refuses it (test_keep_in_view_link flies it where allowed)
+        assert wait_line(mp_out, r"payload: KEEP_IN_VIEW DENIED", 5, seen), seen[-10:]
         send(mp, "payload ack 1")
         assert wait_line(mp_out, r"payload: alert 1 acknowledged", 5, seen)
         send(mp, "payload alerts")

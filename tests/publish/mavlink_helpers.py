@@ -36,18 +36,20 @@ def wait_for(pred: Callable[[], bool], timeout_s: float = 5.0) -> bool:
 
 class UdpHub:
     """A MAVLink router's fan-out on loopback (what mavlink-router or MAVProxy does on a
-    vehicle): every datagram from one client goes to every other client seen so far. Peers
-    connect with ``udpout:127.0.0.1:<port>``; a udpin endpoint would answer only the peer it
-    heard last, and the camera must reach the GCS and the autopilot both."""
+    vehicle): every datagram from one client goes to every other client seen so far and to
+    the fixed ``endpoints`` (a component listening with ``udpin:``, as a router's configured
+    endpoint). Peers connect with ``udpout:127.0.0.1:<port>``. Without the hub a udpin
+    camera would answer only the peer it heard last, and it must reach the GCS and the
+    autopilot both."""
 
-    def __init__(self) -> None:
+    def __init__(self, endpoints: tuple[tuple[str, int], ...] = ()) -> None:
         import threading
 
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.bind(("127.0.0.1", 0))
         self.sock.settimeout(0.05)
         self.port = int(self.sock.getsockname()[1])
-        self._clients: set[tuple[str, int]] = set()
+        self._clients: set[tuple[str, int]] = set(endpoints)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="udp-hub", daemon=True)
         self._thread.start()

@@ -153,13 +153,17 @@ class PeriodicStreams:
 
     def _send_statustext(self, severity: int, text: str) -> None:
         """One text for the operator outside the alert queue (keep-in-view's start and stop:
-        rare, answers to the operator's own commands), chunked like alerts."""
+        rare, answers to the operator's own commands), chunked like alerts. Counted in
+        ``alerts_done`` like one: a ground station compares that count with the texts it
+        received to tell how many it missed."""
         self._chunk_id = self._chunk_id % 65535 + 1
         msgs, truncated = enc.text_chunks(text, int(severity), self._chunk_id)
         if truncated:
             self._drop("statustext_truncated")
         for m in msgs:
             self._send(m)
+        with self._lock:
+            self.alerts_done += 1
 
     def _send_alerts(self, now: float) -> None:
         """Send queued alerts in order as the token bucket allows. One that has waited

@@ -1,0 +1,186 @@
+"""Keep-in-view over real MAVLink on loopback, against the autopilot stand-in (the simulated
+autopilot) through a router-like UDP hub, with a pymavlink GCS that engages and watches.
+
+The closed loop: the target stands 7.6 m from the vehicle; each loop turn the test puts the
+target's track where a nadir camera at the vehicle's reported position sees it (and where
+geolocation puts it), so the track moves to the image centre only if the vehicle really
+flies to it."""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import pytest
+
+from gcs_plugin.alerts import StatustextAssembler
+from payload.config.schema import KeepInViewConfig, KeepInViewMethod, MavlinkConfig
+from payload.events import Sensor
+from payload.geodesy import enu_to_latlon, latlon_to_enu
+from payload.publish.mavlink import MavlinkCamera
+from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD
+from payload.publish.mavlink._mav import mavlink as mav
+from payload.publish.mavlink._mav import mavutil
+from payload.publish.mavlink.autopilot import AutopilotStandIn, fixed_pose
+from payload.track import GeoFix, Track
+from tests.publish.mavlink_helpers import UdpHub, free_udp_port, track, wait_for
+
+SENSOR = Sensor(346, 260, "DAVIS346")
+LAT0, LON0, ALT_M, FX = 37.4109, -6.0016, 20.0, 324.0
+TARGET_EN = (7.0, 3.0)  # in view: 113 px right of the centre, 49 px up
+KIV = KeepInViewConfig(enabled=True, dead_band=0.15, command_period_s=0.2, speed_mps=8.0)
+
+
+@dataclasses.dataclass
+class Rig:
+    cam: MavlinkCamera
+    ap: AutopilotStandIn
+    gcs: Any
+    texts: list[str]
+    assembler: StatustextAssembler = dataclasses.field(default_factory=StatustextAssembler)
+
+    def seen_track(self) -> Track | None:
+        """The target's track as a nadir camera at the reported vehicle position sees it."""
+        tel = self.cam.latest_telemetry()
+        if tel is None:
+            return None
+        ve, vn = latlon_to_enu(tel.lat_deg, tel.lon_deg, LAT0, LON0)
+        x = SENSOR.width_px / 2 + (TARGET_EN[0] - ve) * FX / ALT_M  # yaw 0: image x = east
+        y = SENSOR.height_px / 2 - (TARGET_EN[1] - vn) * FX / ALT_M
+        lat, lon = enu_to_latlon(*TARGET_EN, LAT0, LON0)
+        return track(3, x, y, geo=GeoFix(lat, lon, 0.0, 1.0))
+
+    def feed(self, seconds: float) -> None:
+        """Hand the camera the target's track for ``seconds``, reading the GCS meanwhile."""
+        t_end = time.monotonic() + seconds
+        while time.monotonic() < t_end:
+            t = self.seen_track()
+            self.cam.update([] if t is None else [t], int(time.monotonic() * 1e6))
+            self.read_gcs(0.02)
+
+    def read_gcs(self, seconds: float) -> Any:
+        t_end = time.monotonic() + seconds
+        ack = None
+        while time.monotonic() < t_end:
+            m = self.gcs.recv_match(blocking=True, timeout=0.01)
+            if m is None:
+                continue
+            if m.get_type() == "STATUSTEXT" and m.get_srcComponent() == 100:
+                whole = self.assembler.feed(1, 100, m.severity, m.text, m.id, m.chunk_seq,
+                                            time.monotonic())
+                if whole is not None:
+                    self.texts.append(whole.text)
+            elif m.get_type() == "COMMAND_ACK" and m.command == KEEP_IN_VIEW_CMD:
+                ack = m
+        return ack
+
+    def command(self, on: int) -> Any:
+        """The operator's start (1) or stop (0); the camera's ACK."""
+        for _ in range(20):
+            self.gcs.mav.command_long_send(1, 100, KEEP_IN_VIEW_CMD, 0, on, 0, 0, 0, 0, 0, 0)
+            ack = self.read_gcs(0.3)
+            if ack is not None:
+                return ack
+        return None
+
+    def vehicle_en(self) -> tuple[float, float]:
+        tel = self.cam.latest_telemetry()
+        assert tel is not None
+        return latlon_to_enu(tel.lat_deg, tel.lon_deg, LAT0, LON0)
+
+
+@contextlib.contextmanager
+def _rig(kiv: KeepInViewConfig = KIV) -> Iterator[Rig]:
+    cam_port = free_udp_port()
+    hub = UdpHub(endpoints=(("127.0.0.1", cam_port),))
+    cam = MavlinkCamera(MavlinkConfig(enabled=True, connection=f"udpin:127.0.0.1:{cam_port}"),
+                        SENSOR, keep_in_view=kiv)
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{hub.port}", [fixed_pose(LAT0, LON0, ALT_M)],
+                          position_hz=20, attitude_hz=20, max_speed_mps=8.0)
+    gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{hub.port}", source_system=255,
+                                     source_component=190)
+    cam.start()
+    ap.start()
+    try:
+        gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 4)
+        assert wait_for(lambda: cam.system_id == 1 and cam.latest_telemetry() is not None)
+        yield Rig(cam, ap, gcs, [])
+    finally:
+        cam.close()
+        ap.close()
+        gcs.close()
+        hub.close()
+
+
+def test_engaged_it_flies_the_vehicle_until_the_target_is_centred_and_stops_for_the_pilot(
+) -> None:
+    with _rig() as rig:
+        rig.feed(0.5)
+        assert rig.ap.commands == {}  # never a command before the operator's start
+        ack = rig.command(1)
+        assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(4.0)
+        e, n = rig.vehicle_en()
+        # flew to the target until it sat in the dead band: 0.15 of 173 px at 6 cm/px
+        # is 1.6 m; the hub and the 20 Hz telemetry add a little
+        assert math.hypot(e - TARGET_EN[0], n - TARGET_EN[1]) < 2.5, (e, n)
+        assert rig.ap.commands["DO_REPOSITION"] >= 2
+        snap = rig.cam.guidance_snapshot()
+        assert snap["engaged"] and snap["holds"].get("centred", 0) >= 1
+        assert any("Keep-in-view engaged" in t for t in rig.texts)
+        # the pilot switches flight mode: it lets go at once and says so
+        rig.ap.set_mode(5)
+        rig.feed(1.5)
+        assert not rig.cam.guidance_snapshot()["engaged"]
+        assert any("flight mode changed 4 -> 5" in t for t in rig.texts), rig.texts
+        n_cmds = sum(rig.ap.commands.values())
+        rig.feed(1.0)
+        assert sum(rig.ap.commands.values()) == n_cmds
+        gauges = rig.cam.snapshot()["gauges"]
+        assert gauges["keep_in_view_engaged"] == 0 and gauges["keep_in_view_disengages"] == 1
+
+
+def test_a_disarmed_vehicle_is_refused_and_a_payload_not_allowed_denies() -> None:
+    with _rig() as rig:
+        rig.ap.set_armed(False)
+        rig.feed(1.5)  # its next 1 Hz heartbeat says disarmed
+        ack = rig.command(1)
+        assert ack is not None and ack.result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+        rig.feed(0.3)
+        assert any("refused: vehicle not armed" in t for t in rig.texts), rig.texts
+    with _rig(KeepInViewConfig()) as rig:
+        ack = rig.command(1)
+        assert ack is not None and ack.result == mav.MAV_RESULT_DENIED
+        assert rig.cam.snapshot()["gauges"].get("keep_in_view_engaged") is None
+
+
+def test_roi_refused_by_the_autopilot_disengages_after_max_refusals() -> None:
+    kiv = dataclasses.replace(KIV, method=KeepInViewMethod.ROI, max_refusals=3)
+    with _rig(kiv) as rig:
+        rig.ap.accept_guidance = False
+        assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(2.0)
+        snap = rig.cam.guidance_snapshot()
+        assert not snap["engaged"] and snap["refused"] >= 3
+        assert any("autopilot refused 3 commands (MAV_RESULT_DENIED)" in t for t in rig.texts)
+
+
+def test_roi_turns_the_nose_to_the_target_and_the_stop_releases_it() -> None:
+    kiv = dataclasses.replace(KIV, method=KeepInViewMethod.ROI)
+    with _rig(kiv) as rig:
+        assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(3.0)  # 67 deg at 45 deg/s
+        tel = rig.cam.latest_telemetry()
+        assert tel is not None
+        bearing = math.degrees(math.atan2(*TARGET_EN)) % 360  # 66.8 deg
+        assert math.degrees(tel.yaw_rad) % 360 == pytest.approx(bearing, abs=3.0)
+        assert rig.vehicle_en() == pytest.approx((0.0, 0.0), abs=0.05)  # stays on station
+        assert rig.command(0).result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(0.5)
+        assert rig.ap.commands["DO_SET_ROI_NONE"] == 1
+        assert any("disengaged: operator stop" in t for t in rig.texts)
+
