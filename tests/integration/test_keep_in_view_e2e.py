@@ -26,14 +26,15 @@ CONFIG = Path(__file__).resolve().parents[2] / "configs" / "sim_day.toml"
 
 
 def _operator(hub_port: int, stop: threading.Event, acks: list[int]) -> None:
-    """Sends the start every 0.3 s until the camera ACKs it (it is silent until it has heard
-    the autopilot), then only heartbeats."""
+    """Sends the start every 0.3 s until the camera accepts it (it is silent until it has
+    heard the autopilot, and rejects it for now until a position has arrived too), then
+    only heartbeats."""
     gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{hub_port}", source_system=255,
                                      source_component=190)
     try:
         while not stop.is_set():
             gcs.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, 4)
-            if not acks:
+            if mav.MAV_RESULT_ACCEPTED not in acks:
                 gcs.mav.command_long_send(1, 100, KEEP_IN_VIEW_CMD, 0, 1, 0, 0, 0, 0, 0, 0)
             t_end = time.monotonic() + 0.3
             while time.monotonic() < t_end:
@@ -67,7 +68,8 @@ def test_a_run_with_keep_in_view_engaged_sends_repositions_to_real_tracks(tmp_pa
         gcs.join(2.0)
         ap.close()
         hub.close()
-    assert acks[:1] == [mav.MAV_RESULT_ACCEPTED], acks
+    assert acks[-1] == mav.MAV_RESULT_ACCEPTED, acks
+    assert set(acks) <= {mav.MAV_RESULT_ACCEPTED, mav.MAV_RESULT_TEMPORARILY_REJECTED}
     assert summary.geolocated_tracks, summary.to_text()
     assert ap.commands["DO_REPOSITION"] >= 2, ap.commands
     log = LogReader(tmp_path / "kiv.mcap")
