@@ -318,6 +318,12 @@ class Sinks:
                               f"telemetry {snap['gauges'].get('telemetry_samples', 0):.0f} "
                               f"samples; update-to-send ms p50 {p50} p99 {p99}; "
                               f"dropped {snap['dropped']}")
+            if self.cfg.keep_in_view.enabled:
+                k = cam.guidance_snapshot()
+                out["keep_view"] = (f"{'engaged' if k['engaged'] else 'not engaged'} "
+                                    f"({k['method']}); commands {k['commands']}, holds "
+                                    f"{k['holds']}, refused {k['refused']}, disengaged "
+                                    f"{k['disengages']}")
         if self._failed:
             out["failed"] = str(self._failed)
         return out
