@@ -248,7 +248,7 @@ class Sinks:
             t_us=t_us, event_rate_hz=event_rate_hz, discard_fraction=discard_fraction,
             recorder_state=rec_state, camera_state=camera_state, stages=tuple(stages),
             uptime_s=time.monotonic() - self._wall0,
-            extra={"failed_sinks": dict(self._failed)}, wall_time_s=time.time(),
+            extra=self._health_extra(), wall_time_s=time.time(),
             clock_offset_s=None if self.mavlink is None else self.mavlink.clock_offset_s,
             mavlink_send_error=None if self.mavlink is None else self.mavlink.send_failure,
             vehicle_position=None if self._position is None else _position(self._position),
@@ -297,6 +297,13 @@ class Sinks:
         if self.mavlink is not None:
             out.append(self.mavlink.snapshot())
         return out
+
+    def _health_extra(self) -> dict[str, Any]:
+        extra: dict[str, Any] = {"failed_sinks": dict(self._failed)}
+        if self.mavlink is not None and self.cfg.keep_in_view.enabled:
+            # the ground must see when the payload steers the vehicle
+            extra["keep_in_view"] = self.mavlink.guidance_snapshot()
+        return extra
 
     def summary(self) -> dict[str, str]:
         """One line per link for the run summary: what was sent, dropped, how fast."""

@@ -8,6 +8,7 @@ header{padding:6px 12px;background:#1d2530;display:flex;gap:16px;align-items:cen
 main{display:grid;grid-template-columns:1fr 380px;gap:10px;padding:10px}
 .card{background:#1a2028;border-radius:6px;padding:8px;margin-bottom:10px}
 .vehicle h3{margin:0 0 4px 0}.alive{color:#5d5}.lost{color:#f55;font-weight:bold}
+.kiv{color:#fb3;font-weight:bold}
 .framebox{position:relative;display:inline-block;background:#000;min-width:346px;min-height:60px}
 .framebox img{display:block;width:100%}.framebox svg{position:absolute;left:0;top:0;width:100%;height:100%}
 rect.track{fill:none;stroke:#ff0;stroke-width:2}text.tl{fill:#ff0;font-size:12px}
@@ -36,6 +37,7 @@ function vehicleCard(name, v){
   if(!el){
     el = document.createElement('div'); el.className='card vehicle'; el.dataset.vehicle=name;
     el.innerHTML = `<h3>${esc(name)} <span class="presence"></span></h3><div class="health"></div>
+      <div class="kiv"></div>
       <div class="framebox"><img class="frame" alt="event frame"><svg class="boxes"></svg></div>
       <table class="tracks"></table>`;
     document.getElementById('vehicles').appendChild(el);
@@ -44,6 +46,8 @@ function vehicleCard(name, v){
   pr.textContent = v.alive ? 'ALIVE' : 'LOST'; pr.className = 'presence ' + (v.alive?'alive':'lost');
   const h = v.health;
   el.querySelector('.health').textContent = h ? `events ${(h.event_rate_hz/1e6).toFixed(2)} Mev/s, discard ${(100*h.discard_fraction).toFixed(0)} %, recorder ${h.recorder_state}, camera ${h.camera_state}, up ${h.uptime_s.toFixed(0)} s (report ${v.health_age_s.toFixed(1)} s ago)` : 'no health report yet';
+  const k = h && h.extra && h.extra.keep_in_view;  // the payload steering the vehicle
+  el.querySelector('.kiv').textContent = (k && k.engaged) ? `KEEP-IN-VIEW ENGAGED: the payload steers the vehicle (${k.method}, ${k.state})` : '';
   const f = v.frame, img = el.querySelector('img.frame'), svg = el.querySelector('svg.boxes');
   if(f && frameSeq[name] !== f.seq){ frameSeq[name] = f.seq; img.src = `/api/frame?vehicle=${encodeURIComponent(name)}&seq=${f.seq}`; }
   const w = f ? f.image.width_px : 346, hh = f ? f.image.height_px : 260;

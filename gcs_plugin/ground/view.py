@@ -5,6 +5,15 @@ from __future__ import annotations
 from typing import Any
 
 
+def keep_in_view(health: dict[str, Any] | None) -> str:
+    """The payload steering the vehicle (keep-in-view engaged), said loudly; else ''."""
+    k = (health or {}).get("extra", {}).get("keep_in_view")
+    if not k or not k.get("engaged"):
+        return ""
+    return (f"KEEP-IN-VIEW ENGAGED: the payload steers the vehicle ({k.get('method')}, "
+            f"{k.get('state')})")
+
+
 def render(snap: dict[str, Any], max_alerts: int = 8) -> str:
     """One screen of text from ``FleetState.snapshot()``."""
     lines = [f"== UAS payload ground view: {len(snap['vehicles'])} vehicle(s), "
@@ -18,6 +27,9 @@ def render(snap: dict[str, Any], max_alerts: int = 8) -> str:
                   f"recorder {h['recorder_state']}, camera {h['camera_state']}")
         lines.append(f"-- {name}: {'ALIVE' if v['alive'] else 'LOST'}  {health}  "
                      f"(gaps {v['gaps']})")
+        kiv = keep_in_view(h)
+        if kiv:
+            lines.append(f"   {kiv}")
         for t in v["tracks"]:
             geo = t.get("geo")
             pos = (f"{geo['lat_deg']:.6f},{geo['lon_deg']:.6f}" if geo else "no fix")

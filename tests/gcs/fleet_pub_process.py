@@ -79,8 +79,11 @@ def main(port: int, vehicle: str, enter_at: int, max_s: float, alerts: int,
             pub.publish_tracks(t_us, tracks)
             if seq % 5 == 0:
                 late = degraded_after_s > 0 and time.monotonic() - t0 > degraded_after_s
+                # as a payload whose operator engaged keep-in-view (payload/sinks.py)
+                kiv = {"engaged": True, "method": "reposition", "state": "reposition (right)"}
                 pub.publish_health(Health(t_us, 2.5e6, 0.8 if late else 0.05, "open", "none",
-                                          uptime_s=time.monotonic() - t0))
+                                          uptime_s=time.monotonic() - t0,
+                                          extra={"keep_in_view": kiv}))
             xs = [int(cx) + d for d in range(-10, 11)]
             ev = make_events([t_us + 10 * i for i in range(len(xs))], xs, [120] * len(xs),
                              [1] * len(xs))

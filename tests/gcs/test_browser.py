@@ -72,6 +72,7 @@ def test_browser_shows_track_frame_and_alert_and_acknowledges(tmp_path):
         assert res["presence"] == "ALIVE" and res["frame_width"] > 0
         assert any("intruder #1" in t.lower() for t in res["alert_texts"])
         assert "Mev/s" in res["health"]
+        assert res["keep_in_view"].startswith("KEEP-IN-VIEW ENGAGED: the payload steers")
         # and the acknowledgement reached the ground app and its journal
         ack = wait_json(g_out, lambda d: d.get("event") == "ack", 10)
         assert ack == {"event": "ack", "alert_id": res["acked_id"], "by": "browser"}

@@ -85,6 +85,9 @@ def test_a_run_with_keep_in_view_engaged_sends_repositions_to_real_tracks(tmp_pa
                for d in repos)  # never a mode change
     assert any(d.get("mavpackettype") == "STATUSTEXT" and "Keep-in-view engaged" in d["text"]
                for d in out)
+    # health (log and zenoh) says the payload is steering, for the ground's views
+    kiv = [h["extra"].get("keep_in_view") for _, h in log.iter_json("/health")]
+    assert kiv and kiv[-1]["engaged"] and kiv[-1]["method"] == "reposition"
     acked = [d for _, d in log.iter_json("/mavlink/in") if d.get("mavpackettype") ==
              "COMMAND_ACK" and d["command"] == mav.MAV_CMD_DO_REPOSITION]
     assert acked and all(d["result"] == mav.MAV_RESULT_ACCEPTED for d in acked)

@@ -36,6 +36,7 @@ try {
   result.frame_width = await card.locator('img.frame').evaluate(e => e.naturalWidth);
   result.alert_texts = await page.locator('li.alert').allTextContents();
   result.health = await card.locator('.health').textContent();
+  result.keep_in_view = await card.locator('.kiv').textContent();
   await page.screenshot({ path: join(outDir, 'view.png'), fullPage: true });
   const id = Number(await firstAlert.getAttribute('data-alert'));
   await firstAlert.locator('button.ack').click();
