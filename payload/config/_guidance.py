@@ -58,6 +58,10 @@ class KeepInViewConfig:
                                   doc="a fix whose 95 % radius is larger is not steered to")
     telemetry_timeout_s: float = param(1.0, lo=0.1, hi=10.0,
                                        doc="no command on a vehicle position older than this")
+    tracks_timeout_s: float = param(0.5, lo=0.05, hi=10.0,
+                                    doc="no command on a track list older than this: the "
+                                        "loop hands one every package (10-30 ms), so an "
+                                        "older one means detection stalled")
     autopilot_timeout_s: float = param(3.0, lo=0.5, hi=30.0,
                                        doc="no autopilot heartbeat this long (3 missed at "
                                            "1 Hz, the GCS convention) disengages")

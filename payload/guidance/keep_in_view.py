@@ -7,7 +7,8 @@ A state machine with the seed's start/stop protocol and safety gates:
   heartbeat, the vehicle armed, a fresh position, at least ``min_altitude_m``. It records
   the flight mode and the vehicle's position (the centre of the leash).
 - **Engaged**: once per ``command_period_s`` a decision. The vehicle stays engaged but holds
-  (no command; the reason counted) on a stale position, too low a height, no confirmed
+  (no command; the reason counted) on a stale position, too low a height, a stale track
+  list (detection stalled), no confirmed
   primary with a usable ground fix, a fix less accurate than ``max_accuracy_m``, or a target
   inside the rule table's dead band (:mod:`payload.guidance.rules`). Otherwise one command:
   ``reposition`` flies the vehicle so that the camera's optical axis (the image centre)
@@ -202,9 +203,10 @@ class KeepInView:
 
     # ---- decisions ------------------------------------------------------------------------------
 
-    def step(self, now_s: float, primary: Track | None, vehicle: VehicleState
-             ) -> list[GuidanceCommand]:
-        """The commands to send now (most calls: none). ``now_s`` is a monotonic clock."""
+    def step(self, now_s: float, primary: Track | None, vehicle: VehicleState,
+             tracks_age_s: float = 0.0) -> list[GuidanceCommand]:
+        """The commands to send now (most calls: none). ``now_s`` is a monotonic clock;
+        ``tracks_age_s`` how old the track list holding ``primary`` is."""
         if not self.engaged:
             return []
         cfg = self.cfg
@@ -223,6 +225,8 @@ class KeepInView:
             return self._hold("stale_telemetry", now_s)
         if tel.alt_m < cfg.min_altitude_m:
             return self._hold("low_altitude", now_s)
+        if tracks_age_s > cfg.tracks_timeout_s:
+            return self._hold("stale_tracks", now_s)
         geo = None if primary is None or primary.status is not TrackStatus.CONFIRMED \
             else primary.geo
         if primary is None or geo is None or not (math.isfinite(geo.lat_deg)

@@ -139,8 +139,9 @@ def test_one_decision_per_period_and_holds_counted_by_reason() -> None:
     assert k.step(4.0, _target(20, 0, accuracy_m=50.0), _vehicle()) == []
     assert k.step(5.0, _target(20, 0), _vehicle(telemetry_age_s=3.0)) == []
     assert k.step(6.0, _target(20, 0), _vehicle(alt_m=3.0)) == []
+    assert k.step(7.0, _target(20, 0), _vehicle(), tracks_age_s=2.0) == []  # loop stalled
     assert k.holds == {"centred": 1, "no_target": 2, "inaccurate_fix": 1,
-                       "stale_telemetry": 1, "low_altitude": 1}
+                       "stale_telemetry": 1, "low_altitude": 1, "stale_tracks": 1}
     assert k.commands == {"reposition": 1}
 
 

@@ -63,6 +63,7 @@ class GuidanceLink:
     _lock: threading.Lock
     _sel: PrimarySelector
     _tracks: list[Track]
+    _tracks_mono: float  # when the processing loop handed the track list over
     _telemetry: TelemetryAssembler
     _send: Callable[[Any], bool]
     _drop: Callable[..., None]
@@ -120,8 +121,8 @@ class GuidanceLink:
         # health snapshot from the processing loop, and is never held while sending
         with self._lock:
             kiv = self._kiv
-            cmds = kiv.step(now, self._sel.primary(self._tracks), self._vehicle_state(now)) \
-                if kiv.engaged else []
+            cmds = kiv.step(now, self._sel.primary(self._tracks), self._vehicle_state(now),
+                            now - self._tracks_mono) if kiv.engaged else []
             said = self._take_announcements(kiv)
         self._send_all(self._messages(cmds), said)
 
