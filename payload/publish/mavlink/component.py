@@ -31,14 +31,14 @@ from payload.config.schema import KeepInViewConfig, MavlinkConfig
 from payload.events import Sensor
 from payload.publish.mavlink import messages as enc
 from payload.publish.mavlink._commands import (
-    COMMANDS,
     GEO_STATUS_ID,
     IMAGE_STATUS_ID,
     ONBOARD_STATUS_ID,
     CommandHandlers,
 )
-from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD, GuidanceLink
-from payload.publish.mavlink._mav import load_signing_key, mavlink, mavutil, open_connection
+from payload.publish.mavlink._guidance import GuidanceLink
+from payload.publish.mavlink._mav import load_signing_key, open_connection
+from payload.publish.mavlink._receive import Receiver
 from payload.publish.mavlink._sendwatch import SendWatch, describe
 from payload.publish.mavlink._streams import PeriodicStreams
 from payload.publish.mavlink._tcp import TcpRelink
@@ -52,14 +52,9 @@ from payload.track import Track
 _log = logging.getLogger(__name__)
 MessageHook = Callable[[str, dict[str, Any]], None]
 MAX_WAIT_S = 0.05  # longest select() sleep: bounds stop latency
-# Pause after a receive error, doubling up to the longest: a serial device that vanished
-# (a USB adapter shaken loose) stays readable to select() and failed ~120 k reads per
-# second, a whole core, until it came back.
-RECV_BACKOFF_S = (0.05, 2.0)
-_GUIDANCE_COMMANDS = {KEEP_IN_VIEW_CMD: GuidanceLink._cmd_keep_in_view}
 
 
-class MavlinkCamera(CommandHandlers, PeriodicStreams, GuidanceLink):
+class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
     """Camera component (MAV_COMP_ID_CAMERA by default) at the autopilot's system id.
 
     :param cfg: the ``mavlink`` config section.
@@ -356,106 +351,3 @@ class MavlinkCamera(CommandHandlers, PeriodicStreams, GuidanceLink):
             self.on_message(direction, d)
         except Exception:  # a logging hook must never take the link down
             self._drop("on_message_error")
-
-    # ---- receiving ----------------------------------------------------------------------
-
-    def _receive(self, now: float) -> None:
-        for _ in range(256):  # bounded: periodic sends must not starve under a flood
-            try:
-                msg = self._conn.recv_msg()
-            except (OSError, ValueError):
-                self._drop("recv_error")
-                self._link_failed(now)
-                return
-            self._rx_backoff_s = 0.0
-            if msg is None:
-                return
-            try:
-                self._on_msg(msg)
-            except Exception:  # one message's bug must not drop the rest of the burst
-                _log.exception("handling a received %s failed", msg.get_type())
-                self._drop("message_error")
-
-    def _link_failed(self, now: float) -> None:
-        """Pause reading (``RECV_BACKOFF_S``, doubling) and try to re-open a serial device:
-        pymavlink re-opens one only when a write fails, and reads of a vanished device fail
-        at once, so without a pause the thread spins a core until it comes back."""
-        lo, hi = RECV_BACKOFF_S
-        self._rx_backoff_s = min(max(2.0 * self._rx_backoff_s, lo), hi)
-        self._rx_resume = now + self._rx_backoff_s
-        if isinstance(self._conn, mavutil.mavserial) and self._conn.reset():  # clears portdead
-            self.link_reopens += 1
-            self._rx_backoff_s = 0.0
-            self._rx_resume = now
-
-    def _stream_time_us(self, mono: float) -> int:
-        with self._lock:
-            ref = self._clock_ref
-        if ref is None:  # before the first update(): monotonic µs (no stream yet)
-            return int(mono * 1e6)
-        return ref[0] + int((mono - ref[1]) * 1e6)
-
-    def _on_msg(self, msg: Any) -> None:
-        mtype = msg.get_type()
-        if mtype == "BAD_DATA":
-            reason = str(getattr(msg, "reason", ""))
-            self._drop("bad_signature" if "signature" in reason else "bad_data")
-            return
-        src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
-        if src_sys == self.system_id and src_comp == self.cfg.component_id:
-            return  # our own echo (broadcast links)
-        self.msgs_in += 1
-        self._hook("in", msg)
-        if mtype == "HEARTBEAT":
-            if (not self.system_id and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
-                    and msg.type != mavlink.MAV_TYPE_GCS):
-                self.system_id = src_sys
-                self._link_up_mono = time.monotonic()
-                self._conn.mav.srcSystem = src_sys
-            if (src_sys == self.system_id and msg.autopilot != mavlink.MAV_AUTOPILOT_INVALID
-                    and msg.type != mavlink.MAV_TYPE_GCS):
-                self._on_autopilot_heartbeat(msg, time.monotonic())
-        elif mtype in ("GLOBAL_POSITION_INT", "ATTITUDE"):
-            if src_sys != self.system_id:
-                return
-            t_us = self._stream_time_us(time.monotonic())
-            if mtype == "ATTITUDE":
-                sample = self._telemetry.on_attitude(msg, t_us)
-            else:
-                sample = self._telemetry.on_global_position(msg, t_us)
-            if sample is not None:
-                self._tel_mono = time.monotonic()
-        elif mtype in ("COMMAND_LONG", "COMMAND_INT") and self.system_id:
-            self._on_command(msg)
-        elif mtype == "COMMAND_ACK" and self.system_id:
-            self._on_command_ack(msg)
-        elif mtype == "SYSTEM_TIME" and src_sys == self.system_id and msg.time_unix_usec:
-            # 0 until the autopilot's GPS has the time; a ground station's own SYSTEM_TIME
-            # (QGroundControl sends one) comes from another system id
-            self.clock_offset_s = msg.time_unix_usec * 1e-6 - time.time()
-            self.system_time_samples += 1
-
-    def _on_command(self, msg: Any) -> None:
-        if msg.target_system not in (0, self.system_id):
-            return
-        if msg.target_component not in (0, self.cfg.component_id):
-            return
-        handler = COMMANDS.get(msg.command) or _GUIDANCE_COMMANDS.get(msg.command)
-        if handler is None:
-            if msg.target_component != 0:  # broadcasts are for someone else to answer
-                self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)
-            return
-        try:
-            result, follow_up = handler(self, msg)
-        except (ValueError, OverflowError):
-            # a NaN or infinite id parameter (int() refuses it): the command is invalid, and
-            # MAVLink's command protocol wants an answer, not silence until the GCS times out
-            self._drop("command_invalid")
-            result, follow_up = mavlink.MAV_RESULT_DENIED, []
-        self._ack(msg, result)
-        for m in follow_up:
-            self._send(m)
-
-    def _ack(self, cmd: Any, result: int) -> None:
-        self._send(mavlink.MAVLink_command_ack_message(
-            cmd.command, result, 0, 0, cmd.get_srcSystem(), cmd.get_srcComponent()))
