@@ -184,3 +184,15 @@ def test_roi_turns_the_nose_to_the_target_and_the_stop_releases_it() -> None:
         assert rig.ap.commands["DO_SET_ROI_NONE"] == 1
         assert any("disengaged: operator stop" in t for t in rig.texts)
 
+
+
+def test_a_payload_that_stops_while_engaged_releases_its_roi_and_says_so() -> None:
+    kiv = dataclasses.replace(KIV, method=KeepInViewMethod.ROI)
+    with _rig(kiv) as rig:
+        assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(0.6)
+        assert rig.ap.commands["DO_SET_ROI_LOCATION"] >= 1
+        rig.cam.close()
+        rig.read_gcs(0.5)
+        assert wait_for(lambda: rig.ap.commands["DO_SET_ROI_NONE"] == 1, 2.0)
+        assert any("disengaged: payload stopping" in t for t in rig.texts), rig.texts

@@ -143,6 +143,15 @@ class GuidanceLink:
         said, kiv.announcements = kiv.announcements, []
         return said
 
+    def _guidance_stop(self) -> None:
+        """The payload stops: an engaged keep-in-view lets go (its ROI released) and says so,
+        so the operator knows the vehicle is no longer steered."""
+        with self._lock:
+            kiv = self._kiv
+            release = kiv.disengage("payload stopping", Severity.WARNING)
+            said = self._take_announcements(kiv)
+        self._send_all(self._messages(release), said)
+
     def _on_command_ack(self, msg: Any) -> None:
         if msg.command not in _OURS or msg.get_srcSystem() != self.system_id:
             return

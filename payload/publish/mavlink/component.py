@@ -227,8 +227,11 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         except OSError:
             pass
         if self._thread is not None:
+            alive = self._thread.is_alive()
             self._thread.join(timeout_s)
             self._thread = None
+            if alive and self._conn is not None and self.system_id:
+                self._guidance_stop()  # the link is the thread's no more
         # alerts still waiting for a token (or for the link) are counted, not lost silently
         unsent = int(self._alert_head is not None)
         self._alert_head = None
