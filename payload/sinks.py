@@ -327,8 +327,8 @@ class Sinks:
                               f"dropped {snap['dropped']}")
             if self.cfg.keep_in_view.enabled:
                 k = cam.guidance_snapshot()
-                out["keep_view"] = (f"{'engaged' if k['engaged'] else 'not engaged'} "
-                                    f"({k['method']}); commands {k['commands']}, holds "
+                out["keep_view"] = (f"{k['method']}, engaged {k['engagements']} time(s); "
+                                    f"commands {k['commands']}, holds "
                                     f"{k['holds']}, refused {k['refused']}, disengaged "
                                     f"{k['disengages']}")
         if self._failed:

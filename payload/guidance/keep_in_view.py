@@ -122,6 +122,7 @@ class KeepInView:
         self.commands: Counter[str] = Counter()
         self.refused = 0
         self.leash_clipped = 0
+        self.engagements = 0
         self.zone = Zone.CENTRED
         self.last_reason = "disengaged"
 
@@ -149,6 +150,7 @@ class KeepInView:
         assert tel is not None  # the gate checked it
         if not self.engaged:
             self.engaged = True
+            self.engagements += 1
             self._mode = vehicle.custom_mode
             self._anchor = (tel.lat_deg, tel.lon_deg)
             self._next_s = -math.inf
@@ -296,7 +298,8 @@ class KeepInView:
 
     def snapshot(self) -> dict[str, Any]:
         """Counters for the health report and the log."""
-        return {"engaged": self.engaged, "method": self.cfg.method.value,
+        return {"engaged": self.engaged, "engagements": self.engagements,
+                "method": self.cfg.method.value,
                 "state": self.last_reason, "zone": self.zone.value,
                 "commands": dict(self.commands), "holds": dict(self.holds),
                 "disengages": dict(self.disengages), "refused": self.refused,

@@ -79,8 +79,10 @@ def test_a_run_with_keep_in_view_engaged_sends_repositions_to_real_tracks(tmp_pa
     # the stand-in got them all (the last may still have been on its way when it stopped)
     assert len(repos) - 1 <= ap.commands["DO_REPOSITION"] <= len(repos)
     # and the run's summary tells the operator what it did
-    assert summary.publish["keep_view"].startswith(
-        f"engaged (reposition); commands {{'reposition': {len(repos)}}}"), summary.publish
+    kv = summary.publish["keep_view"]
+    assert kv.startswith(f"reposition, engaged 1 time(s); commands {{'reposition': "
+                         f"{len(repos)}}}"), kv
+    assert kv.endswith("disengaged {'payload stopping': 1}"), kv  # let go at the end
     assert all(d["frame"] == mav.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT and d["param2"] == 0
                for d in repos)  # never a mode change
     assert any(d.get("mavpackettype") == "STATUSTEXT" and "Keep-in-view engaged" in d["text"]
