@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 import numpy as np
@@ -71,17 +72,15 @@ def real_data() -> Path:
     return d
 
 
-_GUARDED_SIGNALS = [s for s in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(__import__("signal"), s)]
+_GUARDED_SIGNALS = [s for s in ("SIGTERM", "SIGINT", "SIGHUP") if hasattr(signal, s)]
 
 
 @pytest.fixture(autouse=True)
 def _signal_handlers_restored():  # type: ignore[no-untyped-def]
     """A test that leaves a signal handler of its own installed fails, and the handler is
-    put back: a forked child inherits it, and a leftover ``ZenohPublisher._on_sigterm`` in a
-    child made SIGTERM call into a zenoh session whose runtime did not survive the fork, so
-    the child never exited and the suite hung at exit (CI, 2026-12-24)."""
-    import signal
-
+    put back: a forked child inherits it. gcs-ground's ``main`` left lambdas that only set
+    its finished Event on SIGTERM/SIGINT; the metric test's forked pool workers inherited
+    them, ignored the pool's SIGTERM, and the suite hung at exit (CI, 2026-12-24)."""
     before = {name: signal.getsignal(getattr(signal, name)) for name in _GUARDED_SIGNALS}
     yield
     changed = []

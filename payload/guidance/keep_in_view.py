@@ -108,7 +108,7 @@ class KeepInView:
         self.cfg = cfg
         self.width_px = width_px
         self.height_px = height_px
-        self._centre_ray = self._image_centre_ray(camera, width_px, height_px)
+        self._centre_body = self._image_centre_in_body(camera, width_px, height_px)
         self.engaged = False
         self._mode = 0
         self._anchor: tuple[float, float] = (math.nan, math.nan)  # lat, lon at engage
@@ -127,13 +127,14 @@ class KeepInView:
         self.last_reason = "disengaged"
 
     @staticmethod
-    def _image_centre_ray(camera: CameraModel | None, w: int, h: int
-                          ) -> tuple[np.ndarray, tuple[float, float, float]]:
+    def _image_centre_in_body(camera: CameraModel | None, w: int, h: int) -> np.ndarray:
+        """Unit direction (body FRD) the image centre looks along; a nadir camera if None."""
         if camera is None:
-            return np.array([0.0, 0.0, 1.0]), (0.0, 0.0, 0.0)
+            return rot_body_cam((0.0, 0.0, 0.0)) @ np.array([0.0, 0.0, 1.0])
         ray = np.array([(w / 2.0 - camera.cx_px) / camera.fx_px,
                         (h / 2.0 - camera.cy_px) / camera.fy_px, 1.0])
-        return ray, camera.mount_rpy_rad
+        d = rot_body_cam(camera.mount_rpy_rad) @ ray
+        return d / float(np.linalg.norm(d))
 
     # ---- the operator's start / stop --------------------------------------------------------
 
@@ -264,9 +265,7 @@ class KeepInView:
     def axis_offset_m(self, yaw_rad: float, alt_m: float) -> tuple[float, float] | None:
         """(east, north) m from the vehicle to where the image centre meets the ground, level
         flight at heading ``yaw_rad`` and ``alt_m`` above it; None near or above the horizon."""
-        ray, mount = self._centre_ray
-        d = rot_world_cam(0.0, 0.0, yaw_rad, rot_body_cam(mount)) @ ray
-        d = d / float(np.linalg.norm(d))
+        d = rot_world_cam(0.0, 0.0, yaw_rad, np.eye(3)) @ self._centre_body
         if -d[2] < MIN_AXIS_DOWN:
             return None
         return float(d[0] * alt_m / -d[2]), float(d[1] * alt_m / -d[2])

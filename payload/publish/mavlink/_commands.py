@@ -19,6 +19,7 @@ from payload._version import firmware_version_u32
 from payload.config.schema import MavlinkConfig
 from payload.events import Sensor
 from payload.publish.mavlink import messages as enc
+from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD, GuidanceLink
 from payload.publish.mavlink._mav import mavlink
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
@@ -123,4 +124,5 @@ COMMANDS: dict[int, Callable[[Any, Any], tuple[int, list[Any]]]] = {
     mavlink.MAV_CMD_CAMERA_TRACK_POINT: CommandHandlers._cmd_track,
     mavlink.MAV_CMD_CAMERA_TRACK_RECTANGLE: CommandHandlers._cmd_track,
     mavlink.MAV_CMD_CAMERA_STOP_TRACKING: CommandHandlers._cmd_stop_tracking,
+    KEEP_IN_VIEW_CMD: GuidanceLink._cmd_keep_in_view,
 }

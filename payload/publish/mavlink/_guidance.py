@@ -59,7 +59,6 @@ class GuidanceLink:
 
     cfg: Any  # MavlinkConfig
     system_id: int
-    stats: Any
     _lock: threading.Lock
     _sel: PrimarySelector
     _tracks: list[Track]

@@ -16,7 +16,6 @@ from typing import Any
 
 from payload.config.schema import MavlinkConfig
 from payload.publish.mavlink._commands import COMMANDS
-from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD, GuidanceLink
 from payload.publish.mavlink._mav import mavlink, mavutil
 from payload.publish.mavlink.telemetry import TelemetryAssembler
 
@@ -25,8 +24,6 @@ _log = logging.getLogger(__name__)
 # (a USB adapter shaken loose) stays readable to select() and failed ~120 k reads per
 # second, a whole core, until it came back.
 RECV_BACKOFF_S = (0.05, 2.0)
-_GUIDANCE_COMMANDS: dict[int, Callable[[Any, Any], tuple[int, list[Any]]]] = {
-    KEEP_IN_VIEW_CMD: GuidanceLink._cmd_keep_in_view}
 
 
 class Receiver:
@@ -134,7 +131,7 @@ class Receiver:
             return
         if msg.target_component not in (0, self.cfg.component_id):
             return
-        handler = COMMANDS.get(msg.command) or _GUIDANCE_COMMANDS.get(msg.command)
+        handler = COMMANDS.get(msg.command)
         if handler is None:
             if msg.target_component != 0:  # broadcasts are for someone else to answer
                 self._ack(msg, mavlink.MAV_RESULT_UNSUPPORTED)

@@ -34,6 +34,11 @@ from payload.geodesy import enu_to_latlon, latlon_to_enu
 from payload.publish.mavlink._mav import mavlink, open_connection
 from payload.records import TelemetrySample
 
+# the keep-in-view commands it flies (payload.guidance), by name
+GUIDANCE_COMMANDS = {mavlink.MAV_CMD_DO_REPOSITION: "DO_REPOSITION",
+                     mavlink.MAV_CMD_DO_SET_ROI_LOCATION: "DO_SET_ROI_LOCATION",
+                     mavlink.MAV_CMD_DO_SET_ROI_NONE: "DO_SET_ROI_NONE"}
+
 
 def fixed_pose(lat_deg: float, lon_deg: float, alt_m: float, yaw_rad: float = 0.0
                ) -> TelemetrySample:
@@ -153,10 +158,7 @@ class AutopilotStandIn:
         if msg.target_system != self.system_id or msg.target_component not in (
                 0, self.component_id):
             return
-        known = {mavlink.MAV_CMD_DO_REPOSITION: "DO_REPOSITION",
-                 mavlink.MAV_CMD_DO_SET_ROI_LOCATION: "DO_SET_ROI_LOCATION",
-                 mavlink.MAV_CMD_DO_SET_ROI_NONE: "DO_SET_ROI_NONE"}
-        name = known.get(msg.command)
+        name = GUIDANCE_COMMANDS.get(msg.command)
         if name is None:
             return
         self.commands[name] += 1
