@@ -156,6 +156,10 @@ def cmd_convert(args: argparse.Namespace) -> int:
                 partial=args.partial)
     upto = "" if r.damage is None else " (everything before the damage)"
     print(f"wrote {r.events:,} events to {args.output}{upto}")
+    if r.imu_samples and not r.imu_carried:
+        print(f"payload convert: warning: the input's {r.imu_samples:,} IMU samples are not "
+              f"written: {Path(args.output).suffix or 'this'} files carry events only "
+              "(convert to .mcap to keep them)", file=sys.stderr)
     if r.damage is not None:
         print(f"payload convert: warning: input damaged, converted up to it: {r.damage}",
               file=sys.stderr)

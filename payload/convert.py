@@ -44,10 +44,17 @@ def _check_output(spec: str, out: Path, force: bool) -> None:
         raise SourceError(f"{out}: exists; give --force to replace it")
 
 
+IMU_WRITERS = frozenset({"mcap"})
+"""Output formats that keep the camera's IMU samples (the payload's MCAP log, ``/imu``); the
+others are event formats: the samples are not written, and ``payload convert`` says so."""
+
+
 @dataclass(frozen=True)
 class ConvertResult:
     events: int
     damage: CorruptFileError | None = None  # with ``partial``: where the input stopped
+    imu_samples: int = 0  # the camera's IMU samples of the input
+    imu_carried: bool = False  # the output format keeps them (only a payload MCAP log)
 
 
 def convert(spec: str, out: Path, config: Path | None = None,
@@ -66,6 +73,7 @@ def convert(spec: str, out: Path, config: Path | None = None,
     src = _open_input(spec, config, overrides or [])
     truth: list[TruthSample] = []
     telemetry: list[TelemetrySample] = []
+    n_imu = [0]
 
     damage: list[CorruptFileError] = []
 
@@ -74,6 +82,7 @@ def convert(spec: str, out: Path, config: Path | None = None,
             for b in batches:
                 truth.extend(b.truth)
                 telemetry.extend(b.telemetry)
+                n_imu[0] += len(b.imu)
                 yield b
         except CorruptFileError as exc:  # every event before it was yielded
             if not partial:
@@ -88,4 +97,5 @@ def convert(spec: str, out: Path, config: Path | None = None,
             write_sidecar(sidecar_path(out), src.info, truth, telemetry)
     finally:
         src.close()
-    return ConvertResult(n, damage[0] if damage else None)
+    return ConvertResult(n, damage[0] if damage else None, n_imu[0],
+                         writer.name in IMU_WRITERS)

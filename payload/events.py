@@ -7,7 +7,8 @@ like dv-processing's and expelliarmus' event arrays so buffers can be shared wit
 An :class:`EventBatch` is a time-ordered slice of events that knows the sensor size and the
 stream-time interval ``[t_begin_us, t_end_us)`` it covers (an interval can be empty of
 events: silence is information too). Side records that fall in the interval (ground truth,
-telemetry) travel with the batch so that every consumer sees them in stream order.
+telemetry, the camera's IMU) travel with the batch so that every consumer sees them in stream
+order.
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
+
+from payload.imu import NO_IMU, ImuArray
 
 EVENT_DTYPE: np.dtype[Any] = np.dtype(
     {
@@ -109,6 +112,9 @@ class EventBatch:
     :param t_end_us: end of the covered interval (exclusive), ``>= t_begin_us``.
     :param truth: ground-truth samples (``payload.truth.TruthSample``) with time in the interval.
     :param telemetry: vehicle telemetry samples (``payload.truth.TelemetrySample``) likewise.
+    :param imu: the camera's IMU samples (``payload.imu.IMU_DTYPE``, sorted by ``t``) likewise
+        (a stream's first batch also holds those from before it, as with truth); ``NO_IMU``
+        (empty, shared) when the source has none.
     """
 
     events: EventArray
@@ -117,6 +123,7 @@ class EventBatch:
     t_end_us: int
     truth: Sequence[Any] = field(default=())
     telemetry: Sequence[Any] = field(default=())
+    imu: ImuArray = field(default_factory=lambda: NO_IMU)
 
     def __len__(self) -> int:
         return int(self.events.shape[0])
@@ -128,7 +135,7 @@ class EventBatch:
     def with_events(self, events: EventArray) -> EventBatch:
         """Same interval and side records, other events (the output of a filter stage)."""
         return EventBatch(events, self.sensor, self.t_begin_us, self.t_end_us,
-                          self.truth, self.telemetry)
+                          self.truth, self.telemetry, self.imu)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first broken invariant (for sources and tests)."""
@@ -137,6 +144,11 @@ class EventBatch:
             raise ValueError(f"events dtype is {ev.dtype}, expected EVENT_DTYPE")
         if self.t_end_us < self.t_begin_us:
             raise ValueError(f"t_end_us {self.t_end_us} < t_begin_us {self.t_begin_us}")
+        imu_t = self.imu["t"]
+        # no lower bound: as with truth, a stream's first batch also takes the side records
+        # from before its first event
+        if len(imu_t) and (np.any(np.diff(imu_t) < 0) or imu_t[-1] >= self.t_end_us):
+            raise ValueError(f"IMU samples unsorted or not before t_end_us {self.t_end_us}")
         if len(ev) == 0:
             return
         t = ev["t"]

@@ -34,6 +34,11 @@ class StreamSummary:
     monotonic: bool = True
     truth_samples: int = 0
     telemetry_samples: int = 0
+    imu_samples: int = 0
+    imu_rate_hz: float | None = None
+    """mean IMU sample rate over its span"""
+    gyro_peak_dps: float | None = None
+    """largest angular rate magnitude (°/s) of the IMU: how fast the camera turned"""
     lighting: str = "unknown"
     motion: str = "unknown"
     has_truth: bool = False
@@ -66,6 +71,10 @@ class StreamSummary:
             f"recording   lighting {self.lighting}, motion {self.motion}, truth {self.has_truth} "
             f"({self.truth_samples} samples), telemetry {self.telemetry_samples} samples",
         ]
+        if self.imu_samples:
+            rate_txt = f"{self.imu_rate_hz:.0f} Hz" if self.imu_rate_hz else "? Hz"
+            lines.append(f"imu         {self.imu_samples:,} samples ({rate_txt}), peak angular "
+                         f"rate {self.gyro_peak_dps:.1f} deg/s")
         if self.software:
             sw = self.software
             lines.append(f"software    {describe(sw)}, on {sw.get('host', '?')} (Python "
@@ -87,10 +96,18 @@ def summarize(source: Source, path: str = "", format_name: str = "") -> StreamSu
     )
     t0 = time.perf_counter()
     prev_last: int | None = None
+    imu_span: list[int] = []
     try:
         for b in source:
             s.truth_samples += len(b.truth)
             s.telemetry_samples += len(b.telemetry)
+            if len(b.imu):
+                imu = b.imu
+                s.imu_samples += len(imu)
+                peak = float(np.sqrt(imu["gx"].astype(np.float64) ** 2 + imu["gy"] ** 2
+                                     + imu["gz"] ** 2).max()) * 180.0 / np.pi
+                s.gyro_peak_dps = peak if s.gyro_peak_dps is None else max(s.gyro_peak_dps, peak)
+                imu_span = [imu_span[0] if imu_span else int(imu["t"][0]), int(imu["t"][-1])]
             ev = b.events
             if len(ev) == 0:
                 continue
@@ -112,4 +129,6 @@ def summarize(source: Source, path: str = "", format_name: str = "") -> StreamSu
     except CorruptFileError as exc:
         s.damage = str(exc)
     s.read_s = time.perf_counter() - t0
+    if s.imu_samples > 1 and imu_span[1] > imu_span[0]:
+        s.imu_rate_hz = round((s.imu_samples - 1) / ((imu_span[1] - imu_span[0]) / 1e6), 1)
     return s

@@ -60,6 +60,7 @@ class RunSummary:
     truth_samples: int = 0
     telemetry_samples: int = 0
     mavlink_telemetry_samples: int = 0
+    imu_samples: int = 0  # the camera's IMU, logged on /imu
     stream_s: float = 0.0
     wall_s: float = 0.0
     warmup_s: float = 0.0
@@ -88,6 +89,8 @@ class RunSummary:
         tel = f"telemetry {self.telemetry_samples} samples"
         if self.mavlink_telemetry_samples:
             tel += f" (+{self.mavlink_telemetry_samples} from the MAVLink link)"
+        if self.imu_samples:
+            tel += f", camera IMU {self.imu_samples} samples"
         lines = [
             f"source      {self.info.source_kind} {self.info.sensor_name} "
             f"{self.info.width_px}x{self.info.height_px}, lighting {self.info.lighting.value}, "
@@ -319,6 +322,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
                 summary.events += len(batch)
                 summary.truth_samples += len(batch.truth)
                 summary.telemetry_samples += len(batch.telemetry)
+                summary.imu_samples += len(batch.imu)
                 summary.stream_s = (batch.t_end_us - t_first) / 1e6
                 delivery.before_feed(batch)
                 delivery.deliver(pipeline.feed(batch))

@@ -49,6 +49,7 @@ from collections.abc import Callable
 
 from payload.config.schema import PackagingConfig, PackagingMode
 from payload.events import EventBatch, Sensor, concat_events
+from payload.imu import concat_imu
 from payload.stage import StageStats
 
 
@@ -145,6 +146,7 @@ class Packager:
                 parts[0].t_begin_us, parts[-1].t_end_us,
                 tuple(r for p in parts for r in p.truth),
                 tuple(r for p in parts for r in p.telemetry),
+                concat_imu([p.imu for p in parts]),
             )
         self._parts = []
         self._n = 0

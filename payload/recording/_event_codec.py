@@ -30,6 +30,7 @@ import struct
 import numpy as np
 
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
+from payload.imu import in_interval, split_imu
 from payload.recording import _kernels
 
 MAGIC = b"UEVB"
@@ -120,7 +121,8 @@ def decode_batch(data: bytes | memoryview, sensor: Sensor | None = None) -> Even
 
 def split_for_codec(batch: EventBatch) -> list[EventBatch]:
     """Cut ``batch`` into sub-batches whose events span at most ``MAX_SPAN_US`` each; the
-    sub-intervals tile ``[t_begin_us, t_end_us)``. Side records stay on the first part."""
+    sub-intervals tile ``[t_begin_us, t_end_us)``. Truth and telemetry stay on the first part,
+    IMU samples go to the part that holds their time."""
     ev = batch.events
     n = len(ev)
     if n == 0 or int(ev["t"][-1]) - int(ev["t"][0]) <= MAX_SPAN_US:
@@ -133,7 +135,10 @@ def split_for_codec(batch: EventBatch) -> list[EventBatch]:
         j = int(np.searchsorted(t, int(t[i]) + MAX_SPAN_US, side="right"))
         t_end = int(t[j]) if j < n else batch.t_end_us
         side = (batch.truth, batch.telemetry) if not parts else ((), ())
-        parts.append(EventBatch(ev[i:j], batch.sensor, t_begin, t_end, *side))
+        # IMU samples by their time (a batch's samples must lie before its end)
+        imu = (split_imu(batch.imu, t_end)[0] if not parts
+               else in_interval(batch.imu, t_begin, t_end))
+        parts.append(EventBatch(ev[i:j], batch.sensor, t_begin, t_end, *side, imu))
         t_begin = t_end
         i = j
     return parts

@@ -16,6 +16,7 @@ import numpy as np
 from payload import _json
 from payload.config.schema import FrameFormat, RecorderConfig
 from payload.events import EventBatch
+from payload.imu import imu_to_json
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
 from payload.recording._event_codec import encode_array, split_for_codec
@@ -92,6 +93,9 @@ class ItemWriter:
         for s in batch.telemetry:
             w.add_message(tel_cid, log_time_ns(s.t_us),
                           self._dumps(s.to_json()), wall_ns)
+        if len(batch.imu):  # one record per package: ~1 kHz samples, not 1 kHz records
+            self._json(ch.IMU_TOPIC, ch.IMU_SCHEMA, int(batch.imu["t"][0]),
+                       self._dumps(imu_to_json(batch.imu)), wall_ns)
 
     def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
         self._write_side(batch, wall_ns)

@@ -38,6 +38,8 @@ TRUTH_TOPIC = "/truth"
 TRUTH_SCHEMA = "uas_payload.TruthSample"
 TELEMETRY_TOPIC = "/telemetry"
 TELEMETRY_SCHEMA = "uas_payload.TelemetrySample"
+IMU_TOPIC = "/imu"  # the event camera's IMU samples, one record per package that has some
+IMU_SCHEMA = "uas_payload.ImuPacket"
 STATS_TOPIC = "/stats"
 STATS_SCHEMA = "uas_payload.StageStats"
 
@@ -99,6 +101,25 @@ JSON_SCHEMAS: dict[str, dict[str, Any]] = {
             "t_us": _INT, "lat_deg": _NUM, "lon_deg": _NUM, "alt_m": _NUM, "enu_m": _VEC3,
             "velocity_enu_mps": _VEC3, "roll_rad": _NUM, "pitch_rad": _NUM, "yaw_rad": _NUM,
         },
+    },
+    IMU_SCHEMA: {
+        "title": IMU_SCHEMA,
+        "description": "consecutive samples of the event camera's IMU, SI units, the IMU's "
+                       "own axes; angular_velocity / linear_acceleration are the record's "
+                       "means (for plots)",
+        "type": "object",
+        "properties": {
+            "timestamp": {"type": "object", "properties": {"sec": _INT, "nsec": _INT}},
+            "t_us": {"type": "array", "items": _INT},
+            "accel_mps2": {"type": "array", "items": _VEC3},
+            "gyro_rad_s": {"type": "array", "items": _VEC3},
+            "temp_c": {"type": "array", "items": {"type": ["number", "null"]}},
+            "angular_velocity": {"type": "object",
+                                 "properties": {"x": _NUM, "y": _NUM, "z": _NUM}},
+            "linear_acceleration": {"type": "object",
+                                    "properties": {"x": _NUM, "y": _NUM, "z": _NUM}},
+        },
+        "required": ["t_us", "accel_mps2", "gyro_rad_s", "temp_c"],
     },
     STATS_SCHEMA: {
         "title": STATS_SCHEMA,

@@ -30,6 +30,7 @@ from mcap.stream_reader import breakup_chunk
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EventBatch, Sensor, empty_events
+from payload.imu import ImuArray, concat_imu, imu_from_json, sort_imu, split_imu
 from payload.recording import channels as ch
 from payload.recording._event_codec import HEADER_SIZE, EventCodecError, decode_batch, decode_header
 from payload.records import RecordingInfo, TelemetrySample, TruthSample
@@ -326,22 +327,32 @@ class LogReader:
         """
         truth: list[TruthSample] = []
         tel: list[TelemetrySample] = []
+        imu: list[ImuArray] = []
         t_end = None
-        for m in self.iter_messages({ch.EVENTS_TOPIC, ch.TRUTH_TOPIC, ch.TELEMETRY_TOPIC}):
+        topics = {ch.EVENTS_TOPIC, ch.TRUTH_TOPIC, ch.TELEMETRY_TOPIC, ch.IMU_TOPIC}
+        for m in self.iter_messages(topics):
             if m.topic == ch.TRUTH_TOPIC:
                 truth.append(TruthSample.from_json(json.loads(m.data)))
             elif m.topic == ch.TELEMETRY_TOPIC:
                 tel.append(TelemetrySample.from_json(json.loads(m.data)))
+            elif m.topic == ch.IMU_TOPIC:
+                imu.append(imu_from_json(json.loads(m.data)))
             else:
                 b = self._decode_events(m)
                 t_end = b.t_end_us
+                # the /imu record of a package is logged before its events but may hold
+                # samples past the first /events message of a package cut for the codec
+                here, rest = split_imu(sort_imu(concat_imu(imu)), b.t_end_us)
+                imu = [rest] if len(rest) else []
                 yield EventBatch(b.events, b.sensor, b.t_begin_us, b.t_end_us,
-                                 tuple(truth), tuple(tel))
+                                 tuple(truth), tuple(tel), here)
                 truth, tel = [], []
-        if truth or tel:
-            ts = [s.t_us for s in truth] + [s.t_us for s in tel]
+        left = sort_imu(concat_imu(imu))
+        if truth or tel or len(left):
+            ts = [s.t_us for s in truth] + [s.t_us for s in tel] + left["t"].tolist()
             lo = min(ts) if t_end is None else t_end
-            yield EventBatch(empty_events(), self.sensor, lo, max(lo, max(ts) + 1), tuple(truth), tuple(tel))
+            yield EventBatch(empty_events(), self.sensor, lo, max(lo, max(ts) + 1),
+                             tuple(truth), tuple(tel), left)
 
     def iter_json(self, topic: str) -> Iterator[tuple[int, Any]]:
         """``(t_us, object)`` of every record on a JSON ``topic``."""

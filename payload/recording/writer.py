@@ -176,7 +176,8 @@ class McapRecorder(ItemWriter):
     # ---- called from the processing loop -------------------------------------------------
 
     def write_batch(self, batch: EventBatch) -> None:
-        """Queue the batch's events (if ``record_events``), truth and telemetry. Truth also
+        """Queue the batch's events (if ``record_events``), truth, telemetry and IMU samples
+        (``/imu``, one record per batch that has some). Truth also
         goes to ``/truth/location`` (foxglove LocationFix, for the map) when the recording
         has an origin; the vehicle's position is the caller's (``write_location`` on
         ``/vehicle/location``, as ``payload.sinks`` does)."""
@@ -290,7 +291,7 @@ class McapRecorder(ItemWriter):
 
     def _batch_drops(self, batch: EventBatch) -> dict[str, int]:
         return {"events": len(batch), "truth": len(batch.truth),
-                "telemetry": len(batch.telemetry)}
+                "telemetry": len(batch.telemetry), "imu": len(batch.imu)}
 
     def _count_drops(self, prefix: str, kinds: Mapping[str, int]) -> None:
         with self._lock:

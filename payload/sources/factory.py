@@ -8,6 +8,7 @@ import numpy as np
 
 from payload.config.schema import PayloadConfig, SourceKind
 from payload.events import EventBatch
+from payload.imu import in_interval
 from payload.sources.base import Source
 
 
@@ -64,6 +65,7 @@ def window(
         n_out += len(ev)
         truth = tuple(r for r in b.truth if t_begin <= r.t_us < t_end) if t_begin != b.t_begin_us or t_end != b.t_end_us else b.truth
         tel = tuple(r for r in b.telemetry if t_begin <= r.t_us < t_end) if t_begin != b.t_begin_us or t_end != b.t_end_us else b.telemetry
-        yield EventBatch(ev, b.sensor, t_begin, t_end, truth, tel)
+        imu = in_interval(b.imu, t_begin, t_end) if t_begin != b.t_begin_us or t_end != b.t_end_us else b.imu
+        yield EventBatch(ev, b.sensor, t_begin, t_end, truth, tel, imu)
         if stop:
             return

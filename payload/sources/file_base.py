@@ -6,7 +6,9 @@ without gaps, attaches a ground-truth sidecar when one exists, and guarantees th
 reader raises :class:`~payload.errors.CorruptFileError` every event decoded before the damage
 has already been yielded. Stream time is checked on the way (:mod:`payload.sources._time_order`):
 jitter is sorted, a timestamp reset or a jump ahead beyond ``max_gap_us`` is reported as damage
-at that event.
+at that event. Readers of formats that carry the camera's IMU append the decoded samples to
+``_imu_parts`` from ``_chunks()``; each batch takes those before its end (``info.extra``:
+``imu_samples`` attached, ``imu_after_last_event`` dropped past the last event).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 
 from payload.errors import CorruptFileError
 from payload.events import EventArray, EventBatch, Sensor, concat_events
+from payload.imu import NO_IMU, ImuArray, concat_imu, sort_imu, split_imu
 from payload.records import RecordingInfo
 from payload.sources._time_order import (
     DEFAULT_MAX_GAP_US,
@@ -46,6 +49,11 @@ class FileSource(SourceBase, ABC):
         self._info: RecordingInfo
         self._truth: list = []
         self._telemetry: list = []
+        self._imu_parts: list[ImuArray] = []
+        """IMU samples a reader decoded in ``_chunks()`` and not yet attached to a batch:
+        readers of formats that carry the camera's IMU append arrays here as they decode
+        them; each batch takes those before its end."""
+        self._imu_samples = 0
 
     def _load_sidecar(self) -> None:
         """Call at the end of a subclass ``__init__``: merges truth and the recording info."""
@@ -76,9 +84,39 @@ class FileSource(SourceBase, ABC):
     def _chunks(self) -> Iterator[EventArray]:
         ...
 
+    def _take_imu(self, t_end_us: int) -> ImuArray:
+        """The pending IMU samples before ``t_end_us`` (time-sorted), removed from pending."""
+        if not self._imu_parts:
+            return NO_IMU
+        imu, rest = split_imu(sort_imu(concat_imu(self._imu_parts)), t_end_us)
+        self._imu_parts = [rest] if len(rest) else []
+        self._imu_samples += len(imu)
+        return imu
+
+    def _batch(self, events: EventArray, t_begin_us: int, t_end_us: int) -> EventBatch:
+        return EventBatch(events, self._sensor, t_begin_us, t_end_us,
+                          imu=self._take_imu(t_end_us))
+
+    def _finish_imu(self) -> None:
+        """Count what the read attached, and the samples after the last event (they
+        describe time the event stream never reached: dropped, counted)."""
+        late = sum(len(p) for p in self._imu_parts)
+        self._imu_parts = []
+        if self._imu_samples or late:
+            self._info.extra["imu_samples"] = self._imu_samples
+        if late:
+            self._info.extra["imu_after_last_event"] = late
+
     def _batches(self) -> Iterator[EventBatch]:
+        try:
+            yield from self._event_batches()
+        finally:
+            self._finish_imu()
+
+    def _event_batches(self) -> Iterator[EventBatch]:
         prev: EventArray | None = None
         t_begin = 0
+        self._imu_parts, self._imu_samples = [], 0
         order = self._order = TimeOrder(str(self.path), self.max_gap_us)
         chunks = self._chunks()
         while True:
@@ -89,7 +127,7 @@ class FileSource(SourceBase, ABC):
             except CorruptFileError:
                 # Deliver what was decoded before the damage, then report it.
                 if prev is not None:
-                    yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
+                    yield self._batch(prev, t_begin, int(prev["t"][-1]) + 1)
                 raise
             if len(chunk) == 0:
                 continue
@@ -102,17 +140,17 @@ class FileSource(SourceBase, ABC):
             if len(chunk):
                 if prev is not None:
                     t_end = max(int(chunk["t"][0]), int(prev["t"][-1]) + 1)
-                    yield EventBatch(prev, self._sensor, t_begin, t_end)
+                    yield self._batch(prev, t_begin, t_end)
                     t_begin = t_end
                 else:
                     t_begin = int(chunk["t"][0])
                 prev = chunk
             if damage is not None:
                 if prev is not None:
-                    yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
+                    yield self._batch(prev, t_begin, int(prev["t"][-1]) + 1)
                 raise damage
         if prev is not None:
-            yield EventBatch(prev, self._sensor, t_begin, int(prev["t"][-1]) + 1)
+            yield self._batch(prev, t_begin, int(prev["t"][-1]) + 1)
 
     def __iter__(self) -> Iterator[EventBatch]:
         if self._truth or self._telemetry:

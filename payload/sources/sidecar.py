@@ -89,6 +89,6 @@ def attach_side_records(
         del lo
         yield EventBatch(
             b.events, b.sensor, b.t_begin_us, b.t_end_us,
-            (*b.truth, *truth[ti:tj]), (*b.telemetry, *telemetry[mi:mj]),
+            (*b.truth, *truth[ti:tj]), (*b.telemetry, *telemetry[mi:mj]), b.imu,
         )
         ti, mi = tj, mj

@@ -1,7 +1,7 @@
 """Re-cut a stream of batches by stream time, event count, or both (OpenEB's slicing modes).
 
 The output batches tile stream time without gaps: each batch's ``t_begin_us`` equals the
-previous ``t_end_us``. Side records (truth, telemetry) go to the batch whose interval holds
+previous ``t_end_us``. Side records (truth, telemetry, IMU) go to the batch whose interval holds
 their timestamp.
 """
 
@@ -14,6 +14,7 @@ import numpy as np
 
 from payload.config.schema import SliceMode
 from payload.events import EVENT_DTYPE, EventBatch, Sensor, concat_events
+from payload.imu import ImuArray, concat_imu, split_imu
 
 
 class _Pending:
@@ -24,6 +25,7 @@ class _Pending:
         self.n = 0
         self.truth: list[Any] = []
         self.telemetry: list[Any] = []
+        self.imu: list[ImuArray] = []
 
     def add(self, batch: EventBatch) -> None:
         if len(batch):
@@ -31,6 +33,8 @@ class _Pending:
             self.n += len(batch)
         self.truth.extend(batch.truth)
         self.telemetry.extend(batch.telemetry)
+        if len(batch.imu):
+            self.imu.append(batch.imu)
 
     def events(self) -> np.ndarray:
         if not self.parts:
@@ -52,7 +56,9 @@ class _Pending:
         self.truth = [r for r in self.truth if r.t_us >= t1]
         tel = [r for r in self.telemetry if r.t_us < t1]
         self.telemetry = [r for r in self.telemetry if r.t_us >= t1]
-        return EventBatch(out, sensor, t0, t1, tuple(truth), tuple(tel))
+        imu, rest_imu = split_imu(concat_imu(self.imu), t1)
+        self.imu = [rest_imu] if len(rest_imu) else []
+        return EventBatch(out, sensor, t0, t1, tuple(truth), tuple(tel), imu)
 
 
 def slice_batches(

@@ -2,7 +2,9 @@
 
 Reading uses the ``aedat`` package (LZ4/ZSTD flatbuffer packets, 50+ Mev/s here); the first
 event stream is taken unless ``stream_id`` is given, its resolution from the stream info.
-Frames, IMU and trigger packets are skipped and counted in ``info.extra``.
+The first IMU stream's samples travel with the events (``EventBatch.imu``; DV writes
+acceleration in g and angular rate in °/s, converted to m/s² and rad/s); frames and trigger
+packets are skipped and counted in ``info.extra``.
 
 Writing uses ``faery.aedat.Encoder``: about 20 Mev/s with LZ4 (36 Mev/s uncompressed), ten
 times dv-processing's numpy -> EventStore path, and the files read back in dv-processing
@@ -24,6 +26,7 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
+from payload.imu import STANDARD_GRAVITY_MPS2, ImuArray, make_imu, sort_imu
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
@@ -89,6 +92,8 @@ class Aedat4FileSource(FileSource):
         elif stream_id not in events:
             raise SourceError(f"{self.path}: no event stream {stream_id}; event streams: {events}")
         self.stream_id = stream_id
+        imus = sorted(i for i, s in streams.items() if s.get("type") == "imus")
+        self.imu_stream_id: int | None = imus[0] if imus else None
         st = streams[stream_id]
         name = _source_name(self.path) or "AEDAT4"
         self._sensor = Sensor(int(st["width"]), int(st["height"]), name)
@@ -109,6 +114,9 @@ class Aedat4FileSource(FileSource):
         try:
             for pk in self._aedat.Decoder(str(self.path)):
                 n_packets += 1
+                if "imus" in pk and pk["stream_id"] == self.imu_stream_id:
+                    self._imu_parts.append(dv_imu(pk["imus"]))
+                    continue
                 if "events" not in pk or pk["stream_id"] != self.stream_id:
                     kind = next((k for k in pk if k != "stream_id"), "unknown")
                     counts[f"{kind}_packets"] = counts.get(f"{kind}_packets", 0) + 1
@@ -151,6 +159,15 @@ class Aedat4FileSource(FileSource):
             raise CorruptFileError(str(self.path), self._offset_of(n_packets - 1),
                                    f"event outside the {w}x{h} stream resolution")
         return sort_if_needed(out)
+
+
+def dv_imu(a: np.ndarray) -> ImuArray:
+    """DV IMU samples (``aedat``'s packet array: t µs, temperature °C, accelerometer g,
+    gyroscope °/s) as ``IMU_DTYPE`` (SI units), time-sorted."""
+    g0, rad = STANDARD_GRAVITY_MPS2, np.pi / 180.0
+    acc = np.stack([a["accelerometer_x"], a["accelerometer_y"], a["accelerometer_z"]], 1)
+    gyr = np.stack([a["gyroscope_x"], a["gyroscope_y"], a["gyroscope_z"]], 1)
+    return sort_imu(make_imu(a["t"].astype(np.int64), acc * g0, gyr * rad, a["temperature"]))
 
 
 def open_aedat4(path: Path, **options: Any) -> Aedat4FileSource:

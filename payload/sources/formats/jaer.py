@@ -6,8 +6,12 @@ address, int32 µs time stamp). The address layout depends on the chip, read fro
 override. AEDAT 3.1 (``#!AER-DAT3.1``): header up to ``#!END-HEADER``, then libcaer packets;
 only polarity packets become events. Bit layouts are in :mod:`._jaer_kernels`.
 
-APS, IMU, special and invalid events are skipped and counted in ``info.extra`` once the file
-has been read (``aps_words``, ``imu_words``, ``special_words``, ...).
+DAVIS IMU samples (AEDAT 2.0: seven words per sample, ax ay az temperature gx gy gz, type in
+bits 28-30, int16 value in bits 12-27, scaled by the header's ``ImuAccelScale`` /
+``ImuGyroScale``, jAER's defaults of 8 g / 1000 °/s when absent) travel with the events
+(``EventBatch.imu``, SI units). APS, special and invalid events are skipped and counted in
+``info.extra`` once the file has been read (``aps_words``, ``imu_words``, ``special_words``,
+...).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EVENT_DTYPE, EventArray, Sensor
+from payload.imu import STANDARD_GRAVITY_MPS2, ImuArray, make_imu, sort_imu
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _jaer_kernels as _k
@@ -81,6 +86,67 @@ def _sniff(head: bytes, path: Path) -> bool:
     return head.startswith((b"#!AER-DAT2", b"#!AER-DAT3", b"#!AER-DAT1"))
 
 
+# MPU-6x50 full-scale settings as jAER names them -> LSB per g / per °/s (datasheet)
+_ACCEL_LSB_PER_G = {"ImuAccelScaleG2": 16384.0, "ImuAccelScaleG4": 8192.0,
+                    "ImuAccelScaleG8": 4096.0, "ImuAccelScaleG16": 2048.0}
+_GYRO_LSB_PER_DPS = {"GyroFullScaleDegPerSec250": 131.0, "GyroFullScaleDegPerSec500": 65.5,
+                     "GyroFullScaleDegPerSec1000": 32.8, "GyroFullScaleDegPerSec2000": 16.4}
+_JAER_DEFAULT_SCALE = ("ImuAccelScaleG8", "GyroFullScaleDegPerSec1000")
+
+
+def imu_scale(header: str) -> tuple[float, float]:
+    """(m/s² per LSB, rad/s per LSB) from the header's ``ImuAccelScale`` / ``ImuGyroScale``
+    preferences (jAER writes its settings there), jAER's defaults when absent."""
+    acc = re.search(r'key="ImuAccelScale" value="(\w+)"', header)
+    gyr = re.search(r'key="ImuGyroScale" value="(\w+)"', header)
+    a = _ACCEL_LSB_PER_G.get(acc[1] if acc else "", _ACCEL_LSB_PER_G[_JAER_DEFAULT_SCALE[0]])
+    g = _GYRO_LSB_PER_DPS.get(gyr[1] if gyr else "", _GYRO_LSB_PER_DPS[_JAER_DEFAULT_SCALE[1]])
+    return STANDARD_GRAVITY_MPS2 / a, np.pi / 180.0 / g
+
+
+class _ImuWords:
+    """AEDAT 2.0 DAVIS IMU words -> samples, numpy over a chunk (only chunks that hold IMU
+    words pay for it). A sample is seven consecutive IMU words of types 0..6 (ax, ay, az,
+    temperature, gx, gy, gz); a group cut by the chunk's end waits for the next chunk, a
+    broken group is counted in ``unpaired``."""
+
+    def __init__(self, scale: tuple[float, float]) -> None:
+        self.accel_per_lsb, self.gyro_per_lsb = scale
+        self._carry_t = np.empty(0, np.int64)
+        self._carry_w = np.empty(0, np.int64)
+        self.unpaired = 0
+
+    def decode(self, buf: np.ndarray, base: int, last: int, have: int) -> ImuArray:
+        rec = buf.view(">u4").reshape(-1, 2).astype(np.int64)
+        a, ts = rec[:, 0], rec[:, 1]
+        # stream time as the event kernel computes it: a drop by more than half the 32-bit
+        # range is a wrap
+        prev = np.concatenate(([last if have else ts[0]], ts[:-1])) if len(ts) else ts
+        t = base + ts + (np.cumsum(prev - ts > (1 << 31)) << 32)
+        is_imu = ((a >> 31) & 1).astype(bool) & ((a & 0xC00) == 0xC00)
+        t_w = np.concatenate((self._carry_t, t[is_imu]))
+        w = np.concatenate((self._carry_w, a[is_imu]))
+        typ = (w >> 28) & 7
+        n = len(w)
+        starts = np.flatnonzero(typ == 0)
+        full = starts[starts + 6 < n]
+        ok = np.ones(len(full), bool)
+        for k in range(1, 7):
+            ok &= typ[full + k] == k
+        good = full[ok]
+        # everything not in a good group, except a group still open at the end, is broken
+        tail = int(starts[-1]) if len(starts) and starts[-1] + 6 >= n else n
+        if tail < n and np.any(typ[tail:] != np.arange(n - tail)):
+            tail = n  # the open group is already out of order: broken
+        self.unpaired += tail - 7 * len(good)
+        self._carry_t, self._carry_w = t_w[tail:], w[tail:]
+        val = ((w >> 12) & 0xFFFF).astype(np.uint16).view(np.int16).astype(np.float64)
+        acc = np.stack([val[good + k] for k in (0, 1, 2)], 1) * self.accel_per_lsb
+        gyr = np.stack([val[good + k] for k in (4, 5, 6)], 1) * self.gyro_per_lsb
+        temp = val[good + 3] / 340.0 + 35.0  # MPU-6x50 datasheet
+        return sort_imu(make_imu(t_w[good], acc, gyr, temp))
+
+
 class JaerFileSource(FileSource):
     """An AEDAT 2.0 / 3.1 file. ``chip`` overrides the header's chip (e.g. ``"DAVIS346"``)."""
 
@@ -106,6 +172,7 @@ class JaerFileSource(FileSource):
                 f"{self.path}: AEDAT {self.version} header names no known chip (AEChip / "
                 f"HardwareInterface); pass chip= one of {sorted({c[4] for c in _CHIPS})}")
         w, h, self._layout, name = geom
+        self._imu_scale = imu_scale(header)
         self._sensor = Sensor(w, h, name)
         self._info = RecordingInfo(
             source_kind="file", sensor_name=name, width_px=w, height_px=h,
@@ -135,14 +202,24 @@ class JaerFileSource(FileSource):
         state = _k.new_aedat2_state()
         w, h = self._sensor.width_px, self._sensor.height_px
         offset = self._data_offset
+        imu = _ImuWords(self._imu_scale)
         with self.path.open("rb") as fh:
             fh.seek(offset)
             while raw := fh.read(CHUNK_RECORDS * 8):
                 buf = np.frombuffer(raw, dtype=np.uint8)
                 n_rec = len(buf) // 8
                 out = np.empty(n_rec, dtype=EVENT_DTYPE)
+                before = (int(state[_k.J_BASE]), int(state[_k.J_LAST]), int(state[_k.J_HAVE]),
+                          int(state[_k.J_IMU]))
                 n = _k.decode_aedat2(buf, n_rec, self._layout, w, h, 1, state, out)
+                if state[_k.J_IMU] > before[3]:  # this chunk held IMU words
+                    n_ok = int(state[_k.J_BAD_AT]) if state[_k.J_BAD_AT] >= 0 else n_rec
+                    samples = imu.decode(buf[: 8 * n_ok], *before[:3])
+                    if len(samples):
+                        self._imu_parts.append(samples)
                 self._count2(state)
+                if state[_k.J_IMU]:
+                    self._info.extra["imu_words_unpaired"] = imu.unpaired
                 if n:
                     yield sort_if_needed(out[:n])
                 if state[_k.J_BAD_AT] >= 0:

@@ -16,6 +16,7 @@ from typing import Any
 from payload.config.schema import RecorderConfig
 from payload.errors import RecorderError
 from payload.events import EventBatch, Sensor
+from payload.imu import split_imu
 from payload.recording.reader import MAGIC, LogReader
 from payload.recording.writer import McapRecorder, RecorderState
 from payload.records import RecordingInfo
@@ -65,7 +66,8 @@ class McapSource(SourceBase):
                     t_end = max(b.t_begin_us, int(ev["t"][-1]) + 1)
                     yield EventBatch(ev, b.sensor, b.t_begin_us, t_end,
                                      tuple(s for s in b.truth if s.t_us < t_end),
-                                     tuple(s for s in b.telemetry if s.t_us < t_end))
+                                     tuple(s for s in b.telemetry if s.t_us < t_end),
+                                     split_imu(b.imu, t_end)[0])
                 raise err
             yield b.with_events(ev)
 

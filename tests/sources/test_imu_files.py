@@ -1,0 +1,270 @@
+"""The event camera's IMU: the sample type, decoding from AEDAT4 and jAER AEDAT 2.0 (real
+recordings and constructed files with known values), slicing and packaging keep every
+sample in its batch, and the MCAP log keeps them (``/imu``) through a replay."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from payload.config.schema import PackagingConfig, PackagingMode, SliceMode
+from payload.events import EventBatch, Sensor, make_events
+from payload.imu import (
+    IMU_DTYPE,
+    NO_IMU,
+    STANDARD_GRAVITY_MPS2,
+    concat_imu,
+    imu_from_json,
+    imu_to_json,
+    in_interval,
+    make_imu,
+    same_samples,
+    split_imu,
+)
+from payload.packaging.packager import Packager
+from payload.sources import formats
+from payload.sources.formats.jaer import imu_scale
+from payload.sources.registry import open_file
+from payload.sources.slicing import slice_batches
+
+SENSOR = Sensor(240, 180, "DAVIS240")
+
+
+def _read(path: Path, **options: object) -> tuple[list[EventBatch], object]:
+    src = open_file(path, **options)
+    batches = list(src)
+    for b in batches:
+        b.validate()
+    return batches, src
+
+
+def _all_imu(batches: list[EventBatch]) -> np.ndarray:
+    return concat_imu([b.imu for b in batches])
+
+
+def _imu(n: int, t0: int = 0, dt: int = 1000, seed: int = 0) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    return make_imu(t0 + dt * np.arange(n), rng.normal(0, 3, (n, 3)), rng.normal(0, 1, (n, 3)),
+                    rng.normal(30, 1, n))
+
+
+# ---- the sample type ----------------------------------------------------------------------
+
+def test_imu_dtype_fields_and_units_layout() -> None:
+    assert IMU_DTYPE.itemsize == 40 and IMU_DTYPE.names == (
+        "t", "ax", "ay", "az", "gx", "gy", "gz", "temp_c")
+    a = make_imu([5, 6], [[0, 0, 9.8], [1, 2, 3]], [[0.1, 0.2, 0.3], [0, 0, 0]])
+    assert a["t"].tolist() == [5, 6] and a["az"][0] == pytest.approx(9.8)
+    assert np.isnan(a["temp_c"]).all()  # unknown temperature
+    with pytest.raises(ValueError, match="differ in length"):
+        make_imu([1, 2], [[0, 0, 0]], [[0, 0, 0], [0, 0, 0]])
+    assert not NO_IMU.flags.writeable and len(EventBatch(make_events([], [], [], []), SENSOR,
+                                                          0, 1).imu) == 0
+
+
+def test_split_and_interval_partition_the_samples() -> None:
+    imu = _imu(10)  # t = 0, 1000, ..., 9000
+    a, b = split_imu(imu, 4000)
+    assert a["t"].tolist() == [0, 1000, 2000, 3000] and b["t"][0] == 4000
+    assert in_interval(imu, 1000, 3001)["t"].tolist() == [1000, 2000, 3000]
+    assert len(in_interval(imu, 20000, 30000)) == 0
+    assert concat_imu([a, NO_IMU, b]).tobytes() == imu.tobytes()
+
+
+def test_json_record_round_trips_and_gives_plot_fields() -> None:
+    imu = _imu(7)
+    imu["temp_c"][2] = np.nan
+    d = json.loads(json.dumps(imu_to_json(imu), allow_nan=False))  # valid JSON: no NaN token
+    assert d["temp_c"][2] is None
+    back = imu_from_json(d)
+    assert back["t"].tolist() == imu["t"].tolist()
+    for f in ("ax", "ay", "az", "gx", "gy", "gz"):
+        np.testing.assert_array_equal(back[f], imu[f])
+    assert d["angular_velocity"]["z"] == pytest.approx(float(imu["gz"].astype(float).mean()))
+    assert d["timestamp"] == {"sec": 0, "nsec": 0}
+
+
+def test_batch_validate_names_imu_past_its_end() -> None:
+    ev = make_events([10], [1], [1], [1])
+    EventBatch(ev, SENSOR, 5, 20, imu=_imu(2, t0=0, dt=10)).validate()  # before: first batch
+    with pytest.raises(ValueError, match="IMU"):
+        EventBatch(ev, SENSOR, 5, 20, imu=_imu(3, t0=0, dt=10)).validate()  # t = 20
+
+
+# ---- real recordings ----------------------------------------------------------------------
+
+def test_davis346_aedat4_imu_is_decoded_in_si_units(real_data: Path) -> None:
+    batches, src = _read(real_data / "davis346-lab-robot-flicker" / "davis.aedat4")
+    imu = _all_imu(batches)
+    assert len(imu) == 130  # the recording's README: 130 IMU samples
+    assert np.all(np.abs(np.diff(imu["t"]) - 1000) <= 1)  # DV's 1 kHz, on the events' µs clock
+    ev_t = np.concatenate([b.events["t"] for b in batches])
+    assert ev_t[0] - 2000 <= imu["t"][0] and imu["t"][-1] <= ev_t[-1]
+    acc = np.stack([imu["ax"], imu["ay"], imu["az"]], 1)
+    # a camera at rest on a bench: gravity only, ~1 g (in g it would read ~1)
+    assert np.linalg.norm(acc, axis=1) == pytest.approx(STANDARD_GRAVITY_MPS2, rel=0.03)
+    assert np.degrees(np.abs(imu["gx"])).max() < 10  # rad/s, not °/s: DV's 6.45 °/s offset
+    assert 20 < float(imu["temp_c"].mean()) < 40
+    assert src.info.extra["imu_samples"] == 130
+
+
+def test_davis240_aedat2_imu_matches_the_rotation_in_its_readme(real_data: Path) -> None:
+    batches, src = _read(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
+    imu = _all_imu(batches)
+    assert len(imu) == 7384 and src.info.extra["imu_words_unpaired"] == 0
+    assert np.all(np.diff(imu["t"]) > 0)
+    # the README: the camera rolls about its optical axis at ~30 °/s (1000 °/s full scale
+    # in the header; with the 500 °/s scale it would read ~15)
+    assert float(np.degrees(imu["gz"]).mean()) == pytest.approx(29.5, abs=1.5)
+    acc = np.stack([imu["ax"], imu["ay"], imu["az"]], 1)
+    assert float(np.linalg.norm(acc, axis=1).mean()) == pytest.approx(9.81, rel=0.03)  # 8 g
+    assert 20 < float(imu["temp_c"].mean()) < 40
+    batches2, _ = _read(real_data / "davis240c-imu-translboxes" / "IMU_translBoxes.aedat")
+    imu2 = _all_imu(batches2)
+    assert len(imu2) == 4833 and abs(float(np.degrees(imu2["gz"]).mean())) < 3  # translation
+
+
+def test_files_without_imu_give_none(real_data: Path) -> None:
+    batches, src = _read(real_data / "edvs128-pen" / "DVS128-2017-03-21-short.aedat")
+    assert len(_all_imu(batches)) == 0 and "imu_samples" not in src.info.extra
+
+
+# ---- constructed AEDAT 2.0 files: known values, broken groups, chunk boundaries -------------
+
+def _davis_imu_words(t_us: int, raw: list[int]) -> list[tuple[int, int]]:
+    """Seven AEDAT 2.0 DAVIS IMU words (ax ay az temp gx gy gz raw int16 values)."""
+    out = []
+    for k, v in enumerate(raw):
+        a = (1 << 31) | (k << 28) | ((v & 0xFFFF) << 12) | 0xC00
+        out.append((a, t_us))
+    return out
+
+
+def _dvs_word(x: int, y: int, p: int) -> int:
+    return ((179 - y) << 22) | ((239 - x) << 12) | (p << 11)
+
+
+def _write_aedat2(path: Path, records: list[tuple[int, int]], scale_prefs: bool) -> None:
+    header = b"#!AER-DAT2.0\r\n# AEChip: eu.seebetter.ini.chips.davis.DAVIS240C\r\n"
+    if scale_prefs:
+        header += (b'#  <entry key="ImuGyroScale" value="GyroFullScaleDegPerSec250"/>\r\n'
+                   b'#  <entry key="ImuAccelScale" value="ImuAccelScaleG2"/>\r\n')
+    rec = np.array(records, dtype=[("a", ">u4"), ("t", ">i4")])
+    path.write_bytes(header + rec.tobytes())
+
+
+def test_constructed_aedat2_imu_values_scale_and_broken_groups(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    raw = [4096, -4096, 8192, 340, 328, -164, 0]  # 1 g, -1 g, 2 g at 8 g; 10, -5, 0 °/s at 1000
+    recs: list[tuple[int, int]] = [(_dvs_word(1, 2, 1), 100)]
+    recs += _davis_imu_words(200, raw)
+    recs += [(_dvs_word(3, 4, 0), 300)]
+    recs += _davis_imu_words(400, raw)[:4]  # a broken group: 4 words, then a new sample
+    recs += _davis_imu_words(500, raw)
+    recs += [(_dvs_word(5, 6, 1), 600)]
+    path = tmp_path / "imu.aedat"
+    _write_aedat2(path, recs, scale_prefs=False)
+    for chunk in (1 << 20, 5):  # whole file, and groups cut by chunk boundaries
+        monkeypatch.setattr(formats.jaer, "CHUNK_RECORDS", chunk)
+        batches, src = _read(path)
+        imu = _all_imu(batches)
+        assert imu["t"].tolist() == [200, 500], chunk
+        assert src.info.extra["imu_words_unpaired"] == 4
+        g0 = STANDARD_GRAVITY_MPS2
+        np.testing.assert_allclose(imu["ax"], g0, rtol=1e-6)
+        np.testing.assert_allclose(imu["ay"], -g0, rtol=1e-6)
+        np.testing.assert_allclose(imu["az"], 2 * g0, rtol=1e-6)
+        np.testing.assert_allclose(np.degrees(imu["gx"]), 10.0, rtol=1e-5)
+        np.testing.assert_allclose(np.degrees(imu["gy"]), -5.0, rtol=1e-5)
+        np.testing.assert_allclose(imu["temp_c"], 36.0, rtol=1e-6)  # 340 / 340 + 35
+        assert sum(len(b) for b in batches) == 3
+    _write_aedat2(path, recs, scale_prefs=True)  # the header's 2 g / 250 °/s settings
+    imu = _all_imu(_read(path)[0])
+    np.testing.assert_allclose(imu["ax"], STANDARD_GRAVITY_MPS2 * 4096 / 16384, rtol=1e-6)
+    np.testing.assert_allclose(np.degrees(imu["gx"]), 328 / 131.0, rtol=1e-5)
+
+
+def test_imu_scale_from_header_and_defaults() -> None:
+    a, g = imu_scale("")
+    assert a == pytest.approx(STANDARD_GRAVITY_MPS2 / 4096) and g == pytest.approx(
+        np.pi / 180 / 32.8)
+    a, g = imu_scale('key="ImuAccelScale" value="ImuAccelScaleG16" '
+                     'key="ImuGyroScale" value="GyroFullScaleDegPerSec2000"')
+    assert a == pytest.approx(STANDARD_GRAVITY_MPS2 / 2048) and g == pytest.approx(
+        np.pi / 180 / 16.4)
+
+
+# ---- slicing and packaging keep every sample in the batch that holds its time -------------
+
+def _stream(n_batches: int, span_us: int, imu_dt_us: int, seed: int) -> list[EventBatch]:
+    rng = np.random.default_rng(seed)
+    out = []
+    imu = _imu(n_batches * span_us // imu_dt_us, dt=imu_dt_us, seed=seed)
+    for k in range(n_batches):
+        a, b = k * span_us, (k + 1) * span_us
+        n = int(rng.integers(0, 50))
+        ev = make_events(np.sort(rng.integers(a, b, n)), rng.integers(0, 240, n),
+                         rng.integers(0, 180, n), rng.integers(0, 2, n))
+        out.append(EventBatch(ev, SENSOR, a, b, imu=in_interval(imu, a, b)))
+    return out
+
+
+@settings(max_examples=40, deadline=None)
+@given(span=st.integers(300, 5000), out_span=st.integers(100, 7000), dt=st.integers(50, 3000),
+       count=st.integers(1, 80), mode=st.sampled_from(list(SliceMode)), seed=st.integers(0, 99))
+def test_slicing_keeps_every_imu_sample_in_its_batch(span: int, out_span: int, dt: int,
+                                                     count: int, mode: SliceMode,
+                                                     seed: int) -> None:
+    src = _stream(12, span, dt, seed)
+    out = list(slice_batches(src, mode, span_us=out_span, count=count))
+    for b in out:
+        b.validate()
+    assert same_samples(_all_imu(out), _all_imu(src))
+
+
+def test_packages_carry_the_imu_of_their_slices() -> None:
+    src = _stream(40, 1000, 250, seed=3)
+    cfg = PackagingConfig(mode=PackagingMode.FIXED, fixed_span_us=4000)
+    pk = Packager(cfg, SENSOR)
+    pkgs = [p for b in src for p in pk.process(b)] + pk.flush()
+    for p in pkgs:
+        p.validate()
+    assert same_samples(_all_imu(pkgs), _all_imu(src))
+
+
+# ---- the log keeps them --------------------------------------------------------------------
+
+def test_replayed_recording_logs_its_imu_and_reads_back(real_data: Path, tmp_path: Path
+                                                        ) -> None:
+    from payload.cli import main
+    from payload.recording.reader import LogReader
+
+    rec = real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat"
+    src_imu = _all_imu(_read(rec)[0])
+    log = tmp_path / "r.mcap"
+    assert main(["run", "--config", "configs/replay.toml", "--set", f"source.path={rec}",
+                 "--set", "zenoh.enabled=false", "--set", "mavlink.enabled=false",
+                 "--set", "source.pacing=fast", "--out", str(log)]) == 0
+    back = concat_imu([b.imu for b in LogReader(log).iter_batches()])
+    assert same_samples(back, src_imu)
+    # and replaying the log as a source gives them again, each inside its batch
+    again = _all_imu(_read(log)[0])
+    assert same_samples(again, src_imu)
+
+
+def test_convert_says_what_an_event_format_cannot_keep(real_data: Path, tmp_path: Path,
+                                                       capsys: pytest.CaptureFixture[str]
+                                                       ) -> None:
+    from payload.cli import main
+
+    rec = real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat"
+    assert main(["convert", str(rec), str(tmp_path / "r.aedat4")]) == 0
+    assert "7,384 IMU samples are not written" in capsys.readouterr().err
+    assert main(["convert", str(rec), str(tmp_path / "r.mcap")]) == 0
+    assert "IMU" not in capsys.readouterr().err
+    assert len(_all_imu(_read(tmp_path / "r.mcap")[0])) == 7384
