@@ -25,6 +25,16 @@ the monotonic clock: a packet whose first event is more than ``CLOCK_STEP_US`` o
 the stream, or newer than the stream plus the monotonic time elapsed, is moved (with every
 later event) to continue the stream (``clock_steps``), and outage batches follow the
 monotonic clock when the wall clock jumped.
+
+IMU: when the camera has one (``isImuStreamAvailable()``: DAVIS346's MPU-6x50, DVXplorer's
+BMI160), its batches (``getNextImuBatch()``, drained after each event read) travel with the
+events (``EventBatch.imu``): dv-processing's g and °/s become m/s² (``STANDARD_GRAVITY_MPS2``)
+and rad/s, temperature °C; the timestamps are the device's µs with the Unix-epoch offset, the
+events' clock, and move with the events on a clock step. A batch takes the samples read so
+far that are before its end (a sample read after the batch of its time goes with the next
+one). Samples older than one already delivered, or ahead of the stream by more than a clock
+step, are dropped; ``imu_samples`` / ``imu_dropped`` appear in the snapshot's gauges once
+the device has given samples.
 """
 
 from __future__ import annotations
@@ -40,6 +50,15 @@ import numpy as np
 from payload.config.schema import CameraConfig, NoiseFilterKind
 from payload.errors import CameraError
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
+from payload.imu import (
+    NO_IMU,
+    STANDARD_GRAVITY_MPS2,
+    ImuArray,
+    concat_imu,
+    make_imu,
+    sort_imu,
+    split_imu,
+)
 from payload.records import RecordingInfo
 from payload.sources.base import SourceBase
 
@@ -59,6 +78,28 @@ class CameraDevice(Protocol):
     def is_running(self) -> bool: ...
 
     def close(self) -> None: ...
+
+
+# A device may also have ``read_imu() -> ImuArray | None``: the IMU samples (``IMU_DTYPE``,
+# device time) read since the last call, or None. ``CameraSource`` uses it when it is there.
+IMU_MAX_BATCHES_PER_READ = 64  # getNextImuBatch() calls per read_imu(): bounded, never spins
+IMU_MAX_PENDING = 1 << 16  # samples held for the next batch (~1 min at 1 kHz without events)
+
+
+def dv_imu_samples(imus: Any) -> ImuArray:
+    """dv-processing IMU samples (``dv.IMU``: timestamp µs, temperature °C, accelerometer g,
+    gyroscope °/s) as ``IMU_DTYPE`` in SI units, time-sorted."""
+    n = len(imus)
+    if n == 0:
+        return NO_IMU
+    t = np.empty(n, np.int64)
+    v = np.empty((n, 7), np.float64)
+    for i, m in enumerate(imus):
+        t[i] = m.timestamp
+        v[i] = (m.accelerometerX, m.accelerometerY, m.accelerometerZ, m.gyroscopeX,
+                m.gyroscopeY, m.gyroscopeZ, m.temperature)
+    return sort_imu(make_imu(t, v[:, 0:3] * STANDARD_GRAVITY_MPS2, np.deg2rad(v[:, 3:6]),
+                             v[:, 6]))
 
 
 def _discover() -> list[Any]:
@@ -99,6 +140,7 @@ class DvCamera:
             raise CameraError(f"camera {cam.getCameraName()} has no event stream")
         self.name = str(cam.getCameraName())
         self.width_px, self.height_px = int(res[0]), int(res[1])
+        self.has_imu = bool(cam.isImuStreamAvailable())
         _apply_settings(cam, cfg)
         self._filter: Any = None
         window = datetime.timedelta(microseconds=cfg.noise_filter_window_us)
@@ -120,6 +162,18 @@ class DvCamera:
         arr = store.numpy()
         # dv's (timestamp, x, y, polarity) has EVENT_DTYPE's layout: reinterpret, no copy
         return np.ascontiguousarray(arr).view(EVENT_DTYPE)
+
+    def read_imu(self) -> ImuArray | None:
+        """The IMU samples dv-processing has ready (device time, SI units), or None."""
+        if not self.has_imu:
+            return None
+        parts = []
+        for _ in range(IMU_MAX_BATCHES_PER_READ):
+            batch = self._cam.getNextImuBatch()
+            if batch is None or len(batch) == 0:
+                break
+            parts.append(dv_imu_samples(batch))
+        return concat_imu(parts) if parts else None
 
     def is_running(self) -> bool:
         return bool(self._cam.isRunning())
@@ -187,6 +241,9 @@ class CameraSource(SourceBase):
                                          "stale_after_reopen": 0, "clock_steps": 0}
         self._closed = False
         self._t_end: int | None = None  # end of the last delivered batch
+        self._imu_pending: list[ImuArray] = []  # stream clock, not yet delivered
+        self._imu_last_t: int | None = None  # time of the last delivered sample
+        self.imu_counters: dict[str, int] = {"imu_samples": 0, "imu_dropped": 0}
 
     def _disconnected(self, why: str) -> None:
         self.counters["disconnects"] += 1
@@ -212,7 +269,8 @@ class CameraSource(SourceBase):
             if mono_ref is not None and abs((now - t_end) - (mono - mono_ref)) > CLOCK_STEP_US:
                 now = t_end + (mono - mono_ref)  # the wall clock stepped
             if now > t_end:
-                yield EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_end, now)
+                yield EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_end, now,
+                                 imu=self._take_imu(now))
                 t_end = now
                 mono_ref = mono
             self.counters["reopen_attempts"] += 1
@@ -247,12 +305,18 @@ class CameraSource(SourceBase):
                                         else self._clock_us())
                 last_event_wall = time.monotonic()
                 continue
+            read_imu = getattr(self._dev, "read_imu", None)
             try:
                 ev = self._dev.read()
+                imu = read_imu() if read_imu is not None else None
                 running = self._dev.is_running()
             except Exception as exc:  # USB errors surface as RuntimeError or worse
                 self._disconnected(f"read failed: {exc}")
                 continue
+            if ev is not None and len(ev):
+                ev = self._continue_clock(ev)  # first: a clock step moves this read's IMU too
+            if imu is not None and len(imu):
+                self._queue_imu(imu)
             if ev is None or len(ev) == 0:
                 if not running:
                     self._disconnected("device stopped running")
@@ -263,7 +327,6 @@ class CameraSource(SourceBase):
                     self._sleep(self.cfg.poll_sleep_s)
                 continue
             last_event_wall = time.monotonic()
-            ev = self._continue_clock(ev)
             if self._t_end is not None and int(ev["t"][0]) < self._t_end:
                 keep = ev["t"] >= self._t_end
                 self.counters["stale_after_reopen"] += int(len(ev) - keep.sum())
@@ -273,7 +336,42 @@ class CameraSource(SourceBase):
             t0 = int(ev["t"][0]) if self._t_end is None else self._t_end
             t1 = int(ev["t"][-1]) + 1
             self._set_t_end(t1, self._mono_us())
-            yield EventBatch(ev, self._sensor, t0, t1)
+            yield EventBatch(ev, self._sensor, t0, t1, imu=self._take_imu(t1))
+
+    def _queue_imu(self, imu: ImuArray) -> None:
+        """Device-time samples onto the stream clock (the events' offset), held for the next
+        batch; those ahead of the stream by more than a clock step are dropped."""
+        if self._offset_us:
+            imu = imu.copy()
+            imu["t"] += self._offset_us
+        if self._t_end is not None:
+            horizon = self._t_end + (self._mono_us() - self._mono_at_t_end) + CLOCK_STEP_US
+            ok = imu["t"] <= horizon
+            if not ok.all():
+                self.imu_counters["imu_dropped"] += int(len(imu) - ok.sum())
+                imu = imu[ok]
+        self._imu_pending.append(imu)
+        n = sum(len(p) for p in self._imu_pending)
+        if n > IMU_MAX_PENDING:  # no batch for a long while: keep the newest
+            merged = sort_imu(concat_imu(self._imu_pending))
+            self.imu_counters["imu_dropped"] += n - IMU_MAX_PENDING
+            self._imu_pending = [merged[n - IMU_MAX_PENDING:]]
+
+    def _take_imu(self, t_end_us: int) -> ImuArray:
+        """The held samples before ``t_end_us`` (sorted; none older than one delivered)."""
+        if not self._imu_pending:
+            return NO_IMU
+        imu, rest = split_imu(sort_imu(concat_imu(self._imu_pending)), t_end_us)
+        self._imu_pending = [rest] if len(rest) else []
+        if len(imu) and self._imu_last_t is not None and int(imu["t"][0]) < self._imu_last_t:
+            keep = imu["t"] >= self._imu_last_t
+            self.imu_counters["imu_dropped"] += int(len(imu) - keep.sum())
+            imu = imu[keep]
+        if not len(imu):
+            return NO_IMU
+        self._imu_last_t = int(imu["t"][-1])
+        self.imu_counters["imu_samples"] += len(imu)
+        return imu
 
     @property
     def camera_state(self) -> str:
@@ -289,6 +387,8 @@ class CameraSource(SourceBase):
         filtered = self._filtered_before + int(getattr(self._dev, "filtered_events", 0))
         if filtered:
             dropped["noise_filter"] = filtered
+        if any(self.imu_counters.values()):
+            c.update(self.imu_counters)
         return {"stage": "source", "dropped": dropped, "gauges": c}
 
     def _set_t_end(self, t_end: int, mono_us: int) -> None:

@@ -10,6 +10,9 @@
   ``{uint16 x, uint16 y, time ts, bool polarity}``, ROS 1 packed (13 bytes each) or CDR
   (ROS 2: every field aligned to its size, counted from the end of the 4-byte
   encapsulation header, so the stride alternates 14/16 bytes).
+- ``sensor_msgs/Imu``: std_msgs/Header, then float64 fields only (orientation quaternion 4,
+  its covariance 9, angular_velocity 3, covariance 9, linear_acceleration 3, covariance 9:
+  296 bytes), ROS 1 packed right after the header, CDR aligned to 8 (from the CDR origin).
 """
 
 from __future__ import annotations
@@ -139,3 +142,59 @@ def decode_dvs_array(
         out_y[i] = y
         out_p[i] = 1 if pol else 0
     return m
+
+
+IMU_BODY_BYTES = 296  # sensor_msgs/Imu after its header: 37 float64
+_IMU_GYRO = 104  # angular_velocity after orientation (4) and its covariance (9)
+_IMU_GYRO_COV = 128
+_IMU_ACCEL = 200  # linear_acceleration after angular_velocity (3) and its covariance (9)
+_IMU_ACCEL_COV = 224
+
+
+@njit
+def _f64(raw: np.ndarray, b: int) -> float:
+    return raw[b : b + 8].copy().view(np.float64)[0]
+
+
+@njit
+def decode_imu(
+    raw: np.ndarray, starts: np.ndarray, ends: np.ndarray, cdr: bool, out_t: np.ndarray,
+    out_a: np.ndarray, out_g: np.ndarray, out_ok: np.ndarray,
+) -> int:
+    """Decode the serialized ``sensor_msgs/Imu`` messages ``raw[starts[i]:ends[i]]`` into
+    ``out_t`` (header.stamp, µs: ``sec * 10**6 + nanosec // 1000``), ``out_a`` (n, 3)
+    linear_acceleration and ``out_g`` (n, 3) angular_velocity (NaN when the message's
+    covariance element 0 is -1: "no estimate", by the message's definition). A message too
+    short for an Imu, or CDR that is not little-endian, gets ``out_ok[i] = False``. Returns
+    the number of such messages."""
+    n = starts.shape[0]
+    bad = 0
+    for i in range(n):
+        b = starts[i]
+        size = ends[i] - b
+        out_ok[i] = False
+        if size < 16:
+            bad += 1
+            continue
+        if cdr and (raw[b] != 0 or raw[b + 1] != 1):
+            bad += 1  # not CDR_LE
+            continue
+        sec = _u32(raw, b + 4)
+        if cdr and sec >= 1 << 31:
+            sec -= 1 << 32  # builtin_interfaces/Time.sec is int32 (ROS 1 time is uint32)
+        nsec = _u32(raw, b + 8)
+        pos = 16 + _u32(raw, b + 12)
+        if cdr:
+            pos += (8 - (pos - 4) % 8) % 8
+        if pos + IMU_BODY_BYTES > size:
+            bad += 1
+            continue
+        pos += b
+        out_t[i] = sec * 1_000_000 + nsec // 1000
+        no_gyro = _f64(raw, pos + _IMU_GYRO_COV) == -1.0
+        no_accel = _f64(raw, pos + _IMU_ACCEL_COV) == -1.0
+        for k in range(3):
+            out_g[i, k] = np.nan if no_gyro else _f64(raw, pos + _IMU_GYRO + 8 * k)
+            out_a[i, k] = np.nan if no_accel else _f64(raw, pos + _IMU_ACCEL + 8 * k)
+        out_ok[i] = True
+    return bad

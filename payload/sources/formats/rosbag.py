@@ -20,6 +20,18 @@ The event topic is the one with the most messages among the supported types, or
 override, needed when a driver leaves them 0). A message that cannot be decoded raises
 :class:`~payload.errors.CorruptFileError` with ``unit="message"`` (its index on the topic),
 after the events of every earlier message.
+
+IMU: ``sensor_msgs/Imu`` messages (the dvs/davis drivers' ``/dvs/imu``, libcaer_driver's
+``imu``) travel with the events (``EventBatch.imu``). The topic is ``imu_topic=`` (``""``:
+none), else the Imu topic under the event topic's namespace (the most messages if several),
+else the bag's only Imu topic. The message is SI already (linear_acceleration m/s²,
+angular_velocity rad/s; a field whose covariance element 0 is -1, "no estimate", is NaN);
+temperature is NaN. The time is header.stamp in µs: ROS time, the clock of dvs arrays and of
+libcaer / mono packets. EVT packets carry the sensor clock instead; their header.stamp is the
+ROS time of the packet's first event (metavision_driver), so the IMU stamps are moved to the
+sensor clock by the median (header.stamp - first event time) of the first
+``IMU_OFFSET_PACKETS`` packets with events (``info.extra["imu_clock_offset_us"]``). An Imu
+message that cannot be decoded is skipped and counted (``counters["imu_bad_messages"]``).
 """
 
 from __future__ import annotations
@@ -34,6 +46,7 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EventArray, Sensor, concat_events, empty_events
+from payload.imu import ImuArray, make_imu, sort_imu
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _rosbag_kernels as K
@@ -47,6 +60,9 @@ PROPHESEE_ARRAY = "prophesee_event_msgs/msg/EventArray"
 SUPPORTED_TYPES = (EVENT_PACKET, DVS_ARRAY, PROPHESEE_ARRAY)
 PACKET_ENCODINGS = ("evt3", "evt2", "libcaer", "mono", "trigger")
 CHUNK_EVENTS = 200_000
+IMU_MSGTYPE = "sensor_msgs/msg/Imu"
+IMU_FLUSH_MESSAGES = 20_000  # decode pending Imu messages at least this often
+IMU_OFFSET_PACKETS = 16  # EVT packets whose header stamps give the IMU's clock offset
 
 _MSG_DEFS = {
     EVENT_PACKET: (
@@ -148,7 +164,7 @@ class RosbagSource(FileSource):
     format_name = "rosbag"
 
     def __init__(self, path: str | Path, topic: str | None = None, width: int | None = None,
-                 height: int | None = None) -> None:
+                 height: int | None = None, imu_topic: str | None = None) -> None:
         super().__init__(path)
         self._ros1 = _is_ros1(self.path)
         self._store = typestore()
@@ -172,6 +188,9 @@ class RosbagSource(FileSource):
                     break
                 n_messages = sum(c.msgcount for c in conns if c.topic == best.topic)
                 bag_duration_s = (reader.end_time - reader.start_time) / 1e9
+                imu_conns = [c for c in reader.connections if c.msgtype == IMU_MSGTYPE]
+                self.imu_topic = _choose_imu_topic(self.path, imu_conns, self.topic, imu_topic)
+                n_imu = sum(c.msgcount for c in imu_conns if c.topic == self.imu_topic)
         except SourceError:
             raise
         except Exception as exc:  # rosbags raises its own ReaderError family, sqlite errors
@@ -190,15 +209,43 @@ class RosbagSource(FileSource):
                               f"supported (supported: {', '.join(PACKET_ENCODINGS)})")
         self._sensor = Sensor(w, h, f"{self.msgtype.split('/')[0]}:{self.encoding or 'array'}")
         self.counters: dict[str, int] = {}
+        extra: dict[str, Any] = {
+            "format": "rosbag", "ros_version": 1 if self._ros1 else 2, "path": str(self.path),
+            "topic": self.topic, "msgtype": self.msgtype, "encoding": self.encoding,
+            "messages": n_messages, "time_base": int(getattr(first, "time_base", 0) or 0),
+            "bag_duration_s": bag_duration_s, "counters": self.counters}
+        self._imu_shift_us = 0  # added to header.stamp (µs) to put IMU samples on the clock
+        if self.imu_topic is not None:
+            extra["imu_topic"] = self.imu_topic
+            extra["imu_messages"] = n_imu
+            if self.encoding in ("evt3", "evt2"):
+                self._imu_shift_us = -self._evt_clock_offset_us()
+                extra["imu_clock_offset_us"] = -self._imu_shift_us
         self._info = RecordingInfo(
             source_kind="file", sensor_name=self._sensor.name, width_px=w, height_px=h,
-            extra={"format": "rosbag", "ros_version": 1 if self._ros1 else 2,
-                   "path": str(self.path), "topic": self.topic, "msgtype": self.msgtype,
-                   "encoding": self.encoding, "messages": n_messages,
-                   "time_base": int(getattr(first, "time_base", 0) or 0),
-                   "bag_duration_s": bag_duration_s, "counters": self.counters},
+            extra=extra,
         )
         self._load_sidecar()
+
+    def _evt_clock_offset_us(self) -> int:
+        """ROS time minus sensor time of EVT packets: the median (header.stamp - first event
+        time) over the first ``IMU_OFFSET_PACKETS`` packets with events (0 if none)."""
+        evt = self._make_evt_decoder()
+        diffs: list[int] = []
+        try:
+            with _open_bag(self.path, self._ros1, self._store) as reader:
+                conns = [c for c in reader.connections if c.topic == self.topic]
+                for conn, _, raw in reader.messages(conns):
+                    msg = self._deserialize(reader, conn, raw)
+                    ev = self._decode(msg, evt)
+                    if len(ev):
+                        diffs.append(_stamp_us(msg.header.stamp) - int(ev["t"][0]))
+                        if len(diffs) >= IMU_OFFSET_PACKETS:
+                            break
+        except Exception as exc:  # damage is reported by the read; the offset uses what came
+            log.debug("%s: EVT clock offset from %d packets (%s)", self.path, len(diffs), exc)
+        self.counters.clear()  # the estimate's decoding is not the read's
+        return int(np.median(diffs)) if diffs else 0
 
     def _deserialize(self, reader: Any, conn: Any, raw: bytes) -> Any:
         if self.msgtype == EVENT_PACKET:
@@ -247,25 +294,60 @@ class RosbagSource(FileSource):
         cls = Evt3Decoder if self.encoding == "evt3" else Evt2Decoder
         return cls(self._sensor.width_px, self._sensor.height_px, strict=False)
 
+    def _flush_imu(self, raws: list[bytes]) -> None:
+        """Decode the pending Imu messages ``raws`` (emptied) into ``_imu_parts``."""
+        if not raws:
+            return
+        imu = self._decode_imu(raws)
+        raws.clear()
+        if len(imu):
+            self._imu_parts.append(imu)
+
+    def _decode_imu(self, raws: list[bytes]) -> ImuArray:
+        sizes = np.fromiter((len(r) for r in raws), np.int64, len(raws))
+        ends = np.cumsum(sizes)
+        buf = np.frombuffer(b"".join(raws), np.uint8)
+        n = len(raws)
+        t = np.zeros(n, np.int64)
+        a = np.zeros((n, 3), np.float64)
+        g = np.zeros((n, 3), np.float64)
+        ok = np.zeros(n, np.bool_)
+        bad = K.decode_imu(buf, ends - sizes, ends, not self._ros1, t, a, g, ok)
+        if bad:
+            self._count("imu_bad_messages", int(bad))
+            t, a, g = t[ok], a[ok], g[ok]
+        return sort_imu(make_imu(t + self._imu_shift_us, a, g))
+
     def _chunks(self) -> Iterator[EventArray]:
         self.counters.clear()
         evt = self._make_evt_decoder() if self.encoding in ("evt3", "evt2") else None
         parts: list[EventArray] = []
         n_pending = 0
         w, h = self._sensor.width_px, self._sensor.height_px
-        index = -1
+        index = 0  # of the next message on the event topic
+        imu_raws: list[bytes] = []
         with _open_bag(self.path, self._ros1, self._store) as reader:
             conns = [c for c in reader.connections if c.topic == self.topic]
+            imu_topic = self.imu_topic
+            if imu_topic is not None:
+                conns += [c for c in reader.connections
+                          if c.topic == imu_topic and c.msgtype == IMU_MSGTYPE]
             it = reader.messages(conns)
             while True:
-                index += 1
                 try:
                     item = next(it, None)
                     if item is None:
                         break
                     conn, _, raw = item
+                    if imu_topic is not None and conn.topic == imu_topic:
+                        imu_raws.append(bytes(raw))
+                        if len(imu_raws) >= IMU_FLUSH_MESSAGES:
+                            self._flush_imu(imu_raws)
+                        continue
                     ev = self._decode(self._deserialize(reader, conn, raw), evt)
+                    index += 1
                 except Exception as exc:
+                    self._flush_imu(imu_raws)
                     if parts:
                         yield sort_if_needed(concat_events(parts))
                     raise CorruptFileError(str(self.path), index,
@@ -278,13 +360,45 @@ class RosbagSource(FileSource):
                     parts.append(ev)
                     n_pending += len(ev)
                 if n_pending >= CHUNK_EVENTS:
+                    self._flush_imu(imu_raws)
                     yield sort_if_needed(concat_events(parts))
                     parts, n_pending = [], 0
+        self._flush_imu(imu_raws)
         if parts:
             yield sort_if_needed(concat_events(parts))
         if evt is not None:
             for key, n in evt.counters.items():
                 self._count(key, n)
+
+
+def _stamp_us(stamp: Any) -> int:
+    """A builtin_interfaces/Time (ROS 1 time as rosbags gives it) in µs, as the kernels do."""
+    return int(stamp.sec) * 1_000_000 + int(stamp.nanosec) // 1000
+
+
+def _choose_imu_topic(path: Path, conns: list[Any], event_topic: str,
+                      wanted: str | None) -> str | None:
+    """The Imu topic read with ``event_topic`` (see the module docstring), or None."""
+    topics: dict[str, int] = {}
+    for c in conns:
+        topics[c.topic] = topics.get(c.topic, 0) + int(c.msgcount)
+    if wanted is not None:
+        if wanted == "":
+            return None
+        if wanted not in topics:
+            raise SourceError(f"{path}: no {IMU_MSGTYPE} topic {wanted!r}; Imu topics: "
+                              f"{', '.join(sorted(topics)) or 'none'}")
+        return wanted
+    ns = event_topic.rsplit("/", 1)[0] + "/"
+    near = [t for t in topics if t.startswith(ns)] if ns != "/" else []
+    if near:
+        return max(sorted(near), key=lambda t: topics[t])
+    if len(topics) == 1:
+        return next(iter(topics))
+    if topics:
+        log.info("%s: Imu topics %s, none under %s: IMU not read (pass imu_topic=)", path,
+                 ", ".join(sorted(topics)), ns)
+    return None
 
 
 class _ArrayHeader:
