@@ -168,6 +168,21 @@ class SimConfig:
                                   doc="ground texture resolution: finer than the 6 cm pixel")
     ground_tile_px: int = param(2048, lo=256, hi=8192,
                                 doc="ground tile side in texels (power of 2; 82 m at 4 cm)")
+    imu_rate_hz: float = param(1000.0, lo=0.0, hi=10_000.0,
+                               doc="camera IMU sample rate (DAVIS346's MPU-6500 at 1 kHz); "
+                                   "0 = no IMU samples")
+    imu_gyro_noise_rad_s: float = param(
+        0.0039, lo=0.0, hi=1.0,
+        doc="gyro white noise, std per sample: MPU-6500 0.01 °/s/√Hz x √(500 Hz, Nyquist "
+            "at 1 kHz) = 0.22 °/s; scale by √(rate / 1 kHz) at another rate")
+    imu_accel_noise_mps2: float = param(
+        0.066, lo=0.0, hi=10.0,
+        doc="accelerometer white noise, std per sample: MPU-6500 300 µg/√Hz x √(500 Hz) "
+            "= 6.7 mg; scale by √(rate / 1 kHz) at another rate")
+    imu_gyro_bias_rad_s: float = param(
+        0.0087, lo=0.0, hi=1.0,
+        doc="gyro bias per axis, constant, uniform in ± this, drawn once per seed: 0.5 °/s, "
+            "an MPU-6500 after an at-rest calibration (uncalibrated zero-rate tolerance ±5 °/s)")
 
     def __post_init__(self) -> None:
         check_range("sim.n_people + sim.n_vehicles", self.n_people + self.n_vehicles, 0, 6)

@@ -20,6 +20,22 @@ from payload.records import CameraModel
 F64 = npt.NDArray[np.float64]
 
 
+def rot_zyx_many(rpy_rad: F64) -> F64:
+    """``payload.geodesy.rot_zyx`` for every (roll, pitch, yaw) row of ``rpy_rad`` (n, 3)."""
+    rpy = np.asarray(rpy_rad, dtype=np.float64)
+    cr, cp, cy = np.cos(rpy).T
+    sr, sp, sy = np.sin(rpy).T
+    R = np.empty((rpy.shape[0], 3, 3))
+    R[:, 0, 0] = cp * cy
+    R[:, 0, 1] = sr * sp * cy - cr * sy
+    R[:, 0, 2] = cr * sp * cy + sr * sy
+    R[:, 1, 0] = cp * sy
+    R[:, 1, 1] = sr * sp * sy + cr * cy
+    R[:, 1, 2] = cr * sp * sy - sr * cy
+    R[:, 2, 0] = -sp
+    R[:, 2, 1] = sr * cp
+    R[:, 2, 2] = cr * cp
+    return R
 
 
 def rot_body_cam(tilt_rad: float) -> F64:
@@ -54,6 +70,10 @@ class PinholeCamera:
     def rot_world_cam(self, roll_rad: float, pitch_rad: float, yaw_rad: float) -> F64:
         """Camera-to-world (ENU) rotation for a body attitude."""
         return ENU_FROM_NED @ rot_zyx(roll_rad, pitch_rad, yaw_rad) @ self._R_bc
+
+    def rot_world_cam_many(self, rpy_rad: F64) -> F64:
+        """:meth:`rot_world_cam` for every attitude of ``rpy_rad`` (n, 3): (n, 3, 3)."""
+        return ENU_FROM_NED @ rot_zyx_many(rpy_rad) @ self._R_bc
 
     def ray_map(self, R_wc: F64) -> F64:
         """``M`` with ``d = M @ (u, v, 1)``: world-frame ray direction of pixel ``(u, v)``."""

@@ -9,7 +9,8 @@ intensity per pixel) and its pixels run the DVS model from render to render (eve
 interpolated in between); the rest of the frame is shaded once, at the coarse step's end,
 and stepped once. Shot noise and hot pixels are added over the coarse step, its events sorted by time
 and cut at the sub-step boundaries: one sub-step is one batch, so batches tile stream time
-without gaps, with a natural span of ``min_step_us..max_step_us``.
+without gaps, with a natural span of ``min_step_us..max_step_us``. Each batch carries the
+truth, telemetry and camera IMU samples (``imu.SimImu``) of its interval.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from payload.records import RecordingInfo, TelemetrySample, TruthSample
 from payload.sources.base import SourceBase
 from payload.sources.sim import _kernels as K
 from payload.sources.sim.camera import PinholeCamera
+from payload.sources.sim.imu import SimImu
 from payload.sources.sim.planner import StepPlanner, light_rects
 from payload.sources.sim.scene import Scene, truth_boxes
 from payload.sources.sim.texture import make_ground, mip_level
@@ -59,6 +61,8 @@ class SimSource(SourceBase):
         m_per_px = cfg.altitude_m / cfg.focal_px
         footprint = (cfg.width_px * m_per_px, cfg.height_px * m_per_px)
         self.scene = Scene(cfg, self.trajectory, footprint, rng)
+        # the camera's IMU model (samples at any time); its own generators, not rng
+        self.imu = SimImu(cfg, self.trajectory, self.camera)
         self._info = RecordingInfo(
             source_kind="sim", sensor_name=self._sensor.name, width_px=cfg.width_px,
             height_px=cfg.height_px, lighting=cfg.lighting, motion=cfg.motion, has_truth=True,
@@ -270,6 +274,7 @@ class SimSource(SourceBase):
             t_us += dt
         next_truth = 0
         next_tel = 0
+        imu = SimImu(cfg, self.trajectory, self.camera)  # per run: two iterations may overlap
         self.steps = self.frames = 0
         dt_guess = cfg.max_step_us
         while t_us < t_end_us:
@@ -346,8 +351,8 @@ class SimSource(SourceBase):
                     next_tel += cfg.telemetry_period_us
                 self.steps += 1
                 a, b = int(cuts[j]), int(cuts[j + 1])
-                yield (EventBatch(ev[a:b], self._sensor, t0, t1, tuple(truth), tuple(tel)),
-                       labels[a:b])
+                yield (EventBatch(ev[a:b], self._sensor, t0, t1, tuple(truth), tuple(tel),
+                                  imu.until(t1)), labels[a:b])
             t_us += dt
 
 

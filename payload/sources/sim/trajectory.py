@@ -13,8 +13,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from payload.records import MotionLevel
+
+F64 = npt.NDArray[np.float64]
 
 G_MPS2 = 9.81
 DRAG_PER_S = 0.35  # linear drag of a small quadrotor: ~6 deg of pitch at 3 m/s
@@ -69,6 +72,7 @@ class Trajectory:
             tuple((float(self.drift_a[i, k]), 2 * math.pi * float(self.drift_f[i, k]),
                    float(self.drift_ph[i, k])) for i in range(3))
             for k in range(3))
+        self._drift_arr = np.array(self._drift_terms)  # (term k, axis, amp / omega / phase)
         self._vib_ph = tuple(float(p) for p in self.vib_phase)
         self.s0 = float(rng.uniform(0, self.loop_m)) if self.speed > 0 else 0.0
 
@@ -140,6 +144,77 @@ class Trajectory:
         roll = math.atan2(a_r, math.hypot(a_f, fz))
         roll_v, pitch_v, yaw_v = self.vibration(t_s)
         return Pose(t_s, (x1, y1, z1), vel, roll + roll_v, pitch + pitch_v, yaw + yaw_v)
+
+    # -- vectorised (the simulated IMU samples many instants at once) ---------------------
+    def positions(self, t_s: F64) -> F64:
+        """:meth:`position` at every time of ``t_s`` (n,): ENU metres (n, 3)."""
+        t = np.asarray(t_s, dtype=np.float64)
+        amp, w, ph = self._drift_arr[..., 0], self._drift_arr[..., 1], self._drift_arr[..., 2]
+        out = np.einsum("ki,kin->ni", amp, np.sin(w[..., None] * t + ph[..., None]))
+        out[:, 2] += self.altitude_m
+        if self.speed > 0:
+            s = (self.s0 + self.speed * t
+                 + self.surge_m * np.sin(2 * math.pi * self.surge_hz * t))
+            lx, ly = self._loop_points(s)
+            out[:, 0] += lx
+            out[:, 1] += ly
+            out[:, 2] += self.alt_swing_m * np.sin(2 * math.pi * 0.1 * t)
+        return out
+
+    def _loop_points(self, s: F64) -> tuple[F64, F64]:
+        """:meth:`_loop_point`'s point (not its tangent) at every arc length of ``s``."""
+        L, R = self.leg_m, self.turn_r_m
+        s = np.mod(s, self.loop_m)
+        turn1 = (s >= L) & (s < L + math.pi * R)
+        leg2 = (s >= L + math.pi * R) & (s < 2 * L + math.pi * R)
+        turn2 = s >= 2 * L + math.pi * R
+        a = np.where(turn1, -math.pi / 2 + (s - L) / R, math.pi / 2 + (s - 2 * L - math.pi * R) / R)
+        x = np.where(turn1, L / 2 + R * np.cos(a), -L / 2 + R * np.cos(a))
+        y = R * np.sin(a)
+        turn = turn1 | turn2
+        x = np.where(turn, x, np.where(leg2, L / 2 - (s - L - math.pi * R), -L / 2 + s))
+        y = np.where(turn, y, np.where(leg2, R, -R))
+        return x, y
+
+    def attitudes(self, t_s: F64) -> F64:
+        """:meth:`pose`'s roll, pitch, yaw (rad, vibration included) at every time of
+        ``t_s`` (n,), as (n, 3); the same formulas, vectorised."""
+        t = np.asarray(t_s, dtype=np.float64)
+        n = t.shape[0]
+        h = _FD_STEP_S
+        p = self.positions(np.concatenate([t - h, t, t + h]))
+        p0, p1, p2 = p[:n], p[n:2 * n], p[2 * n:]
+        vel = (p2 - p0) / (2 * h)
+        acc = (p2 - 2 * p1 + p0) / (h * h)
+        if self.speed > 0:
+            yaw = np.arctan2(vel[:, 0], vel[:, 1])
+        else:
+            yaw = self.yaw0 + 0.03 * np.sin(2 * math.pi * 0.02 * t + self._vib_ph[4])
+        f = acc + DRAG_PER_S * vel
+        f[:, 2] += G_MPS2
+        sy, cy = np.sin(yaw), np.cos(yaw)
+        a_f = f[:, 0] * sy + f[:, 1] * cy
+        a_r = f[:, 0] * cy - f[:, 1] * sy
+        out = np.empty((n, 3))
+        out[:, 1] = -np.arctan2(a_f, f[:, 2])
+        out[:, 0] = np.arctan2(a_r, np.hypot(a_f, f[:, 2]))
+        out[:, 2] = yaw
+        out += self.vibrations(t)
+        return out
+
+    def vibrations(self, t_s: F64) -> F64:
+        """:meth:`vibration` at every time of ``t_s`` (n,), as (n, 3) roll, pitch, yaw."""
+        t = np.asarray(t_s, dtype=np.float64)
+        out = np.zeros((t.shape[0], 3))
+        if self.vib_amp_rad == 0.0 or self.vib_hz == 0.0:
+            return out
+        w = 2 * math.pi * self.vib_hz * t
+        a = self.vib_amp_rad
+        ph = self._vib_ph
+        out[:, 0] = a * np.sin(w + ph[0]) + 0.3 * a * np.sin(2 * w + ph[2])
+        out[:, 1] = 0.8 * a * np.sin(w + ph[1]) + 0.3 * a * np.sin(2 * w + ph[3])
+        out[:, 2] = 0.2 * a * np.sin(w + ph[3])
+        return out
 
     def vibration(self, t_s: float) -> tuple[float, float, float]:
         """Attitude vibration (rad): fundamental on roll/pitch, harmonic, weak on yaw."""
