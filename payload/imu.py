@@ -152,3 +152,26 @@ def imu_from_json(d: dict[str, Any]) -> ImuArray:
     if not d["t_us"]:
         return NO_IMU
     return make_imu(d["t_us"], d["accel_mps2"], d["gyro_rad_s"], temp)
+
+
+_AXES = {"x": 0, "y": 1, "z": 2}
+
+
+def axes_matrix(spec: str) -> np.ndarray:
+    """The rotation taking IMU (device) axes to camera axes (OpenCV: x right, y down, z
+    forward) from a mapping like ``"x,-y,-z"``: camera axis i is the signed device axis named
+    i-th (``"x,y,z"``: aligned, the simulator's). ``ValueError`` naming what is wrong."""
+    parts = [p.strip() for p in spec.split(",")]
+    if len(parts) != 3:
+        raise ValueError(f"IMU axes {spec!r}: give three signed axes, e.g. 'x,-y,-z'")
+    m = np.zeros((3, 3))
+    for i, p in enumerate(parts):
+        sign = -1.0 if p.startswith("-") else 1.0
+        name = p.lstrip("+-")
+        if name not in _AXES:
+            raise ValueError(f"IMU axes {spec!r}: {p!r} is not x, y or z (with - or +)")
+        m[i, _AXES[name]] = sign
+    if sorted(int(np.flatnonzero(row)[0]) for row in m) != [0, 1, 2] or np.linalg.det(m) < 0:
+        raise ValueError(f"IMU axes {spec!r}: each axis once, and a rotation (right-handed), "
+                         "not a mirror")
+    return m

@@ -102,6 +102,7 @@ class Pipeline:
         corners = self.corners.process(roi)
         tracks = self.corner_tracks.process(corners)
         clusters = self.clustering.process(roi, tracks)
+        self.gate.note_imu(pkg.imu)
         dets = self.gate.process(clusters, tracks, pkg.t_end_us, salient.events)
         if trace is not None:
             trace.update(noise_filter=quiet, apm=salient, modes=roi, corners=corners,
@@ -144,7 +145,8 @@ def build_pipeline(cfg: PayloadConfig, sensor: Sensor,
         corners=make_detector(cfg.corners, sensor),
         corner_tracks=CornerTracker(cfg.corner_tracks, sensor),
         clustering=EventClusterer(cfg.clustering, sensor),
-        gate=DetectionGate(cfg.detection, sensor, tracking.ground_frame()),
+        gate=DetectionGate(cfg.detection, sensor, tracking.ground_frame(),
+                           (info.extra.get("imu_to_camera") if info is not None else None)),
         tracking=tracking,
         modes=ModeSelector(cfg.modes, sensor),
     )

@@ -26,6 +26,7 @@ from enum import Enum
 
 import numpy as np
 
+from payload.clustering._gate_gyro import GyroAttitude
 from payload.clustering.ground import GroundFrame, ground_travel_m
 from payload.config.schema import DetectionGateConfig
 
@@ -57,6 +58,11 @@ class MotionState:
     at_border: bool = False
     """the latest sighting's box reached the sensor's edge (``border_margin_px``) while the
     camera moved."""
+    ref_r: np.ndarray | None = None
+    """image frame with the IMU: the camera's orientation at the first derotated sighting,
+    the orientation its samples are projected in (None: samples are raw pixels)."""
+    ref_epoch: int = -1
+    """``GyroAttitude.epoch`` of ``ref_r`` (a gap in the IMU starts a new fixed frame)."""
 
     @property
     def ground_samples(self) -> deque[tuple[int, float, float]] | None:
@@ -78,6 +84,9 @@ class MotionCheck:
         self.ground = ground
         self._m_per_px = m_per_px
         self._clutter: dict[tuple[int, int], deque[int]] = {}
+        self.gyro: GyroAttitude | None = None
+        """the camera's orientation from its IMU (set by the gate once samples come and
+        ``imu_derotation`` is on): image-frame sightings are derotated with it."""
 
     @property
     def on_ground(self) -> bool:
@@ -106,6 +115,7 @@ class MotionCheck:
         if at_border:
             pass  # the window still slides below: old sightings leave
         elif frame is MotionFrame.IMAGE:
+            u, v = self._derotated(m, t_c_us, u, v)
             m.samples.append((t_c_us, u * self._m_per_px, v * self._m_per_px))
         elif (p := self._ground_point(t_c_us, u, v)) is not None:
             m.samples.append((t_c_us, p[0], p[1]))
@@ -115,6 +125,28 @@ class MotionCheck:
         while m.samples and m.samples[0][0] < t_end_us - self.cfg.ground_window_us:
             m.samples.popleft()
         m.travel_m, m.travel_se_m = ground_travel_m(m.samples)
+
+    def _derotated(self, m: MotionState, t_us: int, u: float, v: float) -> tuple[float, float]:
+        """The sighting's pixel as the camera would see it in the object's reference
+        orientation (``_gate_gyro``); the raw pixel without an orientation. The samples are
+        restarted when they would mix the two, or two fixed frames, or when the camera has
+        turned so far that the reference cannot project the ray."""
+        g = self.gyro
+        r = None if g is None else g.at(t_us)
+        if g is None or r is None:
+            if m.ref_r is not None:
+                m.samples.clear()
+                m.ref_r = None
+            return u, v
+        if m.ref_r is None or m.ref_epoch != g.epoch:
+            m.samples.clear()
+            m.ref_r, m.ref_epoch = r.copy(), g.epoch
+        p = g.derotate(g.ray(r, u, v), m.ref_r)
+        if p is None:
+            m.samples.clear()
+            m.ref_r = r.copy()
+            return u, v
+        return p
 
     def _ground_point(self, t_us: int, u: float, v: float) -> tuple[float, float] | None:
         assert self.ground is not None

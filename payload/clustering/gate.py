@@ -40,7 +40,9 @@ vanish within tens of ms. Per package (never per event) this stage:
    Without camera model or telemetry (a fixed camera, real files) the same travel test runs
    on the centroid in the image, scaled to metres at the mission altitude
    against ``image_min_travel_m`` (``gate_static_image``): a twinkling light or a swaying
-   limb stays in place. With
+   limb stays in place; with the camera's IMU (``note_imu``, ``imu_to_camera``) each
+   centroid is first derotated by the integrated gyro, so a turning camera's scenery stays
+   in place too (``payload/clustering/_gate_gyro.py``). With
    ``clutter_min_deaths`` > 0, a ground clutter map also holds back objects born in a cell
    where static objects keep dying (swaying crowns respawn groups in place; a walker crosses
    a cell once) until they are ``clutter_escape_m`` from their birth point
@@ -84,6 +86,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from payload.clustering._gate_gyro import GyroAttitude
 from payload.clustering._gate_kernels import box_polarity_counts
 from payload.clustering._gate_merge import Group, GroupMerger
 from payload.clustering._gate_motion import MotionCheck, MotionState
@@ -99,6 +102,7 @@ from payload.clustering.ground import GroundFrame, lsq_velocity
 from payload.config.schema import DetectionGateConfig
 from payload.detection import Detection
 from payload.events import EventArray, Sensor
+from payload.imu import ImuArray, axes_matrix
 from payload.stage import StageStats
 
 _EDGE_CELL_PX = 4  # the light-edge map's cell, as the APM's map
@@ -164,8 +168,12 @@ class DetectionGate:
     name = "detection_gate"
 
     def __init__(self, cfg: DetectionGateConfig, sensor: Sensor,
-                 ground: GroundFrame | None = None) -> None:
+                 ground: GroundFrame | None = None, imu_axes: str | None = None) -> None:
         self.cfg = cfg
+        # the IMU's axes in camera axes: the config's, or with 'auto' the recording's own
+        # statement (``imu_axes``, RecordingInfo.extra['imu_to_camera']); None: no derotation
+        spec = imu_axes if cfg.imu_to_camera == "auto" else cfg.imu_to_camera
+        self._imu_axes = None if spec in (None, "off") else axes_matrix(spec)
         self.ground = ground if cfg.ground_validation else None
         self.sensor = sensor
         self.stats = StageStats(self.name)
@@ -188,8 +196,23 @@ class DetectionGate:
         self._origins = TrackOrigins() if cfg.min_texture_speed_ratio > 0 else None
         self._texture_live = False
         self._moving, self._moving_t_us = False, -(2**62)
+        self._gyro: GyroAttitude | None = None
         self._merger = GroupMerger(cfg, self._max_size_px, self._polarity_min_px,
                                    self._origins, self.stats)
+
+    def note_imu(self, imu: ImuArray) -> None:
+        """The package's camera IMU samples: integrated for the image-frame check's
+        derotation (``imu_to_camera``; ``_gate_gyro``)."""
+        if not len(imu) or self._imu_axes is None:
+            return
+        if self._gyro is None:
+            self._gyro = GyroAttitude(self.cfg.focal_px, self.sensor.width_px / 2,
+                                      self.sensor.height_px / 2,
+                                      2 * self.cfg.ground_window_us + 100_000,
+                                      self._imu_axes)
+            self._motion.gyro = self._gyro
+        self._gyro.add(imu)
+        self.stats.gauges["imu_samples"] = float(self._gyro.samples)
 
     @property
     def n_objects(self) -> int:

@@ -10,6 +10,7 @@ from enum import Enum
 
 from payload.config._loader import param
 from payload.errors import ConfigError
+from payload.imu import axes_matrix
 
 
 @dataclass(frozen=True)
@@ -321,6 +322,15 @@ class DetectionGateConfig:
                                         "only while its centroid translates on the ground "
                                         "(pose at each sighting's time cancels hover drift and "
                                         "vibration); without them the gate stays in image space")
+    imu_to_camera: str = param(
+        "auto",
+        doc="without a pose, each sighting's centroid is turned by the camera IMU's integrated "
+            "gyro before the image travel test (image_min_travel_m): a turning camera makes the "
+            "scenery flow through the image (30 deg/s: 170 px/s at 324 px), an intruder still "
+            "moves against it. The IMU's axes in camera axes: 'auto' = as the recording states "
+            "them (simulator x,y,z; jAER DAVIS files x,-y,-z, measured on the real "
+            "davis240c-imu-rotdisk by contrast maximisation), no derotation when it does not; "
+            "'off'; or a signed mapping such as 'x,-y,-z' for a camera whose mounting is known")
     image_min_travel_m: float = param(
         0.2, lo=0.0, hi=100.0,
         doc="while the ground check cannot run (no camera model or no telemetry: a fixed "
@@ -497,3 +507,11 @@ class DetectionGateConfig:
                                doc="once an object passed the ground check it stays reported "
                                    "(an intruder that pauses or whose sightings thin out); "
                                    "measured in docs/detection.md")
+
+    def __post_init__(self) -> None:
+        if self.imu_to_camera not in ("auto", "off"):
+            try:
+                axes_matrix(self.imu_to_camera)
+            except ValueError as exc:
+                raise ConfigError("detection.imu_to_camera",
+                                  f"'auto', 'off' or a signed axis mapping: {exc}") from None

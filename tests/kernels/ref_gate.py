@@ -33,3 +33,25 @@ def box_polarity_counts(x: np.ndarray, y: np.ndarray, p: np.ndarray, boxes: np.n
         out[k, 0] = np.count_nonzero(inside & (p != 0))
         out[k, 1] = np.count_nonzero(inside & (p == 0))
     return out
+
+
+def integrate_gyro(t_us: np.ndarray, w_rad_s: np.ndarray, r0: np.ndarray, t0_us: int
+                   ) -> np.ndarray:
+    """Plain twin of ``_gate_kernels.integrate_gyro``: the rotation vector of each interval
+    through scipy-free Rodrigues via the matrix exponential of the skew matrix (series)."""
+    out = np.empty((len(t_us), 3, 3))
+    r = r0.copy()
+    t_prev = t0_us
+    for k in range(len(t_us)):
+        dt = (int(t_us[k]) - t_prev) * 1e-6
+        t_prev = int(t_us[k])
+        a = w_rad_s[k] * dt
+        skew = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        e = np.eye(3)
+        term = np.eye(3)
+        for j in range(1, 20):  # exp series: exact to float precision for small angles
+            term = term @ skew / j
+            e = e + term
+        r = r @ e
+        out[k] = r
+    return out

@@ -1,4 +1,5 @@
-"""The detection gate's compiled box-component labelling agrees with its numpy twin."""
+"""The detection gate's compiled helpers (box components, polarity counts, gyro integration)
+agree with their numpy twins."""
 
 from __future__ import annotations
 
@@ -6,7 +7,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from payload.clustering._gate_kernels import box_components, box_polarity_counts
+from payload.clustering._gate_kernels import box_components, box_polarity_counts, integrate_gyro
 from payload.clustering._gate_merge import rows16 as _rows16
 from payload.events import make_events
 from tests.kernels import ref_gate as ref
@@ -56,3 +57,29 @@ def test_box_polarity_counts_known_answer() -> None:
     box_polarity_counts(_rows16(make_events(np.zeros(5), x, y, p)), boxes, out)
     # x = 3 is outside the first box (exclusive edge), y = 6 outside the second
     assert out.tolist() == [[1, 1], [3, 1]]
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 60),
+       rate=st.sampled_from([0.01, 1.0, 20.0]))
+def test_integrate_gyro_matches_reference(seed: int, n: int, rate: float) -> None:
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.integers(100, 3000, n)).astype(np.int64) + 1000
+    w = rng.normal(0, rate, (n, 3))
+    q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    r0 = q * np.sign(np.linalg.det(q))  # a proper rotation
+    out = np.empty((n, 3, 3))
+    integrate_gyro(t, w, r0, 500, out)
+    np.testing.assert_allclose(out, ref.integrate_gyro(t, w, r0, 500), atol=1e-9)
+    for r in out:
+        np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
+
+
+def test_integrate_gyro_known_answer_a_constant_pan() -> None:
+    # 1 kHz at 0.5 rad/s about the camera's y axis for 1 s: a 0.5 rad turn about y
+    t = np.arange(1, 1001, dtype=np.int64) * 1000
+    w = np.tile([0.0, 0.5, 0.0], (1000, 1))
+    out = np.empty((1000, 3, 3))
+    integrate_gyro(t, w, np.eye(3), 0, out)
+    c, s = np.cos(0.5), np.sin(0.5)
+    np.testing.assert_allclose(out[-1], [[c, 0, s], [0, 1, 0], [-s, 0, c]], atol=1e-12)

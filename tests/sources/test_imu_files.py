@@ -268,3 +268,39 @@ def test_convert_says_what_an_event_format_cannot_keep(real_data: Path, tmp_path
     assert main(["convert", str(rec), str(tmp_path / "r.mcap")]) == 0
     assert "IMU" not in capsys.readouterr().err
     assert len(_all_imu(_read(tmp_path / "r.mcap")[0])) == 7384
+
+
+def test_jaer_davis_imu_axes_as_stated_sharpen_the_derotated_events(real_data: Path) -> None:
+    """The axes the jAER reader states (``imu_to_camera``) are right: events of the rolling
+    camera derotated with them to one orientation pile up sharper than the raw events, and
+    with the axes taken as aligned they blur (contrast maximisation)."""
+    from payload.clustering._gate_kernels import integrate_gyro
+    from payload.events import concat_events
+    from payload.imu import axes_matrix
+
+    batches, src = _read(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
+    assert src.info.extra["imu_to_camera"] == "x,-y,-z"
+    ev, imu = concat_events([b.events for b in batches]), _all_imu(batches)
+    t0 = int(ev["t"][0]) + 500_000
+    sel = ev[(ev["t"] >= t0) & (ev["t"] < t0 + 300_000)]
+    im = imu[(imu["t"] >= t0 - 5000) & (imu["t"] < t0 + 305_000)]
+    f, cx, cy = 200.0, 120.0, 90.0
+
+    def variance(u: np.ndarray, v: np.ndarray) -> float:
+        ok = (u >= 0) & (u < 240) & (v >= 0) & (v < 180)
+        img = np.zeros((180, 240))
+        np.add.at(img, (v[ok].astype(int), u[ok].astype(int)), 1)
+        return float(img.var())
+
+    def derotated(axes: str) -> float:
+        w = np.stack([im["gx"], im["gy"], im["gz"]], 1).astype(float) @ axes_matrix(axes).T
+        r = np.empty((len(im), 3, 3))
+        integrate_gyro(im["t"].astype(np.int64), w, np.eye(3), int(im["t"][0]), r)
+        rr = r[np.clip(np.searchsorted(im["t"], sel["t"]), 0, len(im) - 1)]
+        ref = r[np.searchsorted(im["t"], t0)]
+        ray = np.stack([(sel["x"] - cx) / f, (sel["y"] - cy) / f, np.ones(len(sel))], 1)
+        p = np.einsum("nij,nj->ni", rr, ray) @ ref
+        return variance(cx + f * p[:, 0] / p[:, 2], cy + f * p[:, 1] / p[:, 2])
+
+    raw = variance(sel["x"].astype(float), sel["y"].astype(float))
+    assert derotated("x,-y,-z") > 2 * raw > 2 * derotated("x,y,z")

@@ -86,6 +86,8 @@ def _sniff(head: bytes, path: Path) -> bool:
     return head.startswith((b"#!AER-DAT2", b"#!AER-DAT3", b"#!AER-DAT1"))
 
 
+JAER_DAVIS_IMU_TO_CAMERA = "x,-y,-z"
+
 # MPU-6x50 full-scale settings as jAER names them -> LSB per g / per °/s (datasheet)
 _ACCEL_LSB_PER_G = {"ImuAccelScaleG2": 16384.0, "ImuAccelScaleG4": 8192.0,
                     "ImuAccelScaleG8": 4096.0, "ImuAccelScaleG16": 2048.0}
@@ -174,11 +176,14 @@ class JaerFileSource(FileSource):
         w, h, self._layout, name = geom
         self._imu_scale = imu_scale(header)
         self._sensor = Sensor(w, h, name)
+        extra: dict[str, Any] = {"format": self.format_name, "aedat_version": self.version,
+                                 "data_offset": self._data_offset}
+        if self._layout == _k.LAYOUT_DAVIS:
+            # jAER's IMU axes in camera axes (y up, z out of the lens): measured on the real
+            # davis240c-imu-rotdisk by contrast maximisation (docs: payload/clustering/_gate_gyro)
+            extra["imu_to_camera"] = JAER_DAVIS_IMU_TO_CAMERA
         self._info = RecordingInfo(
-            source_kind="file", sensor_name=name, width_px=w, height_px=h,
-            extra={"format": self.format_name, "aedat_version": self.version,
-                   "data_offset": self._data_offset},
-        )
+            source_kind="file", sensor_name=name, width_px=w, height_px=h, extra=extra)
         self._load_sidecar()
 
     def _scan_sensor(self) -> Sensor:

@@ -72,7 +72,9 @@ class SimSource(SourceBase):
                    "vibration_hz": cfg.vibration_hz, "vibration_amp_deg": cfg.vibration_amp_deg,
                    "n_people": cfg.n_people, "n_vehicles": cfg.n_vehicles,
                    "n_distractors": cfg.n_distractors,
-                   "labels": "-1 noise, 0 background, k>0 target id, -(1000+j) distractor j"})
+                   "labels": "-1 noise, 0 background, k>0 target id, -(1000+j) distractor j",
+                   # the IMU is aligned with the camera (``imu.SimImu``)
+                   **({"imu_to_camera": "x,y,z"} if cfg.imu_rate_hz > 0 else {})})
         self.steps = 0  # batches (sub-steps) of the last run
         self.frames = 0  # coarse steps (whole-frame renders) of the last run
         self._poses: dict[int, Pose] = {}
