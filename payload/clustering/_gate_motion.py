@@ -86,7 +86,7 @@ class MotionCheck:
         self._clutter: dict[tuple[int, int], deque[int]] = {}
         self.gyro: GyroAttitude | None = None
         """the camera's orientation from its IMU (set by the gate once samples come and
-        ``imu_derotation`` is on): image-frame sightings are derotated with it."""
+        ``imu_to_camera`` gives the axes): image-frame sightings are derotated with it."""
 
     @property
     def on_ground(self) -> bool:
