@@ -189,6 +189,40 @@ def test_constructed_aedat2_imu_values_scale_and_broken_groups(
     np.testing.assert_allclose(np.degrees(imu["gx"]), 328 / 131.0, rtol=1e-5)
 
 
+def test_constructed_aedat31_imu6_packets_are_decoded(tmp_path: Path) -> None:
+    # GIVEN a libcaer AEDAT 3.1 file: a polarity packet, an IMU6 packet with two valid
+    # samples and an invalid one (g, deg/s, degC as libcaer writes them), another polarity
+    # packet, in the second overflow epoch
+    header = b"#!AER-DAT3.1\r\n#Format: RAW\r\n#Source 1: DAVIS346B\r\n#!END-HEADER\r\n"
+
+    def polarity(ts: list[int]) -> bytes:
+        hdr = np.array([1 | (1 << 16), 8, 4, 1, len(ts), len(ts), len(ts)], "<i4")
+        body = np.array([(1 | (1 << 1) | (5 << 2) | (7 << 17), t) for t in ts],
+                        dtype=[("d", "<u4"), ("t", "<i4")])
+        return hdr.tobytes() + body.tobytes()
+
+    imu = np.zeros(3, dtype=[("info", "<u4"), ("ts", "<i4"), ("v", "<f4", 7)])
+    imu["info"] = [1, 0, 1]
+    imu["ts"] = [150, 160, 170]
+    imu["v"][0] = [0.0, 0.0, -1.0, 90.0, 0.0, -45.0, 30.0]
+    imu["v"][2] = [1.0, 0.5, 0.0, 0.0, 180.0, 0.0, 31.0]
+    imu_packet = np.array([3 | (1 << 16), 36, 4, 1, 3, 3, 2], "<i4").tobytes() + imu.tobytes()
+    path = tmp_path / "imu31.aedat"
+    path.write_bytes(header + polarity([100, 120]) + imu_packet + polarity([200, 220]))
+    batches, src = _read(path)
+    got = _all_imu(batches)
+    # THEN the two valid samples, on the events' clock (overflow 1 -> + 2**31), in SI units
+    assert got["t"].tolist() == [(1 << 31) + 150, (1 << 31) + 170]
+    g0 = STANDARD_GRAVITY_MPS2
+    np.testing.assert_allclose(got["az"], [-g0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(got["ax"], [0.0, g0], atol=1e-5)
+    np.testing.assert_allclose(np.degrees(got["gx"]), [90.0, 0.0], atol=1e-4)
+    np.testing.assert_allclose(np.degrees(got["gy"]), [0.0, 180.0], atol=1e-4)
+    np.testing.assert_allclose(got["temp_c"], [30.0, 31.0])
+    assert src.info.extra["imu_packets"] == 1 and sum(len(b) for b in batches) == 4
+    assert "imu_to_camera" not in src.info.extra  # libcaer's axes are not measured
+
+
 def test_imu_scale_from_header_and_defaults() -> None:
     a, g = imu_scale("")
     assert a == pytest.approx(STANDARD_GRAVITY_MPS2 / 4096) and g == pytest.approx(

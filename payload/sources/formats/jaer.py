@@ -4,7 +4,7 @@ AEDAT 2.0 (``#!AER-DAT2.0``): ``#`` header lines, then 8-byte big-endian records
 address, int32 µs time stamp). The address layout depends on the chip, read from the header
 (``# AEChip: ...DAVIS240C`` / ``# HardwareInterface: eDVS128...``); pass ``chip=`` to
 override. AEDAT 3.1 (``#!AER-DAT3.1``): header up to ``#!END-HEADER``, then libcaer packets;
-only polarity packets become events. Bit layouts are in :mod:`._jaer_kernels`.
+polarity packets become events, IMU6 / IMU9 packets IMU samples (g and °/s to SI). Bit layouts are in :mod:`._jaer_kernels`.
 
 DAVIS IMU samples (AEDAT 2.0: seven words per sample, ax ay az temperature gx gy gz, type in
 bits 28-30, int16 value in bits 12-27, scaled by the header's ``ImuAccelScale`` /
@@ -25,7 +25,7 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EVENT_DTYPE, EventArray, Sensor
-from payload.imu import STANDARD_GRAVITY_MPS2, ImuArray, make_imu, sort_imu
+from payload.imu import STANDARD_GRAVITY_MPS2, ImuArray, concat_imu, make_imu, sort_imu
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _jaer_kernels as _k
@@ -178,8 +178,8 @@ class JaerFileSource(FileSource):
         self._sensor = Sensor(w, h, name)
         extra: dict[str, Any] = {"format": self.format_name, "aedat_version": self.version,
                                  "data_offset": self._data_offset}
-        if self._layout == _k.LAYOUT_DAVIS:
-            # jAER's IMU axes in camera axes (y up, z out of the lens): measured on the real
+        if self._layout == _k.LAYOUT_DAVIS and self.version < 3:
+            # jAER's IMU axes (AEDAT 2.0; libcaer's 3.1 conversion is not measured) in camera axes (y up, z out of the lens): measured on the real
             # davis240c-imu-rotdisk by contrast maximisation (docs: payload/clustering/_gate_gyro)
             extra["imu_to_camera"] = JAER_DAVIS_IMU_TO_CAMERA
         self._info = RecordingInfo(
@@ -258,6 +258,7 @@ class JaerFileSource(FileSource):
                 buf = np.frombuffer(pending + raw, dtype=np.uint8)
                 pos = 0
                 parts = []
+                others = int(state[_k.P_OTHER_PACKETS])
                 while True:
                     out = np.empty(max(1 << 16, len(buf) // 8), dtype=EVENT_DTYPE)
                     new_pos, n = _k.decode_aedat31(buf, pos, w, h, state, out, 0)
@@ -266,6 +267,12 @@ class JaerFileSource(FileSource):
                     if (new_pos == pos and n == 0) or state[_k.P_BAD_AT] >= 0:
                         break
                     pos = new_pos
+                if check and state[_k.P_OTHER_PACKETS] > others:  # IMU6 / IMU9 packets?
+                    imu = imu_packets31(buf, pos)
+                    if len(imu):
+                        self._imu_parts.append(imu)
+                        self._info.extra["imu_packets"] = (
+                            self._info.extra.get("imu_packets", 0) + 1)
                 self._count31(state)
                 for p in parts:
                     yield sort_if_needed(p)
@@ -292,6 +299,37 @@ class JaerFileSource(FileSource):
             "other_events": int(state[_k.P_OTHER_EVENTS]),
             "invalid_events": int(state[_k.P_INVALID]),
         })
+
+
+_IMU31_TYPES = {3: 36, 4: 48}  # libcaer IMU6 / IMU9 event type -> event bytes
+_IMU31_FIELDS = ["info", "ts", "ax", "ay", "az", "gx", "gy", "gz", "temp"]
+
+
+def imu_packets31(buf: np.ndarray, stop: int) -> ImuArray:
+    """The samples of the complete libcaer IMU6 / IMU9 packets in ``buf[:stop]`` (a walk
+    over the packet headers, not the events; called only for buffers with non-polarity
+    packets). libcaer's IMU events: uint32 info (bit 0 valid), int32 time stamp, float32
+    acceleration x y z (g), angular rate x y z (°/s), temperature (°C)[, magnetometer];
+    time = ``ts_overflow << 31 | ts``. Invalid events are skipped."""
+    out: list[ImuArray] = []
+    pos = 0
+    while pos + _k.PACKET_HEADER_BYTES <= stop:
+        hdr = buf[pos:pos + _k.PACKET_HEADER_BYTES].view("<i4")
+        typ, size, overflow, number = int(hdr[0]) & 0xFFFF, int(hdr[1]), int(hdr[3]), int(hdr[5])
+        end = pos + _k.PACKET_HEADER_BYTES + number * size
+        if size < 1 or number < 0 or end > stop:
+            break  # the event decoder stopped here too (and says why)
+        if _IMU31_TYPES.get(typ) == size and number:
+            dt = np.dtype({"names": _IMU31_FIELDS, "formats": ["<u4", "<i4"] + ["<f4"] * 7,
+                           "offsets": [0, 4, 8, 12, 16, 20, 24, 28, 32], "itemsize": size})
+            ev = np.frombuffer(buf[pos + _k.PACKET_HEADER_BYTES:end].tobytes(), dt)
+            ev = ev[(ev["info"] & 1) == 1]
+            t = (np.int64(overflow) << 31) | (ev["ts"].astype(np.int64) & 0x7FFFFFFF)
+            acc = np.stack([ev["ax"], ev["ay"], ev["az"]], 1) * STANDARD_GRAVITY_MPS2
+            gyr = np.deg2rad(np.stack([ev["gx"], ev["gy"], ev["gz"]], 1))
+            out.append(make_imu(t, acc, gyr, ev["temp"]))
+        pos = end
+    return sort_imu(concat_imu(out))
 
 
 def open_aedat(path: Path, **options: Any) -> JaerFileSource:
