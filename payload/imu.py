@@ -148,10 +148,14 @@ def imu_to_json(imu: ImuArray) -> dict[str, Any]:
 def imu_from_json(d: dict[str, Any]) -> ImuArray:
     """The samples of one ``imu_to_json`` record (``ValueError`` / ``KeyError`` when it is
     not one)."""
-    temp = [np.nan if v is None else v for v in d["temp_c"]]
     if not d["t_us"]:
         return NO_IMU
-    return make_imu(d["t_us"], d["accel_mps2"], d["gyro_rad_s"], temp)
+
+    def col(rows: list[Any]) -> np.ndarray:  # the log writes NaN as null (JSON has no NaN)
+        return np.array([[np.nan if v is None else v for v in r] for r in rows], np.float64)
+
+    temp = [np.nan if v is None else v for v in d["temp_c"]]
+    return make_imu(d["t_us"], col(d["accel_mps2"]), col(d["gyro_rad_s"]), temp)
 
 
 _AXES = {"x": 0, "y": 1, "z": 2}

@@ -49,18 +49,23 @@ class GyroAttitude:
         self._t = np.empty(0, np.int64)
         self._r = np.empty((0, 3, 3))
         self.samples = 0
+        self.skipped = 0  # samples without a finite angular rate
         self.epoch = 0
         """incremented whenever the fixed frame restarts (first samples, or a gap)."""
 
     def add(self, imu: ImuArray) -> None:
         """Integrate the next samples (time-sorted, after the previous ones)."""
         t = imu["t"].astype(np.int64)
+        w = np.stack([imu["gx"], imu["gy"], imu["gz"]], 1).astype(np.float64) @ self.axes.T
+        # a repeated or older sample carries no new interval; a rate without an estimate
+        # (NaN: a ROS Imu whose covariance says so) would poison every later orientation
+        keep = np.isfinite(w).all(1)
+        self.skipped += int(np.count_nonzero(~keep))
         if len(self._t):
-            keep = t > self._t[-1]  # a repeated or older sample carries no new interval
-            t, imu = t[keep], imu[keep]
+            keep &= t > self._t[-1]
+        t, w = t[keep], w[keep]
         if not len(t):
             return
-        w = np.stack([imu["gx"], imu["gy"], imu["gz"]], 1).astype(np.float64) @ self.axes.T
         if len(self._t) and t[0] - self._t[-1] <= _MAX_GAP_US:
             r0, t0 = self._r[-1], int(self._t[-1])
         else:  # first samples, or after a gap: a new fixed frame (objects re-anchor)

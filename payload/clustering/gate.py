@@ -213,6 +213,8 @@ class DetectionGate:
             self._motion.gyro = self._gyro
         self._gyro.add(imu)
         self.stats.gauges["imu_samples"] = float(self._gyro.samples)
+        if self._gyro.skipped:
+            self.stats.gauges["imu_nonfinite_skipped"] = float(self._gyro.skipped)
 
     @property
     def n_objects(self) -> int:

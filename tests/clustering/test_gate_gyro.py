@@ -130,6 +130,17 @@ def test_attitude_follows_the_gyro_and_restarts_after_a_gap() -> None:
     np.testing.assert_allclose(g.at(700_000), np.eye(3), atol=1e-12)  # type: ignore[arg-type]
 
 
+def test_samples_without_a_rate_are_skipped_not_integrated() -> None:
+    g = GyroAttitude(F_PX, CX, CY, keep_us=2_000_000)
+    imu = _imu(0, 100_000)
+    imu["gz"][10:20] = np.nan
+    g.add(imu)
+    assert g.skipped == 10 and g.samples == 90
+    r = g.at(99_000)
+    assert r is not None and np.isfinite(r).all()
+    np.testing.assert_allclose(r, _ry(PAN_RAD_S * 0.099), atol=1e-3)  # 10 ms held over
+
+
 def test_axes_mapping_is_checked() -> None:
     import pytest
 

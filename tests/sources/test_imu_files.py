@@ -89,6 +89,14 @@ def test_json_record_round_trips_and_gives_plot_fields() -> None:
     assert d["timestamp"] == {"sec": 0, "nsec": 0}
 
 
+def test_json_record_keeps_unknown_values_as_nan() -> None:
+    imu = _imu(3)
+    imu["gx"][1] = np.nan  # a ROS Imu without an angular-rate estimate
+    d = json.loads(json.dumps(imu_to_json(imu)).replace("NaN", "null"))  # as the log writes
+    back = imu_from_json(d)
+    assert np.isnan(back["gx"][1]) and same_samples(back, imu)
+
+
 def test_batch_validate_names_imu_past_its_end() -> None:
     ev = make_events([10], [1], [1], [1])
     EventBatch(ev, SENSOR, 5, 20, imu=_imu(2, t0=0, dt=10)).validate()  # before: first batch
