@@ -76,9 +76,16 @@ class FileSource(SourceBase, ABC):
 
     def snapshot(self) -> dict[str, Any] | None:
         """``late_events_clamped``: jittered events of a later chunk moved up to the
-        stream's time (none dropped)."""
+        stream's time (none dropped); with an IMU, ``imu_samples`` attached so far and, once
+        the read ended, the samples dropped after the last event."""
         late = self._order.late_events_clamped if self._order is not None else 0
-        return {"stage": "source", "dropped": {}, "gauges": {"late_events_clamped": late}}
+        gauges: dict[str, Any] = {"late_events_clamped": late}
+        dropped: dict[str, int] = {}
+        if self._imu_samples:
+            gauges["imu_samples"] = self._imu_samples
+        if after := self._info.extra.get("imu_after_last_event", 0):
+            dropped["imu_after_last_event"] = int(after)
+        return {"stage": "source", "dropped": dropped, "gauges": gauges}
 
     @abstractmethod
     def _chunks(self) -> Iterator[EventArray]:

@@ -125,6 +125,8 @@ def test_davis240_aedat2_imu_matches_the_rotation_in_its_readme(real_data: Path)
     batches, src = _read(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
     imu = _all_imu(batches)
     assert len(imu) == 7384 and src.info.extra["imu_words_unpaired"] == 0
+    snap = src.snapshot()  # what the log's /stats records for the source
+    assert snap is not None and snap["gauges"]["imu_samples"] == 7384 and not snap["dropped"]
     assert np.all(np.diff(imu["t"]) > 0)
     # the README: the camera rolls about its optical axis at ~30 °/s (1000 °/s full scale
     # in the header; with the 500 °/s scale it would read ~15)
