@@ -51,15 +51,11 @@ from payload.config.schema import CameraConfig, NoiseFilterKind
 from payload.errors import CameraError
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
 from payload.imu import (
-    NO_IMU,
-    STANDARD_GRAVITY_MPS2,
     ImuArray,
     concat_imu,
-    make_imu,
-    sort_imu,
-    split_imu,
 )
 from payload.records import RecordingInfo
+from payload.sources._camera_imu import IMU_MAX_BATCHES_PER_READ, ImuQueue, dv_imu_samples
 from payload.sources.base import SourceBase
 
 log = logging.getLogger(__name__)
@@ -78,28 +74,6 @@ class CameraDevice(Protocol):
     def is_running(self) -> bool: ...
 
     def close(self) -> None: ...
-
-
-# A device may also have ``read_imu() -> ImuArray | None``: the IMU samples (``IMU_DTYPE``,
-# device time) read since the last call, or None. ``CameraSource`` uses it when it is there.
-IMU_MAX_BATCHES_PER_READ = 64  # getNextImuBatch() calls per read_imu(): bounded, never spins
-IMU_MAX_PENDING = 1 << 16  # samples held for the next batch (~1 min at 1 kHz without events)
-
-
-def dv_imu_samples(imus: Any) -> ImuArray:
-    """dv-processing IMU samples (``dv.IMU``: timestamp µs, temperature °C, accelerometer g,
-    gyroscope °/s) as ``IMU_DTYPE`` in SI units, time-sorted."""
-    n = len(imus)
-    if n == 0:
-        return NO_IMU
-    t = np.empty(n, np.int64)
-    v = np.empty((n, 7), np.float64)
-    for i, m in enumerate(imus):
-        t[i] = m.timestamp
-        v[i] = (m.accelerometerX, m.accelerometerY, m.accelerometerZ, m.gyroscopeX,
-                m.gyroscopeY, m.gyroscopeZ, m.temperature)
-    return sort_imu(make_imu(t, v[:, 0:3] * STANDARD_GRAVITY_MPS2, np.deg2rad(v[:, 3:6]),
-                             v[:, 6]))
 
 
 def _discover() -> list[Any]:
@@ -241,9 +215,7 @@ class CameraSource(SourceBase):
                                          "stale_after_reopen": 0, "clock_steps": 0}
         self._closed = False
         self._t_end: int | None = None  # end of the last delivered batch
-        self._imu_pending: list[ImuArray] = []  # stream clock, not yet delivered
-        self._imu_last_t: int | None = None  # time of the last delivered sample
-        self.imu_counters: dict[str, int] = {"imu_samples": 0, "imu_dropped": 0}
+        self._imu = ImuQueue()  # the device's IMU samples on the stream clock, not yet delivered
 
     def _disconnected(self, why: str) -> None:
         self.counters["disconnects"] += 1
@@ -341,37 +313,17 @@ class CameraSource(SourceBase):
     def _queue_imu(self, imu: ImuArray) -> None:
         """Device-time samples onto the stream clock (the events' offset), held for the next
         batch; those ahead of the stream by more than a clock step are dropped."""
-        if self._offset_us:
-            imu = imu.copy()
-            imu["t"] += self._offset_us
-        if self._t_end is not None:
-            horizon = self._t_end + (self._mono_us() - self._mono_at_t_end) + CLOCK_STEP_US
-            ok = imu["t"] <= horizon
-            if not ok.all():
-                self.imu_counters["imu_dropped"] += int(len(imu) - ok.sum())
-                imu = imu[ok]
-        self._imu_pending.append(imu)
-        n = sum(len(p) for p in self._imu_pending)
-        if n > IMU_MAX_PENDING:  # no batch for a long while: keep the newest
-            merged = sort_imu(concat_imu(self._imu_pending))
-            self.imu_counters["imu_dropped"] += n - IMU_MAX_PENDING
-            self._imu_pending = [merged[n - IMU_MAX_PENDING:]]
+        horizon = (None if self._t_end is None else
+                   self._t_end + (self._mono_us() - self._mono_at_t_end) + CLOCK_STEP_US)
+        self._imu.put(imu, self._offset_us, horizon)
 
     def _take_imu(self, t_end_us: int) -> ImuArray:
-        """The held samples before ``t_end_us`` (sorted; none older than one delivered)."""
-        if not self._imu_pending:
-            return NO_IMU
-        imu, rest = split_imu(sort_imu(concat_imu(self._imu_pending)), t_end_us)
-        self._imu_pending = [rest] if len(rest) else []
-        if len(imu) and self._imu_last_t is not None and int(imu["t"][0]) < self._imu_last_t:
-            keep = imu["t"] >= self._imu_last_t
-            self.imu_counters["imu_dropped"] += int(len(imu) - keep.sum())
-            imu = imu[keep]
-        if not len(imu):
-            return NO_IMU
-        self._imu_last_t = int(imu["t"][-1])
-        self.imu_counters["imu_samples"] += len(imu)
-        return imu
+        return self._imu.take(t_end_us)
+
+    @property
+    def imu_counters(self) -> dict[str, int]:
+        """``imu_samples`` delivered and ``imu_dropped`` (late, far ahead, or overflowing)."""
+        return self._imu.counters
 
     @property
     def camera_state(self) -> str:
@@ -387,8 +339,8 @@ class CameraSource(SourceBase):
         filtered = self._filtered_before + int(getattr(self._dev, "filtered_events", 0))
         if filtered:
             dropped["noise_filter"] = filtered
-        if any(self.imu_counters.values()):
-            c.update(self.imu_counters)
+        if any(self._imu.counters.values()):
+            c.update(self._imu.counters)
         return {"stage": "source", "dropped": dropped, "gauges": c}
 
     def _set_t_end(self, t_end: int, mono_us: int) -> None:

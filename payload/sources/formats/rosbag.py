@@ -46,10 +46,11 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EventArray, Sensor, concat_events, empty_events
-from payload.imu import ImuArray, make_imu, sort_imu
+from payload.imu import ImuArray
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _rosbag_kernels as K
+from payload.sources.formats._rosbag_imu import IMU_MSGTYPE, choose_imu_topic, decode_imu, stamp_us
 from payload.sources.registry import FileFormat, register_reader
 
 log = logging.getLogger(__name__)
@@ -60,7 +61,6 @@ PROPHESEE_ARRAY = "prophesee_event_msgs/msg/EventArray"
 SUPPORTED_TYPES = (EVENT_PACKET, DVS_ARRAY, PROPHESEE_ARRAY)
 PACKET_ENCODINGS = ("evt3", "evt2", "libcaer", "mono", "trigger")
 CHUNK_EVENTS = 200_000
-IMU_MSGTYPE = "sensor_msgs/msg/Imu"
 IMU_FLUSH_MESSAGES = 20_000  # decode pending Imu messages at least this often
 IMU_OFFSET_PACKETS = 16  # EVT packets whose header stamps give the IMU's clock offset
 
@@ -189,7 +189,7 @@ class RosbagSource(FileSource):
                 n_messages = sum(c.msgcount for c in conns if c.topic == best.topic)
                 bag_duration_s = (reader.end_time - reader.start_time) / 1e9
                 imu_conns = [c for c in reader.connections if c.msgtype == IMU_MSGTYPE]
-                self.imu_topic = _choose_imu_topic(self.path, imu_conns, self.topic, imu_topic)
+                self.imu_topic = choose_imu_topic(self.path, imu_conns, self.topic, imu_topic)
                 n_imu = sum(c.msgcount for c in imu_conns if c.topic == self.imu_topic)
         except SourceError:
             raise
@@ -239,7 +239,7 @@ class RosbagSource(FileSource):
                     msg = self._deserialize(reader, conn, raw)
                     ev = self._decode(msg, evt)
                     if len(ev):
-                        diffs.append(_stamp_us(msg.header.stamp) - int(ev["t"][0]))
+                        diffs.append(stamp_us(msg.header.stamp) - int(ev["t"][0]))
                         if len(diffs) >= IMU_OFFSET_PACKETS:
                             break
         except Exception as exc:  # damage is reported by the read; the offset uses what came
@@ -304,19 +304,10 @@ class RosbagSource(FileSource):
             self._imu_parts.append(imu)
 
     def _decode_imu(self, raws: list[bytes]) -> ImuArray:
-        sizes = np.fromiter((len(r) for r in raws), np.int64, len(raws))
-        ends = np.cumsum(sizes)
-        buf = np.frombuffer(b"".join(raws), np.uint8)
-        n = len(raws)
-        t = np.zeros(n, np.int64)
-        a = np.zeros((n, 3), np.float64)
-        g = np.zeros((n, 3), np.float64)
-        ok = np.zeros(n, np.bool_)
-        bad = K.decode_imu(buf, ends - sizes, ends, not self._ros1, t, a, g, ok)
+        imu, bad = decode_imu(raws, not self._ros1, self._imu_shift_us)
         if bad:
-            self._count("imu_bad_messages", int(bad))
-            t, a, g = t[ok], a[ok], g[ok]
-        return sort_imu(make_imu(t + self._imu_shift_us, a, g))
+            self._count("imu_bad_messages", bad)
+        return imu
 
     def _chunks(self) -> Iterator[EventArray]:
         self.counters.clear()
@@ -369,36 +360,6 @@ class RosbagSource(FileSource):
         if evt is not None:
             for key, n in evt.counters.items():
                 self._count(key, n)
-
-
-def _stamp_us(stamp: Any) -> int:
-    """A builtin_interfaces/Time (ROS 1 time as rosbags gives it) in µs, as the kernels do."""
-    return int(stamp.sec) * 1_000_000 + int(stamp.nanosec) // 1000
-
-
-def _choose_imu_topic(path: Path, conns: list[Any], event_topic: str,
-                      wanted: str | None) -> str | None:
-    """The Imu topic read with ``event_topic`` (see the module docstring), or None."""
-    topics: dict[str, int] = {}
-    for c in conns:
-        topics[c.topic] = topics.get(c.topic, 0) + int(c.msgcount)
-    if wanted is not None:
-        if wanted == "":
-            return None
-        if wanted not in topics:
-            raise SourceError(f"{path}: no {IMU_MSGTYPE} topic {wanted!r}; Imu topics: "
-                              f"{', '.join(sorted(topics)) or 'none'}")
-        return wanted
-    ns = event_topic.rsplit("/", 1)[0] + "/"
-    near = [t for t in topics if t.startswith(ns)] if ns != "/" else []
-    if near:
-        return max(sorted(near), key=lambda t: topics[t])
-    if len(topics) == 1:
-        return next(iter(topics))
-    if topics:
-        log.info("%s: Imu topics %s, none under %s: IMU not read (pass imu_topic=)", path,
-                 ", ".join(sorted(topics)), ns)
-    return None
 
 
 class _ArrayHeader:
