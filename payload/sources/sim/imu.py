@@ -27,7 +27,7 @@ import numpy as np
 import numpy.typing as npt
 
 from payload.config.schema import SimConfig
-from payload.imu import IMU_DTYPE, NO_IMU, ImuArray, concat_imu
+from payload.imu import NO_IMU, ImuArray, concat_imu, make_imu
 from payload.sources.sim.camera import PinholeCamera
 from payload.sources.sim.trajectory import G_MPS2, Trajectory
 
@@ -117,10 +117,4 @@ class SimImu:
         if rng is not None:
             gyro += rng.normal(0.0, self.gyro_noise, (n, 3))
             accel += rng.normal(0.0, self.accel_noise, (n, 3))
-        # zeros, not make_imu's empty: the dtype's 4 padding bytes are the same on every run
-        out = np.zeros(n, IMU_DTYPE)
-        out["t"] = t_i
-        out["ax"], out["ay"], out["az"] = accel.T
-        out["gx"], out["gy"], out["gz"] = gyro.T
-        out["temp_c"] = np.nan
-        return out
+        return make_imu(t_i, accel, gyro)  # temperature not modelled: NaN
