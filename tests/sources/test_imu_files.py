@@ -348,3 +348,17 @@ def test_jaer_davis_imu_axes_as_stated_sharpen_the_derotated_events(real_data: P
 
     raw = variance(sel["x"].astype(float), sel["y"].astype(float))
     assert derotated("x,-y,-z") > 2 * raw > 2 * derotated("x,y,z")
+
+
+def test_payload_info_reports_the_imu(real_data: Path, capsys: pytest.CaptureFixture[str]
+                                      ) -> None:
+    from payload.cli import main
+
+    rec = real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat"
+    assert main(["info", str(rec), "--json"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["imu_samples"] == 7384
+    assert d["imu_rate_hz"] == pytest.approx(2332, rel=0.01)  # jAER's DAVIS240C IMU rate
+    assert 40 < d["gyro_peak_dps"] < 60
+    assert main(["info", str(rec)]) == 0
+    assert "imu         7,384 samples (2332 Hz)" in capsys.readouterr().out
