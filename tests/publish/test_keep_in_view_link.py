@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Iterator
 from typing import Any
@@ -196,3 +197,24 @@ def test_a_payload_that_stops_while_engaged_releases_its_roi_and_says_so() -> No
         rig.read_gcs(0.5)
         assert wait_for(lambda: rig.ap.commands["DO_SET_ROI_NONE"] == 1, 2.0)
         assert any("disengaged: payload stopping" in t for t in rig.texts), rig.texts
+
+
+def test_it_lets_go_even_when_the_link_thread_ended_before_close_looked() -> None:
+    # GIVEN an engaged ROI and a MAVLink thread that has already seen the stop and ended by
+    # the time close() checks it (a fast machine; the race made close skip the release)
+    kiv = dataclasses.replace(KIV, method=KeepInViewMethod.ROI)
+    with _rig(kiv) as rig:
+        assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(0.6)
+        thread = rig.cam._thread
+        assert thread is not None
+        rig.cam._stop.set()
+        os.write(rig.cam._wake_w, b"\0")
+        thread.join(2.0)
+        assert not thread.is_alive()
+        # WHEN the payload closes
+        rig.cam.close()
+        # THEN it still releases the ROI and says so
+        rig.read_gcs(0.5)
+        assert wait_for(lambda: rig.ap.commands["DO_SET_ROI_NONE"] == 1, 2.0)
+        assert rig.cam.guidance_snapshot()["disengages"] == {"payload stopping": 1}

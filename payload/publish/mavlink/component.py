@@ -227,11 +227,15 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         except OSError:
             pass
         if self._thread is not None:
-            alive = self._thread.is_alive()
             self._thread.join(timeout_s)
+            # the link is the thread's no more (unless it is stuck: then it is left alone).
+            # Whether the thread was still running when asked to stop does not matter: it
+            # may have seen the stop and ended before a check here (a race that let an
+            # engaged keep-in-view go without releasing its ROI)
+            stuck = self._thread.is_alive()
             self._thread = None
-            if alive and self._conn is not None and self.system_id:
-                self._guidance_stop()  # the link is the thread's no more
+            if not stuck and self._conn is not None and self.system_id:
+                self._guidance_stop()
         # alerts still waiting for a token (or for the link) are counted, not lost silently
         unsent = int(self._alert_head is not None)
         self._alert_head = None
