@@ -36,6 +36,9 @@ SEVERITY = {"intruder_new": 1, "geofence": 1, "payload_lost": 2, "payload_degrad
             "payload_alert": 4}
 
 
+LATE_SUFFIX = " (delivered late: missed on the link)"  # an alert fetched from history
+
+
 @dataclass(frozen=True)
 class RulesConfig:
     """The rules the operator configured (defaults: everything on, no fences)."""
@@ -274,7 +277,7 @@ class RuleEngine:
         kind = str(alert.get("kind"))
         text = f"{vehicle}: {alert.get('text', kind)}"
         if late:
-            text += " (delivered late: missed on the link)"
+            text += LATE_SUFFIX
         detail = {"seq": seq, "alert_id": alert.get("alert_id"), "source": "payload",
                   "late": late,
                   "track_id": alert.get("track_id", -1), "lat_deg": alert.get("lat_deg"),

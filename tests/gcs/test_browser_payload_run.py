@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 from gcs_plugin.ground.journal import read_journal
+from gcs_plugin.ground.rules import LATE_SUFFIX
 from tests.gcs._payload import start_payload_run, terminate, wait_armed
 from tests.gcs._procs import LineReader, free_port, start_py, stop, wait_json
 from tests.gcs.test_browser import ARTIFACTS, BROWSER_DIR, _chromium, _npm_ci
@@ -79,7 +80,10 @@ def test_browser_shows_track_and_alert_from_payload_run_and_acknowledges(
     got = alerts[res["acked_id"]]
     assert got["vehicle"] == VEHICLE and got["rule"] == "intruder_new"
     assert got["detail"]["source"] == "payload", got
-    text = got["text"].split(": ", 1)[1]
+    # (the ground may have fetched it from the payload's alert history when the live one
+    # came before its subscription: the same alert, marked late)
+    assert got["detail"]["late"] == got["text"].endswith(LATE_SUFFIX)
+    text = got["text"].split(": ", 1)[1].removesuffix(LATE_SUFFIX)
     assert f"ALERT [intruder_new] {text}" in [ln.rstrip() for ln in pl_lines], pl_lines[-20:]
 
 
