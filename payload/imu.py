@@ -128,20 +128,21 @@ def imu_to_json(imu: ImuArray) -> dict[str, Any]:
     columns per sample, plus the packet's mean angular velocity and acceleration under the
     names of ROS ``sensor_msgs/Imu`` so that a Plot panel (Foxglove) can draw them as
     ``/imu.angular_velocity.z``. Unknown temperatures are written as null."""
-    t = imu["t"]
-    acc = np.stack([imu["ax"], imu["ay"], imu["az"]], 1).astype(np.float64)
-    gyr = np.stack([imu["gx"], imu["gy"], imu["gz"]], 1).astype(np.float64)
-    temp = imu["temp_c"].astype(np.float64)
-    t0 = int(t[0])
-    mean_a, mean_g = acc.mean(0), gyr.mean(0)
+    # one tolist() and plain lists: a record holds a few samples, and numpy's per-call
+    # overhead was most of its cost (the recorder thread writes one per batch)
+    rows = imu.tolist()
+    n = len(rows)
+    acc = [[r[1], r[2], r[3]] for r in rows]
+    gyr = [[r[4], r[5], r[6]] for r in rows]
+    t0 = int(rows[0][0])
     return {
         "timestamp": {"sec": t0 // 1_000_000, "nsec": (t0 % 1_000_000) * 1000},
-        "t_us": t.tolist(),
-        "accel_mps2": acc.tolist(),
-        "gyro_rad_s": gyr.tolist(),
-        "temp_c": [None if v != v else v for v in temp.tolist()],
-        "angular_velocity": dict(zip("xyz", mean_g.tolist(), strict=True)),
-        "linear_acceleration": dict(zip("xyz", mean_a.tolist(), strict=True)),
+        "t_us": [r[0] for r in rows],
+        "accel_mps2": acc,
+        "gyro_rad_s": gyr,
+        "temp_c": [None if r[7] != r[7] else r[7] for r in rows],
+        "angular_velocity": {k: sum(g[i] for g in gyr) / n for i, k in enumerate("xyz")},
+        "linear_acceleration": {k: sum(a[i] for a in acc) / n for i, k in enumerate("xyz")},
     }
 
 

@@ -203,8 +203,9 @@ class DetectionGate:
     def note_imu(self, imu: ImuArray) -> None:
         """The package's camera IMU samples: integrated for the image-frame check's
         derotation (``imu_to_camera``; ``_gate_gyro``)."""
-        if not len(imu) or self._imu_axes is None:
-            return
+        if not len(imu) or self._imu_axes is None or self._motion.on_ground:
+            return  # (with a pose the ground check runs; a new orientation history starts
+            # when the pose goes away, as the objects' samples restart then anyway)
         if self._gyro is None:
             self._gyro = GyroAttitude(self.cfg.focal_px, self.sensor.width_px / 2,
                                       self.sensor.height_px / 2,
