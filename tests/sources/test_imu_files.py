@@ -315,39 +315,45 @@ def test_convert_says_what_an_event_format_cannot_keep(real_data: Path, tmp_path
 
 
 def test_jaer_davis_imu_axes_as_stated_sharpen_the_derotated_events(real_data: Path) -> None:
-    """The axes the jAER reader states (``imu_to_camera``) are right: events of the rolling
-    camera derotated with them to one orientation pile up sharper than the raw events, and
-    with the axes taken as aligned they blur (contrast maximisation)."""
-    from payload.clustering._gate_kernels import integrate_gyro
+    """The axes the jAER reader states (``imu_to_camera``) are the ones contrast
+    maximisation finds (``payload.imu_axes``): the rolling camera's events, turned back
+    with them, pile up sharper than raw; with the axes taken as aligned they smear."""
     from payload.events import concat_events
-    from payload.imu import axes_matrix
+    from payload.imu_axes import derotated_variance, estimate_axes, rotation_mappings
 
     batches, src = _read(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
     assert src.info.extra["imu_to_camera"] == "x,-y,-z"
     ev, imu = concat_events([b.events for b in batches]), _all_imu(batches)
-    t0 = int(ev["t"][0]) + 500_000
-    sel = ev[(ev["t"] >= t0) & (ev["t"] < t0 + 300_000)]
-    im = imu[(imu["t"] >= t0 - 5000) & (imu["t"] < t0 + 305_000)]
-    f, cx, cy = 200.0, 120.0, 90.0
+    assert len(rotation_mappings()) == 24 and "x,y,z" in rotation_mappings()
+    est = estimate_axes(ev, imu, src.sensor, focal_px=192.0)
+    assert est.best == "x,-y,-z" and est.ranked[0][1] > 3 * est.raw
+    assert est.settled_axes()[2] == "-z"  # a roll about the optical axis settles z only
+    sel = ev[(ev["t"] >= est.window_us[0]) & (ev["t"] < est.window_us[1])]
+    assert derotated_variance(sel, imu, src.sensor, 192.0, "x,y,z") < est.raw
 
-    def variance(u: np.ndarray, v: np.ndarray) -> float:
-        ok = (u >= 0) & (u < 240) & (v >= 0) & (v < 180)
-        img = np.zeros((180, 240))
-        np.add.at(img, (v[ok].astype(int), u[ok].astype(int)), 1)
-        return float(img.var())
 
-    def derotated(axes: str) -> float:
-        w = np.stack([im["gx"], im["gy"], im["gz"]], 1).astype(float) @ axes_matrix(axes).T
-        r = np.empty((len(im), 3, 3))
-        integrate_gyro(im["t"].astype(np.int64), w, np.eye(3), int(im["t"][0]), r)
-        rr = r[np.clip(np.searchsorted(im["t"], sel["t"]), 0, len(im) - 1)]
-        ref = r[np.searchsorted(im["t"], t0)]
-        ray = np.stack([(sel["x"] - cx) / f, (sel["y"] - cy) / f, np.ones(len(sel))], 1)
-        p = np.einsum("nij,nj->ni", rr, ray) @ ref
-        return variance(cx + f * p[:, 0] / p[:, 2], cy + f * p[:, 1] / p[:, 2])
+def test_imu_axes_script_reports_and_refuses_clearly(real_data: Path,
+                                                     capsys: pytest.CaptureFixture[str]
+                                                     ) -> None:
+    import importlib.util
 
-    raw = variance(sel["x"].astype(float), sel["y"].astype(float))
-    assert derotated("x,-y,-z") > 2 * raw > 2 * derotated("x,y,z")
+    spec = importlib.util.spec_from_file_location(
+        "imu_axes_script", Path(__file__).resolve().parents[2] / "scripts" / "imu_axes.py")
+    assert spec is not None and spec.loader is not None
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    rot = real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat"
+    assert script.main([str(rot)]) == 3  # x and y not settled by a roll
+    out = capsys.readouterr().out
+    assert 'set: detection.imu_to_camera = "x,-y,-z"' in out and "camera z: IMU -z" in out
+    short = real_data / "davis346-lab-robot-flicker" / "davis.aedat4"  # 0.13 s, at rest
+    assert script.main([str(short)]) == 2
+    assert "less than the 0.300 s window" in capsys.readouterr().err
+    assert script.main([str(short), "--window-s", "0.05"]) == 2  # its 6.5 deg/s is bias
+    assert "barely turns" in capsys.readouterr().err
+    trans = real_data / "davis240c-imu-translboxes" / "IMU_translBoxes.aedat"  # translation
+    assert script.main([str(trans)]) == 2
+    assert "barely turns" in capsys.readouterr().err
 
 
 def test_payload_info_reports_the_imu(real_data: Path, capsys: pytest.CaptureFixture[str]
