@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from payload.clustering._gate_kernels import integrate_gyro
+from payload._imu_kernels import integrate_gyro
 from payload.events import EventArray, Sensor
 from payload.imu import ImuArray, axes_matrix
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from payload.clustering._gate_kernels import integrate_gyro
+from payload._imu_kernels import integrate_gyro
 from payload.imu import ImuArray
 
 _MAX_GAP_US = 20_000  # a sighting this far from any IMU sample has no orientation

@@ -86,6 +86,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from payload._imu_kernels import integrate_gyro
 from payload.clustering._gate_gyro import GyroAttitude
 from payload.clustering._gate_kernels import box_polarity_counts
 from payload.clustering._gate_merge import Group, GroupMerger
@@ -152,8 +153,10 @@ class _Object:
 
 def compile_kernels() -> None:
     """Compile (or load) the polarity kernel: it runs only for groups larger than a person,
-    which the warm-up scene (``payload.warmup``) does not make."""
+    which the warm-up scene (``payload.warmup``) does not make; and the gyro integration,
+    which only a replay with IMU samples and no pose runs (not at its first package)."""
     box_polarity_counts(np.zeros((1, 8), np.int16), np.zeros((1, 4)), np.zeros((1, 2), np.int64))
+    integrate_gyro(np.zeros(1, np.int64), np.zeros((1, 3)), np.eye(3), 0, np.empty((1, 3, 3)))
 
 
 class DetectionGate:

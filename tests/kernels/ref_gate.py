@@ -37,7 +37,7 @@ def box_polarity_counts(x: np.ndarray, y: np.ndarray, p: np.ndarray, boxes: np.n
 
 def integrate_gyro(t_us: np.ndarray, w_rad_s: np.ndarray, r0: np.ndarray, t0_us: int
                    ) -> np.ndarray:
-    """Plain twin of ``_gate_kernels.integrate_gyro``: the rotation vector of each interval
+    """Plain twin of ``payload._imu_kernels.integrate_gyro``: the rotation vector of each interval
     through scipy-free Rodrigues via the matrix exponential of the skew matrix (series)."""
     out = np.empty((len(t_us), 3, 3))
     r = r0.copy()

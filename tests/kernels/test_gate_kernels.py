@@ -7,7 +7,8 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from payload.clustering._gate_kernels import box_components, box_polarity_counts, integrate_gyro
+from payload._imu_kernels import integrate_gyro
+from payload.clustering._gate_kernels import box_components, box_polarity_counts
 from payload.clustering._gate_merge import rows16 as _rows16
 from payload.events import make_events
 from tests.kernels import ref_gate as ref
