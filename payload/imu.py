@@ -70,6 +70,14 @@ def make_imu(t_us: npt.ArrayLike, accel_mps2: npt.ArrayLike, gyro_rad_s: npt.Arr
     return out
 
 
+def make_imu_g_dps(t_us: npt.ArrayLike, accel_g: npt.ArrayLike, gyro_dps: npt.ArrayLike,
+                   temp_c: npt.ArrayLike | None = None) -> ImuArray:
+    """As :func:`make_imu` from acceleration in g and angular rate in °/s (what DV, libcaer
+    and dv-processing give), time-sorted."""
+    return sort_imu(make_imu(t_us, np.asarray(accel_g, np.float64) * STANDARD_GRAVITY_MPS2,
+                             np.deg2rad(np.asarray(gyro_dps, np.float64)), temp_c))
+
+
 def concat_imu(parts: Sequence[ImuArray]) -> ImuArray:
     """Concatenate IMU arrays (an empty sequence or all-empty parts give ``NO_IMU``)."""
     parts = [p for p in parts if p.shape[0]]

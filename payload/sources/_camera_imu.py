@@ -10,10 +10,9 @@ import numpy as np
 
 from payload.imu import (
     NO_IMU,
-    STANDARD_GRAVITY_MPS2,
     ImuArray,
     concat_imu,
-    make_imu,
+    make_imu_g_dps,
     sort_imu,
     split_imu,
 )
@@ -36,8 +35,7 @@ def dv_imu_samples(imus: Any) -> ImuArray:
         t[i] = m.timestamp
         v[i] = (m.accelerometerX, m.accelerometerY, m.accelerometerZ, m.gyroscopeX,
                 m.gyroscopeY, m.gyroscopeZ, m.temperature)
-    return sort_imu(make_imu(t, v[:, 0:3] * STANDARD_GRAVITY_MPS2, np.deg2rad(v[:, 3:6]),
-                             v[:, 6]))
+    return make_imu_g_dps(t, v[:, 0:3], v[:, 3:6], v[:, 6])
 
 
 class ImuQueue:

@@ -26,7 +26,7 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EVENT_DTYPE, EventArray, EventBatch, Sensor
-from payload.imu import STANDARD_GRAVITY_MPS2, ImuArray, make_imu, sort_imu
+from payload.imu import ImuArray, make_imu_g_dps
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
@@ -164,10 +164,9 @@ class Aedat4FileSource(FileSource):
 def dv_imu(a: np.ndarray) -> ImuArray:
     """DV IMU samples (``aedat``'s packet array: t µs, temperature °C, accelerometer g,
     gyroscope °/s) as ``IMU_DTYPE`` (SI units), time-sorted."""
-    g0, rad = STANDARD_GRAVITY_MPS2, np.pi / 180.0
     acc = np.stack([a["accelerometer_x"], a["accelerometer_y"], a["accelerometer_z"]], 1)
     gyr = np.stack([a["gyroscope_x"], a["gyroscope_y"], a["gyroscope_z"]], 1)
-    return sort_imu(make_imu(a["t"].astype(np.int64), acc * g0, gyr * rad, a["temperature"]))
+    return make_imu_g_dps(a["t"].astype(np.int64), acc, gyr, a["temperature"])
 
 
 def open_aedat4(path: Path, **options: Any) -> Aedat4FileSource:

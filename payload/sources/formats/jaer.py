@@ -25,7 +25,14 @@ import numpy as np
 
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EVENT_DTYPE, EventArray, Sensor
-from payload.imu import STANDARD_GRAVITY_MPS2, ImuArray, concat_imu, make_imu, sort_imu
+from payload.imu import (
+    STANDARD_GRAVITY_MPS2,
+    ImuArray,
+    concat_imu,
+    make_imu,
+    make_imu_g_dps,
+    sort_imu,
+)
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _jaer_kernels as _k
@@ -325,9 +332,8 @@ def imu_packets31(buf: np.ndarray, stop: int) -> ImuArray:
             ev = np.frombuffer(buf[pos + _k.PACKET_HEADER_BYTES:end].tobytes(), dt)
             ev = ev[(ev["info"] & 1) == 1]
             t = (np.int64(overflow) << 31) | (ev["ts"].astype(np.int64) & 0x7FFFFFFF)
-            acc = np.stack([ev["ax"], ev["ay"], ev["az"]], 1) * STANDARD_GRAVITY_MPS2
-            gyr = np.deg2rad(np.stack([ev["gx"], ev["gy"], ev["gz"]], 1))
-            out.append(make_imu(t, acc, gyr, ev["temp"]))
+            out.append(make_imu_g_dps(t, np.stack([ev["ax"], ev["ay"], ev["az"]], 1),
+                                      np.stack([ev["gx"], ev["gy"], ev["gz"]], 1), ev["temp"]))
         pos = end
     return sort_imu(concat_imu(out))
 
