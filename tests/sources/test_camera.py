@@ -18,6 +18,7 @@ from payload.errors import CameraError
 from payload.events import make_events
 from payload.sources.camera import CameraSource
 from tests.conftest import REPO_ROOT
+from tests.sources._helpers import run_camera
 
 
 def test_no_camera_gives_camera_error() -> None:
@@ -158,18 +159,6 @@ class _TickingDevice(FakeDevice):
         return super().read()
 
 
-def _run_until_empty(src: CameraSource, n_packets: int) -> list:
-    out = []
-    for b in src:
-        b.validate()
-        out.append(b)
-        if sum(1 for x in out if len(x)) == n_packets:
-            src.close()
-    for a, b in itertools.pairwise(out):
-        assert b.t_begin_us == a.t_end_us  # gap-free stream time
-    return out
-
-
 def test_a_device_clock_reset_continues_the_stream_instead_of_dropping_everything() -> None:
     # GIVEN a camera whose timestamps jump back by an hour (a timestamp reset, or a re-open
     # after the host clock was stepped back)
@@ -179,7 +168,7 @@ def test_a_device_clock_reset_continues_the_stream_instead_of_dropping_everythin
     packets = [packet(t0 + 1000), packet(t0 + 2000), packet(t0 + 3000 - hour),
                packet(t0 + 4000 - hour)]
     src = _clocked_source(packets, clock)
-    out = _run_until_empty(src, 4)
+    out = run_camera(src, 4)
     # THEN no event is dropped as stale and time stays within a second of the monotonic clock
     assert sum(len(b) for b in out) == 20
     assert src.counters["stale_after_reopen"] == 0 and src.counters["clock_steps"] == 1
@@ -192,7 +181,7 @@ def test_a_clock_jump_ahead_does_not_make_an_hour_long_batch() -> None:
     hour = 3_600_000_000
     src = _clocked_source([packet(t0 + 1000), packet(t0 + 2000 + hour),
                            packet(t0 + 3000 + hour)], clock)
-    out = _run_until_empty(src, 3)
+    out = run_camera(src, 3)
     assert src.counters["clock_steps"] == 1
     assert max(b.span_us for b in out) < 10_000 and sum(len(b) for b in out) == 15
 
@@ -208,7 +197,7 @@ def test_an_outage_while_the_wall_clock_steps_follows_the_monotonic_clock(
     first = [packet(t0 + 1000), RuntimeError("USB transfer failed")]
     src = _clocked_source(first, clock, then=[packet(t0 + day + 600_000)],
                           wall_step_on_sleep_us=day)
-    out = _run_until_empty(src, 2)
+    out = run_camera(src, 2)
     # THEN the outage's empty batches span the ~0.5 s that passed, not a day (nor stop),
     # and the re-opened camera's events continue the stream
     assert out[-1].t_end_us - out[0].t_begin_us < 2_000_000

@@ -8,7 +8,6 @@ dv-processing camera object (the methods it calls, returning real ``dv.EventStor
 
 from __future__ import annotations
 
-import itertools
 import math
 from typing import Any
 
@@ -18,6 +17,7 @@ import pytest
 from payload.config.schema import CameraConfig
 from payload.imu import IMU_DTYPE, STANDARD_GRAVITY_MPS2, make_imu
 from payload.sources.camera import CameraSource, DvCamera, dv_imu_samples
+from tests.sources._helpers import all_imu, run_camera
 from tests.sources.test_camera import FakeClock, FakeDevice, packet
 
 dv = pytest.importorskip("dv_processing")
@@ -84,22 +84,6 @@ def dv_camera(cam: FakeDvCam, has_imu: bool = True) -> DvCamera:
     return dev
 
 
-def run(src: CameraSource, n_event_batches: int) -> list[Any]:
-    out = []
-    for b in src:
-        b.validate()
-        out.append(b)
-        if sum(1 for x in out if len(x)) == n_event_batches:
-            src.close()
-    for a, b in itertools.pairwise(out):
-        assert b.t_begin_us == a.t_end_us
-    return out
-
-
-def delivered(batches: list[Any]) -> np.ndarray:
-    return np.concatenate([b.imu for b in batches]).astype(IMU_DTYPE)
-
-
 # ------------------------------------------------------------------ units
 def test_dv_units_become_si() -> None:
     got = dv_imu_samples(imu_vector([(T0 + 5, 31.5, (0.0, 0.5, -1.0), (90.0, 0.0, -180.0)),
@@ -150,10 +134,10 @@ def test_imu_batches_travel_with_the_events_on_their_clock() -> None:
     src = CameraSource(CameraConfig(), device_factory=lambda c: dv_camera(cam),
                        clock_us=lambda: T0, sleep=lambda s: None)
     # WHEN it is read
-    out = run(src, 6)
+    out = run_camera(src, 6)
     # THEN every sample read before the last batch is delivered once, in time order, in SI
     # units, each in the first batch that ends after it
-    got = delivered(out)
+    got = all_imu(out)
     assert got["t"].tolist() == [T0 + 1000 * j for j in range(9)]
     want = dv_imu_samples(imu_vector([known_imu(T0 + 1000 * j) for j in range(9)]))
     np.testing.assert_array_equal(got, want)
@@ -202,11 +186,11 @@ def test_a_clock_step_moves_the_imu_with_the_events() -> None:
     src = CameraSource(CameraConfig(), device_factory=lambda c: dev,
                        clock_us=lambda: clock.wall, monotonic_us=lambda: clock.mono,
                        sleep=lambda s: clock.advance(int(s * 1e6)))
-    out = run(src, 4)
+    out = run_camera(src, 4)
     # THEN the samples after the reset are shifted by the events' offset: in the stream,
     # none dropped, in time order
     assert src.counters["clock_steps"] == 1
-    got = delivered(out)
+    got = all_imu(out)
     assert len(got) == 7 and src.imu_counters == {"imu_samples": 7, "imu_dropped": 0}
     shift = int(out[2].events["t"][0]) - (T0 + 3000 - hour)
     assert got["t"].tolist()[4:] == [T0 + 2900 - hour + shift, T0 + 3020 - hour + shift,
@@ -224,7 +208,7 @@ def test_pending_imu_goes_with_the_outage_batches() -> None:
     clock = iter([5000, 10**9])
     src = CameraSource(CameraConfig(reconnect_initial_s=0.5), device_factory=lambda c:
                        devices.pop(0), clock_us=lambda: next(clock), sleep=lambda s: None)
-    out = run(src, 2)
+    out = run_camera(src, 2)
     # THEN the outage's empty batch carries the samples of its interval
     assert [len(b) for b in out] == [5, 0, 5]
     assert [b.imu["t"].tolist() for b in out] == [[990, 1030], [1500, 3000], [8990, 9010]]
@@ -240,8 +224,8 @@ def test_late_or_far_future_samples_are_dropped_and_counted() -> None:
     src = CameraSource(CameraConfig(), device_factory=lambda c: dev,
                        clock_us=lambda: clock.wall, monotonic_us=lambda: clock.mono,
                        sleep=lambda s: None)
-    out = run(src, 3)
-    assert delivered(out)["t"].tolist() == [T0 + 1000, T0 + 1030, T0 + 1500, T0 + 2500]
+    out = run_camera(src, 3)
+    assert all_imu(out)["t"].tolist() == [T0 + 1000, T0 + 1030, T0 + 1500, T0 + 2500]
     assert src.imu_counters == {"imu_samples": 4, "imu_dropped": 2}
 
 
@@ -249,7 +233,7 @@ def test_a_device_without_imu_gives_no_imu_and_no_imu_gauges() -> None:
     dev = FakeDevice([packet(1000), packet(2000)])
     src = CameraSource(CameraConfig(), device_factory=lambda c: dev, clock_us=lambda: 0,
                        sleep=lambda s: None)
-    out = run(src, 2)
+    out = run_camera(src, 2)
     assert all(len(b.imu) == 0 for b in out)
     snap = src.snapshot()
     assert snap is not None and not any(k.startswith("imu") for k in snap["gauges"])

@@ -29,22 +29,10 @@ from payload.imu import (
 from payload.packaging.packager import Packager
 from payload.sources import formats
 from payload.sources.formats.jaer import imu_scale
-from payload.sources.registry import open_file
 from payload.sources.slicing import slice_batches
+from tests.sources._helpers import all_imu, read_validated
 
 SENSOR = Sensor(240, 180, "DAVIS240")
-
-
-def _read(path: Path, **options: object) -> tuple[list[EventBatch], object]:
-    src = open_file(path, **options)
-    batches = list(src)
-    for b in batches:
-        b.validate()
-    return batches, src
-
-
-def _all_imu(batches: list[EventBatch]) -> np.ndarray:
-    return concat_imu([b.imu for b in batches])
 
 
 def _imu(n: int, t0: int = 0, dt: int = 1000, seed: int = 0) -> np.ndarray:
@@ -107,8 +95,8 @@ def test_batch_validate_names_imu_past_its_end() -> None:
 # ---- real recordings ----------------------------------------------------------------------
 
 def test_davis346_aedat4_imu_is_decoded_in_si_units(real_data: Path) -> None:
-    batches, src = _read(real_data / "davis346-lab-robot-flicker" / "davis.aedat4")
-    imu = _all_imu(batches)
+    batches, src = read_validated(real_data / "davis346-lab-robot-flicker" / "davis.aedat4")
+    imu = all_imu(batches)
     assert len(imu) == 130  # the recording's README: 130 IMU samples
     assert np.all(np.abs(np.diff(imu["t"]) - 1000) <= 1)  # DV's 1 kHz, on the events' µs clock
     ev_t = np.concatenate([b.events["t"] for b in batches])
@@ -122,8 +110,8 @@ def test_davis346_aedat4_imu_is_decoded_in_si_units(real_data: Path) -> None:
 
 
 def test_davis240_aedat2_imu_matches_the_rotation_in_its_readme(real_data: Path) -> None:
-    batches, src = _read(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
-    imu = _all_imu(batches)
+    batches, src = read_validated(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
+    imu = all_imu(batches)
     assert len(imu) == 7384 and src.info.extra["imu_words_unpaired"] == 0
     snap = src.snapshot()  # what the log's /stats records for the source
     assert snap is not None and snap["gauges"]["imu_samples"] == 7384 and not snap["dropped"]
@@ -134,14 +122,14 @@ def test_davis240_aedat2_imu_matches_the_rotation_in_its_readme(real_data: Path)
     acc = np.stack([imu["ax"], imu["ay"], imu["az"]], 1)
     assert float(np.linalg.norm(acc, axis=1).mean()) == pytest.approx(9.81, rel=0.03)  # 8 g
     assert 20 < float(imu["temp_c"].mean()) < 40
-    batches2, _ = _read(real_data / "davis240c-imu-translboxes" / "IMU_translBoxes.aedat")
-    imu2 = _all_imu(batches2)
+    batches2, _ = read_validated(real_data / "davis240c-imu-translboxes" / "IMU_translBoxes.aedat")
+    imu2 = all_imu(batches2)
     assert len(imu2) == 4833 and abs(float(np.degrees(imu2["gz"]).mean())) < 3  # translation
 
 
 def test_files_without_imu_give_none(real_data: Path) -> None:
-    batches, src = _read(real_data / "edvs128-pen" / "DVS128-2017-03-21-short.aedat")
-    assert len(_all_imu(batches)) == 0 and "imu_samples" not in src.info.extra
+    batches, src = read_validated(real_data / "edvs128-pen" / "DVS128-2017-03-21-short.aedat")
+    assert len(all_imu(batches)) == 0 and "imu_samples" not in src.info.extra
 
 
 # ---- constructed AEDAT 2.0 files: known values, broken groups, chunk boundaries -------------
@@ -181,8 +169,8 @@ def test_constructed_aedat2_imu_values_scale_and_broken_groups(
     _write_aedat2(path, recs, scale_prefs=False)
     for chunk in (1 << 20, 5):  # whole file, and groups cut by chunk boundaries
         monkeypatch.setattr(formats.jaer, "CHUNK_RECORDS", chunk)
-        batches, src = _read(path)
-        imu = _all_imu(batches)
+        batches, src = read_validated(path)
+        imu = all_imu(batches)
         assert imu["t"].tolist() == [200, 500], chunk
         assert src.info.extra["imu_words_unpaired"] == 4
         g0 = STANDARD_GRAVITY_MPS2
@@ -194,7 +182,7 @@ def test_constructed_aedat2_imu_values_scale_and_broken_groups(
         np.testing.assert_allclose(imu["temp_c"], 36.0, rtol=1e-6)  # 340 / 340 + 35
         assert sum(len(b) for b in batches) == 3
     _write_aedat2(path, recs, scale_prefs=True)  # the header's 2 g / 250 °/s settings
-    imu = _all_imu(_read(path)[0])
+    imu = all_imu(read_validated(path)[0])
     np.testing.assert_allclose(imu["ax"], STANDARD_GRAVITY_MPS2 * 4096 / 16384, rtol=1e-6)
     np.testing.assert_allclose(np.degrees(imu["gx"]), 328 / 131.0, rtol=1e-5)
 
@@ -219,8 +207,8 @@ def test_constructed_aedat31_imu6_packets_are_decoded(tmp_path: Path) -> None:
     imu_packet = np.array([3 | (1 << 16), 36, 4, 1, 3, 3, 2], "<i4").tobytes() + imu.tobytes()
     path = tmp_path / "imu31.aedat"
     path.write_bytes(header + polarity([100, 120]) + imu_packet + polarity([200, 220]))
-    batches, src = _read(path)
-    got = _all_imu(batches)
+    batches, src = read_validated(path)
+    got = all_imu(batches)
     # THEN the two valid samples, on the events' clock (overflow 1 -> + 2**31), in SI units
     assert got["t"].tolist() == [(1 << 31) + 150, (1 << 31) + 170]
     g0 = STANDARD_GRAVITY_MPS2
@@ -268,7 +256,7 @@ def test_slicing_keeps_every_imu_sample_in_its_batch(span: int, out_span: int, d
     out = list(slice_batches(src, mode, span_us=out_span, count=count))
     for b in out:
         b.validate()
-    assert same_samples(_all_imu(out), _all_imu(src))
+    assert same_samples(all_imu(out), all_imu(src))
 
 
 def test_packages_carry_the_imu_of_their_slices() -> None:
@@ -278,7 +266,7 @@ def test_packages_carry_the_imu_of_their_slices() -> None:
     pkgs = [p for b in src for p in pk.process(b)] + pk.flush()
     for p in pkgs:
         p.validate()
-    assert same_samples(_all_imu(pkgs), _all_imu(src))
+    assert same_samples(all_imu(pkgs), all_imu(src))
 
 
 # ---- the log keeps them --------------------------------------------------------------------
@@ -289,7 +277,7 @@ def test_replayed_recording_logs_its_imu_and_reads_back(real_data: Path, tmp_pat
     from payload.recording.reader import LogReader
 
     rec = real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat"
-    src_imu = _all_imu(_read(rec)[0])
+    src_imu = all_imu(read_validated(rec)[0])
     log = tmp_path / "r.mcap"
     assert main(["run", "--config", "configs/replay.toml", "--set", f"source.path={rec}",
                  "--set", "zenoh.enabled=false", "--set", "mavlink.enabled=false",
@@ -297,7 +285,7 @@ def test_replayed_recording_logs_its_imu_and_reads_back(real_data: Path, tmp_pat
     back = concat_imu([b.imu for b in LogReader(log).iter_batches()])
     assert same_samples(back, src_imu)
     # and replaying the log as a source gives them again, each inside its batch
-    again = _all_imu(_read(log)[0])
+    again = all_imu(read_validated(log)[0])
     assert same_samples(again, src_imu)
 
 
@@ -311,7 +299,7 @@ def test_convert_says_what_an_event_format_cannot_keep(real_data: Path, tmp_path
     assert "7,384 IMU samples are not written" in capsys.readouterr().err
     assert main(["convert", str(rec), str(tmp_path / "r.mcap")]) == 0
     assert "IMU" not in capsys.readouterr().err
-    assert len(_all_imu(_read(tmp_path / "r.mcap")[0])) == 7384
+    assert len(all_imu(read_validated(tmp_path / "r.mcap")[0])) == 7384
 
 
 def test_jaer_davis_imu_axes_as_stated_sharpen_the_derotated_events(real_data: Path) -> None:
@@ -321,9 +309,9 @@ def test_jaer_davis_imu_axes_as_stated_sharpen_the_derotated_events(real_data: P
     from payload.events import concat_events
     from payload.imu_axes import derotated_variance, estimate_axes, rotation_mappings
 
-    batches, src = _read(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
+    batches, src = read_validated(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
     assert src.info.extra["imu_to_camera"] == "x,-y,-z"
-    ev, imu = concat_events([b.events for b in batches]), _all_imu(batches)
+    ev, imu = concat_events([b.events for b in batches]), all_imu(batches)
     assert len(rotation_mappings()) == 24 and "x,y,z" in rotation_mappings()
     est = estimate_axes(ev, imu, src.sensor, focal_px=192.0)
     assert est.best == "x,-y,-z" and est.ranked[0][1] > 3 * est.raw

@@ -26,6 +26,7 @@ from payload.sources.formats import rosbag
 from payload.sources.formats.rosbag import DVS_ARRAY, EVENT_PACKET, IMU_MSGTYPE, typestore
 from payload.sources.registry import open_file
 from tests.conftest import random_events
+from tests.sources._helpers import all_imu, read_validated
 
 T0 = 1_600_000_000_000_000  # µs, ROS time of the first event
 ZERO_COV = np.zeros(9)
@@ -135,18 +136,6 @@ def dvs_bag(path: Path, ros1: bool, ev: EventArray, imu: np.ndarray | None,
     write_bag(path, ros1, msgs)
 
 
-def read(path: Path, **opts: Any) -> tuple[Any, list[Any]]:
-    src = open_file(path, **opts)
-    batches = list(src)
-    for b in batches:
-        b.validate()
-    return src, batches
-
-
-def all_imu(batches: list[Any]) -> np.ndarray:
-    return np.concatenate([b.imu for b in batches]).astype(IMU_DTYPE)
-
-
 def assert_same_samples(got: np.ndarray, want: np.ndarray) -> None:
     assert got.dtype == IMU_DTYPE
     np.testing.assert_array_equal(got["t"], want["t"])
@@ -168,7 +157,7 @@ def test_dvs_bag_imu_samples_on_the_events_clock_in_their_batches(
     path = tmp_path / ("b.bag" if ros1 else "b2")
     dvs_bag(path, ros1, ev, imu, decoy=True)
     # WHEN it is read
-    src, batches = read(path)
+    batches, src = read_validated(path)
     # THEN the camera's topic is chosen, its samples come in SI units as written, with the
     # header stamps (the events' clock) as times
     assert src.info.extra["imu_topic"] == "/dvs/imu"
@@ -202,7 +191,7 @@ def test_a_bag_without_imu_reads_exactly_as_before(tmp_path: Path, ros1: bool,
     plain, with_imu = tmp_path / ("p.bag" if ros1 else "p"), tmp_path / ("i.bag" if ros1 else "i")
     dvs_bag(plain, ros1, ev, None)
     dvs_bag(with_imu, ros1, ev, imu_samples(T0, 900))
-    src, batches = read(plain)
+    batches, src = read_validated(plain)
     # no IMU keys, the pre-IMU info
     assert set(src.info.extra) == {"format", "ros_version", "path", "topic", "msgtype",
                                    "encoding", "messages", "time_base", "bag_duration_s",
@@ -210,7 +199,7 @@ def test_a_bag_without_imu_reads_exactly_as_before(tmp_path: Path, ros1: bool,
     assert src.info.extra["counters"] == {}
     assert all(len(b.imu) == 0 for b in batches)
     # the same events and batch intervals as the bag with an Imu topic beside them
-    _, batches_imu = read(with_imu)
+    batches_imu, _ = read_validated(with_imu)
     assert [(b.t_begin_us, b.t_end_us) for b in batches] == \
         [(b.t_begin_us, b.t_end_us) for b in batches_imu]
     for a, b in zip(batches, batches_imu, strict=True):
@@ -224,14 +213,14 @@ def test_imu_topic_option(tmp_path: Path) -> None:
     path = tmp_path / "o"
     dvs_bag(path, False, ev, imu, decoy=True)
     # the autopilot's topic when asked for (its own values and stamps)
-    src, batches = read(path, imu_topic="/mavros/imu/data")
+    batches, src = read_validated(path, imu_topic="/mavros/imu/data")
     assert src.info.extra["imu_topic"] == "/mavros/imu/data"
     got = all_imu(batches)
     want = imu[::10][imu[::10]["t"] + 333 <= int(ev["t"][-1])]
     np.testing.assert_array_equal(got["t"], want["t"] + 333)
     np.testing.assert_array_equal(got["gz"], (-2.0 * want["gz"]).astype(np.float32))
     # none with imu_topic=""
-    src, batches = read(path, imu_topic="")
+    batches, src = read_validated(path, imu_topic="")
     assert "imu_topic" not in src.info.extra and all(len(b.imu) == 0 for b in batches)
     # a missing one is an error that lists the Imu topics
     with pytest.raises(SourceError, match=r"no sensor_msgs/msg/Imu topic '/nope'.*/dvs/imu"):
@@ -244,13 +233,13 @@ def test_the_only_imu_topic_is_used_when_none_is_under_the_event_namespace(
     imu = imu_samples(T0, 400)
     one = tmp_path / "one"
     dvs_bag(one, False, ev, imu, imu_topic="/imu/data")
-    src, batches = read(one)
+    batches, src = read_validated(one)
     assert src.info.extra["imu_topic"] == "/imu/data"
     assert len(all_imu(batches)) == int((imu["t"] <= int(ev["t"][-1])).sum())
     # two elsewhere: which one is the camera's is unknown, none is read
     two = tmp_path / "two"
     dvs_bag(two, False, ev, imu, imu_topic="/imu/data", decoy=True)
-    src, batches = read(two)
+    batches, src = read_validated(two)
     assert "imu_topic" not in src.info.extra and all(len(b.imu) == 0 for b in batches)
 
 
@@ -264,7 +253,7 @@ def test_no_estimate_covariance_gives_nan(tmp_path: Path) -> None:
     msgs.append(("/dvs/imu", IMU_MSGTYPE, T0 + 20,
                  imu_msg(store, T0 + 20, [1.0, 2.0, 3.0], [0.1, 0.2, 0.3], accel_cov0=-1.0)))
     write_bag(path, True, msgs)
-    _, batches = read(path)
+    batches, _ = read_validated(path)
     got = all_imu(batches)
     assert np.isnan([got["gx"][0], got["gy"][0], got["gz"][0]]).all()
     assert list(got[["ax", "ay", "az"]][0]) == [1.0, 2.0, 3.0]
@@ -285,7 +274,7 @@ def test_a_damaged_imu_message_is_skipped_and_counted(tmp_path: Path) -> None:
     con.execute("update messages set data = ? where id = ?", (rows[7][1][:-40], rows[7][0]))
     con.commit()
     con.close()
-    src, batches = read(path)
+    batches, src = read_validated(path)
     got = all_imu(batches)
     assert src.info.extra["counters"]["imu_bad_messages"] == 1
     want = np.delete(imu, 7)
@@ -330,7 +319,7 @@ def test_mono_packets_and_imu_share_ros_time(tmp_path: Path, ros1: bool) -> None
     msgs += imu_messages(store, "/event_camera/imu", imu)
     path = tmp_path / ("m.bag" if ros1 else "m")
     write_bag(path, ros1, msgs)
-    src, batches = read(path)
+    batches, src = read_validated(path)
     assert src.info.extra["imu_topic"] == "/event_camera/imu"
     assert "imu_clock_offset_us" not in src.info.extra
     np.testing.assert_array_equal(np.concatenate([b.events for b in batches])["t"], ev["t"])
@@ -356,7 +345,7 @@ def test_evt_packets_move_the_imu_onto_the_sensor_clock(tmp_path: Path, ros1: bo
     path = tmp_path / ("e.bag" if ros1 else "e")
     write_bag(path, ros1, msgs)
     # WHEN it is read
-    src, batches = read(path)
+    batches, src = read_validated(path)
     # THEN the samples are on the events' (sensor) clock, and the offset is reported
     assert src.info.extra["imu_clock_offset_us"] == offset
     np.testing.assert_array_equal(np.concatenate([b.events for b in batches])["t"], ev["t"])
