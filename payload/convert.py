@@ -44,17 +44,12 @@ def _check_output(spec: str, out: Path, force: bool) -> None:
         raise SourceError(f"{out}: exists; give --force to replace it")
 
 
-IMU_WRITERS = frozenset({"mcap"})
-"""Output formats that keep the camera's IMU samples (the payload's MCAP log, ``/imu``); the
-others are event formats: the samples are not written, and ``payload convert`` says so."""
-
-
 @dataclass(frozen=True)
 class ConvertResult:
     events: int
     damage: CorruptFileError | None = None  # with ``partial``: where the input stopped
     imu_samples: int = 0  # the camera's IMU samples of the input
-    imu_carried: bool = False  # the output format keeps them (only a payload MCAP log)
+    imu_carried: bool = False  # the output format keeps them (``FileWriter.keeps_imu``)
 
 
 def convert(spec: str, out: Path, config: Path | None = None,
@@ -98,4 +93,4 @@ def convert(spec: str, out: Path, config: Path | None = None,
     finally:
         src.close()
     return ConvertResult(n, damage[0] if damage else None, n_imu[0],
-                         writer.name in IMU_WRITERS)
+                         writer.keeps_imu)

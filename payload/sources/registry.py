@@ -60,6 +60,9 @@ class FileWriter:
     name: str
     extensions: tuple[str, ...]
     write: Callable[[Path, Any, Sensor, RecordingInfo], int]
+    keeps_imu: bool = False
+    """the format stores the batches' IMU samples too (else ``payload convert`` says they
+    are not written)"""
 
 
 _FORMATS: dict[str, FileFormat] = {}

@@ -101,4 +101,5 @@ register_reader(FileFormat(
     description="payload MCAP flight log (events, truth, telemetry; crash-cut logs readable)",
     sniff=_sniff, open=_open,
 ))
-register_writer(FileWriter(name="mcap", extensions=(".mcap",), write=write_mcap))
+register_writer(FileWriter(name="mcap", extensions=(".mcap",), write=write_mcap,
+                           keeps_imu=True))
