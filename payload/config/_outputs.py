@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from enum import Enum
 
 from payload.config._loader import check_name, param
-from payload.errors import ConfigError
+from payload.errors import ConfigError, PublishError
 
 
 class Compression(str, Enum):
@@ -198,9 +198,26 @@ class ZenohConfig:
                                     "~10 kB: 100 kB/s fits a telemetry radio's video budget)")
     close_timeout_s: float = param(2.0, lo=0.0, hi=60.0,
                                    doc="close() waits this long for queued messages to go out")
+    ros2_tracks: bool = param(False,
+                              doc="also publish the track list as a ROS 2 topic "
+                                  "(vision_msgs/Detection2DArray on rmw_zenoh's keys, with "
+                                  "the node and publisher in the ROS graph): off, since it "
+                                  "adds a node to any ROS 2 graph on the same zenoh network")
+    ros2_domain_id: int = param(0, lo=0, hi=232, doc="ROS_DOMAIN_ID of the ROS 2 side")
+    ros2_namespace: str = param("", doc="namespace of the ROS 2 node 'payload' (absolute); "
+                                        "'' = /<key_prefix>/<vehicle>; the topic is "
+                                        "<namespace>/payload/tracks")
+    ros2_frame_id: str = param("event_camera",
+                               doc="header.frame_id: the boxes are in this camera's pixels")
 
     def __post_init__(self) -> None:
         check_name("zenoh.key_prefix", self.key_prefix, "/*$?#")
+        if self.ros2_namespace:
+            from payload.publish.ros2 import check_ros_name  # numpy: only when set
+            try:
+                check_ros_name(self.ros2_namespace, "namespace")
+            except PublishError as exc:
+                raise ConfigError("zenoh.ros2_namespace", str(exc)) from None
 
 
 @dataclass(frozen=True)

@@ -28,6 +28,11 @@ before the ground station started, reaches no one. The last ``alert_history`` al
 envelopes are kept and answered on ``<prefix>/<vehicle>/payload/alerts/history?since=<seq>``
 (the ground app asks when an alert seq jumps or the payload's token comes back).
 
+With ``ros2_tracks`` each track list that goes out is also sent as a ROS 2
+``vision_msgs/Detection2DArray`` on rmw_zenoh's key for ``<namespace>/payload/tracks``, from
+the same sender thread and session, with the ROS graph's liveliness tokens
+(:mod:`payload.publish.ros2`); counted as ``sent_ros2_tracks`` / ``send_error_ros2_tracks``.
+
 Close with :meth:`close` (or ``with``): it flushes the queue for up to
 ``close_timeout_s``, undeclares the liveliness token, then closes the session (an unclosed
 session with callbacks hangs the interpreter at exit). SIGTERM and interpreter exit close it.
@@ -55,6 +60,7 @@ from payload.errors import PublishError
 from payload.publish import messages as m
 from payload.publish._queryables import Queryables
 from payload.publish._queue import KindQueue
+from payload.publish.ros2 import Ros2TrackTopic
 from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 
@@ -82,6 +88,7 @@ class _Item:
     tracks: tuple[Track, ...] = ()  # a track list's tracks (for the merge)
 
 
+_ROS2 = "ros2_tracks"  # counter name of the ROS 2 track topic (payload.publish.ros2)
 _COALESCED = (m.Kind.TRACKS, m.Kind.DETECTIONS)
 _UNSET_SEQ = -1  # coalesced kinds: the sequence number is given when the item goes out
 
@@ -204,6 +211,21 @@ class ZenohPublisher(Queryables):
             for kind, (c, p, e) in qos.items()
         }
         self._token = s.liveliness().declare_token(self.key_alive)
+        self._ros2: Ros2TrackTopic | None = None
+        self._ros2_tokens: list[Any] = []
+        if self.cfg.ros2_tracks:
+            ns = self.cfg.ros2_namespace or f"/{self.cfg.key_prefix}/{self.vehicle}"
+            self._ros2 = Ros2TrackTopic(f"{ns.rstrip('/')}/payload/tracks",
+                                        self.cfg.ros2_domain_id, "payload", ns,
+                                        self.cfg.ros2_frame_id, str(s.info.zid()))
+            self._ros2.encode((), 0)  # rosbags builds its serialiser on first use (~20 ms)
+            self._ros2_pub = s.declare_publisher(
+                self._ros2.key, encoding=zenoh.Encoding.APPLICATION_CDR,
+                congestion_control=cc.BLOCK, priority=pr.DATA_HIGH, express=True,
+                reliability=zenoh.Reliability.RELIABLE)
+            self._ros2_tokens = [s.liveliness().declare_token(self._ros2.node_token),
+                                 s.liveliness().declare_token(self._ros2.publisher_token)]
+            self._sent[_ROS2] = 0
         self._queryables = [
             s.declare_queryable(self.keys[k.STATUS], self._on_status_query),
             s.declare_queryable(self.keys[k.CONFIG], self._on_config_query),
@@ -279,6 +301,8 @@ class ZenohPublisher(Queryables):
             except Exception:
                 log.exception("zenoh: sending %s failed", name)
                 ok = False
+            if kind is m.Kind.TRACKS and self._ros2 is not None:
+                self._send_ros2(item)
             dt = time.perf_counter_ns() - t0
             with self._lock:
                 self._busy_ns += dt
@@ -289,6 +313,19 @@ class ZenohPublisher(Queryables):
                         g["json_nonfinite_nulled"] = g.get("json_nonfinite_nulled", 0) + nulled
                 else:
                     self._stats.drop(f"send_error_{name}")
+
+    def _send_ros2(self, item: _Item) -> None:
+        assert self._ros2 is not None
+        try:
+            self._ros2_pub.put(self._ros2.encode(item.tracks, item.wall_time_ns),
+                               attachment=self._ros2.attachment())
+        except Exception:
+            log.exception("zenoh: sending the ROS 2 track topic failed")
+            with self._lock:
+                self._stats.drop(f"send_error_{_ROS2}")
+            return
+        with self._lock:
+            self._sent[_ROS2] += 1
 
     def _counters(self) -> dict[str, Any]:
         # caller holds self._lock
@@ -303,7 +340,7 @@ class ZenohPublisher(Queryables):
         with self._lock:
             st = self._stats
             st.events_in = sum(self._queue.put_count.values())
-            st.events_out = sum(self._sent.values())
+            st.events_out = sum(n for k, n in self._sent.items() if k != _ROS2)
             st.busy_ns = self._busy_ns
             st.batches = st.events_out
             for reason, n in self._queue.drops().items():
@@ -341,6 +378,8 @@ class ZenohPublisher(Queryables):
             self._queue.discard_all()
         try:
             self._token.undeclare()
+            for tok in self._ros2_tokens:
+                tok.undeclare()
             for q in self._queryables:
                 q.undeclare()
         finally:

@@ -55,9 +55,11 @@ class LineReader:
         return out
 
 
-def start_publisher(port: int, vehicle: str, max_s: float = 30.0) -> subprocess.Popen[str]:
+def start_publisher(port: int, vehicle: str, max_s: float = 30.0, *, ros2: bool = False
+                    ) -> subprocess.Popen[str]:
     proc = subprocess.Popen([sys.executable, str(PUB_SCRIPT), "--port", str(port),
-                             "--vehicle", vehicle, "--max-s", str(max_s)],
+                             "--vehicle", vehicle, "--max-s", str(max_s)]
+                            + (["--ros2"] if ros2 else []),
                             stdout=subprocess.PIPE, text=True, cwd=REPO,
                             env={"PYTHONPATH": str(REPO), "PATH": "/usr/bin:/bin"})
     assert proc.stdout is not None

@@ -20,8 +20,9 @@ from payload.track import Track, TrackStatus
 _COV = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 
-def main(port: int, vehicle: str, max_s: float) -> None:
-    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0)
+def main(port: int, vehicle: str, max_s: float, ros2: bool = False) -> None:
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0,
+                      ros2_tracks=ros2, ros2_domain_id=7 if ros2 else 0)
     sensor = Sensor(64, 48, "test")
     # warm the kernels up first (as the payload does before arming): a signal that lands
     # inside numba's compile/cache-load callbacks is swallowed there
@@ -37,9 +38,11 @@ def main(port: int, vehicle: str, max_s: float) -> None:
     try:
         while time.monotonic() < t_stop:
             tr = Track(7, t_us, (10.0, 10.0, 1.0, 0.0), _COV, (5.0, 5.0, 15.0, 15.0),
-                       TrackStatus.CONFIRMED, 5, 1000)
+                       TrackStatus.CONFIRMED, 5, 1000, score=0.75)
+            young = Track(8, t_us, (30.0, 20.0, 0.0, 0.0), _COV, (28.0, 18.0, 32.0, 22.0),
+                          TrackStatus.TENTATIVE, 1, 0)
             det = Detection(t_us, (5.0, 5.0, 15.0, 15.0), (10.0, 10.0), 40, 3, 0.5, 1)
-            pub.publish_tracks(t_us, [tr])
+            pub.publish_tracks(t_us, [tr, young])
             pub.publish_detections(t_us, [det])
             pub.publish_alert(Alert(k + 1, t_us, AlertKind.INTRUDER_NEW, Severity.ALERT,
                                     "Intruder #7 confirmed", 7))
@@ -59,6 +62,7 @@ if __name__ == "__main__":
     ap.add_argument("--port", type=int, required=True)
     ap.add_argument("--vehicle", default="tv")
     ap.add_argument("--max-s", type=float, default=30.0)
+    ap.add_argument("--ros2", action="store_true", help="also the ROS 2 track topic, domain 7")
     a = ap.parse_args()
-    main(a.port, a.vehicle, a.max_s)
+    main(a.port, a.vehicle, a.max_s, a.ros2)
     sys.exit(0)

@@ -1,0 +1,173 @@
+"""The track list as a ROS 2 topic: ``vision_msgs/msg/Detection2DArray`` on rmw_zenoh's keys.
+
+rmw_zenoh (the ROS 2 middleware on zenoh, Jazzy and later) needs no bridge: a ROS 2 node
+whose ``RMW_IMPLEMENTATION`` is ``rmw_zenoh_cpp`` and that reaches the payload's zenoh
+session (directly or through its router) subscribes to the topic like any other. What this
+module reproduces of rmw_zenoh's wire conventions (``docs/design.md`` and
+``liveliness_utils.cpp`` of ros2/rmw_zenoh):
+
+- data key ``<domain_id>/<topic without its leading slash>/<DDS type name>/<type hash>``,
+  e.g. ``0/uas/drone1/payload/tracks/vision_msgs::msg::dds_::Detection2DArray_/RIHS01_2142...``;
+- payload: the message in CDR, little endian, with its 4-byte encapsulation header
+  (``rosbags`` serialises it);
+- attachment: sequence number (int64, from 1), source timestamp (int64 ns since the epoch)
+  and the publisher's 16-byte gid, in zenoh's ``ext`` serialisation (``<qqB16s``);
+- graph: liveliness tokens ``@ros2_lv/<domain>/<zid>/<nid>/<id>/NN/<enclave>/<ns>/<node>``
+  for the node and ``.../MP/.../<topic>/<type>/<hash>/<qos>`` for the publisher, ``/``
+  mangled to ``%``, so ``ros2 node list`` and ``ros2 topic list`` show them. The QoS field is
+  rmw_zenoh's encoding of the default profile (reliable, volatile, keep last 10).
+
+The type hash (REP 2016's RIHS01) is computed by ``rosbags`` from vision_msgs 4.1's message
+definitions below and checked in the tests against the hash a ROS 2 install gives.
+
+Each message lists the tracks an operator is shown (confirmed and coasting), one
+``Detection2D`` each: ``id`` the track id, ``bbox`` the box in sensor pixels (centre and
+size), one hypothesis with ``class_id`` ``"intruder"`` and the track's score. The pose of the
+hypothesis is left at zero: the tracks' ground positions are not in the header's camera
+frame; they stay on the JSON tracks and MAVLink. ``header.stamp`` is the wall clock when the
+list was produced (ROS time), ``header.frame_id`` the config's camera frame.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import re
+import struct
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from payload.errors import PublishError
+from payload.track import Track
+
+MSG_TYPE = "vision_msgs/msg/Detection2DArray"
+DDS_TYPE = "vision_msgs::msg::dds_::Detection2DArray_"
+CLASS_ID = "intruder"
+# rmw_zenoh's QoS field for the default profile: every component at its default is empty
+QOS_DEFAULT = "::,:,:,:,,"
+ATTACHMENT = struct.Struct("<qqB16s")  # zenoh ext: int64, int64, then a 16-byte sequence
+GID_BYTES = 16
+
+# vision_msgs 4.1 (ROS 2 Humble to Rolling), comments dropped: they do not enter the hash
+_MSG_DEFS = {
+    "vision_msgs/msg/Point2D": "float64 x\nfloat64 y\n",
+    "vision_msgs/msg/Pose2D": "vision_msgs/Point2D position\nfloat64 theta\n",
+    "vision_msgs/msg/BoundingBox2D": "vision_msgs/Pose2D center\nfloat64 size_x\n"
+                                     "float64 size_y\n",
+    "vision_msgs/msg/ObjectHypothesis": "string class_id\nfloat64 score\n",
+    "vision_msgs/msg/ObjectHypothesisWithPose": "ObjectHypothesis hypothesis\n"
+                                                "geometry_msgs/PoseWithCovariance pose\n",
+    "vision_msgs/msg/Detection2D": "std_msgs/Header header\nObjectHypothesisWithPose[] results\n"
+                                   "BoundingBox2D bbox\nstring id\n",
+    "vision_msgs/msg/Detection2DArray": "std_msgs/Header header\nDetection2D[] detections\n",
+}
+
+_NAME_TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+
+
+def check_ros_name(name: str, what: str, *, absolute: bool = True) -> None:
+    """Raise :class:`PublishError` unless ``name`` is a valid ROS 2 name (``/``-separated
+    tokens of letters, digits and underscores, none starting with a digit)."""
+    body = name[1:] if absolute and name.startswith("/") else name
+    if absolute and not name.startswith("/"):
+        raise PublishError(f"ROS 2 {what} {name!r} must start with '/'")
+    if body == "" and absolute:
+        return  # the root namespace
+    if not all(_NAME_TOKEN.match(tok) for tok in body.split("/")):
+        raise PublishError(f"ROS 2 {what} {name!r} is not a valid ROS name: tokens of letters, "
+                           "digits and underscores, not starting with a digit, between '/'")
+
+
+def typestore() -> Any:
+    """A Jazzy typestore with vision_msgs registered (rosbags ships std/geometry msgs)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict[str, Any] = {}
+    for name, text in _MSG_DEFS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+def mangle(name: str) -> str:
+    """rmw_zenoh's liveliness-key form of a name: ``/`` -> ``%``."""
+    return name.replace("/", "%")
+
+
+class Ros2TrackTopic:
+    """Keys, tokens and CDR encoding of the track topic (no zenoh objects: the publisher
+    declares them on its own session).
+
+    :param topic: absolute topic name, e.g. ``/uas/drone1/payload/tracks``.
+    :param domain_id: ROS_DOMAIN_ID of the ROS 2 side.
+    :param node_name: the node the graph shows as the publisher.
+    :param namespace: the node's namespace (absolute).
+    :param frame_id: ``header.frame_id`` of every message.
+    :param zid: the zenoh session id (``str(session.info.zid())``).
+    """
+
+    def __init__(self, topic: str, domain_id: int, node_name: str, namespace: str,
+                 frame_id: str, zid: str) -> None:
+        check_ros_name(topic, "topic")
+        check_ros_name(namespace, "namespace")
+        check_ros_name(node_name, "node name", absolute=False)
+        if "/" in node_name:
+            raise PublishError(f"ROS 2 node name {node_name!r} must not contain '/'")
+        if not 0 <= domain_id <= 232:
+            raise PublishError(f"ROS 2 domain id {domain_id} outside 0..232")
+        self.topic = topic
+        self.frame_id = frame_id
+        self._store = typestore()
+        self.type_hash: str = self._store.hash_rihs01(MSG_TYPE)
+        self.key = f"{domain_id}/{topic.strip('/')}/{DDS_TYPE}/{self.type_hash}"
+        node = f"@ros2_lv/{domain_id}/{zid}/0/0/NN/%/{mangle(namespace)}/{node_name}"
+        self.node_token = node
+        self.publisher_token = (f"@ros2_lv/{domain_id}/{zid}/0/1/MP/%/{mangle(namespace)}/"
+                                f"{node_name}/{mangle(topic)}/{DDS_TYPE}/{self.type_hash}/"
+                                f"{QOS_DEFAULT}")
+        self.gid = hashlib.blake2b(self.publisher_token.encode(), digest_size=GID_BYTES).digest()
+        self._seq = itertools.count(1)
+        c = self._store.types
+        self._t = {n.rsplit("/", 1)[1]: c[n] for n in (
+            "std_msgs/msg/Header", "builtin_interfaces/msg/Time", MSG_TYPE,
+            "vision_msgs/msg/Detection2D", "vision_msgs/msg/ObjectHypothesisWithPose",
+            "vision_msgs/msg/ObjectHypothesis", "vision_msgs/msg/BoundingBox2D",
+            "vision_msgs/msg/Pose2D", "vision_msgs/msg/Point2D",
+            "geometry_msgs/msg/PoseWithCovariance", "geometry_msgs/msg/Pose",
+            "geometry_msgs/msg/Point", "geometry_msgs/msg/Quaternion")}
+        t = self._t
+        self._zero_pose = t["PoseWithCovariance"](
+            pose=t["Pose"](position=t["Point"](x=0.0, y=0.0, z=0.0),
+                           orientation=t["Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
+            covariance=np.zeros(36, dtype=np.float64))
+
+    def encode(self, tracks: Sequence[Track], stamp_ns: int) -> bytes:
+        """CDR of the Detection2DArray listing the reported ``tracks``."""
+        t = self._t
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        header = t["Header"](stamp=t["Time"](sec=sec, nanosec=nsec), frame_id=self.frame_id)
+        dets = []
+        for tr in tracks:
+            if not tr.is_reported:
+                continue
+            x0, y0, x1, y1 = tr.box_px
+            hyp = t["ObjectHypothesisWithPose"](
+                hypothesis=t["ObjectHypothesis"](class_id=CLASS_ID, score=float(tr.score)),
+                pose=self._zero_pose)
+            bbox = t["BoundingBox2D"](
+                center=t["Pose2D"](position=t["Point2D"](x=(x0 + x1) / 2, y=(y0 + y1) / 2),
+                                   theta=0.0),
+                size_x=float(x1 - x0), size_y=float(y1 - y0))
+            dets.append(t["Detection2D"](header=header, results=[hyp], bbox=bbox,
+                                         id=str(tr.track_id)))
+        msg = t["Detection2DArray"](header=header, detections=dets)
+        return bytes(self._store.serialize_cdr(msg, MSG_TYPE))
+
+    def attachment(self, wall_time_ns: int | None = None) -> bytes:
+        """The next sample's attachment: sequence number, source timestamp, gid."""
+        ts = time.time_ns() if wall_time_ns is None else int(wall_time_ns)
+        return ATTACHMENT.pack(next(self._seq), ts, GID_BYTES, self.gid)
