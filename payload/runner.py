@@ -65,6 +65,10 @@ class RunSummary:
     wall_s: float = 0.0
     warmup_s: float = 0.0
     interrupted: bool = False
+    # paced runs that fell behind: how far (s), and the wall time the source itself took
+    # (reading or generating batches) for the stream, the rest being the pipeline and sinks
+    max_lag_s: float = 0.0
+    source_wall_s: float = 0.0
     hangups: int = 0  # terminal hang-ups (SIGHUP) flown through (run.on_hangup = continue)
     recorder: dict[str, Any] = field(default_factory=dict)
     publish: dict[str, Any] = field(default_factory=dict)
@@ -114,6 +118,11 @@ class RunSummary:
             rec = self.recorder
             lines.append(f"log         {self.log_path} ({rec.get('bytes', 0) / 1e6:.1f} MB, "
                          f"dropped {rec.get('dropped', {})}, state {rec.get('state', '?')})")
+        if self.max_lag_s > LAG_NOTE_S:
+            lines.append(f"pacing      fell behind the stream by up to {self.max_lag_s:.2f} s "
+                         f"(in the package latencies above); the source itself took "
+                         f"{self.source_wall_s:.2f} s of wall time for {self.stream_s:.2f} s of "
+                         "stream, the rest was the pipeline and the sinks")
         if self.interrupted:
             lines.append("stopped by a signal; links closed, log finalised")
         if self.hangups:
@@ -123,6 +132,9 @@ class RunSummary:
             lines.append(f"source      ended early: {self.source_error}; every event before it "
                          "was processed and logged")
         return "\n".join(lines)
+
+
+LAG_NOTE_S = 0.1  # a paced run this far behind gets a line saying where the time went
 
 
 def default_log_path(cfg: PayloadConfig, info: RecordingInfo) -> Path:
@@ -336,6 +348,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         summary.wall_s = time.perf_counter() - wall0
         summary.stages = delivery.snapshots()
         summary.latency_ms = delivery.latency.percentiles()
+        summary.max_lag_s, summary.source_wall_s = pacer.max_lag_s, pacer.source_s
         summary.alerts = [a.text for a in sinks.alerts_sent]
         if recorder is not None and t_first is not None:
             recorder.write_stats(summary.stages, time.time(),

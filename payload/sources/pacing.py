@@ -33,6 +33,10 @@ class Pacer:
         self._sleep = sleep
         self.lag_s = 0.0
         self.max_lag_s = 0.0
+        # wall time spent waiting on the upstream iterator (reading or generating batches,
+        # not sleeping): a source slower than real time makes lag that no pipeline can avoid
+        self.source_s = 0.0
+        self.stream_s = 0.0
         self._wall0: float | None = None
         self._stream0 = 0
 
@@ -48,12 +52,20 @@ class Pacer:
             return
         wall0: float | None = None
         stream0 = 0
-        for batch in batches:
+        it = iter(batches)
+        while True:
+            t0 = self._clock()
+            try:
+                batch = next(it)
+            except StopIteration:
+                return
+            self.source_s += self._clock() - t0
             if wall0 is None:
                 wall0 = self._clock()
                 stream0 = batch.t_begin_us
                 self._wall0, self._stream0 = wall0, stream0
-            due = wall0 + (batch.t_end_us - stream0) / 1e6 / self.speed
+            self.stream_s = (batch.t_end_us - stream0) / 1e6
+            due = wall0 + self.stream_s / self.speed
             now = self._clock()
             if due > now:
                 self._sleep(due - now)

@@ -231,3 +231,21 @@ def test_default_log_names_of_runs_in_the_same_second_differ(tmp_path: Path) -> 
     first.write_bytes(b"a previous run's log")
     second = default_log_path(cfg, info)
     assert second != first and second.parent == first.parent and second.suffix == ".mcap"
+
+
+def test_a_paced_replay_that_falls_behind_says_where_the_time_went(
+        tmp_path: Path, sim_log, monkeypatch: pytest.MonkeyPatch) -> None:
+    # GIVEN a file replayed at 1000x real time (1 s of stream in 1 ms: no loop keeps up),
+    # and the summary's note from 5 ms of lag on (instead of 100 ms: a short test file)
+    _npz(tmp_path / "f.npz", 100_000)
+    monkeypatch.setattr("payload.runner.LAG_NOTE_S", 0.005)
+    cfg = load_config(None, ["source.kind=file", f"source.path={tmp_path / 'f.npz'}",
+                             "source.pacing=factor", "source.speed=1000",
+                             "zenoh.enabled=false", "mavlink.enabled=false"])
+    summary = run(cfg, tmp_path / "o.mcap")
+    # THEN the summary says how far it fell behind and how much of it the source took
+    text = summary.to_text()
+    assert summary.max_lag_s > 0.005 and 0 < summary.source_wall_s < summary.wall_s
+    assert "pacing      fell behind the stream by up to" in text, text
+    # while an as-fast-as-possible run (the module's simulator flight) has no such line
+    assert "fell behind" not in sim_log[1].to_text()

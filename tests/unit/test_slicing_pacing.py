@@ -123,3 +123,23 @@ def test_pacer_fast_does_not_sleep_and_lag_is_measured() -> None:
     for _ in slow.pace(src):
         clock.now += 0.005  # the consumer needs 5 ms per 1 ms batch
     assert slow.max_lag_s > 0.03
+
+
+def test_pacer_measures_the_time_its_source_takes() -> None:
+    # GIVEN a source that needs 3 ms of wall time per 1 ms batch and a consumer needing 1 ms
+    clock = FakeClock()
+
+    def slow_source():
+        for t in range(0, 10_000, 1000):
+            clock.now += 0.003
+            yield EventBatch(make_events([], [], [], []), SENSOR, t, t + 1000)
+
+    pacer = Pacer(Pacing.REALTIME, clock=clock, sleep=clock.sleep)
+    for _ in pacer.pace(slow_source()):
+        clock.now += 0.001
+    # THEN the source's share and the stream span are known, and the lag is the excess: the
+    # clock starts at the first batch (t = 3 ms), which waits 1 ms for its end; the last
+    # arrives at 3 + 1 + 9 x 4 = 40 ms, due at 3 + 10 = 13 ms
+    assert pacer.source_s == pytest.approx(0.030)
+    assert pacer.stream_s == pytest.approx(0.010)
+    assert pacer.max_lag_s == pytest.approx(0.027, abs=1e-6)
