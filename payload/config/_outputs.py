@@ -203,10 +203,14 @@ class ZenohConfig:
                                   "(vision_msgs/Detection2DArray on rmw_zenoh's keys, with "
                                   "the node and publisher in the ROS graph): off, since it "
                                   "adds a node to any ROS 2 graph on the same zenoh network")
+    ros2_frames: bool = param(False,
+                              doc="also publish the event frames as a ROS 2 topic "
+                                  "(sensor_msgs/CompressedImage, the same JPEG at "
+                                  "frame_max_hz): off, it doubles the frames' bandwidth")
     ros2_domain_id: int = param(0, lo=0, hi=232, doc="ROS_DOMAIN_ID of the ROS 2 side")
     ros2_namespace: str = param("", doc="namespace of the ROS 2 node 'payload' (absolute); "
                                         "'' = /<key_prefix>/<vehicle>; the topic is "
-                                        "<namespace>/payload/tracks")
+                                        "<namespace>/payload/tracks and .../frames/compressed")
     ros2_frame_id: str = param("event_camera",
                                doc="header.frame_id: the boxes are in this camera's pixels")
 

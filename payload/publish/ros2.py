@@ -1,4 +1,5 @@
-"""The track list as a ROS 2 topic: ``vision_msgs/msg/Detection2DArray`` on rmw_zenoh's keys.
+"""The track list and the event frames as ROS 2 topics on rmw_zenoh's keys:
+``vision_msgs/msg/Detection2DArray`` and ``sensor_msgs/msg/CompressedImage``.
 
 rmw_zenoh (the ROS 2 middleware on zenoh, Jazzy and later) needs no bridge: a ROS 2 node
 whose ``RMW_IMPLEMENTATION`` is ``rmw_zenoh_cpp`` and that reaches the payload's zenoh
@@ -17,15 +18,17 @@ module reproduces of rmw_zenoh's wire conventions (``docs/design.md`` and
   mangled to ``%``, so ``ros2 node list`` and ``ros2 topic list`` show them. The QoS field is
   rmw_zenoh's encoding of the default profile (reliable, volatile, keep last 10).
 
-The type hash (REP 2016's RIHS01) is computed by ``rosbags`` from vision_msgs 4.1's message
-definitions below and checked in the tests against the hash a ROS 2 install gives.
+The type hashes (REP 2016's RIHS01) are computed by ``rosbags``: from vision_msgs 4.1's
+message definitions below, and from rosbags' own Jazzy sensor_msgs; both are checked in the
+tests against the hashes a ROS 2 install gives.
 
 Each message lists the tracks an operator is shown (confirmed and coasting), one
 ``Detection2D`` each: ``id`` the track id, ``bbox`` the box in sensor pixels (centre and
 size), one hypothesis with ``class_id`` ``"intruder"`` and the track's score. The pose of the
 hypothesis is left at zero: the tracks' ground positions are not in the header's camera
 frame; they stay on the JSON tracks and MAVLink. ``header.stamp`` is the wall clock when the
-list was produced (ROS time), ``header.frame_id`` the config's camera frame.
+list was produced (ROS time), ``header.frame_id`` the config's camera frame. A frame's
+``CompressedImage`` is the same JPEG the zenoh frame message carries (format ``jpeg``).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ from payload.errors import PublishError
 from payload.track import Track
 
 MSG_TYPE = "vision_msgs/msg/Detection2DArray"
-DDS_TYPE = "vision_msgs::msg::dds_::Detection2DArray_"
+IMAGE_TYPE = "sensor_msgs/msg/CompressedImage"
 CLASS_ID = "intruder"
 # rmw_zenoh's QoS field for the default profile: every component at its default is empty
 QOS_DEFAULT = "::,:,:,:,,"
@@ -98,42 +101,69 @@ def mangle(name: str) -> str:
     return name.replace("/", "%")
 
 
-class Ros2TrackTopic:
-    """Keys, tokens and CDR encoding of the track topic (no zenoh objects: the publisher
-    declares them on its own session).
+class Ros2Publication:
+    """One topic of the node: its data key, liveliness token, gid and attachments.
 
-    :param topic: absolute topic name, e.g. ``/uas/drone1/payload/tracks``.
+    :param node: the node that publishes it.
+    :param topic: absolute topic name.
+    :param msg_type: ROS 2 type name, e.g. ``vision_msgs/msg/Detection2DArray``.
+    :param entity_id: the publisher's id within the session (unique, > 0: 0 is the node).
+    """
+
+    def __init__(self, node: Ros2Node, topic: str, msg_type: str, entity_id: int) -> None:
+        check_ros_name(topic, "topic")
+        self.topic = topic
+        self.msg_type = msg_type
+        pkg, _, name = msg_type.split("/")
+        self.dds_type = f"{pkg}::msg::dds_::{name}_"
+        self.type_hash: str = node.store.hash_rihs01(msg_type)
+        self.key = f"{node.domain_id}/{topic.strip('/')}/{self.dds_type}/{self.type_hash}"
+        self.token = (f"{node.prefix}/{entity_id}/MP/%/{mangle(node.namespace)}/{node.name}/"
+                      f"{mangle(topic)}/{self.dds_type}/{self.type_hash}/{QOS_DEFAULT}")
+        self.gid = hashlib.blake2b(self.token.encode(), digest_size=GID_BYTES).digest()
+        self._seq = itertools.count(1)
+
+    def attachment(self, wall_time_ns: int | None = None) -> bytes:
+        """The next sample's attachment: sequence number, source timestamp, gid."""
+        ts = time.time_ns() if wall_time_ns is None else int(wall_time_ns)
+        return ATTACHMENT.pack(next(self._seq), ts, GID_BYTES, self.gid)
+
+
+class Ros2Node:
+    """The payload as a ROS 2 node: its liveliness token and the CDR encoding of its two
+    topics, ``<namespace>/payload/tracks`` (Detection2DArray) and
+    ``<namespace>/payload/frames/compressed`` (``sensor_msgs/msg/CompressedImage``, JPEG: the
+    image_transport "compressed" name of the ``.../frames`` image). No zenoh objects: the
+    publisher declares them on its own session.
+
     :param domain_id: ROS_DOMAIN_ID of the ROS 2 side.
-    :param node_name: the node the graph shows as the publisher.
+    :param name: the node's name.
     :param namespace: the node's namespace (absolute).
     :param frame_id: ``header.frame_id`` of every message.
     :param zid: the zenoh session id (``str(session.info.zid())``).
     """
 
-    def __init__(self, topic: str, domain_id: int, node_name: str, namespace: str,
-                 frame_id: str, zid: str) -> None:
-        check_ros_name(topic, "topic")
+    def __init__(self, domain_id: int, name: str, namespace: str, frame_id: str,
+                 zid: str) -> None:
         check_ros_name(namespace, "namespace")
-        check_ros_name(node_name, "node name", absolute=False)
-        if "/" in node_name:
-            raise PublishError(f"ROS 2 node name {node_name!r} must not contain '/'")
+        check_ros_name(name, "node name", absolute=False)
+        if "/" in name:
+            raise PublishError(f"ROS 2 node name {name!r} must not contain '/'")
         if not 0 <= domain_id <= 232:
             raise PublishError(f"ROS 2 domain id {domain_id} outside 0..232")
-        self.topic = topic
+        self.domain_id = domain_id
+        self.name = name
+        self.namespace = namespace
         self.frame_id = frame_id
-        self._store = typestore()
-        self.type_hash: str = self._store.hash_rihs01(MSG_TYPE)
-        self.key = f"{domain_id}/{topic.strip('/')}/{DDS_TYPE}/{self.type_hash}"
-        node = f"@ros2_lv/{domain_id}/{zid}/0/0/NN/%/{mangle(namespace)}/{node_name}"
-        self.node_token = node
-        self.publisher_token = (f"@ros2_lv/{domain_id}/{zid}/0/1/MP/%/{mangle(namespace)}/"
-                                f"{node_name}/{mangle(topic)}/{DDS_TYPE}/{self.type_hash}/"
-                                f"{QOS_DEFAULT}")
-        self.gid = hashlib.blake2b(self.publisher_token.encode(), digest_size=GID_BYTES).digest()
-        self._seq = itertools.count(1)
-        c = self._store.types
+        self.store = typestore()
+        self.prefix = f"@ros2_lv/{domain_id}/{zid}/0"
+        self.token = f"{self.prefix}/0/NN/%/{mangle(namespace)}/{name}"
+        base = namespace.rstrip("/")
+        self.tracks = Ros2Publication(self, f"{base}/{name}/tracks", MSG_TYPE, 1)
+        self.frames = Ros2Publication(self, f"{base}/{name}/frames/compressed", IMAGE_TYPE, 2)
+        c = self.store.types
         self._t = {n.rsplit("/", 1)[1]: c[n] for n in (
-            "std_msgs/msg/Header", "builtin_interfaces/msg/Time", MSG_TYPE,
+            "std_msgs/msg/Header", "builtin_interfaces/msg/Time", MSG_TYPE, IMAGE_TYPE,
             "vision_msgs/msg/Detection2D", "vision_msgs/msg/ObjectHypothesisWithPose",
             "vision_msgs/msg/ObjectHypothesis", "vision_msgs/msg/BoundingBox2D",
             "vision_msgs/msg/Pose2D", "vision_msgs/msg/Point2D",
@@ -144,12 +174,19 @@ class Ros2TrackTopic:
             pose=t["Pose"](position=t["Point"](x=0.0, y=0.0, z=0.0),
                            orientation=t["Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)),
             covariance=np.zeros(36, dtype=np.float64))
+        # rosbags builds each serialiser on first use (~20 ms): not in the sender's first send
+        self.encode_tracks((), 0)
+        self.encode_jpeg(b"", 0)
 
-    def encode(self, tracks: Sequence[Track], stamp_ns: int) -> bytes:
+    def _header(self, stamp_ns: int) -> Any:
+        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
+        t = self._t
+        return t["Header"](stamp=t["Time"](sec=sec, nanosec=nsec), frame_id=self.frame_id)
+
+    def encode_tracks(self, tracks: Sequence[Track], stamp_ns: int) -> bytes:
         """CDR of the Detection2DArray listing the reported ``tracks``."""
         t = self._t
-        sec, nsec = divmod(int(stamp_ns), 1_000_000_000)
-        header = t["Header"](stamp=t["Time"](sec=sec, nanosec=nsec), frame_id=self.frame_id)
+        header = self._header(stamp_ns)
         dets = []
         for tr in tracks:
             if not tr.is_reported:
@@ -165,9 +202,10 @@ class Ros2TrackTopic:
             dets.append(t["Detection2D"](header=header, results=[hyp], bbox=bbox,
                                          id=str(tr.track_id)))
         msg = t["Detection2DArray"](header=header, detections=dets)
-        return bytes(self._store.serialize_cdr(msg, MSG_TYPE))
+        return bytes(self.store.serialize_cdr(msg, MSG_TYPE))
 
-    def attachment(self, wall_time_ns: int | None = None) -> bytes:
-        """The next sample's attachment: sequence number, source timestamp, gid."""
-        ts = time.time_ns() if wall_time_ns is None else int(wall_time_ns)
-        return ATTACHMENT.pack(next(self._seq), ts, GID_BYTES, self.gid)
+    def encode_jpeg(self, jpeg: bytes, stamp_ns: int) -> bytes:
+        """CDR of a CompressedImage holding one event frame's JPEG."""
+        msg = self._t["CompressedImage"](header=self._header(stamp_ns), format="jpeg",
+                                         data=np.frombuffer(jpeg, dtype=np.uint8))
+        return bytes(self.store.serialize_cdr(msg, IMAGE_TYPE))

@@ -29,9 +29,11 @@ envelopes are kept and answered on ``<prefix>/<vehicle>/payload/alerts/history?s
 (the ground app asks when an alert seq jumps or the payload's token comes back).
 
 With ``ros2_tracks`` each track list that goes out is also sent as a ROS 2
-``vision_msgs/Detection2DArray`` on rmw_zenoh's key for ``<namespace>/payload/tracks``, from
-the same sender thread and session, with the ROS graph's liveliness tokens
-(:mod:`payload.publish.ros2`); counted as ``sent_ros2_tracks`` / ``send_error_ros2_tracks``.
+``vision_msgs/Detection2DArray`` on rmw_zenoh's key for ``<namespace>/payload/tracks``, and
+with ``ros2_frames`` each frame as a ``sensor_msgs/CompressedImage`` on
+``<namespace>/payload/frames/compressed``, from the same sender thread and session, with the
+ROS graph's liveliness tokens (:mod:`payload.publish.ros2`); counted as
+``sent_ros2_<tracks|frames>`` / ``send_error_ros2_<tracks|frames>``.
 
 Close with :meth:`close` (or ``with``): it flushes the queue for up to
 ``close_timeout_s``, undeclares the liveliness token, then closes the session (an unclosed
@@ -60,7 +62,7 @@ from payload.errors import PublishError
 from payload.publish import messages as m
 from payload.publish._queryables import Queryables
 from payload.publish._queue import KindQueue
-from payload.publish.ros2 import Ros2TrackTopic
+from payload.publish.ros2 import Ros2Node
 from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 
@@ -88,7 +90,9 @@ class _Item:
     tracks: tuple[Track, ...] = ()  # a track list's tracks (for the merge)
 
 
-_ROS2 = "ros2_tracks"  # counter name of the ROS 2 track topic (payload.publish.ros2)
+# counter names of the ROS 2 topics (payload.publish.ros2)
+_ROS2 = "ros2_tracks"
+_ROS2_FRAMES = "ros2_frames"
 _COALESCED = (m.Kind.TRACKS, m.Kind.DETECTIONS)
 _UNSET_SEQ = -1  # coalesced kinds: the sequence number is given when the item goes out
 
@@ -211,21 +215,24 @@ class ZenohPublisher(Queryables):
             for kind, (c, p, e) in qos.items()
         }
         self._token = s.liveliness().declare_token(self.key_alive)
-        self._ros2: Ros2TrackTopic | None = None
+        self._ros2: Ros2Node | None = None
+        self._ros2_pubs: dict[str, Any] = {}
         self._ros2_tokens: list[Any] = []
-        if self.cfg.ros2_tracks:
+        if self.cfg.ros2_tracks or self.cfg.ros2_frames:
             ns = self.cfg.ros2_namespace or f"/{self.cfg.key_prefix}/{self.vehicle}"
-            self._ros2 = Ros2TrackTopic(f"{ns.rstrip('/')}/payload/tracks",
-                                        self.cfg.ros2_domain_id, "payload", ns,
-                                        self.cfg.ros2_frame_id, str(s.info.zid()))
-            self._ros2.encode((), 0)  # rosbags builds its serialiser on first use (~20 ms)
-            self._ros2_pub = s.declare_publisher(
-                self._ros2.key, encoding=zenoh.Encoding.APPLICATION_CDR,
-                congestion_control=cc.BLOCK, priority=pr.DATA_HIGH, express=True,
-                reliability=zenoh.Reliability.RELIABLE)
-            self._ros2_tokens = [s.liveliness().declare_token(self._ros2.node_token),
-                                 s.liveliness().declare_token(self._ros2.publisher_token)]
-            self._sent[_ROS2] = 0
+            node = self._ros2 = Ros2Node(self.cfg.ros2_domain_id, "payload", ns,
+                                         self.cfg.ros2_frame_id, str(s.info.zid()))
+            self._ros2_tokens.append(s.liveliness().declare_token(node.token))
+            wanted = [(_ROS2, node.tracks, cc.BLOCK, pr.DATA_HIGH, self.cfg.ros2_tracks),
+                      (_ROS2_FRAMES, node.frames, cc.DROP, pr.DATA_LOW, self.cfg.ros2_frames)]
+            for name, pub, c, p, on in wanted:
+                if not on:
+                    continue
+                self._ros2_pubs[name] = s.declare_publisher(
+                    pub.key, encoding=zenoh.Encoding.APPLICATION_CDR, congestion_control=c,
+                    priority=p, express=c is cc.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+                self._ros2_tokens.append(s.liveliness().declare_token(pub.token))
+                self._sent[name] = 0
         self._queryables = [
             s.declare_queryable(self.keys[k.STATUS], self._on_status_query),
             s.declare_queryable(self.keys[k.CONFIG], self._on_config_query),
@@ -301,8 +308,8 @@ class ZenohPublisher(Queryables):
             except Exception:
                 log.exception("zenoh: sending %s failed", name)
                 ok = False
-            if kind is m.Kind.TRACKS and self._ros2 is not None:
-                self._send_ros2(item)
+            if self._ros2 is not None:
+                self._send_ros2(kind, item, self._ros2)
             dt = time.perf_counter_ns() - t0
             with self._lock:
                 self._busy_ns += dt
@@ -314,18 +321,27 @@ class ZenohPublisher(Queryables):
                 else:
                     self._stats.drop(f"send_error_{name}")
 
-    def _send_ros2(self, item: _Item) -> None:
-        assert self._ros2 is not None
+    def _send_ros2(self, kind: m.Kind, item: _Item, node: Ros2Node) -> None:
+        """The item's ROS 2 twin, when its kind has one and it is enabled."""
+        if kind is m.Kind.TRACKS and _ROS2 in self._ros2_pubs:
+            name, publication = _ROS2, node.tracks
+        elif kind is m.Kind.FRAME and _ROS2_FRAMES in self._ros2_pubs:
+            name, publication = _ROS2_FRAMES, node.frames
+        else:
+            return
         try:
-            self._ros2_pub.put(self._ros2.encode(item.tracks, item.wall_time_ns),
-                               attachment=self._ros2.attachment())
+            if publication is node.tracks:
+                data = node.encode_tracks(item.tracks, item.wall_time_ns)
+            else:
+                data = node.encode_jpeg(item.attachment or b"", item.wall_time_ns)
+            self._ros2_pubs[name].put(data, attachment=publication.attachment())
         except Exception:
-            log.exception("zenoh: sending the ROS 2 track topic failed")
+            log.exception("zenoh: sending the ROS 2 topic %s failed", publication.topic)
             with self._lock:
-                self._stats.drop(f"send_error_{_ROS2}")
+                self._stats.drop(f"send_error_{name}")
             return
         with self._lock:
-            self._sent[_ROS2] += 1
+            self._sent[name] += 1
 
     def _counters(self) -> dict[str, Any]:
         # caller holds self._lock
@@ -340,7 +356,8 @@ class ZenohPublisher(Queryables):
         with self._lock:
             st = self._stats
             st.events_in = sum(self._queue.put_count.values())
-            st.events_out = sum(n for k, n in self._sent.items() if k != _ROS2)
+            st.events_out = sum(n for k, n in self._sent.items()
+                                if k not in (_ROS2, _ROS2_FRAMES))
             st.busy_ns = self._busy_ns
             st.batches = st.events_out
             for reason, n in self._queue.drops().items():

@@ -22,7 +22,8 @@ _COV = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 
 
 def main(port: int, vehicle: str, max_s: float, ros2: bool = False) -> None:
     cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), frame_max_hz=1000.0,
-                      ros2_tracks=ros2, ros2_domain_id=7 if ros2 else 0)
+                      ros2_tracks=ros2, ros2_frames=ros2,
+                      ros2_domain_id=7 if ros2 else 0)
     sensor = Sensor(64, 48, "test")
     # warm the kernels up first (as the payload does before arming): a signal that lands
     # inside numba's compile/cache-load callbacks is swallowed there
@@ -62,7 +63,7 @@ if __name__ == "__main__":
     ap.add_argument("--port", type=int, required=True)
     ap.add_argument("--vehicle", default="tv")
     ap.add_argument("--max-s", type=float, default=30.0)
-    ap.add_argument("--ros2", action="store_true", help="also the ROS 2 track topic, domain 7")
+    ap.add_argument("--ros2", action="store_true", help="also the ROS 2 topics, domain 7")
     a = ap.parse_args()
     main(a.port, a.vehicle, a.max_s, a.ros2)
     sys.exit(0)

@@ -1,4 +1,4 @@
-"""The ROS 2 track topic (``payload.publish.ros2``), seen the way an rmw_zenoh node sees it.
+"""The ROS 2 topics (``payload.publish.ros2``), seen the way an rmw_zenoh node sees them.
 
 No ROS 2 install runs here, so the ROS side is written from rmw_zenoh's conventions: a plain
 zenoh session in this process subscribes to the key an rmw_zenoh subscription computes from
@@ -20,7 +20,7 @@ from zenoh.ext import Int64, UInt8, z_deserialize
 
 from payload.config.schema import ZenohConfig
 from payload.errors import ConfigError, PublishError
-from payload.publish.ros2 import Ros2TrackTopic, check_ros_name, typestore
+from payload.publish.ros2 import Ros2Node, check_ros_name, typestore
 from payload.track import Track, TrackStatus
 from tests.publish._procs import free_port, start_publisher
 
@@ -28,7 +28,10 @@ from tests.publish._procs import free_port, start_publisher
 ROS_TYPE_HASH = "RIHS01_214274120007f4a683866481336b70310268cfa107aebe9d594a6acf75bda968"
 # and of std_msgs/msg/String, the key rmw_zenoh's own docs show for /chatter
 STRING_HASH = "RIHS01_df668c740482bbd48fb39d76a70dfd4bd59db1288021743503259e948f6b1a18"
+# of sensor_msgs/msg/CompressedImage (ROS 2 Jazzy's installed CompressedImage.json)
+IMAGE_HASH = "RIHS01_15640771531571185e2efc8a100baf923961a4d15d5569652e6cb6691e8e371a"
 DDS_TYPE = "vision_msgs::msg::dds_::Detection2DArray_"
+IMAGE_DDS_TYPE = "sensor_msgs::msg::dds_::CompressedImage_"
 _COV = ((1.0, 0.0, 0.0, 0.0), (0.0, 1.0, 0.0, 0.0), (0.0, 0.0, 1.0, 0.0), (0.0, 0.0, 0.0, 1.0))
 
 
@@ -36,10 +39,13 @@ def test_type_hash_is_the_one_ros2_generates():
     store = typestore()
     assert store.hash_rihs01("std_msgs/msg/String") == STRING_HASH  # the hasher itself
     assert store.hash_rihs01("vision_msgs/msg/Detection2DArray") == ROS_TYPE_HASH
+    assert store.hash_rihs01("sensor_msgs/msg/CompressedImage") == IMAGE_HASH
 
 
 def test_only_reported_tracks_are_listed_with_their_boxes():
-    topic = Ros2TrackTopic("/uas/d1/payload/tracks", 0, "payload", "/uas/d1", "cam", "z1")
+    node = Ros2Node(0, "payload", "/uas/d1", "cam", "z1")
+    assert node.tracks.topic == "/uas/d1/payload/tracks"
+    assert node.frames.topic == "/uas/d1/payload/frames/compressed"
 
     def track(tid: int, status: TrackStatus, box: tuple[float, float, float, float]) -> Track:
         cx, cy = (box[0] + box[2]) / 2, (box[1] + box[3]) / 2
@@ -49,7 +55,7 @@ def test_only_reported_tracks_are_listed_with_their_boxes():
               track(2, TrackStatus.TENTATIVE, (0, 0, 4, 4)),
               track(3, TrackStatus.COASTING, (100, 50, 110, 54)),
               track(4, TrackStatus.DELETED, (1, 1, 2, 2))]
-    cdr = topic.encode(tracks, 1_700_000_000_123_456_789)
+    cdr = node.encode_tracks(tracks, 1_700_000_000_123_456_789)
     msg = typestore().deserialize_cdr(cdr, "vision_msgs/msg/Detection2DArray")
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 123_456_789)
     assert msg.header.frame_id == "cam"
@@ -61,6 +67,10 @@ def test_only_reported_tracks_are_listed_with_their_boxes():
     assert d.results[0].hypothesis.score == 0.5
     assert d.results[0].pose.pose.orientation.w == 1.0
     assert cdr[:4] == b"\x00\x01\x00\x00"  # CDR little endian encapsulation header
+    img = typestore().deserialize_cdr(node.encode_jpeg(b"\xff\xd8 jpeg", 5_000_000_001),
+                                      "sensor_msgs/msg/CompressedImage")
+    assert img.format == "jpeg" and bytes(img.data) == b"\xff\xd8 jpeg"
+    assert (img.header.stamp.sec, img.header.stamp.nanosec) == (5, 1)
 
 
 @pytest.mark.parametrize("name, why", [
@@ -115,6 +125,7 @@ def test_a_ros2_subscriber_gets_the_tracks_and_finds_the_publisher_in_the_graph(
     conf.insert_json5("scouting/multicast/enabled", "false")
     session = zenoh.open(conf)
     got: list[tuple[bytes, bytes | None, float]] = []
+    images: list[bytes] = []
     lock = threading.Lock()
 
     def on_sample(s: zenoh.Sample) -> None:
@@ -122,14 +133,21 @@ def test_a_ros2_subscriber_gets_the_tracks_and_finds_the_publisher_in_the_graph(
         with lock:
             got.append((s.payload.to_bytes(), att, time.time()))
 
-    # the key an rmw_zenoh subscription to /uas/tv/payload/tracks computes
+    def on_image(s: zenoh.Sample) -> None:
+        with lock:
+            images.append(s.payload.to_bytes())
+
+    # the keys rmw_zenoh subscriptions to /uas/tv/payload/tracks and .../frames/compressed
+    # compute
     key = f"7/uas/tv/payload/tracks/{DDS_TYPE}/{ROS_TYPE_HASH}"
     sub = session.declare_subscriber(key, on_sample)
+    sub_img = session.declare_subscriber(
+        f"7/uas/tv/payload/frames/compressed/{IMAGE_DDS_TYPE}/{IMAGE_HASH}", on_image)
     try:
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:
             with lock:
-                if len(got) >= 3:
+                if len(got) >= 3 and images:
                     break
             time.sleep(0.05)
         # THEN samples arrive on that key, each a Detection2DArray of the reported track
@@ -152,6 +170,11 @@ def test_a_ros2_subscriber_gets_the_tracks_and_finds_the_publisher_in_the_graph(
             assert len(gid) == 16 and abs(ts_ns * 1e-9 - t_recv) < 5.0
             seqs.append(seq)
         assert seqs == list(range(seqs[0], seqs[0] + len(seqs))) and seqs[0] >= 1
+        # AND the event frames arrive as JPEG CompressedImages
+        with lock:
+            assert images, "no ROS 2 image in 20 s"
+            img = store.deserialize_cdr(images[-1], "sensor_msgs/msg/CompressedImage")
+        assert img.format == "jpeg" and bytes(img.data[:2]) == b"\xff\xd8"
 
         # AND the graph (liveliness tokens) shows the node and its publisher
         tokens = [r.ok.key_expr for r in session.liveliness().get("@ros2_lv/7/**", timeout=5)
@@ -160,13 +183,14 @@ def test_a_ros2_subscriber_gets_the_tracks_and_finds_the_publisher_in_the_graph(
         nodes = [p for p in parsed if p["entity"] == "NN"]
         pubs = [p for p in parsed if p["entity"] == "MP"]
         assert [(p["namespace"], p["node"]) for p in nodes] == [("/uas/tv", "payload")]
-        assert len(pubs) == 1
-        p = pubs[0]
-        assert (p["topic"], p["type"], p["hash"]) == ("/uas/tv/payload/tracks", DDS_TYPE,
-                                                      ROS_TYPE_HASH)
-        assert p["zid"] == nodes[0]["zid"] and _qos_ok(p["qos"])
+        got_pubs = sorted((p["topic"], p["type"], p["hash"]) for p in pubs)
+        assert got_pubs == [("/uas/tv/payload/frames/compressed", IMAGE_DDS_TYPE, IMAGE_HASH),
+                            ("/uas/tv/payload/tracks", DDS_TYPE, ROS_TYPE_HASH)]
+        assert all(p["zid"] == nodes[0]["zid"] and _qos_ok(p["qos"]) for p in pubs)
+        assert len({p["id"] for p in parsed}) == 3  # node and publishers: distinct entity ids
     finally:
         sub.undeclare()
+        sub_img.undeclare()
         session.close()
         if pub.poll() is None:
             pub.kill()
