@@ -65,8 +65,8 @@ class RunSummary:
     wall_s: float = 0.0
     warmup_s: float = 0.0
     interrupted: bool = False
-    # paced runs that fell behind: how far (s), and the wall time the source itself took
-    # (reading or generating batches) for the stream, the rest being the pipeline and sinks
+    # paced runs that fell behind: how far (s), and the wall time the loop waited for the
+    # source (reading or generating batches), the rest being the pipeline and the sinks
     max_lag_s: float = 0.0
     source_wall_s: float = 0.0
     hangups: int = 0  # terminal hang-ups (SIGHUP) flown through (run.on_hangup = continue)
@@ -120,9 +120,9 @@ class RunSummary:
                          f"dropped {rec.get('dropped', {})}, state {rec.get('state', '?')})")
         if self.max_lag_s > LAG_NOTE_S:
             lines.append(f"pacing      fell behind the stream by up to {self.max_lag_s:.2f} s "
-                         f"(in the package latencies above); the source itself took "
-                         f"{self.source_wall_s:.2f} s of wall time for {self.stream_s:.2f} s of "
-                         "stream, the rest was the pipeline and the sinks")
+                         f"(in the package latencies above); the loop waited "
+                         f"{self.source_wall_s:.2f} s of its {self.wall_s:.2f} s for the source "
+                         "(reading or rendering), the rest was the pipeline and the sinks")
         if self.interrupted:
             lines.append("stopped by a signal; links closed, log finalised")
         if self.hangups:

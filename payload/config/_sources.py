@@ -78,6 +78,10 @@ class SourceConfig:
                                  "damaged there (a working sensor's noise alone fires "
                                  "thousands of events a second; real files gap <= 61 ms); "
                                  "0 = replay across any gap")
+    sim_process: bool = param(True,
+                              doc="render the simulator in a child process, so that a second "
+                                  "core renders while this one detects (the same stream); "
+                                  "false = in the run loop's thread")
 
     def __post_init__(self) -> None:
         if self.kind is SourceKind.FILE and not self.path:

@@ -15,6 +15,10 @@ from payload.sources.base import Source
 def open_source(cfg: PayloadConfig) -> Source:
     """The simulator, a file (any registered format) or the live camera."""
     if cfg.source.kind is SourceKind.SIM:
+        if cfg.source.sim_process:
+            from payload.sources.sim.process import SimProcessSource
+
+            return SimProcessSource(cfg.sim)
         from payload.sources.sim import SimSource
 
         return SimSource(cfg.sim)

@@ -1,0 +1,47 @@
+"""The simulator's child process (``payload.sources.sim.process``): reads a pickled
+``SimConfig`` on stdin and writes the stream to stdout as pickled ``(kind, item)`` records:
+``("batch", EventBatch)`` per batch, then ``("end", None)``, or ``("error", text)``.
+
+Run as ``python -m payload.sources.sim._child``; never by hand.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import pickle
+import signal
+import sys
+import traceback
+
+
+def main() -> int:
+    # the terminal's Ctrl-C reaches the whole process group: the run loop decides when the
+    # stream stops (it closes the pipe or sends SIGTERM); and no orphan outlives the loop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with contextlib.suppress(Exception):
+        ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG (Linux)
+    cfg = pickle.load(sys.stdin.buffer)
+    out = os.fdopen(sys.stdout.fileno(), "wb", buffering=1 << 20, closefd=False)
+    try:
+        from payload.sources.sim.source import SimSource
+
+        for batch in SimSource(cfg):
+            pickle.dump(("batch", batch), out, protocol=pickle.HIGHEST_PROTOCOL)
+            out.flush()  # the loop gets each batch as it is made (a paced run waits on it)
+        pickle.dump(("end", None), out, protocol=pickle.HIGHEST_PROTOCOL)
+    except (BrokenPipeError, KeyboardInterrupt):
+        return 0  # the loop stopped reading: its run is over
+    except Exception as exc:  # the loop names it in its SourceError
+        with contextlib.suppress(BrokenPipeError):
+            text = f"{type(exc).__name__}: {exc}\n{traceback.format_exc(limit=4)}"
+            pickle.dump(("error", text), out, protocol=pickle.HIGHEST_PROTOCOL)
+        return 1
+    with contextlib.suppress(BrokenPipeError):
+        out.flush()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""The simulator in its own process, so that a second core renders while the run loop's
+core detects, tracks and publishes.
+
+In the loop's own thread the simulator's render and the pipeline add up (6 s of day hover
+in 7.7 s wall with every sink on; the render alone is ~0.7 CPU-s per simulated second), and
+a thread beside it does not help: both queue for the GIL between kernel calls
+(docs/simulator.md, round 6). A child process does not share the GIL. It runs the same
+:class:`SimSource` on the same config, so the stream is the same, batch for batch.
+
+Lifecycle: the child (``python -m payload.sources.sim._child``, a fresh interpreter: forking
+the run loop, with zenoh's and the recorder's threads, is not safe) starts when the stream
+is first iterated, reads the config on stdin and writes pickled batches to a pipe whose 1 MiB
+buffer is how far it renders ahead before it waits. It ignores the terminal's Ctrl-C (the run
+loop decides when to stop) and dies with the run loop's process (PR_SET_PDEATHSIG).
+:meth:`close` stops it. A child that fails sends its error, which ends the stream with a
+:class:`SourceError` naming it; one that dies (killed, out of memory) does too, with its
+exit code.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import pickle
+import subprocess
+import sys
+from collections.abc import Iterator
+from typing import IO, Any
+
+from payload.config.schema import SimConfig
+from payload.errors import SourceError
+from payload.events import EventBatch
+from payload.sources.base import SourceBase
+from payload.sources.sim.source import SimSource
+
+_F_SETPIPE_SZ = 1031  # Linux fcntl: the pipe's buffer, how far the child renders ahead
+_PIPE_BYTES = 1 << 20  # the unprivileged maximum (/proc/sys/fs/pipe-max-size): ~12 batches
+
+
+class SimProcessSource(SourceBase):
+    """:class:`SimSource` rendered in a child process; the same batches, in order.
+
+    :param cfg: the simulator config.
+    """
+
+    def __init__(self, cfg: SimConfig) -> None:
+        local = SimSource(cfg)  # cheap (plans the flight): the sensor and recording info
+        self._sensor, self._info = local.sensor, local.info
+        self.cfg = cfg
+        self._proc: subprocess.Popen[bytes] | None = None
+
+    def __iter__(self) -> Iterator[EventBatch]:
+        self.close()  # a second iteration replays the stream from a fresh child
+        env = dict(os.environ)
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
+            os.path.abspath(__file__)))))
+        env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
+        proc = self._proc = subprocess.Popen(
+            [sys.executable, "-m", "payload.sources.sim._child"], stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE, env=env, start_new_session=False)
+        assert proc.stdin is not None and proc.stdout is not None
+        with contextlib.suppress(OSError):
+            fcntl.fcntl(proc.stdout.fileno(), _F_SETPIPE_SZ, _PIPE_BYTES)
+        try:
+            pickle.dump(self.cfg, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
+        except BrokenPipeError:
+            pass  # a child that died at start: its exit code is reported below
+        finally:
+            with contextlib.suppress(BrokenPipeError):
+                proc.stdin.close()
+        out: IO[bytes] = proc.stdout
+        try:
+            while True:
+                try:
+                    kind, item = pickle.load(out)
+                except EOFError:
+                    code = proc.wait()
+                    raise SourceError(f"the simulator process (pid {proc.pid}) ended without "
+                                      f"finishing its stream, exit code {code}") from None
+                except pickle.UnpicklingError as exc:
+                    raise SourceError(f"the simulator process (pid {proc.pid}) sent a "
+                                      f"damaged record: {exc}") from None
+                if kind == "batch":
+                    yield item
+                elif kind == "end":
+                    return
+                else:
+                    raise SourceError(f"the simulator process failed: {item}")
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        """Stop the child (if running)."""
+        proc, self._proc = self._proc, None
+        if proc is None:
+            return
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(2.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(2.0)
+        if proc.stdout is not None:
+            proc.stdout.close()
+
+    @property
+    def child_pid(self) -> int | None:
+        """The child's pid while it runs (tests, diagnostics)."""
+        return None if self._proc is None else int(self._proc.pid)
+
+    def snapshot(self) -> dict[str, Any] | None:
+        return None

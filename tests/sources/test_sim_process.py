@@ -1,0 +1,129 @@
+"""The simulator in its child process (``payload.sources.sim.process``): the same stream as
+in the loop's thread, errors that name what happened, and no child left behind."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from payload.config.schema import SimConfig
+from payload.errors import SourceError
+from payload.imu import same_samples
+from payload.sources.sim import SimSource
+from payload.sources.sim.process import SimProcessSource
+
+REPO = Path(__file__).resolve().parents[2]
+CFG = dataclasses.replace(SimConfig(), duration_s=0.4, seed=11)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    # a zombie still answers kill(0): look at its state
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().split(")")[-1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"
+
+
+def _wait_gone(pid: int, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if not _alive(pid):
+            return True
+        time.sleep(0.05)
+    return False
+
+
+def test_the_child_gives_the_same_stream_batch_for_batch() -> None:
+    here = list(SimSource(CFG))
+    src = SimProcessSource(CFG)
+    there = list(src)
+    assert src.sensor == SimSource(CFG).sensor and src.info == SimSource(CFG).info
+    assert len(there) == len(here) > 10
+    for a, b in zip(here, there, strict=True):
+        assert (a.t_begin_us, a.t_end_us) == (b.t_begin_us, b.t_end_us)
+        assert np.array_equal(a.events, b.events)
+        assert list(a.truth) == list(b.truth) and list(a.telemetry) == list(b.telemetry)
+        assert same_samples(a.imu, b.imu)
+    assert src.child_pid is None  # the stream's end stopped the child
+    # and a second iteration replays it from a fresh child
+    assert sum(len(b) for b in src) == sum(len(b) for b in here)
+
+
+def test_a_killed_child_ends_the_stream_with_an_error_naming_it() -> None:
+    src = SimProcessSource(dataclasses.replace(CFG, duration_s=5.0))
+    it = iter(src)
+    next(it)
+    pid = src.child_pid
+    assert pid is not None
+    os.kill(pid, signal.SIGKILL)
+    with pytest.raises(SourceError, match=rf"simulator process \(pid {pid}\) ended without "
+                                          r"finishing its stream, exit code -9"):
+        for _ in it:
+            pass
+    assert not _alive(pid)
+
+
+def test_closing_mid_stream_stops_the_child() -> None:
+    src = SimProcessSource(dataclasses.replace(CFG, duration_s=30.0))
+    it = iter(src)
+    next(it)
+    pid = src.child_pid
+    assert pid is not None and _alive(pid)
+    src.close()
+    assert _wait_gone(pid, 5.0)
+    assert src.child_pid is None
+
+
+def test_a_child_that_cannot_start_is_a_source_error() -> None:
+    # GIVEN a child whose interpreter cannot import the payload (a broken install)
+    src = SimProcessSource(CFG)
+    saved_exe = sys.executable
+    try:
+        sys.executable = "/bin/false"
+        with pytest.raises(SourceError, match="exit code 1"):
+            list(src)
+    finally:
+        sys.executable = saved_exe
+
+
+def test_the_child_dies_with_the_run_loop_and_ignores_the_terminal_ctrl_c() -> None:
+    # GIVEN a process that iterates the simulator and then stops reading (a long flight)
+    code = ("import dataclasses, sys, time\n"
+            "from payload.config.schema import SimConfig\n"
+            "from payload.sources.sim.process import SimProcessSource\n"
+            "src = SimProcessSource(dataclasses.replace(SimConfig(), duration_s=60))\n"
+            "it = iter(src); next(it)\n"
+            "print(src.child_pid, flush=True)\n"
+            "time.sleep(60)\n")
+    loop = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True,
+                            cwd=REPO, env=dict(os.environ, PYTHONPATH=str(REPO)))
+    try:
+        assert loop.stdout is not None
+        child = int(loop.stdout.readline())
+        # WHEN the terminal's Ctrl-C reaches the child, it goes on (the loop decides) ...
+        os.kill(child, signal.SIGINT)
+        time.sleep(0.3)
+        assert _alive(child)
+        # ... and WHEN the loop is killed outright, the child goes too
+        loop.kill()
+        loop.wait(5)
+        assert _wait_gone(child, 5.0), "the simulator child outlived its run loop"
+    finally:
+        if loop.poll() is None:
+            loop.kill()
+        loop.wait(5)
+        if loop.stdout is not None:
+            loop.stdout.close()
