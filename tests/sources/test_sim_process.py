@@ -99,7 +99,7 @@ def test_a_child_that_cannot_start_is_a_source_error() -> None:
         sys.executable = saved_exe
 
 
-def test_the_child_dies_with_the_run_loop_and_ignores_the_terminal_ctrl_c() -> None:
+def test_the_child_dies_with_the_run_loop_and_ignores_the_terminal_signals() -> None:
     # GIVEN a process that iterates the simulator and then stops reading (a long flight)
     code = ("import dataclasses, sys, time\n"
             "from payload.config.schema import SimConfig\n"
@@ -113,8 +113,10 @@ def test_the_child_dies_with_the_run_loop_and_ignores_the_terminal_ctrl_c() -> N
     try:
         assert loop.stdout is not None
         child = int(loop.stdout.readline())
-        # WHEN the terminal's Ctrl-C reaches the child, it goes on (the loop decides) ...
+        # WHEN the terminal's Ctrl-C or hang-up reaches the child, it goes on (the loop
+        # decides; run.on_hangup = continue flies through a hang-up) ...
         os.kill(child, signal.SIGINT)
+        os.kill(child, signal.SIGHUP)
         time.sleep(0.3)
         assert _alive(child)
         # ... and WHEN the loop is killed outright, the child goes too

@@ -17,9 +17,11 @@ import traceback
 
 
 def main() -> int:
-    # the terminal's Ctrl-C reaches the whole process group: the run loop decides when the
-    # stream stops (it closes the pipe or sends SIGTERM); and no orphan outlives the loop
+    # the terminal's Ctrl-C and hang-up reach the whole process group: the run loop decides
+    # when the stream stops (it closes the pipe or sends SIGTERM; run.on_hangup may fly on);
+    # and no orphan outlives the loop
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
     with contextlib.suppress(Exception):
         ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG (Linux)
     cfg = pickle.load(sys.stdin.buffer)

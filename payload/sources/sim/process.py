@@ -10,8 +10,8 @@ a thread beside it does not help: both queue for the GIL between kernel calls
 Lifecycle: the child (``python -m payload.sources.sim._child``, a fresh interpreter: forking
 the run loop, with zenoh's and the recorder's threads, is not safe) starts when the stream
 is first iterated, reads the config on stdin and writes pickled batches to a pipe whose 1 MiB
-buffer is how far it renders ahead before it waits. It ignores the terminal's Ctrl-C (the run
-loop decides when to stop) and dies with the run loop's process (PR_SET_PDEATHSIG).
+buffer is how far it renders ahead before it waits. It ignores the terminal's Ctrl-C and
+hang-up (the run loop decides when to stop) and dies with the run loop's process (PR_SET_PDEATHSIG).
 :meth:`close` stops it. A child that fails sends its error, which ends the stream with a
 :class:`SourceError` naming it; one that dies (killed, out of memory) does too, with its
 exit code.
