@@ -183,6 +183,8 @@ class Delivery:
 
     def _feed_mavlink_telemetry(self) -> None:
         cam = self.sinks.mavlink
+        if not cam.stream_anchored:  # its samples are not on stream time yet
+            return
         latest = cam.latest_telemetry()
         if latest is None or (self._mav_last_t_us is not None
                               and latest.t_us <= self._mav_last_t_us):

@@ -109,6 +109,35 @@ def test_autopilot_telemetry_reaches_latest_telemetry() -> None:
     assert ap.sent["HEARTBEAT"] >= 1 and ap.sent["GLOBAL_POSITION_INT"] >= 5
 
 
+def test_telemetry_heard_before_the_stream_starts_is_put_on_stream_time() -> None:
+    # GIVEN an autopilot streaming position and attitude before the first package (a replay
+    # of a file without telemetry, whose stream time starts near 0)
+    cam, port = _camera(system_id=0)
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", [fixed_pose(37.41, -6.0, 20.0)], position_hz=20,
+                          attitude_hz=20, system_id=7)
+    cam.start()
+    ap.start()
+    try:
+        assert wait_for(lambda: len(cam.telemetry_history()) >= 3, 5.0)
+        early = cam.telemetry_history()
+        # WHEN the first package arrives at stream time 1 ms
+        cam.update([], 1_000)
+        # THEN the samples heard before it are stamped just before it, in stream time
+        # (before: monotonic µs, ~1e10 and more, so every later sample looked older)
+        moved = cam.telemetry_history()[:len(early)]
+        assert all(-5_000_000 < s.t_us <= 1_000 for s in moved), [s.t_us for s in moved]
+        assert [s.t_us for s in moved] == sorted(s.t_us for s in moved)
+        # and the later ones continue after them
+        n = len(cam.telemetry_history())
+        assert wait_for(lambda: len(cam.telemetry_history()) >= n + 3, 5.0)
+        hist = cam.telemetry_history()
+        assert [s.t_us for s in hist] == sorted(s.t_us for s in hist)
+        assert hist[-1].t_us < 5_000_000
+    finally:
+        ap.close()
+        cam.close()
+
+
 def test_positions_without_a_fix_never_become_telemetry() -> None:
     # GIVEN an ArduPilot-like autopilot (system 1) that sends lat = lon = 0 until its EKF
     # has an origin, then a real fix, then loses it again

@@ -79,12 +79,15 @@ class Receiver:
             self._rx_backoff_s = 0.0
             self._rx_resume = now
 
-    def _stream_time_us(self, mono: float) -> int:
+    def _stream_time_us(self, mono: float) -> tuple[int, bool]:
+        """``(t_us, anchored)``: stream time of the monotonic instant ``mono``; before the
+        first update() there is no stream yet, and it is monotonic µs (``anchored`` False),
+        which the telemetry assembler moves onto stream time once update() anchors it."""
         with self._lock:
             ref = self._clock_ref
-        if ref is None:  # before the first update(): monotonic µs (no stream yet)
-            return int(mono * 1e6)
-        return ref[0] + int((mono - ref[1]) * 1e6)
+        if ref is None:
+            return int(mono * 1e6), False
+        return ref[0] + int((mono - ref[1]) * 1e6), True
 
     def _on_msg(self, msg: Any) -> None:
         mtype = msg.get_type()
@@ -109,11 +112,11 @@ class Receiver:
         elif mtype in ("GLOBAL_POSITION_INT", "ATTITUDE"):
             if src_sys != self.system_id:
                 return
-            t_us = self._stream_time_us(time.monotonic())
+            t_us, anchored = self._stream_time_us(time.monotonic())
             if mtype == "ATTITUDE":
-                sample = self._telemetry.on_attitude(msg, t_us)
+                sample = self._telemetry.on_attitude(msg, t_us, anchored)
             else:
-                sample = self._telemetry.on_global_position(msg, t_us)
+                sample = self._telemetry.on_global_position(msg, t_us, anchored)
             if sample is not None:
                 self._tel_mono = time.monotonic()
         elif mtype in ("COMMAND_LONG", "COMMAND_INT") and self.system_id:

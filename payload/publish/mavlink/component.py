@@ -129,6 +129,8 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
             self._tracks = list(tracks)
             self._tracks_mono = now
             self._tracks_sent = False
+            if self._clock_ref is None:
+                self._telemetry.anchor(t_us, int(now * 1e6))
             self._clock_ref = (t_us, now)
             self.stats.batches += 1
             self.stats.events_in += len(self._tracks)
@@ -159,6 +161,14 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         self._telemetry.set_origin(lat_deg, lon_deg)
 
     # ---- readers ------------------------------------------------------------------------
+
+    @property
+    def stream_anchored(self) -> bool:
+        """True once update() gave the link's receive times a stream-time reference; the
+        telemetry heard before it is stamped in monotonic µs until then (and moved onto
+        stream time by it), so the run loop takes none before."""
+        with self._lock:
+            return self._clock_ref is not None
 
     def latest_telemetry(self) -> TelemetrySample | None:
         return self._telemetry.latest()

@@ -15,6 +15,7 @@ place. A non-finite ATTITUDE does the same (``invalid_attitudes``).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import threading
 from collections import deque
@@ -37,21 +38,40 @@ class TelemetryAssembler:
         self.samples = 0
         self.no_fix_positions = 0
         self.invalid_attitudes = 0
+        # (stream µs, monotonic µs) of the first stream-time reference: samples received
+        # before it are stamped in monotonic µs and moved onto stream time by it. Without
+        # this they kept their monotonic stamps (~1e10 µs), far after a replay's stream
+        # time (~0), and the run loop, which takes samples newer than the last it took,
+        # never took another: geolocation stalled for the rest of the run
+        self._anchor: tuple[int, int] | None = None
+
+    def anchor(self, stream_us: int, mono_us: int) -> None:
+        """Set the stream-time reference once (later calls do nothing): every sample
+        stamped before it moves from monotonic µs onto stream time."""
+        with self._lock:
+            if self._anchor is not None:
+                return
+            self._anchor = (stream_us, mono_us)
+            self._history = deque(
+                (dataclasses.replace(s, t_us=stream_us + s.t_us - mono_us)
+                 for s in self._history), maxlen=self._history.maxlen)
 
     def set_origin(self, lat_deg: float, lon_deg: float) -> None:
         with self._lock:
             self._origin = (lat_deg, lon_deg)
 
-    def on_attitude(self, msg: Any, t_us: int) -> TelemetrySample | None:
+    def on_attitude(self, msg: Any, t_us: int, anchored: bool = True
+                    ) -> TelemetrySample | None:
         att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
         if not all(math.isfinite(a) for a in att):
             self.invalid_attitudes += 1
             self._att = None
             return None
         self._att = att
-        return self._emit(t_us)
+        return self._emit(t_us, anchored)
 
-    def on_global_position(self, msg: Any, t_us: int) -> TelemetrySample | None:
+    def on_global_position(self, msg: Any, t_us: int, anchored: bool = True
+                           ) -> TelemetrySample | None:
         if (msg.lat == 0 and msg.lon == 0) or abs(msg.lat) > 900_000_000 \
                 or abs(msg.lon) > 1_800_000_000:
             self.no_fix_positions += 1
@@ -60,13 +80,16 @@ class TelemetryAssembler:
         self._pos = {"lat": msg.lat * 1e-7, "lon": msg.lon * 1e-7, "rel": msg.relative_alt * 1e-3,
                      "amsl": msg.alt * 1e-3, "vn": msg.vx * 1e-2, "ve": msg.vy * 1e-2,
                      "vd": msg.vz * 1e-2}
-        return self._emit(t_us)
+        return self._emit(t_us, anchored)
 
-    def _emit(self, t_us: int) -> TelemetrySample | None:
+    def _emit(self, t_us: int, anchored: bool = True) -> TelemetrySample | None:
+        """``anchored`` False: ``t_us`` is monotonic µs (no stream-time reference yet)."""
         if self._att is None or self._pos is None:
             return None
         p = self._pos
         with self._lock:
+            if not anchored and self._anchor is not None:  # anchored meanwhile
+                t_us = self._anchor[0] + t_us - self._anchor[1]
             if self._origin is None:
                 self._origin = (p["lat"], p["lon"])
             east, north = latlon_to_enu(p["lat"], p["lon"], *self._origin)
