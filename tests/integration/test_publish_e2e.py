@@ -120,6 +120,7 @@ class RunA:
     listen: subprocess.Popen[str]
     heard: LineReader
     log: Path
+    zenoh_port: int
     rc: int | None = None
 
 
@@ -131,7 +132,8 @@ def run_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunA]:
     proc, out = start_payload(payload_cmd(
         zport, "--duration", "60", "--out", str(log),
         "--set", f"mavlink.connection=udpout:127.0.0.1:{mport}",
-        "--set", "mavlink.stream_at_start=false", "--set", "zenoh.frame_max_hz=30"))
+        "--set", "mavlink.stream_at_start=false", "--set", "zenoh.frame_max_hz=30",
+        "--set", "zenoh.ros2_tracks=true"))
     lines: list[str] = []
     listen = heard = None
     try:
@@ -139,7 +141,7 @@ def run_a(tmp_path_factory: pytest.TempPathFactory) -> Iterator[RunA]:
         listen, heard = start_listener(zport, VEHICLE, gets=("status", "config"),
                                        duration_s=60.0)
         gcs.attach(10.0)
-        yield RunA(proc, out, lines, gcs, listen, heard, log)
+        yield RunA(proc, out, lines, gcs, listen, heard, log, zport)
     finally:
         for p in (proc, listen):
             if p is not None and p.poll() is None:
@@ -187,6 +189,36 @@ def test_mavsdk_gets_intruder_alert_as_whole_text(run_a: RunA) -> None:
     assert wait_for(lambda: bool(alerts()), 40.0), gcs.texts
     text = alerts()[0]
     assert text.startswith("Intruder #") and " confirmed at " in text, text
+
+
+def test_a_ros2_subscriber_gets_the_confirmed_tracks(run_a: RunA) -> None:
+    """The same run with zenoh.ros2_tracks: the key an rmw_zenoh subscription to
+    /uas/<vehicle>/payload/tracks computes carries Detection2DArrays of its real tracks."""
+    import zenoh
+
+    from payload.publish.ros2 import typestore
+    from tests.publish.test_ros2_topics import DDS_TYPE, ROS_TYPE_HASH
+
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("connect/endpoints", f'["tcp/127.0.0.1:{run_a.zenoh_port}"]')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    got: list[bytes] = []
+    with zenoh.open(conf) as session:
+        sub = session.declare_subscriber(
+            f"0/uas/{VEHICLE}/payload/tracks/{DDS_TYPE}/{ROS_TYPE_HASH}",
+            lambda smp: got.append(smp.payload.to_bytes()))
+        store = typestore()
+
+        def with_track() -> bool:
+            return any(store.deserialize_cdr(b, "vision_msgs/msg/Detection2DArray").detections
+                       for b in list(got))
+        assert wait_for(with_track, 40.0), f"{len(got)} ROS 2 track lists, none with a track"
+        sub.undeclare()
+    msgs = [store.deserialize_cdr(b, "vision_msgs/msg/Detection2DArray") for b in got]
+    dets = [d for m in msgs for d in m.detections]
+    assert all(d.results[0].hypothesis.class_id == "intruder" for d in dets)
+    assert all(0 <= d.bbox.center.position.x <= 346 and d.bbox.size_x > 0 for d in dets)
 
 
 @pytest.fixture(scope="module")
@@ -275,17 +307,45 @@ def test_sigkill_removes_liveliness_token(tmp_path: Path) -> None:
         got = heard.json_until(lambda d: d["event"] == "alive" and d["kind"] == "put", 10.0)
         assert got and got[-1]["event"] == "alive", got
         assert heard.json_until(lambda d: d["event"] == "sample", 10.0)[-1]["event"] == "sample"
+        sims = _sim_children(proc.pid)
+        assert sims, "payload run renders the simulator in a child process"
         proc.send_signal(signal.SIGKILL)
         t_kill = time.time_ns()
         gone = heard.json_until(lambda d: d["event"] == "alive" and d["kind"] == "delete", 10.0)
         assert gone and gone[-1]["kind"] == "delete", gone[-3:]
         assert gone[-1]["recv_ns"] - t_kill < 5e9
+        # and the simulator's child process does not outlive it
+        assert wait_for(lambda: not any(Path(f"/proc/{c}").exists() and
+                                        "Z" not in _proc_state(c) for c in sims), 5.0), sims
     finally:
         for p in (proc, listen):
             if p is not None and p.poll() is None:
                 p.kill()
                 p.wait(10)
     assert proc.returncode == -signal.SIGKILL
+
+
+def _proc_state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return "gone"
+
+
+def _sim_children(ppid: int) -> list[int]:
+    """Pids of the simulator processes whose parent is ``ppid``."""
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            cmd = (d / "cmdline").read_bytes()
+        except OSError:
+            continue
+        if int(stat.rsplit(")", 1)[1].split()[1]) == ppid and b"sim._child" in cmd:
+            out.append(int(d.name))
+    return out
 
 
 class _NoTelemetry:
@@ -322,8 +382,11 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     from payload.sources.sim import SimSource
 
     port = free_udp_port()
+    # paced at 2x real time: as fast as possible, a warm pipeline ran the 3 s in ~0.3 s of
+    # wall time, in which the 20-25 Hz link gave a handful of samples (flaky below 10)
     cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
                                "frames.enabled=false", "mavlink.system_id=0",
+                               "source.pacing=factor", "source.speed=2",
                                f"mavlink.connection=udpin:127.0.0.1:{port}"])
     sim = SimSource(cfg.sim)
     pose = sim.telemetry_at(0)
@@ -362,8 +425,11 @@ def test_a_host_clock_off_the_autopilots_gps_time_is_announced_and_logged(
     from payload.runner import run
 
     port = free_udp_port()
+    # paced at 2x real time: as fast as possible, a warm pipeline ran the 3 s in ~0.3 s of
+    # wall time, in which the 20-25 Hz link gave a handful of samples (flaky below 10)
     cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
                                "frames.enabled=false", "mavlink.system_id=0",
+                               "source.pacing=factor", "source.speed=2",
                                f"mavlink.connection=udpin:127.0.0.1:{port}"])
     ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}",
                           [fixed_pose(37.41, -6.0, 20.0)], gps_clock_offset_s=10_800.0)
