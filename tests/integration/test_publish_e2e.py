@@ -382,8 +382,8 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     from payload.sources.sim import SimSource
 
     port = free_udp_port()
-    # paced at 2x real time: as fast as possible, a warm pipeline ran the 3 s in ~0.3 s of
-    # wall time, in which the 20-25 Hz link gave a handful of samples (flaky below 10)
+    # paced at 2x real time, so the run lasts ~1.5 s of wall time however warm the pipeline
+    # is and the 20-25 Hz link has time to give its samples
     cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
                                "frames.enabled=false", "mavlink.system_id=0",
                                "source.pacing=factor", "source.speed=2",
@@ -425,8 +425,8 @@ def test_a_host_clock_off_the_autopilots_gps_time_is_announced_and_logged(
     from payload.runner import run
 
     port = free_udp_port()
-    # paced at 2x real time: as fast as possible, a warm pipeline ran the 3 s in ~0.3 s of
-    # wall time, in which the 20-25 Hz link gave a handful of samples (flaky below 10)
+    # paced at 2x real time, so the run lasts ~1.5 s of wall time however warm the pipeline
+    # is and the 20-25 Hz link has time to give its samples
     cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
                                "frames.enabled=false", "mavlink.system_id=0",
                                "source.pacing=factor", "source.speed=2",
