@@ -62,6 +62,26 @@ def test_the_child_gives_the_same_stream_batch_for_batch() -> None:
     assert sum(len(b) for b in src) == sum(len(b) for b in here)
 
 
+def test_output_printed_in_the_child_does_not_corrupt_the_stream(capfd) -> None:
+    # GIVEN a child whose interpreter prints to stdout on start (sitecustomize-like noise)
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        Path(d, "sitecustomize.py").write_text(
+            "import atexit\n"
+            "print('a site hook says hello')\n"
+            "atexit.register(lambda: print('a library says goodbye'))\n")
+        old = os.environ.get("PYTHONPATH", "")
+        os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (d, old) if p)
+        try:
+            n = sum(len(b) for b in SimProcessSource(CFG))
+        finally:
+            os.environ["PYTHONPATH"] = old
+    # THEN the stream is whole, and the text went to the user's stdout
+    assert n == sum(len(b) for b in SimSource(CFG))
+    assert "a site hook says hello" in capfd.readouterr().out
+
+
 def test_a_killed_child_ends_the_stream_with_an_error_naming_it() -> None:
     src = SimProcessSource(dataclasses.replace(CFG, duration_s=5.0))
     it = iter(src)

@@ -1,8 +1,9 @@
 """The simulator's child process (``payload.sources.sim.process``): reads a pickled
-``SimConfig`` on stdin and writes the stream to stdout as pickled ``(kind, item)`` records:
-``("batch", EventBatch)`` per batch, then ``("end", None)``, or ``("error", text)``.
+``SimConfig`` on stdin and writes the stream to the pipe whose fd is its argument, as pickled
+``(kind, item)`` records: ``("batch", EventBatch)`` per batch, then ``("end", None)``, or
+``("error", text)``.
 
-Run as ``python -m payload.sources.sim._child``; never by hand.
+Run as ``python -m payload.sources.sim._child FD``; never by hand.
 """
 
 from __future__ import annotations
@@ -25,7 +26,9 @@ def main() -> int:
     with contextlib.suppress(Exception):
         ctypes.CDLL(None).prctl(1, int(signal.SIGTERM))  # PR_SET_PDEATHSIG (Linux)
     cfg = pickle.load(sys.stdin.buffer)
-    out = os.fdopen(sys.stdout.fileno(), "wb", buffering=1 << 20, closefd=False)
+    # the records go to their own pipe (fd in argv), not stdout: anything printed (a
+    # library's notice, a sitecustomize) cannot corrupt the stream
+    out = os.fdopen(int(sys.argv[1]), "wb", buffering=1 << 20)
     try:
         from payload.sources.sim.source import SimSource
 

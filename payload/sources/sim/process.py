@@ -9,8 +9,8 @@ a thread beside it does not help: both queue for the GIL between kernel calls
 
 Lifecycle: the child (``python -m payload.sources.sim._child``, a fresh interpreter: forking
 the run loop, with zenoh's and the recorder's threads, is not safe) starts when the stream
-is first iterated, reads the config on stdin and writes pickled batches to a pipe whose 1 MiB
-buffer is how far it renders ahead before it waits. It ignores the terminal's Ctrl-C and
+is first iterated, reads the config on stdin and writes pickled batches to a pipe of their own
+(not its stdout) whose 1 MiB buffer is how far it renders ahead before it waits. It ignores the terminal's Ctrl-C and
 hang-up (the run loop decides when to stop) and dies with the run loop's process (PR_SET_PDEATHSIG).
 :meth:`close` stops it. A child that fails sends its error, which ends the stream with a
 :class:`SourceError` naming it; one that dies (killed, out of memory) does too, with its
@@ -49,6 +49,7 @@ class SimProcessSource(SourceBase):
         self._sensor, self._info = local.sensor, local.info
         self.cfg = cfg
         self._proc: subprocess.Popen[bytes] | None = None
+        self._out: IO[bytes] | None = None
 
     def __iter__(self) -> Iterator[EventBatch]:
         self.close()  # a second iteration replays the stream from a fresh child
@@ -56,12 +57,20 @@ class SimProcessSource(SourceBase):
         root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(
             os.path.abspath(__file__)))))
         env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
-        proc = self._proc = subprocess.Popen(
-            [sys.executable, "-m", "payload.sources.sim._child"], stdin=subprocess.PIPE,
-            stdout=subprocess.PIPE, env=env, start_new_session=False)
-        assert proc.stdin is not None and proc.stdout is not None
+        r_fd, w_fd = os.pipe()  # the records' own pipe: the child's stdout stays the user's
         with contextlib.suppress(OSError):
-            fcntl.fcntl(proc.stdout.fileno(), _F_SETPIPE_SZ, _PIPE_BYTES)
+            fcntl.fcntl(r_fd, _F_SETPIPE_SZ, _PIPE_BYTES)
+        try:
+            proc = self._proc = subprocess.Popen(
+                [sys.executable, "-m", "payload.sources.sim._child", str(w_fd)],
+                stdin=subprocess.PIPE, pass_fds=(w_fd,), env=env)
+        except BaseException:
+            os.close(r_fd)
+            raise
+        finally:
+            os.close(w_fd)  # the child's copy is the only writer: EOF when it exits
+        self._out = os.fdopen(r_fd, "rb")
+        assert proc.stdin is not None
         try:
             pickle.dump(self.cfg, proc.stdin, protocol=pickle.HIGHEST_PROTOCOL)
         except BrokenPipeError:
@@ -69,7 +78,7 @@ class SimProcessSource(SourceBase):
         finally:
             with contextlib.suppress(BrokenPipeError):
                 proc.stdin.close()
-        out: IO[bytes] = proc.stdout
+        out: IO[bytes] = self._out
         try:
             while True:
                 try:
@@ -93,6 +102,7 @@ class SimProcessSource(SourceBase):
     def close(self) -> None:
         """Stop the child (if running)."""
         proc, self._proc = self._proc, None
+        out, self._out = self._out, None
         if proc is None:
             return
         if proc.poll() is None:
@@ -102,8 +112,8 @@ class SimProcessSource(SourceBase):
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait(2.0)
-        if proc.stdout is not None:
-            proc.stdout.close()
+        if out is not None:
+            out.close()
 
     @property
     def child_pid(self) -> int | None:
