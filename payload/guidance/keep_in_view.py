@@ -143,6 +143,10 @@ class KeepInView:
         cfg = self.cfg
         if not cfg.enabled:
             return False, "keep_in_view.enabled is false in the payload's config"
+        if self.engaged:
+            # a repeated start (the operator again, a GCS retry): it is on, and stays so; a
+            # refusal here read as "nothing is steering" while it went on steering
+            return True, ""
         why = self._start_gate(vehicle)
         if why:
             self.announcements.append((Severity.WARNING, f"Keep-in-view refused: {why}"))
@@ -289,8 +293,13 @@ class KeepInView:
             self.leash_clipped += 1
             ge, gn = ge * cfg.leash_m / r, gn * cfg.leash_m / r
         yaw_deg = math.nan
-        if math.hypot(*off) >= HEADING_MIN_AHEAD_M:  # the camera looks ahead: face the target
-            yaw_deg = math.degrees(math.atan2(te - ge, tn - gn)) % 360.0
+        if math.hypot(*off) >= HEADING_MIN_AHEAD_M:
+            # the camera looks away from the vertical: turn so that its aim, not the nose,
+            # faces the target. The aim's bearing relative to the nose is the mount's (a
+            # side-looking or yawed mount looks off the nose by that much; the telemetry's yaw
+            # is ATTITUDE's, from North clockwise, like atan2(east, north))
+            aim_rel = math.atan2(off[0], off[1]) - tel.yaw_rad
+            yaw_deg = math.degrees(math.atan2(te - ge, tn - gn) - aim_rel) % 360.0
         lat, lon = enu_to_latlon(ge, gn, lat0, lon0)
         return GuidanceCommand(CommandKind.REPOSITION, lat, lon, tel.alt_m, cfg.speed_mps,
                                yaw_deg, track_id)

@@ -168,6 +168,46 @@ def test_tilted_camera_stops_short_and_faces_the_target() -> None:
     assert cmd.yaw_deg == pytest.approx(90.0)
 
 
+@settings(max_examples=200, deadline=None)
+@given(yaw=st.floats(0, 359), mount_yaw=st.floats(-180, 180), roll=st.floats(-40, 40),
+       tilt=st.floats(15, 50), te=st.floats(-60, 60), tn=st.floats(-60, 60))
+def test_any_mount_aims_the_camera_not_the_nose_at_the_target(
+        yaw: float, mount_yaw: float, roll: float, tilt: float, te: float,
+        tn: float) -> None:
+    # a camera looking off the nose (yawed or rolled mount): at the commanded heading its
+    # aim from the goal points at the target (before: the nose did, and a side-looking
+    # camera missed a 30 m target by 16-24 m)
+    cam = CameraModel(W, H, 324.0, 324.0, W / 2, H / 2,
+                      mount_rpy_rad=(math.radians(roll), math.radians(tilt),
+                                     math.radians(mount_yaw)))
+    k = _engaged(dataclasses.replace(CFG, max_step_m=1000.0, leash_m=1000.0), camera=cam)
+    out = k.step(0.0, _target(te, tn), _vehicle(yaw_deg=yaw))
+    if not out or math.isnan(out[0].yaw_deg):
+        return  # the aim is within 1 m of the vehicle here: no heading is sent
+    ge, gn = _en(out[0])
+    if math.hypot(te - ge, tn - gn) < 1.0:
+        return
+    aim = k.axis_offset_m(math.radians(out[0].yaw_deg), 20.0)
+    assert aim is not None
+    to_target = math.atan2(te - ge, tn - gn)
+    err = math.remainder(math.atan2(aim[0], aim[1]) - to_target, math.tau)
+    assert abs(err) < 1e-6
+
+
+def test_the_reposition_heading_goes_out_in_radians() -> None:
+    from payload.guidance import GuidanceCommand
+    from payload.publish.mavlink._guidance import command_int
+
+    def param4(yaw_deg: float) -> float:
+        cmd = GuidanceCommand(CommandKind.REPOSITION, LAT0, LON0, 20.0, 5.0, yaw_deg)
+        return float(command_int(cmd, 1, 1).param4)
+    # MAV_CMD_DO_REPOSITION param4 is in rad (common.xml), as PX4 reads it
+    assert param4(90.0) == pytest.approx(math.pi / 2)
+    assert param4(270.0) == pytest.approx(-math.pi / 2)
+    assert param4(0.0) == 0.0
+    assert math.isnan(param4(math.nan))  # keep the heading
+
+
 def test_a_camera_looking_at_the_horizon_holds() -> None:
     cam = CameraModel(W, H, 324.0, 324.0, W / 2, H / 2,
                       mount_rpy_rad=(0.0, math.radians(85.0), 0.0))

@@ -218,3 +218,30 @@ def test_it_lets_go_even_when_the_link_thread_ended_before_close_looked() -> Non
         rig.read_gcs(0.5)
         assert wait_for(lambda: rig.ap.commands["DO_SET_ROI_NONE"] == 1, 2.0)
         assert rig.cam.guidance_snapshot()["disengages"] == {"payload stopping": 1}
+
+
+def test_a_position_that_stopped_coming_is_stale_however_often_attitude_comes() -> None:
+    # GIVEN an autopilot whose GLOBAL_POSITION_INT stops while ATTITUDE goes on (a stream
+    # rate set to 0, the position lost); each ATTITUDE still makes a telemetry sample
+    with _rig() as rig:
+        rig.ap.send_positions = False
+        rig.feed(1.5)  # > telemetry_timeout_s (1 s)
+        # WHEN the operator starts keep-in-view
+        ack = rig.command(1)
+        # THEN it is refused for the stale position (before: ATTITUDE kept it "fresh")
+        assert ack is not None and ack.result == mav.MAV_RESULT_TEMPORARILY_REJECTED
+        rig.read_gcs(0.3)
+        assert any("refused" in t and "position" in t for t in rig.texts), rig.texts
+
+
+def test_a_second_start_while_engaged_is_accepted_and_changes_nothing() -> None:
+    with _rig() as rig:
+        assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
+        rig.feed(0.3)
+        n = rig.cam.guidance_snapshot()["engagements"]
+        # a retry of the start (the operator again, a GCS resend) while engaged
+        assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
+        rig.read_gcs(0.3)
+        snap = rig.cam.guidance_snapshot()
+        assert snap["engaged"] and snap["engagements"] == n
+        assert not any("refused" in t for t in rig.texts), rig.texts

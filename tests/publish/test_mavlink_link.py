@@ -615,3 +615,28 @@ def test_the_track_list_counts_the_alerts_the_camera_finished() -> None:
                 done = done if tl is None else tl.alerts_done
             peer.mav.heartbeat_send(6, 8, 0, 0, 4)  # keep the udpin side's reply address
         assert done == 3 and cam.alerts_done == 3
+
+
+def test_a_requested_onboard_status_carries_the_health_flags_and_huge_intervals_are_denied(
+) -> None:
+    with _linked() as (cam, peer):
+        cam.set_health({"disk_full": True})
+        # a GCS asking for ONBOARD_COMPUTER_STATUS on connect (MAV_CMD_REQUEST_MESSAGE 390)
+        peer.mav.command_long_send(1, 100, mav.MAV_CMD_REQUEST_MESSAGE, 0, 390, 0, 0, 0, 0, 0,
+                                   0)
+        ack = _ack(peer, mav.MAV_CMD_REQUEST_MESSAGE)
+        assert ack is not None and ack.result == mav.MAV_RESULT_ACCEPTED
+        status = peer.recv_match(type="ONBOARD_COMPUTER_STATUS", blocking=True, timeout=2.0)
+        assert status is not None
+        assert status.status_flags & mav.COMPUTER_STATUS_FLAGS_DISK_FULL  # before: 0
+        # an interval MESSAGE_INTERVAL cannot carry (int32 µs) is refused, not accepted and
+        # then unanswerable by GET_MESSAGE_INTERVAL
+        peer.mav.command_long_send(1, 100, mav.MAV_CMD_SET_MESSAGE_INTERVAL, 0, 275, 3e9, 0,
+                                   0, 0, 0, 0)
+        ack = _ack(peer, mav.MAV_CMD_SET_MESSAGE_INTERVAL)
+        assert ack is not None and ack.result == mav.MAV_RESULT_DENIED
+        peer.mav.command_long_send(1, 100, mav.MAV_CMD_GET_MESSAGE_INTERVAL, 0, 275, 0, 0, 0,
+                                   0, 0, 0)
+        assert _ack(peer, mav.MAV_CMD_GET_MESSAGE_INTERVAL).result == mav.MAV_RESULT_ACCEPTED
+        got = peer.recv_match(type="MESSAGE_INTERVAL", blocking=True, timeout=2.0)
+        assert got is not None and got.message_id == 275

@@ -31,6 +31,7 @@ GEO_STATUS_ID = 276
 ONBOARD_STATUS_ID = 390
 CAMERA_INFORMATION_ID = 259
 MIN_INTERVAL_S = 0.01  # faster requests are clamped: 100 Hz is beyond any GCS display
+MAX_INTERVAL_US = 2**31 - 1  # MESSAGE_INTERVAL.interval_us is an int32 (~36 min)
 
 
 class CommandHandlers:
@@ -47,6 +48,7 @@ class CommandHandlers:
     _host: HostMonitor
     _next_s: dict[str, float]
     _t0: float
+    _onboard_status: Callable[[], Any]  # the streams' ONBOARD_COMPUTER_STATUS, with flags
 
     def _cmd_request_message(self, msg: Any) -> tuple[int, list[Any]]:
         msg_id = int(msg.param1) if msg.command == mavlink.MAV_CMD_REQUEST_MESSAGE \
@@ -66,7 +68,8 @@ class CommandHandlers:
             return mavlink.MAV_RESULT_ACCEPTED, [
                 enc.tracking_geo_status(primary, None if tel is None else tel.enu_m)]
         if msg_id == ONBOARD_STATUS_ID:
-            return mavlink.MAV_RESULT_ACCEPTED, [enc.onboard_computer_status(self._host.read())]
+            # with the health flags, as the periodic one (a GCS asking on connect saw none)
+            return mavlink.MAV_RESULT_ACCEPTED, [self._onboard_status()]
         return mavlink.MAV_RESULT_DENIED, []
 
     def _cmd_set_interval(self, msg: Any) -> tuple[int, list[Any]]:
@@ -74,7 +77,10 @@ class CommandHandlers:
         defaults = {IMAGE_STATUS_ID: self.cfg.image_status_interval_s,
                     GEO_STATUS_ID: self.cfg.geo_status_interval_s,
                     ONBOARD_STATUS_ID: self.cfg.onboard_status_period_s}
-        if msg_id not in defaults or not math.isfinite(interval_us):
+        if msg_id not in defaults or not math.isfinite(interval_us) \
+                or interval_us > MAX_INTERVAL_US:
+            # beyond int32 µs MESSAGE_INTERVAL cannot say it back (GET_MESSAGE_INTERVAL
+            # failed after such a SET was accepted)
             return mavlink.MAV_RESULT_DENIED, []
         if interval_us < 0:
             period = 0.0

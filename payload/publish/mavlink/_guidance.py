@@ -45,8 +45,12 @@ def command_int(cmd: GuidanceCommand, target_system: int, target_component: int)
     lon = 0 if math.isnan(cmd.lon_deg) else round(cmd.lon_deg * 1e7)
     alt = 0.0 if math.isnan(cmd.rel_alt_m) else cmd.rel_alt_m
     if cmd.kind is CommandKind.REPOSITION:
-        # param2 0: no MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, the payload never switches modes
-        params = (cmd.speed_mps, 0.0, nan, cmd.yaw_deg)
+        # param2 0: no MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, the payload never switches modes,
+        # and no RELATIVE_YAW: param4 is the heading from North in radians (common.xml's
+        # units="rad", read so by PX4; degrees turned a 90 deg heading into 117 deg)
+        yaw = cmd.yaw_deg if math.isnan(cmd.yaw_deg) else \
+            math.remainder(math.radians(cmd.yaw_deg), math.tau)
+        params = (cmd.speed_mps, 0.0, nan, yaw)
     else:
         params = (0.0, nan, nan, nan) if cmd.kind is CommandKind.ROI else (0.0, 0.0, 0.0, 0.0)
     return mavlink.MAVLink_command_int_message(
@@ -75,7 +79,7 @@ class GuidanceLink:
         self._kiv = KeepInView(self._kiv_cfg, width_px, height_px)
         # the autopilot's last heartbeat: (monotonic s, armed, custom_mode, component id)
         self._ap_hb: tuple[float, bool, int, int] | None = None
-        self._tel_mono = -math.inf  # when the newest telemetry sample was assembled
+        self._tel_mono = -math.inf  # when the newest position (GLOBAL_POSITION_INT) came
 
     def set_camera(self, camera: CameraModel | None) -> None:
         """Intrinsics and mount of the camera (where the image centre looks on the ground)."""

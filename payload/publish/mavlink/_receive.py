@@ -114,10 +114,13 @@ class Receiver:
                 return
             t_us, anchored = self._stream_time_us(time.monotonic())
             if mtype == "ATTITUDE":
-                sample = self._telemetry.on_attitude(msg, t_us, anchored)
+                self._telemetry.on_attitude(msg, t_us, anchored)
             else:
-                sample = self._telemetry.on_global_position(msg, t_us, anchored)
-            if sample is not None:
+                self._telemetry.on_global_position(msg, t_us, anchored)
+            if mtype == "GLOBAL_POSITION_INT" and self._telemetry.has_fix:
+                # the freshness the guidance gates on is the position's: ATTITUDE goes on
+                # making samples from the last position when GLOBAL_POSITION_INT stops (a
+                # stream rate set to 0, the position lost), which must not look fresh
                 self._tel_mono = time.monotonic()
         elif mtype in ("COMMAND_LONG", "COMMAND_INT") and self.system_id:
             self._on_command(msg)

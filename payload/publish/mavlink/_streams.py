@@ -146,10 +146,14 @@ class PeriodicStreams:
         for msg in msgs:
             self._send(msg)
 
-    def _send_onboard_status(self) -> None:
+    def _onboard_status(self) -> Any:
+        """ONBOARD_COMPUTER_STATUS now, with the health flags (periodic and on request)."""
         with self._lock:
             flags = sum(f for k, f in _HEALTH_FLAGS.items() if self._health.get(k))
-        self._send(enc.onboard_computer_status(self._host.read(), flags))
+        return enc.onboard_computer_status(self._host.read(), flags)
+
+    def _send_onboard_status(self) -> None:
+        self._send(self._onboard_status())
 
     def _send_statustext(self, severity: int, text: str) -> None:
         """One text for the operator outside the alert queue (keep-in-view's start and stop:

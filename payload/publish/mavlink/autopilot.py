@@ -104,6 +104,7 @@ class AutopilotStandIn:
         self.custom_mode = custom_mode  # 4: ArduCopter GUIDED
         self.armed = True
         self.accept_guidance = True
+        self.send_positions = True  # False: GLOBAL_POSITION_INT stops, ATTITUDE goes on
         self.max_speed_mps = max_speed_mps
         self.yaw_rate_deg_s = yaw_rate_deg_s
         self.commands: Counter[str] = Counter()  # guidance commands received, by name
@@ -171,7 +172,9 @@ class AutopilotStandIn:
             if name == "DO_REPOSITION":
                 speed = float(msg.param1) if msg.param1 > 0 else self.max_speed_mps
                 self._goal = (lat, lon, speed)
-                self._yaw_goal = None if math.isnan(msg.param4) else float(msg.param4)
+                # param4 in radians (common.xml), as PX4 reads it
+                self._yaw_goal = None if math.isnan(msg.param4) else \
+                    math.degrees(float(msg.param4)) % 360.0
             else:
                 self._roi = (lat, lon)
         elif ok:
@@ -208,6 +211,8 @@ class AutopilotStandIn:
                         mavlink.MAV_TYPE_QUADROTOR, mavlink.MAV_AUTOPILOT_GENERIC, base,
                         self.custom_mode, mavlink.MAV_STATE_ACTIVE, 3)
                 elif name == "pos":
+                    if not self.send_positions:
+                        continue
                     msg = global_position_int(s, boot_ms, self.home_amsl_m)
                 elif name == "time":
                     off = self.gps_clock_offset_s

@@ -60,6 +60,11 @@ class TelemetryAssembler:
         with self._lock:
             self._origin = (lat_deg, lon_deg)
 
+    @property
+    def has_fix(self) -> bool:
+        """The last GLOBAL_POSITION_INT was a fix (not 0, 0 or out of range)."""
+        return self._pos is not None
+
     def on_attitude(self, msg: Any, t_us: int, anchored: bool = True
                     ) -> TelemetrySample | None:
         att = (float(msg.roll), float(msg.pitch), float(msg.yaw))
