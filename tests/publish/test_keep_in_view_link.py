@@ -239,7 +239,12 @@ def test_a_second_start_while_engaged_is_accepted_and_changes_nothing() -> None:
         assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
         rig.feed(0.3)
         n = rig.cam.guidance_snapshot()["engagements"]
-        # a retry of the start (the operator again, a GCS resend) while engaged
+        # a start gate that fails for now (the position stopped coming: guidance holds)
+        rig.ap.send_positions = False
+        rig.feed(1.5)
+        assert rig.cam.guidance_snapshot()["engaged"]
+        # a retry of the start (the operator again, a GCS resend) while engaged: accepted,
+        # since it is on (before: "refused" while it stayed engaged and steered on)
         assert rig.command(1).result == mav.MAV_RESULT_ACCEPTED
         rig.read_gcs(0.3)
         snap = rig.cam.guidance_snapshot()
