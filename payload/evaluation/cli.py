@@ -84,8 +84,10 @@ def run(args: argparse.Namespace) -> int:
 
 def _flights(given: Sequence[Path]) -> list[Path]:
     """The logs to score: folders expanded to their ``.mcap`` files, and the rotated parts
-    whose first file is scored too left out (reading a first file reads its parts)."""
-    from payload.recording.reader import rotated_part_of
+    that another file scored reads left out (reading a first file reads its parts). A part
+    that none reaches (its first file not given, or a part before it missing) is scored from
+    there on, with a warning: never dropped unsaid."""
+    from payload.recording.reader import LogReader, rotated_part_of
 
     files: list[Path] = []
     for p in given:
@@ -96,20 +98,39 @@ def _flights(given: Sequence[Path]) -> list[Path]:
             files.extend(found)
         else:
             files.append(p)
-    firsts = {f.resolve() for f in files}
-    out: list[Path] = []
+    parts: dict[Path, tuple[int, Path]] = {}
     for f in files:
         try:
             part = rotated_part_of(f) if f.exists() else None
         except PayloadError:
             part = None  # not a log: load_log names the problem below
         if part is not None:
-            if part[1].resolve() in firsts:
-                continue
-            print(f"payload score: warning: {f} is part {part[0]} of the rotated log "
-                  f"{part[1]}, scored without the start of its flight", file=sys.stderr)
-        out.append(f)
-    return out
+            parts[f] = part
+    reached: set[Path] = set()
+
+    def read_from(f: Path) -> None:
+        try:
+            reached.update(q.resolve() for q in LogReader(f, strict=False).paths)
+        except (PayloadError, OSError):
+            pass  # not a log: load_log names the problem below
+
+    for f in files:
+        if f not in parts:
+            read_from(f)
+    given_files = {f.resolve() for f in files}
+    alone: set[Path] = set()
+    # by log and index: the first part past a hole reads the ones after it
+    for f in sorted(parts, key=lambda f: (str(parts[f][1].resolve()), parts[f][0])):
+        if f.resolve() in reached:
+            continue
+        index, first = parts[f]
+        why = (", which stops before it (a part in between is missing)"
+               if first.resolve() in given_files else "")
+        print(f"payload score: warning: {f} is part {index} of the rotated log {first}{why}, "
+              "scored without the start of its flight", file=sys.stderr)
+        alone.add(f)
+        read_from(f)
+    return [f for f in files if f not in parts or f in alone]
 
 
 def main(argv: Sequence[str] | None = None) -> int:

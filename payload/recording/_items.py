@@ -20,7 +20,7 @@ from payload.imu import imu_to_json
 from payload.recording import channels as ch
 from payload.recording import foxglove as fx
 from payload.recording._event_codec import encode_array, split_for_codec
-from payload.recording._segment import Segment
+from payload.recording._segment import Segment, segment_path
 from payload.records import RecordingInfo
 from payload.stage import StageStats
 
@@ -46,6 +46,8 @@ class ItemWriter:
     paths: list[Path]
     last_invalid: str | None
     _seg: Segment
+    _writing: Path  # the file being opened or written: the one a disk error names
+    _log_id: str  # the same in every file of the log (``uas_payload.segment``)
     _metadata: dict[str, dict[str, str]]
     _opener: Callable[[Path], IO[bytes]] | None
     _bytes_done: int
@@ -67,35 +69,40 @@ class ItemWriter:
         return data
 
     def _open_segment(self, index: int) -> Segment:
-        seg = Segment(self.path, index, self.cfg, self._metadata, self._opener)
+        # named before it opens: a file that fails to open is the one the error must name
+        self._writing = segment_path(self.path, index)
+        seg = Segment(self.path, index, self.cfg, self._metadata, self._opener, self._log_id)
         self.paths.append(seg.path)
         return seg
 
-    def _json(self, topic: str, schema_name: str, t_us: int, data: bytes, wall_ns: int) -> None:
+    def _json(self, topic: str, schema_name: str, t_us: int, data: bytes, wall_ns: int,
+              kind: str | None, n: int = 1) -> None:
+        """One JSON record, counted as ``n`` items of drop ``kind`` should it be lost."""
         cid = self._seg.json_channel(topic, schema_name)
         if cid is None:
             self._count_drops("schema_conflict", {drop_kind(topic): 1})
             return
-        self._seg.writer.add_message(cid, log_time_ns(t_us), data, wall_ns)
+        self._seg.add(cid, log_time_ns(t_us), data, wall_ns, kind, n)
 
     def _write_side(self, batch: EventBatch, wall_ns: int) -> None:
-        w = self._seg.writer
-        truth_cid = self._seg.channel_id(ch.TRUTH_TOPIC)
+        seg = self._seg
+        truth_cid = seg.channel_id(ch.TRUTH_TOPIC)
         origin = (self.info.origin_lat_deg, self.info.origin_lon_deg)
         for s in batch.truth:
-            w.add_message(truth_cid, log_time_ns(s.t_us),
-                          self._dumps(s.to_json()), wall_ns)
+            seg.add(truth_cid, log_time_ns(s.t_us), self._dumps(s.to_json()), wall_ns, "truth")
             if origin[0] is not None and origin[1] is not None:
                 for fix in fx.truth_fixes(s, origin[0], origin[1]):
+                    # not counted when lost: derived from the /truth sample, which is
+                    # counted (as the queue's drops count a batch's samples, not their fixes)
                     self._json(ch.TRUTH_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
-                               self._dumps(fix), wall_ns)
-        tel_cid = self._seg.channel_id(ch.TELEMETRY_TOPIC)
+                               self._dumps(fix), wall_ns, None)
+        tel_cid = seg.channel_id(ch.TELEMETRY_TOPIC)
         for s in batch.telemetry:
-            w.add_message(tel_cid, log_time_ns(s.t_us),
-                          self._dumps(s.to_json()), wall_ns)
+            seg.add(tel_cid, log_time_ns(s.t_us), self._dumps(s.to_json()), wall_ns,
+                    "telemetry")
         if len(batch.imu):  # one record per package: ~1 kHz samples, not 1 kHz records
             self._json(ch.IMU_TOPIC, ch.IMU_SCHEMA, int(batch.imu["t"][0]),
-                       self._dumps(imu_to_json(batch.imu)), wall_ns)
+                       self._dumps(imu_to_json(batch.imu)), wall_ns, "imu", len(batch.imu))
 
     def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
         self._write_side(batch, wall_ns)
@@ -104,8 +111,8 @@ class ItemWriter:
             return 0
         cid = self._seg.channel_id(ch.EVENTS_TOPIC)
         for part in split_for_codec(batch):
-            self._seg.writer.add_message(cid, log_time_ns(part.t_begin_us),
-                                         encode_array(part).data, wall_ns)  # type: ignore[arg-type]
+            self._seg.add(cid, log_time_ns(part.t_begin_us), encode_array(part).data, wall_ns,
+                          "events", len(part))
         return len(batch)
 
     def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,
@@ -117,7 +124,8 @@ class ItemWriter:
                 image, fmt, self.cfg.frame_jpeg_quality)
             schema = ch.COMPRESSED_IMAGE_SCHEMA
             msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
-        self._json(ch.FRAME_TOPIC, schema, t_us, self._dumps(msg, compact=False), wall_ns)
+        self._json(ch.FRAME_TOPIC, schema, t_us, self._dumps(msg, compact=False), wall_ns,
+                   drop_kind(ch.FRAME_TOPIC))
 
     @staticmethod
     def _item_time_us(item: tuple[Any, ...]) -> int:
@@ -148,7 +156,8 @@ class ItemWriter:
         elif item[0] == "json_later":
             self._json_later(*item[1:])
         else:
-            self._json(*item[1:])
+            _, topic, schema_name, t_us, data, wall_ns = item
+            self._json(topic, schema_name, t_us, data, wall_ns, drop_kind(topic))
         return 0
 
     def _json_later(self, topic: str, schema_name: str, t_us: int, obj: Any,
@@ -159,4 +168,4 @@ class ItemWriter:
             self.last_invalid = f"{topic}: {type(exc).__name__}: {exc}"
             self._count_drops("invalid", {drop_kind(topic): 1})
             return
-        self._json(topic, schema_name, t_us, data, wall_ns)
+        self._json(topic, schema_name, t_us, data, wall_ns, drop_kind(topic))

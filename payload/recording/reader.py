@@ -9,18 +9,21 @@ bad or missing record (``strict=True``, the default), or stored in ``LogReader.d
 of what was written. :func:`recover` turns a damaged log into a valid one.
 
 A rotated log (``run.mcap``, ``run_001.mcap`` ...) reads as one: give the first file (the
-following ones are found by name and checked by their ``uas_payload.segment`` metadata) or
-the list of files, in order.
+following ones are found by name and checked by their ``uas_payload.segment`` metadata: same
+stem, next index, same log id) or the list of files, in order. A part missing from the middle
+of the set is damage too: the walk ends where it is, and the damage names it and the parts
+after it that were not read.
 """
 
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, NamedTuple
 
 import numpy as np
 from mcap.data_stream import ReadDataStream
@@ -76,10 +79,17 @@ class _FileStart:
     path: Path
 
 
-def _segment_meta(meta: dict[str, dict[str, str]]) -> tuple[int, str] | None:
+class _SegmentMeta(NamedTuple):
+    part: int  # which file of the log, 0 for the first
+    stem: str
+    log_id: str  # "" in logs written before it existed
+
+
+def _segment_meta(meta: dict[str, dict[str, str]]) -> _SegmentMeta | None:
     seg = meta.get(ch.META_SEGMENT)
     try:
-        return (int(seg["index"]), seg["stem"]) if seg else None
+        return (_SegmentMeta(int(seg["index"]), seg["stem"], seg.get("log_id", ""))
+                if seg else None)
     except (KeyError, ValueError):
         return None
 
@@ -121,6 +131,7 @@ class LogReader:
         self.strict = False  # damage after the metadata is reported by the iterators
         self.damage: CorruptFileError | None = None
         self.complete = False
+        self._gap: CorruptFileError | None = None  # a part missing before later ones
         self.metadata = self._read_metadata(self.path)
         self.damage = None
         if len(given) == 1 and follow_segments:
@@ -151,25 +162,55 @@ class LogReader:
         seg = _segment_meta(self.metadata)
         if seg is None:  # a log written before rotation existed
             return [first]
-        index, stem = seg
         paths = [first]
         strict, self.strict = self.strict, False
         try:
+            index = seg.part
             while True:
                 index += 1
-                nxt = first.with_name(f"{stem}_{index:03d}{first.suffix}")
-                if not nxt.is_file():
-                    break
-                try:
-                    if _segment_meta(self._read_metadata(nxt)) != (index, stem):
-                        break
-                except CorruptFileError:
+                nxt = first.with_name(f"{seg.stem}_{index:03d}{first.suffix}")
+                why = self._not_a_part(nxt, seg._replace(part=index))
+                if why is not None:
                     break
                 paths.append(nxt)
+            later = self._later_parts(first, seg, index)
+            if later:
+                more = later[0].name if len(later) == 1 else (
+                    f"{later[0].name}..{later[-1].name} ({len(later)} files)")
+                self._gap = CorruptFileError(str(nxt), 0, f"{nxt.name} {why}: {more} of the "
+                                             f"same log after it not read")
         finally:
             self.strict = strict
             self.damage = None
         return paths
+
+    def _not_a_part(self, path: Path, want: _SegmentMeta) -> str | None:
+        """Why ``path`` is not the part ``want`` of this log (None: it is)."""
+        if not path.is_file():
+            return "is missing"
+        try:
+            got = _segment_meta(self._read_metadata(path))
+        except CorruptFileError as exc:
+            return f"is unreadable ({exc.reason})"
+        return None if got == want else "belongs to another log"
+
+    def _later_parts(self, first: Path, seg: _SegmentMeta, missing: int) -> list[Path]:
+        """Parts of this log numbered past ``missing``, the part the set stopped at: any
+        means a hole in the set, not its end."""
+        name = re.compile(re.escape(seg.stem) + r"_(\d{3,})" + re.escape(first.suffix))
+        found: list[tuple[int, Path]] = []
+        try:
+            candidates = list(first.parent.iterdir())
+        except OSError:
+            return []  # the folder is not listable: the set ends as far as we can tell
+        for p in candidates:
+            m = name.fullmatch(p.name)
+            if m is None or int(m.group(1)) <= missing:
+                continue
+            k = int(m.group(1))
+            if self._not_a_part(p, seg._replace(part=k)) is None:
+                found.append((k, p))
+        return [p for _, p in sorted(found)]
 
     # ---- raw record walk ------------------------------------------------------------------
 
@@ -188,6 +229,9 @@ class LogReader:
             yield from self._file_records(path, stop_at_chunk)
             if self._footers == footers:  # damaged (or stopped at the first chunk)
                 return
+        if self._gap is not None:
+            self._damaged(self._gap)
+            return
         self.complete = self._footers == len(self.paths)
 
     def _file_records(self, path: Path, stop_at_chunk: bool = False) -> Iterator[Any]:
@@ -211,7 +255,8 @@ class LogReader:
                 head = fh.read(_REC_HEAD)
                 if len(head) == 0:
                     self._damaged(self._corrupt(off, "file ends without DataEnd/Footer records: "
-                                                     "the writer did not finish (crash or kill)"))
+                                                     "the writer did not finish (crash, kill or "
+                                                     "disk error)"))
                     return
                 if len(head) < _REC_HEAD:
                     self._damaged(self._corrupt(off, "truncated record header"))

@@ -57,9 +57,11 @@ def recover(src: str | Path, dst: str | Path,
         for kind, rec in reader.iter_raw():
             if kind == "metadata" and isinstance(rec, Metadata):
                 w.add_metadata(rec.name, dict(rec.metadata))
-            elif kind == "schema" and isinstance(rec, Schema):
+            # an id seen before is the summary section's copy (a file's ids are unique):
+            # registered again, every topic of the recovered log appeared twice
+            elif kind == "schema" and isinstance(rec, Schema) and rec.id not in schema_ids:
                 schema_ids[rec.id] = w.register_schema(rec.name, rec.encoding, rec.data)
-            elif kind == "channel" and isinstance(rec, Channel):
+            elif kind == "channel" and isinstance(rec, Channel) and rec.id not in chan_ids:
                 chan_ids[rec.id] = w.register_channel(
                     rec.topic, rec.message_encoding, schema_ids.get(rec.schema_id, 0),
                     dict(rec.metadata))

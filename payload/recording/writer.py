@@ -5,8 +5,10 @@ The loop never waits on the disk: every ``write_*`` call puts one item on a boun
 and counted in ``stats.dropped`` by kind (``queue_full_events`` counts events,
 ``queue_full_truth`` / ``queue_full_telemetry`` samples, ``queue_full_<topic>`` JSON records).
 If the disk fails (``OSError``, e.g. ENOSPC) the recorder stops cleanly: ``state`` becomes
-``FAILED``, ``error`` holds the reason, the file is finalised if the OS still lets us, and
-later items are counted as ``recorder_failed_*`` drops. Nothing is ever raised into the loop
+``FAILED``, ``error`` holds the reason and the file, the file is left unfinalised (readers
+report the damage, ``payload recover`` keeps its whole chunks), and what did not reach a whole
+chunk on disk is counted as ``recorder_failed_*`` drops (and taken out of ``events_out``), as
+is every later item. Nothing is ever raised into the loop
 after construction; construction itself raises :class:`~payload.errors.RecorderError`.
 
 The run loop learns of a failure by polling: ``recorder.failed`` (bool) and
@@ -29,6 +31,7 @@ from __future__ import annotations
 
 import json
 import queue
+import secrets
 import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -125,6 +128,8 @@ class McapRecorder(ItemWriter):
         self._closing = False
         self._opener = _open
         self._bytes_done = 0  # bytes of the files already finished
+        self._writing = self.path
+        self._log_id = secrets.token_hex(8)
         self._metadata = {
             ch.META_CONFIG: {"toml": config_toml, "json": config_json},
             ch.META_RECORDING: {
@@ -293,6 +298,13 @@ class McapRecorder(ItemWriter):
         return {"events": len(batch), "truth": len(batch.truth),
                 "telemetry": len(batch.telemetry), "imu": len(batch.imu)}
 
+    def _item_kinds(self, item: tuple[Any, ...]) -> dict[str, int]:
+        """What a queued item counts as when dropped (the kinds of ``_put``)."""
+        if item[0] == "batch":
+            return self._batch_drops(item[1])
+        topic = ch.FRAME_TOPIC if item[0] == "frame" else item[1]
+        return {drop_kind(topic): 1}
+
     def _count_drops(self, prefix: str, kinds: Mapping[str, int]) -> None:
         with self._lock:
             for kind, n in kinds.items():
@@ -328,42 +340,54 @@ class McapRecorder(ItemWriter):
         and a ``flush`` per item were each a system call that gave the GIL away."""
         t0 = time.perf_counter_ns()
         n_out = n_batches = 0
+        failure: Exception | None = None
         for k, item in enumerate(items):
+            self._seg.item = {}  # (a rotation inside _handle starts a new segment's count)
             try:
                 n_out += self._handle(item)
                 n_batches += item[0] == "batch"
             except Exception as exc:  # OSError from the disk, or a bug: never kill the loop
-                for rest in items[k:]:
+                # the item's records mcap took count as written, until _fail finds them
+                # outside the chunks on disk; the rest of the item never got that far
+                taken = self._seg.item
+                n_out += taken.get("events", 0)
+                self._count_drops("recorder_failed", {
+                    kind: n - taken.get(kind, 0) for kind, n in self._item_kinds(item).items()})
+                for rest in items[k + 1:]:
                     self._drain_as_failed(rest)
-                self._fail(exc)
+                failure = exc
                 break
         else:
             try:
                 self._seg.fh.flush()
             except Exception as exc:
-                self._fail(exc)
-        on_disk = self._bytes_done + (self._seg.bytes_on_disk() if not self.failed else 0)
+                failure = exc
+        on_disk = self._bytes_done + self._seg.bytes_on_disk()
         with self._lock:
             self.stats.batches += n_batches
             self.stats.events_out += n_out
             self.stats.busy_ns += time.perf_counter_ns() - t0
-            if not self.failed:
+            if failure is None:
                 self.stats.gauges["bytes_written"] = float(on_disk)
             self.stats.gauges["files"] = float(len(self.paths))
+        if failure is not None:
+            self._fail(failure)
 
     def _drain_as_failed(self, item: tuple[Any, ...]) -> None:
-        if item[0] == "batch":
-            self._count_drops("recorder_failed", self._batch_drops(item[1]))
-        elif item[0] == "frame":
-            self._count_drops("recorder_failed", {drop_kind(ch.FRAME_TOPIC): 1})
-        else:
-            self._count_drops("recorder_failed", {drop_kind(item[1]): 1})
+        self._count_drops("recorder_failed", self._item_kinds(item))
 
     def _fail(self, exc: BaseException) -> None:
-        where = self.paths[-1] if self.paths else self.path
-        self.error = f"{type(exc).__name__}: {exc} (writing {where})"
-        self._seg.close_quietly()  # finalise if the OS still lets us (a failed write may
-        self.state = RecorderState.FAILED  # have freed buffers); state last: see close()
+        if self.failed:
+            return
+        self.error = f"{type(exc).__name__}: {exc} (writing {self._writing})"
+        # left unfinalised: see Segment.abandon. What mcap took but no whole chunk on disk
+        # holds was counted as logged: it moves to the drops.
+        lost = self._seg.abandon()
+        with self._lock:  # one step: a stats snapshot never sees an event in both counts
+            self.stats.events_out -= lost.get("events", 0)
+            for kind, n in lost.items():
+                self.stats.drop(f"recorder_failed_{kind}", n)
+        self.state = RecorderState.FAILED  # last: see close()
 
     def _take(self, timeout_s: float | None) -> tuple[list[tuple[Any, ...]], bool]:
         """Everything queued (waiting up to ``timeout_s`` for the first item) and whether
@@ -383,11 +407,7 @@ class McapRecorder(ItemWriter):
         return items, False
 
     def _count_late(self, item: tuple[Any, ...]) -> None:
-        if item[0] == "batch":
-            self._count_drops("recorder_closed", self._batch_drops(item[1]))
-        else:
-            topic = ch.FRAME_TOPIC if item[0] == "frame" else item[1]
-            self._count_drops("recorder_closed", {drop_kind(topic): 1})
+        self._count_drops("recorder_closed", self._item_kinds(item))
 
     def _run(self) -> None:
         _ZSTD.level.value = self.cfg.zstd_level

@@ -1,6 +1,11 @@
-"""Batches with truth and telemetry for the recorder tests (deterministic per seed)."""
+"""Batches with truth and telemetry for the recorder tests (deterministic per seed), and a
+file that fills up."""
 
 from __future__ import annotations
+
+import errno
+import io
+from pathlib import Path
 
 import numpy as np
 
@@ -47,3 +52,16 @@ def same_batch(a: EventBatch, b: EventBatch) -> bool:
     return (np.array_equal(a.events, b.events) and a.t_begin_us == b.t_begin_us
             and a.t_end_us == b.t_end_us and tuple(a.truth) == tuple(b.truth)
             and tuple(a.telemetry) == tuple(b.telemetry))
+
+
+class FullDisk(io.FileIO):
+    """A real file that fails with ENOSPC once ``limit`` bytes have been written."""
+
+    def __init__(self, path: Path, limit: int) -> None:
+        super().__init__(path, "wb")
+        self.limit = limit
+
+    def write(self, b: bytes) -> int:  # type: ignore[override]
+        if self.tell() + len(b) > self.limit:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return super().write(b)

@@ -5,16 +5,19 @@ from __future__ import annotations
 import errno
 import io
 import os
+import struct
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO
 
 import pytest
 
 from payload.config.schema import RecorderConfig
+from payload.events import EventBatch
 from payload.recording import LogReader, McapRecorder, RecorderState
-from tests.recording._helpers import INFO, SENSOR, make_batches, same_batch
+from tests.recording._helpers import INFO, SENSOR, FullDisk, make_batches, same_batch
 
 
 class GatedFile(io.FileIO):
@@ -30,19 +33,6 @@ class GatedFile(io.FileIO):
         if self.armed:
             self.blocked.set()
             self.gate.wait(10)
-        return super().write(b)
-
-
-class FullDisk(io.FileIO):
-    """A real file that fails with ENOSPC once ``limit`` bytes have been written."""
-
-    def __init__(self, path: Path, limit: int) -> None:
-        super().__init__(path, "wb")
-        self.limit = limit
-
-    def write(self, b: bytes) -> int:  # type: ignore[override]
-        if self.tell() + len(b) > self.limit:
-            raise OSError(errno.ENOSPC, "No space left on device")
         return super().write(b)
 
 
@@ -141,3 +131,62 @@ def test_a_failed_recorder_waits_idle_instead_of_spinning(tmp_path: Path) -> Non
         assert _thread_cpu_s(rec.thread_id) - c0 < 0.2
     finally:
         rec.close()
+
+
+class NoSpace(io.FileIO):
+    """A file on a disk that is already full: every write fails."""
+
+    def write(self, b: bytes) -> int:  # type: ignore[override]
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+
+def _rotating(tmp_path: Path, opener: Callable[[Path], IO[bytes]],
+              batches: list[EventBatch]) -> McapRecorder:
+    cfg = RecorderConfig(chunk_size_bytes=64 * 1024, rotate_bytes=200_000,
+                         flush_period_s=60.0)  # chunks cut by size only: the same every run
+    rec = McapRecorder(tmp_path / "run.mcap", cfg, SENSOR, INFO, block_when_full=True,
+                       _open=opener)
+    for b in batches:
+        rec.write_batch(b)
+    rec.close()
+    return rec
+
+
+def test_a_next_file_that_cannot_be_written_is_the_one_the_error_names(tmp_path: Path) -> None:
+    # GIVEN a disk that fills exactly when the recorder rotates to run_001.mcap
+    def opener(p: Path) -> IO[bytes]:
+        return NoSpace(p, "wb") if p.name == "run_001.mcap" else io.FileIO(p, "wb")
+
+    batches = make_batches(40, 8000, seed=4)
+    rec = _rotating(tmp_path, opener, batches)
+    # THEN the error names that file (before: run.mcap, finished and intact)
+    assert rec.failed and rec.error is not None and "No space left" in rec.error
+    assert f"(writing {tmp_path / 'run_001.mcap'})" in rec.error
+    assert rec.paths == [tmp_path / "run.mcap"]
+    # and the first file is whole, holding exactly what is counted as logged
+    s = LogReader(tmp_path / "run.mcap").summary()
+    assert s.complete and s.events == rec.stats.events_out > 0
+    lost = rec.stats.dropped["recorder_failed_events"]
+    assert rec.stats.events_out + lost == sum(len(b) for b in batches)
+
+
+def test_a_disk_that_fills_while_a_file_is_finished_leaves_it_unfinished(tmp_path: Path) -> None:
+    batches = make_batches(40, 8000, seed=4)
+    # GIVEN a disk that fills just after the first file's data section, while the recorder
+    # finishes it to rotate (found by a run on a disk with room)
+    (tmp_path / "ref").mkdir()
+    ref = _rotating(tmp_path / "ref", lambda p: io.FileIO(p, "wb"), batches)
+    data = ref.paths[0].read_bytes()
+    summary_start = struct.unpack_from("<Q", data, len(data) - 8 - 29 + 9)[0]
+    rec = _rotating(tmp_path, lambda p: FullDisk(p, summary_start + 100), batches)
+    # THEN the error names the file being finished; it is left without footer (before: a
+    # second finish() was attempted on the failed writer), still readable up to the damage
+    assert rec.failed and rec.error is not None
+    assert f"(writing {tmp_path / 'run.mcap'})" in rec.error
+    assert rec.paths == [tmp_path / "run.mcap"]
+    r = LogReader(tmp_path / "run.mcap", strict=False)
+    s = r.summary()
+    assert not s.complete and r.damage is not None
+    assert s.events == rec.stats.events_out > 0
+    lost = rec.stats.dropped["recorder_failed_events"]
+    assert rec.stats.events_out + lost == sum(len(b) for b in batches)

@@ -6,10 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
+from mcap.reader import make_reader
 
 from payload.cli import main
 from payload.config.schema import RecorderConfig
-from payload.recording import LogReader, McapRecorder
+from payload.recording import LogReader, McapRecorder, recover
 from payload.recording.cli import recover_main
 from tests.recording._helpers import INFO, SENSOR, make_batches
 
@@ -66,3 +67,29 @@ def test_recover_errors_are_one_line_with_exit_2(tmp_path: Path,
     # a recovery that fails leaves neither OUT nor its temporary file
     assert recover_main([str(junk), str(tmp_path / "never.mcap")]) == 2
     assert not [p for p in tmp_path.iterdir() if "never" in p.name]
+
+
+def _topics_and_schemas(path: Path) -> tuple[list[str], list[str]]:
+    with open(path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None
+    return (sorted(c.topic for c in summary.channels.values()),
+            sorted(s.name for s in summary.schemas.values()))
+
+
+def test_recover_copies_each_schema_and_channel_once(tmp_path: Path) -> None:
+    # GIVEN an intact log: its summary section repeats every schema and channel
+    path = tmp_path / "ok.mcap"
+    with McapRecorder(path, RecorderConfig(), SENSOR, INFO, block_when_full=True) as rec:
+        for b in make_batches(5, 100):
+            rec.write_batch(b)
+        rec.write_json("/alerts", "uas_payload.Alert", 0, {"i": 1})
+    # WHEN it is recovered, and the result recovered again
+    once, twice = recover(path, tmp_path / "once.mcap"), recover(tmp_path / "once.mcap",
+                                                                   tmp_path / "twice.mcap")
+    # THEN each keeps one channel per topic (before: every topic twice, then four times)
+    want = _topics_and_schemas(path)
+    assert len(set(want[0])) == len(want[0]) == 5
+    assert _topics_and_schemas(tmp_path / "once.mcap") == want
+    assert _topics_and_schemas(tmp_path / "twice.mcap") == want
+    assert once.topics == twice.topics == LogReader(path).summary().messages

@@ -9,9 +9,11 @@ from pathlib import Path
 import pytest
 
 from payload.config.schema import RecorderConfig
-from payload.errors import ConfigError
-from payload.recording import LogReader, McapRecorder, recover
+from payload.errors import ConfigError, CorruptFileError
+from payload.evaluation.cli import _flights
+from payload.recording import LogReader, McapRecorder, recover, writer
 from payload.recording import channels as ch
+from payload.recording.reader import _segment_meta
 from tests.recording._helpers import INFO, SENSOR, make_batches, same_batch
 
 
@@ -32,14 +34,18 @@ def test_rotation_by_size_gives_complete_files_read_back_as_one(tmp_path: Path) 
     assert len(rec.paths) >= 3
     assert rec.paths[1] == tmp_path / "flight_001.mcap"
     assert rec.paths[2] == tmp_path / "flight_002.mcap"
+    ids: set[str] = set()  # one log id, in every file of the log
     for i, p in enumerate(rec.paths):
         r = LogReader(p, follow_segments=False)  # each file opens alone, with the metadata
         s = r.summary()
         assert s.complete and s.messages[ch.EVENTS_TOPIC] > 0
         assert r.sensor == SENSOR and r.info == INFO
-        assert r.metadata[ch.META_SEGMENT] == {"index": str(i), "stem": "flight"}
+        seg = r.metadata[ch.META_SEGMENT]
+        assert {"index": seg["index"], "stem": seg["stem"]} == {"index": str(i), "stem": "flight"}
+        ids.add(seg["log_id"])
         # a file ends at most one chunk (plus one batch and the summary) past the limit
         assert p.stat().st_size < cfg.rotate_bytes + cfg.chunk_size_bytes + 200_000
+    assert len(ids) == 1 and len(ids.pop()) == 16
     whole = LogReader(path)  # the first file finds the rest
     assert whole.paths == rec.paths
     out = list(whole.iter_batches())
@@ -65,16 +71,77 @@ def test_rotation_by_stream_time(tmp_path: Path) -> None:
     assert all(hi - lo < 100_000 for lo, hi in spans)
 
 
-def test_a_missing_or_foreign_next_file_ends_the_set(tmp_path: Path) -> None:
+def test_a_foreign_or_missing_next_file_ends_the_set(tmp_path: Path) -> None:
     path = tmp_path / "a.mcap"
     _, rec = _record(path, RecorderConfig(chunk_size_bytes=64 * 1024, rotate_bytes=200_000))
     n = len(rec.paths)
     other = tmp_path / "b.mcap"
     _record(other, RecorderConfig(), n=2)
     shutil.copy(other, tmp_path / f"a_{n:03d}.mcap")  # right name, wrong segment metadata
-    assert LogReader(path).paths == rec.paths
+    r = LogReader(path)
+    assert r.paths == rec.paths and r.summary().complete
+    rec.paths[-1].unlink()  # the last part gone: the set is shorter, with no hole in it
+    r = LogReader(path)
+    assert r.paths == rec.paths[:-1] and r.summary().complete
+
+
+def test_a_missing_middle_part_is_damage_naming_it_and_the_parts_not_read(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # GIVEN a log in several parts whose second is lost (say, copying off the SD card)
+    path = tmp_path / "flight.mcap"
+    _, rec = _record(path, RecorderConfig(chunk_size_bytes=64 * 1024, rotate_bytes=200_000))
+    n = len(rec.paths)
+    assert n >= 4
+    first = list(LogReader(path, follow_segments=False).iter_batches())
     rec.paths[1].unlink()
-    assert LogReader(path).paths == [path]
+    # WHEN the set is read from its first file
+    r = LogReader(path, strict=False)
+    s = r.summary()
+    # THEN it reads up to the hole and says so (before: complete, the later parts unread)
+    assert r.paths == [path] and s.events == sum(len(b) for b in first)
+    assert not s.complete and r.damage is not None and r.damage.path == str(rec.paths[1])
+    assert (f"flight_001.mcap is missing: flight_002.mcap..{rec.paths[-1].name} ({n - 2} files) "
+            "of the same log after it not read") in (s.damage or "")
+    out: list = []
+    with pytest.raises(CorruptFileError, match="flight_001.mcap is missing"):
+        for b in LogReader(path).iter_batches():  # strict: the batches, then the error
+            out.append(b)
+    assert len(out) == len(first) and all(map(same_batch, first, out))
+    # and scoring the folder scores the parts past the hole too, saying why
+    assert _flights([tmp_path]) == [path, rec.paths[2]]
+    err = capsys.readouterr().err
+    assert f"{rec.paths[2]} is part 2 of the rotated log {path}, which stops before it" in err
+    assert "scored without the start of its flight" in err
+
+
+def test_parts_left_by_an_earlier_log_at_the_same_path_are_not_read(tmp_path: Path) -> None:
+    # GIVEN a log in several parts, then a short one written to the same path
+    path = tmp_path / "case.mcap"
+    _, old = _record(path, RecorderConfig(chunk_size_bytes=64 * 1024, rotate_bytes=200_000))
+    assert len(old.paths) >= 3
+    batches, rec = _record(path, RecorderConfig(), n=3, per_batch=100)
+    assert rec.paths == [path]
+    # THEN reading it gives the new log alone (before: the earlier log's parts followed it)
+    r = LogReader(path)
+    assert r.paths == [path]
+    out = list(r.iter_batches())
+    assert len(out) == len(batches) and all(map(same_batch, batches, out))
+    s = r.summary()
+    assert s.complete and s.damage is None
+
+
+def test_parts_of_a_log_without_log_ids_are_still_followed(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert _segment_meta({ch.META_SEGMENT: {"index": "2", "stem": "x"}}) == (2, "x", "")
+    monkeypatch.setattr(writer.secrets, "token_hex", lambda n: "")  # as logs before the id
+    path = tmp_path / "old.mcap"
+    batches, rec = _record(path, RecorderConfig(chunk_size_bytes=64 * 1024,
+                                                rotate_bytes=200_000))
+    assert len(rec.paths) >= 3
+    assert LogReader(path, follow_segments=False).metadata[ch.META_SEGMENT]["log_id"] == ""
+    r = LogReader(path)
+    assert r.paths == rec.paths and r.summary().complete
+    assert sum(1 for _ in r.iter_batches()) == len(batches)
 
 
 def test_a_cut_file_ends_the_set_as_a_prefix_and_recovers(tmp_path: Path) -> None:
