@@ -47,12 +47,19 @@ class TrackList:
 
 
 class TrackListAssembler:
-    """Collects the TUNNEL parts of one list per (system, component); a part of a newer list
-    abandons an unfinished older one (counted in ``incomplete``)."""
+    """Collects the TUNNEL parts of one list per (system, component). An unfinished list is
+    abandoned (counted in ``incomplete``) when a part of another list comes, when its first
+    part is older than ``max_age_s``, or when a part's header (part count, record count,
+    alerts done) disagrees with the parts held: the 8-bit ``list_seq`` wraps every 256 lists
+    (~25 s at 10 Hz), so a part left over from a dropout would otherwise complete a later
+    list of the same number with another list's tracks."""
 
-    def __init__(self, payload_type: int = PAYLOAD_TYPE_DEFAULT) -> None:
+    def __init__(self, payload_type: int = PAYLOAD_TYPE_DEFAULT, max_age_s: float = 2.0
+                 ) -> None:
         self.payload_type = payload_type
+        self.max_age_s = max_age_s  # the parts of one list are sent back to back
         self._parts: dict[tuple[int, int], dict[int, Part]] = {}
+        self._started_s: dict[tuple[int, int], float] = {}
         self.incomplete = 0
         self.bad = 0  # TUNNEL messages of our payload_type that did not decode
         self.last_error = ""
@@ -70,14 +77,25 @@ class TrackListAssembler:
             return None
         key = (system_id, component_id)
         parts = self._parts.setdefault(key, {})
-        if parts and next(iter(parts.values())).list_seq != part.list_seq:
-            self.incomplete += 1
-            parts.clear()
+        if parts:
+            held = next(iter(parts.values()))
+            if (held.list_seq != part.list_seq or held.n_parts != part.n_parts
+                    or held.total != part.total or held.alerts_done != part.alerts_done
+                    or now_s - self._started_s[key] > self.max_age_s):
+                self.incomplete += 1
+                parts.clear()
+        if not parts:
+            self._started_s[key] = now_s
         parts[part.part] = part
         if len(parts) < part.n_parts:
             return None
         del self._parts[key]
         recs = tuple(r for i in range(part.n_parts) for r in parts[i].records)
+        if len(recs) != part.total:  # the header's count is the check on the parts' bodies
+            self.incomplete += 1
+            self.last_error = (f"track list {part.list_seq}: {len(recs)} records in its "
+                               f"{part.n_parts} parts, the header says {part.total}")
+            return None
         return TrackList(system_id, component_id, part.list_seq, recs, now_s, part.alerts_done)
 
 

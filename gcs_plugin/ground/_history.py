@@ -3,17 +3,23 @@
 zenoh delivers alerts reliably only while the link is up: one published during a radio
 dropout, or before this ground station started, reached no one. The payload keeps its recent
 alerts (``zenoh.alert_history``) and answers ``.../payload/alerts/history?since=<seq>``.
-This tracker says when to ask (an alert seq that jumps, the payload's token coming back) and
-which replies are new (each alert is shown once, whichever way it came first).
+This tracker says when to ask (an alert seq that jumps; the payload's token coming back asks
+for everything kept, ``since=-1``) and which replies are new (each alert is shown once,
+whichever way it came first).
 
 An alert is known by its ``(seq, wall_time_ns)``: a restarted payload counts its seqs from 0
-again, so a seq alone could not tell its first alerts from copies of the old run's.
+again, so a seq alone could not tell its first alerts from copies of the old run's. The same
+pair tells a restart: a seq already delivered with another wall time (a history reply, or a
+live alert at or below the last seq) comes from a new run. The tracker only says so
+(:meth:`AlertGaps.conflicts`, :meth:`AlertGaps.went_back`); the app handles the restart in
+one place (``RuleEngine.payload_restarted``), which calls :meth:`AlertGaps.forget`.
 """
 
 from __future__ import annotations
 
 import threading
 from collections import deque
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 _KEEP = 4096  # delivered alerts remembered per vehicle: far more than the payload keeps
@@ -47,38 +53,41 @@ class AlertGaps:
     def live(self, vehicle: str, seq: int, wall_ns: int) -> tuple[bool, int | None]:
         """An alert that came on the subscription: ``(new, fetch_since)``. ``new`` is False
         when a history reply already delivered it; ``fetch_since`` is the seq to ask from
-        when some before it never came, else None. A seq at or below the last one that is
-        not a copy of a delivered alert is a payload restart: what was delivered is
-        forgotten."""
+        when some before it never came (-1: none of this run was delivered yet), else None.
+        Ask :meth:`went_back` first: this only records."""
         with self._lock:
             v = self._v.setdefault(vehicle, _Vehicle())
             if v.delivered.get(seq) == wall_ns:
                 return False, None
-            if v.last is not None and seq <= v.last:
-                v.delivered.clear()
-                v.order.clear()
-                v.last = None
-            since = v.last if v.last is not None and seq > v.last + 1 else None
+            if v.last is None:
+                since = -1 if seq > 0 else None
+            else:
+                since = v.last if seq > v.last + 1 else None
             self._mark(v, seq, wall_ns)
             return True, since
 
-    def restarted(self, vehicle: str, newest_seq: int) -> bool:
-        """The payload restarted (its history answered seqs at or below the one asked from,
-        up to ``newest_seq``): forget what was delivered of its previous run, unless a live
-        alert of the new run did that already. True when it forgot."""
+    def went_back(self, vehicle: str, seq: int, wall_ns: int) -> bool:
+        """A live alert at or below the last delivered seq that is not a copy of a delivered
+        alert: the payload restarted (one run's alerts come in order on the subscription)."""
         with self._lock:
             v = self._v.get(vehicle)
-            if v is None or v.last is None or v.last <= newest_seq:
-                return False
-            del self._v[vehicle]
-            return True
+            return (v is not None and v.last is not None and seq <= v.last
+                    and v.delivered.get(seq) != wall_ns)
 
-    def since_for_presence(self, vehicle: str) -> int:
-        """The seq to ask from when the payload's token appears (link back, ground started
-        late): the last delivered, or -1 (everything kept)."""
+    def conflicts(self, vehicle: str, alerts: Iterable[tuple[int, int]]) -> bool:
+        """Some of these ``(seq, wall_time_ns)`` (history replies) has a seq delivered with
+        another wall time: they come from a run other than the one delivered."""
         with self._lock:
             v = self._v.get(vehicle)
-            return -1 if v is None or v.last is None else v.last
+            if v is None:
+                return False
+            return any(seq in v.delivered and v.delivered[seq] != wall for seq, wall in alerts)
+
+    def forget(self, vehicle: str) -> None:
+        """The payload restarted: what was delivered of its previous run is no guide to the
+        new run's alerts."""
+        with self._lock:
+            self._v.pop(vehicle, None)
 
     def recovered(self, vehicle: str, seq: int, wall_ns: int) -> bool:
         """A history reply: True when this alert was not delivered yet."""

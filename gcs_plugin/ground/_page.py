@@ -26,6 +26,10 @@ table.tracks td{padding:0 6px}
 <section class="card"><h3>Alerts</h3><ul id="alerts"></ul></section></main>
 <script>
 const esc = s => String(s).replace(/[&<>"']/g, c => ({'&':'&amp;','<':'&lt;','>':'&gt;','"':'&quot;',"'":'&#39;'}[c]));
+// a NaN on the payload arrives as null (or a field may be missing): shown as '-', and never
+// thrown on, since a throw in poll() would stop the whole page updating
+const fin = v => typeof v === 'number' && Number.isFinite(v);
+const fx = (v, d, k = 1) => fin(v) ? (v * k).toFixed(d) : '-';
 const frameSeq = {};
 async function ack(body){
   await fetch('/api/ack',{method:'POST',headers:{'Content-Type':'application/json'},body:JSON.stringify(body)});
@@ -45,22 +49,23 @@ function vehicleCard(name, v){
   const pr = el.querySelector('.presence');
   pr.textContent = v.alive ? 'ALIVE' : 'LOST'; pr.className = 'presence ' + (v.alive?'alive':'lost');
   const h = v.health;
-  el.querySelector('.health').textContent = h ? `events ${(h.event_rate_hz/1e6).toFixed(2)} Mev/s, discard ${(100*h.discard_fraction).toFixed(0)} %, recorder ${h.recorder_state}, camera ${h.camera_state}, up ${h.uptime_s.toFixed(0)} s (report ${v.health_age_s.toFixed(1)} s ago)` : 'no health report yet';
+  el.querySelector('.health').textContent = h ? `events ${fx(h.event_rate_hz, 2, 1e-6)} Mev/s, discard ${fx(h.discard_fraction, 0, 100)} %, recorder ${h.recorder_state}, camera ${h.camera_state}, up ${fx(h.uptime_s, 0)} s (report ${fx(v.health_age_s, 1)} s ago)` : 'no health report yet';
   const k = h && h.extra && h.extra.keep_in_view;  // the payload steering the vehicle
   el.querySelector('.kiv').textContent = (k && k.engaged) ? `KEEP-IN-VIEW ENGAGED: the payload steers the vehicle (${k.method}, ${k.state})` : '';
   const f = v.frame, img = el.querySelector('img.frame'), svg = el.querySelector('svg.boxes');
   if(f && frameSeq[name] !== f.seq){ frameSeq[name] = f.seq; img.src = `/api/frame?vehicle=${encodeURIComponent(name)}&seq=${f.seq}`; }
   const w = f ? f.image.width_px : 346, hh = f ? f.image.height_px : 260;
   svg.setAttribute('viewBox', `0 0 ${w} ${hh}`);
-  svg.innerHTML = v.tracks.filter(t => t.status!=='deleted').map(t => { const [x0,y0,x1,y1]=t.box_px;
+  const boxed = t => t.status!=='deleted' && Array.isArray(t.box_px) && t.box_px.length === 4 && t.box_px.every(fin);
+  svg.innerHTML = v.tracks.filter(boxed).map(t => { const [x0,y0,x1,y1]=t.box_px;
     return `<rect class="track" data-track="${t.track_id}" x="${x0}" y="${y0}" width="${x1-x0}" height="${y1-y0}"/>`+
            `<text class="tl" x="${x0}" y="${Math.max(y0-3,10)}">#${t.track_id} ${t.status}</text>`; }).join('');
   el.querySelector('table.tracks').innerHTML = v.tracks.map(t => `<tr class="trow" data-track="${t.track_id}"><td>#${t.track_id}</td><td>${esc(t.status)}</td>`+
-     `<td>x ${t.state[0].toFixed(0)} y ${t.state[1].toFixed(0)} px</td><td>${t.geo ? t.geo.lat_deg.toFixed(6)+', '+t.geo.lon_deg.toFixed(6) : 'no fix'}</td><td>age ${(t.age_us/1e6).toFixed(1)} s</td></tr>`).join('');
+     `<td>x ${fx(t.state && t.state[0], 0)} y ${fx(t.state && t.state[1], 0)} px</td><td>${t.geo ? fx(t.geo.lat_deg, 6)+', '+fx(t.geo.lon_deg, 6) : 'no fix'}</td><td>age ${fx(t.age_us, 1, 1e-6)} s</td></tr>`).join('');
 }
 function plan(s){
   const pts = [];
-  for(const [name,v] of Object.entries(s.vehicles)) for(const t of v.tracks) if(t.geo && t.status!=='deleted') pts.push({name, t, lat:t.geo.lat_deg, lon:t.geo.lon_deg});
+  for(const [name,v] of Object.entries(s.vehicles)) for(const t of v.tracks) if(t.geo && fin(t.geo.lat_deg) && fin(t.geo.lon_deg) && t.status!=='deleted') pts.push({name, t, lat:t.geo.lat_deg, lon:t.geo.lon_deg});
   const uavs = [];  // the drones themselves, from their health reports
   for(const [name,v] of Object.entries(s.vehicles)){ const q = v.health && v.health.vehicle_position;
     if(q && Number.isFinite(q.lat_deg) && Number.isFinite(q.lon_deg)) uavs.push({name, lat:q.lat_deg, lon:q.lon_deg}); }
@@ -96,10 +101,15 @@ function alerts(s){
 async function poll(){
   try{
     const s = await (await fetch('/api/state')).json();
-    for(const [name,v] of Object.entries(s.vehicles)) vehicleCard(name, v);
-    plan(s); alerts(s);
+    alerts(s);  // first: nothing a payload sent can keep the alerts from showing
+    const broken = [];  // what could not be drawn this time, said in the header
+    for(const [name,v] of Object.entries(s.vehicles)){
+      try{ vehicleCard(name, v); }catch(e){ console.error(e); broken.push(`${name}: ${e}`); }
+    }
+    try{ plan(s); }catch(e){ console.error(e); broken.push(`plan view: ${e}`); }
     const n = Object.keys(s.vehicles).length, up = Object.values(s.vehicles).filter(v=>v.alive).length;
-    document.getElementById('summary').textContent = `${up}/${n} payloads alive, ${s.unacked} unacknowledged alert(s)`;
+    document.getElementById('summary').textContent = `${up}/${n} payloads alive, ${s.unacked} unacknowledged alert(s)` +
+      (broken.length ? ` -- NOT SHOWN: ${broken.join('; ')}` : '');
   }catch(e){ document.getElementById('summary').textContent = 'ground app unreachable: '+e; }
 }
 poll(); setInterval(poll, 400);

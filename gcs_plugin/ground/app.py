@@ -9,6 +9,12 @@ so each one catches, counts (``FleetState.bad_messages``) and carries on.
 Alerts the link lost (a radio dropout, this app started after the payload) are asked for
 from the payload's alert history when an alert seq jumps or the payload's liveliness token
 appears (``_history.AlertGaps``); they are raised once, marked "delivered late".
+
+A payload restart is noticed by a live counter going back (the rule engine), a live alert seq
+going back, or a history reply whose seq was delivered with another wall time; whichever comes
+first, ``RuleEngine.payload_restarted`` handles it once, under the engine lock, and forgets
+the old run everywhere (keys, delivered alerts, trails: :meth:`GroundApp._forget_run`), so
+the other signs of the same restart find nothing left to contradict.
 """
 
 from __future__ import annotations
@@ -76,7 +82,7 @@ class GroundApp:
         self.prefix = prefix
         self.vehicles = tuple(vehicles) or ("*",)
         self.state = FleetState()
-        self.engine = RuleEngine(rules)
+        self.engine = RuleEngine(rules, on_restart=self._forget_run)
         self.rules = rules
         self.journal = Journal(journal_path)
         self.on_event = on_event
@@ -111,8 +117,11 @@ class GroundApp:
             vehicle, _ = _vehicle_of(str(s.key_expr), self.prefix)
             alive = s.kind == zenoh.SampleKind.PUT
             self.state.set_presence(vehicle, alive)
-            if alive:  # back after a dropout, or first seen: ask what was missed
-                self._fetches.put((vehicle, self._gaps.since_for_presence(vehicle)))
+            if alive:
+                # back after a dropout, or first seen: ask for everything kept (a few hundred
+                # alerts; copies are dropped by (seq, wall time)). Asking from the last seq
+                # heard missed a payload restarted meanwhile whose new seqs had passed it
+                self._fetches.put((vehicle, -1))
             self._emit({"event": "presence", "vehicle": vehicle, "alive": alive,
                         "recv_ns": time.time_ns()})
             with self._engine_lock:
@@ -134,19 +143,23 @@ class GroundApp:
             fired: list[Fired] = []
             if msg.kind is m.Kind.TRACKS:
                 tracks = list(msg.body.get("tracks", []))
-                self.state.set_tracks(vehicle, msg.seq, msg.t_us, tracks)
+                # the engine first: a restart it sees in this list's seq clears the old
+                # run's trails before this list starts the new run's
                 with self._engine_lock:
                     fired = self.engine.on_tracks(vehicle, msg.seq, tracks, now)
+                self.state.set_tracks(vehicle, msg.seq, msg.t_us, tracks)
             elif msg.kind is m.Kind.ALERT:
-                new, since = self._gaps.live(vehicle, msg.seq, msg.wall_time_ns)
-                if since is not None:
-                    self._fetches.put((vehicle, since))
-                if new:
-                    with self._engine_lock:
+                with self._engine_lock:
+                    if self._gaps.went_back(vehicle, msg.seq, msg.wall_time_ns):
+                        self.engine.payload_restarted(vehicle)
+                    new, since = self._gaps.live(vehicle, msg.seq, msg.wall_time_ns)
+                    if new:
                         fired = self.engine.on_payload_alert(vehicle, msg.seq,
                                                              msg.body["alert"], now)
-                    for f in fired:
-                        f.detail["source_wall_ns"] = msg.wall_time_ns
+                if since is not None:
+                    self._fetches.put((vehicle, since))
+                for f in fired:
+                    f.detail["source_wall_ns"] = msg.wall_time_ns
             elif msg.kind is m.Kind.HEALTH:
                 self.state.set_health(vehicle, msg.body)
                 with self._engine_lock:
@@ -202,23 +215,32 @@ class GroundApp:
             if msg.kind is not m.Kind.ALERT or msg.vehicle != vehicle:
                 raise m.SchemaError(f"{key} replied {msg.kind.value} of {msg.vehicle!r}")
             got.append(msg)
-        # the payload answers from its start only when ``since`` is beyond its own alerts:
-        # it restarted (systemd, a crash) while this app was not hearing it
-        if (any(msg.seq <= since for msg in got)
-                and self._gaps.restarted(vehicle, max(msg.seq for msg in got))):
-            with self._engine_lock:
+        with self._engine_lock:
+            # a seq delivered with another wall time: the payload restarted (systemd, a
+            # crash) while this app was not hearing it. Checked on all the replies before
+            # any is taken, and under the lock: a live sign of the same restart handled
+            # meanwhile has forgotten the old run, so it is not handled twice
+            if self._gaps.conflicts(vehicle, ((g.seq, g.wall_time_ns) for g in got)):
                 self.engine.payload_restarted(vehicle)
         for msg in got:
-            if not self._gaps.recovered(vehicle, msg.seq, msg.wall_time_ns):
-                continue
-            self.late_alerts += 1
             with self._engine_lock:
+                if not self._gaps.recovered(vehicle, msg.seq, msg.wall_time_ns):
+                    continue
+                self.late_alerts += 1
                 fired = self.engine.on_payload_alert(vehicle, msg.seq, msg.body["alert"],
                                                      time.monotonic(), late=True)
             for f in fired:
                 f.detail["source_wall_ns"] = msg.wall_time_ns
                 f.detail["recv_ns"] = time.time_ns()
             self._raise(fired)
+
+    def _forget_run(self, vehicle: str) -> None:
+        """``RuleEngine.on_restart``: the rest of the old run's picture (the engine lock is
+        held)."""
+        log.warning("payload of %s restarted: its previous run's alerts and trails are "
+                    "forgotten", vehicle)
+        self._gaps.forget(vehicle)
+        self.state.payload_restarted(vehicle)
 
     # ---- outputs ---------------------------------------------------------------------
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import signal
 import sys
 import threading
@@ -28,6 +29,7 @@ from gcs_plugin.ground.web import WebView
 from payload.errors import ConfigError
 
 _out = threading.Lock()
+log = logging.getLogger(__name__)
 
 
 def _print(text: str) -> None:
@@ -123,16 +125,42 @@ def _serve(a: argparse.Namespace, rules: RulesConfig, stop: threading.Event) -> 
             print(f"gcs-ground: operator view at {web.url}; live map for Google Earth or QGIS: "
                   f"{web.url}live-link.kml", file=sys.stderr)
         threading.Thread(target=_commands, args=(app, stop), daemon=True).start()
+        screen = _Screen(app)
         show = a.view == "on" or (a.view == "auto" and sys.stdout.isatty() and not a.events)
         t_end = time.monotonic() + a.duration_s if a.duration_s > 0 else float("inf")
         while not stop.wait(a.view_period_s) and time.monotonic() < t_end:
             if show:
-                _print("\x1b[2J\x1b[H" + view.render(app.state.snapshot()))
+                _print("\x1b[2J\x1b[H" + screen.text())
     finally:
         if web is not None:
             web.close()
         app.close()
     return 0
+
+
+class _Screen:
+    """The terminal view, or what stopped it: a message it could not draw must not stop the
+    app (its alerts, journal and browser view go on), nor go unsaid. Logged once per error,
+    not once a second."""
+
+    def __init__(self, app: GroundApp) -> None:
+        self.app = app
+        self.last_error = ""
+        self.failures = 0
+
+    def text(self) -> str:
+        try:
+            out = view.render(self.app.state.snapshot())
+        except Exception as exc:
+            self.failures += 1
+            why = f"{type(exc).__name__}: {exc}"
+            if why != self.last_error:
+                log.exception("terminal view failed")
+            self.last_error = why
+            return (f"== UAS payload ground view: cannot draw this screen ({why}); the app "
+                    "goes on (alerts are journaled)")
+        self.last_error = ""
+        return out
 
 
 if __name__ == "__main__":

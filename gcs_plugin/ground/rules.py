@@ -15,15 +15,16 @@ Every alert has a key (rule, vehicle, subject). A key fires once and stays *acti
 its condition clears (the track leaves the fence, the payload comes back, health is good
 again); the same key re-fires only after clearing and ``cooldown_s`` after its last firing.
 Repeats suppressed this way are counted in ``suppressed``. A payload that restarts (its
-per-kind message counter ``seq`` goes back) numbers its tracks and alerts from 1 again: the
-keys of its previous run are forgotten, so its new intruder #1 is announced (``restarts``).
+per-kind message counter ``seq`` goes back, or the app sees it in the alert history) numbers
+its tracks and alerts from 1 again: the keys of its previous run are forgotten, so its new
+intruder #1 is announced (``restarts``; once per restart, however many signs of it come).
 """
 
 from __future__ import annotations
 
 import math
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -200,10 +201,16 @@ class RuleEngine:
     """Turns decoded payload messages and presence changes into de-duplicated alerts.
 
     All inputs are plain values (already decoded), so the engine is tested without zenoh.
+
+    :param on_restart: called with the vehicle each time a payload restart is handled, however
+        it was noticed (the app forgets its delivered alerts and the live map's trails there,
+        so that one restart is acted on once).
     """
 
-    def __init__(self, cfg: RulesConfig) -> None:
+    def __init__(self, cfg: RulesConfig,
+                 on_restart: Callable[[str], None] | None = None) -> None:
         self.cfg = cfg
+        self.on_restart = on_restart
         self.dedup = Deduper(cfg.cooldown_s)
         self._health_s: dict[str, float] = {}
         self._alive: dict[str, bool] = {}
@@ -222,12 +229,19 @@ class RuleEngine:
 
     def payload_restarted(self, vehicle: str, keep: str | None = None) -> None:
         """Forget the keys of the payload's previous run (seen by a counter that went back,
-        or by its alert history answering from the start); ``keep``: the kind whose counter
-        already belongs to the new run."""
+        or by its alert history replying an alert seq already delivered with another wall
+        time); ``keep``: the kind whose counter already belongs to the new run.
+
+        Every part of the app's picture of the old run goes here at once (keys, counters, and
+        through ``on_restart`` delivered alerts and trails): a piece left behind would be
+        taken later for a second restart, and forgetting again would drop the keys the new
+        run has raised since, so its alerts would be raised twice."""
         self.restarts[vehicle] = self.restarts.get(vehicle, 0) + 1
         self.dedup.forget(vehicle, ("intruder_new", "payload_alert", "geofence"))
         for other in [k for k in self._last_seq if k[0] == vehicle and k[1] != keep]:
             del self._last_seq[other]  # the other kinds' counters restarted too
+        if self.on_restart is not None:
+            self.on_restart(vehicle)
 
     def _fire(self, out: list[Fired], rule: str, vehicle: str, subject: str, text: str,
               now_s: float, **detail: Any) -> None:
@@ -320,7 +334,10 @@ class RuleEngine:
         self._alive[vehicle] = alive
         if alive:
             self.dedup.clear(("payload_lost", vehicle, "presence"))
-            self._health_s.setdefault(vehicle, now_s)
+            if not was:
+                # the health timer starts again: the reports sent while the link was down
+                # never came, and the first one after it takes a report period
+                self._health_s[vehicle] = now_s
         elif was and self.cfg.payload_lost:
             self._fire(out, "payload_lost", vehicle, "presence",
                        f"{vehicle}: payload lost (liveliness token gone)", now_s)

@@ -99,6 +99,12 @@ class FleetState:
             v.tracks, v.tracks_seq, v.tracks_t_us = tracks, seq, t_us
             v.trails.update(tracks)
 
+    def payload_restarted(self, name: str) -> None:
+        """The payload restarted: its track ids start from 1 again, so the old run's trails
+        must not be continued by the new run's tracks."""
+        with self._lock:
+            self.vehicle(name).trails.payload_restarted()
+
     def set_health(self, name: str, health: dict[str, Any]) -> None:
         with self._lock:
             v = self.vehicle(name)

@@ -7,6 +7,11 @@ The vehicle's own path comes from its health reports (``vehicle_position``, ~1 H
 leaves the lists (deleted, or the payload gone) stays on the map ``keep_lost_s`` with
 ``ended`` set (also when its reports stop for ``stale_s``: the payload or the link gone), so
 the operator sees where an intruder was last placed; then it is dropped.
+
+A payload that restarts numbers its tracks from 1 again and its stream time from 0: the app
+calls :meth:`Trails.payload_restarted` (the old run's trails are dropped, or its new #1 would
+be drawn as a jump from the old #1). A fix older than its trail's head (stream time going
+back, a restart not noticed yet) starts that trail afresh, counted in ``time_back``.
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ class Trails:
     max_points: int = 240
     keep_lost_s: float = 120.0
     stale_s: float = 5.0  # no report for this long: the track has ended as far as we know
+    time_back: int = 0  # fixes older than their trail's head: the trail was started again
     _trails: dict[int, _Trail] = field(default_factory=dict)
     _vehicle: deque[PathPoint] = field(default_factory=lambda: deque(maxlen=240))
 
@@ -84,6 +90,11 @@ class Trails:
                                                            now_s)
             trail.last_seen_s, trail.ended = now_s, False
             pts = trail.points
+            if pts and p.t_us < pts[-1].t_us:
+                # not this track's past: another run's track of the same id (a payload
+                # restart); joining them would draw a line between two intruders
+                self.time_back += 1
+                pts.clear()
             if len(pts) >= 2 and pts[-1].t_us - pts[-2].t_us < self.step_s * 1e6:
                 pts[-1] = p  # the head has not made a step from the last kept point: it moves
             else:
@@ -93,6 +104,11 @@ class Trails:
                 trail.ended = True
             if now_s - trail.last_seen_s > self.keep_lost_s:
                 del self._trails[tid]
+
+    def payload_restarted(self) -> None:
+        """The payload restarted: its track ids name other intruders now. Its old trails go
+        (the vehicle's own path stays: the drone flew on)."""
+        self._trails.clear()
 
     def flight(self, vehicle: str, now_s: float | None = None) -> FlightPaths:
         """The trails as of ``now_s``: a track whose reports stopped ``stale_s`` ago (the

@@ -7,23 +7,30 @@ the payload whose connections are cut and later let through again."""
 from __future__ import annotations
 
 import contextlib
+import dataclasses
+import json
 import socket
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from types import SimpleNamespace
+from typing import Any
 
 import pytest
+import zenoh
 
 from gcs_plugin.ground._history import AlertGaps
 from gcs_plugin.ground.app import GroundApp
 from gcs_plugin.ground.rules import RulesConfig
 from payload.alerts import Alert, AlertKind, Severity
 from payload.config.schema import ZenohConfig
+from payload.publish import messages as m
 from payload.publish.messages import Health
 from payload.publish.zenoh_pub import ZenohPublisher
+from payload.track import GeoFix
 from tests.gcs._procs import free_port
-from tests.publish.mavlink_helpers import wait_for
+from tests.publish.mavlink_helpers import track, wait_for
 
 
 class Relay:
@@ -246,27 +253,237 @@ def test_alerts_of_a_payload_restarted_while_unheard_are_not_taken_for_old_ones(
         assert app.engine.restarts == {"uas1": 1}
 
 
-def test_gap_tracker_asks_from_the_last_seen_and_delivers_each_alert_once() -> None:
+@pytest.mark.timeout(90)
+def test_a_payload_restarted_while_unheard_past_the_old_seq_has_its_first_alerts_shown(
+        tmp_path: Path) -> None:
+    """The new run, unheard, reaches the old run's last seq: asking from that seq (before)
+    got nothing above it and no sign of the restart, so none of its alerts were shown."""
+    with _relayed_link(tmp_path) as link:
+        app = link.app
+        for i in (1, 2, 3):  # seqs 0..2
+            link.pub.publish_alert(_alert(i))
+        assert wait_for(lambda: len(_texts(app)) == 3, 10), _texts(app)
+        link.relay.cut()
+        assert wait_for(lambda: not link.alive(), 15)
+        link.restart_payload()
+        for i in (1, 2, 3, 4):  # the new run's seqs 0..3, its track ids from 1 again
+            link.pub.publish_alert(_alert(i))
+        assert wait_for(lambda: _sent_alerts(link.pub) == 4, 5)
+        link.relay.restore()
+        assert wait_for(lambda: len(_texts(app)) == 7, 15), _texts(app)
+        time.sleep(0.5)
+        texts = _texts(app)
+        assert len(texts) == 7 and all("late" in t for t in texts[3:])
+        assert [t.split(":", 1)[1].split(" (")[0].strip() for t in texts[3:]] == [
+            f"Intruder #{i} confirmed" for i in (1, 2, 3, 4)]
+        assert app.engine.restarts == {"uas1": 1}
+
+
+# ---- restart races, made deterministic: the real GroundApp code, its zenoh session's
+# ``get`` answered by a stand-in of the payload's history queryable, and samples handed to
+# its subscription callbacks in a chosen order
+
+_OLD_WALL, _NEW_WALL = 1_000_000_000, 9_000_000_000
+
+
+def _envelope(kind: m.Kind, seq: int, wall_ns: int, body: dict[str, Any],
+              t_us: int = 0) -> bytes:
+    return m.encode(m.envelope(kind, "uas1", t_us, body, seq=seq, wall_time_ns=wall_ns))
+
+
+def _alert_env(seq: int, track_id: int, wall_ns: int) -> bytes:
+    return _envelope(m.Kind.ALERT, seq, wall_ns, m.alert_body(_alert(track_id)))
+
+
+def _tracks_env(seq: int, wall_ns: int, t_us: int, lon: float) -> bytes:
+    fix = GeoFix(47.0, lon, 0.0, 2.0)
+    t = dataclasses.replace(track(1, 10.0, 20.0, geo=fix), t_us=t_us)
+    return _envelope(m.Kind.TRACKS, seq, wall_ns, m.tracks_body([t]), t_us)
+
+
+def _sample(kind: str, raw: bytes) -> Any:
+    return SimpleNamespace(key_expr=f"uas/uas1/payload/{kind}",
+                           payload=SimpleNamespace(to_bytes=lambda: raw), attachment=None)
+
+
+def _presence(app: GroundApp, alive: bool) -> None:
+    app._on_alive(SimpleNamespace(  # type: ignore[arg-type]
+        key_expr="uas/uas1/payload/alive",
+        kind=zenoh.SampleKind.PUT if alive else zenoh.SampleKind.DELETE))
+
+
+class _History:
+    """The payload's history queryable for ``app._session.get``: the kept envelopes above
+    ``since``, all of them when ``since`` is above the newest (payload/publish/_queryables.py);
+    ``between``, when set, runs once after the first reply (a live sample landing while the
+    replies are collected)."""
+
+    def __init__(self, real: Any, kept: list[bytes]) -> None:
+        self.real, self.kept = real, kept
+        self.asked: list[int] = []
+        self.between: Callable[[], None] | None = None
+
+    def get(self, selector: str, **_: Any) -> Iterator[Any]:
+        since = int(selector.split("since=")[1])
+        self.asked.append(since)
+        seqs = [json.loads(raw)["seq"] for raw in self.kept]
+        if since > max(seqs, default=-1):
+            since = -1
+        for i, raw in enumerate(r for r, seq in zip(self.kept, seqs, strict=True)
+                                if seq > since):
+            if i == 1 and self.between is not None:
+                between, self.between = self.between, None
+                between()
+            yield SimpleNamespace(ok=SimpleNamespace(
+                payload=SimpleNamespace(to_bytes=lambda raw=raw: raw)), err=None)
+
+    def __getattr__(self, name: str) -> Any:  # close() and the rest: the real session
+        return getattr(self.real, name)
+
+
+@contextlib.contextmanager
+def _scripted_app(tmp_path: Path) -> Iterator[tuple[GroundApp, _History]]:
+    # the port has no payload: only the samples and history replies of the test reach it
+    app = GroundApp([f"tcp/127.0.0.1:{free_port()}"], RulesConfig(payload_degraded=False),
+                    tmp_path / "j.jsonl")
+    hist = _History(app._session, [])
+    app._session = hist  # type: ignore[assignment]
+    try:
+        yield app, hist
+    finally:
+        app.close()
+
+
+def _payload_alert_texts(app: GroundApp) -> list[str]:
+    return [a.text.split(":", 1)[1].split(" (")[0].strip() for a in app.state.alerts
+            if a.detail.get("source") == "payload"]
+
+
+def _settle(app: GroundApp, hist: _History, n_asked: int) -> None:
+    """Wait until the fetch thread has asked ``n_asked`` times and taken the replies."""
+    assert wait_for(lambda: len(hist.asked) >= n_asked and app._fetches.empty(), 10)
+    time.sleep(0.5)
+
+
+@pytest.mark.timeout(60)
+def test_a_restart_seen_live_while_the_history_replies_come_is_handled_once(
+        tmp_path: Path) -> None:
+    with _scripted_app(tmp_path) as (app, hist):
+        # GIVEN the old run's intruders #1..#7 (seqs 0..6) heard live, then a dropout
+        _presence(app, True)
+        for seq in range(7):
+            app._on_sample(_sample("alerts", _alert_env(seq, seq + 1, _OLD_WALL + seq)))
+        _presence(app, False)
+        _settle(app, hist, 1)
+        # AND the payload restarted unheard: its new intruders #1..#4 are kept (seqs 0..3)
+        new = [_alert_env(seq, seq + 1, _NEW_WALL + seq) for seq in range(6)]
+        hist.kept = new[:4]
+        # WHEN the link is back and its next alert (#5, seq 4) comes live while the history
+        # replies are being collected
+        def live_meanwhile() -> None:
+            hist.kept = new[:5]
+            app._on_sample(_sample("alerts", new[4]))
+        hist.between = live_meanwhile
+        _presence(app, True)
+        _settle(app, hist, 2)
+        # AND then its #6 comes live, and the link drops and comes back once more
+        app._on_sample(_sample("alerts", new[5]))
+        hist.kept = new
+        _presence(app, False)
+        _presence(app, True)
+        _settle(app, hist, len(hist.asked) + 1)
+        # THEN one restart; each run's intruders shown once (before: the history's replies
+        # counted as a second restart, which forgot the key of the live #5, so the next
+        # fetch raised it again)
+        texts = _payload_alert_texts(app)
+        assert sorted(texts) == sorted([f"Intruder #{i} confirmed" for i in range(1, 8)]
+                                       + [f"Intruder #{i} confirmed" for i in range(1, 7)]), \
+            texts
+        assert app.engine.restarts == {"uas1": 1}
+
+
+@pytest.mark.timeout(60)
+def test_a_gap_fetch_that_meets_a_restart_and_a_live_alert_raises_nothing_twice(
+        tmp_path: Path) -> None:
+    """The audit's interleaving: a fetch asked from the old run's last seq (a seq jump) is
+    answered with the new run's seqs 0..1; its live seq 2 lands meanwhile, its seq 3 after."""
+    with _scripted_app(tmp_path) as (app, hist):
+        for seq in range(5):
+            app._on_sample(_sample("alerts", _alert_env(seq, seq + 1, _OLD_WALL + seq)))
+        new = [_alert_env(seq, seq + 1, _NEW_WALL + seq) for seq in range(4)]
+        hist.kept = new[:2]
+
+        def live_meanwhile() -> None:
+            hist.kept = new[:3]
+            app._on_sample(_sample("alerts", new[2]))
+        hist.between = live_meanwhile
+        app._fetch_history("uas1", 4)
+        hist.kept = new
+        app._on_sample(_sample("alerts", new[3]))
+        _settle(app, hist, 2)  # the new run's seqs 0..1 were never seen live: all asked
+        app._fetch_history("uas1", -1)  # the link back once more: all kept, copies now
+        texts = _payload_alert_texts(app)
+        assert sorted(texts) == sorted([f"Intruder #{i} confirmed" for i in range(1, 6)]
+                                       + [f"Intruder #{i} confirmed" for i in range(1, 5)]), \
+            texts
+        assert app.engine.restarts == {"uas1": 1}
+
+
+@pytest.mark.timeout(60)
+def test_a_restart_seen_in_the_track_lists_first_is_not_handled_again_by_the_history(
+        tmp_path: Path) -> None:
+    with _scripted_app(tmp_path) as (app, hist):
+        # GIVEN the old run: intruder #1 in its track lists (30 s of stream time, at 8.000 E)
+        # and its alerts #1, #2 (seqs 0, 1), heard live; then a dropout
+        _presence(app, True)
+        for seq in range(10):
+            app._on_sample(_sample("tracks", _tracks_env(seq, _OLD_WALL + seq,
+                                                         30_000_000 + seq * 100_000, 8.0)))
+        for seq in range(2):
+            app._on_sample(_sample("alerts", _alert_env(seq, seq + 1, _OLD_WALL + seq)))
+        _presence(app, False)
+        _settle(app, hist, 1)
+        before = len(app.state.alerts)
+        # WHEN the payload, restarted unheard, sends a track list (its counter from 0, its
+        # own intruder #1 1 km east) before the history replies come; its alerts #1, #2
+        # (seqs 0, 1) were sent during the dropout
+        hist.kept = [_alert_env(seq, seq + 1, _NEW_WALL + seq) for seq in range(2)]
+        app._on_sample(_sample("tracks", _tracks_env(0, _NEW_WALL, 0, 8.013)))
+        _presence(app, True)
+        _settle(app, hist, 2)
+        # THEN one restart: the new #1 announced once (its track list and its alert share the
+        # key), its #2 shown late (before: asked from seq 1, the payload had none above it)
+        assert app.engine.restarts == {"uas1": 1}
+        new_run = app.state.alerts[before:]
+        assert [(a.rule, a.subject, a.detail.get("late")) for a in new_run] == [
+            ("intruder_new", "1", None), ("intruder_new", "2", True)], \
+            [a.text for a in app.state.alerts]
+        # AND the live map shows the new #1 alone, not a line from the old one
+        pts = app.state.flights()["uas1"].tracks[1].points
+        assert pts and all(p.lon_deg > 8.01 for p in pts)
+
+
+def test_gap_tracker_asks_for_what_never_came_and_delivers_each_alert_once() -> None:
     g = AlertGaps()
-    assert g.since_for_presence("v") == -1  # never heard: everything kept
     assert g.live("v", 0, 100) == (True, None)
     assert g.live("v", 1, 101) == (True, None)
     assert g.live("v", 4, 104) == (True, 1)  # 2 and 3 never came: ask from 1
     assert g.recovered("v", 2, 102) and g.recovered("v", 3, 103)
     assert not g.recovered("v", 4, 104)  # already delivered live
-    assert g.live("v", 3, 103) == (False, None)  # a live copy of a recovered one
-    assert g.since_for_presence("v") == 4
-    # the token comes back: the history answers from 4; one alert is new
-    assert not g.recovered("v", 4, 104) and g.recovered("v", 5, 105)
-    assert g.live("v", 5, 105) == (False, None)  # its live copy, behind the reply
-    # a payload restart: seqs from 0 again, with other wall times; delivered afresh
-    assert g.live("v", 0, 900) == (True, None)
-    assert g.live("v", 1, 901) == (True, None)
-    assert g.since_for_presence("v") == 1
-    assert g.live("v", 3, 903) == (True, 1)
-    # a history that answers from its start after a restart the live path has not seen
-    assert not g.restarted("v", 5)  # ours is older than its newest: nothing to forget
-    assert g.restarted("v", 1) and g.since_for_presence("v") == -1
+    assert not g.went_back("v", 3, 103)  # a live copy of a recovered one: no restart
+    assert g.live("v", 3, 103) == (False, None)
+    # the token comes back: everything kept is asked; copies are not new, nor a restart
+    replies = [(seq, 100 + seq) for seq in range(6)]
+    assert not g.conflicts("v", replies)
+    assert [g.recovered("v", seq, w) for seq, w in replies] == [False] * 5 + [True]
+    # a payload restart: a live seq back with another wall time, or a history reply whose
+    # seq was delivered with another wall time; the app forgets, then delivers afresh
+    assert g.went_back("v", 0, 900) and g.conflicts("v", [(7, 907), (0, 900)])
+    g.forget("v")
+    assert not g.went_back("v", 0, 900) and g.live("v", 0, 900) == (True, None)
+    assert not g.conflicts("v", [(0, 900), (1, 901)])
+    # first heard in the middle of a run: everything before it is asked for
+    assert g.live("w", 5, 505) == (True, -1)
 
 
 @pytest.mark.timeout(30)

@@ -83,3 +83,57 @@ def test_browser_shows_track_frame_and_alert_and_acknowledges(tmp_path):
     recs = read_journal(journal)
     assert {"record": "ack", "alert_id": res["acked_id"], "by": "browser"}.items() <= \
         next(r for r in recs if r["record"] == "ack").items()
+
+
+@pytest.mark.timeout(120)
+def test_nulls_from_the_payload_do_not_freeze_the_page(tmp_path):
+    import math
+
+    from gcs_plugin.ground.app import GroundApp
+    from gcs_plugin.ground.rules import RulesConfig
+    from gcs_plugin.ground.web import WebView
+    from payload.config.schema import ZenohConfig
+    from payload.publish.messages import Health
+    from payload.publish.zenoh_pub import ZenohPublisher
+    from payload.track import GeoFix
+    from tests.publish.mavlink_helpers import track, wait_for
+
+    exe = _chromium()
+    _npm_ci()
+    port = free_port()
+    pub = ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
+                         handle_sigterm=False)
+    app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), tmp_path / "j.jsonl")
+    web = WebView(app)
+    try:
+        # GIVEN a payload whose event rate, uptime and a track's latitude are NaN: null in
+        # its JSON
+        def heard() -> bool:
+            pub.publish_health(Health(0, event_rate_hz=math.nan, uptime_s=math.nan))
+            pub.publish_tracks(1_000_000, [track(4, 50.0, 30.0,
+                                                 geo=GeoFix(math.nan, 8.0, 0.0, 2.0))])
+            v = app.state.snapshot()["vehicles"].get("uas1")
+            return v is not None and bool(v["tracks"]) and v["health"] is not None
+        assert wait_for(heard, 15)
+        assert app.state.snapshot()["vehicles"]["uas1"]["health"]["uptime_s"] is None
+        # WHEN chromium shows the operator page
+        r = subprocess.run(["node", "view_nulls.mjs", web.url, exe], cwd=BROWSER_DIR,
+                           capture_output=True, text=True, timeout=90)
+    finally:
+        web.close()
+        app.close()
+        pub.close()
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+    assert lines, f"harness printed nothing: {r.stdout[-1000:]} {r.stderr[-2000:]}"
+    res = json.loads(lines[-1])
+    # THEN the unknowns read '-', nothing threw, and the page went on polling (before:
+    # `null.toFixed` threw in every poll, the track table never filled and the header said
+    # "ground app unreachable")
+    assert res["ok"], f"page check failed: {res.get('error')} (summary {res.get('summary')})"
+    assert res["page_errors"] == []
+    # (the browser asks for /favicon.ico: a 404, not the page's doing)
+    assert [e for e in res["console_errors"] if "Failed to load resource" not in e] == []
+    assert "x 50 y 30 px" in res["row"] and "-, 8.000000" in res["row"]
+    assert "events - Mev/s" in res["health"] and "up - s" in res["health"]
+    assert res["summary"].startswith("1/1 payloads alive") and "NOT SHOWN" not in res["summary"]
+    assert res["alerts"] >= 1

@@ -3,6 +3,8 @@ alert book, heartbeat watch, command parameters."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -201,3 +203,47 @@ def test_the_track_list_header_carries_the_cameras_finished_alerts():
     # a list from before the field (0 there) still decodes, as 0
     old = tr.HEADER.pack(tr.FORMAT_VERSION, 4, 0, 1, 0, 0)
     assert asm.feed(1, 100, 50000, old, len(old), 1.0).alerts_done == 0  # type: ignore[union-attr]
+
+
+def _feed(asm: decode.TrackListAssembler, part: bytes, now_s: float) -> decode.TrackList | None:
+    return asm.feed(1, 100, tr.PAYLOAD_TYPE_DEFAULT, part, len(part), now_s)
+
+
+def test_a_part_left_over_from_a_dropout_is_dropped_not_merged_into_a_later_list():
+    per = tr.RECORDS_PER_MESSAGE
+    asm = decode.TrackListAssembler()
+    # GIVEN list 17 of tracks 1.. whose second part the radio lost
+    old = tr.pack_list(_records(per + 1), 17)
+    assert _feed(asm, old[0], 0.0) is None
+    # WHEN 256 lists later (the 8-bit counter wrapped) another list 17 comes, its first
+    # part lost too
+    new = tr.pack_list([dataclasses.replace(r, track_id=100 + i)
+                        for i, r in enumerate(_records(per + 1))], 17)
+    # THEN the old part does not complete it with another list's tracks; it is counted
+    assert _feed(asm, new[1], 60.0) is None and asm.incomplete == 1
+    # and the new list still completes from its own parts
+    tl = _feed(asm, new[0], 60.01)
+    assert tl is not None and [r.track_id for r in tl.records] == list(range(100, 101 + per))
+    assert asm.incomplete == 1
+
+
+def test_parts_whose_headers_disagree_are_not_one_list():
+    per = tr.RECORDS_PER_MESSAGE
+    asm = decode.TrackListAssembler()
+    # GIVEN part 0 of a two-part list 5 held
+    a = tr.pack_list(_records(per + 1), 5)
+    assert _feed(asm, a[0], 0.0) is None
+    # WHEN a part of a three-part list with the same number comes (within the time limit)
+    b = tr.pack_list(_records(2 * per + 1), 5)
+    assert _feed(asm, b[1], 0.1) is None
+    # THEN the held part is dropped, counted; the parts of list b make list b
+    assert asm.incomplete == 1
+    assert _feed(asm, b[0], 0.1) is None
+    tl = _feed(asm, b[2], 0.1)
+    assert tl is not None and len(tl.records) == 2 * per + 1 and asm.incomplete == 1
+    # a list whose parts hold another count of records than its header says is refused
+    c = [bytearray(p) for p in tr.pack_list(_records(per + 1), 6)]
+    for p in c:
+        p[4:6] = (per + 2).to_bytes(2, "little")  # the header's total
+    assert _feed(asm, bytes(c[0]), 1.0) is None and _feed(asm, bytes(c[1]), 1.0) is None
+    assert asm.incomplete == 2 and "the header says" in asm.last_error

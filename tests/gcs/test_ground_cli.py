@@ -88,3 +88,66 @@ def test_a_nan_from_a_publisher_does_not_stop_the_operator_page(tmp_path):
     # THEN it gets strict JSON with the unknown as null
     state = json.loads(body, parse_constant=lambda c: pytest.fail(f"bare {c} in /api/state"))
     assert state["vehicles"]["v1"]["health"]["event_rate_hz"] is None
+
+
+@pytest.mark.timeout(60)
+def test_nans_from_the_payload_do_not_stop_the_terminal_view(tmp_path):
+    import math
+    import time
+
+    from payload.config.schema import ZenohConfig
+    from payload.publish.messages import Health
+    from payload.publish.zenoh_pub import ZenohPublisher
+    from payload.track import GeoFix
+    from tests.gcs._procs import start_py, stop, wait_line
+    from tests.publish.mavlink_helpers import track
+
+    port = free_port()
+    pub = ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
+                         handle_sigterm=False)
+    g = None
+    try:
+        # GIVEN gcs-ground with its terminal view on
+        g, out = start_py("-m gcs_plugin.ground.cli", "--connect", f"tcp/127.0.0.1:{port}",
+                          "--no-http", "--view", "on", "--view-period-s", "0.2",
+                          "--duration-s", "8", "--journal", str(tmp_path / "j.jsonl"))
+        # WHEN the payload's event rate and a track's latitude are NaN (null on the wire)
+        seen: list[str] = []
+        nan_track = track(4, 50.0, 30.0, geo=GeoFix(math.nan, 8.0, 0.0, 2.0))
+        deadline = time.monotonic() + 6
+        while time.monotonic() < deadline and not any("#4" in ln for ln in seen):
+            pub.publish_health(Health(0, event_rate_hz=math.nan))
+            pub.publish_tracks(1_000_000, [nan_track])
+            wait_line(out, r"#4 ", 0.3, seen)
+        # THEN the view shows them as unknown and the app runs its full time (before: a
+        # TypeError ended it, exit status 1, on the first screen after the health report)
+        assert any("- Mev/s" in ln for ln in seen), seen[-20:]
+        (row,) = {ln for ln in seen if "#4 " in ln}
+        assert "x=  50.0 y=  30.0 px  -,8.000000" in row
+        assert g.wait(15) == 0
+        assert wait_line(out, "Traceback", 1, seen) is None, seen[-20:]
+    finally:
+        if g is not None:
+            stop(g)
+        pub.close()
+
+
+def test_a_view_that_cannot_be_drawn_is_said_and_the_app_goes_on(
+        tmp_path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]):
+    import io
+    import sys
+
+    from gcs_plugin.ground import view
+
+    def broken(snap: dict) -> str:
+        raise KeyError("vehicles")
+
+    monkeypatch.setattr(view, "render", broken)
+    monkeypatch.setattr(sys, "stdin", io.StringIO(""))  # no operator commands
+    rc = main(["--connect", f"tcp/127.0.0.1:{free_port()}", "--no-http", "--view", "on",
+               "--view-period-s", "0.1", "--duration-s", "1.0",
+               "--journal", str(tmp_path / "j.jsonl")])
+    assert rc == 0
+    screens = [s for s in capsys.readouterr().out.split("\x1b[2J\x1b[H") if s]
+    assert len(screens) >= 3
+    assert all("cannot draw this screen (KeyError: 'vehicles')" in s for s in screens)

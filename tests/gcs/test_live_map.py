@@ -62,6 +62,26 @@ def test_a_track_that_ends_stays_marked_ended_then_goes() -> None:
     assert tr.flight("v", now_s=61.0).tracks == {}  # forgotten after keep_lost_s
 
 
+def test_a_restarted_payloads_track_is_not_joined_onto_the_old_runs_trail() -> None:
+    tr = Trails(step_s=0.5)
+    # GIVEN intruder #1 of a first run, 30 s of stream time in, at 8.000 E
+    for k in range(100):
+        tr.update([_t(1, 30_000_000 + k * 100_000, lon=8.0 + k * 1e-6)], now_s=k * 0.1)
+    # WHEN the payload restarts (stream time from 0, ids from 1) before the app has noticed,
+    # and its own intruder #1 is 1 km east
+    for k in range(20):
+        tr.update([_t(1, k * 100_000, lon=8.013 + k * 1e-6)], now_s=20.0 + k * 0.1)
+    # THEN the trail is the new intruder's alone (before: one line from the old #1 to the
+    # new, its head stuck replacing itself), and the jump back in time is counted
+    pts = tr.flight("v", now_s=22.0).tracks[1].points
+    assert all(p.lon_deg > 8.01 for p in pts) and len(pts) == 5
+    assert [p.t_us for p in pts] == sorted(p.t_us for p in pts) and tr.time_back == 1
+    # AND when the app notices the restart, the old run's trails go at once
+    tr.update([_t(2, 0)], now_s=23.0)
+    tr.payload_restarted()
+    assert tr.flight("v", now_s=23.0).tracks == {}
+
+
 def _get(url: str) -> tuple[str, bytes]:
     with urllib.request.urlopen(url, timeout=5) as r:
         return r.headers.get("Content-Type", ""), r.read()

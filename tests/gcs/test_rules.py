@@ -135,3 +135,34 @@ def test_a_restarted_payload_announces_its_new_intruder_1():
     # another vehicle's keys are untouched
     assert [f.rule for f in eng.on_tracks("v2", 0, [_t(1, 1, 1)], 6.0)] == ["intruder_new"]
     assert eng.on_tracks("v2", 1, [_t(1, 1, 1)], 6.1) == []
+
+
+def test_the_health_timer_starts_again_when_the_payload_comes_back():
+    eng = RuleEngine(RulesConfig(health_timeout_s=5.0))
+    ok = {"discard_fraction": 0.0, "recorder_state": "open", "camera_state": "ok"}
+    # GIVEN a payload reporting health every second, then a radio dropout of 10 s
+    assert eng.on_presence("v", True, 0.0) == []
+    for k in range(11):
+        assert eng.on_health("v", ok, float(k)) == []
+    assert [f.rule for f in eng.on_presence("v", False, 10.5)] == ["payload_lost"]
+    assert eng.tick(15.0) == []  # a lost payload is not "degraded" as well
+    # WHEN the link is back (its token first, the next health report up to a period later)
+    assert eng.on_presence("v", True, 20.5) == []
+    # THEN the reports missed during the dropout do not count as "stopped"
+    assert eng.tick(21.0) == [] and eng.tick(25.0) == []
+    # but reports that really stop after it still do
+    stale = eng.tick(26.0)
+    assert [f.rule for f in stale] == ["payload_degraded"] and "no health" in stale[0].text
+
+
+def test_a_restart_is_handled_once_and_told_to_the_app():
+    told: list[str] = []
+    eng = RuleEngine(RulesConfig(), on_restart=told.append)
+    eng.on_tracks("v1", 40, [_t(1, 1, 1)], 0.0)
+    eng.on_payload_alert("v1", 3, {"alert_id": 4, "kind": "intruder_new", "track_id": 1}, 0.1)
+    # WHEN the new run's track list and then its first alert come (both counters go back)
+    assert [f.rule for f in eng.on_tracks("v1", 0, [_t(1, 2, 2)], 5.0)] == ["intruder_new"]
+    assert eng.on_payload_alert("v1", 0, {"alert_id": 1, "kind": "intruder_new",
+                                          "track_id": 1}, 5.1) == []
+    # THEN one restart: the alerts counter belonged to the old run and was forgotten with it
+    assert eng.restarts == {"v1": 1} and told == ["v1"]
