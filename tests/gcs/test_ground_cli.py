@@ -110,11 +110,11 @@ def test_nans_from_the_payload_do_not_stop_the_terminal_view(tmp_path):
         # GIVEN gcs-ground with its terminal view on
         g, out = start_py("-m gcs_plugin.ground.cli", "--connect", f"tcp/127.0.0.1:{port}",
                           "--no-http", "--view", "on", "--view-period-s", "0.2",
-                          "--duration-s", "8", "--journal", str(tmp_path / "j.jsonl"))
+                          "--duration-s", "4", "--journal", str(tmp_path / "j.jsonl"))
         # WHEN the payload's event rate and a track's latitude are NaN (null on the wire)
         seen: list[str] = []
         nan_track = track(4, 50.0, 30.0, geo=GeoFix(math.nan, 8.0, 0.0, 2.0))
-        deadline = time.monotonic() + 6
+        deadline = time.monotonic() + 3
         while time.monotonic() < deadline and not any("#4" in ln for ln in seen):
             pub.publish_health(Health(0, event_rate_hz=math.nan))
             pub.publish_tracks(1_000_000, [nan_track])
