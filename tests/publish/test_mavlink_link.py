@@ -4,6 +4,7 @@ system-id learning, signing, rate limiting, logging hook."""
 from __future__ import annotations
 
 import contextlib
+import itertools
 import math
 import os
 import pty
@@ -640,3 +641,56 @@ def test_a_requested_onboard_status_carries_the_health_flags_and_huge_intervals_
         assert _ack(peer, mav.MAV_CMD_GET_MESSAGE_INTERVAL).result == mav.MAV_RESULT_ACCEPTED
         got = peer.recv_match(type="MESSAGE_INTERVAL", blocking=True, timeout=2.0)
         assert got is not None and got.message_id == 275
+
+
+def test_link_telemetry_is_stamped_on_stream_time_without_the_processing_delay(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A live run: 20 ms packages handed to update() 1-30 ms after their end (processing),
+    position and attitude at 50 Hz. The stamps are early by about the shortest delay (1 ms),
+    not the typical one, and never go back (before: 12.5 ms early on the median and some went
+    back, which the geolocation's history then dropped)."""
+    import random
+
+    from payload.geolocation.telemetry import TelemetryHistory
+
+    clock = [1000.0]
+    monkeypatch.setattr(time, "monotonic", lambda: clock[0])
+    cam = MavlinkCamera(MavlinkConfig(enabled=True, connection="udpin:127.0.0.1:1",
+                                      system_id=1), SENSOR)
+
+    def heard(msg: Any) -> Any:
+        msg._header = mav.MAVLink_header(msg.id, srcSystem=1, srcComponent=1)
+        return msg
+
+    cam._on_msg(heard(mav.MAVLink_heartbeat_message(
+        mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_ARDUPILOTMEGA, 0, 4, 4, 3)))
+    rng = random.Random(1)
+    todo: list[tuple[float, str, float]] = []
+    for k in range(1, 501):  # stream time = wall time: package k ends at k * 20 ms
+        t_end = 1000.0 + k * 0.020
+        todo.append((t_end + rng.uniform(0.001, 0.030), "update", t_end))
+    for j in range(500):
+        todo.append((1000.005 + j * 0.020, "pos", 0.0))
+        todo.append((1000.006 + j * 0.020, "att", 0.0))
+    todo.sort()
+    errors, stamped = [], []
+    for wall, kind, t_end in todo:
+        clock[0] = wall
+        if kind == "update":
+            cam.update([], round(t_end * 1e6))
+            continue
+        cam._on_msg(heard(
+            mav.MAVLink_global_position_int_message(0, 374100000, -60000000, 20000, 20000, 0,
+                                                    0, 0, 0) if kind == "pos" else
+            mav.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)))
+        s = cam.latest_telemetry()
+        if s is not None and cam.stream_anchored and (not stamped or s is not stamped[-1]):
+            stamped.append(s)
+            errors.append(s.t_us / 1e6 - wall)
+    errors.sort()
+    assert abs(errors[len(errors) // 2]) < 0.003, errors[len(errors) // 2]
+    assert errors[0] > -0.006 and errors[-1] < 0.003, (errors[0], errors[-1])
+    assert all(b.t_us > a.t_us for a, b in itertools.pairwise(stamped))
+    hist = TelemetryHistory()
+    hist.extend(stamped)
+    assert hist.out_of_order == 0

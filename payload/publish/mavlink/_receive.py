@@ -38,6 +38,7 @@ class Receiver:
     _conn: Any
     _lock: threading.Lock
     _clock_ref: tuple[int, float] | None
+    _last_stamp_us: int
     _link_up_mono: float
     _rx_backoff_s: float
     _rx_resume: float
@@ -85,9 +86,13 @@ class Receiver:
         which the telemetry assembler moves onto stream time once update() anchors it."""
         with self._lock:
             ref = self._clock_ref
-        if ref is None:
-            return int(mono * 1e6), False
-        return ref[0] + int((mono - ref[1]) * 1e6), True
+            if ref is None:
+                return int(mono * 1e6), False
+            # never back: a new offset bound (see component._stream_offset_us) may be a
+            # little below the one before it once that one leaves the window
+            t = max(ref[0] + int((mono - ref[1]) * 1e6), self._last_stamp_us + 1)
+            self._last_stamp_us = t
+            return t, True
 
     def _on_msg(self, msg: Any) -> None:
         mtype = msg.get_type()

@@ -50,6 +50,7 @@ from payload.stage import StageStats
 from payload.track import Track
 
 _log = logging.getLogger(__name__)
+CLOCK_WINDOW_S = 2.0  # update()s over which the stream-time offset is the largest bound
 MessageHook = Callable[[str, dict[str, Any]], None]
 MAX_WAIT_S = 0.05  # longest select() sleep: bounds stop latency
 
@@ -78,6 +79,9 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         self._tracks_mono = 0.0
         self._tracks_sent = True
         self._clock_ref: tuple[int, float] | None = None  # (stream t_us, monotonic s)
+        # (monotonic s, stream µs minus monotonic µs) of recent update()s, a sliding maximum
+        self._offsets: deque[tuple[float, int]] = deque()
+        self._last_stamp_us = -(2**62)  # the newest telemetry stamp (never back)
         self._health: dict[str, Any] = {}
         self._alerts: queue.Queue[tuple[Alert, float]] = queue.Queue(cfg.alert_queue_max)
         self._bucket = enc.TokenBucket(cfg.statustext_rate_hz, cfg.statustext_burst,
@@ -131,9 +135,28 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
             self._tracks_sent = False
             if self._clock_ref is None:
                 self._telemetry.anchor(t_us, int(now * 1e6))
-            self._clock_ref = (t_us, now)
+            self._clock_ref = (self._stream_offset_us(t_us, now) + int(now * 1e6), now)
             self.stats.batches += 1
             self.stats.events_in += len(self._tracks)
+
+    def _stream_offset_us(self, t_us: int, now: float) -> int:
+        """Stream minus monotonic time, for stamping the link's telemetry (lock held).
+
+        update() comes a processing delay after its package's end, so ``t_us - now`` is at
+        most the true offset, by 10-40 ms and varying from package to package: anchored at
+        each update() the stamps ran that far early and went back and forth, and the
+        geolocation's history dropped the ones that went back. The largest of the last
+        ``CLOCK_WINDOW_S`` is the update with the shortest delay: the closest bound, and
+        steady (a stream faster than real time, as-fast-as-possible, makes it rise with each
+        update, and the newest then wins)."""
+        lb = t_us - int(now * 1e6)
+        q = self._offsets
+        while q and q[-1][1] <= lb:
+            q.pop()
+        q.append((now, lb))
+        while q[0][0] < now - CLOCK_WINDOW_S:
+            q.popleft()
+        return q[0][1]
 
     def alert(self, alert: Alert) -> bool:
         """Queue an alert for STATUSTEXT; False (and counted) when the queue is full."""
