@@ -178,13 +178,16 @@ class Geolocator:
             rows_rpy.append(base)
             rows_alt.append(pose.alt_m)
             rows_h.append(cfg.target_height_m + sgn * _D_M)
+        rows_n.append(n0)  # the unperturbed point, for one-sided differences
+        rows_rpy.append(base)
+        rows_alt.append(pose.alt_m)
+        rows_h.append(cfg.target_height_m)
         g = self._intersect(np.array(rows_n), np.array(rows_rpy), self._vehicle_enu(pose),
                             np.array(rows_alt), np.array(rows_h))
-        g = np.where(np.isfinite(g), g, 0.0)
-        J_px = np.column_stack([(g[0] - g[1]) / (2 * _D_PX), (g[2] - g[3]) / (2 * _D_PX)])
-        J_att = np.column_stack([(g[4 + 2 * k] - g[5 + 2 * k]) / (2 * _D_RAD) for k in range(3)])
-        J_alt = ((g[10] - g[11]) / (2 * _D_M))[:, None]
-        J_h = ((g[12] - g[13]) / (2 * _D_M))[:, None]
+        J_px = np.column_stack([_diff(g, 0, _D_PX), _diff(g, 2, _D_PX)])
+        J_att = np.column_stack([_diff(g, 4 + 2 * k, _D_RAD) for k in range(3)])
+        J_alt = _diff(g, 10, _D_M)[:, None]
+        J_h = _diff(g, 12, _D_M)[:, None]
         P = np.asarray(track.covariance, dtype=np.float64)[:2, :2]
         C_px = P + np.eye(2) * cfg.pixel_sigma_floor_px ** 2
         att = math.radians(cfg.attitude_sigma_deg) ** 2
@@ -213,3 +216,21 @@ class Geolocator:
         if g0 is None:
             return 0.0, 0.0
         return (g[0] - g0[0]) / dt_s, (g[1] - g0[1]) / dt_s
+
+
+def _diff(g: F64, i: int, step: float) -> F64:
+    """Derivative of the ground point from rows ``i`` (+step) and ``i + 1`` (-step), with
+    ``g[-1]`` the unperturbed point. A ray within a step of the off-nadir limit has one side
+    nan: a one-sided difference there (a nan taken as 0 made the derivative the fix's
+    distance from the ENU origin per step, km of accuracy at a few km from it)."""
+    plus, minus, mid = g[i], g[i + 1], g[-1]
+    ok_p, ok_m = bool(np.all(np.isfinite(plus))), bool(np.all(np.isfinite(minus)))
+    if ok_p and ok_m:
+        d: F64 = (plus - minus) / (2 * step)
+    elif ok_p:
+        d = (plus - mid) / step
+    elif ok_m:
+        d = (mid - minus) / step
+    else:
+        d = np.zeros(2)
+    return d

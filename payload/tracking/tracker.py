@@ -48,7 +48,7 @@ from __future__ import annotations
 import math
 import statistics
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from filterpy.kalman import KalmanFilter
@@ -241,15 +241,25 @@ class MultiTargetTracker:
                 ended.append((st, reason))
         self._tracks = keep
         live_ids = {st.track_id for st in keep}
+        gone: dict[int, list[tuple[_TrackState, str]]] = {}
         for st, reason in ended:
             if st.track_id in live_ids:
                 # a part of a lockstep group ended; the group's id lives on. Its own id from
                 # before the merge is not offered for re-identification: a car's part that
                 # timed out handed it to the car re-found later (sim, day hover s4)
                 continue
-            out.append(st.snapshot(TrackStatus.DELETED))
-            if reason == "coast_timeout" and self.cfg.reid_window_us > 0:
-                self._lost.append(_Lost(st.track_id, st.t_us, st.kf.x.copy(), st.kf.P.copy()))
+            gone.setdefault(st.track_id, []).append((st, reason))
+        for tid, members in gone.items():
+            # every part of a group can end in one call (a car's parts time out together):
+            # one DELETED report and one lost entry per id, else two new tracks could both
+            # take the id back and be reported as one union box without any lockstep test
+            out.append(replace(group_snapshot([st.snapshot() for st, _ in members]),
+                               status=TrackStatus.DELETED))
+            timed_out = [st.snapshot() for st, r in members if r == "coast_timeout"]
+            if timed_out and self.cfg.reid_window_us > 0:
+                lo = group_snapshot(timed_out)
+                self._lost.append(_Lost(tid, lo.t_us, np.array(lo.state, dtype=np.float64),
+                                        np.array(lo.covariance, dtype=np.float64)))
         self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us
                       and self._predicted_in_image(lo, t_us)]
         born: list[Detection] = []
@@ -394,6 +404,7 @@ class MultiTargetTracker:
             st.hits_ok = True
             if self._moved(st):
                 st.status = TrackStatus.CONFIRMED
+                self._reidentify(st)  # confirmed without a hit: _hit never offers it a lost id
         return True
 
 

@@ -151,6 +151,15 @@ def test_target_lost_beyond_the_coast_timeout_is_reidentified_with_its_id() -> N
     assert {i for k, i in seen_off if k >= 110} == {2}
 
 
+def test_track_confirmed_at_birth_is_reidentified_too() -> None:
+    # GIVEN 1-hit confirmation without the motion rule: a track is confirmed at its birth
+    cfg = TrackingConfig(confirm_hits=1, confirm_window=1, confirm_min_displacement_px=0.0)
+    seen = _walker_with_gap(cfg, range(60, 110))
+    # THEN the walker lost beyond the coast timeout still comes back with its id
+    assert {i for k, i in seen if k < 60} == {1}
+    assert {i for k, i in seen if k >= 110} == {1}
+
+
 def test_new_target_elsewhere_does_not_take_a_lost_id() -> None:
     # GIVEN a walker whose track timed out, and a new target 150 px away from its prediction
     cfg = TrackingConfig()

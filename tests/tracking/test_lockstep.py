@@ -314,3 +314,32 @@ def test_two_walkers_abreast_at_the_along_gap_stay_two() -> None:
     # THEN they are never merged: the longer gap holds only along the motion
     assert tr.stats.gauges.get("merged", 0.0) == 0.0
     assert sorted(o.track_id for o in _reported(out)) == [1, 2]
+
+
+def test_a_group_whose_parts_time_out_together_is_deleted_once_and_its_id_given_once() -> None:
+    # GIVEN a car merged from two parts (id 1) that vanishes: both parts time out in one call
+    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    deleted: list[int] = []
+    later: list[list[Track]] = []
+    for k in range(200):
+        t = k * STEP_US
+        s = t * 1e-6
+        front = 110 + 60 * s
+        if k < 80:
+            dets = _car_parts(t, front) if k >= 5 else _car_parts(t, front)[:1]
+        elif k < 130:
+            dets = []
+        else:  # then two targets near the two parts' predictions, moving apart
+            dets = [det(t, front - 18, 130 - 40 * (s - 1.3), 20),
+                    det(t, front - 66, 130 + 40 * (s - 1.3), 20)]
+        out = tr.process(dets, t)
+        deleted += [o.track_id for o in out if o.status is TrackStatus.DELETED]
+        if k >= 130:
+            later.append(_reported(out))
+    # THEN the group's id was reported deleted once (the merged-away part's id 2 before it)
+    assert deleted == [2, 1]
+    # and at most one of the two new targets took id 1 back: each is reported on its own,
+    # never as one union box of two targets that were never tested for lockstep
+    assert tr.stats.gauges["reidentified"] == 1.0
+    assert all(len(h) == 2 and len({o.track_id for o in h}) == 2 for h in later if len(h) > 1)
+    assert any(len(h) == 2 for h in later)
