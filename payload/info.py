@@ -129,6 +129,9 @@ def summarize(source: Source, path: str = "", format_name: str = "") -> StreamSu
     except CorruptFileError as exc:
         s.damage = str(exc)
     s.read_s = time.perf_counter() - t0
+    # readers count what they skipped or dropped (APS / IMU / trigger words, IMU samples after
+    # the last event) while reading: the info taken at open has none of it
+    s.extra = dict(source.info.extra)
     if s.imu_samples > 1 and imu_span[1] > imu_span[0]:
         s.imu_rate_hz = round((s.imu_samples - 1) / ((imu_span[1] - imu_span[0]) / 1e6), 1)
     return s

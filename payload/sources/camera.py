@@ -12,7 +12,9 @@ Disconnects: a read that raises, a device that stops running, or (optional) no e
 camera is re-opened with doubling back-off while the iteration goes on: during the outage
 empty batches covering the elapsed wall time are yielded so the pipeline keeps ticking
 (health, telemetry). Events older than the last delivered batch after a re-open are counted
-as ``stale_after_reopen`` and dropped. The disconnect path is tested with an injected fake
+as ``stale_after_reopen`` and dropped; events of a packet at the previous packet's last
+timestamp (a tie the driver cut) are moved 1 µs on into the new batch and counted
+(``tied_events_moved``). The disconnect path is tested with an injected fake
 device (``device_factory``), since no camera is attached to the test machines.
 
 Clock steps: dv-processing aligns device time to the host's wall clock when it opens the
@@ -212,9 +214,11 @@ class CameraSource(SourceBase):
         self._info = RecordingInfo(source_kind="camera", sensor_name=dev.name,
                                    width_px=dev.width_px, height_px=dev.height_px)
         self.counters: dict[str, int] = {"disconnects": 0, "reopen_attempts": 0, "reopens": 0,
-                                         "stale_after_reopen": 0, "clock_steps": 0}
+                                         "stale_after_reopen": 0, "clock_steps": 0,
+                                         "tied_events_moved": 0}
         self._closed = False
         self._t_end: int | None = None  # end of the last delivered batch
+        self._last_event_end: int | None = None  # end of the last batch with events
         self._imu = ImuQueue()  # the device's IMU samples on the stream clock, not yet delivered
 
     def _disconnected(self, why: str) -> None:
@@ -269,7 +273,7 @@ class CameraSource(SourceBase):
             return
 
     def __iter__(self) -> Iterator[EventBatch]:
-        self._t_end = None
+        self._t_end = self._last_event_end = None
         last_event_wall = time.monotonic()
         while not self._closed:
             if self._dev is None:
@@ -300,6 +304,15 @@ class CameraSource(SourceBase):
                 continue
             last_event_wall = time.monotonic()
             if self._t_end is not None and int(ev["t"][0]) < self._t_end:
+                if self._t_end == self._last_event_end:
+                    # a packet may begin at the previous one's last timestamp (ties cut by
+                    # the driver's packet size): those events are not stale, but their
+                    # batch is gone; they move 1 µs on, to the new batch's start
+                    tied = ev["t"] == self._t_end - 1
+                    if tied.any():
+                        ev = ev.copy()
+                        ev["t"][tied] = self._t_end
+                        self.counters["tied_events_moved"] += int(tied.sum())
                 keep = ev["t"] >= self._t_end
                 self.counters["stale_after_reopen"] += int(len(ev) - keep.sum())
                 ev = ev[keep]
@@ -308,6 +321,7 @@ class CameraSource(SourceBase):
             t0 = int(ev["t"][0]) if self._t_end is None else self._t_end
             t1 = int(ev["t"][-1]) + 1
             self._set_t_end(t1, self._mono_us())
+            self._last_event_end = t1
             yield EventBatch(ev, self._sensor, t0, t1, imu=self._take_imu(t1))
 
     def _queue_imu(self, imu: ImuArray) -> None:

@@ -96,11 +96,28 @@ def test_disconnect_is_counted_and_reopened(caplog: pytest.LogCaptureFixture) ->
     assert [len(b) for b in batches] == [5, 5, 0, 0, 5]
     assert (batches[2].t_begin_us, batches[2].t_end_us) == (2041, 5000)
     assert src.counters == {"disconnects": 1, "reopen_attempts": 2, "reopens": 1,
-                            "stale_after_reopen": 5, "clock_steps": 0}
+                            "stale_after_reopen": 5, "clock_steps": 0, "tied_events_moved": 0}
     assert sleeps[:2] == [0.5, 0.8]  # doubled, capped at reconnect_max_s
     assert first.closed
     assert any("disconnected" in r.message for r in caplog.records)
     assert any("re-opened" in r.message for r in caplog.records)
+
+
+def test_a_packet_starting_at_the_previous_packets_last_timestamp_loses_nothing() -> None:
+    # GIVEN two packets cut inside a run of events sharing t = 1040 (12 Mev/s is 12 events a
+    # µs: the driver's packet size cuts such runs)
+    first = make_events([1000, 1020, 1040, 1040], [1, 2, 3, 4], [1, 1, 1, 1], [1, 0, 1, 0])
+    second = make_events([1040, 1040, 1060], [5, 6, 7], [1, 1, 1], [1, 1, 0])
+    src = CameraSource(CameraConfig(), device_factory=lambda cfg: FakeDevice([first, second]),
+                       sleep=lambda s: None)
+    # WHEN both are read
+    out = run_camera(src, 2)
+    # THEN the two tied events of the second packet are delivered (1 µs on, in its batch),
+    # not dropped as stale, and the move is counted
+    assert [len(b) for b in out if len(b)] == [4, 3]
+    assert out[1].events["t"].tolist() == [1041, 1041, 1060]
+    assert src.counters["stale_after_reopen"] == 0
+    assert src.counters["tied_events_moved"] == 2
 
 
 def test_gives_up_after_max_attempts() -> None:

@@ -375,6 +375,67 @@ def test_aedat4_truncated_and_garbage(tmp_path: Path) -> None:
     assert len(got) == sum(sizes[:2])
 
 
+def test_aedat4_event_outside_the_stream_keeps_the_events_before_it(tmp_path: Path) -> None:
+    from payload.sources.formats.aedat4 import packet_offsets, write_aedat4
+
+    # GIVEN four packets of 1000 events (all in one read chunk), the third holding an event
+    # at x = 400 while the stream info says 346 wide (faery refuses to write one, so the
+    # stream info is patched afterwards: same length, the packets stay where they are)
+    wide = Sensor(500, 260)
+    parts = []
+    for k, x in enumerate((10, 20, 30, 40)):
+        t = k * 10_000 + np.arange(1000)
+        xs = np.full(1000, x)
+        if k == 2:
+            xs[700] = 400
+        parts.append(make_events(t, xs, np.full(1000, 5), np.arange(1000) % 2))
+    p = tmp_path / "wide.aedat4"
+    write_aedat4(p, [EventBatch(e, wide, int(e["t"][0]), int(e["t"][-1]) + 1) for e in parts],
+                 wide)
+    data = p.read_bytes()
+    assert data.count(b">500<") == 1
+    p.write_bytes(data.replace(b">500<", b">346<"))
+    offs = [o for o, _, _ in packet_offsets(p)]
+    # WHEN it is read
+    got, err = _read_until_error(p)
+    # THEN every event before the bad one was delivered and the bad packet is named
+    np.testing.assert_array_equal(got, concat_events([parts[0], parts[1], parts[2][:700]]))
+    assert err.offset == offs[2] and str(p) in str(err)
+    assert "(400, 5)" in err.reason
+
+
+def test_dat_without_geometry_and_a_damaged_record_reads_up_to_it(tmp_path: Path) -> None:
+    # GIVEN an old ATIS DAT (no % Width / % Height: the reader infers the sensor from the
+    # records) whose record 600 is overwritten with 0xFF bytes (x = y = 16383)
+    ev = _random(1_000, 304, 240)
+    p = tmp_path / "old.dat"
+    dat_file(p, ev)
+    data = p.read_bytes().replace(b"% Width 304\n% Height 240\n", b"")
+    hdr = data.index(b"\x00\x08") + 2
+    bad = hdr + 8 * 600
+    p.write_bytes(data[:bad] + b"\xff" * 8 + data[bad + 8:])
+    # WHEN it is read
+    got, err = _read_until_error(p)
+    # THEN the sensor is still the ATIS, every event before the damage is delivered and the
+    # error names the file and the damaged record's offset (not a bare "width_px" ValueError)
+    np.testing.assert_array_equal(got[["t", "x", "y", "p"]], ev[:600][["t", "x", "y", "p"]])
+    assert err.offset == bad and str(p) in str(err)
+
+
+def test_payload_info_reports_the_counts_a_reader_keeps_while_reading(tmp_path: Path) -> None:
+    from payload.info import summarize
+
+    # GIVEN an EVT3 file with two external-trigger words around its one event
+    words = np.array([0x8000 | 5, 0xA000, 0x0000 | 10, 0x6000 | 3, 0x2000 | 20, 0xA001], "<u2")
+    p = tmp_path / "trig.raw"
+    p.write_bytes(b"% evt 3.0\n% format EVT3;height=720;width=1280\n% end\n" + words.tobytes())
+    # WHEN it is summarised (``payload info``)
+    s = summarize(open_file(p), str(p), "evt")
+    # THEN the words the decoder counted during the read are in the summary
+    assert s.events == 1
+    assert s.extra["ext_trigger_words"] == 2 and s.extra["format"] == "evt3"
+
+
 def test_flipped_header_bytes(tmp_path: Path) -> None:
     ev = _random(100, 640, 480)
     p = tmp_path / "a.raw"

@@ -121,21 +121,37 @@ class Aedat4FileSource(FileSource):
                     kind = next((k for k in pk if k != "stream_id"), "unknown")
                     counts[f"{kind}_packets"] = counts.get(f"{kind}_packets", 0) + 1
                     continue
-                parts.append(pk["events"])
-                n_parts += len(pk["events"])
+                events = pk["events"]
+                outside = (events["x"] >= w) | (events["y"] >= h)
+                if outside.any():
+                    # checked per packet, not per merged chunk: the earlier packets' events
+                    # and this one's before the bad event are delivered, and the offset is
+                    # this packet's
+                    bad = int(np.argmax(outside))
+                    parts.append(events[:bad])
+                    yield self._convert(parts)
+                    parts = []
+                    self._info.extra.update(counts)
+                    raise CorruptFileError(
+                        str(self.path), self._offset_of(n_packets - 1),
+                        f"event {bad} of AEDAT4 packet {n_packets - 1} at "
+                        f"({int(events['x'][bad])}, {int(events['y'][bad])}) is outside the "
+                        f"{w}x{h} stream resolution")
+                parts.append(events)
+                n_parts += len(events)
                 if n_parts >= CHUNK_EVENTS:
-                    yield self._convert(parts, w, h, n_packets)
+                    yield self._convert(parts)
                     parts, n_parts = [], 0
         except BaseException as exc:  # RuntimeError, or a pyo3 PanicException
-            if isinstance(exc, _PASS_THROUGH):
+            if isinstance(exc, (*_PASS_THROUGH, CorruptFileError)):
                 raise
             if parts:
-                yield self._convert(parts, w, h, n_packets)
+                yield self._convert(parts)
             self._info.extra.update(counts)
             raise CorruptFileError(str(self.path), self._offset_of(n_packets),
                                    f"AEDAT4 packet {n_packets} does not decode: {exc}") from None
         if parts:
-            yield self._convert(parts, w, h, n_packets)
+            yield self._convert(parts)
         self._info.extra.update(counts)
 
     def _offset_of(self, index: int) -> int:
@@ -148,16 +164,13 @@ class Aedat4FileSource(FileSource):
                 return off
         return last
 
-    def _convert(self, parts: list[np.ndarray], w: int, h: int, n_packets: int) -> EventArray:
+    def _convert(self, parts: list[np.ndarray]) -> EventArray:
         src = parts[0] if len(parts) == 1 else np.concatenate(parts)
         out = np.empty(len(src), dtype=EVENT_DTYPE)
         out["t"] = src["t"]
         out["x"] = src["x"]
         out["y"] = src["y"]
         out["p"] = src["on"]
-        if len(out) and (int(src["x"].max()) >= w or int(src["y"].max()) >= h):
-            raise CorruptFileError(str(self.path), self._offset_of(n_packets - 1),
-                                   f"event outside the {w}x{h} stream resolution")
         return sort_if_needed(out)
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from payload.errors import CorruptFileError, UnsupportedFormatError
-from payload.events import EVENT_DTYPE, EventArray, Sensor
+from payload.events import EVENT_DTYPE, MAX_HEIGHT_PX, MAX_WIDTH_PX, EventArray, Sensor
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats._geometry import infer_sensor
@@ -109,8 +109,13 @@ class DatFileSource(FileSource):
         # No geometry: the ATIS unless events reach beyond it (then the smallest known fit).
         size = self.path.stat().st_size - self._data_offset
         rec = np.fromfile(self.path, dtype=_RECORD, count=size // 8, offset=self._data_offset)
-        mx = int((rec["data"] & 0x3FFF).max()) if len(rec) else 0
-        my = int(((rec["data"] >> 14) & 0x3FFF).max()) if len(rec) else 0
+        x, y = rec["data"] & 0x3FFF, (rec["data"] >> 14) & 0x3FFF
+        # A coordinate no sensor has is damage, reported at its offset when read: infer from
+        # the records before it (a 16383 made Sensor() refuse the file, unnamed, unread).
+        impossible = np.flatnonzero((x >= MAX_WIDTH_PX) | (y >= MAX_HEIGHT_PX))
+        n_ok = int(impossible[0]) if len(impossible) else len(rec)
+        mx = int(x[:n_ok].max()) if n_ok else 0
+        my = int(y[:n_ok].max()) if n_ok else 0
         if mx < ATIS_SENSOR.width_px and my < ATIS_SENSOR.height_px:
             return ATIS_SENSOR.width_px, ATIS_SENSOR.height_px, "default ATIS"
         s = infer_sensor(mx, my)
