@@ -128,6 +128,11 @@ class KindQueue:
             self._closed = True
             self._cv.notify_all()
 
+    def drained(self) -> bool:
+        """Closed and nothing left to serve: a getter may stop."""
+        with self._cv:
+            return self._closed and not any(self._q.values())
+
     def discard_all(self) -> int:
         """Drop everything still queued (counted as ``unsent_<kind>``); returns how many."""
         with self._cv:

@@ -1,10 +1,13 @@
 """Alert rules: which track and health transitions the operator hears about.
 
-- ``INTRUDER_NEW`` once per track id, when it is first seen confirmed (or coasting, if the
-  confirmed report was missed). A token bucket (``intruder_burst``, ``intruder_per_s``, in
-  stream time) limits them; a track over the limit is announced later, when a token is
-  free, and is counted once as ``rate_limited_intruder_new``; if it dies before that, it is
-  never announced (``suppressed_short_lived``).
+- ``INTRUDER_NEW`` once per life of a track id, when it is first seen confirmed (or
+  coasting, if the confirmed report was missed). An id the tracker gives back after its
+  ``INTRUDER_LOST`` (re-identification after a coast timeout, a lockstep part splitting
+  off) starts a new life: announced again, and lost again when it ends (else the operator
+  was told "lost" about an intruder still tracked). A token bucket (``intruder_burst``,
+  ``intruder_per_s``, in stream time) limits them; a track over the limit is announced
+  later, when a token is free, and is counted once as ``rate_limited_intruder_new``; if it
+  dies before that, it is never announced (``suppressed_short_lived``).
 - ``INTRUDER_LOST`` for an announced track reported ``DELETED``, or absent from the track
   lists for ``absent_lost_us`` (a tracker that forgets silently still ends its alert).
 - ``PAYLOAD_DEGRADED`` / ``PAYLOAD_RECOVERED`` per condition (``discard``: rate control
@@ -83,7 +86,7 @@ class AlertRules:
         self.stats = StageStats(self.name)
         self._next_id = 1
         self._last_seen_us: dict[int, int] = {}  # announced, not yet lost
-        self._handled: set[int] = set()  # announced (or suppressed) once: never again
+        self._handled: set[int] = set()  # announced in this life: not again until it ends
         self._deferred: set[int] = set()
         self._tokens = float(cfg.intruder_burst)
         self._bucket_t_us: int | None = None
@@ -128,11 +131,13 @@ class AlertRules:
             tid = tr.track_id
             present.add(tid)
             if tr.status is TrackStatus.DELETED:
+                # the id may come back (the tracker re-identifies a timed-out track under its
+                # old id): kept as handled, its return after "lost" went unannounced
+                self._handled.discard(tid)
                 if self._last_seen_us.pop(tid, None) is not None:
                     out.append(self._lost(t_us, tr, "track ended"))
                 elif tid in self._deferred:
                     self._deferred.discard(tid)
-                    self._handled.add(tid)
                     self.stats.drop("suppressed_short_lived")
                 continue
             if tid in self._last_seen_us:
@@ -154,6 +159,7 @@ class AlertRules:
             for tid, seen_us in list(self._last_seen_us.items()):
                 if tid not in present and t_us - seen_us >= self.cfg.absent_lost_us:
                     del self._last_seen_us[tid]
+                    self._handled.discard(tid)  # reported again later: a new life
                     out.append(self._alert(t_us, AlertKind.INTRUDER_LOST, Severity.WARNING,
                                            f"Intruder #{tid} lost (no longer reported)",
                                            track_id=tid))

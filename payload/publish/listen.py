@@ -72,7 +72,10 @@ def main(connect: list[str], prefix: str, vehicle: str, gets: list[str], duratio
         if gets:
             time.sleep(get_delay_s)
             for what in gets:
-                for reply in session.get(f"{base}/{what}", timeout=3.0):
+                # NONE: the alert history answers one reply per alert, all on one key, and
+                # zenoh's default consolidation kept only one of them
+                for reply in session.get(f"{base}/{what}", timeout=3.0,
+                                         consolidation=zenoh.ConsolidationMode.NONE):
                     if reply.ok is not None:
                         emit({"event": "reply", "key": str(reply.ok.key_expr),
                               "message": _parse(reply.ok.payload.to_bytes())})
@@ -90,7 +93,8 @@ if __name__ == "__main__":
                     help="endpoint of the payload, e.g. tcp/127.0.0.1:7447 (repeatable)")
     ap.add_argument("--prefix", default="uas")
     ap.add_argument("--vehicle", default="uas1")
-    ap.add_argument("--get", action="append", default=[], help="query status or config")
+    ap.add_argument("--get", action="append", default=[],
+                    help="query status, config or alerts/history[?since=<seq>]")
     ap.add_argument("--duration", type=float, default=10.0, help="seconds to listen")
     ap.add_argument("--get-delay", type=float, default=0.5,
                     help="seconds to wait before querying (session establishment)")

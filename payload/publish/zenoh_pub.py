@@ -286,7 +286,9 @@ class ZenohPublisher(Queryables):
         while True:
             got = self._queue.get(timeout_s=0.5)
             if got is None:
-                if self._closed:
+                # not self._closed: set before the queue closes, a timeout in between (a list
+                # held for its slot) ended the thread with that list unsent and uncounted
+                if self._queue.drained():
                     return
                 continue
             name, item = got

@@ -33,8 +33,47 @@ def test_confirmed_track_gives_exactly_one_new_and_deletion_one_lost():
     new, lost = out
     assert new.severity is Severity.ALERT and "#1" in new.text and "(50,40) px" in new.text
     assert lost.severity is Severity.WARNING and new.alert_id != lost.alert_id
-    # a deleted id that shows up again (a replayed list) is never re-announced
-    assert r.on_tracks(300_000, [_tr(1, C)]) == [] and r.on_tracks(400_000, [_tr(1, D)]) == []
+    # a deletion is reported once: a second DELETED of the id adds nothing
+    assert r.on_tracks(300_000, [_tr(1, D)]) == []
+
+
+def test_an_id_given_back_after_lost_is_announced_again_and_lost_again():
+    # GIVEN an announced intruder whose track timed out ("lost" told to the operator) and
+    # that the tracker re-identified under its old id (tracking.reid_window_us), or a
+    # lockstep part that split off under the id it had before the merge
+    r = AlertRules(AlertConfig(absent_lost_us=0))
+    C, D = TrackStatus.CONFIRMED, TrackStatus.DELETED
+    assert _kinds(r.on_tracks(0, [_tr(1, C)])) == [(AlertKind.INTRUDER_NEW, 1)]
+    assert _kinds(r.on_tracks(S, [_tr(1, D)])) == [(AlertKind.INTRUDER_LOST, 1)]
+    # WHEN it is reported confirmed again, then ends for good
+    back = r.on_tracks(S + 500_000, [_tr(1, C)])
+    assert r.on_tracks(S + 600_000, [_tr(1, TrackStatus.COASTING)]) == []
+    end = r.on_tracks(3 * S, [_tr(1, D)])
+    # THEN the operator hears it is back, and that it is lost (before: silence after the
+    # first "lost", while the intruder was tracked on)
+    assert _kinds(back) == [(AlertKind.INTRUDER_NEW, 1)]
+    assert _kinds(end) == [(AlertKind.INTRUDER_LOST, 1)]
+
+
+def test_walker_reidentified_by_the_tracker_is_announced_back():
+    from payload.config.schema import TrackingConfig
+    from payload.tracking import MultiTargetTracker
+    from tests.tracking.helpers import SENSOR, STEP_US, det
+
+    # GIVEN the tracker with its defaults: a walker not detected for 0.5 s (beyond the coast
+    # timeout, within the re-identification window), seen again, then gone for good
+    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    r = AlertRules(AlertConfig())
+    out = []
+    for k in range(400):
+        t = k * STEP_US
+        seen = k < 60 or 110 <= k < 300
+        dets = [det(t, 40 + 40.0 * t * 1e-6, 130 + 10.0 * t * 1e-6)] if seen else []
+        out += r.on_tracks(t, tr.process(dets, t))
+    # THEN new, lost, new again (same id), lost again
+    assert tr.stats.gauges["reidentified"] == 1.0
+    assert _kinds(out) == [(AlertKind.INTRUDER_NEW, 1), (AlertKind.INTRUDER_LOST, 1),
+                           (AlertKind.INTRUDER_NEW, 1), (AlertKind.INTRUDER_LOST, 1)]
 
 
 def test_tentative_track_that_dies_is_silent():

@@ -99,3 +99,31 @@ def test_sigterm_closes_cleanly_and_undeclares_the_token():
         assert gone and gone[-1]["kind"] == "delete"
     finally:
         _stop(pub, lst)
+
+
+@pytest.mark.timeout(60)
+def test_listener_gets_every_kept_alert_from_the_history():
+    from payload.alerts import Alert, AlertKind, Severity
+    from payload.config.schema import ZenohConfig
+    from payload.publish.zenoh_pub import ZenohPublisher
+
+    # GIVEN a payload that sent 4 alerts (kept in its alert history)
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",))
+    with ZenohPublisher(cfg, "th", handle_sigterm=False) as pub:
+        for i in range(4):
+            pub.publish_alert(Alert(i + 1, i, AlertKind.INTRUDER_NEW, Severity.ALERT, "x"))
+        deadline = time.monotonic() + 5
+        while len(pub._alert_history) < 4 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        # WHEN an operator asks for it with the plain listener
+        lst, reader = start_listener(port, "th", gets=("alerts/history", "alerts/history?since=1"),
+                                     duration_s=0.5)
+        try:
+            lines = reader.json_until(lambda d: d["event"] == "end", timeout_s=30)
+        finally:
+            _stop(lst)
+    # THEN it prints one reply per kept alert (before: zenoh's default consolidation kept
+    # one of the replies, all on the same key)
+    seqs = [m.decode_obj(d["message"], m.Kind.ALERT).seq for d in lines if d["event"] == "reply"]
+    assert seqs == [0, 1, 2, 3, 2, 3]

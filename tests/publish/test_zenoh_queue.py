@@ -351,3 +351,35 @@ def test_a_nan_in_health_reaches_the_ground_as_null_and_keeps_zenoh_up():
     assert got[0].body["stages"][0]["gauges"]["g"] is None
     assert status["event_rate_hz"] is None
     assert pub.stats.gauges["json_nonfinite_nulled"] >= 2
+
+
+def test_a_list_held_for_its_slot_at_close_is_sent_even_if_the_sender_times_out_first(
+        monkeypatch):
+    import payload.publish.zenoh_pub as zp
+
+    # GIVEN a track list held for its slot (2 s at 0.5 lists/s) and a subscriber
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), lists_max_hz=0.5)
+    sub_cfg = session_config(ZenohConfig(listen=(), connect=(f"tcp/127.0.0.1:{port}",)))
+    got: list[int] = []
+    with zenoh.open(sub_cfg) as s:
+        pub = ZenohPublisher(cfg, "th", handle_sigterm=False)
+        s.declare_subscriber("uas/th/payload/tracks",
+                             lambda smp: got.append(m.decode(smp.payload.to_bytes()).t_us))
+        time.sleep(0.5)
+        pub.publish_tracks(0, [])
+        time.sleep(0.05)
+        pub.publish_tracks(1, [])
+        # WHEN close() is descheduled after marking itself closed and before closing the
+        # queue for longer than the sender's 0.5 s get() timeout (made wide here)
+        real = zp.atexit.unregister
+        monkeypatch.setattr(zp.atexit, "unregister", lambda f: (time.sleep(0.6), real(f)))
+        pub.close()
+        deadline = time.monotonic() + 3
+        while len(got) < 2 and time.monotonic() < deadline:
+            time.sleep(0.02)
+    # THEN the held list still goes out (before: the sender took the timeout for the end and
+    # left it queued, neither sent nor counted as unsent)
+    st = pub.stats.snapshot()
+    assert got == [0, 1]
+    assert st["gauges"]["sent_tracks"] == 2 and st["gauges"]["queued_tracks"] == 0
