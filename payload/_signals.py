@@ -32,9 +32,15 @@ class RunSignals:
         self._on_hangup = on_hangup
         self._echo = echo
         self._prev: dict[int, Any] = {}
+        self._finalising = False
+
+    def finalising(self) -> None:
+        """The loop is over, only closing is left: a further signal no longer raises. Raised
+        inside the links' or the recorder's close, it left the log without its footer."""
+        self._finalising = True
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
-        if self.stop.is_set():
+        if self.stop.is_set() and not self._finalising:
             raise StopSignalError(signal.Signals(signum).name)
         self.stop.set()
 

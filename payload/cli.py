@@ -7,6 +7,7 @@ as one line on stderr (exit 2), never as a traceback.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import itertools
 import json
 import sys
@@ -94,11 +95,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     overrides = list(args.overrides)
     if args.duration is not None:
         overrides.append(f"run.duration_s={float(args.duration)}")
+    cfg = load_config(args.config, overrides)
     out = args.out
     if out is not None and out.is_dir():  # like cp FILE DIR/: the log goes inside, named
-        overrides.append(f"run.out_dir={out}")
+        # set as a path, not as override text: a folder named "2026-12-24" or "3" read
+        # as a TOML date or number was refused as run.out_dir
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, out_dir=str(out)))
         out = None
-    cfg = load_config(args.config, overrides)
     if out is not None:
         _free_log_path(out, args.force)
     summary = run(cfg, out, echo=lambda s: print(s, file=sys.stderr))

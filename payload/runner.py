@@ -191,7 +191,11 @@ class Delivery:
             return
         last = self._mav_last_t_us
         new = [s for s in cam.telemetry_history() if last is None or s.t_us > last]
-        self._mav_last_t_us = latest.t_us
+        if not new:
+            return
+        # up to what was taken: a sample the MAVLink thread added after latest() was read
+        # is in ``new`` and must not be taken (counted, fed, logged) a second time next slice
+        self._mav_last_t_us = max(s.t_us for s in new)
         self.pipeline.tracking.feed_telemetry(new)
         self.sinks.on_link_telemetry(new)
         self.summary.mavlink_telemetry_samples += len(new)
@@ -343,10 +347,12 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
                 if signals.stop.is_set():
                     summary.interrupted = True
                     break
-            else:
-                delivery.deliver(pipeline.flush())
+            # stopped by a signal too: the package being filled holds events already counted
+            # as processed, so it is detected and logged like the others (one package)
+            delivery.deliver(pipeline.flush())
         except (KeyboardInterrupt, StopSignalError):
             summary.interrupted = True
+        signals.finalising()
         summary.wall_s = time.perf_counter() - wall0
         summary.stages = delivery.snapshots()
         summary.latency_ms = delivery.latency.percentiles()
@@ -355,7 +361,10 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         if recorder is not None and t_first is not None:
             recorder.write_stats(summary.stages, time.time(),
                                  t_us=int(t_first + summary.stream_s * 1e6))
+    except (KeyboardInterrupt, StopSignalError):  # a second signal before the loop began
+        summary.interrupted = True
     finally:
+        signals.finalising()
         source.close()
         if sinks is not None:
             sinks.close()

@@ -249,3 +249,104 @@ def test_a_paced_replay_that_falls_behind_says_where_the_time_went(
     assert "pacing      fell behind the stream by up to" in text, text
     # while an as-fast-as-possible run (the module's simulator flight) has no such line
     assert "fell behind" not in sim_log[1].to_text()
+
+
+def test_a_second_signal_while_closing_still_finalises_the_log(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+    import signal
+
+    from payload.sinks import Sinks
+
+    # GIVEN a run stopped by SIGTERM, and an impatient second SIGTERM while the links close
+    on_package, close = Sinks.on_package, Sinks.close
+    seen = {"packages": 0}
+
+    def first(self: Sinks, *a: object, **k: object) -> None:
+        seen["packages"] += 1
+        if seen["packages"] == 10:
+            os.kill(os.getpid(), signal.SIGTERM)
+        on_package(self, *a, **k)  # type: ignore[arg-type]
+
+    def second(self: Sinks) -> None:
+        os.kill(os.getpid(), signal.SIGTERM)
+        close(self)
+
+    monkeypatch.setattr(Sinks, "on_package", first)
+    monkeypatch.setattr(Sinks, "close", second)
+    out = tmp_path / "o.mcap"
+    summary = run(load_config(None, [*SHORT, "mavlink.enabled=false"]), out)
+    # THEN the run returns, stopped, with its log finalised (before: StopSignalError out of
+    # the close, the recorder never closed, the log left without its footer)
+    assert summary.interrupted
+    s = LogReader(out).summary()
+    assert s.complete and s.events > 0
+
+
+def test_a_signal_between_packages_still_logs_the_package_being_filled(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import os
+    import signal
+
+    from payload.runner import Delivery
+
+    # GIVEN a file in 1 ms slices, 10 ms packages, and SIGTERM after slice 205 (mid-package)
+    _npz(tmp_path / "f.npz", 100_000)
+    before_feed = Delivery.before_feed
+    seen = {"slices": 0}
+
+    def feed(self: Delivery, batch: object) -> None:
+        seen["slices"] += 1
+        if seen["slices"] == 205:
+            os.kill(os.getpid(), signal.SIGTERM)
+        before_feed(self, batch)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Delivery, "before_feed", feed)
+    cfg = load_config(None, ["source.kind=file", f"source.path={tmp_path / 'f.npz'}",
+                             "source.slice_span_us=1000", "packaging.mode=fixed",
+                             "zenoh.enabled=false", "mavlink.enabled=false"])
+    summary = run(cfg, tmp_path / "o.mcap")
+    assert summary.interrupted and summary.batches == 205
+    # THEN every event the summary says was processed went through detection into the log
+    # (before: the last 5 ms, fed to the packager but never flushed, were lost)
+    logged = sum(len(b.events) for b in LogReader(tmp_path / "o.mcap").iter_batches())
+    assert summary.events_processed == summary.events == logged
+
+
+def test_out_as_a_folder_whose_name_reads_as_a_toml_value(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    # GIVEN folders named by flight day and by number, given relative to the cwd
+    monkeypatch.chdir(tmp_path)
+    for name in ("2026-12-24", "3"):
+        (tmp_path / name).mkdir()
+        # THEN the log goes inside (before: "run.out_dir: expected a string, got
+        # datetime.date(2026, 12, 24)", status 2)
+        assert main(["run", "--duration", "0.1", "--set", "zenoh.enabled=false",
+                     "--set", "mavlink.enabled=false", "--out", name]) == 0, \
+            capsys.readouterr().err
+        assert len(list((tmp_path / name).glob("*.mcap"))) == 1
+
+
+def test_two_signals_during_warm_up_end_the_run_without_a_traceback(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    import os
+    import signal
+
+    import payload.runner as runner
+
+    warm_up = runner.warm_up
+
+    def impatient(*a: object) -> dict[str, float]:
+        os.kill(os.getpid(), signal.SIGINT)
+        os.kill(os.getpid(), signal.SIGINT)  # Ctrl-C twice while the kernels compile
+        return warm_up(*a)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(runner, "warm_up", impatient)
+    out = tmp_path / "o.mcap"
+    # THEN the run ends, never armed, with no log and no traceback (before:
+    # StopSignalError out of payload run)
+    assert main(["run", "--duration", "0.2", "--set", "zenoh.enabled=false",
+                 "--set", "mavlink.enabled=false", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "stopped by a signal" in captured.out and "Traceback" not in captured.err
+    assert not out.exists()
