@@ -17,7 +17,7 @@ from typing import Any
 from payload._version import software
 from payload.evaluation.campaign import VARIANTS, CaseOutcome, evaluations
 from payload.evaluation.metrics import GroupSummary, LogEvaluation, pool
-from payload.evaluation.report import hota_json
+from payload.evaluation.report import finite_json, hota_json
 
 PAPER_TABLE_III = {"day": (0.98, 0.95, 0.96), "night": (0.95, 0.94, 0.95),
                    "dynamic": (0.95, 0.87, 0.90)}
@@ -255,5 +255,6 @@ def write_report(outcomes: Sequence[CaseOutcome], out_dir: str | Path, command: 
                   for o in outcomes],
         "groups": {k: g.to_json() for k, g in groups.items()},
     }
-    (out / "report.json").write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+    (out / "report.json").write_text(json.dumps(finite_json(doc), indent=1, allow_nan=False)
+                                     + "\n", encoding="utf-8")
     return path

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -53,6 +54,21 @@ def format_summary(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvalua
     return "\n".join(lines)
 
 
+def finite_json(obj: Any) -> Any:
+    """``obj`` with every NaN / infinity replaced by None (``null``).
+
+    py-motmetrics divides by zero without a word (a log whose truth has no visible intruder:
+    MOTA -inf, MOTP and IDR NaN), and ``json.dumps`` writes those as ``NaN`` / ``-Infinity``,
+    which are not JSON: jq, JavaScript and most readers reject the whole report."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: finite_json(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [finite_json(v) for v in obj]
+    return obj
+
+
 def hota_json(h: dict[str, Any] | None) -> dict[str, Any] | None:
     """A log's HOTA result without the per-alpha arrays (the groups hold the pooled values)."""
     return None if h is None else {k: v for k, v in h.items() if k != "per_alpha"}
@@ -70,5 +86,5 @@ def to_json(groups: Mapping[str, GroupSummary], evals: Sequence[LogEvaluation],
                              "detection": e.detection.to_json(rows=rows), "tracking": e.mot,
                              "hota": hota_json(e.hota)}
         logs.append(d)
-    return {"schema": JSON_SCHEMA, "version": JSON_VERSION,
-            "groups": {k: g.to_json() for k, g in groups.items()}, "logs": logs}
+    return finite_json({"schema": JSON_SCHEMA, "version": JSON_VERSION,
+                        "groups": {k: g.to_json() for k, g in groups.items()}, "logs": logs})

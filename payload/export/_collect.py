@@ -13,8 +13,9 @@ What is kept, and why:
   export handed to an operator should not mix the simulator's answer into the findings.
 
 ``min_interval_s`` thins each path to at most one point per interval (the first and last
-points always stay): the tracker reports every package (30-125 Hz), which draws the same
-line on a map at ten times the size of 5 Hz.
+points always stay; a track's fixes are a path of their own, see :func:`thin_track`): the
+tracker reports every package (30-125 Hz), which draws the same line on a map at ten
+times the size of 5 Hz.
 """
 
 from __future__ import annotations
@@ -123,6 +124,17 @@ def thin(points: list[PathPoint], min_interval_us: int) -> list[PathPoint]:
     return out
 
 
+def thin_track(points: list[PathPoint], min_interval_us: int) -> list[PathPoint]:
+    """:func:`thin` applied to a track's fixes and to its fix-less points as two paths.
+
+    Thinned as one path, a track whose first and last points lack a fix (geolocation not
+    yet or no longer possible) kept only those two: its fixes, the path a map draws, were
+    cut at both ends, and a short track vanished from the map as if it had none."""
+    fixed = thin([p for p in points if p.has_fix], min_interval_us)
+    bare = thin([p for p in points if not p.has_fix], min_interval_us)
+    return sorted([*fixed, *bare], key=lambda p: p.t_us)
+
+
 def _truth_id(frame_id: str) -> int | None:
     prefix = "truth_"
     if frame_id.startswith(prefix) and frame_id[len(prefix):].isdigit():
@@ -186,7 +198,7 @@ def collect(log: str | Path, min_interval_s: float = 0.2, truth: bool = False) -
     out.tentative_tracks = len(tentative - set(out.tracks))
     step_us = round(min_interval_s * 1e6)
     for tp in out.tracks.values():
-        tp.points = thin(tp.points, step_us)
+        tp.points = thin_track(tp.points, step_us)
     out.vehicle = thin(out.vehicle, step_us)
     out.truth = {k: thin(v, step_us) for k, v in out.truth.items()}
     return out

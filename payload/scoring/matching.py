@@ -21,8 +21,10 @@ The rule (``docs/scoring.md`` says the same with examples):
    detection's centroid lies inside the target box dilated by ``cfg.centre_margin_px`` on
    every side (borders included).
 5. Matching is one-to-one between scored targets and detections: Hungarian assignment
-   (``scipy.optimize.linear_sum_assignment``) over fitting pairs with weight ``2 + IoU``,
-   which gives the largest number of matches and, among those, the largest total IoU.
+   (``scipy.optimize.linear_sum_assignment``) over fitting pairs with weight ``B + IoU``,
+   ``B = min(targets, detections) + 1``, which gives the largest number of matches and,
+   among those, the largest total IoU (a total IoU is below ``B``, so it never outweighs
+   one more pair; with a fixed ``2 + IoU`` three pairs of IoU 1 beat four of IoU 0.25).
 6. Counts per window: TP = matched pairs; FN = scored targets left unmatched; each unmatched
    detection is *ignored* if it fits a don't-care target, else FP (sub-counted as
    ``fp_distractor`` when it fits a distractor and ``fp_duplicate`` when it fits an
@@ -147,13 +149,14 @@ def score_window(index: int, window_us: int, samples: Sequence[TruthSample],
     row = WindowRow(index, index * window_us, n_s, len(scored), len(dl))
     matched_det: set[int] = set()
     if scored and dl:
+        bonus = float(min(len(scored), len(dl)) + 1)
         weight = np.zeros((len(scored), len(dl)))
         ious = np.zeros_like(weight)
         for i, tg in enumerate(scored):
             for j, d in enumerate(dl):
                 ok, q = fits(d, tg.box_at(d.t_us), cfg)
                 ious[i, j] = q
-                weight[i, j] = 2.0 + q if ok else 0.0
+                weight[i, j] = bonus + q if ok else 0.0
         rows, cols = linear_sum_assignment(weight, maximize=True)
         for i, j in zip(rows, cols, strict=True):
             if weight[i, j] > 0.0:

@@ -8,8 +8,8 @@ import pytest
 
 from payload.evaluation import evaluate_log, load_log, pool
 from payload.evaluation.cli import main
-from payload.records import TruthSample
-from tests.evaluation._logs import det, hand_flight, tgt, write_log
+from payload.records import TargetKind, TruthSample
+from tests.evaluation._logs import det, hand_flight, tgt, track, write_log
 
 
 def test_log_without_truth_says_so_and_reports_counts(tmp_path, capsys):
@@ -28,6 +28,26 @@ def test_log_without_truth_says_so_and_reports_counts(tmp_path, capsys):
     assert g["detection"]["counts"]["unscored_detections"] == 5
     assert g["alerts"] == {"intruder_new": 2, "false": None, "false_per_hour": None}
     assert g["tracking"] is None
+
+
+def _no_nan(token: str) -> None:
+    raise AssertionError(f"{token} is not JSON")
+
+
+def test_a_flight_without_a_visible_intruder_gives_valid_json(tmp_path, capsys):
+    # truth holds only a bush, with a track on it: py-motmetrics' MOTA is -inf and its MOTP
+    # NaN (0 objects), which json.dumps wrote as -Infinity / NaN, not JSON at all
+    bush = tgt(9, (200, 200, 210, 210), kind=TargetKind.DISTRACTOR)
+    truth = [TruthSample(t, (bush,)) for t in range(0, 100_000, 10_000)]
+    tracks = {t: [track(3, t, (200, 200, 210, 210))] for t in range(0, 100_000, 10_000)}
+    path = tmp_path / "bush.mcap"
+    write_log(path, truth, [det(5_000, (200, 200, 210, 210))], tracks, [])
+    assert main([str(path), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out, parse_constant=_no_nan)
+    log = doc["logs"][0]["tracking"]
+    assert (log["num_objects"], log["num_false_positives"]) == (0, 10)
+    assert log["mota"] is None and log["motp"] is None
+    assert doc["groups"]["all"]["tracking"]["mota"] is None
 
 
 def long_flight(n: int) -> tuple[list[TruthSample], list]:

@@ -190,6 +190,34 @@ def test_thinning_keeps_ends_and_spaces_the_rest(ts: list[int], step: int) -> No
         assert len(out) == len(pts)
 
 
+def test_a_track_without_a_fix_at_its_ends_keeps_its_fixes_on_the_map(tmp_path: Path) -> None:
+    # track 5 reported 0.30-0.40 s every 10 ms, geolocated only in between (no fix yet at
+    # the start, none left at the end); thinned as one path only the two fix-less ends stayed
+    log = tmp_path / "ends.mcap"
+    info = RecordingInfo("sim", "sim", 346, 260, has_truth=False)
+    with McapRecorder(log, RecorderConfig(record_events=False), SENSOR, info,
+                      block_when_full=True) as rec:
+        for t_ms in range(300, 410, 10):
+            t = t_ms * 1000
+            rec.write_batch(EventBatch(empty_events(), SENSOR, t, t + 10_000))
+            k = None if t_ms in (300, 400) else t_ms // 10 - 30
+            rec.write_json("/tracks", "uas_payload.TrackList", t, {
+                "t_us": t, "tracks": [_track(5, t, TrackStatus.CONFIRMED, k).to_json()]})
+    fp = collect(log, 0.2)
+    assert [p.t_us for p in fp.tracks[5].fixes] == [310_000, 390_000]  # first and last fix
+    r = export_log(log, tmp_path / "ends.geojson")
+    assert (r.geolocated_tracks, r.image_only_tracks) == (1, 0)
+    t5 = json.loads((tmp_path / "ends.geojson").read_text())["features"][0]
+    coords = t5["geometry"]["coordinates"]
+    assert [c[0] for c in coords] == pytest.approx([LON0 + k * 2e-6 for k in (1, 9)])
+    assert [c[1] for c in coords] == pytest.approx([LAT0 + k * 1e-6 for k in (1, 9)])
+    export_log(log, tmp_path / "ends.csv")
+    with (tmp_path / "ends.csv").open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["t_s"], bool(r["lat_deg"])) for r in rows] == [
+        ("0.300000", False), ("0.310000", True), ("0.390000", True), ("0.400000", False)]
+
+
 def test_a_log_cut_by_a_crash_exports_what_precedes_the_damage(flight: Path, tmp_path: Path) -> None:
     data = flight.read_bytes()
     cut = tmp_path / "cut.mcap"

@@ -127,6 +127,19 @@ def test_hungarian_beats_greedy_and_is_one_to_one():
     assert {(m.target_id, m.detection_index) for m in r.rows[0].matches} == {(1, 1), (2, 0)}
 
 
+def test_matching_maximises_the_pairs_before_the_iou():
+    # four people in a row, 6 px apart: a neighbour's exact box fits by the centre rule
+    # (IoU .25); d fits only person A. The most pairs: D-c, C-b, B-a, A-d (4 TP, total
+    # weight 8.89 at 2 + IoU); a fixed 2 + IoU preferred A-a, B-b, C-c (9.0): 3 TP, 1 FN, 1 FP
+    xs = (0, 6, 12, 18)
+    truth = [TruthSample(0, tuple(tgt(k + 1, (x, 0, x + 10, 10)) for k, x in enumerate(xs)))]
+    dets = [det(100, (x, 0, x + 10, 10)) for x in xs[:3]] + [det(100, (-4, 0, 2, 10))]
+    r = score_windows(dets, truth, CFG)
+    assert (r.counts.tp, r.counts.fp, r.counts.fn) == (4, 0, 0)
+    assert {(m.target_id, m.detection_index) for m in r.rows[0].matches} == {
+        (1, 3), (2, 0), (3, 1), (4, 2)}
+
+
 def test_centre_rule_matches_small_detection_inside_big_box():
     truth = [TruthSample(0, (tgt(1, (0, 0, 70, 30), kind=TargetKind.VEHICLE),))]
     small = det(100, (30, 10, 40, 20))  # IoU 100/2100 < 0.3, but the centre is inside
