@@ -16,7 +16,9 @@ def ba_filter(t, x, y, last_t, window_us, min_support):
                 if dx == 0 and dy == 0:
                     continue
                 u, v = xi + dx, yi + dy
-                if 0 <= u < w and 0 <= v < h and ti - last_t[v, u] <= window_us:
+                # Python ints: ``ti - last`` with last = "never" (-2^62) overflows int64
+                # once ti > 2^62; the kernel compares ``last >= ti - window_us`` instead
+                if 0 <= u < w and 0 <= v < h and ti - int(last_t[v, u]) <= window_us:
                     s += 1
         keep.append(s >= min_support)
         last_t[yi, xi] = ti

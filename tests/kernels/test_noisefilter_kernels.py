@@ -32,3 +32,21 @@ def test_ba_kernel_matches_reference(seed, n, window_us, support, w, h):
     assert k == int(expected.sum())
     np.testing.assert_array_equal(padded[1:-1, 1:-1], plain)
     assert (padded[0] == _NEVER).all() and (padded[-1] == _NEVER).all()
+
+
+def test_ba_kernel_matches_reference_near_the_int64_limit():
+    # GIVEN timestamps just past 2^62 (an epoch-based or offset clock): "never fired" is
+    # -2^62, so t - last no longer fits in int64
+    t = np.array([2**62 + 5, 2**62 + 100, 2**62 + 30_000], np.int64)
+    x = np.array([2, 3, 6], np.int16)
+    y = np.array([2, 2, 2], np.int16)
+    padded = np.full((7, 10), _NEVER, np.int64)
+    plain = np.full((5, 8), _NEVER, np.int64)
+    keep = np.zeros(3, np.bool_)
+    # WHEN both filter them with a 10 ms window
+    K.ba_filter(t, x, y, padded, 10_000, 1, keep)
+    expected = ref.ba_filter(t, x, y, plain, 10_000, 1)
+    # THEN the first (nothing fired) and the last (no neighbour) are dropped, the second
+    # has the first as its neighbour, in both
+    assert keep.tolist() == [False, True, False]
+    np.testing.assert_array_equal(keep, expected)
