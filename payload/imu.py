@@ -180,7 +180,7 @@ def axes_matrix(spec: str) -> np.ndarray:
     m = np.zeros((3, 3))
     for i, p in enumerate(parts):
         sign = -1.0 if p.startswith("-") else 1.0
-        name = p.lstrip("+-")
+        name = p[1:] if p[:1] in ("+", "-") else p  # one sign at most: "+-y" is no axis
         if name not in _AXES:
             raise ValueError(f"IMU axes {spec!r}: {p!r} is not x, y or z (with - or +)")
         m[i, _AXES[name]] = sign

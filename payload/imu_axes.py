@@ -98,6 +98,9 @@ def estimate_axes(events: EventArray, imu: ImuArray, sensor: Sensor, focal_px: f
                   window_us: int = 300_000) -> AxesEstimate:
     """Rank every mapping on the ``window_us`` of the recording where the camera turns
     fastest (``ValueError`` naming what is missing when it cannot be told)."""
+    # a sample without a rate (NaN: a ROS Imu whose covariance says "no estimate") would
+    # poison the windows' sums after it and every orientation integrated past it
+    imu = imu[np.isfinite(imu["gx"]) & np.isfinite(imu["gy"]) & np.isfinite(imu["gz"])]
     if len(imu) < 10 or len(events) < 1000:
         raise ValueError(f"need IMU samples and events: got {len(imu)} IMU samples, "
                          f"{len(events)} events")

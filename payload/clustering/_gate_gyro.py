@@ -64,6 +64,15 @@ class GyroAttitude:
         if len(self._t):
             keep &= t > self._t[-1]
         t, w = t[keep], w[keep]
+        # a gap inside these samples restarts the fixed frame as one between two calls
+        # does (the rate after it is not the rate during it): the same samples give the
+        # same orientations however they are cut into batches
+        cuts = np.flatnonzero(np.diff(t) > _MAX_GAP_US) + 1
+        for ts, ws in zip(np.split(t, cuts), np.split(w, cuts), strict=True):
+            self._add(ts, ws)
+
+    def _add(self, t: np.ndarray, w: np.ndarray) -> None:
+        """Integrate time-sorted samples (camera axes, finite) without a gap among them."""
         if not len(t):
             return
         if len(self._t) and t[0] - self._t[-1] <= _MAX_GAP_US:

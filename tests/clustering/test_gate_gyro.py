@@ -130,6 +130,27 @@ def test_attitude_follows_the_gyro_and_restarts_after_a_gap() -> None:
     np.testing.assert_allclose(g.at(700_000), np.eye(3), atol=1e-12)  # type: ignore[arg-type]
 
 
+def test_a_gap_inside_one_batch_restarts_the_frame_as_between_two() -> None:
+    # GIVEN a pan that stops during a 50 ms IMU dropout: the first sample after it reads
+    # 0 rad/s, the rate held over the dropout is not the one the camera turned at
+    before, after = _imu(0, 100_000), _imu(150_000, 250_000)
+    after["gy"] = 0.0
+    split = GyroAttitude(F_PX, CX, CY, keep_us=2_000_000)
+    split.add(before)
+    split.add(after)
+    whole = GyroAttitude(F_PX, CX, CY, keep_us=2_000_000)
+    whole.add(np.concatenate((before, after)))
+    # THEN one batch holding the gap restarts the fixed frame just as two batches do
+    assert whole.epoch == split.epoch == 2
+    assert whole.samples == split.samples == 200
+    for t in (50_000, 160_000, 249_000):
+        a, b = whole.at(t), split.at(t)
+        assert (a is None) == (b is None)
+        if a is not None:
+            np.testing.assert_allclose(a, b, atol=1e-12)  # type: ignore[arg-type]
+    np.testing.assert_allclose(whole.at(200_000), np.eye(3), atol=1e-12)  # type: ignore[arg-type]
+
+
 def test_samples_without_a_rate_are_skipped_not_integrated() -> None:
     g = GyroAttitude(F_PX, CX, CY, keep_us=2_000_000)
     imu = _imu(0, 100_000)
@@ -153,3 +174,16 @@ def test_axes_mapping_is_checked() -> None:
             axes_matrix(bad)
     with pytest.raises(ConfigError, match="detection.imu_to_camera"):
         dataclasses.replace(CFG, imu_to_camera="x,y")
+
+
+def test_axes_mapping_takes_one_sign_per_axis() -> None:
+    import pytest
+
+    from payload.imu import axes_matrix
+
+    np.testing.assert_array_equal(axes_matrix(" +x , -y , -z "), np.diag([1.0, -1.0, -1.0]))
+    # a doubled sign is a typo, not a sign: "x,+-y,+-z" was read as the aligned "x,y,z"
+    # and "--x,-y,z" as "-x,-y,z" (both rotations, so the mirror check let them through)
+    for bad in ("x,+-y,+-z", "--x,-y,z", "x,-+y,-+z", "x,y,++z"):
+        with pytest.raises(ValueError, match="IMU axes"):
+            axes_matrix(bad)

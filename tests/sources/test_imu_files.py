@@ -320,6 +320,27 @@ def test_jaer_davis_imu_axes_as_stated_sharpen_the_derotated_events(real_data: P
     assert derotated_variance(sel, imu, src.sensor, 192.0, "x,y,z") < est.raw
 
 
+def test_axes_estimate_leaves_out_samples_without_a_rate(real_data: Path) -> None:
+    """A NaN angular rate (a ROS Imu's "no estimate") is left out, as the gate does: one
+    used to poison every window's mean after it (the ranking then ran on the first window
+    holding it, at a NaN rate), and an IMU without rates gave a ranking of equal zeros."""
+    from payload.events import concat_events
+    from payload.imu_axes import estimate_axes
+
+    batches, src = read_validated(real_data / "davis240c-imu-rotdisk" / "IMU_rotDisk.aedat")
+    ev, imu = concat_events([b.events for b in batches]), all_imu(batches)
+    clean = estimate_axes(ev, imu, src.sensor, focal_px=192.0)
+    holed = imu.copy()
+    holed["gx"][100] = np.nan
+    est = estimate_axes(ev, holed, src.sensor, focal_px=192.0)
+    assert est.window_us == clean.window_us and np.isfinite(est.rate_dps)
+    assert est.best == "x,-y,-z" and est.ranked[0][1] > 3 * est.raw
+    for f in ("gx", "gy", "gz"):
+        holed[f] = np.nan
+    with pytest.raises(ValueError, match="need IMU samples"):
+        estimate_axes(ev, holed, src.sensor, focal_px=192.0)
+
+
 def test_imu_axes_script_reports_and_refuses_clearly(real_data: Path,
                                                      capsys: pytest.CaptureFixture[str]
                                                      ) -> None:
