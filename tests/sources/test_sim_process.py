@@ -149,3 +149,48 @@ def test_the_child_dies_with_the_run_loop_and_ignores_the_terminal_signals() -> 
         loop.wait(5)
         if loop.stdout is not None:
             loop.stdout.close()
+
+
+def test_a_child_killed_while_writing_a_record_is_reported_with_its_exit_code(
+        tmp_path, monkeypatch) -> None:
+    # GIVEN a child killed in the middle of a record (the usual case: a child that renders
+    # ahead waits in write() on a full pipe, with part of its next batch already in it, when
+    # the out-of-memory killer or an operator's kill -9 reaches it)
+    child = tmp_path / "child"
+    child.write_text(
+        f"#!{sys.executable}\n"
+        "import os, pickle, signal, sys\n"
+        "fd = int(sys.argv[-1])\n"
+        "rec = pickle.dumps(('batch', b'x' * 300_000), protocol=pickle.HIGHEST_PROTOCOL)\n"
+        "os.write(fd, rec[:len(rec) // 2])\n"
+        "os.kill(os.getpid(), signal.SIGKILL)\n")
+    child.chmod(0o755)
+    monkeypatch.setattr(sys, "executable", str(child))
+    # THEN the stream ends with the exit code that says it was killed, not "a damaged record"
+    with pytest.raises(SourceError, match=r"ended without finishing its stream, exit code -9"):
+        list(SimProcessSource(CFG))
+
+
+def test_a_second_iteration_survives_the_end_of_the_first() -> None:
+    # GIVEN a first iteration still open when a second one starts (its replay, a fresh child)
+    here = sum(len(b) for b in SimSource(CFG))
+    src = SimProcessSource(CFG)
+    first = iter(src)
+    next(first)
+    second = iter(src)
+    n = len(next(second))
+    pid = src.child_pid
+    # WHEN the first one is closed (or collected)
+    first.close()
+    # THEN the second one's child goes on and its stream is whole
+    assert src.child_pid == pid is not None and _alive(pid)
+    assert n + sum(len(b) for b in second) == here
+
+
+def test_a_payload_module_in_the_working_directory_does_not_shadow_the_package(
+        tmp_path, monkeypatch) -> None:
+    # GIVEN a run started in a folder that holds a script of the user's named payload.py
+    (tmp_path / "payload.py").write_text("raise SystemExit('not the payload package')\n")
+    monkeypatch.chdir(tmp_path)
+    # THEN the child imports the package the run loop runs, not that script
+    assert sum(len(b) for b in SimProcessSource(CFG)) == sum(len(b) for b in SimSource(CFG))

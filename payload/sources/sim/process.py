@@ -61,8 +61,10 @@ class SimProcessSource(SourceBase):
         with contextlib.suppress(OSError):
             fcntl.fcntl(r_fd, _F_SETPIPE_SZ, _PIPE_BYTES)
         try:
+            # -P: no working directory first on the child's sys.path, where a payload.py or
+            # payload/ of the user's would be imported instead of the package (PYTHONPATH is)
             proc = self._proc = subprocess.Popen(
-                [sys.executable, "-m", "payload.sources.sim._child", str(w_fd)],
+                [sys.executable, "-P", "-m", "payload.sources.sim._child", str(w_fd)],
                 stdin=subprocess.PIPE, pass_fds=(w_fd,), env=env)
         except BaseException:
             os.close(r_fd)
@@ -88,6 +90,14 @@ class SimProcessSource(SourceBase):
                     raise SourceError(f"the simulator process (pid {proc.pid}) ended without "
                                       f"finishing its stream, exit code {code}") from None
                 except pickle.UnpicklingError as exc:
+                    # cut short (truncated): a child killed while it wrote, the usual case
+                    # when it waits on a full pipe; its exit code says why
+                    with contextlib.suppress(subprocess.TimeoutExpired):
+                        proc.wait(2.0)
+                    if proc.returncode:
+                        raise SourceError(f"the simulator process (pid {proc.pid}) ended "
+                                          "without finishing its stream, exit code "
+                                          f"{proc.returncode}") from None
                     raise SourceError(f"the simulator process (pid {proc.pid}) sent a "
                                       f"damaged record: {exc}") from None
                 if kind == "batch":
@@ -97,23 +107,16 @@ class SimProcessSource(SourceBase):
                 else:
                     raise SourceError(f"the simulator process failed: {item}")
         finally:
-            self.close()
+            if self._proc is proc:
+                self.close()
+            else:  # close() or a newer iteration took over: stop this stream's child only
+                _stop(proc, out)
 
     def close(self) -> None:
         """Stop the child (if running)."""
         proc, self._proc = self._proc, None
         out, self._out = self._out, None
-        if proc is None:
-            return
-        if proc.poll() is None:
-            proc.terminate()
-            try:
-                proc.wait(2.0)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(2.0)
-        if out is not None:
-            out.close()
+        _stop(proc, out)
 
     @property
     def child_pid(self) -> int | None:
@@ -122,3 +125,17 @@ class SimProcessSource(SourceBase):
 
     def snapshot(self) -> dict[str, Any] | None:
         return None
+
+
+def _stop(proc: subprocess.Popen[bytes] | None, out: IO[bytes] | None) -> None:
+    """Stop a child (terminate, then kill), reap it and close its records' pipe."""
+    if proc is not None:
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(2.0)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait(2.0)
+    if out is not None:
+        out.close()
