@@ -43,6 +43,7 @@ from typing import Any
 
 import numpy as np
 
+from payload._rosmsgs import make_typestore
 from payload.errors import PublishError
 from payload.track import Track
 
@@ -86,14 +87,7 @@ def check_ros_name(name: str, what: str, *, absolute: bool = True) -> None:
 
 def typestore() -> Any:
     """A Jazzy typestore with vision_msgs registered (rosbags ships std/geometry msgs)."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.ROS2_JAZZY)
-    types: dict[str, Any] = {}
-    for name, text in _MSG_DEFS.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
+    return make_typestore("ROS2_JAZZY", _MSG_DEFS)
 
 
 def mangle(name: str) -> str:

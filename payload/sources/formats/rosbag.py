@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from payload._rosmsgs import make_typestore
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EventArray, Sensor, concat_events, empty_events
 from payload.imu import ImuArray
@@ -85,14 +86,7 @@ _MCAP_MAGIC = b"\x89MCAP0\r\n"
 def typestore() -> Any:
     """A ROS 2 Humble typestore plus the event message types (ROS 2 bags often lack them).
     Built once per process: generating its ~300 message classes costs ~0.1 s."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.ROS2_HUMBLE)
-    types: dict[str, Any] = {}
-    for name, text in _MSG_DEFS.items():
-        types.update(get_types_from_msg(text, name))
-    store.register(types)
-    return store
+    return make_typestore("ROS2_HUMBLE", _MSG_DEFS)
 
 
 def _is_ros1(path: Path) -> bool:
