@@ -89,23 +89,14 @@ def test_browser_shows_track_frame_and_alert_and_acknowledges(tmp_path):
 def test_nulls_from_the_payload_do_not_freeze_the_page(tmp_path):
     import math
 
-    from gcs_plugin.ground.app import GroundApp
-    from gcs_plugin.ground.rules import RulesConfig
-    from gcs_plugin.ground.web import WebView
-    from payload.config.schema import ZenohConfig
     from payload.publish.messages import Health
-    from payload.publish.zenoh_pub import ZenohPublisher
     from payload.track import GeoFix
+    from tests.gcs._ground import publisher_and_ground
     from tests.publish.mavlink_helpers import track, wait_for
 
     exe = _chromium()
     _npm_ci()
-    port = free_port()
-    pub = ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
-                         handle_sigterm=False)
-    app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), tmp_path / "j.jsonl")
-    web = WebView(app)
-    try:
+    with publisher_and_ground(tmp_path) as (pub, app, web):
         # GIVEN a payload whose event rate, uptime and a track's latitude are NaN: null in
         # its JSON
         def heard() -> bool:
@@ -119,10 +110,6 @@ def test_nulls_from_the_payload_do_not_freeze_the_page(tmp_path):
         # WHEN chromium shows the operator page
         r = subprocess.run(["node", "view_nulls.mjs", web.url, exe], cwd=BROWSER_DIR,
                            capture_output=True, text=True, timeout=90)
-    finally:
-        web.close()
-        app.close()
-        pub.close()
     lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
     assert lines, f"harness printed nothing: {r.stdout[-1000:]} {r.stderr[-2000:]}"
     res = json.loads(lines[-1])

@@ -15,15 +15,10 @@ import geojson
 import pytest
 from fastkml import kml
 
-from gcs_plugin.ground.app import GroundApp
-from gcs_plugin.ground.rules import RulesConfig
 from gcs_plugin.ground.trails import Trails
-from gcs_plugin.ground.web import WebView
-from payload.config.schema import ZenohConfig
 from payload.publish.messages import Health
-from payload.publish.zenoh_pub import ZenohPublisher
 from payload.track import GeoFix, TrackStatus
-from tests.gcs._procs import free_port
+from tests.gcs._ground import publisher_and_ground
 from tests.publish.mavlink_helpers import track, wait_for
 
 
@@ -88,12 +83,7 @@ def _get(url: str) -> tuple[str, bytes]:
 
 
 def test_live_feed_shows_a_published_intruder_in_kml_and_geojson(tmp_path: Path) -> None:
-    port = free_port()
-    pub = ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
-                         handle_sigterm=False)
-    app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), tmp_path / "j.jsonl")
-    web = WebView(app)
-    try:
+    with publisher_and_ground(tmp_path) as (pub, app, web):
         # GIVEN a payload publishing a geolocated intruder that walks east, and a tentative one
         for k in range(12):
             fix = GeoFix(47.1, 8.2 + k * 1e-5, 0.0, 2.5, velocity_east_mps=1.2)
@@ -115,10 +105,6 @@ def test_live_feed_shows_a_published_intruder_in_kml_and_geojson(tmp_path: Path)
         ctype, body = _get(web.url + "live.kml")
         _, gj = _get(web.url + "live.geojson")
         _, link = _get(web.url + "live-link.kml")
-    finally:
-        web.close()
-        app.close()
-        pub.close()
     # THEN the KML is valid KML 2.2 with the intruder under its vehicle, on its last fix
     assert ctype == "application/vnd.google-earth.kml+xml"
     (kml_path := tmp_path / "live.kml").write_bytes(body)
