@@ -209,7 +209,8 @@ class ZenohConfig:
                                   "frame_max_hz): off, it doubles the frames' bandwidth")
     ros2_domain_id: int = param(0, lo=0, hi=232, doc="ROS_DOMAIN_ID of the ROS 2 side")
     ros2_namespace: str = param("", doc="namespace of the ROS 2 node 'payload' (absolute); "
-                                        "'' = /<key_prefix>/<vehicle>; the topic is "
+                                        "'' = /<key_prefix>/<vehicle> (other characters than "
+                                        "[A-Za-z0-9_] as '_'); the topic is "
                                         "<namespace>/payload/tracks and .../frames/compressed")
     ros2_frame_id: str = param("event_camera",
                                doc="header.frame_id: the boxes are in this camera's pixels")

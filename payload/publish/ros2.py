@@ -85,6 +85,20 @@ def check_ros_name(name: str, what: str, *, absolute: bool = True) -> None:
                            "digits and underscores, not starting with a digit, between '/'")
 
 
+def ros_token(text: str) -> str:
+    """``text`` as one ROS name token: every character outside ``[A-Za-z0-9_]`` becomes
+    ``_``, and a leading digit (or an empty text) gets a ``_`` in front. A vehicle named
+    ``uas-1`` is thus the node namespace ``/uas/uas_1`` instead of a refused start."""
+    tok = re.sub(r"[^A-Za-z0-9_]", "_", text)
+    return tok if tok and not tok[0].isdigit() else "_" + tok
+
+
+def default_namespace(key_prefix: str, vehicle: str) -> str:
+    """The node's namespace when ``zenoh.ros2_namespace`` is empty: ``/<key_prefix>/<vehicle>``
+    with each part made a valid ROS token (:func:`ros_token`)."""
+    return f"/{ros_token(key_prefix)}/{ros_token(vehicle)}"
+
+
 def typestore() -> Any:
     """A Jazzy typestore with vision_msgs registered (rosbags ships std/geometry msgs)."""
     return make_typestore("ROS2_JAZZY", _MSG_DEFS)

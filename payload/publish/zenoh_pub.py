@@ -62,7 +62,7 @@ from payload.errors import PublishError
 from payload.publish import messages as m
 from payload.publish._queryables import Queryables
 from payload.publish._queue import KindQueue
-from payload.publish.ros2 import Ros2Node
+from payload.publish.ros2 import Ros2Node, default_namespace
 from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 
@@ -219,7 +219,7 @@ class ZenohPublisher(Queryables):
         self._ros2_pubs: dict[str, Any] = {}
         self._ros2_tokens: list[Any] = []
         if self.cfg.ros2_tracks or self.cfg.ros2_frames:
-            ns = self.cfg.ros2_namespace or f"/{self.cfg.key_prefix}/{self.vehicle}"
+            ns = self.cfg.ros2_namespace or default_namespace(self.cfg.key_prefix, self.vehicle)
             node = self._ros2 = Ros2Node(self.cfg.ros2_domain_id, "payload", ns,
                                          self.cfg.ros2_frame_id, str(s.info.zid()))
             self._ros2_tokens.append(s.liveliness().declare_token(node.token))

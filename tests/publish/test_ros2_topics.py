@@ -20,7 +20,8 @@ from zenoh.ext import Int64, UInt8, z_deserialize
 
 from payload.config.schema import ZenohConfig
 from payload.errors import ConfigError, PublishError
-from payload.publish.ros2 import Ros2Node, check_ros_name, typestore
+from payload.publish.ros2 import Ros2Node, check_ros_name, default_namespace, typestore
+from payload.publish.zenoh_pub import ZenohPublisher
 from payload.track import Track, TrackStatus
 from tests.publish._procs import free_port, start_publisher
 
@@ -84,6 +85,28 @@ def test_bad_names_are_refused_by_name(name, why):
         check_ros_name(name, "namespace")
     with pytest.raises(ConfigError, match="zenoh.ros2_namespace"):
         ZenohConfig(ros2_namespace=name)
+
+
+@pytest.mark.parametrize("prefix, vehicle, ns", [
+    ("uas", "uas1", "/uas/uas1"),
+    ("uas", "uas-1", "/uas/uas_1"),
+    ("fleet.north", "7", "/fleet_north/_7"),
+    ("uas", "drone ä", "/uas/drone__"),
+])
+def test_the_default_namespace_is_a_valid_ros_name_for_any_vehicle(prefix, vehicle, ns):
+    # a vehicle named like a callsign ("uas-1") must not stop the publisher at start
+    assert default_namespace(prefix, vehicle) == ns
+    check_ros_name(ns, "namespace")
+
+
+@pytest.mark.timeout(60)
+def test_a_publisher_for_a_vehicle_named_with_a_dash_starts_its_ros2_node():
+    # before: "/uas/uas-1" raised PublishError when the session opened
+    port = free_port()
+    cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), ros2_tracks=True)
+    with ZenohPublisher(cfg, "uas-1", handle_sigterm=False) as pub:
+        assert pub._ros2 is not None and pub._ros2.namespace == "/uas/uas_1"
+        assert pub._ros2.tracks.key.startswith("0/uas/uas_1/payload/tracks/")
 
 
 def _parse_token(key: str) -> dict[str, str]:
