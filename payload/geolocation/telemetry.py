@@ -23,7 +23,7 @@ class VehiclePose:
     roll_rad: float
     pitch_rad: float
     yaw_rad: float
-    gap_us: int  # how far t_us lies outside the sampled span (0 when interpolated)
+    gap_us: int  # how far t_us lies from the nearest sample (inside a dropout as well)
 
 
 class TelemetryHistory:
@@ -31,7 +31,10 @@ class TelemetryHistory:
 
     Position and roll/pitch interpolate linearly; yaw interpolates along the short way round
     (unwrapped). Outside the sampled span the nearest sample is held (attitude extrapolation
-    amplifies vibration) and ``gap_us`` says how far it was held.
+    amplifies vibration) and ``gap_us`` says how far it was held. Inside the span ``gap_us``
+    is the distance to the nearer of the two samples around ``t_us``: a telemetry dropout
+    (lost link, a paused autopilot stream) is bridged by a straight line that says nothing
+    about the vehicle's motion in between, so its middle is as stale as a held pose.
 
     :param max_samples: samples kept (default 3000: 60 s of a 50 Hz stream).
     """
@@ -99,6 +102,7 @@ class TelemetryHistory:
             v = cols[1:, -1].tolist()
         else:
             t0, t1 = float(t[i - 1]), float(t[i])
+            gap = int(min(t_us - t0, t1 - t_us))
             w = (t_us - t0) / (t1 - t0)
             a, b = cols[1:, i - 1], cols[1:, i]
             v = (a + (b - a) * w).tolist()

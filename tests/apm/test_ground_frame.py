@@ -70,10 +70,11 @@ def test_ground_cells_follow_the_height_and_wait_for_take_off():
 
     cam = CameraModel(346, 260, 324.0, 324.0, 173.0, 130.0, (0.0,) * 5, (0.0, 0.0, 0.0))
     # GIVEN a vehicle on the ground, then climbing to 20 m, then to 45 m
-    alts = [(0, 0.3), (1_000_000, 0.3), (2_000_000, 20.0), (3_000_000, 20.0),
-            (4_000_000, 45.0)]
-    hist = TelemetryHistory([TelemetrySample(t, 37.0, -6.0, a, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
-                                             0.0, 0.0, 0.0) for t, a in alts])
+    # (50 Hz telemetry: 1 s apart, the middle of each interval would be a stale dropout)
+    knots_t, knots_alt = [0, 1_000_000, 2_000_000, 3_000_000, 4_000_000], [0.3, 0.3, 20, 20, 45]
+    hist = TelemetryHistory([TelemetrySample(t, 37.0, -6.0, float(np.interp(t, knots_t, knots_alt)),
+                                             (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 0.0, 0.0)
+                             for t in range(0, 4_000_001, 20_000)])
     anchor = GroundAnchor(GroundFrame(Geolocator(GeolocationConfig(), cam, (37.0, -6.0)), hist),
                           65, 87, 4, 2.0)
     # THEN on the ground the image cells serve; in the air the cells are one image cell's

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -50,7 +51,23 @@ def test_pose_matches_interpolation_of_the_kept_samples(seed, n, keep, frac):
     got = [pose.lat_deg, pose.lon_deg, pose.alt_m, pose.roll_rad, pose.pitch_rad, pose.yaw_rad]
     np.testing.assert_allclose(got[:5], ref[:5], rtol=1e-12, atol=1e-12)
     assert abs(math.remainder(got[5] - ref[5], 2 * math.pi)) < 1e-9
-    assert pose.gap_us == max(t0 - t_us, t_us - t1, 0)
+    # and the gap is the distance to the nearest kept sample, inside the span as outside
+    kept_t = np.array([s.t_us for s in kept])
+    assert pose.gap_us == int(np.abs(kept_t - t_us).min())
+
+
+def test_a_dropout_in_the_telemetry_is_stale_in_its_middle_not_fresh():
+    # GIVEN 50 Hz telemetry with a 2 s dropout (lost link) between 1 s and 3 s
+    base = _samples(3, 1)[0]
+    samples = [dataclasses.replace(base, t_us=t) for t in range(0, 4_000_001, 20_000)
+               if not 1_000_000 < t < 3_000_000]
+    hist = TelemetryHistory(samples)
+    # WHEN asked for the pose in the dropout
+    # THEN its gap is how far the nearest sample is: 1 s in the middle (before: 0, "fresh")
+    assert hist.pose_at(2_000_000).gap_us == 1_000_000
+    assert hist.pose_at(1_050_000).gap_us == 50_000
+    assert hist.pose_at(2_990_000).gap_us == 10_000
+    assert hist.pose_at(3_010_000).gap_us == 10_000  # normal 50 Hz spacing: fresh
 
 
 def test_out_of_order_samples_are_counted_not_kept():
