@@ -430,6 +430,9 @@ def test_a_host_clock_off_the_autopilots_gps_time_is_announced_and_logged(
     cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
                                "frames.enabled=false", "mavlink.system_id=0",
                                "source.pacing=factor", "source.speed=2",
+                               # on a loaded machine rate control may discard > 20 % at 2x
+                               # and rightly report degraded: that is not what is tested here
+                               "alerts.discard_degraded=1.0",
                                f"mavlink.connection=udpin:127.0.0.1:{port}"])
     ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}",
                           [fixed_pose(37.41, -6.0, 20.0)], gps_clock_offset_s=10_800.0)
