@@ -138,6 +138,8 @@ class GroundApp:
             msg = m.decode(s.payload.to_bytes())
             if m.KEY_SUFFIX.get(msg.kind) != kind:
                 raise m.SchemaError(f"{msg.kind.value} message on key suffix {kind!r}")
+            with self._engine_lock:  # a new run id: forget the old run before this message
+                self.engine.note_run(vehicle, msg.run_id)
             self.state.note_seq(vehicle, msg.kind.value, msg.seq)
             now = time.monotonic()
             fired: list[Fired] = []
@@ -220,6 +222,8 @@ class GroundApp:
             # crash) while this app was not hearing it. Checked on all the replies before
             # any is taken, and under the lock: a live sign of the same restart handled
             # meanwhile has forgotten the old run, so it is not handled twice
+            for run_id in dict.fromkeys(g.run_id for g in got):  # one run's replies
+                self.engine.note_run(vehicle, run_id)
             if self._gaps.conflicts(vehicle, ((g.seq, g.wall_time_ns) for g in got)):
                 self.engine.payload_restarted(vehicle)
         for msg in got:

@@ -215,7 +215,20 @@ class RuleEngine:
         self._health_s: dict[str, float] = {}
         self._alive: dict[str, bool] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
+        self._run_id: dict[str, str] = {}
         self.restarts: dict[str, int] = {}  # payload restarts seen per vehicle
+
+    def note_run(self, vehicle: str, run_id: str | None) -> None:
+        """The envelope's ``run_id`` (random per payload start; None from payloads without
+        one). A change is a restart, told at the new run's first message however long this
+        app was not listening: the counters going back (:meth:`_seen`) tell it only while
+        the new run's seqs are below the old run's last ones."""
+        if run_id is None:
+            return
+        last = self._run_id.get(vehicle)
+        self._run_id[vehicle] = run_id
+        if last is not None and last != run_id:
+            self.payload_restarted(vehicle)
 
     def _seen(self, vehicle: str, kind: str, seq: int) -> None:
         """Track the per-kind message counter. One that goes back means the payload restarted:

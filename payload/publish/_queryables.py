@@ -29,6 +29,7 @@ class Queryables:
     """Answers ``z_get`` on the status, config and alert-history keys."""
 
     vehicle: str
+    run_id: str
     keys: dict[m.Kind, str]
     key_alert_history: str
     _lock: threading.Lock
@@ -101,7 +102,8 @@ class Queryables:
             self._query_failed(query, "history", exc)
 
     def _reply(self, query: zenoh.Query, kind: m.Kind, body: dict[str, Any]) -> None:
-        env = m.envelope(kind, self.vehicle, self._last_t_us, body, seq=next(self._seq[kind]))
+        env = m.envelope(kind, self.vehicle, self._last_t_us, body, seq=next(self._seq[kind]),
+                         run_id=self.run_id)
         query.reply(self.keys[kind], m.encode(env), encoding=zenoh.Encoding.APPLICATION_JSON)
 
     def _query_failed(self, query: zenoh.Query, what: str, exc: Exception) -> None:

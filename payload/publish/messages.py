@@ -52,6 +52,10 @@ ALIVE_SUFFIX = "alive"
 ALERT_HISTORY_SUFFIX = "alerts/history"  # queryable: the alert envelopes kept, ?since=<seq>
 
 _ENVELOPE_FIELDS = ("schema", "version", "vehicle", "t_us", "wall_time_ns", "seq")
+RUN_ID_FIELD = "run_id"
+"""Optional envelope field: a random id drawn when the publisher starts. A ground station
+that sees it change knows the payload restarted, however long it was not listening (a seq
+that goes back says so only while the new run's counters are below the old ones)."""
 
 
 class SchemaError(PublishError, ValueError):
@@ -148,17 +152,21 @@ class Message:
     wall_time_ns: int
     seq: int
     body: dict[str, Any]
+    run_id: str | None = None  # None: sent by a payload from before run ids
 
 
 def envelope(kind: Kind, vehicle: str, t_us: int, body: Mapping[str, Any], *, seq: int = 0,
-             wall_time_ns: int | None = None) -> dict[str, Any]:
-    """The JSON object of one message (header first, then ``body``)."""
+             wall_time_ns: int | None = None, run_id: str | None = None) -> dict[str, Any]:
+    """The JSON object of one message (header first, then ``body``); ``run_id`` (the
+    publisher's, random per start) is left out when None."""
     out: dict[str, Any] = {
         "schema": SCHEMA_PREFIX + kind.value, "version": VERSIONS[kind], "vehicle": vehicle,
         "t_us": int(t_us),
         "wall_time_ns": time.time_ns() if wall_time_ns is None else int(wall_time_ns),
         "seq": int(seq),
     }
+    if run_id is not None:
+        out[RUN_ID_FIELD] = run_id
     clash = [k for k in body if k in out]
     if clash:
         raise PublishError(f"{kind.value} body redefines envelope fields {clash}")
@@ -237,6 +245,9 @@ def decode_obj(obj: Any, expect: Kind | None = None) -> Message:
     if version > VERSIONS[kind]:
         raise SchemaError(f"{schema}: version {version} is newer than {VERSIONS[kind]}, "
                           "which this reader understands")
-    body = {k: v for k, v in obj.items() if k not in _ENVELOPE_FIELDS}
+    run_id = obj.get(RUN_ID_FIELD)
+    if run_id is not None and (not isinstance(run_id, str) or not run_id):
+        raise SchemaError(f"{schema}: run_id {run_id!r} is not a non-empty string")
+    body = {k: v for k, v in obj.items() if k not in _ENVELOPE_FIELDS and k != RUN_ID_FIELD}
     return Message(kind, version, str(obj["vehicle"]), int(obj["t_us"]),
-                   int(obj["wall_time_ns"]), int(obj["seq"]), body)
+                   int(obj["wall_time_ns"]), int(obj["seq"]), body, run_id)

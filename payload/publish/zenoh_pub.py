@@ -47,6 +47,7 @@ import dataclasses
 import itertools
 import json
 import logging
+import secrets
 import signal
 import threading
 import time
@@ -148,6 +149,8 @@ class ZenohPublisher(Queryables):
     def __init__(self, cfg: ZenohConfig, vehicle: str, *, handle_sigterm: bool = True) -> None:
         self.cfg = cfg
         self.vehicle = vehicle
+        # in every message: a ground station tells this run from a previous one by it
+        self.run_id = secrets.token_hex(8)
         self.keys = {k: m.key_expr(cfg.key_prefix, vehicle, k) for k in m.Kind}
         self.key_alert_history = m.key_expr(cfg.key_prefix, vehicle, m.ALERT_HISTORY_SUFFIX)
         # (seq, envelope bytes) of the alerts sent: a ground that missed them asks for them
@@ -300,7 +303,7 @@ class ZenohPublisher(Queryables):
                 if kind in _COALESCED:
                     body["coalesced"] = item.coalesced
                 env = m.envelope(kind, self.vehicle, item.t_us, body, seq=seq,
-                                 wall_time_ns=item.wall_time_ns)
+                                 wall_time_ns=item.wall_time_ns, run_id=self.run_id)
                 data, nulled = m.encode_counted(env)
                 if kind is m.Kind.ALERT:  # kept even if the put fails: the ground can ask
                     with self._lock:

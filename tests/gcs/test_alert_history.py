@@ -287,12 +287,13 @@ _OLD_WALL, _NEW_WALL = 1_000_000_000, 9_000_000_000
 
 
 def _envelope(kind: m.Kind, seq: int, wall_ns: int, body: dict[str, Any],
-              t_us: int = 0) -> bytes:
-    return m.encode(m.envelope(kind, "uas1", t_us, body, seq=seq, wall_time_ns=wall_ns))
+              t_us: int = 0, run_id: str | None = None) -> bytes:
+    return m.encode(m.envelope(kind, "uas1", t_us, body, seq=seq, wall_time_ns=wall_ns,
+                               run_id=run_id))
 
 
-def _alert_env(seq: int, track_id: int, wall_ns: int) -> bytes:
-    return _envelope(m.Kind.ALERT, seq, wall_ns, m.alert_body(_alert(track_id)))
+def _alert_env(seq: int, track_id: int, wall_ns: int, run_id: str | None = None) -> bytes:
+    return _envelope(m.Kind.ALERT, seq, wall_ns, m.alert_body(_alert(track_id)), 0, run_id)
 
 
 def _tracks_env(seq: int, wall_ns: int, t_us: int, lon: float) -> bytes:
@@ -363,6 +364,30 @@ def _settle(app: GroundApp, hist: _History, n_asked: int) -> None:
     """Wait until the fetch thread has asked ``n_asked`` times and taken the replies."""
     assert wait_for(lambda: len(hist.asked) >= n_asked and app._fetches.empty(), 10)
     time.sleep(0.5)
+
+
+@pytest.mark.timeout(60)
+def test_a_restart_whose_new_seqs_passed_the_old_ones_is_told_by_the_run_id(
+        tmp_path: Path) -> None:
+    with _scripted_app(tmp_path) as (app, hist):
+        # GIVEN the old run's intruders #1..#3 (seqs 0..2) heard live, then a long dropout
+        _presence(app, True)
+        for seq in range(3):
+            app._on_sample(_sample("alerts", _alert_env(seq, seq + 1, _OLD_WALL + seq, "a" * 16)))
+        _presence(app, False)
+        _settle(app, hist, 1)
+        # AND the payload restarted unheard and ran on: its history keeps seqs 100..102 only
+        # (intruders #1..#3 of the new run), no seq of it at or below the old run's
+        hist.kept = [_alert_env(100 + i, i + 1, _NEW_WALL + i, "b" * 16) for i in range(3)]
+        # WHEN the link is back
+        _presence(app, True)
+        _settle(app, hist, 2)
+        # THEN the new run's intruders are raised (before: neither a seq going back nor a
+        # seq delivered twice told the restart, and the old run's keys held them back)
+        texts = _payload_alert_texts(app)
+        assert sorted(texts) == sorted([f"Intruder #{i} confirmed" for i in (1, 2, 3)] * 2), \
+            texts
+        assert app.engine.restarts == {"uas1": 1}
 
 
 @pytest.mark.timeout(60)

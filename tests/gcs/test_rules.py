@@ -166,3 +166,22 @@ def test_a_restart_is_handled_once_and_told_to_the_app():
                                           "track_id": 1}, 5.1) == []
     # THEN one restart: the alerts counter belonged to the old run and was forgotten with it
     assert eng.restarts == {"v1": 1} and told == ["v1"]
+
+
+def test_a_new_run_id_is_a_restart_even_when_the_counters_went_on():
+    told: list[str] = []
+    eng = RuleEngine(RulesConfig(cooldown_s=30.0), on_restart=told.append)
+    # GIVEN intruder #1 of run "a" announced, at track list seq 40
+    eng.note_run("v1", "a")
+    assert [f.rule for f in eng.on_tracks("v1", 40, [_t(1, 1, 1)], 0.0)] == ["intruder_new"]
+    # WHEN a list of run "b" comes whose seq is past the old run's (the app heard nothing
+    # of the restart): the counters alone cannot tell
+    eng.note_run("v1", "b")
+    fired = eng.on_tracks("v1", 900, [_t(1, 2, 2)], 5.0)
+    # THEN the new run's intruder #1 is announced, one restart is told
+    assert [f.rule for f in fired] == ["intruder_new"]
+    assert eng.restarts == {"v1": 1} and told == ["v1"]
+    # AND the same run id again, or a payload without run ids (None), is no restart
+    eng.note_run("v1", "b")
+    eng.note_run("v1", None)
+    assert eng.on_tracks("v1", 901, [_t(1, 2, 2)], 5.1) == [] and eng.restarts == {"v1": 1}

@@ -39,7 +39,18 @@ def test_detections_alert_health_and_frame_bodies():
     assert m.Health.from_json(msg.t_us, msg.body) == h
 
 
+def test_the_run_id_is_a_header_field_and_optional():
+    env = m.envelope(m.Kind.HEALTH, "v", 0, {"x": 1}, run_id="0123abcd")
+    msg = m.decode(m.encode(env))
+    assert msg.run_id == "0123abcd" and msg.body == {"x": 1}
+    # a payload from before run ids: the field is absent, and decodes as None
+    assert "run_id" not in m.envelope(m.Kind.HEALTH, "v", 0, {})
+    assert m.decode(m.encode(m.envelope(m.Kind.HEALTH, "v", 0, {}))).run_id is None
+
+
 @pytest.mark.parametrize("mutate, why", [
+    (lambda d: d.update(run_id=7), "run_id 7 is not a non-empty string"),
+    (lambda d: d.update(run_id=""), "run_id '' is not"),
     (lambda d: d.update(version=2), "newer"),
     (lambda d: d.update(version=0), "positive"),
     (lambda d: d.update(schema="other.TrackList"), "not a uas_payload"),

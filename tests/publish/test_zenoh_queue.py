@@ -137,6 +137,10 @@ def test_track_lists_are_sent_at_most_lists_max_hz_with_deletions_carried():
         st = pub.stats.snapshot()
         assert st["gauges"]["coalesced_tracks"] == 40 - len(got)
         assert st["gauges"]["sent_tracks"] == len(got) and not st["dropped"]
+        # AND every message carries the publisher's run id, which a second start changes
+        assert {msg.run_id for msg in got} == {pub.run_id} and len(pub.run_id) == 16
+    with ZenohPublisher(cfg, "tl", handle_sigterm=False) as again:
+        assert again.run_id != pub.run_id
 
 
 def _frame(i: int) -> Frame:
