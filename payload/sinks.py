@@ -228,7 +228,10 @@ class Sinks:
             def log() -> None:
                 rec.write_frame(frame.t_us, frame.jpeg)
                 if hasattr(rec, "write_annotations"):
-                    rec.write_annotations(frame.t_us, detections, tracks, truth)
+                    # boxes are in sensor pixels, the logged JPEG may be downscaled
+                    view_h, view_w = frame.jpeg_shape
+                    scale = (view_w / self.sensor.width_px, view_h / self.sensor.height_px)
+                    rec.write_annotations(frame.t_us, detections, tracks, truth, scale)
             self._guard("recorder", log)
         if self.zenoh is not None:
             self._guard("zenoh", lambda: self.zenoh.publish_frame(frame))

@@ -127,23 +127,33 @@ def as_json(obj: Any) -> Mapping[str, Any]:
 
 
 def image_annotations(t_us: int, detections: Iterable[Any] = (), tracks: Iterable[Any] = (),
-                      truth: Any = None) -> dict[str, Any]:
+                      truth: Any = None, scale_xy: tuple[float, float] = (1.0, 1.0)
+                      ) -> dict[str, Any]:
     """``foxglove.ImageAnnotations``: detection boxes (yellow), track boxes coloured by status
     with ``T<id>`` labels (deleted tracks left out), visible ground-truth boxes (magenta) with
     ``GT<id>`` labels. Each item may be the contract object or its ``to_json()`` dict;
-    ``truth`` may also be a sequence of samples (the newest, last one is drawn)."""
+    ``truth`` may also be a sequence of samples (the newest, last one is drawn).
+    ``scale_xy``: image pixels per sensor pixel in x and y, for an image drawn smaller than
+    the sensor (the event frame's operator view of a 1280 px sensor is 640 px wide): boxes
+    are in sensor pixels, and Foxglove draws annotations in the image's own pixels."""
     if isinstance(truth, list | tuple):
         truth = truth[-1] if truth else None
+    sx, sy = (float(v) for v in scale_xy)
+
+    def scaled(box: Iterable[float]) -> tuple[float, float, float, float]:
+        x0, y0, x1, y1 = (float(v) for v in box)
+        return x0 * sx, y0 * sy, x1 * sx, y1 * sy
+
     points: list[dict[str, Any]] = []
     labels: list[dict[str, Any]] = []
     for d in detections:
-        points.append(box_outline(t_us, as_json(d)["box_px"], DETECTION_COLOR))
+        points.append(box_outline(t_us, scaled(as_json(d)["box_px"]), DETECTION_COLOR))
     for tr in tracks:
         j = as_json(tr)
         color = TRACK_COLORS.get(str(j["status"]))
         if color is None:
             continue
-        box = j["box_px"]
+        box = scaled(j["box_px"])
         points.append(box_outline(t_us, box, color, 2.0))
         labels.append(text_label(t_us, box[0], max(float(box[1]) - 11.0, 0.0),
                                  f"T{j['track_id']}"))
@@ -151,7 +161,7 @@ def image_annotations(t_us: int, detections: Iterable[Any] = (), tracks: Iterabl
         for tg in as_json(truth)["targets"]:
             if not tg["visible"] or tg["kind"] == TargetKind.DISTRACTOR.value:
                 continue
-            box = tg["box_px"]
+            box = scaled(tg["box_px"])
             points.append(box_outline(t_us, box, TRUTH_COLOR))
             labels.append(text_label(t_us, box[0], float(box[3]) + 1.0, f"GT{tg['target_id']}"))
     return {"circles": [], "points": points, "labels": labels}

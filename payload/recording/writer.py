@@ -240,15 +240,17 @@ class McapRecorder(ItemWriter):
         self._put(item, {drop_kind(ch.FRAME_TOPIC): 1})
 
     def write_annotations(self, t_us: int, detections: Iterable[Any] = (),
-                          tracks: Iterable[Any] = (), truth: Any = None) -> None:
+                          tracks: Iterable[Any] = (), truth: Any = None,
+                          scale_xy: tuple[float, float] = (1.0, 1.0)) -> None:
         """Queue one ``/camera/annotations`` (foxglove ImageAnnotations) at ``t_us``: boxes of
         ``detections`` and ``tracks`` with track ids, and ``truth`` boxes in another colour
         (see :func:`payload.recording.foxglove.image_annotations`). Give the frame they
         belong to the same ``t_us``: Foxglove pairs them by timestamp. Input that does not
         follow the contracts is counted as ``invalid_camera_annotations`` (text in
-        ``last_invalid``), never raised: a drawing bug must not stop the log."""
+        ``last_invalid``), never raised: a drawing bug must not stop the log. ``scale_xy``:
+        the frame's pixels per sensor pixel, when the frame is drawn smaller."""
         try:
-            msg = fx.image_annotations(t_us, detections, tracks, truth)
+            msg = fx.image_annotations(t_us, detections, tracks, truth, scale_xy)
         except (KeyError, TypeError, ValueError, IndexError) as exc:
             self.last_invalid = f"{ch.ANNOTATIONS_TOPIC}: {type(exc).__name__}: {exc}"
             self._count_drops("invalid", {drop_kind(ch.ANNOTATIONS_TOPIC): 1})

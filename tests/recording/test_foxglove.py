@@ -177,3 +177,53 @@ def test_raw_frames_and_schema_conflicts_are_counted(tmp_path: Path) -> None:
     assert frames[0][2]["encoding"] == "mono8"
     assert base64.b64decode(frames[0][2]["data"]) == bytes([9] * 24)
     assert rec.stats.dropped == {"schema_conflict_camera_events_frame": 1}
+
+
+def test_annotations_of_a_downscaled_frame_land_on_the_logged_image(tmp_path: Path) -> None:
+    """A 1280x720 sensor's event frame is logged as a 640x360 JPEG (frames.jpeg_max_width_px):
+    the boxes, in sensor pixels, must be scaled to it (before: drawn at twice their place)."""
+    import dataclasses
+
+    import cv2
+
+    from payload.config import PayloadConfig
+    from payload.events import EVENT_DTYPE, EventBatch, Sensor
+    from payload.sinks import Sinks
+
+    sensor = Sensor(1280, 720, "hd")
+    cfg = PayloadConfig()
+    cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False),
+                              frames=dataclasses.replace(cfg.frames, jpeg_max_width_px=640))
+    info = RecordingInfo("sim", "hd", 1280, 720, has_truth=True)
+    rec = McapRecorder(tmp_path / "hd.mcap", cfg.recorder, sensor, info)
+    # GIVEN one frame's worth of events filling the box (800, 400)-(900, 500) and a truth
+    # target on that box
+    box = (800.0, 400.0, 900.0, 500.0)
+    yy, xx = np.mgrid[400:500, 800:900]
+    ev = np.zeros(xx.size, EVENT_DTYPE)
+    ev["t"] = np.linspace(0, 33_000, xx.size).astype(np.int64)
+    ev["x"], ev["y"], ev["p"] = xx.ravel(), yy.ravel(), 1
+    truth = TruthSample(30_000, (TargetTruth(1, TargetKind.PERSON, box, (0, 0, 0), (0, 0),
+                                             True),))
+    sinks = Sinks(cfg, sensor, info, rec, "{}")
+    try:
+        # WHEN the (unstarted, direct) sinks render and log it
+        sinks.on_package(EventBatch(ev, sensor, 0, 34_000, truth=(truth,)), [], [], [])
+    finally:
+        sinks.close()
+        rec.close()
+    reader = LogReader(tmp_path / "hd.mcap")
+    notes = [m for _, m in reader.iter_json(ch.ANNOTATIONS_TOPIC)]
+    images = [m for _, m in reader.iter_json(ch.FRAME_TOPIC)]
+    assert notes and len(images) == len(notes)
+    jpeg = cv2.imdecode(np.frombuffer(base64.b64decode(images[0]["data"]), np.uint8),
+                        cv2.IMREAD_COLOR)
+    assert jpeg.shape[:2] == (360, 640)
+    (gt,) = [p for p in notes[0]["points"] if p["outline_color"] == fx.TRUTH_COLOR]
+    # THEN the truth box is drawn where the events are in the 640x360 picture
+    xs = [p["x"] for p in gt["points"]]
+    ys = [p["y"] for p in gt["points"]]
+    assert (min(xs), min(ys), max(xs), max(ys)) == pytest.approx((400, 200, 450, 250))
+    lit = np.argwhere(jpeg.max(axis=2) > 100)
+    assert lit.size and (lit.min(0) >= (195, 395)).all() and (lit.max(0) <= (255, 455)).all()
