@@ -3,7 +3,9 @@ into an ON/OFF coloured image.
 
 Frames tile stream time from the first batch's ``t_begin_us``: frame k covers
 ``[t0 + k P, t0 + (k + 1) P)`` and is emitted by the batch whose ``t_end_us`` reaches its end,
-so a frame never lacks events that are still to come. Silence is shown: a gap in the stream
+so a frame never lacks events that are still to come; at the end of the stream
+:meth:`EventFrameRenderer.flush` emits the last, partial frame ``[t0 + k P, end of the last
+batch)`` when it holds events. Silence is shown: a gap in the stream
 yields empty frames, up to ``max_empty_frames`` in a row; beyond that the renderer jumps to
 the frame of the next event and counts the skipped frames (``gap_frames_skipped``).
 
@@ -90,6 +92,7 @@ class EventFrameRenderer:
         self._hist = np.zeros((h, w, 2), np.uint16)  # [..., 0] ON, [..., 1] OFF counts
         self._counts = np.zeros(2, np.int64)  # ON, OFF events in the frame being built
         self._start_us: int | None = None
+        self._last_end_us = 0  # t_end_us of the latest batch (the partial frame's end)
         self._empty_run = 0
         scale = min(1.0, cfg.jpeg_max_width_px / w)
         self._view_size = (max(1, round(w * scale)), max(1, round(h * scale)))  # cv2: (w, h)
@@ -102,6 +105,18 @@ class EventFrameRenderer:
             io[:] = [len(batch), len(batch)]
         self.stats.gauges["frames"] = self.stats.gauges.get("frames", 0.0) + len(frames)
         return frames
+
+    def flush(self, tracks: Sequence[Track] = ()) -> list[Frame]:
+        """The last, partial frame at the end of the stream (call once, after the last
+        batch): ``[frame start, t_end_us of the last batch)``, when it holds events. Without
+        it the events after the last full frame (up to ``period_us``) never reach a picture."""
+        start = self._start_us
+        if start is None or self._last_end_us <= start or not self._counts.any():
+            return []
+        frame = self._emit(start, self._last_end_us, tracks)
+        self._start_us = self._last_end_us
+        self.stats.gauges["frames"] = self.stats.gauges.get("frames", 0.0) + 1
+        return [frame]
 
     def _process(self, batch: EventBatch, tracks: Sequence[Track]) -> list[Frame]:
         period = self.cfg.period_us
@@ -129,6 +144,7 @@ class EventFrameRenderer:
             out.append(self._emit(self._start_us, end, tracks))
             self._start_us = end
         self._add(t, x, y, p, i, _T_MAX_US)
+        self._last_end_us = batch.t_end_us
         return out
 
     def _add(self, t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, i0: int,

@@ -7,13 +7,16 @@ immutable) to :class:`FrameWorker` with :meth:`FrameWorker.put`, which never blo
 queue drops the package for the frames only (its events are missing from the picture) and
 counts its events as ``queue_full_events`` in the worker's :class:`StageStats` (stage
 ``frame_worker``). The worker runs :class:`EventFrameRenderer` (its kernels release the GIL,
-so they use another core) and hands each finished frame to ``on_frame`` (log + zenoh).
+so they use another core) and hands each finished frame to ``on_frame`` (log + zenoh);
+:meth:`FrameWorker.close` renders what is queued and then the last, partial frame
+(:meth:`EventFrameRenderer.flush`, with the last package's side data).
 A renderer error disables the worker (``failed`` holds the text; later packages are
 counted as ``frames_failed_events``): a drawing bug must not stop detection.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import queue
 import threading
 import time
@@ -56,6 +59,7 @@ class FrameWorker:
         self._lock = threading.Lock()
         self._queue: queue.Queue[Any] = queue.Queue(maxsize=queue_packages)
         self._closed = False
+        self._last: tuple[Sequence[Detection], Sequence[Track], tuple[Any, ...]] = ((), (), ())
         self._renderer_snap = renderer.stats.snapshot()
         self._thread = threading.Thread(target=self._run, name="frame-worker", daemon=True)
         self._thread.start()
@@ -93,6 +97,7 @@ class FrameWorker:
             while True:
                 for item in self._take():
                     if item is _STOP:
+                        self._flush()
                         return
                     self._render(*item)
                 # Let packages gather: a put then finds no waiting thread (no wake-up, no
@@ -106,8 +111,10 @@ class FrameWorker:
         if self.failed is not None:
             with self._lock:
                 self._stats.drop("frames_failed_events", len(package))
+                self._stats.drop("frames_failed_packages")
             return
         t0 = time.perf_counter_ns()
+        self._last = (detections, tracks, truth)
         try:
             for frame in self.renderer.process(package, tracks):
                 self.on_frame(frame, detections, tracks, truth)
@@ -119,6 +126,21 @@ class FrameWorker:
             self.failed = f"{type(exc).__name__}: {exc}"
             with self._lock:
                 self._stats.drop("frames_failed_events", len(package))
+                self._stats.drop("frames_failed_packages")
+
+    def _flush(self) -> None:
+        """The renderer's last, partial frame, with the last package's side data."""
+        if self.failed is not None:
+            return
+        detections, tracks, truth = self._last
+        try:
+            for frame in self.renderer.flush(tracks):
+                self.on_frame(frame, detections, tracks, truth)
+            snap = self.renderer.stats.snapshot()
+            with self._lock:
+                self._renderer_snap = snap
+        except Exception as exc:
+            self.failed = f"{type(exc).__name__}: {exc}"
 
     @property
     def thread_id(self) -> int | None:
@@ -128,10 +150,12 @@ class FrameWorker:
     @property
     def stats(self) -> StageStats:
         """Packages rendered (``batches``), events queued (``events_in``) and rendered
-        (``events_out``), busy time of the thread, drops, queue depth (gauge)."""
+        (``events_out``), busy time of the thread, drops, queue depth (gauge): a copy taken
+        under the lock, since the worker thread updates the counters while the loop reads."""
         with self._lock:
             self._stats.gauges["queued_packages"] = float(self._queue.qsize())
-            return self._stats
+            return dataclasses.replace(self._stats, dropped=self._stats.dropped.copy(),
+                                       gauges=dict(self._stats.gauges))
 
     def renderer_snapshot(self) -> dict[str, Any]:
         """The renderer's ``StageStats.snapshot()`` as of its last package (the renderer's
@@ -140,9 +164,14 @@ class FrameWorker:
             return dict(self._renderer_snap)
 
     def close(self, timeout_s: float = 10.0) -> None:
-        """Render what is queued (bounded by ``timeout_s``), then stop the thread."""
+        """Render what is queued and the last, partial frame, then stop the thread; returns
+        after ``timeout_s`` at most (a thread stalled in ``on_frame`` is left behind)."""
         if self._closed:
             return
         self._closed = True
-        self._queue.put(_STOP)  # waits only for the worker to make room
-        self._thread.join(timeout_s)
+        deadline = time.monotonic() + timeout_s
+        try:  # waits only for the worker to make room, within the time given
+            self._queue.put(_STOP, timeout=max(0.0, timeout_s))
+        except queue.Full:
+            return
+        self._thread.join(max(0.0, deadline - time.monotonic()))

@@ -101,3 +101,26 @@ def test_jpeg_is_the_downscaled_view():
     assert f.rgb.shape == (48, 64, 3)
     # the ON band (rows 2-5 after 2x downscaling) survives compression as red (BGR in cv2)
     assert img[3, 5, 2] > 200 and img[3, 5, 0] < 60 and img[20, 5].max() < 60
+
+
+def test_flush_emits_the_last_partial_frame_once():
+    # GIVEN a stream that ends 5 ms into its second 10 ms frame, with 2 events there
+    r = EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR)
+    frames = r.process(_batch([5_000], [1], [1], [1], 0, 10_000))
+    frames += r.process(_batch([11_000, 14_000], [2, 3], [2, 3], [1, 0], 10_000, 15_000))
+    assert [(f.t_begin_us, f.t_end_us) for f in frames] == [(0, 10_000)]
+    # WHEN the stream ends
+    (last,) = r.flush()
+    # THEN the tail is a frame of its own, up to the end of the stream, with every event
+    assert (last.t_begin_us, last.t_end_us, last.n_on, last.n_off) == (10_000, 15_000, 1, 1)
+    assert tuple(last.rgb[2, 2]) == (127, 0, 0) and tuple(last.rgb[3, 3]) == (0, 0, 127)
+    assert r.flush() == []  # once
+    assert r.stats.gauges["frames"] == 2
+
+
+def test_flush_of_an_empty_tail_gives_no_frame():
+    r = EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR)
+    assert len(r.process(_batch([5_000], [1], [1], [1], 0, 10_000))) == 1
+    r.process(_batch([], [], [], [], 10_000, 15_000))
+    assert r.flush() == []
+    assert EventFrameRenderer(FrameConfig(), SENSOR).flush() == []  # nothing seen at all

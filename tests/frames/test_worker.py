@@ -6,6 +6,7 @@ import dataclasses
 import os
 import sys
 import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +20,7 @@ from payload.frames.worker import FrameWorker
 from payload.recording.writer import McapRecorder
 from payload.records import Lighting, MotionLevel, RecordingInfo
 from payload.sinks import Sinks, renice_thread
+from payload.stage import StageStats
 
 SENSOR = Sensor(64, 48, "test")
 
@@ -39,7 +41,7 @@ def test_worker_frames_equal_the_direct_renderer() -> None:
     # GIVEN 30 batches rendered directly and through the worker
     batches = _batches(30)
     direct = EventFrameRenderer(FrameConfig(), SENSOR)
-    want = [f for b in batches for f in direct.process(b)]
+    want = [f for b in batches for f in direct.process(b)] + direct.flush()
     got = []
     w = FrameWorker(EventFrameRenderer(FrameConfig(), SENSOR),
                     lambda f, d, t, tr: got.append((f, d, t, tr)), queue_packages=100)
@@ -98,6 +100,82 @@ def test_renderer_error_disables_the_worker_and_is_counted() -> None:
     assert w.failed == "RuntimeError: drawing bug"
     dropped = w.stats.dropped
     assert dropped.get("frames_failed_events", 0) == sum(len(b) for b in batches)
+    # every package left out is counted as a package too, however the thread was timed
+    assert dropped.get("frames_failed_packages", 0) == len(batches)
+
+
+def test_close_renders_the_last_partial_frame() -> None:
+    # GIVEN 25 ms of stream in 5 ms packages and 10 ms frames: the last 5 ms make no full frame
+    got = []
+    w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR),
+                    lambda f, d, t, tr: got.append((f, tr)), queue_packages=100)
+    batches = [EventBatch(make_events([k * 5_000 + 100, k * 5_000 + 4_000], [k, k], [1, 2],
+                                      [1, 0]), SENSOR, k * 5_000, (k + 1) * 5_000)
+               for k in range(5)]
+    for k, b in enumerate(batches):
+        assert w.put(b, [], [], (f"truth {k}",))
+    # WHEN the run ends
+    w.close()
+    # THEN the tail is a frame too, with the last package's side data: no event is lost
+    assert [(f.t_begin_us, f.t_end_us) for f, _ in got] == [
+        (0, 10_000), (10_000, 20_000), (20_000, 25_000)]
+    assert sum(f.n_on + f.n_off for f, _ in got) == 10
+    assert got[-1][1] == ("truth 4",)
+    assert w.renderer_snapshot()["gauges"]["frames"] == 3
+
+
+def test_close_returns_within_its_timeout_when_the_thread_is_stalled() -> None:
+    # GIVEN a worker stalled in on_frame (a sink that hangs) with its queue full
+    release = threading.Event()
+    entered = threading.Event()
+
+    def stall(*_: object) -> None:
+        entered.set()
+        release.wait(5)
+
+    w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR), stall,
+                    queue_packages=1)
+    batches = _batches(2, seed=4)
+    assert w.put(batches[0], [], [], ())
+    assert entered.wait(10)
+    assert w.put(batches[1], [], [], ())  # the queue is full now
+    # WHEN the run closes it with a 0.2 s bound
+    t0 = time.monotonic()
+    w.close(timeout_s=0.2)
+    elapsed = time.monotonic() - t0
+    release.set()
+    # THEN close keeps to it instead of waiting for the stalled sink
+    assert elapsed < 2.0
+
+
+def test_stats_are_read_whole_while_the_thread_updates_them() -> None:
+    # GIVEN a worker whose counter update is slow (the thread is descheduled inside it)
+    in_add = threading.Event()
+
+    class SlowStats(StageStats):
+        def add(self, events_in: int, events_out: int, busy_ns: int) -> None:
+            self.batches += 1
+            in_add.set()
+            time.sleep(1.0)
+            self.events_in += events_in
+            self.events_out += events_out
+            self.busy_ns += busy_ns
+
+    w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR),
+                    lambda *_: None, queue_packages=10)
+    w._stats = SlowStats(w.name)
+    (b,) = _batches(1, seed=5)
+    assert len(b) > 0
+    # WHEN the loop takes the stats (as the sinks do: ``worker.stats.snapshot()``) and the
+    # thread updates them before the snapshot is read
+    stats = w.stats
+    assert w.put(b, [], [], ())
+    assert in_add.wait(10)
+    snap = stats.snapshot()
+    w.close()
+    # THEN the package is seen rendered whole or not at all, never half counted
+    assert (snap["batches"], snap["events_out"]) in ((0, 0), (1, len(b)))
+    assert w.stats.events_out == len(b)
 
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice is Linux's")
