@@ -17,6 +17,7 @@ from multiprocessing import Pool
 from typing import Any
 
 from payload.campaign import run_case
+from payload.evaluation.report import finite_json
 from payload.scoring.metrics import Counts
 
 
@@ -69,8 +70,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             rows = pool.map(_one, jobs, chunksize=1)
     else:
         rows = [_one(j) for j in jobs]
-    if args.json:
-        print(json.dumps(rows, indent=1))
+    if args.json:  # an APM keep rate of a class with no events is NaN: null, not "NaN"
+        print(json.dumps(finite_json(rows), indent=1, allow_nan=False))
     else:
         print(_table(rows, args.lighting))
     return 0

@@ -127,15 +127,26 @@ def run_one(job: tuple[Case, str]) -> CaseOutcome:
     log = Path(out_dir) / f"{case.name}.mcap"
     try:
         from payload.config import load_config
+        from payload.errors import RecorderError
         from payload.evaluation.logdata import load_log
         from payload.evaluation.metrics import evaluate_log
         from payload.runner import run
 
         cfg = load_config(None, case.overrides())
         summary = run(cfg, log)
-        if summary.interrupted and _IN_WORKER:
-            # stopped by the parent (Ctrl-C): the flight's log is finalised; no result
-            raise SystemExit(130)
+        if summary.interrupted:
+            # Ctrl-C: the flight's log is finalised; no result. A worker leaves (its parent
+            # stops the campaign); in the parent itself (jobs=1) the run caught the Ctrl-C,
+            # and the campaign stops as its caller expects, not scoring a cut flight as a
+            # whole one and flying the next case
+            if _IN_WORKER:
+                raise SystemExit(130)
+            raise KeyboardInterrupt
+        # a flight that ended early or lost its log is a failed case, not a short one
+        if summary.source_error is not None:
+            raise summary.source_error
+        if summary.recorder.get("error"):
+            raise RecorderError(f"logging stopped: {summary.recorder['error']}")
         busy = sum(int(s.get("busy_ns", 0)) for s in summary.stages
                    if s.get("stage") not in _NOT_PIPELINE) / 1e9
         ev = evaluate_log(load_log(log))

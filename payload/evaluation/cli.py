@@ -56,6 +56,10 @@ def run(args: argparse.Namespace) -> int:
     except (PayloadError, OSError) as exc:
         print(f"payload score: {exc}", file=sys.stderr)
         return 2
+    if args.truth is not None and len(paths) > 1:  # a folder may hold several flights
+        print(f"payload score: --truth annotates one recording, and {len(paths)} flights "
+              f"were given: {', '.join(map(str, paths))}", file=sys.stderr)
+        return 2
     evals = []
     datas = []
     for path in paths:
@@ -83,8 +87,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def _flights(given: Sequence[Path]) -> list[Path]:
-    """The logs to score: folders expanded to their ``.mcap`` files, and the rotated parts
-    that another file scored reads left out (reading a first file reads its parts). A part
+    """The logs to score: folders expanded to their ``.mcap`` files, each file once, and the
+    rotated parts that another file scored reads left out (reading a first file reads its parts). A part
     that none reaches (its first file not given, or a part before it missing) is scored from
     there on, with a warning: never dropped unsaid."""
     from payload.recording.reader import LogReader, rotated_part_of
@@ -98,6 +102,10 @@ def _flights(given: Sequence[Path]) -> list[Path]:
             files.extend(found)
         else:
             files.append(p)
+    unique: dict[Path, Path] = {}  # a file given twice (or itself and its folder): once
+    for f in files:
+        unique.setdefault(f.resolve(), f)
+    files = list(unique.values())
     parts: dict[Path, tuple[int, Path]] = {}
     for f in files:
         try:

@@ -82,6 +82,25 @@ def _check_box(path: str, where: int, unit: str, box: tuple[float, float, float,
         raise CorruptFileError(path, where, f"box {box} has x1 < x0 or y1 < y0", unit)
 
 
+def _read_text(path: str | Path) -> str:
+    """The file as text (UTF-8, with or without the BOM spreadsheets write); other bytes are a
+    ``CorruptFileError`` naming the file and byte, not a bare ``UnicodeDecodeError``."""
+    try:
+        return Path(path).read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise CorruptFileError(str(path), exc.start, f"not UTF-8 text ({exc.reason})") from None
+
+
+def _json_flag(value: Any) -> bool:
+    """A JSON ``visible``: true / false (or 1 / 0); anything else (the string "false"
+    too, which ``bool()`` reads as True) is an error."""
+    if isinstance(value, bool):
+        return value
+    if isinstance(value, int) and value in (0, 1):
+        return bool(value)
+    raise ValueError(f"'visible': {value!r} is not a boolean")
+
+
 def _flag(path: str, line: int, text: str, name: str) -> bool:
     v = text.strip().lower()
     if v in _TRUE or v == "":
@@ -95,7 +114,7 @@ def read_csv(path: str | Path) -> Annotations:
     """Read the CSV layout of the module docstring; errors name the file and line."""
     p = str(path)
     ann = Annotations([], source=p)
-    lines = Path(path).read_text(encoding="utf-8").splitlines()
+    lines = _read_text(path).splitlines()
     body: list[tuple[int, str]] = []
     for i, line in enumerate(lines, start=1):
         s = line.strip()
@@ -117,6 +136,7 @@ def read_csv(path: str | Path) -> Annotations:
                                "line")
     col = {name: k for k, name in enumerate(header)}
     rows: list[tuple[int, TargetTruth | None]] = []
+    first_row: dict[tuple[int, int], int] = {}  # (t_us, target_id) -> line
     for (line_no, _), rec in zip(body[1:], reader, strict=True):
         if len(rec) < len(_REQUIRED):
             raise CorruptFileError(p, line_no, f"{len(rec)} fields, need at least "
@@ -146,9 +166,21 @@ def read_csv(path: str | Path) -> Annotations:
             raise CorruptFileError(p, line_no, f"kind {kind_s!r} is not one of "
                                    f"{[k.value for k in TargetKind]}", "line") from None
         visible = _flag(p, line_no, get("visible"), "visible")
+        _check_once(p, line_no, "line", first_row, t_us, tid)
         rows.append((t_us, _target(tid, kind, box, visible, east, north)))
     ann.samples = _group(rows)
     return ann
+
+
+def _check_once(path: str, where: int, unit: str, first: dict[tuple[int, int], int], t_us: int,
+                tid: int) -> None:
+    """One box per target per instant: a repeated row made two truth boxes of one id, which
+    py-motmetrics counts as two objects (MOTA halved, IDF1 above 1)."""
+    prev = first.get((t_us, tid))
+    if prev is not None:
+        raise CorruptFileError(path, where, f"target {tid} annotated twice at t_us {t_us} "
+                               f"(also at {unit} {prev})", unit)
+    first[(t_us, tid)] = where
 
 
 def _set_meta(ann: Annotations, path: str, where: int, key: str, val: str) -> None:
@@ -167,7 +199,7 @@ def read_json(path: str | Path) -> Annotations:
     """Read the JSON layout (or a project sidecar); errors name the file and sample index."""
     p = str(path)
     try:
-        doc: Any = json.loads(Path(path).read_text(encoding="utf-8"))
+        doc: Any = json.loads(_read_text(path))
     except json.JSONDecodeError as exc:
         raise CorruptFileError(p, exc.pos, f"invalid JSON: {exc.msg}", "char") from None
     if not isinstance(doc, dict):
@@ -175,7 +207,8 @@ def read_json(path: str | Path) -> Annotations:
     if doc.get("schema") == sidecar.SCHEMA:
         info, truth, _ = sidecar.read_sidecar(path)
         return Annotations(truth, info.lighting, info.motion, p)
-    if doc.get("schema") != ANNOTATION_SCHEMA or int(doc.get("version", 0)) != ANNOTATION_VERSION:
+    if doc.get("schema") != ANNOTATION_SCHEMA or doc.get("version") not in (
+            ANNOTATION_VERSION, str(ANNOTATION_VERSION)):
         raise SourceError(f"{p}: not a {ANNOTATION_SCHEMA} v{ANNOTATION_VERSION} file (schema="
                           f"{doc.get('schema')!r}, version={doc.get('version')!r})")
     ann = Annotations([], source=p)
@@ -183,6 +216,7 @@ def read_json(path: str | Path) -> Annotations:
         if key in doc:
             _set_meta(ann, p, 0, key, str(doc[key]))
     rows: list[tuple[int, TargetTruth | None]] = []
+    first_sample: dict[tuple[int, int], int] = {}  # (t_us, target_id) -> sample
     for i, s in enumerate(doc.get("samples", [])):
         try:
             t_us = int(s["t_us"])
@@ -193,8 +227,10 @@ def read_json(path: str | Path) -> Annotations:
                     raise ValueError(f"box_px needs 4 values, got {t['box_px']}")
                 _check_box(p, i, "sample", box)  # type: ignore[arg-type]
                 world = t.get("world_m") or (math.nan, math.nan, 0.0)
-                rows.append((t_us, _target(int(t["target_id"]), TargetKind(t.get("kind", "person")),
-                                           box, bool(t.get("visible", True)),  # type: ignore[arg-type]
+                tid = int(t["target_id"])
+                _check_once(p, i, "sample", first_sample, t_us, tid)
+                rows.append((t_us, _target(tid, TargetKind(t.get("kind", "person")),
+                                           box, _json_flag(t.get("visible", True)),  # type: ignore[arg-type]
                                            float(world[0]), float(world[1]))))
         except (KeyError, TypeError, ValueError) as exc:
             raise CorruptFileError(p, i, f"bad sample: {type(exc).__name__}: {exc}",
@@ -213,7 +249,12 @@ def read_prophesee_npy(path: str | Path, period_us: int = 0) -> Annotations:
 
     del period_us
     p = str(path)
-    arr = np.load(path)
+    try:
+        arr = np.load(path)
+    except (ValueError, OSError, EOFError) as exc:  # not .npy, pickled, truncated
+        raise CorruptFileError(p, 0, f"not a readable .npy array: {exc}") from None
+    if not isinstance(arr, np.ndarray):  # an .npz archive under another name
+        raise CorruptFileError(p, 0, "not a .npy array (an .npz archive?)")
     need = {"x", "y", "w", "h", "class_id"}
     names = set(arr.dtype.names or ())
     if not need <= names or not ({"t", "ts"} & names):

@@ -132,22 +132,28 @@ def _pr_counts(dets: Sequence[Detection], truth: Sequence[TruthSample], cfg: Sco
     return out
 
 
-def _det_errors(data: LogData, res: ScoreResult, idx: _TruthIndex) -> list[float]:
-    """Centroid-to-truth-centre distance (px) of every TP, in the rows' own matching."""
+def _det_errors(data: LogData, res: ScoreResult) -> list[float]:
+    """Centroid-to-truth-centre distance (px) of every TP, in the rows' own matching: the
+    target's box is the one the scoring matched, from the window's truth sample nearest the
+    detection among those holding the target (earlier on ties). The nearest sample of the
+    whole log may lie in the next window and miss a target that enters there."""
     cfg = data.scoring
     by_win: dict[int, list[Detection]] = {}
     for d in data.detections:
         by_win.setdefault(d.t_us // cfg.window_us, []).append(d)
+    truth_win: dict[int, list[TruthSample]] = {}
+    for s in data.truth:
+        truth_win.setdefault(s.t_us // cfg.window_us, []).append(s)
     errs = []
     for row in res.rows:
         dl = by_win.get(row.index, [])
         dl = dedup(dl) if cfg.dedup_cluster_id else dl
         for m in row.matches:
             d = dl[m.detection_index]
-            s = idx.nearest(d.t_us)
-            tt = next((t for t in s.targets if t.target_id == m.target_id), None) if s else None
-            if tt is not None:
-                cx, cy = _centre(tt.box_px)
+            held = [(abs(s.t_us - d.t_us), s.t_us, t) for s in truth_win.get(row.index, [])
+                    for t in s.targets if t.target_id == m.target_id]
+            if held:
+                cx, cy = _centre(min(held, key=lambda h: (h[0], h[1]))[2].box_px)
                 errs.append(math.hypot(d.centroid_px[0] - cx, d.centroid_px[1] - cy))
     return errs
 
@@ -213,13 +219,17 @@ def _first_times(data: LogData, ev: LogEvaluation, idx: _TruthIndex) -> None:
             ev.first_det_s.append(max(0.0, (hit.t_us - t0) / 1e6))
     times = sorted(data.tracks_by_time)
     first_alert: dict[int, float] = {}
+    # the time the truth covers (that of duration_s, the false alerts' hours): an alert
+    # outside it, in unannotated time of a recorded flight, has no truth of its own instant
+    t_lo = data.truth[0].t_us if data.truth else 0
+    t_hi = t_lo + data.duration_s * 1e6
     for a in data.alerts:
         if a.kind is not AlertKind.INTRUDER_NEW:
             continue
         ev.alerts_new += 1
         tr = _track_at(times, data.tracks_by_time, a.t_us, a.track_id)
         near = idx.nearest(a.t_us)
-        if tr is None or near is None:
+        if tr is None or near is None or not t_lo <= a.t_us < t_hi:
             continue  # cannot judge: counted in alerts_new only
         real = [t for t in near.targets if _is_intruder(t)
                 and box_fits(tr.box_px, tr.position_px, t.box_px, cfg)]
@@ -280,7 +290,7 @@ def evaluate_log(data: LogData) -> LogEvaluation:
                          include_coasting=data.evaluation.mot_include_coasting)
     _hota(data, ev)
     idx = _TruthIndex(data.truth)
-    ev.det_err_px = _det_errors(data, det, idx)
+    ev.det_err_px = _det_errors(data, det)
     _track_errors(data, ev)
     ev.alerts_new = 0  # recounted with the truth judgement
     _first_times(data, ev, idx)
