@@ -1,7 +1,8 @@
 """``payload`` command line: run | info | convert | bench | score | evaluate | recover (glue only).
 
-Every subcommand returns an exit code; a :class:`~payload.errors.PayloadError` is printed
-as one line on stderr (exit 2), never as a traceback.
+Every subcommand returns an exit code; a :class:`~payload.errors.PayloadError` (or an
+``OSError`` of a file it was given) is printed as one line on stderr (exit 2), never as a
+traceback.
 """
 
 from __future__ import annotations
@@ -54,7 +55,9 @@ def parse_args(argv: Sequence[str] | None = None) -> argparse.Namespace:
                         help="a damaged input (cut, timestamp reset): convert the events "
                              "before the damage and report it, instead of failing")
     p_conv.add_argument("--set", dest="overrides", action="append", default=[],
-                        metavar="KEY=VALUE")
+                        metavar="KEY=VALUE",
+                        help="override a config value: sim.* for input 'sim', "
+                             "source.max_gap_s for a file")
 
     p_bench = sub.add_parser("bench", help="print throughput and latency figures")
     p_bench.add_argument("--json", action="store_true")
@@ -139,15 +142,19 @@ def _free_log_path(out: Path, force: bool) -> None:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
+    from payload.errors import SourceError
     from payload.info import summarize
     from payload.sources.registry import detect_format
 
-    fmt = detect_format(args.file)
-    src = fmt.open(args.file)
     try:
-        s = summarize(src, str(args.file), fmt.name)
-    finally:
-        src.close()
+        fmt = detect_format(args.file)
+        src = fmt.open(args.file)
+        try:
+            s = summarize(src, str(args.file), fmt.name)
+        finally:
+            src.close()
+    except OSError as exc:  # no permission, an I/O error: the file, not a traceback
+        raise SourceError(f"{args.file}: cannot be read: {exc.strerror or exc}") from None
     print(json.dumps(s.to_json(), default=str) if args.json else s.to_text())
     return 1 if s.damage else 0
 
@@ -213,6 +220,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     except BrokenPipeError:  # `payload info x | head`
         return 0
+    except OSError as exc:  # a file the user named: no permission, an I/O error, disk full
+        print(f"payload {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

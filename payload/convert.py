@@ -4,8 +4,9 @@ When the input has ground truth (the simulator, or a file with a sidecar), the o
 a ``<OUT>.truth.json`` sidecar so the converted flight replays with its truth.
 
 A damaged input (cut mid-packet, a camera timestamp reset, a jump ahead past
-``source.max_gap_s``) fails the conversion and writes nothing, unless ``partial`` is given:
-then every event before the damage is converted and the damage is reported with the count.
+``source.max_gap_s``, which ``--set`` changes for a file input too) fails the conversion and
+writes nothing, unless ``partial`` is given: then every event before the damage is converted
+and the damage is reported with the count.
 """
 
 from __future__ import annotations
@@ -16,10 +17,12 @@ from pathlib import Path
 
 from payload._files import replaced_when_complete
 from payload.config import load_config
+from payload.config._loader import toml_string
 from payload.errors import CorruptFileError, SourceError
 from payload.events import EventBatch
 from payload.records import TelemetrySample, TruthSample
 from payload.sources.base import Source
+from payload.sources.file_base import FileSource
 from payload.sources.registry import open_file, writer_for
 from payload.sources.sidecar import sidecar_path, write_sidecar
 
@@ -29,15 +32,28 @@ def _open_input(spec: str, config: Path | None, overrides: list[str]) -> Source:
         from payload.sources.sim import SimSource
 
         return SimSource(load_config(config, overrides).sim)
-    return open_file(spec)
+    # a file: its [source] settings still apply (source.max_gap_s, which the damage report
+    # of a jump ahead tells to set), and the input is its source.path
+    cfg = load_config(config, [*overrides, f"source.path={toml_string(spec)}"])
+    src = open_file(spec)
+    if isinstance(src, FileSource):
+        src.max_gap_us = int(cfg.source.max_gap_s * 1e6)
+    return src
 
 
 def _check_output(spec: str, out: Path, force: bool) -> None:
     """Never destroy a recording: the input itself (writing it truncated the file being
     read: a 1.2 MB AEDAT4 left 773 bytes) or, without ``force``, any existing file (swapped
-    arguments)."""
+    arguments), the ground-truth sidecar ``OUT.truth.json`` included: the conversion writes
+    it, or with ``force`` removes one that would lend the new events the old truth."""
     if not out.exists():
+        side = sidecar_path(out)
+        if side.exists() and not force:
+            raise SourceError(f"{side}: exists (the ground truth of an earlier {out.name}?); "
+                              "give --force to replace it")
         return
+    if out.is_dir():
+        raise SourceError(f"{out}: is a directory; give the output file's name")
     if spec != "sim" and Path(spec).exists() and out.samefile(spec):
         raise SourceError(f"{out}: is the input; write the conversion to another file")
     if not force:
@@ -83,13 +99,28 @@ def convert(spec: str, out: Path, config: Path | None = None,
             if not partial:
                 raise
             damage.append(exc)
+        except OSError as exc:  # the input's disk: not to be blamed on the output below
+            raise SourceError(f"{spec}: cannot be read: {exc.strerror or exc}") from None
 
     try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        with replaced_when_complete(out, "converting") as part:
-            n = writer.write(part, collect(iter(src)), src.sensor, src.info)
-        if truth or telemetry or src.info.camera is not None:
-            write_sidecar(sidecar_path(out), src.info, truth, telemetry)
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+        except (FileExistsError, NotADirectoryError) as exc:
+            raise SourceError(f"{out}: cannot create its folder {out.parent}: "
+                              f"{exc.filename} is a file, not a folder") from None
+        except OSError as exc:  # no permission, read-only disk
+            raise SourceError(f"{out}: cannot create its folder {out.parent}: "
+                              f"{exc.strerror or exc}") from None
+        try:
+            with replaced_when_complete(out, "converting") as part:
+                n = writer.write(part, collect(iter(src)), src.sensor, src.info)
+            side = sidecar_path(out)
+            if truth or telemetry or src.info.camera is not None:
+                write_sidecar(side, src.info, truth, telemetry)
+            else:  # one left by what --force replaced would give these events its truth
+                side.unlink(missing_ok=True)
+        except OSError as exc:  # no permission, disk full
+            raise SourceError(f"{out}: cannot be written: {exc.strerror or exc}") from None
     finally:
         src.close()
     return ConvertResult(n, damage[0] if damage else None, n_imu[0],

@@ -53,7 +53,7 @@ def load_config(
             raise ConfigFileError(str(p), f"cannot be read ({exc.__class__.__name__})") from None
         except tomllib.TOMLDecodeError as exc:
             raise ConfigFileError(str(p), f"invalid TOML: {exc}") from None
-    data = apply_overrides(data, overrides or [])
+    data = apply_overrides(data, overrides or [], PayloadConfig)
     return build(PayloadConfig, data)
 
 

@@ -133,8 +133,13 @@ def check_name(key: str, value: str, forbidden: str) -> None:
                                f"got {value!r}")
 
 
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """Parse ``section.key=value``; the value is a TOML literal, else a bare string."""
+def parse_override(text: str, schema: type | None = None) -> tuple[list[str], Any]:
+    """Parse ``section.key=value``; the value is a TOML literal, else a bare string.
+
+    With ``schema`` (the root dataclass), a key whose field is a string takes the text as is
+    when it reads as another TOML type: ``camera.serial=12345``, ``run.vehicle=42`` or
+    ``run.out_dir=2026-12-24`` are names, not a number or a date (quoting still works).
+    """
     if "=" not in text:
         raise ConfigError(text, "override must look like section.key=value")
     key, raw = text.split("=", 1)
@@ -146,14 +151,31 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
-    return key.split("."), value
+    path = key.split(".")
+    if schema is not None and not isinstance(value, str) and _field_type(schema, path) is str:
+        value = raw
+    return path, value
 
 
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Return a copy of ``data`` with each ``section.key=value`` applied."""
+def _field_type(schema: type, path: list[str]) -> Any:
+    """The declared type of the field at ``path`` below ``schema``, or None (no such field)."""
+    tp: Any = schema
+    for part in path:
+        if not (dataclasses.is_dataclass(tp) and isinstance(tp, type)):
+            return None
+        if part not in {f.name for f in dataclasses.fields(tp)}:
+            return None
+        tp = typing.get_type_hints(tp)[part]
+    return tp
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str],
+                    schema: type | None = None) -> dict[str, Any]:
+    """Return a copy of ``data`` with each ``section.key=value`` applied (``schema``: see
+    :func:`parse_override`)."""
     out: dict[str, Any] = _deep_copy(data)
     for text in overrides:
-        path, value = parse_override(text)
+        path, value = parse_override(text, schema)
         node = out
         for i, part in enumerate(path[:-1]):
             child = node.setdefault(part, {})
@@ -179,6 +201,20 @@ def to_dict(obj: Any) -> Any:
     return obj
 
 
+def toml_string(v: str) -> str:
+    """``v`` as a TOML basic string: quotes, backslashes and the control characters TOML
+    refuses raw in a string (newline, DEL, ...) escaped, so that the text parses back."""
+    out = []
+    for c in v:
+        if c in ('"', "\\"):
+            out.append("\\" + c)
+        elif ord(c) < 0x20 or ord(c) == 0x7F:
+            out.append(f"\\u{ord(c):04X}")
+        else:
+            out.append(c)
+    return '"' + "".join(out) + '"'
+
+
 def to_toml(d: Mapping[str, Any]) -> str:
     """Minimal TOML writer for the resolved config (scalars, arrays, nested tables)."""
     lines: list[str] = []
@@ -189,7 +225,7 @@ def to_toml(d: Mapping[str, Any]) -> str:
         if isinstance(v, int | float):
             return repr(v)
         if isinstance(v, str):
-            return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
+            return toml_string(v)
         if isinstance(v, list):
             return "[" + ", ".join(scalar(x) for x in v) + "]"
         if v is None:

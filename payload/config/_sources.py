@@ -193,7 +193,9 @@ class SimConfig:
         if self.ground_tile_px & (self.ground_tile_px - 1):
             raise ConfigError("sim.ground_tile_px", f"must be a power of 2, got {self.ground_tile_px}")
         if self.min_step_us > self.max_step_us:
-            raise ConfigError("sim.min_step_us", "must not exceed sim.max_step_us")
+            raise ConfigError("sim.min_step_us",
+                              f"must be <= sim.max_step_us ({self.max_step_us}), "
+                              f"got {self.min_step_us}")
 
 
 class NoiseFilterKind(str, Enum):
@@ -245,3 +247,10 @@ class CameraConfig:
                                    doc="back-off ceiling: doubling delays stop here")
     reconnect_max_attempts: int = param(0, lo=0, hi=1_000_000,
                                         doc="give up after this many failed re-opens; 0 = never")
+
+    def __post_init__(self) -> None:
+        # the ceiling of the doubling delays: a first delay above it would wait longer
+        if self.reconnect_initial_s > self.reconnect_max_s:
+            raise ConfigError("camera.reconnect_initial_s",
+                              f"must be <= camera.reconnect_max_s ({self.reconnect_max_s}), "
+                              f"got {self.reconnect_initial_s}")

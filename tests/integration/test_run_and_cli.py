@@ -7,6 +7,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -350,3 +351,81 @@ def test_two_signals_during_warm_up_end_the_run_without_a_traceback(
     captured = capsys.readouterr()
     assert "stopped by a signal" in captured.out and "Traceback" not in captured.err
     assert not out.exists()
+
+
+def test_convert_with_force_leaves_no_stale_truth_beside_the_new_output(
+        tmp_path: Path, capsys) -> None:
+    from payload.sources.registry import open_file
+
+    out = tmp_path / "o.h5"
+    side = tmp_path / "o.h5.truth.json"
+    assert main(["convert", "sim", str(out), "--set", "sim.duration_s=0.2"]) == 0
+    assert side.exists()
+    # GIVEN a recording without truth converted over it with --force
+    ev = _npz(tmp_path / "real.npz", 5_000)
+    assert main(["convert", str(tmp_path / "real.npz"), str(out), "--force"]) == 0
+    # THEN the simulated flight's truth is gone with it (before: it stayed and was read
+    # back as the recording's truth: lighting, boxes, telemetry of another flight)
+    assert not side.exists()
+    src = open_file(out)
+    batches = list(src)
+    assert not src.info.has_truth and sum(len(b.truth) for b in batches) == 0
+    assert sum(len(b.events) for b in batches) == len(ev)
+    # and a sidecar left without its events file is not replaced without --force
+    out.unlink()
+    side.write_text("annotations")
+    capsys.readouterr()
+    assert main(["convert", str(tmp_path / "real.npz"), str(out)]) == 2
+    assert "o.h5.truth.json: exists" in capsys.readouterr().err
+    assert side.read_text() == "annotations" and not out.exists()
+
+
+def test_convert_of_a_file_takes_source_max_gap_s_from_set(tmp_path: Path, capsys) -> None:
+    from payload.events import EVENT_DTYPE
+    from payload.sources.registry import open_file
+
+    # GIVEN a recording paused for 200 s (more than source.max_gap_s = 60 s)
+    ev = np.zeros(2_000, EVENT_DTYPE)
+    ev["t"] = np.r_[np.arange(1_000) * 100, 200_000_000 + np.arange(1_000) * 100]
+    ev["x"], ev["y"], ev["p"] = 5, 7, 1
+    src = tmp_path / "gap.npz"
+    np.savez(src, events=ev, width=346, height=260)
+    out = tmp_path / "gap.h5"
+    assert main(["convert", str(src), str(out)]) == 2
+    assert "set source.max_gap_s higher, or 0" in capsys.readouterr().err
+    # WHEN the user does what the error says: the whole recording converts (before: --set
+    # was ignored for a file input, and the same error came back)
+    assert main(["convert", str(src), str(out), "--set", "source.max_gap_s=0"]) == 0
+    back = open_file(out)
+    back.max_gap_us = 0  # type: ignore[attr-defined]
+    got = concat_events([b.events for b in back])
+    assert np.array_equal(got["t"], ev["t"])
+    # and a mistyped key is refused, not ignored
+    assert main(["convert", str(src), str(tmp_path / "g2.h5"), "--set", "source.max_gap=0"]) == 2
+    assert "source.max_gap" in capsys.readouterr().err
+
+
+def test_convert_and_info_file_system_errors_are_one_line_errors(
+        tmp_path: Path, capsys, monkeypatch: pytest.MonkeyPatch) -> None:
+    _npz(tmp_path / "f.npz", 1_000)
+    blocker = tmp_path / "not_a_dir"
+    blocker.write_text("x")
+    # a file where the output's folder should be (before: a FileExistsError traceback)
+    assert main(["convert", str(tmp_path / "f.npz"), str(blocker / "o.h5")]) == 2
+    err = capsys.readouterr().err
+    assert f"{blocker} is a file, not a folder" in err and "Traceback" not in err
+    # the output is a folder (before, with --force: IsADirectoryError on the rename)
+    (tmp_path / "d.h5").mkdir()
+    assert main(["convert", str(tmp_path / "f.npz"), str(tmp_path / "d.h5"), "--force"]) == 2
+    assert "d.h5: is a directory" in capsys.readouterr().err
+    # an input that cannot be read (no permission; faked, tests may run as root)
+    real_open = Path.open
+
+    def refuse(self: Path, *args: Any, **kwargs: Any) -> Any:
+        if self.name == "f.npz":
+            raise PermissionError(13, "Permission denied", str(self))
+        return real_open(self, *args, **kwargs)
+
+    monkeypatch.setattr(Path, "open", refuse)
+    assert main(["info", str(tmp_path / "f.npz")]) == 2
+    assert "f.npz: cannot be read: Permission denied" in capsys.readouterr().err

@@ -105,3 +105,50 @@ def test_names_in_zenoh_keys_and_log_names_are_checked_at_load(key: str, value: 
     # anything starts (it was refused only when the publisher opened, after the log's)
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_config(None, [f"{key}={value}"])
+
+
+@pytest.mark.parametrize(("override", "key", "want"), [
+    ("camera.serial=12345678", "camera.serial", "12345678"),  # a serial number, not an int
+    ("run.vehicle=42", "run.vehicle", "42"),  # a fleet number
+    ("run.out_dir=2026-12-24", "run.out_dir", "2026-12-24"),  # a folder, not a TOML date
+    ("run.vehicle=true", "run.vehicle", "true"),
+    ("run.vehicle=\"7\"", "run.vehicle", "7"),  # quoting still works
+])
+def test_a_string_key_takes_a_number_like_override_as_text(override: str, key: str,
+                                                           want: str) -> None:
+    # "--set section.key=value overrides any value": a string field given text that also
+    # reads as a TOML number, boolean or date was refused ("expected a string, got 42")
+    cfg = load_config(None, [override])
+    section, name = key.split(".")
+    assert getattr(getattr(cfg, section), name) == want
+    # other fields still take TOML literals, and still refuse the wrong type
+    assert load_config(None, ["sim.seed=42"]).sim.seed == 42
+    with pytest.raises(ConfigError, match="sim.seed"):
+        load_config(None, ["sim.seed=2026-12-24"])
+
+
+def test_resolved_config_with_control_characters_in_strings_round_trips(
+        tmp_path: Path) -> None:
+    # a TOML file may hold escaped control characters in a string; the resolved config
+    # written into every log wrote them raw, which no TOML reader accepts
+    p = tmp_path / "odd.toml"
+    p.write_text('[run]\nout_dir = "logs\\nday 1\\u0001\\u007f\\t\\"q\\" \\\\x"\n')
+    cfg = load_config(p)
+    assert cfg.run.out_dir == 'logs\nday 1\x01\x7f\t"q" \\x'
+    text = config_to_toml(cfg)
+    resolved = tmp_path / "resolved.toml"
+    resolved.write_text(text, encoding="utf-8")
+    assert load_config(resolved) == cfg
+
+
+def test_cross_field_errors_name_both_keys_and_the_limit() -> None:
+    # the reconnect back-off ceiling was not checked against the first delay: a first
+    # delay above it waited longer than the ceiling says
+    with pytest.raises(ConfigError) as exc:
+        load_config(None, ["camera.reconnect_initial_s=10", "camera.reconnect_max_s=8"])
+    assert exc.value.key == "camera.reconnect_initial_s"
+    assert "camera.reconnect_max_s (8.0)" in str(exc.value) and "10.0" in str(exc.value)
+    load_config(None, ["camera.reconnect_initial_s=8", "camera.reconnect_max_s=8"])
+    with pytest.raises(ConfigError) as exc:
+        load_config(None, ["sim.max_step_us=1000", "sim.min_step_us=2000"])
+    assert exc.value.key == "sim.min_step_us" and "(1000)" in str(exc.value)
