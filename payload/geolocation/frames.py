@@ -48,8 +48,12 @@ def radius_for_probability(cov_m2: F64, probability: float = 0.95) -> float:
     standard 2D normal at angle ``phi``, ``P(|X| < R) = mean_phi(1 - exp(-R^2 / (2 (s1^2
     cos^2 phi + s2^2 sin^2 phi))))``; solved for ``R`` by Newton steps inside a bisection
     bracket (5-8 evaluations; plain bisection took 60 and was a fifth of the pipeline's time
-    with one track per package). A circular Gaussian gives ``2.4477 sigma`` at 95 %.
+    with one track per package). A circular Gaussian gives ``2.4477 sigma`` at 95 %; a
+    covariance with a nan or inf gives nan (LAPACK's eigenvalues of a nan diagonal came back
+    as zeros: a 0 m, "exact" fix).
     """
+    if not np.all(np.isfinite(cov_m2)):
+        return math.nan
     lam = np.clip(np.linalg.eigvalsh(cov_m2), 0.0, None)
     s_max = math.sqrt(float(lam.max()))
     if s_max <= 0.0:

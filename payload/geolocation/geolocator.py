@@ -2,10 +2,11 @@
 
 Model (the exact inverse of the simulator's projection, ``payload/sources/sim/camera.py``):
 the pixel is undistorted with OpenCV (``cv2.undistortPoints`` with the camera's ``K`` and
-``dist_coeffs``), turned into a camera ray ``(xn, yn, 1)``, rotated into ENU with the mount and
-the vehicle attitude interpolated at the track's time (``frames`` states the conventions),
-and intersected with the horizontal plane ``z = target_height_m`` (the box centre of a
-standing target is above its ground point; the fix reports the ground point below it).
+``dist_coeffs``, iterated to convergence), turned into a camera ray ``(xn, yn, 1)``, rotated
+into ENU with the mount and the vehicle attitude interpolated at the track's time
+(``frames`` states the conventions), and intersected with the horizontal plane
+``z = target_height_m`` (the box centre of a standing target is above its ground point; the
+fix reports the ground point below it).
 Vehicle position: telemetry lat/lon relative to the origin, ``alt_m`` as height above the
 ground plane (MAVLink ``relative_alt`` over flat ground).
 
@@ -42,6 +43,10 @@ F64 = npt.NDArray[np.float64]
 _D_PX = 0.5  # finite-difference steps: small against the error, large against round-off
 _D_RAD = 1e-4
 _D_M = 0.01
+# cv2.undistortPoints' own stop is 5 fixed-point iterations: 0.02 px off at the corners of a
+# 346 x 260 lens with k1 = -0.25, but tens of px (> 100 px at the edge) for a wide lens (f
+# 500 px on 1280 x 720, k1 = -0.3): iterate until the reprojection is within 1e-6 px
+_UNDISTORT_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 200, 1e-6)
 
 
 class Geolocator:
@@ -133,7 +138,8 @@ class Geolocator:
     def _normalised(self, uv_px: F64) -> F64:
         """Undistorted normalised image coordinates ``(xn, yn)`` of pixels ``(n, 2)``."""
         pts = np.ascontiguousarray(uv_px, dtype=np.float64).reshape(-1, 1, 2)
-        und = cv2.undistortPoints(pts, self._K, self._dist).reshape(-1, 2)
+        und = cv2.undistortPoints(pts, self._K, self._dist, None, None,
+                                  criteria=_UNDISTORT_CRITERIA).reshape(-1, 2)
         return np.asarray(und, dtype=np.float64)
 
     def _intersect(self, n: F64, rpy: F64, en_m: tuple[float, float], alt_m: F64,

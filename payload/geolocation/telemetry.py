@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from payload.geodesy import wrap_lon_deg
 from payload.records import TelemetrySample
 
 
@@ -30,11 +31,12 @@ class TelemetryHistory:
     """Bounded, time-ordered telemetry buffer with linear interpolation.
 
     Position and roll/pitch interpolate linearly; yaw interpolates along the short way round
-    (unwrapped). Outside the sampled span the nearest sample is held (attitude extrapolation
-    amplifies vibration) and ``gap_us`` says how far it was held. Inside the span ``gap_us``
-    is the distance to the nearer of the two samples around ``t_us``: a telemetry dropout
-    (lost link, a paused autopilot stream) is bridged by a straight line that says nothing
-    about the vehicle's motion in between, so its middle is as stale as a held pose.
+    (unwrapped), and so does longitude (a flight across the antimeridian). Outside the
+    sampled span the nearest sample is held (attitude extrapolation amplifies vibration) and
+    ``gap_us`` says how far it was held. Inside the span ``gap_us`` is the distance to the
+    nearer of the two samples around ``t_us``: a telemetry dropout (lost link, a paused
+    autopilot stream) is bridged by a straight line that says nothing about the vehicle's
+    motion in between, so its middle is as stale as a held pose.
 
     :param max_samples: samples kept (default 3000: 60 s of a 50 Hz stream).
     """
@@ -43,14 +45,16 @@ class TelemetryHistory:
         if max_samples < 1:
             raise ValueError(f"max_samples must be >= 1, got {max_samples}")
         self._buf: deque[TelemetrySample] = deque(maxlen=max_samples)
-        # The same samples as columns (t, lat, lon, alt, roll, pitch, unwrapped yaw), appended
-        # in place: rebuilding a 3000-row table whenever a package brought telemetry cost
-        # ~0.5 ms per package, and interpolating strided columns copied them every call.
+        # The same samples as columns (t, lat, unwrapped lon, alt, roll, pitch, unwrapped yaw),
+        # appended in place: rebuilding a 3000-row table whenever a package brought telemetry
+        # cost ~0.5 ms per package, and interpolating strided columns copied them every call.
         self._cols = np.zeros((7, 2 * max_samples), dtype=np.float64)
         self._start = 0
         self._n = 0
         self._yaw_raw = 0.0
         self._yaw_unwrapped = 0.0
+        self._lon_raw = 0.0
+        self._lon_turns = 0  # whole turns added to the longitude so far (antimeridian crossings)
         self.out_of_order = 0  # samples dropped because they went back in time
         self.extend(samples)
 
@@ -79,10 +83,17 @@ class TelemetryHistory:
             # yaw along the short way round from the previous sample (np.unwrap's rule)
             if self._n or self._start:
                 self._yaw_unwrapped += math.remainder(s.yaw_rad - self._yaw_raw, 2 * math.pi)
+                # longitude likewise, by whole turns (exact: the raw value until a crossing)
+                d_lon = s.lon_deg - self._lon_raw
+                if math.isfinite(d_lon) and abs(d_lon) > 180.0:
+                    self._lon_turns -= round(d_lon / 360.0)
             else:
                 self._yaw_unwrapped = s.yaw_rad
+                self._lon_turns = 0
             self._yaw_raw = s.yaw_rad
-            cols[:, self._start + self._n] = (s.t_us, s.lat_deg, s.lon_deg, s.alt_m,
+            self._lon_raw = s.lon_deg
+            cols[:, self._start + self._n] = (s.t_us, s.lat_deg,
+                                              s.lon_deg + 360.0 * self._lon_turns, s.alt_m,
                                               s.roll_rad, s.pitch_rad, self._yaw_unwrapped)
             self._n += 1
 
@@ -107,4 +118,5 @@ class TelemetryHistory:
             a, b = cols[1:, i - 1], cols[1:, i]
             v = (a + (b - a) * w).tolist()
         yaw = math.remainder(v[5], 2 * math.pi)
-        return VehiclePose(int(t_us), v[0], v[1], v[2], v[3], v[4], yaw, gap)
+        lon = wrap_lon_deg(v[1])
+        return VehiclePose(int(t_us), v[0], lon, v[2], v[3], v[4], yaw, gap)
