@@ -346,6 +346,37 @@ def test_on_message_hook_sees_both_directions_and_geo_status() -> None:
     assert ("in", "HEARTBEAT") in kinds and ("out", "CAMERA_TRACKING_GEO_STATUS") in kinds
 
 
+def test_geo_status_altitude_is_amsl_as_common_xml_defines_it() -> None:
+    from payload.track import GeoFix
+
+    # GIVEN a target fixed on the ground (0 m above home) and an autopilot whose home is
+    # 100 m above mean sea level (GLOBAL_POSITION_INT alt 120 m, relative_alt 20 m)
+    geo = GeoFix(37.41095, -6.00155, 0.0, 2.5, 0.0, 3.0)
+    cam, port = _camera(system_id=1, stream_at_start=True, geo_status_interval_s=0.05)
+    cam.update([track(5, 100.0, 100.0, geo=geo)], 0)
+    peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=1,
+                                      source_component=1)  # the vehicle's autopilot
+    cam.start()
+    try:
+        alt = None
+        t_end = time.monotonic() + 5.0
+        while time.monotonic() < t_end:
+            peer.mav.heartbeat_send(2, 3, 0, 0, 4)
+            peer.mav.global_position_int_send(1000, 374109000, -60016000, 120_000, 20_000,
+                                              0, 0, 0, 0)
+            peer.mav.attitude_send(1000, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            m = peer.recv_match(type="CAMERA_TRACKING_GEO_STATUS", blocking=True, timeout=0.1)
+            if m is not None and cam.latest_telemetry() is not None:
+                alt = m.alt
+                if abs(alt - 100.0) < 0.01:
+                    break
+    finally:
+        cam.close()
+        peer.close()
+    # THEN its altitude is sent AMSL: 100 m (before: 0, the height above home)
+    assert alt == pytest.approx(100.0, abs=0.01)
+
+
 def test_adsb_off_by_default_and_on_when_enabled() -> None:
     from payload.track import GeoFix
 

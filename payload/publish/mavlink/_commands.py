@@ -66,7 +66,8 @@ class CommandHandlers:
         if msg_id == GEO_STATUS_ID:
             tel = self._telemetry.latest()
             return mavlink.MAV_RESULT_ACCEPTED, [
-                enc.tracking_geo_status(primary, None if tel is None else tel.enu_m)]
+                enc.tracking_geo_status(primary, None if tel is None else tel.enu_m,
+                                        self._telemetry.amsl_offset_m)]
         if msg_id == ONBOARD_STATUS_ID:
             # with the health flags, as the periodic one (a GCS asking on connect saw none)
             return mavlink.MAV_RESULT_ACCEPTED, [self._onboard_status()]

@@ -129,7 +129,8 @@ class PeriodicStreams:
         with self._lock:
             primary = self._sel.primary(self._tracks)
         tel = self._telemetry.latest()
-        self._send(enc.tracking_geo_status(primary, None if tel is None else tel.enu_m))
+        self._send(enc.tracking_geo_status(primary, None if tel is None else tel.enu_m,
+                                           self._telemetry.amsl_offset_m))
 
     def _send_track_list(self) -> None:
         # TUNNEL carries the whole list (docs/mavlink.md): MAVLink has no track-list message

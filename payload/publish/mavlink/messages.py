@@ -75,12 +75,14 @@ def _usable(geo: GeoFix | None) -> GeoFix | None:
     return geo
 
 
-def tracking_geo_status(primary: Track | None, vehicle_enu_m: tuple[float, float, float] | None
-                        ) -> Any:
+def tracking_geo_status(primary: Track | None, vehicle_enu_m: tuple[float, float, float] | None,
+                        amsl_offset_m: float = 0.0) -> Any:
     """CAMERA_TRACKING_GEO_STATUS (276): lat/lon/alt, accuracy, NED velocity, distance.
 
     ``vehicle_enu_m`` (the vehicle's local ENU position) gives the distance when the track's
-    fix has ENU coordinates; otherwise ``dist`` is NaN.
+    fix has ENU coordinates; otherwise ``dist`` is NaN. ``alt`` is AMSL, as common.xml
+    defines it: the fix's height above home plus ``amsl_offset_m`` (the autopilot's
+    GLOBAL_POSITION_INT ``alt - relative_alt``; 0 until it reported one), as ADSB_VEHICLE.
     """
     geo = None if primary is None else _usable(primary.geo)
     if geo is None:
@@ -95,7 +97,7 @@ def tracking_geo_status(primary: Track | None, vehicle_enu_m: tuple[float, float
     hdg = math.atan2(geo.velocity_east_mps, geo.velocity_north_mps) % (2 * math.pi)
     return mavlink.MAVLink_camera_tracking_geo_status_message(
         mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE, round(geo.lat_deg * 1e7),
-        round(geo.lon_deg * 1e7), geo.alt_m, geo.horizontal_accuracy_m, NAN,
+        round(geo.lon_deg * 1e7), geo.alt_m + amsl_offset_m, geo.horizontal_accuracy_m, NAN,
         geo.velocity_north_mps, geo.velocity_east_mps, 0.0, NAN, dist,
         hdg if speed > 0.1 else NAN, NAN, 0)
 
