@@ -72,7 +72,7 @@ def load_stream(lighting: str, seed: int, duration_s: float, motion: str, cache:
                 ) -> Stream:
     """Events with labels in the padding, sensor, truth, stream end (µs), recording info
     (camera model, origin) and telemetry; cached."""
-    path = cache / f"{lighting}_{seed}_{duration_s:g}_{motion}_v2.pkl"
+    path = cache / f"{lighting}_{seed}_{duration_s:g}_{motion}_v3.pkl"
     if path.exists():
         with path.open("rb") as f:
             return Stream(*pickle.load(f))

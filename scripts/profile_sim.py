@@ -63,7 +63,8 @@ def _patch_class(cls: type, names: list[str]) -> None:
 def install() -> None:
     """Wrap every kernel and step-loop method the simulator has (missing names skipped)."""
     _patch_module(K, ["render_parts", "render_albedo_spans", "shade_spans", "rect_spans",
-                      "dvs_spans", "noise_step", "counting_sort", "part_boxes"], "K.")
+                      "dvs_spans", "noise_events", "outline_bounds", "counting_sort",
+                      "part_boxes"], "K.")
     _patch_module(S, ["light_rects"], "py.")
     from payload.sources.sim.camera import PinholeCamera
     from payload.sources.sim.planner import StepPlanner

@@ -46,11 +46,12 @@ def _sim(**kw):
 def _cases(cfg, src, step_us=50_000):
     """(t_us, target truth, box centre, image velocity px/s) of fully visible intruders.
 
-    The image velocity is taken over 200 ms, as a Kalman track smooths it: the default
-    0.05 deg vibration at 25 Hz alone moves the image by ~45 px/s peak."""
-    for t in range(220_000, 11_800_000, step_us):
+    The image velocity is taken over 400 ms, as a Kalman track smooths it: the default
+    0.05 deg vibration at 25 Hz alone moves the image by ~45 px/s peak, and a walker's box
+    (the bound of its drawn legs, torso and head) breathes with the stride."""
+    for t in range(420_000, 11_800_000, step_us):
         now = src.truth_at(t)
-        before = {tg.target_id: tg for tg in src.truth_at(t - 200_000).targets}
+        before = {tg.target_id: tg for tg in src.truth_at(t - 400_000).targets}
         for tg in now.targets:
             if tg.kind is TargetKind.DISTRACTOR or not tg.visible:
                 continue
@@ -59,7 +60,7 @@ def _cases(cfg, src, step_us=50_000):
                 continue  # a clipped box's centre is not the target's
             b = before[tg.target_id].box_px
             c = ((x0 + x1) / 2, (y0 + y1) / 2)
-            vel = ((c[0] - (b[0] + b[2]) / 2) / 0.2, (c[1] - (b[1] + b[3]) / 2) / 0.2)
+            vel = ((c[0] - (b[0] + b[2]) / 2) / 0.4, (c[1] - (b[1] + b[3]) / 2) / 0.4)
             yield t, tg, c, vel
 
 

@@ -213,13 +213,14 @@ def dvs_step(inten: np.ndarray, lab_cur: np.ndarray, lab_prev: np.ndarray,
 
 
 @njit
-def noise_step(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
-               cand_u: np.ndarray, n_shot: int, illum: np.ndarray,
-               rate_day: float, rate_night: float, rate_cand: float, illum_day: float,
-               log_span: float, last_t: np.ndarray, refractory_us: int, width: int,
-               out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray, out_p: np.ndarray,
-               out_lab: np.ndarray, n_out: int) -> int:
-    """Append shot-noise (first ``n_shot`` candidates) and hot-pixel events (the rest).
+def noise_events(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
+                 cand_u: np.ndarray, n_shot: int, last0: np.ndarray, illum: np.ndarray,
+                 rate_day: float, rate_night: float, rate_cand: float, illum_day: float,
+                 log_span: float, last_t: np.ndarray, refractory_us: int, width: int,
+                 out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray, out_p: np.ndarray,
+                 out_lab: np.ndarray, n_step: int, n_out: int, mark: np.ndarray) -> int:
+    """Append a step's shot-noise (first ``n_shot`` candidates) and hot-pixel events (the
+    rest), each at least ``refractory_us`` from every other event of its pixel.
 
     Shot candidates were drawn uniformly at ``rate_cand`` (at least the highest pixel rate);
     each is kept with probability ``rate(pixel) / rate_cand``, where the rate rises from
@@ -227,14 +228,20 @@ def noise_step(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
     illum) / log_span`` (clipped 0..1).
     Noise events leave the pixel's memory alone (a simplification: a real reset on a noisy
     level would often add a rebound event of the other sign, which labels could not tell
-    from signal) but do make the pixel refractory; candidates within ``refractory_us`` of
-    the pixel's last event are lost. Caller guarantees capacity for every candidate. Label -1.
+    from signal) but do make the pixel refractory. A candidate is lost when it falls within
+    ``refractory_us`` of its pixel's last event before the step (``last0[k]``, taken before
+    the step's DVS pass), of any of the step's DVS events of that pixel (``out_*[n_step:
+    n_out]``) or of an earlier kept candidate of that pixel: candidates are taken in time
+    order (the earliest wins), whatever order they were drawn in. ``last_t`` is raised to
+    the kept events' times. Events are appended in candidate order, label -1; the caller
+    guarantees capacity for every candidate. ``mark``: int32 scratch, one per pixel, all
+    zero (left zero). Its pure-Python twin is in ``tests/sources/test_sim_refractory.py``.
     """
     n_c = cand_pix.shape[0]
+    keep = np.zeros(n_c, np.bool_)
     for k in range(n_c):
-        i = cand_pix[k]
         if k < n_shot:
-            e = illum[i]
+            e = illum[cand_pix[k]]
             f = 1.0
             if e > 0.0:
                 f = math.log(illum_day / e) / log_span
@@ -245,19 +252,105 @@ def noise_step(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
             r = rate_day + (rate_night - rate_day) * f
             if cand_u[k] * rate_cand >= r:
                 continue
-        t = cand_t[k]
-        if abs(t - last_t[i]) < refractory_us:
-            continue
-        if t > last_t[i]:
-            last_t[i] = t
-        p = cand_p[k]
-        out_t[n_out] = t
-        out_x[n_out] = i % width
-        out_y[n_out] = i // width
-        out_p[n_out] = p
-        out_lab[n_out] = -1
-        n_out += 1
+        keep[k] = True
+    # One slot per candidate pixel (mark[pixel] = slot + 1); its candidates grouped by slot.
+    slot = np.empty(n_c, np.int64)
+    n_slot = 0
+    for k in range(n_c):
+        if keep[k]:
+            i = cand_pix[k]
+            if mark[i] == 0:
+                n_slot += 1
+                mark[i] = n_slot
+            slot[k] = mark[i] - 1
+    c_first = np.zeros(n_slot + 1, np.int64)
+    for k in range(n_c):
+        if keep[k]:
+            c_first[slot[k] + 1] += 1
+    for s in range(n_slot):
+        c_first[s + 1] += c_first[s]
+    c_fill = c_first[:n_slot].copy()
+    c_idx = np.empty(c_first[n_slot], np.int64)
+    for k in range(n_c):
+        if keep[k]:
+            c_idx[c_fill[slot[k]]] = k
+            c_fill[slot[k]] += 1
+    # The step's DVS events on those pixels (one pass over the step's events), by slot.
+    hit_s = np.empty(max(n_out - n_step, 0), np.int64)
+    hit_t = np.empty(max(n_out - n_step, 0), np.int64)
+    n_hit = 0
+    for e in range(n_step, n_out):
+        s = mark[np.int64(out_y[e]) * width + out_x[e]]
+        if s > 0:
+            hit_s[n_hit] = s - 1
+            hit_t[n_hit] = out_t[e]
+            n_hit += 1
+    d_first = np.zeros(n_slot + 1, np.int64)
+    for h in range(n_hit):
+        d_first[hit_s[h] + 1] += 1
+    for s in range(n_slot):
+        d_first[s + 1] += d_first[s]
+    d_fill = d_first[:n_slot].copy()
+    dvs_t = np.empty(n_hit, np.int64)
+    for h in range(n_hit):
+        dvs_t[d_fill[hit_s[h]]] = hit_t[h]
+        d_fill[hit_s[h]] += 1
+    for s in range(n_slot):
+        a = c_first[s]
+        b = c_first[s + 1]
+        # the pixel's candidates in time order (insertion sort: stable, groups are tiny)
+        for m in range(a + 1, b):
+            k = c_idx[m]
+            q = m
+            while q > a and cand_t[c_idx[q - 1]] > cand_t[k]:
+                c_idx[q] = c_idx[q - 1]
+                q -= 1
+            c_idx[q] = k
+        has_kept = False
+        last_kept = 0
+        for m in range(a, b):
+            k = c_idx[m]
+            t = cand_t[k]
+            ok = abs(t - last0[k]) >= refractory_us
+            if has_kept and t - last_kept < refractory_us:
+                ok = False
+            for d in range(d_first[s], d_first[s + 1]):
+                if abs(t - dvs_t[d]) < refractory_us:
+                    ok = False
+            keep[k] = ok
+            if ok:
+                last_kept = t
+                has_kept = True
+    for k in range(n_c):
+        i = cand_pix[k]
+        mark[i] = 0
+        if keep[k]:
+            t = cand_t[k]
+            if t > last_t[i]:
+                last_t[i] = t
+            out_t[n_out] = t
+            out_x[n_out] = i % width
+            out_y[n_out] = i // width
+            out_p[n_out] = cand_p[k]
+            out_lab[n_out] = -1
+            n_out += 1
     return n_out
+
+
+@njit
+def noise_step(cand_pix: np.ndarray, cand_t: np.ndarray, cand_p: np.ndarray,
+               cand_u: np.ndarray, n_shot: int, illum: np.ndarray,
+               rate_day: float, rate_night: float, rate_cand: float, illum_day: float,
+               log_span: float, last_t: np.ndarray, refractory_us: int, width: int,
+               out_t: np.ndarray, out_x: np.ndarray, out_y: np.ndarray, out_p: np.ndarray,
+               out_lab: np.ndarray, n_out: int) -> int:
+    """:func:`noise_events` for candidates whose pixels have no event in the step so far:
+    ``last_t`` is each pixel's last event (the step loop calls :func:`noise_events`)."""
+    mark = np.zeros(last_t.shape[0], np.int32)
+    return noise_events(cand_pix, cand_t, cand_p, cand_u, n_shot, last_t[cand_pix], illum,
+                        rate_day, rate_night, rate_cand, illum_day, log_span, last_t,
+                        refractory_us, width, out_t, out_x, out_y, out_p, out_lab, n_out,
+                        n_out, mark)
 
 
 @njit

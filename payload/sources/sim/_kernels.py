@@ -26,12 +26,14 @@ from payload.sources.sim._dvs_kernels import (
     counting_sort,
     dvs_spans,
     dvs_step,
+    noise_events,
     noise_step,
 )
 from payload.sources.sim._ground_kernels import rect_spans, render_albedo_spans, shade_spans
 
-__all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_step", "part_boxes",
-           "rect_spans", "render_albedo_spans", "render_parts", "sample_texture", "shade_spans"]
+__all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_events", "noise_step",
+           "outline_bounds", "part_boxes", "rect_spans", "render_albedo_spans", "render_parts",
+           "sample_texture", "shade_spans"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle
@@ -317,3 +319,66 @@ def part_boxes(tab: np.ndarray, n: int, R_wc: np.ndarray, C: np.ndarray, focal_p
         tab[k, P_Y1] = min(max(math.ceil(v_hi) + 2.0, 0.0), height)
         if not ok:
             tab[k, P_X1] = tab[k, P_X0]  # behind the camera: nothing to scan
+
+
+# An ellipse's outline for its image bound: the corners of a regular 32-gon around the unit
+# circle, scaled by the half axes (an affine map keeps it around the ellipse). Lines stay
+# lines through the pinhole, so the polygon's image holds the ellipse's, and its bound is at
+# most 1 / cos(pi / 32) - 1 = 0.5 % of the radius wide.
+OUTLINE_N = 32
+_OUT_ANG = 2 * math.pi * (np.arange(OUTLINE_N) + 0.5) / OUTLINE_N
+OUTLINE_A = np.cos(_OUT_ANG) / math.cos(math.pi / OUTLINE_N)
+OUTLINE_B = np.sin(_OUT_ANG) / math.cos(math.pi / OUTLINE_N)
+
+
+@njit
+def outline_bounds(rows: np.ndarray, owner: np.ndarray, n_items: int, R_wc: np.ndarray,
+                   C: np.ndarray, focal_px: float, cx_px: float, cy_px: float,
+                   out: np.ndarray) -> None:
+    """Image bound of the part rows ``rows`` (the 13 columns of ``Scene.parts``: shape,
+    mode, z, cx, cy, cos, sin, ha, hb, ...) of each item: ``out[k] = (u_min, v_min, u_max,
+    v_max, least depth)`` over the rows with ``owner == k`` (``inf``/``-inf`` for none).
+
+    A rectangle is bounded by its 4 corners, an ellipse by the 32-gon around it
+    (``OUTLINE_A``/``OUTLINE_B``), each point through the pinhole (camera-to-world ``R_wc``,
+    centre ``C``) as ``PinholeCamera.project`` does (depth floored at 1e-6). Its
+    pure-Python twin is in ``tests/sources/test_sim_truth.py``.
+    """
+    for k in range(n_items):
+        out[k, 0] = math.inf
+        out[k, 1] = math.inf
+        out[k, 2] = -math.inf
+        out[k, 3] = -math.inf
+        out[k, 4] = math.inf
+    for r in range(rows.shape[0]):
+        k = owner[r]
+        rect = rows[r, 0] != 0.0
+        z = rows[r, 2]
+        cx = rows[r, 3]
+        cy = rows[r, 4]
+        co = rows[r, 5]
+        si = rows[r, 6]
+        ha = rows[r, 7]
+        hb = rows[r, 8]
+        n_pts = 4 if rect else OUTLINE_N
+        for j in range(n_pts):
+            if rect:
+                a = ha if j < 2 else -ha
+                b = hb if (j == 0 or j == 3) else -hb
+            else:
+                a = OUTLINE_A[j] * ha
+                b = OUTLINE_B[j] * hb
+            d0 = cx + a * co - b * si - C[0]
+            d1 = cy + a * si + b * co - C[1]
+            d2 = z - C[2]
+            p0 = d0 * R_wc[0, 0] + d1 * R_wc[1, 0] + d2 * R_wc[2, 0]
+            p1 = d0 * R_wc[0, 1] + d1 * R_wc[1, 1] + d2 * R_wc[2, 1]
+            depth = d0 * R_wc[0, 2] + d1 * R_wc[1, 2] + d2 * R_wc[2, 2]
+            zs = depth if depth > 1e-6 else 1e-6
+            u = focal_px * p0 / zs + cx_px
+            v = focal_px * p1 / zs + cy_px
+            out[k, 0] = min(out[k, 0], u)
+            out[k, 1] = min(out[k, 1], v)
+            out[k, 2] = max(out[k, 2], u)
+            out[k, 3] = max(out[k, 3], v)
+            out[k, 4] = min(out[k, 4], depth)

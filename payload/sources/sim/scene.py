@@ -19,7 +19,6 @@ sweeping searchlights and mains lamps flickering at ``flicker_hz``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -160,6 +159,7 @@ class Scene:
                                    float(rng.uniform(0.04, 0.1)),
                                    float(rng.uniform(0, 2 * math.pi))))
         self.headlights = cfg.lighting is not Lighting.DAY
+        self._shadow_only = {float(d.label) for d in self.distractors if d.shadow_only}
         self.max_sway_mps = max([2 * math.pi * (1.5 * d.sway_hz * d.sway_m * 1.5
                                                 + 3.0 * 1.7 * d.flutter_hz * d.flutter_m)
                                  for d in self.distractors] + [0.0])
@@ -189,6 +189,12 @@ class Scene:
 
     def parts(self, t_s: float) -> list[tuple[float, ...]]:
         """Primitive rows (without bbox / scale columns), in paint order."""
+        shadows, bodies = self._rows(t_s)
+        bodies.sort(key=lambda r: r[2])
+        return shadows + bodies
+
+    def _rows(self, t_s: float) -> tuple[list[tuple[float, ...]], list[tuple[float, ...]]]:
+        """:meth:`parts`' shadow rows and body rows, each in target then distractor order."""
         shadows: list[tuple[float, ...]] = []
         bodies: list[tuple[float, ...]] = []
         sdx, sdy = self.shadow_dir
@@ -235,11 +241,12 @@ class Scene:
                 bodies.append((0, 2, d.height_m, cx, cy, 1.0, 0.0, d.radius_m,
                                d.radius_m * 0.9, d.albedo, lab, 3.0 * fx + 37.0 * d.label,
                                3.0 * fy))
-        bodies.sort(key=lambda r: r[2])
-        return shadows + bodies
+        return shadows, bodies
 
     def boxes_3d(self, t_s: float) -> list[tuple[int, TargetKind, np.ndarray, tuple, tuple]]:
-        """Per target and distractor: (id, kind, 8 corners (8,3), world pos, velocity)."""
+        """Per target and distractor: (id, kind, 8 corners (8,3), world pos, velocity); the
+        corners are of a 3D box around it, for the occlusion test (its image box is that of
+        its drawn parts, :meth:`drawn_rows`)."""
         out = []
         for tg in self.targets:
             x, y, vx, vy = tg.state(t_s)
@@ -274,6 +281,18 @@ class Scene:
             rows.append((d.pos[0] + dx, d.pos[1] + dy, d.height_m, d.radius_m,
                          d.radius_m * 0.9))
         return np.array(rows, dtype=np.float64).reshape(-1, 5)
+
+    def drawn_rows(self, t_s: float, ids: list[int]) -> tuple[np.ndarray, np.ndarray]:
+        """What the truth boxes bound: the part rows :meth:`parts` draws for ``ids`` (target
+        ids and distractor labels) at ``t_s``, shadows left out (a shadow-only distractor is
+        its shadow), ``(r, 13)``, and each row's index into ``ids`` ``(r,)``, ascending;
+        every id owns at least one row."""
+        shadows, bodies = self._rows(t_s)
+        bodies += [r for r in shadows if r[10] in self._shadow_only]
+        index = {float(tid): k for k, tid in enumerate(ids)}
+        owner = np.array([index[r[10]] for r in bodies], dtype=np.int64)
+        order = np.argsort(owner, kind="stable")
+        return np.array(bodies, dtype=np.float64).reshape(-1, 13)[order], owner[order]
 
     def max_target_speed_mps(self) -> float:
         return max([tg.speed + 2 * math.pi * tg.wobble_hz * tg.wobble_m
@@ -343,23 +362,22 @@ def occluded_fractions(corners: np.ndarray, camera_m: np.ndarray,
     return hidden.mean(axis=1)
 
 
-def truth_boxes(items: list, project: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-                width: int, height: int,
+def truth_boxes(items: list, bounds: np.ndarray, width: int, height: int,
                 visible_fraction: float, camera_m: np.ndarray | None = None,
                 crowns: np.ndarray | None = None,
                 occluded_max: float = 1.0) -> tuple[TargetTruth, ...]:
-    """Project 3D boxes to clipped image boxes; visible if enough of the box is inside and,
-    for intruders with ``crowns`` given, at most ``occluded_max`` of it is under a crown.
+    """Clipped image boxes of the items from ``bounds`` (per item ``(u_min, v_min, u_max,
+    v_max, least depth)`` of what is drawn of it: ``_kernels.outline_bounds`` of
+    :meth:`Scene.drawn_rows`); visible if in front of the camera, enough of the box is
+    inside and, for intruders with ``crowns`` given, at most ``occluded_max`` of its 3D
+    box's top (``items``' corners) is under a crown.
 
-    All boxes in one projection and one occlusion test (per box, numpy's call overhead
-    made this ~0.5 ms per truth sample); the same arithmetic element by element."""
+    All items in one occlusion test (per box, numpy's call overhead made this ~0.5 ms per
+    truth sample)."""
     if not items:
         return ()
-    uv, z = project(np.stack([it[2] for it in items]))  # (n, 8, 2), (n, 8)
-    lo = uv.min(axis=1)
-    hi = uv.max(axis=1)
-    ahead = np.all(z > 1e-3, axis=1)
-    x0, y0, x1, y1 = lo[:, 0], lo[:, 1], hi[:, 0], hi[:, 1]
+    ahead = bounds[:, 4] > 1e-3
+    x0, y0, x1, y1 = bounds[:, 0], bounds[:, 1], bounds[:, 2], bounds[:, 3]
     area = np.maximum(x1 - x0, 1e-6) * np.maximum(y1 - y0, 1e-6)
     cx0, cy0 = np.minimum(np.maximum(x0, 0.0), width), np.minimum(np.maximum(y0, 0.0), height)
     cx1, cy1 = np.minimum(np.maximum(x1, 0.0), width), np.minimum(np.maximum(y1, 0.0), height)

@@ -173,9 +173,14 @@ class SimSource(SourceBase):
         t_s = t_us * 1e-6
         R_wc, C = self._camera_t(t_us)
         items = self.scene.boxes_3d(t_s)
-        targets = truth_boxes(items, lambda p: self.camera.project(R_wc, C, p),
-                              self.cfg.width_px, self.cfg.height_px, self.cfg.visible_fraction,
-                              C, self.scene.crowns(t_s), self.cfg.occluded_fraction_max)
+        rows, owner = self.scene.drawn_rows(t_s, [it[0] for it in items])
+        bounds = np.empty((len(items), 5))
+        cam = self.camera
+        K.outline_bounds(rows, owner, len(items), R_wc, C, cam.focal_px, cam.cx_px, cam.cy_px,
+                         bounds)
+        targets = truth_boxes(items, bounds, self.cfg.width_px, self.cfg.height_px,
+                              self.cfg.visible_fraction, C, self.scene.crowns(t_s),
+                              self.cfg.occluded_fraction_max)
         return TruthSample(t_us, targets)
 
     def telemetry_at(self, t_us: int) -> TelemetrySample:
@@ -261,6 +266,7 @@ class SimSource(SourceBase):
         corner_px = np.array([[0.0, 0.0, 1.0], [w, 0.0, 1.0], [0.0, h, 1.0], [w, h, 1.0]])
         counts = np.empty(cfg.max_step_us + 2, np.int64)
         cover = np.zeros(n_pix + 1, np.int32)
+        mark = np.zeros(n_pix, np.int32)  # noise_events' scratch
         roi = np.empty((n_pix // 2 + 1, 2), np.int64)
         rest = np.empty((n_pix // 2 + 1, 2), np.int64)
         # Pre-roll (events discarded): the sensor was running before the recording starts,
@@ -285,17 +291,39 @@ class SimSource(SourceBase):
             dt = min(dt, t_end_us - t_us)
             n_sub = max(1, min(n_sub, dt // cfg.min_step_us))
             bounds = [t_us + (j * dt) // n_sub for j in range(n_sub + 1)]
+            frames = [self._frame(b, levels) for b in bounds[1:]]
+            fr_end = frames[-1]
+            # Noise: shot candidates drawn at the night rate and thinned per pixel to its own
+            # rate, or at the day rate when the whole frame is lit at least at day level (a
+            # corner ray missing the ground may show the darker sky; light pools only add):
+            # a day step then draws ~0.2 Hz of candidates per pixel instead of 3.5 and
+            # thins none. Night and dynamic lighting make the same random draws as before.
+            # Drawn before the DVS pass, which moves their pixels' last event times on: a
+            # candidate must keep the refractory period from the events before the step too.
+            sky = bool((corner_px @ fr_end.M.T)[:, 2].max() >= -1e-9)
+            rate_cand = rate_max if sky or not day_lit else cfg.shot_noise_hz
+            n_shot = int(rng.poisson(rate_cand * n_pix * dt * 1e-6))
+            hot_n = rng.poisson(hot_rate * dt * 1e-6) if n_hot else np.zeros(0, np.int64)
+            n_hot_ev = int(hot_n.sum())
+            n_c = n_shot + n_hot_ev
+            if n_c:
+                c_pix = np.empty(n_c, np.int64)
+                c_pix[:n_shot] = rng.integers(0, n_pix, n_shot)
+                c_pix[n_shot:] = np.repeat(hot_pix, hot_n)
+                c_t = t_us + rng.integers(0, dt, n_c)
+                c_p = rng.integers(0, 2, n_c).astype(np.uint8)
+                c_u = rng.random(n_c)
+                c_last = last_t[c_pix]
             n = 0
             if n_sub == 1:
-                fr = self._frame(bounds[1], levels)
+                fr = fr_end
                 self._albedo(fr, alb1)
                 self._draw(fr, whole, 1, True, alb1, alb1, 1.0, inten, illum, lab_cur, lab_prev)
                 n = dvs(whole, 1, t_us, dt, 0)
             else:
-                frames = [self._frame(b, levels) for b in bounds[1:]]
                 # The ground moves < max_step_px over the coarse step: its albedo is gathered
                 # at the end and interpolated from the start for the sub-steps.
-                self._albedo(frames[-1], alb1)
+                self._albedo(fr_end, alb1)
                 # Region of interest: every part / light box at the step's start and sub-steps.
                 boxes = np.concatenate([fr.boxes] + [f.boxes for f in frames])
                 n_roi, n_rest = K.rect_spans(boxes, boxes.shape[0], w, cover, roi, rest)
@@ -304,35 +332,21 @@ class SimSource(SourceBase):
                     self._draw(fj, roi, n_roi, True, alb0, alb1, frac, inten, illum, lab_cur,
                                lab_prev)
                     n = dvs(roi, n_roi, bounds[j], bounds[j + 1] - bounds[j], n)
-                fr = frames[-1]
+                fr = fr_end
                 self._draw(fr, rest, n_rest, False, alb1, alb1, 1.0, inten, illum, lab_cur,
                            lab_prev)
                 n = dvs(rest, n_rest, t_us, dt, n)
             alb0, alb1 = alb1, alb0
             self.frames += 1
-            # Noise: shot candidates drawn at the night rate and thinned per pixel to its own
-            # rate, or at the day rate when the whole frame is lit at least at day level (a
-            # corner ray missing the ground may show the darker sky; light pools only add):
-            # a day step then draws ~0.2 Hz of candidates per pixel instead of 3.5 and
-            # thins none. Night and dynamic lighting make the same random draws as before.
-            sky = bool((corner_px @ fr.M.T)[:, 2].max() >= -1e-9)
-            rate_cand = rate_max if sky or not day_lit else cfg.shot_noise_hz
-            n_shot = int(rng.poisson(rate_cand * n_pix * dt * 1e-6))
-            hot_n = rng.poisson(hot_rate * dt * 1e-6) if n_hot else np.zeros(0, np.int64)
-            n_hot_ev = int(hot_n.sum())
-            n_c = n_shot + n_hot_ev
             if n + n_c > bufs.cap:
                 bufs.grow(2 * (n + n_c))
             if n_c:
-                c_pix = np.empty(n_c, np.int64)
-                c_pix[:n_shot] = rng.integers(0, n_pix, n_shot)
-                c_pix[n_shot:] = np.repeat(hot_pix, hot_n)
-                c_t = t_us + rng.integers(0, dt, n_c)
-                c_p = rng.integers(0, 2, n_c).astype(np.uint8)
-                c_u = rng.random(n_c)
-                n = K.noise_step(c_pix, c_t, c_p, c_u, n_shot, illum, cfg.shot_noise_hz,
-                                 rate_max, rate_cand, 1.0, log_span, last_t, cfg.refractory_us,
-                                 w, bufs.t, bufs.x, bufs.y, bufs.p, bufs.lab, n)
+                # this step's DVS events are bufs[:n]: no candidate within the refractory
+                # period of any of them either
+                n = K.noise_events(c_pix, c_t, c_p, c_u, n_shot, c_last, illum,
+                                   cfg.shot_noise_hz, rate_max, rate_cand, 1.0, log_span,
+                                   last_t, cfg.refractory_us, w, bufs.t, bufs.x, bufs.y,
+                                   bufs.p, bufs.lab, 0, n, mark)
             # Sorted straight into the batch's fields (strided views: no copies); zeros, so
             # the dtype's padding bytes are the same on every run.
             ev = np.zeros(n, EVENT_DTYPE)
