@@ -217,6 +217,10 @@ class ZenohConfig:
 
     def __post_init__(self) -> None:
         check_name("zenoh.key_prefix", self.key_prefix, "/*$?#")
+        if self.enabled and self.mode is ZenohMode.CLIENT and not self.connect:
+            # told at load time, not when the run has started its other sinks
+            raise ConfigError("zenoh.connect", "zenoh.mode = 'client' needs a router endpoint "
+                                               "here (e.g. [\"tcp/192.168.1.10:7447\"])")
         if self.ros2_namespace:
             from payload.publish.ros2 import check_ros_name  # numpy: only when set
             try:

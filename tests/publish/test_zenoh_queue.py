@@ -10,8 +10,9 @@ import pytest
 import zenoh
 
 from payload.alerts import Alert, AlertKind, Severity
+from payload.config import load_config
 from payload.config.schema import ZenohConfig, ZenohMode
-from payload.errors import PublishError
+from payload.errors import ConfigError, PublishError
 from payload.frames.renderer import Frame
 from payload.publish import messages as m
 from payload.publish._queue import KindQueue
@@ -226,8 +227,13 @@ def test_close_is_bounded_and_idempotent_and_queries_are_answered():
 
 
 def test_session_errors_name_the_endpoint():
-    with pytest.raises(PublishError, match="connect"):
-        session_config(ZenohConfig(mode=ZenohMode.CLIENT))
+    # a client without a router endpoint is refused when the config loads, naming the key
+    with pytest.raises(ConfigError, match="zenoh.connect"):
+        ZenohConfig(mode=ZenohMode.CLIENT)
+    with pytest.raises(ConfigError, match="zenoh.connect"):
+        load_config(None, ["zenoh.mode=client"])
+    with pytest.raises(PublishError, match="connect"):  # and by the session, if built anyway
+        session_config(ZenohConfig(mode=ZenohMode.CLIENT, enabled=False))
     with pytest.raises(PublishError, match="not-an-endpoint"):
         ZenohPublisher(ZenohConfig(listen=("not-an-endpoint",)), "tx", handle_sigterm=False)
 
