@@ -7,6 +7,7 @@ origin is ``RecordingInfo.origin_lat_deg/lon_deg`` at ground level.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field
 from enum import Enum
 from typing import Any
@@ -35,6 +36,16 @@ class TargetKind(str, Enum):
     PERSON = "person"
     VEHICLE = "vehicle"
     DISTRACTOR = "distractor"
+
+
+def _float(v: Any) -> float:
+    """A JSON number, or NaN for ``null``: the finite-JSON writers (logs, sidecars) write an
+    unknown value (a target without a ground position) as null, JSON having no NaN."""
+    return math.nan if v is None else float(v)
+
+
+def _floats(vs: Any) -> tuple[float, ...]:
+    return tuple(_float(v) for v in vs)
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,8 +87,8 @@ class TruthSample:
                     int(t["target_id"]),
                     TargetKind(t["kind"]),
                     tuple(t["box_px"]),  # type: ignore[arg-type]
-                    tuple(t["world_m"]),  # type: ignore[arg-type]
-                    tuple(t["velocity_mps"]),  # type: ignore[arg-type]
+                    _floats(t["world_m"]),  # type: ignore[arg-type]
+                    _floats(t["velocity_mps"]),  # type: ignore[arg-type]
                     bool(t["visible"]),
                 )
                 for t in d["targets"]
@@ -109,9 +120,9 @@ class TelemetrySample:
     @staticmethod
     def from_json(d: dict[str, Any]) -> TelemetrySample:
         return TelemetrySample(
-            int(d["t_us"]), float(d["lat_deg"]), float(d["lon_deg"]), float(d["alt_m"]),
-            tuple(d["enu_m"]), tuple(d["velocity_enu_mps"]),  # type: ignore[arg-type]
-            float(d["roll_rad"]), float(d["pitch_rad"]), float(d["yaw_rad"]),
+            int(d["t_us"]), _float(d["lat_deg"]), _float(d["lon_deg"]), _float(d["alt_m"]),
+            _floats(d["enu_m"]), _floats(d["velocity_enu_mps"]),  # type: ignore[arg-type]
+            _float(d["roll_rad"]), _float(d["pitch_rad"]), _float(d["yaw_rad"]),
         )
 
 

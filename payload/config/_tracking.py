@@ -190,8 +190,9 @@ class GeolocationConfig:
     target_height_sigma_m: float = param(0.4, lo=0.0, hi=10.0,
                                          doc="crouching people to vans: 0.4-1.2 m centres")
     pixel_sigma_floor_px: float = param(0.5, lo=0.0, hi=100.0,
-                                        doc="added to the track's position std: box centre vs "
-                                            "target centre offset of event boxes")
+                                        doc="its square is added to the track's position "
+                                            "variance: box centre vs target centre offset of "
+                                            "event boxes")
     attitude_sigma_deg: float = param(0.5, lo=0.0, hi=20.0,
                                       doc="roll/pitch: EKF attitude ~0.2 deg plus vibration the "
                                           "50 Hz telemetry does not resolve plus mount error")

@@ -17,6 +17,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+from payload import _json
 from payload.errors import SourceError
 from payload.events import EventBatch
 from payload.records import RecordingInfo, TelemetrySample, TruthSample
@@ -42,7 +43,10 @@ def write_sidecar(
         "truth": [s.to_json() for s in truth],
         "telemetry": [s.to_json() for s in telemetry],
     }
-    Path(path).write_text(json.dumps(doc), encoding="utf-8")
+    # valid JSON for any reader: an unknown value (NaN: a target without a ground position)
+    # is null, read back as NaN (records' from_json)
+    data, _ = _json.dumps(doc, compact=False)
+    Path(path).write_bytes(data)
 
 
 def read_sidecar(

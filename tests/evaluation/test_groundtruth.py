@@ -102,3 +102,20 @@ def test_unknown_extension_and_missing_file(tmp_path):
     p.write_text("x")
     with pytest.raises(SourceError, match="unknown ground-truth format"):
         read_annotations(p)
+
+
+def test_a_sidecar_of_annotations_without_ground_positions_is_strict_json(tmp_path):
+    # GIVEN annotations with boxes only (their world_m is NaN: unknown)
+    doc = {"schema": "uas_payload.annotations", "version": 1,
+           "samples": [{"t_us": 0, "targets": [{"target_id": 4, "box_px": [1, 2, 11, 12]}]}]}
+    p = tmp_path / "a.json"
+    p.write_text(json.dumps(doc))
+    out = write_truth_sidecar(read_annotations(p), tmp_path / "f.aedat4",
+                              RecordingInfo("file", "davis346", 346, 260))
+    # WHEN the sidecar is read by a strict JSON reader (before: a bare NaN token, refused)
+    def refuse(tok: str) -> None:
+        raise ValueError(f"{tok} is not JSON")
+    json.loads(out.read_text(), parse_constant=refuse)
+    # THEN it parses, and the payload's reader gives the unknown position back as NaN
+    _, truth, _ = read_sidecar(out)
+    assert math.isnan(truth[0].targets[0].world_m[0])
