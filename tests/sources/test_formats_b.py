@@ -221,3 +221,30 @@ def test_real_bag_by_db3_file_equals_folder() -> None:
     a = np.concatenate([b.events for b in open_file(d)])
     b = np.concatenate([b.events for b in open_file(d / "libcaer_rollover_0.db3")])
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.realdata
+def test_info_on_a_damaged_bag_closes_it_without_an_error(tmp_path: Path) -> None:
+    """Closing the SQLite database under a message iterator still open raised
+    apsw.BusyError, printed as "Exception ignored ..." after ``payload info``'s report."""
+    import shutil
+    import subprocess
+    import sys
+
+    d = real_data_dir() / "dvxplorer-vga-rosbag-static-noise"
+    if not d.is_dir():
+        pytest.skip("real data absent")
+    # GIVEN a copy of a real bag with 4 kB overwritten in its middle (a damaged timestamp)
+    bag = tmp_path / "bag"
+    shutil.copytree(d, bag)
+    db = next(bag.glob("*.db3"))
+    db.chmod(0o644)
+    with db.open("r+b") as f:
+        f.seek(db.stat().st_size // 2)
+        f.write(b"\xff" * 4096)
+    # WHEN payload info reads it
+    r = subprocess.run([sys.executable, "-m", "payload", "info", str(db)], capture_output=True,
+                       text=True, timeout=120)
+    # THEN the damage is reported (exit 1) and nothing else goes to stderr
+    assert r.returncode == 1 and "DAMAGED" in r.stdout, (r.stdout, r.stderr)
+    assert "Exception ignored" not in r.stderr and "Traceback" not in r.stderr, r.stderr

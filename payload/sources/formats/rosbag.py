@@ -102,12 +102,19 @@ class _Ros2Bag:
 
         self._reader = Reader(path)
         self._store = store
+        self._iters: list[Any] = []
 
     def __enter__(self) -> _Ros2Bag:
         self._reader.open()
         return self
 
     def __exit__(self, *exc: object) -> None:
+        # the message iterators first: one left open holds an SQLite statement, and closing
+        # the database under it raised apsw.BusyError ("Exception ignored ..." on stderr)
+        # when a reader stopped early (a damaged stream, a sliced replay)
+        for it in self._iters:
+            it.close()
+        self._iters.clear()
         self._reader.close()
 
     @property
@@ -123,7 +130,9 @@ class _Ros2Bag:
         return int(self._reader.end_time)
 
     def messages(self, conns: list[Any]) -> Iterator[tuple[Any, int, bytes]]:
-        return self._reader.messages(connections=conns)  # type: ignore[no-any-return]
+        it = self._reader.messages(connections=conns)
+        self._iters.append(it)
+        return it  # type: ignore[no-any-return]
 
     def deserialize(self, raw: bytes, msgtype: str) -> Any:
         return self._store.deserialize_cdr(raw, msgtype)
