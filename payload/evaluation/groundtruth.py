@@ -47,7 +47,13 @@ _REQUIRED = ("t_us", "target_id", "x0", "y0", "x1", "y1")
 _TRUE = {"1", "true", "yes", "y", "t"}
 _FALSE = {"0", "false", "no", "n", "f"}
 # Prophesee automotive datasets (Gen1 / 1 Mpx): class ids 0 pedestrian, 1 two-wheeler, 2 car
-_PROPHESEE_KIND = {0: TargetKind.PERSON, 1: TargetKind.VEHICLE, 2: TargetKind.VEHICLE}
+# Prophesee's two class lists: the 1 Mpx dataset's (pedestrian, two-wheeler, car, truck, bus,
+# traffic sign, traffic light; its arrays carry ``class_confidence``) and Gen1's (car,
+# pedestrian; ``confidence``). Signs and lights stand still: not intruders, left out.
+_PROPHESEE_1MPX_KIND = {0: TargetKind.PERSON, 1: TargetKind.VEHICLE, 2: TargetKind.VEHICLE,
+                        3: TargetKind.VEHICLE, 4: TargetKind.VEHICLE}
+_PROPHESEE_1MPX_STATIC = (5, 6)
+_PROPHESEE_GEN1_KIND = {0: TargetKind.VEHICLE, 1: TargetKind.PERSON}
 
 
 @dataclass
@@ -261,13 +267,22 @@ def read_prophesee_npy(path: str | Path, period_us: int = 0) -> Annotations:
         raise CorruptFileError(p, 0, f"not a Prophesee box array: fields {sorted(names)}", "row")
     ts = arr["ts"] if "ts" in names else arr["t"]
     tid = arr["track_id"] if "track_id" in names else np.arange(len(arr))
+    gen1 = "confidence" in names and "class_confidence" not in names
+    kinds = _PROPHESEE_GEN1_KIND if gen1 else _PROPHESEE_1MPX_KIND
+    static = () if gen1 else _PROPHESEE_1MPX_STATIC
     rows: list[tuple[int, TargetTruth | None]] = []
     for i in range(len(arr)):  # one Python step per box (not per event): files hold ~1e4 boxes
         x, y, w, h = (float(arr[c][i]) for c in ("x", "y", "w", "h"))
         box = (x, y, x + w, y + h)
         _check_box(p, i, "row", box)
-        kind = _PROPHESEE_KIND.get(int(arr["class_id"][i]), TargetKind.VEHICLE)
-        rows.append((int(ts[i]), _target(int(tid[i]) + 1, kind, box, True)))
+        cls = int(arr["class_id"][i])
+        if cls in static:
+            rows.append((int(ts[i]), None))  # the instant is annotated, the sign is no target
+            continue
+        if cls not in kinds:
+            raise CorruptFileError(p, i, f"class_id {cls} is not one of the "
+                                   f"{'Gen1' if gen1 else '1 Mpx'} dataset's classes", "row")
+        rows.append((int(ts[i]), _target(int(tid[i]) + 1, kinds[cls], box, True)))
     return Annotations(_group(rows), source=p)
 
 

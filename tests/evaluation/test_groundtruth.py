@@ -69,17 +69,34 @@ def test_json_annotations_and_empty_instants(tmp_path):
 
 
 def test_prophesee_npy_boxes(tmp_path):
-    dt = np.dtype([("ts", "<u8"), ("x", "<f4"), ("y", "<f4"), ("w", "<f4"), ("h", "<f4"),
-                   ("class_id", "u1"), ("confidence", "<f4"), ("track_id", "<u4")])
-    arr = np.array([(50_000, 10, 20, 30, 40, 0, 1.0, 7), (50_000, 100, 20, 50, 30, 2, 1.0, 8),
-                    (100_000, 12, 20, 30, 40, 0, 1.0, 7)], dtype=dt)
+    # the 1 Mpx dataset's layout (t, class_confidence): 0 pedestrian, 1 two-wheeler, 2 car,
+    # ..., 5 traffic sign, 6 traffic light
+    dt = np.dtype([("t", "<u8"), ("x", "<f4"), ("y", "<f4"), ("w", "<f4"), ("h", "<f4"),
+                   ("class_id", "u1"), ("track_id", "<u4"), ("class_confidence", "<f4")])
+    arr = np.array([(50_000, 10, 20, 30, 40, 0, 7, 1.0), (50_000, 100, 20, 50, 30, 2, 8, 1.0),
+                    (50_000, 200, 20, 10, 30, 5, 9, 1.0),
+                    (100_000, 12, 20, 30, 40, 0, 7, 1.0), (150_000, 300, 20, 10, 30, 6, 9, 1.0)],
+                   dtype=dt)
     p = tmp_path / "rec_bbox.npy"
     np.save(p, arr)
     ann = read_annotations(p)
-    assert [s.t_us for s in ann.samples] == [50_000, 100_000]
-    a, b = ann.samples[0].targets
+    assert [s.t_us for s in ann.samples] == [50_000, 100_000, 150_000]
+    a, b = ann.samples[0].targets  # the traffic sign is no intruder
     assert (a.target_id, a.kind, a.box_px) == (8, TargetKind.PERSON, (10.0, 20.0, 40.0, 60.0))
     assert b.kind is TargetKind.VEHICLE
+    assert ann.samples[2].targets == ()  # an instant with a traffic light only
+    # Gen1's layout (ts, confidence): 0 car, 1 pedestrian (before: read as 1 Mpx, swapped)
+    dt1 = np.dtype([("ts", "<u8"), ("x", "<f4"), ("y", "<f4"), ("w", "<f4"), ("h", "<f4"),
+                    ("class_id", "u1"), ("confidence", "<f4"), ("track_id", "<u4")])
+    g1 = np.array([(50_000, 10, 20, 30, 40, 0, 1.0, 7), (50_000, 100, 20, 50, 30, 1, 1.0, 8)],
+                  dtype=dt1)
+    p1 = tmp_path / "gen1_bbox.npy"
+    np.save(p1, g1)
+    car, walker = read_annotations(p1).samples[0].targets
+    assert (car.kind, walker.kind) == (TargetKind.VEHICLE, TargetKind.PERSON)
+    np.save(p1, np.array([(0, 1, 1, 2, 2, 4, 1.0, 0)], dtype=dt1))  # no class 4 in Gen1
+    with pytest.raises(CorruptFileError, match="class_id 4"):
+        read_annotations(p1)
 
 
 def test_sidecar_written_for_file_sources(tmp_path):
