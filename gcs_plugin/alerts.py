@@ -68,12 +68,31 @@ class StatustextAssembler:
         self._pending: dict[tuple[int, int, int], _Pending] = {}
         self.incomplete = 0  # texts released with chunks missing
         self.started: dict[tuple[int, int], int] = {}  # texts begun per (system, component)
+        self.duplicates = 0  # the same packet heard again (redundant links)
+        self._recent: dict[tuple[object, ...], float] = {}
 
     def feed(self, system_id: int, component_id: int, severity: int, text: str | bytes,
-             chunk_id: int, chunk_seq: int, now_s: float) -> StatusText | None:
-        """One STATUSTEXT; returns the whole text when this message completes it."""
+             chunk_id: int, chunk_seq: int, now_s: float, packet_seq: int | None = None
+             ) -> StatusText | None:
+        """One STATUSTEXT; returns the whole text when this message completes it.
+
+        ``packet_seq`` (the MAVLink header's sequence number) identifies a packet heard
+        twice: MAVProxy with two links to the vehicle (``--master`` twice, a backup radio)
+        hands every packet over once per link. A packet equal to one of the last
+        ``timeout_s`` in sender, sequence number and content is dropped (``duplicates``);
+        without it, each alert was shown twice. A text the sender repeats has another
+        sequence number, so it is shown again.
+        """
         part = _text(text)
         src = (system_id, component_id)
+        if packet_seq is not None:
+            self._recent = {k: t for k, t in self._recent.items()
+                            if now_s - t <= self.timeout_s}
+            dup = (system_id, component_id, packet_seq, severity, chunk_id, chunk_seq, part)
+            if dup in self._recent:
+                self.duplicates += 1
+                return None
+            self._recent[dup] = now_s
         if chunk_id == 0:
             self.started[src] = self.started.get(src, 0) + 1
             return StatusText(system_id, component_id, severity, part, True, now_s)

@@ -18,14 +18,19 @@ Commands::
     payload track stop           STOP_TRACKING (back to automatic selection)
     payload set <name> <value>   settings: timeout (s), compid, payload_type, width, height
 
-Commands go out on the primary link (``self.master``) to the payload's system id (learned
-from its heartbeat) and component ``compid``; their COMMAND_ACK is printed. The decoding is
-in :mod:`gcs_plugin.decode` and :mod:`gcs_plugin.alerts`, testable without MAVProxy.
+Commands go out on the primary link (``self.master``) to component ``compid`` of the
+payload's system: the one heard (heartbeat, track list), or, with several vehicles, the one
+MAVProxy targets (``vehicle <sysid>``). A command without COMMAND_ACK is sent again
+(``confirmation`` + 1) after 1.5 s, at most 3 times in all, then the operator is told it went
+unanswered; the COMMAND_ACK addressed to this station is printed. Heartbeat watch, track
+list and missed-alert count are kept per payload system. The decoding is in
+:mod:`gcs_plugin.decode` and :mod:`gcs_plugin.alerts`, testable without MAVProxy.
 """
 
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass, field
 from typing import Any
 
 from MAVProxy.modules.lib import mp_module, mp_settings
@@ -41,6 +46,26 @@ _RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORT
             4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
 _USAGE = ("usage: payload [status|tracks|alerts|ack <id>|all|track <id>|point x y [r]|"
           "rect x0 y0 x1 y1|stop|keep on|off|set <name> <value>]")
+ACK_TIMEOUT_S = 1.5  # a command without COMMAND_ACK this long is sent again
+COMMAND_SENDS = 3  # sends in all (MAVLink's command protocol: confirmation 0, 1, 2)
+
+
+@dataclass(slots=True)
+class _Payload:
+    """What the module knows of one payload camera (a system id, component ``compid``)."""
+
+    watch: decode.HeartbeatWatch
+    missed: MissedAlerts = field(default_factory=MissedAlerts)
+    latest: decode.TrackList | None = None
+
+
+@dataclass(slots=True)
+class _Command:
+    """A command sent and not yet acknowledged."""
+
+    params: tuple[float, ...]
+    sent_s: float
+    sends: int = 1
 
 
 class UasPayloadModule(mp_module.MPModule):
@@ -50,7 +75,9 @@ class UasPayloadModule(mp_module.MPModule):
         super().__init__(mpstate, "uaspayload", "event-camera payload alerts and tracks",
                          multi_vehicle=True)
         self.pl_settings = mp_settings.MPSettings([
-            ("timeout", float, 5.0),  # s without heartbeat before the warning
+            # s without heartbeat before the warning; at least 0.1 (0 made the warning and
+            # "heartbeat back" come with every heartbeat)
+            mp_settings.MPSetting("timeout", float, 5.0, range=(0.1, 86400.0)),
             ("compid", int, 100),  # MAV_COMP_ID_CAMERA
             ("payload_type", int, decode.PAYLOAD_TYPE_DEFAULT),
             ("width", int, 0),  # sensor px, to show positions in px (0 = normalised)
@@ -63,16 +90,39 @@ class UasPayloadModule(mp_module.MPModule):
         self.texts = StatustextAssembler()
         self.book = AlertBook()
         self.tracks = decode.TrackListAssembler(self.pl_settings.payload_type)
-        self.latest: decode.TrackList | None = None
-        self.watch = decode.HeartbeatWatch(self.pl_settings.timeout)
-        self.payload_sysid = 0
+        # per (system, component): with several vehicles, each camera has its own heartbeat
+        # watch, track list and missed-alert count
+        self.payloads: dict[tuple[int, int], _Payload] = {}
+        self.pending: dict[tuple[int, int, int], _Command] = {}  # (sys, comp, command)
         self.counts = {"alerts": 0, "track_lists": 0, "acks": 0, "heartbeats": 0}
-        self.missed = MissedAlerts()
 
     # ---- output --------------------------------------------------------------------------
 
     def _say(self, text: str, fg: str = "black") -> None:
         self.mpstate.console.writeln(text, fg=fg)
+
+    def _payload(self, sysid: int, comp: int) -> _Payload:
+        pl = self.payloads.get((sysid, comp))
+        if pl is None:
+            pl = self.payloads[(sysid, comp)] = _Payload(
+                decode.HeartbeatWatch(self.pl_settings.timeout))
+        return pl
+
+    def _mine(self) -> dict[int, _Payload]:
+        """The payloads of the current ``compid``, by system id."""
+        return {s: p for (s, c), p in sorted(self.payloads.items())
+                if c == self.pl_settings.compid}
+
+    def _target_sysid(self) -> int:
+        """The system the commands go to: the payload heard, or with several, the one
+        MAVProxy targets (``vehicle <sysid>``); MAVProxy's target before any is heard."""
+        known = self._mine()
+        if self.target_system in known or not known:
+            return int(self.target_system)
+        if len(known) == 1:
+            return next(iter(known))
+        raise ValueError(f"payloads on systems {sorted(known)} and MAVProxy targets system "
+                         f"{self.target_system}: choose one with 'vehicle <sysid>'")
 
     def _show_alert(self, st: Any) -> None:
         e = self.book.add(st, time.monotonic())
@@ -88,45 +138,69 @@ class UasPayloadModule(mp_module.MPModule):
         if comp != self.pl_settings.compid:
             return
         now = time.monotonic()
+        sysid = m.get_srcSystem()
         if mtype == "HEARTBEAT":
-            self.payload_sysid = m.get_srcSystem()
             self.counts["heartbeats"] += 1
-            if self.watch.beat(now) == "recovered":
-                self._say("payload: heartbeat back", fg="green")
+            if self._payload(sysid, comp).watch.beat(now) == "recovered":
+                self._say(f"payload: heartbeat back from {sysid}/{comp}", fg="green")
         elif mtype == "STATUSTEXT":
-            st = self.texts.feed(m.get_srcSystem(), comp, m.severity, m.text,
-                                 getattr(m, "id", 0), getattr(m, "chunk_seq", 0), now)
+            st = self.texts.feed(sysid, comp, m.severity, m.text, getattr(m, "id", 0),
+                                 getattr(m, "chunk_seq", 0), now, m.get_seq())
             if st is not None:
                 self._show_alert(st)
         elif mtype == "TUNNEL":
             self.tracks.payload_type = self.pl_settings.payload_type
-            tl = self.tracks.feed(m.get_srcSystem(), comp, m.payload_type, bytes(m.payload),
+            tl = self.tracks.feed(sysid, comp, m.payload_type, bytes(m.payload),
                                   m.payload_length, now)
             if tl is not None:
-                self.latest = tl
+                pl = self._payload(sysid, comp)
+                pl.latest = tl
                 self.counts["track_lists"] += 1
-                seen = self.texts.started.get((m.get_srcSystem(), comp), 0)
-                new = self.missed.update(tl.alerts_done, seen)
+                seen = self.texts.started.get((sysid, comp), 0)
+                new = pl.missed.update(tl.alerts_done, seen)
                 if new:
                     self._say(f"PAYLOAD WARNING: {new} payload alert(s) did not reach this "
-                              f"station over MAVLink ({self.missed.missed} in all; radio "
-                              "dropout?): the zenoh ground app and the payload's log have "
-                              "them", fg="red")
+                              f"station over MAVLink ({pl.missed.missed} in all from "
+                              f"{sysid}/{comp}; radio dropout?): the zenoh ground app and the "
+                              "payload's log have them", fg="red")
                 if self.pl_settings.verbose:
                     self._print_tracks()
-        elif mtype == "COMMAND_ACK" and m.command in _TRACK_CMDS:
+        elif mtype == "COMMAND_ACK" and m.command in _TRACK_CMDS and self._for_us(m):
             self.counts["acks"] += 1
+            self.pending.pop((sysid, comp, m.command), None)
             self._say(f"payload: {_TRACK_CMDS[m.command]} "
-                      f"{_RESULTS.get(m.result, str(m.result))}")
+                      f"{_RESULTS.get(m.result, str(m.result))} from {sysid}/{comp}")
+
+    def _for_us(self, ack: Any) -> bool:
+        """A COMMAND_ACK addressed to this station (as MAVProxy's own filter has it): the
+        camera's answers to another ground station's commands are not ours to print."""
+        tsys, tcomp = getattr(ack, "target_system", 0), getattr(ack, "target_component", 0)
+        return (tsys in (0, self.settings.source_system)
+                and tcomp in (0, self.settings.source_component))
 
     def idle_task(self) -> None:
         now = time.monotonic()
         for st in self.texts.expire(now):
             self._show_alert(st)
-        self.watch.timeout_s = self.pl_settings.timeout
-        if self.watch.check(now) == "lost":
-            self._say(f"PAYLOAD WARNING: no heartbeat from component {self.pl_settings.compid}"
-                      f" for {self.pl_settings.timeout:.1f} s", fg="red")
+        for sysid, pl in self._mine().items():
+            pl.watch.timeout_s = self.pl_settings.timeout
+            if pl.watch.check(now) == "lost":
+                self._say(f"PAYLOAD WARNING: no heartbeat from component "
+                          f"{self.pl_settings.compid} of system {sysid} for "
+                          f"{self.pl_settings.timeout:.1f} s", fg="red")
+        for key, cmd in list(self.pending.items()):
+            if now - cmd.sent_s <= ACK_TIMEOUT_S:
+                continue
+            sysid, comp, command = key
+            if cmd.sends >= COMMAND_SENDS:
+                del self.pending[key]
+                self._say(f"payload: {_TRACK_CMDS[command]}: no COMMAND_ACK from "
+                          f"{sysid}/{comp} after {cmd.sends} sends (link down?)", fg="red")
+                continue
+            self.master.mav.command_long_send(sysid, comp, command, cmd.sends,
+                                              *self._params7(cmd.params))
+            cmd.sends += 1
+            cmd.sent_s = now
 
     def unload(self) -> None:
         super().unload()
@@ -176,39 +250,60 @@ class UasPayloadModule(mp_module.MPModule):
         if args[0] == "stop":
             self._send_cmd(ml.MAV_CMD_CAMERA_STOP_TRACKING, ())
         elif args[0] == "point":
+            if len(args) not in (3, 4):
+                raise ValueError("track point takes X Y [R]")
             self._send_cmd(ml.MAV_CMD_CAMERA_TRACK_POINT,
-                           decode.point_params(*(float(a) for a in args[1:4])))
+                           decode.point_params(*(float(a) for a in args[1:])))
         elif args[0] == "rect":
+            if len(args) != 5:
+                raise ValueError("track rect takes X0 Y0 X1 Y1")
             self._send_cmd(ml.MAV_CMD_CAMERA_TRACK_RECTANGLE,
-                           decode.rect_params(*(float(a) for a in args[1:5])))
+                           decode.rect_params(*(float(a) for a in args[1:])))
         else:
             tid = int(args[0])
+            sysid = self._target_sysid()
+            pl = self._mine().get(sysid)
             try:
-                params = decode.track_point(self.latest, tid)
+                params = decode.track_point(None if pl is None else pl.latest, tid)
             except KeyError:
-                raise ValueError(f"track {tid} is not in the latest track list") from None
-            self._send_cmd(ml.MAV_CMD_CAMERA_TRACK_POINT, params)
+                raise ValueError(f"track {tid} is not in the latest track list of system "
+                                 f"{sysid}") from None
+            self._send_cmd(ml.MAV_CMD_CAMERA_TRACK_POINT, params, sysid)
 
-    def _send_cmd(self, command: int, params: tuple[float, ...]) -> None:
-        p = [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
-        sysid = self.payload_sysid or self.target_system
-        self.master.mav.command_long_send(sysid, self.pl_settings.compid, command, 0, *p)
-        self._say(f"payload: sent {_TRACK_CMDS[command]} to {sysid}/{self.pl_settings.compid}"
+    @staticmethod
+    def _params7(params: tuple[float, ...]) -> list[float]:
+        return [*params, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0][:7]
+
+    def _send_cmd(self, command: int, params: tuple[float, ...], sysid: int | None = None
+                  ) -> None:
+        sysid = self._target_sysid() if sysid is None else sysid
+        comp = self.pl_settings.compid
+        self.master.mav.command_long_send(sysid, comp, command, 0, *self._params7(params))
+        self.pending[(sysid, comp, command)] = _Command(params, time.monotonic())
+        self._say(f"payload: sent {_TRACK_CMDS[command]} to {sysid}/{comp}"
                   f" {[round(v, 4) for v in params]}")
 
     def _print_tracks(self) -> None:
-        for line in decode.format_tracks(self.latest, time.monotonic(), self.pl_settings.width,
-                                         self.pl_settings.height):
-            self._say(line)
+        lists: list[decode.TrackList | None] = [p.latest for p in self._mine().values()
+                                                if p.latest is not None]
+        for tl in lists or [None]:
+            for line in decode.format_tracks(tl, time.monotonic(), self.pl_settings.width,
+                                             self.pl_settings.height):
+                self._say(line)
 
     def _status(self) -> str:
-        last = self.watch.last_s
-        hb = "never" if last is None else f"{time.monotonic() - last:.1f} s ago"
-        state = "LOST" if self.watch.lost else ("ok" if last is not None else "waiting")
-        n_tracks = 0 if self.latest is None else len(self.latest.records)
-        return (f"payload: sys {self.payload_sysid} comp {self.pl_settings.compid} {state}, "
-                f"heartbeat {hb}; {n_tracks} track(s); alerts {self.counts['alerts']} "
-                f"({len(self.book.unacked())} unacked, {self.missed.missed} missed on the "
+        now = time.monotonic()
+        parts = []
+        for sysid, pl in (self._mine() or {0: _Payload(decode.HeartbeatWatch(0.0))}).items():
+            last = pl.watch.last_s
+            hb = "never" if last is None else f"{now - last:.1f} s ago"
+            state = "LOST" if pl.watch.lost else ("ok" if last is not None else "waiting")
+            n_tracks = 0 if pl.latest is None else len(pl.latest.records)
+            parts.append(f"sys {sysid} comp {self.pl_settings.compid} {state}, heartbeat "
+                         f"{hb}; {n_tracks} track(s)")
+        missed = sum(p.missed.missed for p in self.payloads.values())
+        return (f"payload: {'; '.join(parts)}; alerts {self.counts['alerts']} "
+                f"({len(self.book.unacked())} unacked, {missed} missed on the "
                 f"link); track lists "
                 f"{self.counts['track_lists']} (incomplete {self.tracks.incomplete}, bad "
                 f"{self.tracks.bad}); texts incomplete {self.texts.incomplete}")

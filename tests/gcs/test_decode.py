@@ -247,3 +247,22 @@ def test_parts_whose_headers_disagree_are_not_one_list():
         p[4:6] = (per + 2).to_bytes(2, "little")  # the header's total
     assert _feed(asm, bytes(c[0]), 1.0) is None and _feed(asm, bytes(c[1]), 1.0) is None
     assert asm.incomplete == 2 and "the header says" in asm.last_error
+
+
+def test_a_statustext_packet_heard_twice_is_one_text_and_a_repeat_is_another():
+    # GIVEN a chunked alert whose packets all come twice (two links to the vehicle), the
+    # header's sequence numbers 10, 11
+    asm = StatustextAssembler()
+    got = [asm.feed(1, 100, 1, text, 7, i, 0.0, packet_seq=10 + i)
+           for i, text in enumerate(("z" * 50, "end")) for _ in range(2)]
+    # THEN it completes once; the copy of the last chunk does not start a second, broken
+    # text (before: "[...]end [incomplete]" shown as another alert)
+    assert [g.text if g else None for g in got] == [None, None, "z" * 50 + "end", None]
+    assert asm.expire(10.0) == [] and asm.incomplete == 0 and asm.duplicates == 2
+    assert asm.started[(1, 100)] == 1  # counted once: the missed-alert count stays right
+    # WHEN the sender says the same short text twice (its own two packets)
+    a = asm.feed(1, 100, 4, "Payload degraded", 0, 0, 11.0, packet_seq=12)
+    b = asm.feed(1, 100, 4, "Payload degraded", 0, 0, 11.1, packet_seq=13)
+    # THEN both are shown; another sender's packet with the same number too
+    assert a is not None and b is not None
+    assert asm.feed(2, 100, 4, "Payload degraded", 0, 0, 11.1, packet_seq=13) is not None
