@@ -227,10 +227,14 @@ class Delivery:
                     self.sinks.on_recorder_failure(pkg.t_end_us, failure)
             now = time.monotonic()
             assert self._next_stats_us is not None
-            if pkg.t_end_us >= self._next_stats_us or now >= self._next_stats_wall:
+            stream_due = pkg.t_end_us >= self._next_stats_us
+            if stream_due or now >= self._next_stats_wall:
                 self.periodic(pkg.t_end_us)
-                self._next_stats_us = max(self._next_stats_us + self._period_us,
-                                          pkg.t_end_us)
+                nxt = self._next_stats_us + self._period_us
+                # on the stream-time grid; after a gap in the stream, or when wall time
+                # was due (the stream runs slower than real time), a period from this one
+                self._next_stats_us = (nxt if stream_due and nxt > pkg.t_end_us
+                                       else pkg.t_end_us + self._period_us)
                 self._next_stats_wall = now + self._period_s
 
     def periodic(self, t_us: int) -> None:
@@ -331,11 +335,13 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         delivery = Delivery(pipeline, sinks, recorder, pacer, cfg.recorder.stats_period_s,
                             summary, source if isinstance(source, SourceBase) else None)
         t_first: int | None = None
+        t_last = 0  # t_end_us of the latest slice: the end of the stream so far
         wall0 = time.perf_counter()
         try:
             for batch in pacer.pace(stream):
                 if t_first is None:
                     t_first = batch.t_begin_us
+                t_last = batch.t_end_us
                 summary.batches += 1
                 summary.events += len(batch)
                 summary.truth_samples += len(batch.truth)
@@ -354,29 +360,41 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             summary.interrupted = True
         signals.finalising()
         summary.wall_s = time.perf_counter() - wall0
-        summary.stages = delivery.snapshots()
         summary.latency_ms = delivery.latency.percentiles()
         summary.max_lag_s, summary.source_wall_s = pacer.max_lag_s, pacer.source_s
+        # the sinks close before the last counts are taken: the frame worker renders the
+        # last, partial frame and the links count what they could not send as they close
+        sinks.close()
+        summary.stages = delivery.snapshots()
         summary.alerts = [a.text for a in sinks.alerts_sent]
         if recorder is not None and t_first is not None:
-            recorder.write_stats(summary.stages, time.time(),
-                                 t_us=int(t_first + summary.stream_s * 1e6))
+            # the last record, like the periodic ones, with the recorder's counters
+            recorder.write_stats([*summary.stages, recorder.stats.snapshot()], time.time(),
+                                 t_us=t_last)
     except (KeyboardInterrupt, StopSignalError):  # a second signal before the loop began
         summary.interrupted = True
     finally:
         signals.finalising()
-        source.close()
-        if sinks is not None:
-            sinks.close()
-            summary.publish = sinks.summary()
-        if recorder is not None:
-            recorder.close()
-            summary.recorder = _recorder_status(recorder)
-            if recorder.error:
-                echo(f"WARNING: logging stopped: {recorder.error}")
-            if not armed:
-                _discard_unarmed_log(recorder, summary, echo)
+        try:
+            source.close()
+        finally:  # a source failing to close (raised after this) still leaves a whole log
+            _close_outputs(sinks, recorder, summary, armed, echo)
     return summary
+
+
+def _close_outputs(sinks: Sinks | None, recorder: McapRecorder | None, summary: RunSummary,
+                   armed: bool, echo: Callable[[str], None]) -> None:
+    """The links (and the frame worker), then the log."""
+    if sinks is not None:
+        sinks.close()
+        summary.publish = sinks.summary()
+    if recorder is not None:
+        recorder.close()
+        summary.recorder = _recorder_status(recorder)
+        if recorder.error:
+            echo(f"WARNING: logging stopped: {recorder.error}")
+        if not armed:
+            _discard_unarmed_log(recorder, summary, echo)
 
 
 def _discard_unarmed_log(recorder: McapRecorder, summary: RunSummary,

@@ -93,6 +93,10 @@ class Sinks:
         self._config_json = config_json
         self.frames = EventFrameRenderer(cfg.frames, sensor) if cfg.frames.enabled else None
         self.frame_worker: FrameWorker | None = None  # started by start(): frames off the loop
+        # direct use (not started): the last package's side data, for the last partial frame
+        self._frames_last: tuple[Sequence[Detection], Sequence[Track], tuple[Any, ...]] = (
+            (), (), ())
+        self._closed = False
         self.rules = AlertRules(cfg.alerts)
         self.zenoh: Any = None
         self.mavlink: Any = None
@@ -194,9 +198,9 @@ class Sinks:
             if self.frame_worker is not None:
                 self.frame_worker.put(package, detections, tracks, tuple(package.truth[-1:]))
             elif self.frames is not None:  # not started (direct use): render here
-                truth = tuple(package.truth[-1:])
-                for frame in self.frames.process(package, tracks):
-                    self._frame_out(frame, detections, tracks, truth)
+                frames = self.frames
+                self._frames_last = (detections, tracks, tuple(package.truth[-1:]))
+                self._guard("frames", lambda: self._render(frames.process(package, tracks)))
             self._emit(self.rules.on_tracks(t_us, tracks))
 
     def on_link_telemetry(self, samples: Sequence[TelemetrySample]) -> None:
@@ -220,6 +224,12 @@ class Sinks:
         alert = self.rules.degraded_now("recorder", t_us, f"logging stopped ({error})")
         if alert is not None:
             self._emit_one(alert)
+
+    def _render(self, frames: Sequence[Any]) -> None:
+        """Frames rendered on the loop (direct use), with the last package's side data."""
+        detections, tracks, truth = self._frames_last
+        for frame in frames:
+            self._frame_out(frame, detections, tracks, truth)
 
     def _frame_out(self, frame: Any, detections: Sequence[Detection], tracks: Sequence[Track],
                    truth: tuple[Any, ...]) -> None:
@@ -339,11 +349,19 @@ class Sinks:
         return out
 
     def close(self) -> None:
+        """Render the last, partial frame, then close the links (idempotent)."""
+        if self._closed:
+            return
+        self._closed = True
         if self.frame_worker is not None:  # first: its last frames go to zenoh and the log
             self.frame_worker.close()
             if self.frame_worker.failed and "frames" not in self._failed:
                 self._failed["frames"] = self.frame_worker.failed
                 self.stats.drop("sink_failed_frames")
+        elif self.frames is not None:  # not started (direct use): the last frame here
+            frames = self.frames
+            self._guard("frames", lambda: self._render(
+                frames.flush(self._frames_last[1])))
         for name in ("mavlink", "zenoh"):
             sink = getattr(self, name)
             if sink is not None:

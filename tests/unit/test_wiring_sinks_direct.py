@@ -1,0 +1,90 @@
+"""Sinks used directly, without ``start()``: the event frames are rendered on the calling
+thread; the last, partial frame at close as with the frame worker, and a renderer that
+raises is a failed sink, not a failed loop."""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from payload.config import PayloadConfig
+from payload.events import EVENT_DTYPE, EventBatch, Sensor
+from payload.records import RecordingInfo
+from payload.sinks import Sinks
+
+SENSOR = Sensor(64, 48, "test")
+
+
+class _Recorder:
+    """What the sinks hand the log, kept."""
+
+    def __init__(self) -> None:
+        self.frames: list[int] = []
+        self.annotations: list[int] = []
+        self.json: list[str] = []
+
+    def write_frame(self, t_us: int, image: Any) -> None:
+        self.frames.append(t_us)
+
+    def write_annotations(self, t_us: int, *a: Any, **k: Any) -> None:
+        self.annotations.append(t_us)
+
+    def write_json(self, topic: str, schema: str, t_us: int, obj: Any) -> None:
+        self.json.append(topic)
+
+    def write_json_deferred(self, topic: str, schema: str, t_us: int, obj: Any) -> None:
+        self.json.append(topic)
+
+    def write_location(self, *a: Any, **k: Any) -> None:
+        pass
+
+
+def _sinks(rec: _Recorder) -> Sinks:
+    cfg = PayloadConfig()
+    cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False))
+    assert cfg.frames.enabled and cfg.frames.period_us == 33_333
+    info = RecordingInfo("sim", SENSOR.name, SENSOR.width_px, SENSOR.height_px)
+    return Sinks(cfg, SENSOR, info, rec, "{}")  # type: ignore[arg-type]
+
+
+def _package(t0: int, t1: int) -> EventBatch:
+    ev = np.zeros(200, EVENT_DTYPE)
+    ev["t"] = np.linspace(t0, t1 - 1, len(ev)).astype(np.int64)
+    ev["x"], ev["y"], ev["p"] = np.arange(len(ev)) % 64, np.arange(len(ev)) % 48, 1
+    return EventBatch(ev, SENSOR, t0, t1)
+
+
+def test_close_renders_the_last_partial_frame() -> None:
+    # GIVEN 50 ms of events through unstarted sinks: one whole 33.3 ms frame, 16.7 ms left
+    rec = _Recorder()
+    sinks = _sinks(rec)
+    sinks.on_package(_package(0, 50_000), [], [], [])
+    assert rec.frames == [33_333]
+    sinks.close()
+    # THEN closing logs the partial frame [33_333, 50_000) (before: its events were lost)
+    assert rec.frames == [33_333, 50_000] and rec.annotations == rec.frames
+    assert sinks.snapshots()[2]["gauges"]["frames"] == 2
+    sinks.close()  # idempotent: no second partial frame
+    assert rec.frames == [33_333, 50_000]
+
+
+def test_a_renderer_that_raises_disables_the_frames_only() -> None:
+    rec = _Recorder()
+    sinks = _sinks(rec)
+    assert sinks.frames is not None
+
+    def broken(*a: Any, **k: Any) -> list[Any]:
+        raise RuntimeError("drawing bug")
+
+    sinks.frames.process = broken  # type: ignore[method-assign]
+    # WHEN two packages go through (before: the RuntimeError went out of on_package)
+    sinks.on_package(_package(0, 10_000), [], [], [])
+    sinks.on_package(_package(10_000, 20_000), [], [], [])
+    sinks.close()
+    # THEN the frames sink is counted as failed once, the rest goes on
+    assert sinks.summary()["failed"] == "{'frames': 'RuntimeError: drawing bug'}"
+    assert sinks.stats.dropped == {"sink_failed_frames": 1}
+    assert sinks.stats.batches == 2 and rec.frames == []
