@@ -79,7 +79,8 @@ class ApmFilter:
         self._step_us = 0  # image-sample step at the last sample (the step only grows)
         # With a pose: the slow average per ground cell (payload.apm.ground); ``_bar`` is
         # what the kernel reads, gathered from the ground cells under the image cells.
-        self._anchor = (GroundAnchor(ground, rows, cols, cfg.cell_px, cfg.ground_refresh_px)
+        self._anchor = (GroundAnchor(ground, rows, cols, cfg.cell_px, cfg.ground_refresh_px,
+                                     sensor.width_px, sensor.height_px)
                         if ground is not None and cfg.stationary_frame is StationaryFrame.GROUND
                         else None)
         self._bar = np.zeros((rows, cols), dtype=np.float64)
@@ -254,8 +255,16 @@ class ApmFilter:
         return self._stationary.copy()
 
     def priority_map(self, now_us: int | None = None) -> np.ndarray:
-        """Normalised Omega in [0, 1) per cell (float32, rows x cols) at ``now_us``."""
+        """Normalised Omega in [0, 1) per cell (float32, rows x cols) at ``now_us``, against
+        the bar the kernel applies: on ground cells the gathered slow average, not the image
+        cells' own."""
         now = self._last_t_us if now_us is None else now_us
         w = self._window_map() * self._scale(now)
-        d = np.maximum(self.expected_count(now), self.cfg.stationary_gain * self._stationary)
+        s = self._stationary
+        if self._on_ground:
+            assert self._anchor is not None
+            if self._anchor.dirty:  # what the next package's kernel would gather
+                self._anchor.gather(self._stationary, self._bar)
+            s = self._bar
+        d = np.maximum(self.expected_count(now), self.cfg.stationary_gain * s)
         return (w / (w + d)).astype(np.float32)

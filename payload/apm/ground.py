@@ -49,20 +49,28 @@ class GroundAnchor:
     :param rows, cols: the APM map's size in cells.
     :param cell_px: the APM's cell size (px).
     :param refresh_px: image motion (px) after which the table is recomputed.
+    :param width_px, height_px: the sensor's size (default: ``cols x cell_px``,
+        ``rows x cell_px``); a last column or row of cells that is only partly on the sensor
+        is put on the ground at the centre of its pixels on the sensor.
     """
 
     def __init__(self, frame: GroundFrame, rows: int, cols: int, cell_px: int,
-                 refresh_px: float) -> None:
+                 refresh_px: float, width_px: int | None = None,
+                 height_px: int | None = None) -> None:
         self.frame = frame
         self.rows, self.cols = rows, cols
         self.cell_px = cell_px
         self.refresh_px = float(refresh_px)
         geo = frame.geolocator
         self._fx = float(geo.camera.fx_px)
-        sensor_w = float(cols * cell_px)
-        sensor_h = float(rows * cell_px)
-        u = np.minimum((np.arange(cols) + 0.5) * cell_px, sensor_w - 0.5)
-        v = np.minimum((np.arange(rows) + 0.5) * cell_px, sensor_h - 0.5)
+        sensor_w = cols * cell_px if width_px is None else width_px
+        sensor_h = rows * cell_px if height_px is None else height_px
+        # centre of each cell's pixels on the sensor (pixel i spans [i, i + 1)): a partial
+        # last cell (346 px = 86.5 cells of 4) is centred on the pixels it has
+        c = np.arange(cols) * cell_px
+        r = np.arange(rows) * cell_px
+        u = 0.5 * (c + np.minimum(c + cell_px, sensor_w))
+        v = 0.5 * (r + np.minimum(r + cell_px, sensor_h))
         uu, vv = np.meshgrid(u, v)
         self._n_xy = geo.normalised(np.stack([uu.ravel(), vv.ravel()], axis=1))
         # per image cell (flat): its ground cell's slot in the toroidal grid (-1: no ground)

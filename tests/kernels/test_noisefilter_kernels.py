@@ -25,11 +25,11 @@ def test_ba_kernel_matches_reference(seed, n, window_us, support, w, h):
     plain = np.full((h, w), _NEVER, np.int64)
     keep = np.zeros(n, np.bool_)
     # WHEN both filter them
-    k = K.ba_filter(t, x, y, padded, window_us, support, keep)
+    k, n_off = K.ba_filter(t, x, y, padded, window_us, support, keep)
     expected = ref.ba_filter(t, x, y, plain, window_us, support)
     # THEN the same events are kept, and the maps agree (the border never fires)
     np.testing.assert_array_equal(keep, expected)
-    assert k == int(expected.sum())
+    assert k == int(expected.sum()) and n_off == 0
     np.testing.assert_array_equal(padded[1:-1, 1:-1], plain)
     assert (padded[0] == _NEVER).all() and (padded[-1] == _NEVER).all()
 
@@ -50,3 +50,51 @@ def test_ba_kernel_matches_reference_near_the_int64_limit():
     # has the first as its neighbour, in both
     assert keep.tolist() == [False, True, False]
     np.testing.assert_array_equal(keep, expected)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), n=st.integers(0, 400), w=st.integers(1, 10),
+       h=st.integers(1, 8))
+def test_ba_kernel_skips_events_off_the_sensor(seed, n, w, h):
+    # GIVEN a stream with events on the sensor and off it, up to 3 px past every edge
+    # (x = -1, x = width, y = height + 1, ...)
+    rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, 30_000, n)).astype(np.int64)
+    x = rng.integers(-3, w + 3, n)
+    y = rng.integers(-3, h + 3, n)
+    off = (x < 0) | (x >= w) | (y < 0) | (y >= h)
+    # the map is the middle of a larger buffer: rows above and below it are not the
+    # kernel's to write
+    buf = np.full((h + 2 + 8, w + 2), _NEVER, np.int64)
+    padded = buf[4:4 + h + 2]
+    keep = np.ones(n, np.bool_)
+    # WHEN filtered
+    k, n_off = K.ba_filter(t, x.astype(np.int16), y.astype(np.int16), padded, 5_000, 1, keep)
+    # THEN the off-sensor events are counted, not kept, and stamp nothing: the on-sensor
+    # events are filtered exactly as if they were alone (the reference on them only)
+    plain = np.full((h, w), _NEVER, np.int64)
+    on = ~off
+    expected = ref.ba_filter(t[on], x[on].astype(np.int16), y[on].astype(np.int16), plain,
+                             5_000, 1)
+    assert n_off == int(off.sum())
+    assert not keep[off].any()
+    np.testing.assert_array_equal(keep[on], expected)
+    assert k == int(expected.sum())
+    np.testing.assert_array_equal(padded[1:-1, 1:-1], plain)
+    rest = buf.copy()
+    rest[5:5 + h, 1:-1] = _NEVER
+    assert (rest == _NEVER).all()  # neither the border nor the memory around the map fired
+
+
+def test_ba_kernel_skips_events_at_the_int16_extremes():
+    # GIVEN events at x, y = -32768 and 32767 (a corrupt packet) among two neighbours
+    t = np.array([0, 1, 2, 3, 4], np.int64)
+    x = np.array([2, 32767, -32768, 3, 2], np.int16)
+    y = np.array([2, 2, 2, -32768, 3], np.int16)
+    padded = np.full((7, 10), _NEVER, np.int64)
+    keep = np.ones(5, np.bool_)
+    # WHEN filtered, THEN the three off the sensor are skipped and the neighbours see only
+    # each other
+    assert K.ba_filter(t, x, y, padded, 10_000, 1, keep) == (1, 3)
+    assert keep.tolist() == [False, False, False, False, True]
+    assert (padded != _NEVER).sum() == 2

@@ -61,3 +61,17 @@ def test_disabled_passes_everything() -> None:
     f = BackgroundActivityFilter(NoiseFilterConfig(enabled=False), SENSOR)
     b = _batch([0, 50_000], [1, 200], [1, 200])
     assert len(f.process(b)) == 2
+
+
+def test_events_off_the_sensor_are_counted_and_support_nothing() -> None:
+    # GIVEN an event just past the right edge (x = width) and one below the bottom edge,
+    # then events on the sensor's last column / row next to where they would have stamped
+    w, h = SENSOR.width_px, SENSOR.height_px
+    f = BackgroundActivityFilter(NoiseFilterConfig(window_us=5_000), SENSOR)
+    ev = make_events([0, 10, 1_000, 1_010], [w, 5, w - 1, 6], [7, h, 7, h - 1], np.ones(4))
+    out = f.process(EventBatch(ev, SENSOR, 0, 2_000))
+    # THEN the off-sensor events are dropped and counted as such, and the on-sensor ones
+    # have no neighbour (the border did not fire): dropped as isolated
+    assert len(out) == 0
+    assert f.stats.dropped["ba_off_sensor"] == 2
+    assert f.stats.dropped["ba_isolated"] == 2
