@@ -21,6 +21,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from payload.evaluation._workers import run_parallel
 from payload.evaluation.metrics import LogEvaluation
@@ -29,8 +30,17 @@ _COMMON = ["packaging.mode=fixed", "rate.control=false", "recorder.record_events
            "zenoh.enabled=false", "mavlink.enabled=false", "source.kind=sim"]
 
 
-# sink-side counters, and the tracker / checker already inside the "tracking" stage's time
-_NOT_PIPELINE = {"sinks", "recorder", "loop", "alerts", "frames", "tracker", "track_check"}
+# Stages whose busy time is not the pipeline's: the sinks and the threads behind them (frame
+# worker, zenoh sender, MAVLink: other threads' time; the frame worker's made a campaign's
+# "x real time" too low), and the tracker's parts, already inside the "tracking" stage's time.
+_NOT_PIPELINE = {"sinks", "recorder", "loop", "alerts", "frames", "frame_worker", "zenoh",
+                 "mavlink", "tracker", "track_check"}
+
+
+def pipeline_busy_s(stages: list[dict[str, Any]]) -> float:
+    """CPU-busy seconds of the detection and tracking stages in a run's stage snapshots."""
+    return sum(int(s.get("busy_ns", 0)) for s in stages
+               if s.get("stage") not in _NOT_PIPELINE) / 1e9
 
 
 def _has_section(name: str) -> bool:
@@ -147,8 +157,7 @@ def run_one(job: tuple[Case, str]) -> CaseOutcome:
             raise summary.source_error
         if summary.recorder.get("error"):
             raise RecorderError(f"logging stopped: {summary.recorder['error']}")
-        busy = sum(int(s.get("busy_ns", 0)) for s in summary.stages
-                   if s.get("stage") not in _NOT_PIPELINE) / 1e9
+        busy = pipeline_busy_s(summary.stages)
         ev = evaluate_log(load_log(log))
         ev.path = str(log)
         return CaseOutcome(case, str(log), ev, summary.events, summary.stream_s,

@@ -241,3 +241,14 @@ def test_eval_detection_json_has_no_nan(monkeypatch, capsys):
                     "--labels"]) == 0
     (row,) = json.loads(capsys.readouterr().out, parse_constant=_no_nan)
     assert row["apm_keep"] == {"target": 0.9, "distractor": None}
+
+
+def test_campaign_busy_time_is_the_pipelines_not_the_sink_threads():
+    from payload.evaluation.campaign import pipeline_busy_s
+
+    stages = [{"stage": "apm", "busy_ns": 2_000_000_000}, {"stage": "tracking", "busy_ns": 10**9},
+              {"stage": "tracker", "busy_ns": 9 * 10**8},  # inside "tracking"
+              {"stage": "frame_worker", "busy_ns": 5 * 10**9},  # another thread (before: counted)
+              {"stage": "zenoh", "busy_ns": 10**9}, {"stage": "mavlink", "busy_ns": 10**9},
+              {"stage": "recorder", "busy_ns": 10**9}]
+    assert pipeline_busy_s(stages) == 3.0
