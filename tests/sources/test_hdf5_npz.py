@@ -175,3 +175,29 @@ def test_truncated_npz_and_bad_coordinates(tmp_path: Path) -> None:
             got.append(b.events)
     assert ei.value.offset == 2000 and ei.value.unit == "event"
     assert np.array_equal(concat_events(got), ev[:2000])
+
+
+@pytest.mark.parametrize("ext", ["npz", "h5"])
+def test_a_damaged_coordinate_without_a_declared_size_is_damage_not_geometry(
+        tmp_path: Path, ext: str) -> None:
+    """No width/height in the file: the sensor is guessed from the coordinates. A damaged one
+    (x = 60000) made a 60001 px "sensor", refused with a bare ValueError before any event."""
+    ev = _ref()
+    x = ev["x"].astype(np.int32)
+    x[1500] = 60000
+    path = tmp_path / f"bad.{ext}"
+    if ext == "npz":
+        np.savez(path, t=ev["t"], x=x, y=ev["y"], p=ev["p"])
+    else:
+        with h5py.File(path, "w") as f:
+            g = f.create_group("events")
+            for name, col in (("t", ev["t"]), ("x", x), ("y", ev["y"]), ("p", ev["p"])):
+                g.create_dataset(name, data=col)
+    got = []
+    # WHEN it is read, THEN every event before the damage comes out, and the error names the
+    # event and the file's own value
+    with pytest.raises(CorruptFileError, match=r"event at \(60000, ") as ei:
+        for b in open_file(path):
+            got.append(b.events)
+    assert ei.value.offset == 1500 and ei.value.unit == "event"
+    assert np.array_equal(concat_events(got), ev[:1500])

@@ -39,7 +39,7 @@ from payload.events import EventArray, EventBatch, Sensor
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _columns as C
-from payload.sources.formats._geometry import infer_sensor
+from payload.sources.formats._geometry import infer_sensor, max_xy_on_any_sensor
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
 
 CHUNK_EVENTS = 1 << 20
@@ -190,8 +190,9 @@ class Hdf5Source(FileSource):
         mx = my = 0
         for a in range(0, self._n, self._chunk_events):
             _, x, y, _ = self._read_checked(a, min(a + self._chunk_events, self._n))
-            if len(x):
-                mx, my = max(mx, int(x.max())), max(my, int(y.max()))
+            m = max_xy_on_any_sensor(np.asarray(x), np.asarray(y))
+            if m is not None:  # a damaged coordinate is reported where it is, not sized
+                mx, my = max(mx, m[0]), max(my, m[1])
         return mx, my
 
     def _chunks(self) -> Iterator[EventArray]:
@@ -203,8 +204,9 @@ class Hdf5Source(FileSource):
             bad = C.first_out_of_range(ev, w, h)
             if bad is not None:
                 yield sort_if_needed(ev[:bad])
-                raise CorruptFileError(str(self.path), a + bad, f"event at ({int(ev['x'][bad])}, "
-                                       f"{int(ev['y'][bad])}) outside the {w}x{h} sensor",
+                # the file's own values: the int16 event fields wrap 60000 to -5536
+                raise CorruptFileError(str(self.path), a + bad, f"event at ({int(x[bad])}, "
+                                       f"{int(y[bad])}) outside the {w}x{h} sensor",
                                        unit="event")
             yield sort_if_needed(ev)
 

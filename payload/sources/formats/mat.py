@@ -34,7 +34,8 @@ from payload.errors import CorruptFileError, SourceError
 from payload.events import EventArray, Sensor, make_events
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
-from payload.sources.formats._geometry import infer_sensor
+from payload.sources.formats._columns import first_out_of_range
+from payload.sources.formats._geometry import infer_sensor_of
 from payload.sources.registry import FileFormat, register_reader
 
 CHUNK_EVENTS = 1 << 20
@@ -222,7 +223,7 @@ class MatSource(FileSource):
         if width is not None and height is not None:
             sensor = Sensor(width, height)
         elif len(x):
-            sensor = infer_sensor(int(x.max()), int(y.max()))
+            sensor = infer_sensor_of(x, y)
         else:
             sensor = Sensor(1, 1)
         self._sensor = sensor
@@ -247,8 +248,16 @@ class MatSource(FileSource):
         return np.round(t.astype(np.float64) * scale).astype(np.int64)
 
     def _chunks(self) -> Iterator[EventArray]:
+        w, h = self._sensor.width_px, self._sensor.height_px
         for i in range(0, len(self._events), CHUNK_EVENTS):
-            yield self._events[i : i + CHUNK_EVENTS]
+            ev = self._events[i : i + CHUNK_EVENTS]
+            bad = first_out_of_range(ev, w, h)
+            if bad is not None:  # a damaged coordinate: the events before it, then the error
+                yield ev[:bad]
+                raise CorruptFileError(str(self.path), i + bad, f"event at ({int(ev['x'][bad])}, "
+                                       f"{int(ev['y'][bad])}) outside the {w}x{h} sensor "
+                                       "(events in time order)", unit="event")
+            yield ev
 
 
 def _sniff(head: bytes, path: Path) -> bool:

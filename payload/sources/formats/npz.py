@@ -26,7 +26,7 @@ from payload.events import EventArray, EventBatch, Sensor, concat_events
 from payload.records import RecordingInfo
 from payload.sources.file_base import FileSource, sort_if_needed
 from payload.sources.formats import _columns as C
-from payload.sources.formats._geometry import infer_sensor
+from payload.sources.formats._geometry import infer_sensor_of
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
 
 CHUNK_EVENTS = 1 << 20
@@ -54,8 +54,7 @@ class NumpySource(FileSource):
         w = width or meta.get("width")
         h = height or meta.get("height")
         if w is None or h is None:
-            big = len(x) > 0
-            self._sensor = infer_sensor(int(x.max()) if big else 0, int(y.max()) if big else 0)
+            self._sensor = infer_sensor_of(np.asarray(x), np.asarray(y))
             extra["resolution"] = "inferred"
         else:
             self._sensor = Sensor(int(w), int(h))
@@ -143,8 +142,9 @@ class NumpySource(FileSource):
             bad = C.first_out_of_range(ev, w, h)
             if bad is not None:
                 yield sort_if_needed(ev[:bad])
-                raise self._corrupt(a + bad, f"event at ({int(ev['x'][bad])}, "
-                                    f"{int(ev['y'][bad])}) outside the {w}x{h} sensor", "event")
+                # the file's own values: the int16 event fields wrap 60000 to -5536
+                raise self._corrupt(a + bad, f"event at ({int(x[a + bad])}, {int(y[a + bad])}) "
+                                    f"outside the {w}x{h} sensor", "event")
             yield sort_if_needed(ev)
         if self._complete_bytes is not None:
             raise self._corrupt(self._complete_bytes, f"truncated NPY: record {n} is incomplete "
