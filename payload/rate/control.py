@@ -86,7 +86,8 @@ class RateController:
         budget_ns = (self.cfg.target_load * span_us * 1e3 / self.speed
                      - self._own_ns * n_in - self._fixed_ns)
         full_ns = self._cost_ns * n_in
-        if budget_ns <= 0.0:
+        overrun = budget_ns <= 0.0
+        if overrun:
             # The fixed cost alone overruns this package's share: no discard fraction helps,
             # the packager lengthens the next packages (closed loop). Hold the discard.
             wanted = self.discard
@@ -95,7 +96,9 @@ class RateController:
         a = self.cfg.smoothing
         # React fast to overload, relax slowly: a late package costs more than a lost event.
         self.discard = wanted if wanted > self.discard else (1 - a) * self.discard + a * wanted
-        self.degraded = bool(self.discard > self.cfg.max_discard)
+        # degraded: more discard wanted than allowed, or none would do (the fixed cost alone
+        # overruns; the held discard used to report this package as fine)
+        self.degraded = bool(self.discard > self.cfg.max_discard or overrun)
         self.discard = min(self.discard, self.cfg.max_discard)
         if self.discard < 1e-3:
             self.discard = 0.0

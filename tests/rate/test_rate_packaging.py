@@ -82,6 +82,20 @@ def test_controller_clamps_and_flags_degraded() -> None:
     assert ctl.discard == 0.5 and ctl.degraded
 
 
+def test_a_fixed_cost_that_alone_overruns_the_package_is_degraded() -> None:
+    # GIVEN packages of 1 ms whose processing costs 5 ms whatever their size (a fixed cost
+    # per package: no discard fraction can make them fit)
+    ctl = RateController(RateConfig(target_load=0.8), SENSOR, realtime=True)
+    for k in range(40):
+        n = 500 + 300 * (k % 3)  # sizes that vary, so the cost fit finds the fixed part
+        ctl.feedback(n, busy_ns=5_000_000 + 10 * n, span_us=1_000, n_in=n)
+    held = ctl.discard
+    ctl.feedback(800, busy_ns=5_000_000 + 8_000, span_us=1_000, n_in=800)
+    # THEN the discard is held (the packager lengthens the packages) and the package is
+    # reported degraded (before: held below max_discard and reported fine)
+    assert ctl._fixed_ns > 4_000_000 and ctl.discard == held and ctl.degraded
+
+
 def _slices(n_slices: int, span: int = 1_000) -> list[EventBatch]:
     ev = random_events(n_slices * 10, span_us=n_slices * span)
     return batches_of(ev, SENSOR, span)
