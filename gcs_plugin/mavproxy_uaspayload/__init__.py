@@ -42,8 +42,10 @@ from gcs_plugin.alerts import AlertBook, MissedAlerts, StatustextAssembler, seve
 # 31010 (MAV_CMD_USER_1): the payload's keep-in-view start (param1 1) / stop (0)
 _TRACK_CMDS = {2004: "TRACK_POINT", 2005: "TRACK_RECTANGLE", 2010: "STOP_TRACKING",
                31010: "KEEP_IN_VIEW"}
+# MAV_RESULT as common.xml names them (this pymavlink's enum lacks 6 and 9)
 _RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORTED",
-            4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED"}
+            4: "FAILED", 5: "IN_PROGRESS", 6: "CANCELLED", 7: "COMMAND_LONG_ONLY",
+            8: "COMMAND_INT_ONLY", 9: "COMMAND_UNSUPPORTED_MAV_FRAME"}
 _USAGE = ("usage: payload [status|tracks|alerts|ack <id>|all|track <id>|point x y [r]|"
           "rect x0 y0 x1 y1|stop|keep on|off|set <name> <value>]")
 ACK_TIMEOUT_S = 1.5  # a command without COMMAND_ACK this long is sent again
