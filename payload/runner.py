@@ -13,6 +13,7 @@ second signal interrupts at once (the log is still finalised).
 
 from __future__ import annotations
 
+import dataclasses
 import gc
 import itertools
 import time
@@ -286,14 +287,24 @@ def run(
         return summary
 
 
+def with_camera_model(cfg: PayloadConfig, info: RecordingInfo) -> RecordingInfo:
+    """``info`` with the config's ``[camera_model]`` when enabled and the source states no
+    camera of its own (a live camera, a recording): geolocation needs one."""
+    if not cfg.camera_model.enabled or info.camera is not None:
+        return info
+    return dataclasses.replace(info, camera=cfg.camera_model.model(info.width_px,
+                                                                   info.height_px))
+
+
 def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], source: Source,
          signals: RunSignals) -> RunSummary:
     recorder = None
     sinks: Sinks | None = None
     armed = False
-    summary = RunSummary(log_path=None, info=source.info)
+    info = with_camera_model(cfg, source.info)
+    summary = RunSummary(log_path=None, info=info)
     try:
-        sensor, info = source.sensor, source.info
+        sensor = source.sensor
         pipeline = build_pipeline(cfg, sensor, info)
         summary.warmup_s = warm_up(cfg, sensor)["warmup_s"]
         stream: Iterator[EventBatch] = window(_until_source_error(source, summary),

@@ -5,10 +5,12 @@ Part of the one config schema: ``payload.config.schema`` re-exports every name.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from payload.config._loader import param
 from payload.errors import ConfigError
+from payload.records import CameraModel
 
 
 @dataclass(frozen=True)
@@ -245,3 +247,51 @@ class ModeConfig:
                                               "hits that confirm it")
     include_coasting: bool = param(True, doc="coasting tracks get a region too, so a briefly "
                                              "hidden target is recovered with its id")
+
+
+@dataclass(frozen=True)
+class CameraModelConfig:
+    """The real camera's intrinsics, distortion and mount, for geolocation (issue 5).
+
+    A live camera or a recording states none of it; without a camera model a flight is
+    tracked in the image only. The simulator states its own, which is kept. Pixel convention:
+    pixel ``i`` spans ``[i, i + 1)`` (centre ``i + 0.5``), so an OpenCV calibration's
+    ``cx``, ``cy`` (pixel centres at integers) go in as ``cx + 0.5``, ``cy + 0.5``.
+    """
+
+    enabled: bool = param(False, doc="geolocate with this model when the source has none")
+    fx_px: float = param(0.0, lo=0.0, hi=100_000.0,
+                         doc="focal length in x (px): a DAVIS346 (18.5 µm) behind a 6 mm lens "
+                             "is ~324; required when enabled")
+    fy_px: float = param(0.0, lo=0.0, hi=100_000.0, doc="focal length in y (px); 0 = fx_px")
+    cx_px: float = param(-1.0, lo=-1.0, hi=10_000.0,
+                         doc="principal point x (px, this project's convention); -1 = width / 2")
+    cy_px: float = param(-1.0, lo=-1.0, hi=10_000.0,
+                         doc="principal point y (px); -1 = height / 2")
+    dist_coeffs: tuple[float, ...] = param((0.0, 0.0, 0.0, 0.0, 0.0),
+                                           doc="OpenCV k1, k2, p1, p2[, k3[, k4, k5, k6]]")
+    mount_roll_deg: float = param(0.0, lo=-180.0, hi=180.0,
+                                  doc="mount rotation from nadir (optical axis down, image x "
+                                      "to the body's right), z-y-x in the body frame")
+    mount_pitch_deg: float = param(0.0, lo=-180.0, hi=180.0,
+                                   doc="positive turns the optical axis forward (a forward-"
+                                       "looking camera is 90)")
+    mount_yaw_deg: float = param(0.0, lo=-180.0, hi=180.0, doc="image x turned from body right")
+
+    def __post_init__(self) -> None:
+        if self.enabled and self.fx_px <= 0.0:
+            raise ConfigError("camera_model.fx_px", "must be > 0 when camera_model.enabled "
+                                                    "(the calibrated focal length in px)")
+        if len(self.dist_coeffs) not in (4, 5, 8):
+            raise ConfigError("camera_model.dist_coeffs",
+                              f"needs 4, 5 or 8 values (OpenCV), got {len(self.dist_coeffs)}")
+
+    def model(self, width_px: int, height_px: int) -> CameraModel:
+        """The :class:`~payload.records.CameraModel` of this config on a sensor."""
+        fy = self.fy_px if self.fy_px > 0.0 else self.fx_px
+        cx = self.cx_px if self.cx_px >= 0.0 else width_px / 2.0
+        cy = self.cy_px if self.cy_px >= 0.0 else height_px / 2.0
+        return CameraModel(width_px, height_px, self.fx_px, fy, cx, cy,
+                           tuple(float(v) for v in self.dist_coeffs),
+                           (math.radians(self.mount_roll_deg), math.radians(self.mount_pitch_deg),
+                            math.radians(self.mount_yaw_deg)))

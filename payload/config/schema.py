@@ -50,6 +50,7 @@ from payload.config._sources import (
     SourceKind,
 )
 from payload.config._tracking import (
+    CameraModelConfig,
     GeolocationConfig,
     ModeConfig,
     TrackCheckConfig,
@@ -60,6 +61,7 @@ __all__ = [
     "AlertConfig",
     "ApmConfig",
     "CameraConfig",
+    "CameraModelConfig",
     "ClusterConfig",
     "Compression",
     "CornerConfig",
@@ -120,6 +122,7 @@ class PayloadConfig:
     track_check: TrackCheckConfig = section(TrackCheckConfig)
     modes: ModeConfig = section(ModeConfig)
     geolocation: GeolocationConfig = section(GeolocationConfig)
+    camera_model: CameraModelConfig = section(CameraModelConfig)
     zenoh: ZenohConfig = section(ZenohConfig)
     frames: FrameConfig = section(FrameConfig)
     alerts: AlertConfig = section(AlertConfig)

@@ -2,14 +2,17 @@
 
 Once per package: the gate's detections update the Kalman tracker; the checker validates every
 confirmed track against the salient (APM-kept) events in its predicted box and sends failures
-to coasting; confirmed tracks get a ground fix when the recording has a camera model and the
-telemetry covers the package. Telemetry comes with the batches (simulator, files with a
+to coasting; confirmed tracks get a ground fix when the recording has a camera model (or the config's
+``[camera_model]``) and the telemetry covers the package; without a recording origin (a live
+camera) the first telemetry fix is the origin, and the detection gate and APM, built before
+it, stay in the image frame. Telemetry comes with the batches (simulator, files with a
 sidecar) or from the autopilot link (``feed_telemetry``).
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Iterable
 
 from payload.clustering.ground import GroundFrame
@@ -33,10 +36,15 @@ class TrackingStage:
         self.checker = TrackingChecker(cfg.track_check, sensor)
         self.history = TelemetryHistory()
         self.geolocator: Geolocator | None = None
+        self._geo_cfg = cfg.geolocation
+        # a camera model without an origin (a live camera, a replayed file): the geolocator
+        # starts at the first telemetry sample, which becomes the local origin
+        self._camera_waiting = info.camera if info is not None else None
         if (info is not None and info.camera is not None and info.origin_lat_deg is not None
                 and info.origin_lon_deg is not None):
             self.geolocator = Geolocator(cfg.geolocation, info.camera,
                                          (info.origin_lat_deg, info.origin_lon_deg))
+            self._camera_waiting = None
         self.stats = StageStats(self.name)
         self._telemetry_until_us = -(2**62)  # end of the last package whose telemetry is in
 
@@ -44,7 +52,7 @@ class TrackingStage:
         """Add a package's telemetry once (idempotent per package): the pipeline calls it
         before the detection gate, which puts sightings on the ground with the same history."""
         if pkg.t_end_us > self._telemetry_until_us:
-            self.history.extend(pkg.telemetry)
+            self.feed_telemetry(pkg.telemetry)
             self._telemetry_until_us = pkg.t_end_us
 
     def ground_frame(self) -> GroundFrame | None:
@@ -52,6 +60,14 @@ class TrackingStage:
         return None if self.geolocator is None else GroundFrame(self.geolocator, self.history)
 
     def feed_telemetry(self, samples: Iterable[TelemetrySample]) -> None:
+        samples = list(samples)
+        if self._camera_waiting is not None:
+            fix = next((x for x in samples if math.isfinite(x.lat_deg)
+                        and math.isfinite(x.lon_deg)), None)
+            if fix is not None:
+                self.geolocator = Geolocator(self._geo_cfg, self._camera_waiting,
+                                             (fix.lat_deg, fix.lon_deg))
+                self._camera_waiting = None
         self.history.extend(samples)
 
     @property

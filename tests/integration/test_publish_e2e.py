@@ -415,6 +415,62 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     assert errors[len(errors) // 2] < 3.0, errors[len(errors) // 2]  # median within 3 m
 
 
+class _LikeALiveCamera(_NoTelemetry):
+    """As a live camera: no telemetry, no camera model, no origin in its info."""
+
+    @property
+    def info(self) -> RecordingInfo:
+        return dataclasses.replace(self._src.info, camera=None, origin_lat_deg=None,
+                                   origin_lon_deg=None)
+
+
+def test_a_camera_model_from_the_config_geolocates_a_source_that_states_none(
+        tmp_path: Path) -> None:
+    """A live camera states no intrinsics: ``[camera_model]`` gives them, and the first
+    autopilot fix is the origin (before: tracks were never geolocated on a real flight)."""
+    from mcap.reader import make_reader
+
+    from payload.geodesy import latlon_to_enu
+    from payload.publish.mavlink.autopilot import AutopilotStandIn
+    from payload.recording.reader import LogReader
+    from payload.runner import run
+    from payload.sources.sim import SimSource
+
+    port = free_udp_port()
+    base = ["run.duration_s=3.0", "zenoh.enabled=false", "frames.enabled=false",
+            "mavlink.system_id=0", "source.pacing=factor", "source.speed=2",
+            f"mavlink.connection=udpin:127.0.0.1:{port}"]
+    cfg = load_config(CONFIG, [*base, "camera_model.enabled=true",
+                               f"camera_model.fx_px={load_config(CONFIG).sim.focal_px}"])
+    sim = SimSource(cfg.sim)
+    pose = sim.telemetry_at(0)
+    src = _LikeALiveCamera(sim)
+    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", [pose], position_hz=20, attitude_hz=25)
+    ap.start()
+    try:
+        summary = run(cfg, tmp_path / "cam.mcap", source=src)
+    finally:
+        ap.close()
+    # THEN the log states the configured camera, and confirmed tracks are geolocated on the
+    # true intruders (origin: the autopilot's first fix)
+    info = LogReader(tmp_path / "cam.mcap").info
+    assert info.camera is not None and info.camera.fx_px == cfg.sim.focal_px
+    assert summary.geolocated_tracks, summary.to_text()
+    lat0, lon0 = cfg.sim.origin_lat_deg, cfg.sim.origin_lon_deg
+    targets = [(t.world_m[0], t.world_m[1]) for s in src.truth for t in s.targets
+               if t.visible and t.kind.value != "distractor"]
+    errors = []
+    with open(tmp_path / "cam.mcap", "rb") as fh:
+        for _s, _c, m in make_reader(fh).iter_messages(topics=["/tracks"]):
+            for tr in json.loads(m.data)["tracks"]:
+                if tr["status"] == "confirmed" and tr["geo"] is not None:
+                    e, n = latlon_to_enu(tr["geo"]["lat_deg"], tr["geo"]["lon_deg"], lat0, lon0)
+                    errors.append(min(math.hypot(e - x, n - y) for x, y in targets))
+    assert errors
+    errors.sort()
+    assert errors[len(errors) // 2] < 3.0, errors[len(errors) // 2]  # median within 3 m
+
+
 def test_a_host_clock_off_the_autopilots_gps_time_is_announced_and_logged(
         tmp_path: Path) -> None:
     """A companion computer without an RTC booted 3 h behind: the operator hears it, the log's

@@ -152,3 +152,23 @@ def test_cross_field_errors_name_both_keys_and_the_limit() -> None:
     with pytest.raises(ConfigError) as exc:
         load_config(None, ["sim.max_step_us=1000", "sim.min_step_us=2000"])
     assert exc.value.key == "sim.min_step_us" and "(1000)" in str(exc.value)
+
+
+def test_camera_model_section_gives_the_model_and_names_what_is_missing() -> None:
+    import math
+
+    from payload.config import load_config
+    from payload.errors import ConfigError
+
+    cfg = load_config(None, ["camera_model.enabled=true", "camera_model.fx_px=500",
+                             "camera_model.dist_coeffs=[-0.1, 0.01, 0, 0]",
+                             "camera_model.mount_pitch_deg=30"])
+    m = cfg.camera_model.model(640, 480)
+    # fy defaults to fx, the principal point to the sensor centre (pixel centres at +0.5)
+    assert (m.fx_px, m.fy_px, m.cx_px, m.cy_px) == (500.0, 500.0, 320.0, 240.0)
+    assert m.dist_coeffs == (-0.1, 0.01, 0.0, 0.0)
+    assert m.mount_rpy_rad == (0.0, math.radians(30.0), 0.0)
+    with pytest.raises(ConfigError, match="camera_model.fx_px"):
+        load_config(None, ["camera_model.enabled=true"])
+    with pytest.raises(ConfigError, match="camera_model.dist_coeffs"):
+        load_config(None, ["camera_model.dist_coeffs=[0.1, 0.2]"])
