@@ -96,6 +96,7 @@ class UasPayloadModule(mp_module.MPModule):
         # watch, track list and missed-alert count
         self.payloads: dict[tuple[int, int], _Payload] = {}
         self.pending: dict[tuple[int, int, int], _Command] = {}  # (sys, comp, command)
+        self._acks_seen: dict[tuple[int, ...], float] = {}  # COMMAND_ACK packets of the last 2 s
         self.counts = {"alerts": 0, "track_lists": 0, "acks": 0, "heartbeats": 0}
 
     # ---- output --------------------------------------------------------------------------
@@ -168,6 +169,13 @@ class UasPayloadModule(mp_module.MPModule):
                 if self.pl_settings.verbose:
                     self._print_tracks()
         elif mtype == "COMMAND_ACK" and m.command in _TRACK_CMDS and self._for_us(m):
+            # the same packet heard on a second link (a backup radio) is one answer
+            key = (sysid, comp, m.command, m.result, m.get_seq())
+            seen = self._acks_seen.get(key)
+            self._acks_seen = {k: t for k, t in self._acks_seen.items() if now - t < 2.0}
+            if seen is not None and now - seen < 2.0:
+                return
+            self._acks_seen[key] = now
             self.counts["acks"] += 1
             self.pending.pop((sysid, comp, m.command), None)
             self._say(f"payload: {_TRACK_CMDS[m.command]} "

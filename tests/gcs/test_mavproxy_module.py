@@ -70,7 +70,9 @@ class _Station:
         sender = self._senders.setdefault((sysid, comp),
                                           mavlink.MAVLink(None, srcSystem=sysid,
                                                           srcComponent=comp))
-        return bytes(msg.pack(sender))
+        raw = bytes(msg.pack(sender))
+        sender.seq = (sender.seq + 1) % 256  # as MAVLink.send does: each packet its own seq
+        return raw
 
     def hear_bytes(self, raw: bytes) -> None:
         self.module.mavlink_packet(mavlink.MAVLink(None).decode(bytearray(raw)))
@@ -206,6 +208,21 @@ def test_an_ack_addressed_to_another_ground_station_is_not_shown(monkeypatch):
     assert s.said("payload: TRACK_POINT ACCEPTED from 1/100")
     s.tick(5.0)
     assert len(s.link.commands()) == 1
+
+
+def test_an_ack_heard_on_two_links_is_shown_once(monkeypatch):
+    # GIVEN a command answered once, the answer arriving on two links
+    s = _Station(monkeypatch)
+    s.hear(_heartbeat())
+    s.cmd("track point 0.5 0.5")
+    pkt = s.pack(_ack(2004, 0))
+    s.hear_bytes(pkt)
+    s.hear_bytes(pkt)
+    # THEN it is shown once; a later answer (a new packet) is shown again
+    assert len(s.said("TRACK_POINT ACCEPTED")) == 1
+    s.cmd("track point 0.4 0.4")
+    s.hear_bytes(s.pack(_ack(2004, 0)))
+    assert len(s.said("TRACK_POINT ACCEPTED")) == 2
 
 
 def test_an_alert_heard_on_two_links_is_shown_once(monkeypatch):
