@@ -171,9 +171,9 @@ class UasPayloadModule(mp_module.MPModule):
         elif mtype == "COMMAND_ACK" and m.command in _TRACK_CMDS and self._for_us(m):
             # the same packet heard on a second link (a backup radio) is one answer
             key = (sysid, comp, m.command, m.result, m.get_seq())
-            seen = self._acks_seen.get(key)
+            heard = self._acks_seen.get(key)
             self._acks_seen = {k: t for k, t in self._acks_seen.items() if now - t < 2.0}
-            if seen is not None and now - seen < 2.0:
+            if heard is not None and now - heard < 2.0:
                 return
             self._acks_seen[key] = now
             self.counts["acks"] += 1
