@@ -9,7 +9,9 @@ loopback port, MAVLink udpout to a socket this script drains) with ``gcs-ground`
 over zenoh, as separate processes like on the vehicle and the ground. The payload's memory is
 read from its own log (``rss_mb`` of the loop's ``/stats`` record, 1 Hz of stream time; from
 ``/proc`` every second of wall time when the recorder is off), the ground's from ``/proc``,
-and each process's peak from the kernel at exit. Prints both at the start, quartiles and
+and each process's own peak (``VmHWM``) from ``/proc`` as it runs (the payload's last
+second is not seen); the largest of the payload and its children (the simulator's process)
+is given apart. Prints both at the start, quartiles and
 end, and the growth over the second half as a least squares slope in MB per hour (of stream
 for the payload's log, of wall time for ``/proc`` samples): a
 leak shows as a slope that stays positive however long the run; a queue or cache filling up
@@ -122,6 +124,10 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
     g_r: list[float] = []
     w_t: list[float] = []  # the payload from /proc too: its log has none without a recorder
     w_r: list[float] = []
+    # the payload's own peak (VmHWM), read as it runs: the kernel's figure at exit
+    # (RUSAGE_CHILDREN) is the largest of the payload and every child it reaped, the
+    # simulator's process (texture set-up) among them
+    p_own_peak: int | None = None
     wall0 = time.monotonic()
     try:
         if not args.no_ground:
@@ -134,6 +140,9 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
             if r is not None:
                 w_t.append(time.monotonic() - wall0)
                 w_r.append(r)
+            hwm = peak_rss_bytes(payload.pid)
+            if hwm is not None:
+                p_own_peak = max(p_own_peak or 0, hwm)
             if ground is not None:
                 r = rss_mb(ground.pid)
                 if r is not None:
@@ -142,8 +151,9 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
             time.sleep(1.0)
         wall_s = time.monotonic() - wall0
         out = payload.stdout.read() if payload.stdout else ""
-        # the only child waited for so far: its peak is the payload's
-        p_peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        # the only child waited for so far: the largest of the payload and its own children
+        tree_peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        p_peak = None if p_own_peak is None else p_own_peak / 2**20
     finally:
         if payload.poll() is None:
             payload.kill()
@@ -170,7 +180,8 @@ def run_soak(args: argparse.Namespace, tmp: Path) -> dict[str, Any]:
         "config": args.config, "overrides": args.overrides, "stream_s": args.duration_s,
         "wall_s": round(wall_s, 1), "log_mb": round(size_mb, 1),
         "mavlink_datagrams": counts["datagrams"],
-        "payload_rss_mb": profile(p_t, p_r, p_peak) | {"time": p_unit}}
+        "payload_rss_mb": profile(p_t, p_r, p_peak) | {"time": p_unit},
+        "payload_and_children_peak_mb": round(tree_peak, 1)}
     if ground is not None:
         result["ground_rss_mb"] = profile(np.asarray(g_t), np.asarray(g_r), g_peak) | {
             "time": "wall"}
@@ -195,6 +206,8 @@ def main(args: argparse.Namespace) -> int:
           f"stream in {res['wall_s']:.0f} s wall, log {res['log_mb']:.0f} MB, "
           f"{res['mavlink_datagrams']} MAVLink datagrams")
     print(_line("payload", res["payload_rss_mb"]["time"], res["payload_rss_mb"]))
+    print(f"payload and its children (simulator process): peak "
+          f"{res['payload_and_children_peak_mb']} MB")
     if "ground_rss_mb" in res:
         print(_line("ground", "wall", res["ground_rss_mb"]))
     return 0

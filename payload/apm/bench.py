@@ -96,6 +96,7 @@ def bench_apm(width: int = 346, height: int = 260, rate_mev_s: float = 12.0,
     for d in dets.values():
         d.process(warm[0])
     dets = {m: make_detector(CornerConfig(method=m), sensor) for m in CornerMethod}
+    CornerTracker(CornerTrackConfig(), sensor).process(warm[0])  # its kernels too
     tracker = CornerTracker(CornerTrackConfig(), sensor)
     for b in _batches(ev, sensor, span_us):
         kept = apm.process(b)

@@ -2,11 +2,12 @@
 subscriber in another process (``listen.py``), for track lists, detections and event frames
 at a steady rate. Also the loop-side cost of each ``publish_*`` call and of rendering a frame.
 
-    .venv/bin/python -m payload.publish.bench
+    .venv/bin/python -m payload.publish.bench [--duration-s 4]
 """
 
 from __future__ import annotations
 
+import argparse
 import json
 import subprocess
 import sys
@@ -105,6 +106,10 @@ def _run(rate_hz: float, duration_s: float, n_tracks: int, frames: bool,
                            "frames": frames, "dropped": stats["dropped"]}
     for kind in ("tracks", "detections", "frames"):
         v = lat_ms.get(kind, [])
+        # track and detection lists are coalesced (zenoh.lists_max_hz, newest wins): the
+        # latencies are of the lists that went out; the replaced ones are counted here
+        row[f"{kind}_published"] = len(call_us[kind])
+        row[f"{kind}_coalesced"] = int(stats["gauges"].get(f"coalesced_{kind}", 0))
         row[f"{kind}_received"] = len(v)
         row[f"{kind}_latency_p50_ms"] = _pct(v, 50)
         row[f"{kind}_latency_p99_ms"] = _pct(v, 99)
@@ -125,6 +130,15 @@ def bench_publish(duration_s: float = 4.0, n_tracks: int = 5,
     ]
 
 
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m payload.publish.bench",
+                                 description="zenoh publish latency on loopback")
+    ap.add_argument("--duration-s", type=float, default=4.0, help="seconds per case")
+    args = ap.parse_args(argv)
+    for r in bench_publish(args.duration_s):
+        print(json.dumps(r), flush=True)
+    return 0
+
+
 if __name__ == "__main__":
-    for r in bench_publish():
-        print(json.dumps(r))
+    raise SystemExit(main())

@@ -1,7 +1,9 @@
 """Recorder write-rate benchmark (``payload bench``; figures printed, never asserted).
 
 End to end: ``write_batch`` calls from the caller thread, the writer thread encoding, MCAP
-chunking, compression and the file write, until ``close()`` returns.
+chunking, compression and the file write, until ``close()`` returns. First use (the numba
+packing kernel compiled or loaded from its cache, OpenCV imported for the JPEG frames) is
+done on a throwaway file before any clock starts.
 """
 
 from __future__ import annotations
@@ -47,6 +49,7 @@ def bench_recorder(n_events: int = 5_000_000, out_dir: str | None = None) -> dic
     info = RecordingInfo("bench", "bench", 346, 260)
     results: dict[str, Any] = {"n_events": n_events}
     with tempfile.TemporaryDirectory(dir=out_dir) as tmp:
+        _warm_up(batches[0], Path(tmp), info)
         for comp in (Compression.LZ4, Compression.ZSTD, Compression.NONE):
             path = Path(tmp) / f"bench_{comp.value}.mcap"
             cfg = RecorderConfig(compression=comp, queue_max_items=100_000)
@@ -68,6 +71,23 @@ def bench_recorder(n_events: int = 5_000_000, out_dir: str | None = None) -> dic
             path.unlink()
         results["lz4+views"] = _bench_views(batches, Path(tmp), info)
     return results
+
+
+def _warm_up(batch: EventBatch, tmp: Path, info: RecordingInfo) -> None:
+    """Every first-use cost outside the timing: the packing kernel (numba: compiled, or
+    loaded from its cache, at the first ``write_batch``; it fell in the first, lz4, figure),
+    each compressor's first call and OpenCV's import for the first JPEG frame (in the
+    ``lz4+views`` figure)."""
+    from payload.recording.writer import McapRecorder
+
+    small = EventBatch(batch.events[:1000], batch.sensor, batch.t_begin_us, batch.t_end_us)
+    for comp in (Compression.LZ4, Compression.ZSTD, Compression.NONE):
+        path = tmp / f"warm_{comp.value}.mcap"
+        rec = McapRecorder(path, RecorderConfig(compression=comp), batch.sensor, info)
+        rec.write_batch(small)
+        rec.write_frame(small.t_end_us, _frame_of(small))
+        rec.close()
+        path.unlink()
 
 
 def _frame_of(batch: EventBatch) -> np.ndarray:
@@ -122,11 +142,17 @@ def _bench_views(batches: list[EventBatch], tmp: Path, info: RecordingInfo) -> d
             "dropped": dict(rec.stats.dropped), "state": rec.state.value}
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> int:
+    import argparse
     import json
 
-    print(json.dumps(bench_recorder(), indent=2))
+    ap = argparse.ArgumentParser(prog="python -m payload.recording.bench",
+                                 description="MCAP recorder write rate per compression")
+    ap.add_argument("--events", type=int, default=5_000_000, help="events written per mode")
+    args = ap.parse_args(argv)
+    print(json.dumps(bench_recorder(args.events), indent=2))
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
