@@ -32,12 +32,11 @@ from typing import Any
 import numpy as np
 
 from payload.config.schema import Pacing, PayloadConfig, SimConfig
-from payload.events import EVENT_DTYPE, EventBatch, Sensor, concat_events
+from payload.events import EventBatch, Sensor, concat_events
 from payload.pipeline import Pipeline, build_pipeline
 from payload.records import Lighting, MotionLevel, RecordingInfo
 from payload.sources.pacing import Pacer
 from payload.sources.sim import SimSource
-from payload.tracking import _kernels as track_kernels
 
 Rows = list[dict[str, Any]]
 
@@ -128,14 +127,8 @@ def warm_up(sensor: Sensor) -> None:
     # 50 ms of stream confirm no track and a fast run never discards: the tracking checker's
     # and track mode's kernels and rate control's discard were compiled inside the first
     # timed run that needed them (the fast run's Mev/s; a real-time or overload run's first
-    # discarding package, inside its latencies). The payload's own warm-up compiles the
-    # discard, the gate's and the ground kernels; it confirms no track either (2026-12-25)
+    # discarding package, inside its latencies). The payload's own warm-up compiles them
     payload_warm_up(PayloadConfig(), sensor)
-    ev0 = np.zeros(1, EVENT_DTYPE)
-    x, y = np.ascontiguousarray(ev0["x"]), np.ascontiguousarray(ev0["y"])
-    boxes = np.zeros((1, 4), np.float64)
-    track_kernels.count_in_boxes(x, y, boxes, np.zeros(1, np.int64))
-    track_kernels.mask_in_boxes(x, y, boxes, np.zeros(1, np.bool_))
 
 
 def _percentiles(lat_s: list[float]) -> dict[str, float | None]:

@@ -4,8 +4,10 @@ A first call costs 0.5-0.9 s per kernel (DESIGN.md section 7). Done mid-flight i
 the first packages; worse, a SIGTERM that lands inside numba's compile/cache-load callbacks
 is swallowed there. ``warm_up`` runs a throwaway pipeline and frame renderer, built from the
 real config and sensor, on a short synthetic scene (a bright square crossing the sensor plus
-background noise) that makes every stage produce output: corners, corner tracks, clusters,
-detections, confirmed tracks (so the tracking checker runs) and frames with boxes.
+background noise) that makes the stages produce output (corners, corner tracks, clusters,
+frames), then compiles what the scene does not reach: the ground-frame APM, the gate's rules,
+rate control's discard, and the tracking checker's and track mode's kernels (the detection
+gate holds the scene's square back: it confirms no track).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ from payload.events import EVENT_DTYPE, EventBatch, Sensor, concat_events
 from payload.frames import EventFrameRenderer
 from payload.pipeline import build_pipeline
 from payload.rate.control import compile_kernels as compile_rate_kernels
+from payload.tracking.stage import compile_kernels as compile_tracking_kernels
 
 _STEP_US = 1_000  # one edge sweep per millisecond
 _SLICE_US = 2_000
@@ -77,5 +80,6 @@ def warm_up(cfg: PayloadConfig, sensor: Sensor) -> dict[str, float]:
     compile_ground_kernels()  # the scene has no camera model: the APM's ground path
     compile_gate_kernels()  # the scene's square is smaller than the polarity rule's bar
     compile_rate_kernels()  # rate control is off here: discard runs only under overload
+    compile_tracking_kernels()  # the scene confirms no track: checker and track mode
     return {"warmup_s": round(time.perf_counter() - t0, 3), "tracks": float(n_tracks),
             "frames": float(n_frames)}

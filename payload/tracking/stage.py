@@ -15,6 +15,8 @@ import dataclasses
 import math
 from collections.abc import Iterable
 
+import numpy as np
+
 from payload.clustering.ground import GroundFrame
 from payload.config.schema import PayloadConfig
 from payload.detection import Detection
@@ -26,6 +28,18 @@ from payload.stage import StageStats
 from payload.track import Track, TrackStatus
 from payload.tracking.checker import TrackingChecker
 from payload.tracking.tracker import MultiTargetTracker
+
+
+def compile_kernels() -> None:
+    """Compile (or load) the tracking checker's and track mode's kernels: they first run at
+    the first confirmed track, which the warm-up's synthetic scene no longer makes (the
+    detection gate holds its square back), so a flight compiled them at its first intruder."""
+    from payload.tracking import _kernels
+
+    x = y = np.zeros(1, np.int16)
+    boxes = np.zeros((1, 4), np.float64)
+    _kernels.count_in_boxes(x, y, boxes, np.zeros(1, np.int64))
+    _kernels.mask_in_boxes(x, y, boxes, np.zeros(1, np.bool_))
 
 
 class TrackingStage:
