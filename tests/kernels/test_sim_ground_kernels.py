@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from payload.sources.sim import _kernels as K
 from payload.sources.sim.camera import PinholeCamera
-from payload.sources.sim.planner import light_rects
+from payload.sources.sim.planner import _clip_boxes, light_rects, pool_corners
 from tests.kernels.test_sim_kernels import (
     H,
     W,
@@ -158,3 +158,122 @@ def test_rect_spans_tiles_the_image_into_the_union_and_the_rest(seed: int) -> No
     # maximal runs: consecutive runs alternate between covered and not
     kinds = [bool(ref.ravel()[a]) for a, _ in runs]
     assert all(p != q for p, q in itertools.pairwise(kinds))
+
+
+# -- light pools narrowed to their chord: the same bits as the whole box ---------------------
+W2, H2 = 64, 48  # pools several pixels wide, so rows cut their discs off-centre
+
+
+def pool_scene(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    cam = PinholeCamera(W2, H2, 40.0, float(rng.uniform(0, 40)))
+    R = cam.rot_world_cam(*rng.uniform(-0.3, 0.3, 2), float(rng.uniform(-3, 3)))
+    C = np.array([*rng.uniform(-3, 3, 2), rng.uniform(2, 6)])
+    n = int(rng.integers(1, 5))
+    lights = np.column_stack([rng.uniform(-6, 6, n), rng.uniform(-6, 6, n),
+                              rng.uniform(0.2, 4, n), rng.uniform(0, 0.5, n)])
+    return cam.ray_map(R), C, lights, light_rects(cam, R, C, lights, W2, H2)
+
+
+def ref_illum_box_f32(M, C, lights, boxes, base, sun, v, ua, ub):
+    """The box scan as the kernel did it before the chords, op for op in float32 (numpy
+    scalars round like the kernel): every pixel of every box on the row."""
+    f32 = np.float32
+    vc = v + 0.5
+    r0 = M[0, 1] * vc + M[0, 2]
+    r1 = M[1, 1] * vc + M[1, 2]
+    r2 = M[2, 1] * vc + M[2, 2]
+    out = {}
+    for u in range(ua, ub):
+        uc = u + 0.5
+        dz = M[2, 0] * uc + r2
+        if not dz < -1e-9:
+            out[u] = f32(base)
+            continue
+        s = -C[2] * (1.0 / dz)
+        gx = f32(C[0] + s * (M[0, 0] * uc + r0))
+        gy = f32(C[1] + s * (M[1, 0] * uc + r1))
+        e = f32(base + sun)
+        for j in range(lights.shape[0]):
+            x0, y0, x1, y1 = boxes[j]
+            if not (y0 <= v < y1 and x0 <= u < x1):
+                continue
+            ddx = gx - f32(lights[j, 0])
+            ddy = gy - f32(lights[j, 1])
+            q = f32(1.0) - (ddx * ddx + ddy * ddy) * f32(1.0 / (lights[j, 2] * lights[j, 2]))
+            q = q if q > f32(0.0) else f32(0.0)
+            e = e + f32(lights[j, 3]) * q * q
+        out[u] = e
+    return out
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000))
+def test_pool_chord_holds_every_pixel_its_pool_lights(seed: int) -> None:
+    M, C, lights, boxes = pool_scene(seed)
+    f32 = np.float32
+    for j in range(lights.shape[0]):
+        x0, y0, x1, y1 = (int(b) for b in boxes[j])
+        one = lights[j:j + 1]
+        for v in range(y0, y1):
+            vc = v + 0.5
+            r0 = M[0, 1] * vc + M[0, 2]
+            r1 = M[1, 1] * vc + M[1, 2]
+            r2 = M[2, 1] * vc + M[2, 2]
+            a, b = K.pool_chord(lights[j, 0], lights[j, 1], lights[j, 2], C[0], C[1], C[2],
+                                M[0, 0], M[1, 0], M[2, 0], r0, r1, r2, x0, x1)
+            assert x0 <= a and b <= x1
+            lit = ref_illum_box_f32(M, C, one, boxes[j:j + 1], 0.0, 0.0, v, x0, x1)
+            for u, e in lit.items():
+                if e != f32(0.0):
+                    assert a <= u < b, (j, v, u, a, b)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(0, 10_000), st.sampled_from([0.0, 0.37, 1.0]))
+def test_shade_spans_is_the_box_scan_bit_for_bit(seed: int, frac: float) -> None:
+    M, C, lights, boxes = pool_scene(seed)
+    rng = np.random.default_rng(seed + 5)
+    n_pix = W2 * H2
+    alb0 = rng.uniform(0.04, 0.65, n_pix).astype(np.float32)
+    alb1 = rng.uniform(0.04, 0.65, n_pix).astype(np.float32)
+    spans = random_spans(rng, n_pix) if seed % 2 else np.array([[0, n_pix]], np.int64)
+    inten = np.full(n_pix, -1.0, np.float32)
+    illum = np.full(n_pix, -1.0, np.float32)
+    label = np.zeros(n_pix, np.int32)
+    K.shade_spans(M, C, alb0, alb1, frac, lights, lights.shape[0], boxes, 0.02, 0.0, W2,
+                  spans, len(spans), inten, illum, label, np.zeros(n_pix, np.int32))
+    f = np.float32(frac)
+    for i0, i1 in spans:
+        for v in range(i0 // W2, (i1 - 1) // W2 + 1):
+            ua, ub = max(i0 - v * W2, 0), min(i1 - v * W2, W2)
+            ref = ref_illum_box_f32(M, C, lights, boxes, 0.02, 0.0, v, ua, ub)
+            for u, e in ref.items():
+                i = v * W2 + u
+                assert illum[i] == e, (v, u)
+                assert inten[i] == (alb0[i] + f * (alb1[i] - alb0[i])) * e, (v, u)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_light_rects_are_the_numpy_boxes(seed: int) -> None:
+    """The kernels behind ``light_rects`` give the boxes of the numpy corners and clip
+    (``_clip_boxes``), including pools partly behind the camera (steep tilts)."""
+    rng = np.random.default_rng(seed)
+    cam = PinholeCamera(W2, H2, 40.0, float(rng.uniform(0, 80)))
+    R = cam.rot_world_cam(*rng.uniform(-0.6, 0.6, 2), float(rng.uniform(-3, 3)))
+    C = np.array([*rng.uniform(-3, 3, 2), rng.uniform(0.5, 6)])
+    n = int(rng.integers(1, 6))
+    lights = np.column_stack([rng.uniform(-20, 20, n), rng.uniform(-20, 20, n),
+                              rng.uniform(0.2, 8, n), rng.uniform(0, 0.5, n)])
+    corners = np.empty((n, 4, 3))
+    for k, (sa, sb) in enumerate(((1, 1), (1, -1), (-1, -1), (-1, 1))):
+        corners[:, k, 0] = lights[:, 0] + sa * lights[:, 2]
+        corners[:, k, 1] = lights[:, 1] + sb * lights[:, 2]
+        corners[:, k, 2] = 0.0
+    got = np.empty((n, 4, 3))
+    pool_corners(lights, got)
+    assert np.array_equal(got, corners)
+    uv, depth = cam.project(R, C, corners)
+    ref = _clip_boxes(uv, np.all(depth > 1e-3, axis=1), W2, H2)
+    np.testing.assert_array_equal(light_rects(cam, R, C, lights, W2, H2), ref)

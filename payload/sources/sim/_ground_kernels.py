@@ -5,7 +5,8 @@ it is gathered from the texture once per coarse step (at its end; its start is t
 step's end) and interpolated linearly in time for the region-of-interest sub-steps, as the
 DVS pass already interpolates the rest of the frame across the whole coarse step. Only the
 illumination (sky + sun, analytic light pools, flicker) is evaluated per sub-step, and a
-light pool only over the pixels of its own box.
+light pool only over the pixels of its own box, on each row only along the chord of its
+disc (``pool_chord``: a superset of the pixels it lights, so the same sums bit for bit).
 
 Same conventions as ``_kernels.py`` (flat images, ray map ``M``, camera centre ``C``,
 spans ``[i0, i1)``). Pure-Python twins live in ``tests/kernels/test_sim_kernels.py``.
@@ -114,7 +115,9 @@ def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray
     ``illum`` is sky/base light + sun + light pools (no shadows: objects use it too), or
     ``base_illum`` where the ray of camera ``(M, C)`` misses the ground (``inten`` 0 there).
     Light ``j`` is evaluated only inside its pixel box ``light_boxes[j]`` (``x0, y0, x1,
-    y1``, exclusive, which contains its whole pool). Each pixel's label moves to
+    y1``, exclusive, which contains its whole pool), on each row only where
+    :func:`pool_chord` says its disc can be (outside, its falloff adds exactly 0), and the
+    row's ground points only where some pool is. Each pixel's label moves to
     ``lab_prev`` (what the previous render showed there) and becomes 0 (ground).
     """
     cx, cy, cz = C[0], C[1], C[2]
@@ -128,6 +131,7 @@ def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray
     gxs = np.empty(width, np.float32)
     gys = np.empty(width, np.float32)
     es = np.empty(width, np.float32)
+    cho = np.empty((max(n_lights, 1), 2), np.int64)
     for sp in range(n_spans):
         i0 = spans[sp, 0]
         i1 = spans[sp, 1]
@@ -140,26 +144,41 @@ def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray
             r0 = M[0, 1] * vc + M[0, 2]
             r1 = M[1, 1] * vc + M[1, 2]
             r2 = M[2, 1] * vc + M[2, 2]
-            lit = False
+            # Each pool's pixels on this row: its box, narrowed to the chord of its disc
+            # (outside it q is 0 and adds exactly nothing).
+            ga = ub
+            gb = ua
             for j in range(n_lights):
-                lit |= (light_boxes[j, 1] <= v) & (v < light_boxes[j, 3])
-            if lit:
-                # Ground points of the row once for every pool on it (branch-free loops).
+                ja = ua
+                jb = ua
+                if light_boxes[j, 1] <= v < light_boxes[j, 3]:
+                    ja, jb = pool_chord(lights[j, _L_CX], lights[j, _L_CY], lights[j, _L_R],
+                                        cx, cy, cz, m00, m10, m20, r0, r1, r2,
+                                        max(ua, light_boxes[j, 0]),
+                                        min(ub, light_boxes[j, 2]))
+                cho[j, 0] = ja
+                cho[j, 1] = jb
+                if jb > ja:
+                    ga = min(ga, ja)
+                    gb = max(gb, jb)
+            if gb > ga:
+                # Ground points once for every pool on the row (branch-free loops).
                 for u in range(ua, ub):
+                    es[u] = e0_f
+                for u in range(ga, gb):
                     uc = u + 0.5
                     dz = m20 * uc + r2
                     s = -cz * (dz if dz < -1e-9 else -1.0) ** -1.0  # 1 / x, vectorisable
                     gxs[u] = cx + s * (m00 * uc + r0)
                     gys[u] = cy + s * (m10 * uc + r1)
-                    es[u] = e0_f
                 for j in range(n_lights):
-                    if v < light_boxes[j, 1] or v >= light_boxes[j, 3]:
+                    if cho[j, 1] <= cho[j, 0]:
                         continue
                     lx = np.float32(lights[j, _L_CX])
                     ly = np.float32(lights[j, _L_CY])
                     ir2 = np.float32(1.0 / (lights[j, _L_R] * lights[j, _L_R]))
                     lev = np.float32(lights[j, _L_LEVEL])
-                    for u in range(max(ua, light_boxes[j, 0]), min(ub, light_boxes[j, 2])):
+                    for u in range(cho[j, 0], cho[j, 1]):
                         ddx = gxs[u] - lx
                         ddy = gys[u] - ly
                         q = _ONE - (ddx * ddx + ddy * ddy) * ir2
@@ -167,21 +186,72 @@ def shade_spans(M: np.ndarray, C: np.ndarray, alb0: np.ndarray, alb1: np.ndarray
                         es[u] += lev * q * q
                 for u in range(ua, ub):
                     i = base + u
-                    illum[i] = es[u] if m20 * (u + 0.5) + r2 < -1e-9 else base_f
+                    e = es[u] if m20 * (u + 0.5) + r2 < -1e-9 else base_f
+                    illum[i] = e
+                    a0 = alb0[i]
+                    inten[i] = (a0 + f * (alb1[i] - a0)) * e
             else:
                 for u in range(ua, ub):
                     i = base + u
-                    illum[i] = e0_f if m20 * (u + 0.5) + r2 < -1e-9 else base_f
-            # Separate loops: fused with the int32 label moves they did not vectorise.
-            for u in range(ua, ub):
-                i = base + u
-                a0 = alb0[i]
-                inten[i] = (a0 + f * (alb1[i] - a0)) * illum[i]
+                    e = e0_f if m20 * (u + 0.5) + r2 < -1e-9 else base_f
+                    illum[i] = e
+                    a0 = alb0[i]
+                    inten[i] = (a0 + f * (alb1[i] - a0)) * e
+            # A separate loop: fused with the int32 label moves the blends did not vectorise.
             for u in range(ua, ub):
                 i = base + u
                 lab_prev[i] = label[i]
                 label[i] = 0
             v += 1
+
+
+@njit
+def pool_chord(lx: float, ly: float, r: float, cx: float, cy: float, cz: float, m00: float,
+               m10: float, m20: float, r0: float, r1: float, r2: float, ua: int,
+               ub: int) -> tuple[int, int]:
+    """Pixels ``[a, b)`` of ``[ua, ub)`` on one image row whose ground point can lie inside
+    the pool of centre ``(lx, ly)`` and radius ``r`` (everywhere else its falloff is 0).
+
+    The row's ray is ``(m00 uc + r0, m10 uc + r1, m20 uc + r2)`` at pixel centre ``uc = u +
+    0.5``; its ground point minus the centre, times the ray's ``dz = m20 uc + r2`` (< 0), is
+    linear in ``uc``, so being inside a disc of radius ``R`` is a quadratic inequality
+    ``a uc^2 + b uc + c < 0``. Solved in float64 for ``R`` grown by 0.1 % + 1 mm (far beyond
+    the float32 rounding of the pool maths), then widened by 2 px each side: a superset of
+    the pixels where the pool adds light. The whole ``[ua, ub)`` when the ray can leave the
+    ground inside it or the quadratic does not open upwards; empty when the row misses.
+    """
+    if ub <= ua:
+        return ua, ua
+    d_a = m20 * (ua + 0.5) + r2
+    d_b = m20 * (ub - 0.5) + r2
+    if not (d_a < -1e-6 and d_b < -1e-6):
+        return ua, ub
+    ex = cx - lx
+    ey = cy - ly
+    ax = ex * m20 - cz * m00
+    bx = ex * r2 - cz * r0
+    ay = ey * m20 - cz * m10
+    by = ey * r2 - cz * r1
+    rr = r * 1.001 + 1e-3
+    rr2 = rr * rr
+    qa = ax * ax + ay * ay - rr2 * m20 * m20
+    qb = 2.0 * (ax * bx + ay * by - rr2 * m20 * r2)
+    qc = bx * bx + by * by - rr2 * r2 * r2
+    if not qa > 1e-12 * (ax * ax + ay * ay + rr2 * m20 * m20) or not qa > 0.0:
+        return ua, ub
+    disc = qb * qb - 4.0 * qa * qc
+    if disc <= 0.0:
+        return ua, ua
+    sq = math.sqrt(disc)
+    lo = (-qb - sq) / (2.0 * qa)
+    hi = (-qb + sq) / (2.0 * qa)
+    if not (lo > -1e9 and hi < 1e9):
+        return ua, ub
+    a = max(ua, math.floor(lo - 0.5) - 2)
+    b = min(ub, math.ceil(hi - 0.5) + 3)
+    if b <= a:
+        return ua, ua
+    return a, b
 
 
 @njit

@@ -29,11 +29,16 @@ from payload.sources.sim._dvs_kernels import (
     noise_events,
     noise_step,
 )
-from payload.sources.sim._ground_kernels import rect_spans, render_albedo_spans, shade_spans
+from payload.sources.sim._ground_kernels import (
+    pool_chord,
+    rect_spans,
+    render_albedo_spans,
+    shade_spans,
+)
 
 __all__ = ["counting_sort", "dvs_spans", "dvs_step", "ground_window", "noise_events", "noise_step",
-           "outline_bounds", "part_boxes", "rect_spans", "render_albedo_spans", "render_parts",
-           "sample_texture", "shade_spans"]
+           "outline_bounds", "part_boxes", "pool_chord", "rect_spans", "render_albedo_spans",
+           "render_parts", "sample_texture", "shade_spans"]
 
 # Columns of the part table.
 P_SHAPE = 0  # 0 ellipse, 1 rectangle

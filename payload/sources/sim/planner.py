@@ -14,6 +14,7 @@ from typing import Protocol
 
 import numpy as np
 
+from payload._numba import njit
 from payload.config.schema import SimConfig
 from payload.sources.sim.camera import PinholeCamera
 from payload.sources.sim.scene import Scene
@@ -104,17 +105,16 @@ def light_rects(camera: PinholeCamera, R_wc: np.ndarray, C: np.ndarray, lights: 
     n = lights.shape[0]
     if n == 0:
         return np.zeros((0, 4), np.int64)
-    cx, cy, r = lights[:, 0], lights[:, 1], lights[:, 2]
     corners = np.empty((n, 4, 3))
-    for k, (sa, sb) in enumerate(((1, 1), (1, -1), (-1, -1), (-1, 1))):
-        corners[:, k, 0] = cx + sa * r
-        corners[:, k, 1] = cy + sb * r
-        corners[:, k, 2] = 0.0
+    pool_corners(lights, corners)
     uv, depth = camera.project(R_wc, C, corners)
-    return _clip_boxes(uv, np.all(depth > 1e-3, axis=1), width, height)
+    out = np.empty((n, 4), np.int64)
+    clip_boxes(uv, depth, width, height, out)  # _clip_boxes in one call (~50 -> 2 us)
+    return out
 
 
 def _clip_boxes(uv: np.ndarray, ok: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Numpy reference of :func:`clip_boxes` (the tests compare the two)."""
     out = np.empty((uv.shape[0], 4), np.int64)
     out[:, 0] = np.clip(np.floor(uv[..., 0].min(axis=1)) - 1, 0, width)
     out[:, 1] = np.clip(np.floor(uv[..., 1].min(axis=1)) - 1, 0, height)
@@ -123,3 +123,52 @@ def _clip_boxes(uv: np.ndarray, ok: np.ndarray, width: int, height: int) -> np.n
     # a pool partly behind the camera (steep tilt): take the whole frame, never too little
     out[~ok] = (0, 0, width, height)
     return out
+
+
+@njit
+def pool_corners(lights: np.ndarray, out: np.ndarray) -> None:
+    """Corners ``(cx +- r, cy +- r, 0)`` of each light pool's square into ``out`` (n, 4, 3),
+    in the order ``(+, +), (+, -), (-, -), (-, +)`` (``cx + (-r)`` is ``cx - r`` exactly)."""
+    for k in range(lights.shape[0]):
+        cx = lights[k, 0]
+        cy = lights[k, 1]
+        r = lights[k, 2]
+        out[k, 0, 0] = cx + r
+        out[k, 0, 1] = cy + r
+        out[k, 1, 0] = cx + r
+        out[k, 1, 1] = cy - r
+        out[k, 2, 0] = cx - r
+        out[k, 2, 1] = cy - r
+        out[k, 3, 0] = cx - r
+        out[k, 3, 1] = cy + r
+        for c in range(4):
+            out[k, c, 2] = 0.0
+
+
+@njit
+def clip_boxes(uv: np.ndarray, depth: np.ndarray, width: int, height: int,
+               out: np.ndarray) -> None:
+    """:func:`_clip_boxes` of ``uv`` (n, m, 2) with ``ok = all(depth > 1e-3)`` per row,
+    into ``out`` (n, 4) int64: the same floor / min / max / clip, so the same boxes."""
+    for k in range(uv.shape[0]):
+        u_lo = uv[k, 0, 0]
+        u_hi = uv[k, 0, 0]
+        v_lo = uv[k, 0, 1]
+        v_hi = uv[k, 0, 1]
+        ok = True
+        for c in range(uv.shape[1]):
+            u_lo = min(u_lo, uv[k, c, 0])
+            u_hi = max(u_hi, uv[k, c, 0])
+            v_lo = min(v_lo, uv[k, c, 1])
+            v_hi = max(v_hi, uv[k, c, 1])
+            ok = ok and depth[k, c] > 1e-3
+        if ok:
+            out[k, 0] = int(min(max(np.floor(u_lo) - 1.0, 0.0), width))
+            out[k, 1] = int(min(max(np.floor(v_lo) - 1.0, 0.0), height))
+            out[k, 2] = int(min(max(np.ceil(u_hi) + 2.0, 0.0), width))
+            out[k, 3] = int(min(max(np.ceil(v_hi) + 2.0, 0.0), height))
+        else:
+            out[k, 0] = 0
+            out[k, 1] = 0
+            out[k, 2] = width
+            out[k, 3] = height
