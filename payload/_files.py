@@ -20,3 +20,15 @@ def replaced_when_complete(dst: Path, tag: str) -> Iterator[Path]:
         os.replace(part, dst)
     finally:
         part.unlink(missing_ok=True)
+
+
+def make_folder(folder: Path) -> str | None:
+    """Create ``folder`` (and its parents); None when it exists or was made, else why not in
+    words for the caller's error (a file in the way, no permission, a read-only disk)."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError) as exc:
+        return f"{exc.filename} is a file, not a folder"
+    except OSError as exc:
+        return str(exc.strerror or exc)
+    return None

@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-from payload._files import replaced_when_complete
+from payload._files import make_folder, replaced_when_complete
 from payload.config import load_config
 from payload.config._loader import toml_string
 from payload.errors import CorruptFileError, SourceError
@@ -103,14 +103,9 @@ def convert(spec: str, out: Path, config: Path | None = None,
             raise SourceError(f"{spec}: cannot be read: {exc.strerror or exc}") from None
 
     try:
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-        except (FileExistsError, NotADirectoryError) as exc:
-            raise SourceError(f"{out}: cannot create its folder {out.parent}: "
-                              f"{exc.filename} is a file, not a folder") from None
-        except OSError as exc:  # no permission, read-only disk
-            raise SourceError(f"{out}: cannot create its folder {out.parent}: "
-                              f"{exc.strerror or exc}") from None
+        why = make_folder(out.parent)
+        if why is not None:
+            raise SourceError(f"{out}: cannot create its folder {out.parent}: {why}")
         try:
             with replaced_when_complete(out, "converting") as part:
                 n = writer.write(part, collect(iter(src)), src.sensor, src.info)

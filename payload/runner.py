@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from payload._files import make_folder
 from payload._latency import LatencyLog
 from payload._memory import rss_mb, trim_heap
 from payload._signals import RunSignals, SafeEcho, StopSignalError
@@ -318,14 +319,9 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
             stream = itertools.chain([first], stream)
         if cfg.recorder.enabled:
             log_path = out if out is not None else default_log_path(cfg, info)
-            try:
-                log_path.parent.mkdir(parents=True, exist_ok=True)
-            except (FileExistsError, NotADirectoryError) as exc:
-                raise RecorderError(f"cannot create the log folder {log_path.parent}: "
-                                    f"{exc.filename} is a file, not a folder") from None
-            except OSError as exc:  # no permission, read-only disk
-                raise RecorderError(f"cannot create the log folder {log_path.parent}: "
-                                    f"{exc.strerror or exc}") from None
+            why = make_folder(log_path.parent)
+            if why is not None:
+                raise RecorderError(f"cannot create the log folder {log_path.parent}: {why}")
             recorder = McapRecorder(log_path, cfg.recorder, sensor, info,
                                     config_toml(cfg), config_to_json(cfg),
                                     block_when_full=offline_run(cfg))

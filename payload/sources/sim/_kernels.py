@@ -70,6 +70,17 @@ N_LIGHT_COLS = 4
 
 
 @njit
+def _project(d0, d1, d2, R_wc, focal_px, cx_px, cy_px):
+    """Pixel ``(u, v)`` and depth of the world offset ``(d0, d1, d2)`` from the camera centre
+    (``R_wc`` columns: camera axes in world); depth floored at 1 µm for the division."""
+    p0 = d0 * R_wc[0, 0] + d1 * R_wc[1, 0] + d2 * R_wc[2, 0]
+    p1 = d0 * R_wc[0, 1] + d1 * R_wc[1, 1] + d2 * R_wc[2, 1]
+    depth = d0 * R_wc[0, 2] + d1 * R_wc[1, 2] + d2 * R_wc[2, 2]
+    zs = depth if depth > 1e-6 else 1e-6
+    return focal_px * p0 / zs + cx_px, focal_px * p1 / zs + cy_px, depth
+
+
+@njit
 def sample_texture(tex: np.ndarray, texel_m: float, x_m: float, y_m: float) -> float:
     """Bilinear sample of a square power-of-two tile that wraps, centred on the origin."""
     n = tex.shape[0]
@@ -302,15 +313,9 @@ def part_boxes(tab: np.ndarray, n: int, R_wc: np.ndarray, C: np.ndarray, focal_p
         for c in range(4):
             sa = 1.0 if c < 2 else -1.0
             sb = 1.0 if (c == 0 or c == 3) else -1.0
-            d0 = cx + sa * ha * co - sb * hb * si - C[0]
-            d1 = cy + sa * ha * si + sb * hb * co - C[1]
-            d2 = z - C[2]
-            p0 = d0 * R_wc[0, 0] + d1 * R_wc[1, 0] + d2 * R_wc[2, 0]
-            p1 = d0 * R_wc[0, 1] + d1 * R_wc[1, 1] + d2 * R_wc[2, 1]
-            depth = d0 * R_wc[0, 2] + d1 * R_wc[1, 2] + d2 * R_wc[2, 2]
-            zs = depth if depth > 1e-6 else 1e-6
-            u = focal_px * p0 / zs + cx_px
-            v = focal_px * p1 / zs + cy_px
+            u, v, depth = _project(cx + sa * ha * co - sb * hb * si - C[0],
+                                   cy + sa * ha * si + sb * hb * co - C[1], z - C[2],
+                                   R_wc, focal_px, cx_px, cy_px)
             u_lo = min(u_lo, u)
             u_hi = max(u_hi, u)
             v_lo = min(v_lo, v)
@@ -373,15 +378,8 @@ def outline_bounds(rows: np.ndarray, owner: np.ndarray, n_items: int, R_wc: np.n
             else:
                 a = OUTLINE_A[j] * ha
                 b = OUTLINE_B[j] * hb
-            d0 = cx + a * co - b * si - C[0]
-            d1 = cy + a * si + b * co - C[1]
-            d2 = z - C[2]
-            p0 = d0 * R_wc[0, 0] + d1 * R_wc[1, 0] + d2 * R_wc[2, 0]
-            p1 = d0 * R_wc[0, 1] + d1 * R_wc[1, 1] + d2 * R_wc[2, 1]
-            depth = d0 * R_wc[0, 2] + d1 * R_wc[1, 2] + d2 * R_wc[2, 2]
-            zs = depth if depth > 1e-6 else 1e-6
-            u = focal_px * p0 / zs + cx_px
-            v = focal_px * p1 / zs + cy_px
+            u, v, depth = _project(cx + a * co - b * si - C[0], cy + a * si + b * co - C[1],
+                                   z - C[2], R_wc, focal_px, cx_px, cy_px)
             out[k, 0] = min(out[k, 0], u)
             out[k, 1] = min(out[k, 1], v)
             out[k, 2] = max(out[k, 2], u)
