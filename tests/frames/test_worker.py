@@ -59,17 +59,24 @@ def test_worker_frames_equal_the_direct_renderer() -> None:
     assert w.renderer_snapshot()["stage"] == "frames"
 
 
-def test_full_queue_drops_packages_and_counts_their_events() -> None:
-    # GIVEN a worker whose output is stalled and a queue of one package
+def _stalled_worker(stall_s: float) -> tuple[FrameWorker, threading.Event, threading.Event]:
+    """A worker with a one-package queue whose ``on_frame`` hangs (up to ``stall_s``) until
+    ``release`` is set; ``entered`` is set when it starts hanging."""
     release = threading.Event()
     entered = threading.Event()
 
     def stall(*_: object) -> None:
         entered.set()
-        release.wait(10)
+        release.wait(stall_s)
 
     w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR), stall,
                     queue_packages=1)
+    return w, entered, release
+
+
+def test_full_queue_drops_packages_and_counts_their_events() -> None:
+    # GIVEN a worker whose output is stalled and a queue of one package
+    w, entered, release = _stalled_worker(10.0)
     batches = _batches(6, seed=1)
     assert w.put(batches[0], [], [], ())  # taken by the thread, which stalls in on_frame
     assert entered.wait(10)
@@ -126,15 +133,7 @@ def test_close_renders_the_last_partial_frame() -> None:
 
 def test_close_returns_within_its_timeout_when_the_thread_is_stalled() -> None:
     # GIVEN a worker stalled in on_frame (a sink that hangs) with its queue full
-    release = threading.Event()
-    entered = threading.Event()
-
-    def stall(*_: object) -> None:
-        entered.set()
-        release.wait(5)
-
-    w = FrameWorker(EventFrameRenderer(FrameConfig(period_us=10_000), SENSOR), stall,
-                    queue_packages=1)
+    w, entered, release = _stalled_worker(5.0)
     batches = _batches(2, seed=4)
     assert w.put(batches[0], [], [], ())
     assert entered.wait(10)

@@ -348,6 +348,26 @@ def _sim_children(ppid: int) -> list[int]:
     return out
 
 
+def _confirmed_fix_errors_m(log: Path, truth: list[TruthSample], cfg: Any) -> list[float]:
+    """Sorted distances (m) from each confirmed track's logged fix to the nearest visible
+    true intruder of the flight."""
+    from mcap.reader import make_reader
+
+    from payload.geodesy import latlon_to_enu
+
+    lat0, lon0 = cfg.sim.origin_lat_deg, cfg.sim.origin_lon_deg
+    targets = [(t.world_m[0], t.world_m[1]) for s in truth for t in s.targets
+               if t.visible and t.kind.value != "distractor"]
+    errors = []
+    with open(log, "rb") as fh:
+        for _s, _c, m in make_reader(fh).iter_messages(topics=["/tracks"]):
+            for tr in json.loads(m.data)["tracks"]:
+                if tr["status"] == "confirmed" and tr["geo"] is not None:
+                    e, n = latlon_to_enu(tr["geo"]["lat_deg"], tr["geo"]["lon_deg"], lat0, lon0)
+                    errors.append(min(math.hypot(e - x, n - y) for x, y in targets))
+    return sorted(errors)
+
+
 class _NoTelemetry:
     """The simulator as a source without telemetry (like a camera with no autopilot feed in
     its files): truth kept aside for the test."""
@@ -374,9 +394,7 @@ class _NoTelemetry:
 
 
 def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -> None:
-    from mcap.reader import make_reader
 
-    from payload.geodesy import latlon_to_enu
     from payload.publish.mavlink.autopilot import AutopilotStandIn
     from payload.runner import run
     from payload.sources.sim import SimSource
@@ -400,18 +418,8 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     assert summary.telemetry_samples == 0
     assert summary.mavlink_telemetry_samples > 10
     assert summary.geolocated_tracks, summary.to_text()
-    lat0, lon0 = cfg.sim.origin_lat_deg, cfg.sim.origin_lon_deg
-    targets = [(t.world_m[0], t.world_m[1]) for s in src.truth for t in s.targets
-               if t.visible and t.kind.value != "distractor"]
-    errors = []
-    with open(tmp_path / "c.mcap", "rb") as fh:
-        for _s, _c, m in make_reader(fh).iter_messages(topics=["/tracks"]):
-            for tr in json.loads(m.data)["tracks"]:
-                if tr["status"] == "confirmed" and tr["geo"] is not None:
-                    e, n = latlon_to_enu(tr["geo"]["lat_deg"], tr["geo"]["lon_deg"], lat0, lon0)
-                    errors.append(min(math.hypot(e - x, n - y) for x, y in targets))
+    errors = _confirmed_fix_errors_m(tmp_path / "c.mcap", src.truth, cfg)
     assert errors
-    errors.sort()
     assert errors[len(errors) // 2] < 3.0, errors[len(errors) // 2]  # median within 3 m
 
 
@@ -428,9 +436,7 @@ def test_a_camera_model_from_the_config_geolocates_a_source_that_states_none(
         tmp_path: Path) -> None:
     """A live camera states no intrinsics: ``[camera_model]`` gives them, and the first
     autopilot fix is the origin (before: tracks were never geolocated on a real flight)."""
-    from mcap.reader import make_reader
 
-    from payload.geodesy import latlon_to_enu
     from payload.publish.mavlink.autopilot import AutopilotStandIn
     from payload.recording.reader import LogReader
     from payload.runner import run
@@ -456,18 +462,8 @@ def test_a_camera_model_from_the_config_geolocates_a_source_that_states_none(
     info = LogReader(tmp_path / "cam.mcap").info
     assert info.camera is not None and info.camera.fx_px == cfg.sim.focal_px
     assert summary.geolocated_tracks, summary.to_text()
-    lat0, lon0 = cfg.sim.origin_lat_deg, cfg.sim.origin_lon_deg
-    targets = [(t.world_m[0], t.world_m[1]) for s in src.truth for t in s.targets
-               if t.visible and t.kind.value != "distractor"]
-    errors = []
-    with open(tmp_path / "cam.mcap", "rb") as fh:
-        for _s, _c, m in make_reader(fh).iter_messages(topics=["/tracks"]):
-            for tr in json.loads(m.data)["tracks"]:
-                if tr["status"] == "confirmed" and tr["geo"] is not None:
-                    e, n = latlon_to_enu(tr["geo"]["lat_deg"], tr["geo"]["lon_deg"], lat0, lon0)
-                    errors.append(min(math.hypot(e - x, n - y) for x, y in targets))
+    errors = _confirmed_fix_errors_m(tmp_path / "cam.mcap", src.truth, cfg)
     assert errors
-    errors.sort()
     assert errors[len(errors) // 2] < 3.0, errors[len(errors) // 2]  # median within 3 m
 
 
