@@ -27,7 +27,11 @@ TOLERANCE = 0.05  # absolute; a 2.5 s flight has ~230 scored target-windows: 0.0
 # them, far above run-to-run noise (none: fixed packaging, seeded simulator and discard)
 TRACK_TOLERANCE = 0.10  # MOTA/IDF1 move in bigger steps: one track confirmed a package later
 # shifts ~3 of ~700 matches, one extra false track ~100 false positives
-CASES = [Case("full", lt, "hover", 1, 2.5) for lt in ("day", "night", "dynamic")]
+# Night seed 3: in 2.5 s of night seed 1 no track matches a target (IDF1 0), and a
+# baseline of 0 cannot fall by TRACK_TOLERANCE: that check would be unable to fail.
+CASES = [Case("full", lt, "hover", seed, 2.5)
+         for lt, seed in (("day", 1), ("night", 3), ("dynamic", 1))]
+BOUNDED_BELOW_BY_ZERO = ("precision", "recall", "idf1")  # MOTA is unbounded below
 
 
 @pytest.mark.slow
@@ -41,13 +45,16 @@ def test_evaluation_metrics_do_not_regress(tmp_path) -> None:
                                 "recall": ev.detection.recall,
                                 "mota": mot.get("mota"), "idf1": mot.get("idf1")}
     if os.environ.get("UPDATE_BASELINES"):
+        _assert_every_check_can_fail(got)
         BASELINE.write_text(json.dumps({"duration_s": CASES[0].duration_s,
+                                        "seeds": {c.lighting: c.seed for c in CASES},
                                         "tolerance": TOLERANCE,
                                         "track_tolerance": TRACK_TOLERANCE, "cases": got},
                                        indent=1) + "\n")
         pytest.skip("baseline rewritten")
     base = json.loads(BASELINE.read_text())["cases"]
     assert set(base) == set(got)
+    _assert_every_check_can_fail(base)
     for key, m in got.items():
         for metric, tol in (("precision", TOLERANCE), ("recall", TOLERANCE),
                             ("mota", TRACK_TOLERANCE), ("idf1", TRACK_TOLERANCE)):
@@ -56,3 +63,12 @@ def test_evaluation_metrics_do_not_regress(tmp_path) -> None:
             if v > b + tol:
                 warnings.warn(f"{key} {metric} improved to {v:.3f} from {b:.3f}: refresh "
                               "the baseline (UPDATE_BASELINES=1)", stacklevel=1)
+
+
+def _assert_every_check_can_fail(cases: dict) -> None:
+    for key, m in cases.items():
+        for metric in BOUNDED_BELOW_BY_ZERO:
+            tol = TRACK_TOLERANCE if metric == "idf1" else TOLERANCE
+            assert (m[metric] or 0.0) > tol, (
+                f"{key} {metric} baseline {m[metric]} is within {tol} of 0: its check could "
+                "never fail; pick a longer flight or another seed for this case")
