@@ -93,7 +93,7 @@ def _motion_table(full: Sequence[LogEvaluation]) -> list[str]:
 
 def _tracking_table(groups: dict[str, GroupSummary]) -> list[str]:
     lines = ["| set | MOTA | IDF1 | HOTA | DetA | AssA | id sw./target-min | "
-             "track err px (median) | geo err m (median / p90) | within 1 m | "
+             "track err px (median) | geo err m (median / p95) | within 1 m | "
              "first detection s (median) | never detected | first alert s (median) | "
              "false alerts | false alerts / h |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -106,7 +106,7 @@ def _tracking_table(groups: dict[str, GroupSummary]) -> list[str]:
             f"{_f(t.get('deta'))} | {_f(t.get('assa'))} | "
             f"{_f(t.get('id_switches_per_target_minute'), 2)} | "
             f"{_f(loc['track_px']['median'], 1)} | {_f(loc['track_m']['median'], 2)} / "
-            f"{_f(loc['track_m']['p90'], 2)} | {_f(loc['tracking_accuracy_within_bound'])} | "
+            f"{_f(loc['track_m']['p95'], 2)} | {_f(loc['tracking_accuracy_within_bound'])} | "
             f"{_f(ttfd['median'], 2)} | {ttfd['never_detected']}/{ttfd['targets']} | "
             f"{_f(j['time_to_first_alert_s']['median'], 2)} | {j['alerts']['false']} | "
             f"{_f(j['alerts']['false_per_hour'], 0)} |")

@@ -301,10 +301,11 @@ def evaluate_log(data: LogData) -> LogEvaluation:
 
 def _stats(values: Sequence[float]) -> dict[str, float | int | None]:
     if not values:
-        return {"n": 0, "mean": None, "median": None, "p90": None}
+        return {"n": 0, "mean": None, "median": None, "p90": None, "p95": None}
     a = np.asarray(values, dtype=np.float64)
+    # p95: issue 5 states the geolocation target as median and 95th percentile
     return {"n": int(a.size), "mean": float(a.mean()), "median": float(np.median(a)),
-            "p90": float(np.percentile(a, 90))}
+            "p90": float(np.percentile(a, 90)), "p95": float(np.percentile(a, 95))}
 
 
 def _ratio(a: float, b: float) -> float | None:

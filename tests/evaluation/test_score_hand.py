@@ -59,6 +59,8 @@ def test_tracking_localisation_latency_alerts_by_hand(hand_log):
     assert loc["detection_px"]["n"] == 3
     assert loc["detection_px"]["mean"] == pytest.approx((math.sqrt(2) + 2.0 + 0.0) / 3)
     assert loc["detection_px"]["median"] == pytest.approx(math.sqrt(2))
+    # p95 (issue 5's geolocation measure), linear between ranks: 1.9 of 0..2 on (0, 1.41, 2)
+    assert loc["detection_px"]["p95"] == pytest.approx(math.sqrt(2) + 0.9 * (2 - math.sqrt(2)))
     assert (loc["track_px"]["n"], loc["track_px"]["median"]) == (15, pytest.approx(1.0))
     assert (loc["track_m"]["n"], loc["track_m"]["median"]) == (15, pytest.approx(0.5))
     assert loc["tracking_accuracy_within_bound"] == pytest.approx(15 / 24)  # 1 m bound
