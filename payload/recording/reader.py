@@ -188,10 +188,15 @@ class LogReader:
         """Why ``path`` is not the part ``want`` of this log (None: it is)."""
         if not path.is_file():
             return "is missing"
+        self.damage = None
         try:
             got = _segment_meta(self._read_metadata(path))
         except CorruptFileError as exc:
             return f"is unreadable ({exc.reason})"
+        if got is None and self.damage is not None:
+            # cut before its segment record (a part holding only the magic): not another
+            # log's file, as the text said
+            return f"is unreadable ({self.damage.reason})"
         return None if got == want else "belongs to another log"
 
     def _later_parts(self, first: Path, seg: _SegmentMeta, missing: int) -> list[Path]:
@@ -281,6 +286,13 @@ class LogReader:
                         self._damaged(exc)
                         return
                     if opcode == Opcode.FOOTER:
+                        # a file cut in its last 8 bytes (a disk that filled on the final
+                        # flush) has every record, but strict readers refuse it: not complete
+                        end = off + _REC_HEAD + length
+                        if fh.read(len(MAGIC)) != MAGIC:
+                            self._damaged(self._corrupt(end, "file ends without the closing "
+                                                             "magic after its Footer record"))
+                            return
                         self._footers += 1
                         return
                 else:  # indexes, statistics, summary: rebuilt by readers that need them

@@ -7,12 +7,14 @@ intact record starts without guessing. ``payload recover`` (issue 6) exposes thi
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from mcap.records import Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
+from payload.errors import PayloadError
 from payload.recording import channels as ch
 from payload.recording._event_codec import EventCodecError, decode_header
 from payload.recording.reader import LogReader
@@ -40,8 +42,12 @@ def recover(src: str | Path, dst: str | Path,
     """Copy every readable record of ``src`` into a new, finalised ``dst``.
 
     :raises CorruptFileError: when ``src`` is not a payload log at all (bad magic, no metadata).
+    :raises PayloadError: when ``dst`` is ``src`` (the same path, a link to it).
     """
     reader = LogReader(src, strict=False, follow_segments=False)
+    # opening dst truncates it before a byte of src is copied: recover(p, p) left 80 bytes
+    if os.path.exists(dst) and os.path.samefile(src, dst):
+        raise PayloadError(f"{dst}: the output must not overwrite the damaged input")
     topics: dict[str, int] = {}
     chan_topic: dict[int, str] = {}
     t_lo: int | None = None

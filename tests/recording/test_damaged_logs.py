@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
 
 from payload.config.schema import RecorderConfig
@@ -53,6 +54,8 @@ def _read_until_error(path: Path) -> tuple[list[EventBatch], CorruptFileError | 
 
 
 @pytest.mark.parametrize("fraction", [0.2, 0.45, 0.5, 0.77, 0.999])
+
+
 def test_cut_log_yields_every_complete_chunk_then_names_the_offset(
         tmp_path: Path, log: tuple[Path, list[EventBatch]], fraction: float) -> None:
     path, batches = log
@@ -129,6 +132,32 @@ def test_recover_writes_a_valid_log_of_the_prefix(tmp_path: Path, log: tuple[Pat
     report2 = recover(path, tmp_path / "again.mcap")
     assert not report2.was_damaged and report2.events == sum(len(b) for b in batches)
 
+
+@pytest.mark.parametrize("cut", [1, 4, 8])
+
+
+def test_a_log_cut_in_its_closing_magic_is_damaged_not_complete(
+        tmp_path: Path, log: tuple[Path, list], cut: int) -> None:
+    # GIVEN a finished log whose last bytes never reached the disk (the closing magic is
+    # the last write of the final flush): every record is there, but the stock reader
+    # refuses the file
+    path, batches = log
+    data = path.read_bytes()
+    cut_path = tmp_path / "nomagic.mcap"
+    cut_path.write_bytes(data[:-cut])
+    with open(cut_path, "rb") as fh, pytest.raises(McapError):
+        make_reader(fh).get_summary()
+    # THEN every batch reads, then the damage at the magic (before: complete, no damage)
+    out, err = _read_until_error(cut_path)
+    assert len(out) == len(batches) and all(map(same_batch, batches, out))
+    assert err is not None and err.offset == len(data) - 8 and "closing magic" in err.reason
+    s = LogReader(cut_path, strict=False).summary()
+    assert not s.complete and s.events == sum(len(b) for b in batches)
+    # and recover says so and keeps everything
+    report = recover(cut_path, tmp_path / "fixed.mcap")
+    assert report.was_damaged and report.damage_offset == len(data) - 8
+    assert report.events == sum(len(b) for b in batches)
+    assert LogReader(tmp_path / "fixed.mcap").summary().complete
 
 _CHILD = textwrap.dedent("""
     import sys, time

@@ -10,6 +10,7 @@ from mcap.reader import make_reader
 
 from payload.cli import main
 from payload.config.schema import RecorderConfig
+from payload.errors import PayloadError
 from payload.recording import LogReader, McapRecorder, recover
 from payload.recording.cli import recover_main
 from tests.recording._helpers import INFO, SENSOR, make_batches
@@ -93,3 +94,16 @@ def test_recover_copies_each_schema_and_channel_once(tmp_path: Path) -> None:
     assert _topics_and_schemas(tmp_path / "once.mcap") == want
     assert _topics_and_schemas(tmp_path / "twice.mcap") == want
     assert once.topics == twice.topics == LogReader(path).summary().messages
+
+
+def test_recover_called_onto_its_input_refuses_and_keeps_it(tmp_path: Path) -> None:
+    # GIVEN a damaged log, given to the library function as its own output (or a link to it)
+    cut, size = _cut_log(tmp_path)
+    link = tmp_path / "link.mcap"
+    link.hardlink_to(cut)
+    for dst in (cut, link):
+        # THEN it refuses before opening the output (before: truncated the input, 80 bytes)
+        with pytest.raises(PayloadError, match="must not overwrite"):
+            recover(cut, dst)
+        assert cut.stat().st_size == size
+    assert recover(cut, tmp_path / "fixed.mcap").was_damaged

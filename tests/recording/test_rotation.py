@@ -114,6 +114,25 @@ def test_a_missing_middle_part_is_damage_naming_it_and_the_parts_not_read(
     assert "scored without the start of its flight" in err
 
 
+@pytest.mark.parametrize("keep", [8, 100])
+
+
+def test_a_middle_part_cut_before_its_metadata_is_named_cut_not_foreign(
+        tmp_path: Path, keep: int) -> None:
+    # GIVEN a log in several parts whose second holds only its magic (or a few bytes more)
+    path = tmp_path / "flight.mcap"
+    _, rec = _record(path, RecorderConfig(chunk_size_bytes=64 * 1024, rotate_bytes=200_000))
+    cut = rec.paths[1]
+    cut.write_bytes(cut.read_bytes()[:keep])
+    # THEN the damage says it is unreadable, where it is cut (before: "belongs to another
+    # log", as for a foreign file)
+    r = LogReader(path, strict=False)
+    s = r.summary()
+    assert not s.complete and r.damage is not None and r.damage.path == str(cut)
+    assert "flight_001.mcap is unreadable (" in r.damage.reason
+    assert "another log" not in r.damage.reason and "flight_002.mcap" in r.damage.reason
+
+
 def test_parts_left_by_an_earlier_log_at_the_same_path_are_not_read(tmp_path: Path) -> None:
     # GIVEN a log in several parts, then a short one written to the same path
     path = tmp_path / "case.mcap"
