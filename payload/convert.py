@@ -107,7 +107,8 @@ def convert(spec: str, out: Path, config: Path | None = None,
         if why is not None:
             raise SourceError(f"{out}: cannot create its folder {out.parent}: {why}")
         try:
-            with replaced_when_complete(out, "converting") as part:
+            with replaced_when_complete(out, "converting",
+                                        inputs=() if spec == "sim" else (spec,)) as part:
                 n = writer.write(part, collect(iter(src)), src.sensor, src.info)
             side = sidecar_path(out)
             if truth or telemetry or src.info.camera is not None:

@@ -96,7 +96,7 @@ def export_log(log: str | Path, out: Path, min_interval_s: float = 0.2, truth: b
     writer = {ExportFormat.GEOJSON: write_geojson, ExportFormat.KML: write_kml,
               ExportFormat.CSV: write_csv}[fmt]
     out.parent.mkdir(parents=True, exist_ok=True)
-    with replaced_when_complete(out, "exporting") as part:
+    with replaced_when_complete(out, "exporting", inputs=(log,)) as part:
         writer(fp, part)
     return _report(fp, out, fmt)
 

@@ -58,7 +58,7 @@ def run_recover(src: Path, dst: Path, as_json: bool = False, force: bool = False
         raise PayloadError(f"{dst} already exists (an earlier recovery, or another flight's "
                            "log): choose another OUT, or --force to replace it")
     try:
-        with replaced_when_complete(dst, "recovering") as part:
+        with replaced_when_complete(dst, "recovering", inputs=(src,)) as part:
             r = recover(src, part)
     except OSError as exc:  # the output cannot be written (the input's errors are named)
         raise PayloadError(f"{dst}: cannot write the recovered log: {exc}") from exc

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 from payload.alerts import Alert, AlertKind, Severity
 from payload.cli import main
 from payload.config.schema import RecorderConfig
-from payload.errors import CorruptFileError
+from payload.errors import CorruptFileError, PayloadError
 from payload.events import EventBatch, Sensor, empty_events
 from payload.export import ExportError, collect, export_log
 from payload.export._collect import PathPoint, thin
@@ -319,3 +319,14 @@ def test_a_simulated_flight_exports_tracks_on_the_true_intruders(tmp_path: Path)
     # the reported fixes are on true intruders, as well as the tracks claim (~2.5 m, 95 %);
     # the geolocation bound is median <= 1 m, p95 <= 3 m
     assert median < 1.0 and p95 < 3.0, (median, p95, errors_m[-5:])
+
+
+def test_a_log_named_as_the_exports_temporary_file_is_refused_and_kept(
+        flight: Path, tmp_path: Path) -> None:
+    # GIVEN a log that carries the hidden name the export to out.kml is written through
+    log = tmp_path / ".out.exporting.kml"
+    log.write_bytes(flight.read_bytes())
+    # THEN the export refuses and keeps it (before: read, then overwritten and deleted)
+    with pytest.raises(PayloadError, match="temporary file"):
+        export_log(log, tmp_path / "out.kml")
+    assert log.read_bytes() == flight.read_bytes()

@@ -64,3 +64,15 @@ def test_a_cut_real_recording_converts_every_event_before_the_cut(tmp_path: Path
     got = _read(out)
     assert len(got) == len(want) > 0 and np.array_equal(got["t"], want["t"])
     assert np.array_equal(got["x"], want["x"]) and np.array_equal(got["p"], want["p"])
+
+
+def test_an_input_named_as_the_outputs_temporary_file_is_refused_and_kept(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # GIVEN an input that carries the hidden name `payload convert` writes out.npz through
+    src = tmp_path / ".out.converting.npz"
+    _reset_npz(src)
+    size = src.stat().st_size
+    # THEN converting it to out.npz refuses and keeps it (before: truncated, then deleted)
+    assert main(["convert", str(src), str(tmp_path / "out.npz"), "--partial"]) == 2
+    assert "temporary file" in capsys.readouterr().err
+    assert src.stat().st_size == size and not (tmp_path / "out.npz").exists()

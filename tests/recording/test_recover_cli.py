@@ -107,3 +107,16 @@ def test_recover_called_onto_its_input_refuses_and_keeps_it(tmp_path: Path) -> N
             recover(cut, dst)
         assert cut.stat().st_size == size
     assert recover(cut, tmp_path / "fixed.mcap").was_damaged
+
+
+def test_an_input_named_as_the_outputs_temporary_file_is_refused_and_kept(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    # GIVEN a damaged log that happens to carry the hidden name `payload recover` writes
+    # X.mcap through (a recovery killed half-way leaves one)
+    cut, size = _cut_log(tmp_path)
+    hidden = cut.rename(tmp_path / ".fixed.recovering.mcap")
+    # THEN recovering it to fixed.mcap refuses and keeps it (before: truncated, then deleted)
+    assert main(["recover", str(hidden), str(tmp_path / "fixed.mcap")]) == 2
+    assert "temporary file" in capsys.readouterr().err
+    assert hidden.stat().st_size == size
+    assert not (tmp_path / "fixed.mcap").exists()
