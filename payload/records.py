@@ -86,7 +86,7 @@ class TruthSample:
                 TargetTruth(
                     int(t["target_id"]),
                     TargetKind(t["kind"]),
-                    tuple(t["box_px"]),  # type: ignore[arg-type]
+                    _floats(t["box_px"]),  # type: ignore[arg-type]
                     _floats(t["world_m"]),  # type: ignore[arg-type]
                     _floats(t["velocity_mps"]),  # type: ignore[arg-type]
                     bool(t["visible"]),

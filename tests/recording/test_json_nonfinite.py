@@ -16,6 +16,7 @@ from payload import _json
 from payload.config.schema import RecorderConfig
 from payload.publish.mavlink.messages import tracking_image_status
 from payload.recording.writer import McapRecorder
+from payload.records import TargetKind, TargetTruth, TruthSample
 from tests.recording._helpers import INFO, SENSOR
 
 
@@ -65,3 +66,15 @@ def test_the_idle_tracking_status_logged_on_mavlink_out_is_valid_json(tmp_path: 
     assert recs["/mavlink/out"]["point_x"] is None  # type: ignore[index]
     assert recs["/mavlink/out"]["mavpackettype"] == "CAMERA_TRACKING_IMAGE_STATUS"  # type: ignore[index]
     assert recs["/mavlink/in"] == {"altitude_terrain": None, "x": 1.0}
+
+
+def test_a_truth_sample_with_unknown_values_reads_back_as_nan_everywhere() -> None:
+    # GIVEN a target without a box or a ground position (NaN), written as strict JSON
+    nan = math.nan
+    ts = TruthSample(5, (TargetTruth(3, TargetKind.PERSON, (nan, nan, nan, nan), (nan, nan, nan),
+                                     (nan, nan), False),))
+    back = TruthSample.from_json(_strict(_json.dumps(ts.to_json())[0]))  # type: ignore[arg-type]
+    # THEN every unknown is NaN again, the box too (before: None, which arithmetic refuses)
+    (tg,) = back.targets
+    assert all(isinstance(v, float) and math.isnan(v)
+               for v in (*tg.box_px, *tg.world_m, *tg.velocity_mps))
