@@ -109,6 +109,7 @@ async function poll(){
     try{ plan(s); }catch(e){ console.error(e); broken.push(`plan view: ${e}`); }
     const n = Object.keys(s.vehicles).length, up = Object.values(s.vehicles).filter(v=>v.alive).length;
     document.getElementById('summary').textContent = `${up}/${n} payloads alive, ${s.unacked} unacknowledged alert(s)` +
+      (s.bad_messages ? `, ${s.bad_messages} message(s) dropped (last: ${s.last_bad})` : '') +
       (broken.length ? ` -- NOT SHOWN: ${broken.join('; ')}` : '');
   }catch(e){ document.getElementById('summary').textContent = 'ground app unreachable: '+e; }
 }

@@ -138,10 +138,16 @@ class GroundApp:
             msg = m.decode(s.payload.to_bytes())
             if m.KEY_SUFFIX.get(msg.kind) != kind:
                 raise m.SchemaError(f"{msg.kind.value} message on key suffix {kind!r}")
-            with self._engine_lock:  # a new run id: forget the old run before this message
-                self.engine.note_run(vehicle, msg.run_id)
-            self.state.note_seq(vehicle, msg.kind.value, msg.seq)
             now = time.monotonic()
+            with self._engine_lock:  # a new run id: forget the old run before this message
+                ours = self.engine.note_run(vehicle, msg.run_id, now)
+                clash = [] if ours else self.engine.on_vehicle_clash(vehicle, msg.run_id or "",
+                                                                     now)
+            if not ours:
+                self._raise(clash)
+                raise m.SchemaError(f"run {msg.run_id} is another payload named {vehicle!r} "
+                                    "than the one shown: dropped")
+            self.state.note_seq(vehicle, msg.kind.value, msg.seq)
             fired: list[Fired] = []
             if msg.kind is m.Kind.TRACKS:
                 tracks = list(msg.body.get("tracks", []))
@@ -213,19 +219,36 @@ class GroundApp:
                 err = reply.err
                 self.state.bad(f"{key}: {err.payload.to_bytes()!r}" if err else f"{key}: ?")
                 continue
-            msg = m.decode(reply.ok.payload.to_bytes())
-            if msg.kind is not m.Kind.ALERT or msg.vehicle != vehicle:
-                raise m.SchemaError(f"{key} replied {msg.kind.value} of {msg.vehicle!r}")
+            # one reply it cannot take (a newer schema, a stray answer) is counted and named;
+            # raising here dropped every other alert of the reply set with it
+            try:
+                msg = m.decode(reply.ok.payload.to_bytes())
+                if msg.kind is not m.Kind.ALERT or msg.vehicle != vehicle:
+                    raise m.SchemaError(f"replied {msg.kind.value} of {msg.vehicle!r}")
+                if not isinstance(msg.body.get("alert"), dict):
+                    raise m.SchemaError(f"alert seq {msg.seq} has no alert object")
+            except Exception as exc:
+                self.state.bad(f"{key}: {exc}")
+                continue
             got.append(msg)
+        clash: list[Fired] = []
         with self._engine_lock:
             # a seq delivered with another wall time: the payload restarted (systemd, a
             # crash) while this app was not hearing it. Checked on all the replies before
             # any is taken, and under the lock: a live sign of the same restart handled
             # meanwhile has forgotten the old run, so it is not handled twice
+            now = time.monotonic()
             for run_id in dict.fromkeys(g.run_id for g in got):  # one run's replies
-                self.engine.note_run(vehicle, run_id)
+                if not self.engine.note_run(vehicle, run_id, now):
+                    # two payloads of this name answered: the other one's are not shown
+                    clash += self.engine.on_vehicle_clash(vehicle, run_id or "", now)
+                    dropped = [g for g in got if g.run_id == run_id]
+                    got = [g for g in got if g.run_id != run_id]
+                    self.state.bad(f"{key}: {len(dropped)} alert(s) of run {run_id}, another "
+                                   f"payload named {vehicle!r}: dropped")
             if self._gaps.conflicts(vehicle, ((g.seq, g.wall_time_ns) for g in got)):
                 self.engine.payload_restarted(vehicle)
+        self._raise(clash)
         for msg in got:
             with self._engine_lock:
                 if not self._gaps.recovered(vehicle, msg.seq, msg.wall_time_ns):

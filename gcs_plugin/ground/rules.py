@@ -18,6 +18,10 @@ Repeats suppressed this way are counted in ``suppressed``. A payload that restar
 per-kind message counter ``seq`` goes back, or the app sees it in the alert history) numbers
 its tracks and alerts from 1 again: the keys of its previous run are forgotten, so its new
 intruder #1 is announced (``restarts``; once per restart, however many signs of it come).
+Two payloads publishing under one vehicle name (the same ``run.vehicle`` on two drones) are
+told apart by their run ids: a run id that comes back after another replaced it is not a
+restart but a second payload, which raises ``vehicle_clash`` once; its messages are dropped
+(counted) while the newest run is heard, so the two do not take turns "restarting".
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from payload.errors import ConfigError
 
 Key = tuple[str, str, str]
 SEVERITY = {"intruder_new": 1, "geofence": 1, "payload_lost": 2, "payload_degraded": 4,
-            "payload_alert": 4}
+            "payload_alert": 4, "vehicle_clash": 2}
 
 
 LATE_SUFFIX = " (delivered late: missed on the link)"  # an alert fetched from history
@@ -188,11 +192,12 @@ class Deduper:
     def clear(self, key: Key) -> None:
         self.active.discard(key)
 
-    def forget(self, vehicle: str, rules: tuple[str, ...]) -> None:
-        """Drop ``vehicle``'s keys of ``rules`` altogether (active and cooldown): their
-        subjects now name other things (a restarted payload's ids)."""
+    def forget(self, vehicle: str, rules: tuple[str, ...], subject_prefix: str = "") -> None:
+        """Drop ``vehicle``'s keys of ``rules`` (whose subject starts with
+        ``subject_prefix``) altogether, active and cooldown: their subjects now name other
+        things (a restarted payload's ids)."""
         for key in [k for k in self.active | set(self.last_s)
-                    if k[1] == vehicle and k[0] in rules]:
+                    if k[1] == vehicle and k[0] in rules and k[2].startswith(subject_prefix)]:
             self.active.discard(key)
             self.last_s.pop(key, None)
 
@@ -216,19 +221,46 @@ class RuleEngine:
         self._alive: dict[str, bool] = {}
         self._last_seq: dict[tuple[str, str], int] = {}
         self._run_id: dict[str, str] = {}
+        self._runs: dict[str, dict[str, float]] = {}  # vehicle -> run id -> last heard (s)
         self.restarts: dict[str, int] = {}  # payload restarts seen per vehicle
+        self.clashes: dict[str, int] = {}  # messages dropped: another payload of the name
 
-    def note_run(self, vehicle: str, run_id: str | None) -> None:
+    def note_run(self, vehicle: str, run_id: str | None, now_s: float = 0.0) -> bool:
         """The envelope's ``run_id`` (random per payload start; None from payloads without
         one). A change is a restart, told at the new run's first message however long this
         app was not listening: the counters going back (:meth:`_seen`) tell it only while
-        the new run's seqs are below the old run's last ones."""
+        the new run's seqs are below the old run's last ones.
+
+        False: the message is of a run that an other one replaced and that is still heard,
+        i.e. a second payload under this vehicle name; the caller drops it and raises
+        :meth:`on_vehicle_clash`. Taking it for a restart each time the two alternated
+        forgot every key on every message and re-raised each intruder at the list rate. Once
+        the current run has been silent for ``health_timeout_s`` (that payload stopped, or
+        was renamed), the other one is taken as the vehicle again."""
         if run_id is None:
-            return
+            return True
         last = self._run_id.get(vehicle)
+        runs = self._runs.setdefault(vehicle, {})
+        if (run_id != last and run_id in runs and last is not None
+                and now_s - runs[last] <= self.cfg.health_timeout_s):
+            self.clashes[vehicle] = self.clashes.get(vehicle, 0) + 1
+            return False
+        runs[run_id] = now_s
         self._run_id[vehicle] = run_id
         if last is not None and last != run_id:
             self.payload_restarted(vehicle)
+        return True
+
+    def on_vehicle_clash(self, vehicle: str, run_id: str, now_s: float) -> list[Fired]:
+        """A message :meth:`note_run` refused: said once (the key is never cleared)."""
+        out: list[Fired] = []
+        self._fire(out, "vehicle_clash", vehicle, "run_id",
+                   f"{vehicle}: two payloads publish as vehicle {vehicle!r} (runs "
+                   f"{self._run_id.get(vehicle)} and {run_id}); only run "
+                   f"{self._run_id.get(vehicle)} is shown, the other's tracks and alerts are "
+                   "dropped: give each its own run.vehicle",
+                   now_s, run_ids=[self._run_id.get(vehicle), run_id])
+        return out
 
     def _seen(self, vehicle: str, kind: str, seq: int) -> None:
         """Track the per-kind message counter. One that goes back means the payload restarted:
@@ -251,6 +283,7 @@ class RuleEngine:
         run has raised since, so its alerts would be raised twice."""
         self.restarts[vehicle] = self.restarts.get(vehicle, 0) + 1
         self.dedup.forget(vehicle, ("intruder_new", "payload_alert", "geofence"))
+        self.dedup.forget(vehicle, ("payload_degraded",), "alert/")  # the payload's own
         for other in [k for k in self._last_seq if k[0] == vehicle and k[1] != keep]:
             del self._last_seq[other]  # the other kinds' counters restarted too
         if self.on_restart is not None:
@@ -313,7 +346,12 @@ class RuleEngine:
             self._fire(out, "intruder_new", vehicle, str(alert.get("track_id", -1)), text,
                        now_s, **detail)
         elif kind == "payload_degraded" and self.cfg.payload_degraded:
-            self._fire(out, "payload_degraded", vehicle, "health", text, now_s, **detail)
+            # keyed by its id, not by the ground rule's "health": the payload announces each
+            # condition once per change itself (payload/publish/alerts.py), and one shared
+            # key suppressed its MAVLink or clock alert (no ground rule checks them) while
+            # the ground's discard alert was active, or a second condition within cooldown_s
+            self._fire(out, "payload_degraded", vehicle, f"alert/{alert.get('alert_id')}",
+                       text, now_s, **detail)
         elif kind == "payload_recovered":
             self.dedup.clear(("payload_degraded", vehicle, "health"))
         elif kind != "intruder_new":
@@ -327,8 +365,11 @@ class RuleEngine:
         if not self.cfg.payload_degraded:
             return out
         why = []
-        disc = float(health.get("discard_fraction", 0.0))
-        if disc > self.cfg.max_discard_fraction:
+        # null on the wire is a NaN on the payload (docs/zenoh_schema.md): unknown, not a
+        # reason; float(None) raised here and hid a failed recorder or a lost camera too
+        disc = health.get("discard_fraction")
+        if (isinstance(disc, int | float) and not isinstance(disc, bool)
+                and disc > self.cfg.max_discard_fraction):
             why.append(f"discarding {disc:.0%} of events")
         if health.get("recorder_state") in self.cfg.bad_recorder_states:
             why.append(f"recorder {health.get('recorder_state')}")

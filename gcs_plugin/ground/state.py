@@ -133,7 +133,7 @@ class FleetState:
     def bad(self, why: str) -> None:
         with self._lock:
             self.bad_messages += 1
-            self.last_bad = why
+            self.last_bad = why[:500]  # shown on every screen: a payload's text, bounded
 
     def add_alert(self, f: Fired) -> GroundAlert:
         with self._lock:
@@ -173,4 +173,5 @@ class FleetState:
                 }
             return {"vehicles": vehicles, "alerts": [a.to_json() for a in self.alerts],
                     "unacked": sum(1 for a in self.alerts if not a.acked),
-                    "bad_messages": self.bad_messages, "journal_error": self.journal_error}
+                    "bad_messages": self.bad_messages, "last_bad": self.last_bad,
+                    "journal_error": self.journal_error}

@@ -62,6 +62,10 @@ def render(snap: dict[str, Any], max_alerts: int = 8) -> str:
     drawn gets a line saying why (and a log record); the others and the alerts still show."""
     lines = [f"== UAS payload ground view: {len(snap['vehicles'])} vehicle(s), "
              f"{snap['unacked']} unacknowledged alert(s), {snap['bad_messages']} bad message(s)"]
+    if snap["bad_messages"] and snap.get("last_bad"):
+        # the count alone did not say what was dropped (a newer payload's every message),
+        # and the log line saying it was wiped by the next screen
+        lines.append(f"!! last message dropped: {snap['last_bad']}")
     if snap.get("journal_error"):
         lines.append(f"!! ALERT JOURNAL NOT WRITTEN: {snap['journal_error']}")
     for name, v in sorted(snap["vehicles"].items()):

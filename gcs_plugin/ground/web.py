@@ -6,6 +6,7 @@ Routes::
     GET  /api/state              FleetState.snapshot() + the geofences
     GET  /api/frame?vehicle=V    the latest event frame of V (image/jpeg; 404 when none)
     POST /api/ack                {"alert_id": N} or {"all": true} -> {"acked": [ids]}
+                                 (Content-Type application/json, same origin only)
     GET  /live.kml               every vehicle's intruders with their trails, KML 2.2
     GET  /live.geojson           the same as GeoJSON (RFC 7946)
     GET  /live-link.kml          a KML NetworkLink to /live.kml refreshed every 2 s: open it
@@ -88,7 +89,20 @@ class _Handler(BaseHTTPRequestHandler):
         if urlparse(self.path).path != "/api/ack":
             self._json(404, {"error": f"no route {self.path}"})
             return
-        n = int(self.headers.get("Content-Length") or 0)
+        # Any web page the operator has open could otherwise acknowledge (silence) every
+        # alert: a cross-site POST of text/plain needs no CORS preflight. One of
+        # application/json does, which this server never grants; a foreign Origin is refused
+        ctype = (self.headers.get("Content-Type") or "").split(";")[0].strip().lower()
+        origin = self.headers.get("Origin")
+        if ctype != "application/json" or (
+                origin is not None and urlparse(origin).netloc != self.headers.get("Host")):
+            self._json(403, {"error": "acknowledge from this server's page (a same-origin "
+                                      "POST of application/json)"})
+            return
+        try:
+            n = int(self.headers.get("Content-Length") or 0)
+        except ValueError:  # before: the handler raised and the client got no answer
+            n = -1
         if not 0 < n <= MAX_BODY:
             self._json(400, {"error": f"body of {n} bytes; expected 1..{MAX_BODY}"})
             return

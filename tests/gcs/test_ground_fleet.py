@@ -113,3 +113,60 @@ def test_fleet_of_two_presence_geofence_entry_loss_journal_and_ack(tmp_path):
         assert sorted(acks) == shown
     finally:
         stop(a, b, *([g] if g is not None else []))
+
+
+@pytest.mark.timeout(60)
+def test_two_payloads_under_one_vehicle_name_are_said_once_not_taken_for_restarts(tmp_path):
+    from gcs_plugin.ground.app import GroundApp
+    from gcs_plugin.ground.rules import RulesConfig
+    from payload.config.schema import ZenohConfig
+    from payload.publish.zenoh_pub import ZenohPublisher
+    from tests.publish.mavlink_helpers import track, wait_for
+
+    def pub(port):
+        return ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",), lists_max_hz=0.0),
+                              "uas1", handle_sigterm=False)
+
+    # GIVEN two drones whose payloads were both left at run.vehicle = "uas1", and the ground
+    pa, pb = free_port(), free_port()
+    a, b = pub(pa), pub(pb)
+    events: list[dict] = []
+    app = GroundApp([f"tcp/127.0.0.1:{pa}", f"tcp/127.0.0.1:{pb}"],
+                    RulesConfig(payload_degraded=False, health_timeout_s=1.0),
+                    tmp_path / "j.jsonl", on_event=events.append)
+    try:
+        def shown_x():
+            v = app.state.snapshot()["vehicles"].get("uas1", {})
+            return [t["state"][0] for t in v.get("tracks", [])]
+
+        def shown_after(p, x):
+            p.publish_tracks(0, [track(1, x, x)])
+            time.sleep(0.05)
+            return shown_x() == [x]
+
+        assert wait_for(lambda: shown_after(a, 10.0), 10)
+        assert wait_for(lambda: shown_after(b, 50.0), 10)
+        # WHEN both publish their intruder #1 at 10 Hz for 2 s
+        for k in range(20):
+            a.publish_tracks(k * 100_000, [track(1, 10.0, 10.0)])
+            b.publish_tracks(k * 100_000, [track(1, 50.0, 50.0)])
+            time.sleep(0.1)
+        time.sleep(0.5)
+        # THEN the operator is told once that two payloads share the name; each intruder #1
+        # is announced once (before: every message "restarted" the vehicle, 40 restarts and an
+        # intruder alert per list), and the dropped messages are counted and named
+        alerts = [e for e in events if e.get("event") == "alert"]
+        rules = [e["rule"] for e in alerts]
+        assert rules.count("vehicle_clash") == 1, rules
+        assert rules.count("intruder_new") == 2, rules
+        assert app.engine.restarts == {"uas1": 1}
+        assert shown_x() == [50.0]  # the run heard last, not a flicker between the two
+        snap = app.state.snapshot()
+        assert snap["bad_messages"] >= 20 and "another payload" in app.state.last_bad
+        # AND when the second drone stops, the first is shown again after its silence
+        b.close()
+        assert wait_for(lambda: shown_after(a, 10.0), 10)
+    finally:
+        app.close()
+        a.close()
+        b.close()
