@@ -20,7 +20,7 @@ from payload.config.schema import MavlinkConfig
 from payload.events import Sensor
 from payload.publish.mavlink import messages as enc
 from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD, GuidanceLink
-from payload.publish.mavlink._mav import mavlink
+from payload.publish.mavlink._mav import NOT_OURS, mavlink
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
 from payload.publish.mavlink.telemetry import TelemetryAssembler
@@ -32,6 +32,7 @@ ONBOARD_STATUS_ID = 390
 CAMERA_INFORMATION_ID = 259
 MIN_INTERVAL_S = 0.01  # faster requests are clamped: 100 Hz is beyond any GCS display
 MAX_INTERVAL_US = 2**31 - 1  # MESSAGE_INTERVAL.interval_us is an int32 (~36 min)
+MESSAGE_INTERVAL_ID = 244
 
 
 class CommandHandlers:
@@ -71,15 +72,20 @@ class CommandHandlers:
         if msg_id == ONBOARD_STATUS_ID:
             # with the health flags, as the periodic one (a GCS asking on connect saw none)
             return mavlink.MAV_RESULT_ACCEPTED, [self._onboard_status()]
-        return mavlink.MAV_RESULT_DENIED, []
+        if msg_id == MESSAGE_INTERVAL_ID:
+            # common.xml: MESSAGE_INTERVAL answers REQUEST_MESSAGE with param1 = 244 and
+            # param2 = the message id, as GET_MESSAGE_INTERVAL does
+            return self._interval_of(int(msg.param2))
+        return NOT_OURS, []
 
     def _cmd_set_interval(self, msg: Any) -> tuple[int, list[Any]]:
         msg_id, interval_us = int(msg.param1), float(msg.param2)
         defaults = {IMAGE_STATUS_ID: self.cfg.image_status_interval_s,
                     GEO_STATUS_ID: self.cfg.geo_status_interval_s,
                     ONBOARD_STATUS_ID: self.cfg.onboard_status_period_s}
-        if msg_id not in defaults or not math.isfinite(interval_us) \
-                or interval_us > MAX_INTERVAL_US:
+        if msg_id not in defaults:
+            return NOT_OURS, []
+        if not math.isfinite(interval_us) or interval_us > MAX_INTERVAL_US:
             # beyond int32 µs MESSAGE_INTERVAL cannot say it back (GET_MESSAGE_INTERVAL
             # failed after such a SET was accepted)
             return mavlink.MAV_RESULT_DENIED, []
@@ -95,16 +101,31 @@ class CommandHandlers:
         return mavlink.MAV_RESULT_ACCEPTED, []
 
     def _cmd_get_interval(self, msg: Any) -> tuple[int, list[Any]]:
-        msg_id = int(msg.param1)
+        return self._interval_of(int(msg.param1))
+
+    def _interval_of(self, msg_id: int) -> tuple[int, list[Any]]:
         if msg_id not in self.intervals_s:
-            return mavlink.MAV_RESULT_DENIED, []
+            return NOT_OURS, []
         period = self.intervals_s[msg_id]
         return mavlink.MAV_RESULT_ACCEPTED, [
             mavlink.MAVLink_message_interval_message(msg_id, round(period * 1e6) if period else -1)]
 
+    def _for_another_camera(self, msg: Any, camera_id: float) -> bool:
+        """Is a broadcast track command for another camera? Its "Target camera ID": 0 (or
+        NaN, unset) all cameras, 7-255 a MAVLink camera's component id, 1-6 a camera the
+        autopilot proxies. One addressed to this component is this camera's whatever the id
+        (common.xml: the id targets autopilot-attached cameras and cameras in missions)."""
+        return (msg.target_component == 0 and math.isfinite(camera_id)
+                and round(camera_id) not in (0, self.cfg.component_id))
+
     def _cmd_track(self, msg: Any) -> tuple[int, list[Any]]:
         p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
         n = 2 if msg.command == mavlink.MAV_CMD_CAMERA_TRACK_POINT else 4
+        # the camera id is param4 of TRACK_POINT, param5 of TRACK_RECTANGLE (COMMAND_INT's x)
+        camera_id = p[3] if n == 2 else float(
+            msg.x if msg.get_type() == "COMMAND_INT" else msg.param5)
+        if self._for_another_camera(msg, camera_id):
+            return NOT_OURS, []
         if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:n]):
             return mavlink.MAV_RESULT_DENIED, []
         with self._lock:
@@ -118,6 +139,8 @@ class CommandHandlers:
         return mavlink.MAV_RESULT_ACCEPTED, [enc.tracking_image_status(picked, self._sel)]
 
     def _cmd_stop_tracking(self, msg: Any) -> tuple[int, list[Any]]:
+        if self._for_another_camera(msg, float(msg.param1)):
+            return NOT_OURS, []
         with self._lock:
             self._sel.release()
         return mavlink.MAV_RESULT_ACCEPTED, []

@@ -21,7 +21,7 @@ from typing import Any
 from payload.alerts import Severity
 from payload.config.schema import KeepInViewConfig
 from payload.guidance import CommandKind, GuidanceCommand, KeepInView, VehicleState
-from payload.publish.mavlink._mav import mavlink
+from payload.publish.mavlink._mav import NOT_OURS, mavlink
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.telemetry import TelemetryAssembler
 from payload.records import CameraModel
@@ -102,6 +102,10 @@ class GuidanceLink:
             telemetry=self._telemetry.latest(), telemetry_age_s=now - self._tel_mono)
 
     def _cmd_keep_in_view(self, msg: Any) -> tuple[int, list[Any]]:
+        if msg.target_component != self.cfg.component_id:
+            # MAV_CMD_USER_1 means what each receiver makes of it: one broadcast for some
+            # other component must not start (or stop) steering the vehicle
+            return NOT_OURS, []
         on = float(msg.param1)
         if on not in (0.0, 1.0):
             return mavlink.MAV_RESULT_DENIED, []

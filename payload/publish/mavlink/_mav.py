@@ -27,6 +27,11 @@ from payload.errors import ConfigError, PublishError
 mavlink: Any = mavutil.mavlink
 
 SIGNING_KEY_BYTES = 32
+# A command handler's result when the command's parameters name something this component
+# does not have (a message it never sends, another camera): a broadcast (target_component 0)
+# is left unanswered for the component that has it (a DENIED from here raced the autopilot's
+# ACCEPTED, and a GCS takes the first ACK of the command); one addressed here is DENIED.
+NOT_OURS = -1
 _log = logging.getLogger(__name__)
 _PREFIXES = ("udpin:", "udpout:", "udp:", "tcp:", "tcpin:", "udpbcast:")
 

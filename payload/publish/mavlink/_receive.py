@@ -16,7 +16,7 @@ from typing import Any
 
 from payload.config.schema import MavlinkConfig
 from payload.publish.mavlink._commands import COMMANDS
-from payload.publish.mavlink._mav import mavlink, mavutil
+from payload.publish.mavlink._mav import NOT_OURS, mavlink, mavutil
 from payload.publish.mavlink.telemetry import TelemetryAssembler
 
 _log = logging.getLogger(__name__)
@@ -154,6 +154,10 @@ class Receiver:
             # MAVLink's command protocol wants an answer, not silence until the GCS times out
             self._drop("command_invalid")
             result, follow_up = mavlink.MAV_RESULT_DENIED, []
+        if result == NOT_OURS:
+            if msg.target_component == 0:
+                return  # another component's (see _mav.NOT_OURS)
+            result = mavlink.MAV_RESULT_DENIED
         self._ack(msg, result)
         for m in follow_up:
             self._send(m)

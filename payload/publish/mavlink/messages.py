@@ -30,6 +30,9 @@ CAMERA_TRACKING_FLAGS = (mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_POINT
                          | mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_RECTANGLE
                          | mavlink.CAMERA_CAP_FLAGS_HAS_TRACKING_GEO_STATUS)
 NAN = float("nan")
+# ONBOARD_COMPUTER_STATUS.type: "6-9: Payload computers"; 0 is the vehicle's primary mission
+# computer, which this is not (a vehicle with one would have shown two)
+ONBOARD_TYPE_PAYLOAD = 6
 
 
 def _fixed_bytes(text: str, n: int) -> list[int]:
@@ -54,7 +57,9 @@ def tracking_image_status(primary: Track | None, sel: PrimarySelector) -> Any:
         return mavlink.MAVLink_camera_tracking_image_status_message(
             mavlink.CAMERA_TRACKING_STATUS_FLAGS_IDLE, mavlink.CAMERA_TRACKING_MODE_NONE,
             0, NAN, NAN, NAN, NAN, NAN, NAN, NAN, 0)
-    cx, cy = sel.normalised_centre(primary)
+    # the tracker keeps a track up to its exit margin outside the image: the point is held
+    # on the edge, as the box is, within common.xml's 0..1
+    cx, cy = (min(max(v, 0.0), 1.0) for v in sel.normalised_centre(primary))
     x0, y0, x1, y1 = sel.normalised_box(primary)
     status = mavlink.CAMERA_TRACKING_STATUS_FLAGS_ACTIVE
     if primary.status is TrackStatus.COASTING:
@@ -137,7 +142,7 @@ def onboard_computer_status(st: HostStatus, status_flags: int = 0) -> Any:
         return (vals + [fill] * n)[:n]
 
     return mavlink.MAVLink_onboard_computer_status_message(
-        int(time.time() * 1e6), st.uptime_ms & 0xFFFFFFFF, 0,
+        int(time.time() * 1e6), st.uptime_ms & 0xFFFFFFFF, ONBOARD_TYPE_PAYLOAD,
         pad(st.cpu_cores_pct, MAX_CORES, UINT8_UNUSED),
         pad([st.cpu_combined_pct], 10, UINT8_UNUSED),
         [UINT8_UNUSED] * 4, [UINT8_UNUSED] * 10,
