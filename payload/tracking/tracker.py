@@ -9,7 +9,8 @@ detection of an established one. Then the lifecycle runs:
   is a second detection of a tracked object (a split cluster) and is counted as a drop
   (``duplicate_detections``), never a new track;
 - tentative -> confirmed once it has ``confirm_hits`` hits within its first
-  ``confirm_window`` updates (otherwise deleted, ``tentative_expired``) *and* its filtered
+  ``confirm_window`` updates (otherwise deleted, ``tentative_expired``, as after
+  ``coast_timeout_us`` unsupported) *and* its filtered
   centre has moved ``confirm_min_displacement_px`` from its birth centroid: a track with the
   hits but without the motion stays tentative (not reported) until ``confirm_max_age_us``
   after birth (then ``no_motion``) or until unsupported for ``coast_after_us``
@@ -20,9 +21,13 @@ detection of an established one. Then the lifecycle runs:
   checker says so, :meth:`MultiTargetTracker.coast`); coasting -> confirmed on the next hit,
   same id;
 - deleted after ``coast_timeout_us`` without a hit (``coast_timeout``) or when the predicted
-  centre leaves the image (``left_image``);
-- a track deleted by ``coast_timeout`` is remembered for ``reid_window_us``: a new track that
-  confirms inside its predicted gate takes its id back (gauge ``reidentified``). A walker
+  centre leaves the image (``left_image``). The time limits hold across a gap in the stream
+  (one call seconds after the last): a track already past its limit takes no detection and
+  ends in that call, as it would have at a call in between, instead of taking any detection
+  with a gate grown over the gap;
+- a track deleted by ``coast_timeout`` is remembered for ``reid_window_us`` after its
+  timeout: a new track that confirms inside its predicted gate takes its id back (gauge
+  ``reidentified``). A walker
   lost for longer than the coast timeout (a cluster dropout, a crown) comes back with its
   id instead of counting an id switch;
 - two confirmed or coasting tracks in lockstep (``payload.tracking.lockstep``: boxes within
@@ -117,6 +122,9 @@ class _Lost:
     t_us: int  # time of its state
     x: np.ndarray
     P: np.ndarray
+    # when the coast timeout ended it: earlier than t_us when no call came in between (a gap
+    # in the stream); the re-identification window runs from here
+    ended_us: int
 
 
 class _IdAllocator:
@@ -203,15 +211,21 @@ class MultiTargetTracker:
             self._factory.predict(st.kf, (t_us - st.t_us) * 1e-6)
             st.t_us = t_us
             st.updates += 1
+        # before any detection can take a lost id: a gap in the stream longer than the
+        # window must not hand an id on with a covariance grown over the whole gap
+        self._lost = [lo for lo in self._lost if t_us - lo.ended_us <= self.cfg.reid_window_us
+                      and self._predicted_in_image(lo, t_us)]
         z = np.array([d.centroid_px for d in dets], dtype=np.float64).reshape(-1, 2)
         R = np.array([self._factory.noise.measurement_noise(d) for d in dets]).reshape(-1, 2, 2)
         matched: dict[int, int] = {}  # track index -> detection index
         free = list(range(len(dets)))
         in_gate = np.zeros(len(dets), dtype=bool)
-        established = [i for i, st in enumerate(self._tracks)
-                       if st.status is not TrackStatus.TENTATIVE]
-        tentative = [i for i, st in enumerate(self._tracks)
-                     if st.status is TrackStatus.TENTATIVE]
+        # a track already past its time limit (no call in between to end it: a gap of seconds
+        # in the stream) has P grown until its gate holds any detection in the image; it ends
+        # in this call's lifecycle and must not first take a detection (and its id) with it
+        usable = [i for i, st in enumerate(self._tracks) if not self._expired(st, t_us)]
+        established = [i for i in usable if self._tracks[i].status is not TrackStatus.TENTATIVE]
+        tentative = [i for i in usable if self._tracks[i].status is TrackStatus.TENTATIVE]
         for group in (established, tentative):
             if not group or not free:
                 continue
@@ -255,13 +269,15 @@ class MultiTargetTracker:
             # take the id back and be reported as one union box without any lockstep test
             out.append(replace(group_snapshot([st.snapshot() for st, _ in members]),
                                status=TrackStatus.DELETED))
-            timed_out = [st.snapshot() for st, r in members if r == "coast_timeout"]
+            timed_out = [st for st, r in members if r == "coast_timeout"]
             if timed_out and self.cfg.reid_window_us > 0:
-                lo = group_snapshot(timed_out)
-                self._lost.append(_Lost(tid, lo.t_us, np.array(lo.state, dtype=np.float64),
-                                        np.array(lo.covariance, dtype=np.float64)))
-        self._lost = [lo for lo in self._lost if t_us - lo.t_us <= self.cfg.reid_window_us
-                      and self._predicted_in_image(lo, t_us)]
+                lo = group_snapshot([st.snapshot() for st in timed_out])
+                ended_us = min(t_us, max(st.last_hit_us for st in timed_out)
+                               + self.cfg.coast_timeout_us)
+                if t_us - ended_us <= self.cfg.reid_window_us:
+                    self._lost.append(_Lost(tid, lo.t_us, np.array(lo.state, dtype=np.float64),
+                                            np.array(lo.covariance, dtype=np.float64),
+                                            ended_us))
         born: list[Detection] = []
         for j in free:
             d = dets[j]
@@ -346,6 +362,13 @@ class MultiTargetTracker:
         return (statistics.median(w for w, _ in st.sizes),
                 statistics.median(h for _, h in st.sizes))
 
+    def _expired(self, st: _TrackState, t_us: int) -> bool:
+        """Is ``st`` unsupported for longer than :meth:`_lifecycle` lets it live?"""
+        cfg = self.cfg
+        limit_us = (cfg.coast_after_us if st.status is TrackStatus.TENTATIVE and st.hits_ok
+                    else cfg.coast_timeout_us)
+        return t_us - st.last_hit_us > limit_us
+
     def _moved(self, st: _TrackState) -> bool:
         """Has the filtered centre left the birth centroid by the confirmation displacement?"""
         d_min = self.cfg.confirm_min_displacement_px
@@ -368,7 +391,11 @@ class MultiTargetTracker:
         unsupported_us = t_us - st.last_hit_us
         if st.status is TrackStatus.TENTATIVE:
             if not st.hits_ok:
-                return "tentative_expired" if st.updates >= cfg.confirm_window else None
+                # the window is in updates, but a track unseen for the coast timeout ends
+                # whatever the package rate (one update can span a gap of seconds)
+                expired = (st.updates >= cfg.confirm_window
+                           or unsupported_us >= cfg.coast_timeout_us)
+                return "tentative_expired" if expired else None
             # has the hits, waits for the motion: only while it is still seen
             if t_us - st.born_us >= cfg.confirm_max_age_us:
                 return "no_motion"

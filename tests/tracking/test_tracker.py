@@ -166,3 +166,58 @@ def test_time_going_backwards_is_an_error() -> None:
     tr.process([], 1000)
     with pytest.raises(ValueError, match="backwards"):
         tr.process([], 999)
+
+
+def _walker(tr: MultiTargetTracker, n: int) -> int:
+    """A walker at 20 px/s along y = 100, detected for ``n`` 10 ms packages; its last time."""
+    for k in range(n):
+        t = k * STEP_US
+        tr.process([det(t, 60 + 20 * t * 1e-6, 100)], t)
+    return (n - 1) * STEP_US
+
+
+def test_track_does_not_take_a_far_detection_after_a_gap_in_the_stream() -> None:
+    # GIVEN a confirmed walker, then no package for 2 s (a stalled source), then a detection
+    # 130 px from its prediction: inside the gate of a covariance grown over 2 s
+    cfg = TrackingConfig()
+    tr = MultiTargetTracker(cfg, SENSOR)
+    t_last = _walker(tr, 100)
+    assert [t.status for t in tr.tracks()] == [TrackStatus.CONFIRMED]
+    t = t_last + 2_000_000
+    out = _by_id(tr.process([det(t, 250, 200)], t))
+    # THEN the walker's track ended at its coast timeout (it is not moved onto the newcomer,
+    # which starts a tentative track of its own)
+    assert out[1].status is TrackStatus.DELETED
+    assert tr.stats.dropped["coast_timeout"] == 1
+    assert out[2].status is TrackStatus.TENTATIVE
+    assert out[2].position_px == (250.0, 200.0)
+
+
+def test_tentative_track_does_not_take_a_far_detection_after_a_gap_in_the_stream() -> None:
+    # GIVEN a tentative track with 5 hits (of the 15 it needs), then no package for 1 s
+    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    t_last = _walker(tr, 5)
+    t = t_last + 1_000_000
+    out = _by_id(tr.process([det(t, 200, 180)], t))
+    # THEN it expired: the detection 140 px away starts a track, it adds no sixth hit
+    assert out[1].status is TrackStatus.DELETED
+    assert tr.stats.dropped["tentative_expired"] == 1
+    assert out[2].status is TrackStatus.TENTATIVE and out[2].hits == 1
+
+
+def test_lost_id_is_not_handed_on_after_a_gap_longer_than_the_reid_window() -> None:
+    # GIVEN a confirmed walker, then no package for 2 s: its coast timeout (0.3 s) and the
+    # re-identification window after it (1.5 s) both passed inside the gap
+    cfg = TrackingConfig()
+    assert cfg.coast_timeout_us + cfg.reid_window_us < 2_000_000
+    tr = MultiTargetTracker(cfg, SENSOR)
+    t0 = _walker(tr, 100) + 2_000_000
+    ids = set()
+    for k in range(60):
+        # WHEN a new target appears 80 px from the lost walker's prediction and confirms
+        t = t0 + k * STEP_US
+        dets = [det(t, 150 + 40 * k * STEP_US * 1e-6, 180)] if k else []
+        ids |= {tk.track_id for tk in _confirmed(tr.process(dets, t))}
+    # THEN it gets a fresh id, not the walker's
+    assert ids == {2}
+    assert "reidentified" not in tr.stats.gauges
