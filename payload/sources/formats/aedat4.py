@@ -60,6 +60,41 @@ def packet_offsets(path: Path) -> Iterator[tuple[int, int, int]]:
             pos += 8 + n
 
 
+def check_description(path: Path) -> None:
+    """Raise :class:`CorruptFileError` unless the file header (a flatbuffer ``IOHeader``:
+    compression, data table position, the XML description string) is whole and its XML is
+    UTF-8. ``aedat`` takes the XML as UTF-8 without checking: on damaged bytes it panics with
+    a message that is not UTF-8 itself, and pyo3 then aborts the whole process."""
+    with path.open("rb") as fh:
+        fh.seek(_PREAMBLE)
+        size_word = fh.read(4)
+        n = int.from_bytes(size_word, "little") if len(size_word) == 4 else -1
+        buf = fh.read(n) if 0 <= n <= path.stat().st_size else b""
+    if n < 0 or len(buf) < n:
+        raise CorruptFileError(str(path), _PREAMBLE, f"AEDAT4 header of {max(n, 0)} bytes is "
+                               "cut by the end of the file")
+
+    def u32(at: int, nbytes: int = 4) -> int:
+        if not 0 <= at <= len(buf) - nbytes:
+            raise CorruptFileError(str(path), _PREAMBLE + 4, "AEDAT4 header flatbuffer points "
+                                   f"outside its {len(buf)} bytes")
+        return int.from_bytes(buf[at : at + nbytes], "little")
+
+    root = u32(0)
+    vtable = root - (u32(root) ^ 0x8000_0000) + 0x8000_0000  # soffset: int32
+    field = u32(vtable + 8, 2) if u32(vtable, 2) > 8 else 0  # field 2: infoNode
+    if field == 0:
+        return
+    start = root + field + u32(root + field)
+    length = u32(start)
+    u32(start + 4 + length, 0)  # the string's bytes are inside the header
+    try:
+        buf[start + 4 : start + 4 + length].decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise CorruptFileError(str(path), _PREAMBLE + 4 + start + 4 + exc.start,
+                               "AEDAT4 description XML is not UTF-8") from None
+
+
 def _source_name(path: Path) -> str | None:
     with path.open("rb") as fh:
         head = fh.read(1 << 16).decode("latin-1")
@@ -77,6 +112,7 @@ class Aedat4FileSource(FileSource):
         import aedat
 
         self._aedat = aedat
+        check_description(self.path)
         try:
             streams = aedat.Decoder(str(self.path)).id_to_stream()
         except BaseException as exc:  # aedat panics (pyo3 PanicException) on some damage

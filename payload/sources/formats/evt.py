@@ -169,6 +169,7 @@ _PLUGIN_GEOMETRY: tuple[tuple[str, int, int], ...] = (
     ("gen31", 640, 480), ("gen3", 640, 480), ("imx8", 640, 512), ("genx320", 320, 320),
 )
 _MAX_HEADER_BYTES = 1 << 20
+MAX_ADDRESS = 1 << 11  # EVT 2.0 / 3.0 x and y fields are 11 bits
 
 
 def read_raw_header(head: bytes) -> tuple[dict[str, str], int]:
@@ -198,6 +199,12 @@ def raw_version(fields: dict[str, str]) -> int | None:
     return None
 
 
+def _size(value: str) -> int:
+    """A header width/height; -1 when it is not a number (a damaged header: refused by
+    :class:`EvtFileSource` with the value, instead of a bare ``ValueError`` from ``int``)."""
+    return int(value) if value.strip().isdigit() else -1
+
+
 def raw_geometry(fields: dict[str, str], version: int) -> tuple[int, int, str]:
     """(width, height, how it was found) from the header, the plugin name or the default."""
     if m := re.match(r"\s*(\d+)\s*x\s*(\d+)", fields.get("geometry", "")):
@@ -206,9 +213,9 @@ def raw_geometry(fields: dict[str, str], version: int) -> tuple[int, int, str]:
         kv.split("=", 1) for kv in fields.get("format", "").split(";") if "=" in kv
     )
     if "width" in fmt and "height" in fmt:
-        return int(fmt["width"]), int(fmt["height"]), "format"
+        return _size(fmt["width"]), _size(fmt["height"]), "format"
     if "width" in fields and "height" in fields:
-        return int(fields["width"]), int(fields["height"]), "width/height"
+        return _size(fields["width"]), _size(fields["height"]), "width/height"
     plugin = fields.get("plugin_name", "").lower()
     for key, w, h in _PLUGIN_GEOMETRY:
         if key in plugin:
@@ -245,6 +252,14 @@ class EvtFileSource(FileSource):
         self.version = version
         w, h, how = raw_geometry(fields, version)
         w, h = width_px or w, height_px or h
+        if not (0 < w <= MAX_ADDRESS and 0 < h <= MAX_ADDRESS):
+            # EVT 2/3 addresses are 11 bits: any other size is a damaged header, and would
+            # size every per-pixel map downstream
+            said = {k: fields[k][:60] for k in ("geometry", "format", "width", "height")
+                    if k in fields}
+            raise CorruptFileError(
+                str(self.path), 0, f"header geometry {w}x{h} (from {how}: {said}) is not a "
+                f"sensor size of 1..{MAX_ADDRESS} pixels a side")
         self.chunk_bytes = max(16, int(chunk_bytes)) // 4 * 4
         name = fields.get("plugin_name") or fields.get("sensor_name") or f"Prophesee EVT{version}"
         self._sensor = Sensor(w, h, name)

@@ -85,6 +85,12 @@ class Hdf5Source(FileSource):
             raise CorruptFileError(p, 0, f"the HDF5 library cannot open it: {exc}") from None
         try:
             self._setup(width, height, time_unit)
+        except (KeyError, RuntimeError, ValueError, TypeError, OSError) as exc:
+            # h5py raises these when damaged metadata (an object header, an attribute, a
+            # link) is read; the library names no byte offset
+            self._h5.close()
+            raise CorruptFileError(p, 0, f"damaged HDF5 metadata: {type(exc).__name__}: "
+                                   f"{exc}") from None
         except BaseException:
             self._h5.close()
             raise

@@ -22,9 +22,10 @@ raises :class:`~payload.errors.CorruptFileError` with the byte offset of the bro
 
 from __future__ import annotations
 
+import functools
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -40,6 +41,7 @@ from payload.sources.registry import FileFormat, register_reader
 
 CHUNK_EVENTS = 1 << 20
 _V5_HEADER_BYTES = 128
+_MI_MATRIX = 14
 _MI_COMPRESSED = 15
 _PREFERRED = ("TD", "events", "td", "ev", "Events", "CD", "cd")
 _T_NAMES = ("ts", "t", "timestamp", "timestamps", "time")
@@ -54,6 +56,11 @@ def _check_v5_structure(path: Path) -> None:
         head = fh.read(_V5_HEADER_BYTES)
         if len(head) < _V5_HEADER_BYTES:
             raise CorruptFileError(str(path), len(head), "file shorter than the 128-byte header")
+        if head[126:128] not in (b"IM", b"MI") or 0 in head[:4]:
+            # scipy.io takes a header with a 0 in its first 4 bytes for MATLAB v4 and sizes
+            # an array from whatever bytes follow (1.7 GB for one zeroed byte)
+            raise CorruptFileError(str(path), 0, "damaged MATLAB 5 header (text "
+                                   f"{head[:8]!r}, endian indicator {head[126:128]!r})")
         endian = "<" if head[126:128] == b"IM" else ">"
         off = _V5_HEADER_BYTES
         while off < size:
@@ -72,11 +79,46 @@ def _check_v5_structure(path: Path) -> None:
                     f"data element of {nbytes} bytes extends past the end of the file ({size} bytes)")
             if mtype == _MI_COMPRESSED:
                 try:
-                    zlib.decompressobj().decompress(fh.read(nbytes))
+                    inflated = zlib.decompressobj().decompress(fh.read(nbytes))
                 except zlib.error as exc:
                     raise CorruptFileError(str(path), off,
                                            f"compressed variable does not inflate: {exc}") from None
+                _check_elements(str(path), inflated, 0, len(inflated), endian,
+                                functools.partial(_in_inflated, off))
+            elif mtype == _MI_MATRIX:
+                _check_elements(str(path), fh.read(nbytes), 0, nbytes, endian,
+                                functools.partial(_in_file, off + 8))
             off = end + ((8 - end % 8) % 8 if mtype != _MI_COMPRESSED else 0)
+
+
+def _in_file(base: int, offset: int) -> tuple[int, str]:
+    return base + offset, ""
+
+
+def _in_inflated(element: int, offset: int) -> tuple[int, str]:
+    return element, f" (byte {offset} of the inflated variable)"
+
+
+def _check_elements(path: str, buf: bytes, start: int, end: int, endian: str,
+                    where: Callable[[int], tuple[int, str]]) -> None:
+    """Every data element in ``buf[start:end]`` (one variable's bytes) fits inside it, those
+    of nested matrices (struct fields, cells) too. scipy.io allocates an element's declared
+    size before reading it, so one damaged size made a 3 kB file take 2 GB of memory.
+    ``where(offset in buf)`` gives the file offset to report and a note."""
+    off = start
+    while off + 8 <= end:  # fewer bytes left: the padding to 8
+        mtype, nbytes = struct.unpack_from(endian + "II", buf, off)
+        if mtype > 0xFFFF:  # small data element: type and size share the first word
+            off += 8
+            continue
+        body = off + 8
+        if body + nbytes > end:
+            at, note = where(off)
+            raise CorruptFileError(path, at, f"data element of {nbytes} bytes extends past "
+                                   f"the {end - off} bytes of the variable holding it{note}")
+        if mtype == _MI_MATRIX:
+            _check_elements(path, buf, body, body + nbytes, endian, where)
+        off = body + nbytes + (8 - nbytes % 8) % 8
 
 
 def _load_v5(path: Path) -> dict[str, Any]:
@@ -211,7 +253,10 @@ class MatSource(FileSource):
             head = fh.read(128)
         v73 = head.startswith(b"MATLAB 7.3")
         data = _load_v73(self.path) if v73 else _load_v5(self.path)
-        cols, extra = _find_events(data, variable, columns)
+        try:
+            cols, extra = _find_events(data, variable, columns)
+        except SourceError as exc:  # say which file: `payload run` prints only this line
+            raise SourceError(f"{self.path}: {exc}") from None
         base = cols.one_based if one_based is None else one_based
         x = cols.x.astype(np.int64) - int(base)
         y = cols.y.astype(np.int64) - int(base)

@@ -14,7 +14,11 @@ record and then raises :class:`~payload.errors.CorruptFileError` at the first in
 
 from __future__ import annotations
 
+import math
+import struct
+import tokenize
 import zipfile
+import zlib
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import Any
@@ -30,6 +34,11 @@ from payload.sources.formats._geometry import infer_sensor_of
 from payload.sources.registry import FileFormat, FileWriter, register_reader, register_writer
 
 CHUNK_EVENTS = 1 << 20
+# What zipfile, zlib and numpy's NPY header parser raise on damaged bytes (the header is a
+# Python literal: a damaged one fails in the tokenizer or ``ast``).
+_NPY_DAMAGE = (ValueError, OSError, EOFError, KeyError, NotImplementedError, RuntimeError,
+               SyntaxError,
+               tokenize.TokenError, zlib.error, struct.error)
 ZIP_MAGIC = b"PK\x03\x04"
 NPY_MAGIC = b"\x93NUMPY"
 
@@ -47,20 +56,36 @@ class NumpySource(FileSource):
         arrays, meta = self._load()
         t, x, y, _p = arrays
         self._cols = arrays
-        declared = C.normalise_unit(time_unit or meta.get("time_unit"))
+        declared = C.normalise_unit(time_unit or self._meta(meta, "time_unit", str))
         self._unit, guessed = C.time_unit_for(t.dtype, declared)
         extra: dict[str, Any] = {"format": self.format_name, "time_unit": self._unit,
                                  "time_unit_inferred": guessed}
-        w = width or meta.get("width")
-        h = height or meta.get("height")
+        w = width or self._meta(meta, "width", int)
+        h = height or self._meta(meta, "height", int)
         if w is None or h is None:
             self._sensor = infer_sensor_of(np.asarray(x), np.asarray(y))
             extra["resolution"] = "inferred"
         else:
-            self._sensor = Sensor(int(w), int(h))
+            try:
+                self._sensor = Sensor(int(w), int(h))
+            except ValueError as exc:
+                raise self._corrupt(0, f"sensor size {w}x{h}: {exc}") from None
         self._info = RecordingInfo("file", self._sensor.name, self._sensor.width_px,
                                    self._sensor.height_px, extra=extra)
         self._load_sidecar()
+
+    def _meta(self, meta: dict[str, Any], key: str, kind: type) -> Any:
+        """Scalar ``key`` of the archive (None if absent), refused as damage when it is not
+        one of ``kind`` (a time unit that is no string, a size that is no integer)."""
+        v = meta.get(key)
+        if v is None or (isinstance(v, kind) and not isinstance(v, bool)):
+            if kind is str and v is not None:
+                try:
+                    return C.normalise_unit(v)
+                except ValueError as exc:
+                    raise self._corrupt(0, f"NPZ 'time_unit': {exc}") from None
+            return v
+        raise self._corrupt(0, f"NPZ {key!r} is {v!r}, not a {kind.__name__}")
 
     def _corrupt(self, offset: int, reason: str, unit: str = "byte") -> CorruptFileError:
         return CorruptFileError(str(self.path), offset, reason, unit)
@@ -77,23 +102,44 @@ class NumpySource(FileSource):
         try:
             with np.load(self.path, allow_pickle=False) as z:
                 names = list(z.files)
-                meta = {k: z[k].item() if z[k].shape == () else z[k].tolist()
-                        for k in ("width", "height", "time_unit") if k in names}
+                meta = {k: (a.item() if a.shape == () else a.tolist())
+                        for k in ("width", "height", "time_unit") if k in names
+                        for a in (self._member(z, k),)}
                 if "events" in names:
-                    return self._columns_of(z["events"], "'events'"), meta
+                    return self._columns_of(self._member(z, "events"), "'events'"), meta
                 roles = [C.pick(names, c) for c in (C.T_NAMES, C.X_NAMES, C.Y_NAMES, C.P_NAMES)]
                 if None in roles:
                     raise self._corrupt(0, f"NPZ has arrays {names}; expected t,x,y,p (or "
                                         "ts,xs,ys,ps) or a structured 'events'")
-                cols = tuple(np.asarray(z[r]) for r in roles if r is not None)
+                cols = tuple(np.asarray(self._member(z, r)) for r in roles if r is not None)
         except zipfile.BadZipFile as exc:
             raise self._corrupt(size, f"damaged or truncated zip (archive of {size} bytes): "
                                 f"{exc}") from None
-        except (ValueError, OSError, EOFError) as exc:
-            raise self._corrupt(0, f"unreadable NPZ member: {exc}") from None
+        except _NPY_DAMAGE as exc:  # zipfile/zlib/numpy's header parser on damaged bytes
+            raise self._corrupt(0, f"unreadable NPZ member: {type(exc).__name__}: {exc}") from None
         if len({c.shape[0] for c in cols}) != 1:
             raise self._corrupt(0, f"columns differ in length: {[c.shape for c in cols]}")
         return cols, meta
+
+    def _member(self, z: Any, name: str) -> np.ndarray:
+        """NPZ member ``name``, once its NPY header is known to ask for no more bytes than
+        the member holds: numpy allocates the declared array before reading into it, so a
+        damaged shape made a 5 kB archive ask for gigabytes."""
+        zf: zipfile.ZipFile = z.zip
+        member = f"{name}.npy"
+        if member in zf.namelist():
+            info = zf.getinfo(member)
+            fmt = np.lib.format
+            with zf.open(info) as fh:
+                major, _minor = fmt.read_magic(fh)
+                shape, _fortran, dtype = (fmt.read_array_header_1_0(fh) if major == 1
+                                          else fmt.read_array_header_2_0(fh))
+                have = info.file_size - fh.tell()
+            need = math.prod(shape) * dtype.itemsize
+            if need > have:
+                raise self._corrupt(info.header_offset, f"NPZ member {name!r} declares shape "
+                                    f"{shape} of {dtype} ({need} bytes) but holds {have} bytes")
+        return z[name]  # type: ignore[no-any-return]
 
     def _load_npy(self) -> np.ndarray:
         fmt = np.lib.format
@@ -102,11 +148,13 @@ class NumpySource(FileSource):
                 major, _minor = fmt.read_magic(fh)
                 shape, fortran, dtype = (fmt.read_array_header_1_0(fh) if major == 1
                                          else fmt.read_array_header_2_0(fh))
-            except ValueError as exc:
-                raise self._corrupt(0, f"bad NPY header: {exc}") from None
+            except _NPY_DAMAGE as exc:
+                raise self._corrupt(0, f"bad NPY header: {type(exc).__name__}: {exc}") from None
             data_off = fh.tell()
         if fortran and len(shape) > 1:
             raise self._corrupt(0, "Fortran-ordered NPY is not supported; save it C-ordered")
+        if dtype.hasobject:  # cannot be memory-mapped; a damaged descr reads as one too
+            raise self._corrupt(0, f"NPY of Python objects (dtype {dtype}) holds no events")
         row = int(dtype.itemsize * (int(np.prod(shape[1:])) if len(shape) > 1 else 1))
         n_declared = int(shape[0]) if shape else 0
         have = (self.path.stat().st_size - data_off) // row if row else 0

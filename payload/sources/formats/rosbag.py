@@ -62,6 +62,7 @@ PROPHESEE_ARRAY = "prophesee_event_msgs/msg/EventArray"
 SUPPORTED_TYPES = (EVENT_PACKET, DVS_ARRAY, PROPHESEE_ARRAY)
 PACKET_ENCODINGS = ("evt3", "evt2", "libcaer", "mono", "trigger")
 CHUNK_EVENTS = 200_000
+_MIN_EVENT_BYTES = 13  # a serialized dvs/prophesee Event: x, y u16, stamp 2 x u32, bool
 IMU_FLUSH_MESSAGES = 20_000  # decode pending Imu messages at least this often
 IMU_OFFSET_PACKETS = 16  # EVT packets whose header stamps give the IMU's clock offset
 
@@ -90,7 +91,33 @@ def typestore() -> Any:
 
 
 def _is_ros1(path: Path) -> bool:
-    return path.is_file() and path.read_bytes()[:12] == _ROS1_MAGIC
+    if not path.is_file():
+        return False
+    with path.open("rb") as fh:  # not read_bytes(): bags are gigabytes
+        return fh.read(len(_ROS1_MAGIC)) == _ROS1_MAGIC
+
+
+def check_ros1_records(path: Path) -> None:
+    """Raise :class:`CorruptFileError` at the first top-level record of a ROS 1 bag whose
+    header or data length runs past the end of the file. rosbags reads such a length as it
+    stands (``read(n)`` allocates ``n`` bytes first): a damaged one cost gigabytes, and it
+    reports no offset. Records inside a chunk are read from memory, bounded by the chunk."""
+    size = path.stat().st_size
+    with path.open("rb") as fh:
+        pos = len(fh.readline())  # "#ROSBAG V2.0\n"
+        while pos < size:
+            fh.seek(pos)
+            start = pos
+            for what in ("header", "data"):
+                word = fh.read(4)
+                n = int.from_bytes(word, "little") if len(word) == 4 else -1
+                if n < 0 or pos + 4 + n > size:
+                    raise CorruptFileError(
+                        str(path), start, f"bag record {what} of "
+                        f"{'?' if n < 0 else n} bytes at byte {pos} runs past the end of the "
+                        f"file ({size} bytes)")
+                pos += 4 + n
+                fh.seek(pos)
 
 
 class _Ros2Bag:
@@ -170,6 +197,8 @@ class RosbagSource(FileSource):
                  height: int | None = None, imu_topic: str | None = None) -> None:
         super().__init__(path)
         self._ros1 = _is_ros1(self.path)
+        if self._ros1:
+            check_ros1_records(self.path)
         self._store = typestore()
         try:
             with _open_bag(self.path, self._ros1, self._store) as reader:
@@ -267,8 +296,11 @@ class RosbagSource(FileSource):
 
     def _decode(self, msg: Any, evt: Any) -> EventArray:
         if self.msgtype != EVENT_PACKET:
-            out = empty_events(msg.count)
-            k = K.decode_dvs_array(msg.buf, msg.start, msg.count, not self._ros1,
+            # a serialized event takes >= 13 bytes: a damaged count asks no more room than
+            # the message could hold (4e9 events were a 64 GB allocation)
+            room = (len(msg.buf) - msg.start) // _MIN_EVENT_BYTES + 1
+            out = empty_events(min(msg.count, room))
+            k = K.decode_dvs_array(msg.buf, msg.start, len(out), not self._ros1,
                                    out["t"], out["x"], out["y"], out["p"])
             if k < msg.count:
                 raise ValueError(f"event array says {msg.count} events, holds {k}")
