@@ -141,9 +141,13 @@ class LogReader:
         if rec_meta is None:
             raise CorruptFileError(str(self.path), 8, f"no '{ch.META_RECORDING}' metadata before "
                                    "the first chunk: not a payload log, or cut before it")
-        self.info = RecordingInfo.from_json(json.loads(rec_meta["info"]))
-        self.sensor = Sensor(int(rec_meta["width_px"]), int(rec_meta["height_px"]),
-                             rec_meta.get("sensor_name", self.info.sensor_name))
+        try:  # metadata records carry no CRC: damaged bytes there read as bad values
+            self.info = RecordingInfo.from_json(json.loads(rec_meta["info"]))
+            self.sensor = Sensor(int(rec_meta["width_px"]), int(rec_meta["height_px"]),
+                                 rec_meta.get("sensor_name", self.info.sensor_name))
+        except (ValueError, KeyError, TypeError, AttributeError) as exc:
+            raise CorruptFileError(str(self.path), 8, f"damaged '{ch.META_RECORDING}' "
+                                   f"metadata: {type(exc).__name__}: {exc}") from None
         cfg = self.metadata.get(ch.META_CONFIG, {})
         self.config_toml: str = cfg.get("toml", "")
         self.config_json: str = cfg.get("json", "{}")

@@ -193,3 +193,19 @@ def test_log_of_a_process_killed_with_sigkill_is_readable(tmp_path: Path) -> Non
     report = recover(path, tmp_path / "fixed.mcap")
     assert len(list(LogReader(tmp_path / "fixed.mcap").iter_batches())) == len(out)
     assert report.damage_offset == err.offset
+
+
+def test_damaged_recording_metadata_is_damage_naming_the_file(tmp_path: Path,
+                                                              log: tuple[Path, list]) -> None:
+    # GIVEN a log whose recording metadata (no CRC guards it) has one byte overwritten
+    # inside its JSON
+    path, _ = log
+    data = bytearray(path.read_bytes())
+    at = data.index(b'"sensor_name"')
+    data[at] = ord("#")
+    bad = tmp_path / "badmeta.mcap"
+    bad.write_bytes(bytes(data))
+    # THEN opening it is a CorruptFileError naming the file (before: json's own error)
+    with pytest.raises(CorruptFileError, match="badmeta.mcap") as ei:
+        LogReader(bad)
+    assert "metadata" in ei.value.reason
