@@ -45,8 +45,9 @@ class GeoFix:
         telemetry's ``alt_m`` (height above the local ground plane for the simulator).
     :param horizontal_accuracy_m: radius (m) of the circle around ``(lat, lon)`` that holds
         the true position with 95 % probability (from the propagated 2D covariance).
-    :param velocity_east_mps: ground velocity, east component (m/s).
-    :param velocity_north_mps: ground velocity, north component (m/s).
+    :param velocity_east_mps: ground velocity, east component (m/s); NaN when unknown (no
+        pose one velocity baseline earlier, or that earlier ray missed the ground).
+    :param velocity_north_mps: ground velocity, north component (m/s); NaN when unknown.
     :param east_m: local ENU east (m) of the fix, relative to the recording origin.
     :param north_m: local ENU north (m) of the fix.
     """
@@ -55,8 +56,10 @@ class GeoFix:
     lon_deg: float
     alt_m: float
     horizontal_accuracy_m: float
-    velocity_east_mps: float = 0.0
-    velocity_north_mps: float = 0.0
+    # NaN, not 0: a zero told the operator (ADSB_VEHICLE, CAMERA_TRACKING_GEO_STATUS, the
+    # log) that an intruder of unknown speed stood still
+    velocity_east_mps: float = math.nan
+    velocity_north_mps: float = math.nan
     east_m: float = math.nan
     north_m: float = math.nan
 
@@ -65,27 +68,37 @@ class GeoFix:
             "lat_deg": self.lat_deg,
             "lon_deg": self.lon_deg,
             "alt_m": self.alt_m,
-            "horizontal_accuracy_m": self.horizontal_accuracy_m,
-            "velocity_east_mps": self.velocity_east_mps,
-            "velocity_north_mps": self.velocity_north_mps,
-            "east_m": None if math.isnan(self.east_m) else self.east_m,
-            "north_m": None if math.isnan(self.north_m) else self.north_m,
+            "horizontal_accuracy_m": _or_null(self.horizontal_accuracy_m),
+            "velocity_east_mps": _or_null(self.velocity_east_mps),
+            "velocity_north_mps": _or_null(self.velocity_north_mps),
+            "east_m": _or_null(self.east_m),
+            "north_m": _or_null(self.north_m),
         }
 
     @staticmethod
     def from_json(d: dict[str, Any]) -> GeoFix:
-        east = d.get("east_m")
-        north = d.get("north_m")
         return GeoFix(
             lat_deg=float(d["lat_deg"]),
             lon_deg=float(d["lon_deg"]),
             alt_m=float(d["alt_m"]),
-            horizontal_accuracy_m=float(d["horizontal_accuracy_m"]),
-            velocity_east_mps=float(d.get("velocity_east_mps", 0.0)),
-            velocity_north_mps=float(d.get("velocity_north_mps", 0.0)),
-            east_m=math.nan if east is None else float(east),
-            north_m=math.nan if north is None else float(north),
+            # null: NaN sent (an accuracy not known; a velocity not known): float(None) made
+            # the whole track unreadable to the ground map, the export and the evaluation
+            horizontal_accuracy_m=_or_nan(d["horizontal_accuracy_m"]),
+            velocity_east_mps=_or_nan(d.get("velocity_east_mps")),
+            velocity_north_mps=_or_nan(d.get("velocity_north_mps")),
+            east_m=_or_nan(d.get("east_m")),
+            north_m=_or_nan(d.get("north_m")),
         )
+
+
+def _or_null(v: float) -> float | None:
+    """None (JSON null: unknown) for NaN or infinity, which JSON cannot hold."""
+    return v if math.isfinite(v) else None
+
+
+def _or_nan(v: Any) -> float:
+    """The inverse of :func:`_or_null`; an absent field is unknown too."""
+    return math.nan if v is None else float(v)
 
 
 @dataclass(frozen=True, slots=True)

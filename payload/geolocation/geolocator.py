@@ -209,18 +209,20 @@ class Geolocator:
     def _ground_velocity(self, track: Track, hist: TelemetryHistory,
                          g: tuple[float, float]) -> tuple[float, float]:
         """(east, north) m/s: the fix now vs the fix one baseline earlier along the track's
-        image velocity (ego-motion cancels because each end uses its own pose)."""
+        image velocity (ego-motion cancels because each end uses its own pose); NaN (unknown)
+        without a usable pose then or when that earlier ray misses the ground: (0, 0) told
+        the operator the intruder stood still."""
         dt_us = self.cfg.velocity_baseline_us
         t0 = track.t_us - dt_us
         pose0 = hist.pose_at(t0)
         if pose0 is None or pose0.gap_us > self.cfg.max_telemetry_gap_us:
-            return 0.0, 0.0
+            return math.nan, math.nan
         dt_s = dt_us * 1e-6
         u0 = track.state[0] - track.state[2] * dt_s
         v0 = track.state[1] - track.state[3] * dt_s
         g0 = self.ground_point(u0, v0, pose0, self.cfg.target_height_m)
         if g0 is None:
-            return 0.0, 0.0
+            return math.nan, math.nan
         return (g[0] - g0[0]) / dt_s, (g[1] - g0[1]) / dt_s
 
 

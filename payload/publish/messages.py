@@ -17,6 +17,9 @@ ground station refuses (loudly) what it might misread. Pure stdlib.
 from __future__ import annotations
 
 import json
+import math
+import reprlib
+import sys
 import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
@@ -123,22 +126,60 @@ class Health:
 
     @staticmethod
     def from_json(t_us: int, d: Mapping[str, Any]) -> Health:
+        """Inverse of :meth:`to_json`; a float field that is null (a NaN the publisher wrote
+        as null, docs/zenoh_schema.md) reads as NaN, an optional one as None. A body that is
+        not a Health raises :class:`SchemaError` naming the field."""
+        for k in ("event_rate_hz", "discard_fraction", "recorder_state", "camera_state"):
+            if k not in d:
+                raise SchemaError(f"Health: lacks {k!r}")
+        stages = d.get("stages", ())
+        if not isinstance(stages, list | tuple) or not all(isinstance(s, dict) for s in stages):
+            raise SchemaError(f"Health: stages {_short(stages)} is not a list of objects")
+        extra = d.get("extra", {})
+        if not isinstance(extra, dict):
+            raise SchemaError(f"Health: extra {_short(extra)} is not an object")
+        err = d.get("mavlink_send_error")
+        pos = d.get("vehicle_position")
         return Health(
-            t_us=int(t_us), event_rate_hz=float(d["event_rate_hz"]),
-            discard_fraction=float(d["discard_fraction"]),
-            recorder_state=str(d["recorder_state"]), camera_state=str(d["camera_state"]),
-            stages=tuple(d.get("stages", ())), uptime_s=float(d.get("uptime_s", 0.0)),
-            extra=dict(d.get("extra", {})), wall_time_s=_opt_float(d.get("wall_time_s")),
-            clock_offset_s=_opt_float(d.get("clock_offset_s")),
-            mavlink_send_error=None if d.get("mavlink_send_error") is None
-            else str(d["mavlink_send_error"]),
-            vehicle_position=None if not isinstance(d.get("vehicle_position"), dict)
-            else {k: float(v) for k, v in d["vehicle_position"].items()},
+            t_us=int(t_us), event_rate_hz=_num(d, "event_rate_hz"),
+            discard_fraction=_num(d, "discard_fraction"),
+            recorder_state=_str(d, "recorder_state"), camera_state=_str(d, "camera_state"),
+            stages=tuple(stages), uptime_s=_num(d, "uptime_s", 0.0), extra=dict(extra),
+            wall_time_s=_opt_num(d, "wall_time_s"), clock_offset_s=_opt_num(d, "clock_offset_s"),
+            mavlink_send_error=None if err is None else _str(d, "mavlink_send_error"),
+            vehicle_position=None if not isinstance(pos, dict)
+            else {k: _num(pos, k, name=f"vehicle_position.{k}") for k in pos},
         )
 
 
-def _opt_float(v: Any) -> float | None:
-    return None if v is None else float(v)
+_REPR = reprlib.Repr()  # bounded in length and depth: a message may hold anything
+_REPR.maxlevel, _REPR.maxstring, _REPR.maxlong, _REPR.maxother = 2, 40, 40, 40
+
+
+def _short(v: Any) -> str:
+    return _REPR.repr(v)
+
+
+def _num(d: Mapping[str, Any], key: str, default: float = math.nan, *,
+         name: str | None = None) -> float:
+    """``d[key]`` as a float: absent -> ``default``, null -> NaN (unknown, as sent)."""
+    v = d.get(key, default)
+    if v is None:
+        return math.nan
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        raise SchemaError(f"Health: {name or key} {_short(v)} is not a number")
+    return float(v)
+
+
+def _opt_num(d: Mapping[str, Any], key: str) -> float | None:
+    return None if d.get(key) is None else _num(d, key)
+
+
+def _str(d: Mapping[str, Any], key: str) -> str:
+    v = d[key]
+    if not isinstance(v, str):
+        raise SchemaError(f"Health: {key} {_short(v)} is not a string")
+    return v
 
 
 @dataclass(frozen=True, slots=True)
@@ -214,13 +255,63 @@ def frame_body(t_begin_us: int, t_end_us: int, width_px: int, height_px: int, n_
     }
 
 
+class _LongInt:
+    """Stands for a JSON integer too long for ``int()`` (Python's ``int_max_str_digits``,
+    4300 by default) until :func:`decode` finds which field holds it."""
+
+    __slots__ = ("digits",)
+
+    def __init__(self, digits: int) -> None:
+        self.digits = digits
+
+
+def _where(obj: Any, cls: type) -> tuple[str, Any]:
+    """Dotted path and value of the first ``cls`` instance in ``obj`` (iterative: the
+    object may be as deep as the JSON parser allowed)."""
+    stack: list[tuple[str, Any]] = [("", obj)]
+    while stack:
+        path, v = stack.pop()
+        if isinstance(v, cls):
+            return path or "message", v
+        if isinstance(v, dict):
+            stack.extend((f"{path}.{k}" if path else str(k), c) for k, c in v.items())
+        elif isinstance(v, list):
+            stack.extend((f"{path}[{i}]", c) for i, c in enumerate(v))
+    raise AssertionError("not found")  # pragma: no cover: only called after one was seen
+
+
 def decode(data: bytes | bytearray | memoryview | str, expect: Kind | None = None) -> Message:
     """Parse and check one message; :class:`SchemaError` says what is wrong."""
+    too_long: list[_LongInt] = []
+
+    def parse_int(text: str) -> int | _LongInt:
+        try:
+            return int(text)
+        except ValueError:  # beyond int_max_str_digits: named below, with its field
+            too_long.append(_LongInt(len(text.lstrip("-"))))
+            return too_long[-1]
+
     try:
-        obj = json.loads(bytes(data) if not isinstance(data, str) else data)
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        obj = json.loads(bytes(data) if not isinstance(data, str) else data,
+                         parse_int=parse_int)
+    except ValueError as exc:  # JSONDecodeError and UnicodeDecodeError are ValueErrors
         raise SchemaError(f"message is not UTF-8 JSON: {exc}") from None
+    except RecursionError:
+        raise SchemaError("message is JSON nested too deeply to parse") from None
+    if too_long:
+        path, v = _where(obj, _LongInt)
+        raise SchemaError(f"{path}: an integer of {v.digits} digits, more than "
+                          f"{sys.get_int_max_str_digits()} (not a value of this schema)")
     return decode_obj(obj, expect)
+
+
+def _int_field(obj: Mapping[str, Any], key: str, schema: str) -> int:
+    v = obj[key]
+    # bool is an int subclass, and int() of a float, a string or null took them as integers
+    # (or raised TypeError / OverflowError at the receiver)
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise SchemaError(f"{schema}: {key} {_short(v)} is not an integer")
+    return v
 
 
 def decode_obj(obj: Any, expect: Kind | None = None) -> Message:
@@ -232,22 +323,25 @@ def decode_obj(obj: Any, expect: Kind | None = None) -> Message:
         raise SchemaError(f"envelope lacks {missing}")
     schema = obj["schema"]
     if not isinstance(schema, str) or not schema.startswith(SCHEMA_PREFIX):
-        raise SchemaError(f"schema {schema!r} is not a {SCHEMA_PREFIX}* schema")
+        raise SchemaError(f"schema {_short(schema)} is not a {SCHEMA_PREFIX}* schema")
     try:
         kind = Kind(schema[len(SCHEMA_PREFIX):])
     except ValueError:
-        raise SchemaError(f"unknown schema {schema!r}") from None
+        raise SchemaError(f"unknown schema {_short(schema)}") from None
     if expect is not None and kind is not expect:
         raise SchemaError(f"got {schema!r}, expected {SCHEMA_PREFIX + expect.value!r}")
     version = obj["version"]
-    if not isinstance(version, int) or version < 1:
-        raise SchemaError(f"{schema}: version {version!r} is not a positive integer")
+    if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        raise SchemaError(f"{schema}: version {_short(version)} is not a positive integer")
     if version > VERSIONS[kind]:
         raise SchemaError(f"{schema}: version {version} is newer than {VERSIONS[kind]}, "
                           "which this reader understands")
+    vehicle = obj["vehicle"]
+    if not isinstance(vehicle, str):
+        raise SchemaError(f"{schema}: vehicle {_short(vehicle)} is not a string")
+    t_us, wall_ns, seq = (_int_field(obj, k, schema) for k in ("t_us", "wall_time_ns", "seq"))
     run_id = obj.get(RUN_ID_FIELD)
     if run_id is not None and (not isinstance(run_id, str) or not run_id):
-        raise SchemaError(f"{schema}: run_id {run_id!r} is not a non-empty string")
+        raise SchemaError(f"{schema}: run_id {_short(run_id)} is not a non-empty string")
     body = {k: v for k, v in obj.items() if k not in _ENVELOPE_FIELDS and k != RUN_ID_FIELD}
-    return Message(kind, version, str(obj["vehicle"]), int(obj["t_us"]),
-                   int(obj["wall_time_ns"]), int(obj["seq"]), body, run_id)
+    return Message(kind, version, vehicle, t_us, wall_ns, seq, body, run_id)

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from payload.alerts import Alert, AlertKind, Severity
 from payload.detection import Detection
@@ -91,3 +95,93 @@ def test_key_expressions():
     for bad in ("", "a/b", "x*"):
         with pytest.raises(PublishError, match="vehicle"):
             m.key_expr("uas", bad, m.Kind.TRACKS)
+
+
+def _raw(**fields: str) -> bytes:
+    """A TrackList envelope as JSON text, with some header values replaced by raw JSON."""
+    head = {"schema": '"uas_payload.TrackList"', "version": "1", "vehicle": '"v"', "t_us": "0",
+            "wall_time_ns": "1", "seq": "0"} | fields
+    return ("{" + ",".join(f'"{k}":{v}' for k, v in head.items())
+            + ',"count":0,"tracks":[]}').encode()
+
+
+@pytest.mark.parametrize("fields, why", [
+    ({"t_us": "null"}, "t_us None is not an integer"),
+    ({"seq": '"x"'}, "seq 'x' is not an integer"),
+    ({"seq": '"5"'}, "seq '5' is not an integer"),
+    ({"t_us": "1e400"}, "t_us inf is not an integer"),
+    ({"wall_time_ns": "NaN"}, "wall_time_ns nan is not an integer"),
+    ({"t_us": "1.5"}, "t_us 1.5 is not an integer"),  # int() truncated it to 1
+    ({"seq": "[0]"}, r"seq \[0\] is not an integer"),
+    ({"t_us": "1" * 4301}, "t_us: an integer of 4301 digits"),
+    ({"version": "true"}, "version True is not a positive integer"),
+    ({"version": "1.0"}, "version 1.0 is not a positive integer"),
+    ({"vehicle": "5"}, "vehicle 5 is not a string"),
+    ({"vehicle": "null"}, "vehicle None is not a string"),
+])
+def test_decode_names_the_malformed_header_field(fields: dict, why: str) -> None:
+    with pytest.raises(m.SchemaError, match=why):
+        m.decode(_raw(**fields))
+
+
+def test_decode_names_an_overlong_integer_in_the_body_and_survives_deep_nesting() -> None:
+    body = b'"tracks":[{"track_id":' + b"9" * 5000 + b"}]"
+    with pytest.raises(m.SchemaError, match=r"tracks\[0\]\.track_id: an integer of 5000"):
+        m.decode(_raw().replace(b'"tracks":[]', body))
+    with pytest.raises(m.SchemaError, match="nested too deeply"):
+        m.decode(b"[" * 100_000 + b"]" * 100_000)
+    # the longest integer Python parses is still a valid value (decoded unchanged)
+    assert m.decode(_raw(t_us="7" * 4300)).t_us == int("7" * 4300)
+
+
+def test_health_reads_null_gauges_as_unknown_and_names_a_bad_field() -> None:
+    # a NaN rate goes out as null (docs/zenoh_schema.md): it reads back as NaN, not a crash
+    h = m.Health(5, math.nan, math.nan, vehicle_position={"t_us": 5.0, "yaw_deg": math.nan})
+    msg = m.decode(m.encode(m.envelope(m.Kind.HEALTH, "v", 5, h.to_json())))
+    assert msg.body["event_rate_hz"] is None and msg.body["discard_fraction"] is None
+    back = m.Health.from_json(msg.t_us, msg.body)
+    assert math.isnan(back.event_rate_hz) and math.isnan(back.discard_fraction)
+    assert back.vehicle_position is not None and math.isnan(back.vehicle_position["yaw_deg"])
+    good = m.Health(5).to_json()
+    for key, bad, why in (("event_rate_hz", "fast", "event_rate_hz 'fast' is not a number"),
+                          ("discard_fraction", True, "discard_fraction True is not a number"),
+                          ("recorder_state", 3, "recorder_state 3 is not a string"),
+                          ("stages", "apm", "stages 'apm' is not a list of objects"),
+                          ("extra", [1], r"extra \[1\] is not an object"),
+                          ("vehicle_position", {"lat_deg": "x"}, "vehicle_position.lat_deg")):
+        with pytest.raises(m.SchemaError, match=why):
+            m.Health.from_json(5, good | {key: bad})
+    with pytest.raises(m.SchemaError, match="lacks 'camera_state'"):
+        m.Health.from_json(5, {k: v for k, v in good.items() if k != "camera_state"})
+
+
+_JSON = st.recursive(
+    st.none() | st.booleans() | st.integers() | st.floats() | st.text(max_size=8),
+    lambda kids: st.lists(kids, max_size=3) | st.dictionaries(st.text(max_size=5), kids,
+                                                               max_size=3),
+    max_leaves=12)
+_HEADER = {"schema": st.sampled_from([f"{m.SCHEMA_PREFIX}{k.value}" for k in m.Kind]) | _JSON,
+           "version": st.sampled_from([1, 2, 0, True]) | _JSON,
+           "vehicle": st.text(max_size=5) | _JSON,
+           "t_us": st.integers() | _JSON, "wall_time_ns": st.integers() | _JSON,
+           "seq": st.integers() | _JSON, "run_id": st.text(max_size=5) | _JSON}
+
+
+@settings(max_examples=400, deadline=None)
+@given(st.fixed_dictionaries({}, optional=_HEADER) | st.dictionaries(st.text(max_size=6), _JSON),
+       st.dictionaries(st.text(max_size=6), _JSON, max_size=3))
+def test_decode_of_any_json_object_returns_a_message_or_raises_schema_error(
+        header: dict, extra: dict) -> None:
+    obj = extra | header
+    for decode in (lambda: m.decode_obj(obj),
+                   lambda: m.decode(json.dumps(obj)),
+                   lambda: m.decode(json.dumps(obj).encode())):
+        try:
+            msg = decode()
+        except m.SchemaError:
+            continue
+        assert isinstance(msg.vehicle, str) and msg.version == obj["version"]
+        assert all(type(v) is int for v in (msg.version, msg.t_us, msg.wall_time_ns, msg.seq))
+        if msg.kind is m.Kind.HEALTH:  # its body either reads or names what is wrong
+            with contextlib.suppress(m.SchemaError):
+                m.Health.from_json(msg.t_us, msg.body)
