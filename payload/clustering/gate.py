@@ -60,7 +60,8 @@ vanish within tens of ms. Per package (never per event) this stage:
    camera's ground footprint is nearly still (``still_camera_max_speed_mps``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
    measured box when a group matched it in this package, else its predicted box (last box
-   moved at the centroid velocity over the support window), like a tracker coasting. At
+   moved at the centroid velocity over the support window, cut at the sensor's edge; not
+   reported once wholly off the sensor), like a tracker coasting. At
    night a walker's clusters drop out for 100-300 ms at a time (``hold_us`` = 0: off).
    Reports of objects that move in lockstep within ``lockstep_gap_m`` of each other, faster
    than a walker (over the ground when the ground check runs), are one report (the parts
@@ -453,6 +454,14 @@ class DetectionGate:
             box = o.predicted_box(t_end_us)
             cx = (o.last.centroid_px[0] + box[0] - o.box[0])
             cy = (o.last.centroid_px[1] + box[1] - o.box[1])
+            # the prediction coasts on past the sensor's edge: a detection's box lies on the
+            # sensor (DESIGN.md section 3), and one wholly off it has left the view
+            w, h = self.sensor.width_px, self.sensor.height_px
+            box = (min(max(box[0], 0.0), w), min(max(box[1], 0.0), h),
+                   min(max(box[2], 0.0), w), min(max(box[3], 0.0), h))
+            if box[2] <= box[0] or box[3] <= box[1]:
+                continue
+            cx, cy = min(max(cx, box[0]), box[2]), min(max(cy, box[1]), box[3])
             out.append(Detection(t_end_us, box, (cx, cy), 0, 0, o.last.score, o.oid))
             reported.append(o)
             held += 1

@@ -97,7 +97,13 @@ def efast(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, sae: np.nd
     v4 = np.empty(off4.shape[0], np.int64)
     n_corner = 0
     for i in range(t.shape[0]):
-        xi, yi, pi = x[i], y[i], p[i]
+        xi, yi = x[i], y[i]
+        pi = 1 if p[i] else 0
+        # an event off the sensor (the APM and noise filter drop them, but both can be off)
+        # would be written outside the SAE: it is no corner and leaves the surface alone
+        if not (0 <= xi < width and 0 <= yi < height):
+            is_corner[i] = False
+            continue
         base = pi * plane + yi * width + xi
         flat[base] = t[i]
         c = False
@@ -180,7 +186,11 @@ def arc_star(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, sae: np
     v4 = np.empty(off4.shape[0], np.int64)
     n_corner = 0
     for i in range(t.shape[0]):
-        xi, yi, pi = x[i], y[i], p[i]
+        xi, yi = x[i], y[i]
+        pi = 1 if p[i] else 0
+        if not (0 <= xi < width and 0 <= yi < height):  # off the sensor: see efast
+            is_corner[i] = False
+            continue
         ti = t[i]
         pix = yi * width + xi
         base = pi * plane + pix

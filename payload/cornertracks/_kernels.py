@@ -47,8 +47,13 @@ def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
                 hi[s] = k + 1
     near = np.empty(cap, np.int64)
     for i in range(t.shape[0]):
-        s = p[i] if split_polarity else 0
+        s = (1 if p[i] else 0) if split_polarity else 0
         ti, xi, yi = t[i], x[i], y[i]
+        kept[i] = False
+        # a corner off the sensor would be written outside the SAE: it is ignored (neither
+        # in the SAE nor in the FIFO); the corner detectors never emit one
+        if not (0 <= xi < width and 0 <= yi < height):
+            continue
         csae[s, yi, xi] = ti
         w = fifo_pos[s, 0]
         fifo[s, w] = ti
@@ -56,7 +61,6 @@ def track_corners(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray,
         if fifo_pos[s, 1] < n_buf:
             fifo_pos[s, 1] += 1
         oldest = fifo[s, fifo_pos[s, 0]] if fifo_pos[s, 1] == n_buf else fifo[s, 0]
-        kept[i] = False
         if xi < 1 or xi > width - 2 or yi < 1 or yi > height - 2:
             continue
         newer = -1  # the corner itself is newer than the oldest (unless it is the oldest)

@@ -203,3 +203,37 @@ def test_unsupported_blobs_do_not_keep_an_object_alive() -> None:
     t = 130_000
     later = gate.process([det(*box, t, 1)], corners_in(*box, 3, t), t)
     assert len(later) == 1 and later[0].cluster_id != first[0].cluster_id
+
+
+def test_held_box_stays_on_the_sensor_and_ends_when_it_leaves() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
+                              support_window_us=100_000, hold_us=60_000)
+    gate = DetectionGate(cfg, SENSOR)
+    # GIVEN a walker moving right at 0.2 px/ms whose last box touches the sensor's right edge
+    for k in range(11):
+        t = 10_000 * k
+        assert len(gate.process([det(316 + 2 * k, 50, 326 + 2 * k, 70, t, 1)], None, t)) == 1
+    # WHEN it drops out of the clusterer and is held on its prediction
+    held = [gate.process([], None, 100_000 + 10_000 * j) for j in range(1, 7)]
+    # THEN the held boxes are cut at the edge (x1 exclusive: 346) with the centroid inside,
+    # and once the prediction has left the sensor nothing is reported
+    assert [len(h) for h in held] == [1, 1, 1, 1, 0, 0]
+    for j, h in enumerate(held[:4], start=1):
+        d = h[0]
+        assert d.box_px == (336.0 + 2 * j, 50.0, 346.0, 70.0)
+        assert d.box_px[0] <= d.centroid_px[0] <= d.box_px[2]
+        assert d.box_px[1] <= d.centroid_px[1] <= d.box_px[3]
+
+
+def test_held_box_moving_up_is_cut_at_row_zero() -> None:
+    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
+                              support_window_us=100_000, hold_us=30_000)
+    gate = DetectionGate(cfg, SENSOR)
+    # GIVEN a walker moving up at 0.3 px/ms whose last box starts at row 1
+    for k in range(11):
+        t = 10_000 * k
+        gate.process([det(100, 31 - 3 * k, 110, 41 - 3 * k, t, 1)], None, t)
+    # WHEN held for one package THEN its box starts at row 0, not -2
+    (d,) = gate.process([], None, 110_000)
+    assert d.box_px == (100.0, 0.0, 110.0, 8.0)
+    assert 0.0 <= d.centroid_px[1] <= 8.0

@@ -59,6 +59,10 @@ def efast(t, x, y, p, sae, circle3, circle4):
     _, h, w = sae.shape
     out = []
     for ti, xi, yi, pi in zip(t.tolist(), x.tolist(), y.tolist(), p.tolist(), strict=True):
+        pi = 1 if pi else 0
+        if not (0 <= xi < w and 0 <= yi < h):  # off the sensor: no corner, SAE untouched
+            out.append(False)
+            continue
         sae[pi, yi, xi] = ti
         inside = 4 <= xi < w - 4 and 4 <= yi < h - 4
         out.append(inside and fast_arc(sae, pi, xi, yi, circle3, 3, 6)
@@ -97,6 +101,10 @@ def arc_star(t, x, y, p, sae, latest, circle3, circle4, refractory_us, majority)
     _, h, w = sae.shape
     out = []
     for ti, xi, yi, pi in zip(t.tolist(), x.tolist(), y.tolist(), p.tolist(), strict=True):
+        pi = 1 if pi else 0
+        if not (0 <= xi < w and 0 <= yi < h):
+            out.append(False)
+            continue
         last = int(latest[pi, yi, xi])
         passed = ti > last + refractory_us or latest[1 - pi, yi, xi] > last
         latest[pi, yi, xi] = ti
@@ -124,7 +132,10 @@ class RefCornerTracker:
     def feed(self, t, x, y, p):
         kept = []
         for ti, xi, yi, pi in zip(t.tolist(), x.tolist(), y.tolist(), p.tolist(), strict=True):
-            s = pi if self.split else 0
+            s = (1 if pi else 0) if self.split else 0
+            if not (0 <= xi < self.w and 0 <= yi < self.h):  # off the sensor: ignored
+                kept.append(False)
+                continue
             self.sae[s][(xi, yi)] = ti
             buf = self.buf[s]
             buf.append(ti)

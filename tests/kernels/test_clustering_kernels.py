@@ -98,3 +98,42 @@ def test_draw_index_is_roughly_uniform():
     draws = np.array([K.draw_index(s, 7, 0, 8) for s in range(8000)])
     counts = np.bincount(draws, minlength=8)
     assert counts.min() > 850 and counts.max() < 1150
+
+
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000),
+       size=st.sampled_from([(1280, 720), (640, 480), (1, 1), (2, 300), (346, 260)]),
+       t0=st.sampled_from([0, 2**31 - 50_000, 2**40, 2**40 + 2**31]),
+       batch_us=st.sampled_from([1_000, 7_000]))
+def test_clusterer_matches_reference_on_edges(seed, size, t0, batch_us):
+    # GIVEN a blob with events on rows/columns 0 and width-1/height-1, runs of equal
+    # timestamps and stream times near 2^31 and 2^40 us, on sensors of any shape
+    w, h = size
+    sensor = Sensor(w, h)
+    rng = np.random.default_rng(seed)
+    n = 1500
+    t = t0 + np.sort(rng.integers(0, 60_000, n) // 50 * 50)
+    x = np.clip(rng.normal(w / 2, 8, n), 0, w - 1).astype(np.int64)
+    y = np.clip(rng.normal(h / 2, 8, n), 0, h - 1).astype(np.int64)
+    x[::7] = rng.choice([0, w - 1], x[::7].size)
+    y[::5] = rng.choice([0, h - 1], y[::5].size)
+    ev = make_events(t, x, y, rng.integers(0, 2, n))
+    cfg = ClusterConfig(window_events=200, max_clusters=12, min_events=1, min_corner_tracks=0)
+    clu = EventClusterer(cfg, sensor)
+    ref = RefClusterer(200, 12, cfg.sample_size, cfg.radius_px, cfg.kappa, cfg.centre_alpha,
+                       cfg.window_span_us, cfg.cluster_timeout_us)
+    for a in range(t0, t0 + 60_000, batch_us):
+        part = ev[(ev["t"] >= a) & (ev["t"] < a + batch_us)]
+        # WHEN both cluster it package by package
+        dets = clu.process(EventBatch(part, sensor, a, a + batch_us))
+        want = [ref.add(int(e["t"]), int(e["x"]), int(e["y"])) for e in part]
+        ref.advance(a + batch_us)
+        # THEN they agree, and every detection keeps the Detection contract on this sensor
+        assert clu.last_labels.tolist() == want
+        for d in dets:
+            x0, y0, x1, y1 = d.box_px
+            assert 0 <= x0 < x1 <= w and 0 <= y0 < y1 <= h
+            assert x0 <= d.centroid_px[0] <= x1 and y0 <= d.centroid_px[1] <= y1
+            assert 0.0 <= d.score <= 1.0
+            assert a - cfg.window_span_us <= d.centroid_t_us <= d.t_us < a + batch_us
+    assert clu.counters == ref.counts
