@@ -28,7 +28,7 @@ from typing import Any
 
 from payload.alerts import Alert
 from payload.recording import channels as ch
-from payload.recording.reader import LogReader
+from payload.recording.reader import LogReader, rotated_part_of
 from payload.records import RecordingInfo
 from payload.track import Track, TrackStatus
 
@@ -152,6 +152,11 @@ def collect(log: str | Path, min_interval_s: float = 0.2, truth: bool = False) -
         raise ValueError(f"min_interval_s must be >= 0, got {min_interval_s}")
     reader = LogReader(log, strict=False)
     out = FlightPaths(str(log), reader.info)
+    part = rotated_part_of(log)
+    if part is not None:  # it reads on from there: the flight's start is not in the export
+        out.warnings.append(f"{log} is part {part[0]} of the rotated log {part[1]}: exported "
+                            f"without the start of the flight; export {part[1].name} for all "
+                            "of it")
     tentative: set[int] = set()
     topics = _TOPICS | ({ch.TRUTH_LOCATION_TOPIC} if truth else set())
     for m in reader.iter_messages(topics):

@@ -10,12 +10,13 @@ from typing import Any
 from payload.config._loader import build
 from payload.config.schema import ScoringConfig
 from payload.detection import Detection
-from payload.errors import ConfigError
+from payload.errors import ConfigError, PayloadError
 from payload.records import TruthSample
 from payload.scoring.metrics import ScoreResult, score_windows
 
 DETECTIONS_TOPIC = "/detections"
 TRUTH_TOPIC = "/truth"
+DAMAGED = " (damaged)"  # label suffix of a result with a log cut by a crash in it
 
 
 def _detections_of(obj: Any) -> Iterator[Detection]:
@@ -59,23 +60,50 @@ def score_log(path: str | Path, cfg: ScoringConfig | None = None) -> dict[str, S
     truth = [TruthSample.from_json(obj) for _, obj in reader.iter_json(TRUTH_TOPIC)]
     lighting = reader.info.lighting.value
     damaged = getattr(reader, "damage", None) is not None
-    res = score_windows(dets, truth, cfg, label=lighting + (" (damaged)" if damaged else ""))
+    res = score_windows(dets, truth, cfg, label=lighting + (DAMAGED if damaged else ""))
     return {lighting: res}
+
+
+def _flights(paths: Iterable[str | Path]) -> list[Path]:
+    """``paths`` less those another of them reads: ``logs/*.mcap`` of a log rotated into
+    three parts scored the second part twice and the third three times."""
+    from payload.recording.reader import LogReader
+
+    given: dict[Path, Path] = {}
+    for p in paths:
+        given.setdefault(Path(p).resolve(), Path(p))
+    reads: dict[Path, set[Path]] = {}
+    for key, p in given.items():
+        try:
+            reads[key] = {q.resolve() for q in LogReader(p, strict=False).paths} - {key}
+        except (PayloadError, OSError):
+            reads[key] = set()  # not a log: score_log names the problem
+    return [p for key, p in given.items()
+            if not any(key in other for k, other in reads.items() if k != key)]
 
 
 def score_logs(paths: Iterable[str | Path], cfg: ScoringConfig | None = None
                ) -> dict[str, ScoreResult]:
-    """Pool several logs by lighting condition, plus ``"all"`` when there are several sets."""
+    """Pool several logs by lighting condition, plus ``"all"`` when there are several sets.
+
+    Each file is scored once: a file given twice, or a rotated log's part that another given
+    file reads (its first file reads its parts), is not scored again on its own.
+    """
     out: dict[str, ScoreResult] = {}
-    for p in paths:
+    damaged: set[str] = set()
+    for p in _flights(paths):
         for lighting, res in score_log(p, cfg).items():
+            if res.label.endswith(DAMAGED):
+                damaged.add(lighting)
             out[lighting] = out[lighting].merged(res, lighting) if lighting in out else res
-            out[lighting].label = lighting
+            # a pool holding a log cut by a crash keeps saying so (relabelled, it read as
+            # scored in full)
+            out[lighting].label = lighting + (DAMAGED if lighting in damaged else "")
     if len(out) > 1:
         total: ScoreResult | None = None
         for res in out.values():
             total = res if total is None else total.merged(res, "all")
         assert total is not None
-        total.label = "all"
+        total.label = "all" + (DAMAGED if damaged else "")
         out["all"] = total
     return out

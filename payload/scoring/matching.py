@@ -13,7 +13,8 @@ The rule (``docs/scoring.md`` says the same with examples):
    - a *distractor* otherwise (moving vegetation): detecting it is a false positive,
      since it is not an intruder.
    A target's box for a detection is its box in the truth sample nearest in time to the
-   detection (earlier sample on ties).
+   detection (earlier sample on ties). A sample whose box is unknown (NaN) is left out of
+   both: it is not a visible sample and gives no box.
 3. Detections of a window: those with ``t_us`` in it. With ``cfg.dedup_cluster_id`` only the
    latest detection of each ``cluster_id >= 0`` is kept (a cluster is re-published each
    package; it is one claim per window, not several).
@@ -34,6 +35,7 @@ The rule (``docs/scoring.md`` says the same with examples):
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
@@ -119,11 +121,18 @@ class _Target:
         self.n_visible = 0
 
     def add(self, t_us: int, tt: TargetTruth) -> None:
+        # A sample whose box is unknown (NaN, null in the log) places the target nowhere:
+        # it is not a visible sample, and no detection is judged against it. Kept, such a
+        # box made a visible target an FN however well detected, and the detection an FP.
+        if not all(math.isfinite(v) for v in tt.box_px):
+            return
         self.t_us.append(t_us)
         self.boxes.append(tt.box_px)
         self.n_visible += int(tt.visible)
 
     def box_at(self, t_us: int) -> Box:
+        if not self.boxes:  # no known box in the window: fits nothing
+            return (math.nan, math.nan, math.nan, math.nan)
         k = int(np.argmin(np.abs(np.asarray(self.t_us) - t_us)))  # first minimum = earlier
         return self.boxes[k]
 

@@ -2,7 +2,8 @@
 
 Metrics (``None`` when the denominator is 0):
 
-- precision = TP / (TP + FP); recall = TP / (TP + FN); F1 = 2 P R / (P + R);
+- precision = TP / (TP + FP); recall = TP / (TP + FN); F1 = 2 P R / (P + R)
+  = 2 TP / (2 TP + FP + FN), so 0 when there are errors and no TP;
 - accuracy = (TP + TN) / (TP + TN + FP + FN), the standard definition, which is what the
   tables report as "accuracy";
 - accuracy_paper = (TP + FP) / (T + N) with T = TP + TN and N = TN + FN: seed 002's
@@ -54,10 +55,10 @@ class Counts:
 
     @property
     def f1(self) -> float | None:
-        p, r = self.precision, self.recall
-        if p is None or r is None or p + r == 0:
-            return None
-        return 2 * p * r / (p + r)
+        # 2 P R / (P + R) written as counts: it is 0, not undefined, when there are errors
+        # but no TP (P = R = 0, or no detections at all and R = 0); None only with nothing
+        # to score (TP = FP = FN = 0)
+        return _ratio(2 * self.tp, 2 * self.tp + self.fp + self.fn)
 
     @property
     def accuracy(self) -> float | None:
@@ -154,17 +155,19 @@ def format_table(results: ScoreResult | Mapping[str, ScoreResult]
     if isinstance(results, ScoreResult):
         items = [(results.label or "all", results)]
     elif isinstance(results, Mapping):
-        items = list(results.items())
+        # the label, when set, says more than the key: "day (damaged)" for a cut log
+        items = [(r.label or k, r) for k, r in results.items()]
     else:
         items = [(r.label or f"#{i}", r) for i, r in enumerate(results)]
-    head = (f"{'set':<10} {'windows':>7} {'TP':>6} {'FP':>6} {'FN':>6} {'TN':>6} "
+    wn = max([10, *(len(name) for name, _ in items)])
+    head = (f"{'set':<{wn}} {'windows':>7} {'TP':>6} {'FP':>6} {'FN':>6} {'TN':>6} "
             f"{'precision':>9} {'recall':>7} {'F1':>6} {'accuracy':>8} {'acc(paper)':>10}")
     lines = [head, "-" * len(head)]
     for name, r in items:
         c = r.counts
         note = "" if r.has_truth else f"  (no ground truth; {c.detections} detections)"
         lines.append(
-            f"{name:<10} {c.windows:>7} {c.tp:>6} {c.fp:>6} {c.fn:>6} {c.tn:>6} "
+            f"{name:<{wn}} {c.windows:>7} {c.tp:>6} {c.fp:>6} {c.fn:>6} {c.tn:>6} "
             f"{_fmt(c.precision):>9} {_fmt(c.recall):>7} {_fmt(c.f1):>6} "
             f"{_fmt(c.accuracy):>8} {_fmt(c.accuracy_paper):>10}{note}")
     lines.append("accuracy = (TP+TN)/(TP+TN+FP+FN); acc(paper) = seed 002 formula (1) "
