@@ -64,6 +64,11 @@ class TargetTruth:
     velocity_mps: tuple[float, float]
     visible: bool
 
+    @property
+    def box_known(self) -> bool:
+        """False when the box is unknown (NaN: an annotation without one, null in a log)."""
+        return all(math.isfinite(v) for v in self.box_px)
+
 
 @dataclass(frozen=True, slots=True)
 class TruthSample:

@@ -163,6 +163,8 @@ def _track_errors(data: LogData, ev: LogEvaluation) -> None:
     times = sorted(data.tracks_by_time)
     for s in data.truth:
         gt = [t for t in s.targets if t.visible and _is_intruder(t)]
+        if not all(t.box_known for t in gt):
+            continue  # an unknown (NaN) box: this sample cannot tell held from missed
         ev.target_samples += len(gt)
         hyp = _latest_tracks(times, data.tracks_by_time, s.t_us, ecfg.track_max_lag_us)
         if not gt or not hyp:
@@ -198,7 +200,7 @@ def _first_times(data: LogData, ev: LogEvaluation, idx: _TruthIndex) -> None:
             x0, y0, x1, y1 = t.box_px
             if x1 > x0 and y1 > y0 and t.target_id not in in_view:
                 in_view[t.target_id] = s.t_us
-            if t.visible and t.target_id not in appear:
+            if t.visible and t.box_known and t.target_id not in appear:
                 appear[t.target_id] = s.t_us
     ev.targets_seen = len(appear)
     dets = sorted(data.detections, key=lambda d: d.t_us)
@@ -233,6 +235,9 @@ def _first_times(data: LogData, ev: LogEvaluation, idx: _TruthIndex) -> None:
             continue  # cannot judge: counted in alerts_new only
         real = [t for t in near.targets if _is_intruder(t)
                 and box_fits(tr.box_px, tr.position_px, t.box_px, cfg)]
+        if not real and any(t.visible and not t.box_known for t in near.targets
+                            if _is_intruder(t)):
+            continue  # it may be on the intruder whose box is unknown: cannot judge
         if not real:
             ev.false_alerts += 1
         for t in real:

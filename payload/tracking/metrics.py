@@ -114,13 +114,16 @@ def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Seq
     ones with ``include_coasting`` -- of the latest tracker output at or before it and no
     older than ``max_lag_us``). Shared by
     :func:`mot_metrics` and ``payload.tracking.hota.hota_metrics`` so both score the same
-    frames."""
+    frames. A sample with a visible intruder whose box is unknown (NaN) gives no frame: its
+    misses and false positives cannot be told."""
     statuses = ((TrackStatus.CONFIRMED, TrackStatus.COASTING) if include_coasting
                 else (TrackStatus.CONFIRMED,))
     times = sorted(tracks_by_time)
     for ts in truth_samples:
         intruders = [t for t in ts.targets if t.kind is not TargetKind.DISTRACTOR]
         gt = [t for t in intruders if t.visible]
+        if not all(t.box_known for t in gt):
+            continue
         dont_care = [t.box_px for t in intruders if not t.visible
                      and t.box_px[2] > t.box_px[0] and t.box_px[3] > t.box_px[1]]
         i = bisect.bisect_right(times, ts.t_us) - 1

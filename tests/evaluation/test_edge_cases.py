@@ -252,3 +252,24 @@ def test_campaign_busy_time_is_the_pipelines_not_the_sink_threads():
               {"stage": "zenoh", "busy_ns": 10**9}, {"stage": "mavlink", "busy_ns": 10**9},
               {"stage": "recorder", "busy_ns": 10**9}]
     assert pipeline_busy_s(stages) == 3.0
+
+
+def test_samples_with_an_unknown_box_are_not_scored_as_misses_or_false_alerts(tmp_path):
+    # GIVEN a walker whose box is known for 10 samples, then unknown (NaN: an annotation
+    # without a box) for 10 more, a track on it throughout and an alert during the unknown
+    # part
+    nan = math.nan
+    box = (100, 100, 110, 120)
+    truth = [TruthSample(t, (tgt(1, box if t < 100_000 else (nan, nan, nan, nan)),))
+             for t in range(0, 200_000, 10_000)]
+    tracks = {t: [track(7, t, box, geo_en=(0.0, 0.0))] for t in range(0, 200_000, 10_000)}
+    alerts = [alert(1, 150_000, AlertKind.INTRUDER_NEW, 7)]
+    path = tmp_path / "unknown_box.mcap"
+    write_log(path, truth, [det(t, box) for t in range(0, 200_000, 10_000)], tracks, alerts)
+    ev = evaluate_log(load_log(path))
+    # THEN only the 10 samples with a box are judged: all held, none missed, and the alert
+    # (on the walker whose box is unknown then) is not a false one
+    assert ev.target_samples == 10 and len(ev.track_err_px) == 10
+    assert ev.mot is not None and ev.mot["num_objects"] == 10
+    assert ev.mot["num_misses"] == 0 and ev.mot["num_false_positives"] == 0
+    assert ev.false_alerts == 0
