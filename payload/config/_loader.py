@@ -13,7 +13,7 @@ import math
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any, TypeVar
 
 from payload.errors import ConfigError
@@ -131,6 +131,36 @@ def check_name(key: str, value: str, forbidden: str) -> None:
     if not value or any(c in value for c in forbidden):
         raise ConfigError(key, f"must be a non-empty name without {' '.join(forbidden)}, "
                                f"got {value!r}")
+
+
+# zenoh links whose address is <host>:<port>: zenoh takes their endpoints without a port (or
+# with port 70000), and a peer then retries the connect for ever without a word
+_HOST_PORT_LINKS = frozenset({"tcp", "udp", "tls", "quic", "ws"})
+
+
+def check_endpoints(key: str, endpoints: Sequence[str], *, listen: bool) -> None:
+    """For ``__post_init__``: each zenoh endpoint is ``<protocol>/<address>`` and, for
+    host:port links, has a host and a port in 1..65535 (0 too for ``listen``: any free port)."""
+    lo = 0 if listen else 1
+    for ep in endpoints:
+        proto, slash, rest = ep.partition("/")
+        addr = rest.split("?", 1)[0].split("#", 1)[0]
+        if not slash or not proto or not addr:
+            raise ConfigError(key, f"endpoint {ep!r} is not <protocol>/<address>"
+                                   "[?<metadata>][#<config>], e.g. tcp/127.0.0.1:7447")
+        if proto in _HOST_PORT_LINKS:
+            host, colon, port = addr.rpartition(":")
+            if not colon or not host or not port.isdigit() or not lo <= int(port) <= 65535:
+                raise ConfigError(key, f"endpoint {ep!r} needs {proto}/<host>:<port> with "
+                                       f"port {lo}..65535")
+
+
+def check_key_chunk(key: str, value: str) -> None:
+    """A zenoh key chunk starting with ``@`` is verbatim: ``*`` and ``**`` never match it, so
+    a ground following every vehicle (``uas/*/payload/**``) would never hear it."""
+    if value.startswith("@"):
+        raise ConfigError(key, f"{value!r} must not start with '@' (in a zenoh key a chunk "
+                               "starting with '@' is matched by no wildcard)")
 
 
 def parse_override(text: str, schema: type | None = None) -> tuple[list[str], Any]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-from payload.config._loader import check_name, param
+from payload.config._loader import check_endpoints, check_key_chunk, check_name, param
 from payload.errors import ConfigError, PublishError
 
 
@@ -217,6 +217,11 @@ class ZenohConfig:
 
     def __post_init__(self) -> None:
         check_name("zenoh.key_prefix", self.key_prefix, "/*$?#")
+        check_key_chunk("zenoh.key_prefix", self.key_prefix)
+        if self.enabled:  # told at load time, not once the run has warmed up
+            check_endpoints("zenoh.connect", self.connect, listen=False)
+            if self.mode is ZenohMode.PEER:
+                check_endpoints("zenoh.listen", self.listen, listen=True)
         if self.enabled and self.mode is ZenohMode.CLIENT and not self.connect:
             # told at load time, not when the run has started its other sinks
             raise ConfigError("zenoh.connect", "zenoh.mode = 'client' needs a router endpoint "

@@ -8,7 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from enum import Enum
 
-from payload.config._loader import check_name, check_range, param
+from payload.config._loader import check_key_chunk, check_name, check_range, param
 from payload.errors import ConfigError
 from payload.records import Lighting, MotionLevel
 
@@ -58,6 +58,7 @@ class RunConfig:
         # part of every zenoh key and of the log's file name: checked here, before anything
         # starts, rather than when the publisher opens
         check_name("run.vehicle", self.vehicle, "/\\*$?#")
+        check_key_chunk("run.vehicle", self.vehicle)
 
 
 @dataclass(frozen=True)

@@ -59,9 +59,11 @@ class Queryables:
     def _on_status_query(self, query: zenoh.Query) -> None:
         # zenoh prints and swallows callback exceptions: catch, count, answer with an error.
         try:
+            # not under the lock: its first call runs git (the loop and the sender take it)
+            sw = software()
             with self._lock:
                 body = {"status": dict(self._status), "publisher": self._counters(),
-                        "software": software()}
+                        "software": sw}
             self._reply(query, m.Kind.STATUS, body)
         except Exception as exc:
             self._query_failed(query, "status", exc)

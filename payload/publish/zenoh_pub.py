@@ -58,8 +58,9 @@ from typing import TYPE_CHECKING, Any
 
 import zenoh
 
+from payload.config._loader import check_endpoints, check_key_chunk
 from payload.config.schema import ZenohConfig, ZenohMode
-from payload.errors import PublishError
+from payload.errors import ConfigError, PublishError
 from payload.publish import messages as m
 from payload.publish._queryables import Queryables
 from payload.publish._queue import KindQueue
@@ -113,11 +114,35 @@ def _merge_newest(old: _Item, new: _Item) -> _Item:
     return dataclasses.replace(new, coalesced=old.coalesced + 1 + new.coalesced)
 
 
+class ZenohConfigError(ConfigError, PublishError):
+    """A ``zenoh`` setting (or ``run.vehicle``) the publisher cannot use: a config error
+    naming the key, and a :class:`PublishError` like every failure to set the publisher up."""
+
+
+def _check_endpoints(key: str, endpoints: Sequence[str], *, listen: bool) -> None:
+    # ZenohConfig checks them at load; again here for a config built some other way
+    try:
+        check_endpoints(key, endpoints, listen=listen)
+    except ConfigError as exc:
+        raise ZenohConfigError(exc.key, exc.detail) from None
+
+
+def check_vehicle(vehicle: str) -> None:
+    """``run.vehicle`` as a zenoh key chunk (see :func:`check_key_chunk`)."""
+    try:
+        check_key_chunk("run.vehicle", vehicle)
+    except ConfigError as exc:
+        raise ZenohConfigError(exc.key, exc.detail) from None
+
+
 def session_config(cfg: ZenohConfig) -> zenoh.Config:
     """The zenoh session config of ``cfg`` (explicit endpoints only: nothing listens on a
     wildcard address unless ``cfg.listen`` says so)."""
     if cfg.mode is ZenohMode.CLIENT and not cfg.connect:
         raise PublishError("zenoh.mode = 'client' needs zenoh.connect (a router endpoint)")
+    _check_endpoints("zenoh.connect", cfg.connect, listen=False)
+    if cfg.mode is ZenohMode.PEER:
+        _check_endpoints("zenoh.listen", cfg.listen, listen=True)
     conf = zenoh.Config()
     try:
         conf.insert_json5("mode", json.dumps(cfg.mode.value))
@@ -151,6 +176,7 @@ class ZenohPublisher(Queryables):
         self.vehicle = vehicle
         # in every message: a ground station tells this run from a previous one by it
         self.run_id = secrets.token_hex(8)
+        check_vehicle(vehicle)
         self.keys = {k: m.key_expr(cfg.key_prefix, vehicle, k) for k in m.Kind}
         self.key_alert_history = m.key_expr(cfg.key_prefix, vehicle, m.ALERT_HISTORY_SUFFIX)
         # (seq, envelope bytes) of the alerts sent: a ground that missed them asks for them
@@ -350,8 +376,10 @@ class ZenohPublisher(Queryables):
 
     def _counters(self) -> dict[str, Any]:
         # caller holds self._lock
-        return {"sent": dict(self._sent), "dropped": {**self._queue.drops(),
-                                                      **dict(self._stats.dropped)},
+        # the queue's own counts last: those copied into _stats.dropped are as old as the
+        # last ``stats`` read (up to a stats period behind)
+        return {"sent": dict(self._sent), "dropped": {**dict(self._stats.dropped),
+                                                      **self._queue.drops()},
                 "coalesced": self._queue.coalesced_counts()}
 
     @property

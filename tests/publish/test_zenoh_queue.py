@@ -234,8 +234,11 @@ def test_session_errors_name_the_endpoint():
         load_config(None, ["zenoh.mode=client"])
     with pytest.raises(PublishError, match="connect"):  # and by the session, if built anyway
         session_config(ZenohConfig(mode=ZenohMode.CLIENT, enabled=False))
-    with pytest.raises(PublishError, match="not-an-endpoint"):
-        ZenohPublisher(ZenohConfig(listen=("not-an-endpoint",)), "tx", handle_sigterm=False)
+    with pytest.raises(ConfigError, match="not-an-endpoint"):  # at load, naming it
+        ZenohConfig(listen=("not-an-endpoint",))
+    with pytest.raises(PublishError, match="not-an-endpoint"):  # and by the publisher
+        ZenohPublisher(ZenohConfig(listen=("not-an-endpoint",), enabled=False), "tx",
+                       handle_sigterm=False)
 
 
 def test_a_client_without_its_router_fails_at_start_and_says_what_to_do():
