@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import datetime
 import logging
+import re
 import time
 from collections.abc import Callable, Iterator
 from typing import Any, Protocol
@@ -84,7 +85,34 @@ def _discover() -> list[Any]:
     except ImportError as exc:
         raise CameraError(f"dv-processing is not installed ({exc}); pip install dv-processing") \
             from None
-    return list(dv.io.camera.discover())
+    try:
+        return list(dv.io.camera.discover())
+    except Exception as exc:  # libusb failing to start surfaces as dv's RuntimeError
+        raise CameraError(f"camera discovery failed: {_dv_message(exc)}") from None
+
+
+def _dv_message(exc: BaseException) -> str:
+    """The message of a dv-processing error without the C++ source location and stack trace
+    that it carries (twenty lines that hid the one saying what went wrong)."""
+    lines = []
+    for line in str(exc).splitlines():
+        if line.startswith("Stacktrace:"):
+            break
+        if not re.match(r"^\S+\(\d+\): ", line) and line.strip():  # "file.hpp(94): func()"
+            lines.append(line.strip())
+    return "; ".join(lines) or type(exc).__name__
+
+
+def _describe(desc: Any) -> str:
+    """A discovered camera as the operator can tell it: model, serial, USB bus and address."""
+    model = getattr(getattr(desc, "cameraModel", None), "name", "camera")
+    serial = getattr(desc, "serialNumber", "") or "unreadable (no USB permission?)"
+    bus, addr = getattr(desc, "busNumber", "?"), getattr(desc, "devAddress", "?")
+    return f"{model} serial {serial} (USB bus {bus} address {addr})"
+
+
+_OPEN_HINT = ("a camera that is found but cannot be opened is usually a permission problem "
+              "(install iniVation's udev rules) or another program holding it")
 
 
 class DvCamera:
@@ -101,29 +129,40 @@ class DvCamera:
         if cfg.serial:
             match = [d for d in found if getattr(d, "serialNumber", "") == cfg.serial]
             if not match:
-                have = ", ".join(str(getattr(d, "serialNumber", d)) for d in found)
-                raise CameraError(f"camera serial {cfg.serial!r} not found; attached: {have}")
+                have = "; ".join(_describe(d) for d in found)
+                raise CameraError(f"camera.serial = {cfg.serial!r}: no such camera attached; "
+                                  f"attached: {have}")
             desc = match[0]
         else:
             desc = found[0]
+        # any failure from opening to the last setting (a USB transfer failing while the
+        # camera re-enumerates after a re-plug) is the camera's: a CameraError, which the
+        # re-open loop retries, where dv's RuntimeError from a setting ended the flight
         try:
             cam = dv.io.camera.open(desc)
-        except (IndexError, RuntimeError) as exc:
-            raise CameraError(f"camera {desc} found but cannot be opened: {exc}") from None
+        except Exception as exc:
+            raise CameraError(f"camera {_describe(desc)} found but cannot be opened: "
+                              f"{_dv_message(exc)} ({_OPEN_HINT})") from None
+        try:
+            res = cam.getEventResolution()
+            if res is None:
+                raise CameraError(f"camera {_describe(desc)} has no event stream")
+            self.name = str(cam.getCameraName())
+            self.width_px, self.height_px = int(res[0]), int(res[1])
+            self.has_imu = bool(cam.isImuStreamAvailable())
+            _apply_settings(cam, cfg)
+            self._filter: Any = None
+            window = datetime.timedelta(microseconds=cfg.noise_filter_window_us)
+            if cfg.noise_filter is NoiseFilterKind.BACKGROUND_ACTIVITY:
+                self._filter = dv.noise.BackgroundActivityNoiseFilter(res, window)
+            elif cfg.noise_filter is NoiseFilterKind.FAST_DECAY:
+                self._filter = dv.noise.FastDecayNoiseFilter(res, window)
+        except CameraError:
+            raise
+        except Exception as exc:
+            raise CameraError(f"camera {_describe(desc)} opened but could not be set up: "
+                              f"{_dv_message(exc)}") from None
         self._cam = cam
-        res = cam.getEventResolution()
-        if res is None:
-            raise CameraError(f"camera {cam.getCameraName()} has no event stream")
-        self.name = str(cam.getCameraName())
-        self.width_px, self.height_px = int(res[0]), int(res[1])
-        self.has_imu = bool(cam.isImuStreamAvailable())
-        _apply_settings(cam, cfg)
-        self._filter: Any = None
-        window = datetime.timedelta(microseconds=cfg.noise_filter_window_us)
-        if cfg.noise_filter is NoiseFilterKind.BACKGROUND_ACTIVITY:
-            self._filter = dv.noise.BackgroundActivityNoiseFilter(res, window)
-        elif cfg.noise_filter is NoiseFilterKind.FAST_DECAY:
-            self._filter = dv.noise.FastDecayNoiseFilter(res, window)
         self.filtered_events = 0
 
     def read(self) -> EventArray | None:
@@ -158,29 +197,48 @@ class DvCamera:
         self._cam = None
 
 
+_DAVIS_KEYS = ("bias_diff_coarse", "bias_diff_fine", "bias_on_coarse", "bias_on_fine",
+               "bias_off_coarse", "bias_off_fine", "bias_refr_coarse", "bias_refr_fine")
+_DVX_KEYS = ("dvx_contrast_on", "dvx_contrast_off")
+
+
 def _apply_settings(cam: Any, cfg: CameraConfig) -> None:
-    """Biases and on-chip filters for the model the camera turns out to be."""
+    """Biases and on-chip filters for the model the camera turns out to be. Settings the
+    camera cannot take (another model's, a coarse bias without its fine half) are named in a
+    warning: they were skipped in silence, and the flight ran on the device defaults."""
     import dv_processing as dv
 
-    if isinstance(cam, dv.io.camera.DAVIS):
+    davis = isinstance(cam, dv.io.camera.DAVIS)
+    dvx = isinstance(cam, dv.io.camera.DVXplorer)
+    ignored = [k for k in _DAVIS_KEYS if not davis and getattr(cfg, k) >= 0]
+    ignored += [k for k in ("hw_background_activity_us", "hw_refractory_us")
+                if not davis and getattr(cfg, k)]
+    ignored += [k for k in _DVX_KEYS if not dvx and getattr(cfg, k) >= 0]
+    if davis:
         cf = dv.io.camera.DAVIS.Davis346BiasCF
-        for bias, coarse, fine in (
-            (cf.Diff, cfg.bias_diff_coarse, cfg.bias_diff_fine),
-            (cf.On, cfg.bias_on_coarse, cfg.bias_on_fine),
-            (cf.Off, cfg.bias_off_coarse, cfg.bias_off_fine),
-            (cf.Refractory, cfg.bias_refr_coarse, cfg.bias_refr_fine),
+        for bias, name, coarse, fine in (
+            (cf.Diff, "diff", cfg.bias_diff_coarse, cfg.bias_diff_fine),
+            (cf.On, "on", cfg.bias_on_coarse, cfg.bias_on_fine),
+            (cf.Off, "off", cfg.bias_off_coarse, cfg.bias_off_fine),
+            (cf.Refractory, "refr", cfg.bias_refr_coarse, cfg.bias_refr_fine),
         ):
             if coarse >= 0 and fine >= 0:
                 cam.setDavis346BiasCoarseFine(bias, coarse, fine)
+            elif coarse >= 0 or fine >= 0:  # dv sets a bias's coarse and fine together
+                ignored.append(f"bias_{name}_{'coarse' if coarse >= 0 else 'fine'} (set "
+                               f"bias_{name}_{'fine' if coarse >= 0 else 'coarse'} too)")
         if cfg.hw_background_activity_us:
             cam.setBackgroundActivityFilter(max(1, cfg.hw_background_activity_us // 250))
         if cfg.hw_refractory_us:
             cam.setRefractoryPeriodFilter(max(1, cfg.hw_refractory_us // 250))
-    elif isinstance(cam, dv.io.camera.DVXplorer):
+    elif dvx:
         if cfg.dvx_contrast_on >= 0:
             cam.setContrastThresholdOn(cfg.dvx_contrast_on)
         if cfg.dvx_contrast_off >= 0:
             cam.setContrastThresholdOff(cfg.dvx_contrast_off)
+    if ignored:
+        log.warning("camera %s does not take %s: left at the device default",
+                    cam.getCameraName(), ", ".join(f"camera.{k}" for k in ignored))
 
 
 # Device time runs with real time; packets arrive within milliseconds (dv-processing's
