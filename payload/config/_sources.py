@@ -250,6 +250,15 @@ class CameraConfig:
                                         doc="give up after this many failed re-opens; 0 = never")
 
     def __post_init__(self) -> None:
+        # a DAVIS bias is one coarse/fine pair: half of it cannot be set, and the camera
+        # then ran on the device default while the config said otherwise
+        for name in ("diff", "on", "off", "refr"):
+            coarse, fine = getattr(self, f"bias_{name}_coarse"), getattr(self, f"bias_{name}_fine")
+            if (coarse < 0) != (fine < 0):
+                unset = f"bias_{name}_fine" if fine < 0 else f"bias_{name}_coarse"
+                raise ConfigError(f"camera.{unset}", "a bias is set as a coarse/fine pair: set "
+                                  f"both camera.bias_{name}_coarse and camera.bias_{name}_fine, "
+                                  "or neither (-1, the device default)")
         # the ceiling of the doubling delays: a first delay above it would wait longer
         if self.reconnect_initial_s > self.reconnect_max_s:
             raise ConfigError("camera.reconnect_initial_s",

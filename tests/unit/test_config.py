@@ -172,3 +172,16 @@ def test_camera_model_section_gives_the_model_and_names_what_is_missing() -> Non
         load_config(None, ["camera_model.enabled=true"])
     with pytest.raises(ConfigError, match="camera_model.dist_coeffs"):
         load_config(None, ["camera_model.dist_coeffs=[0.1, 0.2]"])
+
+
+@pytest.mark.parametrize("given, unset", [
+    (["camera.bias_on_coarse=5"], "camera.bias_on_fine"),
+    (["camera.bias_refr_fine=25"], "camera.bias_refr_coarse"),
+])
+def test_half_a_bias_pair_is_refused_naming_the_unset_half(given, unset) -> None:
+    # a coarse bias without its fine half was skipped on the camera: the flight ran on the
+    # device default while the config said otherwise
+    with pytest.raises(ConfigError, match="coarse/fine pair") as exc:
+        load_config(None, given)
+    assert exc.value.key == unset
+    load_config(None, [*given, f"{unset}=3"])  # both halves: fine
