@@ -87,7 +87,8 @@ class AlertRules:
         self._next_id = 1
         self._last_seen_us: dict[int, int] = {}  # announced, not yet lost
         self._handled: set[int] = set()  # announced in this life: not again until it ends
-        self._deferred: set[int] = set()
+        # rate-limited, not yet announced: id -> last list that held it (stream µs)
+        self._deferred: dict[int, int] = {}
         self._tokens = float(cfg.intruder_burst)
         self._bucket_t_us: int | None = None
         self._conditions = {
@@ -136,15 +137,14 @@ class AlertRules:
                 self._handled.discard(tid)
                 if self._last_seen_us.pop(tid, None) is not None:
                     out.append(self._lost(t_us, tr, "track ended"))
-                elif tid in self._deferred:
-                    self._deferred.discard(tid)
+                elif self._deferred.pop(tid, None) is not None:
                     self.stats.drop("suppressed_short_lived")
                 continue
             if tid in self._last_seen_us:
                 self._last_seen_us[tid] = t_us
             elif tr.is_reported and tid not in self._handled:
                 if self._take_token(t_us):
-                    self._deferred.discard(tid)
+                    self._deferred.pop(tid, None)
                     self._handled.add(tid)
                     self._last_seen_us[tid] = t_us
                     x, y = tr.position_px
@@ -152,9 +152,10 @@ class AlertRules:
                              else f" at ({x:.0f},{y:.0f}) px")
                     out.append(self._alert(t_us, AlertKind.INTRUDER_NEW, Severity.ALERT,
                                            f"Intruder #{tid} confirmed{where}", tr))
-                elif tid not in self._deferred:
-                    self._deferred.add(tid)
-                    self.stats.drop("rate_limited_intruder_new")
+                else:
+                    if tid not in self._deferred:
+                        self.stats.drop("rate_limited_intruder_new")
+                    self._deferred[tid] = t_us
         if self.cfg.absent_lost_us > 0:
             for tid, seen_us in list(self._last_seen_us.items()):
                 if tid not in present and t_us - seen_us >= self.cfg.absent_lost_us:
@@ -163,6 +164,12 @@ class AlertRules:
                     out.append(self._alert(t_us, AlertKind.INTRUDER_LOST, Severity.WARNING,
                                            f"Intruder #{tid} lost (no longer reported)",
                                            track_id=tid))
+            # a deferred track the tracker forgot without a DELETED report: it was never
+            # announced (kept, it was not counted, and the set grew over a long flight)
+            for tid, seen_us in list(self._deferred.items()):
+                if tid not in present and t_us - seen_us >= self.cfg.absent_lost_us:
+                    del self._deferred[tid]
+                    self.stats.drop("suppressed_short_lived")
         self.stats.events_in += len(tracks)
         return out
 

@@ -183,3 +183,19 @@ def test_an_unset_clock_is_announced_without_an_autopilot():
     assert a.kind is AlertKind.PAYLOAD_DEGRADED
     assert "host clock not set (reads 1970-01-01" in a.text
     assert r.on_health(_clock(S, wall_s=None)) == []  # unknown is not a change
+
+
+def test_a_deferred_intruder_the_tracker_forgets_silently_is_counted_and_forgotten():
+    # GIVEN a bucket of 1: track 2 is held back, then vanishes from the lists without a
+    # DELETED report
+    r = AlertRules(AlertConfig(intruder_burst=1, intruder_per_s=0.1, absent_lost_us=3 * S))
+    assert [a.track_id for a in r.on_tracks(0, [_tr(1, TrackStatus.CONFIRMED),
+                                                _tr(2, TrackStatus.CONFIRMED)])] == [1]
+    r.on_tracks(S, [_tr(1, TrackStatus.CONFIRMED), _tr(2, TrackStatus.CONFIRMED)])
+    r.on_tracks(2 * S, [_tr(1, TrackStatus.CONFIRMED)])
+    assert "suppressed_short_lived" not in r.stats.dropped  # absent for 1 s only
+    # THEN absent for absent_lost_us it counts as never announced (before: kept for ever,
+    # uncounted), and announcing it later is a new life
+    r.on_tracks(4 * S, [_tr(1, TrackStatus.CONFIRMED)])
+    assert r.stats.dropped["suppressed_short_lived"] == 1
+    assert r.stats.dropped["rate_limited_intruder_new"] == 1
