@@ -225,9 +225,11 @@ class CameraConfig:
     bias_refr_fine: int = param(-1, lo=-1, hi=255, doc="DAVIS346 RefrBp fine")
     hw_background_activity_us: int = param(
         0, lo=0, hi=1_000_000,
-        doc="DAVIS on-chip background-activity filter window (250 µs steps); 0 = off")
+        doc="DAVIS on-chip background-activity filter window (250 µs steps); 0 = leave "
+            "the device's own setting (not set, so not necessarily off)")
     hw_refractory_us: int = param(
-        0, lo=0, hi=1_000_000, doc="DAVIS on-chip refractory filter (250 µs steps); 0 = off")
+        0, lo=0, hi=1_000_000,
+        doc="DAVIS on-chip refractory filter (250 µs steps); 0 = leave the device's own setting")
     dvx_contrast_on: int = param(-1, lo=-1, hi=255,
                                  doc="DVXplorer ON contrast threshold; -1 = device default")
     dvx_contrast_off: int = param(-1, lo=-1, hi=255,
