@@ -3,7 +3,8 @@ detections -> merged groups.
 
 Boxes that overlap once dilated by ``merge_gap_px`` are one group (connected components:
 the clusterer splits a car along its contour); a group larger than ``max_size_m`` on the
-ground is dropped (``gate_too_large``); each group notes the live corner tracks in its box
+ground is dropped (``gate_too_large``, one per group; the other members of a group are
+``gate_merged``); each group notes the live corner tracks in its box
 (their ids, and their median speed for the texture rule), and, for groups larger than a
 person, the package's ON / OFF events inside it (the polarity rule).
 """
@@ -111,6 +112,7 @@ class GroupMerger:
                  if self._origins is not None and _has_ids(corner_tracks) else None)
         out: list[Group] = []
         large = 0
+        merged = 0
         mg = cfg.corner_margin_px
         for g in np.unique(lab).tolist():
             sel = np.flatnonzero(lab == g)
@@ -133,6 +135,9 @@ class GroupMerger:
                     score=d.score, cluster_id=d.cluster_id, centroid_t_us=d.centroid_t_us),
                     tid[inside], track_speed_px_s=_median(speed, inside)))
                 continue
+            # the gate counts detections in and groups out: the members a group absorbs
+            # are counted, or a car split along its contour went missing from the counters
+            merged += len(sel) - 1
             x0, y0 = boxes[sel, 0].min(), boxes[sel, 1].min()
             x1, y1 = boxes[sel, 2].max(), boxes[sel, 3].max()
             if self._max_size_px > 0 and max(x1 - x0, y1 - y0) > self._max_size_px:
@@ -155,6 +160,7 @@ class GroupMerger:
                 centroid_t_us=round(float((ct * w).sum() / tot)) if tot else int(ct.max())),
                 tid[inside], track_speed_px_s=_median(speed, inside)))
         self.stats.drop("gate_too_large", large)
+        self.stats.drop("gate_merged", merged)
         return out
 
     def count_polarity(self, groups: list[Group], events: EventArray) -> None:

@@ -20,7 +20,10 @@ corner tracks inside its box dilated by ``corner_margin_px``; otherwise it is co
 ``stats.dropped`` as ``cluster_too_small`` or ``cluster_few_corner_tracks`` (units: one
 cluster in one batch). ``cluster_expired`` counts expired clusters, ``cluster_merged``
 absorbed ones, ``cluster_capacity`` events left unclustered because all ``max_clusters``
-slots were in use.
+slots were in use. ``events_out`` counts the member events of the published detections
+(members stay in the window over several batches, so it can exceed ``events_in``); the
+gauge ``detections`` counts the detections published since the stage was built (the
+gate's ``events_in``).
 """
 
 from __future__ import annotations
@@ -103,6 +106,7 @@ class EventClusterer:
         self.cfg = cfg
         self.sensor = sensor
         self.stats = StageStats(self.name)
+        self._n_detections = 0  # published since built (gauge ``detections``)
         w, cap, m = cfg.window_events, cfg.max_clusters, cfg.sample_size
         self._ring_t = np.zeros(w, dtype=np.int64)
         self._ring_x = np.zeros(w, dtype=np.int32)
@@ -188,6 +192,10 @@ class EventClusterer:
             dets = self._detections(batch, _as_tracks(corner_tracks))
             self._count_drops()
             io[:] = [n, sum(d.n_events for d in dets)]
+        # events_out counts the detections' member events (windowed, so it can pass
+        # events_in): the detections themselves, which the gate's events_in counts, here
+        self._n_detections += len(dets)
+        self.stats.gauges["detections"] = float(self._n_detections)
         return dets
 
     def _detections(self, batch: EventBatch, tracks: CornerTracks) -> list[Detection]:

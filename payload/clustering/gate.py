@@ -69,14 +69,16 @@ vanish within tens of ms. Per package (never per event) this stage:
 
 Published detections carry the object id as ``cluster_id`` (stable across packages, never
 reused), which is what scoring's deduplication and the tracker want. Drops are counted in
-``stats.dropped``: ``gate_few_corner_tracks`` (groups without accumulated support, not
+``stats.dropped``: ``gate_merged`` (detections merged into another's group: the other
+counters count groups), ``gate_few_corner_tracks`` (groups without accumulated support, not
 held), ``gate_too_large``, ``gate_unconfirmed``, ``gate_static_ground`` (confirmed but not
 translating on the ground), ``gate_static_image`` (the same in the image, no pose),
 ``gate_one_polarity`` (an illumination edge), ``gate_light_edge`` (its local version),
 ``gate_static_texture`` (static corners under a moving box), ``gate_too_fast``,
 ``gate_at_border``,
 ``gate_lockstep_merged`` (reports merged into another) (per package); ``stats.gauges["held"]``
-counts the predicted (coasted) detections of the last package.
+counts the predicted (coasted) detections of the last package, ``held_total`` all of them,
+so that ``events_in + held_total = events_out + sum(dropped)``.
 """
 
 from __future__ import annotations
@@ -181,6 +183,7 @@ class DetectionGate:
         self.ground = ground if cfg.ground_validation else None
         self.sensor = sensor
         self.stats = StageStats(self.name)
+        self._held_total = 0  # coasted reports since built (gauge ``held_total``)
         self._objects: list[_Object] = []
         # per group of the last package: its box, what the gate did with it ("reported" or
         # the drop reason) and its object's motion state, for diagnostics
@@ -479,4 +482,8 @@ class DetectionGate:
                        "gate_light_edge", "gate_static_texture"):
             self.stats.drop(reason, report_drops[reason])
         self.stats.gauges["held"] = float(held)
+        # coasted reports come out with no detection in: without their running total the
+        # counters could not say events_in + held_total = events_out + dropped
+        self._held_total += held
+        self.stats.gauges["held_total"] = float(self._held_total)
         return sorted(out, key=lambda d: d.cluster_id)

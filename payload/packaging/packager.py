@@ -166,8 +166,19 @@ class Packager:
             if span >= self.target_span_us or self._n >= self.cfg.max_events:
                 out.append(self._emit())
             io[:] = [len(batch), sum(len(p) for p in out)]
+        # events taken in but in no package yet: events_in = events_out + pending_events in
+        # every /stats record (the package being filled is no drop)
+        self.stats.gauges["pending_events"] = self._n
         return out
 
     def flush(self) -> list[EventBatch]:
         """The last, partial package at the end of the stream."""
-        return [self._emit()] if self._parts else []
+        if not self._parts:
+            return []
+        pkg = self._emit()
+        # counted out like any package (not as a batch: no slice came in): uncounted, the
+        # final record had the last package's events in the noise filter's events_in but
+        # in neither the packager's events_out nor a drop
+        self.stats.events_out += len(pkg)
+        self.stats.gauges["pending_events"] = 0
+        return [pkg]
