@@ -311,6 +311,15 @@ class McapRecorder(ItemWriter):
         with self._lock:
             for kind, n in kinds.items():
                 self.stats.drop(f"{prefix}_{kind}", n)
+            self._set_pending_locked()
+
+    def _set_pending_locked(self) -> None:
+        # events taken but still queued for the writer thread: a /stats record read while
+        # it works has events_in = events_out + event drops + pending_events (caller holds
+        # self._lock)
+        dropped = sum(n for k, n in self.stats.dropped.items() if k.endswith("_events"))
+        self.stats.gauges["pending_events"] = float(
+            self.stats.events_in - self.stats.events_out - dropped)
 
     def _put(self, item: tuple[Any, ...], kinds: Mapping[str, int]) -> None:
         if self._closing or self.state is not RecorderState.OPEN:
@@ -333,6 +342,7 @@ class McapRecorder(ItemWriter):
             self._count_drops("queue_full", kinds)
         with self._lock:
             self.stats.gauges["queue_depth"] = float(self._queue.qsize())
+            self._set_pending_locked()
 
     # ---- internals: writer thread -------------------------------------------------------
 
@@ -372,6 +382,7 @@ class McapRecorder(ItemWriter):
             if failure is None:
                 self.stats.gauges["bytes_written"] = float(on_disk)
             self.stats.gauges["files"] = float(len(self.paths))
+            self._set_pending_locked()
         if failure is not None:
             self._fail(failure)
 
@@ -389,6 +400,7 @@ class McapRecorder(ItemWriter):
             self.stats.events_out -= lost.get("events", 0)
             for kind, n in lost.items():
                 self.stats.drop(f"recorder_failed_{kind}", n)
+            self._set_pending_locked()
         self.state = RecorderState.FAILED  # last: see close()
 
     def _take(self, timeout_s: float | None) -> tuple[list[tuple[Any, ...]], bool]:

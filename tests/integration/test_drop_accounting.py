@@ -159,8 +159,10 @@ def test_sinks_account_for_what_the_loop_handed_them(flight: tuple[str, dict[str
     # design, gauge queue_depth > 0), so it is only a lower bound of what the file holds
     assert f["log"].events + event_drops == rec["events_in"], (name, rec)
     assert rec["events_out"] <= f["log"].events, name
-    if rec["gauges"].get("queue_depth", 0) == 0:
-        assert rec["events_in"] == rec["events_out"] + event_drops, (name, rec)
+    # and the record itself adds up: what the writer thread has not written yet is in
+    # its pending_events gauge (before: nowhere)
+    pending = rec["gauges"]["pending_events"]
+    assert rec["events_in"] == rec["events_out"] + event_drops + pending, (name, rec)
     # frames: rendered = logged + dropped by the recorder
     frame_drops = sum(n for k, n in rec["dropped"].items() if k.endswith("_camera_events_frame"))
     assert st["frames"]["gauges"]["frames"] == f["frames_logged"] + frame_drops, name
