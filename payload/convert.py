@@ -23,6 +23,7 @@ from payload.events import EventBatch
 from payload.records import TelemetrySample, TruthSample
 from payload.sources.base import Source
 from payload.sources.file_base import FileSource
+from payload.sources.formats.mcap_events import McapSource
 from payload.sources.registry import open_file, writer_for
 from payload.sources.sidecar import sidecar_path, write_sidecar
 
@@ -103,17 +104,29 @@ def convert(spec: str, out: Path, config: Path | None = None,
             raise SourceError(f"{spec}: cannot be read: {exc.strerror or exc}") from None
 
     try:
+        if isinstance(src, McapSource) and out.exists():
+            # a later file of a rotated input log is IN too: replacing it cut the log there
+            # (the files after it no longer read as its parts)
+            for part in src.reader.paths[1:]:
+                if out.samefile(part):
+                    raise SourceError(f"{out}: is part of the input log {spec}; write the "
+                                      "conversion to another file")
         why = make_folder(out.parent)
         if why is not None:
             raise SourceError(f"{out}: cannot create its folder {out.parent}: {why}")
         try:
+            side = sidecar_path(out)
+            keep_side = False
             with replaced_when_complete(out, "converting",
                                         inputs=() if spec == "sim" else (spec,)) as part:
                 n = writer.write(part, collect(iter(src)), src.sensor, src.info)
-            side = sidecar_path(out)
-            if truth or telemetry or src.info.camera is not None:
-                write_sidecar(side, src.info, truth, telemetry)
-            else:  # one left by what --force replaced would give these events its truth
+                keep_side = bool(truth or telemetry or src.info.camera is not None)
+                if keep_side:
+                    # before OUT is replaced: a sidecar that cannot be written (a full disk)
+                    # fails the conversion with the old OUT and its truth kept, instead of new
+                    # events left with a cut or an old truth file
+                    write_sidecar(side, src.info, truth, telemetry)
+            if not keep_side:  # one left by what --force replaced would give these events its truth
                 side.unlink(missing_ok=True)
         except OSError as exc:  # no permission, disk full
             raise SourceError(f"{out}: cannot be written: {exc.strerror or exc}") from None

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from payload import _json
 from payload._version import describe
 from payload.errors import CorruptFileError
 from payload.sources.base import Source
@@ -56,7 +57,9 @@ class StreamSummary:
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
         d["duration_s"] = self.duration_s
-        return d
+        # `--json` is for strict readers: a non-finite float (a reader's extra) is null
+        clean: dict[str, Any] = _json._finite(d, [0])
+        return clean
 
     def to_text(self) -> str:
         rate = self.events / self.duration_s if self.duration_s > 0 else 0.0
@@ -73,8 +76,9 @@ class StreamSummary:
         ]
         if self.imu_samples:
             rate_txt = f"{self.imu_rate_hz:.0f} Hz" if self.imu_rate_hz else "? Hz"
+            peak_txt = "?" if self.gyro_peak_dps is None else f"{self.gyro_peak_dps:.1f}"
             lines.append(f"imu         {self.imu_samples:,} samples ({rate_txt}), peak angular "
-                         f"rate {self.gyro_peak_dps:.1f} deg/s")
+                         f"rate {peak_txt} deg/s")
         if self.software:
             sw = self.software
             lines.append(f"software    {describe(sw)}, on {sw.get('host', '?')} (Python "
@@ -104,9 +108,15 @@ def summarize(source: Source, path: str = "", format_name: str = "") -> StreamSu
             if len(b.imu):
                 imu = b.imu
                 s.imu_samples += len(imu)
-                peak = float(np.sqrt(imu["gx"].astype(np.float64) ** 2 + imu["gy"] ** 2
-                                     + imu["gz"] ** 2).max()) * 180.0 / np.pi
-                s.gyro_peak_dps = peak if s.gyro_peak_dps is None else max(s.gyro_peak_dps, peak)
+                rate = np.sqrt(imu["gx"].astype(np.float64) ** 2 + imu["gy"] ** 2
+                               + imu["gz"] ** 2)
+                # an unknown rate (NaN: a log's null, a ROS Imu's) is no figure: it made the
+                # peak NaN, and `--json` then invalid JSON
+                rate = rate[np.isfinite(rate)]
+                if len(rate):
+                    peak = float(rate.max()) * 180.0 / np.pi
+                    s.gyro_peak_dps = (peak if s.gyro_peak_dps is None
+                                       else max(s.gyro_peak_dps, peak))
                 imu_span = [imu_span[0] if imu_span else int(imu["t"][0]), int(imu["t"][-1])]
             ev = b.events
             if len(ev) == 0:

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from payload import _json
+from payload._files import replaced_when_complete
 from payload.errors import SourceError
 from payload.events import EventBatch
 from payload.records import RecordingInfo, TelemetrySample, TruthSample
@@ -46,7 +47,10 @@ def write_sidecar(
     # valid JSON for any reader: an unknown value (NaN: a target without a ground position)
     # is null, read back as NaN (records' from_json)
     data, _ = _json.dumps(doc, compact=False)
-    Path(path).write_bytes(data)
+    # whole or not at all: a full disk midway left a cut JSON that every later open of the
+    # events file refused, and had already destroyed the truth it replaced
+    with replaced_when_complete(Path(path), "writing") as part:
+        part.write_bytes(data)
 
 
 def read_sidecar(

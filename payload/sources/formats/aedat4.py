@@ -36,6 +36,7 @@ _PREAMBLE = len(MAGIC) + 2  # magic + "\r\n"
 _PASS_THROUGH = (KeyboardInterrupt, SystemExit, GeneratorExit)
 CHUNK_EVENTS = 1 << 18       # packets are merged into chunks of about this many events
 WRITE_BLOCK_EVENTS = 1 << 16
+_OS_ERROR = re.compile(r"(.*) \(os error (\d+)\)", re.DOTALL)  # Rust's io::Error text
 
 
 def _sniff(head: bytes, path: Path) -> bool:
@@ -257,22 +258,33 @@ def write_aedat4(path: Path, batches: Iterable[EventBatch], sensor: Sensor,
         raise ValueError(f"compression must be lz4, zstd or none, got {compression!r}")
     total = 0
     buf = np.empty(WRITE_BLOCK_EVENTS, dtype=faery.EVENTS_DTYPE)
-    with fa.Encoder(path=str(path), description=_description(sensor, compression.upper()),
-                    compression=comp) as enc:
-        for batch in batches:
-            ev = batch.events
-            if len(ev) and int(ev["t"][0]) < 0:
-                raise ValueError(f"AEDAT4 needs t >= 0 µs, got {int(ev['t'][0])}")
-            for i in range(0, len(ev), WRITE_BLOCK_EVENTS):
-                part = ev[i : i + WRITE_BLOCK_EVENTS]
-                k = len(part)
-                blk = buf[:k]
-                blk["t"] = part["t"]
-                blk["x"] = part["x"]
-                blk["y"] = part["y"]
-                blk["on"] = part["p"]
-                enc.write(0, blk)
-                total += k
+    try:
+        with fa.Encoder(path=str(path), description=_description(sensor, compression.upper()),
+                        compression=comp) as enc:
+            for batch in batches:
+                ev = batch.events
+                if len(ev) and int(ev["t"][0]) < 0:
+                    # the input's times, not the disk: a PayloadError the CLI prints in a line
+                    raise SourceError(f"AEDAT4 keeps no time before 0 µs; the input has an "
+                                      f"event at t = {int(ev['t'][0])} µs")
+                for i in range(0, len(ev), WRITE_BLOCK_EVENTS):
+                    part = ev[i : i + WRITE_BLOCK_EVENTS]
+                    k = len(part)
+                    blk = buf[:k]
+                    blk["t"] = part["t"]
+                    blk["x"] = part["x"]
+                    blk["y"] = part["y"]
+                    blk["on"] = part["p"]
+                    enc.write(0, blk)
+                    total += k
+    except RuntimeError as exc:
+        # faery reports the disk's errors (full, too large, EIO) as RuntimeError("<reason>
+        # (os error N)"): made the OSError it is, so `payload convert` names the file in a
+        # line instead of a traceback; any other RuntimeError is not the disk's
+        m = _OS_ERROR.fullmatch(str(exc))
+        if m is None:
+            raise
+        raise OSError(int(m[2]), m[1]) from None
     return total
 
 

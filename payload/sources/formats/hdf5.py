@@ -29,7 +29,7 @@ import json
 import re
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import h5py
 import numpy as np
@@ -230,28 +230,81 @@ def _open(path: Path, **options: Any) -> Hdf5Source:
     return Hdf5Source(path, **options)
 
 
+class _DiskErrorsAfterClose:
+    """The file HDF5 writes through (h5py's ``fileobj`` driver): a disk error (full, too
+    large, EIO) is kept for the caller and hidden from HDF5, which carries on into a file
+    that is thrown away. HDF5 cannot close a file whose write failed: the handle stays open
+    and the process crashes (SIGSEGV) at exit, after the error was reported (h5py #914)."""
+
+    def __init__(self, fh: BinaryIO) -> None:
+        self._fh = fh
+        self.error: OSError | None = None
+
+    def write(self, data: bytes) -> int:
+        if self.error is None:
+            try:
+                return self._fh.write(data)
+            except OSError as exc:
+                self.error = exc
+        return memoryview(data).nbytes
+
+    def truncate(self, size: int | None = None) -> int:
+        if self.error is None:
+            try:
+                return self._fh.truncate(size)
+            except OSError as exc:
+                self.error = exc
+        return size if size is not None else self._fh.tell()
+
+    def flush(self) -> None:
+        if self.error is None:
+            try:
+                self._fh.flush()
+            except OSError as exc:
+                self.error = exc
+
+    def read(self, n: int = -1) -> bytes:
+        return self._fh.read(n)
+
+    def seek(self, pos: int, whence: int = 0) -> int:
+        return self._fh.seek(pos, whence)
+
+    def tell(self) -> int:
+        return self._fh.tell()
+
+
 def write_hdf5(path: Path, batches: Iterable[EventBatch], sensor: Sensor,
                info: RecordingInfo) -> int:
-    """Write ``events/{t,x,y,p}`` (streamed, chunked, Fletcher-32) plus size attributes."""
+    """Write ``events/{t,x,y,p}`` (streamed, chunked, Fletcher-32) plus size attributes.
+
+    :raises OSError: when the disk refuses the file (the file is then not usable).
+    """
     n = 0
-    with h5py.File(path, "w") as f:
-        f.attrs["width"] = sensor.width_px
-        f.attrs["height"] = sensor.height_px
-        f.attrs["sensor_name"] = sensor.name
-        f.attrs["time_unit"] = "us"
-        f.attrs["recording_info"] = json.dumps(info.to_json())
-        g = f.create_group("events")
-        ds = {k: g.create_dataset(k, shape=(0,), maxshape=(None,), dtype=dt,
-                                  chunks=(_WRITE_CHUNK,), fletcher32=True)
-              for k, dt in (("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1"))}
-        for b in batches:
-            k = len(b)
-            if k == 0:
-                continue
-            for name, d in ds.items():
-                d.resize((n + k,))
-                d[n:n + k] = b.events[name]
-            n += k
+    with Path(path).open("w+b") as fh:
+        disk = _DiskErrorsAfterClose(fh)
+        with h5py.File(disk, "w") as f:
+            f.attrs["width"] = sensor.width_px
+            f.attrs["height"] = sensor.height_px
+            f.attrs["sensor_name"] = sensor.name
+            f.attrs["time_unit"] = "us"
+            f.attrs["recording_info"] = json.dumps(info.to_json())
+            g = f.create_group("events")
+            ds = {k: g.create_dataset(k, shape=(0,), maxshape=(None,), dtype=dt,
+                                      chunks=(_WRITE_CHUNK,), fletcher32=True)
+                  for k, dt in (("t", "<i8"), ("x", "<u2"), ("y", "<u2"), ("p", "u1"))}
+            for b in batches:
+                k = len(b)
+                if k == 0:
+                    continue
+                for name, d in ds.items():
+                    d.resize((n + k,))
+                    d[n:n + k] = b.events[name]
+                n += k
+                if disk.error is not None:  # no use writing on
+                    break
+        disk.flush()
+    if disk.error is not None:
+        raise disk.error
     return n
 
 
