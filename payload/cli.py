@@ -142,13 +142,20 @@ def _free_log_path(out: Path, force: bool) -> None:
 
 
 def cmd_info(args: argparse.Namespace) -> int:
-    from payload.errors import SourceError
-    from payload.info import summarize
+    from payload.errors import CorruptFileError, SourceError
+    from payload.info import StreamSummary, summarize
     from payload.sources.registry import detect_format
 
     try:
         fmt = detect_format(args.file)
-        src = fmt.open(args.file)
+        try:
+            src = fmt.open(args.file)
+        except CorruptFileError as exc:
+            # damaged before its first event (a cut HDF5 or NPZ is refused at open): still
+            # a summary of what precedes the damage, nothing, with its DAMAGED line
+            s = StreamSummary(str(args.file), fmt.name, "unknown", 0, 0, damage=str(exc))
+            print(json.dumps(s.to_json(), default=str) if args.json else s.to_text())
+            return 1
         try:
             s = summarize(src, str(args.file), fmt.name)
         finally:

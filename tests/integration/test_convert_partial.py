@@ -3,6 +3,7 @@ the damage instead of failing whole; without the flag nothing is written."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -76,3 +77,21 @@ def test_an_input_named_as_the_outputs_temporary_file_is_refused_and_kept(
     assert main(["convert", str(src), str(tmp_path / "out.npz"), "--partial"]) == 2
     assert "temporary file" in capsys.readouterr().err
     assert src.stat().st_size == size and not (tmp_path / "out.npz").exists()
+
+
+@pytest.mark.parametrize("as_json", [False, True])
+def test_info_of_a_file_refused_at_open_is_a_damaged_summary(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str], as_json: bool) -> None:
+    # GIVEN an NPZ cut in half: nothing of it can be read (numpy refuses it at open)
+    src = tmp_path / "cut.npz"
+    _reset_npz(src)
+    src.write_bytes(src.read_bytes()[: src.stat().st_size // 2])
+    # THEN info prints what precedes the damage (nothing) and a DAMAGED line, exit 1, as
+    # for damage found later (before: an error line, exit 2)
+    assert main(["info", str(src), *(["--json"] if as_json else [])]) == 1
+    out = capsys.readouterr().out
+    if as_json:
+        doc = json.loads(out)
+        assert doc["events"] == 0 and "cut.npz" in doc["damage"]
+    else:
+        assert "DAMAGED" in out and "cut.npz" in out
