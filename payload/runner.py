@@ -58,7 +58,8 @@ class RunSummary:
     detections: int = 0
     confirmed_tracks: set[int] = field(default_factory=set)
     geolocated_tracks: set[int] = field(default_factory=set)
-    alerts: list[str] = field(default_factory=list)
+    alerts: list[str] = field(default_factory=list)  # the first Sinks keeps (ALERTS_KEPT)
+    alerts_total: int = 0  # every alert raised (more than ``alerts`` holds on a long run)
     truth_samples: int = 0
     telemetry_samples: int = 0
     mavlink_telemetry_samples: int = 0
@@ -111,10 +112,11 @@ class RunSummary:
             f"tracks      {len(self.confirmed_tracks)} confirmed "
             f"{sorted(self.confirmed_tracks)[:12]}, {len(self.geolocated_tracks)} geolocated",
         ]
-        lines.append(f"alerts      {len(self.alerts)}")
+        n_alerts = max(self.alerts_total, len(self.alerts))
+        lines.append(f"alerts      {n_alerts}")
         lines.extend(f"  alert     {a}" for a in self.alerts[:10])
-        if len(self.alerts) > 10:
-            lines.append(f"  ...       {len(self.alerts) - 10} more")
+        if n_alerts > 10:
+            lines.append(f"  ...       {n_alerts - 10} more")
         lines.extend(f"{k:<11} {v}" for k, v in self.publish.items())
         if self.log_path is not None:
             rec = self.recorder
@@ -374,6 +376,7 @@ def _run(cfg: PayloadConfig, out: Path | None, echo: Callable[[str], None], sour
         sinks.close()
         summary.stages = delivery.snapshots()
         summary.alerts = [a.text for a in sinks.alerts_sent]
+        summary.alerts_total = sinks.alerts_total
         if recorder is not None and t_first is not None:
             # the last record, like the periodic ones, with the recorder's counters
             recorder.write_stats([*summary.stages, recorder.stats.snapshot()], time.time(),

@@ -46,6 +46,7 @@ HEALTH_TOPIC = "/health"
 HEALTH_SCHEMA = "uas_payload.Health"
 MAVLINK_SCHEMA = "uas_payload.MavlinkMessage"
 VEHICLE_LOCATION_TOPIC = "/vehicle/location"
+ALERTS_KEPT = 1000  # alerts kept for the run summary (every one is logged and published)
 
 
 def renice_thread(native_id: int | None, increment: int) -> int | None:
@@ -87,7 +88,10 @@ class Sinks:
         self.recorder = recorder
         self.echo = echo
         self.stats = StageStats("sinks")
+        # the first ALERTS_KEPT alerts, for the run summary; alerts_total counts them all (a
+        # flight of hours at the intruder rate limit raises tens of thousands)
         self.alerts_sent: list[Alert] = []
+        self.alerts_total = 0
         self._position: TelemetrySample | None = None  # the latest telemetry, for health
         self._wall0 = time.monotonic()
         self._config_json = config_json
@@ -287,7 +291,9 @@ class Sinks:
             self._emit_one(a)
 
     def _emit_one(self, a: Alert) -> None:
-        self.alerts_sent.append(a)
+        self.alerts_total += 1
+        if len(self.alerts_sent) < ALERTS_KEPT:
+            self.alerts_sent.append(a)
         self.echo(f"ALERT [{a.kind.value}] {a.text}")
         rec = self.recorder
         if rec is not None:

@@ -14,7 +14,10 @@ Rules (``configs/gcs_rules.toml`` is the commented example)::
 Every alert has a key (rule, vehicle, subject). A key fires once and stays *active* until
 its condition clears (the track leaves the fence, the payload comes back, health is good
 again); the same key re-fires only after clearing and ``cooldown_s`` after its last firing.
-Repeats suppressed this way are counted in ``suppressed``. A payload that restarts (its
+Repeats suppressed this way are counted in ``suppressed``. A key not offered for
+``RETIRE_S`` (its track ended, its alert went by, the vehicle went quiet) is forgotten
+(``retired``): the app runs for days and every intruder and alert makes a key, so they must
+not be kept for ever; offered again after that silence it fires as new. A payload that restarts (its
 per-kind message counter ``seq`` goes back, or the app sees it in the alert history) numbers
 its tracks and alerts from 1 again: the keys of its previous run are forgotten, so its new
 intruder #1 is announced (``restarts``; once per restart, however many signs of it come).
@@ -42,6 +45,12 @@ SEVERITY = {"intruder_new": 1, "geofence": 1, "payload_lost": 2, "payload_degrad
 
 
 LATE_SUFFIX = " (delivered late: missed on the link)"  # an alert fetched from history
+# a dedup key not offered for this long is forgotten: longer than any track's coasting or a
+# health report's silence, so a live subject keeps its key
+RETIRE_S = 600.0
+# run ids remembered per vehicle (the most recently heard): a vehicle's payload restarts at
+# every flight and each start has a new run id; two payloads sharing a name are both recent
+MAX_RUNS = 16
 
 
 @dataclass(frozen=True)
@@ -171,16 +180,32 @@ class Fired:
 
 
 class Deduper:
-    """Active keys and their last firing (monotonic s); see the module docstring."""
+    """Active keys and their last firing (monotonic s); see the module docstring.
 
-    def __init__(self, cooldown_s: float) -> None:
+    :param retire_s: a key not offered for this long is forgotten (at least ``cooldown_s``).
+    """
+
+    def __init__(self, cooldown_s: float, retire_s: float = RETIRE_S) -> None:
         self.cooldown_s = cooldown_s
+        self.retire_s = max(retire_s, cooldown_s)
         self.active: set[Key] = set()
         self.last_s: dict[Key, float] = {}
         self.suppressed = 0
+        self.retired = 0  # keys forgotten after retire_s without an offer
+        # when each key was last offered: an intruder_new key is never cleared (the track's
+        # end is not a condition that clears) and a payload alert's key names one alert, so
+        # without this the keys of every track and alert of a days-long session were kept
+        self._offered: dict[Key, float] = {}
+        self._next_sweep_s = -math.inf
 
     def offer(self, key: Key, now_s: float) -> bool:
         """True when ``key`` may fire now (and marks it active)."""
+        prev = self._offered.get(key)
+        if prev is not None and now_s - prev > self.retire_s:
+            self._retire(key)  # as the sweep would have: not up to when the sweep ran
+        self._offered[key] = now_s
+        if now_s >= self._next_sweep_s:
+            self._sweep(now_s)
         last = self.last_s.get(key)
         if key in self.active or (last is not None and now_s - last < self.cooldown_s):
             self.suppressed += 1
@@ -192,14 +217,28 @@ class Deduper:
     def clear(self, key: Key) -> None:
         self.active.discard(key)
 
+    def _retire(self, key: Key) -> None:
+        del self._offered[key]
+        self.active.discard(key)
+        self.last_s.pop(key, None)
+        self.retired += 1
+
+    def _sweep(self, now_s: float) -> None:
+        """Forget the keys not offered for ``retire_s`` (amortised: at most every quarter of
+        it, so the keys held are those of the last ``1.25 * retire_s``)."""
+        for key in [k for k, t in self._offered.items() if now_s - t > self.retire_s]:
+            self._retire(key)
+        self._next_sweep_s = now_s + self.retire_s / 4
+
     def forget(self, vehicle: str, rules: tuple[str, ...], subject_prefix: str = "") -> None:
         """Drop ``vehicle``'s keys of ``rules`` (whose subject starts with
         ``subject_prefix``) altogether, active and cooldown: their subjects now name other
         things (a restarted payload's ids)."""
-        for key in [k for k in self.active | set(self.last_s)
+        for key in [k for k in self._offered
                     if k[1] == vehicle and k[0] in rules and k[2].startswith(subject_prefix)]:
             self.active.discard(key)
             self.last_s.pop(key, None)
+            del self._offered[key]
 
 
 class RuleEngine:
@@ -246,13 +285,16 @@ class RuleEngine:
             self.clashes[vehicle] = self.clashes.get(vehicle, 0) + 1
             return False
         runs[run_id] = now_s
+        if len(runs) > MAX_RUNS:
+            del runs[min(runs, key=runs.__getitem__)]  # the run heard least recently
         self._run_id[vehicle] = run_id
         if last is not None and last != run_id:
             self.payload_restarted(vehicle)
         return True
 
     def on_vehicle_clash(self, vehicle: str, run_id: str, now_s: float) -> list[Fired]:
-        """A message :meth:`note_run` refused: said once (the key is never cleared)."""
+        """A message :meth:`note_run` refused: said once (the key is never cleared; every
+        refused message offers it, so it retires only once the clash stopped)."""
         out: list[Fired] = []
         self._fire(out, "vehicle_clash", vehicle, "run_id",
                    f"{vehicle}: two payloads publish as vehicle {vehicle!r} (runs "

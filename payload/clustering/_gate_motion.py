@@ -84,6 +84,7 @@ class MotionCheck:
         self.ground = ground
         self._m_per_px = m_per_px
         self._clutter: dict[tuple[int, int], deque[int]] = {}
+        self._clutter_swept_us = -(2**62)  # stream time of the last sweep of old deaths
         self.gyro: GyroAttitude | None = None
         """the camera's orientation from its IMU (set by the gate once samples come and
         ``imu_to_camera`` gives the axes): image-frame sightings are derotated with it."""
@@ -186,6 +187,20 @@ class MotionCheck:
         if m.passed or m.birth_m is None or self.cfg.clutter_min_deaths <= 0:
             return
         self._clutter.setdefault(self._cell(m.birth_m), deque()).append(t_us)
+        # a count prunes only the cells around a sighting: over a survey the cells flown
+        # over once kept their deaths for the whole flight, one entry per static object.
+        # A count asks at an object's last sighting, up to the time the gate keeps an
+        # object before the deaths noted now: what it may still count is kept
+        cfg = self.cfg
+        memory_us = cfg.clutter_memory_us
+        if t_us - self._clutter_swept_us >= memory_us:
+            horizon = t_us - memory_us - max(cfg.object_timeout_us, cfg.hold_us)
+            for cell, q in list(self._clutter.items()):
+                while q and q[0] < horizon:
+                    q.popleft()
+                if not q:
+                    del self._clutter[cell]
+            self._clutter_swept_us = t_us
 
     def _cell(self, p: tuple[float, float]) -> tuple[int, int]:
         c = self.cfg.clutter_cell_m

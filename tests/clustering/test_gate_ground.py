@@ -302,3 +302,23 @@ def test_slow_walker_passes_the_default_travel_bar_and_verdicts_say_why() -> Non
     run(early, hist, path[:30])
     assert [r for _, r, _ in early.last_verdicts] == ["gate_static_ground"]
     assert early.last_verdicts[0][2].travel_m < cfg.min_ground_travel_m
+
+
+def test_clutter_map_forgets_the_deaths_it_no_longer_counts() -> None:
+    # GIVEN the clutter map on, and 10,000 static objects dying 0.1 s apart, each in a new
+    # 1 m cell along a survey line (a drone flying on: no cell is ever asked about again)
+    from payload.clustering._gate_motion import MotionCheck, MotionState
+
+    cfg = dataclasses.replace(CFG, clutter_min_deaths=2, clutter_memory_us=5_000_000,
+                              clutter_cell_m=1.0)
+    check = MotionCheck(cfg, None, 0.1)
+    for k in range(10_000):
+        check.note_death(MotionState(birth_m=(k * 1.0 + 0.5, 0.5)), k * 100_000)
+    # THEN it holds the cells of the last memory (plus what a late count may still need
+    # and one sweep period): 50 deaths a memory, not one per death of the flight
+    keep_us = cfg.clutter_memory_us + max(cfg.object_timeout_us, cfg.hold_us)
+    assert len(check._clutter) <= (keep_us + cfg.clutter_memory_us) // 100_000 + 1
+    # and counts as before: the newest cell and its two neighbours along the line
+    now = 9_999 * 100_000
+    assert check._clutter_count((9_999.5, 0.5), now) == 2
+    assert check._clutter_count((9_999.5 - 60, 0.5), now) == 0  # older than the memory

@@ -185,3 +185,39 @@ def test_a_new_run_id_is_a_restart_even_when_the_counters_went_on():
     eng.note_run("v1", "b")
     eng.note_run("v1", None)
     assert eng.on_tracks("v1", 901, [_t(1, 2, 2)], 5.1) == [] and eng.restarts == {"v1": 1}
+
+
+def test_a_days_long_session_keeps_the_dedup_keys_of_recent_subjects_only():
+    # 10,000 short-lived intruders (confirmed for 1 s, then deleted), each with the payload's
+    # own new/lost alerts and a geofence entry, one every 0.5 s: ~83 min of a busy sky
+    from gcs_plugin.ground.rules import RETIRE_S
+
+    eng = RuleEngine(RulesConfig(fences=(Geofence("sq", SQUARE),)))
+    seq = 0
+    for tid in range(1, 10_001):
+        now = tid * 0.5
+        for dt, status in ((0.0, "confirmed"), (1.0, "confirmed"), (1.1, "deleted")):
+            seq += 1
+            eng.on_tracks("v", seq, [_t(tid, 0.5, 0.5, status)], now + dt)
+        for k, kind in enumerate(("intruder_new", "intruder_lost")):
+            eng.on_payload_alert("v", 2 * tid + k, {"alert_id": 2 * tid + k, "kind": kind,
+                                                     "track_id": tid}, now + 1.1)
+    fired_per_window = 5 * (1.25 * RETIRE_S / 0.5)  # keys of the last 1.25 retire periods
+    d = eng.dedup
+    assert len(d.active) <= fired_per_window and len(d.last_s) <= fired_per_window
+    assert d.retired >= 10_000 * 3 - fired_per_window  # new, lost and fence keys
+    # a live track keeps its key however long it lives: never announced twice
+    eng2 = RuleEngine(RulesConfig())
+    fired = [f for i in range(100_000) for f in eng2.on_tracks("v", i, [_t(1, 0, 0)], i * 0.1)]
+    assert len(fired) == 1
+
+
+def test_run_ids_are_remembered_for_the_recent_runs_only():
+    from gcs_plugin.ground.rules import MAX_RUNS
+
+    eng = RuleEngine(RulesConfig())
+    for i in range(10_000):  # a payload restarted 10,000 times under one name
+        assert eng.note_run("v", f"run{i}", float(i * 10))
+    assert len(eng._runs["v"]) == MAX_RUNS and eng.restarts == {"v": 9_999}
+    # a second payload under the name, heard alongside: still told apart
+    assert not eng.note_run("v", "run9998", 99_995.0) and eng.clashes == {"v": 1}

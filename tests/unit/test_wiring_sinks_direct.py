@@ -88,3 +88,35 @@ def test_a_renderer_that_raises_disables_the_frames_only() -> None:
     assert sinks.summary()["failed"] == "{'frames': 'RuntimeError: drawing bug'}"
     assert sinks.stats.dropped == {"sink_failed_frames": 1}
     assert sinks.stats.batches == 2 and rec.frames == []
+
+
+def test_a_long_flight_keeps_a_bounded_alert_list_and_counts_every_alert() -> None:
+    # GIVEN sinks (no frames, no links) fed 10,000 intruders, each confirmed for 0.5 s and
+    # then deleted, one a second (the alert rate limit): 20,000 alerts over ~2.8 h
+    from payload.sinks import ALERTS_KEPT
+    from payload.track import Track, TrackStatus
+
+    cfg = PayloadConfig()
+    cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False),
+                              frames=dataclasses.replace(cfg.frames, enabled=False))
+    info = RecordingInfo("sim", SENSOR.name, SENSOR.width_px, SENSOR.height_px)
+    sinks = Sinks(cfg, SENSOR, info, None, "{}")
+    empty = np.zeros(0, EVENT_DTYPE)
+    eye = tuple(tuple(float(i == j) for j in range(4)) for i in range(4))
+    for tid in range(1, 10_001):
+        t = tid * 1_000_000
+        for dt, status in ((0, TrackStatus.CONFIRMED), (500_000, TrackStatus.DELETED)):
+            tr = Track(tid, t + dt, (10.0, 10.0, 0.0, 0.0), eye,  # type: ignore[arg-type]
+                       (5.0, 5.0, 15.0, 15.0), status, 5, 0, 0, 0.9)
+            sinks.on_package(EventBatch(empty, SENSOR, t + dt - 1000, t + dt), [], [tr], [])
+    # THEN every alert is counted, and the summary's list holds the first ALERTS_KEPT only
+    assert len(sinks.alerts_sent) == ALERTS_KEPT
+    assert sinks.alerts_total == 20_000
+    assert sinks.alerts_sent[0].text.startswith("Intruder #1 confirmed")
+    # and the run summary says how many there were, not how many it kept
+    from payload.runner import RunSummary
+
+    text = RunSummary(None, info, alerts=[a.text for a in sinks.alerts_sent],
+                      alerts_total=sinks.alerts_total).to_text()
+    assert "alerts      20000\n" in text and "19990 more" in text
