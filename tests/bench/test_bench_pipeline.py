@@ -8,12 +8,12 @@ import math
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
 from payload.bench_pipeline import dense_stream, sim_stream
 from payload.records import Lighting, MotionLevel
+from tests._proc import processes
 
 STAGES = {"rate_meter", "rate_control", "packaging", "apm", "corners", "corner_tracks",
           "clustering"}
@@ -85,17 +85,8 @@ def test_bench_cores_measures_the_kernel_alone_and_beside_each_sibling() -> None
 
 def _children() -> list[int]:
     """Pids whose parent is this process (Linux /proc; processes may exit meanwhile)."""
-    me, out = str(os.getpid()), []
-    for p in Path("/proc").iterdir():
-        if not p.name.isdigit():
-            continue
-        try:
-            fields = (p / "stat").read_text().rsplit(") ", 1)[1].split()
-        except OSError:
-            continue
-        if fields[1] == me and fields[0] != "Z":
-            out.append(int(p.name))
-    return out
+    me = str(os.getpid())
+    return [pid for pid, fields in processes() if fields[1] == me]
 
 
 def test_an_unknown_bench_section_is_an_error_naming_the_sections(capsys) -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -161,14 +162,22 @@ def test_support_window_forgets_old_tracks() -> None:
     assert gate.stats.dropped["gate_few_corner_tracks"] == 30
 
 
-def test_confirmed_object_is_held_on_its_predicted_box() -> None:
+def _held_walker(hold_us: int, box_at: Callable[[int], tuple[float, float, float, float]]
+                 ) -> DetectionGate:
+    """A gate that confirmed a walker over 11 packages of 10 ms, its box ``box_at(k)`` in
+    package ``k``; it may hold the walker on its prediction for ``hold_us``."""
     cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
-                              support_window_us=100_000, hold_us=30_000)
+                              support_window_us=100_000, hold_us=hold_us)
     gate = DetectionGate(cfg, SENSOR)
-    # GIVEN a walker seen for 100 ms at 0.1 px/ms (1 px per package), box x 50..60
     for k in range(11):
         t = 10_000 * k
-        assert len(gate.process([det(50 + k, 50, 60 + k, 70, t, 1)], None, t)) == 1
+        assert len(gate.process([det(*box_at(k), t, 1)], None, t)) == 1
+    return gate
+
+
+def test_confirmed_object_is_held_on_its_predicted_box() -> None:
+    # GIVEN a walker seen for 100 ms at 0.1 px/ms (1 px per package), box x 50..60
+    gate = _held_walker(30_000, lambda k: (50 + k, 50, 60 + k, 70))
     # WHEN it drops out of the clusterer THEN it is reported on the predicted box for 30 ms
     held = [gate.process([], None, 100_000 + 10_000 * j) for j in range(1, 5)]
     assert [len(h) for h in held] == [1, 1, 1, 0]
@@ -206,13 +215,8 @@ def test_unsupported_blobs_do_not_keep_an_object_alive() -> None:
 
 
 def test_held_box_stays_on_the_sensor_and_ends_when_it_leaves() -> None:
-    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
-                              support_window_us=100_000, hold_us=60_000)
-    gate = DetectionGate(cfg, SENSOR)
     # GIVEN a walker moving right at 0.2 px/ms whose last box touches the sensor's right edge
-    for k in range(11):
-        t = 10_000 * k
-        assert len(gate.process([det(316 + 2 * k, 50, 326 + 2 * k, 70, t, 1)], None, t)) == 1
+    gate = _held_walker(60_000, lambda k: (316 + 2 * k, 50, 326 + 2 * k, 70))
     # WHEN it drops out of the clusterer and is held on its prediction
     held = [gate.process([], None, 100_000 + 10_000 * j) for j in range(1, 7)]
     # THEN the held boxes are cut at the edge (x1 exclusive: 346) with the centroid inside,
@@ -226,13 +230,8 @@ def test_held_box_stays_on_the_sensor_and_ends_when_it_leaves() -> None:
 
 
 def test_held_box_moving_up_is_cut_at_row_zero() -> None:
-    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
-                              support_window_us=100_000, hold_us=30_000)
-    gate = DetectionGate(cfg, SENSOR)
     # GIVEN a walker moving up at 0.3 px/ms whose last box starts at row 1
-    for k in range(11):
-        t = 10_000 * k
-        gate.process([det(100, 31 - 3 * k, 110, 41 - 3 * k, t, 1)], None, t)
+    gate = _held_walker(30_000, lambda k: (100, 31 - 3 * k, 110, 41 - 3 * k))
     # WHEN held for one package THEN its box starts at row 0, not -2
     (d,) = gate.process([], None, 110_000)
     assert d.box_px == (100.0, 0.0, 110.0, 8.0)

@@ -37,6 +37,7 @@ import pytest
 from payload.config import load_config
 from payload.events import EventBatch, Sensor
 from payload.records import RecordingInfo, TruthSample
+from tests._proc import cmdline, processes
 from tests.publish._procs import LineReader, free_port, start_listener
 from tests.publish.mavlink_helpers import free_udp_port, wait_for
 from tests.recording.test_full_disk import small_disk  # noqa: F401 (fixture)
@@ -334,18 +335,8 @@ def _proc_state(pid: int) -> str:
 
 def _sim_children(ppid: int) -> list[int]:
     """Pids of the simulator processes whose parent is ``ppid``."""
-    out = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            stat = (d / "stat").read_text()
-            cmd = (d / "cmdline").read_bytes()
-        except OSError:
-            continue
-        if int(stat.rsplit(")", 1)[1].split()[1]) == ppid and b"sim._child" in cmd:
-            out.append(int(d.name))
-    return out
+    return [pid for pid, fields in processes()
+            if int(fields[1]) == ppid and b"sim._child" in cmdline(pid)]
 
 
 def _confirmed_fix_errors_m(log: Path, truth: list[TruthSample], cfg: Any) -> list[float]:
@@ -393,8 +384,10 @@ class _NoTelemetry:
         self._src.close()
 
 
-def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -> None:
-
+def _fly_on_the_stand_in(log: Path, wrap: type[_NoTelemetry], overrides: tuple[str, ...] = ()
+                         ) -> tuple[Any, Any, _NoTelemetry]:
+    """A 3 s simulated flight whose source ``wrap`` strips the telemetry, with the autopilot
+    stand-in sending the first pose over MAVLink: (summary, config, source)."""
     from payload.publish.mavlink.autopilot import AutopilotStandIn
     from payload.runner import run
     from payload.sources.sim import SimSource
@@ -405,16 +398,21 @@ def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -
     cfg = load_config(CONFIG, ["run.duration_s=3.0", "zenoh.enabled=false",
                                "frames.enabled=false", "mavlink.system_id=0",
                                "source.pacing=factor", "source.speed=2",
-                               f"mavlink.connection=udpin:127.0.0.1:{port}"])
+                               f"mavlink.connection=udpin:127.0.0.1:{port}", *overrides])
     sim = SimSource(cfg.sim)
     pose = sim.telemetry_at(0)
-    src = _NoTelemetry(sim)
+    src = wrap(sim)
     ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", [pose], position_hz=20, attitude_hz=25)
     ap.start()
     try:
-        summary = run(cfg, tmp_path / "c.mcap", source=src)
+        summary = run(cfg, log, source=src)
     finally:
         ap.close()
+    return summary, cfg, src
+
+
+def test_mavlink_telemetry_geolocates_when_the_source_has_none(tmp_path: Path) -> None:
+    summary, cfg, src = _fly_on_the_stand_in(tmp_path / "c.mcap", _NoTelemetry)
     assert summary.telemetry_samples == 0
     assert summary.mavlink_telemetry_samples > 10
     assert summary.geolocated_tracks, summary.to_text()
@@ -437,26 +435,11 @@ def test_a_camera_model_from_the_config_geolocates_a_source_that_states_none(
     """A live camera states no intrinsics: ``[camera_model]`` gives them, and the first
     autopilot fix is the origin (before: tracks were never geolocated on a real flight)."""
 
-    from payload.publish.mavlink.autopilot import AutopilotStandIn
     from payload.recording.reader import LogReader
-    from payload.runner import run
-    from payload.sources.sim import SimSource
 
-    port = free_udp_port()
-    base = ["run.duration_s=3.0", "zenoh.enabled=false", "frames.enabled=false",
-            "mavlink.system_id=0", "source.pacing=factor", "source.speed=2",
-            f"mavlink.connection=udpin:127.0.0.1:{port}"]
-    cfg = load_config(CONFIG, [*base, "camera_model.enabled=true",
-                               f"camera_model.fx_px={load_config(CONFIG).sim.focal_px}"])
-    sim = SimSource(cfg.sim)
-    pose = sim.telemetry_at(0)
-    src = _LikeALiveCamera(sim)
-    ap = AutopilotStandIn(f"udpout:127.0.0.1:{port}", [pose], position_hz=20, attitude_hz=25)
-    ap.start()
-    try:
-        summary = run(cfg, tmp_path / "cam.mcap", source=src)
-    finally:
-        ap.close()
+    summary, cfg, src = _fly_on_the_stand_in(
+        tmp_path / "cam.mcap", _LikeALiveCamera,
+        ("camera_model.enabled=true", f"camera_model.fx_px={load_config(CONFIG).sim.focal_px}"))
     # THEN the log states the configured camera, and confirmed tracks are geolocated on the
     # true intruders (origin: the autopilot's first fix)
     info = LogReader(tmp_path / "cam.mcap").info

@@ -19,9 +19,9 @@ from payload.corners import ArcStarDetector, EFastDetector
 from payload.corners import _kernels as corner_k
 from payload.corners.base import CIRCLE3, CIRCLE4, SAE_EMPTY_US
 from payload.cornertracks import CornerTracker
-from payload.cornertracks import _kernels as track_k
 from payload.events import EventBatch, Sensor, make_events
 from tests.kernels import ref_detection as ref
+from tests.kernels._corner_tracks import assert_corner_tracks_match_reference
 
 SIZES = [(1280, 720), (640, 480), (346, 260), (9, 9), (10, 9), (8, 17), (1, 1), (2, 300)]
 T0_US = [0, 2**31 - 3_000, 2**40, 2**40 + 2**31]
@@ -104,25 +104,8 @@ def test_corner_tracks_match_reference_on_edges(seed, size, t0, off_sensor, n_ca
                                                 min_nb, radius, split):
     w, h = size
     t, x, y, p = _edge_stream(seed, w, h, t0, 600, off_sensor)
-    slots, cap = (2 if split else 1), n_buf + 1
-    state = dict(
-        csae=np.full((slots, h, w), -(2**62), np.int64),
-        fifo=np.full((slots, n_buf), -(2**62), np.int64), fifo_pos=np.zeros((slots, 2), np.int64),
-        tid=np.zeros((slots, cap), np.int64), tx=np.zeros((slots, cap), np.int32),
-        ty=np.zeros((slots, cap), np.int32), tt=np.zeros((slots, cap), np.int64),
-        tn=np.zeros((slots, cap), np.int32), alive=np.zeros((slots, cap), np.bool_),
-        next_id=np.ones(1, np.int64))
-    kept = np.zeros(t.size, np.bool_)
-    for c in _cuts(seed, t.size, n_calls):
-        track_k.track_corners(t[c], x[c], y[c], p[c], split, *state.values(), min_nb, radius,
-                              kept[c])
-    r = ref.RefCornerTracker(w, h, n_buf, min_nb, radius, split)
-    np.testing.assert_array_equal(kept, r.feed(t, x, y, p))
-    s, k = np.nonzero(state["alive"])
-    got = sorted(zip(state["tid"][s, k].tolist(), state["tx"][s, k].tolist(),
-                     state["ty"][s, k].tolist(), state["tt"][s, k].tolist(),
-                     state["tn"][s, k].tolist(), (s if split else 0 * s).tolist(), strict=True))
-    assert got == r.snapshot()
+    assert_corner_tracks_match_reference(t, x, y, p, w, h, n_buf, min_nb, radius, split,
+                                         _cuts(seed, t.size, n_calls))
 
 
 def test_off_sensor_events_leave_the_surfaces_alone() -> None:

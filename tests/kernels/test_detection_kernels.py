@@ -10,9 +10,9 @@ from hypothesis import strategies as st
 from payload.apm import _kernels as apm_k
 from payload.corners import _kernels as corner_k
 from payload.corners.base import CIRCLE3, CIRCLE4, SAE_EMPTY_US
-from payload.cornertracks import _kernels as track_k
 from payload.events import make_events
 from tests.kernels import ref_detection as ref
+from tests.kernels._corner_tracks import assert_corner_tracks_match_reference
 
 
 def _stream(seed: int, n: int, w: int, h: int, span_us: int, cluster: bool = False):
@@ -244,23 +244,7 @@ def test_arc_star_matches_reference(seed, refractory_us, majority):
 def test_corner_tracks_match_reference(seed, n_buf, min_nb, radius, split):
     w, h = 40, 30
     t, x, y, p = _stream(seed, 800, w, h, 200_000, cluster=True)
-    slots, cap = (2 if split else 1), n_buf + 1
-    state = dict(
-        csae=np.full((slots, h, w), -(2**62), np.int64),
-        fifo=np.full((slots, n_buf), -(2**62), np.int64), fifo_pos=np.zeros((slots, 2), np.int64),
-        tid=np.zeros((slots, cap), np.int64), tx=np.zeros((slots, cap), np.int32),
-        ty=np.zeros((slots, cap), np.int32), tt=np.zeros((slots, cap), np.int64),
-        tn=np.zeros((slots, cap), np.int32), alive=np.zeros((slots, cap), np.bool_),
-        next_id=np.ones(1, np.int64))
-    kept = np.zeros(t.size, np.bool_)
-    track_k.track_corners(t, x, y, p, split, *state.values(), min_nb, radius, kept)
-    r = ref.RefCornerTracker(w, h, n_buf, min_nb, radius, split)
-    np.testing.assert_array_equal(kept, r.feed(t, x, y, p))
-    s, k = np.nonzero(state["alive"])
-    got = sorted(zip(state["tid"][s, k].tolist(), state["tx"][s, k].tolist(),
-                     state["ty"][s, k].tolist(), state["tt"][s, k].tolist(),
-                     state["tn"][s, k].tolist(), (s if split else 0 * s).tolist(), strict=True))
-    assert got == r.snapshot()
+    assert_corner_tracks_match_reference(t, x, y, p, w, h, n_buf, min_nb, radius, split)
 
 
 @settings(max_examples=300, deadline=None)

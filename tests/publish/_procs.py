@@ -1,5 +1,5 @@
 """Helpers for the cross-process zenoh tests: free loopback ports, line readers with time
-limits, and the two scripts (payload stand-in and plain listener)."""
+limits, the two scripts (payload stand-in and plain listener), and a small fake frame."""
 
 from __future__ import annotations
 
@@ -76,3 +76,13 @@ def start_listener(port: int, vehicle: str, gets: tuple[str, ...] = (),
         args += ["--get", g]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, text=True, cwd=REPO)
     return proc, LineReader(proc)
+
+
+def fake_frame(i: int) -> Any:
+    """A 4x4 event frame ``i`` spanning 10 µs, with bytes that stand for its JPEG."""
+    import numpy as np
+
+    from payload.frames.renderer import Frame  # cv2: only for the tests that publish frames
+
+    img = np.zeros((4, 4, 3), np.uint8)
+    return Frame(i * 10, i * 10 + 10, img, img, b"\xff\xd8 fake", 0, 0, ())

@@ -1,10 +1,13 @@
-"""Shared helpers for the MAVLink tests: free UDP ports, tracks with known geometry."""
+"""Shared helpers for the MAVLink tests: free UDP ports, tracks with known geometry, a
+started camera linked to a ground-station peer."""
 
 from __future__ import annotations
 
+import contextlib
 import socket
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from typing import Any
 
 from payload.track import GeoFix, Track, TrackStatus
 
@@ -72,3 +75,21 @@ class UdpHub:
         self._stop.set()
         self._thread.join(1.0)
         self.sock.close()
+
+
+@contextlib.contextmanager
+def heard_by_camera(cam: Any, port: int) -> Iterator[Any]:
+    """Start ``cam`` (listening ``udpin`` on ``port``) with a GCS peer (255/190) that it has
+    heard from, so the udpin side knows where to send; both closed on exit."""
+    from payload.publish.mavlink._mav import mavutil
+
+    peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                      source_component=190)
+    cam.start()
+    try:
+        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
+        assert wait_for(lambda: cam.msgs_in > 0)
+        yield peer
+    finally:
+        cam.close()
+        peer.close()

@@ -18,8 +18,7 @@ from payload.events import Sensor
 from payload.publish.mavlink import MavlinkCamera
 from payload.publish.mavlink._guidance import KEEP_IN_VIEW_CMD
 from payload.publish.mavlink._mav import mavlink as mav
-from payload.publish.mavlink._mav import mavutil
-from tests.publish.mavlink_helpers import free_udp_port, track, wait_for
+from tests.publish.mavlink_helpers import free_udp_port, heard_by_camera, track
 
 SENSOR = Sensor(346, 260, "DAVIS346")
 GCS = (255, 190)
@@ -36,17 +35,9 @@ def _linked(**kw: Any) -> Iterator[tuple[MavlinkCamera, Any]]:
     cam = MavlinkCamera(MavlinkConfig(enabled=True, connection=f"udpin:127.0.0.1:{port}",
                                       system_id=1, **kw), SENSOR,
                         keep_in_view=KeepInViewConfig(enabled=True))
-    peer = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=GCS[0],
-                                      source_component=GCS[1])
     cam.update([TRACK_B, TRACK_A], 1_000_000)
-    cam.start()
-    try:
-        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
-        assert wait_for(lambda: cam.msgs_in > 0)
+    with heard_by_camera(cam, port) as peer:  # a peer at GCS = (255, 190)
         yield cam, peer
-    finally:
-        cam.close()
-        peer.close()
 
 
 def _answers(peer: Any, seconds: float = 0.4) -> tuple[list[Any], dict[str, Any]]:

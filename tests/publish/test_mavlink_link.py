@@ -27,7 +27,7 @@ from payload.publish.mavlink._mav import mavlink as mav
 from payload.publish.mavlink.autopilot import AutopilotStandIn, fixed_pose
 from payload.records import TelemetrySample
 from payload.track import TrackStatus
-from tests.publish.mavlink_helpers import free_udp_port, track, wait_for
+from tests.publish.mavlink_helpers import free_udp_port, heard_by_camera, track, wait_for
 
 SENSOR = Sensor(346, 260, "DAVIS346")
 
@@ -62,15 +62,8 @@ def _linked(**kw: Any) -> Iterator[tuple[MavlinkCamera, Any]]:
     """A started camera (system id 1) and a peer it has heard from (so the udpin side knows
     where to send); both closed on exit."""
     cam, port = _camera(system_id=1, **kw)
-    peer = _peer(port)
-    cam.start()
-    try:
-        peer.mav.heartbeat_send(6, 8, 0, 0, 4)
-        assert wait_for(lambda: cam.msgs_in > 0)
+    with heard_by_camera(cam, port) as peer:
         yield cam, peer
-    finally:
-        cam.close()
-        peer.close()
 
 
 def _raise_alerts(cam: MavlinkCamera, n: int) -> None:

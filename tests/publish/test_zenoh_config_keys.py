@@ -14,10 +14,9 @@ import zenoh
 from payload.config import load_config
 from payload.config.schema import ZenohConfig
 from payload.errors import ConfigError, PublishError
-from payload.frames.renderer import Frame
 from payload.publish import messages as m
 from payload.publish.zenoh_pub import ZenohPublisher, session_config
-from tests.publish._procs import free_port
+from tests.publish._procs import fake_frame, free_port
 
 
 @pytest.mark.parametrize(("kw", "key", "bad"), [
@@ -88,13 +87,6 @@ def test_a_vehicle_name_a_ground_following_every_vehicle_cannot_hear_is_refused(
             zenoh.KeyExpr(pub.keys[m.Kind.TRACKS]))
 
 
-def _frame(i: int) -> Frame:
-    import numpy as np
-
-    img = np.zeros((4, 4, 3), np.uint8)
-    return Frame(i * 10, i * 10 + 10, img, img, b"\xff\xd8 fake", 0, 0, ())
-
-
 @pytest.mark.timeout(30)
 def test_the_status_reply_counts_the_drops_made_since_the_last_stats_read():
     port = free_port()
@@ -106,7 +98,7 @@ def test_the_status_reply_counts_the_drops_made_since_the_last_stats_read():
         def burst() -> None:
             with pub._lock:  # the sender waits for it after each send: a stalled link
                 for i in range(5):
-                    pub.publish_frame(_frame(i))
+                    pub.publish_frame(fake_frame(i))
                     time.sleep(0.0015)  # under frame_max_hz
 
         # GIVEN frames dropped, then the 1 Hz stats read (the log), then more drops

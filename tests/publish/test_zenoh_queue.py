@@ -5,7 +5,6 @@ from __future__ import annotations
 import threading
 import time
 
-import numpy as np
 import pytest
 import zenoh
 
@@ -13,12 +12,11 @@ from payload.alerts import Alert, AlertKind, Severity
 from payload.config import load_config
 from payload.config.schema import ZenohConfig, ZenohMode
 from payload.errors import ConfigError, PublishError
-from payload.frames.renderer import Frame
 from payload.publish import messages as m
 from payload.publish._queue import KindQueue
 from payload.publish.zenoh_pub import ZenohPublisher, session_config
 from payload.track import Track, TrackStatus
-from tests.publish._procs import free_port
+from tests.publish._procs import fake_frame, free_port
 
 
 def test_kind_queue_serves_by_priority_and_drops_oldest_per_kind():
@@ -144,11 +142,6 @@ def test_track_lists_are_sent_at_most_lists_max_hz_with_deletions_carried():
         assert again.run_id != pub.run_id
 
 
-def _frame(i: int) -> Frame:
-    img = np.zeros((4, 4, 3), np.uint8)
-    return Frame(i * 10, i * 10 + 10, img, img, b"\xff\xd8 fake", 0, 0, ())
-
-
 @pytest.mark.timeout(30)
 def test_stalled_sender_drops_frames_first_and_counts_everything():
     # GIVEN a publisher and an in-process subscriber session on a loopback port
@@ -166,7 +159,7 @@ def test_stalled_sender_drops_frames_first_and_counts_everything():
         with pub._lock:
             t0 = time.perf_counter()
             for i in range(10):
-                pub.publish_frame(_frame(i))
+                pub.publish_frame(fake_frame(i))
                 time.sleep(0.0015)  # under frame_max_hz
             for i in range(8):
                 pub.publish_tracks(i, [])
@@ -198,8 +191,8 @@ def test_stalled_sender_drops_frames_first_and_counts_everything():
 def test_frames_are_rate_limited_and_counted():
     cfg = ZenohConfig(listen=(f"tcp/127.0.0.1:{free_port()}",), frame_max_hz=1.0)
     with ZenohPublisher(cfg, "tr", handle_sigterm=False) as pub:
-        assert pub.publish_frame(_frame(0))
-        assert not pub.publish_frame(_frame(1))
+        assert pub.publish_frame(fake_frame(0))
+        assert not pub.publish_frame(fake_frame(1))
         assert pub.stats.dropped["rate_limited_frames"] == 1
 
 

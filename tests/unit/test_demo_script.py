@@ -25,6 +25,8 @@ from pathlib import Path
 
 import pytest
 
+from tests._proc import processes
+
 ROOT = Path(__file__).resolve().parents[2]
 VENV = Path(sys.prefix)
 
@@ -61,17 +63,7 @@ def _need_demo_ports() -> None:
 
 def _session_pids(sid: int) -> list[int]:
     """Processes still in the demo's session (it was started as a session leader)."""
-    pids = []
-    for d in Path("/proc").iterdir():
-        if not d.name.isdigit():
-            continue
-        try:
-            fields = (d / "stat").read_text().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z" and int(fields[3]) == sid:  # state, ppid, pgrp, session
-            pids.append(int(d.name))
-    return pids
+    return [pid for pid, fields in processes() if int(fields[3]) == sid]
 
 
 @contextlib.contextmanager
