@@ -116,6 +116,7 @@ class McapRecorder(ItemWriter):
         self.sensor = sensor
         self.info = info
         self.stats = StageStats(self.name)
+        self._event_drops = 0  # events counted in any drop reason (for pending_events)
         self.state = RecorderState.OPEN
         self.error: str | None = None
         self.paths: list[Path] = []
@@ -311,15 +312,15 @@ class McapRecorder(ItemWriter):
         with self._lock:
             for kind, n in kinds.items():
                 self.stats.drop(f"{prefix}_{kind}", n)
+            self._event_drops += kinds.get("events", 0)
             self._set_pending_locked()
 
     def _set_pending_locked(self) -> None:
         # events taken but still queued for the writer thread: a /stats record read while
         # it works has events_in = events_out + event drops + pending_events (caller holds
         # self._lock)
-        dropped = sum(n for k, n in self.stats.dropped.items() if k.endswith("_events"))
         self.stats.gauges["pending_events"] = float(
-            self.stats.events_in - self.stats.events_out - dropped)
+            self.stats.events_in - self.stats.events_out - self._event_drops)
 
     def _put(self, item: tuple[Any, ...], kinds: Mapping[str, int]) -> None:
         if self._closing or self.state is not RecorderState.OPEN:
@@ -400,6 +401,7 @@ class McapRecorder(ItemWriter):
             self.stats.events_out -= lost.get("events", 0)
             for kind, n in lost.items():
                 self.stats.drop(f"recorder_failed_{kind}", n)
+            self._event_drops += lost.get("events", 0)
             self._set_pending_locked()
         self.state = RecorderState.FAILED  # last: see close()
 
