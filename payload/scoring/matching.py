@@ -124,7 +124,7 @@ class _Target:
         # A sample whose box is unknown (NaN, null in the log) places the target nowhere:
         # it is not a visible sample, and no detection is judged against it. Kept, such a
         # box made a visible target an FN however well detected, and the detection an FP.
-        if not all(math.isfinite(v) for v in tt.box_px):
+        if not tt.box_known:
             return
         self.t_us.append(t_us)
         self.boxes.append(tt.box_px)
