@@ -133,14 +133,19 @@ class LogReader:
         self.complete = False
         self._gap: CorruptFileError | None = None  # a part missing before later ones
         self.metadata = self._read_metadata(self.path)
-        self.damage = None
-        if len(given) == 1 and follow_segments:
-            self.paths = self._find_segments(self.path)
-        self.strict = strict
+        cut, self.damage = self.damage, None
         rec_meta = self.metadata.get(ch.META_RECORDING)
+        if rec_meta is None and cut is not None:
+            # a log cut a few KB in (the config record comes first): the cut is the news,
+            # where it is, not "not a payload log" at byte 8
+            raise CorruptFileError(cut.path, cut.offset, f"no '{ch.META_RECORDING}' metadata "
+                                   f"before the damage: {cut.reason}")
         if rec_meta is None:
             raise CorruptFileError(str(self.path), 8, f"no '{ch.META_RECORDING}' metadata before "
                                    "the first chunk: not a payload log, or cut before it")
+        if len(given) == 1 and follow_segments:
+            self.paths = self._find_segments(self.path)
+        self.strict = strict
         try:  # metadata records carry no CRC: damaged bytes there read as bad values
             self.info = RecordingInfo.from_json(json.loads(rec_meta["info"]))
             self.sensor = Sensor(int(rec_meta["width_px"]), int(rec_meta["height_px"]),
@@ -255,53 +260,62 @@ class LogReader:
         except OSError as exc:
             raise CorruptFileError(str(path), 0, f"cannot open: {exc}") from None
         with fh:
-            size = fh.seek(0, 2)
-            fh.seek(0)
-            if fh.read(8) != MAGIC:
-                raise self._corrupt(0, "not an MCAP file (bad magic)")
-            off = 8
-            while True:
-                head = fh.read(_REC_HEAD)
-                if len(head) == 0:
-                    self._damaged(self._corrupt(off, "file ends without DataEnd/Footer records: "
-                                                     "the writer did not finish (crash, kill or "
-                                                     "disk error)"))
-                    return
-                if len(head) < _REC_HEAD:
-                    self._damaged(self._corrupt(off, "truncated record header"))
-                    return
-                opcode = head[0]
-                length = int.from_bytes(head[1:], "little")
-                if opcode not in _KNOWN_OPCODES and opcode < 0x80:
-                    self._damaged(self._corrupt(off, f"invalid record opcode 0x{opcode:02x}"))
-                    return
-                if off + _REC_HEAD + length > size:
-                    self._damaged(self._corrupt(off, f"truncated record (opcode 0x{opcode:02x}): "
-                                  f"{length} bytes declared, {size - off - _REC_HEAD} left"))
-                    return
-                if stop_at_chunk and opcode in (Opcode.CHUNK, Opcode.DATA_END):
-                    return
-                if opcode in (Opcode.CHUNK, Opcode.METADATA, Opcode.FOOTER, Opcode.SCHEMA,
-                              Opcode.CHANNEL, Opcode.MESSAGE):
-                    body = fh.read(length)
-                    try:
-                        yield self._parse(opcode, body, off)
-                    except CorruptFileError as exc:
-                        self._damaged(exc)
+            off = 0
+            try:
+                size = fh.seek(0, 2)
+                fh.seek(0)
+                if fh.read(8) != MAGIC:
+                    raise self._corrupt(0, "not an MCAP file (bad magic)")
+                off = 8
+                while True:
+                    head = fh.read(_REC_HEAD)
+                    if len(head) == 0:
+                        self._damaged(self._corrupt(off, "file ends without DataEnd/Footer "
+                                                    "records: the writer did not finish "
+                                                    "(crash, kill or disk error)"))
                         return
-                    if opcode == Opcode.FOOTER:
-                        # a file cut in its last 8 bytes (a disk that filled on the final
-                        # flush) has every record, but strict readers refuse it: not complete
-                        end = off + _REC_HEAD + length
-                        if fh.read(len(MAGIC)) != MAGIC:
-                            self._damaged(self._corrupt(end, "file ends without the closing "
-                                                             "magic after its Footer record"))
+                    if len(head) < _REC_HEAD:
+                        self._damaged(self._corrupt(off, "truncated record header"))
+                        return
+                    opcode = head[0]
+                    length = int.from_bytes(head[1:], "little")
+                    if opcode not in _KNOWN_OPCODES and opcode < 0x80:
+                        self._damaged(self._corrupt(off,
+                                                    f"invalid record opcode 0x{opcode:02x}"))
+                        return
+                    if off + _REC_HEAD + length > size:
+                        self._damaged(self._corrupt(off, f"truncated record (opcode "
+                                                    f"0x{opcode:02x}): {length} bytes declared, "
+                                                    f"{size - off - _REC_HEAD} left"))
+                        return
+                    if stop_at_chunk and opcode in (Opcode.CHUNK, Opcode.DATA_END):
+                        return
+                    if opcode in (Opcode.CHUNK, Opcode.METADATA, Opcode.FOOTER, Opcode.SCHEMA,
+                                  Opcode.CHANNEL, Opcode.MESSAGE):
+                        body = fh.read(length)
+                        try:
+                            yield self._parse(opcode, body, off)
+                        except CorruptFileError as exc:
+                            self._damaged(exc)
                             return
-                        self._footers += 1
-                        return
-                else:  # indexes, statistics, summary: rebuilt by readers that need them
-                    fh.seek(length, 1)
-                off += _REC_HEAD + length
+                        if opcode == Opcode.FOOTER:
+                            # a file cut in its last 8 bytes (a disk that filled on the
+                            # final flush) has every record, but strict readers refuse it
+                            end = off + _REC_HEAD + length
+                            if fh.read(len(MAGIC)) != MAGIC:
+                                self._damaged(self._corrupt(end, "file ends without the "
+                                                            "closing magic after its Footer "
+                                                            "record"))
+                                return
+                            self._footers += 1
+                            return
+                    else:  # indexes, statistics, summary: rebuilt by the readers needing them
+                        fh.seek(length, 1)
+                    off += _REC_HEAD + length
+            except OSError as err:
+                # a bad sector (EIO) or a card pulled out: damage where the read failed,
+                # so that the records before it are read and recovered
+                self._damaged(self._corrupt(off, f"cannot read the file here: {err}"))
 
     def _parse(self, opcode: int, body: bytes, off: int) -> Any:
         stream = ReadDataStream(BytesIO(body))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import errno
+import io
 import os
 import signal
 import subprocess
@@ -9,9 +11,11 @@ import sys
 import textwrap
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mcap.exceptions import McapError
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 
 from payload.config.schema import RecorderConfig
@@ -19,6 +23,8 @@ from payload.errors import CorruptFileError
 from payload.events import EventBatch
 from payload.recording import LogReader, McapRecorder, recover
 from payload.recording import channels as ch
+from payload.recording import reader as reader_module
+from payload.recording._event_codec import decode_header
 from tests.conftest import REPO_ROOT
 from tests.recording._helpers import INFO, SENSOR, make_batches, same_batch
 
@@ -209,3 +215,77 @@ def test_damaged_recording_metadata_is_damage_naming_the_file(tmp_path: Path,
     with pytest.raises(CorruptFileError, match="badmeta.mcap") as ei:
         LogReader(bad)
     assert "metadata" in ei.value.reason
+
+
+def test_a_log_cut_inside_its_metadata_names_the_cut_and_its_offset(tmp_path: Path) -> None:
+    # GIVEN a log cut a few KB in, inside its first metadata record (the resolved config:
+    # several KB, written before the recording metadata), as a crash right after start leaves
+    path = tmp_path / "run.mcap"
+    with McapRecorder(path, CFG, SENSOR, INFO, config_toml="key = 1\n" * 1000):
+        pass
+    data = path.read_bytes()
+    at = 8 + 9 + int.from_bytes(data[9:17], "little")  # the record after the Header
+    assert data[at] == Opcode.METADATA
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:at + 3000])
+    # THEN the error names where the file is cut and how (before: byte 8, "not a payload
+    # log, or cut before it"), for the reader and for recover alike
+    for open_it in (LogReader, lambda p: recover(p, tmp_path / "fixed.mcap")):
+        with pytest.raises(CorruptFileError) as ei:
+            open_it(cut)
+        assert ei.value.path == str(cut) and ei.value.offset == at
+        assert "truncated record" in ei.value.reason
+        assert "uas_payload.recording" in ei.value.reason
+
+
+class BadSector(io.FileIO):
+    """A real file whose bytes from ``bad_at`` on cannot be read (EIO), as on a failing SD
+    card."""
+
+    def __init__(self, path: Path, bad_at: int) -> None:
+        super().__init__(path, "rb")
+        self.bad_at = bad_at
+
+    def read(self, size: int | None = -1) -> bytes:  # type: ignore[override]
+        end = self.tell() + (size if size is not None and size >= 0 else 1 << 62)
+        if end > self.bad_at:
+            raise OSError(errno.EIO, "Input/output error")
+        return super().read(size)
+
+    def readinto(self, b: Any) -> int:  # type: ignore[override]
+        if self.tell() + len(b) > self.bad_at:
+            raise OSError(errno.EIO, "Input/output error")
+        return super().readinto(b)
+
+
+def test_a_read_error_is_damage_at_its_offset_and_recover_keeps_the_prefix(
+        tmp_path: Path, log: tuple[Path, list[EventBatch]],
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    # GIVEN a log on a card with a bad sector inside its third chunk
+    path, _ = log
+    bad = tmp_path / "badsector.mcap"
+    bad.write_bytes(path.read_bytes())
+    chunk = sorted(_chunk_ends(path))[2]
+    real_open = open
+
+    def card_open(p: Any, mode: str = "r", *args: Any, **kwargs: Any) -> Any:
+        if Path(p) == bad and mode == "rb":
+            return BadSector(bad, chunk + 500)
+        return real_open(p, mode, *args, **kwargs)
+
+    monkeypatch.setattr(reader_module, "open", card_open, raising=False)
+    before = sum(decode_header(m.data)[3] for m in LogReader(path).iter_messages(
+        {ch.EVENTS_TOPIC}) if m.offset < chunk)
+    # THEN the reader reports damage at the chunk it could not read, after every batch
+    # before it (before: a bare OSError, also from summary(), which never raises on damage)
+    out, err = _read_until_error(bad)
+    assert err is not None and err.path == str(bad) and err.offset == chunk
+    assert "Input/output error" in err.reason
+    assert sum(len(b) for b in out) == before > 0
+    s = LogReader(bad, strict=False).summary()
+    assert not s.complete and s.events == before
+    # and recover keeps that prefix (before: the OSError, which `payload recover` printed
+    # as "cannot write the recovered log", blaming the output, and wrote nothing)
+    rep = recover(bad, tmp_path / "fixed.mcap")
+    assert rep.was_damaged and rep.damage_offset == chunk and rep.events == before
+    assert LogReader(tmp_path / "fixed.mcap").summary().events == before
