@@ -271,6 +271,18 @@ class CameraConfig:
     stall_timeout_s: float = param(
         0.0, lo=0.0, hi=60.0,
         doc="no events for this long = disconnected; 0 = off (a dark, still scene is quiet)")
+    idle_tick_s: float = param(
+        0.02, lo=0.0, hi=1.0,
+        doc="a camera giving no events (a still night scene, a lens cap, on-chip filters "
+            "removing all) moves stream time on this often with an empty batch, so the last "
+            "events' package closes, tracks coast and health ticks; 20 ms: not longer than "
+            "the longest package (packaging.max_span_us, 33 ms) and more often than the "
+            "zenoh lists (30 Hz) and MAVLink's image status (10 Hz); 0 = off")
+    idle_margin_s: float = param(
+        0.05, lo=0.0, hi=1.0,
+        doc="those empty batches end this far behind the device's clock: a lone event reaches "
+            "the host up to ~45 ms late (libcaer's 10 ms packets, a quiet sensor's 32.8 ms "
+            "timestamp wraps, USB); one older than a batch's end is dropped (stale_after_idle)")
     reconnect_initial_s: float = param(0.5, lo=0.01, hi=60.0,
                                        doc="first re-open delay after a disconnect")
     reconnect_max_s: float = param(8.0, lo=0.01, hi=600.0,

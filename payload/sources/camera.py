@@ -28,6 +28,28 @@ the stream, or newer than the stream plus the monotonic time elapsed, is moved (
 later event) to continue the stream (``clock_steps``), and outage batches follow the
 monotonic clock when the wall clock jumped.
 
+Quiet scene: a connected camera may give no events for a while (a still night scene, a lens
+cap, on-chip filters removing everything). Stream time then stood still: the last events
+waited in the packager for the next packet, tracks did not coast, health and stage counters
+driven by stream time stalled, and a camera quiet from the start never let ``payload run``
+arm. Now, once ``idle_tick_s`` of monotonic time has passed without a batch, an empty batch
+moves stream time on (``idle_batches``), from the last batch's end to the device's clock now
+less ``idle_margin_s``. Device time now is estimated from below, on the monotonic clock as
+the outage batches and the clock-step check read it: each read proves the device's clock
+past its last event, and the read with the least delay (a busy scene's packets come ~1 ms
+after their last event) plus the monotonic time since, less ``IDLE_DRIFT_PPM`` of it (the
+device's crystal drifting from the host's over a long quiet spell), is the estimate. Before
+any event it is the host's wall clock, to which dv-processing set the device's clock when it
+opened it (as after a re-open); a clock step starts it afresh. The margin is there because
+events reach the host late: libcaer commits a packet every 10 ms of device time, and in a
+quiet scene the device's time reaches it only in 32.8 ms timestamp-wrap steps, so a lone
+event can be read ~45 ms after it happened. Events that still come older than a quiet
+batch's end cannot go before it: they are dropped, counted as ``stale_after_idle`` (warned
+of once: raise ``camera.idle_margin_s``), and that read becomes the estimate's reference.
+The monotonic clock is ``CLOCK_MONOTONIC_RAW``: NTP daemons slew ``CLOCK_MONOTONIC`` by up to
+~8 % while they correct the host's clock (chrony's maximum slew rate), which would carry the
+estimate that far ahead of the device's crystal.
+
 IMU: when the camera has one (``isImuStreamAvailable()``: DAVIS346's MPU-6x50, DVXplorer's
 BMI160), its batches (``getNextImuBatch()``, drained after each event read) travel with the
 events (``EventBatch.imu``): dv-processing's g and °/s become m/s² (``STANDARD_GRAVITY_MPS2``)
@@ -246,6 +268,20 @@ def _apply_settings(cam: Any, cfg: CameraConfig) -> None:
 # monotonic clock is a clock step, not latency.
 CLOCK_STEP_US = 1_000_000
 
+# The device's crystal and the host's are each off by up to ~50-100 ppm (the usual ratings):
+# the estimate of device time (module docstring) runs slower than the monotonic clock by
+# both, so that it stays behind a device clock running slow however long a quiet spell lasts
+# (a 100 ppm drift is 60 ms, more than the margin, after ten quiet minutes). Its price: a
+# quiet stream falls behind by 0.2 ms a second from the last packet (12 ms in a minute).
+IDLE_DRIFT_PPM = 200
+
+# CLOCK_MONOTONIC_RAW where the platform has it (Linux): not slewed by NTP (module docstring)
+_MONO_CLOCK = getattr(time, "CLOCK_MONOTONIC_RAW", time.CLOCK_MONOTONIC)
+
+
+def _monotonic_raw_us() -> int:
+    return time.clock_gettime_ns(_MONO_CLOCK) // 1000
+
 
 class CameraSource(SourceBase):
     """Live events as a :class:`~payload.sources.base.Source` (see the module docstring)."""
@@ -256,7 +292,7 @@ class CameraSource(SourceBase):
         device_factory: Callable[[CameraConfig], CameraDevice] | None = None,
         clock_us: Callable[[], int] = lambda: time.time_ns() // 1000,
         sleep: Callable[[float], None] = time.sleep,
-        monotonic_us: Callable[[], int] = lambda: time.monotonic_ns() // 1000,
+        monotonic_us: Callable[[], int] = _monotonic_raw_us,
     ) -> None:
         self.cfg = cfg or CameraConfig()
         self._factory: Callable[[CameraConfig], CameraDevice] = device_factory or DvCamera
@@ -265,7 +301,12 @@ class CameraSource(SourceBase):
         self._sleep = sleep
         self._offset_us = 0  # added to device time after a clock step
         self._filtered_before = 0  # events dv's noise filter removed on earlier devices
-        self._mono_at_t_end = 0  # monotonic time when _t_end was last set
+        self._mono_at_t_end = 0  # monotonic time when stream time was (estimated) at _t_end
+        # (stream µs, monotonic µs): the device's clock was known past that time then (an
+        # event read, a re-open); the quiet batches' estimate of device time starts there
+        self._dev_ref: tuple[int, int] | None = None
+        self._mono_at_yield = 0  # monotonic time of the last batch yielded
+        self._end_from_idle = False  # _t_end is a quiet batch's, not events' or an outage's
         self._dev: CameraDevice | None = self._factory(self.cfg)
         dev = self._dev
         self._sensor = Sensor(dev.width_px, dev.height_px, dev.name)
@@ -273,7 +314,8 @@ class CameraSource(SourceBase):
                                    width_px=dev.width_px, height_px=dev.height_px)
         self.counters: dict[str, int] = {"disconnects": 0, "reopen_attempts": 0, "reopens": 0,
                                          "stale_after_reopen": 0, "clock_steps": 0,
-                                         "tied_events_moved": 0}
+                                         "tied_events_moved": 0, "idle_batches": 0,
+                                         "stale_after_idle": 0}
         self._closed = False
         self._t_end: int | None = None  # end of the last delivered batch
         self._last_event_end: int | None = None  # end of the last batch with events
@@ -328,16 +370,19 @@ class CameraSource(SourceBase):
             self.counters["reopens"] += 1
             log.warning("camera %s re-opened after %d attempt(s)", dev.name, failures + 1)
             self._set_t_end(t_end, mono)
+            self._dev_ref = (t_end, mono)  # the new device's clock is set to the wall clock
             return
 
     def __iter__(self) -> Iterator[EventBatch]:
         self._t_end = self._last_event_end = None
         last_event_wall = time.monotonic()
+        self._mono_at_yield = self._mono_us()
         while not self._closed:
             if self._dev is None:
                 yield from self._reopen(self._t_end if self._t_end is not None
                                         else self._clock_us())
                 last_event_wall = time.monotonic()
+                self._mono_at_yield = self._mono_us()
                 continue
             read_imu = getattr(self._dev, "read_imu", None)
             try:
@@ -357,6 +402,8 @@ class CameraSource(SourceBase):
                 elif (self.cfg.stall_timeout_s
                       and time.monotonic() - last_event_wall > self.cfg.stall_timeout_s):
                     self._disconnected(f"no events for {self.cfg.stall_timeout_s} s")
+                elif (idle := self._idle_batch()) is not None:
+                    yield idle
                 else:
                     self._sleep(self.cfg.poll_sleep_s)
                 continue
@@ -372,15 +419,79 @@ class CameraSource(SourceBase):
                         ev["t"][tied] = self._t_end
                         self.counters["tied_events_moved"] += int(tied.sum())
                 keep = ev["t"] >= self._t_end
-                self.counters["stale_after_reopen"] += int(len(ev) - keep.sum())
+                stale = int(len(ev) - keep.sum())
+                if self._end_from_idle:
+                    self._stale_after_idle(stale)
+                    if stale:  # the estimate ran ahead of the device: this read is the bound
+                        self._dev_ref = (int(ev["t"][-1]) + 1, self._mono_us())
+                else:
+                    self.counters["stale_after_reopen"] += stale
                 ev = ev[keep]
                 if not len(ev):
                     continue
             t0 = int(ev["t"][0]) if self._t_end is None else self._t_end
             t1 = int(ev["t"][-1]) + 1
-            self._set_t_end(t1, self._mono_us())
+            mono = self._mono_us()
+            self._set_t_end(t1, mono)
+            self._note_device_time(t1, mono)
             self._last_event_end = t1
+            self._mono_at_yield = mono
             yield EventBatch(ev, self._sensor, t0, t1, imu=self._take_imu(t1))
+
+    def _note_device_time(self, t_us: int, mono_us: int) -> None:
+        """An event read at monotonic ``mono_us`` ended at stream time ``t_us``: the device's
+        clock was past it then. It becomes the reference of the quiet batches when it is
+        the tighter bound: events read with less delay than the reference's (a busy scene's
+        packets come ~1 ms after their last event, a lone event up to ~45 ms)."""
+        if self._dev_ref is None or t_us >= self._device_now_us(self._dev_ref, mono_us):
+            self._dev_ref = (t_us, mono_us)
+
+    @staticmethod
+    def _device_now_us(ref: tuple[int, int], mono_us: int) -> int:
+        """Device time at ``mono_us``, from below: the reference plus the monotonic time
+        since, less ``IDLE_DRIFT_PPM`` of it."""
+        t_us, mono_ref = ref
+        dt = mono_us - mono_ref
+        return t_us + dt - dt * IDLE_DRIFT_PPM // 1_000_000
+
+    def _idle_batch(self) -> EventBatch | None:
+        """The empty batch of a quiet camera (module docstring), once ``idle_tick_s`` has
+        passed since the last batch: from its end to the device's clock now (from below)
+        less the margin. None when it is not due, or would not move the stream on."""
+        tick_us = round(self.cfg.idle_tick_s * 1e6)
+        mono = self._mono_us()
+        if not tick_us or mono - self._mono_at_yield < tick_us:
+            return None
+        margin_us = round(self.cfg.idle_margin_s * 1e6)
+        ref = self._dev_ref
+        if ref is None:
+            # no event yet: the device's clock is the host's wall clock (dv-processing set it
+            # so on opening); after a clock step, the stream's end at its read
+            ref = ((self._clock_us(), mono) if self._t_end is None
+                   else (self._t_end, self._mono_at_t_end))
+        t_end = self._device_now_us(ref, mono) - margin_us
+        # the first batch of a stream quiet from the start covers the tick before it
+        t_begin = self._t_end if self._t_end is not None else t_end - tick_us
+        if t_end <= t_begin:
+            return None
+        batch = EventBatch(np.empty(0, EVENT_DTYPE), self._sensor, t_begin, t_end,
+                           imu=self._take_imu(t_end))
+        self._dev_ref = ref
+        # stream time (as _continue_clock and the outage batches read it) was at t_end a
+        # margin ago
+        self._t_end, self._mono_at_t_end = t_end, mono - margin_us
+        self._end_from_idle = True
+        self._mono_at_yield = mono
+        self.counters["idle_batches"] += 1
+        return batch
+
+    def _stale_after_idle(self, n: int) -> None:
+        if n and not self.counters["stale_after_idle"]:
+            log.warning("camera %s: %d event(s) came older than the end of the quiet batch "
+                        "before them and were dropped (counted as stale_after_idle); raise "
+                        "camera.idle_margin_s (%.3f s)", self._sensor.name, n,
+                        self.cfg.idle_margin_s)
+        self.counters["stale_after_idle"] += n
 
     def _queue_imu(self, imu: ImuArray) -> None:
         """Device-time samples onto the stream clock (the events' offset), held for the next
@@ -403,11 +514,12 @@ class CameraSource(SourceBase):
         return "lost" if self._dev is None and not self._closed else "ok"
 
     def snapshot(self) -> dict[str, Any] | None:
-        """Drops (``stale_after_reopen``; ``noise_filter``: removed by dv-processing's filter
-        when ``camera.noise_filter`` asks for one) and the link's counters (disconnects,
-        re-opens, clock steps) for the log."""
+        """Drops (``stale_after_reopen``, ``stale_after_idle``; ``noise_filter``: removed by
+        dv-processing's filter when ``camera.noise_filter`` asks for one) and the link's
+        counters (disconnects, re-opens, clock steps, quiet batches) for the log."""
         c = dict(self.counters)
-        dropped = {"stale_after_reopen": c.pop("stale_after_reopen")}
+        dropped = {"stale_after_reopen": c.pop("stale_after_reopen"),
+                   "stale_after_idle": c.pop("stale_after_idle")}
         filtered = self._filtered_before + int(getattr(self._dev, "filtered_events", 0))
         if filtered:
             dropped["noise_filter"] = filtered
@@ -416,8 +528,11 @@ class CameraSource(SourceBase):
         return {"stage": "source", "dropped": dropped, "gauges": c}
 
     def _set_t_end(self, t_end: int, mono_us: int) -> None:
+        """The stream's end, ``t_end``, from events read (or the wall clock, at a re-open)
+        at monotonic ``mono_us``."""
         self._t_end = t_end
         self._mono_at_t_end = mono_us
+        self._end_from_idle = False
 
     def _continue_clock(self, ev: EventArray) -> EventArray:
         """Device time + offset; a clock step (see the module docstring) re-bases the offset so
@@ -432,6 +547,7 @@ class CameraSource(SourceBase):
                 shift = target_first - first
                 self._offset_us += shift
                 self.counters["clock_steps"] += 1
+                self._dev_ref = None  # on the clock before the step
                 log.warning("camera clock stepped by %.3f s (device time reset or host clock "
                             "changed); stream time continues from %d us", -shift / 1e6,
                             target_first)

@@ -96,7 +96,8 @@ def test_disconnect_is_counted_and_reopened(caplog: pytest.LogCaptureFixture) ->
     assert [len(b) for b in batches] == [5, 5, 0, 0, 5]
     assert (batches[2].t_begin_us, batches[2].t_end_us) == (2041, 5000)
     assert src.counters == {"disconnects": 1, "reopen_attempts": 2, "reopens": 1,
-                            "stale_after_reopen": 5, "clock_steps": 0, "tied_events_moved": 0}
+                            "stale_after_reopen": 5, "clock_steps": 0, "tied_events_moved": 0,
+                            "idle_batches": 0, "stale_after_idle": 0}
     assert sleeps[:2] == [0.5, 0.8]  # doubled, capped at reconnect_max_s
     assert first.closed
     assert any("disconnected" in r.message for r in caplog.records)
