@@ -95,7 +95,7 @@ class TrackingConfig:
                                     "long: in the sim every id switch was a walker re-found "
                                     "0.3-0.6 s after its track timed out; 0 disables")
     merge_after_us: int = param(200_000, lo=0, hi=10_000_000,
-                                doc="two confirmed/coasting tracks in lockstep this long are "
+                                doc="two confirmed tracks in lockstep this long are "
                                     "parts of one object and are reported as one (older id, "
                                     "union box): the clusterer splits a 70-90 px car into two "
                                     "partial clusters whose tracks never reach IoU 0.3 alone; "

@@ -135,8 +135,8 @@ def _pr_counts(dets: Sequence[Detection], truth: Sequence[TruthSample], cfg: Sco
 def _det_errors(data: LogData, res: ScoreResult) -> list[float]:
     """Centroid-to-truth-centre distance (px) of every TP, in the rows' own matching: the
     target's box is the one the scoring matched, from the window's truth sample nearest the
-    detection among those holding the target (earlier on ties). The nearest sample of the
-    whole log may lie in the next window and miss a target that enters there."""
+    detection among those holding a known box of the target (earlier on ties). The nearest
+    sample of the whole log may lie in the next window and miss a target that enters there."""
     cfg = data.scoring
     by_win: dict[int, list[Detection]] = {}
     for d in data.detections:
@@ -150,8 +150,9 @@ def _det_errors(data: LogData, res: ScoreResult) -> list[float]:
         dl = dedup(dl) if cfg.dedup_cluster_id else dl
         for m in row.matches:
             d = dl[m.detection_index]
+            # a sample whose box is unknown (NaN) gave the scoring no box: not this one either
             held = [(abs(s.t_us - d.t_us), s.t_us, t) for s in truth_win.get(row.index, [])
-                    for t in s.targets if t.target_id == m.target_id]
+                    for t in s.targets if t.target_id == m.target_id and t.box_known]
             if held:
                 cx, cy = _centre(min(held, key=lambda h: (h[0], h[1]))[2].box_px)
                 errs.append(math.hypot(d.centroid_px[0] - cx, d.centroid_px[1] - cy))

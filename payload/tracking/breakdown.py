@@ -24,7 +24,7 @@ import motmetrics as mm
 
 from payload.records import TargetKind, TruthSample
 from payload.track import Track, TrackStatus
-from payload.tracking.metrics import iou_distance, iou_matrix, mot_frames
+from payload.tracking.metrics import gives_frame, iou_distance, iou_matrix, mot_frames
 
 Box = tuple[float, float, float, float]
 CATEGORIES = ("matched", "miss_no_track", "miss_confirmed_low_iou", "miss_tentative",
@@ -63,7 +63,9 @@ def mot_breakdown(tracks_by_time: Mapping[int, Iterable[Track]],
     for fid, kind, oid, hid in zip(ev.index.get_level_values(0).tolist(), ev["Type"].tolist(),
                                    ev["OId"].tolist(), ev["HId"].tolist(), strict=True):
         per_frame.setdefault(int(fid), []).append((str(kind), oid, hid))
-    for fid, (ts, (gt, hyp)) in enumerate(zip(truth_samples, frames, strict=True)):
+    # a sample without a frame (a visible intruder's box unknown) has no frame id either
+    framed = [ts for ts in truth_samples if gives_frame(ts)]
+    for fid, (ts, (gt, hyp)) in enumerate(zip(framed, frames, strict=True)):
         i = bisect.bisect_right(times, ts.t_us) - 1
         alive = by_time[times[i]] if i >= 0 and ts.t_us - times[i] <= max_lag_us else []
         gt_by_id = {t.target_id: t for t in gt}

@@ -15,7 +15,8 @@ instead of counting as a false positive; the detection scoring's ``ignored`` rul
 ``match="centre"``, when the centres are at most ``max_centre_px`` apart).
 
 ``id_switches_per_target_minute`` divides the id switches by the time the truth targets were
-visible: visible target-samples times the median truth period.
+visible: visible target-samples times the median truth period; ``None`` when that time is 0
+(no visible intruder, or a single truth sample).
 """
 
 from __future__ import annotations
@@ -102,8 +103,10 @@ def mot_metrics(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Se
     summary = mm.metrics.create().compute(acc, metrics=_METRICS, name="run")
     out: dict[str, Any] = {k: _plain(summary[k].iloc[0]) for k in _METRICS}
     out["target_minutes"] = target_minutes(truth_samples, visible_samples)
+    # no target time (no visible intruder): undefined, as in the pooled figure
+    # (GroupSummary.mot); 0.0 read as a flight that kept every id
     out["id_switches_per_target_minute"] = (out["num_switches"] / out["target_minutes"]
-                                            if out["target_minutes"] > 0 else 0.0)
+                                            if out["target_minutes"] > 0 else None)
     return out
 
 
@@ -120,10 +123,10 @@ def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Seq
                 else (TrackStatus.CONFIRMED,))
     times = sorted(tracks_by_time)
     for ts in truth_samples:
+        if not gives_frame(ts):
+            continue
         intruders = [t for t in ts.targets if t.kind is not TargetKind.DISTRACTOR]
         gt = [t for t in intruders if t.visible]
-        if not all(t.box_known for t in gt):
-            continue
         dont_care = [t.box_px for t in intruders if not t.visible
                      and t.box_px[2] > t.box_px[0] and t.box_px[3] > t.box_px[1]]
         i = bisect.bisect_right(times, ts.t_us) - 1
@@ -135,6 +138,13 @@ def mot_frames(tracks_by_time: Mapping[int, Iterable[Track]], truth_samples: Seq
             hyp = [h for h in hyp if not (_centre_in_any(h.box_px, dont_care)
                                           and not _centre_in_any(h.box_px, seen))]
         yield gt, hyp
+
+
+def gives_frame(ts: TruthSample) -> bool:
+    """Does :func:`mot_frames` make a frame of ``ts``? Not when a visible intruder's box is
+    unknown (NaN)."""
+    return all(t.box_known for t in ts.targets if t.kind is not TargetKind.DISTRACTOR
+               and t.visible)
 
 
 def _centre_in_any(box: Box, boxes: Sequence[Box]) -> bool:

@@ -30,7 +30,7 @@ detection of an established one. Then the lifecycle runs:
   ``reidentified``). A walker
   lost for longer than the coast timeout (a cluster dropout, a crown) comes back with its
   id instead of counting an id switch;
-- two confirmed or coasting tracks in lockstep (``payload.tracking.lockstep``: boxes within
+- two confirmed tracks in lockstep (``payload.tracking.lockstep``: boxes within
   ``merge_max_gap_px``, or one behind the other along the motion within
   ``merge_max_gap_along_px``, a car's leading and trailing edges; velocities within ``merge_max_dv_px_s``, ``merge_max_dv_fraction`` of their speed and
   the filters' gate) for
@@ -39,7 +39,8 @@ detection of an established one. Then the lifecycle runs:
   ``DELETED`` once (gauge ``merged``). Both part filters go on, each on its own cluster, and
   the group keeps its id while any part lives (a car whose front part left the image keeps
   its id on the rear part). A member out of lockstep with every other member for
-  ``merge_after_us`` leaves the group under a fresh id (gauge ``split``).
+  ``merge_after_us`` leaves the group under its own id from before the merge (a fresh one
+  when that is the group's id or another track's; gauge ``split``).
 
 The box of a track is centred on the filtered centre with the per-axis median size of the
 last ``size_window_hits`` associated detections: a cluster that briefly merges with a shadow

@@ -128,6 +128,22 @@ def test_every_tp_has_its_centroid_error(tmp_path):
     assert ev.det_err_px == [pytest.approx(1.0)]
 
 
+def test_a_tp_error_is_taken_from_the_box_the_scoring_matched_not_an_unknown_one(tmp_path):
+    # GIVEN a person annotated every 10 ms in window 0, its box unknown (NaN) at 30 ms, and a
+    # detection at 31 ms 1 px off its box: the scoring matches it with the 20 ms box (a
+    # sample without a box gives none)
+    nan = math.nan
+    truth = [TruthSample(t, (tgt(1, (nan, nan, nan, nan) if t == 30_000 else (10, 10, 20, 20)),))
+             for t in range(0, 40_000, 10_000)]
+    path = tmp_path / "unknown_last.mcap"
+    write_log(path, truth, [det(31_000, (11, 10, 21, 20))], {}, [])
+    ev = evaluate_log(load_log(path))
+    # THEN its error is 1 px from that box; before, the 30 ms sample's NaN box made it NaN,
+    # and the mean and median of every pooled detection error NaN with it
+    assert ev.detection.counts.tp == 1
+    assert ev.det_err_px == [pytest.approx(1.0)]
+
+
 def test_an_alert_outside_the_annotated_time_is_not_judged(tmp_path):
     # GIVEN the hand flight's truth (0..190 ms, 0.2 s), a true alert at 40 ms on track 1 and
     # an alert at 5 s, long after the annotated time, on a track where nothing was at 190 ms

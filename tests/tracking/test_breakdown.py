@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 from payload.records import TargetKind, TargetTruth, TruthSample
 from payload.track import Track, TrackStatus
 from payload.tracking.breakdown import CATEGORIES, mot_breakdown, pooled
@@ -86,3 +88,27 @@ def test_tracking_table_breakdown_adds_up_to_the_mot_terms(tmp_path) -> None:
     assert sum(v for k, v in r.items() if k.startswith("fp")) == ev.mot["num_false_positives"]
     assert r["matched"] == ev.mot["num_matches"] + ev.mot["num_switches"]
     assert "miss_no_track" in tt.format_breakdown(rows).splitlines()[0]
+
+
+def test_a_sample_whose_visible_box_is_unknown_gives_no_frame_here_either() -> None:
+    # GIVEN a walker tracked at 0 and 30 ms, its box unknown (NaN: an annotation without
+    # one) at 10 ms, only a tentative track on it at 20 ms, and at 30 ms a track on a bush
+    nan = math.nan
+    a, bush = (10.0, 10.0, 30.0, 30.0), (200.0, 100.0, 260.0, 160.0)
+    truth = [TruthSample(0, (_tgt(1, a),)), TruthSample(10_000, (_tgt(1, (nan, nan, nan, nan)),)),
+             TruthSample(20_000, (_tgt(1, a),)),
+             TruthSample(30_000, (_tgt(1, a), _tgt(-1, bush, TargetKind.DISTRACTOR)))]
+    tracks = {0: [_trk(1, a, TrackStatus.CONFIRMED)], 10_000: [_trk(1, a, TrackStatus.CONFIRMED)],
+              20_000: [_trk(2, a, TrackStatus.TENTATIVE)],
+              30_000: [_trk(1, a, TrackStatus.CONFIRMED),
+                       _trk(3, (210, 110, 230, 130), TrackStatus.CONFIRMED)]}
+    got = mot_breakdown(tracks, truth, max_lag_us=5_000)
+    # THEN the 10 ms sample is left out, as mot_metrics leaves it out, and every other
+    # sample is judged with its own tracks (before: ValueError from a zip of the truth
+    # samples with the shorter list of frames)
+    m = mot_metrics(tracks, truth, max_lag_us=5_000)
+    assert m["num_frames"] == 3
+    assert got == {**dict.fromkeys(CATEGORIES, 0), "matched": 2, "miss_tentative": 1,
+                   "fp_distractor": 1}
+    assert sum(v for k, v in got.items() if k.startswith("miss")) == m["num_misses"] == 1
+    assert sum(v for k, v in got.items() if k.startswith("fp")) == m["num_false_positives"] == 1

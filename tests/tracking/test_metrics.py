@@ -90,3 +90,16 @@ def test_coasting_tracks_are_hypotheses_only_when_asked() -> None:
     m = mot_metrics(tracks, truth, max_lag_us=0, include_coasting=True)
     assert (m["num_matches"], m["num_false_positives"]) == (1, 1)
     assert m["mota"] == pytest.approx(0.0)
+
+
+def test_switches_per_target_minute_are_undefined_without_target_time() -> None:
+    # GIVEN a flight whose truth holds only a distractor (no visible intruder: no target
+    # time at all), with a track on it
+    crown = (200.0, 100.0, 280.0, 180.0)
+    truth = [TruthSample(t, (_gt(3, crown, kind=TargetKind.DISTRACTOR),))
+             for t in (0, 100_000)]
+    m = mot_metrics({0: [_tr(1, 0, crown)], 100_000: [_tr(1, 100_000, crown)]}, truth)
+    # THEN the rate is None, as the pooled figure is (before: 0.0, "no id switch per
+    # minute" for a flight without a target to switch on)
+    assert m["target_minutes"] == 0.0 and m["num_switches"] == 0
+    assert m["id_switches_per_target_minute"] is None
