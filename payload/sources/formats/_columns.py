@@ -65,8 +65,15 @@ def to_events(t: np.ndarray, x: np.ndarray, y: np.ndarray, p: np.ndarray, unit: 
         out["t"] = t.astype(np.int64) * int(scale)
     if t_offset_us:
         out["t"] += t_offset_us
-    out["x"] = x
-    out["y"] = y
+    for name, col in (("x", x), ("y", y)):
+        out[name] = col
+        if col.dtype.kind not in "iu" or col.dtype.itemsize > 2:
+            # the int16 field wraps a wider value into range (x = 65541 became 5, a valid
+            # pixel): one no int16 holds is made -1, outside every sensor, so the range check
+            # reports it as damage (NaN too)
+            wide = ~((col >= 0) & (col <= np.iinfo(np.int16).max))
+            if wide.any():
+                out[name][wide] = -1
     out["p"] = p > 0
     return out
 

@@ -34,6 +34,11 @@ _TD_TYPES = (0x00, 0x0C)  # Event2d (TD) and EventCD: same 8-byte layout
 ATIS_SENSOR = Sensor(304, 240, "ATIS")
 
 
+def _size(value: str) -> int:
+    """A header width/height; -1 when it is not a number (damage, refused with the file)."""
+    return int(value) if value.strip().isdigit() else -1
+
+
 def _sniff(head: bytes, path: Path) -> bool:
     if not head.startswith(b"%"):
         return False
@@ -93,7 +98,12 @@ class DatFileSource(FileSource):
         self._data_offset = offset
         w, h, how = self._geometry(fields)
         w, h = width_px or w, height_px or h
-        self._sensor = Sensor(w, h, ATIS_SENSOR.name if how == "default ATIS" else "Prophesee")
+        try:
+            self._sensor = Sensor(w, h, ATIS_SENSOR.name if how == "default ATIS" else "Prophesee")
+        except ValueError as exc:  # a damaged header size, named with the file
+            said = {k: fields[k][:40] for k in ("geometry", "width", "height") if k in fields}
+            raise CorruptFileError(str(self.path), 0, f"header geometry {w}x{h} (from {how}: "
+                                   f"{said}) is not a sensor size: {exc}") from None
         self._info = RecordingInfo(
             source_kind="file", sensor_name=self._sensor.name, width_px=w, height_px=h,
             extra={"format": "dat", "dat_version": version, "event_type": ev_type,
@@ -105,17 +115,24 @@ class DatFileSource(FileSource):
         if m := re.match(r"\s*(\d+)\s*x\s*(\d+)", fields.get("geometry", "")):
             return int(m[1]), int(m[2]), "geometry"
         if "width" in fields and "height" in fields:
-            return int(fields["width"]), int(fields["height"]), "width/height"
+            return _size(fields["width"]), _size(fields["height"]), "width/height"
         # No geometry: the ATIS unless events reach beyond it (then the smallest known fit).
-        size = self.path.stat().st_size - self._data_offset
-        rec = np.fromfile(self.path, dtype=_RECORD, count=size // 8, offset=self._data_offset)
-        x, y = rec["data"] & 0x3FFF, (rec["data"] >> 14) & 0x3FFF
-        # A coordinate no sensor has is damage, reported at its offset when read: infer from
-        # the records before it (a 16383 made Sensor() refuse the file, unnamed, unread).
-        impossible = np.flatnonzero((x >= MAX_WIDTH_PX) | (y >= MAX_HEIGHT_PX))
-        n_ok = int(impossible[0]) if len(impossible) else len(rec)
-        mx = int(x[:n_ok].max()) if n_ok else 0
-        my = int(y[:n_ok].max()) if n_ok else 0
+        # Read a chunk at a time: a whole multi-GB recording was loaded for two maxima.
+        mx = my = 0
+        with self.path.open("rb") as fh:
+            fh.seek(self._data_offset)
+            while raw := fh.read(CHUNK_RECORDS * 8):
+                data = np.frombuffer(raw, dtype=_RECORD, count=len(raw) // 8)["data"]
+                x, y = data & 0x3FFF, (data >> 14) & 0x3FFF
+                # A coordinate no sensor has is damage, reported at its offset when read:
+                # infer from the records before it (a 16383 made Sensor() refuse the file,
+                # unnamed, unread).
+                impossible = np.flatnonzero((x >= MAX_WIDTH_PX) | (y >= MAX_HEIGHT_PX))
+                n_ok = int(impossible[0]) if len(impossible) else len(x)
+                if n_ok:
+                    mx, my = max(mx, int(x[:n_ok].max())), max(my, int(y[:n_ok].max()))
+                if n_ok < len(x):
+                    break
         if mx < ATIS_SENSOR.width_px and my < ATIS_SENSOR.height_px:
             return ATIS_SENSOR.width_px, ATIS_SENSOR.height_px, "default ATIS"
         s = infer_sensor(mx, my)

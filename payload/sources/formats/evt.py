@@ -1,5 +1,7 @@
 """Prophesee RAW files, EVT 2.0 and EVT 3.0, and streaming decoders for both encodings.
 
+EVT 2.1 files (``% format EVT21``) are recognised and refused: they are not decoded.
+
 :class:`Evt3Decoder` and :class:`Evt2Decoder` are stateful: feed them a byte stream cut
 anywhere (ROS ``EventPacket`` payloads, file chunks, UDP datagrams) and each call returns the
 events completed so far (``EVENT_DTYPE``, t in µs of the sensor clock). A partial word at the
@@ -190,9 +192,16 @@ def read_raw_header(head: bytes) -> tuple[dict[str, str], int]:
     return fields, pos
 
 
+EVT21 = 21  # raw_version of an EVT 2.1 file
+
+
 def raw_version(fields: dict[str, str]) -> int | None:
-    """2 or 3 from ``% evt 2.0`` / ``% format EVT3;...``; None when not stated."""
+    """2 or 3 from ``% evt 2.0`` / ``% format EVT3;...``, :data:`EVT21` from ``% evt 2.1`` /
+    ``% format EVT21;...``; None when not stated."""
     fmt = fields.get("format", "").upper()
+    if fmt.split(";")[0].strip() == "EVT21" or fields.get("evt", "").startswith("2.1"):
+        # 64-bit vectorised words: its "2." and "EVT2" prefixes read as EVT 2.0
+        return EVT21
     for v in (2, 3):
         if fmt.startswith(f"EVT{v}") or fields.get("evt", "").startswith(f"{v}."):
             return v
@@ -249,6 +258,11 @@ class EvtFileSource(FileSource):
         if version is None:
             raise UnsupportedFormatError(
                 str(self.path), ["evt (Prophesee .raw with '% evt 2.0|3.0' or '% format EVT2|EVT3')"])
+        if version == EVT21:
+            raise UnsupportedFormatError(
+                str(self.path), ["evt (Prophesee .raw EVT 2.0 or EVT 3.0)"],
+                "is Prophesee EVT 2.1 (64-bit vectorised words), which is not decoded: only "
+                "EVT 2.0 and EVT 3.0 are")
         self.version = version
         w, h, how = raw_geometry(fields, version)
         w, h = width_px or w, height_px or h

@@ -1,10 +1,11 @@
 """jAER / libcaer AEDAT 2.0 and 3.1 files (``.aedat``).
 
-AEDAT 2.0 (``#!AER-DAT2.0``): ``#`` header lines, then 8-byte big-endian records (int32
-address, int32 µs time stamp). The address layout depends on the chip, read from the header
-(``# AEChip: ...DAVIS240C`` / ``# HardwareInterface: eDVS128...``); pass ``chip=`` to
-override. AEDAT 3.1 (``#!AER-DAT3.1``): header up to ``#!END-HEADER``, then libcaer packets;
-polarity packets become events, IMU6 / IMU9 packets IMU samples (g and °/s to SI). Bit layouts are in :mod:`._jaer_kernels`.
+AEDAT 2.0 (``#!AER-DAT2.0``): ``#`` header lines (up to jAER's ``#End Of ASCII Header``
+when present), then 8-byte big-endian records (int32 address, int32 µs time stamp); AEDAT
+1.0 records are 6 bytes (int16 address). The address layout depends on the chip, read from
+the header (``# AEChip: ...DAVIS240C`` / ``# HardwareInterface: eDVS128...``); pass
+``chip=`` to override. AEDAT 3.1 (``#!AER-DAT3.1``): header up to ``#!END-HEADER``, then
+libcaer packets; polarity packets become events, IMU6 / IMU9 packets IMU samples (g and °/s to SI). Bit layouts are in :mod:`._jaer_kernels`.
 
 DAVIS IMU samples (AEDAT 2.0: seven words per sample, ax ay az temperature gx gy gz, type in
 bits 28-30, int16 value in bits 12-27, scaled by the header's ``ImuAccelScale`` /
@@ -56,6 +57,9 @@ _CHIPS: tuple[tuple[str, int, int, int, str], ...] = (
 )
 
 
+_END_OF_HEADER = b"#end of ascii header"  # jAER's last header line (AEDataFile), any case
+
+
 def read_jaer_header(head: bytes) -> tuple[str, float, int]:
     """(header text, AEDAT version, offset of the first data byte)."""
     if head.startswith(b"#!AER-DAT3"):
@@ -70,7 +74,12 @@ def read_jaer_header(head: bytes) -> tuple[str, float, int]:
         nl = head.find(b"\n", pos)
         if nl < 0:
             break
+        line = head[pos:nl].rstrip(b"\r")
         pos = nl + 1
+        if line.lower() == _END_OF_HEADER:
+            # jAER stops here: the first record may start with '#' (0x23 is a DAVIS address
+            # byte), and read as one more header line it was lost with its neighbours
+            break
     m = re.match(rb"#!AER-DAT(\d+\.\d+)", head)
     version = float(m[1]) if m else 1.0
     return head[:pos].decode("latin-1"), version, pos
@@ -215,11 +224,16 @@ class JaerFileSource(FileSource):
         w, h = self._sensor.width_px, self._sensor.height_px
         offset = self._data_offset
         imu = _ImuWords(self._imu_scale)
+        rec_bytes = 6 if self.version < 2 else 8  # AEDAT 1.0: int16 address, int32 time
         with self.path.open("rb") as fh:
             fh.seek(offset)
-            while raw := fh.read(CHUNK_RECORDS * 8):
+            while raw := fh.read(CHUNK_RECORDS * rec_bytes):
+                n_rec = len(raw) // rec_bytes
                 buf = np.frombuffer(raw, dtype=np.uint8)
-                n_rec = len(buf) // 8
+                if rec_bytes == 6:  # widened to 2.0 records: the address's top bytes are 0
+                    wide = np.zeros((n_rec, 8), dtype=np.uint8)
+                    wide[:, 2:] = buf[: 6 * n_rec].reshape(n_rec, 6)
+                    buf = wide.reshape(-1)
                 out = np.empty(n_rec, dtype=EVENT_DTYPE)
                 before = (int(state[_k.J_BASE]), int(state[_k.J_LAST]), int(state[_k.J_HAVE]),
                           int(state[_k.J_IMU]))
@@ -236,15 +250,16 @@ class JaerFileSource(FileSource):
                     yield sort_if_needed(out[:n])
                 if state[_k.J_BAD_AT] >= 0:
                     bad = int(state[_k.J_BAD_AT])
-                    a = int.from_bytes(raw[8 * bad : 8 * bad + 4], "big")
+                    a = int.from_bytes(buf[8 * bad : 8 * bad + 4].tobytes(), "big")
                     raise CorruptFileError(
-                        str(self.path), offset + 8 * bad,
+                        str(self.path), offset + rec_bytes * bad,
                         f"address 0x{a:08X} is not a {self._sensor.name} ({w}x{h}) address")
-                if len(buf) % 8:
+                if len(raw) % rec_bytes:
                     raise CorruptFileError(
-                        str(self.path), offset + 8 * n_rec,
-                        f"truncated: file ends {len(buf) % 8} byte(s) into an 8-byte record")
-                offset += len(buf)
+                        str(self.path), offset + rec_bytes * n_rec,
+                        f"truncated: file ends {len(raw) % rec_bytes} byte(s) into a "
+                        f"{rec_bytes}-byte record")
+                offset += len(raw)
 
     def _count2(self, state: np.ndarray) -> None:
         self._info.extra.update({

@@ -5,9 +5,10 @@ records with y == 240 mark a timestamp overflow (+2**13 µs). The sensor is 34x3
 N-MNIST; files with larger coordinates (N-Caltech101) get the smallest known sensor that
 holds them (the file is scanned once at open: it is small).
 
-A file whose length is not a multiple of 5 is truncated; a timestamp that goes backwards is
-damage. Both raise :class:`~payload.errors.CorruptFileError` with the byte offset of the bad
-record, after every event before it.
+A file whose length is not a multiple of 5 is truncated; a timestamp that goes backwards,
+or an event outside a sensor given as ``width``/``height``, is damage. Each raises
+:class:`~payload.errors.CorruptFileError` with the byte offset of the bad record, after
+every event before it.
 """
 
 from __future__ import annotations
@@ -63,12 +64,23 @@ class NmnistSource(FileSource):
         n_rec = size // RECORD_BYTES
         t_off = 0
         prev_t = -1
+        w, h = self._sensor.width_px, self._sensor.height_px
         for r0 in range(0, n_rec, self._block):
             r1 = min(n_rec, r0 + self._block)
             out = empty_events(r1 - r0)
+            block = raw[r0 * RECORD_BYTES : r1 * RECORD_BYTES]
             k, used, t_off, prev_t = K.decode_nmnist(
-                raw[r0 * RECORD_BYTES : r1 * RECORD_BYTES], t_off, prev_t,
-                out["t"], out["x"], out["y"], out["p"])
+                block, t_off, prev_t, out["t"], out["x"], out["y"], out["p"])
+            outside = np.flatnonzero((out["x"][:k] >= w) | (out["y"][:k] >= h))
+            if len(outside):  # only with a given sensor: an inferred one holds every event
+                j = int(outside[0])
+                if j:
+                    yield out[:j]
+                rec = int(np.flatnonzero(block[1::RECORD_BYTES] != K.OVERFLOW_Y)[j])
+                raise CorruptFileError(
+                    str(self.path), (r0 + rec) * RECORD_BYTES,
+                    f"event at ({int(out['x'][j])}, {int(out['y'][j])}) is outside the "
+                    f"{w}x{h} sensor")
             if k:
                 yield out[:k]
             if used < r1 - r0:

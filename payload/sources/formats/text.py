@@ -10,8 +10,9 @@ sensor holding every event (one extra pass over the file; a file with no event t
 on, empty or damaged at its first, is refused at open).
 
 The file is read in blocks and parsed by a compiled kernel (no per-line Python). A
-malformed line raises :class:`~payload.errors.CorruptFileError` with ``unit="line"`` and
-the 1-based line number, after every event of the lines before it has been yielded.
+malformed line, or an event outside the sensor (the header's or the options'), raises
+:class:`~payload.errors.CorruptFileError` with ``unit="line"`` and the 1-based line number,
+after every event of the lines before it has been yielded.
 """
 
 from __future__ import annotations
@@ -61,6 +62,7 @@ class _Layout:
         self.roles: list[int] = [K.ROLE_T, K.ROLE_X, K.ROLE_Y, K.ROLE_P]
         self.unit: str | None = None
         self.size: tuple[int, int] | None = None
+        self.size_line = 0  # 1-based line of the size comment
         self.skip_bytes = 0  # a bare names line at the top is skipped
         self.skip_lines = 0
 
@@ -93,6 +95,7 @@ def _read_layout(head: bytes) -> _Layout:
             m = _SIZE_RE.search(line)
             if m:
                 lay.size = (int(m.group(1)), int(m.group(2)))
+                lay.size_line = idx + 1
             tokens = re.split(r"[\s,]+", line.lstrip(b"#%").decode("utf-8", "replace").strip())
             roles = _names_to_roles(tokens)
             if roles is not None:
@@ -153,13 +156,19 @@ class TextSource(FileSource):
         self._exact = np.asarray(
             [r in (K.ROLE_X, K.ROLE_Y, K.ROLE_P) for r in self._layout.roles], dtype=np.uint8)
         del n_cols
+        self._bounds: tuple[int, int] | None = None  # the sensor events must fit, once known
         if width is not None and height is not None:
             sensor = Sensor(width, height)
         elif self._layout.size is not None:
-            sensor = Sensor(*self._layout.size)
+            try:
+                sensor = Sensor(*self._layout.size)
+            except ValueError as exc:
+                raise CorruptFileError(str(self.path), self._layout.size_line,
+                                       f"header sensor size: {exc}", unit="line") from None
         else:
             sensor = self._scan_sensor()
         self._sensor = sensor
+        self._bounds = (sensor.width_px, sensor.height_px)
         self._info = RecordingInfo(
             source_kind="file", sensor_name=sensor.name, width_px=sensor.width_px,
             height_px=sensor.height_px,
@@ -184,6 +193,13 @@ class TextSource(FileSource):
             raise SourceError(f"{self.path}: no events in this text file (only comments or "
                               "a header), and no '# width W height H' line for its sensor")
         return infer_sensor(max_x, max_y)
+
+    def _first_outside(self, ev: EventArray) -> int | None:
+        if self._bounds is None or not len(ev):
+            return None
+        w, h = self._bounds
+        bad = np.flatnonzero((ev["x"] >= w) | (ev["y"] >= h))  # >= 0: the parser checks it
+        return int(bad[0]) if len(bad) else None
 
     def _chunks(self) -> Iterator[EventArray]:
         line_no = self._layout.skip_lines  # lines before the current block
@@ -211,6 +227,17 @@ class TextSource(FileSource):
                     buf, self._roles, self._dec, self._exact, prev_t,
                     out["t"], out["x"], out["y"], out["p"])
                 out = out[:n_ev]
+                outside = self._first_outside(out)
+                if outside is not None:
+                    # an event the header's (or the caller's) sensor cannot hold: damage at
+                    # its line, as a malformed line is (downstream maps are sized by it)
+                    if outside:
+                        yield out[:outside]
+                    w, h = self._bounds or (0, 0)
+                    raise CorruptFileError(
+                        str(self.path), line_no + _data_line(buf, outside) + 1,
+                        f"event at ({int(out['x'][outside])}, {int(out['y'][outside])}) is "
+                        f"outside the {w}x{h} sensor", unit="line")
                 if n_ev:
                     yield out
                 if err != K.ERR_NONE:
@@ -222,6 +249,21 @@ class TextSource(FileSource):
                 file_off += cut
                 if eof:
                     return
+
+
+def _data_line(buf: np.ndarray, k: int) -> int:
+    """0-based line in ``buf`` of its ``k``-th data line (the parser's rule: a line is data
+    unless, after blanks, it is empty or starts with ``#`` or ``%``)."""
+    n = len(buf)
+    starts = np.concatenate(([0], np.flatnonzero(buf == 10) + 1))
+    starts = starts[starts < n]
+    solid = np.flatnonzero((buf != 32) & (buf != 9) & (buf != 13))
+    j = np.searchsorted(solid, starts)
+    first = np.full(len(starts), 10, dtype=np.uint8)  # a line of blanks to the end: empty
+    has = j < len(solid)
+    first[has] = buf[solid[j[has]]]
+    data = (first != 10) & (first != 35) & (first != 37)
+    return int(np.flatnonzero(data)[k])
 
 
 def _sniff(head: bytes, path: Path) -> bool:
