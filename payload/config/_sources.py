@@ -76,7 +76,9 @@ class SourceConfig:
     start_us: int = param(0, lo=0, hi=2**63 - 1,
                           doc="skip events before this stream time (relative to first)")
     max_events: int = param(0, lo=0, hi=2**63 - 1,
-                            doc="stop after this many events; 0 = no limit")
+                            doc="stop after the timestamp of this many events (the events "
+                                "sharing the last one's microsecond are kept, so a batch holds "
+                                "every event of its interval); 0 = no limit")
     max_gap_s: float = param(60.0, lo=0.0, hi=1e9,
                              doc="a file whose timestamps jump ahead by more than this is "
                                  "damaged there (a working sensor's noise alone fires "

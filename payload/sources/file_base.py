@@ -8,7 +8,8 @@ has already been yielded. Stream time is checked on the way (:mod:`payload.sourc
 jitter is sorted, a timestamp reset or a jump ahead beyond ``max_gap_us`` is reported as damage
 at that event. Readers of formats that carry the camera's IMU append the decoded samples to
 ``_imu_parts`` from ``_chunks()``; each batch takes those before its end (``info.extra``:
-``imu_samples`` attached, ``imu_after_last_event`` dropped past the last event).
+``imu_samples`` attached, ``imu_after_last_event`` dropped past the last event); a sidecar's
+truth and telemetry past the last event are dropped and counted alike (``snapshot()``).
 """
 
 from __future__ import annotations
@@ -54,6 +55,9 @@ class FileSource(SourceBase, ABC):
         readers of formats that carry the camera's IMU append arrays here as they decode
         them; each batch takes those before its end."""
         self._imu_samples = 0
+        self._side_dropped: dict[str, int] = {}
+        """Sidecar samples past the stream's end, once a read reached it
+        (:func:`~payload.sources.sidecar.attach_side_records`)."""
 
     def _load_sidecar(self) -> None:
         """Call at the end of a subclass ``__init__``: merges truth and the recording info."""
@@ -77,7 +81,8 @@ class FileSource(SourceBase, ABC):
     def snapshot(self) -> dict[str, Any] | None:
         """``late_events_clamped``: jittered events of a later chunk moved up to the
         stream's time (none dropped); with an IMU, ``imu_samples`` attached so far and, once
-        the read ended, the samples dropped after the last event."""
+        the read ended, the samples dropped after the last event (IMU, and a sidecar's
+        truth and telemetry)."""
         late = self._order.late_events_clamped if self._order is not None else 0
         gauges: dict[str, Any] = {"late_events_clamped": late}
         dropped: dict[str, int] = {}
@@ -85,6 +90,7 @@ class FileSource(SourceBase, ABC):
             gauges["imu_samples"] = self._imu_samples
         if after := self._info.extra.get("imu_after_last_event", 0):
             dropped["imu_after_last_event"] = int(after)
+        dropped.update(self._side_dropped)
         return {"stage": "source", "dropped": dropped, "gauges": gauges}
 
     @abstractmethod
@@ -161,7 +167,8 @@ class FileSource(SourceBase, ABC):
 
     def __iter__(self) -> Iterator[EventBatch]:
         if self._truth or self._telemetry:
-            return attach_side_records(self._batches(), self._truth, self._telemetry)
+            return attach_side_records(self._batches(), self._truth, self._telemetry,
+                                       self._side_dropped)
         return self._batches()
 
 

@@ -25,6 +25,9 @@ from payload.records import RecordingInfo, TelemetrySample, TruthSample
 
 SCHEMA = "uas_payload.truth"
 VERSION = 1
+# counters of the samples past the stream's end (attach_side_records)
+TRUTH_AFTER_LAST_EVENT = "truth_after_last_event"
+TELEMETRY_AFTER_LAST_EVENT = "telemetry_after_last_event"
 
 
 def sidecar_path(events_path: str | Path) -> Path:
@@ -76,27 +79,49 @@ def attach_side_records(
     batches: Iterable[EventBatch],
     truth: Sequence[TruthSample],
     telemetry: Sequence[TelemetrySample],
+    dropped: dict[str, int] | None = None,
 ) -> Iterator[EventBatch]:
     """Give each batch the truth/telemetry samples whose time lies in its interval.
 
-    Samples before the first batch go to the first one; those after the last are dropped
-    (they describe time the stream never reached).
+    Samples before the first batch go to the first one; those at or after the last batch's
+    end are dropped (they describe time the stream never reached) and counted, once the
+    stream has ended (its last batch, or the error that ended it), in ``dropped`` as
+    ``truth_after_last_event`` / ``telemetry_after_last_event`` (absent when none), as a file
+    source counts its IMU samples (``imu_after_last_event``). A consumer that stops reading
+    early (a window, a stop signal) counts nothing: what follows is outside its window, not
+    past the stream.
     """
+    if dropped is not None:
+        for key in (TRUTH_AFTER_LAST_EVENT, TELEMETRY_AFTER_LAST_EVENT):
+            dropped.pop(key, None)  # a new read: the last read's counts are not its own
     ti = 0
     mi = 0
-    first = True
-    for b in batches:
-        lo = -(2**63) if first else b.t_begin_us
-        first = False
-        tj = ti
-        while tj < len(truth) and truth[tj].t_us < b.t_end_us:
-            tj += 1
-        mj = mi
-        while mj < len(telemetry) and telemetry[mj].t_us < b.t_end_us:
-            mj += 1
-        del lo
-        yield EventBatch(
-            b.events, b.sensor, b.t_begin_us, b.t_end_us,
-            (*b.truth, *truth[ti:tj]), (*b.telemetry, *telemetry[mi:mj]), b.imu,
-        )
-        ti, mi = tj, mj
+    stopped_early = False
+    try:
+        for b in batches:
+            tj = ti
+            while tj < len(truth) and truth[tj].t_us < b.t_end_us:
+                tj += 1
+            mj = mi
+            while mj < len(telemetry) and telemetry[mj].t_us < b.t_end_us:
+                mj += 1
+            yield EventBatch(
+                b.events, b.sensor, b.t_begin_us, b.t_end_us,
+                (*b.truth, *truth[ti:tj]), (*b.telemetry, *telemetry[mi:mj]), b.imu,
+            )
+            ti, mi = tj, mj
+    except GeneratorExit:  # closed by its consumer
+        stopped_early = True
+        raise
+    finally:
+        if not stopped_early:
+            _count_after_last(dropped, len(truth) - ti, len(telemetry) - mi)
+
+
+def _count_after_last(dropped: dict[str, int] | None, n_truth: int, n_telemetry: int) -> None:
+    if dropped is None:
+        return
+    if n_truth:
+        dropped[TRUTH_AFTER_LAST_EVENT] = n_truth
+    if n_telemetry:
+        dropped[TELEMETRY_AFTER_LAST_EVENT] = n_telemetry
