@@ -8,6 +8,7 @@ instant of stream time. Boxes follow ``payload.records``: ``(x0, y0, x1, y1)`` i
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,8 +22,10 @@ class Detection:
 
     :param t_us: stream time (µs) of the newest event of the cluster: the instant the box
         describes.
-    :param box_px: ``(x0, y0, x1, y1)`` px, the bounding box of the member events still in
-        the clusterer's window (``x1``/``y1`` exclusive).
+    :param box_px: ``(x0, y0, x1, y1)`` px (``x1``/``y1`` exclusive): out of the clusterer,
+        the bounds of the member events still in its window; out of the detection gate (what
+        is tracked, published and logged), the object's box, :func:`compact_box` of its
+        group.
     :param centroid_px: ``(x, y)`` px, mean position of those member events (pixel centres
         are at integer + 0.5, so a one-pixel cluster at (5, 7) has centroid (5.5, 7.5)).
     :param n_events: member events in the window when the detection was made.
@@ -38,6 +41,10 @@ class Detection:
         centroid describes (up to half the clusterer's window before ``t_us``); -1 when
         unknown (then ``t_us`` stands in). Putting a centroid on the ground with the pose at
         ``t_us`` instead is off by the vehicle's travel in between: 12 cm at 5 m/s and 25 ms.
+    :param spread_px: ``(sx, sy)`` px, standard deviations of the member events' x and y
+        about the centroid; None when unknown (a coasted report, an older log). The gate
+        reports an object's box from it (``detection.box_sigma``): the members' bounds also
+        hold the sparse trail of the clusterer's window and a walker's sun shadow.
     """
 
     t_us: int
@@ -48,6 +55,7 @@ class Detection:
     score: float
     cluster_id: int = -1
     centroid_t_us: int = -1
+    spread_px: tuple[float, float] | None = None
 
     @property
     def centroid_time_us(self) -> int:
@@ -64,6 +72,11 @@ class Detection:
             raise ValueError("detection counts must be >= 0")
         if not 0.0 <= self.score <= 1.0:
             raise ValueError(f"detection score {self.score} outside [0, 1]")
+        if self.spread_px is not None and not (
+                len(self.spread_px) == 2
+                and all(math.isfinite(v) and v >= 0.0 for v in self.spread_px)):
+            raise ValueError(f"detection spread_px {self.spread_px} must be two finite "
+                             "values >= 0 (or None)")
 
     @property
     def width_px(self) -> float:
@@ -84,6 +97,7 @@ class Detection:
             "score": self.score,
             "cluster_id": self.cluster_id,
             "centroid_t_us": self.centroid_t_us,
+            "spread_px": None if self.spread_px is None else list(self.spread_px),
         }
 
     @staticmethod
@@ -102,4 +116,59 @@ class Detection:
             score=float(d["score"]),
             cluster_id=int(d.get("cluster_id", -1)),
             centroid_t_us=int(d.get("centroid_t_us", -1)),
+            spread_px=_spread(d.get("spread_px")),
         )
+
+
+def _spread(v: Any) -> tuple[float, float] | None:
+    """``spread_px`` of a JSON detection: absent or null (logs before it) -> None."""
+    if v is None:
+        return None
+    sx, sy = (float(u) for u in v)
+    return (sx, sy)
+
+
+def compact_box(d: Detection, sigmas: float) -> tuple[float, float, float, float]:
+    """The object's box from the members' spread: ``centroid +- sigmas * spread_px`` per
+    axis (plus the half pixel of the members' own extent), within the members' bounds
+    ``d.box_px``;
+    ``d.box_px`` itself when the spread is unknown or ``sigmas`` is 0.
+
+    For events spread evenly over a width L, sigma = L / sqrt(12), so ``sigmas = sqrt(3)``
+    gives back L; a dense body with a sparse tail (the window's trail, a sun shadow) gets a
+    box around the body.
+    """
+    if d.spread_px is None or sigmas <= 0.0:
+        return d.box_px
+    x0, y0, x1, y1 = d.box_px
+    (cx, cy), (sx, sy) = d.centroid_px, d.spread_px
+    ax0, ax1 = _side(x0, x1, cx, sigmas * sx)
+    ay0, ay1 = _side(y0, y1, cy, sigmas * sy)
+    return (ax0, ay0, ax1, ay1)
+
+
+def _side(lo: float, hi: float, c: float, half: float) -> tuple[float, float]:
+    """``[c - half - 0.5, c + half + 0.5]`` (the spread is of pixel centres; a pixel is 1 px
+    wide) cut to ``[lo, hi]``. A centroid lies at least half a pixel inside the members'
+    bounds, so the side keeps >= 1 px; one outside them (a hand-made detection) keeps the
+    bounds."""
+    a, b = max(lo, c - half - 0.5), min(hi, c + half + 0.5)
+    return (a, b) if b > a else (lo, hi)
+
+
+def pooled_spread(ds: Sequence[Detection]) -> tuple[float, float] | None:
+    """Spread of the union of ``ds``'s member events (each weighted by ``n_events``), or None
+    when one of them has no spread or none has events: the second moments about the pooled
+    centroid, ``sum n_i (s_i^2 + (c_i - c)^2) / sum n_i`` per axis."""
+    tot = sum(d.n_events for d in ds)
+    spreads = [d.spread_px for d in ds]
+    if tot <= 0 or any(s is None for s in spreads):
+        return None
+    cx = sum(d.n_events * d.centroid_px[0] for d in ds) / tot
+    cy = sum(d.n_events * d.centroid_px[1] for d in ds) / tot
+    vx = vy = 0.0
+    for d, s in zip(ds, spreads, strict=True):
+        assert s is not None
+        vx += d.n_events * (s[0] ** 2 + (d.centroid_px[0] - cx) ** 2)
+        vy += d.n_events * (s[1] ** 2 + (d.centroid_px[1] - cy) ** 2)
+    return (math.sqrt(vx / tot), math.sqrt(vy / tot))

@@ -20,7 +20,7 @@ from payload.clustering._gate_kernels import box_components, box_polarity_counts
 from payload.clustering._gate_texture import TrackOrigins
 from payload.clustering.clusterer import CornerInput, _as_tracks
 from payload.config.schema import DetectionGateConfig
-from payload.detection import Detection
+from payload.detection import Detection, pooled_spread
 from payload.events import EventArray
 from payload.stage import StageStats
 
@@ -132,7 +132,8 @@ class GroupMerger:
                     centroid_px=((float(cx) * tot1 / tot1, float(cy) * tot1 / tot1) if tot1
                                  else (float(cx), float(cy))),
                     n_events=int(tot1), n_corner_tracks=int(np.count_nonzero(inside)),
-                    score=d.score, cluster_id=d.cluster_id, centroid_t_us=d.centroid_t_us),
+                    score=d.score, cluster_id=d.cluster_id, centroid_t_us=d.centroid_t_us,
+                    spread_px=d.spread_px),
                     tid[inside], track_speed_px_s=_median(speed, inside)))
                 continue
             # the gate counts detections in and groups out: the members a group absorbs
@@ -157,7 +158,8 @@ class GroupMerger:
                 n_events=int(tot), n_corner_tracks=int(np.count_nonzero(inside)),
                 score=max(d.score for d in members),
                 cluster_id=min(d.cluster_id for d in members),
-                centroid_t_us=round(float((ct * w).sum() / tot)) if tot else int(ct.max())),
+                centroid_t_us=round(float((ct * w).sum() / tot)) if tot else int(ct.max()),
+                spread_px=pooled_spread(members)),
                 tid[inside], track_speed_px_s=_median(speed, inside)))
         self.stats.drop("gate_too_large", large)
         self.stats.drop("gate_merged", merged)

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from payload.clustering.ground import lsq_velocity
-from payload.detection import Detection
+from payload.detection import Detection, pooled_spread
 
 
 @dataclass
@@ -134,7 +134,7 @@ def _union(ds: list[Detection], max_size_px: float) -> Detection:
     x1, y1 = max(d.box_px[2] for d in ds), max(d.box_px[3] for d in ds)
     if max_size_px > 0 and max(x1 - x0, y1 - y0) > max_size_px:
         return Detection(big.t_us, big.box_px, big.centroid_px, big.n_events,
-                         big.n_corner_tracks, big.score, oid, big.centroid_t_us)
+                         big.n_corner_tracks, big.score, oid, big.centroid_t_us, big.spread_px)
     tot = sum(d.n_events for d in ds)
     if tot:
         cx = sum(d.centroid_px[0] * d.n_events for d in ds) / tot
@@ -145,7 +145,8 @@ def _union(ds: list[Detection], max_size_px: float) -> Detection:
         cy = sum(d.centroid_px[1] for d in ds) / len(ds)
         ct = big.centroid_time_us
     return Detection(max(d.t_us for d in ds), (x0, y0, x1, y1), (cx, cy), tot,
-                     sum(d.n_corner_tracks for d in ds), max(d.score for d in ds), oid, ct)
+                     sum(d.n_corner_tracks for d in ds), max(d.score for d in ds), oid, ct,
+                     pooled_spread(ds))
 
 
 class LightEdgeMap:

@@ -395,7 +395,8 @@ def cluster_events(t, x, y, radius_px, kappa, alpha, span_us, timeout_us,
 @njit
 def cluster_summaries(ring_t, ring_x, ring_y, ring_lab, ring_meta, box, sums):
     """Per slot: member box ``box[c] = (min x, min y, max x, max y)`` and ``sums[c] = (Σx, Σy,
-    Σ(t - t0))``, t0 the oldest event in the window (float64 stays exact on the offsets).
+    Σ(t - t0), Σx², Σy²)``, t0 the oldest event in the window (float64 stays exact on the
+    offsets and on the squares of pixel coordinates).
 
     Slots without members keep ``min > max``.
     """
@@ -408,6 +409,8 @@ def cluster_summaries(ring_t, ring_x, ring_y, ring_lab, ring_meta, box, sums):
         sums[c, 0] = 0.0
         sums[c, 1] = 0.0
         sums[c, 2] = 0.0
+        sums[c, 3] = 0.0
+        sums[c, 4] = 0.0
     w = ring_x.shape[0]
     i = ring_meta[0]
     t0 = ring_t[i]
@@ -423,6 +426,8 @@ def cluster_summaries(ring_t, ring_x, ring_y, ring_lab, ring_meta, box, sums):
             sums[c, 0] += xi
             sums[c, 1] += yi
             sums[c, 2] += ring_t[i] - t0
+            sums[c, 3] += float(xi) * xi
+            sums[c, 4] += float(yi) * yi
         i += 1
         if i == w:
             i = 0

@@ -28,6 +28,7 @@ gate's ``events_in``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -124,7 +125,7 @@ class EventClusterer:
         self._counters = np.zeros(K.N_COUNTERS, dtype=np.int64)
         self._scratch = np.zeros(cap, dtype=np.int64)
         self._box = np.zeros((cap, 4), dtype=np.int64)
-        self._sums = np.zeros((cap, 3), dtype=np.float64)
+        self._sums = np.zeros((cap, 5), dtype=np.float64)
         self._reported = np.zeros(K.N_COUNTERS, dtype=np.int64)
         self.last_labels: npt.NDArray[np.int64] = np.empty(0, dtype=np.int64)
         K.init_state(self._cl_i, self._samp_meta, self._act, self._free, self._pool_meta,
@@ -233,16 +234,18 @@ class EventClusterer:
             n_ev = int(n_mem[j])
             s_ev = min(1.0, n_ev / (4.0 * cfg.min_events))
             s_ct = min(1.0, n_ct / (2.0 * need)) if need > 0 else 1.0
+            mx, my = float(self._sums[c, 0] / n_ev), float(self._sums[c, 1] / n_ev)
             out.append(Detection(
                 t_us=int(cl[j, K.I_T_LAST]),
                 box_px=(x0, y0, x1, y1),
-                centroid_px=(float(self._sums[c, 0] / n_ev + 0.5),
-                             float(self._sums[c, 1] / n_ev + 0.5)),
+                centroid_px=(mx + 0.5, my + 0.5),
                 n_events=n_ev,
                 n_corner_tracks=n_ct,
                 score=s_ev * s_ct,
                 cluster_id=int(cl[j, K.I_UID]),
                 centroid_t_us=t_oldest + round(float(self._sums[c, 2]) / n_ev),
+                spread_px=(math.sqrt(max(float(self._sums[c, 3]) / n_ev - mx * mx, 0.0)),
+                           math.sqrt(max(float(self._sums[c, 4]) / n_ev - my * my, 0.0))),
             ))
         self.stats.drop("cluster_few_corner_tracks", few)
         return out

@@ -129,8 +129,9 @@ class RefClusterer:
         self.window.append([t, x, y, target])
         return target
 
-    def boxes(self) -> dict[int, tuple[int, int, int, int, float, float]]:
-        """uid -> (min x, min y, max x, max y, mean x, mean y) over members in the window."""
+    def boxes(self) -> dict[int, tuple[int, int, int, int, float, float, float, float]]:
+        """uid -> (min x, min y, max x, max y, mean x, mean y, std x, std y) over members in
+        the window (population standard deviations)."""
         pts: dict[int, list[tuple[int, int]]] = {}
         for _, x, y, uid in self.window:
             if uid >= 0:
@@ -139,5 +140,8 @@ class RefClusterer:
         for uid, p in pts.items():
             xs = [q[0] for q in p]
             ys = [q[1] for q in p]
-            out[uid] = (min(xs), min(ys), max(xs), max(ys), sum(xs) / len(xs), sum(ys) / len(ys))
+            mx, my = sum(xs) / len(xs), sum(ys) / len(ys)
+            sx = (sum((v - mx) ** 2 for v in xs) / len(xs)) ** 0.5
+            sy = (sum((v - my) ** 2 for v in ys) / len(ys)) ** 0.5
+            out[uid] = (min(xs), min(ys), max(xs), max(ys), mx, my, sx, sy)
         return out

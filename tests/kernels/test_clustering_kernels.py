@@ -80,9 +80,11 @@ def test_clusterer_matches_reference(seed, window, capacity, sample_size, radius
         fresh = {u for u, c in ref.clusters.items() if c.t_last >= a}
         assert sorted(d.cluster_id for d in dets) == sorted(fresh)
         for d in dets:
-            x0, y0, x1, y1, mx, my = boxes[d.cluster_id]
+            x0, y0, x1, y1, mx, my, sx, sy = boxes[d.cluster_id]
             assert d.box_px == (x0, y0, x1 + 1, y1 + 1)
             assert np.allclose(d.centroid_px, (mx + 0.5, my + 0.5))
+            assert d.spread_px is not None
+            assert np.allclose(d.spread_px, (sx, sy), rtol=1e-9, atol=1e-6)
             assert d.n_events == ref.clusters[d.cluster_id].n
     assert clu.counters == ref.counts
 
