@@ -60,6 +60,14 @@ class RecorderConfig:
                                   doc="close the chunk being built at least this often (wall "
                                       "s): a kill -9 then loses at most this much plus the "
                                       "queue; 0.5 s keeps the promised 1 s with margin")
+    fsync_period_s: float = param(1.0, lo=0.0, hi=60.0,
+                                  doc="write the chunk being built and fdatasync the file at "
+                                      "least this often (wall s, writer thread), and each file "
+                                      "when it is finished: a power cut loses what the page "
+                                      "cache held (up to ~30 s of Linux writeback), so 1 s "
+                                      "keeps the promised 'all but the last second' (plus the "
+                                      "queue) for one sync a second; 0 = never sync (a kill -9 "
+                                      "still keeps everything, a power cut does not)")
     rotate_bytes: int = param(0, lo=0, hi=2**50,
                               doc="start the next file <stem>_NNN.mcap once the current one "
                                   "holds this many bytes (0 = off); FAT32 cards stop at 4 GiB")

@@ -2,14 +2,23 @@
 queued item becomes MCAP messages in the current :class:`Segment` (JSON records, events,
 truth and telemetry, frames), and rotation to the next file. Only the recorder thread runs
 this code; a mixin so that the writer module stays about the queue, the state and the
-thread's drain loop."""
+thread's drain loop.
+
+A record whose encoding fails (a value JSON refuses, such as a numpy int64 or a set in a
+truth or telemetry sample; an image the encoder refuses) is dropped and counted as
+``encode_error_<kind>``, with one warning per channel: it is encoded in full before any byte
+of it goes to mcap's writer, so the chunk holds no part of it and the log goes on. Only a
+failure inside the writer or the file stops the log (the recorder's disk-error path).
+"""
 
 from __future__ import annotations
 
+import logging
 import threading
+import time
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, TypeVar
 
 import numpy as np
 
@@ -21,10 +30,12 @@ from payload.recording import channels as ch
 from payload.recording import foxglove as fx
 from payload.recording._event_codec import encode_array, split_for_codec
 from payload.recording._segment import Segment, segment_path
-from payload.records import RecordingInfo
+from payload.records import RecordingInfo, TelemetrySample, TruthSample
 from payload.stage import StageStats
 
 _U64_MAX = 2**64 - 1
+_log = logging.getLogger("payload.recording")
+_T = TypeVar("_T")
 
 
 def log_time_ns(t_us: int) -> int:
@@ -35,6 +46,10 @@ def log_time_ns(t_us: int) -> int:
 
 def drop_kind(topic: str) -> str:
     return topic.strip("/").replace("/", "_")
+
+
+def _events_data(part: EventBatch) -> memoryview:
+    return encode_array(part).data
 
 
 class ItemWriter:
@@ -57,6 +72,44 @@ class ItemWriter:
     _count_drops: Callable[[str, Mapping[str, int]], None]
     """counts dropped items by kind under a prefix (the writer's method, which holds the
     stats lock)."""
+    _encode_warned: set[str]  # channels whose encoding failure was logged (once each)
+    _item_dropped: dict[str, int]  # records of the current queue item dropped at encoding
+    _synced_at_s: float  # monotonic time the last sync ended
+
+    def _encoded(self, topic: str, n: int, encode: Callable[..., _T], *args: Any) -> _T | None:
+        """``encode(*args)``, or None when it raises: the record (``n`` items of ``topic``'s
+        kind) is dropped as ``encode_error_<kind>``, text in ``last_invalid``, one warning
+        per channel. Nothing of it reached mcap's writer, so the log goes on."""
+        try:
+            return encode(*args)
+        except Exception as exc:  # any bad value of one record: never the whole log
+            kind = drop_kind(topic)
+            self.last_invalid = f"{topic}: {type(exc).__name__}: {exc}"
+            self._item_dropped[kind] = self._item_dropped.get(kind, 0) + n
+            self._count_drops("encode_error", {kind: n})
+            if topic not in self._encode_warned:
+                self._encode_warned.add(topic)
+                _log.warning("%s: a record that cannot be encoded is dropped (%s: %s); "
+                             "later ones on this channel are counted as encode_error_%s",
+                             topic, type(exc).__name__, exc, kind)
+            return None
+
+    def _sync(self, seg: Segment) -> None:
+        """fdatasync ``seg``'s file, counted in the gauges ``fsyncs``, ``fsync_ms_total`` and
+        ``fsync_ms_max`` (the cost, in the log's /stats). Raises ``OSError`` as a write."""
+        t0 = time.perf_counter()
+        seg.sync()
+        ms = (time.perf_counter() - t0) * 1e3
+        self._synced_at_s = time.monotonic()
+        with self._lock:
+            g = self.stats.gauges
+            g["fsyncs"] = g.get("fsyncs", 0.0) + 1
+            g["fsync_ms_total"] = round(g.get("fsync_ms_total", 0.0) + ms, 3)
+            g["fsync_ms_max"] = round(max(g.get("fsync_ms_max", 0.0), ms), 3)
+
+    def _finish(self, seg: Segment) -> None:
+        """Finish ``seg``'s file, synced before it is closed unless syncing is off."""
+        seg.finish(self._sync if self.cfg.fsync_period_s > 0 else None)
 
     def _dumps(self, obj: Any, compact: bool = True) -> bytes:
         """JSON bytes of a record; NaN / infinity written as null and counted in the gauge
@@ -84,25 +137,42 @@ class ItemWriter:
             return
         self._seg.add(cid, log_time_ns(t_us), data, wall_ns, kind, n)
 
+    def _sample_json(self, sample: TruthSample | TelemetrySample) -> bytes:
+        return self._dumps(sample.to_json())
+
+    def _fixes_json(self, sample: TruthSample, lat0_deg: float, lon0_deg: float) -> list[bytes]:
+        return [self._dumps(f) for f in fx.truth_fixes(sample, lat0_deg, lon0_deg)]
+
+    def _imu_json(self, imu: np.ndarray) -> bytes:
+        return self._dumps(imu_to_json(imu))
+
     def _write_side(self, batch: EventBatch, wall_ns: int) -> None:
         seg = self._seg
         truth_cid = seg.channel_id(ch.TRUTH_TOPIC)
-        origin = (self.info.origin_lat_deg, self.info.origin_lon_deg)
+        lat0, lon0 = self.info.origin_lat_deg, self.info.origin_lon_deg
         for s in batch.truth:
-            seg.add(truth_cid, log_time_ns(s.t_us), self._dumps(s.to_json()), wall_ns, "truth")
-            if origin[0] is not None and origin[1] is not None:
-                for fix in fx.truth_fixes(s, origin[0], origin[1]):
+            data = self._encoded(ch.TRUTH_TOPIC, 1, self._sample_json, s)
+            if data is None:
+                continue  # its map fixes go with it: they show the same sample
+            seg.add(truth_cid, log_time_ns(s.t_us), data, wall_ns, "truth")
+            if lat0 is not None and lon0 is not None:
+                fixes = self._encoded(ch.TRUTH_LOCATION_TOPIC, 1, self._fixes_json, s, lat0,
+                                      lon0)
+                for fix in fixes or ():
                     # not counted when lost: derived from the /truth sample, which is
                     # counted (as the queue's drops count a batch's samples, not their fixes)
                     self._json(ch.TRUTH_LOCATION_TOPIC, ch.LOCATION_FIX_SCHEMA, s.t_us,
-                               self._dumps(fix), wall_ns, None)
+                               fix, wall_ns, None)
         tel_cid = seg.channel_id(ch.TELEMETRY_TOPIC)
         for s in batch.telemetry:
-            seg.add(tel_cid, log_time_ns(s.t_us), self._dumps(s.to_json()), wall_ns,
-                    "telemetry")
+            data = self._encoded(ch.TELEMETRY_TOPIC, 1, self._sample_json, s)
+            if data is not None:
+                seg.add(tel_cid, log_time_ns(s.t_us), data, wall_ns, "telemetry")
         if len(batch.imu):  # one record per package: ~1 kHz samples, not 1 kHz records
-            self._json(ch.IMU_TOPIC, ch.IMU_SCHEMA, int(batch.imu["t"][0]),
-                       self._dumps(imu_to_json(batch.imu)), wall_ns, "imu", len(batch.imu))
+            data = self._encoded(ch.IMU_TOPIC, len(batch.imu), self._imu_json, batch.imu)
+            if data is not None:
+                self._json(ch.IMU_TOPIC, ch.IMU_SCHEMA, int(batch.imu["t"][0]), data,
+                           wall_ns, "imu", len(batch.imu))
 
     def _write_batch(self, batch: EventBatch, wall_ns: int) -> int:
         self._write_side(batch, wall_ns)
@@ -110,22 +180,32 @@ class ItemWriter:
             self._count_drops("not_recorded", {"events": len(batch)})
             return 0
         cid = self._seg.channel_id(ch.EVENTS_TOPIC)
+        written = 0
         for part in split_for_codec(batch):
-            self._seg.add(cid, log_time_ns(part.t_begin_us), encode_array(part).data, wall_ns,
-                          "events", len(part))
-        return len(batch)
+            data = self._encoded(ch.EVENTS_TOPIC, len(part), _events_data, part)
+            if data is not None:
+                self._seg.add(cid, log_time_ns(part.t_begin_us), data, wall_ns, "events",
+                              len(part))
+                written += len(part)
+        return written
 
     def _write_frame(self, t_us: int, image: bytes | np.ndarray, fmt: str,
                      wall_ns: int) -> None:
-        if isinstance(image, np.ndarray) and fmt == FrameFormat.RAW.value:
-            schema, msg = ch.RAW_IMAGE_SCHEMA, fx.raw_image(t_us, image, ch.CAMERA_FRAME_ID)
-        else:
-            data = image if isinstance(image, bytes) else fx.encode_image(
-                image, fmt, self.cfg.frame_jpeg_quality)
-            schema = ch.COMPRESSED_IMAGE_SCHEMA
-            msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
-        self._json(ch.FRAME_TOPIC, schema, t_us, self._dumps(msg, compact=False), wall_ns,
-                   drop_kind(ch.FRAME_TOPIC))
+        raw = isinstance(image, np.ndarray) and fmt == FrameFormat.RAW.value
+
+        def encode() -> bytes:
+            if isinstance(image, np.ndarray) and raw:
+                msg = fx.raw_image(t_us, image, ch.CAMERA_FRAME_ID)
+            else:
+                data = image if isinstance(image, bytes) else fx.encode_image(
+                    image, fmt, self.cfg.frame_jpeg_quality)
+                msg = fx.compressed_image(t_us, data, fmt, ch.CAMERA_FRAME_ID)
+            return self._dumps(msg, compact=False)
+
+        data = self._encoded(ch.FRAME_TOPIC, 1, encode)
+        if data is not None:
+            schema = ch.RAW_IMAGE_SCHEMA if raw else ch.COMPRESSED_IMAGE_SCHEMA
+            self._json(ch.FRAME_TOPIC, schema, t_us, data, wall_ns, drop_kind(ch.FRAME_TOPIC))
 
     @staticmethod
     def _item_time_us(item: tuple[Any, ...]) -> int:
@@ -142,7 +222,7 @@ class ItemWriter:
         by_time = cfg.rotate_s > 0 and t_us - seg.t_first_us >= cfg.rotate_s * 1e6
         if by_size or by_time:
             self._bytes_done += seg.bytes_on_disk()  # the summary adds a few kB more
-            seg.finish()
+            self._finish(seg)  # synced: whole on the disk before the next file starts
             self._seg = self._open_segment(seg.index + 1)
             self._seg.t_first_us = t_us
 

@@ -9,11 +9,16 @@ JSON topic's kind), of the records handed to mcap's writer that may not be on di
 in the chunk being built and those in chunks passed to the file but maybe still in its buffer.
 After a disk error :meth:`Segment.abandon` says which of them never reached a whole chunk on
 disk, so the recorder counts them as dropped instead of logged.
+
+:meth:`Segment.sync` makes what the file took durable (``fdatasync``): written is not yet
+stored, the page cache holds it until writeback, and a power cut loses that.
 """
 
 from __future__ import annotations
 
+import errno
 import io
+import os
 from collections import deque
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -38,6 +43,26 @@ FIXED_JSON_CHANNELS = ((ch.TRUTH_TOPIC, ch.TRUTH_SCHEMA),
                        (ch.TELEMETRY_TOPIC, ch.TELEMETRY_SCHEMA),
                        (ch.STATS_TOPIC, ch.STATS_SCHEMA))
 _CHUNK = int(Opcode.CHUNK)
+# the data and the size, not the times: one disk write fewer than fsync (macOS has none)
+_fdatasync = getattr(os, "fdatasync", os.fsync)
+
+
+def _sync_folder(folder: Path) -> None:
+    """fsync a folder: a new file's name in it is on disk only then (POSIX), and without it
+    a power cut can take the whole synced file. A folder that cannot be opened or whose
+    filesystem does not sync folders (EINVAL) is left: the file's own sync still holds on
+    the journalled filesystems that commit its name with it (ext4)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError as exc:
+        if exc.errno not in (errno.EINVAL, errno.ENOTSUP):
+            raise
+    finally:
+        os.close(fd)
 
 
 class _CountingFile(io.RawIOBase):
@@ -142,6 +167,7 @@ class Segment:
         # buffer of its own, which our flush and close never reach)
         fh: IO[bytes] = (opener(self.path) if opener
                          else open(self.path, "wb", buffering=0))  # noqa: SIM115
+        self._folder_synced = False
         self.raw = _CountingFile(fh)
         self.fh = io.BufferedWriter(self.raw)
         self.stream = _ChunkTracker(self.fh, self._chunk_sent)
@@ -211,9 +237,22 @@ class Segment:
             flush()
         self.fh.flush()
 
-    def finish(self) -> None:
-        """Write the summary and footer, close the file."""
+    def sync(self) -> None:
+        """Hand the buffer to the OS and fdatasync the file (the first time also its folder):
+        what the file took is then on the disk. Raises ``OSError`` as a failed write does
+        (EIO from a failing card); the chunk being built is not included."""
+        self.fh.flush()
+        _fdatasync(self.raw.inner.fileno())
+        if not self._folder_synced:
+            _sync_folder(self.path.parent)
+            self._folder_synced = True
+
+    def finish(self, sync: Callable[[Segment], None] | None = None) -> None:
+        """Write the summary and footer, ``sync(self)`` when given (so the file is whole on
+        the disk before the next one starts or the run ends), close the file."""
         self.writer.finish()
+        if sync is not None:
+            sync(self)
         self.fh.close()
 
     def abandon(self) -> dict[str, int]:

@@ -8,8 +8,10 @@ If the disk fails (``OSError``, e.g. ENOSPC) the recorder stops cleanly: ``state
 ``FAILED``, ``error`` holds the reason and the file, the file is left unfinalised (readers
 report the damage, ``payload recover`` keeps its whole chunks), and what did not reach a whole
 chunk on disk is counted as ``recorder_failed_*`` drops (and taken out of ``events_out``), as
-is every later item. Nothing is ever raised into the loop
-after construction; construction itself raises :class:`~payload.errors.RecorderError`.
+is every later item. A failed sync (below) takes the same path. A record that cannot be
+encoded (a value JSON refuses) is not a disk error: it is dropped and counted as
+``encode_error_<kind>`` and the log goes on (``_items``). Nothing is ever raised into the
+loop after construction; construction itself raises :class:`~payload.errors.RecorderError`.
 
 The run loop learns of a failure by polling: ``recorder.failed`` (bool) and
 ``recorder.error`` (text) at any time, or ``recorder.poll_failure()`` once per package, which
@@ -19,7 +21,11 @@ The writer thread takes everything queued at once, then sleeps ``drain_period_s`
 before looking again: a put then finds no waiting thread to wake (a hand-off and a GIL switch
 per record cost the loop more than the record), and one flush serves the whole drain. It
 closes the chunk being built at least every ``flush_period_s`` (wall time, also when no item
-arrives), so a ``kill -9`` loses at most that much plus the queue. With
+arrives), so a ``kill -9`` loses at most that much plus the queue. A power cut also loses
+what the kernel had not written back yet (up to ~30 s by Linux's defaults): at least every
+``fsync_period_s`` while records come, the thread writes the chunk being built and
+fdatasyncs the file, and it syncs each file as it finishes it (rotation, close); the gauges
+``fsyncs``, ``fsync_ms_total`` and ``fsync_ms_max`` show the cost. With
 ``rotate_bytes`` / ``rotate_s`` it finishes the current file and continues in
 ``<stem>_001.mcap``, ``<stem>_002.mcap`` ... (``paths`` lists them), each a complete log.
 On a filesystem with a file-size limit (FAT32: 4 GiB) or under ``ulimit -f`` it rotates
@@ -94,7 +100,8 @@ class McapRecorder(ItemWriter):
     :param block_when_full: wait for room instead of dropping (for offline conversion only;
         never in flight).
     :param _open: test hook, ``path -> binary file object`` used instead of ``open(path, "wb")``
-        for every file of the log.
+        for every file of the log (with a ``fileno()`` to sync, unless ``fsync_period_s``
+        is 0).
     """
 
     name = "recorder"
@@ -123,6 +130,11 @@ class McapRecorder(ItemWriter):
         self.last_invalid: str | None = None
         self.thread_cpu_s: float | None = None  # CPU time of the writer thread, once it ended
         self._failure_reported = False
+        self._encode_warned: set[str] = set()
+        self._item_dropped: dict[str, int] = {}
+        self._synced_at_s = time.monotonic()
+        # present from the start: a log whose recorder never synced says so in its /stats
+        self.stats.gauges.update(fsyncs=0.0, fsync_ms_total=0.0, fsync_ms_max=0.0)
         self._block = block_when_full
         self._lock = threading.Lock()
         self._last_t_us = 0
@@ -356,16 +368,19 @@ class McapRecorder(ItemWriter):
         failure: Exception | None = None
         for k, item in enumerate(items):
             self._seg.item = {}  # (a rotation inside _handle starts a new segment's count)
+            self._item_dropped = {}
             try:
                 n_out += self._handle(item)
                 n_batches += item[0] == "batch"
             except Exception as exc:  # OSError from the disk, or a bug: never kill the loop
                 # the item's records mcap took count as written, until _fail finds them
-                # outside the chunks on disk; the rest of the item never got that far
-                taken = self._seg.item
+                # outside the chunks on disk; those dropped at encoding are counted; the
+                # rest of the item never got that far
+                taken, refused = self._seg.item, self._item_dropped
                 n_out += taken.get("events", 0)
                 self._count_drops("recorder_failed", {
-                    kind: n - taken.get(kind, 0) for kind, n in self._item_kinds(item).items()})
+                    kind: n - taken.get(kind, 0) - refused.get(kind, 0)
+                    for kind, n in self._item_kinds(item).items()})
                 for rest in items[k + 1:]:
                     self._drain_as_failed(rest)
                 failure = exc
@@ -428,14 +443,20 @@ class McapRecorder(ItemWriter):
     def _run(self) -> None:
         _ZSTD.level.value = self.cfg.zstd_level
         period_s = self.cfg.flush_period_s
+        sync_s = self.cfg.fsync_period_s
         deadline: float | None = None  # when the chunk being built must be written out
+        unsynced = False  # records went to the log since the last sync
         while True:
             if self.failed:
                 # nothing is written any more: wait for items (to count) or the stop mark. A
                 # deadline left from before the failure made every wait 0 s: the thread spun,
                 # and its GIL hand-offs slowed the processing loop ~10x (0.1x real time)
-                deadline = None
-            timeout = None if deadline is None else max(deadline - time.monotonic(), 0.0)
+                deadline, unsynced = None, False
+            due = deadline
+            if unsynced and sync_s > 0:
+                sync_at = self._synced_at_s + sync_s
+                due = sync_at if due is None else min(due, sync_at)
+            timeout = None if due is None else max(due - time.monotonic(), 0.0)
             items, stop = self._take(timeout)
             if self.state is RecorderState.FAILED:
                 for item in items:
@@ -445,13 +466,22 @@ class McapRecorder(ItemWriter):
                 if items:
                     pos = self._seg.bytes_on_disk()
                     self._handle_all(items)
+                    unsynced = True
                     if not self.failed and (deadline is None
                                             or self._seg.bytes_on_disk() != pos):
                         deadline = time.monotonic() + period_s  # a chunk (re)started here
-                if (not self.failed and deadline is not None
-                        and time.monotonic() >= deadline):
+                now = time.monotonic()
+                if not self.failed and deadline is not None and now >= deadline:
                     self._seg.close_chunk()
                     deadline = None
+                if (not self.failed and unsynced and sync_s > 0
+                        and now >= self._synced_at_s + sync_s):
+                    # the chunk being built first: the sync then holds all taken so far,
+                    # and a power cut loses at most about sync_s plus the queue
+                    self._seg.close_chunk()
+                    deadline = None
+                    self._sync(self._seg)  # an EIO here stops the log as a failed write
+                    unsynced = False
             except Exception as exc:  # the disk, or a bug: stop logging, never the loop
                 self._fail(exc)
             if stop:
@@ -462,7 +492,7 @@ class McapRecorder(ItemWriter):
                 time.sleep(self.cfg.drain_period_s)
         if self.state is RecorderState.OPEN:
             try:
-                self._seg.finish()
+                self._finish(self._seg)
                 self.state = RecorderState.CLOSED
             except Exception as exc:
                 self._fail(exc)

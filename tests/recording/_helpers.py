@@ -1,10 +1,11 @@
-"""Batches with truth and telemetry for the recorder tests (deterministic per seed), and a
-file that fills up."""
+"""Batches with truth and telemetry for the recorder tests (deterministic per seed), a file
+that fills up and one whose data cannot be made durable."""
 
 from __future__ import annotations
 
 import errno
 import io
+import os
 from pathlib import Path
 
 import numpy as np
@@ -65,3 +66,23 @@ class FullDisk(io.FileIO):
         if self.tell() + len(b) > self.limit:
             raise OSError(errno.ENOSPC, "No space left on device")
         return super().write(b)
+
+
+class SyncFails(io.FileIO):
+    """A real file that takes every write but, once ``after`` bytes are written, cannot be
+    synced, as a failing card answers fdatasync with EIO: the recorder's sync then reaches
+    the kernel with a pipe's descriptor, which it refuses (EINVAL)."""
+
+    def __init__(self, path: Path, after: int) -> None:
+        super().__init__(path, "wb")
+        self.after = after
+        self._pipe = os.pipe()
+
+    def fileno(self) -> int:
+        return self._pipe[1] if self.tell() >= self.after else super().fileno()
+
+    def close(self) -> None:
+        if not self.closed:
+            for fd in self._pipe:
+                os.close(fd)
+        super().close()

@@ -142,8 +142,10 @@ class NoSpace(io.FileIO):
 
 def _rotating(tmp_path: Path, opener: Callable[[Path], IO[bytes]],
               batches: list[EventBatch]) -> McapRecorder:
+    # chunks cut by size only, the same every run (a periodic sync writes the chunk being
+    # built too); each file is still synced as it is finished
     cfg = RecorderConfig(chunk_size_bytes=64 * 1024, rotate_bytes=200_000,
-                         flush_period_s=60.0)  # chunks cut by size only: the same every run
+                         flush_period_s=60.0, fsync_period_s=60.0)
     rec = McapRecorder(tmp_path / "run.mcap", cfg, SENSOR, INFO, block_when_full=True,
                        _open=opener)
     for b in batches:
