@@ -11,7 +11,7 @@ choice. Pure stdlib (``struct``): the ground side imports this module without py
 
 Layout, little endian::
 
-    header  u8 version | u8 list_seq | u8 part | u8 n_parts | u16 total | u16 reserved (0)
+    header  u8 version | u8 list_seq | u8 part | u8 n_parts | u16 total | u16 alerts_done
     record  u16 track_id | u8 status | u8 flags | u16 cx | u16 cy | u16 w | u16 h
             | u32 age_ms | i32 lat_e7 | i32 lon_e7
 

@@ -185,6 +185,29 @@ def test_broadcast_track_commands_honour_the_target_camera_id() -> None:
         assert cam.primary_track_id == 7
 
 
+def test_an_upside_down_rectangle_or_a_radius_beyond_0_1_is_denied() -> None:
+    around_a = (150 / 346, 110 / 260, 200 / 346, 150 / 260)
+    with _linked() as (cam, peer):
+        # a rectangle whose "top left" is below or right of its "bottom right" corner, and a
+        # point radius outside common.xml's 0..1: invalid parameters (before: the corners
+        # were swapped and the radius taken as it came, ACCEPTED, the pick changed)
+        x0, y0, x1, y1 = around_a
+        for params in ((x0, y1, x1, y0), (x1, y0, x0, y1)):
+            _one_ack(_long(peer, mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, *params),
+                     mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, DENIED)
+        for radius in (1.5, -0.1):
+            _one_ack(_long(peer, mav.MAV_CMD_CAMERA_TRACK_POINT, 0.95, 0.95, radius),
+                     mav.MAV_CMD_CAMERA_TRACK_POINT, DENIED)
+        assert cam.primary_track_id == 3
+        # the same rectangle the right way round, and an unset (NaN) radius, still pick
+        _one_ack(_long(peer, mav.MAV_CMD_CAMERA_TRACK_POINT, 40 / 346, 30 / 260, math.nan),
+                 mav.MAV_CMD_CAMERA_TRACK_POINT, ACCEPTED)
+        assert cam.primary_track_id == 7
+        _one_ack(_long(peer, mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, *around_a),
+                 mav.MAV_CMD_CAMERA_TRACK_RECTANGLE, ACCEPTED)
+        assert cam.primary_track_id == 3
+
+
 @pytest.mark.parametrize("cx", [-6.0, 350.0])
 def test_image_status_point_of_a_track_beyond_the_edge_stays_in_0_1(cx: float) -> None:
     # GIVEN the primary track's centre just outside the image (the tracker keeps a track up

@@ -207,6 +207,21 @@ def test_alerts_still_waiting_at_close_are_counted_unsent() -> None:
     assert cam.stats.dropped["statustext_unsent"] == 2
 
 
+def test_an_alert_handed_over_just_before_close_goes_out_when_a_token_is_there() -> None:
+    # GIVEN a linked camera whose token bucket is full
+    with _linked() as (cam, peer):
+        # WHEN an alert (the last package's "lost") is handed over right before the payload
+        # stops
+        assert cam.alert(Alert(1, 0, AlertKind.INTRUDER_LOST, Severity.WARNING,
+                               "Intruder #1 lost (track ended)"))
+        cam.close()
+        # THEN it reaches the ground station (before: dropped as statustext_unsent each
+        # time, the thread stopped before it looked at the queue)
+        assert [t for t, _ in _statustexts(peer, 0.3)] == ["Intruder #1 lost (track ended)"]
+        assert "statustext_unsent" not in cam.stats.dropped
+        assert cam.alerts_done == 1
+
+
 def test_alerts_raised_before_the_autopilot_is_heard_go_out_once_it_is() -> None:
     # GIVEN alerts queued while no autopilot heartbeat has come, longer ago than the
     # largest wait allowed for tokens

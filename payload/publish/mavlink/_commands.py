@@ -128,6 +128,12 @@ class CommandHandlers:
             return NOT_OURS, []
         if not all(math.isfinite(v) and 0.0 <= v <= 1.0 for v in p[:n]):
             return mavlink.MAV_RESULT_DENIED, []
+        # common.xml: top-left then bottom-right corner, and a radius in 0..1 (NaN: unset);
+        # swapped corners are a malformed command, as the ground's own rect_params has it
+        if n == 4 and (p[2] < p[0] or p[3] < p[1]):
+            return mavlink.MAV_RESULT_DENIED, []
+        if n == 2 and math.isfinite(p[2]) and not 0.0 <= p[2] <= 1.0:
+            return mavlink.MAV_RESULT_DENIED, []
         with self._lock:
             tracks = self._tracks
             if n == 2:

@@ -268,6 +268,10 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
             stuck = self._thread.is_alive()
             self._thread = None
             if not stuck and self._conn is not None and self.system_id:
+                # what the bucket allows now still goes out (the last package's alerts were
+                # handed over a moment ago, and the thread stops before it looks at them);
+                # only those that must wait for a token are left unsent, counted below
+                self._send_alerts(time.monotonic())
                 self._guidance_stop()
         # alerts still waiting for a token (or for the link) are counted, not lost silently
         unsent = int(self._alert_head is not None)
