@@ -10,6 +10,10 @@ and the damage is reported with the count.
 
 An MCAP output records a config (metadata ``uas_payload.config``) as ``payload run``'s log
 does: the simulator's resolved config, or an input log's own; a file's has none (empty).
+
+The output (and its sidecar) gets the input's recording info without the counters of the
+conversion's own read (``sidecar.READ_COUNTERS``: ``imu_samples``, ``imu_after_last_event``
+...): they describe that read, and every read of the output counts its own.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ from payload.sources.base import Source
 from payload.sources.file_base import FileSource
 from payload.sources.formats.mcap_events import McapSource, write_mcap
 from payload.sources.registry import detect_format, writer_for
-from payload.sources.sidecar import sidecar_path, write_sidecar
+from payload.sources.sidecar import sidecar_path, without_read_counters, write_sidecar
 
 
 def _open_input(spec: str, config: Path | None, overrides: list[str]
@@ -134,12 +138,13 @@ def convert(spec: str, out: Path, config: Path | None = None,
             keep_side = False
             with replaced_when_complete(out, "converting",
                                         inputs=() if spec == "sim" else (spec,)) as part:
-                n = write(part, collect(iter(src)), src.sensor, src.info)
+                n = write(part, collect(iter(src)), src.sensor, without_read_counters(src.info))
                 keep_side = bool(truth or telemetry or src.info.camera is not None)
                 if keep_side:
                     # before OUT is replaced: a sidecar that cannot be written (a full disk)
                     # fails the conversion with the old OUT and its truth kept, instead of new
-                    # events left with a cut or an old truth file
+                    # events left with a cut or an old truth file (the read's counters in
+                    # src.info are left out by write_sidecar)
                     write_sidecar(side, src.info, truth, telemetry)
             if not keep_side:  # one left by what --force replaced would give these events its truth
                 side.unlink(missing_ok=True)

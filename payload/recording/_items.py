@@ -8,7 +8,9 @@ A record whose encoding fails (a value JSON refuses, such as a numpy int64 or a 
 truth or telemetry sample; an image the encoder refuses) is dropped and counted as
 ``encode_error_<kind>``, with one warning per channel: it is encoded in full before any byte
 of it goes to mcap's writer, so the chunk holds no part of it and the log goes on. Only a
-failure inside the writer or the file stops the log (the recorder's disk-error path).
+failure inside the writer or the file stops the log (the recorder's disk-error path). The
+records the processing loop encodes itself (``write_json``, ``write_stats``) are dropped and
+counted alike, on its thread (``_encode_failed``), and never queued.
 """
 
 from __future__ import annotations
@@ -79,20 +81,30 @@ class ItemWriter:
     def _encoded(self, topic: str, n: int, encode: Callable[..., _T], *args: Any) -> _T | None:
         """``encode(*args)``, or None when it raises: the record (``n`` items of ``topic``'s
         kind) is dropped as ``encode_error_<kind>``, text in ``last_invalid``, one warning
-        per channel. Nothing of it reached mcap's writer, so the log goes on."""
+        per channel. Nothing of it reached mcap's writer, so the log goes on. Recorder
+        thread only: the drop is also one of the current queue item's."""
         try:
             return encode(*args)
         except Exception as exc:  # any bad value of one record: never the whole log
             kind = drop_kind(topic)
-            self.last_invalid = f"{topic}: {type(exc).__name__}: {exc}"
             self._item_dropped[kind] = self._item_dropped.get(kind, 0) + n
-            self._count_drops("encode_error", {kind: n})
-            if topic not in self._encode_warned:
-                self._encode_warned.add(topic)
-                _log.warning("%s: a record that cannot be encoded is dropped (%s: %s); "
-                             "later ones on this channel are counted as encode_error_%s",
-                             topic, type(exc).__name__, exc, kind)
+            self._encode_failed(topic, n, exc)
             return None
+
+    def _encode_failed(self, topic: str, n: int, exc: Exception) -> None:
+        """Count a record (``n`` items of ``topic``'s kind) that could not be encoded as
+        ``encode_error_<kind>``, text in ``last_invalid``; warn once per channel. Any
+        thread: the processing loop encodes ``write_json``'s records itself."""
+        kind = drop_kind(topic)
+        self.last_invalid = f"{topic}: {type(exc).__name__}: {exc}"
+        self._count_drops("encode_error", {kind: n})
+        with self._lock:  # the loop and the recorder thread may fail on one channel at once
+            first = topic not in self._encode_warned
+            self._encode_warned.add(topic)
+        if first:
+            _log.warning("%s: a record that cannot be encoded is dropped (%s: %s); "
+                         "later ones on this channel are counted as encode_error_%s",
+                         topic, type(exc).__name__, exc, kind)
 
     def _sync(self, seg: Segment) -> None:
         """fdatasync ``seg``'s file, counted in the gauges ``fsyncs``, ``fsync_ms_total`` and

@@ -3,7 +3,10 @@
 End to end: ``write_batch`` calls from the caller thread, the writer thread encoding, MCAP
 chunking, compression and the file write, until ``close()`` returns. First use (the numba
 packing kernel compiled or loaded from its cache, OpenCV imported for the JPEG frames) is
-done on a throwaway file before any clock starts.
+done on a throwaway file before any clock starts. Each row also gives the recorder's sync
+gauges (``fsyncs``, ``fsync_ms_max``, ``fsync_ms_total``): the cost of
+``recorder.fsync_period_s`` (the default config's, 1 s) inside the figures; a run shorter
+than that syncs once, as the file is finished at close.
 """
 
 from __future__ import annotations
@@ -65,12 +68,19 @@ def bench_recorder(n_events: int = 5_000_000, out_dir: str | None = None) -> dic
                 "mev_per_s": round(n_events / dt / 1e6, 2),
                 "caller_mev_per_s": round(n_events / t_submit / 1e6, 2),
                 "bytes_per_event": round(size / n_events, 3),
+                **_sync_gauges(rec),
                 "dropped": dict(rec.stats.dropped),
                 "state": rec.state.value,
             }
             path.unlink()
         results["lz4+views"] = _bench_views(batches, Path(tmp), info)
     return results
+
+
+def _sync_gauges(rec: Any) -> dict[str, float]:
+    """What syncing the file cost the writer thread (count, slowest, total ms)."""
+    g = rec.stats.gauges
+    return {k: g.get(k, 0.0) for k in ("fsyncs", "fsync_ms_max", "fsync_ms_total")}
 
 
 def _warm_up(batch: EventBatch, tmp: Path, info: RecordingInfo) -> None:
@@ -138,7 +148,7 @@ def _bench_views(batches: list[EventBatch], tmp: Path, info: RecordingInfo) -> d
     return {"mev_per_s": round(n_events / dt / 1e6, 2),
             "caller_mev_per_s": round(n_events / t_submit / 1e6, 2),
             "bytes_per_event": round(size / n_events, 3), "frames": n_frames,
-            "realtime_x": round(stream_s / dt, 1),
+            "realtime_x": round(stream_s / dt, 1), **_sync_gauges(rec),
             "dropped": dict(rec.stats.dropped), "state": rec.state.value}
 
 

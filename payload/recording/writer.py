@@ -9,9 +9,12 @@ If the disk fails (``OSError``, e.g. ENOSPC) the recorder stops cleanly: ``state
 report the damage, ``payload recover`` keeps its whole chunks), and what did not reach a whole
 chunk on disk is counted as ``recorder_failed_*`` drops (and taken out of ``events_out``), as
 is every later item. A failed sync (below) takes the same path. A record that cannot be
-encoded (a value JSON refuses) is not a disk error: it is dropped and counted as
-``encode_error_<kind>`` and the log goes on (``_items``). Nothing is ever raised into the
-loop after construction; construction itself raises :class:`~payload.errors.RecorderError`.
+encoded (a value JSON refuses), on the writer thread or in ``write_json`` / ``write_stats``
+on the loop's, is not a disk error: it is dropped and counted as ``encode_error_<kind>`` and
+the log goes on (``_items``). Nothing is ever raised into the loop after construction for
+what a record holds (only a call that breaks its documented contract raises: ``write_frame``
+given an image of the wrong dtype or shape); construction itself raises
+:class:`~payload.errors.RecorderError`.
 
 The run loop learns of a failure by polling: ``recorder.failed`` (bool) and
 ``recorder.error`` (text) at any time, or ``recorder.poll_failure()`` once per package, which
@@ -209,8 +212,13 @@ class McapRecorder(ItemWriter):
         """Queue one JSON record on ``topic`` (channel created on first use) at stream time
         ``t_us``. ``obj`` is serialised here, so the caller may reuse it afterwards. A topic
         keeps the schema of its first record; a record with another schema name is dropped
-        and counted as ``schema_conflict_<topic>``."""
-        data = self._dumps(obj)
+        and counted as ``schema_conflict_<topic>``. One that JSON refuses (a numpy int64, a
+        set) is dropped and counted as ``encode_error_<kind>`` (``_items``), never raised."""
+        try:
+            data = self._dumps(obj)
+        except Exception as exc:  # a bad value of one record must not reach the loop
+            self._encode_failed(topic, 1, exc)
+            return
         self._put(("json", topic, schema_name, int(t_us), data, time.time_ns()),
                   {drop_kind(topic): 1})
 
@@ -274,8 +282,9 @@ class McapRecorder(ItemWriter):
                        alt_m: float, horizontal_accuracy_m: float | None = None,
                        frame_id: str = "") -> None:
         """Queue one foxglove LocationFix on ``topic`` (``/vehicle/location``,
-        ``/targets/location`` ...); ``horizontal_accuracy_m`` is a 95 % radius."""
-        self.write_json_deferred(topic, ch.LOCATION_FIX_SCHEMA, t_us, fx.location_fix(
+        ``/targets/location`` ...); ``horizontal_accuracy_m`` is a 95 % radius. Built on the
+        recorder thread: a value that is no number is counted as ``invalid_<topic>``."""
+        self.write_json_deferred(topic, ch.LOCATION_FIX_SCHEMA, t_us, lambda: fx.location_fix(
             t_us, lat_deg, lon_deg, alt_m, horizontal_accuracy_m, frame_id))
 
     def write_track_locations(self, t_us: int, tracks: Iterable[Any]) -> int:

@@ -8,10 +8,15 @@ format) with its truth. Layout (JSON, UTF-8)::
      "info": RecordingInfo.to_json(),
      "truth": [TruthSample.to_json(), ...],        # sorted by t_us
      "telemetry": [TelemetrySample.to_json(), ...]}
+
+``info`` describes the recording, not a read of it: the counters a read adds to its source's
+``info.extra`` (:data:`READ_COUNTERS`) are left out when a sidecar is written, and ignored in
+one written before they were (a fresh read reported the old read's drops as its own).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -28,10 +33,24 @@ VERSION = 1
 # counters of the samples past the stream's end (attach_side_records)
 TRUTH_AFTER_LAST_EVENT = "truth_after_last_event"
 TELEMETRY_AFTER_LAST_EVENT = "telemetry_after_last_event"
+# a file source's IMU counts of its latest read (info.extra, see payload.sources.file_base)
+IMU_SAMPLES = "imu_samples"
+IMU_AFTER_LAST_EVENT = "imu_after_last_event"
+READ_COUNTERS = frozenset({IMU_SAMPLES, IMU_AFTER_LAST_EVENT, TRUTH_AFTER_LAST_EVENT,
+                           TELEMETRY_AFTER_LAST_EVENT})
+"""Keys of ``RecordingInfo.extra`` that count what one read of a file did: never written
+with the recording's info (a sidecar, a converted file), never taken from one."""
 
 
 def sidecar_path(events_path: str | Path) -> Path:
     return Path(f"{events_path}.truth.json")
+
+
+def without_read_counters(info: RecordingInfo) -> RecordingInfo:
+    """``info`` without the :data:`READ_COUNTERS` in its ``extra`` (a copy: ``extra`` of a
+    source's own info keeps changing as it is read)."""
+    extra = {k: v for k, v in info.extra.items() if k not in READ_COUNTERS}
+    return dataclasses.replace(info, extra=extra)
 
 
 def write_sidecar(
@@ -43,7 +62,7 @@ def write_sidecar(
     doc = {
         "schema": SCHEMA,
         "version": VERSION,
-        "info": info.to_json(),
+        "info": without_read_counters(info).to_json(),
         "truth": [s.to_json() for s in truth],
         "telemetry": [s.to_json() for s in telemetry],
     }
@@ -69,7 +88,8 @@ def read_sidecar(
             f"{p}: not a {SCHEMA} v{VERSION} file "
             f"(schema={doc.get('schema')!r}, version={doc.get('version')!r})"
         )
-    info = RecordingInfo.from_json(doc["info"])
+    # a sidecar written before the read counters were left out: they are not this read's
+    info = without_read_counters(RecordingInfo.from_json(doc["info"]))
     truth = sorted((TruthSample.from_json(d) for d in doc["truth"]), key=lambda s: s.t_us)
     tel = sorted((TelemetrySample.from_json(d) for d in doc["telemetry"]), key=lambda s: s.t_us)
     return info, truth, tel

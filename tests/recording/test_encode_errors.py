@@ -13,10 +13,12 @@ import numpy as np
 import pytest
 from mcap.reader import NonSeekingReader, SeekingReader
 
+from payload.config import PayloadConfig
 from payload.config.schema import RecorderConfig
 from payload.events import EventBatch
 from payload.recording import LogReader, McapRecorder, RecorderState
 from payload.recording import channels as ch
+from payload.sinks import HEALTH_TOPIC, Sinks
 from tests.recording._helpers import INFO, SENSOR, make_batches, same_batch
 
 BAD = 6  # the batch holding the bad record, between good ones
@@ -91,3 +93,53 @@ def test_later_bad_records_on_a_channel_are_counted_without_more_warnings(
     assert rec.stats.dropped["encode_error_telemetry"] == 4
     assert sum(r.name == "payload.recording" for r in caplog.records) == 1
     assert LogReader(tmp_path / "bad.mcap").summary().messages[ch.TELEMETRY_TOPIC] == 4
+
+
+def test_a_record_the_loop_cannot_encode_is_dropped_and_counted_never_raised(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    # GIVEN JSON records the processing loop encodes itself (write_json, write_stats), a bad
+    # one (a numpy int64, a set) between good ones, and a location that is no number
+    path = tmp_path / "loop.mcap"
+    with (caplog.at_level(logging.WARNING, "payload.recording"),
+          McapRecorder(path, RecorderConfig(), SENSOR, INFO, block_when_full=True) as rec):
+        for i, value in enumerate([1, np.int64(2), 3, np.int64(4), 5]):
+            # WHEN they are handed in (before: TypeError raised into the loop)
+            rec.write_json("/alerts", "uas_payload.Alert", 1000 * i, {"i": value})
+        rec.write_stats([{"stage": "a", "gauges": {"n": 1}}], 1.0, t_us=1000)
+        rec.write_stats([{"stage": "b", "gauges": {"n": {1, 2}}}], 2.0, t_us=2000)
+        rec.write_stats([{"stage": "c", "gauges": {"n": 3}}], 3.0, t_us=3000)
+        rec.write_location(ch.VEHICLE_LOCATION_TOPIC, 1000, 37.41, -6.0, 20.0)
+        rec.write_location(ch.VEHICLE_LOCATION_TOPIC, 2000, None, -6.0, 20.0)  # type: ignore[arg-type]
+    # THEN each bad record is dropped and counted on its channel, with one warning per
+    # channel naming it and the error, and the log holds every good one
+    assert rec.state is RecorderState.CLOSED and rec.error is None
+    assert rec.stats.dropped == Counter({"encode_error_alerts": 2, "encode_error_stats": 1,
+                                         "invalid_vehicle_location": 1})
+    warned = [r.getMessage() for r in caplog.records if r.name == "payload.recording"]
+    assert len(warned) == 2 and "/alerts" in warned[0] and "TypeError" in warned[0]
+    assert "/stats" in warned[1]
+    r = LogReader(path)
+    assert [obj["i"] for _, obj in r.iter_json("/alerts")] == [1, 3, 5]
+    assert [s["stages"][0]["stage"] for s in r.iter_stats()] == ["a", "c"]
+    assert [t for t, _ in r.iter_json(ch.VEHICLE_LOCATION_TOPIC)] == [1000]
+    assert r.summary().complete and r.damage is None
+
+
+def test_a_stage_gauge_json_refuses_does_not_disable_the_log(tmp_path: Path) -> None:
+    # GIVEN the sinks of a run with a real recorder, zenoh, MAVLink and frames off
+    cfg = PayloadConfig()
+    cfg = dataclasses.replace(cfg, zenoh=dataclasses.replace(cfg.zenoh, enabled=False),
+                              mavlink=dataclasses.replace(cfg.mavlink, enabled=False),
+                              frames=dataclasses.replace(cfg.frames, enabled=False))
+    path = tmp_path / "run.mcap"
+    with McapRecorder(path, RecorderConfig(), SENSOR, INFO, block_when_full=True) as rec:
+        sinks = Sinks(cfg, SENSOR, INFO, rec, "{}")
+        # WHEN one health report carries a stage gauge that is a numpy int64
+        for t_us, n in ((1000, 1), (2000, np.int64(2)), (3000, 3)):
+            sinks.on_health(t_us, 1e5, 0.0, [{"stage": "s", "gauges": {"n": n}}])
+        sinks.close()
+    # THEN that report alone is missing (before: the TypeError disabled the recorder sink,
+    # and nothing the sinks handed on was logged for the rest of the flight)
+    assert sinks.summary().get("failed") is None
+    assert rec.stats.dropped == Counter({"encode_error_health": 1})
+    assert [t for t, _ in LogReader(path).iter_json(HEALTH_TOPIC)] == [1000, 3000]
