@@ -32,7 +32,13 @@ from payload.sources._time_order import (
     max_step_back_us,
 )
 from payload.sources.base import SourceBase
-from payload.sources.sidecar import attach_side_records, read_sidecar, sidecar_path
+from payload.sources.sidecar import (
+    IMU_AFTER_LAST_EVENT,
+    IMU_SAMPLES,
+    attach_side_records,
+    read_sidecar,
+    sidecar_path,
+)
 
 
 class FileSource(SourceBase, ABC):
@@ -88,8 +94,8 @@ class FileSource(SourceBase, ABC):
         dropped: dict[str, int] = {}
         if self._imu_samples:
             gauges["imu_samples"] = self._imu_samples
-        if after := self._info.extra.get("imu_after_last_event", 0):
-            dropped["imu_after_last_event"] = int(after)
+        if after := self._info.extra.get(IMU_AFTER_LAST_EVENT, 0):
+            dropped[IMU_AFTER_LAST_EVENT] = int(after)
         dropped.update(self._side_dropped)
         return {"stage": "source", "dropped": dropped, "gauges": gauges}
 
@@ -116,9 +122,9 @@ class FileSource(SourceBase, ABC):
         late = sum(len(p) for p in self._imu_parts)
         self._imu_parts = []
         if self._imu_samples or late:
-            self._info.extra["imu_samples"] = self._imu_samples
+            self._info.extra[IMU_SAMPLES] = self._imu_samples
         if late:
-            self._info.extra["imu_after_last_event"] = late
+            self._info.extra[IMU_AFTER_LAST_EVENT] = late
 
     def _batches(self) -> Iterator[EventBatch]:
         try:
@@ -130,6 +136,9 @@ class FileSource(SourceBase, ABC):
         prev: EventArray | None = None
         t_begin = 0
         self._imu_parts, self._imu_samples = [], 0
+        # a new read: the last read's counts describe that read, not this one
+        for key in (IMU_SAMPLES, IMU_AFTER_LAST_EVENT):
+            self._info.extra.pop(key, None)
         order = self._order = TimeOrder(str(self.path), self.max_gap_us)
         chunks = self._chunks()
         while True:

@@ -84,3 +84,19 @@ def test_a_sidecar_written_with_read_counters_lends_them_to_no_read(tmp_path: Pa
     # and after reading, only what this read dropped
     list(src)
     assert src.snapshot()["dropped"] == {"truth_after_last_event": 1}
+
+
+def test_a_second_read_does_not_report_the_first_reads_imu_drops(tmp_path: Path) -> None:
+    # GIVEN a source object read once (it dropped 2 IMU samples past its last event)
+    path = tmp_path / "in.aedat"
+    _aedat2_with_imu_past_the_end(path)
+    with open_file(path) as src:
+        list(src)
+        assert src.snapshot()["dropped"]["imu_after_last_event"] == 2
+        # WHEN it is read again THEN, before that read reaches the end, nothing is dropped yet
+        it = iter(src)
+        next(it)
+        assert "imu_after_last_event" not in src.snapshot()["dropped"]
+        # AND at the end the new read counts its own drops
+        list(it)
+        assert src.snapshot()["dropped"]["imu_after_last_event"] == 2
