@@ -15,8 +15,13 @@ from typing import Any
 from payload.config.schema import HangupAction
 
 
-class StopSignalError(Exception):
-    """A second SIGTERM/SIGINT: leave the loop now."""
+class StopSignalError(KeyboardInterrupt):
+    """A second SIGTERM/SIGINT: leave the loop now.
+
+    A ``KeyboardInterrupt``, not an ``Exception``: the handlers that keep a fault from
+    stopping the loop (``except Exception`` around a sink, a camera read, a log record) took
+    it for one of theirs (a Ctrl-C inside the sinks' guard disabled the recorder sink as
+    failed, and the run went on), and code that lets Ctrl-C through lets this through too."""
 
 
 class RunSignals:

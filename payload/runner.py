@@ -428,11 +428,17 @@ def _until_source_error(source: Source, summary: RunSummary) -> Iterator[EventBa
     """The source's batches; a ``SourceError`` (corrupt or truncated file, lost camera that
     gave up) ends the stream instead of unwinding the loop, so the slices, packages and
     detections still pending (~1 k events of a DAVIS346 file cut inside a packet) are
-    processed and logged like those before; the error is kept in ``summary``."""
+    processed and logged like those before; the error is kept in ``summary``. An I/O error
+    reading it (``OSError``: EIO from a failing card, a drive pulled out) ends it the same
+    way, named: it unwound the loop, losing the package being filled and the last ``/stats``
+    record, and its one-line error named no file."""
     try:
         yield from source
     except SourceError as exc:
         summary.source_error = exc
+    except OSError as exc:
+        name = getattr(source, "path", None) or source.info.source_kind
+        summary.source_error = SourceError(f"{name}: read failed: {exc}")
 
 
 def freeze_heap() -> None:

@@ -41,10 +41,14 @@ def synthetic_scene(sensor: Sensor, duration_us: int = 400_000, seed: int = 0
     parts = []
     for k in range(duration_us // _STEP_US):
         t0 = k * _STEP_US
-        x_lead = int(sensor.width_px // 4 + k * 0.1) % (sensor.width_px - side - 1) + side
+        x_lead = (int(sensor.width_px // 4 + k * 0.1) % max(1, sensor.width_px - side - 1)
+                  + side)
         xs = np.concatenate([np.full(side, x_lead), np.full(side, x_lead - side),
                              np.arange(x_lead - side, x_lead), np.arange(x_lead - side, x_lead)])
         yy = np.concatenate([ys, ys, np.full(side, y0), np.full(side, y0 + side - 1)])
+        # a sensor under ~6 px (a file stating a crop's size) has no room for the square:
+        # on it, not beside it (per-pixel kernels index unchecked; 5 px wide divided by 0)
+        xs, yy = np.clip(xs, 0, sensor.width_px - 1), np.clip(yy, 0, sensor.height_px - 1)
         pol = np.concatenate([np.ones(side), np.zeros(side), np.ones(2 * side)]).astype(np.uint8)
         xs, yy, pol = np.tile(xs, 4), np.tile(yy, 4), np.tile(pol, 4)
         n_noise = max(1, sensor.width_px * sensor.height_px // 2000)

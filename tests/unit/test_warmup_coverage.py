@@ -25,3 +25,19 @@ def test_warm_up_readies_the_tracking_kernels_of_the_first_confirmed_track() -> 
                        timeout=230)
     assert r.returncode == 0, r.stderr
     assert r.stdout.split() == ["1", "1"], r.stdout
+
+
+@pytest.mark.parametrize("size", [(1, 1), (4, 3), (5, 5), (346, 2)])
+def test_the_warm_up_scene_stays_on_a_small_sensor(size: tuple[int, int]) -> None:
+    from payload.events import Sensor
+    from payload.warmup import synthetic_scene
+
+    # GIVEN a recording of a tiny sensor (its file states the size: a crop, a test pattern)
+    sensor = Sensor(*size)
+    # THEN the warm-up scene is drawn on it (before: a 5 px wide sensor raised
+    # ZeroDivisionError before arming, and narrower or lower ones put events outside the
+    # sensor, into kernels that index per-pixel arrays unchecked)
+    scene = synthetic_scene(sensor, duration_us=20_000)
+    assert sum(len(b) for b in scene) > 0
+    for batch in scene:
+        batch.validate()
