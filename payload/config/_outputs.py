@@ -95,6 +95,12 @@ class MavlinkConfig:
                             doc="pymavlink string: udpin:/udpout:/tcp:/tcpin:host:port or "
                                 "serial '/dev/ttyACM0,57600'; MAVSDK URLs too (udp://:14540, "
                                 "serial:///dev/ttyACM0:57600)")
+    tcp_dead_after_s: float = param(
+        10.0, lo=0.0, hi=600.0,
+        doc="tcp:/tcpin: a peer that stops answering without closing (radio cut, GCS laptop "
+            "asleep, cable pulled) is declared dead after this long (keepalive + "
+            "TCP_USER_TIMEOUT): reconnect / accept again. 10 s outlasts a radio fade "
+            "(seconds) and stays far below Linux's ~15 min of retries; 0 = OS defaults")
     system_id: int = param(0, lo=0, hi=255,
                            doc="0 = learn from the autopilot's heartbeat (silent until then)")
     component_id: int = param(100, lo=1, hi=255, doc="MAV_COMP_ID_CAMERA (100); 101-105 for more")

@@ -85,11 +85,12 @@ def parse_connection(connection: str, key: str = "mavlink.connection") -> tuple[
 
 
 def open_connection(connection: str, source_system: int, source_component: int,
-                    key: str = "mavlink.connection") -> Any:
+                    key: str = "mavlink.connection", *, tcp_dead_after_s: float = 0.0) -> Any:
     """Open a pymavlink connection from a user string (:func:`parse_connection`).
 
-    Raises :class:`ConfigError` for a malformed string and :class:`PublishError` when the
-    port cannot be opened.
+    ``tcp_dead_after_s``: a TCP peer silent this long is declared dead (``_tcp``; 0: the
+    OS defaults). Raises :class:`ConfigError` for a malformed string and
+    :class:`PublishError` when the port cannot be opened.
     """
     device, baud = parse_connection(connection, key)
     if device.startswith("udpout:"):
@@ -100,11 +101,15 @@ def open_connection(connection: str, source_system: int, source_component: int,
         except OSError as exc:
             _log.warning("MAVLink host %r does not resolve (%s): nothing reaches it until it "
                          "does", host, exc)
-    if device.startswith("tcp:"):
-        from payload.publish.mavlink._tcp import open_tcp
+    from payload.publish.mavlink._tcp import TcpServer, open_tcp
 
-        return open_tcp(device[len("tcp:"):], source_system, source_component)
+    if device.startswith("tcp:"):
+        return open_tcp(device[len("tcp:"):], source_system, source_component,
+                        tcp_dead_after_s)
     try:
+        if device.startswith("tcpin:"):
+            return TcpServer(device[len("tcpin:"):], tcp_dead_after_s,
+                             source_system=source_system, source_component=source_component)
         conn = mavutil.mavlink_connection(device, baud=baud, source_system=source_system,
                                           source_component=source_component,
                                           autoreconnect=True, robust_parsing=True)

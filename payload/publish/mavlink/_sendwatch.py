@@ -92,10 +92,14 @@ class SendWatch:
 
     def take_error(self) -> OSError | None:
         """The error of the last send, if any. A TCP client link without a socket (its
-        peer went away; pymavlink reconnects) counts as one; a ``tcpin:`` link waiting for
-        its first peer does not (nobody to fail towards, as on ``udpin:``)."""
+        peer went away; pymavlink reconnects) counts as one, and so does a ``tcpin:`` link
+        whose peer went (``TcpServer.peer_lost``: the operator's GCS is not there to get
+        the alerts); one waiting for its first peer does not (nobody to fail towards, as on
+        ``udpin:``)."""
         err, self.error = self.error, None
-        if (err is None and isinstance(self.conn, mavutil.mavtcp)
-                and self.conn.port is None):
-            err = OSError(errno.ENOTCONN, "TCP link down, reconnecting")
+        if err is None and getattr(self.conn, "port", 0) is None:
+            if isinstance(self.conn, mavutil.mavtcp):
+                err = OSError(errno.ENOTCONN, "TCP link down, reconnecting")
+            elif getattr(self.conn, "peer_lost", False):
+                err = OSError(errno.ENOTCONN, "TCP peer gone, listening for it again")
         return err

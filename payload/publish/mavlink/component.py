@@ -41,7 +41,7 @@ from payload.publish.mavlink._mav import load_signing_key, open_connection
 from payload.publish.mavlink._receive import Receiver
 from payload.publish.mavlink._sendwatch import SendWatch, describe
 from payload.publish.mavlink._streams import PeriodicStreams
-from payload.publish.mavlink._tcp import TcpRelink
+from payload.publish.mavlink._tcp import TcpRelink, TcpServer
 from payload.publish.mavlink.selection import PrimarySelector
 from payload.publish.mavlink.sysinfo import HostMonitor
 from payload.publish.mavlink.telemetry import TelemetryAssembler
@@ -219,7 +219,9 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
                                      system_time_samples=self.system_time_samples,
                                      send_failing=int(self.send_failure is not None))
             if self._relink is not None:
-                self.stats.gauges["tcp_reconnects"] = self._relink.reconnects
+                self.stats.gauges.update(self._relink.gauges())
+            elif isinstance(self._conn, TcpServer):
+                self.stats.gauges.update(self._conn.gauges())
             if self._watch is not None and self._watch.partial_sends:
                 self.stats.gauges["tcp_partial_sends"] = self._watch.partial_sends
             if self.clock_offset_s is not None:
@@ -245,7 +247,8 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
     def start(self) -> None:
         """Open the link (PublishError/ConfigError if it cannot) and start the thread."""
         cfg = self.cfg
-        self._conn = open_connection(cfg.connection, cfg.system_id or 1, cfg.component_id)
+        self._conn = open_connection(cfg.connection, cfg.system_id or 1, cfg.component_id,
+                                     tcp_dead_after_s=cfg.tcp_dead_after_s)
         self._watch = SendWatch(self._conn)
         self._relink = TcpRelink(self._conn) if TcpRelink.applies(self._conn) else None
         if self._key is not None:
