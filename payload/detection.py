@@ -22,10 +22,9 @@ class Detection:
 
     :param t_us: stream time (µs) of the newest event of the cluster: the instant the box
         describes.
-    :param box_px: ``(x0, y0, x1, y1)`` px (``x1``/``y1`` exclusive): out of the clusterer,
-        the bounds of the member events still in its window; out of the detection gate (what
-        is tracked, published and logged), the object's box, :func:`compact_box` of its
-        group.
+    :param box_px: ``(x0, y0, x1, y1)`` px, the bounding box of the member events still in
+        the clusterer's window (``x1``/``y1`` exclusive; of a merged group's members, out of
+        the detection gate).
     :param centroid_px: ``(x, y)`` px, mean position of those member events (pixel centres
         are at integer + 0.5, so a one-pixel cluster at (5, 7) has centroid (5.5, 7.5)).
     :param n_events: member events in the window when the detection was made.
@@ -42,9 +41,10 @@ class Detection:
         unknown (then ``t_us`` stands in). Putting a centroid on the ground with the pose at
         ``t_us`` instead is off by the vehicle's travel in between: 12 cm at 5 m/s and 25 ms.
     :param spread_px: ``(sx, sy)`` px, standard deviations of the member events' x and y
-        about the centroid; None when unknown (a coasted report, an older log). The gate
-        reports an object's box from it (``detection.box_sigma``): the members' bounds also
-        hold the sparse trail of the clusterer's window and a walker's sun shadow.
+        about the centroid; None when unknown (a coasted report, an older log). The tracker
+        sizes a track's reported box from it (``tracking.box_sigma``, :func:`compact_box`):
+        the members' bounds also hold the sparse trail of the clusterer's window and a
+        walker's sun shadow.
     """
 
     t_us: int

@@ -120,6 +120,11 @@ class Track:
     :param misses: consecutive updates without an associated detection.
     :param score: score of the last associated detection, in [0, 1].
     :param geo: ground position and velocity, when geolocation ran.
+    :param extent_px: the box with the size of the detections' member bounds (which also
+        hold a cluster's trail and a walker's shadow), centred as ``box_px``: the region
+        where the track's events fall, for track-mode regions and the tracking checker;
+        None when unknown (a track read back from a log): ``region_px`` is then ``box_px``.
+        ``box_px`` is the object's compact box (``tracking.box_sigma``).
     """
 
     track_id: int
@@ -133,6 +138,12 @@ class Track:
     misses: int = 0
     score: float = 0.0
     geo: GeoFix | None = None
+    extent_px: Vec4 | None = None
+
+    @property
+    def region_px(self) -> Vec4:
+        """``extent_px`` when known, else ``box_px``: where the track's events fall."""
+        return self.extent_px if self.extent_px is not None else self.box_px
 
     def __post_init__(self) -> None:
         if len(self.state) != 4 or len(self.covariance) != 4 or any(

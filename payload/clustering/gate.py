@@ -59,10 +59,9 @@ vanish within tens of ms. Per package (never per event) this stage:
    (``gate_static_texture``, ``payload/clustering/_gate_texture.py``), judged only while the
    camera's ground footprint is nearly still (``still_camera_max_speed_mps``);
 7. **reports** a confirmed object while it was supported within the last ``hold_us``: its
-   box (the group's centroid +- ``box_sigma`` standard deviations of its member events per
-   axis, within the members' bounds: the bounds also hold the clusterer's 100 ms trail and
-   a walker's sun shadow, ``payload.detection.compact_box``) when a group matched it in this
-   package, else its predicted box (last box
+   measured box (with the members' spread, ``spread_px``, from which the tracker makes the
+   object's compact box) when a group matched it in this package, else its predicted box
+   (last box
    moved at the centroid velocity over the support window, cut at the sensor's edge; not
    reported once wholly off the sensor), like a tracker coasting. At
    night a walker's clusters drop out for 100-300 ms at a time (``hold_us`` = 0: off).
@@ -107,7 +106,7 @@ from payload.clustering._gate_texture import TextureMotion, TrackOrigins
 from payload.clustering.clusterer import CornerInput
 from payload.clustering.ground import GroundFrame, lsq_velocity
 from payload.config.schema import DetectionGateConfig
-from payload.detection import Detection, compact_box
+from payload.detection import Detection
 from payload.events import EventArray, Sensor
 from payload.imu import ImuArray, axes_matrix
 from payload.stage import StageStats
@@ -447,9 +446,8 @@ class DetectionGate:
                 verdicts.append((d.box_px, reason, o.motion))
                 continue
             verdicts.append((d.box_px, "reported", o.motion))
-            out.append(Detection(d.t_us, compact_box(d, cfg.box_sigma), d.centroid_px,
-                                 d.n_events, n_tracks, d.score, o.oid, d.centroid_t_us,
-                                 d.spread_px))
+            out.append(Detection(d.t_us, d.box_px, d.centroid_px, d.n_events, n_tracks,
+                                 d.score, o.oid, d.centroid_t_us, d.spread_px))
             reported.append(o)
         held = 0
         for k, o in enumerate(objs):
@@ -460,13 +458,9 @@ class DetectionGate:
                     or self._one_polarity(o) or self._light_edge(o)
                     or self._static_texture(o)):
                 continue
-            # the last report's box, moved as the object's (member-bounds) box is predicted
-            pb = o.predicted_box(t_end_us)
-            dx, dy = pb[0] - o.box[0], pb[1] - o.box[1]
-            b0 = compact_box(o.last, cfg.box_sigma)
-            box = (b0[0] + dx, b0[1] + dy, b0[2] + dx, b0[3] + dy)
-            cx = o.last.centroid_px[0] + dx
-            cy = o.last.centroid_px[1] + dy
+            box = o.predicted_box(t_end_us)
+            cx = (o.last.centroid_px[0] + box[0] - o.box[0])
+            cy = (o.last.centroid_px[1] + box[1] - o.box[1])
             # the prediction coasts on past the sensor's edge: a detection's box lies on the
             # sensor (DESIGN.md section 3), and one wholly off it has left the view
             w, h = self.sensor.width_px, self.sensor.height_px

@@ -266,13 +266,6 @@ class DetectionGateConfig:
     merge_gap_px: float = param(4.0, lo=0.0, hi=200.0,
                                 doc="cluster boxes closer than this are one object: the 20 px "
                                     "join radius splits a 70 px car along its contour")
-    box_sigma: float = param(
-        1.732, lo=0.0, hi=10.0,
-        doc="a reported object's box is its centroid +- this many standard deviations of "
-            "its member events per axis (plus half a pixel), within the members' bounds; 0 = "
-            "the bounds. sqrt(3) gives back the width of evenly spread events; the bounds also "
-            "hold the clusterer's 100 ms member trail and a walker's sun shadow (day boxes "
-            "3.4-4.3x the body's area; docs/tracking.md, 'Compact boxes')")
     min_corner_tracks: int = param(3, lo=0, hi=1_000,
                                    doc="in image space (no camera model or telemetry), corner "
                                        "support is the gate's defence against vibration and "

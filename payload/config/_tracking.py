@@ -64,6 +64,15 @@ class TrackingConfig:
                                       "when a cluster briefly merges with a shadow or crown "
                                       "(sim: MOTA +.01-.06 in every condition vs the last "
                                       "detection's size; 1 = last size)")
+    box_sigma: float = param(
+        1.732, lo=0.0, hi=10.0,
+        doc="a reported track's box has the per-axis median size (size_window_hits) of its "
+            "detections' compact boxes: centroid +- this many standard deviations of the "
+            "member events (plus half a pixel) within the members' bounds; 0 = the bounds. "
+            "sqrt(3) gives back the width of evenly spread events; the bounds also hold the "
+            "clusterer's 100 ms member trail and a walker's sun shadow (day boxes 3.4-4.3x "
+            "the body's area; docs/tracking.md, 'Compact boxes'). The track-mode regions, "
+            "the checker and the lockstep rule keep the bounds' size (extent_px)")
     coast_after_us: int = param(50_000, lo=1_000, hi=10_000_000,
                                 doc="a confirmed track without a hit for this long coasts (is "
                                     "no longer reported): the clusterer republishes a live "

@@ -139,7 +139,7 @@ class TrackingChecker:
         rows = []
         # plain floats for a handful of tracks: min(max(v, lo), hi) is np.clip's value
         for t in tracks:
-            x0, y0, x1, y1 = t.box_px
+            x0, y0, x1, y1 = t.region_px  # where its events fall (the bounds' size)
             x0 = min(max(x0 - m, 0.0), w)
             y0 = min(max(y0 - m, 0.0), h)
             x1 = min(max(x1 + m, 0.0), w)

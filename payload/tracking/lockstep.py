@@ -135,7 +135,8 @@ def group_snapshot(members: Sequence[Track]) -> Track:
         track_id=best.track_id, t_us=best.t_us,
         state=(cx, cy, best.state[2], best.state[3]), covariance=best.covariance,
         box_px=box, status=status, hits=best.hits, age_us=max(m.age_us for m in members),
-        misses=min(m.misses for m in members), score=best.score)
+        misses=min(m.misses for m in members), score=best.score,
+        extent_px=union_box([m.region_px for m in shown]))
 
 
 class _Part(Protocol):

@@ -93,7 +93,7 @@ class ModeSelector:
                 continue
             dt_s = max(t_end_us - t.t_us, 0) * 1e-6
             dx, dy = t.state[2] * dt_s, t.state[3] * dt_s
-            x0, y0, x1, y1 = t.box_px
+            x0, y0, x1, y1 = t.region_px  # where its events fall (the bounds' size)
             rows.append((min(max(x0 + min(dx, 0.0) - m, 0.0), w),
                          min(max(y0 + min(dy, 0.0) - m, 0.0), h),
                          min(max(x1 + max(dx, 0.0) + m, 0.0), w),

@@ -60,7 +60,7 @@ import numpy as np
 from filterpy.kalman import KalmanFilter
 
 from payload.config.schema import TrackingConfig
-from payload.detection import Detection
+from payload.detection import Detection, compact_box
 from payload.events import Sensor
 from payload.stage import StageStats
 from payload.track import Track, TrackStatus
@@ -88,6 +88,8 @@ class _TrackState:
     misses: int = 0
     hits_ok: bool = False  # M of N reached; confirmation may still wait for the motion
     sizes: deque[tuple[float, float]] = field(default_factory=deque)  # recent (w, h) px
+    shown_px: tuple[float, float] = (0.0, 0.0)  # reported box size: of the compact boxes
+    shown_sizes: deque[tuple[float, float]] = field(default_factory=deque)
     uid: int = 0  # internal key, never reported (track_id is shared within a lockstep group)
     own_id: int = 0  # the id it had before joining a lockstep group (== track_id outside one)
     apart_since_us: int | None = None  # in a group but in lockstep with no other member
@@ -99,7 +101,8 @@ class _TrackState:
 
     def snapshot(self, status: TrackStatus | None = None) -> Track:
         x0, x1, x2, x3 = self.kf.x.tolist()  # Python floats: the values float(x[i]) gives
-        w, h = self.size_px
+        w, h = self.shown_px
+        ew, eh = self.size_px
         cov = tuple(map(tuple, self.kf.P.tolist()))
         return Track(
             track_id=self.track_id,
@@ -112,6 +115,7 @@ class _TrackState:
             age_us=self.t_us - self.born_us,
             misses=self.misses,
             score=self.score,
+            extent_px=(x0 - ew / 2, x1 - eh / 2, x0 + ew / 2, x1 + eh / 2),
         )
 
 
@@ -312,6 +316,7 @@ class MultiTargetTracker:
         st.misses = 0
         st.last_hit_us = st.t_us
         st.size_px = self._size(st, det)
+        st.shown_px = self._shown(st, det)
         st.score = det.score
         if st.status is TrackStatus.COASTING:
             st.status = TrackStatus.CONFIRMED
@@ -351,6 +356,17 @@ class MultiTargetTracker:
         y = float(lo.x[1] + lo.x[3] * dt_s)
         m = self.cfg.exit_margin_px
         return -m <= x <= self.sensor.width_px + m and -m <= y <= self.sensor.height_px + m
+
+    def _shown(self, st: _TrackState, det: Detection) -> tuple[float, float]:
+        """Per-axis median (px) of the last ``size_window_hits`` compact-box sizes
+        (``tracking.box_sigma``): the reported box's size."""
+        st.shown_sizes.append(_compact_size(det, self.cfg.box_sigma))
+        if len(st.shown_sizes) > self.cfg.size_window_hits:
+            st.shown_sizes.popleft()
+        if len(st.shown_sizes) == 1:
+            return st.shown_sizes[0]
+        return (statistics.median(w for w, _ in st.shown_sizes),
+                statistics.median(h for _, h in st.shown_sizes))
 
     def _size(self, st: _TrackState, det: Detection) -> tuple[float, float]:
         """Per-axis median (px) of the last ``size_window_hits`` detection sizes."""
@@ -427,6 +443,8 @@ class MultiTargetTracker:
             uid=self._uids.take())
         st.own_id = st.track_id
         st.sizes.append(st.size_px)
+        st.shown_px = _compact_size(det, self.cfg.box_sigma)
+        st.shown_sizes.append(st.shown_px)
         self._tracks.append(st)
         if self.cfg.confirm_hits <= 1:
             st.hits_ok = True
@@ -438,3 +456,9 @@ class MultiTargetTracker:
 
 def _inside(p: tuple[float, float], box: tuple[float, float, float, float]) -> bool:
     return box[0] <= p[0] <= box[2] and box[1] <= p[1] <= box[3]
+
+
+def _compact_size(det: Detection, sigmas: float) -> tuple[float, float]:
+    """(w, h) px of the detection's compact box (``payload.detection.compact_box``)."""
+    x0, y0, x1, y1 = compact_box(det, sigmas)
+    return (x1 - x0, y1 - y0)

@@ -6,7 +6,6 @@ import dataclasses
 from collections.abc import Callable
 
 import numpy as np
-import pytest
 
 from payload.clustering import CornerTracks
 from payload.clustering.gate import DetectionGate
@@ -237,33 +236,3 @@ def test_held_box_moving_up_is_cut_at_row_zero() -> None:
     (d,) = gate.process([], None, 110_000)
     assert d.box_px == (100.0, 0.0, 110.0, 8.0)
     assert 0.0 <= d.centroid_px[1] <= 8.0
-
-
-def _walker_with_shadow(k: int) -> Detection:
-    """Package ``k``'s cluster: a body at x 50+k..60+k, y 50..60 (dense) and a sparse
-    shadow streak below it to y 80: bounds 30 px tall, spread ~ the body's."""
-    x0 = 50.0 + k
-    return Detection(10_000 * k, (x0, 50.0, x0 + 10, 80.0), (x0 + 5, 56.0), 200, 1, 0.5, 1,
-                     spread_px=(3.2, 4.0))
-
-
-def test_reported_box_is_the_objects_compact_box_and_coasts_so() -> None:
-    cfg = dataclasses.replace(CFG, min_corner_tracks=0, min_persistence_us=0, min_hits=1,
-                              support_window_us=100_000, hold_us=30_000, box_sigma=1.5)
-    gate = DetectionGate(cfg, SENSOR)
-    for k in range(11):
-        out = gate.process([_walker_with_shadow(k)], None, 10_000 * k)
-        # GIVEN clusters whose bounds hold a shadow THEN the report is centroid +- 1.5 sigma
-        # (+ half a pixel), cut to the bounds: y 50..62.5 instead of 50..80
-        assert len(out) == 1
-        x0, y0, x1, y1 = out[0].box_px
-        assert (y0, y1) == pytest.approx((50.0, 56 + 1.5 * 4 + 0.5))
-        assert (x0, x1) == pytest.approx((50 + k, 60 + k))  # 1.5 * 3.2 + 0.5 > 5: the bounds
-        assert out[0].spread_px == (3.2, 4.0)
-    # WHEN the walker drops out THEN the held report moves that box along the prediction
-    held = gate.process([], None, 110_000)
-    assert len(held) == 1
-    assert held[0].box_px == pytest.approx((61.0, 50.0, 71.0, 62.5))
-    # AND box_sigma 0 reports the members' bounds
-    bounds = DetectionGate(dataclasses.replace(cfg, box_sigma=0.0), SENSOR)
-    assert bounds.process([_walker_with_shadow(0)], None, 0)[0].box_px == (50.0, 50.0, 60.0, 80.0)

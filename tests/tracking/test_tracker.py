@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from payload.config.schema import TrackingConfig
+from payload.detection import Detection
 from payload.track import Track, TrackStatus
 from payload.tracking import MultiTargetTracker
 from tests.tracking.helpers import SENSOR, STEP_US, det
@@ -221,3 +222,44 @@ def test_lost_id_is_not_handed_on_after_a_gap_longer_than_the_reid_window() -> N
     # THEN it gets a fresh id, not the walker's
     assert ids == {2}
     assert "reidentified" not in tr.stats.gauges
+
+
+def _shadowed(t_us: int, x: float) -> Detection:
+    """A walker's detection: member bounds 10 x 30 px (its body at the top, a sparse sun
+    shadow below), the members' spread that of the 10 x 10 px body."""
+    return Detection(t_us=t_us, box_px=(x - 5, 100.0, x + 5, 130.0), centroid_px=(x, 105.0),
+                     n_events=200, n_corner_tracks=3, score=1.0, spread_px=(2.9, 2.9))
+
+
+def test_reported_box_is_compact_and_the_region_keeps_the_bounds() -> None:
+    # GIVEN a walker whose clusters hold its shadow (bounds 10 x 30 px, spread of 10 x 10)
+    tr = MultiTargetTracker(TrackingConfig(box_sigma=1.5), SENSOR)
+    for k in range(40):
+        t = k * STEP_US
+        out = tr.process([_shadowed(t, 50 + 0.3 * k)], t)
+    (track,) = _confirmed(out)
+    # THEN the reported box is centroid +- (1.5 sigma + half a pixel) within the bounds:
+    # 9.7 x 9.7 px around the body, not 10 x 30
+    w, h = track.box_px[2] - track.box_px[0], track.box_px[3] - track.box_px[1]
+    assert (w, h) == pytest.approx((9.7, 9.7))
+    # AND its region (track-mode ROI, checker) keeps the bounds' size, centred alike
+    assert track.extent_px is not None and track.region_px == track.extent_px
+    ew, eh = track.extent_px[2] - track.extent_px[0], track.extent_px[3] - track.extent_px[1]
+    assert (ew, eh) == pytest.approx((10.0, 30.0))
+    cx, cy = (track.box_px[0] + track.box_px[2]) / 2, (track.box_px[1] + track.box_px[3]) / 2
+    assert cx == pytest.approx((track.extent_px[0] + track.extent_px[2]) / 2)
+    assert cy == pytest.approx((track.extent_px[1] + track.extent_px[3]) / 2)
+    # AND box_sigma 0 reports the bounds
+    tr0 = MultiTargetTracker(TrackingConfig(box_sigma=0.0), SENSOR)
+    for k in range(40):
+        out0 = tr0.process([_shadowed(k * STEP_US, 50 + 0.3 * k)], k * STEP_US)
+    (t0,) = _confirmed(out0)
+    assert (t0.box_px[2] - t0.box_px[0], t0.box_px[3] - t0.box_px[1]) == pytest.approx((10, 30))
+
+
+def test_a_track_read_back_without_extent_uses_its_box_as_region() -> None:
+    tr = MultiTargetTracker(TrackingConfig(), SENSOR)
+    for k in range(30):
+        out = tr.process([det(k * STEP_US, 100.0, 100.0 + 0.5 * k)], k * STEP_US)
+    back = Track.from_json(out[0].to_json())
+    assert back.extent_px is None and back.region_px == back.box_px
