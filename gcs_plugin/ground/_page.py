@@ -12,6 +12,8 @@ main{display:grid;grid-template-columns:1fr 380px;gap:10px;padding:10px}
 .framebox{position:relative;display:inline-block;background:#000;min-width:346px;min-height:60px}
 .framebox img{display:block;width:100%}.framebox svg{position:absolute;left:0;top:0;width:100%;height:100%}
 rect.track{fill:none;stroke:#ff0;stroke-width:2}text.tl{fill:#ff0;font-size:12px}
+.stale{color:#fb3;font-weight:bold}rect.track.stale{stroke:#888;stroke-dasharray:4 3}
+text.tl.stale{fill:#888}circle.geo-track.stale{fill:#888}
 #plan{width:100%;height:320px;background:#0b0f13}
 polygon.fence{fill:rgba(255,80,80,.15);stroke:#f55}circle.geo-track{fill:#fd0}rect.uav{fill:#4cf}
 li.alert{margin:4px 0;padding:4px;border-left:4px solid #f55;background:#231a1a;list-style:none}
@@ -41,15 +43,21 @@ function vehicleCard(name, v){
   if(!el){
     el = document.createElement('div'); el.className='card vehicle'; el.dataset.vehicle=name;
     el.innerHTML = `<h3>${esc(name)} <span class="presence"></span></h3><div class="health"></div>
-      <div class="kiv"></div>
+      <div class="kiv"></div><div class="stale tracks-stale"></div>
       <div class="framebox"><img class="frame" alt="event frame"><svg class="boxes"></svg></div>
       <table class="tracks"></table>`;
     document.getElementById('vehicles').appendChild(el);
   }
   const pr = el.querySelector('.presence');
-  pr.textContent = v.alive ? 'ALIVE' : 'LOST'; pr.className = 'presence ' + (v.alive?'alive':'lost');
+  // a token without messages (the payload's pipeline hung) is not a healthy payload, and
+  // old reports and track lists are said to be old, not shown as they were
+  const silent = v.alive && fin(v.silent_s);
+  pr.textContent = v.alive ? (silent ? `ALIVE BUT SILENT FOR ${fx(v.silent_s, 0)} s` : 'ALIVE') : 'LOST';
+  pr.className = 'presence ' + (v.alive && !silent ? 'alive' : 'lost');
   const h = v.health;
-  el.querySelector('.health').textContent = h ? `events ${fx(h.event_rate_hz, 2, 1e-6)} Mev/s, discard ${fx(h.discard_fraction, 0, 100)} %, recorder ${h.recorder_state}, camera ${h.camera_state}, up ${fx(h.uptime_s, 0)} s (report ${fx(v.health_age_s, 1)} s ago)` : 'no health report yet';
+  el.querySelector('.health').textContent = (h && v.health_stale ? `STALE (report ${fx(v.health_age_s, 0)} s old): ` : '') + (h ? `events ${fx(h.event_rate_hz, 2, 1e-6)} Mev/s, discard ${fx(h.discard_fraction, 0, 100)} %, recorder ${h.recorder_state}, camera ${h.camera_state}, up ${fx(h.uptime_s, 0)} s (report ${fx(v.health_age_s, 1)} s ago)` : 'no health report yet');
+  const old = v.tracks_stale && v.tracks.length > 0, st = old ? ' stale' : '';
+  el.querySelector('.tracks-stale').textContent = old ? `STALE TRACKS: list of ${fx(v.tracks_age_s, 0)} s ago${v.alive ? '' : ' (payload lost)'}, last known positions` : '';
   const k = h && h.extra && h.extra.keep_in_view;  // the payload steering the vehicle
   el.querySelector('.kiv').textContent = (k && k.engaged) ? `KEEP-IN-VIEW ENGAGED: the payload steers the vehicle (${k.method}, ${k.state})` : '';
   const f = v.frame, img = el.querySelector('img.frame'), svg = el.querySelector('svg.boxes');
@@ -58,14 +66,14 @@ function vehicleCard(name, v){
   svg.setAttribute('viewBox', `0 0 ${w} ${hh}`);
   const boxed = t => t.status!=='deleted' && Array.isArray(t.box_px) && t.box_px.length === 4 && t.box_px.every(fin);
   svg.innerHTML = v.tracks.filter(boxed).map(t => { const [x0,y0,x1,y1]=t.box_px;
-    return `<rect class="track" data-track="${t.track_id}" x="${x0}" y="${y0}" width="${x1-x0}" height="${y1-y0}"/>`+
-           `<text class="tl" x="${x0}" y="${Math.max(y0-3,10)}">#${t.track_id} ${t.status}</text>`; }).join('');
-  el.querySelector('table.tracks').innerHTML = v.tracks.map(t => `<tr class="trow" data-track="${t.track_id}"><td>#${t.track_id}</td><td>${esc(t.status)}</td>`+
+    return `<rect class="track${st}" data-track="${t.track_id}" x="${x0}" y="${y0}" width="${x1-x0}" height="${y1-y0}"/>`+
+           `<text class="tl${st}" x="${x0}" y="${Math.max(y0-3,10)}">#${t.track_id} ${t.status}</text>`; }).join('');
+  el.querySelector('table.tracks').innerHTML = v.tracks.map(t => `<tr class="trow${st}" data-track="${t.track_id}"><td>#${t.track_id}</td><td>${esc(t.status)}</td>`+
      `<td>x ${fx(t.state && t.state[0], 0)} y ${fx(t.state && t.state[1], 0)} px</td><td>${t.geo ? fx(t.geo.lat_deg, 6)+', '+fx(t.geo.lon_deg, 6) : 'no fix'}</td><td>age ${fx(t.age_us, 1, 1e-6)} s</td></tr>`).join('');
 }
 function plan(s){
   const pts = [];
-  for(const [name,v] of Object.entries(s.vehicles)) for(const t of v.tracks) if(t.geo && fin(t.geo.lat_deg) && fin(t.geo.lon_deg) && t.status!=='deleted') pts.push({name, t, lat:t.geo.lat_deg, lon:t.geo.lon_deg});
+  for(const [name,v] of Object.entries(s.vehicles)) for(const t of v.tracks) if(t.geo && fin(t.geo.lat_deg) && fin(t.geo.lon_deg) && t.status!=='deleted') pts.push({name, t, lat:t.geo.lat_deg, lon:t.geo.lon_deg, stale:!!v.tracks_stale});
   const uavs = [];  // the drones themselves, from their health reports
   for(const [name,v] of Object.entries(s.vehicles)){ const q = v.health && v.health.vehicle_position;
     if(q && Number.isFinite(q.lat_deg) && Number.isFinite(q.lon_deg)) uavs.push({name, lat:q.lat_deg, lon:q.lon_deg}); }
@@ -81,8 +89,8 @@ function plan(s){
   svg.innerHTML = s.fences.map(f => `<polygon class="fence" data-fence="${esc(f.name)}" points="${f.polygon.map(p=>{const [x,y]=en(p);return x+','+(-y);}).join(' ')}" stroke-width="${r/2}"/>`).join('') +
     uavs.map(p => { const [x,y]=en([p.lat,p.lon]); return `<rect class="uav" data-vehicle="${esc(p.name)}" x="${x-1.5*r}" y="${-y-1.5*r}" width="${3*r}" height="${3*r}"/>`+
       `<text x="${x+2*r}" y="${-y+4*r}" fill="#4cf" font-size="${4*r}">${esc(p.name)}</text>`; }).join('') +
-    pts.map(p => { const [x,y]=en([p.lat,p.lon]); return `<circle class="geo-track" data-vehicle="${esc(p.name)}" data-track="${p.t.track_id}" cx="${x}" cy="${-y}" r="${r*1.5}"/>`+
-      `<text x="${x+2*r}" y="${-y}" fill="#fd0" font-size="${4*r}">${esc(p.name)} #${p.t.track_id}</text>`; }).join('');
+    pts.map(p => { const [x,y]=en([p.lat,p.lon]); return `<circle class="geo-track${p.stale?' stale':''}" data-vehicle="${esc(p.name)}" data-track="${p.t.track_id}" cx="${x}" cy="${-y}" r="${r*1.5}"/>`+
+      `<text x="${x+2*r}" y="${-y}" fill="${p.stale?'#888':'#fd0'}" font-size="${4*r}">${esc(p.name)} #${p.t.track_id}${p.stale?' (stale)':''}</text>`; }).join('');
 }
 // The list is rebuilt only when it changed, and Ack clicks are handled on the list itself:
 // replacing it on every 400 ms poll could swallow an operator's click that straddled a poll.

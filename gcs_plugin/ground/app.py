@@ -8,7 +8,10 @@ so each one catches, counts (``FleetState.bad_messages``) and carries on.
 
 Alerts the link lost (a radio dropout, this app started after the payload) are asked for
 from the payload's alert history when an alert seq jumps or the payload's liveliness token
-appears (``_history.AlertGaps``); they are raised once, marked "delivered late".
+appears (``_history.AlertGaps``); they are raised once, marked "delivered late". Those the
+journal already has (this app restarted while the payload flew on) are not raised again:
+each payload alert that raised nothing is journaled too (``payload_alert``), so the journal
+names every payload alert this station had.
 
 A payload restart is noticed by a live counter going back (the rule engine), a live alert seq
 going back, or a history reply whose seq was delivered with another wall time; whichever comes
@@ -31,7 +34,7 @@ from typing import Any
 import zenoh
 
 from gcs_plugin.ground._history import AlertGaps
-from gcs_plugin.ground.journal import Journal
+from gcs_plugin.ground.journal import Journal, payload_alerts_in
 from gcs_plugin.ground.rules import Fired, RuleEngine, RulesConfig
 from gcs_plugin.ground.state import FleetState, GroundAlert
 from payload.publish import messages as m
@@ -81,9 +84,11 @@ class GroundApp:
                  listen: Sequence[str] = (), on_event: EventHook | None = None) -> None:
         self.prefix = prefix
         self.vehicles = tuple(vehicles) or ("*",)
-        self.state = FleetState()
+        self.state = FleetState(stale_after_s=rules.health_timeout_s)
         self.engine = RuleEngine(rules, on_restart=self._forget_run)
         self.rules = rules
+        # the payload alerts this station had before it restarted (ask: journal.py)
+        self._journaled = payload_alerts_in(journal_path)
         self.journal = Journal(journal_path)
         self.on_event = on_event
         self._engine_lock = threading.Lock()  # the engine is not thread-safe on its own
@@ -93,6 +98,7 @@ class GroundApp:
         self._fetches: queue.Queue[tuple[str, int]] = queue.Queue()
         self.history_fetches = 0  # alert-history queries sent (a gap, the token back)
         self.late_alerts = 0  # alerts that came only from the history
+        self.journaled_before = 0  # history replies the journal had: not raised again
         self._subs: list[Any] = []
         try:
             for v in self.vehicles:
@@ -164,6 +170,8 @@ class GroundApp:
                     if new:
                         fired = self.engine.on_payload_alert(vehicle, msg.seq,
                                                              msg.body["alert"], now)
+                if new and not fired:
+                    self._journal_quiet(vehicle, msg)
                 if since is not None:
                     self._fetches.put((vehicle, since))
                 for f in fired:
@@ -253,9 +261,20 @@ class GroundApp:
             with self._engine_lock:
                 if not self._gaps.recovered(vehicle, msg.seq, msg.wall_time_ns):
                     continue
-                self.late_alerts += 1
+                held = set(self.engine.dedup.held)
                 fired = self.engine.on_payload_alert(vehicle, msg.seq, msg.body["alert"],
                                                      time.monotonic(), late=True)
+                if (vehicle, msg.seq, msg.wall_time_ns) in self._journaled:
+                    # raised (or seen) before this app restarted: the engine has its keys
+                    # again, the operator does not get it twice as "missed on the link",
+                    # nor later from the cooldown (its replay came in a burst)
+                    for k in set(self.engine.dedup.held) - held:
+                        del self.engine.dedup.held[k]
+                    self.journaled_before += 1
+                    continue
+                self.late_alerts += 1
+            if not fired:
+                self._journal_quiet(vehicle, msg)
             for f in fired:
                 f.detail["source_wall_ns"] = msg.wall_time_ns
                 f.detail["recv_ns"] = time.time_ns()
@@ -270,6 +289,13 @@ class GroundApp:
         self.state.payload_restarted(vehicle)
 
     # ---- outputs ---------------------------------------------------------------------
+
+    def _journal_quiet(self, vehicle: str, msg: m.Message) -> None:
+        """A payload alert that raised nothing (its key active, a recovery): journaled, so
+        that a restarted app knows it had it (``journal.payload_alerts_in``)."""
+        if not self.journal.write({"record": "payload_alert", "vehicle": vehicle,
+                                   "seq": msg.seq, "wall_time_ns": msg.wall_time_ns}):
+            self.state.journal_failed(self.journal.last_error)
 
     def _raise(self, fired: list[Fired]) -> None:
         for f in fired:

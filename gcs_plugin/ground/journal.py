@@ -1,8 +1,13 @@
 """The alert journal: one JSON object per line, appended, flushed and fsynced per record, so
 an alert the operator was shown survives a crash or power cut of the ground station.
 
-Records: ``{"record": "alert", ...GroundAlert...}`` and ``{"record": "ack", "alert_id",
-"acked_ns", "by"}``. A partial last line (cut mid-write) is skipped by :func:`read_journal`.
+Records: ``{"record": "alert", ...GroundAlert...}``, ``{"record": "ack", "alert_id",
+"acked_ns", "by"}`` and ``{"record": "payload_alert", "vehicle", "seq", "wall_time_ns"}`` (a
+payload alert that reached the ground and raised nothing: its key was active, or it was a
+recovery). A partial last line (cut mid-write) is skipped by :func:`read_journal`.
+
+A restarted ground app asks the payloads' alert histories for everything kept; the alerts of
+:func:`payload_alerts_in` are the ones it had, and it does not raise them again.
 """
 
 from __future__ import annotations
@@ -82,4 +87,32 @@ def read_journal(path: str | Path) -> list[dict[str, Any]]:
                 out.append(json.loads(line))
             except ValueError:
                 continue
+    return out
+
+
+def payload_alerts_in(path: str | Path) -> set[tuple[str, int, int]]:
+    """``(vehicle, seq, wall_time_ns)`` of every payload alert a journal has (raised, or
+    ``payload_alert`` records); empty when there is no journal yet. The pair (seq, wall
+    time) names one alert of one run (``_history``)."""
+    if not Path(path).is_file():  # none yet, or a device (/dev/full reads zeros for ever)
+        return set()
+    try:
+        records = read_journal(path)
+    except OSError:  # unreadable: opening it to append says why, if it matters
+        return set()
+    out: set[tuple[str, int, int]] = set()
+    for r in records:
+        if not isinstance(r, dict):
+            continue
+        d = r.get("detail")
+        if r.get("record") == "alert" and isinstance(d, dict) and d.get("source") == "payload":
+            key = (r.get("vehicle"), d.get("seq"), d.get("source_wall_ns"))
+        elif r.get("record") == "payload_alert":
+            key = (r.get("vehicle"), r.get("seq"), r.get("wall_time_ns"))
+        else:
+            continue
+        vehicle, seq, wall_ns = key
+        if (isinstance(vehicle, str) and isinstance(seq, int) and not isinstance(seq, bool)
+                and isinstance(wall_ns, int) and not isinstance(wall_ns, bool)):
+            out.add((vehicle, seq, wall_ns))
     return out

@@ -14,7 +14,12 @@ Rules (``configs/gcs_rules.toml`` is the commented example)::
 Every alert has a key (rule, vehicle, subject). A key fires once and stays *active* until
 its condition clears (the track leaves the fence, the payload comes back, health is good
 again); the same key re-fires only after clearing and ``cooldown_s`` after its last firing.
-Repeats suppressed this way are counted in ``suppressed``. A key not offered for
+Repeats suppressed this way are counted in ``suppressed``. A condition told only at its
+transition (the payload lost: the token's DELETE; a payload's own degraded alert) that comes
+back within the cooldown is *held*, and told when the cooldown ends unless it cleared
+meanwhile (before, it was suppressed for good: a payload lost a second time within 30 s, a
+radio link flapping at range and then the drone down, never raised an alert; the other
+conditions are offered again while they last). A key not offered for
 ``RETIRE_S`` (its track ended, its alert went by, the vehicle went quiet) is forgotten
 (``retired``): the app runs for days and every intruder and alert makes a key, so they must
 not be kept for ever; offered again after that silence it fires as new. A payload that restarts (its
@@ -222,6 +227,9 @@ class Deduper:
         # without this the keys of every track and alert of a days-long session were kept
         self._offered: dict[Key, float] = {}
         self._next_sweep_s = -math.inf
+        # refused by the cooldown alone, of a condition nothing offers again (the token's
+        # DELETE, a payload alert): told when the cooldown ends, unless it cleared meanwhile
+        self.held: dict[Key, Fired] = {}
 
     def offer(self, key: Key, now_s: float) -> bool:
         """True when ``key`` may fire now (and marks it active)."""
@@ -241,10 +249,28 @@ class Deduper:
 
     def clear(self, key: Key) -> None:
         self.active.discard(key)
+        self.held.pop(key, None)
+
+    def hold(self, key: Key, fired: Fired) -> None:
+        """``fired`` was just refused for ``key``: if by its cooldown (the key is not
+        active), it is told by :meth:`due` when the cooldown ends."""
+        if key not in self.active:
+            self.held[key] = fired
+
+    def due(self, now_s: float) -> list[Fired]:
+        """The held alerts whose cooldown has ended (their keys now active)."""
+        out = []
+        for key in [k for k in self.held
+                    if now_s - self.last_s.get(k, -math.inf) >= self.cooldown_s]:
+            fired = self.held.pop(key, None)  # None: retired by the sweep of an offer here
+            if fired is not None and self.offer(key, now_s):
+                out.append(fired)
+        return out
 
     def _retire(self, key: Key) -> None:
         del self._offered[key]
         self.active.discard(key)
+        self.held.pop(key, None)
         self.last_s.pop(key, None)
         self.retired += 1
 
@@ -265,6 +291,7 @@ class Deduper:
                     and k[2] not in keep]:
             self.active.discard(key)
             self.last_s.pop(key, None)
+            self.held.pop(key, None)
             del self._offered[key]
 
 
@@ -371,9 +398,14 @@ class RuleEngine:
             self.on_restart(vehicle)
 
     def _fire(self, out: list[Fired], rule: str, vehicle: str, subject: str, text: str,
-              now_s: float, **detail: Any) -> None:
-        if self.dedup.offer((rule, vehicle, subject), now_s):
+              now_s: float, hold: bool = False, **detail: Any) -> None:
+        """``hold``: the condition is not offered again while it lasts (it is told at a
+        transition), so a refusal by the cooldown alone is held (:meth:`Deduper.hold`)."""
+        key = (rule, vehicle, subject)
+        if self.dedup.offer(key, now_s):
             out.append(Fired(rule, vehicle, subject, text, SEVERITY[rule], detail))
+        elif hold:
+            self.dedup.hold(key, Fired(rule, vehicle, subject, text, SEVERITY[rule], detail))
 
     def on_tracks(self, vehicle: str, seq: int, tracks: list[dict[str, Any]],
                   now_s: float) -> list[Fired]:
@@ -443,7 +475,8 @@ class RuleEngine:
                 # older than the condition's recovery: told (it was missed), but by its id,
                 # so it neither holds the recovered condition's key nor starts its cooldown
                 subject = condition_subject(cond) if newest or newest_degraded else by_id
-            self._fire(out, "payload_degraded", vehicle, subject, text, now_s, **detail)
+            self._fire(out, "payload_degraded", vehicle, subject, text, now_s,
+                       hold=subject != by_id, **detail)
         elif kind == "payload_recovered":
             # not shown (the key clearing is the news); without a condition it cannot say
             # which key is over, and the health rule clears its own keys from the reports
@@ -509,12 +542,13 @@ class RuleEngine:
                 self._health_s[vehicle] = now_s
         elif was and self.cfg.payload_lost:
             self._fire(out, "payload_lost", vehicle, "presence",
-                       f"{vehicle}: payload lost (liveliness token gone)", now_s)
+                       f"{vehicle}: payload lost (liveliness token gone)", now_s, hold=True)
         return out
 
     def tick(self, now_s: float) -> list[Fired]:
-        """Time-based rules: an alive payload whose health reports stopped."""
-        out: list[Fired] = []
+        """Time-based rules: an alive payload whose health reports stopped; the held
+        alerts whose cooldown has ended."""
+        out: list[Fired] = self.dedup.due(now_s)
         if not self.cfg.payload_degraded:
             return out
         for vehicle, last in self._health_s.items():

@@ -1,6 +1,11 @@
 """What the ground app knows about the fleet: per vehicle presence, tracks, health and the
 latest event frame; the alert feed with acknowledgement. Thread-safe (zenoh callbacks,
-the HTTP server and the terminal view all touch it)."""
+the HTTP server and the terminal view all touch it).
+
+The snapshot says what is stale, for the views to mark: a payload whose token is there but
+that sent nothing for ``stale_after_s`` (its pipeline hung, its publisher stopped), health
+reports or a track list older than that, tracks of a payload that is gone. Shown as they
+were, they made a silent payload look healthy with its intruders where they last were."""
 
 from __future__ import annotations
 
@@ -26,6 +31,7 @@ class Vehicle:
     tracks: list[dict[str, Any]] = field(default_factory=list)
     tracks_seq: int = -1
     tracks_t_us: int = 0
+    tracks_s: float = 0.0  # when the last track list came
     health: dict[str, Any] | None = None
     health_s: float = 0.0
     frame_jpeg: bytes = b""
@@ -61,8 +67,9 @@ class GroundAlert:
 class FleetState:
     """The shared picture; every method takes the lock."""
 
-    def __init__(self, keep_alerts: int = 1000) -> None:
+    def __init__(self, keep_alerts: int = 1000, stale_after_s: float = 5.0) -> None:
         self._lock = threading.Lock()
+        self.stale_after_s = stale_after_s  # older data is marked stale in the snapshot
         self.vehicles: dict[str, Vehicle] = {}
         self.alerts: list[GroundAlert] = []
         self.keep_alerts = keep_alerts
@@ -97,6 +104,7 @@ class FleetState:
         with self._lock:
             v = self.vehicle(name)
             v.tracks, v.tracks_seq, v.tracks_t_us = tracks, seq, t_us
+            v.tracks_s = time.monotonic()
             v.trails.update(tracks)
 
     def payload_restarted(self, name: str) -> None:
@@ -157,11 +165,18 @@ class FleetState:
             return done
 
     def snapshot(self) -> dict[str, Any]:
-        """JSON-able picture for the browser and the terminal view."""
+        """JSON-able picture for the browser and the terminal view. ``silent_s``: how long
+        an alive payload has sent nothing, once that is over ``stale_after_s`` (else None);
+        ``health_stale`` / ``tracks_stale``: the report or list is older than that, or (the
+        tracks) the payload is gone."""
         now = time.monotonic()
+        old = self.stale_after_s
         with self._lock:
             vehicles = {}
             for v in self.vehicles.values():
+                # since the token came back, if later: a dropout's silence is "lost", not this
+                quiet_s = now - max(v.last_msg_s, v.alive_changed_s)
+                tracks_age_s = None if v.tracks_seq < 0 else now - v.tracks_s
                 vehicles[v.name] = {
                     "alive": v.alive, "alive_for_s": now - v.alive_changed_s,
                     "last_msg_age_s": None if not v.last_msg_s else now - v.last_msg_s,
@@ -170,6 +185,11 @@ class FleetState:
                     "health_age_s": None if v.health is None else now - v.health_s,
                     "frame": ({"seq": v.frame_seq, **v.frame_meta} if v.frame_jpeg else None),
                     "gaps": v.gaps,
+                    "silent_s": quiet_s if v.alive and quiet_s > old else None,
+                    "health_stale": v.health is not None and now - v.health_s > old,
+                    "tracks_age_s": tracks_age_s,
+                    "tracks_stale": tracks_age_s is not None and (not v.alive
+                                                                  or tracks_age_s > old),
                 }
             return {"vehicles": vehicles, "alerts": [a.to_json() for a in self.alerts],
                     "unacked": sum(1 for a in self.alerts if not a.acked),

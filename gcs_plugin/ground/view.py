@@ -1,7 +1,10 @@
 """The live terminal view: presence, health, tracks and alerts of every vehicle as text.
 
 Values come from the payload's JSON, where a NaN is written as null (and an older or newer
-payload may leave a field out): each number is shown as ``-`` then, never taken for zero."""
+payload may leave a field out): each number is shown as ``-`` then, never taken for zero.
+What the snapshot calls stale (a payload alive but silent, an old health report or track
+list, the tracks of a payload gone) is said on its line: shown as it was, a payload that
+stopped publishing looked healthy, its intruders where they were last."""
 
 from __future__ import annotations
 
@@ -42,10 +45,18 @@ def _vehicle(name: str, v: dict[str, Any]) -> list[str]:
               f"{num(h.get('event_rate_hz'), '.2f', 1e-6)} Mev/s, "
               f"discard {num(h.get('discard_fraction'), '.0%')}, "
               f"recorder {h.get('recorder_state')}, camera {h.get('camera_state')}")
-    lines = [f"-- {name}: {'ALIVE' if v['alive'] else 'LOST'}  {health}  (gaps {v['gaps']})"]
+    if h is not None and v.get("health_stale"):
+        health = f"STALE (report {num(v.get('health_age_s'), '.0f')} s old): {health}"
+    presence = "ALIVE" if v["alive"] else "LOST"
+    if v["alive"] and v.get("silent_s") is not None:
+        presence += f" BUT SILENT FOR {num(v['silent_s'], '.0f')} s"
+    lines = [f"-- {name}: {presence}  {health}  (gaps {v['gaps']})"]
     kiv = keep_in_view(h)
     if kiv:
         lines.append(f"   {kiv}")
+    if v["tracks"] and v.get("tracks_stale"):
+        lines.append(f"   !! STALE TRACKS: list of {num(v.get('tracks_age_s'), '.0f')} s ago"
+                     f"{'' if v['alive'] else ' (payload lost)'}, last known positions")
     for t in v["tracks"]:
         geo = t.get("geo")
         pos = (f"{num(geo.get('lat_deg'), '.6f')},{num(geo.get('lon_deg'), '.6f')}"

@@ -48,6 +48,8 @@ _RESULTS = {0: "ACCEPTED", 1: "TEMPORARILY_REJECTED", 2: "DENIED", 3: "UNSUPPORT
             8: "COMMAND_INT_ONLY", 9: "COMMAND_UNSUPPORTED_MAV_FRAME"}
 _USAGE = ("usage: payload [status|tracks|alerts|ack <id>|all|track <id>|point x y [r]|"
           "rect x0 y0 x1 y1|stop|keep on|off|set <name> <value>]")
+# MAV_STATE values a camera's heartbeat says it is degraded with (the payload: CRITICAL)
+_DEGRADED_STATES = {5: "MAV_STATE_CRITICAL", 6: "MAV_STATE_EMERGENCY"}
 ACK_TIMEOUT_S = 1.5  # a command without COMMAND_ACK this long is sent again
 COMMAND_SENDS = 3  # sends in all (MAVLink's command protocol: confirmation 0, 1, 2)
 
@@ -59,6 +61,7 @@ class _Payload:
     watch: decode.HeartbeatWatch
     missed: MissedAlerts = field(default_factory=MissedAlerts)
     latest: decode.TrackList | None = None
+    system_status: int | None = None  # MAV_STATE of its last heartbeat
 
 
 @dataclass(slots=True)
@@ -144,7 +147,9 @@ class UasPayloadModule(mp_module.MPModule):
         sysid = m.get_srcSystem()
         if mtype == "HEARTBEAT":
             self.counts["heartbeats"] += 1
-            if self._payload(sysid, comp).watch.beat(now) == "recovered":
+            pl = self._payload(sysid, comp)
+            pl.system_status = getattr(m, "system_status", None)
+            if pl.watch.beat(now) == "recovered":
                 self._say(f"payload: heartbeat back from {sysid}/{comp}", fg="green")
         elif mtype == "STATUSTEXT":
             st = self.texts.feed(sysid, comp, m.severity, m.text, getattr(m, "id", 0),
@@ -308,6 +313,10 @@ class UasPayloadModule(mp_module.MPModule):
             last = pl.watch.last_s
             hb = "never" if last is None else f"{now - last:.1f} s ago"
             state = "LOST" if pl.watch.lost else ("ok" if last is not None else "waiting")
+            if state == "ok" and pl.system_status in _DEGRADED_STATES:
+                # the camera's own word, repeated every heartbeat: its "Payload degraded"
+                # text may have been lost on the radio
+                state = f"DEGRADED (heartbeat {_DEGRADED_STATES[pl.system_status]})"
             n_tracks = 0 if pl.latest is None else len(pl.latest.records)
             parts.append(f"sys {sysid} comp {self.pl_settings.compid} {state}, heartbeat "
                          f"{hb}; {n_tracks} track(s)")

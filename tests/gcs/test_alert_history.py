@@ -193,6 +193,46 @@ def test_a_ground_started_after_the_alerts_still_gets_them_once(tmp_path: Path) 
         pub.close()
 
 
+@pytest.mark.timeout(60)
+def test_a_restarted_ground_does_not_raise_again_the_alerts_it_journaled(tmp_path: Path) -> None:
+    port = free_port()
+    pub = _publisher(port)
+    journal = tmp_path / "j.jsonl"
+    app = None
+    try:
+        # GIVEN a ground that raised and journaled the payload's alerts: #1 from the payload
+        # alone, #2 from the track list first (the payload's own alert of it then suppressed)
+        app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), journal)
+        assert wait_for(lambda: app.state.vehicles.get("uas1") is not None
+                        and app.state.vehicles["uas1"].alive, 10)
+        pub.publish_alert(_alert(1))
+        assert wait_for(lambda: len(_texts(app)) == 1, 10), _texts(app)
+
+        def listed() -> bool:
+            pub.publish_tracks(1_000_000, [track(2, 50.0, 30.0)])
+            return any("intruder #2" in a.text for a in app.state.alerts)
+        assert wait_for(listed, 10)
+        pub.publish_alert(_alert(2))
+        assert wait_for(lambda: app.engine.dedup.suppressed >= 1
+                        and app.state.vehicles["uas1"].last_seq.get("AlertMessage") == 1, 10)
+        app.close()
+        # WHEN the ground app is restarted (a crash, the operator changing the rules) while
+        # the payload flies on: it asks the payload's history for everything kept
+        app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(), journal)
+        assert wait_for(lambda: getattr(app, "journaled_before", 0) + app.late_alerts >= 2, 10)
+        pub.publish_alert(_alert(3))
+        assert wait_for(lambda: len(_texts(app)) >= 1, 10), _texts(app)
+        # THEN the alerts it had raised and journaled are not raised again, as "delivered
+        # late: missed on the link" (before: every alert the payload kept came back, up to
+        # 512), and the new one is raised live
+        assert _texts(app) == ["uas1: Intruder #3 confirmed"], _texts(app)
+        assert app.late_alerts == 0 and app.journaled_before == 2
+    finally:
+        if app is not None:
+            app.close()
+        pub.close()
+
+
 @pytest.mark.timeout(90)
 def test_alerts_sent_during_a_radio_dropout_arrive_when_the_link_is_back(
         tmp_path: Path) -> None:

@@ -124,3 +124,54 @@ def test_nulls_from_the_payload_do_not_freeze_the_page(tmp_path):
     assert "events - Mev/s" in res["health"] and "up - s" in res["health"]
     assert res["summary"].startswith("1/1 payloads alive") and "NOT SHOWN" not in res["summary"]
     assert res["alerts"] >= 1
+
+
+@pytest.mark.timeout(120)
+def test_a_payload_that_stopped_publishing_does_not_look_healthy_in_the_page(tmp_path):
+    from gcs_plugin.ground.app import GroundApp
+    from gcs_plugin.ground.rules import RulesConfig
+    from gcs_plugin.ground.web import WebView
+    from payload.config.schema import ZenohConfig
+    from payload.publish.messages import Health
+    from payload.publish.zenoh_pub import ZenohPublisher
+    from payload.track import GeoFix
+    from tests.publish.mavlink_helpers import track, wait_for
+
+    exe = _chromium()
+    _npm_ci()
+    port = free_port()
+    pub = ZenohPublisher(ZenohConfig(listen=(f"tcp/127.0.0.1:{port}",)), "uas1",
+                         handle_sigterm=False)
+    app = GroundApp([f"tcp/127.0.0.1:{port}"], RulesConfig(health_timeout_s=0.5),
+                    tmp_path / "j.jsonl")
+    web = WebView(app)
+    try:
+        # GIVEN a payload that reported a healthy state and a geolocated intruder
+        def heard() -> bool:
+            pub.publish_health(Health(0, recorder_state="open", camera_state="ok"))
+            pub.publish_tracks(1_000_000, [track(4, 50.0, 30.0,
+                                                 geo=GeoFix(47.4, 8.5, 0.0, 2.0))])
+            v = app.state.snapshot()["vehicles"].get("uas1")
+            return v is not None and v["alive"] and bool(v["tracks"]) and bool(v["health"])
+        assert wait_for(heard, 15)
+        # WHEN it stops publishing (its pipeline hung; its zenoh session, and so its token,
+        # lives on) for longer than the health timeout
+        assert wait_for(
+            lambda: app.state.snapshot()["vehicles"]["uas1"]["last_msg_age_s"] > 0.8, 5)
+        r = subprocess.run(["node", "view_stale.mjs", web.url, exe], cwd=BROWSER_DIR,
+                           capture_output=True, text=True, timeout=90)
+    finally:
+        web.close()
+        app.close()
+        pub.close()
+    lines = [ln for ln in r.stdout.splitlines() if ln.startswith("{")]
+    assert lines, f"harness printed nothing: {r.stdout[-1000:]} {r.stderr[-2000:]}"
+    res = json.loads(lines[-1])
+    assert res["ok"], f"page check failed: {res.get('error')}"
+    # THEN the page says so: silent, an old report, old tracks (before: a green ALIVE, the
+    # last report as it was, and the intruder's box and plan dot as if live)
+    assert res["presence"].startswith("ALIVE BUT SILENT FOR ") and "lost" in res["presence_class"]
+    assert res["health"].startswith("STALE (report ")
+    assert res["tracks_stale"].startswith("STALE TRACKS: list of ")
+    assert "stale" in res["box_class"].split() and "stale" in res["dot_class"].split()
+    assert res["page_errors"] == []

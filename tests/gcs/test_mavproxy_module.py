@@ -305,6 +305,23 @@ def test_a_heartbeat_timeout_of_zero_is_refused(monkeypatch):
     assert s.said("PAYLOAD WARNING") == []
 
 
+def test_a_camera_whose_heartbeat_says_critical_is_not_shown_ok(monkeypatch):
+    # GIVEN the camera's heartbeat: MAV_STATE_CRITICAL while it is degraded (docs/mavlink.md)
+    s = _Station(monkeypatch)
+    critical = _heartbeat()
+    critical.system_status = mavlink.MAV_STATE_CRITICAL
+    s.hear(critical)
+    # WHEN the operator asks for the status (its "Payload degraded" text lost on the radio)
+    s.cmd("status")
+    # THEN it says degraded (before: "ok", the heartbeat's state was not read)
+    assert "sys 1 comp 100 DEGRADED (heartbeat MAV_STATE_CRITICAL)," in s.console.lines[-1], \
+        s.console.lines[-1]
+    # AND ok again once the heartbeat says active
+    s.hear(_heartbeat())
+    s.cmd("status")
+    assert "sys 1 comp 100 ok, heartbeat" in s.console.lines[-1], s.console.lines[-1]
+
+
 @pytest.mark.timeout(60)
 def test_real_mavproxy_with_two_links_shows_an_alert_once():
     # GIVEN MAVProxy with two links to the vehicle (its documented backup-link setup)

@@ -394,3 +394,46 @@ def test_stopped_health_reports_are_a_condition_of_their_own():
         "condition/discard"]
     eng.on_health("v", {**_OK, "discard_fraction": None}, 8.0)
     assert ("payload_degraded", "v", "condition/discard") in eng.dedup.active
+
+
+def test_a_payload_lost_again_within_the_cooldown_is_told_once_the_cooldown_ends():
+    eng = RuleEngine(RulesConfig(cooldown_s=30.0, payload_degraded=False))  # no health here
+    eng.on_presence("v", True, 0.0)
+    assert [f.rule for f in eng.on_presence("v", False, 1.0)] == ["payload_lost"]
+    assert eng.on_presence("v", True, 10.0) == []  # a radio link flapping at range
+    # WHEN it is lost again within the cooldown, and stays lost (the drone went down)
+    assert eng.on_presence("v", False, 20.0) == []  # the flap is held back
+    assert eng.tick(25.0) == []
+    # THEN the operator is told when the cooldown ends (before: never, the loss was offered
+    # only at the token's DELETE, and the view's LOST was the only sign)
+    (lost,) = eng.tick(31.5)
+    assert lost.rule == "payload_lost" and lost.subject == "presence"
+    assert eng.tick(35.0) == []  # once
+    # AND a loss that ends before its turn comes is not told late
+    assert eng.on_presence("v", True, 40.0) == []
+    assert eng.on_presence("v", False, 42.0) == []
+    assert eng.on_presence("v", True, 45.0) == []
+    assert eng.tick(70.0) == [] and eng.tick(100.0) == []
+
+
+def test_a_payload_condition_degraded_again_within_the_cooldown_is_told_once_it_ends():
+    eng = RuleEngine(RulesConfig(cooldown_s=30.0))
+
+    def alert(aid: int, kind: str) -> dict:
+        return {"alert_id": aid, "kind": kind, "condition": "mavlink", "text": f"{kind} {aid}"}
+
+    # GIVEN MAVLink sends failing (a condition only the payload checks), then recovered
+    assert _degraded(eng.on_payload_alert("v", 0, alert(1, "payload_degraded"), 0.0)) == [
+        "condition/mavlink"]
+    assert eng.on_payload_alert("v", 1, alert(2, "payload_recovered"), 5.0) == []
+    # WHEN they fail again within the cooldown: the payload says so once, and not again
+    assert eng.on_payload_alert("v", 2, alert(3, "payload_degraded"), 10.0) == []
+    # THEN it is told when the cooldown ends, once (before: never, while the link stayed down)
+    assert eng.tick(29.0) == []
+    assert [f.text for f in eng.tick(30.5)] == ["v: payload_degraded 3"]
+    assert eng.tick(31.0) == []
+    # AND one recovered before its turn came is not told late
+    assert eng.on_payload_alert("v", 3, alert(4, "payload_recovered"), 40.0) == []
+    assert eng.on_payload_alert("v", 4, alert(5, "payload_degraded"), 45.0) == []
+    assert eng.on_payload_alert("v", 5, alert(6, "payload_recovered"), 50.0) == []
+    assert eng.tick(70.0) == []
