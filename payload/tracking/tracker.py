@@ -360,24 +360,13 @@ class MultiTargetTracker:
     def _shown(self, st: _TrackState, det: Detection) -> tuple[float, float]:
         """Per-axis median (px) of the last ``size_window_hits`` compact-box sizes
         (``tracking.box_sigma``): the reported box's size."""
-        st.shown_sizes.append(_compact_size(det, self.cfg.box_sigma))
-        if len(st.shown_sizes) > self.cfg.size_window_hits:
-            st.shown_sizes.popleft()
-        if len(st.shown_sizes) == 1:
-            return st.shown_sizes[0]
-        return (statistics.median(w for w, _ in st.shown_sizes),
-                statistics.median(h for _, h in st.shown_sizes))
+        return _windowed_median(st.shown_sizes, _compact_size(det, self.cfg.box_sigma),
+                                self.cfg.size_window_hits)
 
     def _size(self, st: _TrackState, det: Detection) -> tuple[float, float]:
         """Per-axis median (px) of the last ``size_window_hits`` detection sizes."""
-        st.sizes.append((det.width_px, det.height_px))
-        if len(st.sizes) > self.cfg.size_window_hits:
-            st.sizes.popleft()
-        if len(st.sizes) == 1:
-            return st.sizes[0]
-        # a handful of floats per track and package: statistics.median beats numpy's overhead
-        return (statistics.median(w for w, _ in st.sizes),
-                statistics.median(h for _, h in st.sizes))
+        return _windowed_median(st.sizes, (det.width_px, det.height_px),
+                                self.cfg.size_window_hits)
 
     def _expired(self, st: _TrackState, t_us: int) -> bool:
         """Is ``st`` unsupported for longer than :meth:`_lifecycle` lets it live?"""
@@ -462,3 +451,15 @@ def _compact_size(det: Detection, sigmas: float) -> tuple[float, float]:
     """(w, h) px of the detection's compact box (``payload.detection.compact_box``)."""
     x0, y0, x1, y1 = compact_box(det, sigmas)
     return (x1 - x0, y1 - y0)
+
+
+def _windowed_median(window: deque[tuple[float, float]], size: tuple[float, float],
+                     n: int) -> tuple[float, float]:
+    """Append ``size`` to ``window`` (at most ``n`` kept); the per-axis median."""
+    window.append(size)
+    if len(window) > n:
+        window.popleft()
+    if len(window) == 1:
+        return window[0]
+    # a handful of floats per track and package: statistics.median beats numpy's overhead
+    return (statistics.median(w for w, _ in window), statistics.median(h for _, h in window))
