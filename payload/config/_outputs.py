@@ -120,6 +120,14 @@ class MavlinkConfig:
     onboard_status_period_s: float = param(5.0, lo=0.0, hi=600.0,
                                            doc="ONBOARD_COMPUTER_STATUS period; 0 = off "
                                                "(slow-changing, ~240 B each)")
+    stale_after_s: float = param(
+        1.0, lo=0.0, hi=60.0,
+        doc="the processing loop hands its tracks over every package (tens of ms): none for "
+            "this long (a hung pipeline, a stuck source) and the tracking status goes IDLE, "
+            "the TUNNEL track lists stop and the heartbeat says MAV_STATE_CRITICAL until it "
+            "does again. 1 s is ~50 packages and 10 track-status periods (no false alarm "
+            "from a slow package), short enough that an operator never steers by a frozen "
+            "list; 0 = never (the last list is repeated as if live)")
     image_status_interval_s: float = param(0.1, lo=0.01, hi=60.0,
                                            doc="CAMERA_TRACKING_IMAGE_STATUS interval used for a "
                                                "SET_MESSAGE_INTERVAL of 0 (default) and at start")

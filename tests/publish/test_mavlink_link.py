@@ -435,8 +435,10 @@ def test_a_track_with_a_nan_fix_is_sent_without_geo_and_the_streams_go_on() -> N
 
     # GIVEN a confirmed track whose fix is NaN (a bad upstream value, e.g. a replayed log)
     bad = GeoFix(math.nan, -6.00155, 0.0, 2.5, 0.0, 0.0)
+    # (one update() stands for a live loop: stale_after_s 0 keeps its tracks live)
     cam, port = _camera(system_id=1, stream_at_start=True, image_status_interval_s=0.05,
-                        geo_status_interval_s=0.05, adsb_enabled=True, adsb_period_s=0.05)
+                        geo_status_interval_s=0.05, adsb_enabled=True, adsb_period_s=0.05,
+                        stale_after_s=0.0)
     cam.update([track(3, 100.0, 100.0, geo=bad)], 0)
     peer = _peer(port)
     cam.start()
@@ -474,7 +476,9 @@ def test_one_failing_stream_does_not_stop_the_track_list(monkeypatch: pytest.Mon
         raise RuntimeError("encoder bug")
 
     monkeypatch.setattr(component.enc, "tracking_geo_status", broken)
-    cam, port = _camera(system_id=1, stream_at_start=True, geo_status_interval_s=0.05)
+    # (one update() stands for a live loop: stale_after_s 0 keeps its tracks live)
+    cam, port = _camera(system_id=1, stream_at_start=True, geo_status_interval_s=0.05,
+                        stale_after_s=0.0)
     cam.update([track(4, 100.0, 100.0)], 0)
     peer = _peer(port)
     cam.start()

@@ -75,7 +75,9 @@ class Peer:
 @pytest.fixture(scope="module")
 def link() -> Iterator[tuple[MavlinkCamera, Peer]]:
     port = free_udp_port()
-    cfg = MavlinkConfig(enabled=True, connection=f"udpout:127.0.0.1:{port}", system_id=1)
+    # one update() stands for a live loop here (stale_after_s: its tracks stay live)
+    cfg = MavlinkConfig(enabled=True, connection=f"udpout:127.0.0.1:{port}", system_id=1,
+                        stale_after_s=0.0)
     cam = MavlinkCamera(cfg, SENSOR)
     peer = Peer(port)
     cam.start()

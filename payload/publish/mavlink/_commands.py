@@ -45,6 +45,7 @@ class CommandHandlers:
     _lock: threading.Lock
     _sel: PrimarySelector
     _tracks: list[Track]
+    stale_since: float | None  # set while the loop's updates are overdue (_streams)
     _telemetry: TelemetryAssembler
     _host: HostMonitor
     _next_s: dict[str, float]
@@ -60,8 +61,8 @@ class CommandHandlers:
                                           f"event camera {self.sensor.name}",
                                           firmware_version=firmware_version_u32(__version__))
             return mavlink.MAV_RESULT_ACCEPTED, [info]
-        with self._lock:
-            primary = self._sel.primary(self._tracks)
+        with self._lock:  # stale (the streams' check): IDLE, as the periodic ones
+            primary = None if self.stale_since is not None else self._sel.primary(self._tracks)
         if msg_id == IMAGE_STATUS_ID:
             return mavlink.MAV_RESULT_ACCEPTED, [enc.tracking_image_status(primary, self._sel)]
         if msg_id == GEO_STATUS_ID:

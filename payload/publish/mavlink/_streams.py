@@ -50,6 +50,10 @@ class PeriodicStreams:
     _tracks: list[Track]
     _tracks_sent: bool
     _tracks_mono: float
+    _fresh_mono: float
+    stale_since: float | None
+    stale_episodes: int
+    _stale_done_s: float
     _latency_s: deque[float]
     _telemetry: TelemetryAssembler
     _host: HostMonitor
@@ -76,24 +80,59 @@ class PeriodicStreams:
             return True
         return False
 
+    def _check_stale(self, now: float) -> bool:
+        """True while the processing loop's last hand-over (or the start) is older than
+        ``stale_after_s``: a hung pipeline or a stuck source leaves the last track list in
+        place, and repeated with new list numbers it looked live to a MAVLink-only ground
+        station. Entering and leaving it is logged, counted and told by a heartbeat at once."""
+        bound = self.cfg.stale_after_s
+        with self._lock:
+            last = self._fresh_mono
+            stale = bound > 0 and now - last > bound
+            was = self.stale_since
+            if stale == (was is not None):
+                return stale
+            episode_s = 0.0 if was is None else last - was  # to the update that ended it
+            self.stale_since = last if stale else None
+            if stale:
+                self.stale_episodes += 1
+            else:
+                self._stale_done_s += episode_s
+        if stale:
+            _log.warning("MAVLink: no track update from the processing loop for %.1f s: "
+                         "tracking status IDLE, track lists stopped, heartbeat CRITICAL",
+                         now - last)
+        else:
+            _log.warning("MAVLink: track updates again after %.1f s: streams back to normal",
+                         episode_s)
+        # the new state goes out now, not a period later (and a fresh list on resuming)
+        self._next_s.pop("heartbeat", None)
+        if not stale:
+            self._next_s.pop("tracklist", None)
+        return stale
+
     def _periodic(self, now: float) -> None:
+        stale = self._check_stale(now)
         if self._due("heartbeat", now, 1.0 / self.cfg.heartbeat_hz):
             with self._lock:
                 degraded = bool(self._health.get("degraded"))
-            state = mavlink.MAV_STATE_CRITICAL if degraded else mavlink.MAV_STATE_ACTIVE
+            state = mavlink.MAV_STATE_CRITICAL if degraded or stale else mavlink.MAV_STATE_ACTIVE
             self._send(mavlink.MAVLink_heartbeat_message(
                 mavlink.MAV_TYPE_CAMERA, mavlink.MAV_AUTOPILOT_INVALID, 0, 0, state, 3))
         # each stream on its own: one that fails on some track must not stop the others
         # (the track list and the status messages after it in this order)
+        # stale: the status streams go on, IDLE (a reader keeps the last value it got, so
+        # stopping them left it ACTIVE), and what would repeat the old tracks stops
         if self._due("image", now, self.intervals_s[IMAGE_STATUS_ID]):
-            self._guarded("image_status", self._send_image_status)
+            self._guarded("image_status", lambda: self._send_image_status(stale))
         if self._due("geo", now, self.intervals_s[GEO_STATUS_ID]):
-            self._guarded("geo_status", self._send_geo_status)
+            self._guarded("geo_status", lambda: self._send_geo_status(stale))
         if self._due("onboard", now, self.intervals_s[ONBOARD_STATUS_ID]):
             self._guarded("onboard_status", self._send_onboard_status)
-        if self._due("tracklist", now, self.cfg.track_list_period_s):
+        if self._due("tracklist", now, self.cfg.track_list_period_s) and not stale:
             self._guarded("track_list", self._send_track_list)
-        if self.cfg.adsb_enabled and self._due("adsb", now, self.cfg.adsb_period_s):
+        if self.cfg.adsb_enabled and self._due("adsb", now, self.cfg.adsb_period_s) \
+                and not stale:
             self._guarded("adsb", self._send_adsb)
 
     def _guarded(self, name: str, send: Callable[[], None]) -> None:
@@ -115,9 +154,9 @@ class PeriodicStreams:
                 if msg is not None:  # no (usable) fix
                     self._send(msg)
 
-    def _send_image_status(self) -> None:
+    def _send_image_status(self, stale: bool = False) -> None:
         with self._lock:
-            primary = self._sel.primary(self._tracks)
+            primary = None if stale else self._sel.primary(self._tracks)
             fresh = not self._tracks_sent
             self._tracks_sent = True
             t_update = self._tracks_mono
@@ -125,9 +164,9 @@ class PeriodicStreams:
             with self._lock:
                 self._latency_s.append(time.monotonic() - t_update)
 
-    def _send_geo_status(self) -> None:
+    def _send_geo_status(self, stale: bool = False) -> None:
         with self._lock:
-            primary = self._sel.primary(self._tracks)
+            primary = None if stale else self._sel.primary(self._tracks)
         tel = self._telemetry.latest()
         self._send(enc.tracking_geo_status(primary, None if tel is None else tel.enu_m,
                                            self._telemetry.amsl_offset_m))

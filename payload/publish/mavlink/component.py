@@ -78,6 +78,12 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         self._tracks: list[Track] = []
         self._tracks_mono = 0.0
         self._tracks_sent = True
+        # since when the loop's hand-over is awaited (start(), then each update()): the
+        # thread reports stale streams when it is older than cfg.stale_after_s
+        self._fresh_mono = time.monotonic()
+        self.stale_since: float | None = None  # monotonic s of the last update while stale
+        self.stale_episodes = 0
+        self._stale_done_s = 0.0  # seconds of the stale episodes that ended
         self._clock_ref: tuple[int, float] | None = None  # (stream t_us, monotonic s)
         # (monotonic s, stream µs minus monotonic µs) of recent update()s, a sliding maximum
         self._offsets: deque[tuple[float, int]] = deque()
@@ -131,7 +137,7 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         now = time.monotonic()
         with self._lock:
             self._tracks = list(tracks)
-            self._tracks_mono = now
+            self._tracks_mono = self._fresh_mono = now
             self._tracks_sent = False
             if self._clock_ref is None:
                 self._telemetry.anchor(t_us, int(now * 1e6))
@@ -217,7 +223,12 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
                                      system_id=self.system_id,
                                      telemetry_samples=self._telemetry.samples,
                                      system_time_samples=self.system_time_samples,
-                                     send_failing=int(self.send_failure is not None))
+                                     send_failing=int(self.send_failure is not None),
+                                     stale_episodes=self.stale_episodes)
+            since = self.stale_since
+            stale_s = 0.0 if since is None else time.monotonic() - since
+            self.stats.gauges.update(stale_s=round(stale_s, 3),
+                                     stale_total_s=round(self._stale_done_s + stale_s, 3))
             if self._relink is not None:
                 self.stats.gauges.update(self._relink.gauges())
             elif isinstance(self._conn, TcpServer):
@@ -249,6 +260,8 @@ class MavlinkCamera(Receiver, CommandHandlers, PeriodicStreams, GuidanceLink):
         cfg = self.cfg
         self._conn = open_connection(cfg.connection, cfg.system_id or 1, cfg.component_id,
                                      tcp_dead_after_s=cfg.tcp_dead_after_s)
+        with self._lock:
+            self._fresh_mono = max(self._fresh_mono, time.monotonic())
         self._watch = SendWatch(self._conn)
         self._relink = TcpRelink(self._conn) if TcpRelink.applies(self._conn) else None
         if self._key is not None:
