@@ -155,6 +155,11 @@ class Track:
         x0, y0, x1, y1 = self.box_px
         if x1 < x0 or y1 < y0:
             raise ValueError(f"track box_px {self.box_px} has x1 < x0 or y1 < y0")
+        if self.extent_px is not None:
+            e = self.extent_px
+            if len(e) != 4 or not all(math.isfinite(v) for v in e) or e[2] < e[0] or e[3] < e[1]:
+                raise ValueError(f"track {self.track_id}: extent_px {e} must be four finite "
+                                 "values with x1 >= x0 and y1 >= y0 (or None)")
         if self.hits < 0 or self.misses < 0 or self.age_us < 0:
             raise ValueError("track hits, misses and age_us must be >= 0")
 

@@ -57,3 +57,17 @@ def test_reported_status() -> None:
 
 def _fields(tr: Track) -> dict:
     return {f: getattr(tr, f) for f in Track.__slots__}  # type: ignore[attr-defined]
+
+
+@pytest.mark.parametrize("extent", [(5.0, 15.0, 4.0, 25.0), (float("nan"), 0.0, 1.0, 1.0),
+                                    (0.0, 0.0, float("inf"), 1.0)])
+def test_an_invalid_extent_is_rejected(extent: tuple[float, float, float, float]) -> None:
+    with pytest.raises(ValueError, match="extent_px"):
+        Track(**{**_fields(_track()), "extent_px": extent})
+
+
+def test_an_extent_is_kept_in_memory_and_not_serialised() -> None:
+    tr = Track(**{**_fields(_track()), "extent_px": (0.0, 10.0, 20.0, 30.0)})
+    assert tr.region_px == (0.0, 10.0, 20.0, 30.0)
+    back = Track.from_json(json.loads(json.dumps(tr.to_json())))
+    assert back.extent_px is None and back.region_px == back.box_px
