@@ -2,7 +2,8 @@
 
 Every file stands alone: it starts with the log's metadata (config, recording, and which
 segment of the log it is) and registers its own schemas and channels, so each opens in any
-MCAP tool by itself. Only the recorder's writer thread touches a segment.
+MCAP tool by itself. Only the recorder's writer thread touches a segment (but see
+:meth:`Segment.sync_flushed`).
 
 A segment also keeps count, by drop kind (``events``, ``truth``, ``telemetry``, ``imu``, a
 JSON topic's kind), of the records handed to mcap's writer that may not be on disk yet: those
@@ -11,7 +12,9 @@ After a disk error :meth:`Segment.abandon` says which of them never reached a wh
 disk, so the recorder counts them as dropped instead of logged.
 
 :meth:`Segment.sync` makes what the file took durable (``fdatasync``): written is not yet
-stored, the page cache holds it until writeback, and a power cut loses that.
+stored, the page cache holds it until writeback, and a power cut loses that. Its second half,
+:meth:`Segment.sync_flushed`, is the one thing another thread may do with a segment (the
+recorder's syncer): it touches the descriptor only, never the buffers.
 """
 
 from __future__ import annotations
@@ -242,6 +245,12 @@ class Segment:
         what the file took is then on the disk. Raises ``OSError`` as a failed write does
         (EIO from a failing card); the chunk being built is not included."""
         self.fh.flush()
+        self.sync_flushed()
+
+    def sync_flushed(self) -> None:
+        """fdatasync what the file took by the last flush (and the folder, the first time),
+        without flushing: any thread, while the writer thread goes on writing, but never two
+        at once and never once the file is closing (the caller sees to both)."""
         _fdatasync(self.raw.inner.fileno())
         if not self._folder_synced:
             _sync_folder(self.path.parent)

@@ -26,9 +26,10 @@ per record cost the loop more than the record), and one flush serves the whole d
 closes the chunk being built at least every ``flush_period_s`` (wall time, also when no item
 arrives), so a ``kill -9`` loses at most that much plus the queue. A power cut also loses
 what the kernel had not written back yet (up to ~30 s by Linux's defaults): at least every
-``fsync_period_s`` while records come, the thread writes the chunk being built and
-fdatasyncs the file, and it syncs each file as it finishes it (rotation, close); the gauges
-``fsyncs``, ``fsync_ms_total`` and ``fsync_ms_max`` show the cost. With
+``fsync_period_s`` while records come, the thread writes the chunk being built and has a
+syncer thread of the recorder fdatasync the file while it goes on writing (one sync at a
+time), and it syncs each file itself as it finishes it (rotation, close, after a running
+sync ended); the gauges ``fsyncs``, ``fsync_ms_total`` and ``fsync_ms_max`` show the cost. With
 ``rotate_bytes`` / ``rotate_s`` it finishes the current file and continues in
 ``<stem>_001.mcap``, ``<stem>_002.mcap`` ... (``paths`` lists them), each a complete log.
 On a filesystem with a file-size limit (FAT32: 4 GiB) or under ``ulimit -f`` it rotates
@@ -60,6 +61,7 @@ from payload.recording import channels as ch
 from payload.recording import foxglove as fx
 from payload.recording._fs_limits import SizeLimit, effective_rotate_bytes, file_size_limit
 from payload.recording._items import ItemWriter, drop_kind, log_time_ns
+from payload.recording._segment import Segment
 from payload.records import RecordingInfo
 from payload.stage import StageStats
 
@@ -87,6 +89,78 @@ class RecorderState(str, Enum):
 
 
 _STOP = object()
+_WAKE = object()  # the syncer's nudge: a sync failed (never counted as an item)
+
+
+class _Syncer:
+    """The recorder's periodic fdatasync, on a thread of its own: on an SD card a sync of a
+    second's data takes ~0.2-0.5 s, and a writer thread that waited for it let the queue
+    fill and drop records. The writer thread flushes, then asks for a sync of what the file
+    took so far (:meth:`request`); one asked for while one runs follows it (never two at once). The
+    thread starts on the first request (``fsync_period_s = 0``: never). A failed sync is
+    kept for the writer thread (:meth:`take_error`), which fails the recorder."""
+
+    def __init__(self, sync: Callable[[Segment], None], wake: Callable[[], None]) -> None:
+        self._sync = sync
+        self._wake = wake
+        self._cond = threading.Condition()
+        self._wanted: Segment | None = None  # asked for, not started yet
+        self._running = False
+        self._error: Exception | None = None
+        self._stop = False
+        self._thread: threading.Thread | None = None
+
+    def request(self, seg: Segment) -> None:
+        """Sync ``seg``'s file (flushed by the caller) as soon as no other sync runs."""
+        with self._cond:
+            self._wanted = seg
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._run, name="mcap-syncer",
+                                                daemon=True)
+                self._thread.start()
+            self._cond.notify_all()
+
+    def wait_idle(self) -> None:
+        """Drop a sync not started yet and wait for the running one to end: the caller then
+        syncs (or closes) the file itself."""
+        with self._cond:
+            self._wanted = None
+            self._cond.wait_for(lambda: not self._running)
+
+    def take_error(self) -> Exception | None:
+        """The failure of a sync, once."""
+        with self._cond:
+            err, self._error = self._error, None
+            return err
+
+    def stop(self) -> None:
+        with self._cond:
+            self._stop = True
+            self._wanted = None
+            self._cond.notify_all()
+        if self._thread is not None:
+            self._thread.join()
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                self._cond.wait_for(lambda: self._wanted is not None or self._stop)
+                seg = self._wanted
+                if seg is None:  # stopped
+                    return
+                self._wanted, self._running = None, True
+            err: Exception | None = None
+            try:
+                self._sync(seg)
+            except Exception as exc:  # EIO from the card, or a bug: the writer fails the log
+                err = exc
+            with self._cond:
+                self._running = False
+                if err is not None:
+                    self._error, self._wanted = err, None
+                self._cond.notify_all()
+            if err is not None:
+                self._wake()
 
 
 class McapRecorder(ItemWriter):
@@ -135,7 +209,9 @@ class McapRecorder(ItemWriter):
         self._failure_reported = False
         self._encode_warned: set[str] = set()
         self._item_dropped: dict[str, int] = {}
+        # the last sync's start (periodic ones: the syncer's) or end (a finished file's)
         self._synced_at_s = time.monotonic()
+        self._syncer = _Syncer(self._sync_flushed, self._nudge)
         # present from the start: a log whose recorder never synced says so in its /stats
         self.stats.gauges.update(fsyncs=0.0, fsync_ms_total=0.0, fsync_ms_max=0.0)
         self._block = block_when_full
@@ -411,6 +487,35 @@ class McapRecorder(ItemWriter):
         if failure is not None:
             self._fail(failure)
 
+    def _sync_flushed(self, seg: Segment) -> None:
+        """The syncer's sync of what the writer thread flushed, counted as ``_sync`` counts
+        the writer thread's own."""
+        t0 = time.perf_counter()
+        seg.sync_flushed()
+        ms = (time.perf_counter() - t0) * 1e3
+        with self._lock:
+            g = self.stats.gauges
+            g["fsyncs"] = g.get("fsyncs", 0.0) + 1
+            g["fsync_ms_total"] = round(g.get("fsync_ms_total", 0.0) + ms, 3)
+            g["fsync_ms_max"] = round(max(g.get("fsync_ms_max", 0.0), ms), 3)
+
+    def _nudge(self) -> None:
+        """Wake the writer thread (from the syncer: a sync failed). A full queue needs no
+        nudge: the thread takes from it soon."""
+        try:
+            self._queue.put_nowait(_WAKE)
+        except queue.Full:
+            pass
+
+    def _finish(self, seg: Segment) -> None:
+        # the file's last sync is the writer thread's, and its fd is closed after it: not
+        # while the syncer uses it. A periodic sync that failed fails the log here.
+        self._syncer.wait_idle()
+        err = self._syncer.take_error()
+        if err is not None:
+            raise err
+        super()._finish(seg)
+
     def _drain_as_failed(self, item: tuple[Any, ...]) -> None:
         self._count_drops("recorder_failed", self._item_kinds(item))
 
@@ -418,6 +523,7 @@ class McapRecorder(ItemWriter):
         if self.failed:
             return
         self.error = f"{type(exc).__name__}: {exc} (writing {self._writing})"
+        self._syncer.wait_idle()  # abandon closes the fd: not under a running sync
         # left unfinalised: see Segment.abandon. What mcap took but no whole chunk on disk
         # holds was counted as logged: it moves to the drops.
         lost = self._seg.abandon()
@@ -439,6 +545,8 @@ class McapRecorder(ItemWriter):
                 items.append(self._queue.get_nowait())
         except queue.Empty:
             pass
+        if any(item is _WAKE for item in items):
+            items = [item for item in items if item is not _WAKE]
         for k, item in enumerate(items):
             if item is _STOP:
                 for late in items[k + 1:]:
@@ -467,6 +575,9 @@ class McapRecorder(ItemWriter):
                 due = sync_at if due is None else min(due, sync_at)
             timeout = None if due is None else max(due - time.monotonic(), 0.0)
             items, stop = self._take(timeout)
+            sync_error = self._syncer.take_error()
+            if sync_error is not None and not self.failed:
+                self._fail(sync_error)  # a periodic sync failed: as a failed write
             if self.state is RecorderState.FAILED:
                 for item in items:
                     self._drain_as_failed(item)
@@ -486,10 +597,13 @@ class McapRecorder(ItemWriter):
                 if (not self.failed and unsynced and sync_s > 0
                         and now >= self._synced_at_s + sync_s):
                     # the chunk being built first: the sync then holds all taken so far,
-                    # and a power cut loses at most about sync_s plus the queue
+                    # and a power cut loses at most about sync_s plus the queue. The syncer
+                    # syncs while this thread goes on writing; an EIO there stops the log
+                    # as a failed write does, at this thread's next step.
                     self._seg.close_chunk()
                     deadline = None
-                    self._sync(self._seg)  # an EIO here stops the log as a failed write
+                    self._syncer.request(self._seg)
+                    self._synced_at_s = now
                     unsynced = False
             except Exception as exc:  # the disk, or a bug: stop logging, never the loop
                 self._fail(exc)
@@ -505,6 +619,7 @@ class McapRecorder(ItemWriter):
                 self.state = RecorderState.CLOSED
             except Exception as exc:
                 self._fail(exc)
+        self._syncer.stop()
         # for benchmarks: the thread's CPU (stats.busy_ns is wall time, GIL waits included)
         self.thread_cpu_s = time.thread_time()
 

@@ -1,6 +1,7 @@
-"""A power cut keeps the log up to the last sync: the writer thread fdatasyncs the file every
-``recorder.fsync_period_s`` while records come and as it finishes each file (rotation,
-close), counted in its gauges; a sync the disk refuses stops the log as a failed write does.
+"""A power cut keeps the log up to the last sync: the recorder fdatasyncs the file every
+``recorder.fsync_period_s`` while records come (on its syncer thread, the writer thread goes
+on writing) and as it finishes each file (rotation, close), counted in its gauges; a sync the
+disk refuses stops the log as a failed write does.
 On real files: the counts come from the recorder's stats, not from a mock of ``os``."""
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import pytest
 
 from payload.config.schema import RecorderConfig
 from payload.events import EventBatch
-from payload.recording import LogReader, McapRecorder, RecorderState
+from payload.recording import LogReader, McapRecorder, RecorderState, _segment
 from tests.recording._helpers import INFO, SENSOR, SyncFails, make_batches, same_batch
 
 
@@ -118,3 +119,30 @@ def test_a_sync_refused_at_close_is_reported(tmp_path: Path) -> None:
     assert rec.state is RecorderState.FAILED and rec.poll_failure() == rec.error
     assert rec.error is not None and "Invalid argument" in rec.error
     assert rec.stats.events_out == sum(len(b) for b in batches)  # all of it reached the file
+
+
+def test_a_slow_sync_does_not_hold_the_writer(tmp_path: Path,
+                                              monkeypatch: pytest.MonkeyPatch) -> None:
+    # GIVEN a card whose every sync takes 0.5 s (a real sync, made slow), a sync due every
+    # 0.25 s, and a queue that holds only ~0.1 s of records
+    real_sync = _segment._fdatasync
+
+    def slow_sync(fd: int) -> None:
+        time.sleep(0.5)
+        real_sync(fd)
+
+    monkeypatch.setattr(_segment, "_fdatasync", slow_sync)
+    path = tmp_path / "s.mcap"
+    cfg = RecorderConfig(chunk_size_bytes=64 * 1024, queue_max_items=10, fsync_period_s=0.25)
+    rec = McapRecorder(path, cfg, SENSOR, INFO)
+    # WHEN records come steadily for ~1.5 s
+    batches = make_batches(150, 1000, seed=5)
+    _fly(rec, batches, 0.01)
+    # THEN none was dropped (before: the writer thread synced, the queue filled and ~0.4 s
+    # of records per sync were dropped as queue_full_*), and the syncs happened meanwhile
+    assert not rec.stats.dropped, rec.stats.dropped
+    g = rec.stats.gauges
+    assert g["fsyncs"] >= 3 and g["fsync_ms_max"] >= 500, g
+    assert rec.state is RecorderState.CLOSED
+    out = list(LogReader(path).iter_batches())
+    assert len(out) == len(batches) and all(map(same_batch, batches, out))
