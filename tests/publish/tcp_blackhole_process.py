@@ -100,6 +100,9 @@ def tcp_client(sending: bool, dead_s: float) -> dict[str, Any]:
         try:
             back, _ = srv.accept()
             back_s: float | None = time.monotonic() - t1
+            # the accept returns once the handshake is done, the camera counts its reconnect
+            # a moment later (after its connect call returns): wait for it, bounded
+            _wait(lambda: _gauge(cam, "tcp_reconnects") >= 1, 2.0)
             back.close()
         except OSError:
             back_s = None
