@@ -131,8 +131,7 @@ def _spread(v: Any) -> tuple[float, float] | None:
 def compact_box(d: Detection, sigmas: float) -> tuple[float, float, float, float]:
     """The object's box from the members' spread: ``centroid +- sigmas * spread_px`` per
     axis (plus the half pixel of the members' own extent), within the members' bounds
-    ``d.box_px``;
-    ``d.box_px`` itself when the spread is unknown or ``sigmas`` is 0.
+    ``d.box_px``; ``d.box_px`` itself when the spread is unknown or ``sigmas`` is 0.
 
     For events spread evenly over a width L, sigma = L / sqrt(12), so ``sigmas = sqrt(3)``
     gives back L; a dense body with a sparse tail (the window's trail, a sun shadow) gets a

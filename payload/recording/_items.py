@@ -111,8 +111,11 @@ class ItemWriter:
         ``fsync_ms_max`` (the cost, in the log's /stats). Raises ``OSError`` as a write."""
         t0 = time.perf_counter()
         seg.sync()
-        ms = (time.perf_counter() - t0) * 1e3
+        self._count_sync((time.perf_counter() - t0) * 1e3)
         self._synced_at_s = time.monotonic()
+
+    def _count_sync(self, ms: float) -> None:
+        """One sync of ``ms`` milliseconds in the gauges (from either thread)."""
         with self._lock:
             g = self.stats.gauges
             g["fsyncs"] = g.get("fsyncs", 0.0) + 1

@@ -492,12 +492,7 @@ class McapRecorder(ItemWriter):
         the writer thread's own."""
         t0 = time.perf_counter()
         seg.sync_flushed()
-        ms = (time.perf_counter() - t0) * 1e3
-        with self._lock:
-            g = self.stats.gauges
-            g["fsyncs"] = g.get("fsyncs", 0.0) + 1
-            g["fsync_ms_total"] = round(g.get("fsync_ms_total", 0.0) + ms, 3)
-            g["fsync_ms_max"] = round(max(g.get("fsync_ms_max", 0.0), ms), 3)
+        self._count_sync((time.perf_counter() - t0) * 1e3)
 
     def _nudge(self) -> None:
         """Wake the writer thread (from the syncer: a sync failed). A full queue needs no
